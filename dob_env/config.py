@@ -1,0 +1,192 @@
+"""YAML configuration: ``yaml.safe_load`` into validated dataclasses, unknown keys rejected."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+from dob_env.errors import ConfigError, NonFiniteError
+
+__all__ = ["apply_overrides", "from_dict", "load_yaml", "parse_override", "to_dict"]
+
+T = TypeVar("T")
+
+
+def load_yaml(path: str | Path, cls: type[T], overrides: Sequence[str] = ()) -> T:
+    """Load a YAML file into the dataclass ``cls``.
+
+    Parameters
+    ----------
+    path : str or Path
+        YAML file; read with ``yaml.safe_load`` (no code is ever evaluated).
+    cls : type
+        Target dataclass.
+    overrides : sequence of str
+        ``"dotted.key=value"`` strings applied before validation (see :func:`apply_overrides`).
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing or malformed, a key is unknown, or a value is invalid.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError("config", f"cannot read {path}: {exc.strerror}") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError("config", f"{path} is not valid YAML: {exc}") from exc
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError("config", f"{path} must hold a mapping at top level")
+    data = apply_overrides(dict(data), overrides)
+    return from_dict(cls, data)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """Split ``"a.b=value"`` into ``(["a", "b"], value)``; the value is parsed as YAML."""
+    if "=" not in text:
+        raise ConfigError("--set", f"expected key=value, got {text!r}")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ConfigError("--set", f"empty key in {text!r}")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError as exc:
+        raise ConfigError(key, f"cannot parse value {raw!r}: {exc}") from exc
+    return key.split("."), value
+
+
+def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
+    """Return a copy of ``data`` with each ``"dotted.key=value"`` override set."""
+    out = _deep_copy(data)
+    for text in overrides:
+        parts, value = parse_override(text)
+        node = out
+        for part in parts[:-1]:
+            child = node.get(part)
+            if child is None:
+                child = node[part] = {}
+            if not isinstance(child, dict):
+                raise ConfigError(".".join(parts), f"{part!r} is not a section")
+            node = child
+        node[parts[-1]] = value
+    return out
+
+
+def _deep_copy(data):
+    if isinstance(data, Mapping):
+        return {k: _deep_copy(v) for k, v in data.items()}
+    if isinstance(data, list):
+        return [_deep_copy(v) for v in data]
+    return data
+
+
+def from_dict(cls: type[T], data: Any, section: str = "") -> T:
+    """Build dataclass ``cls`` from a mapping, recursively, rejecting unknown keys.
+
+    Field types supported: ``float``, ``int``, ``bool``, ``str``, nested dataclasses,
+    ``X | None``, ``tuple[X, ...]``/``list[X]``, ``Literal[...]`` and ``dict``.
+    Dataclass ``__post_init__`` validators then run as usual.
+    """
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls!r} is not a dataclass")
+    if isinstance(data, cls):
+        return data
+    if not isinstance(data, Mapping):
+        raise ConfigError(section or cls.__name__, f"expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    for key in data:
+        if key not in fields:
+            name = f"{section}.{key}" if section else str(key)
+            raise ConfigError(name, f"unknown key; allowed keys are {sorted(fields)}")
+    kwargs = {}
+    for name, value in data.items():
+        kwargs[name] = _convert(hints[name], value, f"{section}.{name}" if section else name)
+    try:
+        return cls(**kwargs)
+    except TypeError as exc:
+        raise ConfigError(section or cls.__name__, str(exc)) from exc
+
+
+def _convert(tp, value, name: str):
+    origin = typing.get_origin(tp)
+    args = typing.get_args(tp)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        non_none = [a for a in args if a is not type(None)]
+        errors = []
+        for a in non_none:
+            try:
+                return _convert(a, value, name)
+            except ConfigError as exc:
+                errors.append(exc)
+        raise errors[0]
+    if origin is typing.Literal:
+        if value not in args:
+            raise ConfigError(name, f"must be one of {list(args)}, got {value!r}")
+        return value
+    if dataclasses.is_dataclass(tp):
+        return from_dict(tp, value, name)
+    if origin in (tuple, list, Sequence, typing.Sequence) or tp in (tuple, list):
+        if isinstance(value, str) or not isinstance(value, Sequence):
+            raise ConfigError(name, f"expected a list, got {value!r}")
+        item = args[0] if args else Any
+        if origin is tuple and len(args) >= 2 and args[1] is not Ellipsis:
+            if len(value) != len(args):
+                raise ConfigError(name, f"expected {len(args)} entries, got {len(value)}")
+            return tuple(
+                _convert(a, v, f"{name}[{i}]")
+                for i, (a, v) in enumerate(zip(args, value, strict=True))
+            )
+        conv = [_convert(item, v, f"{name}[{i}]") for i, v in enumerate(value)]
+        return tuple(conv) if origin is not list else conv
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(name, f"expected a number, got {value!r}")
+        if not math.isfinite(value):
+            raise NonFiniteError(name, f"must be finite, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(name, f"expected an integer, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(name, f"expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(name, f"expected a string, got {value!r}")
+        return value
+    if tp is dict or origin is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(name, f"expected a mapping, got {value!r}")
+        return dict(value)
+    return value
+
+
+def to_dict(obj) -> dict:
+    """Inverse of :func:`from_dict`: a plain, YAML/JSON-ready dict."""
+
+    def conv(v):
+        if dataclasses.is_dataclass(v):
+            return {f.name: conv(getattr(v, f.name)) for f in dataclasses.fields(v) if f.init}
+        if isinstance(v, tuple | list):
+            return [conv(x) for x in v]
+        return v
+
+    return conv(obj)

@@ -1,0 +1,74 @@
+"""Outer controller K(s) of (33) and the feedback linearization (32)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import control as ct
+import numpy as np
+
+from dob_env.errors import ConfigError, check_finite
+from dob_env.plant import PendulumParams
+
+__all__ = ["OuterController", "feedback_linearization", "paper_lead_compensator"]
+
+
+@dataclass(frozen=True)
+class OuterController:
+    """A proper SISO LTI controller :math:`u = K(s) e`, given by its transfer function.
+
+    Parameters
+    ----------
+    num, den : sequence of float
+        Numerator and denominator coefficients in descending powers of ``s``.
+
+    Raises
+    ------
+    ConfigError
+        If a coefficient is not finite, the denominator is zero, or ``K`` is not proper.
+
+    Notes
+    -----
+    The default is the lead compensator (33), :math:`K(s) = 5(2.5 s + 1)/(0.25 s + 1)`.
+    """
+
+    num: Sequence[float] = field(default=(12.5, 5.0))
+    den: Sequence[float] = field(default=(0.25, 1.0))
+
+    def __post_init__(self) -> None:
+        num = np.trim_zeros(check_finite("controller.num", self.num).ravel(), "f")
+        den = np.trim_zeros(check_finite("controller.den", self.den).ravel(), "f")
+        if den.size == 0:
+            raise ConfigError("controller.den", "denominator is identically zero")
+        if num.size == 0:
+            num = np.zeros(1)
+        if num.size > den.size:
+            raise ConfigError(
+                "controller.num",
+                f"K(s) must be proper: numerator degree {num.size - 1} > "
+                f"denominator degree {den.size - 1}",
+            )
+        object.__setattr__(self, "num", tuple(float(c) for c in num))
+        object.__setattr__(self, "den", tuple(float(c) for c in den))
+
+    def tf(self) -> ct.TransferFunction:
+        """:math:`K(s)` as a python-control transfer function."""
+        return ct.tf(list(self.num), list(self.den))
+
+    def ss(self) -> ct.StateSpace:
+        """A minimal state-space realization ``(A_k, B_k, C_k, D_k)`` of (5)."""
+        return ct.tf2ss(self.tf())
+
+
+def paper_lead_compensator() -> OuterController:
+    """The lead compensator (33), :math:`K(s) = 5 (2.5 s + 1)/(0.25 s + 1)`."""
+    return OuterController(num=(12.5, 5.0), den=(0.25, 1.0))
+
+
+def feedback_linearization(y, params: PendulumParams):
+    """Gravity-cancelling term of (32): :math:`-m g l \\sin(y) / \\bar K_N`.
+
+    The total control is ``v = feedback_linearization(y) + u`` with ``u = K(s) e``.
+    """
+    return -params.mgl * np.sin(y) / params.K_N_nominal

@@ -1,0 +1,139 @@
+"""Exo-system (15) of the disturbance internal model, built from (23) and (35)-(36)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.linalg import block_diag
+
+from dob_env.errors import AssumptionError, ConfigError, check_finite, check_positive
+from dob_env.plant import check_detectable
+
+__all__ = ["ExoSystem", "ResonantMode", "paper_exo_system"]
+
+
+@dataclass(frozen=True)
+class ResonantMode:
+    """A lightly damped mode :math:`\\omega^2/(s^2 + 2\\zeta\\omega s + \\omega^2)` with amplitude.
+
+    Parameters
+    ----------
+    omega : float
+        Natural frequency [rad/s], > 0.
+    zeta : float
+        Damping ratio, >= 0 (0 is a pure sinusoid).
+    amplitude : float
+        Output scaling :math:`A_2` of (23) and (36).
+    """
+
+    omega: float
+    zeta: float = 0.0
+    amplitude: float = 1.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "omega", check_positive("exo.modes.omega", self.omega))
+        object.__setattr__(
+            self, "zeta", check_positive("exo.modes.zeta", self.zeta, allow_zero=True)
+        )
+        amp = float(check_finite("exo.modes.amplitude", self.amplitude))
+        if amp == 0.0:
+            raise ConfigError(
+                "exo.modes.amplitude", "must be non-zero (the mode would be unobservable)"
+            )
+        object.__setattr__(self, "amplitude", amp)
+
+
+@dataclass(frozen=True)
+class ExoSystem:
+    """Autonomous disturbance model :math:`\\dot x_w = A_w x_w,\\ w = C_w x_w`, eq. (15).
+
+    Parameters
+    ----------
+    integrator_order : int
+        Order :math:`n_{w1}` of :math:`W_1 = 1/s^{n_{w1}}` in (23); >= 1 so that
+        :math:`A_w` has an eigenvalue at the origin (Theorem 1).
+    integrator_amplitude : float
+        Scaling :math:`A_1` of (23).
+    modes : sequence of ResonantMode
+        The resonant part :math:`W_2` of (23), one companion block per mode.
+
+    Notes
+    -----
+    Each resonant block is the companion form :math:`[[0, 1], [-\\omega^2, -2\\zeta\\omega]]`.
+    The paper's (36) prints the middle row of :math:`A_w` as ``[0 1 0]``; that matrix has no
+    resonance at :math:`\\omega_w` (its eigenvalues are 0, 1 and :math:`-2\\zeta\\omega_w`, one
+    of them unstable and none at :math:`\\pm j\\omega_w`). The row must be ``[0 0 1]``.
+    The integrator chain is :math:`\\dot x_1 = x_2, \\dots, \\dot x_{n} = 0` read at
+    :math:`x_1`, so :math:`C_w` carries :math:`A_1` on :math:`x_1` and :math:`A_2` on the
+    first state of each mode, as in (36).
+    """
+
+    integrator_order: int = 1
+    integrator_amplitude: float = 1.0
+    modes: Sequence[ResonantMode] = field(default_factory=tuple)
+
+    def __post_init__(self) -> None:
+        if (
+            isinstance(self.integrator_order, bool)
+            or int(self.integrator_order) != self.integrator_order
+        ):
+            raise ConfigError(
+                "exo.integrator_order", f"must be an integer, got {self.integrator_order!r}"
+            )
+        order = int(self.integrator_order)
+        if order < 1:
+            raise AssumptionError(
+                "Theorem 1",
+                f"A_w needs an eigenvalue at the origin: exo.integrator_order must be >= 1, got {order}",
+            )
+        amp = float(check_finite("exo.integrator_amplitude", self.integrator_amplitude))
+        if amp == 0.0:
+            raise AssumptionError(
+                "(A3)", "exo.integrator_amplitude = 0 makes the integrator undetectable"
+            )
+        modes = tuple(m if isinstance(m, ResonantMode) else ResonantMode(**m) for m in self.modes)
+        object.__setattr__(self, "integrator_order", order)
+        object.__setattr__(self, "integrator_amplitude", amp)
+        object.__setattr__(self, "modes", modes)
+        check_detectable("(A3)", self.A, self.C)
+
+    @property
+    def n(self) -> int:
+        """State dimension :math:`n_w`."""
+        return self.integrator_order + 2 * len(self.modes)
+
+    @property
+    def A(self) -> np.ndarray:
+        """:math:`A_w` of (15)."""
+        chain = np.eye(self.integrator_order, k=1)
+        blocks = [chain] + [
+            np.array([[0.0, 1.0], [-(m.omega**2), -2.0 * m.zeta * m.omega]]) for m in self.modes
+        ]
+        return block_diag(*blocks)
+
+    @property
+    def C(self) -> np.ndarray:
+        """:math:`C_w` of (15), shape ``(1, n_w)``."""
+        c = np.zeros((1, self.n))
+        c[0, 0] = self.integrator_amplitude
+        for i, m in enumerate(self.modes):
+            c[0, self.integrator_order + 2 * i] = m.amplitude
+        return c
+
+    def check_plant_zeros(self, plant_zeros) -> None:
+        """(A4): no eigenvalue of :math:`A_w` may coincide with a zero of :math:`P_n`."""
+        eig = np.linalg.eigvals(self.A)
+        for z in np.atleast_1d(plant_zeros):
+            if np.any(np.abs(eig - z) <= 1e-9 * max(1.0, abs(z))):
+                raise AssumptionError("(A4)", f"eigenvalue of A_w coincides with plant zero {z}")
+
+
+def paper_exo_system() -> ExoSystem:
+    """The exo-system (35)-(36): an integrator (A1 = 100) and 5 Hz, zeta = 0.002 (A2 = 500)."""
+    return ExoSystem(
+        integrator_order=1,
+        integrator_amplitude=100.0,
+        modes=(ResonantMode(omega=5.0 * 2.0 * np.pi, zeta=0.002, amplitude=500.0),),
+    )

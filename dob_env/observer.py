@@ -1,0 +1,138 @@
+"""Extended Luenberger observer (16)-(20) and the DOB filters Q(s, L) = G1, G2 it induces."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import control as ct
+import numpy as np
+
+from dob_env.disturbance import ExoSystem
+from dob_env.errors import AssumptionError, ConfigError, check_finite
+from dob_env.plant import PendulumParams, check_detectable, nominal_realization
+
+__all__ = ["REALIZATION", "AugmentedSystem"]
+
+#: Name of the coordinates every observer gain ``L`` of dob-env is expressed in.
+REALIZATION = "tf2ss"
+
+
+@dataclass(frozen=True, eq=False)
+class AugmentedSystem:
+    """Nominal plant plus exo-system, eq. (16), and the observer built on it.
+
+    Parameters
+    ----------
+    plant : PendulumParams
+        Gives the nominal plant :math:`P_n` in its ``tf2ss`` realization
+        (see :func:`dob_env.plant.nominal_realization`).
+    exo : ExoSystem
+        Internal model of the disturbance.
+
+    Notes
+    -----
+    State :math:`\\tilde x = [x_p; x_w]` with
+
+    .. math:: \\tilde A = \\begin{bmatrix} A_p & B_p C_w \\\\ 0 & A_w \\end{bmatrix},\\;
+              \\tilde B = \\begin{bmatrix} B_p \\\\ 0 \\end{bmatrix},\\;
+              \\tilde C = [C_p\\ 0],\\; \\tilde C_w = [0\\ C_w].
+
+    Every gain ``L`` (shape ``(n_p + n_w,)``) is in the ``tf2ss`` realization of
+    :math:`P_n` (``C_p = [0, \\bar K_N/J]``), the coordinates of the paper's
+    :math:`L_0` and :math:`L`.
+    """
+
+    plant: PendulumParams
+    exo: ExoSystem
+
+    def __post_init__(self) -> None:
+        self.exo.check_plant_zeros(ct.zeros(self.plant_ss))
+        check_detectable("(17)", self.A, self.C)
+        if not np.any(np.abs(np.linalg.eigvals(self.exo.A)) <= 1e-12):
+            raise AssumptionError("Theorem 1", "A_w must have an eigenvalue at the origin")
+
+    @cached_property
+    def plant_ss(self) -> ct.StateSpace:
+        """:math:`P_n` in the ``tf2ss`` realization."""
+        return nominal_realization(self.plant)
+
+    @property
+    def n_p(self) -> int:
+        """Plant order."""
+        return self.plant_ss.nstates
+
+    @property
+    def n(self) -> int:
+        """Augmented order :math:`n_p + n_w`."""
+        return self.n_p + self.exo.n
+
+    @cached_property
+    def A(self) -> np.ndarray:
+        """:math:`\\tilde A` of (16b)."""
+        Ap, Bp = np.asarray(self.plant_ss.A), np.asarray(self.plant_ss.B)
+        Aw, Cw = self.exo.A, self.exo.C
+        top = np.hstack([Ap, Bp @ Cw])
+        bottom = np.hstack([np.zeros((Aw.shape[0], Ap.shape[1])), Aw])
+        return np.vstack([top, bottom])
+
+    @cached_property
+    def B(self) -> np.ndarray:
+        """:math:`\\tilde B` of (16b), shape ``(n, 1)``."""
+        return np.vstack([np.asarray(self.plant_ss.B), np.zeros((self.exo.n, 1))])
+
+    @cached_property
+    def C(self) -> np.ndarray:
+        """:math:`\\tilde C` of (16b), shape ``(1, n)``."""
+        return np.hstack([np.asarray(self.plant_ss.C), np.zeros((1, self.exo.n))])
+
+    @cached_property
+    def Cw(self) -> np.ndarray:
+        """:math:`\\tilde C_w = [0\\ C_w]` of (20), shape ``(1, n)``: reads :math:`\\hat w`."""
+        return np.hstack([np.zeros((1, self.n_p)), self.exo.C])
+
+    def check_gain(self, L, field: str = "L") -> np.ndarray:
+        """Return ``L`` as a float vector of length ``n``, or raise naming ``field``."""
+        arr = check_finite(field, L).ravel()
+        if arr.shape != (self.n,):
+            raise ConfigError(
+                field, f"expected {self.n} entries ({REALIZATION} realization), got {arr.size}"
+            )
+        return arr
+
+    def error_matrix(self, L) -> np.ndarray:
+        """Observer error dynamics :math:`\\tilde A - L \\tilde C` of (18)."""
+        L = self.check_gain(L)
+        return self.A - np.outer(L, self.C)
+
+    def place(self, poles: Sequence[complex]) -> np.ndarray:
+        """Gain ``L`` placing the eigenvalues of :math:`\\tilde A - L\\tilde C` at ``poles``.
+
+        Uses :func:`control.place` on the dual pair. For the paper's poles
+        ``{-8, -12, -18, -24, -34}`` this gives :math:`L_0` of §5.
+        """
+        poles = np.asarray(poles, dtype=complex).ravel()
+        if poles.size != self.n:
+            raise ConfigError("poles", f"expected {self.n} poles, got {poles.size}")
+        check_finite("poles", np.concatenate([poles.real, poles.imag]))
+        return np.asarray(ct.place(self.A.T, self.C.T, poles)).T.ravel()
+
+    def observer_ss(self, L) -> ct.StateSpace:
+        """The observer (18) as a system with inputs ``[v, y]`` and output :math:`\\hat w`."""
+        A = self.error_matrix(L)
+        B = np.hstack([self.B, self.check_gain(L).reshape(-1, 1)])
+        return ct.ss(A, B, self.Cw, np.zeros((1, 2)))
+
+    def Q(self, L) -> ct.StateSpace:
+        """:math:`Q(s, L) = G_1(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1}(-\\tilde B)`, (20)."""
+        return ct.ss(self.error_matrix(L), -self.B, self.Cw, 0.0)
+
+    def G2(self, L) -> ct.StateSpace:
+        """:math:`G_2(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1} L` of (20)."""
+        L = self.check_gain(L)
+        return ct.ss(self.error_matrix(L), L.reshape(-1, 1), self.Cw, 0.0)
+
+    def eigenvalues(self, L) -> np.ndarray:
+        """Eigenvalues of :math:`\\tilde A - L\\tilde C`."""
+        return np.linalg.eigvals(self.error_matrix(L))
