@@ -1,0 +1,73 @@
+"""Stored observer-gain designs: YAML files holding ``L`` and the realization it is in."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from dob_env.errors import ConfigError, check_finite
+from dob_env.observer import REALIZATION
+
+__all__ = ["CONFIG_DIR", "DESIGN_DIR", "load_design", "save_design"]
+
+#: The repository's ``configs/`` directory.
+CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+#: Where named designs (``paper``, ``nlp``, ...) live.
+DESIGN_DIR = CONFIG_DIR / "designs"
+
+
+def load_design(name_or_path: str | Path) -> np.ndarray:
+    """Load an observer gain ``L`` from a design file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A name (``"paper"``, ``"nlp"``, ...) of a file in ``configs/designs/``, or a path.
+
+    Returns
+    -------
+    ndarray
+        ``L`` in the ``tf2ss`` realization.
+
+    Notes
+    -----
+    The file is a YAML mapping with ``L`` (list of floats), ``realization`` (must be
+    ``tf2ss``) and optional free-form ``source``, ``problem`` and ``metrics`` entries.
+    """
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml") and not path.exists():
+        path = DESIGN_DIR / f"{name_or_path}.yaml"
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError("design", f"cannot read {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError("design", f"{path} is not valid YAML") from exc
+    if not isinstance(data, Mapping):
+        raise ConfigError("design", f"{path} must hold a mapping")
+    allowed = {"L", "realization", "source", "problem", "metrics", "notes"}
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"design.{key}", f"unknown key; allowed keys are {sorted(allowed)}")
+    if data.get("realization") != REALIZATION:
+        raise ConfigError(
+            "design.realization", f"must be {REALIZATION!r}, got {data.get('realization')!r}"
+        )
+    if "L" not in data:
+        raise ConfigError("design.L", f"missing in {path}")
+    return check_finite("design.L", data["L"]).ravel()
+
+
+def save_design(path: str | Path, L, **extra: Any) -> Path:
+    """Write ``L`` (``tf2ss`` realization) and free-form ``extra`` entries to a design file."""
+    L = check_finite("L", L).ravel()
+    data = {"L": [float(x) for x in L], "realization": REALIZATION}
+    data.update(extra)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
