@@ -11,7 +11,7 @@ import numpy as np
 
 from dob_env.controller import OuterController
 from dob_env.errors import ConfigError, check_finite, check_positive
-from dob_env.hinf import gain_crossings, is_stable, peak_gain
+from dob_env.hinf import gain_crossings, hinf_norm, is_stable, peak_gain
 from dob_env.observer import AugmentedSystem
 
 __all__ = [
@@ -95,7 +95,8 @@ class DesignMetrics:
     Attributes
     ----------
     wu_t : float
-        :math:`\\|W_u T\\|_\\infty`, constraint (24b) (inf if unstable).
+        :math:`\\|W_u T\\|_\\infty`, constraint (24b) (inf if unstable, including when
+        ``K`` does not stabilize :math:`P_n`).
     wp_s : float
         :math:`\\|W_p (1 - Q)\\|_\\infty`, constraint (24c) (inf if unstable).
     max_re_eig : float
@@ -107,9 +108,10 @@ class DesignMetrics:
     band_peak_hz : float
         Frequency [Hz] of that peak.
     cutoff_hz : float
-        Highest frequency [Hz] at which :math:`|Q| = 1/\\sqrt 2` (-3 dB).
+        Highest frequency [Hz] at which :math:`|Q| = 1/\\sqrt 2` (-3 dB); ``nan`` when
+        ``stable`` is False (undefined for an unstable :math:`Q`).
     q_dc : float
-        :math:`Q(0)`, 1 by Theorem 1.
+        :math:`Q(0)`, 1 by Theorem 1; ``nan`` when ``stable`` is False.
     stable : bool
         Whether :math:`\\tilde A - L\\tilde C` is Hurwitz.
     feasible : bool
@@ -237,8 +239,10 @@ class LoopModel:
         wp_s_sys = self.Wp_S(L)
         band = peak_gain(wp_s_sys, (TWO_PI * lo, TWO_PI * hi))
         if stable:
-            wu_t = self.Wu * peak_gain(self.T(L)).value
-            wp_s = peak_gain(wp_s_sys).value
+            # hinf_norm checks the stability of T itself, which also needs K to stabilize
+            # P_n: an L-infinity peak of an unstable T is no H-infinity norm.
+            wu_t = self.Wu * hinf_norm(self.T(L)).value
+            wp_s = hinf_norm(wp_s_sys).value
         else:
             wu_t = wp_s = math.inf
         Q = self.Q(L)

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_finite, check_in_range, check_positive
 
 __all__ = ["Backlash", "backlash_step"]
 
@@ -44,8 +45,8 @@ class Backlash:
     slope_down: float | None = None
 
     def __post_init__(self) -> None:
-        d1 = float(check_finite("backlash.delta1", self.delta1))
-        d2 = float(check_finite("backlash.delta2", self.delta2))
+        d1 = check_in_range("backlash.delta1", self.delta1, -math.inf, math.inf)
+        d2 = check_in_range("backlash.delta2", self.delta2, -math.inf, math.inf)
         if d1 < d2:
             raise ConfigError("backlash.delta1", f"must be >= delta2 ({d2}), got {d1}")
         m1 = check_positive("backlash.slope_up", self.slope_up)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from collections.abc import Mapping, Sequence
@@ -17,6 +18,9 @@ from dob_env.errors import ConfigError, NonFiniteError
 __all__ = ["apply_overrides", "from_dict", "load_yaml", "parse_override", "to_dict"]
 
 T = TypeVar("T")
+
+#: A decimal float literal (``1e-3``, ``-2.5E+4``, ``.5``); no ``nan``, ``inf`` or ``_``.
+_FLOAT_LITERAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
 
 
 def load_yaml(path: str | Path, cls: type[T], overrides: Sequence[str] = ()) -> T:
@@ -155,11 +159,21 @@ def _convert(tp, value, name: str):
         conv = [_convert(item, v, f"{name}[{i}]") for i, v in enumerate(value)]
         return tuple(conv) if origin is not list else conv
     if tp is float:
+        if isinstance(value, str):
+            # YAML 1.1 (PyYAML) reads exponent literals without a dot, such as ``1e-3``,
+            # as strings; accept a string only when it is a plain decimal literal.
+            if not _FLOAT_LITERAL.fullmatch(value.strip()):
+                raise ConfigError(name, f"expected a number, got {value!r}")
+            value = float(value)
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(name, f"expected a number, got {value!r}")
-        if not math.isfinite(value):
+        try:
+            out = float(value)
+        except OverflowError as exc:
+            raise NonFiniteError(name, f"must be finite, got {value!r}") from exc
+        if not math.isfinite(out):
             raise NonFiniteError(name, f"must be finite, got {value!r}")
-        return float(value)
+        return out
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(name, f"expected an integer, got {value!r}")

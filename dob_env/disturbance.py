@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import block_diag
 
-from dob_env.errors import AssumptionError, ConfigError, check_finite, check_positive
+from dob_env.errors import AssumptionError, ConfigError, check_in_range, check_positive
 from dob_env.plant import check_detectable
 
 __all__ = ["ExoSystem", "ResonantMode", "paper_exo_system"]
@@ -37,10 +38,12 @@ class ResonantMode:
         object.__setattr__(
             self, "zeta", check_positive("exo.modes.zeta", self.zeta, allow_zero=True)
         )
-        amp = float(check_finite("exo.modes.amplitude", self.amplitude))
+        amp = check_in_range("exo.modes.amplitude", self.amplitude, -math.inf, math.inf)
         if amp == 0.0:
             raise ConfigError(
-                "exo.modes.amplitude", "must be non-zero (the mode would be unobservable)"
+                "exo.modes.amplitude",
+                "must be non-zero (the mode would be unobservable from w; for an undamped mode "
+                "that violates (A3))",
             )
         object.__setattr__(self, "amplitude", amp)
 
@@ -75,25 +78,28 @@ class ExoSystem:
     modes: Sequence[ResonantMode] = field(default_factory=tuple)
 
     def __post_init__(self) -> None:
+        order = self.integrator_order
         if (
-            isinstance(self.integrator_order, bool)
-            or int(self.integrator_order) != self.integrator_order
+            isinstance(order, bool | np.bool_)
+            or not isinstance(order, int | float | np.integer | np.floating)
+            or not np.isfinite(order)
+            or int(order) != order
         ):
-            raise ConfigError(
-                "exo.integrator_order", f"must be an integer, got {self.integrator_order!r}"
-            )
-        order = int(self.integrator_order)
+            raise ConfigError("exo.integrator_order", f"must be an integer, got {order!r}")
+        order = int(order)
         if order < 1:
             raise AssumptionError(
                 "Theorem 1",
                 f"A_w needs an eigenvalue at the origin: exo.integrator_order must be >= 1, got {order}",
             )
-        amp = float(check_finite("exo.integrator_amplitude", self.integrator_amplitude))
+        amp = check_in_range(
+            "exo.integrator_amplitude", self.integrator_amplitude, -math.inf, math.inf
+        )
         if amp == 0.0:
             raise AssumptionError(
                 "(A3)", "exo.integrator_amplitude = 0 makes the integrator undetectable"
             )
-        modes = tuple(m if isinstance(m, ResonantMode) else ResonantMode(**m) for m in self.modes)
+        modes = tuple(_as_mode(m, f"exo.modes[{i}]") for i, m in enumerate(self.modes))
         object.__setattr__(self, "integrator_order", order)
         object.__setattr__(self, "integrator_amplitude", amp)
         object.__setattr__(self, "modes", modes)
@@ -128,6 +134,23 @@ class ExoSystem:
         for z in np.atleast_1d(plant_zeros):
             if np.any(np.abs(eig - z) <= 1e-9 * max(1.0, abs(z))):
                 raise AssumptionError("(A4)", f"eigenvalue of A_w coincides with plant zero {z}")
+
+
+def _as_mode(mode, field_name: str) -> ResonantMode:
+    """A :class:`ResonantMode` from itself or from a mapping of its fields."""
+    if isinstance(mode, ResonantMode):
+        return mode
+    if not isinstance(mode, Mapping):
+        raise ConfigError(field_name, f"expected a ResonantMode or a mapping, got {mode!r}")
+    unknown = set(mode) - {"omega", "zeta", "amplitude"}
+    if unknown:
+        raise ConfigError(
+            f"{field_name}.{sorted(unknown)[0]}",
+            "unknown key; allowed keys are ['amplitude', 'omega', 'zeta']",
+        )
+    if "omega" not in mode:
+        raise ConfigError(f"{field_name}.omega", "missing")
+    return ResonantMode(**mode)
 
 
 def paper_exo_system() -> ExoSystem:

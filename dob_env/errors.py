@@ -55,6 +55,8 @@ def check_finite(field: str, value) -> np.ndarray:
     """Return ``value`` as a float array, raising :class:`NonFiniteError` on NaN/inf."""
     try:
         arr = np.asarray(value, dtype=float)
+    except OverflowError as exc:
+        raise NonFiniteError(field, f"must be finite, got {value!r}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(field, f"expected a real number or array, got {value!r}") from exc
     if not np.all(np.isfinite(arr)):
@@ -63,10 +65,12 @@ def check_finite(field: str, value) -> np.ndarray:
 
 
 def _scalar(field: str, value) -> float:
-    if isinstance(value, bool):
+    if isinstance(value, bool | np.bool_):
         raise ConfigError(field, f"expected a real number, got the boolean {value!r}")
     try:
         out = float(value)
+    except OverflowError as exc:
+        raise NonFiniteError(field, f"must be finite, got {value!r}") from exc
     except (TypeError, ValueError) as exc:
         raise ConfigError(field, f"expected a real number, got {value!r}") from exc
     if not math.isfinite(out):

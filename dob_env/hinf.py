@@ -50,10 +50,26 @@ def _matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     return A, B, C, D
 
 
+#: Poles with ``|Re p| <= _AXIS_TOL * max(1, |p|)`` are taken to lie on the imaginary axis.
+_AXIS_TOL = 1e-12
+
+
+def _on_axis(poles: np.ndarray) -> np.ndarray:
+    """Mask of the poles that lie on the imaginary axis up to rounding."""
+    return np.abs(poles.real) <= _AXIS_TOL * np.maximum(1.0, np.abs(poles))
+
+
 def is_stable(sys, margin: float = 0.0) -> bool:
-    """True when every pole of ``sys`` has real part ``< -margin``."""
+    """True when every pole of ``sys`` has real part ``< -margin``.
+
+    A pole on the imaginary axis up to rounding (``|Re p| <= 1e-12 max(1, |p|)``) counts as
+    unstable even if its computed real part is a tiny negative number.
+    """
     A = _matrices(sys)[0]
-    return A.shape[0] == 0 or bool(np.max(np.linalg.eigvals(A).real) < -margin)
+    if A.shape[0] == 0:
+        return True
+    poles = np.linalg.eigvals(A)
+    return bool(np.max(poles.real) < -margin and not np.any(_on_axis(poles)))
 
 
 def _sigma_max(A, B, C, D, w: np.ndarray) -> np.ndarray:
@@ -89,9 +105,20 @@ def _hamiltonian(A, B, C, D, gamma: float) -> np.ndarray:
 
 
 def _imag_axis_frequencies(H: np.ndarray, tol: float) -> np.ndarray:
+    """Non-negative imaginary parts of the eigenvalues of ``H`` that lie on the imaginary axis.
+
+    An eigenvalue counts as imaginary when ``|Re lam| <= tol * max(1, |lam|)`` or when
+    ``|Re lam|`` is within the rounding perturbation of a nearly double eigenvalue,
+    ``sqrt(eps * ||H|| * max(1, |lam|))`` (times a safety factor). Near the peak the two
+    crossings of a level almost coincide, and rounding pushes that eigenvalue pair off the
+    axis by about this amount; missing them would stop the level-set iteration early.
+    Spurious extra frequencies are harmless to callers, which verify them.
+    """
     lam = np.linalg.eigvals(H)
     scale = np.maximum(1.0, np.abs(lam))
-    w = lam.imag[(np.abs(lam.real) <= tol * scale) & (lam.imag >= 0)]
+    h_norm = float(np.linalg.norm(H, 1))
+    near_double = 100.0 * np.sqrt(np.finfo(float).eps * h_norm * scale)
+    w = lam.imag[(np.abs(lam.real) <= np.maximum(tol * scale, near_double)) & (lam.imag >= 0)]
     return np.sort(w)
 
 
@@ -154,8 +181,8 @@ def peak_gain(
     if n == 0:
         return PeakGain(float(np.linalg.norm(D, 2)), lo, True, 0)
     poles = np.linalg.eigvals(A)
-    on_axis = poles[np.abs(poles.real) <= 1e-12 * np.maximum(1.0, np.abs(poles))]
-    hit = [abs(p.imag) for p in on_axis if lo <= abs(p.imag) <= hi]
+    on_axis = poles[_on_axis(poles)]
+    hit = [float(abs(p.imag)) for p in on_axis if lo <= abs(p.imag) <= hi]
     if hit:
         return PeakGain(math.inf, hit[0], stable, 0)
 
