@@ -5,7 +5,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -13,12 +13,30 @@ import yaml
 from dob_env.errors import ConfigError, check_finite
 from dob_env.observer import REALIZATION
 
-__all__ = ["CONFIG_DIR", "DESIGN_DIR", "load_design", "save_design"]
+if TYPE_CHECKING:
+    from dob_env.observer import AugmentedSystem
+
+__all__ = [
+    "CONFIG_DIR",
+    "CONTROLLER_NAMES",
+    "DESIGN_DIR",
+    "L0_POLES",
+    "NLP_HINT",
+    "load_design",
+    "resolve_controller",
+    "save_design",
+]
 
 #: The repository's ``configs/`` directory.
 CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
 #: Where named designs (``paper``, ``nlp``, ...) live.
 DESIGN_DIR = CONFIG_DIR / "designs"
+#: Observer poles of the paper's pole-placement gain L0 (§5); an input of the paper.
+L0_POLES = (-8.0, -12.0, -18.0, -24.0, -34.0)
+#: Named controllers of ``dob simulate --controller`` (besides a design file path).
+CONTROLLER_NAMES = ("none", "l0", "paper", "nlp")
+#: How to produce ``configs/designs/nlp.yaml`` when it is missing.
+NLP_HINT = "dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml"
 #: Keys a design file may hold.
 _ALLOWED_KEYS = frozenset({"L", "realization", "source", "problem", "metrics", "notes"})
 
@@ -119,3 +137,47 @@ def _plain(value: Any) -> Any:
     if isinstance(value, np.generic):
         return value.item()
     return value
+
+
+def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.ndarray | None:
+    """Observer gain selected by name or design file (``dob simulate --controller``).
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        ``"none"`` (no DOB), ``"l0"`` (pole placement at :data:`L0_POLES`), ``"paper"``
+        (the L printed in §5.1), ``"nlp"`` (our synthesis, ``configs/designs/nlp.yaml``)
+        or the path of a design file.
+    aug : AugmentedSystem
+        The augmented system the gain is for (sets the expected length).
+
+    Returns
+    -------
+    ndarray or None
+        ``L`` in the ``tf2ss`` realization, or ``None`` for ``"none"``.
+
+    Raises
+    ------
+    ConfigError
+        If the design is missing (for ``nlp``: with the command that creates it) or has
+        the wrong length.
+    """
+    name = str(name_or_path)
+    key = name.lower()
+    if key == "none":
+        return None
+    if key == "l0":
+        return aug.place(L0_POLES)
+    if key == "nlp" and not (DESIGN_DIR / "nlp.yaml").exists():
+        raise ConfigError(
+            "controller",
+            f"design 'nlp' not found ({DESIGN_DIR / 'nlp.yaml'}); create it with `{NLP_HINT}`",
+        )
+    if key in CONTROLLER_NAMES:
+        name = key
+    elif Path(name).suffix not in (".yaml", ".yml") and not Path(name).exists():
+        raise ConfigError(
+            "controller",
+            f"expected one of {list(CONTROLLER_NAMES)} or a design file, got {name!r}",
+        )
+    return aug.check_gain(load_design(name), field="controller")
