@@ -1,0 +1,359 @@
+"""Closed-loop scenarios: plant, backlash, disturbance, reference, sensor, controller, exo-system.
+
+A :class:`Scenario` is a frozen, validated dataclass loaded from YAML with
+:func:`dob_env.config.load_yaml` (unknown keys are rejected, ``--set a.b=v`` overrides).
+The signal definitions used by the simulator (:func:`reference_signal`,
+:func:`disturbance_torque`, :func:`quantize`) live here, once: the numba kernel of
+:mod:`dob_env.kernel` compiles these very functions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from dob_env.backlash import Backlash
+from dob_env.config import load_yaml
+from dob_env.controller import OuterController, paper_lead_compensator
+from dob_env.disturbance import ExoSystem, paper_exo_system
+from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.observer import AugmentedSystem
+from dob_env.plant import PendulumParams
+
+__all__ = [
+    "MAX_DELAY_STEPS",
+    "SCENARIO_DIR",
+    "BacklashConfig",
+    "DisturbanceConfig",
+    "ReferenceConfig",
+    "Scenario",
+    "SensorConfig",
+    "disturbance_torque",
+    "load_scenario",
+    "quantize",
+    "reference_signal",
+]
+
+#: Where the named scenarios (``case1``, ``case2``, ...) live.
+SCENARIO_DIR = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
+#: Largest accepted measurement delay, in samples.
+MAX_DELAY_STEPS = 10_000
+
+TWO_PI = 2.0 * math.pi
+
+
+# --------------------------------------------------------------------------- signals
+def reference_signal(t, amplitude, omega, phase):
+    """Reference :math:`y_{ref}(t) = A \\sin(\\omega t + \\varphi)` of §5.2.
+
+    Scalar or array ``t``; also compiled by numba in :mod:`dob_env.kernel`.
+    """
+    return amplitude * np.sin(omega * t + phase)
+
+
+def disturbance_torque(t, amplitude, omega, decay, phase):
+    """Disturbance :math:`T_{dist}(t) = a\\, e^{-\\sigma t} \\sin(\\omega t + \\varphi)`.
+
+    ``decay`` is the exponential decay rate :math:`\\sigma \\ge 0` [1/s]; §5.2 uses
+    :math:`\\sigma = 0`, :math:`a = 1`, :math:`\\omega = 2\\pi\\cdot 5`. Scalar or array ``t``;
+    also compiled by numba in :mod:`dob_env.kernel`. ``decay`` must be a scalar (the
+    exponential is skipped when it is 0).
+    """
+    wave = amplitude * np.sin(omega * t + phase)
+    if decay != 0.0:
+        wave = wave * np.exp(-decay * t)
+    return wave
+
+
+def quantize(x, step):
+    """Encoder quantization: round ``x`` to the nearest multiple of ``step`` (0 = off).
+
+    Ties round up (``floor(x/step + 1/2)``), the same in NumPy and numba.
+    """
+    if step > 0.0:
+        return step * np.floor(x / step + 0.5)
+    return x
+
+
+# --------------------------------------------------------------------------- sections
+def _finite(name: str, value) -> float:
+    if isinstance(value, bool):
+        raise ConfigError(name, f"expected a real number, got {value!r}")
+    return float(check_finite(name, value))
+
+
+@dataclass(frozen=True)
+class BacklashConfig:
+    """Actuator backlash :math:`N(\\cdot)` of Fig. 4 (section ``backlash``).
+
+    Parameters
+    ----------
+    enabled : bool
+        ``False`` means :math:`T_{in} = K_N v` (Case I); ``True`` means :math:`T_{in} = N(v)`.
+    delta1, delta2 : float
+        Dead-band edges :math:`\\Delta_1 \\ge \\Delta_2` [same unit as v].
+    slope_up, slope_down : float or None
+        Branch slopes :math:`m_1, m_2`; each ``None`` means ``plant.K_N``, so that
+        overriding ``plant.K_N`` also moves the backlash slope (Case II: both 0.75).
+    """
+
+    enabled: bool = False
+    delta1: float = 0.15
+    delta2: float = -0.15
+    slope_up: float | None = None
+    slope_down: float | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.enabled, bool | np.bool_):
+            raise ConfigError("backlash.enabled", f"expected true or false, got {self.enabled!r}")
+        object.__setattr__(self, "enabled", bool(self.enabled))
+        # Validates delta1 >= delta2 and the slopes (errors name backlash.<key>).
+        self.operator(1.0)
+
+    def operator(self, K_N: float) -> Backlash:
+        """The play operator, with ``None`` slopes replaced by ``K_N``."""
+        up = K_N if self.slope_up is None else self.slope_up
+        down = K_N if self.slope_down is None else self.slope_down
+        return Backlash(delta1=self.delta1, delta2=self.delta2, slope_up=up, slope_down=down)
+
+
+@dataclass(frozen=True)
+class DisturbanceConfig:
+    """External torque :math:`T_{dist}` (section ``disturbance``), see :func:`disturbance_torque`.
+
+    Parameters
+    ----------
+    amplitude : float
+        :math:`a` [N m]; 0 switches the disturbance off.
+    freq_hz : float
+        :math:`f_d = \\omega/2\\pi` [Hz], >= 0.
+    damping : float
+        Exponential decay rate :math:`\\sigma \\ge 0` [1/s] of the envelope
+        :math:`e^{-\\sigma t}` (not a damping ratio). 0 is a pure sinusoid, as in §5.2.
+    phase : float
+        :math:`\\varphi` [rad].
+    """
+
+    amplitude: float = 1.0
+    freq_hz: float = 5.0
+    damping: float = 0.0
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "amplitude", _finite("disturbance.amplitude", self.amplitude))
+        object.__setattr__(
+            self, "freq_hz", check_positive("disturbance.freq_hz", self.freq_hz, allow_zero=True)
+        )
+        object.__setattr__(
+            self, "damping", check_positive("disturbance.damping", self.damping, allow_zero=True)
+        )
+        object.__setattr__(self, "phase", _finite("disturbance.phase", self.phase))
+
+    @property
+    def omega(self) -> float:
+        """Angular frequency :math:`2\\pi f_d` [rad/s]."""
+        return TWO_PI * self.freq_hz
+
+    def __call__(self, t):
+        """:math:`T_{dist}(t)` for scalar or array ``t``."""
+        return disturbance_torque(t, self.amplitude, self.omega, self.damping, self.phase)
+
+
+@dataclass(frozen=True)
+class ReferenceConfig:
+    """Reference :math:`y_{ref} = A\\sin(2\\pi f t + \\varphi)` (section ``reference``).
+
+    Parameters
+    ----------
+    amplitude : float
+        :math:`A` [rad] (§5.2: :math:`\\pi/3`).
+    freq_hz : float
+        :math:`f` [Hz], >= 0 (§5.2: 0.75).
+    phase : float
+        :math:`\\varphi` [rad].
+    """
+
+    amplitude: float = math.pi / 3.0
+    freq_hz: float = 0.75
+    phase: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "amplitude", _finite("reference.amplitude", self.amplitude))
+        object.__setattr__(
+            self, "freq_hz", check_positive("reference.freq_hz", self.freq_hz, allow_zero=True)
+        )
+        object.__setattr__(self, "phase", _finite("reference.phase", self.phase))
+
+    @property
+    def omega(self) -> float:
+        """Angular frequency :math:`2\\pi f` [rad/s]."""
+        return TWO_PI * self.freq_hz
+
+    def __call__(self, t):
+        """:math:`y_{ref}(t)` for scalar or array ``t``."""
+        return reference_signal(t, self.amplitude, self.omega, self.phase)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """Angle measurement (section ``sensor``); all off in the paper's Cases I and II.
+
+    Parameters
+    ----------
+    noise_std : float
+        Standard deviation [rad] of additive white Gaussian noise per sample.
+    quantization : float
+        Encoder resolution [rad]; 0 = ideal (see :func:`quantize`).
+    delay_steps : int
+        Measurement delay in samples of ``dt``, 0..:data:`MAX_DELAY_STEPS`.
+
+    Notes
+    -----
+    :math:`y_{meas,k} = \\mathrm{quantize}(\\theta(t_k - d\\,dt)) + \\sigma_n n_k` with
+    :math:`n_k \\sim \\mathcal N(0, 1)`: the encoder quantizes the (delayed) angle, then
+    noise is added. Before the first ``d`` samples the delayed angle is the initial angle.
+    """
+
+    noise_std: float = 0.0
+    quantization: float = 0.0
+    delay_steps: int = 0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "noise_std", check_positive("sensor.noise_std", self.noise_std, allow_zero=True)
+        )
+        object.__setattr__(
+            self,
+            "quantization",
+            check_positive("sensor.quantization", self.quantization, allow_zero=True),
+        )
+        d = self.delay_steps
+        if isinstance(d, bool) or not isinstance(d, int | np.integer):
+            raise ConfigError("sensor.delay_steps", f"expected an integer, got {d!r}")
+        if not 0 <= int(d) <= MAX_DELAY_STEPS:
+            raise ConfigError(
+                "sensor.delay_steps", f"must lie in [0, {MAX_DELAY_STEPS}], got {int(d)}"
+            )
+        object.__setattr__(self, "delay_steps", int(d))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One closed-loop experiment of §5.2: plant (25), actuator, signals, controllers, timing.
+
+    Parameters
+    ----------
+    plant : PendulumParams
+        Pendulum (25) and actuator slope; ``plant.K_N`` is the true slope used when the
+        backlash is off (:math:`T_{in} = K_N v`), ``plant.K_N_nominal`` the model value.
+    backlash : BacklashConfig
+        Actuator backlash :math:`N(\\cdot)`.
+    disturbance : DisturbanceConfig
+        :math:`T_{dist}(t)`.
+    reference : ReferenceConfig
+        :math:`y_{ref}(t)`.
+    sensor : SensorConfig
+        Measurement model of the angle.
+    controller : OuterController
+        Outer controller :math:`K(s)` (default: the lead compensator (33)).
+    exo : ExoSystem
+        Internal model of the DOB (default: (35)-(36), :func:`paper_exo_system`).
+    duration : float
+        Simulated time [s]. The paper gives none; Cases I and II use 10 s.
+    dt : float
+        Physics and controller sample time [s] (default 1 ms); ``duration`` must be a
+        whole multiple of it.
+    theta_limit : float
+        Divergence bound on :math:`|\\theta|` [rad] (default :math:`\\pi`).
+
+    Raises
+    ------
+    ConfigError
+        Naming the offending key, e.g. ``"backlash.delta1: must be >= delta2"``.
+    """
+
+    plant: PendulumParams = field(default_factory=PendulumParams)
+    backlash: BacklashConfig = field(default_factory=BacklashConfig)
+    disturbance: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
+    controller: OuterController = field(default_factory=paper_lead_compensator)
+    exo: ExoSystem = field(default_factory=paper_exo_system)
+    duration: float = 10.0
+    dt: float = 1e-3
+    theta_limit: float = math.pi
+
+    def __post_init__(self) -> None:
+        for name, cls in (
+            ("plant", PendulumParams),
+            ("backlash", BacklashConfig),
+            ("disturbance", DisturbanceConfig),
+            ("reference", ReferenceConfig),
+            ("sensor", SensorConfig),
+            ("controller", OuterController),
+            ("exo", ExoSystem),
+        ):
+            if not isinstance(getattr(self, name), cls):
+                raise ConfigError(name, f"expected a {cls.__name__} section")
+        duration = check_positive("duration", self.duration)
+        dt = check_positive("dt", self.dt)
+        if dt > duration:
+            raise ConfigError("dt", f"must be <= duration ({duration}), got {dt}")
+        ratio = duration / dt
+        if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
+            raise ConfigError("duration", f"must be a whole multiple of dt ({dt}), got {duration}")
+        object.__setattr__(self, "duration", duration)
+        object.__setattr__(self, "dt", dt)
+        object.__setattr__(self, "theta_limit", check_positive("theta_limit", self.theta_limit))
+        # Builds the operator with the plant slope; raises naming backlash.<key>.
+        self.backlash_operator()
+
+    @property
+    def n_steps(self) -> int:
+        """Number of samples :math:`t_k = k\\,dt`, :math:`k = 0 \\dots` ``n_steps - 1``."""
+        return round(self.duration / self.dt)
+
+    def times(self) -> np.ndarray:
+        """Sample times :math:`t_k = k\\,dt`."""
+        return np.arange(self.n_steps) * self.dt
+
+    def backlash_operator(self) -> Backlash | None:
+        """The backlash of this scenario, or ``None`` if disabled."""
+        op = self.backlash.operator(self.plant.K_N)
+        return op if self.backlash.enabled else None
+
+    def augmented_system(self) -> AugmentedSystem:
+        """Nominal plant plus exo-system (16), the model the DOB is built on."""
+        return AugmentedSystem(self.plant, self.exo)
+
+    def without_disturbance(self) -> Scenario:
+        """This scenario with :math:`T_{dist} \\equiv 0` (first run of the ŵ2 extraction)."""
+        return dataclasses.replace(
+            self, disturbance=dataclasses.replace(self.disturbance, amplitude=0.0)
+        )
+
+
+def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Scenario:
+    """Load a scenario YAML file.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A path, or the name of a file in ``configs/scenarios/`` (``"case1"``, ``"case2"``).
+    overrides : sequence of str
+        ``"dotted.key=value"`` overrides, e.g. ``["plant.K_N=1.4"]``.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, a key is unknown or a value invalid (the key is named).
+    """
+    path = Path(name_or_path)
+    if not path.exists() and path.suffix not in (".yaml", ".yml"):
+        path = SCENARIO_DIR / f"{name_or_path}.yaml"
+    return load_yaml(path, Scenario, overrides)

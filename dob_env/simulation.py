@@ -1,0 +1,1069 @@
+"""The one closed-loop simulator of dob-env: (25) + (32) + (33) + DOB, single and batched.
+
+:class:`ClosedLoop` holds ``N`` sampled-data loops as arrays (per-env plant, backlash,
+signals, sensor and exactly discretized controller and observer) and advances them with
+the numba kernel of :mod:`dob_env.kernel`. :func:`simulate` and :func:`simulate_batch` run
+whole scenarios on it; ``dob simulate`` and the Gymnasium environments use the same
+kernel, so a zero-residual env episode equals :func:`simulate` sample for sample.
+:func:`simulate_reference` is an independent ``solve_ivp`` reference for validation.
+
+Examples
+--------
+>>> from dob_env.scenarios import load_scenario
+>>> from dob_env.designs import load_design
+>>> res = simulate(load_scenario("case2"), load_design("paper"))
+>>> round(res.rms_e, 3) < 0.1
+True
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.linalg import expm
+
+from dob_env import kernel as _k
+from dob_env.backlash import backlash_step
+from dob_env.controller import OuterController, feedback_linearization
+from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.kernel import PARAMS, SIGNALS, STATE, step_kernel
+from dob_env.observer import AugmentedSystem
+from dob_env.scenarios import Scenario, quantize, reference_signal
+
+__all__ = [
+    "MAX_RECORD_BYTES",
+    "PARAMS",
+    "SIGNALS",
+    "STATE",
+    "ClosedLoop",
+    "LoopMetrics",
+    "LoopState",
+    "SimulationResult",
+    "W2Extraction",
+    "discretize_zoh",
+    "extract_w2",
+    "simulate",
+    "simulate_batch",
+    "simulate_reference",
+]
+
+#: Largest trajectory array :func:`simulate_batch` records (bytes); use ``record=False`` above.
+MAX_RECORD_BYTES = 2_000_000_000
+
+_SIG = {name: i for i, name in enumerate(SIGNALS)}
+
+
+# --------------------------------------------------------------------------- discretization
+def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact zero-order-hold discretization :math:`A_d = e^{A\\,dt}`, :math:`B_d = \\int_0^{dt} e^{As}ds\\,B`.
+
+    Computed as one matrix exponential of ``[[A, B], [0, 0]] dt`` (``scipy.linalg.expm``),
+    which stays exact and stable for stiff (kHz) observers at a 1 ms sample time.
+
+    Raises
+    ------
+    NonFiniteError
+        If the result is not finite (an unstable system growing past float range).
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = expm(M)
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    check_finite("discretization", Ad)
+    check_finite("discretization", Bd)
+    return Ad, Bd
+
+
+def _controller_block(controller: OuterController, dt: float) -> np.ndarray:
+    """``[[A_d, B_d], [C, D]]`` of the ZOH-discretized outer controller (33)."""
+    sys = controller.ss()
+    A, B = np.asarray(sys.A, float), np.asarray(sys.B, float)
+    C, D = np.asarray(sys.C, float), np.asarray(sys.D, float)
+    nk = A.shape[0]
+    out = np.zeros((nk + 1, nk + 1))
+    if nk:
+        Ad, Bd = discretize_zoh(A, B, dt)
+        out[:nk, :nk] = Ad
+        out[:nk, nk] = Bd[:, 0]
+        out[nk, :nk] = C[0]
+    out[nk, nk] = D[0, 0]
+    return out
+
+
+def _observer_blocks(aug: AugmentedSystem, L, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH observer ``[A_d, B_d]`` (inputs ``[u - ŵ + r, y]``) and readouts ``[C̃w; C_rate]``.
+
+    The rate readout is :math:`[C_p A_p,\\ 0]`: with relative degree 2
+    (:math:`C_p B_p = 0`), :math:`\\dot y = C_p A_p x_p`, so it gives
+    :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss`` realization.
+    """
+    sys = aug.observer_ss(L)
+    Ad, Bd = discretize_zoh(sys.A, sys.B, dt)
+    Od = np.hstack([Ad, Bd])
+    Ap, Cp = np.asarray(aug.plant_ss.A), np.asarray(aug.plant_ss.C)
+    rate = np.zeros(aug.n)
+    rate[: aug.n_p] = (Cp @ Ap)[0]
+    Co = np.vstack([np.asarray(aug.Cw)[0], rate])
+    return Od, Co
+
+
+def _params_row(s: Scenario) -> np.ndarray:
+    """The kernel's per-env constants (:data:`PARAMS`) of scenario ``s``."""
+    p = s.plant
+    bl = s.backlash.operator(p.K_N)
+    values = {
+        "m": p.m,
+        "l": p.l,
+        "b": p.b,
+        "k": p.k,
+        "g": p.g,
+        "K_N": p.K_N,
+        "K_N_nominal": p.K_N_nominal,
+        "r_K": p.r_K,
+        "J": p.J,
+        "mgl": p.mgl,
+        "backlash": 1.0 if s.backlash.enabled else 0.0,
+        "delta1": bl.delta1,
+        "delta2": bl.delta2,
+        "slope_up": bl.slope_up,
+        "slope_down": bl.slope_down,
+        "ref_amplitude": s.reference.amplitude,
+        "ref_omega": s.reference.omega,
+        "ref_phase": s.reference.phase,
+        "dist_amplitude": s.disturbance.amplitude,
+        "dist_omega": s.disturbance.omega,
+        "dist_decay": s.disturbance.damping,
+        "dist_phase": s.disturbance.phase,
+        "noise_std": s.sensor.noise_std,
+        "quantization": s.sensor.quantization,
+        "delay_steps": float(s.sensor.delay_steps),
+        "theta_limit": s.theta_limit,
+        "dt": s.dt,
+    }
+    return np.array([values[name] for name in PARAMS], dtype=float)
+
+
+def _gain_list(gains, n_envs: int) -> list[np.ndarray | None]:
+    if gains is None:
+        return [None] * n_envs
+    if isinstance(gains, np.ndarray) and gains.ndim == 2:
+        rows = list(gains)
+    elif isinstance(gains, np.ndarray) and gains.ndim == 1:
+        rows = [gains] * n_envs
+    else:
+        rows = list(gains)
+        if rows and all(np.isscalar(g) for g in rows):
+            rows = [np.asarray(rows, dtype=float)] * n_envs
+    if len(rows) == 1 and n_envs > 1:
+        rows = rows * n_envs
+    if len(rows) != n_envs:
+        raise ConfigError("gains", f"expected {n_envs} gains (one per scenario), got {len(rows)}")
+    return [None if g is None else np.asarray(g, dtype=float) for g in rows]
+
+
+# --------------------------------------------------------------------------- state & metrics
+@dataclass
+class LoopState:
+    """Mutable state of ``N`` loops; :meth:`ClosedLoop.step` updates it in place.
+
+    Attributes
+    ----------
+    x : ndarray, shape (N, S)
+        :data:`~dob_env.kernel.STATE` scalars, controller state, observer state, delay buffer.
+    sig : ndarray, shape (N, len(SIGNALS))
+        Signals of the latest sampling instant (see :data:`~dob_env.kernel.SIGNALS`).
+    n_ctrl, n_obs : int
+        Controller and observer orders (padded to the batch maximum).
+    dt : ndarray, shape (N,)
+        Sample times.
+    """
+
+    x: np.ndarray
+    sig: np.ndarray
+    n_ctrl: int
+    n_obs: int
+    dt: np.ndarray
+
+    @property
+    def n_envs(self) -> int:
+        """Number of loops."""
+        return self.x.shape[0]
+
+    @property
+    def step_count(self) -> np.ndarray:
+        """Samples taken so far, k (int array)."""
+        return self.x[:, _k.S_STEP].astype(np.int64)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Current time :math:`k\\,dt` of each loop [s]."""
+        return self.x[:, _k.S_STEP] * self.dt
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Pendulum angle θ [rad]."""
+        return self.x[:, _k.S_TH]
+
+    @property
+    def omega(self) -> np.ndarray:
+        """Pendulum rate θ̇ [rad/s]."""
+        return self.x[:, _k.S_OM]
+
+    @property
+    def backlash_output(self) -> np.ndarray:
+        """State of the play operator (last actuator output when backlash is on)."""
+        return self.x[:, _k.S_BLS]
+
+    @property
+    def diverged(self) -> np.ndarray:
+        """Boolean flags: |θ| passed ``theta_limit`` or a value went non-finite."""
+        return self.x[:, _k.S_DIV] != 0.0
+
+    @property
+    def x_ctrl(self) -> np.ndarray:
+        """Controller state, shape (N, n_ctrl) (a view)."""
+        return self.x[:, _k.S_BASE : _k.S_BASE + self.n_ctrl]
+
+    @property
+    def x_obs(self) -> np.ndarray:
+        """Observer state :math:`\\hat x = [\\hat x_p; \\hat x_w]` (tf2ss), shape (N, n_obs) (a view)."""
+        o = _k.S_BASE + self.n_ctrl
+        return self.x[:, o : o + self.n_obs]
+
+    def signal(self, name: str) -> np.ndarray:
+        """Column ``name`` of :attr:`sig` (a view), e.g. ``"w_hat"`` or ``"e"``."""
+        if name not in _SIG:
+            raise ConfigError("signal", f"unknown signal {name!r}; known: {list(SIGNALS)}")
+        return self.sig[:, _SIG[name]]
+
+    def copy(self) -> LoopState:
+        """Deep copy."""
+        return LoopState(self.x.copy(), self.sig.copy(), self.n_ctrl, self.n_obs, self.dt.copy())
+
+
+@dataclass(frozen=True)
+class LoopMetrics:
+    """Metrics accumulated by the kernel over the samples taken, one entry per loop.
+
+    Attributes
+    ----------
+    n_samples : ndarray of int
+        Samples accumulated (fewer than the run if the loop diverged).
+    rms_e, max_abs_e : ndarray
+        RMS and peak of the true tracking error :math:`y_{ref} - \\theta`.
+    rms_e_meas : ndarray
+        RMS of the measured error :math:`y_{ref} - y_{meas}` the controller sees.
+    rms_u, rms_v : ndarray
+        RMS of the outer-controller output u and of the total control v (32).
+    diverged : ndarray of bool
+    diverged_at : ndarray
+        Time of divergence [s]; ``inf`` where the loop did not diverge.
+    """
+
+    n_samples: np.ndarray
+    rms_e: np.ndarray
+    max_abs_e: np.ndarray
+    rms_e_meas: np.ndarray
+    rms_u: np.ndarray
+    rms_v: np.ndarray
+    diverged: np.ndarray
+    diverged_at: np.ndarray
+
+    @classmethod
+    def from_state(cls, state: LoopState) -> LoopMetrics:
+        """Read the accumulators of ``state``."""
+        x = state.x
+        n = x[:, _k.S_N]
+        safe = np.maximum(n, 1.0)
+        div = x[:, _k.S_DIV] != 0.0
+        return cls(
+            n_samples=n.astype(np.int64),
+            rms_e=np.sqrt(x[:, _k.S_SE2] / safe),
+            max_abs_e=x[:, _k.S_EMAX].copy(),
+            rms_e_meas=np.sqrt(x[:, _k.S_SEM2] / safe),
+            rms_u=np.sqrt(x[:, _k.S_SU2] / safe),
+            rms_v=np.sqrt(x[:, _k.S_SV2] / safe),
+            diverged=div,
+            diverged_at=np.where(div, x[:, _k.S_DIVK] * state.dt, np.inf),
+        )
+
+    @classmethod
+    def from_arrays(cls, e_true, e_meas, u, v, dt: float) -> LoopMetrics:
+        """The same metrics computed with NumPy from recorded (non-diverged) arrays."""
+        e_true, e_meas, u, v = (np.atleast_2d(np.asarray(a, float)) for a in (e_true, e_meas, u, v))
+        n = e_true.shape[-1]
+        return cls(
+            n_samples=np.full(e_true.shape[0], n),
+            rms_e=np.sqrt(np.mean(e_true**2, axis=-1)),
+            max_abs_e=np.max(np.abs(e_true), axis=-1),
+            rms_e_meas=np.sqrt(np.mean(e_meas**2, axis=-1)),
+            rms_u=np.sqrt(np.mean(u**2, axis=-1)),
+            rms_v=np.sqrt(np.mean(v**2, axis=-1)),
+            diverged=np.zeros(e_true.shape[0], bool),
+            diverged_at=np.full(e_true.shape[0], np.inf),
+        )
+
+    def __getitem__(self, i) -> LoopMetrics:
+        return LoopMetrics(**{f: np.atleast_1d(getattr(self, f)[i]) for f in self.__annotations__})
+
+
+# --------------------------------------------------------------------------- the loop
+class ClosedLoop:
+    """``N`` sampled-data closed loops (25) + (32) + (33) + DOB, advanced by one kernel.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        One per loop (plant, backlash, signals, sensor, controller, exo-system, dt).
+    gains : sequence of (ndarray or None), optional
+        Observer gain per loop in the ``tf2ss`` realization; ``None`` runs that loop
+        without the DOB (:math:`\\hat w \\equiv 0`). Default: no DOB anywhere.
+    n_ctrl, n_obs, max_delay : int, optional
+        Allocate room for larger controllers, observers or delays than the initial
+        scenarios need, so that :meth:`set_env` can later install them.
+
+    Notes
+    -----
+    Loops of different orders share one batch: smaller controllers and observers are
+    zero-padded, which adds exact zeros and changes no result.
+    """
+
+    def __init__(
+        self,
+        scenarios: Sequence[Scenario],
+        gains: Sequence[np.ndarray | None] | np.ndarray | None = None,
+        *,
+        n_ctrl: int | None = None,
+        n_obs: int | None = None,
+        max_delay: int | None = None,
+    ) -> None:
+        scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+        if not scenarios:
+            raise ConfigError("scenarios", "need at least one scenario")
+        for i, s in enumerate(scenarios):
+            if not isinstance(s, Scenario):
+                raise ConfigError(f"scenarios[{i}]", f"expected a Scenario, got {type(s).__name__}")
+        gl = _gain_list(gains, len(scenarios))
+        need_k = max(len(s.controller.den) - 1 for s in scenarios)
+        need_o = max(2 + s.exo.n for s in scenarios)
+        need_d = max(s.sensor.delay_steps for s in scenarios)
+        self._n_ctrl = max(need_k, n_ctrl or 0)
+        self._n_obs = max(need_o, n_obs or 0)
+        delay = max(need_d, max_delay or 0)
+        self._n_buf = delay + 1 if delay > 0 else 0
+        N = len(scenarios)
+        self.par = np.zeros((N, len(PARAMS)))
+        self.Kd = np.zeros((N, self._n_ctrl + 1, self._n_ctrl + 1))
+        self.Od = np.zeros((N, self._n_obs, self._n_obs + 2))
+        self.Co = np.zeros((N, 2, self._n_obs))
+        self._scenarios: list[Scenario] = [None] * N  # type: ignore[list-item]
+        self._gains: list[np.ndarray | None] = [None] * N
+        for i, (s, L) in enumerate(zip(scenarios, gl, strict=True)):
+            self.set_env(i, s, L)
+        self._scratch = np.zeros((N, self._n_ctrl + self._n_obs + 1))
+        self._zero_r = np.zeros(N)
+        self._zero_noise: dict[int, np.ndarray] = {}
+        self._no_traj: dict[int, np.ndarray] = {}
+
+    # ---- construction
+    @classmethod
+    def from_scenario(cls, scenario: Scenario, L=None, **kwargs) -> ClosedLoop:
+        """A single loop (``N = 1``) for ``scenario`` with observer gain ``L`` (or none)."""
+        return cls([scenario], [L], **kwargs)
+
+    @classmethod
+    def from_scenarios(cls, scenarios: Sequence[Scenario], gains=None, **kwargs) -> ClosedLoop:
+        """A batch: ``gains`` is ``None``, one ``L`` for all, an ``(N, n)`` array or a list."""
+        return cls(scenarios, gains, **kwargs)
+
+    def set_env(self, i: int, scenario: Scenario, L=None) -> None:
+        """Install ``scenario`` and gain ``L`` (``None``: no DOB) in loop ``i``.
+
+        Call :meth:`reset` for that loop afterwards. Raises :class:`ConfigError` if the
+        scenario needs more controller/observer states or delay than allocated.
+        """
+        nk = len(scenario.controller.den) - 1
+        if nk > self._n_ctrl:
+            raise ConfigError("controller", f"order {nk} exceeds the allocated {self._n_ctrl}")
+        if scenario.sensor.delay_steps >= max(self._n_buf, 1):
+            raise ConfigError(
+                "sensor.delay_steps",
+                f"{scenario.sensor.delay_steps} exceeds the allocated {max(self._n_buf - 1, 0)}",
+            )
+        self.par[i] = _params_row(scenario)
+        Kd = _controller_block(scenario.controller, scenario.dt)
+        self.Kd[i] = 0.0
+        self.Kd[i, :nk, :nk] = Kd[:nk, :nk]
+        self.Kd[i, :nk, self._n_ctrl] = Kd[:nk, nk]
+        self.Kd[i, self._n_ctrl, :nk] = Kd[nk, :nk]
+        self.Kd[i, self._n_ctrl, self._n_ctrl] = Kd[nk, nk]
+        self._scenarios[i] = scenario
+        self._install_gain(i, L)
+
+    def set_gain(self, i: int, L=None) -> None:
+        """Replace the observer gain of loop ``i`` (``None``: no DOB), keeping its scenario."""
+        self._install_gain(i, L)
+
+    def _install_gain(self, i: int, L) -> None:
+        self.Od[i] = 0.0
+        self.Co[i] = 0.0
+        if L is None:
+            self._gains[i] = None
+            return
+        aug = self._scenarios[i].augmented_system()
+        L = aug.check_gain(L, field="L")
+        if aug.n > self._n_obs:
+            raise ConfigError("exo", f"observer order {aug.n} exceeds the allocated {self._n_obs}")
+        Od, Co = _observer_blocks(aug, L, self._scenarios[i].dt)
+        n = aug.n
+        self.Od[i, :n, :n] = Od[:, :n]
+        self.Od[i, :n, self._n_obs :] = Od[:, n:]
+        self.Co[i, :, :n] = Co
+        self._gains[i] = L.copy()
+
+    # ---- properties
+    @property
+    def n_envs(self) -> int:
+        """Number of loops N."""
+        return self.par.shape[0]
+
+    @property
+    def n_ctrl(self) -> int:
+        """Allocated controller order."""
+        return self._n_ctrl
+
+    @property
+    def n_obs(self) -> int:
+        """Allocated observer order."""
+        return self._n_obs
+
+    @property
+    def dt(self) -> np.ndarray:
+        """Sample time of each loop [s]."""
+        return self.par[:, _k.P_DT].copy()
+
+    @property
+    def scenarios(self) -> tuple[Scenario, ...]:
+        """The installed scenarios."""
+        return tuple(self._scenarios)
+
+    @property
+    def gains(self) -> tuple[np.ndarray | None, ...]:
+        """The installed observer gains (``None`` = no DOB)."""
+        return tuple(self._gains)
+
+    # ---- running
+    def reset(self, state: LoopState | None = None, envs=None, *, theta0=None, omega0=None):
+        """Zero initial state (or ``theta0``/``omega0``) for all loops or the loops ``envs``.
+
+        Parameters
+        ----------
+        state : LoopState, optional
+            Reset in place (only ``envs``, if given); a new state is created if omitted.
+        envs : int, sequence of int or bool mask, optional
+            Which loops to reset (default all).
+        theta0, omega0 : float or ndarray, optional
+            Initial angle and rate of the reset loops (default 0). The delay buffer is
+            filled with ``theta0``.
+
+        Returns
+        -------
+        LoopState
+            After a reset, ``sig`` holds the reference and the noise-free measurement at
+            t = 0; the control signals are 0 until the first step.
+        """
+        N = self.n_envs
+        width = _k.S_BASE + self._n_ctrl + self._n_obs + self._n_buf
+        if state is None:
+            state = LoopState(
+                np.zeros((N, width)),
+                np.zeros((N, len(SIGNALS))),
+                self._n_ctrl,
+                self._n_obs,
+                self.dt,
+            )
+        elif state.x.shape != (N, width):
+            raise ConfigError("state", f"expected shape {(N, width)}, got {state.x.shape}")
+        idx = np.arange(N) if envs is None else np.arange(N)[envs]
+        idx = np.atleast_1d(idx)
+        th0 = np.broadcast_to(check_finite("theta0", 0.0 if theta0 is None else theta0), idx.shape)
+        om0 = np.broadcast_to(check_finite("omega0", 0.0 if omega0 is None else omega0), idx.shape)
+        p = self.par[idx]
+        x = np.zeros((idx.size, width))
+        x[:, _k.S_TH] = th0
+        x[:, _k.S_OM] = om0
+        # rest output of the play operator for v = 0 (Backlash.initial_output)
+        x[:, _k.S_BLS] = backlash_step(
+            0.0, 0.0, p[:, _k.P_D1], p[:, _k.P_D2], p[:, _k.P_M1], p[:, _k.P_M2]
+        )
+        if self._n_buf:
+            x[:, -self._n_buf :] = th0[:, None]
+        state.x[idx] = x
+        sig = np.zeros((idx.size, len(SIGNALS)))
+        yref = reference_signal(0.0, p[:, _k.P_RA], p[:, _k.P_RW], p[:, _k.P_RP])
+        y = np.array([quantize(a, q) for a, q in zip(th0, p[:, _k.P_QUANT], strict=True)])
+        sig[:, _k.G_YREF] = yref
+        sig[:, _k.G_TH] = th0
+        sig[:, _k.G_OM] = om0
+        sig[:, _k.G_Y] = y
+        sig[:, _k.G_E] = yref - y
+        sig[:, _k.G_ET] = yref - th0
+        state.sig[idx] = sig
+        state.dt[idx] = p[:, _k.P_DT]
+        return state
+
+    def step(
+        self,
+        state: LoopState,
+        n_substeps: int = 1,
+        *,
+        residual=None,
+        noise=None,
+        record: bool = False,
+        validate: bool = True,
+    ) -> np.ndarray:
+        """Advance every loop by ``n_substeps`` samples of its ``dt``, in place.
+
+        Parameters
+        ----------
+        state : LoopState
+            From :meth:`reset`; updated in place. Diverged loops stay frozen.
+        n_substeps : int
+            Samples to advance (the residual env uses 10 of 1 ms per 100 Hz action).
+        residual : ndarray, shape (N,), optional
+            Residual torque r held over the call, added to v and to the observer input
+            (``u - ŵ + r``) so that the DOB does not cancel it. Default 0.
+        noise : ndarray, shape (N, n_substeps), optional
+            Standard-normal draws for the sensor noise (scaled by ``sensor.noise_std``).
+            Default 0.
+        record : bool
+            Return the signals of every sample, shape ``(N, n_substeps, len(SIGNALS))``.
+        validate : bool
+            Check shapes and finiteness of ``residual`` and ``noise`` (skip in hot loops
+            whose inputs are already checked).
+
+        Returns
+        -------
+        ndarray
+            ``state.sig`` (signals of the last sample, live: copy to keep) or the recording.
+        """
+        N = self.n_envs
+        if validate:
+            if isinstance(n_substeps, bool) or int(n_substeps) != n_substeps or n_substeps < 1:
+                raise ConfigError("n_substeps", f"must be an integer >= 1, got {n_substeps!r}")
+            if state.x.shape[0] != N or state.n_obs != self._n_obs or state.n_ctrl != self._n_ctrl:
+                raise ConfigError("state", "does not belong to this ClosedLoop")
+        n_substeps = int(n_substeps)
+        if residual is None:
+            r = self._zero_r
+        else:
+            r = np.asarray(residual, dtype=float)
+            if validate:
+                r = np.broadcast_to(r, (N,)) if r.ndim == 0 else r
+                if r.shape != (N,):
+                    raise ConfigError("residual", f"expected shape ({N},), got {r.shape}")
+                if not np.isfinite(r).all():
+                    raise NonFiniteError("residual", "must be finite")
+                r = np.ascontiguousarray(r)
+        if noise is None:
+            nz = self._zero_noise.get(n_substeps)
+            if nz is None:
+                nz = self._zero_noise[n_substeps] = np.zeros((N, n_substeps))
+        else:
+            nz = np.asarray(noise, dtype=float)
+            if validate:
+                if nz.shape != (N, n_substeps):
+                    raise ConfigError(
+                        "noise", f"expected shape ({N}, {n_substeps}), got {nz.shape}"
+                    )
+                if not np.isfinite(nz).all():
+                    raise NonFiniteError("noise", "must be finite")
+                nz = np.ascontiguousarray(nz)
+        if record:
+            traj = np.empty((N, n_substeps, len(SIGNALS)))
+        else:
+            traj = self._no_traj.get(0)
+            if traj is None:
+                traj = self._no_traj[0] = np.zeros((N, 0, len(SIGNALS)))
+        step_kernel(
+            state.x, state.sig, self.par, self.Kd, self.Od, self.Co, r, nz, traj, self._scratch
+        )
+        return traj if record else state.sig
+
+    def metrics(self, state: LoopState) -> LoopMetrics:
+        """Metrics accumulated in ``state`` since its reset."""
+        return LoopMetrics.from_state(state)
+
+
+# --------------------------------------------------------------------------- results
+@dataclass(frozen=True)
+class SimulationResult:
+    """Recorded closed-loop run(s): arrays of shape ``(T,)`` (single) or ``(N, T)`` (batch).
+
+    Attributes
+    ----------
+    t : ndarray, shape (T,)
+        Sample times :math:`t_k = k\\,dt`.
+    y_ref, y, y_meas, omega : ndarray
+        Reference, true angle θ, measured angle, true rate.
+    e, e_true : ndarray
+        Measured error :math:`y_{ref} - y_{meas}` (what the controller uses) and true
+        tracking error :math:`y_{ref} - \\theta`.
+    u, w_hat, v, torque, t_dist, ydot_hat, residual : ndarray
+        Outer-controller output, DOB estimate ŵ, total control v (32), actuator output
+        :math:`T_{in}`, disturbance, observer rate estimate, residual torque.
+    metrics : LoopMetrics
+        Accumulated by the kernel (over the samples before divergence, if any).
+    scenarios : tuple of Scenario
+    gains : tuple of (ndarray or None)
+
+    Notes
+    -----
+    After a divergence the arrays hold the frozen last good sample. The summary
+    properties (``rms_e`` ...) are ``inf`` for a diverged loop; ``metrics`` keeps the
+    values accumulated before it. Signal arrays are ``None`` when run with ``record=False``.
+    """
+
+    t: np.ndarray
+    metrics: LoopMetrics
+    scenarios: tuple
+    gains: tuple
+    y_ref: np.ndarray | None = None
+    y: np.ndarray | None = None
+    y_meas: np.ndarray | None = None
+    omega: np.ndarray | None = None
+    e: np.ndarray | None = None
+    e_true: np.ndarray | None = None
+    u: np.ndarray | None = None
+    w_hat: np.ndarray | None = None
+    v: np.ndarray | None = None
+    torque: np.ndarray | None = None
+    t_dist: np.ndarray | None = None
+    ydot_hat: np.ndarray | None = None
+    residual: np.ndarray | None = None
+    batched: bool = field(default=False)
+
+    _FIELDS = (
+        ("y_ref", "y_ref"),
+        ("y", "theta"),
+        ("y_meas", "y_meas"),
+        ("omega", "omega"),
+        ("e", "e"),
+        ("e_true", "e_true"),
+        ("u", "u"),
+        ("w_hat", "w_hat"),
+        ("v", "v"),
+        ("torque", "torque"),
+        ("t_dist", "t_dist"),
+        ("ydot_hat", "ydot_hat"),
+        ("residual", "residual"),
+    )
+
+    @classmethod
+    def _from_traj(cls, t, traj, metrics, scenarios, gains, batched) -> SimulationResult:
+        arrays = {}
+        if traj is not None:
+            for attr, sig in cls._FIELDS:
+                col = traj[:, :, _SIG[sig]]
+                arrays[attr] = col if batched else col[0]
+        return cls(
+            t=t,
+            metrics=metrics,
+            scenarios=tuple(scenarios),
+            gains=tuple(gains),
+            batched=batched,
+            **arrays,
+        )
+
+    def _summary(self, values: np.ndarray):
+        out = np.where(self.metrics.diverged, np.inf, values)
+        return out if self.batched else float(out[0])
+
+    @property
+    def rms_e(self):
+        """RMS of the true tracking error :math:`y_{ref} - \\theta` (``inf`` if diverged)."""
+        return self._summary(self.metrics.rms_e)
+
+    @property
+    def max_abs_e(self):
+        """Peak :math:`|y_{ref} - \\theta|` (``inf`` if diverged)."""
+        return self._summary(self.metrics.max_abs_e)
+
+    @property
+    def rms_e_meas(self):
+        """RMS of the measured error :math:`y_{ref} - y_{meas}` (``inf`` if diverged)."""
+        return self._summary(self.metrics.rms_e_meas)
+
+    @property
+    def rms_u(self):
+        """RMS of the outer-controller output u (``inf`` if diverged)."""
+        return self._summary(self.metrics.rms_u)
+
+    @property
+    def rms_v(self):
+        """RMS of the total control v of (32) (``inf`` if diverged)."""
+        return self._summary(self.metrics.rms_v)
+
+    @property
+    def diverged(self):
+        """Whether the loop(s) diverged."""
+        d = self.metrics.diverged
+        return d if self.batched else bool(d[0])
+
+    @property
+    def diverged_at(self):
+        """Time of divergence [s], ``inf`` if none."""
+        d = self.metrics.diverged_at
+        return d if self.batched else float(d[0])
+
+    def __len__(self) -> int:
+        return len(self.scenarios)
+
+    def __getitem__(self, i: int) -> SimulationResult:
+        """Loop ``i`` of a batch, as a single result."""
+        if not self.batched:
+            raise TypeError("not a batched result")
+        arrays = {}
+        for attr, _ in self._FIELDS:
+            a = getattr(self, attr)
+            arrays[attr] = None if a is None else a[i]
+        return SimulationResult(
+            t=self.t,
+            metrics=self.metrics[i],
+            scenarios=(self.scenarios[i],),
+            gains=(self.gains[i],),
+            batched=False,
+            **arrays,
+        )
+
+
+@dataclass(frozen=True)
+class W2Extraction:
+    """ŵ2 as the paper extracts it (§5.2): ŵ with :math:`T_{dist}` minus ŵ1 without it."""
+
+    t: np.ndarray
+    w_hat: np.ndarray
+    w_hat1: np.ndarray
+    w_hat2: np.ndarray
+    t_dist: np.ndarray
+
+
+# --------------------------------------------------------------------------- runners
+def _draw_noise(scenarios: Sequence[Scenario], n_steps: int, seed, noise) -> np.ndarray | None:
+    N = len(scenarios)
+    if noise is not None:
+        nz = check_finite("noise", noise)
+        nz = nz.reshape(1, -1) if nz.ndim == 1 else nz
+        if nz.shape != (N, n_steps):
+            raise ConfigError("noise", f"expected shape ({N}, {n_steps}), got {nz.shape}")
+        return np.ascontiguousarray(nz)
+    if all(s.sensor.noise_std == 0.0 for s in scenarios):
+        return None
+    return np.random.default_rng(seed).standard_normal((N, n_steps))
+
+
+def simulate(
+    scenario: Scenario,
+    L=None,
+    *,
+    seed: int | None = 0,
+    noise=None,
+    residual=None,
+) -> SimulationResult:
+    """Run ``scenario`` from the zero initial state with observer gain ``L``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The experiment (duration, dt, plant, backlash, signals, sensor, controllers).
+    L : array_like or None
+        Observer gain in the ``tf2ss`` realization; ``None`` runs without the DOB
+        (:math:`\\hat w \\equiv 0`).
+    seed : int or None
+        Seed of the sensor noise (drawn as ``default_rng(seed).standard_normal((1, T))``
+        only when ``sensor.noise_std > 0``).
+    noise : array_like, shape (T,), optional
+        Standard-normal draws to use instead.
+    residual : float or array_like of shape (T,), optional
+        Residual torque per sample, added to v and to the observer input.
+
+    Returns
+    -------
+    SimulationResult
+    """
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    loop = ClosedLoop.from_scenario(scenario, L)
+    T = scenario.n_steps
+    nz = _draw_noise([scenario], T, seed, noise)
+    state = loop.reset()
+    if residual is None or np.ndim(residual) == 0:
+        r = None if residual is None else np.full(1, float(check_finite("residual", residual)))
+        traj = loop.step(state, T, residual=r, noise=nz, record=True)
+    else:
+        rr = check_finite("residual", residual).ravel()
+        if rr.size != T:
+            raise ConfigError("residual", f"expected {T} samples, got {rr.size}")
+        traj = np.empty((1, T, len(SIGNALS)))
+        for k in range(T):
+            traj[:, k : k + 1] = loop.step(
+                state,
+                1,
+                residual=rr[k : k + 1],
+                noise=None if nz is None else nz[:, k : k + 1],
+                record=True,
+                validate=False,
+            )
+    return SimulationResult._from_traj(
+        scenario.times(), traj, loop.metrics(state), [scenario], loop.gains, batched=False
+    )
+
+
+def simulate_batch(
+    scenarios: Scenario | Sequence[Scenario],
+    gains=None,
+    *,
+    seed: int | None = 0,
+    noise=None,
+    record: bool = True,
+) -> SimulationResult:
+    """Run many scenarios and/or gains as one batch on the kernel.
+
+    Parameters
+    ----------
+    scenarios : Scenario or sequence of Scenario
+        All must share ``dt`` and ``duration``. One scenario is repeated for every gain.
+    gains : None, array_like (n,), array_like (N, n) or sequence of (array or None)
+        Observer gains (``tf2ss``); ``None`` entries run without the DOB.
+    seed : int or None
+        Seed of the sensor noise, drawn as ``standard_normal((N, T))`` if any loop has
+        noise (row i is loop i; for N = 1 it equals :func:`simulate`'s draw).
+    noise : array_like, shape (N, T), optional
+        Standard-normal draws to use instead.
+    record : bool
+        Keep every signal (arrays ``(N, T)``); ``False`` keeps only the metrics.
+
+    Returns
+    -------
+    SimulationResult
+        Batched: arrays ``(N, T)``, summary properties ``(N,)``, ``result[i]`` a single run.
+    """
+    if isinstance(scenarios, Scenario):
+        n = 1
+        if gains is not None and not (isinstance(gains, np.ndarray) and gains.ndim == 1):
+            n = len(gains)
+        scenarios = [scenarios] * n
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise ConfigError("scenarios", "need at least one scenario")
+    s0 = scenarios[0]
+    for i, s in enumerate(scenarios):
+        if not isinstance(s, Scenario):
+            raise ConfigError(f"scenarios[{i}]", f"expected a Scenario, got {type(s).__name__}")
+        if s.dt != s0.dt or s.n_steps != s0.n_steps:
+            raise ConfigError(
+                f"scenarios[{i}]", "all scenarios of a batch need the same dt and duration"
+            )
+    loop = ClosedLoop.from_scenarios(scenarios, gains)
+    N, T = loop.n_envs, s0.n_steps
+    if record and N * T * len(SIGNALS) * 8 > MAX_RECORD_BYTES:
+        raise ConfigError(
+            "record",
+            f"recording {N} x {T} samples needs {N * T * len(SIGNALS) * 8 / 1e9:.1f} GB; "
+            "pass record=False to keep the metrics only",
+        )
+    nz = _draw_noise(scenarios, T, seed, noise)
+    state = loop.reset()
+    traj = loop.step(state, T, noise=nz, record=record)
+    return SimulationResult._from_traj(
+        s0.times(), traj if record else None, loop.metrics(state), scenarios, loop.gains, True
+    )
+
+
+def extract_w2(scenario: Scenario, L, *, seed: int | None = 0, noise=None) -> W2Extraction:
+    """ŵ2 of (23) extracted as in §5.2: ŵ2 = ŵ(with T_dist) − ŵ1(without T_dist).
+
+    Both runs use the same noise draws, so sensor noise cancels as far as the loop is
+    linear.
+    """
+    both = simulate_batch(
+        [scenario, scenario.without_disturbance()],
+        [L, L],
+        seed=seed,
+        noise=None if noise is None else np.vstack([noise, noise]),
+    )
+    return W2Extraction(
+        t=both.t,
+        w_hat=both.w_hat[0],
+        w_hat1=both.w_hat[1],
+        w_hat2=both.w_hat[0] - both.w_hat[1],
+        t_dist=both.t_dist[0],
+    )
+
+
+# --------------------------------------------------------------------------- reference
+def simulate_reference(
+    scenario: Scenario,
+    L=None,
+    *,
+    continuous: bool = False,
+    n_steps: int | None = None,
+    rtol: float = 1e-11,
+    atol: float = 1e-12,
+    noise=None,
+    residual=None,
+) -> SimulationResult:
+    """Independent ``scipy.integrate.solve_ivp`` reference of the closed loop (for validation).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    L : array_like or None
+        Observer gain (``tf2ss``) or ``None`` (no DOB).
+    continuous : bool
+        ``False``: the same sampled-data loop as the kernel, but each interval integrated
+        by ``solve_ivp`` as one continuous ODE of plant, controller and observer with the
+        sampled inputs held (no ``expm``, no RK4). ``True``: the fully continuous loop
+        (no sampling, ideal sensor, no backlash), evaluated at the sample times.
+    n_steps : int, optional
+        Samples to simulate (default: the whole scenario).
+    rtol, atol : float
+        ``solve_ivp`` tolerances (DOP853).
+    noise : array_like, shape (T,), optional
+        Standard-normal sensor noise draws (sampled mode only).
+    residual : array_like, shape (T,), optional
+        Residual torque per sample, added to v and to the observer input (sampled mode).
+
+    Returns
+    -------
+    SimulationResult
+        Single run; metrics computed with NumPy from the arrays.
+    """
+    s = scenario
+    T = s.n_steps if n_steps is None else int(n_steps)
+    dt = s.dt
+    p = s.plant
+    K = s.controller.ss()
+    Ak, Bk = np.asarray(K.A, float), np.asarray(K.B, float).ravel()
+    Ck, Dk = np.asarray(K.C, float).ravel(), float(np.asarray(K.D)[0, 0])
+    nk = Ak.shape[0]
+    if L is None:
+        no = 0
+        Ao = np.zeros((0, 0))
+        Bo = np.zeros((0, 2))
+        Cw = np.zeros(0)
+        rate = np.zeros(0)
+    else:
+        aug = s.augmented_system()
+        obs = aug.observer_ss(aug.check_gain(L))
+        Ao, Bo = np.asarray(obs.A, float), np.asarray(obs.B, float)
+        Cw = np.asarray(aug.Cw, float).ravel()
+        no = Ao.shape[0]
+        rate = np.zeros(no)
+        rate[: aug.n_p] = (np.asarray(aug.plant_ss.C) @ np.asarray(aug.plant_ss.A))[0]
+    t_grid = np.arange(T) * dt
+    rec = {name: np.zeros(T) for name in SIGNALS}
+
+    if continuous:
+        if s.backlash.enabled:
+            raise ConfigError("backlash.enabled", "the continuous reference has no backlash")
+        if s.sensor.noise_std or s.sensor.quantization or s.sensor.delay_steps:
+            raise ConfigError("sensor", "the continuous reference needs an ideal sensor")
+
+        def signals(t, z):
+            th, om = z[0], z[1]
+            xk, xo = z[2 : 2 + nk], z[2 + nk :]
+            e = s.reference(t) - th
+            u = Ck @ xk + Dk * e
+            w = Cw @ xo if no else 0.0
+            v = feedback_linearization(th, p) + u - w
+            return th, om, xk, xo, e, u, w, v
+
+        def rhs(t, z):
+            th, om, xk, xo, e, u, w, v = signals(t, z)
+            dz = np.empty_like(z)
+            dz[0] = om
+            dz[1] = p.dynamics(th, om, p.K_N * v, s.disturbance(t))
+            dz[2 : 2 + nk] = Ak @ xk + Bk * e
+            if no:
+                dz[2 + nk :] = Ao @ xo + Bo @ np.array([u - w, th])
+            return dz
+
+        sol = solve_ivp(
+            rhs, (0.0, t_grid[-1]), np.zeros(2 + nk + no), method="DOP853",
+            t_eval=t_grid, rtol=rtol, atol=atol,
+        )  # fmt: skip
+        if not sol.success:
+            raise NonFiniteError("reference", f"solve_ivp failed: {sol.message}")
+        for k in range(T):
+            th, om, xk, xo, e, u, w, v = signals(t_grid[k], sol.y[:, k])
+            _fill(rec, k, t_grid[k], s, th, om, th, e, u, w, v, p.K_N * v, xo, rate, 0.0)
+    else:
+        bl = s.backlash_operator()
+        bl_state = bl.initial_output() if bl is not None else 0.0
+        nz = np.zeros(T) if noise is None else check_finite("noise", noise).ravel()
+        rr = np.zeros(T) if residual is None else check_finite("residual", residual).ravel()
+        z = np.zeros(2 + nk + no)
+        history = []
+        for k in range(T):
+            t = t_grid[k]
+            th, om = z[0], z[1]
+            xk, xo = z[2 : 2 + nk], z[2 + nk :]
+            history.append(th)
+            d = s.sensor.delay_steps
+            seen = history[k - d] if k >= d else 0.0
+            y = quantize(seen, s.sensor.quantization) + s.sensor.noise_std * nz[k]
+            e = s.reference(t) - y
+            u = Ck @ xk + Dk * e
+            w = Cw @ xo if no else 0.0
+            v_obs = u - w + rr[k]
+            v = feedback_linearization(y, p) + v_obs
+            if bl is not None:
+                bl_state = bl(v, bl_state)
+                t_in = bl_state
+            else:
+                t_in = p.K_N * v
+            _fill(rec, k, t, s, th, om, y, e, u, w, v, t_in, xo, rate, rr[k])
+            obs_in = np.array([v_obs, y])
+
+            def rhs(tt, zz, t_in=t_in, e=e, obs_in=obs_in):
+                dz = np.empty_like(zz)
+                dz[0] = zz[1]
+                dz[1] = p.dynamics(zz[0], zz[1], t_in, s.disturbance(tt))
+                dz[2 : 2 + nk] = Ak @ zz[2 : 2 + nk] + Bk * e
+                if no:
+                    dz[2 + nk :] = Ao @ zz[2 + nk :] + Bo @ obs_in
+                return dz
+
+            sol = solve_ivp(rhs, (t, t + dt), z, method="DOP853", rtol=rtol, atol=atol)
+            if not sol.success:
+                raise NonFiniteError("reference", f"solve_ivp failed at t={t}: {sol.message}")
+            z = sol.y[:, -1]
+    traj = np.stack([rec[name] for name in SIGNALS], axis=-1)[None]
+    metrics = LoopMetrics.from_arrays(rec["e_true"], rec["e"], rec["u"], rec["v"], dt)
+    return SimulationResult._from_traj(t_grid, traj, metrics, [s], [L], batched=False)
+
+
+def _fill(rec, k, t, s, th, om, y, e, u, w, v, t_in, xo, rate, r) -> None:
+    yref = s.reference(t)
+    rec["t"][k] = t
+    rec["y_ref"][k] = yref
+    rec["theta"][k] = th
+    rec["omega"][k] = om
+    rec["y_meas"][k] = y
+    rec["e"][k] = e
+    rec["e_true"][k] = yref - th
+    rec["u"][k] = u
+    rec["w_hat"][k] = w
+    rec["v"][k] = v
+    rec["torque"][k] = t_in
+    rec["t_dist"][k] = s.disturbance(t)
+    rec["ydot_hat"][k] = rate @ xo if xo.size else 0.0
+    rec["residual"][k] = r
