@@ -1,0 +1,79 @@
+L:
+- 8680.170616266289
+- 32.39471580344119
+- 4523.539131414869
+- 1649.8128954117683
+- 69917.2652669652
+realization: tf2ss
+source: dob synth --config configs/synthesis/paper_implementable.yaml --method nlp
+problem:
+  plant:
+    m: 0.25
+    l: 0.5
+    b: 0.001
+    k: 0.1
+    g: 9.81
+    K_N: 1.0
+    K_N_nominal: 1.0
+    r_K: 0.75
+  controller:
+    num:
+    - 12.5
+    - 5.0
+    den:
+    - 0.25
+    - 1.0
+  exo:
+    integrator_order: 1
+    integrator_amplitude: 100.0
+    modes:
+    - omega: 31.41592653589793
+      zeta: 0.002
+      amplitude: 500.0
+  weight:
+    gain: 0.5
+    zero: 12.566370614359172
+    pole: 0.5
+    omega: 31.41592653589793
+    zeta: 0.002
+    num_damping: 0.8
+    den_damping: 1.5
+  band_hz:
+  - 0.1
+  - 8.0
+  gamma: 2.0
+  sigma_s: 8.0
+  initial_poles:
+  - -8.0
+  - -12.0
+  - -18.0
+  - -24.0
+  - -34.0
+  max_pole_magnitude: 251.32741228718345
+  solver:
+    starts: 40
+    seed: 0
+    max_iterations: 300
+    max_exchange: 6
+    refine: 3
+    band_points: 160
+    wide_points: 700
+    wide_range_rad_s:
+    - 0.01
+    - 100000.0
+    wu_t_margin: 0.001
+    pole_margin: 0.0001
+    pole_cap: 6283.185307179586
+    ftol: 1.0e-10
+metrics:
+  wu_t: 0.9990331970755217
+  wp_s: 0.9187588210421349
+  max_re_eig: -20.318926196974154
+  max_abs_eig: 251.30227954595503
+  band_objective: 0.12024916419182016
+  band_peak_hz: 0.845563843017953
+  cutoff_hz: 47.88509364500091
+  q_dc: 0.9999999999999996
+  stable: true
+  feasible: true
+notes: 40 starts, best from random32, 0 exchange rounds

@@ -1,0 +1,185 @@
+"""``dob synth``: solve the observer-gain synthesis (24)/(38) of a problem config."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from dob_env.analysis import DesignMetrics
+from dob_env.designs import save_design
+from dob_env.synthesis import (
+    METHODS,
+    SynthesisResult,
+    evaluate_gain,
+    load_problem,
+    loop_model,
+    synthesize,
+)
+
+__all__ = ["HELP", "add_arguments", "plot_result", "result_json", "run"]
+
+HELP = "Synthesize the DOB observer gain L by the constrained H-inf problem (24)/(38)."
+
+_ROWS = (
+    ("||Wu T||_inf        (24b) < 1", "wu_t"),
+    ("||Wp (1-Q)||_inf    (24c) <= gamma", "wp_s"),
+    ("max Re lambda       (24d) <= -sigma_S", "max_re_eig"),
+    ("max |lambda| [rad/s]", "max_abs_eig"),
+    ("band objective      (38)", "band_objective"),
+    ("band peak [Hz]", "band_peak_hz"),
+    ("Q cut-off [Hz]", "cutoff_hz"),
+    ("Q(0)", "q_dc"),
+    ("feasible", "feasible"),
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``dob synth``."""
+    parser.add_argument(
+        "--config", required=True, type=Path, help="synthesis problem YAML (configs/synthesis/)"
+    )
+    parser.add_argument(
+        "--method", default="nlp", help=f"synthesis method (available: {', '.join(METHODS)})"
+    )
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.add_argument("--save", type=Path, help="write the design file (configs/designs/)")
+    parser.add_argument(
+        "--plot",
+        type=Path,
+        help="write the objective history (Fig. 5) to PATH and a Bode plot (Fig. 6) to "
+        "PATH with '_bode' before the suffix",
+    )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value, e.g. --set solver.starts=1 (repeatable)",
+    )
+    parser.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="progress bar on stderr (default: when stderr is a terminal)",
+    )
+
+
+def _finite_or_none(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def result_json(res: SynthesisResult) -> dict:
+    """The JSON object ``dob synth --json`` prints (non-finite numbers become ``null``)."""
+    out = res.as_dict()
+    out["metrics"] = {k: _finite_or_none(v) for k, v in out["metrics"].items()}
+    return out
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _table(res: SynthesisResult, l0: DesignMetrics) -> str:
+    lines = [
+        f"dob synth: method {res.method}, {res.seconds:.2f} s, {res.iterations} iterations "
+        f"({res.get('total_iterations', res.iterations)} over all starts)",
+        f"  {res.message}",
+        "",
+        f"  {'quantity':40s} {'L0':>14s} {'design':>14s}",
+    ]
+    m = res.metrics.as_dict()
+    l0d = l0.as_dict()
+    for label, key in _ROWS:
+        lines.append(f"  {label:40s} {_fmt(l0d[key]):>14s} {_fmt(m[key]):>14s}")
+    lines.append("")
+    lines.append("  L (tf2ss) = [" + ", ".join(f"{v:.8g}" for v in res.L) + "]")
+    return "\n".join(lines)
+
+
+def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
+    """Write Fig. 5 (objective history) to ``path`` and Fig. 6 (Bode) beside it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from dob_env.freqresp import system_response
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    hist = res.history
+    it = np.arange(len(hist["objective"]))
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.semilogy(it, hist["objective"], "-", label="band objective (38)")
+    ax.semilogy(it, hist["wu_t"], "--", label=r"$\|W_u T\|_\infty$ (24b)")
+    exact = [i for i, p in enumerate(hist["phase"]) if p == "exact"]
+    if exact:
+        ax.semilogy(exact, np.asarray(hist["objective"])[exact], "o", label="exact-norm check")
+    ax.axhline(1.0, color="gray", lw=0.8)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("value")
+    ax.set_title(f"Evolution of the objective ({res.method}, cf. Fig. 5)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+    loop = loop_model(res.problem)
+    w = np.geomspace(1e-2, 1e4, 2000)
+    hz = w / (2 * np.pi)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    ax.loglog(hz, 1.0 / np.abs(system_response(loop.Wp, w)), "-.", label=r"$1/W_p$")
+    for label, L, style in (("initial L0", res.L0, "--"), ("optimized L", res.L, "-")):
+        ax.loglog(hz, np.abs(system_response(loop.one_minus_Q(L), w)), style, label=f"1-Q, {label}")
+    lo, hi = res.problem.band_hz
+    ax.axvspan(lo, hi, color="gray", alpha=0.1, label="objective band")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("magnitude")
+    ax.set_title("Bode magnitude of 1/Wp and 1-Q (cf. Fig. 6)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    bode = path.with_name(f"{path.stem}_bode{path.suffix or '.png'}")
+    fig.savefig(bode, dpi=120)
+    plt.close(fig)
+    return [path, bode]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``dob synth``; exit status 0 if the design is feasible, 1 if not."""
+    problem = load_problem(args.config, args.overrides)
+    progress = sys.stderr.isatty() if args.progress is None else args.progress
+    res = synthesize(problem, args.method, progress=progress)
+    if args.save is not None:
+        source = f"dob synth --config {args.config} --method {args.method}"
+        if args.overrides:
+            source += "".join(f" --set {o}" for o in args.overrides)
+        save_design(
+            args.save,
+            res.L,
+            source=source,
+            problem=problem.as_dict(),
+            metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
+            notes=str(res.message),
+        )
+    written = plot_result(res, args.plot) if args.plot is not None else []
+    if args.json:
+        print(json.dumps(result_json(res)))
+    else:
+        print(_table(res, evaluate_gain(problem, res.L0)))
+        for p in ([args.save] if args.save else []) + written:
+            print(f"  wrote {p}")
+    return 0 if res.success else 1
