@@ -25,6 +25,7 @@ from __future__ import annotations
 import collections
 import hashlib
 import inspect
+import os
 
 import numba
 import numpy as np
@@ -35,10 +36,12 @@ from dob_env.plant import PendulumParams
 from dob_env.scenarios import disturbance_torque, quantize, reference_signal
 
 __all__ = [
+    "CHUNK",
     "PARALLEL_MIN_ENVS",
     "PARAMS",
     "SIGNALS",
     "STATE",
+    "THREADING_LAYER",
     "PlantView",
     "step_kernel",
 ]
@@ -173,6 +176,14 @@ SIGNALS = (
     G_YD,
     G_R,
 ) = range(len(SIGNALS))
+
+#: numba threading layer for the parallel kernel unless ``NUMBA_THREADING_LAYER`` is set.
+#: On a shared machine OpenMP's fork/join waits for a descheduled worker for whole time
+#: slices (measured: 1.9 M substeps/s at 1024 loops versus 6.9 M with "workqueue"), and
+#: torch in the same process brings its own OpenMP pool.
+THREADING_LAYER = "workqueue"
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = THREADING_LAYER
 
 #: Batches at least this large use the ``parallel=True`` kernel.
 PARALLEL_MIN_ENVS = 64

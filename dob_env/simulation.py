@@ -18,12 +18,19 @@ True
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
+
+try:  # optional: keeps tiny matrix exponentials single-threaded (see _blas_one_thread)
+    from threadpoolctl import ThreadpoolController
+except ImportError:  # pragma: no cover - depends on the environment
+    ThreadpoolController = None
 
 from dob_env import kernel as _k
 from dob_env.backlash import backlash_step
@@ -31,6 +38,7 @@ from dob_env.controller import OuterController, feedback_linearization
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 from dob_env.kernel import PARAMS, SIGNALS, STATE, step_kernel
 from dob_env.observer import AugmentedSystem
+from dob_env.plant import PendulumParams
 from dob_env.scenarios import Scenario, quantize, reference_signal
 
 __all__ = [
@@ -57,32 +65,69 @@ _SIG = {name: i for i, name in enumerate(SIGNALS)}
 
 
 # --------------------------------------------------------------------------- discretization
+_BLAS_CONTROLLER = None
+
+
+def _blas_one_thread():
+    """Limit BLAS/LAPACK to one thread for the duration of a small ``expm``.
+
+    ``scipy.linalg.expm`` of a 7x7 matrix took 5-8 ms instead of 10 us on a shared 2-core
+    machine: its LAPACK solve wakes an OpenBLAS worker thread that must wait for a CPU.
+    With ``threadpoolctl`` installed the limit is scoped to the call; without it this is a
+    no-op (same results, only slower under CPU contention).
+    """
+    global _BLAS_CONTROLLER
+    if ThreadpoolController is None:
+        return contextlib.nullcontext()
+    if _BLAS_CONTROLLER is None:
+        _BLAS_CONTROLLER = ThreadpoolController()
+    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
+
+
 def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretization :math:`A_d = e^{A\\,dt}`, :math:`B_d = \\int_0^{dt} e^{As}ds\\,B`.
 
     Computed as one matrix exponential of ``[[A, B], [0, 0]] dt`` (``scipy.linalg.expm``),
     which stays exact and stable for stiff (kHz) observers at a 1 ms sample time.
 
+    Parameters
+    ----------
+    A : array_like, shape (n, n) or (k, n, n)
+        One system matrix or a stack of them (discretized in one ``expm`` call).
+    B : array_like, shape (n, m) or (k, n, m)
+    dt : float
+
     Raises
     ------
     NonFiniteError
         If the result is not finite (an unstable system growing past float range).
     """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.asarray(B, dtype=float).reshape(A.shape[0], -1)
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A * dt
-    M[:n, n:] = B * dt
-    E = expm(M)
-    Ad, Bd = E[:n, :n], E[:n, n:]
+    A = np.asarray(A, dtype=float)
+    stacked = A.ndim == 3
+    A = A if stacked else np.atleast_2d(A)[None]
+    n = A.shape[-1]
+    B = np.asarray(B, dtype=float).reshape(A.shape[0], n, -1)
+    m = B.shape[-1]
+    M = np.zeros((A.shape[0], n + m, n + m))
+    M[:, :n, :n] = A * dt
+    M[:, :n, n:] = B * dt
+    with _blas_one_thread():
+        E = expm(M)
+    Ad, Bd = E[:, :n, :n], E[:, :n, n:]
     check_finite("discretization", Ad)
     check_finite("discretization", Bd)
-    return Ad, Bd
+    return (Ad, Bd) if stacked else (Ad[0], Bd[0])
 
 
+def _readonly(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+    for a in arrays:
+        a.setflags(write=False)
+    return arrays
+
+
+@lru_cache(maxsize=64)
 def _controller_block(controller: OuterController, dt: float) -> np.ndarray:
-    """``[[A_d, B_d], [C, D]]`` of the ZOH-discretized outer controller (33)."""
+    """``[[A_d, B_d], [C, D]]`` of the ZOH-discretized outer controller (33) (cached)."""
     sys = controller.ss()
     A, B = np.asarray(sys.A, float), np.asarray(sys.B, float)
     C, D = np.asarray(sys.C, float), np.asarray(sys.D, float)
@@ -94,24 +139,50 @@ def _controller_block(controller: OuterController, dt: float) -> np.ndarray:
         out[:nk, nk] = Bd[:, 0]
         out[nk, :nk] = C[0]
     out[nk, nk] = D[0, 0]
-    return out
+    return _readonly(out)[0]
 
 
-def _observer_blocks(aug: AugmentedSystem, L, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH observer ``[A_d, B_d]`` (inputs ``[u - ŵ + r, y]``) and readouts ``[C̃w; C_rate]``.
+def _nominal_key(s: Scenario) -> tuple:
+    """What the observer depends on: the nominal model (J, b, k, K̄N) and the exo-system."""
+    p = s.plant
+    return (p.m, p.l, p.b, p.k, p.K_N_nominal, s.exo)
+
+
+@lru_cache(maxsize=64)
+def _augmented(key: tuple) -> AugmentedSystem:
+    """The augmented system (16) of a nominal model (cached; see :func:`_nominal_key`)."""
+    m, l, b, k, knn, exo = key
+    plant = PendulumParams(m=m, l=l, b=b, k=k, K_N=knn, K_N_nominal=knn)
+    return AugmentedSystem(plant, exo)
+
+
+def _readouts(aug: AugmentedSystem) -> np.ndarray:
+    """Observer readouts ``[C̃w; C_rate]``.
 
     The rate readout is :math:`[C_p A_p,\\ 0]`: with relative degree 2
     (:math:`C_p B_p = 0`), :math:`\\dot y = C_p A_p x_p`, so it gives
     :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss`` realization.
     """
-    sys = aug.observer_ss(L)
-    Ad, Bd = discretize_zoh(sys.A, sys.B, dt)
-    Od = np.hstack([Ad, Bd])
     Ap, Cp = np.asarray(aug.plant_ss.A), np.asarray(aug.plant_ss.C)
     rate = np.zeros(aug.n)
     rate[: aug.n_p] = (Cp @ Ap)[0]
-    Co = np.vstack([np.asarray(aug.Cw)[0], rate])
-    return Od, Co
+    return np.vstack([np.asarray(aug.Cw)[0], rate])
+
+
+def _observer_blocks_many(aug: AugmentedSystem, gains: Sequence[np.ndarray], dt: float):
+    """ZOH observers ``[A_d, B_d]`` (inputs ``[u - ŵ + r, y]``) of many gains, one ``expm``."""
+    A = np.stack([aug.error_matrix(L) for L in gains])
+    B = np.stack([np.hstack([aug.B, L.reshape(-1, 1)]) for L in gains])
+    Ad, Bd = discretize_zoh(A, B, dt)
+    return np.concatenate([Ad, Bd], axis=-1)
+
+
+@lru_cache(maxsize=256)
+def _observer_block(key: tuple, L: tuple, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH observer of one gain and its readouts (cached)."""
+    aug = _augmented(key)
+    Od = _observer_blocks_many(aug, [np.asarray(L)], dt)[0]
+    return _readonly(Od, _readouts(aug))
 
 
 def _params_row(s: Scenario) -> np.ndarray:
@@ -411,22 +482,54 @@ class ClosedLoop:
         """Replace the observer gain of loop ``i`` (``None``: no DOB), keeping its scenario."""
         self._install_gain(i, L)
 
+    def set_gains(self, envs, gains) -> None:
+        """Replace the observer gains of the loops ``envs`` at once (one batched ``expm``).
+
+        Parameters
+        ----------
+        envs : sequence of int
+            Loop indices.
+        gains : array_like, shape (len(envs), n)
+            Gains in the ``tf2ss`` realization (no ``None`` here; use :meth:`set_gain`).
+        """
+        envs = [int(i) for i in np.atleast_1d(envs)]
+        gains = np.atleast_2d(np.asarray(gains, dtype=float))
+        if gains.shape[0] != len(envs):
+            raise ConfigError("gains", f"expected {len(envs)} gains, got {gains.shape[0]}")
+        groups: dict[tuple, list[int]] = {}
+        for j, i in enumerate(envs):
+            s = self._scenarios[i]
+            groups.setdefault((_nominal_key(s), s.dt), []).append(j)
+        for (key, dt), js in groups.items():
+            aug = _augmented(key)
+            checked = [aug.check_gain(gains[j], field=f"gains[{j}]") for j in js]
+            Od = _observer_blocks_many(aug, checked, dt)
+            Co = _readouts(aug)
+            for j, L, od in zip(js, checked, Od, strict=True):
+                self._write_observer(envs[j], aug.n, od, Co, L)
+
     def _install_gain(self, i: int, L) -> None:
-        self.Od[i] = 0.0
-        self.Co[i] = 0.0
         if L is None:
+            self.Od[i] = 0.0
+            self.Co[i] = 0.0
             self._gains[i] = None
             return
-        aug = self._scenarios[i].augmented_system()
+        s = self._scenarios[i]
+        key = _nominal_key(s)
+        aug = _augmented(key)
         L = aug.check_gain(L, field="L")
-        if aug.n > self._n_obs:
-            raise ConfigError("exo", f"observer order {aug.n} exceeds the allocated {self._n_obs}")
-        Od, Co = _observer_blocks(aug, L, self._scenarios[i].dt)
-        n = aug.n
+        Od, Co = _observer_block(key, tuple(L.tolist()), s.dt)
+        self._write_observer(i, aug.n, Od, Co, L)
+
+    def _write_observer(self, i: int, n: int, Od, Co, L) -> None:
+        if n > self._n_obs:
+            raise ConfigError("exo", f"observer order {n} exceeds the allocated {self._n_obs}")
+        self.Od[i] = 0.0
+        self.Co[i] = 0.0
         self.Od[i, :n, :n] = Od[:, :n]
         self.Od[i, :n, self._n_obs :] = Od[:, n:]
         self.Co[i, :, :n] = Co
-        self._gains[i] = L.copy()
+        self._gains[i] = np.array(L, dtype=float)
 
     # ---- properties
     @property

@@ -332,3 +332,15 @@ def test_dob_reduces_the_tracking_error_in_both_paper_cases():
         s = load_scenario(case)
         with_dob, without = simulate_batch(s, [L_PAPER, None], record=False).rms_e
         assert with_dob < without
+
+
+def test_set_gains_in_one_batch_equals_setting_them_one_by_one():
+    s = load_scenario("case2", ["duration=0.2"])
+    gains = L_PAPER * (1.0 + 0.05 * np.random.default_rng(1).standard_normal((3, 5)))
+    one = ClosedLoop.from_scenarios([s] * 3, None)
+    one.set_gains([0, 1, 2], gains)
+    many = ClosedLoop.from_scenarios([s] * 3, list(gains))
+    np.testing.assert_allclose(one.Od, many.Od, rtol=1e-13, atol=1e-13)
+    np.testing.assert_array_equal(one.Co, many.Co)
+    for i in range(3):
+        np.testing.assert_array_equal(one.gains[i], gains[i])
