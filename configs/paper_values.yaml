@@ -1,8 +1,8 @@
 # Numbers printed in El-Shaer & Bajodah, used ONLY as the "paper" column of `dob reproduce`.
 # Nothing in dob-env computes from these or is fitted to them.
 L0: [154.62, 5.99, 0.893, -4.648, -245.985]          # §5, pole placement at {-8,-12,-18,-24,-34}
-Q_num: [1.353e6, -1.136e6, 1.914e8]                   # (39)
-Q_den: [1.0, 242.9, 2.6e4, 1.596e6, 2.353e7, 1.914e8] # (39)
+Q_num: [1.353e+6, -1.136e+6, 1.914e+8]                   # (39)
+Q_den: [1.0, 242.9, 2.6e+4, 1.596e+6, 2.353e+7, 1.914e+8] # (39)
 cutoff_hz: 13.0                                       # text after (39)
 objective: 0.36                                       # §5.1, value of (38) at the paper's L
 table1:                                               # Table 1, NLP (fmincon) column
