@@ -221,6 +221,15 @@ def _params_row(s: Scenario) -> np.ndarray:
     return np.array([values[name] for name in PARAMS], dtype=float)
 
 
+def _is_single_gain(gains) -> bool:
+    """``None`` or one gain vector (not a list/stack of gains)."""
+    if gains is None:
+        return True
+    if isinstance(gains, np.ndarray):
+        return gains.ndim == 1
+    return all(np.isscalar(g) for g in gains)
+
+
 def _gain_list(gains, n_envs: int) -> list[np.ndarray | None]:
     if gains is None:
         return [None] * n_envs
@@ -422,7 +431,7 @@ class ClosedLoop:
             if not isinstance(s, Scenario):
                 raise ConfigError(f"scenarios[{i}]", f"expected a Scenario, got {type(s).__name__}")
         gl = _gain_list(gains, len(scenarios))
-        need_k = max(len(s.controller.den) - 1 for s in scenarios)
+        need_k = max(_controller_block(s.controller, s.dt).shape[0] - 1 for s in scenarios)
         need_o = max(2 + s.exo.n for s in scenarios)
         need_d = max(s.sensor.delay_steps for s in scenarios)
         self._n_ctrl = max(need_k, n_ctrl or 0)
@@ -460,7 +469,8 @@ class ClosedLoop:
         Call :meth:`reset` for that loop afterwards. Raises :class:`ConfigError` if the
         scenario needs more controller/observer states or delay than allocated.
         """
-        nk = len(scenario.controller.den) - 1
+        Kd = _controller_block(scenario.controller, scenario.dt)
+        nk = Kd.shape[0] - 1  # order of the minimal realization
         if nk > self._n_ctrl:
             raise ConfigError("controller", f"order {nk} exceeds the allocated {self._n_ctrl}")
         if scenario.sensor.delay_steps >= max(self._n_buf, 1):
@@ -469,7 +479,6 @@ class ClosedLoop:
                 f"{scenario.sensor.delay_steps} exceeds the allocated {max(self._n_buf - 1, 0)}",
             )
         self.par[i] = _params_row(scenario)
-        Kd = _controller_block(scenario.controller, scenario.dt)
         self.Kd[i] = 0.0
         self.Kd[i, :nk, :nk] = Kd[:nk, :nk]
         self.Kd[i, :nk, self._n_ctrl] = Kd[:nk, nk]
@@ -959,9 +968,7 @@ def simulate_batch(
         Batched: arrays ``(N, T)``, summary properties ``(N,)``, ``result[i]`` a single run.
     """
     if isinstance(scenarios, Scenario):
-        n = 1
-        if gains is not None and not (isinstance(gains, np.ndarray) and gains.ndim == 1):
-            n = len(gains)
+        n = len(_gain_list(gains, 1)) if _is_single_gain(gains) else len(gains)
         scenarios = [scenarios] * n
     scenarios = list(scenarios)
     if not scenarios:

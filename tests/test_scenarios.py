@@ -110,7 +110,7 @@ def test_bad_values_are_rejected_by_name(override, field):
 
 
 def test_missing_scenario_file_is_a_config_error():
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError, match=r"cannot read"):
         load_scenario("no-such-scenario")
 
 

@@ -344,3 +344,19 @@ def test_set_gains_in_one_batch_equals_setting_them_one_by_one():
     np.testing.assert_array_equal(one.Co, many.Co)
     for i in range(3):
         np.testing.assert_array_equal(one.gains[i], gains[i])
+
+
+def test_controller_with_a_cancelling_factor_equals_the_reduced_controller():
+    s = load_scenario("case1", ["duration=0.5"])
+    padded = load_scenario(
+        "case1",
+        ["duration=0.5", "controller.num=[12.5, 5.0, 0.0]", "controller.den=[0.25, 1.0, 0.0]"],
+    )
+    np.testing.assert_allclose(simulate(padded, L_PAPER).y, simulate(s, L_PAPER).y, atol=1e-12)
+
+
+def test_batch_of_one_scenario_broadcasts_over_gains():
+    s = load_scenario("case1", ["duration=0.2"])
+    assert len(simulate_batch(s, list(L_PAPER))) == 1
+    assert len(simulate_batch(s, [L_PAPER, None, L_PAPER])) == 3
+    assert len(simulate_batch(s, np.stack([L_PAPER] * 4), record=False)) == 4
