@@ -360,3 +360,14 @@ def test_batch_of_one_scenario_broadcasts_over_gains():
     assert len(simulate_batch(s, list(L_PAPER))) == 1
     assert len(simulate_batch(s, [L_PAPER, None, L_PAPER])) == 3
     assert len(simulate_batch(s, np.stack([L_PAPER] * 4), record=False)) == 4
+
+
+def test_pickled_running_loop_continues_identically():
+    import pickle
+
+    s = load_scenario("case2", ["duration=0.2"])
+    loop = ClosedLoop.from_scenarios([s, s], [L_PAPER, None])
+    state = loop.reset()
+    loop.step(state, 30)
+    loop2, state2 = pickle.loads(pickle.dumps((loop, state)))
+    np.testing.assert_array_equal(loop.step(state, 50), loop2.step(state2, 50))
