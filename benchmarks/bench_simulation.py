@@ -63,7 +63,8 @@ def main() -> None:
     case2 = load_scenario("case2")
     dt = case2.dt
     print(f"CPU cores visible: {os.cpu_count()}; numba threads: {kernel.numba.get_num_threads()}")
-    print("cpu/wall < 1 means other processes took CPU from this benchmark.\n")
+    print("cpu/wall < 1 means other processes took CPU from this benchmark; 'per CPU-s' divides")
+    print("by the CPU time this process got (all its threads).\n")
 
     # --- accuracy against solve_ivp of the same sampled-data loop, and the peer's speed
     print("accuracy: max |kernel - solve_ivp(DOP853, rtol=1e-11, atol=1e-12)| over 2 s")
@@ -111,7 +112,8 @@ def main() -> None:
     # --- batches
     print("batched kernel, 10 substeps per call (the vector env's step):")
     print(
-        f"{'N':>6s} {'mode':>9s} {'substeps/s':>12s} {'sim s/wall s':>13s} {'x peer':>10s} {'cpu/wall':>9s}"
+        f"{'N':>6s} {'mode':>9s} {'substeps/s':>12s} {'per CPU-s':>11s} {'sim s/wall s':>13s} "
+        f"{'x peer':>10s} {'cpu/wall':>9s}"
     )
     for n_envs in BATCHES:
         for parallel in (False, True):
@@ -122,8 +124,8 @@ def main() -> None:
             sim_rate = rate * dt
             mode = "parallel" if parallel else "serial"
             print(
-                f"{n_envs:6d} {mode:>9s} {rate / 1e6:10.2f} M {sim_rate:13,.0f} "
-                f"{sim_rate / peer:10,.0f} {ratio:9.2f}"
+                f"{n_envs:6d} {mode:>9s} {rate / 1e6:10.2f} M {rate / ratio / 1e6:9.2f} M "
+                f"{sim_rate:13,.0f} {sim_rate / peer:10,.0f} {ratio:9.2f}"
             )
     print(
         f"\nkernel default: serial below {kernel.PARALLEL_MIN_ENVS} loops, parallel (numba prange "
