@@ -4,6 +4,7 @@ The classical core (plant, backlash, controller, exo-system, observer, analysis,
 simulation) and Gymnasium environments built on it.
 """
 
+from dob_env import envs  # noqa: F401  (registers the Gymnasium environments)
 from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
 from dob_env.backlash import Backlash
 from dob_env.controller import OuterController, feedback_linearization, paper_lead_compensator

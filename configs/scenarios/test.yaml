@@ -1,0 +1,25 @@
+# Held-out TEST distribution: differs from train.yaml in disturbance frequency (outside
+# 3-7 Hz), wider backlash, slopes at the edges of the uncertainty set, faster references
+# and noisier sensors.
+description: held-out test distribution, harder than training
+base: case2
+overrides:
+  duration: 4.0
+  sensor: {noise_std: 0.001, quantization: 0.0015339807878856412, delay_steps: 2}
+uniform:
+  plant.K_N: [0.25, 1.75]
+  disturbance.amplitude: [0.5, 2.0]
+  disturbance.damping: [0.0, 0.2]
+  disturbance.phase: [0.0, 6.283185307179586]
+  reference.amplitude: [0.5, 1.0471975511965976]
+  reference.freq_hz: [0.75, 1.5]
+  reference.phase: [0.0, 6.283185307179586]
+choice:
+  disturbance.freq_hz: [1.5, 2.0, 8.0, 10.0]
+  backlash.enabled: [true]
+log_uniform:
+  sensor.noise_std: [0.0005, 0.004]
+integer:
+  sensor.delay_steps: [1, 3]
+backlash_width: [0.3, 0.6]
+backlash_asymmetry: [-0.8, 0.8]

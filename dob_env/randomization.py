@@ -1,0 +1,213 @@
+"""Scenario distributions: a base scenario plus ranges over its keys, sampled with a Generator.
+
+A distribution file (``configs/scenarios/train.yaml``, ``test.yaml``) reads::
+
+    base: case2                 # scenario name or path
+    uniform:                    # dotted scenario key: [low, high]
+      plant.K_N: [0.25, 1.75]
+    log_uniform:                # dotted key: [low, high], sampled uniformly in log
+      sensor.noise_std: [1.0e-4, 1.0e-3]
+    choice:                     # dotted key: list of values
+      backlash.enabled: [true, false]
+    integer:                    # dotted key: [low, high] inclusive
+      sensor.delay_steps: [0, 2]
+    backlash_width: [0.0, 0.4]          # optional: dead band Δ1 - Δ2
+    backlash_asymmetry: [-0.3, 0.3]     # optional: (Δ1 + Δ2)/(Δ1 - Δ2)
+
+Every sample is built through :func:`dob_env.config.from_dict`, so it is validated exactly
+like a scenario file, and every random number comes from the generator passed in (an env's
+``self.np_random``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from dob_env.config import from_dict, to_dict
+from dob_env.errors import ConfigError, check_finite
+from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
+
+__all__ = ["ScenarioDistribution", "load_distribution"]
+
+
+def _set(data: dict, key: str, value) -> None:
+    """Set dotted ``key`` of a nested dict (unknown keys are rejected later by from_dict)."""
+    node = data
+    *head, last = key.split(".")
+    for part in head:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(key, f"{part!r} is not a section")
+        node = child
+    node[last] = value
+
+
+def _replace(obj, changes: dict, prefix: str):
+    """``dataclasses.replace`` applied recursively; validators of changed sections re-run."""
+    fields = {f.name: f for f in dataclasses.fields(obj)}
+    kwargs = {}
+    for key, value in changes.items():
+        name = f"{prefix}{key}"
+        if key not in fields:
+            raise ConfigError(name, f"unknown key; allowed keys are {sorted(fields)}")
+        current = getattr(obj, key)
+        if isinstance(value, dict) and dataclasses.is_dataclass(current):
+            kwargs[key] = _replace(current, value, f"{name}.")
+        else:
+            kwargs[key] = value
+    return dataclasses.replace(obj, **kwargs)
+
+
+def _pairs(section: str, data) -> tuple[tuple[str, float, float], ...]:
+    if data is None:
+        return ()
+    if not isinstance(data, Mapping):
+        raise ConfigError(section, "expected a mapping of dotted keys to [low, high]")
+    out = []
+    for key, rng in data.items():
+        name = f"{section}.{key}"
+        if not isinstance(rng, Sequence) or isinstance(rng, str) or len(rng) != 2:
+            raise ConfigError(name, f"expected [low, high], got {rng!r}")
+        lo, hi = (float(v) for v in check_finite(name, rng))
+        if lo > hi:
+            raise ConfigError(name, f"low {lo} > high {hi}")
+        out.append((str(key), lo, hi))
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class ScenarioDistribution:
+    """A randomized family of scenarios (see the module docstring for the file format).
+
+    Parameters
+    ----------
+    base : Scenario
+        Values of every key that is not randomized.
+    uniform, log_uniform, integer : tuple of (key, low, high)
+        Ranges over dotted scenario keys.
+    choice : tuple of (key, values)
+        Discrete choices over dotted scenario keys.
+    backlash_width, backlash_asymmetry : (float, float) or None
+        Ranges of the dead-band width :math:`\\Delta_1 - \\Delta_2 \\ge 0` and asymmetry
+        :math:`(\\Delta_1 + \\Delta_2)/(\\Delta_1 - \\Delta_2) \\in [-1, 1]`.
+    name : str
+        Label (the file stem).
+    """
+
+    base: Scenario
+    uniform: tuple[tuple[str, float, float], ...] = ()
+    log_uniform: tuple[tuple[str, float, float], ...] = ()
+    integer: tuple[tuple[str, float, float], ...] = ()
+    choice: tuple[tuple[str, tuple], ...] = ()
+    backlash_width: tuple[float, float] | None = None
+    backlash_asymmetry: tuple[float, float] | None = None
+    name: str = field(default="")
+
+    def __post_init__(self) -> None:
+        for key, lo, _ in self.log_uniform:
+            if lo <= 0:
+                raise ConfigError(f"log_uniform.{key}", f"low must be > 0, got {lo}")
+        if self.backlash_width is not None and self.backlash_width[0] < 0:
+            raise ConfigError("backlash_width", "must be >= 0")
+        if self.backlash_asymmetry is not None and (
+            self.backlash_asymmetry[0] < -1 or self.backlash_asymmetry[1] > 1
+        ):
+            raise ConfigError("backlash_asymmetry", "must lie within [-1, 1]")
+        # Validate every key once, at its range ends (a bad key fails at load, not at reset).
+        lows = np.random.default_rng(0)
+        self.sample(lows)
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        """Draw one scenario, using only ``rng``.
+
+        The draws happen in a fixed order (uniform, log-uniform, integer, choice, backlash
+        width, asymmetry), so the same generator state gives the same scenario.
+        """
+        changes: dict = {}
+        for key, lo, hi in self.uniform:
+            _set(changes, key, float(rng.uniform(lo, hi)))
+        for key, lo, hi in self.log_uniform:
+            _set(changes, key, math.exp(rng.uniform(math.log(lo), math.log(hi))))
+        for key, lo, hi in self.integer:
+            _set(changes, key, int(rng.integers(int(lo), int(hi) + 1)))
+        for key, values in self.choice:
+            _set(changes, key, values[int(rng.integers(len(values)))])
+        if self.backlash_width is not None:
+            width = rng.uniform(*self.backlash_width)
+            asym = rng.uniform(*self.backlash_asymmetry) if self.backlash_asymmetry else 0.0
+            center = 0.5 * width * asym
+            _set(changes, "backlash.delta1", float(center + 0.5 * width))
+            _set(changes, "backlash.delta2", float(center - 0.5 * width))
+        return _replace(self.base, changes, "")
+
+
+def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
+    """Load a distribution file (a path, or a name in ``configs/scenarios/``).
+
+    Raises
+    ------
+    ConfigError
+        On a missing file, an unknown key, a bad range, or a range that produces an invalid
+        scenario.
+    """
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml") and not path.is_file():
+        path = SCENARIO_DIR / f"{name_or_path}.yaml"
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError("distribution", f"cannot read {path}: {exc.strerror}") from exc
+    if not isinstance(data, Mapping) or "base" not in data:
+        raise ConfigError("distribution", f"{path} must be a mapping with a 'base' scenario")
+    allowed = {
+        "base",
+        "overrides",
+        "uniform",
+        "log_uniform",
+        "integer",
+        "choice",
+        "backlash_width",
+        "backlash_asymmetry",
+        "description",
+    }
+    for key in data:
+        if key not in allowed:
+            raise ConfigError(f"distribution.{key}", f"unknown key; allowed are {sorted(allowed)}")
+    overrides = data.get("overrides") or {}
+    if not isinstance(overrides, Mapping):
+        raise ConfigError("distribution.overrides", "expected a mapping of dotted keys")
+    base_data = to_dict(load_scenario(data["base"]))
+    for key, value in overrides.items():
+        _set(base_data, str(key), value)
+    base = from_dict(Scenario, base_data)
+    choice = data.get("choice") or {}
+    if not isinstance(choice, Mapping):
+        raise ConfigError("distribution.choice", "expected a mapping of dotted keys to lists")
+    choices = []
+    for key, values in choice.items():
+        if not isinstance(values, Sequence) or isinstance(values, str) or not values:
+            raise ConfigError(f"choice.{key}", f"expected a non-empty list, got {values!r}")
+        choices.append((str(key), tuple(values)))
+
+    def pair(key):
+        if data.get(key) is None:
+            return None
+        return _pairs("distribution", {key: data[key]})[0][1:]
+
+    return ScenarioDistribution(
+        base=base,
+        uniform=_pairs("uniform", data.get("uniform")),
+        log_uniform=_pairs("log_uniform", data.get("log_uniform")),
+        integer=_pairs("integer", data.get("integer")),
+        choice=tuple(choices),
+        backlash_width=pair("backlash_width"),
+        backlash_asymmetry=pair("backlash_asymmetry"),
+        name=path.stem,
+    )
