@@ -74,20 +74,38 @@ def is_stable(sys, margin: float = 0.0) -> bool:
 
 def _sigma_max(A, B, C, D, w: np.ndarray) -> np.ndarray:
     """Largest singular value of ``C (jwI - A)^{-1} B + D`` at each frequency (inf -> D)."""
+    w = np.asarray(w, dtype=float)
     out = np.empty(w.shape)
     n = A.shape[0]
+    finite = np.isfinite(w) if n else np.zeros(w.shape, dtype=bool)
+    out[~finite] = np.linalg.norm(D, 2)
+    if not np.any(finite):
+        return out
     eye = np.eye(n)
-    for i, wi in enumerate(w):
-        if math.isinf(wi) or n == 0:
-            G = D
-        else:
+    wf = w[finite]
+    try:  # one batched solve for all frequencies
+        G = C @ np.linalg.solve(1j * wf[:, None, None] * eye - A, B) + D
+    except np.linalg.LinAlgError:  # a frequency sits on a pole: do them one by one
+        G = np.empty((wf.size, *D.shape), dtype=complex)
+        bad = np.zeros(wf.size, dtype=bool)
+        for i, wi in enumerate(wf):
             try:
-                G = C @ np.linalg.solve(1j * wi * eye - A, B) + D
+                G[i] = C @ np.linalg.solve(1j * wi * eye - A, B) + D
             except np.linalg.LinAlgError:
-                out[i] = math.inf
-                continue
-        out[i] = np.linalg.norm(G, 2)
+                G[i], bad[i] = 0.0, True
+        sig = _norm2(G)
+        sig[bad] = math.inf
+        out[finite] = sig
+        return out
+    out[finite] = _norm2(G)
     return out
+
+
+def _norm2(G: np.ndarray) -> np.ndarray:
+    """Spectral norm of each matrix in a stack ``(k, p, m)``."""
+    if G.shape[1:] == (1, 1):
+        return np.abs(G[:, 0, 0])
+    return np.linalg.norm(G, 2, axis=(1, 2))
 
 
 def _hamiltonian(A, B, C, D, gamma: float) -> np.ndarray:

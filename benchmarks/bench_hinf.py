@@ -1,0 +1,175 @@
+"""H-infinity norm: our Boyd-Balakrishnan ``hinf_norm`` against SLICOT AB13DD and a 1e5 grid.
+
+Usage: ``python -m benchmarks.bench_hinf`` (also run by ``make bench``).
+
+For each system the table gives the median wall time of :func:`dob_env.hinf.hinf_norm` and of
+``control.norm(sys, "inf", method="slycot")`` (AB13DD) measured in the same run, their ratio,
+and three relative differences: ours vs SLICOT, and each of them vs the maximum over a
+10^5-point log-spaced frequency grid (plus w = 0) spanning the poles. A norm can never be below
+the grid maximum; ``ours-grid`` and ``slicot-grid`` are >= 0 up to rounding, and small only
+when the grid resolves the peak. ``local`` refines the grid with 4001 points within 0.1 % of
+each resonance and of our peak frequency: on lightly damped systems (``light #k``, damping
+ratios down to 1e-5) the plain grid misses the peak and only the refined grid is a reference.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import control as ct
+import numpy as np
+
+from dob_env.analysis import LoopModel, PerformanceWeight
+from dob_env.controller import paper_lead_compensator
+from dob_env.designs import load_design
+from dob_env.disturbance import paper_exo_system
+from dob_env.hinf import hinf_norm
+from dob_env.observer import AugmentedSystem
+from dob_env.plant import PendulumParams
+
+__all__ = ["main"]
+
+#: Tolerance handed to AB13DD; ours runs at its default ``rtol=1e-9``.
+SLICOT_TOL = 1e-10
+GRID_POINTS = 100_000
+
+
+def _median_time(fn: Callable[[], object], budget: float = 0.3, max_repeat: int = 200) -> float:
+    """Median wall time of ``fn()`` over repeats filling about ``budget`` seconds."""
+    times: list[float] = []
+    start = time.perf_counter()
+    while len(times) < max_repeat and (len(times) < 3 or time.perf_counter() - start < budget):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _grid_max(sys: ct.StateSpace, n: int = GRID_POINTS) -> float:
+    """Largest singular value over ``n`` log-spaced frequencies around the poles (and 0)."""
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    mag = np.abs(np.linalg.eigvals(A))
+    w = np.concatenate([[0.0], np.geomspace(1e-3 * mag.min(), 1e3 * mag.max(), n)])
+    eye = np.eye(A.shape[0])
+    best = 0.0
+    for start in range(0, w.size, 2048):
+        wk = w[start : start + 2048]
+        G = C @ np.linalg.solve(1j * wk[:, None, None] * eye - A, B) + D
+        best = max(best, float(np.max(np.linalg.norm(G, 2, axis=(1, 2)))))
+    return best
+
+
+def _paper_systems() -> list[tuple[str, ct.StateSpace]]:
+    aug = AugmentedSystem(PendulumParams(), paper_exo_system())
+    loop = LoopModel(aug, paper_lead_compensator(), PerformanceWeight())
+    out = []
+    for name, L in (("paper L", load_design("paper")), ("L0", aug.place([-8, -12, -18, -24, -34]))):
+        out.append((f"WuT, {name}", loop.Wu * loop.T(L)))
+        out.append((f"Wp(1-Q), {name}", loop.Wp_S(L)))
+    return out
+
+
+def _random_systems(seed: int = 0) -> list[tuple[str, ct.StateSpace]]:
+    saved = np.random.get_state()  # noqa: NPY002 - control.rss draws from the legacy generator
+    np.random.seed(seed)  # noqa: NPY002
+    try:
+        out = []
+        for order in (5, 10, 15, 20, 25, 30):
+            for k in range(2):
+                out.append((f"rss n={order} #{k}", ct.rss(order, 1, 1)))
+        out.append(("rss n=10 2x2", ct.rss(10, 2, 2)))
+        return out
+    finally:
+        np.random.set_state(saved)  # noqa: NPY002
+
+
+def _lightly_damped_systems(seed: int = 1) -> list[tuple[str, ct.StateSpace]]:
+    """Sums of 2-4 modes at 0.1-1000 rad/s with damping ratios 1e-5 to 1e-2 (tf2ss form)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(6):
+        total = None
+        for _ in range(int(rng.integers(2, 5))):
+            w, z = 10 ** rng.uniform(-1, 3), 10 ** rng.uniform(-5, -2)
+            g = ct.tf([rng.normal(), rng.normal() * w], [1.0, 2 * z * w, w * w])
+            total = g if total is None else total + g
+        out.append((f"light #{k}", ct.tf2ss(total)))
+    return out
+
+
+def _local_max(sys: ct.StateSpace, centres, n: int = 4001) -> float:
+    """Largest singular value on fine grids (relative half-width 1e-3) around ``centres``."""
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    eye = np.eye(A.shape[0])
+    best = 0.0
+    for c in centres:
+        if not (math.isfinite(c) and c > 0):
+            continue
+        w = np.linspace(c * (1 - 1e-3), c * (1 + 1e-3), n)
+        G = C @ np.linalg.solve(1j * w[:, None, None] * eye - A, B) + D
+        best = max(best, float(np.max(np.linalg.norm(G, 2, axis=(1, 2)))))
+    return best
+
+
+def _rel(a: float, b: float) -> float:
+    return (a - b) / abs(b) if b else math.nan
+
+
+def main() -> list[dict]:
+    """Time and compare the norms; print the table and return its rows."""
+    rows = []
+    for name, sys in _paper_systems() + _random_systems() + _lightly_damped_systems():
+        ours = hinf_norm(sys)
+        slicot = float(ct.norm(sys, "inf", tol=SLICOT_TOL, method="slycot"))
+        t_ours = _median_time(lambda sys=sys: hinf_norm(sys))
+        t_slicot = _median_time(
+            lambda sys=sys: ct.norm(sys, "inf", tol=SLICOT_TOL, method="slycot")
+        )
+        grid = _grid_max(sys)
+        poles = np.linalg.eigvals(np.asarray(sys.A))
+        local = max(grid, _local_max(sys, [ours.frequency, *np.abs(poles.imag)]))
+        rows.append(
+            {
+                "system": name,
+                "n": sys.nstates,
+                "norm": ours.value,
+                "ours_ms": 1e3 * t_ours,
+                "slicot_ms": 1e3 * t_slicot,
+                "ratio": t_ours / t_slicot,
+                "ours_vs_slicot": _rel(ours.value, slicot),
+                "ours_vs_grid": _rel(ours.value, grid),
+                "slicot_vs_grid": _rel(slicot, grid),
+                "ours_vs_local": _rel(ours.value, local),
+                "slicot_vs_local": _rel(slicot, local),
+                "iterations": ours.iterations,
+            }
+        )
+    head = (
+        f"{'system':<20} {'n':>3} {'norm':>12} {'ours ms':>8} {'slicot ms':>9} {'ratio':>6} "
+        f"{'ours-slicot':>12} {'ours-grid':>10} {'slicot-grid':>11} {'ours-local':>10} "
+        f"{'slicot-local':>12} {'iter':>4}"
+    )
+    print(f"H-inf norm: ours (rtol 1e-9) vs SLICOT AB13DD (tol {SLICOT_TOL:g}); grid = 1e5 points")
+    print(head)
+    print("-" * len(head))
+    for r in rows:
+        print(
+            f"{r['system']:<20} {r['n']:>3} {r['norm']:>12.6g} {r['ours_ms']:>8.3f} "
+            f"{r['slicot_ms']:>9.3f} {r['ratio']:>6.2f} {r['ours_vs_slicot']:>12.2e} "
+            f"{r['ours_vs_grid']:>10.2e} {r['slicot_vs_grid']:>11.2e} "
+            f"{r['ours_vs_local']:>10.2e} {r['slicot_vs_local']:>12.2e} {r['iterations']:>4}"
+        )
+    ratios = np.array([r["ratio"] for r in rows])
+    agree = np.array([abs(r["ours_vs_slicot"]) for r in rows])
+    print(
+        f"time ratio ours/slicot: median {np.median(ratios):.2f} (range {ratios.min():.2f}"
+        f"-{ratios.max():.2f}); |ours-slicot| max {agree.max():.1e}; "
+        f"min(ours-grid) {min(r['ours_vs_grid'] for r in rows):.1e}"
+    )
+    return rows
+
+
+if __name__ == "__main__":
+    main()
