@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 import warnings
@@ -666,6 +667,17 @@ class PoleParametrization:
 # --------------------------------------------------------------------------- nlp on a grid
 
 
+#: Grid-constraint violation (log units) below which a point counts as feasible.
+_FEAS_TOL = 1e-6
+#: Margin (log units) at which phase I stops: every constraint holds by ~5 %.
+_RESTORE_MARGIN = 0.05
+#: Trust-box radii (log-scaled variables) of the active-set loop: beyond the largest the
+#: box is dropped, below the smallest the loop stops.
+_TRUST_MAX, _TRUST_MIN = 8.0, 1e-3
+#: Stride of the grid skeleton always passed to SLSQP (see ``_GridNLP.active_points``).
+_SKELETON = 16
+
+
 class _GridNLP:
     """Epigraph form of (38) on a frequency grid, with analytic gradients.
 
@@ -766,73 +778,134 @@ class _GridNLP:
         return np.unique(np.clip(near, 0, f.size - 1))
 
     def active_points(self, x, tau_floor: float = 1.0) -> dict[str, np.ndarray]:
-        """Grid indices SLSQP should see at ``x``, per constraint family."""
+        """Grid indices SLSQP should see at ``x``, per constraint family.
+
+        The local maxima near each bound (with neighbours) plus a fixed skeleton of every
+        ``_SKELETON``-th grid point, which keeps SLSQP from stepping far into regions the
+        local maxima do not describe.
+        """
         wps, _, wut, _ = self.responses(x)
         fb = wps[self.band]
+        skel = np.arange(0, wps.size, _SKELETON)
         return {
-            "band": self.band_idx[self._local_max(fb, np.max(fb) - tau_floor)],
-            "wps": self._local_max(wps, self.log_gamma - tau_floor),
-            "wut": self._local_max(wut, self.log_wut_max - tau_floor),
+            "band": np.union1d(
+                self.band_idx[self._local_max(fb, np.max(fb) - tau_floor)],
+                self.band_idx[:: _SKELETON // 2],
+            ),
+            "wps": np.union1d(self._local_max(wps, self.log_gamma - tau_floor), skel),
+            "wut": np.union1d(self._local_max(wut, self.log_wut_max - tau_floor), skel),
         }
 
     # SLSQP --------------------------------------------------------------------
-    def _slsqp(self, x0, act: dict[str, np.ndarray], *, max_iter, ftol, path):
+    def _box(self, x0, radius):
+        """Variable bounds intersected with the trust box ``|x - x0| <= radius``."""
+        box = self.param.bounds()
+        if radius is None:
+            return box
+        return [
+            (max(lo, xi - radius), min(hi, xi + radius))
+            for (lo, hi), xi in zip(box, x0, strict=True)
+        ]
+
+    def _slsqp(
+        self, x0, act: dict[str, np.ndarray], *, max_iter, ftol, path, restore=False, radius=None
+    ):
+        """One SLSQP run on the active set ``act``.
+
+        ``restore=False``: the epigraph problem, ``z = [x, tau]``. ``restore=True``: phase I,
+        minimize the largest violation ``t`` of the constraints (24b), (24c) and the disk,
+        ``z = [x, t]``, stopping once every one holds with margin ``_RESTORE_MARGIN``.
+        """
         allidx = np.unique(np.concatenate([act["band"], act["wps"], act["wut"]]))
         pos = {k: np.searchsorted(allidx, v) for k, v in act.items()}
         disk = self.param.n_quad > 0
+        slack = 1.0 if restore else 0.0  # weight of z[-1] in the constraint rows
 
         def cons(z):
-            wps, _, wut, _ = self.responses(z[:-1], allidx)
+            x, t = z[:-1], z[-1]
+            wps, _, wut, _ = self.responses(x, allidx)
             parts = [
-                z[-1] - wps[pos["band"]],
-                self.log_gamma - wps[pos["wps"]],
-                self.log_wut_max - wut[pos["wut"]],
+                self.log_gamma - wps[pos["wps"]] + slack * t,
+                self.log_wut_max - wut[pos["wut"]] + slack * t,
             ]
+            if not restore:
+                parts.insert(0, t - wps[pos["band"]])
             if disk:
-                parts.append(self.param.disk(z[:-1])[0])
+                parts.append(self.param.disk(x)[0] + slack * t)
             return np.concatenate(parts)
 
         def cons_jac(z):
-            _, dwps, _, dwut = self.responses(z[:-1], allidx)
-            nb, nw, nt = (pos[k].size for k in ("band", "wps", "wut"))
+            x = z[:-1]
+            _, dwps, _, dwut = self.responses(x, allidx)
+            nw, nt = pos["wps"].size, pos["wut"].size
             blocks = [
-                np.hstack([-dwps[:, pos["band"]].T, np.ones((nb, 1))]),
-                np.hstack([-dwps[:, pos["wps"]].T, np.zeros((nw, 1))]),
-                np.hstack([-dwut[:, pos["wut"]].T, np.zeros((nt, 1))]),
+                np.hstack([-dwps[:, pos["wps"]].T, np.full((nw, 1), slack)]),
+                np.hstack([-dwut[:, pos["wut"]].T, np.full((nt, 1), slack)]),
             ]
+            if not restore:
+                nb = pos["band"].size
+                blocks.insert(0, np.hstack([-dwps[:, pos["band"]].T, np.ones((nb, 1))]))
             if disk:
-                Jd = self.param.disk(z[:-1])[1]
-                blocks.append(np.hstack([Jd, np.zeros((Jd.shape[0], 1))]))
+                Jd = self.param.disk(x)[1]
+                blocks.append(np.hstack([Jd, np.full((Jd.shape[0], 1), slack)]))
             return np.vstack(blocks)
 
-        wps0 = self.responses(x0, allidx)[0]
-        z0 = np.concatenate([x0, [np.max(wps0[pos["band"]])]])
+        wps0, _, wut0, _ = self.responses(x0, allidx)
+        if restore:
+            t0 = max(
+                float(np.max(wps0[pos["wps"]], initial=-np.inf)) - self.log_gamma,
+                float(np.max(wut0[pos["wut"]], initial=-np.inf)) - self.log_wut_max,
+                float(-np.min(self.param.disk(x0)[0])) if disk else -np.inf,
+                0.0,
+            )
+            t_bounds = (-_RESTORE_MARGIN, max(50.0, 2 * t0))
+        else:
+            t0 = float(np.max(wps0[pos["band"]]))
+            t_bounds = (-80.0, 20.0)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
             res = minimize(
                 lambda z: z[-1],
-                z0,
+                np.concatenate([x0, [t0]]),
                 jac=lambda z: np.concatenate([np.zeros(z.size - 1), [1.0]]),
                 method="SLSQP",
-                bounds=[*self.param.bounds(), (-80.0, 20.0)],
+                bounds=[*self._box(x0, radius), t_bounds],
                 constraints=[{"type": "ineq", "fun": cons, "jac": cons_jac}],
                 callback=lambda z: path.append(np.array(z[:-1])),
                 options={"maxiter": max_iter, "ftol": ftol},
             )
         return self.param.clip(res.x[:-1]), int(res.nit)
 
-    def solve(self, x0, *, max_iter: int, ftol: float, max_rounds: int = 30):
-        """SLSQP from ``x0`` with the active-set loop; returns ``(x, nit, path)``.
+    def _merit(self, x, restore: bool) -> float:
+        """What a round minimizes: grid violation (phase I) or grid band peak (phase II)."""
+        if restore:
+            return self.violation(x)
+        wps = self.responses(x)[0]
+        return float(np.max(wps[self.band]))
 
-        ``path`` lists the iterates (for the history of Fig. 5).
+    def _rounds(self, x, act, *, max_iter, ftol, max_rounds, path, restore):
+        """Active-set and trust-region loop around :meth:`_slsqp`; returns ``(x, nit)``.
+
+        Each round solves on the current active set. A trial more violated than ``x`` on
+        the whole grid (it met points it never saw, e.g. a sharp resonance between grid
+        points, or SLSQP failed) is rejected, and the next rounds stay in a box
+        ``|z - x| <= radius`` (log-scaled variables) a quarter of the rejected step; an
+        accepted trial on the box edge doubles the radius. The loop ends when a trial
+        inside the box finds no new active points.
         """
-        x = self.param.clip(x0)
-        path = [x.copy()]
-        act = self.active_points(x)
         nit = 0
+        radius = None  # no trust box until a trial is rejected
         for _ in range(max_rounds):
             trial_path: list[np.ndarray] = []
-            trial, k = self._slsqp(x, act, max_iter=max_iter, ftol=ftol, path=trial_path)
+            trial, k = self._slsqp(
+                x,
+                act,
+                max_iter=max_iter,
+                ftol=ftol,
+                path=trial_path,
+                restore=restore,
+                radius=radius,
+            )
             nit += k
             new = self.active_points(trial)
             grew = False
@@ -840,14 +913,49 @@ class _GridNLP:
                 merged = np.union1d(act[key], new[key])
                 grew = grew or merged.size > act[key].size
                 act[key] = merged
-            # Accept the trial unless points it never saw are clearly violated there; then
-            # solve again from the same point with those points added (exchange).
-            if not grew or self.violation(trial) <= max(self.violation(x), 1e-6):
+            step = float(np.max(np.abs(trial - x)))
+            limit = max(self.violation(x), _FEAS_TOL)
+            if self.violation(trial) <= limit:
                 x = trial
                 path.extend(trial_path)
-            if not grew:
+                if radius is not None and step >= 0.99 * radius:
+                    radius = 2.0 * radius if 2.0 * radius < _TRUST_MAX else None
+                    continue
+                if not grew:
+                    break
+                continue
+            # Rejected: keep the best iterate of the run that is acceptable on the whole
+            # grid (progress made before SLSQP met unseen points), and shrink the box.
+            best, best_key = None, self._merit(x, restore)
+            for i, z in enumerate(trial_path):
+                if self.violation(z) <= limit and self._merit(z, restore) < best_key:
+                    best, best_key = i, self._merit(z, restore)
+            if best is not None:
+                path.extend(trial_path[: best + 1])
+                step = float(np.max(np.abs(trial_path[best] - x)))
+                x = trial_path[best]
+            radius = 0.25 * (step if radius is None else min(radius, step))
+            if radius < _TRUST_MIN:
                 break
-        return x, nit, path
+        return x, nit
+
+    def solve(self, x0, *, max_iter: int, ftol: float, max_rounds: int = 60):
+        """SLSQP from ``x0`` with the active-set loop; returns ``(x, nit, path)``.
+
+        An infeasible start first goes through phase I (:meth:`_slsqp` with
+        ``restore=True``), which SLSQP handles far more reliably than an infeasible
+        epigraph problem. ``path`` lists the iterates (for the history of Fig. 5).
+        """
+        x = self.param.clip(x0)
+        path = [x.copy()]
+        act = self.active_points(x)
+        nit = 0
+        kw = {"max_iter": max_iter, "ftol": ftol, "max_rounds": max_rounds, "path": path}
+        if self.violation(x) > _FEAS_TOL:
+            x, k = self._rounds(x, act, restore=True, **kw)
+            nit += k
+        x, k = self._rounds(x, act, restore=False, **kw)
+        return x, nit + k, path
 
 
 def _base_grid(problem: SynthesisProblem, loop: LoopModel) -> FrequencyGrid:
@@ -916,6 +1024,24 @@ def solve_nlp(
        SLSQP restarts warm, until the exact norms satisfy the constraints and the exact
        band peak equals the grid one.
     """
+    with _single_threaded_blas():
+        return _solve_nlp(problem, progress=progress, x0=x0)
+
+
+@contextlib.contextmanager
+def _single_threaded_blas():
+    """Limit BLAS to one thread: the matrices here are tiny, and threaded BLAS on a shared
+    machine makes the many small solves several times slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
+def _solve_nlp(problem: SynthesisProblem, *, progress: bool, x0) -> SynthesisResult:
     t0 = time.perf_counter()
     opt = problem.solver
     loop = loop_model(problem)
@@ -953,7 +1079,7 @@ def solve_nlp(
         run["violation"] = nlp.violation(x)
         runs.append(run)
         if bar is not None:
-            ok = [r["objective"] for r in runs if r["violation"] <= 1e-6]
+            ok = [r["objective"] for r in runs if r["violation"] <= _FEAS_TOL]
             bar.set_postfix(best=f"{min(ok):.4g}" if ok else "none")
     if bar is not None:
         bar.close()
@@ -961,7 +1087,7 @@ def solve_nlp(
         raise NonFiniteError("synthesis", "every start failed")
 
     # Grid-feasible first, then by objective; refine the best few by the exchange step.
-    runs.sort(key=lambda r: (r["violation"] > 1e-6, r["objective"]))
+    runs.sort(key=lambda r: (r["violation"] > _FEAS_TOL, r["objective"]))
     refined = []
     for run in runs[: opt.refine]:
         refined.append(_exchange(problem, loop, nlp, run))
@@ -988,7 +1114,7 @@ def solve_nlp(
         loop=loop,
         total_iterations=total_nit,
         starts=len(starts),
-        start_objectives=sorted(float(r["objective"]) for r in runs if r["violation"] <= 1e-6),
+        start_objectives=sorted(float(r["objective"]) for r in runs if r["violation"] <= _FEAS_TOL),
         bound_active=bound_active,
     )
 

@@ -1,9 +1,9 @@
 L:
-- 4999986.216560359
-- 754.2573101603932
-- 91717119850.47227
-- -18305276614.26943
-- 27168994561.81958
+- 4999986.216649094
+- 754.2573101715545
+- 91717119853.52538
+- -18305276614.879597
+- 27168994563.255634
 realization: tf2ss
 source: dob synth --config configs/synthesis/paper.yaml --method nlp
 problem:
@@ -66,16 +66,16 @@ problem:
     pole_cap: 6283.185307179586
     ftol: 1.0e-10
 metrics:
-  wu_t: 0.9990489380687276
-  wp_s: 0.9636558425603711
-  max_re_eig: -354.443803211426
-  max_abs_eig: 6282.556988649903
-  band_objective: 2.2084996516666867e-05
+  wu_t: 0.9990489380724881
+  wp_s: 0.9636558425527896
+  max_re_eig: -354.4438032308888
+  max_abs_eig: 6282.556988650093
+  band_objective: 2.2084996516269324e-05
   band_peak_hz: 8.0
-  cutoff_hz: 1222.0911854426017
-  q_dc: 1.0
+  cutoff_hz: 1222.091185444295
+  q_dc: 0.9999999999999997
   stable: true
   feasible: true
-notes: '40 starts, best from random8, 0 exchange rounds; no implementability bound:
+notes: '40 starts, best from random11, 0 exchange rounds; no implementability bound:
   the numerical safeguard |lambda| <= 6283 rad/s (solver.pole_cap) is active, the
   printed problem''s infimum is approached only as the observer poles go to infinity'

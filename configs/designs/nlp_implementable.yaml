@@ -1,9 +1,9 @@
 L:
-- 8680.170616266289
-- 32.39471580344119
-- 4523.539131414869
-- 1649.8128954117683
-- 69917.2652669652
+- 8680.170616265212
+- 32.39471580343793
+- 4523.539131414467
+- 1649.8128954116344
+- 69917.26526694452
 realization: tf2ss
 source: dob synth --config configs/synthesis/paper_implementable.yaml --method nlp
 problem:
@@ -66,14 +66,14 @@ problem:
     pole_cap: 6283.185307179586
     ftol: 1.0e-10
 metrics:
-  wu_t: 0.9990331970755217
-  wp_s: 0.9187588210421349
-  max_re_eig: -20.318926196974154
+  wu_t: 0.9990331970755193
+  wp_s: 0.9187588210421842
+  max_re_eig: -20.318926196968704
   max_abs_eig: 251.30227954595503
-  band_objective: 0.12024916419182016
+  band_objective: 0.120249164191821
   band_peak_hz: 0.845563843017953
-  cutoff_hz: 47.88509364500091
-  q_dc: 0.9999999999999996
+  cutoff_hz: 47.885093645002556
+  q_dc: 1.0000000000000002
   stable: true
   feasible: true
-notes: 40 starts, best from random32, 0 exchange rounds
+notes: 40 starts, best from random8, 0 exchange rounds
