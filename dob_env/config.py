@@ -102,6 +102,10 @@ def from_dict(cls: type[T], data: Any, section: str = "") -> T:
 
     Field types supported: ``float``, ``int``, ``bool``, ``str``, nested dataclasses,
     ``X | None``, ``tuple[X, ...]``/``list[X]``, ``Literal[...]`` and ``dict``.
+    A ``float`` field also takes a string holding a decimal literal, because PyYAML
+    (YAML 1.1) reads exponents without a dot, such as ``1e-3``, as strings. Booleans are
+    never numbers, and NaN, infinities and overflowing integers raise
+    :class:`~dob_env.errors.NonFiniteError`.
     Dataclass ``__post_init__`` validators then run as usual.
     """
     if not dataclasses.is_dataclass(cls):

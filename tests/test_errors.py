@@ -33,7 +33,10 @@ def test_check_finite_returns_a_float_array():
     np.testing.assert_array_equal(out, [1.0, 2.5, -3.0])
 
 
-@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, [1.0, math.nan], None, 10**400])
+@pytest.mark.parametrize(
+    "bad",
+    [math.nan, math.inf, -math.inf, [1.0, math.nan], None, pytest.param(10**400, id="10**400")],
+)
 def test_check_finite_rejects_non_finite_values_naming_the_field(bad):
     with pytest.raises(NonFiniteError, match=r"^ctrl\.num: must be finite"):
         check_finite("ctrl.num", bad)
@@ -59,7 +62,7 @@ def test_check_positive_accepts_positive_and_optionally_zero():
         (-2.0, False, ConfigError, r"^a\.b: must be > 0"),
         (math.nan, True, NonFiniteError, r"^a\.b: must be finite"),
         (math.inf, False, NonFiniteError, r"^a\.b: must be finite"),
-        (10**400, False, NonFiniteError, r"^a\.b: must be finite"),
+        pytest.param(10**400, False, NonFiniteError, r"^a\.b: must be finite", id="10**400"),
         (True, False, ConfigError, r"^a\.b: .*boolean"),
         (np.True_, False, ConfigError, r"^a\.b: .*boolean"),
         ("x", False, ConfigError, r"^a\.b: expected a real number"),

@@ -115,7 +115,7 @@ def test_hinf_norm_bounds_a_dense_grid_from_above_and_agrees_with_it():
         grid_max = float(np.max(_sigma(sys, w)))
         value = hinf_norm(sys).value
         assert value >= grid_max * (1 - 1e-9)
-        assert value <= grid_max * (1 + 1e-5)  # 1e5 log-spaced points resolve these peaks
+        assert value <= grid_max * (1 + 1e-6)  # 1e5 log-spaced points resolve these peaks
 
 
 def test_lightly_damped_peaks_are_found_where_grids_miss_them():
