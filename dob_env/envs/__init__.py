@@ -30,7 +30,9 @@ def register_envs() -> None:
             id=GAIN_ID,
             entry_point="dob_env.envs.gain:ObserverGainTuningEnv",
             vector_entry_point="dob_env.envs.gain_vector:ObserverGainTuningVectorEnv",
-            max_episode_steps=1,  # one decision per episode
+            # No max_episode_steps: the env terminates itself after its one decision; a
+            # TimeLimit(1) would add truncated=True to every terminal step (and fail
+            # gymnasium's check_env, "Environment truncates after 1 step").
         )
 
 

@@ -1,0 +1,845 @@
+"""``dob_env/ObserverGainTuning-v0``: choose the DOB observer gain L, one decision per episode.
+
+:class:`GainTask` holds everything the single env (:class:`ObserverGainTuningEnv`) and the
+batched one (:class:`dob_env.envs.gain_vector.ObserverGainTuningVectorEnv`) share: the
+scenario source, the observation, the action → L map (:mod:`dob_env.envs.gain_param`), the
+batched evaluation on :class:`dob_env.simulation.ClosedLoop` and the reward. Both envs run
+their episodes through :meth:`GainTask.evaluate`, so a vector env equals N single envs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import yaml
+from gymnasium import spaces
+
+from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight
+from dob_env.config import from_dict, parse_override, to_dict
+from dob_env.controller import OuterController
+from dob_env.designs import CONFIG_DIR
+from dob_env.disturbance import ExoSystem
+from dob_env.envs.gain_param import ObserverGainMap, PoleMap
+from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, check_positive
+from dob_env.observer import AugmentedSystem
+from dob_env.plant import PendulumParams
+from dob_env.randomization import ScenarioDistribution, load_distribution
+from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from dob_env.simulation import ClosedLoop
+from dob_env.synthesis import SynthesisProblem, load_problem
+
+__all__ = [
+    "DESIGNER_FEATURES",
+    "INTERNAL_MODELS",
+    "PRIVILEGED_FEATURES",
+    "Episode",
+    "GainTask",
+    "ObserverGainTuningEnv",
+    "load_source",
+    "render_episode",
+]
+
+TWO_PI = 2.0 * math.pi
+
+#: Observation entries every designer knows: (name, scenario key, unit, low, high). The
+#: bounds are finite (Gymnasium's checker asks for it) and generous; a scenario outside them
+#: is rejected at ``reset`` naming its key.
+DESIGNER_FEATURES: tuple[tuple[str, str, str, float, float], ...] = (
+    ("m", "plant.m", "kg", 0.0, 100.0),
+    ("l", "plant.l", "m", 0.0, 100.0),
+    ("b", "plant.b", "N m s", 0.0, 100.0),
+    ("k", "plant.k", "N m", 0.0, 1000.0),
+    ("K_N_nominal", "plant.K_N_nominal", "-", 0.0, 100.0),
+    ("r_K", "plant.r_K", "-", 0.0, 100.0),
+    ("internal_model_hz", "exo.modes[0].omega", "Hz", 0.0, 500.0),
+    ("ref_amplitude", "reference.amplitude", "rad", -2.0 * math.pi, 2.0 * math.pi),
+    ("ref_freq_hz", "reference.freq_hz", "Hz", 0.0, 500.0),
+    ("noise_std", "sensor.noise_std", "rad", 0.0, 1.0),
+    ("quantization", "sensor.quantization", "rad", 0.0, 1.0),
+    ("delay", "sensor.delay_steps", "s", 0.0, 10.0),
+)
+#: Opt-in entries (``privileged=True``) a designer does not know, appended after the above.
+PRIVILEGED_FEATURES: tuple[tuple[str, str, str, float, float], ...] = (
+    ("K_N", "plant.K_N", "-", 0.0, 100.0),
+    ("backlash", "backlash.enabled", "0/1", 0.0, 1.0),
+    ("delta1", "backlash.delta1", "-", -100.0, 100.0),
+    ("delta2", "backlash.delta2", "-", -100.0, 100.0),
+    ("dist_amplitude", "disturbance.amplitude", "N m", -1000.0, 1000.0),
+    ("dist_freq_hz", "disturbance.freq_hz", "Hz", 0.0, 500.0),
+    ("dist_damping", "disturbance.damping", "1/s", 0.0, 1000.0),
+)
+#: Choices of the ``internal_model`` argument.
+INTERNAL_MODELS = ("scenario", "tuned")
+#: Keys of ``reset(options=...)``.
+RESET_OPTIONS = ("scenario", "set")
+#: Constraint violations are capped here so that a penalized reward stays finite.
+MAX_VIOLATION = 1e3
+#: The Table 1 keys of ``info`` when ``metrics=True``.
+METRIC_KEYS = tuple(f.name for f in dataclasses.fields(DesignMetrics))
+
+
+# --------------------------------------------------------------------------- sources
+def _resolve(name_or_path, directory: Path) -> Path:
+    path = Path(name_or_path)
+    if path.suffix not in (".yaml", ".yml") and not path.is_file():
+        path = directory / f"{name_or_path}.yaml"
+    return path
+
+
+def load_source(source) -> Scenario | ScenarioDistribution:
+    """A fixed scenario or a scenario distribution, from an object, a name or a path.
+
+    Parameters
+    ----------
+    source : Scenario, ScenarioDistribution, str or Path
+        A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``: scenarios; ``"train"``,
+        ``"test"``: distributions) or a YAML path; a file with a ``base`` key is read as a
+        distribution (:func:`dob_env.randomization.load_distribution`), any other as a
+        scenario (:func:`dob_env.scenarios.load_scenario`).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``scenario`` (unreadable, wrong type) or the offending key of the file.
+    """
+    if isinstance(source, Scenario | ScenarioDistribution):
+        return source
+    if not isinstance(source, str | Path):
+        raise ConfigError(
+            "scenario",
+            f"expected a Scenario, a ScenarioDistribution, a name or a path, got {source!r}",
+        )
+    path = _resolve(source, SCENARIO_DIR)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror}") from exc
+    except yaml.YAMLError as exc:
+        raise ConfigError("scenario", f"{path} is not valid YAML") from exc
+    if isinstance(data, Mapping) and "base" in data:
+        return load_distribution(path)
+    return load_scenario(path)
+
+
+def _set_dotted(data: dict, key: str, value) -> None:
+    node = data
+    *head, last = key.split(".")
+    for part in head:
+        child = node.get(part)
+        if not isinstance(child, dict):
+            raise ConfigError(f"set.{key}", f"{part!r} is not a section of the scenario")
+        node = child
+    if last not in node:
+        raise ConfigError(f"set.{key}", f"unknown key; allowed keys are {sorted(node)}")
+    node[last] = value
+
+
+def _apply_set(scenario: Scenario, changes) -> Scenario:
+    """``scenario`` with dotted-key changes (a mapping, or ``"a.b=v"`` strings), validated."""
+    if isinstance(changes, Mapping):
+        items = [(str(k), v) for k, v in changes.items()]
+    elif isinstance(changes, Sequence) and not isinstance(changes, str):
+        items = []
+        for text in changes:
+            parts, value = parse_override(text)
+            items.append((".".join(parts), value))
+    else:
+        raise ConfigError(
+            "set", f"expected a mapping of dotted keys or 'key=value' strings, got {changes!r}"
+        )
+    data = to_dict(scenario)
+    for key, value in items:
+        _set_dotted(data, key, value)
+    try:
+        return from_dict(Scenario, data)
+    except DobEnvError as exc:
+        raise type(exc)(f"set.{exc.field}", exc.message) from exc
+
+
+# --------------------------------------------------------------------------- design context
+@lru_cache(maxsize=256)
+def _design_context(
+    nominal: PendulumParams,
+    exo: ExoSystem,
+    controller: OuterController,
+    weight: PerformanceWeight,
+    pole_map: PoleMap,
+) -> tuple[ObserverGainMap, LoopModel]:
+    """Gain map and nominal loop of one design context (cached: they depend on few keys)."""
+    aug = AugmentedSystem(nominal, exo)
+    return ObserverGainMap(aug, pole_map), LoopModel(aug, controller, weight)
+
+
+@dataclasses.dataclass(frozen=True)
+class Episode:
+    """One drawn episode: the scenario as simulated and the observation a designer gets.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario, with the env's duration and the designer's internal model
+        (``scenario.exo``) installed.
+    obs : ndarray of float32
+        The observation (see :data:`DESIGNER_FEATURES`, :data:`PRIVILEGED_FEATURES`).
+    """
+
+    scenario: Scenario
+    obs: np.ndarray
+
+
+class GainTask:
+    """Configuration and per-episode logic of the gain-tuning env (shared by single and vector).
+
+    The parameters are those of :class:`ObserverGainTuningEnv` (without ``render_mode``).
+    """
+
+    def __init__(
+        self,
+        scenario="train",
+        *,
+        problem="paper_implementable",
+        sigma: float | None = None,
+        radius: float | None = None,
+        duration: float | None = 4.0,
+        internal_model: str = "scenario",
+        freq_error: float = 0.0,
+        privileged: bool = False,
+        metrics: bool = True,
+        penalty_wu_t: float = 0.0,
+        penalty_wp_s: float = 0.0,
+        penalty_decay: float = 0.0,
+        divergence_penalty: float = 10.0,
+    ) -> None:
+        self.source = load_source(scenario)
+        if isinstance(problem, SynthesisProblem):
+            self.problem = problem
+        elif isinstance(problem, str | Path):
+            self.problem = load_problem(_resolve(problem, CONFIG_DIR / "synthesis"))
+        else:
+            raise ConfigError(
+                "problem", f"expected a SynthesisProblem, a name or a path, got {problem!r}"
+            )
+        sigma = self.problem.sigma_s if sigma is None else check_positive("sigma", sigma)
+        if radius is None:
+            radius = self.problem.max_pole_magnitude
+            if radius is None:
+                raise ConfigError(
+                    "radius",
+                    "the problem sets no max_pole_magnitude; pass radius= (rad/s) to bound the poles",
+                )
+        radius = check_positive("radius", radius)
+        self.duration = None if duration is None else check_positive("duration", duration)
+        if internal_model not in INTERNAL_MODELS:
+            raise ConfigError(
+                "internal_model", f"expected one of {list(INTERNAL_MODELS)}, got {internal_model!r}"
+            )
+        self.internal_model = internal_model
+        self.freq_error = check_positive("freq_error", freq_error, allow_zero=True)
+        for name, flag in (("privileged", privileged), ("metrics", metrics)):
+            if not isinstance(flag, bool | np.bool_):
+                raise ConfigError(name, f"expected True or False, got {flag!r}")
+        self.privileged = bool(privileged)
+        self.metrics = bool(metrics)
+        self.penalty_wu_t = check_positive("penalty_wu_t", penalty_wu_t, allow_zero=True)
+        self.penalty_wp_s = check_positive("penalty_wp_s", penalty_wp_s, allow_zero=True)
+        self.penalty_decay = check_positive("penalty_decay", penalty_decay, allow_zero=True)
+        self.divergence_penalty = check_positive(
+            "divergence_penalty", divergence_penalty, allow_zero=True
+        )
+        if not self.metrics and (self.penalty_wu_t > 0 or self.penalty_wp_s > 0):
+            raise ConfigError(
+                "metrics", "penalties on (24b)/(24c) need the exact norms: pass metrics=True"
+            )
+        base = self.source.base if isinstance(self.source, ScenarioDistribution) else self.source
+        self.n = 2 + base.exo.n
+        self.pole_map = PoleMap(self.n, sigma, radius)
+        feats = DESIGNER_FEATURES + (PRIVILEGED_FEATURES if self.privileged else ())
+        self.feature_names = tuple(f[0] for f in feats)
+        self._feature_keys = tuple(f[1] for f in feats)
+        self.observation_space = spaces.Box(
+            low=np.array([f[3] for f in feats], dtype=np.float32),
+            high=np.array([f[4] for f in feats], dtype=np.float32),
+            dtype=np.float32,
+        )
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.n,), dtype=np.float32)
+
+    # ---- episodes
+    def draw(self, rng: np.random.Generator, options: Mapping | None = None) -> Episode:
+        """Draw the next episode's scenario from ``rng`` and build its observation.
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The only source of randomness (the env's ``np_random``).
+        options : mapping, optional
+            ``{"scenario": source, "set": {dotted key: value}}``: this episode's source (see
+            :func:`load_source`) and changes to the drawn scenario. Other keys are rejected.
+        """
+        options = {} if options is None else options
+        if not isinstance(options, Mapping):
+            raise ConfigError("options", f"expected a mapping, got {options!r}")
+        for key in options:
+            if key not in RESET_OPTIONS:
+                raise ConfigError(
+                    f"options.{key}", f"unknown key; allowed keys are {list(RESET_OPTIONS)}"
+                )
+        source = self.source
+        if options.get("scenario") is not None:
+            try:
+                source = load_source(options["scenario"])
+            except DobEnvError as exc:
+                raise type(exc)(f"options.{exc.field}", exc.message) from exc
+        s = source.sample(rng) if isinstance(source, ScenarioDistribution) else source
+        if options.get("set") is not None:
+            try:
+                s = _apply_set(s, options["set"])
+            except DobEnvError as exc:
+                raise type(exc)(f"options.{exc.field}", exc.message) from exc
+        if self.duration is not None and s.duration != self.duration:
+            s = dataclasses.replace(s, duration=self.duration)
+        if self.internal_model == "tuned":
+            z = float(rng.standard_normal())
+            s = self._tuned(s, z)
+        if 2 + s.exo.n != self.n:
+            raise ConfigError(
+                "scenario.exo",
+                f"observer order {2 + s.exo.n} differs from the action size {self.n} of this env",
+            )
+        return Episode(scenario=s, obs=self._observation(s))
+
+    def _tuned(self, s: Scenario, z: float) -> Scenario:
+        """The designer's internal model: first resonant mode at the estimated vibration frequency."""
+        if not s.exo.modes or s.disturbance.freq_hz <= 0.0:
+            return s
+        omega = s.disturbance.omega * math.exp(self.freq_error * z)
+        modes = (dataclasses.replace(s.exo.modes[0], omega=omega), *s.exo.modes[1:])
+        return dataclasses.replace(s, exo=dataclasses.replace(s.exo, modes=modes))
+
+    def _observation(self, s: Scenario) -> np.ndarray:
+        p = s.plant
+        f_w = s.exo.modes[0].omega / TWO_PI if s.exo.modes else 0.0
+        values = [
+            p.m, p.l, p.b, p.k, p.K_N_nominal, p.r_K, f_w,
+            s.reference.amplitude, s.reference.freq_hz,
+            s.sensor.noise_std, s.sensor.quantization, s.sensor.delay_steps * s.dt,
+        ]  # fmt: skip
+        if self.privileged:
+            values += [
+                p.K_N, float(s.backlash.enabled), s.backlash.delta1, s.backlash.delta2,
+                s.disturbance.amplitude, s.disturbance.freq_hz, s.disturbance.damping,
+            ]  # fmt: skip
+        obs = np.array(values, dtype=np.float32)
+        space = self.observation_space
+        bad = ~(np.isfinite(obs) & (obs >= space.low) & (obs <= space.high))
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise ConfigError(
+                f"scenario.{self._feature_keys[i]}",
+                f"{values[i]!r} is outside the observation bound [{space.low[i]:g}, "
+                f"{space.high[i]:g}] of {self.feature_names[i]!r}",
+            )
+        return obs
+
+    def context(self, s: Scenario) -> tuple[ObserverGainMap, LoopModel]:
+        """Gain map and nominal loop model of the designer's view of ``s`` (cached)."""
+        p = s.plant
+        nominal = PendulumParams(
+            m=p.m, l=p.l, b=p.b, k=p.k, g=p.g, K_N=p.K_N_nominal,
+            K_N_nominal=p.K_N_nominal, r_K=p.r_K,
+        )  # fmt: skip
+        weight = self.problem.weight
+        if s.exo.modes and weight.omega > 0.0 and weight.omega != s.exo.modes[0].omega:
+            weight = dataclasses.replace(weight, omega=s.exo.modes[0].omega)
+        return _design_context(nominal, s.exo, s.controller, weight, self.pole_map)
+
+    # ---- actions
+    def check_actions(self, actions, n_envs: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Validate and clip actions.
+
+        Parameters
+        ----------
+        actions : array_like
+            Shape ``(n,)`` (``n_envs`` None) or ``(n_envs, n)``, real numbers.
+        n_envs : int, optional
+            Batch size of a vector env.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            Clipped float64 actions of shape ``(N, n)`` and the number of clipped entries per
+            row.
+
+        Raises
+        ------
+        ConfigError
+            On a wrong shape or a non-real dtype (bool, complex, object, str).
+        NonFiniteError
+            On NaN or inf.
+        """
+        shape = (self.n,) if n_envs is None else (n_envs, self.n)
+        try:
+            arr = np.asarray(actions)
+        except (TypeError, ValueError) as exc:
+            raise ConfigError("action", f"expected a real array of shape {shape}") from exc
+        if arr.dtype.kind not in "fiu":
+            raise ConfigError("action", f"expected real numbers, got dtype {arr.dtype}")
+        if arr.shape != shape:
+            raise ConfigError("action", f"expected shape {shape}, got {arr.shape}")
+        a = arr.astype(np.float64).reshape(-1, self.n)
+        if not np.all(np.isfinite(a)):
+            raise NonFiniteError("action", f"must be finite, got {arr.tolist()}")
+        clipped = np.clip(a, -1.0, 1.0)
+        return clipped, np.count_nonzero(clipped != a, axis=1)
+
+    # ---- evaluation
+    def evaluate(
+        self,
+        episodes: Sequence[Episode],
+        actions: np.ndarray,
+        rngs: Sequence[np.random.Generator],
+        *,
+        n_clipped: np.ndarray | None = None,
+        record: bool = False,
+    ) -> tuple[np.ndarray, list[dict], list[np.ndarray | None]]:
+        """Simulate the episodes with the gains of ``actions``, all in one batched run.
+
+        Parameters
+        ----------
+        episodes : sequence of Episode
+        actions : ndarray, shape (N, n)
+            Checked and clipped (:meth:`check_actions`).
+        rngs : sequence of Generator
+            One per episode: the sensor noise of episode i is
+            ``rngs[i].standard_normal(T)`` when its sensor is noisy (nothing is drawn
+            otherwise).
+        n_clipped : ndarray of int, optional
+            Clipped entries per action (reported in ``info``).
+        record : bool
+            Also return ``(t, y_ref, e)`` arrays per episode (for rendering).
+
+        Returns
+        -------
+        rewards : ndarray, shape (N,)
+        infos : list of dict
+        records : list of (ndarray, shape (3, T)) or None
+        """
+        N = len(episodes)
+        n_clipped = np.zeros(N, dtype=np.int64) if n_clipped is None else n_clipped
+        gains, poles, loops = [], [], []
+        for ep, a in zip(episodes, actions, strict=True):
+            gmap, loop_model = self.context(ep.scenario)
+            gains.append(gmap.gain(a))
+            poles.append(self.pole_map.poles(a))
+            loops.append(loop_model)
+        # One ClosedLoop per (dt, length) group; every loop of a group runs in one kernel call.
+        groups: dict[tuple, list[int]] = {}
+        for i, ep in enumerate(episodes):
+            groups.setdefault((ep.scenario.dt, ep.scenario.n_steps), []).append(i)
+        sim: list[Any] = [None] * N
+        records: list[np.ndarray | None] = [None] * N
+        noisy = [ep.scenario.sensor.noise_std > 0.0 for ep in episodes]
+        for (dt, T), idx in groups.items():
+            loop = ClosedLoop.from_scenarios([episodes[i].scenario for i in idx])
+            loop.set_gains(range(len(idx)), np.stack([gains[i] for i in idx]))
+            noise = None
+            if any(noisy[i] for i in idx):
+                noise = np.zeros((len(idx), T))
+                for j, i in enumerate(idx):
+                    if noisy[i]:
+                        noise[j] = rngs[i].standard_normal(T)
+            state = loop.reset()
+            traj = loop.step(state, T, noise=noise, record=record, validate=False)
+            m = loop.metrics(state)
+            for j, i in enumerate(idx):
+                sim[i] = m[j]
+                if record:
+                    t = np.arange(T) * dt
+                    records[i] = np.stack([t, traj[j, :, _SIG_YREF], traj[j, :, _SIG_E]])
+        rewards = np.empty(N)
+        infos = []
+        for i in range(N):
+            r, info = self._score(episodes[i].scenario, gains[i], poles[i], loops[i], sim[i])
+            info["action_clipped"] = int(n_clipped[i])
+            rewards[i] = r
+            infos.append(info)
+        return rewards, infos, records
+
+    def _score(self, s: Scenario, L, poles, loop: LoopModel, m) -> tuple[float, dict]:
+        diverged = bool(m.diverged[0])
+        rms_e = math.inf if diverged else float(m.rms_e[0])
+        info: dict[str, Any] = {
+            "rms_e": rms_e,
+            "max_abs_e": math.inf if diverged else float(m.max_abs_e[0]),
+            "rms_u": math.inf if diverged else float(m.rms_u[0]),
+            "diverged": diverged,
+            "diverged_at": float(m.diverged_at[0]),
+            "L": np.asarray(L, dtype=float),
+            "poles": np.asarray(poles, dtype=complex),
+        }
+        pr = self.problem
+        if self.metrics:
+            dm = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+            info.update(dm.as_dict())
+        else:
+            info["max_re_eig"] = float(np.max(poles.real))
+            info["max_abs_eig"] = float(np.max(np.abs(poles)))
+            info["stable"] = bool(info["max_re_eig"] < 0.0)
+        tracking = -self.divergence_penalty if diverged else -rms_e
+        penalty = self.penalty_decay * _violation(info["max_re_eig"] + pr.sigma_s)
+        if self.metrics:
+            penalty += self.penalty_wu_t * _violation(info["wu_t"] - 1.0)
+            penalty += self.penalty_wp_s * _violation(info["wp_s"] - pr.gamma)
+        info["reward_tracking"] = float(tracking)
+        info["penalty"] = float(penalty)
+        info["K_N"] = float(s.plant.K_N)
+        info["dist_freq_hz"] = float(s.disturbance.freq_hz)
+        return float(tracking - penalty), info
+
+
+def _violation(excess: float) -> float:
+    """``max(0, excess)``, capped at :data:`MAX_VIOLATION` (also for ``inf``)."""
+    if math.isnan(excess):
+        return MAX_VIOLATION
+    return min(max(excess, 0.0), MAX_VIOLATION)
+
+
+def _signal_index(name: str) -> int:
+    from dob_env.kernel import SIGNALS
+
+    return SIGNALS.index(name)
+
+
+_SIG_YREF = _signal_index("y_ref")
+_SIG_E = _signal_index("e_true")
+
+
+# --------------------------------------------------------------------------- rendering
+def _pyplot():
+    try:
+        import matplotlib
+
+        return matplotlib
+    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
+        raise gym.error.DependencyNotInstalled(
+            'rendering needs matplotlib: pip install "matplotlib>=3.8"'
+        ) from exc
+
+
+def render_episode(
+    fig, record: np.ndarray | None, poles: np.ndarray | None, pole_map: PoleMap, title: str
+) -> None:
+    """Draw an episode on a matplotlib figure: e(t) and y_ref(t), and the observer pole map.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        Cleared and redrawn.
+    record : ndarray, shape (3, T), or None
+        ``(t, y_ref, e)`` of the episode (None before the first step).
+    poles : ndarray of complex or None
+        The chosen observer poles.
+    pole_map : PoleMap
+        Gives the region drawn (Re λ = -σ, |λ| = R).
+    title : str
+    """
+    fig.clf()
+    ax_e, ax_p = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 2]})
+    if record is not None:
+        t, yref, e = record
+        ax_e.plot(t, yref, color="0.7", lw=1.0, label="y_ref")
+        ax_e.plot(t, e, color="C3", lw=1.0, label="e = y_ref - θ")
+        ax_e.legend(loc="upper right", fontsize=8)
+    else:
+        ax_e.text(0.5, 0.5, "no episode yet", ha="center", va="center", transform=ax_e.transAxes)
+    ax_e.set_xlabel("t [s]")
+    ax_e.set_ylabel("[rad]")
+    ax_e.set_title(title, fontsize=9)
+    sig, R = pole_map.sigma, pole_map.radius
+    phi = np.linspace(0.5 * math.pi, 1.5 * math.pi, 200)
+    ax_p.plot(R * np.cos(phi), R * np.sin(phi), color="0.6", lw=0.8)
+    ax_p.axvline(-sig, color="0.6", lw=0.8, ls="--")
+    if poles is not None:
+        ax_p.plot(poles.real, poles.imag, "x", color="C0", ms=8, mew=2)
+    ax_p.set_xlim(-1.1 * R, 0.1 * R)
+    ax_p.set_ylim(-1.1 * R, 1.1 * R)
+    ax_p.set_xlabel("Re λ [1/s]")
+    ax_p.set_ylabel("Im λ [rad/s]")
+    ax_p.set_title("observer poles", fontsize=9)
+    fig.tight_layout()
+
+
+def _agg_figure():
+    _pyplot()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 3.2), dpi=80)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _rgb(fig) -> np.ndarray:
+    fig.canvas.draw()
+    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+
+class _Renderer:
+    """Lazily created matplotlib figure (Agg for ``rgb_array``, pyplot for ``human``)."""
+
+    def __init__(self, mode: str, fps: float) -> None:
+        self.mode, self.fps, self.fig = mode, fps, None
+
+    def draw(self, record, poles, pole_map: PoleMap, title: str):
+        if self.mode == "rgb_array":
+            if self.fig is None:
+                self.fig = _agg_figure()
+            render_episode(self.fig, record, poles, pole_map, title)
+            return _rgb(self.fig)
+        mpl = _pyplot()
+        import matplotlib.pyplot as plt
+
+        if self.fig is None:
+            self.fig = plt.figure(figsize=(8, 3.2))
+        render_episode(self.fig, record, poles, pole_map, title)
+        if mpl.get_backend().lower() not in ("agg", "pdf", "ps", "svg", "cairo", "template"):
+            plt.pause(1.0 / self.fps)
+        else:
+            self.fig.canvas.draw()
+        return None
+
+    def close(self) -> None:
+        if self.fig is not None and self.mode == "human":
+            import matplotlib.pyplot as plt
+
+            plt.close(self.fig)
+        self.fig = None
+
+
+def _title(ep: Episode | None, info: dict | None) -> str:
+    if ep is None:
+        return ""
+    s = ep.scenario
+    head = f"K_N={s.plant.K_N:.2f}, f_d={s.disturbance.freq_hz:.2f} Hz"
+    if info is None:
+        return head
+    if info["diverged"]:
+        return f"{head}: diverged at {info['diverged_at']:.3f} s"
+    return f"{head}: RMS e = {info['rms_e']:.4f} rad"
+
+
+# --------------------------------------------------------------------------- the env
+class ObserverGainTuningEnv(gym.Env):
+    """Choose the observer gain L of the DOB for a drawn scenario: a contextual bandit.
+
+    ## Description
+
+    The closed loop of El-Shaer & Bajodah §5 — inverted pendulum (25), feedback
+    linearization (32), lead compensator (33) and the disturbance observer (16)-(20) —
+    runs one whole episode (default 4 s at 1 kHz, backlash, disturbance torque and sensor
+    as the scenario says) with the observer gain L the agent chooses. One decision per
+    episode: ``reset`` draws a scenario and shows what a *designer* knows of it, ``step``
+    takes the design, simulates it with :mod:`dob_env.simulation` and returns
+    :math:`-\\mathrm{RMS}(e)` of the true tracking error :math:`e = y_{ref} - \\theta`.
+
+    ## Action Space
+
+    ``Box(-1, 1, (5,), float32)``: observer **pole locations**
+    (:class:`dob_env.envs.gain_param.PoleMap`), mapped to L exactly through the observer
+    polynomial (:class:`dob_env.freqresp.ObserverPolynomialMap`). With
+    :math:`t = (a + 1)/2` and :math:`X = \\ln(R/\\sigma)`:
+
+    | Num | Action | Meaning |
+    |-----|--------|---------|
+    | 0 | real pole | :math:`\\lambda = -\\sigma e^{X t_0}` |
+    | 1 | pair 1 magnitude | :math:`\\omega_1 = \\sigma e^{X t_1}` |
+    | 2 | pair 1 spread | :math:`\\psi_1` from complex (:math:`-\\omega e^{\\pm j\\psi}`, max angle :math:`\\arccos(\\sigma/\\omega)`) through a double pole to real (:math:`-\\omega e^{\\pm\\psi}`) |
+    | 3 | pair 2 magnitude | :math:`\\omega_2`, as 1 |
+    | 4 | pair 2 spread | :math:`\\psi_2`, as 2 |
+
+    Every action gives a stable observer with :math:`\\max \\mathrm{Re}\\,\\lambda \\le -\\sigma`
+    (default :math:`\\sigma = \\sigma_S = 8`, so (24d) holds by construction) and
+    :math:`\\max|\\lambda| \\le R` (default :math:`R = 2\\pi\\cdot 40` rad/s, the bound at which
+    a 1 kHz implementation stays stable, ``configs/synthesis/paper_implementable.yaml``), and
+    every pole set in that region is reached: our bounded NLP design
+    (``configs/designs/nlp_implementable.yaml``) and the paper's all-real :math:`L_0` among
+    them. Why poles rather than L: L spans five orders of magnitude and is mostly unstable
+    in a box, and the same L is a different observer for another nominal model or internal
+    model, while a pole set means the same for every context. Out-of-range entries are
+    clipped (counted in ``info["action_clipped"]``); NaN/inf, a wrong shape or a non-real
+    dtype raise a :class:`~dob_env.errors.DobEnvError` (a ``ValueError``).
+
+    ## Observation Space
+
+    ``Box(float32)`` of 12 entries (19 with ``privileged=True``): the designer's knowledge.
+
+    | Num | Observation | Unit | Min | Max |
+    |-----|-------------|------|-----|-----|
+    | 0 | pendulum mass m | kg | 0 | inf |
+    | 1 | pendulum length l | m | 0 | inf |
+    | 2 | viscous friction b | N m s | 0 | inf |
+    | 3 | torsional stiffness k | N m | 0 | inf |
+    | 4 | nominal actuator slope K̄N | - | 0 | inf |
+    | 5 | slope uncertainty radius r_K | - | 0 | inf |
+    | 6 | internal-model frequency ω_w/2π (first resonant mode of the exo-system; 0 if none) | Hz | 0 | inf |
+    | 7 | reference amplitude A | rad | -inf | inf |
+    | 8 | reference frequency f | Hz | 0 | inf |
+    | 9 | sensor noise std | rad | 0 | inf |
+    | 10 | encoder quantization step | rad | 0 | inf |
+    | 11 | measurement delay | s | 0 | inf |
+    | 12 | *privileged*: true slope K_N | - | 0 | inf |
+    | 13 | *privileged*: backlash on (1) / off (0) | - | 0 | 1 |
+    | 14 | *privileged*: backlash edge Δ1 | - | -inf | inf |
+    | 15 | *privileged*: backlash edge Δ2 | - | -inf | inf |
+    | 16 | *privileged*: T_dist amplitude | N m | -inf | inf |
+    | 17 | *privileged*: T_dist frequency | Hz | 0 | inf |
+    | 18 | *privileged*: T_dist decay rate | 1/s | 0 | inf |
+
+    The internal model is the designer's: with ``internal_model="scenario"`` (default) it is
+    the scenario's ``exo`` section (the paper's 5 Hz model, while the training distribution
+    draws T_dist at 3-7 Hz); with ``"tuned"`` its first resonant mode is moved to the
+    scenario's vibration frequency times :math:`e^{\\epsilon z}`, :math:`z \\sim N(0, 1)` from
+    ``np_random`` and :math:`\\epsilon` = ``freq_error`` (a designer's estimate). The weight
+    :math:`W_p` of (37) follows the internal model's frequency.
+
+    ## Rewards
+
+    :math:`r = -\\mathrm{RMS}(e) - c_b [\\|W_uT\\|_\\infty - 1]_+ - c_c [\\|W_p(1-Q)\\|_\\infty -
+    \\gamma]_+ - c_d [\\max\\mathrm{Re}\\,\\lambda + \\sigma_S]_+` over the episode, with
+    :math:`c_b, c_c, c_d` = ``penalty_wu_t``, ``penalty_wp_s``, ``penalty_decay`` (default 0)
+    and :math:`\\gamma, \\sigma_S` from ``problem``; violations are capped at
+    :data:`MAX_VIOLATION`. A diverged loop scores :math:`-`\\ ``divergence_penalty``
+    (default 10, below any non-diverged :math:`-\\mathrm{RMS}(e)` since
+    :math:`|e| \\le \\theta_{limit} + |A|` before divergence) minus the penalties. Range:
+    :math:`[-(10 + 3\\cdot 10^3 \\max c), 0]`; 0 is perfect tracking.
+
+    ## Starting State
+
+    Every episode starts from the zero state of §5.2. ``reset`` draws the scenario from
+    ``scenario`` (a distribution is sampled with ``np_random``; a fixed scenario is used as
+    is). ``reset(options={"scenario": ..., "set": {"plant.K_N": 1.4}})`` overrides the source
+    and keys for that episode (unknown keys raise naming the key).
+
+    ## Episode End
+
+    ``terminated=True`` after the one step. A loop whose :math:`|\\theta|` passes
+    ``theta_limit`` or turns non-finite stops there: ``info["diverged"]=True``, a finite
+    reward as above, and the (finite) observation of the episode's context. The env sets no
+    truncation (a ``TimeLimit`` may). Stepping again without ``reset`` evaluates another
+    gain on the same scenario (new sensor-noise draws): handy for black-box tuners, while
+    RL code resets after each step.
+
+    ## Info
+
+    ``rms_e``, ``max_abs_e``, ``rms_u`` (inf if diverged), ``diverged``, ``diverged_at`` [s]
+    (inf if not), ``L`` (``tf2ss`` realization), ``poles``, ``action_clipped``,
+    ``reward_tracking``, ``penalty``, ``K_N`` and ``dist_freq_hz`` (for evaluation by
+    context) and, with ``metrics=True`` (default), every Table 1 quantity of L by exact
+    norms (:meth:`dob_env.analysis.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
+    ``max_abs_eig``, ``band_objective``, ``band_peak_hz``, ``cutoff_hz``, ``q_dc``,
+    ``stable``, ``feasible``. Those norms cost about 10 ms per episode, several times the
+    simulation itself in the batched env (see ``benchmarks/bench_env_gain.py``);
+    ``metrics=False`` keeps only ``max_re_eig``, ``max_abs_eig`` and ``stable`` (from the
+    chosen poles, free) and forbids the (24b)/(24c) penalties.
+
+    ## Arguments
+
+    ```python
+    import gymnasium as gym
+    import dob_env
+    env = gym.make("dob_env/ObserverGainTuning-v0", scenario="train", metrics=True)
+    ```
+
+    * ``scenario``: ``"train"`` (default), ``"test"``, ``"case1"``, ``"case2"``, a YAML path,
+      a :class:`~dob_env.scenarios.Scenario` or a
+      :class:`~dob_env.randomization.ScenarioDistribution`.
+    * ``problem``: synthesis config giving :math:`W_p`, the band, :math:`\\gamma`,
+      :math:`\\sigma_S` and the pole bound (default ``"paper_implementable"``).
+    * ``sigma``, ``radius``: pole region (default :math:`\\sigma_S` and the problem's
+      ``max_pole_magnitude``).
+    * ``duration``: simulated seconds per episode (default 4; ``None`` keeps the scenario's).
+    * ``internal_model`` (``"scenario"`` | ``"tuned"``), ``freq_error`` (default 0).
+    * ``privileged``: append the hidden scenario facts to the observation.
+    * ``metrics``: compute the Table 1 metrics (default True).
+    * ``penalty_wu_t``, ``penalty_wp_s``, ``penalty_decay``, ``divergence_penalty``.
+    * ``render_mode``: ``"rgb_array"`` (e(t) and the pole map, matplotlib Agg) or ``"human"``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+
+    def __init__(self, scenario="train", *, render_mode: str | None = None, **kwargs) -> None:
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(
+                "render_mode",
+                f"expected one of {self.metadata['render_modes']}, got {render_mode!r}",
+            )
+        self.task = GainTask(scenario, **kwargs)
+        self.render_mode = render_mode
+        self.observation_space = self.task.observation_space
+        self.action_space = self.task.action_space
+        self._episode: Episode | None = None
+        self._last: tuple[dict, np.ndarray | None] | None = None
+        self._renderer: _Renderer | None = None
+
+    @property
+    def episode(self) -> Episode | None:
+        """The current episode (scenario as simulated, observation), ``None`` before reset."""
+        return self._episode
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        """Draw a scenario; return its observation and ``info`` (empty)."""
+        super().reset(seed=seed)
+        self._episode = self.task.draw(self.np_random, options)
+        self._last = None
+        if self.render_mode == "human":
+            self.render()
+        return self._episode.obs.copy(), {}
+
+    def step(self, action):
+        """Simulate the episode with the gain of ``action``; always ``terminated=True``."""
+        if self._episode is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        a, n_clipped = self.task.check_actions(action)
+        rewards, infos, records = self.task.evaluate(
+            [self._episode],
+            a,
+            [self.np_random],
+            n_clipped=n_clipped,
+            record=self.render_mode is not None,
+        )
+        self._last = (infos[0], records[0])
+        if self.render_mode == "human":
+            self.render()
+        return self._episode.obs.copy(), float(rewards[0]), True, False, infos[0]
+
+    def render(self):
+        """``rgb_array``: an RGB frame of e(t) and the pole map; ``human``: a window."""
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode= to make()")
+            return None
+        if self._renderer is None:
+            self._renderer = _Renderer(self.render_mode, self.metadata["render_fps"])
+        info, record = self._last if self._last is not None else (None, None)
+        poles = None if info is None else info["poles"]
+        return self._renderer.draw(record, poles, self.task.pole_map, _title(self._episode, info))
+
+    def close(self) -> None:
+        """Close the render window, if any (safe to call twice)."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # figures do not pickle; a new one is made on demand
+        return state
