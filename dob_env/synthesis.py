@@ -89,7 +89,7 @@ class SolverOptions:
         SLSQP tolerance.
     """
 
-    starts: int = 24
+    starts: int = 40
     seed: int = 0
     max_iterations: int = 300
     max_exchange: int = 6

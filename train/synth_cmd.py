@@ -6,6 +6,7 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,7 @@ from dob_env.designs import save_design
 from dob_env.synthesis import (
     METHODS,
     SynthesisResult,
+    SynthesisWarning,
     evaluate_gain,
     load_problem,
     loop_model,
@@ -162,7 +164,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``dob synth``; exit status 0 if the design is feasible, 1 if not."""
     problem = load_problem(args.config, args.overrides)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
-    res = synthesize(problem, args.method, progress=progress)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SynthesisWarning)  # reported below, in one line
+        res = synthesize(problem, args.method, progress=progress)
+    if not res.success:
+        sys.stderr.write(f"dob synth: warning: {res.message}\n")
     if args.save is not None:
         source = f"dob synth --config {args.config} --method {args.method}"
         if args.overrides:
