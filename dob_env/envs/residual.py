@@ -1,0 +1,809 @@
+"""``dob_env/BacklashPendulumResidual-v0``: a residual torque on top of the DOB-augmented loop.
+
+The env runs the one closed-loop simulator of :mod:`dob_env.simulation` (plant (25),
+backlash, feedback linearization (32), lead compensator (33) and the DOB observer (18)) and
+adds the agent's residual torque to the control signal. :class:`ResidualSettings` and
+:func:`load_scenario_source` are shared with the vector env of
+:mod:`dob_env.envs.residual_vector`, which gives the same numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import yaml
+from gymnasium import spaces
+
+from dob_env import kernel as _k
+from dob_env.config import from_dict, to_dict
+from dob_env.designs import CONTROLLER_NAMES, DESIGN_DIR, load_design, resolve_controller
+from dob_env.envs.observation import (
+    ANGLE_SCALE,
+    BACKLASH_WIDTH_SCALE,
+    ERROR_SCALE,
+    FREQ_SCALE,
+    OBS_BOUND,
+    RATE_SCALE,
+    TORQUE_SCALE,
+    observation_names,
+    observation_space,
+)
+from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive
+from dob_env.randomization import ScenarioDistribution, load_distribution
+from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from dob_env.simulation import ClosedLoop
+
+__all__ = [
+    "DEFAULT_CONTROLLER",
+    "INFO_KEYS",
+    "RATE_ESTIMATES",
+    "BacklashPendulumResidualEnv",
+    "ResidualSettings",
+    "episode_constants",
+    "load_scenario_source",
+]
+
+#: Default observer gain: our NLP design with the implementability bound on |λ|.
+DEFAULT_CONTROLLER = "nlp_implementable"
+#: Choices of ``rate_estimate``.
+RATE_ESTIMATES = ("auto", "observer", "difference")
+#: Keys of ``info`` (reset and step), in order.
+INFO_KEYS = (
+    "t",
+    "e",
+    "e_meas",
+    "theta",
+    "w_hat",
+    "t_dist",
+    "u",
+    "v",
+    "backlash_output",
+    "residual",
+    "reward_tracking",
+    "reward_action",
+    "reward_action_rate",
+    "reward_divergence",
+    "diverged",
+    "clipped",
+    "clipped_total",
+)
+_RESET_OPTION = "scenario"
+
+# kernel layout (see dob_env.kernel)
+_G_T, _G_YREF, _G_TH, _G_OM, _G_Y = _k.G_T, _k.G_YREF, _k.G_TH, _k.G_OM, _k.G_Y
+_G_E, _G_ET, _G_U, _G_W, _G_V = _k.G_E, _k.G_ET, _k.G_U, _k.G_W, _k.G_V
+_G_TIN, _G_TD, _G_YD, _G_R = _k.G_TIN, _k.G_TD, _k.G_YD, _k.G_R
+_S_DIV, _S_N, _S_SE2 = _k.S_DIV, _k.S_N, _k.S_SE2
+
+
+# --------------------------------------------------------------------------- configuration
+def load_scenario_source(spec) -> Scenario | ScenarioDistribution:
+    """A fixed scenario or a scenario distribution, from a name, a path or an object.
+
+    Parameters
+    ----------
+    spec : str, Path, Scenario or ScenarioDistribution
+        A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``, ``"train"``, ``"test"``)
+        or a path. A YAML file with a ``base`` key is a distribution
+        (:func:`dob_env.randomization.load_distribution`), any other a scenario
+        (:func:`dob_env.scenarios.load_scenario`).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``scenario`` if the file does not exist, or the offending key of the file.
+    """
+    if isinstance(spec, Scenario | ScenarioDistribution):
+        return spec
+    if not isinstance(spec, str | os.PathLike):
+        raise ConfigError(
+            "scenario",
+            f"expected a scenario name, path, Scenario or ScenarioDistribution, "
+            f"got {type(spec).__name__}",
+        )
+    path = Path(spec)
+    if not path.is_file():
+        named = SCENARIO_DIR / f"{spec}.yaml"
+        if not named.is_file():
+            known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
+            raise ConfigError("scenario", f"{spec!r} is neither a file nor one of {known}")
+        path = named
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError("scenario", f"cannot read {path}: {exc}") from exc
+    if isinstance(data, Mapping) and "base" in data:
+        return load_distribution(path)
+    return load_scenario(path)
+
+
+def _base_scenario(source: Scenario | ScenarioDistribution) -> Scenario:
+    return source if isinstance(source, Scenario) else source.base
+
+
+def _max_delay(source: Scenario | ScenarioDistribution) -> int:
+    """The largest sensor delay [samples] the source can produce."""
+    base = _base_scenario(source)
+    d = base.sensor.delay_steps
+    if isinstance(source, ScenarioDistribution):
+        for key, _, hi in source.integer:
+            if key == "sensor.delay_steps":
+                d = max(d, int(hi))
+        for key, values in source.choice:
+            if key == "sensor.delay_steps":
+                d = max(d, *(int(v) for v in values))
+    return d
+
+
+def _set_dotted(data: dict, parts: list[str], value, name: str) -> None:
+    """Set ``data[parts]``, merging mappings into existing sections."""
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(name, f"{part!r} is not a section")
+        node = child
+    last = parts[-1]
+    if isinstance(value, Mapping) and isinstance(node.get(last), dict):
+        for key, sub in value.items():
+            _set_dotted(node[last], [str(key)], sub, f"{name}.{key}")
+    else:
+        node[last] = value
+
+
+def _apply_overrides(scenario: Scenario, overrides: Mapping[str, Any]) -> Scenario:
+    """``scenario`` with dotted or nested key overrides, validated by :func:`from_dict`."""
+    data = to_dict(scenario)
+    for key, value in overrides.items():
+        if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
+            raise ConfigError("options", f"scenario keys must be dotted names, got {key!r}")
+        _set_dotted(data, key.split("."), value, key)
+    return from_dict(Scenario, data)
+
+
+class _GainResolver:
+    """Observer gain of each scenario's nominal model (cached by that model)."""
+
+    def __init__(self, controller) -> None:
+        if isinstance(controller, str | os.PathLike):
+            self._spec = controller
+            self._array = None
+        else:
+            self._spec = None
+            self._array = check_finite("controller", controller).ravel()
+        self._cache: dict[tuple, np.ndarray | None] = {}
+
+    def __call__(self, scenario: Scenario) -> np.ndarray | None:
+        p = scenario.plant
+        key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
+        if key in self._cache:
+            return self._cache[key]
+        aug = scenario.augmented_system()
+        if self._array is not None:
+            L = aug.check_gain(self._array, field="controller")
+        else:
+            name = str(self._spec)
+            if name.lower() in CONTROLLER_NAMES:
+                L = resolve_controller(name.lower(), aug)
+            elif (DESIGN_DIR / f"{name}.yaml").is_file():
+                L = aug.check_gain(load_design(name), field="controller")
+            else:
+                L = resolve_controller(name, aug)
+        if L is not None:
+            L = np.array(L, dtype=float)
+            L.setflags(write=False)
+        self._cache[key] = L
+        return L
+
+
+def _check_bool(name: str, value) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ConfigError(name, f"expected True or False, got {value!r}")
+    return bool(value)
+
+
+def _check_int(name: str, value, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
+        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+@dataclasses.dataclass(frozen=True)
+class ResidualSettings:
+    """Validated arguments of the residual envs (single and vector); see the env docstring.
+
+    Build with :meth:`from_kwargs`; ``physics_dt``, ``n_substeps`` and
+    ``max_delay_steps`` are then resolved.
+    """
+
+    source: Scenario | ScenarioDistribution
+    controller: Any = DEFAULT_CONTROLLER
+    control_dt: float = 0.01
+    physics_dt: float = 1e-3
+    n_substeps: int = 10
+    residual_limit: float = 1.0
+    e_scale: float = 0.1
+    action_cost: float = 0.01
+    action_rate_cost: float = 0.05
+    divergence_penalty: float = 1000.0
+    theta_limit: float | None = None
+    privileged: bool = False
+    rate_estimate: str = "auto"
+    rate_filter_hz: float = 20.0
+    noise_block: int = 50
+    max_delay_steps: int = 0
+
+    @classmethod
+    def from_kwargs(
+        cls,
+        scenario="train",
+        *,
+        controller=DEFAULT_CONTROLLER,
+        control_dt: float = 0.01,
+        physics_dt: float | None = None,
+        residual_limit: float = 1.0,
+        e_scale: float = 0.1,
+        action_cost: float = 0.01,
+        action_rate_cost: float = 0.05,
+        divergence_penalty: float = 1000.0,
+        theta_limit: float | None = None,
+        privileged: bool = False,
+        rate_estimate: str = "auto",
+        rate_filter_hz: float = 20.0,
+        noise_block: int = 50,
+        max_delay_steps: int | None = None,
+    ) -> ResidualSettings:
+        """Validate the env arguments (each error names its argument)."""
+        source = load_scenario_source(scenario)
+        base = _base_scenario(source)
+        control_dt = check_positive("control_dt", control_dt)
+        physics_dt = base.dt if physics_dt is None else check_positive("physics_dt", physics_dt)
+        ratio = control_dt / physics_dt
+        n_sub = round(ratio)
+        if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(1.0, ratio):
+            raise ConfigError(
+                "control_dt",
+                f"must be a whole multiple of the physics step {physics_dt} s, got {control_dt}",
+            )
+        if rate_estimate not in RATE_ESTIMATES:
+            raise ConfigError(
+                "rate_estimate", f"must be one of {list(RATE_ESTIMATES)}, got {rate_estimate!r}"
+            )
+        need_delay = _max_delay(source)
+        if max_delay_steps is None:
+            max_delay_steps = need_delay
+        max_delay_steps = _check_int("max_delay_steps", max_delay_steps, 0)
+        if max_delay_steps < need_delay:
+            raise ConfigError(
+                "max_delay_steps", f"the scenario needs {need_delay}, got {max_delay_steps}"
+            )
+        out = cls(
+            source=source,
+            controller=controller,
+            control_dt=control_dt,
+            physics_dt=physics_dt,
+            n_substeps=n_sub,
+            residual_limit=check_positive("residual_limit", residual_limit),
+            e_scale=check_positive("e_scale", e_scale),
+            action_cost=check_positive("action_cost", action_cost, allow_zero=True),
+            action_rate_cost=check_positive("action_rate_cost", action_rate_cost, allow_zero=True),
+            divergence_penalty=check_positive(
+                "divergence_penalty", divergence_penalty, allow_zero=True
+            ),
+            theta_limit=None if theta_limit is None else check_positive("theta_limit", theta_limit),
+            privileged=_check_bool("privileged", privileged),
+            rate_estimate=rate_estimate,
+            rate_filter_hz=check_positive("rate_filter_hz", rate_filter_hz),
+            noise_block=_check_int("noise_block", noise_block, 1),
+            max_delay_steps=max_delay_steps,
+        )
+        out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
+        return out
+
+    @property
+    def rate_filter_alpha(self) -> float:
+        """Pole :math:`e^{-2\\pi f_c \\Delta t_c}` of the difference filter."""
+        return math.exp(-2.0 * math.pi * self.rate_filter_hz * self.control_dt)
+
+    def split_options(self, options, extra: tuple[str, ...] = ()):
+        """``(source, overrides, extras)`` of ``reset(options=...)`` (validated names).
+
+        ``options`` may hold ``"scenario"`` (a name, path or object, for this episode) and
+        scenario keys, dotted (``"plant.K_N": 1.2``) or nested (``"plant": {"K_N": 1.2}``).
+        """
+        if options is None:
+            return None, {}, {}
+        if not isinstance(options, Mapping):
+            raise ConfigError("options", f"expected a mapping, got {type(options).__name__}")
+        source, overrides, extras = None, {}, {}
+        for key, value in options.items():
+            if key == _RESET_OPTION:
+                source = load_scenario_source(value)
+            elif key in extra:
+                extras[key] = value
+            elif key == "dt" or (isinstance(key, str) and key.startswith("dt.")):
+                raise ConfigError("dt", "the physics step is fixed per env; pass physics_dt=...")
+            else:
+                overrides[key] = value
+        return source, overrides, extras
+
+    def episode_scenario(self, rng, source=None, overrides=None) -> Scenario:
+        """Draw (with ``rng``) or take the episode's scenario and apply the env settings.
+
+        Precedence: ``overrides`` > env arguments (``physics_dt``, ``theta_limit``) >
+        the scenario file.
+        """
+        source = self.source if source is None else source
+        s = source.sample(rng) if isinstance(source, ScenarioDistribution) else source
+        changes = {}
+        if s.dt != self.physics_dt:
+            changes["dt"] = self.physics_dt
+        if self.theta_limit is not None and s.theta_limit != self.theta_limit:
+            changes["theta_limit"] = self.theta_limit
+        if changes:
+            s = dataclasses.replace(s, **changes)
+        if overrides:
+            s = _apply_overrides(s, overrides)
+        return s
+
+
+def episode_constants(s: Scenario) -> tuple[float, ...]:
+    """Per-episode constants of the observation (same floats in single and vector env).
+
+    ``(A ω, ω, φ)`` of the reference rate :math:`A\\omega\\cos(\\omega t + \\varphi)` and the
+    privileged scenario features ``(δ_K, backlash width, f_d)``, scaled.
+    """
+    ref = s.reference
+    p = s.plant
+    dk = (p.K_N - p.K_N_nominal) / p.r_K if p.r_K > 0 else 0.0
+    width = (s.backlash.delta1 - s.backlash.delta2) if s.backlash.enabled else 0.0
+    return (
+        ref.amplitude * ref.omega,
+        ref.omega,
+        ref.phase,
+        dk,
+        width / BACKLASH_WIDTH_SCALE,
+        s.disturbance.freq_hz / FREQ_SCALE,
+    )
+
+
+def _clip(v: float) -> float:
+    return min(max(v, -OBS_BOUND), OBS_BOUND)
+
+
+def _action_value(action) -> float:
+    """The scalar of a ``(1,)`` float action; raises naming ``action`` otherwise."""
+    if isinstance(action, np.ndarray):
+        arr = action
+    elif isinstance(action, list | tuple):
+        try:
+            arr = np.asarray(action)
+        except ValueError as exc:
+            raise ConfigError("action", f"expected a float array of shape (1,): {exc}") from exc
+    else:
+        raise ConfigError(
+            "action", f"expected a float array of shape (1,), got {type(action).__name__}"
+        )
+    if arr.dtype.kind != "f":
+        raise ConfigError("action", f"expected a floating-point array, got dtype {arr.dtype}")
+    if arr.shape != (1,):
+        raise ConfigError("action", f"expected shape (1,), got {arr.shape}")
+    value = float(arr[0])
+    if not math.isfinite(value):
+        raise NonFiniteError("action", f"must be finite, got {value!r}")
+    return value
+
+
+# --------------------------------------------------------------------------- the env
+class BacklashPendulumResidualEnv(gym.Env):
+    """
+    ## Description
+
+    The inverted pendulum (25) of El-Shaer & Bajodah with actuator backlash, tracking
+    :math:`y_{ref} = A\\sin(2\\pi f t + \\varphi)` under a disturbance torque
+    :math:`T_{dist}`, controlled by the paper's DOB-augmented loop: feedback linearization
+    (32), lead compensator (33) and the disturbance observer (18) with gain ``controller``
+    (default: our NLP design with the implementability bound, ``nlp_implementable``). The
+    agent adds a residual torque :math:`r` to that controller's output:
+
+    :math:`v = -mgl\\sin(y)/\\bar K_N + u - \\hat w + r`, and the observer is driven by
+    :math:`u - \\hat w + r` (not :math:`u - \\hat w`).
+
+    **Why the residual enters the observer.** The DOB estimates every input-side torque the
+    nominal model does not explain. If it saw only :math:`u - \\hat w`, the agent's
+    :math:`r` would be such an unexplained torque: ŵ would converge to :math:`-r` within
+    the observer bandwidth and cancel the action. Feeding :math:`u - \\hat w + r` makes the
+    residual a *known* input, so the DOB keeps rejecting only the true disturbance
+    :math:`T_{dist}` and the backlash error η, and the agent's torque reaches the plant.
+
+    Every physics sample (``physics_dt``, default 1 ms) runs the one simulator kernel of
+    :mod:`dob_env.simulation`; one env step holds the action for
+    ``control_dt / physics_dt`` samples (default 10 ms / 1 ms = 10). With
+    :math:`a \\equiv 0` an episode equals ``dob simulate`` / :func:`dob_env.simulation.simulate`
+    of the same scenario and sensor-noise seed, sample for sample.
+
+    ## Action Space
+
+    ``Box(-1, 1, shape=(1,), float32)``, scaled by ``residual_limit`` [N m]:
+    :math:`r = a \\cdot` ``residual_limit``. Out-of-range actions are clipped and counted
+    (``info["clipped"]``, ``info["clipped_total"]``). NaN/inf raise
+    :class:`~dob_env.errors.NonFiniteError`; a wrong shape or a non-float dtype raises
+    :class:`~dob_env.errors.ConfigError` (both are ``ValueError``).
+
+    | Num | Action            | Min | Max |
+    |-----|-------------------|-----|-----|
+    | 0   | residual / limit  | -1  | 1   |
+
+    ## Observation Space
+
+    ``Box(-10, 10, shape=(7,), float32)`` (14 with ``privileged=True``). Each entry is a
+    quantity divided by a fixed scale (:mod:`dob_env.envs.observation`) and clipped to
+    ±10. All of them come from the last physics sample the controller processed (the
+    loop is one sample behind the agent's decision: the realistic computation delay).
+    The measurements are those of the scenario's sensor: quantized (4096-count encoder in
+    the training and test distributions), noisy and delayed.
+
+    | Num | Observation                                   | Scale      | Min | Max |
+    |-----|-----------------------------------------------|------------|-----|-----|
+    | 0   | measured tracking error y_ref − y_meas        | 0.1 rad    | -10 | 10  |
+    | 1   | reference y_ref                               | 1 rad      | -10 | 10  |
+    | 2   | reference rate A ω cos(ω t + φ)               | 5 rad/s    | -10 | 10  |
+    | 3   | DOB estimate ŵ                                | 5 (N m/K̄N) | -10 | 10  |
+    | 4   | measured angle y_meas                         | 1 rad      | -10 | 10  |
+    | 5   | angular-rate estimate ẏ̂ (see below)          | 5 rad/s    | -10 | 10  |
+    | 6   | last action a                                 | 1          | -1  | 1   |
+
+    The rate estimate is never the true rate. ``rate_estimate="observer"`` reads the
+    observer state, :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss``
+    realization (0 without a DOB); ``"difference"`` low-passes the difference of
+    successive measurements at the control rate (first order, ``rate_filter_hz``);
+    ``"auto"`` (default) is the observer with a DOB and the difference without.
+
+    Privileged (simulator truth, opt-in with ``privileged=True``; a real controller does
+    not have these):
+
+    | Num | Observation                                  | Scale     |
+    |-----|----------------------------------------------|-----------|
+    | 7   | true angle θ                                 | 1 rad     |
+    | 8   | true rate θ̇                                  | 5 rad/s   |
+    | 9   | true tracking error y_ref − θ                | 0.1 rad   |
+    | 10  | disturbance torque T_dist                    | 5 N m     |
+    | 11  | slope error δ_K = (K_N − K̄N)/r_K             | 1         |
+    | 12  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
+    | 13  | disturbance frequency f_d                    | 10 Hz     |
+
+    ## Rewards
+
+    :math:`R = -\\overline{e^2}/e_{scale}^2 - c\\,a^2 - c_\\Delta (a - a_{prev})^2
+    - P\\,[\\text{diverged}]`, where :math:`\\overline{e^2}` is the mean over the step's
+    physics samples of the true tracking error :math:`(y_{ref} - \\theta)^2` (the same
+    samples as the simulator's RMS), ``e_scale`` = 0.1 rad, ``action_cost`` c = 0.01,
+    ``action_rate_cost`` :math:`c_\\Delta` = 0.05 (discourages chattering) and
+    ``divergence_penalty`` P = 1000 (so that ending an episode early never pays). The
+    maximum is 0; each term is in ``info``.
+
+    ## Starting State
+
+    The scenario's zero initial state (θ = θ̇ = 0, controller and observer at rest). With
+    a distribution (default ``"train"``) each reset draws a new scenario from
+    ``self.np_random``; the sensor noise is drawn from ``self.np_random`` too, in blocks
+    of ``noise_block`` steps (standard normals, scaled by the scenario's ``noise_std``).
+
+    ## Episode End
+
+    *Termination*: |θ| beyond ``theta_limit`` (default: the scenario's, π) or any
+    non-finite value in the loop; then ``info["diverged"]`` is True and the observation
+    is the last finite one (never NaN). *Truncation*: only by ``TimeLimit``
+    (``max_episode_steps=400``, 4 s at 100 Hz, set at registration).
+
+    ## Info
+
+    ``t`` (time of the sample observed), ``e`` (true tracking error), ``e_meas``,
+    ``theta``, ``w_hat``, ``t_dist``, ``u`` (lead compensator), ``v`` (total control (32)
+    with the residual), ``backlash_output`` (actuator torque :math:`T_{in}`), ``residual``
+    [N m], ``reward_tracking``, ``reward_action``, ``reward_action_rate``,
+    ``reward_divergence``, ``diverged``, ``clipped`` (this step) and ``clipped_total``
+    (this episode). All Python ``float``/``bool``/``int``. :attr:`scenario` is the
+    episode's scenario.
+
+    ## Arguments
+
+    - ``scenario``: scenario or distribution: a name in ``configs/scenarios/``
+      (``case1``, ``case2``, ``train`` (default), ``test``), a path, or a ``Scenario`` /
+      ``ScenarioDistribution``.
+    - ``controller``: observer gain: ``"nlp_implementable"`` (default), ``"paper"``,
+      ``"nlp"``, ``"l0"``, ``"none"`` (no DOB), a design file, or an array (``tf2ss``).
+    - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
+    - ``residual_limit`` (1.0 N m), ``e_scale``, ``action_cost``, ``action_rate_cost``,
+      ``divergence_penalty``, ``theta_limit``.
+    - ``privileged`` (False), ``rate_estimate`` ("auto"), ``rate_filter_hz`` (20).
+    - ``noise_block`` (50 steps), ``max_delay_steps`` (what the scenario needs).
+    - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame).
+
+    ``reset(options=...)`` overrides scenario keys for that episode, dotted or nested,
+    validated (an unknown key raises :class:`~dob_env.errors.ConfigError` naming it), or
+    takes another ``"scenario"``:
+
+    ```python
+    >>> import gymnasium as gym, dob_env
+    >>> env = gym.make("dob_env/BacklashPendulumResidual-v0", scenario="train")
+    >>> obs, info = env.reset(seed=0, options={"plant.K_N": 1.2})
+    >>> obs.shape, obs.dtype
+    ((7,), dtype('float32'))
+
+    ```
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}  # noqa: RUF012
+
+    def __init__(self, scenario="train", *, render_mode: str | None = None, **kwargs) -> None:
+        self.settings = ResidualSettings.from_kwargs(scenario, **kwargs)
+        st = self.settings
+        self._gains = _GainResolver(st.controller)
+        self._gains(_base_scenario(st.source))  # fail now on a bad controller
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(
+                "render_mode",
+                f"must be one of {self.metadata['render_modes']}, got {render_mode!r}",
+            )
+        self.render_mode = render_mode
+        fps = round(1.0 / st.control_dt)
+        if fps != self.metadata["render_fps"]:
+            self.metadata = {**type(self).metadata, "render_fps": fps}
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.observation_space = observation_space(st.privileged)
+        self._renderer = None
+        self._loop: ClosedLoop | None = None
+        self._state = None
+        self._scenario: Scenario | None = None
+        self._gain = None
+        self._r = np.zeros(1)
+        self._n_sub = st.n_substeps
+        self._limit = st.residual_limit
+        self._e2 = st.e_scale * st.e_scale
+        self._c = st.action_cost
+        self._cd = st.action_rate_cost
+        self._pen = st.divergence_penalty
+        self._alpha = st.rate_filter_alpha
+        self._beta = 1.0 - self._alpha
+        self._cdt = st.control_dt
+        self._privileged = st.privileged
+        self._block = st.noise_block
+        self._noise = np.zeros((self._block, 1, self._n_sub))
+        self._noise_pos = self._block
+        self._noisy = False
+        self._observer_rate = True
+        self._consts = (0.0,) * 6
+        self._a_prev = 0.0
+        self._clipped_total = 0
+        self._n_acc = 0.0
+        self._se2_acc = 0.0
+        self._y_prev = 0.0
+        self._rate_f = 0.0
+
+    # ---- public state
+    @property
+    def scenario(self) -> Scenario | None:
+        """The current episode's scenario (``None`` before the first reset)."""
+        return self._scenario
+
+    @property
+    def gain(self) -> np.ndarray | None:
+        """The episode's observer gain L (``tf2ss``), or ``None`` without a DOB."""
+        return None if self._gain is None else self._gain.copy()
+
+    @property
+    def n_substeps(self) -> int:
+        """Physics samples per env step."""
+        return self._n_sub
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation entries."""
+        return observation_names(self.settings.privileged)
+
+    @property
+    def loop_state(self):
+        """The :class:`~dob_env.simulation.LoopState` of the running episode (a copy)."""
+        return None if self._state is None else self._state.copy()
+
+    # ---- gymnasium API
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        """Start an episode (see the class docstring for ``options``)."""
+        super().reset(seed=seed)
+        st = self.settings
+        source, overrides, _ = st.split_options(options)
+        s = st.episode_scenario(self.np_random, source, overrides)
+        L = self._gains(s)
+        if self._loop is None:
+            self._new_loop(s, L)
+        else:
+            try:
+                self._loop.set_env(0, s, L)
+            except ConfigError:  # needs a larger controller, observer or delay buffer
+                self._new_loop(s, L)
+            else:
+                self._loop.reset(self._state)
+        self._scenario, self._gain = s, L
+        self._noisy = s.sensor.noise_std > 0.0
+        self._noise_pos = self._block
+        self._observer_rate = st.rate_estimate == "observer" or (
+            st.rate_estimate == "auto" and L is not None
+        )
+        self._consts = episode_constants(s)
+        self._a_prev = 0.0
+        self._clipped_total = 0
+        self._n_acc = 0.0
+        self._se2_acc = 0.0
+        sg = self._state.sig[0].tolist()
+        self._y_prev = sg[_G_Y]
+        self._rate_f = 0.0
+        obs = self._observe(sg, 0.0, sg[_G_YD] if self._observer_rate else 0.0)
+        info = self._info(sg, 0.0, 0.0, 0.0, 0.0, False, False)
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def _new_loop(self, s: Scenario, L) -> None:
+        self._loop = ClosedLoop.from_scenario(s, L, max_delay=self.settings.max_delay_steps)
+        self._state = self._loop.reset()
+
+    def step(self, action):
+        """Apply the residual ``action`` for one control period."""
+        if (
+            type(action) is np.ndarray
+            and action.shape == (1,)
+            and action.dtype.kind == "f"
+            and math.isfinite(a := float(action[0]))
+        ):
+            pass
+        else:
+            a = _action_value(action)
+        if self._state is None:
+            raise ConfigError("reset", "call reset() before step()")
+        clipped = False
+        if a > 1.0:
+            a, clipped = 1.0, True
+        elif a < -1.0:
+            a, clipped = -1.0, True
+        if clipped:
+            self._clipped_total += 1
+        self._r[0] = a * self._limit
+        if self._noisy:
+            if self._noise_pos == self._block:
+                self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))
+                self._noise_pos = 0
+            nz = self._noise[self._noise_pos]
+            self._noise_pos += 1
+        else:
+            nz = None
+        state = self._state
+        self._loop.step(state, self._n_sub, residual=self._r, noise=nz, validate=False)
+        x = state.x[0].tolist()
+        sg = state.sig[0].tolist()
+        # reward: mean e_true^2 over the samples of this step (the kernel's accumulators)
+        n1, se1 = x[_S_N], x[_S_SE2]
+        mse = (se1 - self._se2_acc) / max(n1 - self._n_acc, 1.0)
+        self._n_acc, self._se2_acc = n1, se1
+        diverged = x[_S_DIV] != 0.0
+        r_track = -(mse / self._e2)
+        r_act = -(self._c * (a * a))
+        d = a - self._a_prev
+        r_rate = -(self._cd * (d * d))
+        r_div = -self._pen if diverged else 0.0
+        reward = r_track + r_act + r_rate + r_div
+        self._a_prev = a
+        if self._observer_rate:
+            rate = sg[_G_YD]
+        else:
+            y = sg[_G_Y]
+            self._rate_f = self._alpha * self._rate_f + self._beta * (
+                (y - self._y_prev) / self._cdt
+            )
+            self._y_prev = y
+            rate = self._rate_f
+        obs = self._observe(sg, a, rate)
+        info = self._info(sg, r_track, r_act, r_rate, r_div, diverged, clipped)
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, diverged, False, info
+
+    def _observe(self, sg: list, a: float, rate: float) -> np.ndarray:
+        # Scalar twin of BacklashPendulumResidualVectorEnv._observe: the same operations in
+        # the same order, so that both give identical floats.
+        aw, w, ph, dk, width, fd = self._consts
+        vals = [
+            sg[_G_E] / ERROR_SCALE,
+            sg[_G_YREF] / ANGLE_SCALE,
+            aw * math.cos(w * sg[_G_T] + ph) / RATE_SCALE,
+            sg[_G_W] / TORQUE_SCALE,
+            sg[_G_Y] / ANGLE_SCALE,
+            rate / RATE_SCALE,
+            a,
+        ]
+        if self._privileged:
+            vals += [
+                sg[_G_TH] / ANGLE_SCALE,
+                sg[_G_OM] / RATE_SCALE,
+                sg[_G_ET] / ERROR_SCALE,
+                sg[_G_TD] / TORQUE_SCALE,
+                dk,
+                width,
+                fd,
+            ]
+        if min(vals) < -OBS_BOUND or max(vals) > OBS_BOUND:
+            vals = [_clip(v) for v in vals]
+        return np.array(vals, dtype=np.float32)
+
+    def _info(self, sg, r_track, r_act, r_rate, r_div, diverged, clipped) -> dict:
+        return {
+            "t": sg[_G_T],
+            "e": sg[_G_ET],
+            "e_meas": sg[_G_E],
+            "theta": sg[_G_TH],
+            "w_hat": sg[_G_W],
+            "t_dist": sg[_G_TD],
+            "u": sg[_G_U],
+            "v": sg[_G_V],
+            "backlash_output": sg[_G_TIN],
+            "residual": sg[_G_R],
+            "reward_tracking": r_track,
+            "reward_action": r_act,
+            "reward_action_rate": r_rate,
+            "reward_divergence": r_div,
+            "diverged": diverged,
+            "clipped": clipped,
+            "clipped_total": self._clipped_total,
+        }
+
+    def render(self):
+        """Draw the pendulum, the reference angle and the torques (see ``render_mode``)."""
+        if self.render_mode is None:
+            gym.logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Pass render_mode="rgb_array" or "human" to gym.make.'
+            )
+            return None
+        if self._state is None:
+            raise ConfigError("reset", "call reset() before render()")
+        if self._renderer is None:
+            from dob_env.envs.rendering import PendulumRenderer
+
+            self._renderer = PendulumRenderer(self.render_mode, fps=self.metadata["render_fps"])
+        return self._renderer.render(self._frame(0))
+
+    def _frame(self, i: int):
+        from dob_env.envs.rendering import RenderFrameData
+
+        sg = self._state.sig[i]
+        return RenderFrameData(
+            theta=float(sg[_G_TH]),
+            y_ref=float(sg[_G_YREF]),
+            t_dist=float(sg[_G_TD]),
+            w_hat=float(sg[_G_W]),
+            residual=float(sg[_G_R]),
+            residual_limit=self._limit,
+            diverged=bool(self._state.x[i, _S_DIV] != 0.0),
+        )
+
+    def close(self) -> None:
+        """Close the render window, if any."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None  # pygame surfaces do not pickle; re-created on render()
+        return state

@@ -1,0 +1,542 @@
+"""Native Gymnasium ``VectorEnv`` of ``dob_env/BacklashPendulumResidual-v0``.
+
+All sub-envs live in one :class:`~dob_env.simulation.ClosedLoop` (state arrays of shape
+``(num_envs, ...)``) and advance in one call of the numba kernel per step. Each sub-env has
+its own random generator, seeded like :class:`gymnasium.vector.SyncVectorEnv` seeds its
+envs (``seed + i``), and draws its scenario and sensor noise in the same order as the
+single env, so sub-env ``i`` gives exactly the numbers of a single env reset with seed
+``seed + i``, across autoresets too.
+
+Made with ``gym.make_vec("dob_env/BacklashPendulumResidual-v0", num_envs=N,
+vectorization_mode="vector_entry_point", ...)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from dob_env import kernel as _k
+from dob_env.envs.observation import (
+    ANGLE_SCALE,
+    ERROR_SCALE,
+    OBS_BOUND,
+    RATE_SCALE,
+    TORQUE_SCALE,
+    observation_names,
+    observation_space,
+)
+from dob_env.envs.residual import (
+    INFO_KEYS,
+    ResidualSettings,
+    _base_scenario,
+    _GainResolver,
+    episode_constants,
+)
+from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.simulation import ClosedLoop
+
+__all__ = ["BacklashPendulumResidualVectorEnv"]
+
+_G_T, _G_YREF, _G_TH, _G_OM, _G_Y = _k.G_T, _k.G_YREF, _k.G_TH, _k.G_OM, _k.G_Y
+_G_E, _G_ET, _G_U, _G_W, _G_V = _k.G_E, _k.G_ET, _k.G_U, _k.G_W, _k.G_V
+_G_TIN, _G_TD, _G_YD, _G_R = _k.G_TIN, _k.G_TD, _k.G_YD, _k.G_R
+_S_DIV, _S_N, _S_SE2 = _k.S_DIV, _k.S_N, _k.S_SE2
+
+#: info key -> signal column (the rest are reward terms and flags)
+_SIGNAL_INFO = (
+    ("t", _G_T),
+    ("e", _G_ET),
+    ("e_meas", _G_E),
+    ("theta", _G_TH),
+    ("w_hat", _G_W),
+    ("t_dist", _G_TD),
+    ("u", _G_U),
+    ("v", _G_V),
+    ("backlash_output", _G_TIN),
+    ("residual", _G_R),
+)
+_INFO_DTYPES = {
+    **{k: np.float64 for k in INFO_KEYS},
+    "diverged": np.bool_,
+    "clipped": np.bool_,
+    "clipped_total": np.int64,
+}
+
+
+def _autoreset_mode(value) -> AutoresetMode:
+    if isinstance(value, AutoresetMode):
+        return value
+    try:
+        return AutoresetMode(value)
+    except ValueError:
+        pass
+    names = {m.name.lower(): m for m in AutoresetMode}
+    if isinstance(value, str) and value.lower() in names:
+        return names[value.lower()]
+    raise ConfigError(
+        "autoreset_mode", f"expected one of {[m.value for m in AutoresetMode]}, got {value!r}"
+    )
+
+
+class BacklashPendulumResidualVectorEnv(VectorEnv):
+    """``num_envs`` residual pendulum envs batched in one closed-loop kernel.
+
+    Takes every argument of :class:`~dob_env.envs.residual.BacklashPendulumResidualEnv`
+    (same meaning, same defaults; see its docstring for spaces, reward, info and episode
+    end) and:
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-envs.
+    max_episode_steps : int or None
+        Truncation after this many steps (``gym.make_vec`` passes the registered 400);
+        ``None`` never truncates.
+    autoreset_mode : AutoresetMode or str
+        Gymnasium 1.x autoreset semantics (declared in ``metadata["autoreset_mode"]``):
+        ``NEXT_STEP`` (default, as Gymnasium's vector envs), ``SAME_STEP`` (the ended
+        episode's last observation and info go to ``infos["final_obs"]`` and
+        ``infos["final_info"]``) or ``DISABLED`` (reset with
+        ``reset(options={"reset_mask": mask})``).
+    render_mode : {"rgb_array"} or None
+        ``render()`` then returns one frame per sub-env.
+
+    Notes
+    -----
+    ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list gives one seed per
+    sub-env); ``options`` are those of the single env, applied to every sub-env being
+    reset, plus ``"reset_mask"`` (bool array of shape ``(num_envs,)``) to reset only some
+    of them, in every autoreset mode. Infos are Gymnasium's dict of arrays with ``_key``
+    masks, the values and dtypes :class:`gymnasium.vector.SyncVectorEnv` would give.
+
+    See Also
+    --------
+    dob_env.envs.residual.BacklashPendulumResidualEnv : spaces, reward, info, episode end.
+    """
+
+    metadata = {  # noqa: RUF012
+        "render_modes": ["rgb_array"],
+        "render_fps": 100,
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+    }
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        max_episode_steps: int | None = None,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        render_mode: str | None = None,
+        scenario="train",
+        **kwargs,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ConfigError("num_envs", f"expected an integer >= 1, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, int | np.integer)
+            or max_episode_steps < 1
+        ):
+            raise ConfigError(
+                "max_episode_steps", f"expected an integer >= 1 or None, got {max_episode_steps!r}"
+            )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(
+                "render_mode",
+                f"must be one of {self.metadata['render_modes']}, got {render_mode!r}",
+            )
+        self.settings = st = ResidualSettings.from_kwargs(scenario, **kwargs)
+        self._gains = _GainResolver(st.controller)
+        self._gains(_base_scenario(st.source))  # fail now on a bad controller
+        self._mode = _autoreset_mode(autoreset_mode)
+        self.metadata = {
+            **type(self).metadata,
+            "autoreset_mode": self._mode,
+            "render_fps": round(1.0 / st.control_dt),
+        }
+        self.num_envs = N = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.render_mode = render_mode
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+        self.action_space = batch_space(self.single_action_space, N)
+        self.single_observation_space = observation_space(st.privileged)
+        self.observation_space = batch_space(self.single_observation_space, N)
+        self._dim = self.single_observation_space.shape[0]
+        self._renderer = None
+        self._loop: ClosedLoop | None = None
+        self._state = None
+        self._rngs: list[np.random.Generator | None] = [None] * N
+        self._scenarios: list = [None] * N
+        self._gain_list: list = [None] * N
+        self._n_sub = st.n_substeps
+        self._block = st.noise_block
+        self._e2 = st.e_scale * st.e_scale
+        self._alpha = st.rate_filter_alpha
+        self._beta = 1.0 - self._alpha
+        self._ar = np.arange(N)
+        self._steps = np.zeros(N, np.int64)
+        self._autoreset = np.zeros(N, bool)
+        self._ended = np.zeros(N, bool)
+        self._a_prev = np.zeros(N)
+        self._clipped_total = np.zeros(N, np.int64)
+        self._n_acc = np.zeros(N)
+        self._se2_acc = np.zeros(N)
+        self._y_prev = np.zeros(N)
+        self._rate_f = np.zeros(N)
+        self._noisy = np.zeros(N, bool)
+        self._observer_rate = np.zeros(N, bool)
+        self._noise = np.zeros((N, self._block, self._n_sub))
+        self._noise_pos = np.full(N, self._block, np.int64)
+        self._consts = np.zeros((6, N))
+
+    # ---- public state
+    @property
+    def scenarios(self) -> tuple:
+        """The current scenario of each sub-env."""
+        return tuple(self._scenarios)
+
+    @property
+    def n_substeps(self) -> int:
+        """Physics samples per env step."""
+        return self._n_sub
+
+    @property
+    def observation_names(self) -> tuple[str, ...]:
+        """Names of the observation entries."""
+        return observation_names(self.settings.privileged)
+
+    def get_attr(self, name: str) -> tuple:
+        """Attribute ``name`` of every sub-env (``"scenario"`` per sub-env, else shared)."""
+        if name == "scenario":
+            return self.scenarios
+        value = getattr(self, name)
+        return tuple(value for _ in range(self.num_envs))
+
+    # ---- reset
+    def reset(self, *, seed: int | list | None = None, options: dict[str, Any] | None = None):
+        """Reset all sub-envs, or those of ``options["reset_mask"]``."""
+        N = self.num_envs
+        options = dict(options) if options else {}
+        mask = options.pop("reset_mask", None)
+        if mask is not None:
+            if not isinstance(mask, np.ndarray) or mask.dtype != np.bool_ or mask.shape != (N,):
+                raise ConfigError(
+                    "reset_mask", f"expected a bool array of shape ({N},), got {mask!r}"
+                )
+            if not mask.any():
+                raise ConfigError("reset_mask", "must select at least one sub-env")
+            if self._loop is None:
+                raise ConfigError("reset_mask", "call reset() without a mask first")
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(N)]
+            super().reset(seed=int(seed))
+        elif isinstance(seed, list | tuple) and len(seed) == N:
+            seeds = list(seed)
+        else:
+            raise ConfigError("seed", f"expected None, an int or {N} seeds, got {seed!r}")
+        source, overrides, _ = self.settings.split_options(options)
+        idx = self._ar if mask is None else np.flatnonzero(mask)
+        for i in idx:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i] = seeding.np_random(seeds[i])[0]
+            s = self.settings.episode_scenario(self._rngs[i], source, overrides)
+            self._scenarios[i] = s
+            self._gain_list[i] = self._gains(s)
+        if mask is None:
+            self._loop = ClosedLoop.from_scenarios(
+                self._scenarios, self._gain_list, max_delay=self.settings.max_delay_steps
+            )
+            self._state = self._loop.reset()
+        else:
+            self._install(idx)
+        self._start(idx)
+        infos = self._reset_info(idx, None if mask is None else mask.copy())
+        return self._observe(), infos
+
+    def _install(self, idx) -> None:
+        """Put the drawn scenarios of ``idx`` into the loop and reset those loops."""
+        for i in idx:
+            try:
+                self._loop.set_env(int(i), self._scenarios[i], self._gain_list[i])
+            except ConfigError as exc:
+                raise ConfigError(
+                    exc.field,
+                    f"{exc.message} (the vector env allocates at its first reset; "
+                    "pass max_delay_steps=... for longer sensor delays)",
+                ) from exc
+        self._loop.reset(self._state, idx)
+
+    def _start(self, idx) -> None:
+        """Per-episode bookkeeping of the sub-envs ``idx`` after their loop reset."""
+        st = self.settings
+        for i in idx:
+            s = self._scenarios[i]
+            self._consts[:, i] = episode_constants(s)
+            self._noisy[i] = s.sensor.noise_std > 0.0
+            self._observer_rate[i] = st.rate_estimate == "observer" or (
+                st.rate_estimate == "auto" and self._gain_list[i] is not None
+            )
+        self._noise_pos[idx] = self._block
+        self._a_prev[idx] = 0.0
+        self._clipped_total[idx] = 0
+        self._n_acc[idx] = 0.0
+        self._se2_acc[idx] = 0.0
+        self._y_prev[idx] = self._state.sig[idx, _G_Y]
+        self._rate_f[idx] = 0.0
+        self._steps[idx] = 0
+        self._autoreset[idx] = False
+        self._ended[idx] = False
+
+    # ---- step
+    def _check_actions(self, actions) -> np.ndarray:
+        N = self.num_envs
+        if not isinstance(actions, np.ndarray):
+            if isinstance(actions, list | tuple):
+                actions = np.asarray(actions)
+            else:
+                raise ConfigError(
+                    "actions",
+                    f"expected a float array of shape ({N}, 1), got {type(actions).__name__}",
+                )
+        if actions.dtype.kind != "f":
+            raise ConfigError(
+                "actions", f"expected a floating-point array, got dtype {actions.dtype}"
+            )
+        if actions.shape != (N, 1):
+            raise ConfigError("actions", f"expected shape ({N}, 1), got {actions.shape}")
+        a = actions[:, 0].astype(np.float64)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a))
+            raise NonFiniteError("actions", f"must be finite (sub-envs {bad.tolist()})")
+        return a
+
+    def step(self, actions):
+        """Step every sub-env (autoresetting as ``metadata["autoreset_mode"]`` says)."""
+        a = self._check_actions(actions)
+        if self._state is None:
+            raise ConfigError("reset", "call reset() before step()")
+        st = self.settings
+        mode = self._mode
+        if mode is AutoresetMode.DISABLED and self._ended.any():
+            raise ConfigError(
+                "reset_mask",
+                f"sub-envs {np.flatnonzero(self._ended).tolist()} ended; reset them with "
+                "reset(options={'reset_mask': mask}) before stepping (autoreset is disabled)",
+            )
+        pending = self._autoreset.copy()
+        active = ~pending
+        clipped = (a > 1.0) | (a < -1.0)
+        a = np.clip(a, -1.0, 1.0)
+        self._clipped_total += clipped & active
+        r = a * st.residual_limit
+        # sensor noise: each sub-env draws blocks from its own generator, as the single env
+        noisy = self._noisy & active
+        refill = noisy & (self._noise_pos == self._block)
+        for i in np.flatnonzero(refill):
+            self._noise[i] = self._rngs[i].standard_normal((self._block, self._n_sub))
+            self._noise_pos[i] = 0
+        nz = self._noise[self._ar, np.minimum(self._noise_pos, self._block - 1)]
+        self._noise_pos[noisy] += 1
+        state = self._state
+        self._loop.step(state, self._n_sub, residual=r, noise=nz, validate=False)
+        x, sig = state.x, state.sig
+        n1 = x[:, _S_N].copy()
+        se1 = x[:, _S_SE2].copy()
+        mse = (se1 - self._se2_acc) / np.maximum(n1 - self._n_acc, 1.0)
+        self._n_acc, self._se2_acc = n1, se1
+        diverged = x[:, _S_DIV] != 0.0
+        r_track = -(mse / self._e2)
+        r_act = -(st.action_cost * (a * a))
+        d = a - self._a_prev
+        r_rate = -(st.action_rate_cost * (d * d))
+        r_div = np.where(diverged, -st.divergence_penalty, 0.0)
+        reward = r_track + r_act + r_rate + r_div
+        self._a_prev = a
+        y = sig[:, _G_Y]
+        diff = ~self._observer_rate
+        if diff.any():
+            f = self._alpha * self._rate_f + self._beta * ((y - self._y_prev) / st.control_dt)
+            self._rate_f = np.where(diff, f, self._rate_f)
+            self._y_prev = np.where(diff, y, self._y_prev)
+        self._steps += 1
+        terminated = diverged.copy()
+        if self.max_episode_steps is None:
+            truncated = np.zeros(self.num_envs, bool)
+        else:
+            truncated = self._steps >= self.max_episode_steps
+        infos = self._step_info(
+            diverged, clipped, r_track, r_act, r_rate, r_div, np.ones(self.num_envs, bool)
+        )
+        if mode is AutoresetMode.NEXT_STEP:
+            if pending.any():
+                idx = np.flatnonzero(pending)
+                self._redraw(idx)
+                reward[idx] = 0.0
+                terminated[idx] = False
+                truncated[idx] = False
+                self._overwrite_info(infos, idx)
+            obs = self._observe()
+            self._autoreset = terminated | truncated
+        elif mode is AutoresetMode.SAME_STEP:
+            obs = self._observe()
+            done = terminated | truncated
+            if done.any():
+                idx = np.flatnonzero(done)
+                final_obs = np.full(self.num_envs, None, dtype=object)
+                for i in idx:
+                    final_obs[i] = obs[i].copy()
+                final_info = {}
+                for key in INFO_KEYS:
+                    final_info[key] = np.where(done, infos[key], np.zeros_like(infos[key]))
+                    final_info[f"_{key}"] = done.copy()
+                self._redraw(idx)
+                self._overwrite_info(infos, idx)
+                obs = self._observe()
+                infos["final_obs"] = final_obs
+                infos["_final_obs"] = done.copy()
+                infos["final_info"] = final_info
+                infos["_final_info"] = done.copy()
+        else:
+            obs = self._observe()
+            self._ended = terminated | truncated
+        return obs, reward, terminated, truncated, infos
+
+    def _redraw(self, idx) -> None:
+        """Autoreset the sub-envs ``idx``: next draw of their generator, as ``env.reset()``."""
+        for i in idx:
+            s = self.settings.episode_scenario(self._rngs[i])
+            self._scenarios[i] = s
+            self._gain_list[i] = self._gains(s)
+        self._install(idx)
+        self._start(idx)
+
+    # ---- observations and infos
+    def _observe(self) -> np.ndarray:
+        # Vector twin of BacklashPendulumResidualEnv._observe (same operations, same order).
+        sig = self._state.sig
+        c = self._consts
+        rate = np.where(self._observer_rate, sig[:, _G_YD], self._rate_f)
+        o = np.empty((self.num_envs, self._dim))
+        o[:, 0] = sig[:, _G_E] / ERROR_SCALE
+        o[:, 1] = sig[:, _G_YREF] / ANGLE_SCALE
+        o[:, 2] = c[0] * np.cos(c[1] * sig[:, _G_T] + c[2]) / RATE_SCALE
+        o[:, 3] = sig[:, _G_W] / TORQUE_SCALE
+        o[:, 4] = sig[:, _G_Y] / ANGLE_SCALE
+        o[:, 5] = rate / RATE_SCALE
+        o[:, 6] = self._a_prev
+        if self.settings.privileged:
+            o[:, 7] = sig[:, _G_TH] / ANGLE_SCALE
+            o[:, 8] = sig[:, _G_OM] / RATE_SCALE
+            o[:, 9] = sig[:, _G_ET] / ERROR_SCALE
+            o[:, 10] = sig[:, _G_TD] / TORQUE_SCALE
+            o[:, 11] = c[3]
+            o[:, 12] = c[4]
+            o[:, 13] = c[5]
+        np.clip(o, -OBS_BOUND, OBS_BOUND, out=o)
+        return o.astype(np.float32)
+
+    def _step_info(self, diverged, clipped, r_track, r_act, r_rate, r_div, mask) -> dict:
+        sig = self._state.sig
+        info = {}
+        for key, col in _SIGNAL_INFO:
+            info[key] = sig[:, col].copy()
+            info[f"_{key}"] = mask.copy()
+        for key, value in (
+            ("reward_tracking", r_track),
+            ("reward_action", r_act),
+            ("reward_action_rate", r_rate),
+            ("reward_divergence", r_div),
+            ("diverged", diverged),
+            ("clipped", clipped),
+            ("clipped_total", self._clipped_total),
+        ):
+            info[key] = np.array(value, dtype=_INFO_DTYPES[key])
+            info[f"_{key}"] = mask.copy()
+        return info
+
+    def _overwrite_info(self, infos: dict, idx) -> None:
+        """Put the reset info of the freshly reset sub-envs ``idx`` into ``infos``."""
+        sig = self._state.sig
+        for key, col in _SIGNAL_INFO:
+            infos[key][idx] = sig[idx, col]
+        for key in (
+            "reward_tracking",
+            "reward_action",
+            "reward_action_rate",
+            "reward_divergence",
+            "diverged",
+            "clipped",
+            "clipped_total",
+        ):
+            infos[key][idx] = 0
+
+    def _reset_info(self, idx, mask) -> dict:
+        N = self.num_envs
+        zeros = np.zeros(N)
+        info = self._step_info(
+            np.zeros(N, bool),
+            np.zeros(N, bool),
+            zeros,
+            zeros,
+            zeros,
+            zeros,
+            np.ones(N, bool) if mask is None else mask,
+        )
+        if mask is not None:  # only the reset sub-envs report (SyncVectorEnv's zeros elsewhere)
+            for key in INFO_KEYS:
+                info[key][~mask] = 0
+        return info
+
+    # ---- rendering
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One ``rgb_array`` frame per sub-env (``render_mode="rgb_array"``)."""
+        if self.render_mode is None:
+            from gymnasium import logger
+
+            logger.warn(
+                "You are calling render method without specifying any render mode. "
+                'Pass render_mode="rgb_array" to gym.make_vec.'
+            )
+            return None
+        if self._state is None:
+            raise ConfigError("reset", "call reset() before render()")
+        from dob_env.envs.rendering import PendulumRenderer, RenderFrameData
+
+        if self._renderer is None:
+            self._renderer = PendulumRenderer(self.render_mode, fps=self.metadata["render_fps"])
+        sig, x = self._state.sig, self._state.x
+        frames = []
+        for i in range(self.num_envs):
+            frames.append(
+                self._renderer.render(
+                    RenderFrameData(
+                        theta=float(sig[i, _G_TH]),
+                        y_ref=float(sig[i, _G_YREF]),
+                        t_dist=float(sig[i, _G_TD]),
+                        w_hat=float(sig[i, _G_W]),
+                        residual=float(sig[i, _G_R]),
+                        residual_limit=self.settings.residual_limit,
+                        diverged=bool(x[i, _S_DIV] != 0.0),
+                    )
+                )
+            )
+        return tuple(frames)
+
+    def close_extras(self, **kwargs) -> None:
+        """Close the renderer."""
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        return state
