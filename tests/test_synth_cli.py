@@ -135,3 +135,19 @@ def test_committed_design_files_record_their_own_metrics(cfg, name):
     for key, stored in data["metrics"].items():
         if isinstance(stored, float) and math.isfinite(stored):
             assert stored == pytest.approx(m[key], rel=1e-9, abs=1e-12), key
+
+
+def test_unwritable_plot_path_is_a_one_line_error(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    code, _, err = _run(
+        capsys,
+        "--config",
+        IMPL,
+        "--set",
+        "solver.starts=1",
+        "--plot",
+        str(blocker / "fig5.png"),
+    )
+    assert code == 2
+    assert "--plot" in err and len(err.strip().splitlines()) == 1

@@ -13,6 +13,7 @@ import numpy as np
 
 from dob_env.analysis import DesignMetrics
 from dob_env.designs import save_design
+from dob_env.errors import ConfigError
 from dob_env.synthesis import (
     METHODS,
     SynthesisResult,
@@ -173,15 +174,23 @@ def run(args: argparse.Namespace) -> int:
         source = f"dob synth --config {args.config} --method {args.method}"
         if args.overrides:
             source += "".join(f" --set {o}" for o in args.overrides)
-        save_design(
-            args.save,
-            res.L,
-            source=source,
-            problem=problem.as_dict(),
-            metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
-            notes=str(res.message),
-        )
-    written = plot_result(res, args.plot) if args.plot is not None else []
+        try:
+            save_design(
+                args.save,
+                res.L,
+                source=source,
+                problem=problem.as_dict(),
+                metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
+                notes=str(res.message),
+            )
+        except OSError as exc:
+            raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
+    written = []
+    if args.plot is not None:
+        try:
+            written = plot_result(res, args.plot)
+        except OSError as exc:
+            raise ConfigError("--plot", f"cannot write {args.plot}: {exc.strerror}") from exc
     if args.json:
         print(json.dumps(result_json(res)))
     else:
