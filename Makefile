@@ -40,5 +40,10 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m benchmarks.run_all
 
+# Regenerate the committed designs with the synthesis (about 20 s).
+designs: $(STAMP)
+	$(VENV)/bin/dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml
+	$(VENV)/bin/dob synth --config configs/synthesis/paper_implementable.yaml --save configs/designs/nlp_implementable.yaml
+
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache
