@@ -15,11 +15,12 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.vector import AutoresetMode
 
 import dob_env  # noqa: F401  (registers the envs)
-from dob_env.designs import L0_POLES, load_design
+from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
 from dob_env.envs import GAIN_ID
 from dob_env.envs.gain import ObserverGainTuningEnv
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
 from dob_env.envs.gain_vector import ObserverGainTuningVectorEnv
+from dob_env.envs.sb3 import make_sb3_vec_env
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
 from dob_env.scenarios import load_scenario
 from dob_env.simulation import simulate
@@ -56,7 +57,7 @@ def test_sb3_check_env_passes_with_warnings_as_errors():
         sb3_check_env(env, warn=True)
 
 
-def test_sb3_ppo_learns_a_few_steps_on_a_dummy_vec_env():
+def test_sb3_ppo_learns_a_few_steps_on_a_dummy_vec_env_of_single_envs():
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecCheckNan
 
@@ -182,7 +183,9 @@ def test_info_holds_the_exact_table1_metrics_of_the_chosen_gain(gain_map):
     env = _case2_env()
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.zeros(5))
-    expected = evaluate_gain(load_problem("configs/synthesis/paper_implementable.yaml"), info["L"])
+    expected = evaluate_gain(
+        load_problem(CONFIG_DIR / "synthesis" / "paper_implementable.yaml"), info["L"]
+    )
     for key, value in expected.as_dict().items():
         assert info[key] == value, key
     assert info["stable"] and info["max_re_eig"] <= -SIGMA
@@ -440,3 +443,32 @@ def test_rendering_without_matplotlib_raises_dependency_not_installed(monkeypatc
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     with pytest.raises(gym.error.DependencyNotInstalled, match="matplotlib"):
         env.render()
+
+
+@pytest.mark.parametrize("mode", ["SameStep", "NextStep"])
+def test_sb3_adapter_of_the_vector_env_equals_a_dummy_vec_env_of_single_envs(mode):
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    N, seed = 3, 21
+    adapter = make_sb3_vec_env(GAIN_ID, N, seed=seed, metrics=False, autoreset_mode=mode)
+    dummy = DummyVecEnv([lambda: gym.make(GAIN_ID, metrics=False)] * N)
+    dummy.seed(seed)
+    assert np.array_equal(adapter.reset(), dummy.reset())
+    for k in range(2):
+        acts = np.random.default_rng(k).uniform(-1, 1, (N, 5)).astype(np.float32)
+        o_a, r_a, d_a, i_a = adapter.step(acts)
+        o_d, r_d, d_d, i_d = dummy.step(acts)
+        assert np.array_equal(o_a, o_d) and np.array_equal(r_a, r_d) and d_a.all() and d_d.all()
+        for ia, id_ in zip(i_a, i_d, strict=True):
+            assert np.array_equal(ia["terminal_observation"], id_["terminal_observation"])
+            assert ia["rms_e"] == id_["rms_e"]
+            assert ia["TimeLimit.truncated"] is False
+
+
+def test_sb3_ppo_learns_a_few_steps_through_the_sb3_adapter():
+    from stable_baselines3 import PPO
+
+    venv = make_sb3_vec_env(GAIN_ID, 4, seed=0, metrics=False)
+    model = PPO("MlpPolicy", venv, n_steps=4, batch_size=16, n_epochs=1, seed=0, device="cpu")
+    model.learn(total_timesteps=16)
+    assert model.num_timesteps == 16

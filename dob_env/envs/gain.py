@@ -681,25 +681,32 @@ class ObserverGainTuningEnv(gym.Env):
 
     | Num | Observation | Unit | Min | Max |
     |-----|-------------|------|-----|-----|
-    | 0 | pendulum mass m | kg | 0 | inf |
-    | 1 | pendulum length l | m | 0 | inf |
-    | 2 | viscous friction b | N m s | 0 | inf |
-    | 3 | torsional stiffness k | N m | 0 | inf |
-    | 4 | nominal actuator slope K̄N | - | 0 | inf |
-    | 5 | slope uncertainty radius r_K | - | 0 | inf |
-    | 6 | internal-model frequency ω_w/2π (first resonant mode of the exo-system; 0 if none) | Hz | 0 | inf |
-    | 7 | reference amplitude A | rad | -inf | inf |
-    | 8 | reference frequency f | Hz | 0 | inf |
-    | 9 | sensor noise std | rad | 0 | inf |
-    | 10 | encoder quantization step | rad | 0 | inf |
-    | 11 | measurement delay | s | 0 | inf |
-    | 12 | *privileged*: true slope K_N | - | 0 | inf |
+    | 0 | pendulum mass m | kg | 0 | 100 |
+    | 1 | pendulum length l | m | 0 | 100 |
+    | 2 | viscous friction b | N m s | 0 | 100 |
+    | 3 | torsional stiffness k | N m | 0 | 1000 |
+    | 4 | nominal actuator slope K̄N | - | 0 | 100 |
+    | 5 | slope uncertainty radius r_K | - | 0 | 100 |
+    | 6 | internal-model frequency ω_w/2π (first resonant mode of the exo-system; 0 if none) | Hz | 0 | 500 |
+    | 7 | reference amplitude A | rad | -2π | 2π |
+    | 8 | reference frequency f | Hz | 0 | 500 |
+    | 9 | sensor noise std | rad | 0 | 1 |
+    | 10 | encoder quantization step | rad | 0 | 1 |
+    | 11 | measurement delay (delay_steps · dt) | s | 0 | 10 |
+    | 12 | *privileged*: true slope K_N | - | 0 | 100 |
     | 13 | *privileged*: backlash on (1) / off (0) | - | 0 | 1 |
-    | 14 | *privileged*: backlash edge Δ1 | - | -inf | inf |
-    | 15 | *privileged*: backlash edge Δ2 | - | -inf | inf |
-    | 16 | *privileged*: T_dist amplitude | N m | -inf | inf |
-    | 17 | *privileged*: T_dist frequency | Hz | 0 | inf |
-    | 18 | *privileged*: T_dist decay rate | 1/s | 0 | inf |
+    | 14 | *privileged*: backlash edge Δ1 | - | -100 | 100 |
+    | 15 | *privileged*: backlash edge Δ2 | - | -100 | 100 |
+    | 16 | *privileged*: T_dist amplitude | N m | -1000 | 1000 |
+    | 17 | *privileged*: T_dist frequency | Hz | 0 | 500 |
+    | 18 | *privileged*: T_dist decay rate | 1/s | 0 | 1000 |
+
+    Raw physical values (normalize them, e.g. with SB3's ``VecNormalize``). The bounds are
+    finite and generous; a scenario outside them is rejected at ``reset`` with its key
+    named. In the default distributions (``configs/scenarios/train.yaml``, ``test.yaml``)
+    the reference (7, 8), the noise level (9) and the delay (11) vary; the nominal model
+    and the internal model are fixed, and what the designer cannot know (K_N, backlash,
+    T_dist) varies behind them.
 
     The internal model is the designer's: with ``internal_model="scenario"`` (default) it is
     the scenario's ``exo`` section (the paper's 5 Hz model, while the training distribution
@@ -717,7 +724,8 @@ class ObserverGainTuningEnv(gym.Env):
     :data:`MAX_VIOLATION`. A diverged loop scores :math:`-`\\ ``divergence_penalty``
     (default 10, below any non-diverged :math:`-\\mathrm{RMS}(e)` since
     :math:`|e| \\le \\theta_{limit} + |A|` before divergence) minus the penalties. Range:
-    :math:`[-(10 + 3\\cdot 10^3 \\max c), 0]`; 0 is perfect tracking.
+    :math:`[-d - 10^3 (c_b + c_c + c_d), 0]` with :math:`d` = ``divergence_penalty``; 0 is
+    perfect tracking.
 
     ## Starting State
 
@@ -743,8 +751,8 @@ class ObserverGainTuningEnv(gym.Env):
     context) and, with ``metrics=True`` (default), every Table 1 quantity of L by exact
     norms (:meth:`dob_env.analysis.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
     ``max_abs_eig``, ``band_objective``, ``band_peak_hz``, ``cutoff_hz``, ``q_dc``,
-    ``stable``, ``feasible``. Those norms cost about 10 ms per episode, several times the
-    simulation itself in the batched env (see ``benchmarks/bench_env_gain.py``);
+    ``stable``, ``feasible``. Those norms cost about 5-7 ms per episode, several times the
+    simulation itself (about 0.8 ms per episode batched; ``benchmarks/bench_env_gain.py``);
     ``metrics=False`` keeps only ``max_re_eig``, ``max_abs_eig`` and ``stable`` (from the
     chosen poles, free) and forbids the (24b)/(24c) penalties.
 

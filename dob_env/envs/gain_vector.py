@@ -64,9 +64,9 @@ class ObserverGainTuningVectorEnv(VectorEnv):
         recorded, ``N x T x 14`` floats: for small N). ``"human"``: draws sub-env 0.
     **kwargs
         Everything else goes to :class:`~dob_env.envs.gain.GainTask` (``scenario``,
-        ``metrics``, penalties ...). With ``metrics=True`` (default) the exact Table 1 norms
-        (about 10 ms per env, serial) dominate a step; ``metrics=False`` leaves the batched
-        simulation.
+        ``metrics``, penalties ...). With ``metrics=True`` (default) the exact Table 1
+        norms (5-7 ms per env, serial, against about 0.8 ms of batched simulation)
+        dominate a step; ``metrics=False`` leaves the batched simulation.
 
     Examples
     --------
