@@ -24,12 +24,14 @@ from dob_env.observer import REALIZATION, AugmentedSystem
 from dob_env.plant import PendulumParams
 
 __all__ = [
+    "LAZY_METHODS",
     "METHODS",
     "PoleParametrization",
     "SolverOptions",
     "SynthesisProblem",
     "SynthesisResult",
     "SynthesisWarning",
+    "available_methods",
     "evaluate_gain",
     "initial_gain",
     "load_problem",
@@ -1175,6 +1177,35 @@ def _exchange(problem, loop, nlp: _GridNLP, run) -> dict:
 #: :class:`SynthesisResult` (built with :func:`make_result`).
 METHODS: dict[str, Callable[..., SynthesisResult]] = {"nlp": solve_nlp}
 
+#: Built-in methods living in their own modules, imported on first use.
+LAZY_METHODS: dict[str, str] = {
+    "sdp": "dob_env.synthesis_sdp:solve_sdp",
+    "nonsmooth": "dob_env.synthesis_nonsmooth:solve_nonsmooth",
+    "global": "dob_env.synthesis_global:solve_global",
+}
+
+
+def available_methods() -> list[str]:
+    """Names accepted by :func:`synthesize` (registered and built-in lazy ones)."""
+    return sorted(set(METHODS) | set(LAZY_METHODS))
+
+
+def _method(name: str) -> Callable[..., SynthesisResult]:
+    if name not in METHODS and name in LAZY_METHODS:
+        import importlib
+
+        module, func = LAZY_METHODS[name].split(":")
+        try:
+            METHODS[name] = getattr(importlib.import_module(module), func)
+        except (ModuleNotFoundError, AttributeError) as exc:
+            raise ConfigError("method", f"method {name!r} is not available: {exc}") from exc
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ConfigError(
+            "method", f"unknown method {name!r}; available: {available_methods()}"
+        ) from None
+
 
 def register_method(name: str, solver: Callable[..., SynthesisResult]) -> None:
     """Make ``solver`` available as ``synthesize(problem, method=name)``."""
@@ -1211,11 +1242,9 @@ def synthesize(
     if not isinstance(problem, SynthesisProblem):
         raise ConfigError("problem", f"expected a SynthesisProblem, got {type(problem).__name__}")
     try:
-        solver = METHODS[method]
-    except KeyError:
-        raise ConfigError(
-            "method", f"unknown method {method!r}; available: {sorted(METHODS)}"
-        ) from None
+        solver = _method(method)
+    except TypeError:
+        raise ConfigError("method", f"expected a method name, got {method!r}") from None
     res = solver(problem, progress=progress, **options)
     if not res.success:
         warnings.warn(

@@ -15,9 +15,9 @@ from dob_env.analysis import DesignMetrics
 from dob_env.designs import save_design
 from dob_env.errors import ConfigError
 from dob_env.synthesis import (
-    METHODS,
     SynthesisResult,
     SynthesisWarning,
+    available_methods,
     evaluate_gain,
     load_problem,
     loop_model,
@@ -47,7 +47,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--config", required=True, type=Path, help="synthesis problem YAML (configs/synthesis/)"
     )
     parser.add_argument(
-        "--method", default="nlp", help=f"synthesis method (available: {', '.join(METHODS)})"
+        "--method",
+        default="nlp",
+        help=f"synthesis method (available: {', '.join(available_methods())})",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--save", type=Path, help="write the design file (configs/designs/)")
