@@ -171,9 +171,9 @@ class ObserverGainTuningVectorEnv(VectorEnv):
         ``options`` may also hold the single env's ``scenario`` and ``set`` keys, applied
         to every sub-env reset here.
         """
-        options = {} if options is None else dict(options)
-        if not isinstance(options, Mapping):
+        if options is not None and not isinstance(options, Mapping):
             raise ConfigError("options", f"expected a mapping, got {options!r}")
+        options = {} if options is None else dict(options)
         mask = options.pop("reset_mask", None)
         self._seed(seed)
         if mask is None:
