@@ -183,6 +183,9 @@ class SB3VecEnvAdapter(VecEnv):
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         """Attribute of each env (via the vector env's ``get_attr`` when it has one)."""
         idx = list(self._get_indices(indices))
+        envs = getattr(self.venv, "envs", None)
+        if envs is not None:  # SyncVectorEnv: each env object
+            return [envs[i].get_wrapper_attr(attr_name) for i in idx]
         getter = getattr(self.venv, "get_attr", None)
         if callable(getter):
             values = getter(attr_name)
@@ -193,8 +196,13 @@ class SB3VecEnvAdapter(VecEnv):
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
         """Set an attribute of the envs ``indices`` (all, for a native vector env)."""
         idx = list(self._get_indices(indices))
+        envs = getattr(self.venv, "envs", None)
+        if envs is not None:  # SyncVectorEnv: each env object
+            for i in idx:
+                envs[i].set_wrapper_attr(attr_name, value)
+            return
         setter = getattr(self.venv, "set_attr", None)
-        if callable(setter):
+        if callable(setter):  # AsyncVectorEnv: one value per env
             if len(idx) == self.num_envs:
                 setter(attr_name, value)
             else:
