@@ -312,27 +312,26 @@ class ResidualSettings:
         """Pole :math:`e^{-2\\pi f_c \\Delta t_c}` of the difference filter."""
         return math.exp(-2.0 * math.pi * self.rate_filter_hz * self.control_dt)
 
-    def split_options(self, options, extra: tuple[str, ...] = ()):
-        """``(source, overrides, extras)`` of ``reset(options=...)`` (validated names).
+    def split_options(self, options) -> tuple[Scenario | ScenarioDistribution | None, dict]:
+        """``(source, overrides)`` of ``reset(options=...)``.
 
         ``options`` may hold ``"scenario"`` (a name, path or object, for this episode) and
-        scenario keys, dotted (``"plant.K_N": 1.2``) or nested (``"plant": {"K_N": 1.2}``).
+        scenario keys, dotted (``"plant.K_N": 1.2``) or nested (``"plant": {"K_N": 1.2}``);
+        the keys are validated when :meth:`episode_scenario` applies them.
         """
         if options is None:
-            return None, {}, {}
+            return None, {}
         if not isinstance(options, Mapping):
             raise ConfigError("options", f"expected a mapping, got {type(options).__name__}")
-        source, overrides, extras = None, {}, {}
+        source, overrides = None, {}
         for key, value in options.items():
             if key == _RESET_OPTION:
                 source = load_scenario_source(value)
-            elif key in extra:
-                extras[key] = value
             elif key == "dt" or (isinstance(key, str) and key.startswith("dt.")):
                 raise ConfigError("dt", "the physics step is fixed per env; pass physics_dt=...")
             else:
                 overrides[key] = value
-        return source, overrides, extras
+        return source, overrides
 
     def episode_scenario(self, rng, source=None, overrides=None) -> Scenario:
         """Draw (with ``rng``) or take the episode's scenario and apply the env settings.
@@ -623,7 +622,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         """Start an episode (see the class docstring for ``options``)."""
         super().reset(seed=seed)
         st = self.settings
-        source, overrides, _ = st.split_options(options)
+        source, overrides = st.split_options(options)
         s = st.episode_scenario(self.np_random, source, overrides)
         L = self._gains(s)
         if self._loop is None:

@@ -242,7 +242,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             seeds = list(seed)
         else:
             raise ConfigError("seed", f"expected None, an int or {N} seeds, got {seed!r}")
-        source, overrides, _ = self.settings.split_options(options)
+        source, overrides = self.settings.split_options(options)
         idx = self._ar if mask is None else np.flatnonzero(mask)
         for i in idx:
             if seeds[i] is not None or self._rngs[i] is None:
