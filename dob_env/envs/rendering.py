@@ -89,6 +89,7 @@ class PendulumRenderer:
         self._gfx = None
         self._screen = None
         self._clock = None
+        self._text = None
 
     def _init(self) -> None:
         pygame, gfx = _import_pygame()
@@ -100,6 +101,16 @@ class PendulumRenderer:
         else:
             self._screen = pygame.Surface((self.size, self.size))
         self._clock = pygame.time.Clock()
+
+    def _font(self):
+        """A small default font, or ``None`` if pygame has no font support."""
+        if self._text is None:
+            try:
+                self._pygame.font.init()
+                self._text = self._pygame.font.Font(None, 16)
+            except Exception:  # pragma: no cover - pygame built without SDL_ttf
+                self._text = False
+        return self._text or None
 
     def _bar(self, surf, y: int, value: float, scale: float, color) -> None:
         """Horizontal bar from the centre, length ``value/scale`` of half the width."""
@@ -163,6 +174,12 @@ class PendulumRenderer:
         self._bar(surf, base, frame.t_dist, 2.0, _DIST)
         self._bar(surf, base + 12, frame.w_hat, 5.0, _WHAT)
         self._bar(surf, base + 24, frame.residual, max(frame.residual_limit, 1e-12), _RESID)
+        font = self._font()
+        if font is not None:
+            for k, (text, color) in enumerate(
+                (("T_dist", _DIST), ("w_hat", _WHAT), ("residual", _RESID))
+            ):
+                surf.blit(font.render(text, True, color), (4, base - 3 + 12 * k))
         if frame.diverged:
             pygame.draw.rect(surf, _RED, (0, 0, n, n), 6)
         self._screen.blit(surf, (0, 0))
