@@ -65,13 +65,23 @@ def test_make_vec_builds_the_native_env_and_declares_its_autoreset_mode():
     assert same.metadata["autoreset_mode"] is AutoresetMode.SAME_STEP
 
 
-@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
-@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "parallel"])
-def test_vector_env_equals_sync_vector_env_of_single_envs(mode, parallel, monkeypatch):
+@pytest.mark.parametrize(
+    ("mode", "parallel", "extra"),
+    [
+        (AutoresetMode.NEXT_STEP, False, {}),
+        (AutoresetMode.NEXT_STEP, True, {}),
+        (AutoresetMode.SAME_STEP, False, {}),
+        (AutoresetMode.SAME_STEP, True, {}),
+        (AutoresetMode.NEXT_STEP, False, {"controller": "none", "privileged": True}),
+        (AutoresetMode.SAME_STEP, True, {"rate_estimate": "difference", "controller": "l0"}),
+    ],
+    ids=["next", "next-parallel", "same", "same-parallel", "next-nodob-priv", "same-diff-l0"],
+)
+def test_vector_env_equals_sync_vector_env_of_single_envs(mode, parallel, extra, monkeypatch):
     if parallel:  # the vector env on the parallel kernel, the single envs on the serial one
         monkeypatch.setattr(kernel, "PARALLEL_MIN_ENVS", 2)
     n = 5
-    native, sync = _native(n, mode), _sync(n, mode)
+    native, sync = _native(n, mode, **extra), _sync(n, mode, **extra)
     _assert_same(native.reset(seed=21), sync.reset(seed=21), "reset")
     rng = np.random.default_rng(0)
     ends = {"terminated": 0, "truncated": 0}
