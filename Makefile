@@ -44,6 +44,7 @@ bench: $(STAMP)
 designs: $(STAMP)
 	$(VENV)/bin/dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml
 	$(VENV)/bin/dob synth --config configs/synthesis/paper_implementable.yaml --save configs/designs/nlp_implementable.yaml
+	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust.yaml --save configs/designs/nlp_robust.yaml
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

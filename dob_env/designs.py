@@ -34,7 +34,7 @@ DESIGN_DIR = CONFIG_DIR / "designs"
 #: Observer poles of the paper's pole-placement gain L0 (§5); an input of the paper.
 L0_POLES = (-8.0, -12.0, -18.0, -24.0, -34.0)
 #: Named controllers of ``dob simulate --controller`` (besides a design file path).
-CONTROLLER_NAMES = ("none", "l0", "paper", "nlp", "nlp_implementable")
+CONTROLLER_NAMES = ("none", "l0", "paper", "nlp", "nlp_implementable", "nlp_robust")
 #: How to produce ``configs/designs/nlp.yaml`` when it is missing.
 NLP_HINT = "dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml"
 #: Keys a design file may hold.
@@ -168,7 +168,7 @@ def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.nda
         return None
     if key == "l0":
         return aug.place(L0_POLES)
-    if key in ("nlp", "nlp_implementable") and not (DESIGN_DIR / f"{key}.yaml").exists():
+    if key in ("nlp", "nlp_implementable", "nlp_robust") and not (DESIGN_DIR / f"{key}.yaml").exists():
         raise ConfigError(
             "controller",
             f"design 'nlp' not found ({DESIGN_DIR / 'nlp.yaml'}); create it with `{NLP_HINT}`",

@@ -70,10 +70,10 @@ def test_make_with_module_prefix_and_default_arguments():
     assert env.spec.max_episode_steps == 400
     obs, _ = env.reset(seed=0)
     assert obs.shape == (len(OBSERVATION_NAMES),) and obs.dtype == np.float32
-    # default: randomized training distribution (sensors on) and the implementable NLP design
+    # default: randomized training distribution (sensors on) and the sensor-robust NLP design
     s = env.unwrapped.scenario
     assert s.sensor.noise_std > 0 and s.sensor.quantization > 0
-    np.testing.assert_array_equal(env.unwrapped.gain, load_design("nlp_implementable"))
+    np.testing.assert_array_equal(env.unwrapped.gain, load_design("nlp_robust"))
 
 
 @pytest.mark.parametrize(

@@ -51,7 +51,7 @@ __all__ = [
 ]
 
 #: Default observer gain: our NLP design with the implementability bound on |λ|.
-DEFAULT_CONTROLLER = "nlp_implementable"
+DEFAULT_CONTROLLER = "nlp_robust"
 #: Choices of ``rate_estimate``.
 RATE_ESTIMATES = ("auto", "observer", "difference")
 #: Keys of ``info`` (reset and step), in order.
@@ -409,7 +409,10 @@ class BacklashPendulumResidualEnv(gym.Env):
     :math:`y_{ref} = A\\sin(2\\pi f t + \\varphi)` under a disturbance torque
     :math:`T_{dist}`, controlled by the paper's DOB-augmented loop: feedback linearization
     (32), lead compensator (33) and the disturbance observer (18) with gain ``controller``
-    (default: our NLP design with the implementability bound, ``nlp_implementable``). The
+    (default: our NLP design with the sensor-robust bound :math:`|\\lambda| \\le 2\\pi\\cdot 20`
+    rad/s, ``nlp_robust``; the 40 Hz ``nlp_implementable`` design diverges in some draws of
+    the sensor-realistic training and test distributions, see
+    ``configs/synthesis/paper_robust.yaml``). The
     agent adds a residual torque :math:`r` to that controller's output:
 
     :math:`v = -mgl\\sin(y)/\\bar K_N + u - \\hat w + r`, and the observer is driven by
@@ -517,8 +520,9 @@ class BacklashPendulumResidualEnv(gym.Env):
     - ``scenario``: scenario or distribution: a name in ``configs/scenarios/``
       (``case1``, ``case2``, ``train`` (default), ``test``), a path, or a ``Scenario`` /
       ``ScenarioDistribution``.
-    - ``controller``: observer gain: ``"nlp_implementable"`` (default), ``"paper"``,
-      ``"nlp"``, ``"l0"``, ``"none"`` (no DOB), a design file, or an array (``tf2ss``).
+    - ``controller``: observer gain: ``"nlp_robust"`` (default), ``"nlp_implementable"``,
+      ``"paper"``, ``"nlp"``, ``"l0"``, ``"none"`` (no DOB), a design file, or an array
+      (``tf2ss``).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (1.0 N m), ``e_scale``, ``action_cost``, ``action_rate_cost``,
       ``divergence_penalty``, ``theta_limit``.

@@ -1,0 +1,42 @@
+"""The env default design `nlp_robust` survives the sensor-realistic scenario distributions."""
+
+import numpy as np
+import pytest
+
+from dob_env.designs import load_design
+from dob_env.randomization import load_distribution
+from dob_env.simulation import simulate_batch
+from dob_env.synthesis import evaluate_gain, load_problem
+
+N_DRAWS = 128
+
+
+def _runs(dist: str, L):
+    rng = np.random.default_rng(0)
+    d = load_distribution(dist)
+    scenarios = [d.sample(rng) for _ in range(N_DRAWS)]
+    m = simulate_batch(scenarios, [L] * N_DRAWS, seed=0, record=False).metrics
+    return np.asarray(m.diverged), np.asarray(m.rms_e)
+
+
+def test_robust_design_is_feasible_for_the_printed_constraints():
+    problem = load_problem("configs/synthesis/paper_robust.yaml")
+    m = evaluate_gain(problem, load_design("nlp_robust"))
+    assert m.feasible
+    assert m.max_abs_eig <= problem.max_pole_magnitude * (1 + 1e-9)
+    assert m.band_objective < evaluate_gain(problem, load_design("paper")).band_objective
+
+
+@pytest.mark.parametrize("dist", ["train", "test"])
+def test_robust_design_never_diverges_and_tracks_at_least_as_well_as_the_paper(dist):
+    div, rms = _runs(dist, load_design("nlp_robust"))
+    div_p, rms_p = _runs(dist, load_design("paper"))
+    assert not div.any()
+    assert not div_p.any()
+    assert np.median(rms) <= np.median(rms_p)
+
+
+def test_the_40hz_bound_design_diverges_with_realistic_sensors():
+    # Why the envs do not default to nlp_implementable: delay + quantization + noise.
+    div, _ = _runs("test", load_design("nlp_implementable"))
+    assert div.any()
