@@ -1,4 +1,8 @@
-"""``dob synth``: solve the observer-gain synthesis (24)/(38) of a problem config."""
+"""``dob synth``: solve the observer-gain synthesis (24)/(38) of a problem config.
+
+``--method all`` runs every synthesis method and prints Table 1 with a column per method,
+beside the paper's three columns when the config is the paper's problem.
+"""
 
 from __future__ import annotations
 
@@ -23,8 +27,25 @@ from dob_env.synthesis import (
     loop_model,
     synthesize,
 )
+from dob_env.synthesis_compare import (
+    check_necessary_conditions,
+    compare_methods,
+    format_table1,
+    paper_columns,
+    runnable_methods,
+    table1_rows,
+)
 
-__all__ = ["HELP", "add_arguments", "plot_result", "result_json", "run"]
+__all__ = [
+    "HELP",
+    "add_arguments",
+    "all_json",
+    "parse_method_options",
+    "plot_methods",
+    "plot_result",
+    "result_json",
+    "run",
+]
 
 HELP = "Synthesize the DOB observer gain L by the constrained H-inf problem (24)/(38)."
 
@@ -49,7 +70,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method",
         default="nlp",
-        help=f"synthesis method (available: {', '.join(available_methods())})",
+        help=f"synthesis method (available: {', '.join(available_methods())}), or 'all' "
+        "for Table 1 with a column per method",
+    )
+    parser.add_argument(
+        "--option",
+        dest="method_options",
+        action="append",
+        default=[],
+        metavar="METHOD.KEY=VALUE",
+        help="option of one method, e.g. --option global.runs=2 or --option nonsmooth.starts=4 "
+        "(repeatable; nlp takes its options from the config: --set solver.KEY=VALUE)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.add_argument("--save", type=Path, help="write the design file (configs/designs/)")
@@ -163,30 +194,174 @@ def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
     return [path, bode]
 
 
+def parse_method_options(items, methods) -> dict[str, dict]:
+    """``["global.runs=2", ...]`` -> ``{"global": {"runs": 2}}`` (values parsed as YAML).
+
+    Raises
+    ------
+    ConfigError
+        For a malformed item, a method not in ``methods``, or an ``nlp`` option (``nlp``
+        reads its options from the config's ``solver`` section).
+    """
+    import yaml
+
+    out: dict[str, dict] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        method, dot, name = key.partition(".")
+        if not sep or not dot or not method or not name:
+            raise ConfigError("--option", f"expected METHOD.KEY=VALUE, got {item!r}")
+        if method not in methods:
+            raise ConfigError(
+                "--option", f"method {method!r} is not run here (runs: {list(methods)})"
+            )
+        if method == "nlp":
+            raise ConfigError(
+                "--option", "nlp takes its options from the config: --set solver.KEY=VALUE"
+            )
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError as exc:
+            raise ConfigError("--option", f"cannot parse the value of {key}: {text!r}") from exc
+        out.setdefault(method, {})[name] = value
+    return out
+
+
+def all_json(results, skipped: dict[str, str], rows, paper) -> dict:
+    """The JSON object ``dob synth --method all --json`` prints."""
+    clean_rows = [
+        {
+            **r,
+            "ours": {k: _finite_or_none(v) for k, v in r["ours"].items()},
+        }
+        for r in rows
+    ]
+    return {
+        "method": "all",
+        "methods": [r.method for r in results],
+        "results": {r.method: result_json(r) for r in results},
+        "skipped": dict(skipped),
+        "table1": clean_rows,
+        "paper": paper,
+    }
+
+
+def plot_methods(results, path: Path) -> list[Path]:
+    """Objective history of every method on one figure (cf. Fig. 5)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for res in results:
+        obj = np.asarray(res.history.get("objective", []), dtype=float)
+        if obj.size:
+            ax.semilogy(np.arange(obj.size), obj, "-", label=res.method)
+    ax.set_xlabel("iteration (each method's own)")
+    ax.set_ylabel("band objective (38)")
+    ax.set_title("Evolution of the objective per method (cf. Fig. 5)")
+    ax.legend()
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return [path]
+
+
+def _run_all(args, problem, progress: bool) -> int:
+    """``--method all``: every method, Table 1; exit 0 if at least one design is feasible."""
+    check_necessary_conditions(problem)
+    names, skipped = runnable_methods()
+    options = parse_method_options(args.method_options, names)
+    notes: dict[str, str] = {}
+    results = compare_methods(problem, names, progress, options=options, notes=notes)
+    skipped = {**skipped, **notes}
+    paper = paper_columns(problem)
+    rows = table1_rows(results, paper)
+    feasible = [r for r in results if r.feasible]
+    best = min(feasible, key=lambda r: r.objective) if feasible else None
+    if best is not None and args.save is not None:
+        _save(
+            args,
+            problem,
+            best,
+            f"dob synth --config {args.config} --method all (best: {best.method})",
+        )
+    written = []
+    if args.plot is not None:
+        try:
+            written = plot_methods(results, args.plot)
+        except OSError as exc:
+            raise ConfigError("--plot", f"cannot write {args.plot}: {exc.strerror}") from exc
+    if args.json:
+        print(json.dumps(all_json(results, skipped, rows, paper)))
+    else:
+        title = f"Table 1, every method: {args.config}"
+        if paper is not None and problem.max_pole_magnitude is not None:
+            title += (
+                f" (|lambda| <= {problem.max_pole_magnitude:.4g} rad/s here; the paper's "
+                "columns solve the problem without that bound)"
+            )
+        print(format_table1(rows, title=title))
+        print()
+        for r in results:
+            print(f"  {r.method}: {r.message}")
+        for name, why in skipped.items():
+            print(f"  {name}: skipped, {why}")
+        if paper is not None:
+            print("  paper columns: printed values (configs/paper_values.yaml), comparison only")
+        if best is not None:
+            print(
+                f"  best: {best.method}, L (tf2ss) = ["
+                + ", ".join(f"{v:.8g}" for v in best.L)
+                + "]"
+            )
+        for p in ([args.save] if args.save and best is not None else []) + written:
+            print(f"  wrote {p}")
+    if best is None:
+        sys.stderr.write(
+            "dob synth: warning: no method found a design feasible by the exact norms\n"
+        )
+        return 1
+    return 0
+
+
+def _save(args, problem, res: SynthesisResult, source: str) -> None:
+    if args.overrides:
+        source += "".join(f" --set {o}" for o in args.overrides)
+    try:
+        save_design(
+            args.save,
+            res.L,
+            source=source,
+            problem=problem.as_dict(),
+            metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
+            notes=str(res.message),
+        )
+    except OSError as exc:
+        raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run ``dob synth``; exit status 0 if the design is feasible, 1 if not."""
+    """Run ``dob synth``; exit status 0 if the design is feasible, 1 if not.
+
+    With ``--method all``: 0 if at least one method's design is feasible, 1 if none is.
+    """
     problem = load_problem(args.config, args.overrides)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
+    if args.method == "all":
+        return _run_all(args, problem, progress)
+    options = parse_method_options(args.method_options, [args.method])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SynthesisWarning)  # reported below, in one line
-        res = synthesize(problem, args.method, progress=progress)
+        res = synthesize(problem, args.method, progress=progress, **options.get(args.method, {}))
     if not res.success:
         sys.stderr.write(f"dob synth: warning: {res.message}\n")
     if args.save is not None:
-        source = f"dob synth --config {args.config} --method {args.method}"
-        if args.overrides:
-            source += "".join(f" --set {o}" for o in args.overrides)
-        try:
-            save_design(
-                args.save,
-                res.L,
-                source=source,
-                problem=problem.as_dict(),
-                metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
-                notes=str(res.message),
-            )
-        except OSError as exc:
-            raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
+        _save(args, problem, res, f"dob synth --config {args.config} --method {args.method}")
     written = []
     if args.plot is not None:
         try:

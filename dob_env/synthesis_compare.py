@@ -1,0 +1,380 @@
+"""Every synthesis method on one problem: Table 1 with a column per method, and the trade-off.
+
+``compare_methods`` runs the methods of :func:`dob_env.synthesis.synthesize` on one problem;
+``table1_rows`` / ``format_table1`` lay their results out as Table 1 of the paper, beside the
+paper's three printed columns when the problem is the paper's; ``tradeoff_curve`` sweeps the
+implementability bound on the observer poles.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from dob_env.errors import ConfigError, DobEnvError
+from dob_env.hinf import is_stable
+
+__all__ = [
+    "ALL_METHODS",
+    "MethodSkippedWarning",
+    "check_necessary_conditions",
+    "compare_methods",
+    "format_table1",
+    "is_paper_problem",
+    "paper_columns",
+    "runnable_methods",
+    "table1_rows",
+    "tradeoff_curve",
+]
+
+#: Methods of ``--method all``, in column order.
+ALL_METHODS: tuple[str, ...] = ("nlp", "sdp", "nonsmooth", "global")
+
+#: The paper's columns of Table 1 (keys of ``configs/paper_values.yaml``).
+_PAPER_COLUMNS = (
+    ("paper NLP", "table1"),
+    ("paper SDP", "table1_sdp"),
+    ("paper hinfstruct", "table1_nonsmooth"),
+)
+
+
+class MethodSkippedWarning(UserWarning):
+    """A method of the comparison is not installed or failed; the others still ran."""
+
+
+def check_necessary_conditions(problem) -> None:
+    """Raise :class:`ConfigError` when no observer gain can satisfy (24b)-(24c).
+
+    Two bounds hold for every stabilizing ``L``, whatever the method:
+
+    * :math:`Q` is strictly proper, so :math:`1 - Q(j\\omega) \\to 1` and
+      :math:`\\|W_p(1 - Q)\\|_\\infty \\ge |W_p(j\\infty)|`: (24c) needs
+      :math:`\\gamma \\ge |W_p(j\\infty)|`;
+    * :math:`Q(0) = 1` (Theorem 1), so :math:`T(0) = 1` and
+      :math:`\\|W_u T\\|_\\infty \\ge W_u`: (24b) needs :math:`W_u = r_K/\\bar K_N < 1`;
+
+    and :math:`T` is stable only if :math:`K` stabilizes :math:`P_n`.
+
+    Parameters
+    ----------
+    problem : SynthesisProblem
+        The problem (24)/(38).
+
+    Raises
+    ------
+    ConfigError
+        Naming the field that makes the problem infeasible (``gamma``, ``plant.r_K`` or
+        ``controller``) and the bound.
+    """
+    from dob_env.synthesis import loop_model
+
+    loop = loop_model(problem)
+    if not is_stable(loop.S0):
+        raise ConfigError(
+            "controller", "K(s) does not stabilize P_n: T is unstable for every observer gain"
+        )
+    wp_inf = float(np.abs(np.asarray(loop.Wp.D, dtype=float)[0, 0]))
+    if problem.gamma < wp_inf:
+        raise ConfigError(
+            "gamma",
+            f"infeasible: every gain has ||Wp(1-Q)||_inf >= |Wp(j inf)| = {wp_inf:.6g} "
+            f"(Q is strictly proper, 1 - Q -> 1), but gamma = {problem.gamma:g}",
+        )
+    if loop.Wu >= 1.0:
+        raise ConfigError(
+            "plant.r_K",
+            f"infeasible: every gain has ||Wu T||_inf >= Wu = r_K/K_N_nominal = {loop.Wu:.6g} "
+            "(T(0) = 1 since Q(0) = 1), so (24b) < 1 cannot hold",
+        )
+
+
+# --------------------------------------------------------------------------- running
+
+
+def runnable_methods(methods: Sequence[str] | None = None) -> tuple[list[str], dict[str, str]]:
+    """Split ``methods`` (default :data:`ALL_METHODS`) into importable ones and skipped ones.
+
+    Returns ``(names, skipped)`` where ``skipped`` maps a name to the reason (e.g. the
+    module of a built-in lazy method is not installed yet).
+
+    Raises
+    ------
+    ConfigError
+        For a name that is no method at all.
+    """
+    from dob_env.synthesis import LAZY_METHODS, METHODS, available_methods
+
+    names = list(ALL_METHODS if methods is None else methods)
+    ok, skipped = [], {}
+    for name in names:
+        if name in METHODS:
+            ok.append(name)
+        elif name in LAZY_METHODS:
+            module, func = LAZY_METHODS[name].split(":")
+            try:
+                getattr(importlib.import_module(module), func)
+            except ModuleNotFoundError as exc:
+                skipped[name] = f"not available ({exc.name} is not installed)"
+                continue
+            except (ImportError, AttributeError) as exc:
+                skipped[name] = f"not available ({exc})"
+                continue
+            ok.append(name)
+        else:
+            raise ConfigError(
+                "method", f"unknown method {name!r}; available: {available_methods()}"
+            )
+    return ok, skipped
+
+
+def compare_methods(
+    problem,
+    methods: Sequence[str] | None = None,
+    progress: bool = False,
+    *,
+    options: dict[str, dict] | None = None,
+    notes: dict[str, str] | None = None,
+) -> list:
+    """Run each synthesis method on ``problem``; one :class:`SynthesisResult` per method run.
+
+    Parameters
+    ----------
+    problem : SynthesisProblem
+        The problem (24)/(38).
+    methods : sequence of str, optional
+        Method names, default :data:`ALL_METHODS`. A built-in method whose module is not
+        importable (``sdp`` before it lands) is skipped with a note.
+    progress : bool
+        Progress bars (stderr).
+    options : dict, optional
+        Per-method keyword options, e.g. ``{"global": {"runs": 2}}``.
+    notes : dict, optional
+        Receives ``method -> reason`` for every skipped or failed method; without it each
+        becomes a :class:`MethodSkippedWarning`.
+
+    Returns
+    -------
+    list of SynthesisResult
+        In the order of ``methods``, skipped ones left out. Infeasible results are kept
+        (their ``message`` says which constraint fails).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown method, or a problem that no gain can satisfy
+        (:func:`check_necessary_conditions`).
+    """
+    from dob_env.synthesis import SynthesisWarning, synthesize
+
+    check_necessary_conditions(problem)
+    names, skipped = runnable_methods(methods)
+    options = options or {}
+    reject = set(options) - set(names) - set(skipped)
+    if reject:
+        raise ConfigError("options", f"options given for methods not compared: {sorted(reject)}")
+    results = []
+    for name in names:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SynthesisWarning)
+            try:
+                results.append(
+                    synthesize(problem, name, progress=progress, **options.get(name, {}))
+                )
+            except DobEnvError as exc:
+                skipped[name] = f"failed: {exc}"
+    for name, why in skipped.items():
+        if notes is not None:
+            notes[name] = why
+        else:
+            warnings.warn(f"method {name}: {why}", MethodSkippedWarning, stacklevel=2)
+    return results
+
+
+# --------------------------------------------------------------------------- Table 1
+
+#: Rows of the comparison: label, key (metrics field or result attribute).
+_ROWS = (
+    ("||Wu T||_inf      (24b) < 1", "wu_t"),
+    ("||Wp(1-Q)||_inf   (24c) <= gamma", "wp_s"),
+    ("max Re lambda     (24d) <= -sigma_S", "max_re_eig"),
+    ("band objective    (38)", "band_objective"),
+    ("max |lambda| [rad/s]", "max_abs_eig"),
+    ("feasible (exact norms)", "feasible"),
+    ("wall time [s]", "seconds"),
+    ("iterations", "iterations"),
+)
+
+
+def is_paper_problem(problem) -> bool:
+    """Whether ``problem`` is §5.1's problem (solver options and pole bound aside)."""
+    from dob_env.synthesis import SynthesisProblem
+
+    ref = SynthesisProblem(solver=problem.solver, max_pole_magnitude=problem.max_pole_magnitude)
+    return problem == ref
+
+
+def paper_columns(problem, path: str | Path | None = None) -> dict[str, dict] | None:
+    """The paper's three Table 1 columns, or ``None`` when ``problem`` is not the paper's.
+
+    Read from ``configs/paper_values.yaml`` (``table1``, ``table1_sdp``,
+    ``table1_nonsmooth``, and the printed objective 0.36 for the NLP column): printed
+    numbers, for comparison only; nothing is computed from them.
+    """
+    if not is_paper_problem(problem):
+        return None
+    if path is None:
+        from dob_env.designs import CONFIG_DIR
+
+        path = CONFIG_DIR / "paper_values.yaml"
+    with open(path, encoding="utf-8") as fh:
+        values = yaml.safe_load(fh)
+    out = {}
+    for label, key in _PAPER_COLUMNS:
+        col = dict(values.get(key, {}))
+        if key == "table1" and "objective" in values:
+            col["band_objective"] = values["objective"]
+        out[label] = col
+    return out
+
+
+def table1_rows(results: Sequence, paper: dict[str, dict] | None = None) -> list[dict]:
+    """Table 1 as rows: one column per result (by method) and, optionally, the paper's.
+
+    Parameters
+    ----------
+    results : sequence of SynthesisResult
+        E.g. from :func:`compare_methods`.
+    paper : dict, optional
+        Paper columns from :func:`paper_columns`.
+
+    Returns
+    -------
+    list of dict
+        ``{"quantity": label, "key": key, "ours": {method: value}, "paper": {column:
+        value or None}}`` per row: the exact norms (24b), (24c), (24d), the band objective
+        (38), the observer bandwidth, feasibility, wall time and iterations.
+    """
+    rows = []
+    for label, key in _ROWS:
+        ours = {}
+        for res in results:
+            if key in ("seconds", "iterations"):
+                v = res[key]
+            elif key == "feasible":
+                v = bool(res.feasible)
+            else:
+                v = getattr(res.metrics, key)
+            ours[res.method] = v
+        row = {"quantity": label, "key": key, "ours": ours, "paper": {}}
+        for col, vals in (paper or {}).items():
+            row["paper"][col] = vals.get(key)
+        rows.append(row)
+    return rows
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool | np.bool_):
+        return "yes" if v else "NO"
+    if isinstance(v, int | np.integer):
+        return str(int(v))
+    if isinstance(v, float) and not math.isfinite(v):
+        return str(v)
+    return f"{v:.4g}"
+
+
+def format_table1(rows: Sequence[dict], *, title: str = "") -> str:
+    """Plain-text Table 1 from :func:`table1_rows` (our columns, then the paper's)."""
+    if not rows:
+        return title
+    ours = list(rows[0]["ours"])
+    paper = list(rows[0]["paper"])
+    head = [f"{m} (ours)" for m in ours] + paper
+    w0 = max(len(r["quantity"]) for r in rows) + 2
+    widths = [max(12, len(h) + 2) for h in head]
+    lines = [title] if title else []
+    lines.append(" " * w0 + "".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
+    for r in rows:
+        cells = [_cell(r["ours"][m]) for m in ours] + [_cell(r["paper"][c]) for c in paper]
+        lines.append(
+            r["quantity"].ljust(w0)
+            + "".join(c.rjust(w) for c, w in zip(cells, widths, strict=True))
+        )
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- trade-off
+
+
+def tradeoff_curve(
+    problem,
+    bounds: Sequence[float | None],
+    *,
+    method: str = "nlp",
+    dt: float = 1e-3,
+    progress: bool = False,
+    **options,
+) -> list[dict]:
+    """Objective against the implementability bound :math:`|\\lambda| \\le R` on the poles.
+
+    Parameters
+    ----------
+    problem : SynthesisProblem
+        Base problem; its ``max_pole_magnitude`` is replaced by each bound.
+    bounds : sequence of float or None
+        Bounds [rad/s]; ``None`` is the unbounded problem (numerical safeguard only).
+    method : str
+        Synthesis method for each point.
+    dt : float
+        Sample time [s] of the implementation check
+        (:func:`dob_env.synthesis.sampled_spectral_radius`, worst over the slope range).
+    progress : bool
+        Progress bar over the bounds.
+    **options
+        Passed to the method.
+
+    Returns
+    -------
+    list of dict
+        Per bound: ``bound``, ``objective``, ``wu_t``, ``wp_s``, ``max_abs_eig``,
+        ``feasible``, ``spectral_radius`` (``< 1``: the ``1/dt`` Hz sampled loop is
+        stable for every slope), ``seconds``, ``L``.
+    """
+    from dob_env.synthesis import SynthesisWarning, sampled_spectral_radius, synthesize
+
+    rows = []
+    it = list(bounds)
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(it, desc=f"trade-off ({method})", unit="bound", leave=False)
+    for b in it:
+        p = dataclasses.replace(problem, max_pole_magnitude=None if b is None else float(b))
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SynthesisWarning)
+            res = synthesize(p, method, **options)
+        m = res.metrics
+        rows.append(
+            {
+                "bound": None if b is None else float(b),
+                "objective": float(res.objective),
+                "wu_t": float(m.wu_t),
+                "wp_s": float(m.wp_s),
+                "max_abs_eig": float(m.max_abs_eig),
+                "feasible": bool(res.feasible),
+                "spectral_radius": float(sampled_spectral_radius(p, res.L, dt)),
+                "seconds": time.perf_counter() - t0,
+                "L": [float(v) for v in res.L],
+            }
+        )
+    return rows
