@@ -135,6 +135,32 @@ def runnable_methods(methods: Sequence[str] | None = None) -> tuple[list[str], d
     return ok, skipped
 
 
+#: Option classes (``from_options`` validators) of the built-in methods, checked before any
+#: method runs so that a typo is an error, not a failed column.
+_OPTION_CLASSES = {
+    "nonsmooth": "dob_env.synthesis_nonsmooth:NonsmoothOptions",
+    "global": "dob_env.synthesis_global:GlobalOptions",
+    "sdp": "dob_env.synthesis_sdp:SDPOptions",
+}
+
+
+def _validate_options(name: str, opts: dict) -> None:
+    """Raise the method's own :class:`ConfigError` for a bad option, before running."""
+    if name == "nlp" and opts:
+        raise ConfigError(
+            "options", "nlp takes its options from the problem's solver section (solver.KEY)"
+        )
+    target = _OPTION_CLASSES.get(name)
+    if target is None:
+        return
+    module, cls = target.split(":")
+    try:
+        validator = getattr(importlib.import_module(module), cls).from_options
+    except (ImportError, AttributeError):
+        return  # the method validates when it runs
+    validator(dict(opts))
+
+
 def compare_methods(
     problem,
     methods: Sequence[str] | None = None,
@@ -155,7 +181,8 @@ def compare_methods(
     progress : bool
         Progress bars (stderr).
     options : dict, optional
-        Per-method keyword options, e.g. ``{"global": {"runs": 2}}``.
+        Per-method keyword options, e.g. ``{"global": {"runs": 2}}``, validated before
+        any method runs.
     notes : dict, optional
         Receives ``method -> reason`` for every skipped or failed method; without it each
         becomes a :class:`MethodSkippedWarning`.
@@ -169,8 +196,9 @@ def compare_methods(
     Raises
     ------
     ConfigError
-        For an unknown method, or a problem that no gain can satisfy
-        (:func:`check_necessary_conditions`).
+        For an unknown method or option, or a problem that no gain can satisfy
+        (:func:`check_necessary_conditions`). A method that raises one of dob-env's errors
+        while running is reported as failed (in ``notes``) and the others still run.
     """
     from dob_env.synthesis import SynthesisWarning, synthesize
 
@@ -180,6 +208,9 @@ def compare_methods(
     reject = set(options) - set(names) - set(skipped)
     if reject:
         raise ConfigError("options", f"options given for methods not compared: {sorted(reject)}")
+    for name, opts in options.items():
+        if name in names:
+            _validate_options(name, opts)
     results = []
     for name in names:
         with warnings.catch_warnings():

@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from scipy.optimize import minimize
@@ -77,7 +77,11 @@ class NonsmoothOptions:
         Phase I (minimizing the largest constraint violation) stops once every constraint
         holds with this margin (log units).
     max_evaluations : int
-        Budget of exact evaluations (function and gradient) per start.
+        Budget of exact evaluations (function and gradient) of phases I and II per local
+        run; gradient sampling adds at most ``sampling_iterations * (2n + 41)``.
+    screen_evaluations : int
+        With several starts, each gets this budget first (no gradient sampling); only the
+        best then runs with ``max_evaluations``.
     """
 
     starts: int = 1
@@ -93,9 +97,10 @@ class NonsmoothOptions:
     max_penalty: float = 1e5
     restore_margin: float = 0.05
     max_evaluations: int = 1500
+    screen_evaluations: int = 250
 
     def __post_init__(self) -> None:
-        for name in ("starts", "max_iterations", "max_evaluations"):
+        for name in ("starts", "max_iterations", "max_evaluations", "screen_evaluations"):
             _check_int(name, getattr(self, name), 1)
         for name in ("seed", "restarts", "sampling_iterations"):
             _check_int(name, getattr(self, name), 0)
@@ -219,7 +224,7 @@ class NonsmoothModel:
         self._nlp = _GridNLP(
             problem, self.loop, self.pmap, self.param, FrequencyGrid(self.loop, np.ones(1))
         )
-        self.log_wut_max = math.log(1.0 - 0.5 * opt.wu_t_margin)
+        self.log_wut_max = math.log(1.0 - opt.wu_t_margin)
         self.log_gamma = math.log(problem.gamma)
         self.evaluations = 0
         self._cache: dict[bytes, ExactPoint | None] = {}
@@ -633,8 +638,10 @@ def _local(model: NonsmoothModel, x0: np.ndarray, opt: NonsmoothOptions, rng) ->
     def over_budget() -> bool:
         return model.evaluations - budget0 >= opt.max_evaluations
 
-    # Phase I: drive the largest constraint value below -restore_margin.
+    # Phase I: drive the largest constraint value below -min(restore_margin, violation):
+    # far inside from a bad start, just inside from a nearly feasible one (a polish).
     if pt.violation > 0:
+        target = -min(opt.restore_margin, pt.violation)
         fun = model.penalized(None)
         for _ in range(opt.restarts + 1):
             run = nonsmooth_bfgs(
@@ -642,13 +649,13 @@ def _local(model: NonsmoothModel, x0: np.ndarray, opt: NonsmoothOptions, rng) ->
                 y,
                 max_iter=opt.max_iterations,
                 tol=opt.tol,
-                target=-opt.restore_margin,
+                target=target,
                 callback=tracker.see,
                 stop_when=over_budget,
             )
             nit += run.nit
             y = run.y
-            if run.f <= -opt.restore_margin or run.nit == 0 or over_budget():
+            if run.f <= target or run.nit == 0 or over_budget():
                 break
         if run.f > 0:
             notes.append(
@@ -800,6 +807,14 @@ def refine_nonsmooth(
         return _solve(model, opt, [("x0", model.start(L))], progress=progress, t0=t0)
 
 
+def _rank(run: dict) -> tuple[bool, float]:
+    """Sort key of a run: feasible first, then by band objective (or by violation)."""
+    tr = run["tracker"]
+    if tr.best is not None:
+        return (False, tr.best.band)
+    return (True, math.inf if tr.least is None else tr.least.violation)
+
+
 def _solve(model: NonsmoothModel, opt: NonsmoothOptions, starts, *, progress: bool, t0: float):
     problem, loop = model.problem, model.loop
     iterator = starts
@@ -809,9 +824,12 @@ def _solve(model: NonsmoothModel, opt: NonsmoothOptions, starts, *, progress: bo
 
         bar = tqdm(starts, desc="dob synth (nonsmooth)", unit="start", leave=False)
         iterator = bar
+    screen = opt
+    if len(starts) > 1:
+        screen = replace(opt, max_evaluations=opt.screen_evaluations, sampling_iterations=0)
     runs = []
     for name, xs in iterator:
-        out = _local(model, xs, opt, np.random.default_rng([opt.seed, len(runs)]))
+        out = _local(model, xs, screen, np.random.default_rng([opt.seed, len(runs)]))
         out["name"] = name
         runs.append(out)
         if bar is not None:
@@ -819,6 +837,22 @@ def _solve(model: NonsmoothModel, opt: NonsmoothOptions, starts, *, progress: bo
             bar.set_postfix(best=f"{min(ok):.4g}" if ok else "none")
     if bar is not None:
         bar.close()
+    if len(starts) > 1:
+        # Screened: finish the most promising start with the full budget.
+        lead = min(runs, key=_rank)
+        pt0 = lead["tracker"].best or lead["tracker"].least
+        if pt0 is not None:
+            out = _local(model, pt0.x, opt, np.random.default_rng([opt.seed, len(runs)]))
+            out["name"] = lead["name"]
+            out["nit"] += lead["nit"]
+            hist = lead["tracker"].history
+            for key in hist:
+                hist[key].extend(out["tracker"].history[key])
+            out["tracker"].history = hist
+            out["notes"] = [
+                f"screened {len(starts)} starts with {opt.screen_evaluations} evaluations each"
+            ] + out["notes"]
+            runs.append(out)
     feasible = [r for r in runs if r["tracker"].best is not None]
     total_nit = sum(r["nit"] for r in runs)
     if feasible:
