@@ -96,8 +96,8 @@ class NonsmoothOptions:
     penalty_growth: float = 10.0
     max_penalty: float = 1e5
     restore_margin: float = 0.05
-    max_evaluations: int = 1500
-    screen_evaluations: int = 250
+    max_evaluations: int = 800
+    screen_evaluations: int = 150
 
     def __post_init__(self) -> None:
         for name in ("starts", "max_iterations", "max_evaluations", "screen_evaluations"):
