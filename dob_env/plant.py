@@ -105,9 +105,27 @@ class PendulumParams:
         ndarray
             :math:`\\ddot\\theta`.
         """
-        return (
-            self.mgl * np.sin(theta) - self.b * omega - self.k * theta + torque + t_dist
-        ) / self.J
+        return self.dynamics_sin(np.sin(theta), theta, omega, torque, t_dist)
+
+    def dynamics_sin(self, sin_theta, theta, omega, torque, t_dist=0.0):
+        """Angular acceleration of (25) given :math:`\\sin\\theta` (the formula of :meth:`dynamics`).
+
+        :meth:`dynamics` is this with ``sin_theta = np.sin(theta)``; the simulation kernel
+        calls it with a sine it obtains more cheaply (:mod:`dob_env.kernel`).
+
+        Parameters
+        ----------
+        sin_theta : float or ndarray
+            :math:`\\sin\\theta`.
+        theta, omega, torque, t_dist : float or ndarray
+            As in :meth:`dynamics`.
+
+        Returns
+        -------
+        ndarray
+            :math:`\\ddot\\theta`.
+        """
+        return (self.mgl * sin_theta - self.b * omega - self.k * theta + torque + t_dist) / self.J
 
 
 def nominal_realization(params: PendulumParams) -> ct.StateSpace:

@@ -218,6 +218,13 @@ def _params_row(s: Scenario) -> np.ndarray:
         "theta_limit": s.theta_limit,
         "dt": s.dt,
     }
+    # rotation factors of the carried phasors (dob_env.kernel): e^{i w_r dt} for the
+    # reference, e^{(-sigma + i w) dt/2} for T_dist; the feedback-linearization gain
+    ref_rot = np.exp(1j * s.reference.omega * s.dt)
+    dist_rot = np.exp(complex(-s.disturbance.damping, s.disturbance.omega) * (0.5 * s.dt))
+    values["ref_rot_re"], values["ref_rot_im"] = ref_rot.real, ref_rot.imag
+    values["dist_rot_re"], values["dist_rot_im"] = dist_rot.real, dist_rot.imag
+    values["fl_gain"] = feedback_linearization(0.5 * np.pi, p)
     return np.array([values[name] for name in PARAMS], dtype=float)
 
 
@@ -447,7 +454,7 @@ class ClosedLoop:
         self._gains: list[np.ndarray | None] = [None] * N
         for i, (s, L) in enumerate(zip(scenarios, gl, strict=True)):
             self.set_env(i, s, L)
-        self._scratch = np.zeros((N, self._n_ctrl + self._n_obs + 1))
+        self._scratch = np.zeros(_k.scratch_shape(N, self._n_ctrl, self._n_obs))
         self._zero_r = np.zeros(N)
         self._zero_noise: dict[int, np.ndarray] = {}
         self._no_traj: dict[int, np.ndarray] = {}
@@ -617,6 +624,13 @@ class ClosedLoop:
         )
         if self._n_buf:
             x[:, -self._n_buf :] = th0[:, None]
+        # carried transcendentals at t = 0 (the kernel recomputes them there anyway)
+        x[:, _k.S_SIN] = np.sin(th0)
+        x[:, _k.S_COS] = np.cos(th0)
+        x[:, _k.S_RRE] = np.cos(p[:, _k.P_RP])
+        x[:, _k.S_RIM] = np.sin(p[:, _k.P_RP])
+        x[:, _k.S_DRE] = p[:, _k.P_DA] * np.cos(p[:, _k.P_DP])
+        x[:, _k.S_DIM] = p[:, _k.P_DA] * np.sin(p[:, _k.P_DP])
         state.x[idx] = x
         sig = np.zeros((idx.size, len(SIGNALS)))
         yref = reference_signal(0.0, p[:, _k.P_RA], p[:, _k.P_RW], p[:, _k.P_RP])
