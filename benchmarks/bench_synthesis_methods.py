@@ -51,7 +51,7 @@ PROBLEMS = (
 RUNS = (
     ("nlp 1", "nlp", ("solver.starts=1",), {}),
     ("nlp 8", "nlp", ("solver.starts=8",), {}),
-    ("nonsmooth 1", "nonsmooth", (), {}),
+    ("nonsmooth 1", "nonsmooth", (), {"starts": 1}),
     ("nonsmooth 4", "nonsmooth", (), {"starts": 4}),
 )
 

@@ -51,7 +51,10 @@ class NonsmoothOptions:
     ----------
     starts : int
         Local runs: the first from ``L0`` (then ``x0`` if given), the others from seeded
-        random observer polynomials. ``1`` (the default) is the from-``L0`` local mode.
+        random observer polynomials, each screened with ``screen_evaluations`` before the
+        best is finished. ``1`` is the from-``L0`` local mode (hinfstruct's default); the
+        default 4 also finds feasible designs where the start from ``L0`` stalls in
+        phase I (e.g. ``configs/synthesis/other_3hz.yaml``).
     seed : int
         Seed of the random starts.
     max_iterations : int
@@ -84,7 +87,7 @@ class NonsmoothOptions:
         best then runs with ``max_evaluations``.
     """
 
-    starts: int = 1
+    starts: int = 4
     seed: int = 0
     max_iterations: int = 200
     restarts: int = 2

@@ -198,6 +198,8 @@ _FAST_ALL = [
     "--option",
     "global.nonsmooth=false",
     "--option",
+    "nonsmooth.starts=1",
+    "--option",
     "nonsmooth.max_evaluations=60",
     "--option",
     "nonsmooth.sampling_iterations=0",
@@ -266,6 +268,8 @@ def test_single_nonsmooth_method_through_the_cli(capsys):
         "--method",
         "nonsmooth",
         "--json",
+        "--option",
+        "nonsmooth.starts=1",
         "--option",
         "nonsmooth.max_evaluations=150",
     )

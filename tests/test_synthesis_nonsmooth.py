@@ -33,7 +33,7 @@ TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
 BOUNDED = SynthesisProblem(max_pole_magnitude=R_IMPL)
 MODEL = NonsmoothModel(BOUNDED)
-FAST = {"max_evaluations": 300, "sampling_iterations": 2, "restarts": 1}
+FAST = {"starts": 1, "max_evaluations": 300, "sampling_iterations": 2, "restarts": 1}
 
 
 def _points(seed, k):
@@ -182,8 +182,9 @@ def test_history_records_the_exact_values_along_the_path(bounded_result):
 
 
 def test_dispatch_by_name_gives_the_same_design():
-    a = synthesize(BOUNDED, "nonsmooth", max_evaluations=60, sampling_iterations=0)
-    b = solve_nonsmooth(BOUNDED, max_evaluations=60, sampling_iterations=0)
+    opts = {"starts": 2, "screen_evaluations": 30, "max_evaluations": 60, "sampling_iterations": 0}
+    a = synthesize(BOUNDED, "nonsmooth", **opts)
+    b = solve_nonsmooth(BOUNDED, **opts)
     np.testing.assert_array_equal(a.L, b.L)
 
 
@@ -204,7 +205,14 @@ def test_no_feasible_point_is_reported_with_the_reason():
         ),
     )
     with pytest.warns(SynthesisWarning, match="NOT feasible"):
-        res = synthesize(problem, "nonsmooth", max_evaluations=150, sampling_iterations=0)
+        res = synthesize(
+            problem,
+            "nonsmooth",
+            starts=2,
+            screen_evaluations=60,
+            max_evaluations=100,
+            sampling_iterations=0,
+        )
     assert not res.feasible and not res.success
     assert "no feasible point found" in res.message and "(24b)" in res.message
 
@@ -247,3 +255,29 @@ def test_bad_start_gain_is_an_error_naming_x0():
 def test_model_uses_the_loop_of_the_problem():
     assert MODEL.loop.Wu == loop_model(BOUNDED).Wu
     assert MODEL.param.radius == pytest.approx(R_IMPL * (1 - BOUNDED.solver.pole_margin))
+
+
+# ----------------------------------------------------------------- slow: quality evidence
+
+
+@pytest.mark.slow
+def test_default_multistart_finds_a_design_where_the_l0_start_stalls():
+    from dob_env.synthesis import load_problem
+
+    problem = load_problem("configs/synthesis/other_3hz.yaml")
+    with pytest.warns(SynthesisWarning):
+        from_l0 = synthesize(problem, "nonsmooth", starts=1)
+    assert not from_l0.feasible and "phase I stalled" in from_l0.message
+    res = synthesize(problem, "nonsmooth")
+    assert res.success
+    nlp = synthesize(problem, "nlp")  # 40 starts
+    assert res.objective <= 1.05 * nlp.objective
+
+
+@pytest.mark.slow
+def test_default_multistart_reaches_the_committed_implementable_design_within_5_percent():
+    from dob_env.designs import load_design
+
+    res = synthesize(BOUNDED, "nonsmooth")
+    committed = evaluate_gain(BOUNDED, load_design("nlp_implementable")).band_objective
+    assert res.success and res.objective <= 1.05 * committed
