@@ -3,11 +3,11 @@
 # the weight's notch move with it), the objective band is [0.1, 5] Hz instead of [0.1, 8] Hz,
 # and the observer poles are bounded by |lambda| <= 2 pi 60 rad/s.
 # Run every method with `dob synth --config configs/synthesis/other_3hz.yaml --method all`.
-# Measured with the nlp (8 starts): at this 3 Hz problem |lambda| <= 2 pi 40 or 2 pi 50 rad/s
-# leaves no design with ||Wu T|| < 1 that the solvers find, 2 pi 60 does. Unlike the paper's
-# problem, no bound in [2 pi 40, 2 pi 1000] rad/s gives a design whose 1 kHz sampled loop
-# is stable for every K_N (dob_env.synthesis.sampled_spectral_radius ~ 1.003 at 2 pi 60):
-# see the trade-off table of benchmarks/bench_synthesis_methods.py.
+# Measured (benchmarks/bench_synthesis_methods.py, nlp with 8 starts): at this problem no
+# design with ||Wu T|| < 1 was found for |lambda| <= 2 pi 20.1, 2 pi 35.1 or 2 pi 50 rad/s; 2 pi 60
+# does have one. Unlike the paper's problem, none of the feasible designs keeps the 1 kHz
+# sampled loop stable for every K_N (dob_env.synthesis.sampled_spectral_radius = 1.0034 at
+# 2 pi 60 rad/s and more above): this bound is about bandwidth, not a 1 kHz implementation.
 plant:                      # (25), (30), (31)
   m: 0.25
   l: 0.5
