@@ -43,6 +43,8 @@ _STEPS = ("ccp", "alternate")
 #: Bound on the relative change of each entry of ``L`` in one convex-concave step
 #: (a safeguard for the re-balancing; the step is certified whatever its size).
 _TRUST = 10.0
+#: Iteration limit of the SCS fallback (first-order: slow at the accuracy the BRL needs).
+_SCS_ITERS = 20000
 #: Longest multiple of the certified step tried by the line search.
 _MAX_STEP = 1024.0
 
@@ -84,7 +86,7 @@ class SDPOptions:
     """
 
     solver: str = "clarabel"
-    iterations: int = 25
+    iterations: int = 100
     objective: str = "channels"
     tol: float = 1e-4
     center: float = 1e-2
@@ -368,6 +370,36 @@ def _block_balancing(real: AffineRealization, L) -> tuple[np.ndarray, np.ndarray
     return sla.block_diag(To, Tr), sla.block_diag(Toi, Tri)
 
 
+def _modal(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Real modal coordinates ``(T, T^{-1})``: ``T^{-1} A T`` block-diagonal.
+
+    Real eigenvalues give 1x1 blocks, a pair :math:`a \\pm jb` with eigenvector
+    :math:`x + jy` the block :math:`[[a, b], [-b, a]]` on columns ``[x, y]`` (unit
+    eigenvectors). There ``A`` is normal, so ``P = I`` certifies every LMI region that
+    contains the spectrum: the pole-region LMIs of these far-from-normal observer
+    matrices (poles from -10 to -5000) are well posed only in such coordinates. Falls back
+    to the identity for a defective or nearly defective matrix.
+    """
+    n = A.shape[0]
+    lam, V = np.linalg.eig(A)
+    cols, done = [], np.zeros(n, dtype=bool)
+    for i in np.argsort(-lam.real, kind="stable"):
+        if done[i]:
+            continue
+        v = V[:, i] / np.linalg.norm(V[:, i])
+        if abs(lam[i].imag) <= 1e-12 * max(1.0, abs(lam[i])):
+            cols.append(np.real(v))
+            done[i] = True
+        else:
+            j = int(np.argmin(np.where(done, np.inf, np.abs(lam - np.conj(lam[i])))))
+            cols += [np.real(v) * math.sqrt(2.0), np.imag(v) * math.sqrt(2.0)]
+            done[i] = done[j] = True
+    T = np.column_stack(cols) if len(cols) == n else np.eye(n)
+    if T.shape != (n, n) or not np.all(np.isfinite(T)) or np.linalg.cond(T) > 1e12:
+        return np.eye(n), np.eye(n)
+    return T, np.linalg.inv(T)
+
+
 def _sym(M):
     return 0.5 * (M + M.T)
 
@@ -385,7 +417,7 @@ def _solve(problem, opts: SDPOptions) -> str:
                 if name == "clarabel":
                     problem.solve(solver=cp.CLARABEL)
                 else:
-                    problem.solve(solver=cp.SCS, eps=1e-9, max_iters=200000)
+                    problem.solve(solver=cp.SCS, eps_abs=1e-8, eps_rel=1e-8, max_iters=_SCS_ITERS)
         except cp.error.SolverError as exc:
             last_err = exc
             continue
@@ -574,19 +606,15 @@ def pole_certificate(
     ``kind="disk"``: :math:`\\begin{bmatrix} -rP & A^T P \\\\ P A & -rP\\end{bmatrix} \\prec 0`
     (every :math:`|\\lambda| < r`, ``bound`` :math:`= r`) (Chilali-Gahinet LMI regions).
     ``P`` is normalized (``trace P = n``) and as deep inside the LMI as possible, in the
-    coordinates ``T`` (default: balanced for ``(A_o, I, I)`` when ``A_o`` is stable; the
-    observer matrices are far from normal and the LMI is ill-posed in the ``tf2ss`` ones).
+    coordinates ``T`` (default: the real modal ones of :func:`_modal`; the observer
+    matrices are far from normal and the LMI is ill-posed in the ``tf2ss`` ones).
     """
     import cvxpy as cp
 
     opts = options or SDPOptions()
     n = A_o.shape[0]
     if T is None:
-        T = Ti = np.eye(n)
-        if np.max(np.linalg.eigvals(A_o).real) < 0:  # balanced coordinates of (A, I, I)
-            Tb, Tib = _balancing(A_o, np.eye(n), np.eye(n))
-            if np.all(np.isfinite(Tb)) and np.all(np.isfinite(Tib)):
-                T, Ti = Tb, Tib
+        T, Ti = _modal(A_o)
     A = Ti @ A_o @ T
     P = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()
@@ -661,13 +689,18 @@ def _one_shot(stack: AffineRealization, sigma: float, radius: float | None, Lref
     Pv = sla.block_diag(P11v, P22v)
     A_L = r.A(L)
     Ao_L = Toi @ (stack.A(L)[:n, :n]) @ To
-    out.update(
-        L=L,
-        lmi_gamma=float(g.value),
-        gamma=verify_brl(A_L, r.B, r.C, r.D, Pv),
-        sigma=_verify_shift(Ao_L, P11v),
-        radius=_verify_disk(Ao_L, P11v) if radius is not None else math.inf,
-    )
+    gamma = verify_brl(A_L, r.B, r.C, r.D, Pv)
+    sig = _verify_shift(Ao_L, P11v)
+    rad = _verify_disk(Ao_L, P11v) if radius is not None else math.inf
+    tol = 1e-6
+    if not (
+        math.isfinite(gamma)
+        and sig >= sigma * (1 - tol)
+        and (radius is None or rad <= radius * (1 + tol))
+    ):
+        out["status"] = f"{status}, and its solution is no certificate (it does not verify)"
+        return out
+    out.update(L=L, lmi_gamma=float(g.value), gamma=gamma, sigma=sig, radius=rad)
     return out
 
 
@@ -752,15 +785,16 @@ class _CertState:
     alpha: float | None = None  # S = alpha I in the convex upper bound of the bilinear term
 
     def rebalance(self, L) -> None:
-        """Move to coordinates balanced at ``L`` (congruence: the LMI is unchanged)."""
+        """Move to coordinates balanced (BRL) or modal (pole regions) at ``L``.
+
+        A congruence: the LMI and the bound ``P`` certifies are unchanged.
+        """
         A = self.real.A(L)
-        if self.kind == "brl":
-            B, C = self.real.B, self.real.C
-        else:
-            B = np.hstack([self.real.B, np.asarray(L, float).reshape(-1, 1)])
-            C = np.vstack([self.real.C, self.real.c])
         try:
-            T, Ti = _balancing(A, B, C)
+            if self.kind == "brl":
+                T, Ti = _balancing(A, self.real.B, self.real.C)
+            else:
+                T, Ti = _modal(A)
         except (np.linalg.LinAlgError, ValueError):
             return
         if not (np.all(np.isfinite(T)) and np.all(np.isfinite(Ti))):
@@ -921,9 +955,6 @@ class _CCPIteration:
         true = -np.max(lam.real) if kind == "shift" else np.max(np.abs(lam))
         if (true > bound) if kind == "shift" else (true < bound):
             bound = 0.5 * (bound + true)
-        if T is None:
-            B = np.hstack([self.obs.B, np.asarray(L, float).reshape(-1, 1)])
-            T, Ti = _balancing(A_o, B, np.vstack([self.obs.C, self.obs.c]))
         return pole_certificate(A_o, kind, bound, T=T, Ti=Ti, options=self.opts)
 
     def recenter(self, L) -> int:
@@ -987,6 +1018,13 @@ class _CCPIteration:
             best_t, best = t, val
         return best_t, evals
 
+    def _poles_verify(self, L) -> bool:
+        for st in self.states[self.n_brl :]:
+            v = st.verify(L)
+            if not ((v >= st.bound) if st.kind == "shift" else (v <= st.bound)):
+                return False
+        return True
+
     def restart(self, L) -> list[float]:
         """Fresh centered certificates at ``L`` (P-step); returns the tight BRL bounds."""
         tight = []
@@ -1021,12 +1059,20 @@ class _CCPIteration:
         for st, P in zip(self.states, new_P, strict=True):
             st.P = P
         t = 1.0
+        brl = [st.verify(L_new) for st in self.states[: self.n_brl]]
         if search:
             t, _ = self.line_search(L, L_new - L)
-            L_new = L + t * (L_new - L)
-            brl = self.restart(L_new)  # the next round's P-step, and the tight bounds
-        else:
-            brl = [st.verify(L_new) for st in self.states[: self.n_brl]]
+            carried = [(st.P, st.T, st.Ti) for st in self.states]
+            for tt in (t, 1.0) if t > 1.0 else (1.0,):
+                Lt = L + tt * (L_new - L)
+                tight = self.restart(Lt)  # the next round's P-step, and the tight bounds
+                if self._poles_verify(Lt) and all(math.isfinite(v) for v in tight):
+                    L_new, t, brl = Lt, tt, tight
+                    break
+            else:  # keep the convex-concave step with its own certificates
+                for st, (P, T, Ti) in zip(self.states, carried, strict=True):
+                    st.P, st.T, st.Ti, st.alpha = P, T, Ti, None
+                t = 1.0
         step = {"L": L_new, "brl": brl, "sigma": math.nan, "radius": math.inf, "t": t}
         for st in self.states[self.n_brl :]:
             step["sigma" if st.kind == "shift" else "radius"] = st.verify(L_new)
@@ -1038,9 +1084,7 @@ class _CCPIteration:
 
 def _pole_certs(aug, L, sigma, radius, opts):
     A_o = aug.error_matrix(L)
-    B = np.hstack([aug.B, np.asarray(L, float).reshape(-1, 1)])
-    C = np.vstack([aug.Cw, aug.C])
-    T, Ti = _balancing(A_o, B, C)
+    T, Ti = _modal(A_o)
     shift = pole_certificate(A_o, "shift", sigma, T=T, Ti=Ti, options=opts)
     disk = None
     if radius is not None:
@@ -1112,6 +1156,16 @@ def solve_sdp(
         return _solve_sdp(problem, opts, progress)
 
 
+def _region_start(problem: SynthesisProblem, aug, sigma: float, radius: float | None):
+    """A gain strictly inside the pole region: the initial poles, pushed in if needed."""
+    poles = np.asarray(problem.initial_poles, dtype=float)
+    poles = poles * max(1.0, 1.05 * sigma / float(np.min(np.abs(poles))))
+    if radius is not None and np.max(np.abs(poles)) >= 0.95 * radius:
+        lo, hi = sigma + 0.1 * (radius - sigma), sigma + 0.9 * (radius - sigma)
+        poles = -np.geomspace(lo, hi, poles.size)
+    return aug.place(poles)
+
+
 def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> SynthesisResult:
     t0 = time.perf_counter()
     loop = loop_model(problem)
@@ -1122,23 +1176,33 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
     radius = problem.radius * (1.0 - pm) if opts.disk else None
     L0 = initial_gain(problem, loop)
     history: dict[str, list] = {
-        "objective": [],
-        "wu_t": [],
-        "wp_s": [],
-        "phase": [],
-        "certified": [],
-        "seconds": [],
+        key: [] for key in ("objective", "wu_t", "wp_s", "phase", "certified", "step", "seconds")
     }
 
-    def record(L, phase, certified):
+    def record(L, phase, certified, step=math.nan):
         m = evaluate_gain(problem, L, loop)
         history["objective"].append(m.band_objective)
         history["wu_t"].append(m.wu_t)
         history["wp_s"].append(m.wp_s)
         history["phase"].append(phase)
         history["certified"].append(float(certified))
+        history["step"].append(float(step))
         history["seconds"].append(time.perf_counter() - t0)
         return m
+
+    if opts.objective == "channels":
+        chans = [reals["wu_t"], reals["wp_s"]]
+        bounds = [1.0, float(problem.gamma)]
+        names = ["wu_t", "wp_s"]
+        label = "max(||Wu T||, ||Wp(1-Q)||/gamma)"
+    else:
+        chans, bounds, names = [reals["stacked"]], [1.0], ["stacked"]
+        label = "||[Wu T; Wp(1-Q)]||"
+
+    def exact_objective(m, L):
+        if opts.objective == "channels":
+            return max(m.wu_t / bounds[0], m.wp_s / bounds[1])
+        return _exact_norm(reals["stacked"], L)
 
     # 1. the one-shot SDP of [9], re-posed in the coordinates balanced at its solution
     one, Lref, status = None, L0, ""
@@ -1153,51 +1217,48 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
     region = f"max Re lambda <= -{problem.sigma_s:g}" + (
         f", |lambda| <= {problem.radius:.6g}" if radius is not None else ""
     )
-    if one is None:
-        msg = (
-            f"the SDP of [9] found no gain: its LMIs (one block-diagonal Lyapunov matrix for "
-            f"the stacked BRL and the pole region {region}) are {status}; returning L0"
-        )
-        return make_result(
-            problem, L0, method="sdp", iterations=0, seconds=time.perf_counter() - t0,
-            history=history, message=msg, converged=False, loop=loop, one_shot=None,
-            certified={}, lmi_objective=math.inf,
-        )  # fmt: skip
-    stacked_exact = _exact_norm(reals["stacked"], one["L"])
-    m1 = record(one["L"], "one-shot", one["gamma"])
-    one_shot = {
-        "L": one["L"],
-        "lmi_gamma": one["lmi_gamma"],
-        "gamma": one["gamma"],
-        "stacked_exact": stacked_exact,
-        "sigma": one["sigma"],
-        "radius": one["radius"],
-        "metrics": m1,
-    }
-
-    # 2. P-step / L-step rounds
-    if opts.objective == "channels":
-        chans = [reals["wu_t"], reals["wp_s"]]
-        bounds = [1.0, float(problem.gamma)]
-        names = ["wu_t", "wp_s"]
-    else:
-        chans, bounds, names = [reals["stacked"]], [1.0], ["stacked"]
-
-    def exact_objective(m, L):
-        if opts.objective == "channels":
-            return max(m.wu_t / bounds[0], m.wp_s / bounds[1])
-        return _exact_norm(reals["stacked"], L)
-
-    if opts.objective == "channels":
-        # ||Wu T||, ||Wp(1-Q)|| <= gamma_stacked: the one-shot certificate bounds s too
+    candidates = []
+    one_shot = None
+    if one is not None:
+        stacked_exact = _exact_norm(reals["stacked"], one["L"])
+        m1 = record(one["L"], "one-shot", one["gamma"])
+        one_shot = {
+            "L": one["L"],
+            "lmi_gamma": one["lmi_gamma"],
+            "gamma": one["gamma"],
+            "stacked_exact": stacked_exact,
+            "sigma": one["sigma"],
+            "radius": one["radius"],
+            "metrics": m1,
+        }
+        # ||Wu T||, ||Wp(1-Q)|| <= the stacked norm: the one-shot certificate bounds both
+        cd1 = {k: one["gamma"] for k in names}
+        cd1.update(sigma=one["sigma"], radius=one["radius"])
         cert1 = one["gamma"] * max(1.0 / b for b in bounds)
-        certs1 = {"wu_t": one["gamma"], "wp_s": one["gamma"]}
+        candidates.append((one["L"], m1, cert1, cd1, "one-shot"))
+        head = (
+            f"one-shot SDP of [9] (one block-diagonal P for the stacked BRL and {region}): "
+            f"LMI gamma = {one['gamma']:.4g} certifies ||[Wu T; Wp(1-Q)]|| (exact "
+            f"{stacked_exact:.4g})"
+        )
+        L, cur = one["L"], cert1
     else:
-        cert1 = one["gamma"]
-        certs1 = {"stacked": one["gamma"]}
-    certs1.update(sigma=one["sigma"], radius=one["radius"])
-    candidates = [(one["L"], m1, cert1, certs1, "one-shot")]
-    L, cur, rounds, stop = one["L"], cert1, 0, "iteration limit"
+        head = (
+            f"the SDP of [9] found no gain: its LMIs (one block-diagonal Lyapunov matrix for "
+            f"the stacked BRL and {region}) are {status or 'not solved'}"
+        )
+        if opts.iterations == 0:
+            return make_result(
+                problem, L0, method="sdp", iterations=0, seconds=time.perf_counter() - t0,
+                history=history, message=head + "; returning L0", converged=False, loop=loop,
+                one_shot=None, certified={}, lmi_objective=math.inf, objective_name=label,
+            )  # fmt: skip
+        L = _region_start(problem, aug, sigma, radius)
+        head += "; the iteration starts from a pole placement inside the region"
+        cur = math.inf
+
+    # 2. the iteration on `label`, every iterate certified
+    rounds, stop = 0, "iteration limit"
     bar = None
     if progress and opts.iterations:
         from tqdm import tqdm
@@ -1230,23 +1291,30 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
         if step is None:
             stop = f"the SDP of round {k + 1} failed"
             break
-        rounds = k + 1
         ok = step["sigma"] >= sigma and (radius is None or step["radius"] <= radius)
         new = max(v / b for v, b in zip(step["brl"], bounds, strict=True))
         if not (ok and math.isfinite(new)):
             stop = f"round {k + 1}: the certificate did not verify"
             break
-        m = record(step["L"], f"P/L {k + 1}", new)
+        rounds = k + 1
+        phase = f"{opts.step} {rounds}"
+        m = record(step["L"], phase, new, step.get("t", 1.0))
         cd = dict(zip(names, step["brl"], strict=True))
         cd.update(sigma=step["sigma"], radius=step["radius"])
-        candidates.append((step["L"], m, new, cd, f"P/L {k + 1}"))
+        candidates.append((step["L"], m, new, cd, phase))
         improved = cur - new
         L, cur = step["L"], min(cur, new)
         if improved < opts.tol * abs(cur):
-            stop = f"converged (round {k + 1} improved the certified bound by < {opts.tol:g})"
+            stop = f"converged (round {rounds} improved the certified bound by < {opts.tol:g})"
             break
     if bar is not None:
         bar.close()
+    if not candidates:
+        return make_result(
+            problem, L0, method="sdp", iterations=rounds, seconds=time.perf_counter() - t0,
+            history=history, message=f"{head}; {stop}; returning L0", converged=False,
+            loop=loop, one_shot=None, certified={}, lmi_objective=math.inf, objective_name=label,
+        )  # fmt: skip
 
     def key(c):
         Lc, m, _cert, _cd, _ph = c
@@ -1256,16 +1324,10 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
         )
         return (not feas, exact_objective(m, Lc))
 
-    best = min(candidates, key=key)
-    L_best, m_best, cert_best, cd_best, phase = best
-    label = (
-        "||[Wu T; Wp(1-Q)]||" if opts.objective == "stacked" else "max(||Wu T||, ||Wp(1-Q)||/gamma)"
-    )
+    L_best, m_best, cert_best, cd_best, phase = min(candidates, key=key)
     msg = (
-        f"one-shot SDP of [9] (common block-diagonal P): LMI gamma = {one['gamma']:.4g} certifies "
-        f"||[Wu T; Wp(1-Q)]|| (exact {stacked_exact:.4g}); {rounds} P/L rounds on {label}, "
-        f"{stop}; returned the {phase} gain, certified {cert_best:.4g} "
-        f"(exact {exact_objective(m_best, L_best):.4g})"
+        f"{head}; {rounds} {opts.step} rounds on {label}, {stop}; returned the {phase} gain, "
+        f"certified {cert_best:.4g} (exact {exact_objective(m_best, L_best):.4g})"
     )
     return make_result(
         problem,

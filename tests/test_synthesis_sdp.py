@@ -272,3 +272,12 @@ def test_destabilizing_outer_controller_is_an_assumption_error():
 def test_non_problem_is_rejected():
     with pytest.raises(ConfigError, match="problem"):
         solve_sdp({"gamma": 2.0})
+
+
+def test_pole_region_no_lmi_solver_can_certify_says_why():
+    # sigma_s = 100 with |lambda| <= 100.05: five poles in a sliver; the one-shot SDP's
+    # solution does not verify (or the LMIs are infeasible), and the result says so.
+    problem = dataclasses.replace(IMPL, sigma_s=100.0, max_pole_magnitude=100.05)
+    res = solve_sdp(problem, iterations=0, refine=0)
+    assert not res.success and res.one_shot is None
+    assert "SDP of [9] found no gain" in res.message and "|lambda| <= 100.05" in res.message
