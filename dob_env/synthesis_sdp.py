@@ -24,6 +24,7 @@ from dob_env.synthesis import (
     loop_model,
     make_result,
 )
+from dob_env.synthesis_compare import check_necessary_conditions
 
 __all__ = [
     "AffineRealization",
@@ -1122,9 +1123,9 @@ def solve_sdp(
     Raises
     ------
     ConfigError
-        Unknown or invalid option, unstable or non-proper weight.
-    AssumptionError
-        ``K`` does not stabilize :math:`P_n`.
+        Unknown or invalid option; unstable or non-proper weight; a problem no gain can
+        satisfy (:func:`dob_env.synthesis_compare.check_necessary_conditions`: ``K`` does
+        not stabilize :math:`P_n`, :math:`\\gamma < |W_p(j\\infty)|`, :math:`W_u \\ge 1`).
 
     Notes
     -----
@@ -1148,6 +1149,7 @@ def solve_sdp(
     if not isinstance(problem, SynthesisProblem):
         raise ConfigError("problem", f"expected a SynthesisProblem, got {type(problem).__name__}")
     opts = SDPOptions.from_options(options)
+    check_necessary_conditions(problem)
     try:
         import cvxpy  # noqa: F401
     except ImportError as exc:  # pragma: no cover - optional dependency

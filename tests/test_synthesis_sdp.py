@@ -218,12 +218,17 @@ def test_dispatch_through_synthesize_warns_when_not_feasible():
     assert not res.success and "SDP of [9]" in res.message
 
 
-def test_unreachable_gamma_is_reported_with_the_violated_constraint():
-    # |Wp(1 - Q)| -> 0.5 at high frequency, so gamma = 0.3 cannot be met.
-    problem = dataclasses.replace(IMPL, gamma=0.3)
+def test_provably_infeasible_gamma_is_a_config_error():
+    # |Wp(1 - Q)| -> 0.5 at high frequency, so gamma = 0.3 cannot be met by any gain.
+    with pytest.raises(ConfigError, match="gamma: infeasible"):
+        solve_sdp(dataclasses.replace(IMPL, gamma=0.3))
+
+
+def test_design_not_found_is_reported_with_the_violated_constraints():
+    problem = dataclasses.replace(IMPL, gamma=0.51)  # above the bound 0.5, out of reach
     res = solve_sdp(problem, iterations=1, refine=0)
     assert not res.success and not res.feasible
-    assert "(24c)" in res.message
+    assert "NOT feasible by the exact norms" in res.message and "(24c)" in res.message
 
 
 # ----------------------------------------------------------------- bad input
@@ -263,10 +268,12 @@ def test_empty_band_is_rejected():
         load_problem("configs/synthesis/paper.yaml", ["band_hz=[8.0, 0.1]"])
 
 
-def test_destabilizing_outer_controller_is_an_assumption_error():
+def test_destabilizing_outer_controller_is_rejected():
     problem = dataclasses.replace(IMPL, controller=OuterController(num=(-5.0,), den=(1.0,)))
-    with pytest.raises(AssumptionError, match="controller"):
+    with pytest.raises(ConfigError, match="controller"):
         solve_sdp(problem, iterations=0)
+    with pytest.raises(AssumptionError, match="controller"):
+        loop_realizations(loop_model(problem))
 
 
 def test_non_problem_is_rejected():
