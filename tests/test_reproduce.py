@@ -31,7 +31,9 @@ def test_row_without_paper_value_has_no_verdict():
 
 
 def test_reproduce_writes_a_row_for_every_printed_number(tmp_path):
-    assert main(["reproduce", "--out", str(tmp_path), "--stored", "--quiet"]) == 0
+    assert (
+        main(["reproduce", "--out", str(tmp_path), "--stored", "--methods", "none", "--quiet"]) == 0
+    )
     text = (tmp_path / "report.md").read_text()
     paper = yaml.safe_load((CONFIG_DIR / "paper_values.yaml").read_text())
     for needle in ("L0[4]", "Q (39) numerator s^0", "cut-off", "‖Wu T‖∞", "objective (38)"):
@@ -45,7 +47,7 @@ def test_reproduce_writes_a_row_for_every_printed_number(tmp_path):
     lines = text.splitlines()
     start = next(i for i, ln in enumerate(lines) if ln.startswith("| quantity |"))
     end = lines.index("", start)
-    assert {ln.replace("\\|", "").count("|") for ln in lines[start:end]} == {8}
+    assert {ln.replace("\\|", "").count("|") for ln in lines[start:end]} == {9}
     for fig in ("fig6_bode.png", "fig7_case1_error.png", "fig10_case2_w2.png"):
         assert (tmp_path / fig).stat().st_size > 10_000
 
@@ -53,6 +55,11 @@ def test_reproduce_writes_a_row_for_every_printed_number(tmp_path):
 def test_reproduce_rejects_an_unwritable_output_dir(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    assert main(["reproduce", "--out", str(blocker / "sub"), "--stored", "--quiet"]) == 2
+    assert (
+        main(
+            ["reproduce", "--out", str(blocker / "sub"), "--stored", "--methods", "none", "--quiet"]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--out" in err[0]

@@ -29,6 +29,7 @@ from dob_env.hinf import peak_gain
 from dob_env.scenarios import load_scenario
 from dob_env.simulation import SimulationResult, extract_w2, simulate
 from dob_env.synthesis import SynthesisResult, load_problem, loop_model, synthesize
+from dob_env.synthesis_compare import _cell
 
 __all__ = ["HELP", "Row", "add_arguments", "build_report", "run", "verdict"]
 
@@ -36,7 +37,16 @@ HELP = "Reproduce every number of the paper beside ours: writes DIR/report.md an
 
 PAPER_VALUES = CONFIG_DIR / "paper_values.yaml"
 PROBLEM = CONFIG_DIR / "synthesis" / "paper.yaml"
-PROBLEM_IMPL = CONFIG_DIR / "synthesis" / "paper_implementable.yaml"
+#: Our designs: key -> (problem file, stored design name, report label).
+DESIGNS = {
+    "free": (CONFIG_DIR / "synthesis" / "paper.yaml", "nlp", "ours, printed (38)"),
+    "impl": (
+        CONFIG_DIR / "synthesis" / "paper_implementable.yaml",
+        "nlp_implementable",
+        "ours, |λ| ≤ 2π·40",
+    ),
+    "robust": (CONFIG_DIR / "synthesis" / "paper_robust.yaml", "nlp_robust", "ours, |λ| ≤ 2π·20"),
+}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,6 +57,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="use the stored designs configs/designs/nlp*.yaml instead of running the "
         "synthesis now",
+    )
+    parser.add_argument(
+        "--methods",
+        default="all",
+        help="synthesis methods for Table 1 in full on the printed problem: 'all' (nlp, "
+        "sdp, nonsmooth, global; about a minute), a comma list, or 'none'",
     )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     parser.add_argument("--quiet", action="store_true", help="do not print the table")
@@ -84,8 +100,7 @@ class Row:
     quantity: str
     paper: float | None
     ours: float
-    design: float | None = None
-    design_impl: float | None = None
+    designs: dict[str, float | None] = field(default_factory=dict)
     note: str = ""
     verdict: str = field(default="")
 
@@ -178,6 +193,8 @@ class Report:
     designs: dict[str, np.ndarray]
     metrics: dict[str, DesignMetrics]
     results: dict[str, SynthesisResult]
+    methods: list
+    method_notes: dict
     evidence: Evidence
     sims: dict
     seconds: float
@@ -200,7 +217,9 @@ def _rms_prefix(res: SimulationResult, t_end: float) -> float:
     return float(np.sqrt(np.mean(res.e_true[mask] ** 2)))
 
 
-def build_report(stored: bool = False, progress: bool = True) -> Report:
+def build_report(
+    stored: bool = False, progress: bool = True, methods: list[str] | None = None
+) -> Report:
     """Compute every row of the reproduction (see the module docstring).
 
     Parameters
@@ -210,6 +229,9 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
         synthesizing both designs now.
     progress : bool
         Show synthesis progress bars.
+    methods : list of str, optional
+        Synthesis methods to compare on the printed problem (Table 1 in full); none if
+        empty or ``None``.
     """
     t0 = time.perf_counter()
     paper = yaml.safe_load(PAPER_VALUES.read_text())
@@ -221,10 +243,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
     L_paper = load_design("paper")
     results: dict[str, SynthesisResult] = {}
     designs: dict[str, np.ndarray] = {}
-    for key, path, stored_name in (
-        ("free", PROBLEM, "nlp"),
-        ("impl", PROBLEM_IMPL, "nlp_implementable"),
-    ):
+    for key, (path, stored_name, _) in DESIGNS.items():
         if stored:
             designs[key] = load_design(stored_name)
         else:
@@ -235,7 +254,10 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
         for k, L in designs.items()
     }
     m_paper = loop.metrics(L_paper, band, gamma=problem.gamma, sigma_s=problem.sigma_s)
-    m_ours, m_impl = metrics["free"], metrics["impl"]
+
+    def per_design(attr: str) -> dict[str, float]:
+        return {k: getattr(m, attr) for k, m in metrics.items()}
+
     ev = _evidence(loop, L_paper, paper, band)
     rows: list[Row] = []
 
@@ -249,7 +271,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
         rows.append(Row(f"Q (39) numerator s^{len(num) - 1 - i}", p, float(o)))
     for i, (p, o) in enumerate(zip(paper["Q_den"], den, strict=True)):
         rows.append(Row(f"Q (39) denominator s^{len(den) - 1 - i}", p, float(o)))
-    rows.append(Row("Q(0) (Theorem 1)", 1.0, m_paper.q_dc, m_ours.q_dc, m_impl.q_dc))
+    rows.append(Row("Q(0) (Theorem 1)", 1.0, m_paper.q_dc, per_design("q_dc")))
 
     sp = ev.spread
     crossings = ", ".join(f"{c:.3g}" for c in ev.q39_crossings_hz)
@@ -258,8 +280,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
             "cut-off of Q [Hz] (last -3 dB crossing)",
             paper["cutoff_hz"],
             m_paper.cutoff_hz,
-            m_ours.cutoff_hz,
-            m_impl.cutoff_hz,
+            per_design("cutoff_hz"),
             note=(
                 f"the paper's own (39) gives {ev.q39_cutoff_hz:.3g} Hz and |Q(j 2π 13)| = "
                 f"{ev.q39_at_13hz:.3f} (above 0 dB), so 13 Hz is not a -3 dB point of (39); "
@@ -274,8 +295,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
             "‖Wu T‖∞ (24b), Table 1 NLP",
             t1["wu_t"],
             m_paper.wu_t,
-            m_ours.wu_t,
-            m_impl.wu_t,
+            per_design("wu_t"),
             note=(
                 f"paper's L violates (24b) here; a 1e5-point grid gives {ev.grid_wu_t:.4f}, "
                 f"rounding L within its printed digits gives [{sp['wu_t'][0]:.4f}, "
@@ -289,8 +309,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
             "‖Wp(1-Q)‖∞ (24c), Table 1 NLP",
             t1["wp_s"],
             m_paper.wp_s,
-            m_ours.wp_s,
-            m_impl.wp_s,
+            per_design("wp_s"),
             note=(
                 f"grid {ev.grid_wp_s:.4f}; rounding range [{sp['wp_s'][0]:.4f}, "
                 f"{sp['wp_s'][1]:.4f}]; printed (39) gives {ev.q39_wp_s:.4f}"
@@ -302,8 +321,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
             "max Re λ(Ã - LC̃) (24d), Table 1 NLP",
             t1["max_re_eig"],
             m_paper.max_re_eig,
-            m_ours.max_re_eig,
-            m_impl.max_re_eig,
+            per_design("max_re_eig"),
         )
     )
     rows.append(
@@ -311,8 +329,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
             "objective (38): band peak of |Wp(1-Q)|",
             paper["objective"],
             m_paper.band_objective,
-            m_ours.band_objective,
-            m_impl.band_objective,
+            per_design("band_objective"),
             note=(
                 f"paper is not self-consistent: objective 0.36 < ‖Wp(1-Q)‖∞ = 1.48 needs the "
                 f"global peak outside {band[0]}-{band[1]} Hz, but outside the band the peak "
@@ -328,14 +345,11 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
     sims = {}
     for case in ("case1", "case2"):
         sc = load_scenario(case)
-        runs = {
-            "dob": simulate(sc, L_paper),
-            "none": simulate(sc, None),
-            "free": simulate(sc, designs["free"]),
-            "impl": simulate(sc, designs["impl"]),
-        }
+        runs = {"dob": simulate(sc, L_paper), "none": simulate(sc, None)}
+        for key, L in designs.items():
+            runs[key] = simulate(sc, L)
         runs["w2"] = extract_w2(sc, L_paper)
-        runs["w2_impl"] = extract_w2(sc, designs["impl"])
+        runs["w2_robust"] = extract_w2(sc, designs["robust"])
         sims[case] = runs
         spans = [2.0, 4.0, 6.0, 8.0, sc.duration]
         label_case = case.replace("case", "Case ")
@@ -357,8 +371,7 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
                     f"RMS e, {label_case} {label}",
                     paper["rms"][case][key],
                     res.rms_e,
-                    runs["free"].rms_e if key == "dob" else None,
-                    runs["impl"].rms_e if key == "dob" else None,
+                    {k: runs[k].rms_e for k in designs} if key == "dob" else {},
                     note=note,
                 )
             )
@@ -368,16 +381,22 @@ def build_report(stored: bool = False, progress: bool = True) -> Report:
                 f"RMS ratio with/without DOB, {label_case}",
                 round(paper["rms"][case]["dob"] / paper["rms"][case]["none"], 3),
                 runs["dob"].rms_e / none,
-                runs["free"].rms_e / none,
-                runs["impl"].rms_e / none,
+                {k: runs[k].rms_e / none for k in designs},
                 note="paper column computed from its two printed RMS values",
             )
         )
+    method_results, method_notes = [], {}
+    if methods:
+        from dob_env.synthesis_compare import compare_methods
+
+        method_results = compare_methods(problem, methods, progress, notes=method_notes)
     return Report(
         rows=rows,
         designs=designs,
         metrics=metrics,
         results=results,
+        methods=method_results,
+        method_notes=method_notes,
         evidence=ev,
         sims=sims,
         seconds=time.perf_counter() - t0,
@@ -394,17 +413,23 @@ def _markdown(rep: Report) -> str:
         "*our design* is the same quantity for our NLP synthesis of (38). A verdict "
         "`match` means equal to the printed digits (±1 in the last); `close` within 5 %.",
         "",
-        "| quantity | paper | ours (paper's L) | our design, printed problem | "
-        "our design, implementable | verdict | why / evidence |",
-        "|---|---|---|---|---|---|---|",
+        "| quantity | paper | ours (paper's L) | "
+        + " | ".join(label.replace("|", "\\|") for _, _, label in DESIGNS.values())
+        + " | verdict | why / evidence |",
+        "|---|---|---|" + "---|" * len(DESIGNS) + "---|---|",
     ]
     for r in rep.rows:
         q, note = r.quantity.replace("|", "\\|"), r.note.replace("|", "\\|")
         lines.append(
-            f"| {q} | {_fmt(r.paper)} | {_fmt(r.ours)} | {_fmt(r.design)} | "
-            f"{_fmt(r.design_impl)} | {r.verdict} | {note} |"
+            f"| {q} | {_fmt(r.paper)} | {_fmt(r.ours)} | "
+            + " | ".join(_fmt(r.designs.get(k)) for k in DESIGNS)
+            + f" | {r.verdict} | {note} |"
         )
-    titles = {"free": "printed problem (38)", "impl": "with the implementability bound"}
+    titles = {
+        "free": "printed problem (38)",
+        "impl": "with the implementability bound |λ| ≤ 2π·40 rad/s",
+        "robust": "with the sensor-robust bound |λ| ≤ 2π·20 rad/s (the envs' default)",
+    }
     for key, L in rep.designs.items():
         lines += [
             "",
@@ -425,6 +450,33 @@ def _markdown(rep: Report) -> str:
         lines += ["| metric | value |", "|---|---|"]
         for k, v in rep.metrics[key].as_dict().items():
             lines.append(f"| {k} | {v:.6g} |" if isinstance(v, float) else f"| {k} | {v} |")
+    if rep.methods:
+        from dob_env.synthesis_compare import paper_columns, table1_rows
+
+        trows = table1_rows(rep.methods, paper_columns(rep.methods[0].problem))
+        ours = list(trows[0]["ours"])
+        paper_cols = list(trows[0]["paper"])
+        lines += [
+            "",
+            "## Table 1 in full: every synthesis method on the printed problem (38)",
+            "",
+            "| quantity | "
+            + " | ".join(f"{m} (ours)" for m in ours)
+            + "".join(f" | {c}" for c in paper_cols)
+            + " |",
+            "|---|" + "---|" * (len(ours) + len(paper_cols)),
+        ]
+        for tr in trows:
+            cells = [_cell(tr["ours"][m]) for m in ours]
+            cells += [_cell(tr["paper"][c]) for c in paper_cols]
+            label = tr["quantity"].replace("|", "\\|")
+            lines.append(f"| {label} | " + " | ".join(cells) + " |")
+        lines.append("")
+        for res in rep.methods:
+            msg = res.message.replace("|", "\\|")
+            lines.append(f"- {res.method}: {msg}")
+        for name, why in rep.method_notes.items():
+            lines.append(f"- {name}: skipped or failed: {why}")
     lines += [
         "",
         "## Notes on the paper",
@@ -436,6 +488,10 @@ def _markdown(rep: Report) -> str:
         "implements (25).",
         "- The text after Theorem 1 swaps the labels (Q1)/(Q2), and §1 writes the DC "
         "constraint as Q(0) = 0 where Theorem 1 gives Q(0) = 1.",
+        "- The printed problem (38) has no minimizer: scaling every observer pole up lowers "
+        "the objective while (24b)-(24d) stay satisfied, so the infimum 0 is approached only "
+        "as the observer bandwidth goes to infinity (our `nlp` design stops at the 2π·1 kHz "
+        "safeguard and diverges in a 1 kHz sampled loop). Hence the implementability bounds.",
         "- (37) with 0.8ζ above 1.5ζ is a notch of depth 0.8/1.5 at ω_w, not a peak: the "
         "weight relaxes the demand on 1 - Q at the disturbance frequency.",
         "",
@@ -480,8 +536,8 @@ def _plots(rep: Report, out: Path) -> list[Path]:
     ax.loglog(w / TWO_PI, 1.0 / mag(loop.Wp), "k-.", label="1/Wp")
     ax.loglog(w / TWO_PI, mag(loop.one_minus_Q(loop.aug.place(L0_POLES))), "--", label="1-Q, L0")
     ax.loglog(w / TWO_PI, mag(loop.one_minus_Q(load_design("paper"))), label="1-Q, paper L")
-    ax.loglog(w / TWO_PI, mag(loop.one_minus_Q(rep.designs["free"])), label="1-Q, ours (printed)")
-    ax.loglog(w / TWO_PI, mag(loop.one_minus_Q(rep.designs["impl"])), label="1-Q, ours (bounded)")
+    for key, (_, _, label) in DESIGNS.items():
+        ax.loglog(w / TWO_PI, mag(loop.one_minus_Q(rep.designs[key])), label=f"1-Q, {label}")
     ax.axvspan(*problem.band_hz, color="0.9", zorder=0, label="objective band")
     ax.set_xlabel("frequency [Hz]")
     ax.set_ylabel("magnitude")
@@ -498,7 +554,7 @@ def _plots(rep: Report, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(7, 3.5))
         ax.plot(s["none"].t, s["none"].e_true, "--", lw=0.8, label="without DOB")
         ax.plot(s["dob"].t, s["dob"].e_true, lw=0.8, label="DOB, paper L")
-        ax.plot(s["impl"].t, s["impl"].e_true, lw=0.8, label="DOB, our bounded design")
+        ax.plot(s["robust"].t, s["robust"].e_true, lw=0.8, label=f"DOB, {DESIGNS['robust'][2]}")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("e = y_ref - y [rad]")
         ax.set_title(f"Fig. {fe}: {case}, tracking error")
@@ -513,7 +569,7 @@ def _plots(rep: Report, out: Path) -> list[Path]:
         fig, ax = plt.subplots(figsize=(7, 3.5))
         ax.plot(w2.t, w2.t_dist, "-.", lw=0.8, label="T_dist")
         ax.plot(w2.t, w2.w_hat2, lw=0.8, label="ŵ2, paper L")
-        ax.plot(w2.t, s["w2_impl"].w_hat2, lw=0.8, alpha=0.8, label="ŵ2, our bounded design")
+        ax.plot(w2.t, s["w2_robust"].w_hat2, lw=0.8, alpha=0.8, label=f"ŵ2, {DESIGNS['robust'][2]}")
         ax.set_xlabel("t [s]")
         ax.set_ylabel("torque [N m]")
         ax.set_title(f"Fig. {fw}: {case}, T_dist and ŵ2 = ŵ - ŵ1")
@@ -531,14 +587,8 @@ def _print_table(rep: Report) -> None:
     from rich.table import Table
 
     table = Table(title="dob reproduce: paper vs ours")
-    for col in (
-        "quantity",
-        "paper",
-        "ours (paper's L)",
-        "ours, printed",
-        "ours, bounded",
-        "verdict",
-    ):
+    cols = ["quantity", "paper", "ours (paper's L)"] + [lab for _, _, lab in DESIGNS.values()]
+    for col in [*cols, "verdict"]:
         table.add_column(col, justify="left" if col == "quantity" else "right")
     style = {"match": "green", "close": "yellow", "differs": "red"}
     for r in rep.rows:
@@ -546,8 +596,7 @@ def _print_table(rep: Report) -> None:
             r.quantity,
             _fmt(r.paper),
             _fmt(r.ours),
-            _fmt(r.design),
-            _fmt(r.design_impl),
+            *(_fmt(r.designs.get(k)) for k in DESIGNS),
             f"[{style.get(r.verdict, 'white')}]{r.verdict}[/]",
         )
     Console(width=140).print(table)
@@ -560,11 +609,24 @@ def run(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("--out", f"cannot create {out}: {exc.strerror}") from exc
-    rep = build_report(args.stored, progress=not args.quiet)
+    if args.methods == "all":
+        from dob_env.synthesis_compare import ALL_METHODS
+
+        methods = list(ALL_METHODS)
+    elif args.methods in ("none", ""):
+        methods = []
+    else:
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    rep = build_report(args.stored, progress=not args.quiet, methods=methods)
     (out / "report.md").write_text(_markdown(rep))
     if not args.no_plots:
         _plots(rep, out)
     if not args.quiet:
         _print_table(rep)
+        if rep.methods:
+            from dob_env.synthesis_compare import format_table1, paper_columns, table1_rows
+
+            rows = table1_rows(rep.methods, paper_columns(rep.methods[0].problem))
+            print(format_table1(rows, title="\nTable 1 in full (printed problem, exact norms)"))
         print(f"wrote {out / 'report.md'}")
     return 0
