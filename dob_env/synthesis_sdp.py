@@ -1,4 +1,19 @@
-"""Observer-gain synthesis by LMIs (method ``sdp``): the SDP of El-Shaer et al. [9], then a P/L iteration."""
+"""Observer-gain synthesis by LMIs (method ``sdp``): the SDP of [9], then a certified iteration.
+
+1. :func:`loop_realizations`: an exact state-space realization of
+   :math:`[W_u T;\\ W_p(1 - Q)]` whose A matrix is affine in ``L`` (only through the
+   observer block :math:`\\tilde A - L\\tilde C`).
+2. The one-shot SDP of El-Shaer et al. [9] (§4 of the paper): bounded-real lemma on the
+   stacked map and pole-region LMIs (24d), all with one Lyapunov matrix, linearized by
+   :math:`Y = P_{11} L`, which needs that matrix block-diagonal between the observer and
+   the filter states. That common, structured ``P`` is the conservatism the paper names.
+3. The iteration: one full Lyapunov matrix per channel and per pole region, and
+   convex-concave steps in ``(P, L)`` jointly (inner convex approximation of the BMIs),
+   extended by a line search and re-certified by the analysis LMIs at every iterate.
+
+Every LMI is posed in balanced (BRL) or modal (pole regions) coordinates, and every
+certificate is verified a posteriori in floating point at the returned gain.
+"""
 
 from __future__ import annotations
 
@@ -62,7 +77,7 @@ class SDPOptions:
     solver : {"clarabel", "scs"}
         First conic solver tried by cvxpy; the other one is the fallback.
     iterations : int
-        P-step / L-step rounds after the one-shot SDP of [9]; ``0`` returns the one-shot
+        Rounds of the iteration after the one-shot SDP of [9]; ``0`` returns the one-shot
         design itself.
     objective : {"channels", "stacked"}
         What the iteration minimizes. ``"stacked"``: the one-shot objective
@@ -72,9 +87,9 @@ class SDPOptions:
     tol : float
         Stop when a round improves the certified bound by less than ``tol`` (relative).
     center : float
-        Relaxation of the P-step: the Lyapunov matrices are taken at the
-        bound ``(1 + center)`` times the analysis optimum, as far inside the LMI as
-        possible, so that the L-step has room to move.
+        Relaxation of the P-step: the Lyapunov matrices are taken at the bound
+        ``(1 + center)`` times the analysis optimum, as far inside the LMI as possible, so
+        that the next step has room to move.
     eps : float
         Strictness of every LMI (``<= -eps I`` in balanced coordinates).
     refine : int
@@ -1099,12 +1114,13 @@ def _pole_certs(aug, L, sigma, radius, opts):
 def solve_sdp(
     problem: SynthesisProblem, *, progress: bool = False, **options: Any
 ) -> SynthesisResult:
-    """Synthesize ``L`` by LMIs: the one-shot SDP of [9], then P-step / L-step rounds.
+    """Synthesize ``L`` by LMIs: the one-shot SDP of [9], then a certified iteration.
 
     Parameters
     ----------
     problem : SynthesisProblem
-        The problem (24); its band objective (38) is *not* an LMI and is only reported.
+        The problem (24). Its band objective (38) is not an LMI objective here: it is
+        reported, not optimized.
     progress : bool
         Progress bar over the rounds (stderr).
     **options
@@ -1114,11 +1130,14 @@ def solve_sdp(
     -------
     SynthesisResult
         Built by :func:`dob_env.synthesis.make_result` (feasibility by the exact norms).
-        Extra fields: ``one_shot`` (the SDP of [9]: its gain, LMI bound, verified
-        certificate, exact stacked norm and metrics), ``certified`` (the bounds the LMI
-        certificates of the returned gain prove: ``wu_t``, ``wp_s`` or ``stacked``,
-        ``sigma``, ``radius``), ``lmi_objective`` and ``history`` with ``certified``
-        beside the exact ``objective``, ``wu_t``, ``wp_s``.
+        Extra fields: ``one_shot`` (the SDP of [9]: gain ``L``, solver optimum
+        ``lmi_gamma``, verified certificate ``gamma``, exact stacked norm
+        ``stacked_exact``, certified ``sigma`` and ``radius``, ``metrics``; ``None`` when
+        it found no gain), ``certified`` (the bounds the LMI certificates of the returned
+        gain prove: ``wu_t`` and ``wp_s`` or ``stacked``, ``sigma``, ``radius``),
+        ``lmi_objective`` (the certified value of the iteration's objective,
+        ``objective_name``) and ``history`` (per iterate: ``phase``, ``certified``, the
+        exact ``objective``, ``wu_t``, ``wp_s``, the line-search ``step`` and ``seconds``).
 
     Raises
     ------
@@ -1133,18 +1152,29 @@ def solve_sdp(
        :math:`[x_o; x_s; x_w]`; ``L`` enters only through :math:`\\tilde A - L\\tilde C`.
     2. One-shot SDP of [9]: bounded-real lemma on the stacked map, minimize
        :math:`\\gamma`, with *one* Lyapunov matrix :math:`P` shared by the BRL and the
-       pole-region LMIs :math:`P_{11}(\\tilde A - L\\tilde C) + (\\cdot)^T + 2\\sigma_S P_{11}
-       \\prec 0` (24d) and the disk :math:`|\\lambda| \\le R`. The change of variables
+       pole-region LMIs :math:`P_{11}(\\tilde A - L\\tilde C) + (\\cdot)^T + 2\\sigma_S
+       P_{11} \\prec 0` (24d) and :math:`\\begin{bmatrix} -R P_{11} & (\\cdot)^T \\\\
+       P_{11}(\\tilde A - L\\tilde C) & -R P_{11}\\end{bmatrix} \\prec 0`
+       (:math:`|\\lambda| < R`, Chilali-Gahinet). The change of variables
        :math:`Y = P_{11} L` linearizes :math:`P A(L)` only if the coupling block
        :math:`P_{21} = 0` (otherwise :math:`P_{21} L = P_{21} P_{11}^{-1} Y`): ``P`` is
        block-diagonal between the observer state and the filter states. The common and
-       block-diagonal ``P`` are the conservatism §4 of the paper describes.
-    3. P/L iteration: P-step, at fixed ``L`` one full Lyapunov matrix per channel (the BRL
-       analysis LMI is lossless) and per pole region; L-step, those matrices' action on
-       the injection subspace fixed, ``L`` and the rest of each ``P`` free (an LMI).
-       Each certificate is verified a posteriori in floating point at the returned ``L``.
-    4. Scaling: every LMI is posed in balanced coordinates (the paper's numbers span
-       1e-2 to 1e8; in the ``tf2ss`` coordinates Clarabel returns inaccurate bounds).
+       block-diagonal ``P`` are the conservatism §4 of the paper describes: on the paper's
+       problem the certified bound is about 8 times the exact norm of the gain found.
+    3. Iteration (``step="ccp"``): one full Lyapunov matrix per channel and per pole
+       region. Each round takes a convex-concave step in ``(P, L)`` jointly
+       (:class:`_CCPStep`), extends it by doubling while the exact objective improves and
+       the poles stay in the region, and re-certifies the point reached by the analysis
+       LMIs (lossless for a fixed ``L``: the certificate matches the exact norm). With
+       ``line_search=False`` it is the pure inner-approximation method, whose certified
+       bound never increases. ``step="alternate"`` is the classical P-step / L-step
+       alternation, which stalls here (see ``benchmarks/bench_synthesis_sdp.py``).
+    4. Scaling: the BRL LMIs are posed in balanced coordinates, the pole-region LMIs in
+       modal ones (the paper's numbers span 1e-2 to 1e8; in the ``tf2ss`` coordinates
+       Clarabel returns inaccurate or no bounds). Every certificate is verified a
+       posteriori in floating point (:func:`verify_brl`).
+    5. Choice of the returned gain: the iterate feasible by the exact norms with the
+       smallest exact objective of the iteration (else the smallest infeasible one).
     """
     if not isinstance(problem, SynthesisProblem):
         raise ConfigError("problem", f"expected a SynthesisProblem, got {type(problem).__name__}")

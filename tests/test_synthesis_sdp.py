@@ -106,8 +106,9 @@ def test_verify_brl_matches_the_closed_form_of_a_first_order_system():
 
 
 def test_analysis_lmi_is_lossless_at_a_fixed_gain():
-    for name in ("paper", "nlp_implementable"):
-        L = load_design(name)
+    rng = np.random.default_rng(5)
+    gains = [load_design("paper"), load_design("nlp_implementable"), _random_gain(rng)]
+    for L in gains:
         for key in ("wu_t", "wp_s", "stacked"):
             exact = hinf_norm(REALS[key].system(L)).value
             cert = analysis_certificate(REALS[key], L)
@@ -204,6 +205,12 @@ def test_alternating_step_is_certified_too():
     res = solve_sdp(IMPL, iterations=2, step="alternate")
     assert res.certified["wu_t"] >= res.metrics.wu_t * (1 - 1e-9)
     assert res.metrics.max_re_eig <= -IMPL.sigma_s
+
+
+def test_progress_bar_does_not_change_the_result(capsys):
+    a = solve_sdp(IMPL, iterations=1, refine=0, progress=True)
+    b = solve_sdp(IMPL, iterations=1, refine=0)
+    np.testing.assert_array_equal(a.L, b.L)
 
 
 def test_one_shot_only_returns_the_sdp_of_reference_9():
