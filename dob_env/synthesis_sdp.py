@@ -29,7 +29,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from dob_env.analysis import LoopModel
-from dob_env.errors import AssumptionError, ConfigError, NonFiniteError, check_finite
+from dob_env.errors import (
+    AssumptionError,
+    ConfigError,
+    DobEnvError,
+    NonFiniteError,
+    check_finite,
+)
 from dob_env.synthesis import (
     SynthesisProblem,
     SynthesisResult,
@@ -61,6 +67,8 @@ _STEPS = ("ccp", "alternate")
 _TRUST = 10.0
 #: Iteration limit of the SCS fallback (first-order: slow at the accuracy the BRL needs).
 _SCS_ITERS = 20000
+#: Rounds over which the improvement is measured for the stopping test.
+_PATIENCE = 3
 #: Longest multiple of the certified step tried by the line search.
 _MAX_STEP = 1024.0
 
@@ -85,7 +93,8 @@ class SDPOptions:
         channel :math:`s = \\max(\\|W_u T\\|_\\infty / 1,\\ \\|W_p(1 - Q)\\|_\\infty/\\gamma)`,
         for which :math:`s < 1` is exactly (24b)-(24c).
     tol : float
-        Stop when a round improves the certified bound by less than ``tol`` (relative).
+        Stop when the last 3 rounds improve the certified bound by less than ``3 tol``
+        (relative).
     center : float
         Relaxation of the P-step: the Lyapunov matrices are taken at the bound
         ``(1 + center)`` times the analysis optimum, as far inside the LMI as possible, so
@@ -95,10 +104,14 @@ class SDPOptions:
     refine : int
         Re-balancing passes of the one-shot SDP (its LMI is re-posed in the coordinates
         balanced at its own solution; changes the numerics, not the problem).
-    disk : bool
-        Impose the disk LMI :math:`|\\lambda| \\le R` (``problem.radius``: the implementability
-        bound, or the ``solver.pole_cap`` safeguard). Without it the one-shot gain is
-        unbounded (the LMI is optimized as the observer poles go to infinity).
+    step : {"ccp", "alternate"}
+        The iteration. ``"ccp"``: convex-concave steps in ``(P, L)`` jointly
+        (:class:`_CCPStep`). ``"alternate"``: P-step (analysis at fixed ``L``) then L-step
+        (``L`` free, each Lyapunov matrix's action on the injection subspace fixed).
+    line_search : bool
+        ``"ccp"`` only: extend each certified step by doubling while the exact objective
+        improves, then re-certify the point reached by the analysis LMIs. ``False`` is the
+        pure inner-approximation method (its certified bound never increases).
     """
 
     solver: str = "clarabel"
@@ -108,7 +121,6 @@ class SDPOptions:
     center: float = 1e-2
     eps: float = 1e-8
     refine: int = 2
-    disk: bool = True
     step: str = "ccp"
     line_search: bool = True
 
@@ -129,11 +141,10 @@ class SDPOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < hi:
                 raise ConfigError(f"options.{name}", f"expected a number in (0, {hi}), got {v!r}")
-        for name in ("disk", "line_search"):
-            if not isinstance(getattr(self, name), bool):
-                raise ConfigError(
-                    f"options.{name}", f"expected true or false, got {getattr(self, name)!r}"
-                )
+        if not isinstance(self.line_search, bool):
+            raise ConfigError(
+                "options.line_search", f"expected true or false, got {self.line_search!r}"
+            )
 
     @classmethod
     def from_options(cls, options: dict[str, Any]) -> SDPOptions:
@@ -1155,7 +1166,10 @@ def solve_sdp(
        pole-region LMIs :math:`P_{11}(\\tilde A - L\\tilde C) + (\\cdot)^T + 2\\sigma_S
        P_{11} \\prec 0` (24d) and :math:`\\begin{bmatrix} -R P_{11} & (\\cdot)^T \\\\
        P_{11}(\\tilde A - L\\tilde C) & -R P_{11}\\end{bmatrix} \\prec 0`
-       (:math:`|\\lambda| < R`, Chilali-Gahinet). The change of variables
+       (:math:`|\\lambda| < R`, Chilali-Gahinet; :math:`R` = ``problem.radius``, the
+       implementability bound or the ``solver.pole_cap`` safeguard: without a disk the
+       LMI optimum is approached only as the observer poles go to infinity). The change
+       of variables
        :math:`Y = P_{11} L` linearizes :math:`P A(L)` only if the coupling block
        :math:`P_{21} = 0` (otherwise :math:`P_{21} L = P_{21} P_{11}^{-1} Y`): ``P`` is
        block-diagonal between the observer state and the filter states. The common and
@@ -1205,7 +1219,9 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
     reals = loop_realizations(loop)
     pm = problem.solver.pole_margin
     sigma = problem.sigma_s * (1.0 + pm)
-    radius = problem.radius * (1.0 - pm) if opts.disk else None
+    # the disk |lambda| <= R always: without it the one-shot gain is unbounded (its LMI
+    # optimum is approached as the observer poles go to infinity, as for (38) itself)
+    radius = problem.radius * (1.0 - pm)
     L0 = initial_gain(problem, loop)
     history: dict[str, list] = {
         key: [] for key in ("objective", "wu_t", "wp_s", "phase", "certified", "step", "seconds")
@@ -1291,6 +1307,7 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
 
     # 2. the iteration on `label`, every iterate certified
     rounds, stop = 0, "iteration limit"
+    trail = [cur]
     bar = None
     if progress and opts.iterations:
         from tqdm import tqdm
@@ -1330,14 +1347,21 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
             break
         rounds = k + 1
         phase = f"{opts.step} {rounds}"
-        m = record(step["L"], phase, new, step.get("t", 1.0))
+        try:
+            m = record(step["L"], phase, new, step.get("t", 1.0))
+        except DobEnvError as exc:
+            stop = f"round {rounds}: the exact analysis of its gain failed ({exc})"
+            break
         cd = dict(zip(names, step["brl"], strict=True))
         cd.update(sigma=step["sigma"], radius=step["radius"])
         candidates.append((step["L"], m, new, cd, phase))
-        improved = cur - new
+        trail.append(min(cur, new))
         L, cur = step["L"], min(cur, new)
-        if improved < opts.tol * abs(cur):
-            stop = f"converged (round {rounds} improved the certified bound by < {opts.tol:g})"
+        if len(trail) > _PATIENCE and trail[-1 - _PATIENCE] - cur < _PATIENCE * opts.tol * cur:
+            stop = (
+                f"converged (the last {_PATIENCE} rounds improved the certified bound by "
+                f"< {_PATIENCE * opts.tol:g})"
+            )
             break
     if bar is not None:
         bar.close()

@@ -251,7 +251,7 @@ def test_design_not_found_is_reported_with_the_violated_constraints():
         ({"iterations": -1}, "options.iterations"),
         ({"iterations": 2.5}, "options.iterations"),
         ({"tol": 0.0}, "options.tol"),
-        ({"disk": "yes"}, "options.disk"),
+        ({"disk": False}, "options.disk"),
         ({"line_search": 1}, "options.line_search"),
     ],
 )
