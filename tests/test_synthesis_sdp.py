@@ -153,9 +153,13 @@ def test_one_shot_certificate_bounds_the_exact_stacked_norm(result):
 
 
 def test_one_shot_common_block_diagonal_lyapunov_matrix_is_conservative(result):
-    # The structural restriction of [9]: far more is certified than the exact norm.
+    # The structural restriction of [9] certifies far more than the exact norm, while a
+    # full Lyapunov matrix for the same gain certifies the exact norm: the structure, not
+    # the LMI, is the conservatism (measured ratio about 8 on this problem).
     one = result.one_shot
-    assert one["gamma"] > 2.0 * one["stacked_exact"]
+    full = analysis_certificate(REALS["stacked"], one["L"]).value
+    assert full == pytest.approx(one["stacked_exact"], rel=1e-4)
+    assert one["gamma"] > 2.0 * full
 
 
 def test_certified_bounds_of_the_returned_gain_bound_its_exact_norms(result):
