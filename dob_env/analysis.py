@@ -271,7 +271,9 @@ def cutoff_frequency(Q, level: float = 1.0 / math.sqrt(2.0)) -> float:
     """Highest frequency [rad/s] at which :math:`|Q(j\\omega)|` equals ``level`` (-3 dB).
 
     Exact: the largest imaginary-axis eigenvalue of the Hamiltonian at ``level``
-    (:func:`dob_env.hinf.gain_crossings`), not a grid search.
+    (:func:`dob_env.hinf.gain_crossings`), not a grid search. For extreme gains (kHz
+    observers whose Hamiltonian is too ill-conditioned for its imaginary eigenvalues to be
+    resolved) the crossing is bracketed on a log grid and refined by ``scipy.optimize.brentq``.
 
     Raises
     ------
@@ -280,7 +282,25 @@ def cutoff_frequency(Q, level: float = 1.0 / math.sqrt(2.0)) -> float:
     """
     if not is_stable(Q):
         raise ConfigError("Q", "cut-off frequency is defined for a stable Q only")
-    w = gain_crossings(Q, check_finite("level", level).item())
-    if w.size == 0:
+    level = check_finite("level", level).item()
+    w = gain_crossings(Q, level)
+    if w.size:
+        return float(w[-1])
+    return _bracketed_crossing(Q, level)
+
+
+def _bracketed_crossing(Q, level: float) -> float:
+    from scipy.optimize import brentq
+
+    def mag(w):
+        return float(abs(ct.evalfr(Q, 1j * w)))
+
+    poles = np.abs(np.asarray(ct.poles(Q)))
+    hi = 1e4 * max(1.0, float(poles.max()) if poles.size else 1.0)
+    grid = np.geomspace(1e-6 * max(1.0, float(poles.min()) if poles.size else 1.0), hi, 4001)
+    vals = np.array([mag(w) for w in grid])
+    above = np.nonzero(vals >= level)[0]
+    if above.size == 0 or above[-1] == grid.size - 1:
         raise ConfigError("Q", f"|Q(jw)| never crosses {level:.4g}")
-    return float(w[-1])
+    i = int(above[-1])
+    return float(brentq(lambda w: mag(w) - level, grid[i], grid[i + 1], xtol=1e-12, rtol=1e-12))

@@ -266,3 +266,12 @@ def test_cutoff_frequency_rejects_unstable_filters_and_unreachable_levels():
         cutoff_frequency(ct.tf([1.0], [1.0, -1.0]))
     with pytest.raises(ConfigError, match=r"^Q: \|Q\(jw\)\| never crosses"):
         cutoff_frequency(ct.tf([0.5], [1.0, 1.0]))
+
+
+def test_cutoff_fallback_bracket_agrees_with_the_hamiltonian_crossing():
+    from dob_env.analysis import _bracketed_crossing
+
+    aug = AugmentedSystem(PendulumParams(), paper_exo_system())
+    Q = aug.Q([1561.3, 15.174, 121.18, 144.91, -163.2])
+    exact = cutoff_frequency(Q)
+    assert _bracketed_crossing(Q, 1 / np.sqrt(2)) == pytest.approx(exact, rel=1e-9)
