@@ -9,17 +9,27 @@ and :func:`dob_env.scenarios.quantize` with numba and calls them; the feedback
 linearization (32) enters as its gain ``feedback_linearization(pi/2, plant)`` times
 :math:`\\sin y` (it is linear in :math:`\\sin y`; ``tests/test_kernel.py`` checks this).
 
-Array layout (``N`` environments; column names in :data:`PARAMS`, :data:`STATE`,
-:data:`SIGNALS`):
+Array layout
+------------
+Env-major ("structure of arrays"): every per-env quantity is a row with one column per
+env, so that the loops over envs read and write contiguous memory and compile to SIMD
+code. ``M >= N`` is the padded row length (:func:`padded_width`); column names in
+:data:`PARAMS`, :data:`STATE`, :data:`SIGNALS`, :data:`WORK`:
 
-``par``     ``(N, len(PARAMS))``  per-env constants (plant, backlash, signals, sensor, dt).
-``state``   ``(N, S)``            :data:`STATE` scalars, then the controller state
-                                   ``x_k`` (``n_k``), the observer state ``x̂`` (``n_o``)
-                                   and the delay ring buffer (``n_buf``).
-``sig``     ``(N, len(SIGNALS))`` the signals of the latest sampling instant.
-``Kd``      ``(N, n_k+1, n_k+1)`` discrete controller ``[[A_d, B_d], [C, D]]``.
-``Od``      ``(N, n_o, n_o+2)``   discrete observer ``[A_d, B_d]``, inputs ``[u-ŵ+r, y]``.
-``Co``      ``(N, 2, n_o)``       readouts: row 0 gives ŵ, row 1 the rate estimate ẏ̂.
+``X``   ``(S, M)``    :data:`STATE` rows, then the controller state ``x_k`` (``n_k``
+                      rows), the observer state ``x̂`` (``n_o``) and the delay ring
+                      buffer (``n_buf``).
+``SG``  ``(G, M)``    the :data:`SIGNALS` of the latest sampling instant.
+``C``   ``(R, M)``    per-env constants: :data:`PARAMS`, the discrete controller
+                      ``[[A_d, B_d], [C, D]]``, the discrete observer ``[A_d, B_d]``
+                      (inputs ``[u-ŵ+r, y]``) and its readouts (ŵ, the rate estimate ẏ̂),
+                      each row-major (:func:`const_rows`).
+``T``   flat          work space (:data:`WORK` rows per chunk), ``XN`` the new
+                      controller and observer states (:func:`work_sizes`).
+
+:class:`dob_env.simulation.ClosedLoop` and :class:`~dob_env.simulation.LoopState` own
+these arrays and show them as ``(N, ...)`` views (``state.x``, ``state.sig``,
+``loop.par``, ``loop.Kd``, ``loop.Od``, ``loop.Co``).
 
 Transcendentals
 ---------------
@@ -51,6 +61,8 @@ import os
 
 import numba
 import numpy as np
+from numba import types
+from numba.extending import intrinsic
 
 from dob_env.backlash import backlash_step
 from dob_env.controller import feedback_linearization
@@ -66,11 +78,18 @@ __all__ = [
     "SIGNALS",
     "STATE",
     "THREADING_LAYER",
+    "WORK",
     "PlantView",
+    "chunk_size",
+    "const_rows",
+    "padded_width",
     "rotate",
     "sin_offset",
     "sincos_offset",
     "step_kernel",
+    "t_signal_row",
+    "t_state_row",
+    "work_sizes",
 ]
 
 #: Per-env constants, columns of ``par``. ``ref_rot_*`` is :math:`e^{i\omega_r dt}`,
@@ -281,39 +300,6 @@ _S3, _S5, _S7, _S9 = -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0
 _C2, _C4, _C6, _C8 = -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0
 
 
-@numba.njit(**_JIT, inline="always")
-def sin_offset(s, c, x, d):
-    """:math:`\\sin(x + d)` from :math:`s = \\sin x`, :math:`c = \\cos x` and a small ``d``.
-
-    :math:`\\sin(x+d) = s + (s(\\cos d - 1) + c \\sin d)` with the Taylor series of
-    :math:`\\sin d` and :math:`\\cos d - 1` for ``|d| <= OFFSET_MAX``; otherwise
-    ``np.sin(x + d)``.
-    """
-    if abs(d) <= OFFSET_MAX:
-        d2 = d * d
-        sd = d + d * d2 * (_S3 + d2 * (_S5 + d2 * (_S7 + d2 * _S9)))
-        cm1 = d2 * (_C2 + d2 * (_C4 + d2 * (_C6 + d2 * _C8)))
-        return s + (s * cm1 + c * sd)
-    return np.sin(x + d)
-
-
-@numba.njit(**_JIT, inline="always")
-def sincos_offset(s, c, x, d):
-    """``(sin(x + d), cos(x + d))`` from ``s = sin x``, ``c = cos x`` (see :func:`sin_offset`)."""
-    if abs(d) <= OFFSET_MAX:
-        d2 = d * d
-        sd = d + d * d2 * (_S3 + d2 * (_S5 + d2 * (_S7 + d2 * _S9)))
-        cm1 = d2 * (_C2 + d2 * (_C4 + d2 * (_C6 + d2 * _C8)))
-        return s + (s * cm1 + c * sd), c + (c * cm1 - s * sd)
-    return np.sin(x + d), np.cos(x + d)
-
-
-@numba.njit(**_JIT, inline="always")
-def rotate(re, im, qr, qi):
-    """Complex product :math:`(re + i\\,im)(qr + i\\,qi)` as ``(real, imag)``."""
-    return re * qr - im * qi, re * qi + im * qr
-
-
 def _dependency_stamp() -> int:
     """Hash of the sources compiled into the kernel.
 
@@ -325,21 +311,63 @@ def _dependency_stamp() -> int:
     return int(hashlib.sha256(text.encode()).hexdigest()[:12], 16)
 
 
-#: Rows of the per-chunk work space ``scratch[chunk]`` (see :func:`scratch_shape`).
+#: Per-sample work rows of ``T`` (:func:`work_sizes`); after them ``T`` holds a copy
+#: of the :data:`STATE` rows with ``x_k`` and ``x̂`` (from row :func:`t_state_row`) and
+#: of the :data:`SIGNALS` (from :func:`t_signal_row`) for the duration of a call.
+WORK = (
+    "active",
+    "y",
+    "e",
+    "e_true",
+    "y_ref",
+    "u",
+    "w_hat",
+    "ydot_hat",
+    "v_obs",
+    "v",
+    "t_in",
+    "td0",
+    "td_half",
+    "td1",
+    "z1_re",
+    "ok",
+    "sin_a",
+    "flag",
+    "offset",
+    "k1",
+    "k2",
+    "k3",
+    "k4",
+    "t2",
+    "t3",
+    "t4",
+    "th_new",
+    "om_new",
+    "sin_new",
+    "cos_new",
+    "residual",
+    "ring_pos",
+)
 (
     W_ACT,
-    W_TH,
-    W_OM,
-    W_S0,
-    W_C0,
+    W_Y,
+    W_E,
+    W_ET,
+    W_YREF,
+    W_U,
+    W_WH,
+    W_YD,
+    W_VOBS,
+    W_V,
     W_TIN,
     W_TD0,
     W_TDH,
     W_TD1,
     W_ZRE,
-    W_E,
-    W_VOBS,
-    W_Y,
+    W_OK,
+    W_SA,
+    W_FLAG,
+    W_D,
     W_K1,
     W_K2,
     W_K3,
@@ -347,345 +375,612 @@ def _dependency_stamp() -> int:
     W_T2,
     W_T3,
     W_T4,
-    W_D,
-    W_SD,
-) = range(22)
-W_X = 22
+    W_THN,
+    W_OMN,
+    W_SN,
+    W_CN,
+    W_R,
+    W_POS,
+) = range(len(WORK))
 
 
-def scratch_shape(n_envs: int, n_ctrl: int, n_obs: int) -> tuple[int, int, int]:
-    """Shape of the kernel's work space for ``n_envs`` loops: ``(chunks, rows, CHUNK)``."""
-    return ((n_envs + CHUNK - 1) // CHUNK, W_X + n_ctrl + n_obs, CHUNK)
+def t_state_row(n_ctrl: int, n_obs: int) -> int:
+    """First row of ``T`` holding the state copy (same order as ``X``)."""
+    return len(WORK)
+
+
+def t_signal_row(n_ctrl: int, n_obs: int) -> int:
+    """First row of ``T`` holding the signals copy."""
+    return len(WORK) + S_BASE + n_ctrl + n_obs
+
+
+def work_sizes(n_envs: int, n_ctrl: int, n_obs: int) -> tuple[int, int]:
+    """Lengths of the two flat work spaces ``T`` and ``XN`` (the new ``x_k``, ``x̂``).
+
+    Per chunk, ``T`` has the :data:`WORK` rows, a copy of the state and of the signals,
+    and ``XN`` ``n_ctrl + n_obs`` rows, each row ``chunk + 8`` long. The loops that
+    compile to SIMD code write only there: the rows of one array are a compile-time
+    distance apart, so the compiler proves them independent without runtime checks.
+    """
+    chunk = chunk_size(n_envs)
+    n = -(-n_envs // chunk) * (chunk + 8)
+    return n * (t_signal_row(n_ctrl, n_obs) + len(SIGNALS)), n * (n_ctrl + n_obs)
+
+
+def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
+    """Row offsets of the per-env constants: ``(Kd, Od, Co, total)`` after :data:`PARAMS`.
+
+    ``Kd`` is ``[[A_d, B_d], [C, D]]`` of the controller row by row (``(n_k+1)^2`` rows),
+    ``Od`` the observer ``[A_d, B_d]`` row by row (``n_o (n_o+2)`` rows), ``Co`` the two
+    readouts (``2 n_o`` rows).
+    """
+    kd0 = len(PARAMS)
+    od0 = kd0 + (n_ctrl + 1) ** 2
+    co0 = od0 + n_obs * (n_obs + 2)
+    return kd0, od0, co0, co0 + 2 * n_obs
+
+
+def chunk_size(n_envs: int) -> int:
+    """Envs per chunk for a batch of ``n_envs``: :data:`CHUNK`, or 8 for small batches."""
+    return CHUNK if n_envs >= CHUNK else 8
+
+
+def padded_width(n_envs: int) -> int:
+    """Row length of the env-major arrays: whole chunks (:func:`chunk_size`), plus a line.
+
+    The kernel computes whole chunks (the extra columns hold inactive envs). A row stride
+    that is a multiple of 4 kB would put every row of a column in the same L1 cache set;
+    one extra 64-byte line avoids that.
+    """
+    chunk = chunk_size(n_envs)
+    width = -(-n_envs // chunk) * chunk
+    if (width * 8) % 4096 == 0:
+        width += 8
+    return width
 
 
 @numba.njit(**_JIT, inline="always")
-def _plant(par, i):
+def _small_sin_cos(d):
+    """:math:`(\\sin d,\\ \\cos d - 1)` by their Taylor series (``|d| <= OFFSET_MAX``)."""
+    d2 = d * d
+    sd = d + d * d2 * (_S3 + d2 * (_S5 + d2 * (_S7 + d2 * _S9)))
+    cm1 = d2 * (_C2 + d2 * (_C4 + d2 * (_C6 + d2 * _C8)))
+    return sd, cm1
+
+
+@numba.njit(**_JIT, inline="always")
+def _shift_sin(s, c, sd, cm1):
+    """:math:`\\sin(x + d) = s + (s(\\cos d - 1) + c \\sin d)`."""
+    return s + (s * cm1 + c * sd)
+
+
+@numba.njit(**_JIT, inline="always")
+def _shift_cos(s, c, sd, cm1):
+    """:math:`\\cos(x + d) = c + (c(\\cos d - 1) - s \\sin d)`."""
+    return c + (c * cm1 - s * sd)
+
+
+@numba.njit(**_JIT)
+def sin_offset(s, c, x, d):
+    """:math:`\\sin(x + d)` from :math:`s = \\sin x`, :math:`c = \\cos x` and a small ``d``.
+
+    :math:`\\sin(x+d) = s + (s(\\cos d - 1) + c \\sin d)` with the Taylor series of
+    :math:`\\sin d` and :math:`\\cos d - 1` for ``|d| <= OFFSET_MAX``; otherwise
+    ``np.sin(x + d)``. The kernel evaluates exactly these expressions.
+    """
+    if abs(d) <= OFFSET_MAX:
+        sd, cm1 = _small_sin_cos(d)
+        return _shift_sin(s, c, sd, cm1)
+    return np.sin(x + d)
+
+
+@numba.njit(**_JIT)
+def sincos_offset(s, c, x, d):
+    """``(sin(x + d), cos(x + d))`` from ``s = sin x``, ``c = cos x`` (see :func:`sin_offset`)."""
+    if abs(d) <= OFFSET_MAX:
+        sd, cm1 = _small_sin_cos(d)
+        return _shift_sin(s, c, sd, cm1), _shift_cos(s, c, sd, cm1)
+    return np.sin(x + d), np.cos(x + d)
+
+
+@numba.njit(**_JIT, inline="always")
+def rotate(re, im, qr, qi):
+    """Complex product :math:`(re + i\\,im)(qr + i\\,qi)` as ``(real, imag)``."""
+    return re * qr - im * qi, re * qi + im * qr
+
+
+@numba.njit(**_JIT, inline="always")
+def _plant(C, i):
+    u = np.uint64(i)
     return PlantView(
-        par[i, P_M],
-        par[i, P_L],
-        par[i, P_B],
-        par[i, P_K],
-        par[i, P_G],
-        par[i, P_KN],
-        par[i, P_KNN],
-        par[i, P_RK],
-        par[i, P_J],
-        par[i, P_MGL],
+        C[P_M, u],
+        C[P_L, u],
+        C[P_B, u],
+        C[P_K, u],
+        C[P_G, u],
+        C[P_KN, u],
+        C[P_KNN, u],
+        C[P_RK, u],
+        C[P_J, u],
+        C[P_MGL, u],
     )
 
 
-def _make_kernel(parallel: bool, stamp: int, nk: int, no: int):
+@intrinsic
+def _select(typingctx, cond, a, b):
+    """``a if cond else b`` as one LLVM ``select`` (no branch), so that the loop vectorizes."""
+    sig = types.float64(types.boolean, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        c, x, y = args
+        return builder.select(c, x, y)
+
+    return sig, codegen
+
+
+@numba.njit(**_JIT, inline="always")
+def _at(index):
+    """``index`` as an unsigned integer: numba then emits no negative-index wraparound,
+    whose select would hide the address pattern from the vectorizer."""
+    return np.uint64(index)
+
+
+@numba.njit(**_JIT, inline="always")
+def _finite(x):
+    """0.0 if ``x`` is finite, NaN otherwise (``inf - inf`` and ``nan - nan`` are NaN)."""
+    return x - x
+
+
+def _make_kernel(parallel: bool, stamp: int, nk: int, no: int, chunk: int):
     flag = 1 if parallel else 0
     anchor = ANCHOR_EVERY
+    kd0, od0, co0, _ = const_rows(nk, no)
+    kdd = kd0 + nk * (nk + 1) + nk  # D of the controller
+    xk0 = S_BASE
+    xo0 = S_BASE + nk
+    b0 = xo0 + no  # first delay-buffer row of X
+    n_state = S_BASE + nk + no  # rows of X copied into T
+    n_sig = len(SIGNALS)
+    chl = chunk + 8  # row stride of the work spaces (not a divisor of 4 kB)
+    ts = t_state_row(nk, no)
+    tg = t_signal_row(nk, no)
+    n_t = tg + n_sig
+    # offsets of the rows of T (multiples of chl; compile-time constants)
+    ACT, Y, E, ET, YREF = W_ACT * chl, W_Y * chl, W_E * chl, W_ET * chl, W_YREF * chl
+    U, WH, YD, VOBS, V = W_U * chl, W_WH * chl, W_YD * chl, W_VOBS * chl, W_V * chl
+    TIN, TD0, TDH, TD1, ZRE = W_TIN * chl, W_TD0 * chl, W_TDH * chl, W_TD1 * chl, W_ZRE * chl
+    OK, SA, FLG, D = W_OK * chl, W_SA * chl, W_FLAG * chl, W_D * chl
+    K1, K2, K3, T2, T3, T4 = W_K1 * chl, W_K2 * chl, W_K3 * chl, W_T2 * chl, W_T3 * chl, W_T4 * chl
+    THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
+    R, POS = W_R * chl, W_POS * chl
+    STEP, TH, OM, BLS = (
+        (ts + S_STEP) * chl,
+        (ts + S_TH) * chl,
+        (ts + S_OM) * chl,
+        (ts + S_BLS) * chl,
+    )
+    DIV, DIVK, NS = (ts + S_DIV) * chl, (ts + S_DIVK) * chl, (ts + S_N) * chl
+    SE2, SU2, SV2 = (ts + S_SE2) * chl, (ts + S_SU2) * chl, (ts + S_SV2) * chl
+    EMAX, SEM2 = (ts + S_EMAX) * chl, (ts + S_SEM2) * chl
+    SIN, COS, RRE, RIM = (
+        (ts + S_SIN) * chl,
+        (ts + S_COS) * chl,
+        (ts + S_RRE) * chl,
+        (ts + S_RIM) * chl,
+    )
+    DRE, DIM = (ts + S_DRE) * chl, (ts + S_DIM) * chl
+    XK, XO = (ts + xk0) * chl, (ts + xo0) * chl
+    GT, GYREF, GTH, GOM = (
+        (tg + G_T) * chl,
+        (tg + G_YREF) * chl,
+        (tg + G_TH) * chl,
+        (tg + G_OM) * chl,
+    )
+    GY, GE, GET, GU = (tg + G_Y) * chl, (tg + G_E) * chl, (tg + G_ET) * chl, (tg + G_U) * chl
+    GW, GV, GTIN, GTD = (tg + G_W) * chl, (tg + G_V) * chl, (tg + G_TIN) * chl, (tg + G_TD) * chl
+    GYD, GR = (tg + G_YD) * chl, (tg + G_R) * chl
 
     @numba.njit(cache=True, parallel=parallel, nogil=True, error_model="numpy")
-    def kernel(state, sig, par, Kd, Od, Co, residual, noise, traj, scratch):
+    def kernel(X, SG, C, residual, noise, traj, T, XN):
         if stamp < 0 or flag < 0:  # pragma: no cover - never true; keys the cache
             return
-        n_env = state.shape[0]
-        nbuf = state.shape[1] - S_BASE - nk - no
+        n_env = noise.shape[0]
         n_sub = noise.shape[1]
-        n_sig = sig.shape[1]
+        nbuf = X.shape[0] - b0
         record = traj.shape[1] > 0
-        xk0 = S_BASE
-        xo0 = S_BASE + nk
-        b0 = xo0 + no
-        n_chunks = (n_env + CHUNK - 1) // CHUNK
-        # Chunks of envs run in parallel. Inside a chunk each sample is done in phases
-        # (control, the four RK4 stages, the state update), each a loop over the chunk's
-        # envs: the short independent iterations keep many envs in flight at once, where
-        # one long iteration per env would wait on its own dependency chain.
+        n_chunks = (n_env + chunk - 1) // chunk
+        # Chunks of envs run in parallel. A chunk's state and signals are copied into the
+        # work space T, whose rows are a compile-time distance apart; every sample is
+        # then a sequence of loops over the chunk's envs that touch only T, XN and the
+        # constants C. The branch-free ones compile to SIMD code over envs; the ones
+        # with library calls or per-env control flow (anchors, sensor, the rare Taylor
+        # fallbacks, recording) stay scalar.
         for ch in numba.prange(n_chunks):
-            lo = ch * CHUNK
-            m = min(n_env, lo + CHUNK) - lo
-            w = scratch[ch]
-            act = w[W_ACT]
-            wth = w[W_TH]
-            wom = w[W_OM]
-            ws0 = w[W_S0]
-            wc0 = w[W_C0]
-            wtin = w[W_TIN]
-            wtd0 = w[W_TD0]
-            wtdh = w[W_TDH]
-            wtd1 = w[W_TD1]
-            wk1 = w[W_K1]
-            wk2 = w[W_K2]
-            wk3 = w[W_K3]
-            wk4 = w[W_K4]
-            wt2 = w[W_T2]
-            wt3 = w[W_T3]
-            wt4 = w[W_T4]
+            lo = ch * chunk
+            tb = ch * n_t * chl
+            xb = ch * (nk + no) * chl
+            for r in range(n_state):
+                for q in range(chunk):
+                    T[_at(tb + (ts + r) * chl + q)] = X[r, lo + q]
+            for c in range(n_sig):
+                for q in range(chunk):
+                    T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
+            for q in range(chunk):
+                i = lo + q
+                o = tb + q
+                if i < n_env:
+                    T[_at(o + R)] = residual[i]
+                    T[_at(o + POS)] = float(int(T[_at(o + STEP)]) % nbuf) if nbuf > 0 else 0.0
+                else:
+                    T[_at(o + R)] = 0.0
+                    T[_at(o + POS)] = 0.0
             for j in range(n_sub):
-                # --- phase 1: sensor, controller (33), observer readouts, control law (32),
-                # actuator, signals and metrics of sample k; T_dist at the RK4 times
-                for q in range(m):
+                # --- anchors and sensor (scalar): delay ring buffer, quantization, noise
+                for q in range(chunk):
                     i = lo + q
-                    act[q] = 0.0
-                    if state[i, S_DIV] != 0.0:
-                        if record:
-                            for c in range(n_sig):
-                                traj[i, j, c] = sig[i, c]
+                    o = tb + q
+                    if i >= n_env or T[_at(o + DIV)] != 0.0:
+                        T[_at(o + ACT)] = 0.0
                         continue
-                    dt = par[i, P_DT]
-                    r = residual[i]
-                    kstep = state[i, S_STEP]
-                    ik = int(kstep)
-                    t = kstep * dt
-                    th = state[i, S_TH]
-                    om = state[i, S_OM]
-                    # carried transcendentals at t_k (exact at the anchors)
-                    if ik % anchor == 0:
-                        s0 = np.sin(th)
-                        c0 = np.cos(th)
-                        rw = par[i, P_RW]
-                        rp = par[i, P_RP]
-                        ref_im = _reference(t, 1.0, rw, rp)
-                        ref_re = _reference(t, 1.0, rw, rp + HALF_PI)
-                        da = par[i, P_DA]
-                        dw = par[i, P_DW]
-                        ds = par[i, P_DS]
-                        dp = par[i, P_DP]
-                        td_im = _disturbance(t, da, dw, ds, dp)
-                        td_re = _disturbance(t, da, dw, ds, dp + HALF_PI)
-                        state[i, S_RRE] = ref_re
-                        state[i, S_RIM] = ref_im
-                        state[i, S_DRE] = td_re
-                        state[i, S_DIM] = td_im
-                    else:
-                        s0 = state[i, S_SIN]
-                        c0 = state[i, S_COS]
-                        ref_im = state[i, S_RIM]
-                        td_re = state[i, S_DRE]
-                        td_im = state[i, S_DIM]
-                    # sensor: delay (ring buffer, pre-filled with the initial angle),
-                    # quantization, then additive noise
+                    T[_at(o + ACT)] = 1.0
+                    th = T[_at(o + TH)]
+                    if int(T[_at(o + STEP)]) % anchor == 0:
+                        t = T[_at(o + STEP)] * C[P_DT, _at(i)]
+                        T[_at(o + SIN)] = np.sin(th)
+                        T[_at(o + COS)] = np.cos(th)
+                        rw = C[P_RW, _at(i)]
+                        rp = C[P_RP, _at(i)]
+                        T[_at(o + RIM)] = _reference(t, 1.0, rw, rp)
+                        T[_at(o + RRE)] = _reference(t, 1.0, rw, rp + HALF_PI)
+                        da = C[P_DA, _at(i)]
+                        dw = C[P_DW, _at(i)]
+                        ds = C[P_DS, _at(i)]
+                        dp = C[P_DP, _at(i)]
+                        T[_at(o + DIM)] = _disturbance(t, da, dw, ds, dp)
+                        T[_at(o + DRE)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
                     if nbuf > 0:
-                        state[i, b0 + ik % nbuf] = th
-                        th_seen = state[i, b0 + (ik - int(par[i, P_DELAY])) % nbuf]
+                        pos = int(T[_at(o + POS)])  # = step % nbuf
+                        X[b0 + pos, i] = th
+                        seen = pos - int(C[P_DELAY, _at(i)])
+                        th_seen = X[b0 + (seen + nbuf if seen < 0 else seen), i]
                     else:
                         th_seen = th
-                    y = _quantize(th_seen, par[i, P_QUANT]) + par[i, P_NOISE] * noise[i, j]
-                    yref = par[i, P_RA] * ref_im
+                    T[_at(o + Y)] = (
+                        _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * noise[i, j]
+                    )
+                # --- controller (33), observer readouts, sin(y) as an offset from theta
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    y = T[_at(o + Y)]
+                    yref = C[P_RA, _at(i)] * T[_at(o + RIM)]
                     e = yref - y
-                    e_true = yref - th
-                    u = Kd[i, nk, nk] * e
+                    T[_at(o + YREF)] = yref
+                    T[_at(o + E)] = e
+                    T[_at(o + ET)] = yref - th
+                    u = C[kdd, _at(i)] * e
                     for a in range(nk):
-                        u += Kd[i, nk, a] * state[i, xk0 + a]
+                        u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
                     w_hat = 0.0
                     ydot_hat = 0.0
                     for a in range(no):
-                        w_hat += Co[i, 0, a] * state[i, xo0 + a]
-                        ydot_hat += Co[i, 1, a] * state[i, xo0 + a]
-                    v_obs = u - w_hat + r
-                    v = par[i, P_FLG] * sin_offset(s0, c0, th, y - th) + v_obs
-                    # actuator: backlash N(v), or the linear slope K_N
-                    if par[i, P_BL] != 0.0:
-                        t_in = _backlash(
-                            v,
-                            state[i, S_BLS],
-                            par[i, P_D1],
-                            par[i, P_D2],
-                            par[i, P_M1],
-                            par[i, P_M2],
-                        )
-                    else:
-                        t_in = par[i, P_KN] * v
-                    if not (
-                        np.isfinite(u)
-                        and np.isfinite(w_hat)
-                        and np.isfinite(v)
-                        and np.isfinite(t_in)
-                        and np.isfinite(y)
-                        and np.isfinite(ydot_hat)
-                    ):
-                        state[i, S_DIV] = 1.0
-                        state[i, S_DIVK] = kstep
-                        if record:
-                            for c in range(n_sig):
-                                traj[i, j, c] = sig[i, c]
-                        continue
-                    sig[i, G_T] = t
-                    sig[i, G_YREF] = yref
-                    sig[i, G_TH] = th
-                    sig[i, G_OM] = om
-                    sig[i, G_Y] = y
-                    sig[i, G_E] = e
-                    sig[i, G_ET] = e_true
-                    sig[i, G_U] = u
-                    sig[i, G_W] = w_hat
-                    sig[i, G_V] = v
-                    sig[i, G_TIN] = t_in
-                    sig[i, G_TD] = td_im
-                    sig[i, G_YD] = ydot_hat
-                    sig[i, G_R] = r
-                    if record:
-                        for c in range(n_sig):
-                            traj[i, j, c] = sig[i, c]
-                    state[i, S_N] += 1.0
-                    state[i, S_SE2] += e_true * e_true
-                    state[i, S_SU2] += u * u
-                    state[i, S_SV2] += v * v
-                    state[i, S_SEM2] += e * e
-                    if abs(e_true) > state[i, S_EMAX]:
-                        state[i, S_EMAX] = abs(e_true)
-                    # T_dist at t_k + dt/2 and t_k + dt (phasor rotations)
-                    zh_re, zh_im = rotate(td_re, td_im, par[i, P_DQR], par[i, P_DQI])
-                    z1_re, z1_im = rotate(zh_re, zh_im, par[i, P_DQR], par[i, P_DQI])
-                    act[q] = 1.0
-                    wth[q] = th
-                    wom[q] = om
-                    ws0[q] = s0
-                    wc0[q] = c0
-                    wtin[q] = t_in
-                    wtd0[q] = td_im
-                    wtdh[q] = zh_im
-                    wtd1[q] = z1_im
-                    w[W_ZRE, q] = z1_re
-                    w[W_E, q] = e
-                    w[W_VOBS, q] = v_obs
-                    w[W_Y, q] = y
-                # --- phases 2-5: the RK4 stages of (25) over [t_k, t_k + dt], T_in held
-                for q in range(m):
-                    if act[q] != 0.0:
-                        i = lo + q
-                        th = wth[q]
-                        om = wom[q]
-                        k1 = _dynamics(_plant(par, i), ws0[q], th, om, wtin[q], wtd0[q])
-                        wk1[q] = k1
-                        hh = 0.5 * par[i, P_DT]
-                        wt2[q] = om + hh * k1
-                        d = hh * om
-                        w[W_D, q] = d
-                        w[W_SD, q] = sin_offset(ws0[q], wc0[q], th, d)
-                for q in range(m):
-                    if act[q] != 0.0:
-                        i = lo + q
-                        th = wth[q]
-                        d = w[W_D, q]
-                        k2t = wt2[q]
-                        k2 = _dynamics(_plant(par, i), w[W_SD, q], th + d, k2t, wtin[q], wtdh[q])
-                        wk2[q] = k2
-                        hh = 0.5 * par[i, P_DT]
-                        wt3[q] = wom[q] + hh * k2
-                        d = hh * k2t
-                        w[W_D, q] = d
-                        w[W_SD, q] = sin_offset(ws0[q], wc0[q], th, d)
-                for q in range(m):
-                    if act[q] != 0.0:
-                        i = lo + q
-                        th = wth[q]
-                        d = w[W_D, q]
-                        k3t = wt3[q]
-                        k3 = _dynamics(_plant(par, i), w[W_SD, q], th + d, k3t, wtin[q], wtdh[q])
-                        wk3[q] = k3
-                        h = par[i, P_DT]
-                        wt4[q] = wom[q] + h * k3
-                        d = h * k3t
-                        w[W_D, q] = d
-                        w[W_SD, q] = sin_offset(ws0[q], wc0[q], th, d)
-                for q in range(m):
-                    if act[q] != 0.0:
-                        i = lo + q
-                        th = wth[q]
-                        d = w[W_D, q]
-                        wk4[q] = _dynamics(
-                            _plant(par, i), w[W_SD, q], th + d, wt4[q], wtin[q], wtd1[q]
-                        )
-                # --- phase 6: new plant state, exact ZOH updates of controller and observer
-                for q in range(m):
-                    if act[q] == 0.0:
-                        continue
+                        w_hat += C[co0 + a, _at(i)] * T[_at(o + XO + a * chl)]
+                        ydot_hat += C[co0 + no + a, _at(i)] * T[_at(o + XO + a * chl)]
+                    T[_at(o + U)] = u
+                    T[_at(o + WH)] = w_hat
+                    T[_at(o + YD)] = ydot_hat
+                    d = y - th
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        th = T[_at(o + TH)]
+                        T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
+                # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
+                for q in range(chunk):
                     i = lo + q
-                    h = par[i, P_DT]
-                    th = wth[q]
-                    om = wom[q]
-                    th_new = th + (h / 6.0) * (om + 2.0 * wt2[q] + 2.0 * wt3[q] + wt4[q])
-                    om_new = om + (h / 6.0) * (wk1[q] + 2.0 * wk2[q] + 2.0 * wk3[q] + wk4[q])
-                    ok = (
-                        np.isfinite(th_new)
-                        and np.isfinite(om_new)
-                        and abs(th_new) <= par[i, P_THLIM]
+                    o = tb + q
+                    u = T[_at(o + U)]
+                    w_hat = T[_at(o + WH)]
+                    v_obs = u - w_hat + T[_at(o + R)]
+                    v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
+                    t_bl = _backlash(
+                        v,
+                        T[_at(o + BLS)],
+                        C[P_D1, _at(i)],
+                        C[P_D2, _at(i)],
+                        C[P_M1, _at(i)],
+                        C[P_M2, _at(i)],
                     )
-                    e = w[W_E, q]
-                    v_obs = w[W_VOBS, q]
-                    y = w[W_Y, q]
-                    for a in range(nk):
-                        acc = Kd[i, a, nk] * e
+                    t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, C[P_KN, _at(i)] * v)
+                    bad = (
+                        _finite(u)
+                        + _finite(w_hat)
+                        + _finite(v)
+                        + _finite(t_in)
+                        + _finite(T[_at(o + Y)])
+                        + _finite(T[_at(o + YD)])
+                    )
+                    T[_at(o + OK)] = _select(bad == 0.0, 1.0, 0.0)
+                    T[_at(o + VOBS)] = v_obs
+                    T[_at(o + V)] = v
+                    T[_at(o + TIN)] = t_in
+                    qr = C[P_DQR, _at(i)]
+                    qi = C[P_DQI, _at(i)]
+                    zh_re, zh_im = rotate(T[_at(o + DRE)], T[_at(o + DIM)], qr, qi)
+                    z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
+                    T[_at(o + TD0)] = T[_at(o + DIM)]
+                    T[_at(o + TDH)] = zh_im
+                    T[_at(o + TD1)] = z1_im
+                    T[_at(o + ZRE)] = z1_re
+                # --- the sample: signals and metrics of the valid envs, divergence of the
+                # others (their last good signals stay)
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    act = T[_at(o + ACT)] != 0.0
+                    good = act & (T[_at(o + OK)] != 0.0)
+                    e_true = T[_at(o + ET)]
+                    e = T[_at(o + E)]
+                    u = T[_at(o + U)]
+                    v = T[_at(o + V)]
+                    T[_at(o + GT)] = _select(
+                        good, T[_at(o + STEP)] * C[P_DT, _at(i)], T[_at(o + GT)]
+                    )
+                    T[_at(o + GYREF)] = _select(good, T[_at(o + YREF)], T[_at(o + GYREF)])
+                    T[_at(o + GTH)] = _select(good, T[_at(o + TH)], T[_at(o + GTH)])
+                    T[_at(o + GOM)] = _select(good, T[_at(o + OM)], T[_at(o + GOM)])
+                    T[_at(o + GY)] = _select(good, T[_at(o + Y)], T[_at(o + GY)])
+                    T[_at(o + GE)] = _select(good, e, T[_at(o + GE)])
+                    T[_at(o + GET)] = _select(good, e_true, T[_at(o + GET)])
+                    T[_at(o + GU)] = _select(good, u, T[_at(o + GU)])
+                    T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
+                    T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
+                    T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
+                    T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
+                    T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
+                    T[_at(o + GR)] = _select(good, T[_at(o + R)], T[_at(o + GR)])
+                    ns = T[_at(o + NS)]
+                    T[_at(o + NS)] = _select(good, ns + 1.0, ns)
+                    se2 = T[_at(o + SE2)]
+                    T[_at(o + SE2)] = _select(good, se2 + e_true * e_true, se2)
+                    su2 = T[_at(o + SU2)]
+                    T[_at(o + SU2)] = _select(good, su2 + u * u, su2)
+                    sv2 = T[_at(o + SV2)]
+                    T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
+                    sem2 = T[_at(o + SEM2)]
+                    T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
+                    emax = T[_at(o + EMAX)]
+                    T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
+                    lost = act & ~good
+                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
+                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
+                    T[_at(o + ACT)] = _select(good, 1.0, 0.0)
+                if record:
+                    for q in range(chunk):
+                        i = lo + q
+                        if i < n_env:
+                            for c in range(n_sig):
+                                traj[i, j, c] = T[_at(tb + (tg + c) * chl + q)]
+                # --- plant (25): RK4 over [t_k, t_k + dt] with T_in held, one loop per
+                # stage; sin(theta) at the stages as offsets from the carried sin/cos
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    om = T[_at(o + OM)]
+                    k1 = _dynamics(
+                        _plant(C, i), T[_at(o + SIN)], th, om, T[_at(o + TIN)], T[_at(o + TD0)]
+                    )
+                    hh = 0.5 * C[P_DT, _at(i)]
+                    T[_at(o + K1)] = k1
+                    T[_at(o + T2)] = om + hh * k1
+                    d = hh * om
+                    T[_at(o + D)] = d
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    t2 = T[_at(o + T2)]
+                    k2 = _dynamics(
+                        _plant(C, i),
+                        T[_at(o + SA)],
+                        th + T[_at(o + D)],
+                        t2,
+                        T[_at(o + TIN)],
+                        T[_at(o + TDH)],
+                    )
+                    hh = 0.5 * C[P_DT, _at(i)]
+                    T[_at(o + K2)] = k2
+                    T[_at(o + T3)] = T[_at(o + OM)] + hh * k2
+                    d = hh * t2
+                    T[_at(o + D)] = d
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    t3 = T[_at(o + T3)]
+                    k3 = _dynamics(
+                        _plant(C, i),
+                        T[_at(o + SA)],
+                        th + T[_at(o + D)],
+                        t3,
+                        T[_at(o + TIN)],
+                        T[_at(o + TDH)],
+                    )
+                    h = C[P_DT, _at(i)]
+                    T[_at(o + K3)] = k3
+                    T[_at(o + T4)] = T[_at(o + OM)] + h * k3
+                    d = h * t3
+                    T[_at(o + D)] = d
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    om = T[_at(o + OM)]
+                    t4 = T[_at(o + T4)]
+                    k4 = _dynamics(
+                        _plant(C, i),
+                        T[_at(o + SA)],
+                        th + T[_at(o + D)],
+                        t4,
+                        T[_at(o + TIN)],
+                        T[_at(o + TD1)],
+                    )
+                    h6 = C[P_DT, _at(i)] / 6.0
+                    th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
+                    om_new = om + h6 * (
+                        T[_at(o + K1)] + 2.0 * T[_at(o + K2)] + 2.0 * T[_at(o + K3)] + k4
+                    )
+                    T[_at(o + THN)] = th_new
+                    T[_at(o + OMN)] = om_new
+                    d = th_new - th
+                    sd, cm1 = _small_sin_cos(d)
+                    s0 = T[_at(o + SIN)]
+                    c0 = T[_at(o + COS)]
+                    T[_at(o + SN)] = _shift_sin(s0, c0, sd, cm1)
+                    T[_at(o + CN)] = _shift_cos(s0, c0, sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    bad = _finite(th_new) + _finite(om_new)
+                    T[_at(o + OK)] = _select(
+                        (bad == 0.0) & (abs(th_new) <= C[P_THLIM, _at(i)]), 1.0, 0.0
+                    )
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        th_new = T[_at(o + THN)]
+                        T[_at(o + SN)] = np.sin(th_new)
+                        T[_at(o + CN)] = np.cos(th_new)
+                # --- exact ZOH updates of the controller and the observer (into XN)
+                for a in range(nk):
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        acc = C[kd0 + a * (nk + 1) + nk, _at(i)] * T[_at(o + E)]
                         for b in range(nk):
-                            acc += Kd[i, a, b] * state[i, xk0 + b]
-                        w[W_X + a, q] = acc
-                        ok = ok and np.isfinite(acc)
-                    for a in range(no):
-                        acc = Od[i, a, no] * v_obs + Od[i, a, no + 1] * y
+                            acc += C[kd0 + a * (nk + 1) + b, _at(i)] * T[_at(o + XK + b * chl)]
+                        XN[_at(xb + a * chl + q)] = acc
+                for a in range(no):
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        r0 = od0 + a * (no + 2)
+                        acc = (
+                            C[r0 + no, _at(i)] * T[_at(o + VOBS)]
+                            + C[r0 + no + 1, _at(i)] * T[_at(o + Y)]
+                        )
                         for b in range(no):
-                            acc += Od[i, a, b] * state[i, xo0 + b]
-                        w[W_X + nk + a, q] = acc
-                        ok = ok and np.isfinite(acc)
-                    if not ok:
-                        # freeze at t_k: the last good state and its signals stay in place
-                        state[i, S_DIV] = 1.0
-                        state[i, S_DIVK] = state[i, S_STEP]
-                        continue
-                    s1, c1 = sincos_offset(ws0[q], wc0[q], th, th_new - th)
-                    r_re, r_im = rotate(
-                        state[i, S_RRE], state[i, S_RIM], par[i, P_RQR], par[i, P_RQI]
-                    )
-                    state[i, S_TH] = th_new
-                    state[i, S_OM] = om_new
-                    if par[i, P_BL] != 0.0:
-                        state[i, S_BLS] = wtin[q]
+                            acc += C[r0 + b, _at(i)] * T[_at(o + XO + b * chl)]
+                        XN[_at(xb + (nk + a) * chl + q)] = acc
+                # --- commit, or freeze at t_k on divergence (no NaN is ever stored)
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    bad = 0.0
                     for a in range(nk + no):
-                        state[i, xk0 + a] = w[W_X + a, q]
-                    state[i, S_STEP] += 1.0
-                    state[i, S_SIN] = s1
-                    state[i, S_COS] = c1
-                    state[i, S_RRE] = r_re
-                    state[i, S_RIM] = r_im
-                    state[i, S_DRE] = w[W_ZRE, q]
-                    state[i, S_DIM] = wtd1[q]
+                        bad += _finite(XN[_at(xb + a * chl + q)])
+                    act = T[_at(o + ACT)] != 0.0
+                    good = act & (T[_at(o + OK)] != 0.0) & (bad == 0.0)
+                    lost = act & ~good
+                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
+                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
+                    r_re, r_im = rotate(
+                        T[_at(o + RRE)], T[_at(o + RIM)], C[P_RQR, _at(i)], C[P_RQI, _at(i)]
+                    )
+                    T[_at(o + TH)] = _select(good, T[_at(o + THN)], T[_at(o + TH)])
+                    T[_at(o + OM)] = _select(good, T[_at(o + OMN)], T[_at(o + OM)])
+                    bl = good & (C[P_BL, _at(i)] != 0.0)
+                    T[_at(o + BLS)] = _select(bl, T[_at(o + TIN)], T[_at(o + BLS)])
+                    for a in range(nk + no):
+                        xa = T[_at(o + XK + a * chl)]
+                        T[_at(o + XK + a * chl)] = _select(good, XN[_at(xb + a * chl + q)], xa)
+                    step = T[_at(o + STEP)]
+                    T[_at(o + STEP)] = _select(good, step + 1.0, step)
+                    T[_at(o + SIN)] = _select(good, T[_at(o + SN)], T[_at(o + SIN)])
+                    T[_at(o + COS)] = _select(good, T[_at(o + CN)], T[_at(o + COS)])
+                    T[_at(o + RRE)] = _select(good, r_re, T[_at(o + RRE)])
+                    T[_at(o + RIM)] = _select(good, r_im, T[_at(o + RIM)])
+                    T[_at(o + DRE)] = _select(good, T[_at(o + ZRE)], T[_at(o + DRE)])
+                    T[_at(o + DIM)] = _select(good, T[_at(o + TD1)], T[_at(o + DIM)])
+                    pos = T[_at(o + POS)] + 1.0
+                    pos = _select(pos >= nbuf, 0.0, pos)
+                    T[_at(o + POS)] = _select(good, pos, T[_at(o + POS)])
+            for r in range(n_state):
+                for q in range(chunk):
+                    X[r, lo + q] = T[_at(tb + (ts + r) * chl + q)]
+            for c in range(n_sig):
+                for q in range(chunk):
+                    SG[c, lo + q] = T[_at(tb + (tg + c) * chl + q)]
 
     return kernel
 
 
 _STAMP = _dependency_stamp()
-_KERNELS: dict[tuple[bool, int, int], object] = {}
+_KERNELS: dict[tuple[bool, int, int, int], object] = {}
 
 
-def _kernel(parallel: bool, nk: int, no: int):
-    """The kernel compiled for controller order ``nk`` and observer order ``no``.
+def _kernel(parallel: bool, nk: int, no: int, chunk: int):
+    """The kernel compiled for controller order ``nk``, observer order ``no`` and ``chunk``.
 
-    The orders are compile-time constants, so the matrix-vector products are unrolled;
-    each combination is compiled once (and cached on disk by numba).
+    These are compile-time constants: the small matrix-vector products unroll and the
+    loops over a chunk have a fixed trip count, which lets the compiler vectorize them.
+    Each combination is compiled once (and cached on disk by numba).
     """
-    key = (parallel, nk, no)
+    key = (parallel, nk, no, chunk)
     kern = _KERNELS.get(key)
     if kern is None:
-        kern = _KERNELS[key] = _make_kernel(parallel, _STAMP, nk, no)
+        kern = _KERNELS[key] = _make_kernel(parallel, _STAMP, nk, no, chunk)
     return kern
 
 
-def step_kernel(state, sig, par, Kd, Od, Co, residual, noise, traj, scratch) -> None:
+def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int) -> None:
     """Advance ``N`` closed loops by ``noise.shape[1]`` samples of ``dt``, in place.
 
     Parameters
     ----------
-    state : ndarray, shape (N, S)
-        Loop state (layout in the module docstring); updated in place.
-    sig : ndarray, shape (N, len(SIGNALS))
+    X : ndarray, shape (S, M), C-contiguous
+        Loop state, one column per env (``M >= N`` padded; layout in the module
+        docstring); updated in place.
+    SG : ndarray, shape (len(SIGNALS), M)
         Overwritten with the signals of the last sampling instant processed.
-    par : ndarray, shape (N, len(PARAMS))
-        Per-env constants.
-    Kd, Od, Co : ndarray
-        Discrete controller, discrete observer and observer readouts (module docstring).
-    residual : ndarray, shape (N,)
-        Residual torque r added to ``v`` and to the observer input, held over the call.
+    C : ndarray, shape (const_rows(n_ctrl, n_obs)[3], M)
+        Per-env constants: :data:`PARAMS`, then ``Kd``, ``Od``, ``Co`` (:func:`const_rows`).
+    residual : ndarray, shape (M,)
+        Residual torque r added to ``v`` and to the observer input, held over the call
+        (padded like the other rows).
     noise : ndarray, shape (N, n_substeps)
-        Standard-normal draws, scaled by ``par[:, noise_std]``; its width sets the number
-        of samples advanced.
+        Standard-normal draws, scaled by ``noise_std``; its shape sets ``N`` and the
+        number of samples advanced.
     traj : ndarray, shape (N, n_substeps, len(SIGNALS)) or (N, 0, len(SIGNALS))
         Filled with the signals of every sample when its second axis is not empty.
-    scratch : ndarray, shape (N, n_k + n_o + 1)
-        Work space.
+    T, XN : ndarray, shapes (work_sizes(N, n_ctrl, n_obs),)
+        Work spaces.
+    n_ctrl, n_obs : int
+        Controller and observer orders (compile-time constants of the kernel).
 
     Notes
     -----
@@ -698,5 +993,9 @@ def step_kernel(state, sig, par, Kd, Od, Co, residual, noise, traj, scratch) -> 
     If the new angle leaves ``theta_limit`` or any value is non-finite, the env is flagged
     diverged and frozen at its last good state (no NaN is written).
     """
-    kern = _kernel(state.shape[0] >= PARALLEL_MIN_ENVS, Kd.shape[1] - 1, Od.shape[1])
-    kern(state, sig, par, Kd, Od, Co, residual, noise, traj, scratch)
+    n = noise.shape[0]
+    chunk = chunk_size(n)
+    if X.shape[1] < -(-n // chunk) * chunk:
+        raise ValueError("kernel arrays are narrower than padded_width(N)")
+    kern = _kernel(n >= PARALLEL_MIN_ENVS, int(n_ctrl), int(n_obs), chunk)
+    kern(X, SG, C, residual, noise, traj, T, XN)

@@ -260,11 +260,15 @@ def _gain_list(gains, n_envs: int) -> list[np.ndarray | None]:
 class LoopState:
     """Mutable state of ``N`` loops; :meth:`ClosedLoop.step` updates it in place.
 
+    The kernel keeps the state env-major (one column per loop, rows padded to ``M >= N``
+    columns, see :mod:`dob_env.kernel`); :attr:`x` and :attr:`sig` are ``(N, ...)`` views
+    of that storage (writes through them reach the kernel).
+
     Attributes
     ----------
-    x : ndarray, shape (N, S)
-        :data:`~dob_env.kernel.STATE` scalars, controller state, observer state, delay buffer.
-    sig : ndarray, shape (N, len(SIGNALS))
+    xs : ndarray, shape (S, M)
+        :data:`~dob_env.kernel.STATE` rows, controller state, observer state, delay buffer.
+    sgs : ndarray, shape (len(SIGNALS), M)
         Signals of the latest sampling instant (see :data:`~dob_env.kernel.SIGNALS`).
     n_ctrl, n_obs : int
         Controller and observer orders (padded to the batch maximum).
@@ -272,16 +276,26 @@ class LoopState:
         Sample times.
     """
 
-    x: np.ndarray
-    sig: np.ndarray
+    xs: np.ndarray
+    sgs: np.ndarray
     n_ctrl: int
     n_obs: int
     dt: np.ndarray
 
     @property
+    def x(self) -> np.ndarray:
+        """State, shape (N, S) (a view): row i is loop i."""
+        return self.xs[:, : self.dt.shape[0]].T
+
+    @property
+    def sig(self) -> np.ndarray:
+        """Signals of the latest sampling instant, shape (N, len(SIGNALS)) (a view)."""
+        return self.sgs[:, : self.dt.shape[0]].T
+
+    @property
     def n_envs(self) -> int:
         """Number of loops."""
-        return self.x.shape[0]
+        return self.dt.shape[0]
 
     @property
     def step_count(self) -> np.ndarray:
@@ -332,7 +346,7 @@ class LoopState:
 
     def copy(self) -> LoopState:
         """Deep copy."""
-        return LoopState(self.x.copy(), self.sig.copy(), self.n_ctrl, self.n_obs, self.dt.copy())
+        return LoopState(self.xs.copy(), self.sgs.copy(), self.n_ctrl, self.n_obs, self.dt.copy())
 
 
 @dataclass(frozen=True)
@@ -446,16 +460,17 @@ class ClosedLoop:
         delay = max(need_d, max_delay or 0)
         self._n_buf = delay + 1 if delay > 0 else 0
         N = len(scenarios)
-        self.par = np.zeros((N, len(PARAMS)))
-        self.Kd = np.zeros((N, self._n_ctrl + 1, self._n_ctrl + 1))
-        self.Od = np.zeros((N, self._n_obs, self._n_obs + 2))
-        self.Co = np.zeros((N, 2, self._n_obs))
+        self._N = N
+        self._M = _k.padded_width(N)
+        self._rows = _k.const_rows(self._n_ctrl, self._n_obs)
+        self._C = np.zeros((self._rows[3], self._M))
         self._scenarios: list[Scenario] = [None] * N  # type: ignore[list-item]
         self._gains: list[np.ndarray | None] = [None] * N
         for i, (s, L) in enumerate(zip(scenarios, gl, strict=True)):
             self.set_env(i, s, L)
-        self._scratch = np.zeros(_k.scratch_shape(N, self._n_ctrl, self._n_obs))
-        self._zero_r = np.zeros(N)
+        nt, nx = _k.work_sizes(N, self._n_ctrl, self._n_obs)
+        self._T, self._XN = np.zeros(nt), np.zeros(nx)
+        self._r = np.zeros(self._M)
         self._zero_noise: dict[int, np.ndarray] = {}
         self._no_traj: dict[int, np.ndarray] = {}
 
@@ -486,11 +501,12 @@ class ClosedLoop:
                 f"{scenario.sensor.delay_steps} exceeds the allocated {max(self._n_buf - 1, 0)}",
             )
         self.par[i] = _params_row(scenario)
-        self.Kd[i] = 0.0
-        self.Kd[i, :nk, :nk] = Kd[:nk, :nk]
-        self.Kd[i, :nk, self._n_ctrl] = Kd[:nk, nk]
-        self.Kd[i, self._n_ctrl, :nk] = Kd[nk, :nk]
-        self.Kd[i, self._n_ctrl, self._n_ctrl] = Kd[nk, nk]
+        kd = self.Kd[i]
+        kd[...] = 0.0
+        kd[:nk, :nk] = Kd[:nk, :nk]
+        kd[:nk, self._n_ctrl] = Kd[:nk, nk]
+        kd[self._n_ctrl, :nk] = Kd[nk, :nk]
+        kd[self._n_ctrl, self._n_ctrl] = Kd[nk, nk]
         self._scenarios[i] = scenario
         self._install_gain(i, L)
 
@@ -540,18 +556,44 @@ class ClosedLoop:
     def _write_observer(self, i: int, n: int, Od, Co, L) -> None:
         if n > self._n_obs:
             raise ConfigError("exo", f"observer order {n} exceeds the allocated {self._n_obs}")
-        self.Od[i] = 0.0
-        self.Co[i] = 0.0
-        self.Od[i, :n, :n] = Od[:, :n]
-        self.Od[i, :n, self._n_obs :] = Od[:, n:]
-        self.Co[i, :, :n] = Co
+        od, co = self.Od[i], self.Co[i]
+        od[...] = 0.0
+        co[...] = 0.0
+        od[:n, :n] = Od[:, :n]
+        od[:n, self._n_obs :] = Od[:, n:]
+        co[:, :n] = Co
         self._gains[i] = np.array(L, dtype=float)
 
     # ---- properties
     @property
+    def par(self) -> np.ndarray:
+        """Per-loop constants :data:`PARAMS`, shape (N, len(PARAMS)) (a view)."""
+        return self._C[: len(PARAMS), : self._N].T
+
+    @property
+    def Kd(self) -> np.ndarray:
+        """Discrete controllers ``[[A_d, B_d], [C, D]]``, shape (N, n_k+1, n_k+1) (a view)."""
+        kd0, od0, _, _ = self._rows
+        n = self._n_ctrl + 1
+        return self._C[kd0:od0, : self._N].reshape(n, n, self._N).transpose(2, 0, 1)
+
+    @property
+    def Od(self) -> np.ndarray:
+        """Discrete observers ``[A_d, B_d]``, shape (N, n_o, n_o+2) (a view)."""
+        _, od0, co0, _ = self._rows
+        n = self._n_obs
+        return self._C[od0:co0, : self._N].reshape(n, n + 2, self._N).transpose(2, 0, 1)
+
+    @property
+    def Co(self) -> np.ndarray:
+        """Observer readouts (ŵ, rate estimate), shape (N, 2, n_o) (a view)."""
+        _, _, co0, end = self._rows
+        return self._C[co0:end, : self._N].reshape(2, self._n_obs, self._N).transpose(2, 0, 1)
+
+    @property
     def n_envs(self) -> int:
         """Number of loops N."""
-        return self.par.shape[0]
+        return self._N
 
     @property
     def n_ctrl(self) -> int:
@@ -602,14 +644,14 @@ class ClosedLoop:
         width = _k.S_BASE + self._n_ctrl + self._n_obs + self._n_buf
         if state is None:
             state = LoopState(
-                np.zeros((N, width)),
-                np.zeros((N, len(SIGNALS))),
+                np.zeros((width, self._M)),
+                np.zeros((len(SIGNALS), self._M)),
                 self._n_ctrl,
                 self._n_obs,
                 self.dt,
             )
-        elif state.x.shape != (N, width):
-            raise ConfigError("state", f"expected shape {(N, width)}, got {state.x.shape}")
+        elif state.xs.shape != (width, self._M) or state.n_envs != N:
+            raise ConfigError("state", f"expected {N} loops of width {width}, got {state.x.shape}")
         idx = np.arange(N) if envs is None else np.arange(N)[envs]
         idx = np.atleast_1d(idx)
         th0 = np.broadcast_to(check_finite("theta0", 0.0 if theta0 is None else theta0), idx.shape)
@@ -684,20 +726,27 @@ class ClosedLoop:
         if validate:
             if isinstance(n_substeps, bool) or int(n_substeps) != n_substeps or n_substeps < 1:
                 raise ConfigError("n_substeps", f"must be an integer >= 1, got {n_substeps!r}")
-            if state.x.shape[0] != N or state.n_obs != self._n_obs or state.n_ctrl != self._n_ctrl:
+            if (
+                state.xs.shape[1] != self._M
+                or state.n_envs != N
+                or state.n_obs != self._n_obs
+                or state.n_ctrl != self._n_ctrl
+                or not (state.xs.flags.c_contiguous and state.sgs.flags.c_contiguous)
+            ):
                 raise ConfigError("state", "does not belong to this ClosedLoop")
         n_substeps = int(n_substeps)
+        r = self._r  # padded to the kernel's row length
         if residual is None:
-            r = self._zero_r
+            r[:N] = 0.0
         else:
-            r = np.asarray(residual, dtype=float)
+            rr = np.asarray(residual, dtype=float)
             if validate:
-                r = np.broadcast_to(r, (N,)) if r.ndim == 0 else r
-                if r.shape != (N,):
-                    raise ConfigError("residual", f"expected shape ({N},), got {r.shape}")
-                if not np.isfinite(r).all():
+                rr = np.broadcast_to(rr, (N,)) if rr.ndim == 0 else rr
+                if rr.shape != (N,):
+                    raise ConfigError("residual", f"expected shape ({N},), got {rr.shape}")
+                if not np.isfinite(rr).all():
                     raise NonFiniteError("residual", "must be finite")
-                r = np.ascontiguousarray(r)
+            r[:N] = rr
         if noise is None:
             nz = self._zero_noise.get(n_substeps)
             if nz is None:
@@ -719,7 +768,16 @@ class ClosedLoop:
             if traj is None:
                 traj = self._no_traj[0] = np.zeros((N, 0, len(SIGNALS)))
         step_kernel(
-            state.x, state.sig, self.par, self.Kd, self.Od, self.Co, r, nz, traj, self._scratch
+            state.xs,
+            state.sgs,
+            self._C,
+            r,
+            nz,
+            traj,
+            self._T,
+            self._XN,
+            self._n_ctrl,
+            self._n_obs,
         )
         return traj if record else state.sig
 
