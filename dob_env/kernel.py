@@ -397,14 +397,17 @@ def t_signal_row(n_ctrl: int, n_obs: int) -> int:
 def work_sizes(n_envs: int, n_ctrl: int, n_obs: int) -> tuple[int, int]:
     """Lengths of the two flat work spaces ``T`` and ``XN`` (the new ``x_k``, ``x̂``).
 
-    Per chunk, ``T`` has the :data:`WORK` rows, a copy of the state and of the signals,
-    and ``XN`` ``n_ctrl + n_obs`` rows, each row ``chunk + 8`` long. The loops that
-    compile to SIMD code write only there: the rows of one array are a compile-time
-    distance apart, so the compiler proves them independent without runtime checks.
+    One slot per numba thread (the chunk a thread works on): ``T`` has the :data:`WORK`
+    rows, a copy of the chunk's state and signals, ``XN`` ``n_ctrl + n_obs`` rows, each
+    row ``chunk + 8`` long. The loops that compile to SIMD code write only there: the
+    rows of one array are a compile-time distance apart, so the compiler proves them
+    independent without runtime checks.
     """
-    chunk = chunk_size(n_envs)
-    n = -(-n_envs // chunk) * (chunk + 8)
-    return n * (t_signal_row(n_ctrl, n_obs) + len(SIGNALS)), n * (n_ctrl + n_obs)
+    row = chunk_size(n_envs) + 8
+    slots = numba.config.NUMBA_NUM_THREADS
+    return slots * row * (t_signal_row(n_ctrl, n_obs) + len(SIGNALS)), slots * row * (
+        n_ctrl + n_obs
+    )
 
 
 def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
@@ -421,8 +424,11 @@ def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
 
 
 def chunk_size(n_envs: int) -> int:
-    """Envs per chunk for a batch of ``n_envs``: :data:`CHUNK`, or 8 for small batches."""
-    return CHUNK if n_envs >= CHUNK else 8
+    """Envs per chunk: :data:`CHUNK`; 16 for smaller batches (the compiler vectorizes
+    loops of at least 16 iterations); 1 for a single env (straight scalar code)."""
+    if n_envs >= CHUNK:
+        return CHUNK
+    return 16 if n_envs > 1 else 1
 
 
 def padded_width(n_envs: int) -> int:
@@ -595,346 +601,350 @@ def _make_kernel(parallel: bool, stamp: int, nk: int, no: int, chunk: int):
         # constants C. The branch-free ones compile to SIMD code over envs; the ones
         # with library calls or per-env control flow (anchors, sensor, the rare Taylor
         # fallbacks, recording) stay scalar.
-        for ch in numba.prange(n_chunks):
-            lo = ch * chunk
-            tb = ch * n_t * chl
-            xb = ch * (nk + no) * chl
-            for r in range(n_state):
-                for q in range(chunk):
-                    T[_at(tb + (ts + r) * chl + q)] = X[r, lo + q]
-            for c in range(n_sig):
-                for q in range(chunk):
-                    T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
-            for q in range(chunk):
-                i = lo + q
-                o = tb + q
-                if i < n_env:
-                    T[_at(o + R)] = residual[i]
-                    T[_at(o + POS)] = float(int(T[_at(o + STEP)]) % nbuf) if nbuf > 0 else 0.0
-                else:
-                    T[_at(o + R)] = 0.0
-                    T[_at(o + POS)] = 0.0
-            for j in range(n_sub):
-                # --- anchors and sensor (scalar): delay ring buffer, quantization, noise
+        n_slots = min(n_chunks, T.shape[0] // (n_t * chl))
+        # One work-space slot per parallel iteration; slot k does chunks k, k + n_slots, ...
+        for slot in numba.prange(n_slots):
+            tb = slot * n_t * chl
+            xb = slot * (nk + no) * chl
+            for ch in range(slot, n_chunks, n_slots):
+                lo = ch * chunk
+                for r in range(n_state):
+                    for q in range(chunk):
+                        T[_at(tb + (ts + r) * chl + q)] = X[r, lo + q]
+                for c in range(n_sig):
+                    for q in range(chunk):
+                        T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
                 for q in range(chunk):
                     i = lo + q
                     o = tb + q
-                    if i >= n_env or T[_at(o + DIV)] != 0.0:
-                        T[_at(o + ACT)] = 0.0
-                        continue
-                    T[_at(o + ACT)] = 1.0
-                    th = T[_at(o + TH)]
-                    if int(T[_at(o + STEP)]) % anchor == 0:
-                        t = T[_at(o + STEP)] * C[P_DT, _at(i)]
-                        T[_at(o + SIN)] = np.sin(th)
-                        T[_at(o + COS)] = np.cos(th)
-                        rw = C[P_RW, _at(i)]
-                        rp = C[P_RP, _at(i)]
-                        T[_at(o + RIM)] = _reference(t, 1.0, rw, rp)
-                        T[_at(o + RRE)] = _reference(t, 1.0, rw, rp + HALF_PI)
-                        da = C[P_DA, _at(i)]
-                        dw = C[P_DW, _at(i)]
-                        ds = C[P_DS, _at(i)]
-                        dp = C[P_DP, _at(i)]
-                        T[_at(o + DIM)] = _disturbance(t, da, dw, ds, dp)
-                        T[_at(o + DRE)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
-                    if nbuf > 0:
-                        pos = int(T[_at(o + POS)])  # = step % nbuf
-                        X[b0 + pos, i] = th
-                        seen = pos - int(C[P_DELAY, _at(i)])
-                        th_seen = X[b0 + (seen + nbuf if seen < 0 else seen), i]
+                    if i < n_env:
+                        T[_at(o + R)] = residual[i]
+                        T[_at(o + POS)] = float(int(T[_at(o + STEP)]) % nbuf) if nbuf > 0 else 0.0
                     else:
-                        th_seen = th
-                    T[_at(o + Y)] = (
-                        _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * noise[i, j]
-                    )
-                # --- controller (33), observer readouts, sin(y) as an offset from theta
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    y = T[_at(o + Y)]
-                    yref = C[P_RA, _at(i)] * T[_at(o + RIM)]
-                    e = yref - y
-                    T[_at(o + YREF)] = yref
-                    T[_at(o + E)] = e
-                    T[_at(o + ET)] = yref - th
-                    u = C[kdd, _at(i)] * e
-                    for a in range(nk):
-                        u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
-                    w_hat = 0.0
-                    ydot_hat = 0.0
-                    for a in range(no):
-                        w_hat += C[co0 + a, _at(i)] * T[_at(o + XO + a * chl)]
-                        ydot_hat += C[co0 + no + a, _at(i)] * T[_at(o + XO + a * chl)]
-                    T[_at(o + U)] = u
-                    T[_at(o + WH)] = w_hat
-                    T[_at(o + YD)] = ydot_hat
-                    d = y - th
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + R)] = 0.0
+                        T[_at(o + POS)] = 0.0
+                for j in range(n_sub):
+                    # --- anchors and sensor (scalar): delay ring buffer, quantization, noise
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        if i >= n_env or T[_at(o + DIV)] != 0.0:
+                            T[_at(o + ACT)] = 0.0
+                            continue
+                        T[_at(o + ACT)] = 1.0
                         th = T[_at(o + TH)]
-                        T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
-                # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    u = T[_at(o + U)]
-                    w_hat = T[_at(o + WH)]
-                    v_obs = u - w_hat + T[_at(o + R)]
-                    v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
-                    t_bl = _backlash(
-                        v,
-                        T[_at(o + BLS)],
-                        C[P_D1, _at(i)],
-                        C[P_D2, _at(i)],
-                        C[P_M1, _at(i)],
-                        C[P_M2, _at(i)],
-                    )
-                    t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, C[P_KN, _at(i)] * v)
-                    bad = (
-                        _finite(u)
-                        + _finite(w_hat)
-                        + _finite(v)
-                        + _finite(t_in)
-                        + _finite(T[_at(o + Y)])
-                        + _finite(T[_at(o + YD)])
-                    )
-                    T[_at(o + OK)] = _select(bad == 0.0, 1.0, 0.0)
-                    T[_at(o + VOBS)] = v_obs
-                    T[_at(o + V)] = v
-                    T[_at(o + TIN)] = t_in
-                    qr = C[P_DQR, _at(i)]
-                    qi = C[P_DQI, _at(i)]
-                    zh_re, zh_im = rotate(T[_at(o + DRE)], T[_at(o + DIM)], qr, qi)
-                    z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
-                    T[_at(o + TD0)] = T[_at(o + DIM)]
-                    T[_at(o + TDH)] = zh_im
-                    T[_at(o + TD1)] = z1_im
-                    T[_at(o + ZRE)] = z1_re
-                # --- the sample: signals and metrics of the valid envs, divergence of the
-                # others (their last good signals stay)
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    act = T[_at(o + ACT)] != 0.0
-                    good = act & (T[_at(o + OK)] != 0.0)
-                    e_true = T[_at(o + ET)]
-                    e = T[_at(o + E)]
-                    u = T[_at(o + U)]
-                    v = T[_at(o + V)]
-                    T[_at(o + GT)] = _select(
-                        good, T[_at(o + STEP)] * C[P_DT, _at(i)], T[_at(o + GT)]
-                    )
-                    T[_at(o + GYREF)] = _select(good, T[_at(o + YREF)], T[_at(o + GYREF)])
-                    T[_at(o + GTH)] = _select(good, T[_at(o + TH)], T[_at(o + GTH)])
-                    T[_at(o + GOM)] = _select(good, T[_at(o + OM)], T[_at(o + GOM)])
-                    T[_at(o + GY)] = _select(good, T[_at(o + Y)], T[_at(o + GY)])
-                    T[_at(o + GE)] = _select(good, e, T[_at(o + GE)])
-                    T[_at(o + GET)] = _select(good, e_true, T[_at(o + GET)])
-                    T[_at(o + GU)] = _select(good, u, T[_at(o + GU)])
-                    T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
-                    T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
-                    T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
-                    T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
-                    T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
-                    T[_at(o + GR)] = _select(good, T[_at(o + R)], T[_at(o + GR)])
-                    ns = T[_at(o + NS)]
-                    T[_at(o + NS)] = _select(good, ns + 1.0, ns)
-                    se2 = T[_at(o + SE2)]
-                    T[_at(o + SE2)] = _select(good, se2 + e_true * e_true, se2)
-                    su2 = T[_at(o + SU2)]
-                    T[_at(o + SU2)] = _select(good, su2 + u * u, su2)
-                    sv2 = T[_at(o + SV2)]
-                    T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
-                    sem2 = T[_at(o + SEM2)]
-                    T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
-                    emax = T[_at(o + EMAX)]
-                    T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
-                    lost = act & ~good
-                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
-                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
-                    T[_at(o + ACT)] = _select(good, 1.0, 0.0)
-                if record:
-                    for q in range(chunk):
-                        i = lo + q
-                        if i < n_env:
-                            for c in range(n_sig):
-                                traj[i, j, c] = T[_at(tb + (tg + c) * chl + q)]
-                # --- plant (25): RK4 over [t_k, t_k + dt] with T_in held, one loop per
-                # stage; sin(theta) at the stages as offsets from the carried sin/cos
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    om = T[_at(o + OM)]
-                    k1 = _dynamics(
-                        _plant(C, i), T[_at(o + SIN)], th, om, T[_at(o + TIN)], T[_at(o + TD0)]
-                    )
-                    hh = 0.5 * C[P_DT, _at(i)]
-                    T[_at(o + K1)] = k1
-                    T[_at(o + T2)] = om + hh * k1
-                    d = hh * om
-                    T[_at(o + D)] = d
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    t2 = T[_at(o + T2)]
-                    k2 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SA)],
-                        th + T[_at(o + D)],
-                        t2,
-                        T[_at(o + TIN)],
-                        T[_at(o + TDH)],
-                    )
-                    hh = 0.5 * C[P_DT, _at(i)]
-                    T[_at(o + K2)] = k2
-                    T[_at(o + T3)] = T[_at(o + OM)] + hh * k2
-                    d = hh * t2
-                    T[_at(o + D)] = d
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    t3 = T[_at(o + T3)]
-                    k3 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SA)],
-                        th + T[_at(o + D)],
-                        t3,
-                        T[_at(o + TIN)],
-                        T[_at(o + TDH)],
-                    )
-                    h = C[P_DT, _at(i)]
-                    T[_at(o + K3)] = k3
-                    T[_at(o + T4)] = T[_at(o + OM)] + h * k3
-                    d = h * t3
-                    T[_at(o + D)] = d
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    om = T[_at(o + OM)]
-                    t4 = T[_at(o + T4)]
-                    k4 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SA)],
-                        th + T[_at(o + D)],
-                        t4,
-                        T[_at(o + TIN)],
-                        T[_at(o + TD1)],
-                    )
-                    h6 = C[P_DT, _at(i)] / 6.0
-                    th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
-                    om_new = om + h6 * (
-                        T[_at(o + K1)] + 2.0 * T[_at(o + K2)] + 2.0 * T[_at(o + K3)] + k4
-                    )
-                    T[_at(o + THN)] = th_new
-                    T[_at(o + OMN)] = om_new
-                    d = th_new - th
-                    sd, cm1 = _small_sin_cos(d)
-                    s0 = T[_at(o + SIN)]
-                    c0 = T[_at(o + COS)]
-                    T[_at(o + SN)] = _shift_sin(s0, c0, sd, cm1)
-                    T[_at(o + CN)] = _shift_cos(s0, c0, sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                    bad = _finite(th_new) + _finite(om_new)
-                    T[_at(o + OK)] = _select(
-                        (bad == 0.0) & (abs(th_new) <= C[P_THLIM, _at(i)]), 1.0, 0.0
-                    )
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        th_new = T[_at(o + THN)]
-                        T[_at(o + SN)] = np.sin(th_new)
-                        T[_at(o + CN)] = np.cos(th_new)
-                # --- exact ZOH updates of the controller and the observer (into XN)
-                for a in range(nk):
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        acc = C[kd0 + a * (nk + 1) + nk, _at(i)] * T[_at(o + E)]
-                        for b in range(nk):
-                            acc += C[kd0 + a * (nk + 1) + b, _at(i)] * T[_at(o + XK + b * chl)]
-                        XN[_at(xb + a * chl + q)] = acc
-                for a in range(no):
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        r0 = od0 + a * (no + 2)
-                        acc = (
-                            C[r0 + no, _at(i)] * T[_at(o + VOBS)]
-                            + C[r0 + no + 1, _at(i)] * T[_at(o + Y)]
+                        if int(T[_at(o + STEP)]) % anchor == 0:
+                            t = T[_at(o + STEP)] * C[P_DT, _at(i)]
+                            T[_at(o + SIN)] = np.sin(th)
+                            T[_at(o + COS)] = np.cos(th)
+                            rw = C[P_RW, _at(i)]
+                            rp = C[P_RP, _at(i)]
+                            T[_at(o + RIM)] = _reference(t, 1.0, rw, rp)
+                            T[_at(o + RRE)] = _reference(t, 1.0, rw, rp + HALF_PI)
+                            da = C[P_DA, _at(i)]
+                            dw = C[P_DW, _at(i)]
+                            ds = C[P_DS, _at(i)]
+                            dp = C[P_DP, _at(i)]
+                            T[_at(o + DIM)] = _disturbance(t, da, dw, ds, dp)
+                            T[_at(o + DRE)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
+                        if nbuf > 0:
+                            pos = int(T[_at(o + POS)])  # = step % nbuf
+                            X[b0 + pos, i] = th
+                            seen = pos - int(C[P_DELAY, _at(i)])
+                            th_seen = X[b0 + (seen + nbuf if seen < 0 else seen), i]
+                        else:
+                            th_seen = th
+                        T[_at(o + Y)] = (
+                            _quantize(th_seen, C[P_QUANT, _at(i)])
+                            + C[P_NOISE, _at(i)] * noise[i, j]
                         )
-                        for b in range(no):
-                            acc += C[r0 + b, _at(i)] * T[_at(o + XO + b * chl)]
-                        XN[_at(xb + (nk + a) * chl + q)] = acc
-                # --- commit, or freeze at t_k on divergence (no NaN is ever stored)
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    bad = 0.0
-                    for a in range(nk + no):
-                        bad += _finite(XN[_at(xb + a * chl + q)])
-                    act = T[_at(o + ACT)] != 0.0
-                    good = act & (T[_at(o + OK)] != 0.0) & (bad == 0.0)
-                    lost = act & ~good
-                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
-                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
-                    r_re, r_im = rotate(
-                        T[_at(o + RRE)], T[_at(o + RIM)], C[P_RQR, _at(i)], C[P_RQI, _at(i)]
-                    )
-                    T[_at(o + TH)] = _select(good, T[_at(o + THN)], T[_at(o + TH)])
-                    T[_at(o + OM)] = _select(good, T[_at(o + OMN)], T[_at(o + OM)])
-                    bl = good & (C[P_BL, _at(i)] != 0.0)
-                    T[_at(o + BLS)] = _select(bl, T[_at(o + TIN)], T[_at(o + BLS)])
-                    for a in range(nk + no):
-                        xa = T[_at(o + XK + a * chl)]
-                        T[_at(o + XK + a * chl)] = _select(good, XN[_at(xb + a * chl + q)], xa)
-                    step = T[_at(o + STEP)]
-                    T[_at(o + STEP)] = _select(good, step + 1.0, step)
-                    T[_at(o + SIN)] = _select(good, T[_at(o + SN)], T[_at(o + SIN)])
-                    T[_at(o + COS)] = _select(good, T[_at(o + CN)], T[_at(o + COS)])
-                    T[_at(o + RRE)] = _select(good, r_re, T[_at(o + RRE)])
-                    T[_at(o + RIM)] = _select(good, r_im, T[_at(o + RIM)])
-                    T[_at(o + DRE)] = _select(good, T[_at(o + ZRE)], T[_at(o + DRE)])
-                    T[_at(o + DIM)] = _select(good, T[_at(o + TD1)], T[_at(o + DIM)])
-                    pos = T[_at(o + POS)] + 1.0
-                    pos = _select(pos >= nbuf, 0.0, pos)
-                    T[_at(o + POS)] = _select(good, pos, T[_at(o + POS)])
-            for r in range(n_state):
-                for q in range(chunk):
-                    X[r, lo + q] = T[_at(tb + (ts + r) * chl + q)]
-            for c in range(n_sig):
-                for q in range(chunk):
-                    SG[c, lo + q] = T[_at(tb + (tg + c) * chl + q)]
+                    # --- controller (33), observer readouts, sin(y) as an offset from theta
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        th = T[_at(o + TH)]
+                        y = T[_at(o + Y)]
+                        yref = C[P_RA, _at(i)] * T[_at(o + RIM)]
+                        e = yref - y
+                        T[_at(o + YREF)] = yref
+                        T[_at(o + E)] = e
+                        T[_at(o + ET)] = yref - th
+                        u = C[kdd, _at(i)] * e
+                        for a in range(nk):
+                            u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
+                        w_hat = 0.0
+                        ydot_hat = 0.0
+                        for a in range(no):
+                            w_hat += C[co0 + a, _at(i)] * T[_at(o + XO + a * chl)]
+                            ydot_hat += C[co0 + no + a, _at(i)] * T[_at(o + XO + a * chl)]
+                        T[_at(o + U)] = u
+                        T[_at(o + WH)] = w_hat
+                        T[_at(o + YD)] = ydot_hat
+                        d = y - th
+                        sd, cm1 = _small_sin_cos(d)
+                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    for q in range(chunk):
+                        o = tb + q
+                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                            th = T[_at(o + TH)]
+                            T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
+                    # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        u = T[_at(o + U)]
+                        w_hat = T[_at(o + WH)]
+                        v_obs = u - w_hat + T[_at(o + R)]
+                        v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
+                        t_bl = _backlash(
+                            v,
+                            T[_at(o + BLS)],
+                            C[P_D1, _at(i)],
+                            C[P_D2, _at(i)],
+                            C[P_M1, _at(i)],
+                            C[P_M2, _at(i)],
+                        )
+                        t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, C[P_KN, _at(i)] * v)
+                        bad = (
+                            _finite(u)
+                            + _finite(w_hat)
+                            + _finite(v)
+                            + _finite(t_in)
+                            + _finite(T[_at(o + Y)])
+                            + _finite(T[_at(o + YD)])
+                        )
+                        T[_at(o + OK)] = _select(bad == 0.0, 1.0, 0.0)
+                        T[_at(o + VOBS)] = v_obs
+                        T[_at(o + V)] = v
+                        T[_at(o + TIN)] = t_in
+                        qr = C[P_DQR, _at(i)]
+                        qi = C[P_DQI, _at(i)]
+                        zh_re, zh_im = rotate(T[_at(o + DRE)], T[_at(o + DIM)], qr, qi)
+                        z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
+                        T[_at(o + TD0)] = T[_at(o + DIM)]
+                        T[_at(o + TDH)] = zh_im
+                        T[_at(o + TD1)] = z1_im
+                        T[_at(o + ZRE)] = z1_re
+                    # --- the sample: signals and metrics of the valid envs, divergence of the
+                    # others (their last good signals stay)
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        act = T[_at(o + ACT)] != 0.0
+                        good = act & (T[_at(o + OK)] != 0.0)
+                        e_true = T[_at(o + ET)]
+                        e = T[_at(o + E)]
+                        u = T[_at(o + U)]
+                        v = T[_at(o + V)]
+                        T[_at(o + GT)] = _select(
+                            good, T[_at(o + STEP)] * C[P_DT, _at(i)], T[_at(o + GT)]
+                        )
+                        T[_at(o + GYREF)] = _select(good, T[_at(o + YREF)], T[_at(o + GYREF)])
+                        T[_at(o + GTH)] = _select(good, T[_at(o + TH)], T[_at(o + GTH)])
+                        T[_at(o + GOM)] = _select(good, T[_at(o + OM)], T[_at(o + GOM)])
+                        T[_at(o + GY)] = _select(good, T[_at(o + Y)], T[_at(o + GY)])
+                        T[_at(o + GE)] = _select(good, e, T[_at(o + GE)])
+                        T[_at(o + GET)] = _select(good, e_true, T[_at(o + GET)])
+                        T[_at(o + GU)] = _select(good, u, T[_at(o + GU)])
+                        T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
+                        T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
+                        T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
+                        T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
+                        T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
+                        T[_at(o + GR)] = _select(good, T[_at(o + R)], T[_at(o + GR)])
+                        ns = T[_at(o + NS)]
+                        T[_at(o + NS)] = _select(good, ns + 1.0, ns)
+                        se2 = T[_at(o + SE2)]
+                        T[_at(o + SE2)] = _select(good, se2 + e_true * e_true, se2)
+                        su2 = T[_at(o + SU2)]
+                        T[_at(o + SU2)] = _select(good, su2 + u * u, su2)
+                        sv2 = T[_at(o + SV2)]
+                        T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
+                        sem2 = T[_at(o + SEM2)]
+                        T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
+                        emax = T[_at(o + EMAX)]
+                        T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
+                        lost = act & ~good
+                        T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
+                        T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
+                        T[_at(o + ACT)] = _select(good, 1.0, 0.0)
+                    if record:
+                        for q in range(chunk):
+                            i = lo + q
+                            if i < n_env:
+                                for c in range(n_sig):
+                                    traj[i, j, c] = T[_at(tb + (tg + c) * chl + q)]
+                    # --- plant (25): RK4 over [t_k, t_k + dt] with T_in held, one loop per
+                    # stage; sin(theta) at the stages as offsets from the carried sin/cos
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        th = T[_at(o + TH)]
+                        om = T[_at(o + OM)]
+                        k1 = _dynamics(
+                            _plant(C, i), T[_at(o + SIN)], th, om, T[_at(o + TIN)], T[_at(o + TD0)]
+                        )
+                        hh = 0.5 * C[P_DT, _at(i)]
+                        T[_at(o + K1)] = k1
+                        T[_at(o + T2)] = om + hh * k1
+                        d = hh * om
+                        T[_at(o + D)] = d
+                        sd, cm1 = _small_sin_cos(d)
+                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    for q in range(chunk):
+                        o = tb + q
+                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                            T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        th = T[_at(o + TH)]
+                        t2 = T[_at(o + T2)]
+                        k2 = _dynamics(
+                            _plant(C, i),
+                            T[_at(o + SA)],
+                            th + T[_at(o + D)],
+                            t2,
+                            T[_at(o + TIN)],
+                            T[_at(o + TDH)],
+                        )
+                        hh = 0.5 * C[P_DT, _at(i)]
+                        T[_at(o + K2)] = k2
+                        T[_at(o + T3)] = T[_at(o + OM)] + hh * k2
+                        d = hh * t2
+                        T[_at(o + D)] = d
+                        sd, cm1 = _small_sin_cos(d)
+                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    for q in range(chunk):
+                        o = tb + q
+                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                            T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        th = T[_at(o + TH)]
+                        t3 = T[_at(o + T3)]
+                        k3 = _dynamics(
+                            _plant(C, i),
+                            T[_at(o + SA)],
+                            th + T[_at(o + D)],
+                            t3,
+                            T[_at(o + TIN)],
+                            T[_at(o + TDH)],
+                        )
+                        h = C[P_DT, _at(i)]
+                        T[_at(o + K3)] = k3
+                        T[_at(o + T4)] = T[_at(o + OM)] + h * k3
+                        d = h * t3
+                        T[_at(o + D)] = d
+                        sd, cm1 = _small_sin_cos(d)
+                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    for q in range(chunk):
+                        o = tb + q
+                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                            T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        th = T[_at(o + TH)]
+                        om = T[_at(o + OM)]
+                        t4 = T[_at(o + T4)]
+                        k4 = _dynamics(
+                            _plant(C, i),
+                            T[_at(o + SA)],
+                            th + T[_at(o + D)],
+                            t4,
+                            T[_at(o + TIN)],
+                            T[_at(o + TD1)],
+                        )
+                        h6 = C[P_DT, _at(i)] / 6.0
+                        th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
+                        om_new = om + h6 * (
+                            T[_at(o + K1)] + 2.0 * T[_at(o + K2)] + 2.0 * T[_at(o + K3)] + k4
+                        )
+                        T[_at(o + THN)] = th_new
+                        T[_at(o + OMN)] = om_new
+                        d = th_new - th
+                        sd, cm1 = _small_sin_cos(d)
+                        s0 = T[_at(o + SIN)]
+                        c0 = T[_at(o + COS)]
+                        T[_at(o + SN)] = _shift_sin(s0, c0, sd, cm1)
+                        T[_at(o + CN)] = _shift_cos(s0, c0, sd, cm1)
+                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                        bad = _finite(th_new) + _finite(om_new)
+                        T[_at(o + OK)] = _select(
+                            (bad == 0.0) & (abs(th_new) <= C[P_THLIM, _at(i)]), 1.0, 0.0
+                        )
+                    for q in range(chunk):
+                        o = tb + q
+                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                            th_new = T[_at(o + THN)]
+                            T[_at(o + SN)] = np.sin(th_new)
+                            T[_at(o + CN)] = np.cos(th_new)
+                    # --- exact ZOH updates of the controller and the observer (into XN)
+                    for a in range(nk):
+                        for q in range(chunk):
+                            i = lo + q
+                            o = tb + q
+                            acc = C[kd0 + a * (nk + 1) + nk, _at(i)] * T[_at(o + E)]
+                            for b in range(nk):
+                                acc += C[kd0 + a * (nk + 1) + b, _at(i)] * T[_at(o + XK + b * chl)]
+                            XN[_at(xb + a * chl + q)] = acc
+                    for a in range(no):
+                        for q in range(chunk):
+                            i = lo + q
+                            o = tb + q
+                            r0 = od0 + a * (no + 2)
+                            acc = (
+                                C[r0 + no, _at(i)] * T[_at(o + VOBS)]
+                                + C[r0 + no + 1, _at(i)] * T[_at(o + Y)]
+                            )
+                            for b in range(no):
+                                acc += C[r0 + b, _at(i)] * T[_at(o + XO + b * chl)]
+                            XN[_at(xb + (nk + a) * chl + q)] = acc
+                    # --- commit, or freeze at t_k on divergence (no NaN is ever stored)
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        bad = 0.0
+                        for a in range(nk + no):
+                            bad += _finite(XN[_at(xb + a * chl + q)])
+                        act = T[_at(o + ACT)] != 0.0
+                        good = act & (T[_at(o + OK)] != 0.0) & (bad == 0.0)
+                        lost = act & ~good
+                        T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
+                        T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
+                        r_re, r_im = rotate(
+                            T[_at(o + RRE)], T[_at(o + RIM)], C[P_RQR, _at(i)], C[P_RQI, _at(i)]
+                        )
+                        T[_at(o + TH)] = _select(good, T[_at(o + THN)], T[_at(o + TH)])
+                        T[_at(o + OM)] = _select(good, T[_at(o + OMN)], T[_at(o + OM)])
+                        bl = good & (C[P_BL, _at(i)] != 0.0)
+                        T[_at(o + BLS)] = _select(bl, T[_at(o + TIN)], T[_at(o + BLS)])
+                        for a in range(nk + no):
+                            xa = T[_at(o + XK + a * chl)]
+                            T[_at(o + XK + a * chl)] = _select(good, XN[_at(xb + a * chl + q)], xa)
+                        step = T[_at(o + STEP)]
+                        T[_at(o + STEP)] = _select(good, step + 1.0, step)
+                        T[_at(o + SIN)] = _select(good, T[_at(o + SN)], T[_at(o + SIN)])
+                        T[_at(o + COS)] = _select(good, T[_at(o + CN)], T[_at(o + COS)])
+                        T[_at(o + RRE)] = _select(good, r_re, T[_at(o + RRE)])
+                        T[_at(o + RIM)] = _select(good, r_im, T[_at(o + RIM)])
+                        T[_at(o + DRE)] = _select(good, T[_at(o + ZRE)], T[_at(o + DRE)])
+                        T[_at(o + DIM)] = _select(good, T[_at(o + TD1)], T[_at(o + DIM)])
+                        pos = T[_at(o + POS)] + 1.0
+                        pos = _select(pos >= nbuf, 0.0, pos)
+                        T[_at(o + POS)] = _select(good, pos, T[_at(o + POS)])
+                for r in range(n_state):
+                    for q in range(chunk):
+                        X[r, lo + q] = T[_at(tb + (ts + r) * chl + q)]
+                for c in range(n_sig):
+                    for q in range(chunk):
+                        SG[c, lo + q] = T[_at(tb + (tg + c) * chl + q)]
 
     return kernel
 

@@ -49,20 +49,32 @@ def _set(data: dict, key: str, value) -> None:
     node[last] = value
 
 
+_INIT_FIELDS: dict[type, tuple[str, ...]] = {}
+
+
 def _replace(obj, changes: dict, prefix: str):
-    """``dataclasses.replace`` applied recursively; validators of changed sections re-run."""
-    fields = {f.name: f for f in dataclasses.fields(obj)}
+    """``dataclasses.replace`` applied recursively; validators of changed sections re-run.
+
+    Builds each changed section with its constructor (what ``dataclasses.replace`` does),
+    with the field names looked up once per class.
+    """
+    cls = type(obj)
+    names = _INIT_FIELDS.get(cls)
+    if names is None:
+        names = _INIT_FIELDS[cls] = tuple(f.name for f in dataclasses.fields(cls) if f.init)
     kwargs = {}
     for key, value in changes.items():
-        name = f"{prefix}{key}"
-        if key not in fields:
-            raise ConfigError(name, f"unknown key; allowed keys are {sorted(fields)}")
+        if key not in names:
+            raise ConfigError(f"{prefix}{key}", f"unknown key; allowed keys are {sorted(names)}")
         current = getattr(obj, key)
         if isinstance(value, dict) and dataclasses.is_dataclass(current):
-            kwargs[key] = _replace(current, value, f"{name}.")
+            kwargs[key] = _replace(current, value, f"{prefix}{key}.")
         else:
             kwargs[key] = value
-    return dataclasses.replace(obj, **kwargs)
+    for name in names:
+        if name not in kwargs:
+            kwargs[name] = getattr(obj, name)
+    return cls(**kwargs)
 
 
 def _pairs(section: str, data) -> tuple[tuple[str, float, float], ...]:

@@ -185,47 +185,41 @@ def _observer_block(key: tuple, L: tuple, dt: float) -> tuple[np.ndarray, np.nda
     return _readonly(Od, _readouts(aug))
 
 
-def _params_row(s: Scenario) -> np.ndarray:
-    """The kernel's per-env constants (:data:`PARAMS`) of scenario ``s``."""
-    p = s.plant
-    bl = s.backlash.operator(p.K_N)
-    values = {
-        "m": p.m,
-        "l": p.l,
-        "b": p.b,
-        "k": p.k,
-        "g": p.g,
-        "K_N": p.K_N,
-        "K_N_nominal": p.K_N_nominal,
-        "r_K": p.r_K,
-        "J": p.J,
-        "mgl": p.mgl,
-        "backlash": 1.0 if s.backlash.enabled else 0.0,
-        "delta1": bl.delta1,
-        "delta2": bl.delta2,
-        "slope_up": bl.slope_up,
-        "slope_down": bl.slope_down,
-        "ref_amplitude": s.reference.amplitude,
-        "ref_omega": s.reference.omega,
-        "ref_phase": s.reference.phase,
-        "dist_amplitude": s.disturbance.amplitude,
-        "dist_omega": s.disturbance.omega,
-        "dist_decay": s.disturbance.damping,
-        "dist_phase": s.disturbance.phase,
-        "noise_std": s.sensor.noise_std,
-        "quantization": s.sensor.quantization,
-        "delay_steps": float(s.sensor.delay_steps),
-        "theta_limit": s.theta_limit,
-        "dt": s.dt,
-    }
+#: The :data:`PARAMS` read from a scenario by :func:`_params_rows` (the rest are derived).
+_SCENARIO_PARAMS = PARAMS[: PARAMS.index("dt") + 1]
+
+
+def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
+    """The kernel's per-env constants (:data:`PARAMS`) of ``scenarios``, shape (n, P)."""
+    rows = []
+    for s in scenarios:
+        p, bl_cfg, ref, dist, sen = s.plant, s.backlash, s.reference, s.disturbance, s.sensor
+        bl = bl_cfg.operator(p.K_N)
+        rows.append(
+            (
+                *(p.m, p.l, p.b, p.k, p.g, p.K_N, p.K_N_nominal, p.r_K, p.J, p.mgl),
+                1.0 if bl_cfg.enabled else 0.0,
+                *(bl.delta1, bl.delta2, bl.slope_up, bl.slope_down),
+                *(ref.amplitude, ref.omega, ref.phase),
+                *(dist.amplitude, dist.omega, dist.damping, dist.phase),
+                *(sen.noise_std, sen.quantization, float(sen.delay_steps)),
+                s.theta_limit,
+                s.dt,
+            )
+        )
+    out = np.zeros((len(rows), len(PARAMS)))
+    out[:, : len(_SCENARIO_PARAMS)] = rows
     # rotation factors of the carried phasors (dob_env.kernel): e^{i w_r dt} for the
-    # reference, e^{(-sigma + i w) dt/2} for T_dist; the feedback-linearization gain
-    ref_rot = np.exp(1j * s.reference.omega * s.dt)
-    dist_rot = np.exp(complex(-s.disturbance.damping, s.disturbance.omega) * (0.5 * s.dt))
-    values["ref_rot_re"], values["ref_rot_im"] = ref_rot.real, ref_rot.imag
-    values["dist_rot_re"], values["dist_rot_im"] = dist_rot.real, dist_rot.imag
-    values["fl_gain"] = feedback_linearization(0.5 * np.pi, p)
-    return np.array([values[name] for name in PARAMS], dtype=float)
+    # reference, e^{(-sigma + i w) dt/2} for T_dist
+    dt = out[:, _k.P_DT]
+    ref_rot = np.exp(1j * out[:, _k.P_RW] * dt)
+    dist_rot = np.exp((-out[:, _k.P_DS] + 1j * out[:, _k.P_DW]) * (0.5 * dt))
+    out[:, _k.P_RQR], out[:, _k.P_RQI] = ref_rot.real, ref_rot.imag
+    out[:, _k.P_DQR], out[:, _k.P_DQI] = dist_rot.real, dist_rot.imag
+    # (32) is -mgl sin(y)/K̄N: its gain, from the control law itself (kernel docstring)
+    plant = _k.PlantView(*out[:, : len(_k.PlantView._fields)].T)
+    out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
+    return out
 
 
 def _is_single_gain(gains) -> bool:
@@ -491,24 +485,83 @@ class ClosedLoop:
         Call :meth:`reset` for that loop afterwards. Raises :class:`ConfigError` if the
         scenario needs more controller/observer states or delay than allocated.
         """
-        Kd = _controller_block(scenario.controller, scenario.dt)
-        nk = Kd.shape[0] - 1  # order of the minimal realization
-        if nk > self._n_ctrl:
-            raise ConfigError("controller", f"order {nk} exceeds the allocated {self._n_ctrl}")
-        if scenario.sensor.delay_steps >= max(self._n_buf, 1):
-            raise ConfigError(
-                "sensor.delay_steps",
-                f"{scenario.sensor.delay_steps} exceeds the allocated {max(self._n_buf - 1, 0)}",
-            )
-        self.par[i] = _params_row(scenario)
-        kd = self.Kd[i]
-        kd[...] = 0.0
-        kd[:nk, :nk] = Kd[:nk, :nk]
-        kd[:nk, self._n_ctrl] = Kd[:nk, nk]
-        kd[self._n_ctrl, :nk] = Kd[nk, :nk]
-        kd[self._n_ctrl, self._n_ctrl] = Kd[nk, nk]
-        self._scenarios[i] = scenario
-        self._install_gain(i, L)
+        self.set_envs([i], [scenario], [L])
+
+    def set_envs(self, envs, scenarios: Sequence[Scenario], gains=None) -> None:
+        """Install ``scenarios[j]`` with gain ``gains[j]`` in loop ``envs[j]``, all at once.
+
+        The batched form of :meth:`set_env` (what the vector envs' autoreset uses): one
+        vectorized parameter block, controller and observer blocks looked up once per
+        distinct model. Call :meth:`reset` for those loops afterwards.
+
+        Parameters
+        ----------
+        envs : sequence of int
+            Loop indices (distinct).
+        scenarios : sequence of Scenario
+            One per index.
+        gains : sequence of (ndarray or None), optional
+            Observer gains (``tf2ss``); ``None`` entries (or ``gains=None``) mean no DOB.
+
+        Raises
+        ------
+        ConfigError
+            If a scenario needs more controller/observer states or delay than allocated,
+            or a gain has the wrong length.
+        """
+        envs = np.asarray(envs, dtype=np.int64).ravel()
+        scenarios = list(scenarios)
+        if len(scenarios) != envs.size:
+            raise ConfigError("scenarios", f"expected {envs.size} scenarios, got {len(scenarios)}")
+        gl = [None] * envs.size if gains is None else list(gains)
+        if len(gl) != envs.size:
+            raise ConfigError("gains", f"expected {envs.size} gains, got {len(gl)}")
+        kd0, od0, co0, end = self._rows
+        nk_all, no_all = self._n_ctrl, self._n_obs
+        block = np.zeros((end, envs.size))
+        block[: len(PARAMS)] = _params_rows(scenarios).T
+        ctrl: dict[tuple, list[int]] = {}
+        obs: dict[tuple, list[int]] = {}
+        checked: list[np.ndarray | None] = [None] * envs.size
+        for j, (s, L) in enumerate(zip(scenarios, gl, strict=True)):
+            if s.sensor.delay_steps >= max(self._n_buf, 1):
+                raise ConfigError(
+                    "sensor.delay_steps",
+                    f"{s.sensor.delay_steps} exceeds the allocated {max(self._n_buf - 1, 0)}",
+                )
+            ctrl.setdefault((s.controller, s.dt), []).append(j)
+            if L is not None:
+                key = _nominal_key(s)
+                Lc = _augmented(key).check_gain(L, field="L")
+                checked[j] = Lc
+                obs.setdefault((key, tuple(Lc.tolist()), s.dt), []).append(j)
+        for (controller, dt), js in ctrl.items():
+            Kd = _controller_block(controller, dt)
+            nk = Kd.shape[0] - 1  # order of the minimal realization
+            if nk > nk_all:
+                raise ConfigError("controller", f"order {nk} exceeds the allocated {nk_all}")
+            kd = np.zeros((nk_all + 1, nk_all + 1))
+            kd[:nk, :nk] = Kd[:nk, :nk]
+            kd[:nk, nk_all] = Kd[:nk, nk]
+            kd[nk_all, :nk] = Kd[nk, :nk]
+            kd[nk_all, nk_all] = Kd[nk, nk]
+            block[kd0:od0, js] = kd.reshape(-1, 1)
+        for (key, Lt, dt), js in obs.items():
+            Od, Co = _observer_block(key, Lt, dt)
+            n = Od.shape[0]
+            if n > no_all:
+                raise ConfigError("exo", f"observer order {n} exceeds the allocated {no_all}")
+            od = np.zeros((no_all, no_all + 2))
+            od[:n, :n] = Od[:, :n]
+            od[:n, no_all:] = Od[:, n:]
+            co = np.zeros((2, no_all))
+            co[:, :n] = Co
+            block[od0:co0, js] = od.reshape(-1, 1)
+            block[co0:end, js] = co.reshape(-1, 1)
+        self._C[:, envs] = block
+        for j, i in enumerate(envs.tolist()):
+            self._scenarios[i] = scenarios[j]
+            self._gains[i] = None if checked[j] is None else np.array(checked[j], dtype=float)
 
     def set_gain(self, i: int, L=None) -> None:
         """Replace the observer gain of loop ``i`` (``None``: no DOB), keeping its scenario."""
@@ -652,39 +705,45 @@ class ClosedLoop:
             )
         elif state.xs.shape != (width, self._M) or state.n_envs != N:
             raise ConfigError("state", f"expected {N} loops of width {width}, got {state.x.shape}")
-        idx = np.arange(N) if envs is None else np.arange(N)[envs]
-        idx = np.atleast_1d(idx)
-        th0 = np.broadcast_to(check_finite("theta0", 0.0 if theta0 is None else theta0), idx.shape)
-        om0 = np.broadcast_to(check_finite("omega0", 0.0 if omega0 is None else omega0), idx.shape)
-        p = self.par[idx]
-        x = np.zeros((idx.size, width))
-        x[:, _k.S_TH] = th0
-        x[:, _k.S_OM] = om0
+        idx = np.arange(N) if envs is None else np.atleast_1d(np.arange(N)[envs])
+        n = idx.size
+        th0 = np.zeros(n) if theta0 is None else np.broadcast_to(check_finite("theta0", theta0), n)
+        om0 = np.zeros(n) if omega0 is None else np.broadcast_to(check_finite("omega0", omega0), n)
+        p = self._C[: len(PARAMS), idx]  # (P, n)
+        x = np.zeros((width, n))
+        x[_k.S_TH] = th0
+        x[_k.S_OM] = om0
         # rest output of the play operator for v = 0 (Backlash.initial_output)
-        x[:, _k.S_BLS] = backlash_step(
-            0.0, 0.0, p[:, _k.P_D1], p[:, _k.P_D2], p[:, _k.P_M1], p[:, _k.P_M2]
-        )
+        x[_k.S_BLS] = backlash_step(0.0, 0.0, p[_k.P_D1], p[_k.P_D2], p[_k.P_M1], p[_k.P_M2])
         if self._n_buf:
-            x[:, -self._n_buf :] = th0[:, None]
+            x[-self._n_buf :] = th0
         # carried transcendentals at t = 0 (the kernel recomputes them there anyway)
-        x[:, _k.S_SIN] = np.sin(th0)
-        x[:, _k.S_COS] = np.cos(th0)
-        x[:, _k.S_RRE] = np.cos(p[:, _k.P_RP])
-        x[:, _k.S_RIM] = np.sin(p[:, _k.P_RP])
-        x[:, _k.S_DRE] = p[:, _k.P_DA] * np.cos(p[:, _k.P_DP])
-        x[:, _k.S_DIM] = p[:, _k.P_DA] * np.sin(p[:, _k.P_DP])
-        state.x[idx] = x
-        sig = np.zeros((idx.size, len(SIGNALS)))
-        yref = reference_signal(0.0, p[:, _k.P_RA], p[:, _k.P_RW], p[:, _k.P_RP])
-        y = np.array([quantize(a, q) for a, q in zip(th0, p[:, _k.P_QUANT], strict=True)])
-        sig[:, _k.G_YREF] = yref
-        sig[:, _k.G_TH] = th0
-        sig[:, _k.G_OM] = om0
-        sig[:, _k.G_Y] = y
-        sig[:, _k.G_E] = yref - y
-        sig[:, _k.G_ET] = yref - th0
-        state.sig[idx] = sig
-        state.dt[idx] = p[:, _k.P_DT]
+        x[_k.S_SIN] = np.sin(th0)
+        x[_k.S_COS] = np.cos(th0)
+        x[_k.S_RRE] = np.cos(p[_k.P_RP])
+        x[_k.S_RIM] = np.sin(p[_k.P_RP])
+        x[_k.S_DRE] = p[_k.P_DA] * np.cos(p[_k.P_DP])
+        x[_k.S_DIM] = p[_k.P_DA] * np.sin(p[_k.P_DP])
+        sig = np.zeros((len(SIGNALS), n))
+        yref = reference_signal(0.0, p[_k.P_RA], p[_k.P_RW], p[_k.P_RP])
+        y = np.empty(n)
+        steps = p[_k.P_QUANT]
+        for q in np.unique(steps):  # quantize takes one step size at a time
+            sel = steps == q
+            y[sel] = quantize(th0[sel], float(q))
+        sig[_k.G_YREF] = yref
+        sig[_k.G_TH] = th0
+        sig[_k.G_OM] = om0
+        sig[_k.G_Y] = y
+        sig[_k.G_E] = yref - y
+        sig[_k.G_ET] = yref - th0
+        if envs is None:
+            state.xs[:, :N] = x
+            state.sgs[:, :N] = sig
+        else:
+            state.xs[:, idx] = x
+            state.sgs[:, idx] = sig
+        state.dt[idx] = p[_k.P_DT]
         return state
 
     def step(

@@ -192,6 +192,8 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         self._noisy = np.zeros(N, bool)
         self._observer_rate = np.zeros(N, bool)
         self._noise = np.zeros((N, self._block, self._n_sub))
+        self._ar_block = self._ar * self._block
+        self._nz = np.zeros((N, self._n_sub))
         self._noise_pos = np.full(N, self._block, np.int64)
         self._consts = np.zeros((6, N))
 
@@ -262,34 +264,35 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         return self._observe(), infos
 
     def _install(self, idx) -> None:
-        """Put the drawn scenarios of ``idx`` into the loop and reset those loops."""
-        for i in idx:
-            try:
-                self._loop.set_env(int(i), self._scenarios[i], self._gain_list[i])
-            except ConfigError as exc:
-                raise ConfigError(
-                    exc.field,
-                    f"{exc.message} (the vector env allocates at its first reset; "
-                    "pass max_delay_steps=... for longer sensor delays)",
-                ) from exc
+        """Put the drawn scenarios of ``idx`` into the loop (one batch) and reset those loops."""
+        try:
+            self._loop.set_envs(
+                idx, [self._scenarios[i] for i in idx], [self._gain_list[i] for i in idx]
+            )
+        except ConfigError as exc:
+            raise ConfigError(
+                exc.field,
+                f"{exc.message} (the vector env allocates at its first reset; "
+                "pass max_delay_steps=... for longer sensor delays)",
+            ) from exc
         self._loop.reset(self._state, idx)
 
     def _start(self, idx) -> None:
         """Per-episode bookkeeping of the sub-envs ``idx`` after their loop reset."""
         st = self.settings
-        for i in idx:
-            s = self._scenarios[i]
-            self._consts[:, i] = episode_constants(s)
-            self._noisy[i] = s.sensor.noise_std > 0.0
-            self._observer_rate[i] = st.rate_estimate == "observer" or (
-                st.rate_estimate == "auto" and self._gain_list[i] is not None
-            )
+        scen = [self._scenarios[i] for i in idx]
+        self._consts[:, idx] = np.array([episode_constants(s) for s in scen]).T
+        self._noisy[idx] = [s.sensor.noise_std > 0.0 for s in scen]
+        if st.rate_estimate == "auto":
+            self._observer_rate[idx] = [self._gain_list[i] is not None for i in idx]
+        else:
+            self._observer_rate[idx] = st.rate_estimate == "observer"
         self._noise_pos[idx] = self._block
         self._a_prev[idx] = 0.0
         self._clipped_total[idx] = 0
         self._n_acc[idx] = 0.0
         self._se2_acc[idx] = 0.0
-        self._y_prev[idx] = self._state.sig[idx, _G_Y]
+        self._y_prev[idx] = self._state.sgs[_G_Y, idx]
         self._rate_f[idx] = 0.0
         self._steps[idx] = 0
         self._autoreset[idx] = False
@@ -320,6 +323,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
 
     def step(self, actions):
         """Step every sub-env (autoresetting as ``metadata["autoreset_mode"]`` says)."""
+        N = self.num_envs
         a = self._check_actions(actions)
         if self._state is None:
             raise ConfigError("reset", "call reset() before step()")
@@ -340,11 +344,15 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         # sensor noise: each sub-env draws blocks from its own generator, as the single env
         noisy = self._noisy & active
         refill = noisy & (self._noise_pos == self._block)
-        for i in np.flatnonzero(refill):
-            self._noise[i] = self._rngs[i].standard_normal((self._block, self._n_sub))
-            self._noise_pos[i] = 0
-        nz = self._noise[self._ar, np.minimum(self._noise_pos, self._block - 1)]
-        self._noise_pos[noisy] += 1
+        if refill.any():
+            for i in np.flatnonzero(refill).tolist():
+                self._rngs[i].standard_normal(out=self._noise[i])
+            self._noise_pos[refill] = 0
+        # row (env, position) of the (N * block, n_sub) view of the noise blocks
+        rows = self._ar_block + np.minimum(self._noise_pos, self._block - 1)
+        noise_rows = self._noise.reshape(N * self._block, self._n_sub)  # a view
+        nz = np.take(noise_rows, rows, axis=0, out=self._nz)
+        self._noise_pos += noisy
         state = self._state
         self._loop.step(state, self._n_sub, residual=r, noise=nz, validate=False)
         x, sig = state.x, state.sig
