@@ -56,8 +56,11 @@ from __future__ import annotations
 import collections
 import hashlib
 import inspect
+import itertools
 import math
 import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -75,21 +78,25 @@ __all__ = [
     "OFFSET_MAX",
     "PARALLEL_MIN_ENVS",
     "PARAMS",
+    "PIECES_PER_THREAD",
     "SIGNALS",
     "STATE",
-    "THREADING_LAYER",
+    "THREADS",
     "WORK",
     "PlantView",
     "chunk_size",
+    "compiled_kernel",
     "const_rows",
     "padded_width",
     "rotate",
+    "run_kernel",
     "sin_offset",
     "sincos_offset",
     "step_kernel",
     "t_signal_row",
     "t_state_row",
     "work_sizes",
+    "work_slots",
 ]
 
 #: Per-env constants, columns of ``par``. ``ref_rot_*`` is :math:`e^{i\omega_r dt}`,
@@ -250,17 +257,17 @@ SIGNALS = (
     G_R,
 ) = range(len(SIGNALS))
 
-#: numba threading layer for the parallel kernel unless ``NUMBA_THREADING_LAYER`` is set.
-#: On a shared machine OpenMP's fork/join waits for a descheduled worker for whole time
-#: slices (measured: 1.9 M substeps/s at 1024 loops versus 6.9 M with "workqueue"), and
-#: torch in the same process brings its own OpenMP pool.
-THREADING_LAYER = "workqueue"
-if "NUMBA_THREADING_LAYER" not in os.environ:
-    numba.config.THREADING_LAYER = THREADING_LAYER
-
-#: Batches at least this large use the ``parallel=True`` kernel.
+#: Batches at least this large are split over :data:`THREADS` threads. Each thread runs
+#: the (GIL-free, ``nogil``) kernel on its share of the chunks; numba's ``parallel=True``
+#: code for the same loops ran about 45 % slower per thread (measured with one thread),
+#: and a thread that the shared machine deschedules only delays the pieces it took.
 PARALLEL_MIN_ENVS = 64
-#: Envs per parallel work item (the env loop inside a chunk is innermost).
+#: Threads for large batches (``NUMBA_NUM_THREADS``, default the CPU count); work-space
+#: slots are allocated for this many, so set it before building a ClosedLoop.
+THREADS = numba.config.NUMBA_NUM_THREADS
+#: Pieces of work per thread (threads take the next piece when they finish one).
+PIECES_PER_THREAD = 4
+#: Envs per chunk (the unit of the SIMD loops, :func:`chunk_size`).
 CHUNK = 32
 #: The carried sines, cosines and phasors are recomputed exactly at every sample k with
 #: ``k % ANCHOR_EVERY == 0`` (a multiple of the residual env's 10 samples per step).
@@ -397,17 +404,22 @@ def t_signal_row(n_ctrl: int, n_obs: int) -> int:
 def work_sizes(n_envs: int, n_ctrl: int, n_obs: int) -> tuple[int, int]:
     """Lengths of the two flat work spaces ``T`` and ``XN`` (the new ``x_k``, ``x̂``).
 
-    One slot per numba thread (the chunk a thread works on): ``T`` has the :data:`WORK`
-    rows, a copy of the chunk's state and signals, ``XN`` ``n_ctrl + n_obs`` rows, each
+    One slot per thread (:data:`THREADS`): ``T`` has the :data:`WORK` rows, a copy of the
+    state and signals of the chunk being advanced, ``XN`` ``n_ctrl + n_obs`` rows, each
     row ``chunk + 8`` long. The loops that compile to SIMD code write only there: the
     rows of one array are a compile-time distance apart, so the compiler proves them
     independent without runtime checks.
     """
     row = chunk_size(n_envs) + 8
-    slots = numba.config.NUMBA_NUM_THREADS
-    return slots * row * (t_signal_row(n_ctrl, n_obs) + len(SIGNALS)), slots * row * (
-        n_ctrl + n_obs
-    )
+    slots = max(1, THREADS)
+    n_t = t_signal_row(n_ctrl, n_obs) + len(SIGNALS)
+    return slots * row * n_t, slots * row * (n_ctrl + n_obs)
+
+
+def work_slots(T: np.ndarray, n_envs: int, n_ctrl: int, n_obs: int) -> int:
+    """Number of work-space slots in ``T`` (threads that can run at once)."""
+    row = chunk_size(n_envs) + 8
+    return T.shape[0] // (row * (t_signal_row(n_ctrl, n_obs) + len(SIGNALS)))
 
 
 def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
@@ -537,8 +549,7 @@ def _finite(x):
     return x - x
 
 
-def _make_kernel(parallel: bool, stamp: int, nk: int, no: int, chunk: int):
-    flag = 1 if parallel else 0
+def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     anchor = ANCHOR_EVERY
     kd0, od0, co0, _ = const_rows(nk, no)
     kdd = kd0 + nk * (nk + 1) + nk  # D of the controller
@@ -586,385 +597,435 @@ def _make_kernel(parallel: bool, stamp: int, nk: int, no: int, chunk: int):
     GW, GV, GTIN, GTD = (tg + G_W) * chl, (tg + G_V) * chl, (tg + G_TIN) * chl, (tg + G_TD) * chl
     GYD, GR = (tg + G_YD) * chl, (tg + G_R) * chl
 
-    @numba.njit(cache=True, parallel=parallel, nogil=True, error_model="numpy")
-    def kernel(X, SG, C, residual, noise, traj, T, XN):
-        if stamp < 0 or flag < 0:  # pragma: no cover - never true; keys the cache
+    @numba.njit(cache=True, nogil=True, error_model="numpy")
+    def kernel(X, SG, C, residual, noise, traj, T, XN, ch_lo, ch_hi, slot):
+        if stamp < 0:  # pragma: no cover - never true; keys the cache
             return
         n_env = noise.shape[0]
         n_sub = noise.shape[1]
         nbuf = X.shape[0] - b0
         record = traj.shape[1] > 0
-        n_chunks = (n_env + chunk - 1) // chunk
-        # Chunks of envs run in parallel. A chunk's state and signals are copied into the
-        # work space T, whose rows are a compile-time distance apart; every sample is
-        # then a sequence of loops over the chunk's envs that touch only T, XN and the
-        # constants C. The branch-free ones compile to SIMD code over envs; the ones
-        # with library calls or per-env control flow (anchors, sensor, the rare Taylor
-        # fallbacks, recording) stay scalar.
-        n_slots = min(n_chunks, T.shape[0] // (n_t * chl))
-        # One work-space slot per parallel iteration; slot k does chunks k, k + n_slots, ...
-        for slot in numba.prange(n_slots):
-            tb = slot * n_t * chl
-            xb = slot * (nk + no) * chl
-            for ch in range(slot, n_chunks, n_slots):
-                lo = ch * chunk
-                for r in range(n_state):
-                    for q in range(chunk):
-                        T[_at(tb + (ts + r) * chl + q)] = X[r, lo + q]
-                for c in range(n_sig):
-                    for q in range(chunk):
-                        T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
+        # Chunks ch_lo..ch_hi-1 of envs, using work-space slot `slot`. A chunk's state and
+        # signals are copied into the work space T, whose rows are a compile-time
+        # distance apart; every sample is then a sequence of loops over the chunk's envs
+        # that touch only T, XN and the constants C. The branch-free ones compile to SIMD
+        # code over envs; the ones with library calls or per-env control flow (anchors,
+        # sensor, the rare Taylor fallbacks, recording) stay scalar.
+        tb = slot * n_t * chl
+        xb = slot * (nk + no) * chl
+        for ch in range(ch_lo, ch_hi):
+            lo = ch * chunk
+            for r in range(n_state):
+                for q in range(chunk):
+                    T[_at(tb + (ts + r) * chl + q)] = X[r, lo + q]
+            for c in range(n_sig):
+                for q in range(chunk):
+                    T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
+            for q in range(chunk):
+                i = lo + q
+                o = tb + q
+                if i < n_env:
+                    T[_at(o + R)] = residual[i]
+                    T[_at(o + POS)] = float(int(T[_at(o + STEP)]) % nbuf) if nbuf > 0 else 0.0
+                else:
+                    T[_at(o + R)] = 0.0
+                    T[_at(o + POS)] = 0.0
+            for j in range(n_sub):
+                # --- anchors and sensor (scalar): delay ring buffer, quantization, noise
                 for q in range(chunk):
                     i = lo + q
                     o = tb + q
-                    if i < n_env:
-                        T[_at(o + R)] = residual[i]
-                        T[_at(o + POS)] = float(int(T[_at(o + STEP)]) % nbuf) if nbuf > 0 else 0.0
+                    if i >= n_env or T[_at(o + DIV)] != 0.0:
+                        T[_at(o + ACT)] = 0.0
+                        continue
+                    T[_at(o + ACT)] = 1.0
+                    th = T[_at(o + TH)]
+                    if int(T[_at(o + STEP)]) % anchor == 0:
+                        t = T[_at(o + STEP)] * C[P_DT, _at(i)]
+                        T[_at(o + SIN)] = np.sin(th)
+                        T[_at(o + COS)] = np.cos(th)
+                        rw = C[P_RW, _at(i)]
+                        rp = C[P_RP, _at(i)]
+                        T[_at(o + RIM)] = _reference(t, 1.0, rw, rp)
+                        T[_at(o + RRE)] = _reference(t, 1.0, rw, rp + HALF_PI)
+                        da = C[P_DA, _at(i)]
+                        dw = C[P_DW, _at(i)]
+                        ds = C[P_DS, _at(i)]
+                        dp = C[P_DP, _at(i)]
+                        T[_at(o + DIM)] = _disturbance(t, da, dw, ds, dp)
+                        T[_at(o + DRE)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
+                    if nbuf > 0:
+                        pos = int(T[_at(o + POS)])  # = step % nbuf
+                        X[b0 + pos, i] = th
+                        seen = pos - int(C[P_DELAY, _at(i)])
+                        th_seen = X[b0 + (seen + nbuf if seen < 0 else seen), i]
                     else:
-                        T[_at(o + R)] = 0.0
-                        T[_at(o + POS)] = 0.0
-                for j in range(n_sub):
-                    # --- anchors and sensor (scalar): delay ring buffer, quantization, noise
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        if i >= n_env or T[_at(o + DIV)] != 0.0:
-                            T[_at(o + ACT)] = 0.0
-                            continue
-                        T[_at(o + ACT)] = 1.0
-                        th = T[_at(o + TH)]
-                        if int(T[_at(o + STEP)]) % anchor == 0:
-                            t = T[_at(o + STEP)] * C[P_DT, _at(i)]
-                            T[_at(o + SIN)] = np.sin(th)
-                            T[_at(o + COS)] = np.cos(th)
-                            rw = C[P_RW, _at(i)]
-                            rp = C[P_RP, _at(i)]
-                            T[_at(o + RIM)] = _reference(t, 1.0, rw, rp)
-                            T[_at(o + RRE)] = _reference(t, 1.0, rw, rp + HALF_PI)
-                            da = C[P_DA, _at(i)]
-                            dw = C[P_DW, _at(i)]
-                            ds = C[P_DS, _at(i)]
-                            dp = C[P_DP, _at(i)]
-                            T[_at(o + DIM)] = _disturbance(t, da, dw, ds, dp)
-                            T[_at(o + DRE)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
-                        if nbuf > 0:
-                            pos = int(T[_at(o + POS)])  # = step % nbuf
-                            X[b0 + pos, i] = th
-                            seen = pos - int(C[P_DELAY, _at(i)])
-                            th_seen = X[b0 + (seen + nbuf if seen < 0 else seen), i]
-                        else:
-                            th_seen = th
-                        T[_at(o + Y)] = (
-                            _quantize(th_seen, C[P_QUANT, _at(i)])
-                            + C[P_NOISE, _at(i)] * noise[i, j]
-                        )
-                    # --- controller (33), observer readouts, sin(y) as an offset from theta
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        th = T[_at(o + TH)]
-                        y = T[_at(o + Y)]
-                        yref = C[P_RA, _at(i)] * T[_at(o + RIM)]
-                        e = yref - y
-                        T[_at(o + YREF)] = yref
-                        T[_at(o + E)] = e
-                        T[_at(o + ET)] = yref - th
-                        u = C[kdd, _at(i)] * e
-                        for a in range(nk):
-                            u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
-                        w_hat = 0.0
-                        ydot_hat = 0.0
-                        for a in range(no):
-                            w_hat += C[co0 + a, _at(i)] * T[_at(o + XO + a * chl)]
-                            ydot_hat += C[co0 + no + a, _at(i)] * T[_at(o + XO + a * chl)]
-                        T[_at(o + U)] = u
-                        T[_at(o + WH)] = w_hat
-                        T[_at(o + YD)] = ydot_hat
-                        d = y - th
-                        sd, cm1 = _small_sin_cos(d)
-                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                    for q in range(chunk):
-                        o = tb + q
-                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                            th = T[_at(o + TH)]
-                            T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
-                    # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        u = T[_at(o + U)]
-                        w_hat = T[_at(o + WH)]
-                        v_obs = u - w_hat + T[_at(o + R)]
-                        v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
-                        t_bl = _backlash(
-                            v,
-                            T[_at(o + BLS)],
-                            C[P_D1, _at(i)],
-                            C[P_D2, _at(i)],
-                            C[P_M1, _at(i)],
-                            C[P_M2, _at(i)],
-                        )
-                        t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, C[P_KN, _at(i)] * v)
-                        bad = (
-                            _finite(u)
-                            + _finite(w_hat)
-                            + _finite(v)
-                            + _finite(t_in)
-                            + _finite(T[_at(o + Y)])
-                            + _finite(T[_at(o + YD)])
-                        )
-                        T[_at(o + OK)] = _select(bad == 0.0, 1.0, 0.0)
-                        T[_at(o + VOBS)] = v_obs
-                        T[_at(o + V)] = v
-                        T[_at(o + TIN)] = t_in
-                        qr = C[P_DQR, _at(i)]
-                        qi = C[P_DQI, _at(i)]
-                        zh_re, zh_im = rotate(T[_at(o + DRE)], T[_at(o + DIM)], qr, qi)
-                        z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
-                        T[_at(o + TD0)] = T[_at(o + DIM)]
-                        T[_at(o + TDH)] = zh_im
-                        T[_at(o + TD1)] = z1_im
-                        T[_at(o + ZRE)] = z1_re
-                    # --- the sample: signals and metrics of the valid envs, divergence of the
-                    # others (their last good signals stay)
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        act = T[_at(o + ACT)] != 0.0
-                        good = act & (T[_at(o + OK)] != 0.0)
-                        e_true = T[_at(o + ET)]
-                        e = T[_at(o + E)]
-                        u = T[_at(o + U)]
-                        v = T[_at(o + V)]
-                        T[_at(o + GT)] = _select(
-                            good, T[_at(o + STEP)] * C[P_DT, _at(i)], T[_at(o + GT)]
-                        )
-                        T[_at(o + GYREF)] = _select(good, T[_at(o + YREF)], T[_at(o + GYREF)])
-                        T[_at(o + GTH)] = _select(good, T[_at(o + TH)], T[_at(o + GTH)])
-                        T[_at(o + GOM)] = _select(good, T[_at(o + OM)], T[_at(o + GOM)])
-                        T[_at(o + GY)] = _select(good, T[_at(o + Y)], T[_at(o + GY)])
-                        T[_at(o + GE)] = _select(good, e, T[_at(o + GE)])
-                        T[_at(o + GET)] = _select(good, e_true, T[_at(o + GET)])
-                        T[_at(o + GU)] = _select(good, u, T[_at(o + GU)])
-                        T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
-                        T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
-                        T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
-                        T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
-                        T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
-                        T[_at(o + GR)] = _select(good, T[_at(o + R)], T[_at(o + GR)])
-                        ns = T[_at(o + NS)]
-                        T[_at(o + NS)] = _select(good, ns + 1.0, ns)
-                        se2 = T[_at(o + SE2)]
-                        T[_at(o + SE2)] = _select(good, se2 + e_true * e_true, se2)
-                        su2 = T[_at(o + SU2)]
-                        T[_at(o + SU2)] = _select(good, su2 + u * u, su2)
-                        sv2 = T[_at(o + SV2)]
-                        T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
-                        sem2 = T[_at(o + SEM2)]
-                        T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
-                        emax = T[_at(o + EMAX)]
-                        T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
-                        lost = act & ~good
-                        T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
-                        T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
-                        T[_at(o + ACT)] = _select(good, 1.0, 0.0)
-                    if record:
-                        for q in range(chunk):
-                            i = lo + q
-                            if i < n_env:
-                                for c in range(n_sig):
-                                    traj[i, j, c] = T[_at(tb + (tg + c) * chl + q)]
-                    # --- plant (25): RK4 over [t_k, t_k + dt] with T_in held, one loop per
-                    # stage; sin(theta) at the stages as offsets from the carried sin/cos
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        th = T[_at(o + TH)]
-                        om = T[_at(o + OM)]
-                        k1 = _dynamics(
-                            _plant(C, i), T[_at(o + SIN)], th, om, T[_at(o + TIN)], T[_at(o + TD0)]
-                        )
-                        hh = 0.5 * C[P_DT, _at(i)]
-                        T[_at(o + K1)] = k1
-                        T[_at(o + T2)] = om + hh * k1
-                        d = hh * om
-                        T[_at(o + D)] = d
-                        sd, cm1 = _small_sin_cos(d)
-                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                    for q in range(chunk):
-                        o = tb + q
-                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                            T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        th = T[_at(o + TH)]
-                        t2 = T[_at(o + T2)]
-                        k2 = _dynamics(
-                            _plant(C, i),
-                            T[_at(o + SA)],
-                            th + T[_at(o + D)],
-                            t2,
-                            T[_at(o + TIN)],
-                            T[_at(o + TDH)],
-                        )
-                        hh = 0.5 * C[P_DT, _at(i)]
-                        T[_at(o + K2)] = k2
-                        T[_at(o + T3)] = T[_at(o + OM)] + hh * k2
-                        d = hh * t2
-                        T[_at(o + D)] = d
-                        sd, cm1 = _small_sin_cos(d)
-                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                    for q in range(chunk):
-                        o = tb + q
-                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                            T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        th = T[_at(o + TH)]
-                        t3 = T[_at(o + T3)]
-                        k3 = _dynamics(
-                            _plant(C, i),
-                            T[_at(o + SA)],
-                            th + T[_at(o + D)],
-                            t3,
-                            T[_at(o + TIN)],
-                            T[_at(o + TDH)],
-                        )
-                        h = C[P_DT, _at(i)]
-                        T[_at(o + K3)] = k3
-                        T[_at(o + T4)] = T[_at(o + OM)] + h * k3
-                        d = h * t3
-                        T[_at(o + D)] = d
-                        sd, cm1 = _small_sin_cos(d)
-                        T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                    for q in range(chunk):
-                        o = tb + q
-                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                            T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        th = T[_at(o + TH)]
-                        om = T[_at(o + OM)]
-                        t4 = T[_at(o + T4)]
-                        k4 = _dynamics(
-                            _plant(C, i),
-                            T[_at(o + SA)],
-                            th + T[_at(o + D)],
-                            t4,
-                            T[_at(o + TIN)],
-                            T[_at(o + TD1)],
-                        )
-                        h6 = C[P_DT, _at(i)] / 6.0
-                        th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
-                        om_new = om + h6 * (
-                            T[_at(o + K1)] + 2.0 * T[_at(o + K2)] + 2.0 * T[_at(o + K3)] + k4
-                        )
-                        T[_at(o + THN)] = th_new
-                        T[_at(o + OMN)] = om_new
-                        d = th_new - th
-                        sd, cm1 = _small_sin_cos(d)
-                        s0 = T[_at(o + SIN)]
-                        c0 = T[_at(o + COS)]
-                        T[_at(o + SN)] = _shift_sin(s0, c0, sd, cm1)
-                        T[_at(o + CN)] = _shift_cos(s0, c0, sd, cm1)
-                        T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                        bad = _finite(th_new) + _finite(om_new)
-                        T[_at(o + OK)] = _select(
-                            (bad == 0.0) & (abs(th_new) <= C[P_THLIM, _at(i)]), 1.0, 0.0
-                        )
-                    for q in range(chunk):
-                        o = tb + q
-                        if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                            th_new = T[_at(o + THN)]
-                            T[_at(o + SN)] = np.sin(th_new)
-                            T[_at(o + CN)] = np.cos(th_new)
-                    # --- exact ZOH updates of the controller and the observer (into XN)
+                        th_seen = th
+                    T[_at(o + Y)] = (
+                        _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * noise[i, j]
+                    )
+                # --- controller (33), observer readouts, sin(y) as an offset from theta
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    y = T[_at(o + Y)]
+                    yref = C[P_RA, _at(i)] * T[_at(o + RIM)]
+                    e = yref - y
+                    T[_at(o + YREF)] = yref
+                    T[_at(o + E)] = e
+                    T[_at(o + ET)] = yref - th
+                    u = C[kdd, _at(i)] * e
                     for a in range(nk):
-                        for q in range(chunk):
-                            i = lo + q
-                            o = tb + q
-                            acc = C[kd0 + a * (nk + 1) + nk, _at(i)] * T[_at(o + E)]
-                            for b in range(nk):
-                                acc += C[kd0 + a * (nk + 1) + b, _at(i)] * T[_at(o + XK + b * chl)]
-                            XN[_at(xb + a * chl + q)] = acc
+                        u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
+                    w_hat = 0.0
+                    ydot_hat = 0.0
                     for a in range(no):
-                        for q in range(chunk):
-                            i = lo + q
-                            o = tb + q
-                            r0 = od0 + a * (no + 2)
-                            acc = (
-                                C[r0 + no, _at(i)] * T[_at(o + VOBS)]
-                                + C[r0 + no + 1, _at(i)] * T[_at(o + Y)]
-                            )
-                            for b in range(no):
-                                acc += C[r0 + b, _at(i)] * T[_at(o + XO + b * chl)]
-                            XN[_at(xb + (nk + a) * chl + q)] = acc
-                    # --- commit, or freeze at t_k on divergence (no NaN is ever stored)
+                        w_hat += C[co0 + a, _at(i)] * T[_at(o + XO + a * chl)]
+                        ydot_hat += C[co0 + no + a, _at(i)] * T[_at(o + XO + a * chl)]
+                    T[_at(o + U)] = u
+                    T[_at(o + WH)] = w_hat
+                    T[_at(o + YD)] = ydot_hat
+                    d = y - th
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        th = T[_at(o + TH)]
+                        T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
+                # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    u = T[_at(o + U)]
+                    w_hat = T[_at(o + WH)]
+                    v_obs = u - w_hat + T[_at(o + R)]
+                    v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
+                    t_bl = _backlash(
+                        v,
+                        T[_at(o + BLS)],
+                        C[P_D1, _at(i)],
+                        C[P_D2, _at(i)],
+                        C[P_M1, _at(i)],
+                        C[P_M2, _at(i)],
+                    )
+                    t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, C[P_KN, _at(i)] * v)
+                    bad = (
+                        _finite(u)
+                        + _finite(w_hat)
+                        + _finite(v)
+                        + _finite(t_in)
+                        + _finite(T[_at(o + Y)])
+                        + _finite(T[_at(o + YD)])
+                    )
+                    T[_at(o + OK)] = _select(bad == 0.0, 1.0, 0.0)
+                    T[_at(o + VOBS)] = v_obs
+                    T[_at(o + V)] = v
+                    T[_at(o + TIN)] = t_in
+                    qr = C[P_DQR, _at(i)]
+                    qi = C[P_DQI, _at(i)]
+                    zh_re, zh_im = rotate(T[_at(o + DRE)], T[_at(o + DIM)], qr, qi)
+                    z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
+                    T[_at(o + TD0)] = T[_at(o + DIM)]
+                    T[_at(o + TDH)] = zh_im
+                    T[_at(o + TD1)] = z1_im
+                    T[_at(o + ZRE)] = z1_re
+                # --- the sample: signals and metrics of the valid envs, divergence of the
+                # others (their last good signals stay)
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    act = T[_at(o + ACT)] != 0.0
+                    good = act & (T[_at(o + OK)] != 0.0)
+                    e_true = T[_at(o + ET)]
+                    e = T[_at(o + E)]
+                    u = T[_at(o + U)]
+                    v = T[_at(o + V)]
+                    T[_at(o + GT)] = _select(
+                        good, T[_at(o + STEP)] * C[P_DT, _at(i)], T[_at(o + GT)]
+                    )
+                    T[_at(o + GYREF)] = _select(good, T[_at(o + YREF)], T[_at(o + GYREF)])
+                    T[_at(o + GTH)] = _select(good, T[_at(o + TH)], T[_at(o + GTH)])
+                    T[_at(o + GOM)] = _select(good, T[_at(o + OM)], T[_at(o + GOM)])
+                    T[_at(o + GY)] = _select(good, T[_at(o + Y)], T[_at(o + GY)])
+                    T[_at(o + GE)] = _select(good, e, T[_at(o + GE)])
+                    T[_at(o + GET)] = _select(good, e_true, T[_at(o + GET)])
+                    T[_at(o + GU)] = _select(good, u, T[_at(o + GU)])
+                    T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
+                    T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
+                    T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
+                    T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
+                    T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
+                    T[_at(o + GR)] = _select(good, T[_at(o + R)], T[_at(o + GR)])
+                    ns = T[_at(o + NS)]
+                    T[_at(o + NS)] = _select(good, ns + 1.0, ns)
+                    se2 = T[_at(o + SE2)]
+                    T[_at(o + SE2)] = _select(good, se2 + e_true * e_true, se2)
+                    su2 = T[_at(o + SU2)]
+                    T[_at(o + SU2)] = _select(good, su2 + u * u, su2)
+                    sv2 = T[_at(o + SV2)]
+                    T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
+                    sem2 = T[_at(o + SEM2)]
+                    T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
+                    emax = T[_at(o + EMAX)]
+                    T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
+                    lost = act & ~good
+                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
+                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
+                    T[_at(o + ACT)] = _select(good, 1.0, 0.0)
+                if record:
+                    for q in range(chunk):
+                        i = lo + q
+                        if i < n_env:
+                            for c in range(n_sig):
+                                traj[i, j, c] = T[_at(tb + (tg + c) * chl + q)]
+                # --- plant (25): RK4 over [t_k, t_k + dt] with T_in held, one loop per
+                # stage; sin(theta) at the stages as offsets from the carried sin/cos
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    om = T[_at(o + OM)]
+                    k1 = _dynamics(
+                        _plant(C, i), T[_at(o + SIN)], th, om, T[_at(o + TIN)], T[_at(o + TD0)]
+                    )
+                    hh = 0.5 * C[P_DT, _at(i)]
+                    T[_at(o + K1)] = k1
+                    T[_at(o + T2)] = om + hh * k1
+                    d = hh * om
+                    T[_at(o + D)] = d
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    t2 = T[_at(o + T2)]
+                    k2 = _dynamics(
+                        _plant(C, i),
+                        T[_at(o + SA)],
+                        th + T[_at(o + D)],
+                        t2,
+                        T[_at(o + TIN)],
+                        T[_at(o + TDH)],
+                    )
+                    hh = 0.5 * C[P_DT, _at(i)]
+                    T[_at(o + K2)] = k2
+                    T[_at(o + T3)] = T[_at(o + OM)] + hh * k2
+                    d = hh * t2
+                    T[_at(o + D)] = d
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    t3 = T[_at(o + T3)]
+                    k3 = _dynamics(
+                        _plant(C, i),
+                        T[_at(o + SA)],
+                        th + T[_at(o + D)],
+                        t3,
+                        T[_at(o + TIN)],
+                        T[_at(o + TDH)],
+                    )
+                    h = C[P_DT, _at(i)]
+                    T[_at(o + K3)] = k3
+                    T[_at(o + T4)] = T[_at(o + OM)] + h * k3
+                    d = h * t3
+                    T[_at(o + D)] = d
+                    sd, cm1 = _small_sin_cos(d)
+                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th = T[_at(o + TH)]
+                    om = T[_at(o + OM)]
+                    t4 = T[_at(o + T4)]
+                    k4 = _dynamics(
+                        _plant(C, i),
+                        T[_at(o + SA)],
+                        th + T[_at(o + D)],
+                        t4,
+                        T[_at(o + TIN)],
+                        T[_at(o + TD1)],
+                    )
+                    h6 = C[P_DT, _at(i)] / 6.0
+                    th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
+                    om_new = om + h6 * (
+                        T[_at(o + K1)] + 2.0 * T[_at(o + K2)] + 2.0 * T[_at(o + K3)] + k4
+                    )
+                    T[_at(o + THN)] = th_new
+                    T[_at(o + OMN)] = om_new
+                    d = th_new - th
+                    sd, cm1 = _small_sin_cos(d)
+                    s0 = T[_at(o + SIN)]
+                    c0 = T[_at(o + COS)]
+                    T[_at(o + SN)] = _shift_sin(s0, c0, sd, cm1)
+                    T[_at(o + CN)] = _shift_cos(s0, c0, sd, cm1)
+                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    bad = _finite(th_new) + _finite(om_new)
+                    T[_at(o + OK)] = _select(
+                        (bad == 0.0) & (abs(th_new) <= C[P_THLIM, _at(i)]), 1.0, 0.0
+                    )
+                for q in range(chunk):
+                    o = tb + q
+                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
+                        th_new = T[_at(o + THN)]
+                        T[_at(o + SN)] = np.sin(th_new)
+                        T[_at(o + CN)] = np.cos(th_new)
+                # --- exact ZOH updates of the controller and the observer (into XN)
+                for a in range(nk):
                     for q in range(chunk):
                         i = lo + q
                         o = tb + q
-                        bad = 0.0
-                        for a in range(nk + no):
-                            bad += _finite(XN[_at(xb + a * chl + q)])
-                        act = T[_at(o + ACT)] != 0.0
-                        good = act & (T[_at(o + OK)] != 0.0) & (bad == 0.0)
-                        lost = act & ~good
-                        T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
-                        T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
-                        r_re, r_im = rotate(
-                            T[_at(o + RRE)], T[_at(o + RIM)], C[P_RQR, _at(i)], C[P_RQI, _at(i)]
+                        acc = C[kd0 + a * (nk + 1) + nk, _at(i)] * T[_at(o + E)]
+                        for b in range(nk):
+                            acc += C[kd0 + a * (nk + 1) + b, _at(i)] * T[_at(o + XK + b * chl)]
+                        XN[_at(xb + a * chl + q)] = acc
+                for a in range(no):
+                    for q in range(chunk):
+                        i = lo + q
+                        o = tb + q
+                        r0 = od0 + a * (no + 2)
+                        acc = (
+                            C[r0 + no, _at(i)] * T[_at(o + VOBS)]
+                            + C[r0 + no + 1, _at(i)] * T[_at(o + Y)]
                         )
-                        T[_at(o + TH)] = _select(good, T[_at(o + THN)], T[_at(o + TH)])
-                        T[_at(o + OM)] = _select(good, T[_at(o + OMN)], T[_at(o + OM)])
-                        bl = good & (C[P_BL, _at(i)] != 0.0)
-                        T[_at(o + BLS)] = _select(bl, T[_at(o + TIN)], T[_at(o + BLS)])
-                        for a in range(nk + no):
-                            xa = T[_at(o + XK + a * chl)]
-                            T[_at(o + XK + a * chl)] = _select(good, XN[_at(xb + a * chl + q)], xa)
-                        step = T[_at(o + STEP)]
-                        T[_at(o + STEP)] = _select(good, step + 1.0, step)
-                        T[_at(o + SIN)] = _select(good, T[_at(o + SN)], T[_at(o + SIN)])
-                        T[_at(o + COS)] = _select(good, T[_at(o + CN)], T[_at(o + COS)])
-                        T[_at(o + RRE)] = _select(good, r_re, T[_at(o + RRE)])
-                        T[_at(o + RIM)] = _select(good, r_im, T[_at(o + RIM)])
-                        T[_at(o + DRE)] = _select(good, T[_at(o + ZRE)], T[_at(o + DRE)])
-                        T[_at(o + DIM)] = _select(good, T[_at(o + TD1)], T[_at(o + DIM)])
-                        pos = T[_at(o + POS)] + 1.0
-                        pos = _select(pos >= nbuf, 0.0, pos)
-                        T[_at(o + POS)] = _select(good, pos, T[_at(o + POS)])
-                for r in range(n_state):
-                    for q in range(chunk):
-                        X[r, lo + q] = T[_at(tb + (ts + r) * chl + q)]
-                for c in range(n_sig):
-                    for q in range(chunk):
-                        SG[c, lo + q] = T[_at(tb + (tg + c) * chl + q)]
+                        for b in range(no):
+                            acc += C[r0 + b, _at(i)] * T[_at(o + XO + b * chl)]
+                        XN[_at(xb + (nk + a) * chl + q)] = acc
+                # --- commit, or freeze at t_k on divergence (no NaN is ever stored)
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    bad = 0.0
+                    for a in range(nk + no):
+                        bad += _finite(XN[_at(xb + a * chl + q)])
+                    act = T[_at(o + ACT)] != 0.0
+                    good = act & (T[_at(o + OK)] != 0.0) & (bad == 0.0)
+                    lost = act & ~good
+                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
+                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
+                    r_re, r_im = rotate(
+                        T[_at(o + RRE)], T[_at(o + RIM)], C[P_RQR, _at(i)], C[P_RQI, _at(i)]
+                    )
+                    T[_at(o + TH)] = _select(good, T[_at(o + THN)], T[_at(o + TH)])
+                    T[_at(o + OM)] = _select(good, T[_at(o + OMN)], T[_at(o + OM)])
+                    bl = good & (C[P_BL, _at(i)] != 0.0)
+                    T[_at(o + BLS)] = _select(bl, T[_at(o + TIN)], T[_at(o + BLS)])
+                    for a in range(nk + no):
+                        xa = T[_at(o + XK + a * chl)]
+                        T[_at(o + XK + a * chl)] = _select(good, XN[_at(xb + a * chl + q)], xa)
+                    step = T[_at(o + STEP)]
+                    T[_at(o + STEP)] = _select(good, step + 1.0, step)
+                    T[_at(o + SIN)] = _select(good, T[_at(o + SN)], T[_at(o + SIN)])
+                    T[_at(o + COS)] = _select(good, T[_at(o + CN)], T[_at(o + COS)])
+                    T[_at(o + RRE)] = _select(good, r_re, T[_at(o + RRE)])
+                    T[_at(o + RIM)] = _select(good, r_im, T[_at(o + RIM)])
+                    T[_at(o + DRE)] = _select(good, T[_at(o + ZRE)], T[_at(o + DRE)])
+                    T[_at(o + DIM)] = _select(good, T[_at(o + TD1)], T[_at(o + DIM)])
+                    pos = T[_at(o + POS)] + 1.0
+                    pos = _select(pos >= nbuf, 0.0, pos)
+                    T[_at(o + POS)] = _select(good, pos, T[_at(o + POS)])
+            for r in range(n_state):
+                for q in range(chunk):
+                    X[r, lo + q] = T[_at(tb + (ts + r) * chl + q)]
+            for c in range(n_sig):
+                for q in range(chunk):
+                    SG[c, lo + q] = T[_at(tb + (tg + c) * chl + q)]
 
     return kernel
 
 
 _STAMP = _dependency_stamp()
-_KERNELS: dict[tuple[bool, int, int, int], object] = {}
+_KERNELS: dict[tuple[int, int, int], object] = {}
 
 
-def _kernel(parallel: bool, nk: int, no: int, chunk: int):
+def _kernel(nk: int, no: int, chunk: int):
     """The kernel compiled for controller order ``nk``, observer order ``no`` and ``chunk``.
 
     These are compile-time constants: the small matrix-vector products unroll and the
     loops over a chunk have a fixed trip count, which lets the compiler vectorize them.
     Each combination is compiled once (and cached on disk by numba).
     """
-    key = (parallel, nk, no, chunk)
+    key = (nk, no, chunk)
     kern = _KERNELS.get(key)
     if kern is None:
-        kern = _KERNELS[key] = _make_kernel(parallel, _STAMP, nk, no, chunk)
+        kern = _KERNELS[key] = _make_kernel(_STAMP, nk, no, chunk)
     return kern
+
+
+_POOL: tuple[int, int, ThreadPoolExecutor] | None = None
+
+
+def _pool(workers: int) -> ThreadPoolExecutor:
+    """The worker threads (created on first use, again after a fork or a new size)."""
+    global _POOL
+    if _POOL is None or _POOL[0] != os.getpid() or _POOL[1] != workers:
+        _POOL = (os.getpid(), workers, ThreadPoolExecutor(workers, "dob-kernel"))
+    return _POOL[2]
+
+
+def compiled_kernel(n_ctrl: int, n_obs: int, n_envs: int):
+    """The compiled kernel :func:`step_kernel` runs for these orders and batch size.
+
+    ``kern(X, SG, C, residual, noise, traj, T, XN, ch_lo, ch_hi, slot)`` advances the
+    chunks ``ch_lo .. ch_hi - 1`` (:func:`chunk_size` envs each) using work-space slot
+    ``slot``; it releases the GIL.
+    """
+    return _kernel(int(n_ctrl), int(n_obs), chunk_size(n_envs))
+
+
+def run_kernel(kern, args: tuple, n_envs: int, slots: int) -> None:
+    """Run ``kern`` over all chunks of ``n_envs`` envs, split over threads if large.
+
+    Below :data:`PARALLEL_MIN_ENVS` envs, or with one thread, one call does everything.
+    Otherwise the chunks are cut into :data:`PIECES_PER_THREAD` pieces per thread and
+    ``min(THREADS, slots)`` threads (this one and pool workers) take pieces until none
+    are left, each with its own work-space slot; results do not depend on the split.
+    """
+    n_chunks = -(-n_envs // chunk_size(n_envs))
+    threads = min(THREADS, slots, n_chunks)
+    if n_envs < PARALLEL_MIN_ENVS or threads <= 1:
+        kern(*args, 0, n_chunks, 0)
+        return
+    n_pieces = min(n_chunks, threads * PIECES_PER_THREAD)
+    bounds = [n_chunks * k // n_pieces for k in range(n_pieces + 1)]
+    pieces = iter(itertools.pairwise(bounds))
+    lock = threading.Lock()
+
+    def work(slot: int) -> None:
+        while True:
+            with lock:
+                piece = next(pieces, None)
+            if piece is None:
+                return
+            kern(*args, piece[0], piece[1], slot)
+
+    futures = [_pool(threads - 1).submit(work, slot) for slot in range(1, threads)]
+    try:
+        work(0)
+    finally:
+        for f in futures:
+            f.result()
 
 
 def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int) -> None:
@@ -979,9 +1040,8 @@ def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int)
         Overwritten with the signals of the last sampling instant processed.
     C : ndarray, shape (const_rows(n_ctrl, n_obs)[3], M)
         Per-env constants: :data:`PARAMS`, then ``Kd``, ``Od``, ``Co`` (:func:`const_rows`).
-    residual : ndarray, shape (M,)
-        Residual torque r added to ``v`` and to the observer input, held over the call
-        (padded like the other rows).
+    residual : ndarray, shape (N,)
+        Residual torque r added to ``v`` and to the observer input, held over the call.
     noise : ndarray, shape (N, n_substeps)
         Standard-normal draws, scaled by ``noise_std``; its shape sets ``N`` and the
         number of samples advanced.
@@ -1007,5 +1067,5 @@ def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int)
     chunk = chunk_size(n)
     if X.shape[1] < -(-n // chunk) * chunk:
         raise ValueError("kernel arrays are narrower than padded_width(N)")
-    kern = _kernel(n >= PARALLEL_MIN_ENVS, int(n_ctrl), int(n_obs), chunk)
-    kern(X, SG, C, residual, noise, traj, T, XN)
+    kern = compiled_kernel(n_ctrl, n_obs, n)
+    run_kernel(kern, (X, SG, C, residual, noise, traj, T, XN), n, work_slots(T, n, n_ctrl, n_obs))

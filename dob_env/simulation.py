@@ -36,7 +36,7 @@ from dob_env import kernel as _k
 from dob_env.backlash import backlash_step
 from dob_env.controller import OuterController, feedback_linearization
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
-from dob_env.kernel import PARAMS, SIGNALS, STATE, step_kernel
+from dob_env.kernel import PARAMS, SIGNALS, STATE
 from dob_env.observer import AugmentedSystem
 from dob_env.plant import PendulumParams
 from dob_env.scenarios import Scenario, quantize, reference_signal
@@ -279,12 +279,29 @@ class LoopState:
     @property
     def x(self) -> np.ndarray:
         """State, shape (N, S) (a view): row i is loop i."""
-        return self.xs[:, : self.dt.shape[0]].T
+        views = self.__dict__.get("_views")
+        if views is None or views[0] is not self.xs or views[1] is not self.sgs:
+            views = self._make_views()
+        return views[2]
 
     @property
     def sig(self) -> np.ndarray:
         """Signals of the latest sampling instant, shape (N, len(SIGNALS)) (a view)."""
-        return self.sgs[:, : self.dt.shape[0]].T
+        views = self.__dict__.get("_views")
+        if views is None or views[0] is not self.xs or views[1] is not self.sgs:
+            views = self._make_views()
+        return views[3]
+
+    def _make_views(self) -> tuple:
+        n = self.dt.shape[0]
+        views = (self.xs, self.sgs, self.xs[:, :n].T, self.sgs[:, :n].T)
+        self.__dict__["_views"] = views
+        return views
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state.pop("_views", None)  # views are rebuilt on the unpickled arrays
+        return state
 
     @property
     def n_envs(self) -> int:
@@ -464,9 +481,17 @@ class ClosedLoop:
             self.set_env(i, s, L)
         nt, nx = _k.work_sizes(N, self._n_ctrl, self._n_obs)
         self._T, self._XN = np.zeros(nt), np.zeros(nx)
-        self._r = np.zeros(self._M)
+        self._zero_r = np.zeros(N)
+        self._kernel = None
+        self._n_chunks = -(-N // _k.chunk_size(N))
+        self._slots = _k.work_slots(self._T, N, self._n_ctrl, self._n_obs)
         self._zero_noise: dict[int, np.ndarray] = {}
         self._no_traj: dict[int, np.ndarray] = {}
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        state["_kernel"] = None  # compiled code is looked up again after unpickling
+        return state
 
     # ---- construction
     @classmethod
@@ -794,18 +819,17 @@ class ClosedLoop:
             ):
                 raise ConfigError("state", "does not belong to this ClosedLoop")
         n_substeps = int(n_substeps)
-        r = self._r  # padded to the kernel's row length
         if residual is None:
-            r[:N] = 0.0
+            r = self._zero_r
         else:
-            rr = np.asarray(residual, dtype=float)
+            r = np.asarray(residual, dtype=float)
             if validate:
-                rr = np.broadcast_to(rr, (N,)) if rr.ndim == 0 else rr
-                if rr.shape != (N,):
-                    raise ConfigError("residual", f"expected shape ({N},), got {rr.shape}")
-                if not np.isfinite(rr).all():
+                r = np.broadcast_to(r, (N,)) if r.ndim == 0 else r
+                if r.shape != (N,):
+                    raise ConfigError("residual", f"expected shape ({N},), got {r.shape}")
+                if not np.isfinite(r).all():
                     raise NonFiniteError("residual", "must be finite")
-            r[:N] = rr
+                r = np.ascontiguousarray(r)
         if noise is None:
             nz = self._zero_noise.get(n_substeps)
             if nz is None:
@@ -826,18 +850,14 @@ class ClosedLoop:
             traj = self._no_traj.get(0)
             if traj is None:
                 traj = self._no_traj[0] = np.zeros((N, 0, len(SIGNALS)))
-        step_kernel(
-            state.xs,
-            state.sgs,
-            self._C,
-            r,
-            nz,
-            traj,
-            self._T,
-            self._XN,
-            self._n_ctrl,
-            self._n_obs,
-        )
+        kern = self._kernel
+        if kern is None:  # the compiled kernel of step_kernel, looked up once per loop
+            kern = self._kernel = _k.compiled_kernel(self._n_ctrl, self._n_obs, N)
+        args = (state.xs, state.sgs, self._C, r, nz, traj, self._T, self._XN)
+        if N < _k.PARALLEL_MIN_ENVS:
+            kern(*args, 0, self._n_chunks, 0)
+        else:
+            _k.run_kernel(kern, args, N, self._slots)
         return traj if record else state.sig
 
     def metrics(self, state: LoopState) -> LoopMetrics:
