@@ -69,6 +69,7 @@ from numba.extending import intrinsic
 
 from dob_env.backlash import backlash_step
 from dob_env.controller import feedback_linearization
+from dob_env.errors import ConfigError
 from dob_env.plant import PendulumParams
 from dob_env.scenarios import disturbance_torque, quantize, reference_signal
 
@@ -257,21 +258,37 @@ SIGNALS = (
     G_R,
 ) = range(len(SIGNALS))
 
-#: Batches at least this large are split over :data:`THREADS` threads. Each thread runs
-#: the (GIL-free, ``nogil``) kernel on its share of the chunks; numba's ``parallel=True``
-#: code for the same loops ran about 45 % slower per thread (measured with one thread),
-#: and a thread that the shared machine deschedules only delays the pieces it took.
+#: Batches at least this large are split over :data:`THREADS` threads (if more than one).
+#: Each thread runs the GIL-free (``nogil``) kernel on its share of the chunks: numba's
+#: ``parallel=True`` code for the same loops ran about 45 % slower per thread (measured
+#: with one thread), and a thread that a shared machine deschedules only delays the
+#: pieces it took.
 PARALLEL_MIN_ENVS = 64
-#: Threads for large batches (``NUMBA_NUM_THREADS``, default the CPU count); work-space
-#: slots are allocated for this many, so set it before building a ClosedLoop.
-THREADS = numba.config.NUMBA_NUM_THREADS
+#: Kernel threads for large batches (environment variable ``DOB_ENV_THREADS``, default
+#: 1). Work-space slots are allocated for this many, so set it before building a
+#: ClosedLoop. On the shared 2-vCPU machine of December 2026 two threads gave no gain: with
+#: both busy each ran at about half speed (``benchmarks/bench_envs.py`` measures both).
+
+
+def _threads_from_env() -> int:
+    text = os.environ.get("DOB_ENV_THREADS", "1")
+    if not text.strip().isdigit() or int(text) < 1:
+        raise ConfigError("DOB_ENV_THREADS", f"expected an integer >= 1, got {text!r}")
+    return int(text)
+
+
+THREADS = _threads_from_env()
 #: Pieces of work per thread (threads take the next piece when they finish one).
 PIECES_PER_THREAD = 4
-#: Envs per chunk (the unit of the SIMD loops, :func:`chunk_size`).
+#: Envs per chunk (the unit of the SIMD loops, :func:`chunk_size`); 64 and 128 were not
+#: faster on this machine (the work space of a chunk stays in L1 at 32).
 CHUNK = 32
 #: The carried sines, cosines and phasors are recomputed exactly at every sample k with
-#: ``k % ANCHOR_EVERY == 0`` (a multiple of the residual env's 10 samples per step).
-ANCHOR_EVERY = 20
+#: ``k % ANCHOR_EVERY == 0`` (a multiple of the residual env's 10 samples per step). Over
+#: 1 s of Case I/II the recurrence stays within 6e-15 of ``disturbance_torque`` with 20,
+#: 50 or 100 (the function's own rounding of its argument dominates); each anchor costs
+#: about six ``sin``/``exp`` calls per env.
+ANCHOR_EVERY = 100
 #: :func:`sin_offset` / :func:`sincos_offset` use their Taylor series for
 #: ``|delta| <= OFFSET_MAX`` (truncation below 1e-19) and ``np.sin``/``np.cos`` above.
 OFFSET_MAX = 1.0 / 32.0
@@ -354,6 +371,7 @@ WORK = (
     "cos_new",
     "residual",
     "ring_pos",
+    "noise",
 )
 (
     W_ACT,
@@ -388,6 +406,7 @@ WORK = (
     W_CN,
     W_R,
     W_POS,
+    W_NZ,
 ) = range(len(WORK))
 
 
@@ -569,7 +588,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     OK, SA, FLG, D = W_OK * chl, W_SA * chl, W_FLAG * chl, W_D * chl
     K1, K2, K3, T2, T3, T4 = W_K1 * chl, W_K2 * chl, W_K3 * chl, W_T2 * chl, W_T3 * chl, W_T4 * chl
     THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
-    R, POS = W_R * chl, W_POS * chl
+    R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
     STEP, TH, OM, BLS = (
         (ts + S_STEP) * chl,
         (ts + S_TH) * chl,
@@ -658,11 +677,17 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         pos = int(T[_at(o + POS)])  # = step % nbuf
                         X[b0 + pos, i] = th
                         seen = pos - int(C[P_DELAY, _at(i)])
-                        th_seen = X[b0 + (seen + nbuf if seen < 0 else seen), i]
+                        T[_at(o + Y)] = X[b0 + (seen + nbuf if seen < 0 else seen), i]
                     else:
-                        th_seen = th
+                        T[_at(o + Y)] = th
+                    T[_at(o + NZ)] = noise[i, j]
+                # --- encoder quantization of the (delayed) angle, then additive noise
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    th_seen = T[_at(o + Y)]
                     T[_at(o + Y)] = (
-                        _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * noise[i, j]
+                        _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * T[_at(o + NZ)]
                     )
                 # --- controller (33), observer readouts, sin(y) as an offset from theta
                 for q in range(chunk):
