@@ -36,14 +36,14 @@ def _best_of(fn, repeats: int = 3) -> tuple[float, float]:
     return best, ratio
 
 
-def _bench_batch(scenario, L, n_envs: int, n_substeps: int, sim_seconds: float, parallel: bool):
+def _bench_batch(scenario, L, n_envs: int, n_substeps: int, sim_seconds: float, threads: int):
     """Substeps per second of the kernel for ``n_envs`` loops advanced ``n_substeps`` per call."""
-    loop = ClosedLoop.from_scenarios([scenario] * n_envs, L)
-    state = loop.reset()
-    n_calls = max(1, round(sim_seconds / (n_substeps * scenario.dt)))
-    saved = kernel.PARALLEL_MIN_ENVS
-    kernel.PARALLEL_MIN_ENVS = 1 if parallel else 10**9
+    saved = kernel.THREADS
+    kernel.THREADS = threads  # work-space slots are allocated with the loop
     try:
+        loop = ClosedLoop.from_scenarios([scenario] * n_envs, L)
+        state = loop.reset()
+        n_calls = max(1, round(sim_seconds / (n_substeps * scenario.dt)))
         loop.step(state, n_substeps, validate=False)  # compile / load the cache
 
         def run():
@@ -53,7 +53,7 @@ def _bench_batch(scenario, L, n_envs: int, n_substeps: int, sim_seconds: float, 
 
         wall, ratio = _best_of(run)
     finally:
-        kernel.PARALLEL_MIN_ENVS = saved
+        kernel.THREADS = saved
     return n_envs * n_calls * n_substeps / wall, ratio
 
 
@@ -62,7 +62,7 @@ def main() -> None:
     L = load_design("paper")
     case2 = load_scenario("case2")
     dt = case2.dt
-    print(f"CPU cores visible: {os.cpu_count()}; numba threads: {kernel.numba.get_num_threads()}")
+    print(f"CPU cores visible: {os.cpu_count()}; kernel threads: {kernel.THREADS}")
     print("cpu/wall < 1 means other processes took CPU from this benchmark; 'per CPU-s' divides")
     print("by the CPU time this process got (all its threads).\n")
 
@@ -112,24 +112,24 @@ def main() -> None:
     # --- batches
     print("batched kernel, 10 substeps per call (the vector env's step):")
     print(
-        f"{'N':>6s} {'mode':>9s} {'substeps/s':>12s} {'per CPU-s':>11s} {'sim s/wall s':>13s} "
+        f"{'N':>6s} {'threads':>8s} {'substeps/s':>12s} {'per CPU-s':>11s} {'sim s/wall s':>13s} "
         f"{'x peer':>10s} {'cpu/wall':>9s}"
     )
     for n_envs in BATCHES:
-        for parallel in (False, True):
-            if parallel and n_envs < 16:
+        for threads in (1, 2):
+            if threads > 1 and n_envs < kernel.PARALLEL_MIN_ENVS:
                 continue
             sim_seconds = min(20.0, max(0.5, 2e5 / n_envs * dt))
-            rate, ratio = _bench_batch(case2, L, n_envs, 10, sim_seconds, parallel)
+            rate, ratio = _bench_batch(case2, L, n_envs, 10, sim_seconds, threads)
             sim_rate = rate * dt
-            mode = "parallel" if parallel else "serial"
             print(
-                f"{n_envs:6d} {mode:>9s} {rate / 1e6:10.2f} M {rate / ratio / 1e6:9.2f} M "
+                f"{n_envs:6d} {threads:8d} {rate / 1e6:10.2f} M {rate / ratio / 1e6:9.2f} M "
                 f"{sim_rate:13,.0f} {sim_rate / peer:10,.0f} {ratio:9.2f}"
             )
     print(
-        f"\nkernel default: serial below {kernel.PARALLEL_MIN_ENVS} loops, parallel (numba prange "
-        f"over chunks of {kernel.CHUNK}) above."
+        f"\nkernel: chunks of {kernel.CHUNK} envs (SIMD loops over a chunk); batches of at "
+        f"least {kernel.PARALLEL_MIN_ENVS} split over kernel.THREADS = {kernel.THREADS} "
+        "thread(s) by default (DOB_ENV_THREADS)."
     )
 
 
