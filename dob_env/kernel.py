@@ -49,6 +49,13 @@ All of them are re-anchored to the exact values (``np.sin``, :func:`reference_si
 :func:`disturbance_torque`) at every sample ``k`` with ``k % ANCHOR_EVERY == 0``, so the
 results depend on ``k`` only, not on how the samples are split into calls, and the drift
 stays at a few ulp (``tests/test_kernel.py``).
+
+Compilation and threads
+-----------------------
+One serial ``nogil`` kernel per (controller order, observer order, chunk size), compiled
+on first use and cached on disk. Batches of at least :data:`PARALLEL_MIN_ENVS` envs can be
+split over :data:`THREADS` Python threads (:func:`run_kernel`); every env's numbers are the
+same however the batch is split.
 """
 
 from __future__ import annotations
@@ -361,7 +368,6 @@ WORK = (
     "k1",
     "k2",
     "k3",
-    "k4",
     "t2",
     "t3",
     "t4",
@@ -396,7 +402,6 @@ WORK = (
     W_K1,
     W_K2,
     W_K3,
-    W_K4,
     W_T2,
     W_T3,
     W_T4,

@@ -439,7 +439,7 @@ class ClosedLoop:
         without the DOB (:math:`\\hat w \\equiv 0`). Default: no DOB anywhere.
     n_ctrl, n_obs, max_delay : int, optional
         Allocate room for larger controllers, observers or delays than the initial
-        scenarios need, so that :meth:`set_env` can later install them.
+        scenarios need, so that :meth:`set_env` / :meth:`set_envs` can later install them.
 
     Notes
     -----
