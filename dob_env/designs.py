@@ -168,10 +168,14 @@ def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.nda
         return None
     if key == "l0":
         return aug.place(L0_POLES)
-    if key in ("nlp", "nlp_implementable", "nlp_robust") and not (DESIGN_DIR / f"{key}.yaml").exists():
+    if (
+        key in ("nlp", "nlp_implementable", "nlp_robust")
+        and not (DESIGN_DIR / f"{key}.yaml").exists()
+    ):
         raise ConfigError(
             "controller",
-            f"design 'nlp' not found ({DESIGN_DIR / 'nlp.yaml'}); create it with `{NLP_HINT}`",
+            f"design {key!r} not found ({DESIGN_DIR / (key + '.yaml')}); create it with "
+            f"`make designs` (e.g. `{NLP_HINT}`)",
         )
     if key in CONTROLLER_NAMES:
         name = key
