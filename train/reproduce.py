@@ -506,6 +506,16 @@ def _markdown(rep: Report) -> str:
     return "\n".join(lines)
 
 
+def _save(fig, path: Path) -> Path:
+    """Write ``fig`` as a PNG and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _plots(rep: Report, out: Path) -> list[Path]:
     import matplotlib
 
@@ -525,10 +535,7 @@ def _plots(rep: Report, out: Path) -> list[Path]:
         ax.set_ylabel("band peak |Wp(1-Q)|")
         ax.set_title("Fig. 5: evolution of the objective (ours)")
         ax.grid(True, which="both", alpha=0.3)
-        paths.append(out / "fig5_objective.png")
-        fig.tight_layout()
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / "fig5_objective.png"))
 
     w = np.geomspace(0.05, 1e4, 4000)
     fig, ax = plt.subplots(figsize=(6.5, 4))
@@ -544,10 +551,7 @@ def _plots(rep: Report, out: Path) -> list[Path]:
     ax.set_title("Fig. 6: 1/Wp and 1-Q")
     ax.legend(fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
-    paths.append(out / "fig6_bode.png")
-    fig.tight_layout()
-    fig.savefig(paths[-1], dpi=120)
-    plt.close(fig)
+    paths.append(_save(fig, out / "fig6_bode.png"))
 
     for case, (fe, fw) in (("case1", (7, 8)), ("case2", (9, 10))):
         s = rep.sims[case]
@@ -560,10 +564,7 @@ def _plots(rep: Report, out: Path) -> list[Path]:
         ax.set_title(f"Fig. {fe}: {case}, tracking error")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-        paths.append(out / f"fig{fe}_{case}_error.png")
-        fig.tight_layout()
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"fig{fe}_{case}_error.png"))
 
         w2 = s["w2"]
         fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -575,10 +576,7 @@ def _plots(rep: Report, out: Path) -> list[Path]:
         ax.set_title(f"Fig. {fw}: {case}, T_dist and ŵ2 = ŵ - ŵ1")
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3)
-        paths.append(out / f"fig{fw}_{case}_w2.png")
-        fig.tight_layout()
-        fig.savefig(paths[-1], dpi=120)
-        plt.close(fig)
+        paths.append(_save(fig, out / f"fig{fw}_{case}_w2.png"))
     return paths
 
 
