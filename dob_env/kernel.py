@@ -109,7 +109,10 @@ __all__ = [
 
 #: Per-env constants, columns of ``par``. ``ref_rot_*`` is :math:`e^{i\omega_r dt}`,
 #: ``dist_rot_*`` is :math:`e^{(-\sigma + i\omega) dt/2}`, ``fl_gain`` is
-#: :math:`-mgl/\bar K_N` (``feedback_linearization(pi/2, plant)``).
+#: :math:`-mgl/\bar K_N` (``feedback_linearization(pi/2, plant)``). ``ff_*`` are the
+#: reference feedforward of :class:`dob_env.feedforward.ReferenceFeedforward` in phasor form
+#: (:meth:`~dob_env.feedforward.ReferenceFeedforward.kernel_coefficients`; all 0 without
+#: one), ``residual_limit`` the bound on the total residual :math:`|r_{ff} + r|` (inf: none).
 PARAMS = (
     "m",
     "l",
@@ -143,6 +146,13 @@ PARAMS = (
     "dist_rot_re",
     "dist_rot_im",
     "fl_gain",
+    "ff_sin",
+    "ff_cos",
+    "ff_delta1",
+    "ff_delta2",
+    "ff_rot_re",
+    "ff_rot_im",
+    "residual_limit",
 )
 (
     P_M,
@@ -177,6 +187,13 @@ PARAMS = (
     P_DQR,
     P_DQI,
     P_FLG,
+    P_FFS,
+    P_FFC,
+    P_FFD1,
+    P_FFD2,
+    P_FFQR,
+    P_FFQI,
+    P_RLIM,
 ) = range(len(PARAMS))
 
 #: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
@@ -185,7 +202,8 @@ PARAMS = (
 #: the metrics over the samples taken (true tracking error, u, v, measured error).
 #: ``sin_theta``..``dist_im`` are the carried transcendentals at sample k (module
 #: docstring): :math:`\sin\theta_k`, :math:`\cos\theta_k`, the reference's unit phasor and
-#: the :math:`T_{dist}` phasor.
+#: the :math:`T_{dist}` phasor. ``n_at_bound`` counts the samples whose total residual
+#: reached ``residual_limit``.
 STATE = (
     "step",
     "theta",
@@ -205,6 +223,7 @@ STATE = (
     "ref_im",
     "dist_re",
     "dist_im",
+    "n_at_bound",
 )
 (
     S_STEP,
@@ -225,6 +244,7 @@ STATE = (
     S_RIM,
     S_DRE,
     S_DIM,
+    S_NBND,
 ) = range(len(STATE))
 S_BASE = len(STATE)
 
@@ -378,6 +398,8 @@ WORK = (
     "residual",
     "ring_pos",
     "noise",
+    "r_total",
+    "at_bound",
 )
 (
     W_ACT,
@@ -412,6 +434,8 @@ WORK = (
     W_R,
     W_POS,
     W_NZ,
+    W_RT,
+    W_ATB,
 ) = range(len(WORK))
 
 
@@ -594,6 +618,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     K1, K2, K3, T2, T3, T4 = W_K1 * chl, W_K2 * chl, W_K3 * chl, W_T2 * chl, W_T3 * chl, W_T4 * chl
     THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
     R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
+    RT, ATB = W_RT * chl, W_ATB * chl
     STEP, TH, OM, BLS = (
         (ts + S_STEP) * chl,
         (ts + S_TH) * chl,
@@ -602,7 +627,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     )
     DIV, DIVK, NS = (ts + S_DIV) * chl, (ts + S_DIVK) * chl, (ts + S_N) * chl
     SE2, SU2, SV2 = (ts + S_SE2) * chl, (ts + S_SU2) * chl, (ts + S_SV2) * chl
-    EMAX, SEM2 = (ts + S_EMAX) * chl, (ts + S_SEM2) * chl
+    EMAX, SEM2, NBND = (ts + S_EMAX) * chl, (ts + S_SEM2) * chl, (ts + S_NBND) * chl
     SIN, COS, RRE, RIM = (
         (ts + S_SIN) * chl,
         (ts + S_COS) * chl,
@@ -725,13 +750,34 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
                         th = T[_at(o + TH)]
                         T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
+                # --- reference feedforward (dob_env.feedforward) at t + h from the carried
+                # unit phasor of the reference, plus the residual, bounded
+                for q in range(chunk):
+                    i = lo + q
+                    o = tb + q
+                    qr = C[P_FFQR, _at(i)]
+                    qi = C[P_FFQI, _at(i)]
+                    s_h = T[_at(o + RIM)] * qr + T[_at(o + RRE)] * qi
+                    c_h = T[_at(o + RRE)] * qr - T[_at(o + RIM)] * qi
+                    fs = C[P_FFS, _at(i)]
+                    fc = C[P_FFC, _at(i)]
+                    slope = fs * c_h - fc * s_h
+                    shift = _select(
+                        slope > 0.0,
+                        C[P_FFD1, _at(i)],
+                        _select(slope < 0.0, C[P_FFD2, _at(i)], 0.0),
+                    )
+                    r_tot = T[_at(o + R)] + (fs * s_h + fc * c_h + shift)
+                    lim = C[P_RLIM, _at(i)]
+                    T[_at(o + ATB)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
+                    T[_at(o + RT)] = min(max(r_tot, -lim), lim)
                 # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
                 for q in range(chunk):
                     i = lo + q
                     o = tb + q
                     u = T[_at(o + U)]
                     w_hat = T[_at(o + WH)]
-                    v_obs = u - w_hat + T[_at(o + R)]
+                    v_obs = u - w_hat + T[_at(o + RT)]
                     v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
                     t_bl = _backlash(
                         v,
@@ -788,7 +834,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
                     T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
                     T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
-                    T[_at(o + GR)] = _select(good, T[_at(o + R)], T[_at(o + GR)])
+                    T[_at(o + GR)] = _select(good, T[_at(o + RT)], T[_at(o + GR)])
                     ns = T[_at(o + NS)]
                     T[_at(o + NS)] = _select(good, ns + 1.0, ns)
                     se2 = T[_at(o + SE2)]
@@ -799,6 +845,8 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
                     sem2 = T[_at(o + SEM2)]
                     T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
+                    nbnd = T[_at(o + NBND)]
+                    T[_at(o + NBND)] = _select(good, nbnd + T[_at(o + ATB)], nbnd)
                     emax = T[_at(o + EMAX)]
                     T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
                     lost = act & ~good

@@ -133,6 +133,31 @@ class AugmentedSystem:
         L = self.check_gain(L)
         return ct.ss(self.error_matrix(L), L.reshape(-1, 1), self.Cw, 0.0)
 
+    def consistent_state(self, y, ydot) -> np.ndarray:
+        """Observer state :math:`\\hat{\\tilde x}` matching an output and its rate, no disturbance.
+
+        Solves :math:`C_p \\hat x_p = y`, :math:`C_p A_p \\hat x_p = \\dot y` (the plant has
+        relative degree 2, so :math:`\\dot y = C_p A_p x_p`) and sets :math:`\\hat x_w = 0`.
+
+        Parameters
+        ----------
+        y, ydot : float or ndarray, shape (N,)
+            Output and output rate.
+
+        Returns
+        -------
+        ndarray, shape (n,) or (N, n)
+            In the ``tf2ss`` realization (for the paper's plant
+            :math:`\\hat x_p = [J\\dot y, J y]/\\bar K_N`).
+        """
+        Ap, Cp = np.asarray(self.plant_ss.A), np.asarray(self.plant_ss.C)
+        obsv = np.vstack([Cp, Cp @ Ap])  # invertible: (A2) and relative degree 2
+        y, ydot = np.broadcast_arrays(check_finite("y", y), check_finite("ydot", ydot))
+        xp = np.linalg.solve(obsv, np.vstack([y.ravel(), ydot.ravel()]))  # (n_p, N)
+        out = np.zeros((y.size, self.n))
+        out[:, : self.n_p] = xp.T
+        return out[0] if y.ndim == 0 else out
+
     def eigenvalues(self, L) -> np.ndarray:
         """Eigenvalues of :math:`\\tilde A - L\\tilde C`."""
         return np.linalg.eigvals(self.error_matrix(L))

@@ -28,6 +28,7 @@ from dob_env.plant import PendulumParams
 __all__ = [
     "MAX_DELAY_STEPS",
     "SCENARIO_DIR",
+    "START_MODES",
     "BacklashConfig",
     "DisturbanceConfig",
     "ReferenceConfig",
@@ -43,6 +44,8 @@ __all__ = [
 SCENARIO_DIR = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
 #: Largest accepted measurement delay, in samples.
 MAX_DELAY_STEPS = 10_000
+#: Choices of :attr:`Scenario.start`: the paper's pendulum at rest, or on the reference.
+START_MODES = ("rest", "reference")
 
 TWO_PI = 2.0 * math.pi
 
@@ -198,6 +201,17 @@ class ReferenceConfig:
         """:math:`y_{ref}(t)` for scalar or array ``t``."""
         return reference_signal(t, self.amplitude, self.omega, self.phase)
 
+    def derivative(self, t, order: int = 1):
+        """:math:`d^n y_{ref}/dt^n` at scalar or array ``t`` (closed form, ``order`` >= 0).
+
+        :math:`A\\omega^n \\sin(\\omega t + \\varphi + n\\pi/2)`: the reference is known to
+        the controller, so its derivatives are exact, not estimated.
+        """
+        if isinstance(order, bool) or not isinstance(order, int) or order < 0:
+            raise ConfigError("order", f"expected an integer >= 0, got {order!r}")
+        w = self.omega
+        return (self.amplitude * w**order) * np.sin(w * t + self.phase + order * (0.5 * math.pi))
+
 
 @dataclass(frozen=True)
 class SensorConfig:
@@ -270,6 +284,13 @@ class Scenario:
         whole multiple of it.
     theta_limit : float
         Divergence bound on :math:`|\\theta|` [rad] (default :math:`\\pi`).
+    start : {"rest", "reference"}
+        Initial state. ``"rest"`` (default, the paper's Cases I and II): pendulum,
+        controller and observer at zero. ``"reference"``: the pendulum starts on the
+        reference, :math:`\\theta(0) = y_{ref}(0)`, :math:`\\dot\\theta(0) = \\dot y_{ref}(0)`,
+        the observer's plant states consistent with them and its disturbance states at
+        zero (:meth:`initial_state`), so that the error measures disturbance rejection
+        rather than the start-up transient.
 
     Raises
     ------
@@ -287,6 +308,7 @@ class Scenario:
     duration: float = 10.0
     dt: float = 1e-3
     theta_limit: float = math.pi
+    start: str = "rest"
 
     def __post_init__(self) -> None:
         for name, cls in (
@@ -310,6 +332,8 @@ class Scenario:
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "theta_limit", check_positive("theta_limit", self.theta_limit))
+        if self.start not in START_MODES:
+            raise ConfigError("start", f"must be one of {list(START_MODES)}, got {self.start!r}")
         # Builds the operator with the plant slope; raises naming backlash.<key>.
         self.backlash_operator()
 
@@ -321,6 +345,13 @@ class Scenario:
     def times(self) -> np.ndarray:
         """Sample times :math:`t_k = k\\,dt`."""
         return np.arange(self.n_steps) * self.dt
+
+    def initial_state(self) -> tuple[float, float]:
+        """Initial angle and rate :math:`(\\theta(0), \\dot\\theta(0))` set by :attr:`start`."""
+        if self.start == "reference":
+            ref = self.reference
+            return float(ref(0.0)), float(ref.derivative(0.0, 1))
+        return 0.0, 0.0
 
     def backlash_operator(self) -> Backlash | None:
         """The backlash of this scenario, or ``None`` if disabled."""

@@ -36,6 +36,7 @@ from dob_env import kernel as _k
 from dob_env.backlash import backlash_step
 from dob_env.controller import OuterController, feedback_linearization
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.feedforward import ReferenceFeedforward
 from dob_env.kernel import PARAMS, SIGNALS, STATE
 from dob_env.observer import AugmentedSystem
 from dob_env.plant import PendulumParams
@@ -219,7 +220,41 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
     # (32) is -mgl sin(y)/K̄N: its gain, from the control law itself (kernel docstring)
     plant = _k.PlantView(*out[:, : len(_k.PlantView._fields)].T)
     out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
+    out[:, _k.P_RLIM] = np.inf
     return out
+
+
+#: The :data:`PARAMS` of the reference feedforward, in the order of
+#: :meth:`ReferenceFeedforward.kernel_coefficients`.
+_FF_PARAMS = [PARAMS.index(n) for n in ("ff_sin", "ff_cos", "ff_delta1", "ff_delta2")] + [
+    PARAMS.index(n) for n in ("ff_rot_re", "ff_rot_im")
+]
+
+
+def _feedforward_list(feedforward, n_envs: int) -> list[ReferenceFeedforward | None]:
+    if feedforward is None or isinstance(feedforward, ReferenceFeedforward):
+        return [feedforward] * n_envs
+    out = list(feedforward)
+    if len(out) != n_envs:
+        raise ConfigError("feedforward", f"expected {n_envs} entries, got {len(out)}")
+    for j, ff in enumerate(out):
+        if ff is not None and not isinstance(ff, ReferenceFeedforward):
+            raise ConfigError(
+                f"feedforward[{j}]", f"expected a ReferenceFeedforward, got {type(ff).__name__}"
+            )
+    return out
+
+
+def _limit_list(limit, n_envs: int) -> np.ndarray:
+    if limit is None:
+        return np.full(n_envs, np.inf)
+    arr = np.asarray(limit, dtype=float)
+    arr = np.broadcast_to(arr, (n_envs,)) if arr.ndim == 0 else arr.ravel()
+    if arr.shape != (n_envs,):
+        raise ConfigError("residual_limit", f"expected {n_envs} entries, got {arr.size}")
+    if np.isnan(arr).any() or (arr <= 0).any():
+        raise ConfigError("residual_limit", f"must be > 0 (inf: no bound), got {arr.tolist()}")
+    return arr.copy()
 
 
 def _is_single_gain(gains) -> bool:
@@ -440,6 +475,13 @@ class ClosedLoop:
     n_ctrl, n_obs, max_delay : int, optional
         Allocate room for larger controllers, observers or delays than the initial
         scenarios need, so that :meth:`set_env` / :meth:`set_envs` can later install them.
+    feedforward : ReferenceFeedforward or sequence of (ReferenceFeedforward or None), optional
+        Reference feedforward of each loop (the 2-DOF design,
+        :class:`dob_env.feedforward.ReferenceFeedforward`), evaluated by the kernel at
+        every sample and added to the residual. Default: none.
+    residual_limit : float or sequence of float, optional
+        Bound on the total residual :math:`|r_{ff} + r|` [N m per unit v] of each loop
+        (clipped sample by sample and counted in ``n_at_bound``). Default: none (inf).
 
     Notes
     -----
@@ -455,6 +497,8 @@ class ClosedLoop:
         n_ctrl: int | None = None,
         n_obs: int | None = None,
         max_delay: int | None = None,
+        feedforward=None,
+        residual_limit=None,
     ) -> None:
         scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
         if not scenarios:
@@ -477,8 +521,9 @@ class ClosedLoop:
         self._C = np.zeros((self._rows[3], self._M))
         self._scenarios: list[Scenario] = [None] * N  # type: ignore[list-item]
         self._gains: list[np.ndarray | None] = [None] * N
-        for i, (s, L) in enumerate(zip(scenarios, gl, strict=True)):
-            self.set_env(i, s, L)
+        self._ff: list[ReferenceFeedforward | None] = _feedforward_list(feedforward, N)
+        self._limits = _limit_list(residual_limit, N)
+        self.set_envs(np.arange(N), scenarios, gl)
         nt, nx = _k.work_sizes(N, self._n_ctrl, self._n_obs)
         self._T, self._XN = np.zeros(nt), np.zeros(nx)
         self._zero_r = np.zeros(N)
@@ -512,7 +557,7 @@ class ClosedLoop:
         """
         self.set_envs([i], [scenario], [L])
 
-    def set_envs(self, envs, scenarios: Sequence[Scenario], gains=None) -> None:
+    def set_envs(self, envs, scenarios: Sequence[Scenario], gains=None, feedforward="keep") -> None:
         """Install ``scenarios[j]`` with gain ``gains[j]`` in loop ``envs[j]``, all at once.
 
         The batched form of :meth:`set_env` (what the vector envs' autoreset uses): one
@@ -527,6 +572,9 @@ class ClosedLoop:
             One per index.
         gains : sequence of (ndarray or None), optional
             Observer gains (``tf2ss``); ``None`` entries (or ``gains=None``) mean no DOB.
+        feedforward : "keep", None, ReferenceFeedforward or sequence, optional
+            Reference feedforward of these loops; ``"keep"`` (default) keeps each loop's
+            current one (re-evaluated for the new scenario's reference).
 
         Raises
         ------
@@ -543,8 +591,16 @@ class ClosedLoop:
             raise ConfigError("gains", f"expected {envs.size} gains, got {len(gl)}")
         kd0, od0, co0, end = self._rows
         nk_all, no_all = self._n_ctrl, self._n_obs
+        if isinstance(feedforward, str) and feedforward == "keep":
+            ffl = [self._ff[i] for i in envs.tolist()]
+        else:
+            ffl = _feedforward_list(feedforward, envs.size)
         block = np.zeros((end, envs.size))
         block[: len(PARAMS)] = _params_rows(scenarios).T
+        block[_k.P_RLIM] = self._limits[envs]
+        for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
+            if ff is not None:
+                block[_FF_PARAMS, j] = ff.kernel_coefficients(s.reference, s.dt)
         ctrl: dict[tuple, list[int]] = {}
         obs: dict[tuple, list[int]] = {}
         checked: list[np.ndarray | None] = [None] * envs.size
@@ -585,6 +641,7 @@ class ClosedLoop:
             block[co0:end, js] = co.reshape(-1, 1)
         self._C[:, envs] = block
         for j, i in enumerate(envs.tolist()):
+            self._ff[i] = ffl[j]
             self._scenarios[i] = scenarios[j]
             self._gains[i] = None if checked[j] is None else np.array(checked[j], dtype=float)
 
@@ -698,9 +755,19 @@ class ClosedLoop:
         """The installed observer gains (``None`` = no DOB)."""
         return tuple(self._gains)
 
+    @property
+    def feedforwards(self) -> tuple[ReferenceFeedforward | None, ...]:
+        """The installed reference feedforwards (``None`` = none)."""
+        return tuple(self._ff)
+
+    @property
+    def residual_limits(self) -> np.ndarray:
+        """Bound on the total residual of each loop (inf: none)."""
+        return self._limits.copy()
+
     # ---- running
     def reset(self, state: LoopState | None = None, envs=None, *, theta0=None, omega0=None):
-        """Zero initial state (or ``theta0``/``omega0``) for all loops or the loops ``envs``.
+        """Initial state of all loops or of the loops ``envs``.
 
         Parameters
         ----------
@@ -709,8 +776,12 @@ class ClosedLoop:
         envs : int, sequence of int or bool mask, optional
             Which loops to reset (default all).
         theta0, omega0 : float or ndarray, optional
-            Initial angle and rate of the reset loops (default 0). The delay buffer is
-            filled with ``theta0``.
+            Initial angle and rate of the reset loops. Default: each scenario's
+            :meth:`~dob_env.scenarios.Scenario.initial_state` (0 for ``start: rest``; on
+            the reference for ``start: reference``, with the observer's plant states
+            consistent, :meth:`~dob_env.observer.AugmentedSystem.consistent_state`). The
+            delay buffer is filled with ``theta0``; the controller and the observer's
+            disturbance states start at 0.
 
         Returns
         -------
@@ -732,12 +803,26 @@ class ClosedLoop:
             raise ConfigError("state", f"expected {N} loops of width {width}, got {state.x.shape}")
         idx = np.arange(N) if envs is None else np.atleast_1d(np.arange(N)[envs])
         n = idx.size
-        th0 = np.zeros(n) if theta0 is None else np.broadcast_to(check_finite("theta0", theta0), n)
-        om0 = np.zeros(n) if omega0 is None else np.broadcast_to(check_finite("omega0", omega0), n)
+        starts = None
+        if theta0 is None and omega0 is None:
+            starts = [j for j, i in enumerate(idx.tolist()) if self._scenarios[i].start != "rest"]
+        if starts:
+            init = np.array([self._scenarios[i].initial_state() for i in idx.tolist()])
+            th0, om0 = init[:, 0], init[:, 1]
+        else:
+            th0 = np.zeros(n) if theta0 is None else check_finite("theta0", theta0)
+            om0 = np.zeros(n) if omega0 is None else check_finite("omega0", omega0)
+            th0, om0 = np.broadcast_to(th0, n), np.broadcast_to(om0, n)
         p = self._C[: len(PARAMS), idx]  # (P, n)
         x = np.zeros((width, n))
         x[_k.S_TH] = th0
         x[_k.S_OM] = om0
+        for j in starts or ():
+            i = int(idx[j])
+            if self._gains[i] is not None:
+                aug = _augmented(_nominal_key(self._scenarios[i]))
+                xo0 = _k.S_BASE + self._n_ctrl
+                x[xo0 : xo0 + aug.n, j] = aug.consistent_state(th0[j], om0[j])
         # rest output of the play operator for v = 0 (Backlash.initial_output)
         x[_k.S_BLS] = backlash_step(0.0, 0.0, p[_k.P_D1], p[_k.P_D2], p[_k.P_M1], p[_k.P_M2])
         if self._n_buf:
@@ -1039,8 +1124,10 @@ def simulate(
     seed: int | None = 0,
     noise=None,
     residual=None,
+    feedforward: ReferenceFeedforward | None = None,
+    residual_limit: float | None = None,
 ) -> SimulationResult:
-    """Run ``scenario`` from the zero initial state with observer gain ``L``.
+    """Run ``scenario`` from its initial state (``scenario.start``) with observer gain ``L``.
 
     Parameters
     ----------
@@ -1056,6 +1143,10 @@ def simulate(
         Standard-normal draws to use instead.
     residual : float or array_like of shape (T,), optional
         Residual torque per sample, added to v and to the observer input.
+    feedforward : ReferenceFeedforward, optional
+        Reference feedforward (the 2-DOF design) added to the residual at every sample.
+    residual_limit : float, optional
+        Bound on the total residual :math:`|r_{ff} + r|` (default none).
 
     Returns
     -------
@@ -1063,7 +1154,9 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
-    loop = ClosedLoop.from_scenario(scenario, L)
+    loop = ClosedLoop.from_scenario(
+        scenario, L, feedforward=feedforward, residual_limit=residual_limit
+    )
     T = scenario.n_steps
     nz = _draw_noise([scenario], T, seed, noise)
     state = loop.reset()
@@ -1096,6 +1189,8 @@ def simulate_batch(
     seed: int | None = 0,
     noise=None,
     record: bool = True,
+    feedforward=None,
+    residual_limit=None,
 ) -> SimulationResult:
     """Run many scenarios and/or gains as one batch on the kernel.
 
@@ -1112,6 +1207,10 @@ def simulate_batch(
         Standard-normal draws to use instead.
     record : bool
         Keep every signal (arrays ``(N, T)``); ``False`` keeps only the metrics.
+    feedforward : ReferenceFeedforward or sequence, optional
+        Reference feedforward of every loop, or one per loop.
+    residual_limit : float or sequence of float, optional
+        Bound on the total residual of every loop, or one per loop.
 
     Returns
     -------
@@ -1132,7 +1231,9 @@ def simulate_batch(
             raise ConfigError(
                 f"scenarios[{i}]", "all scenarios of a batch need the same dt and duration"
             )
-    loop = ClosedLoop.from_scenarios(scenarios, gains)
+    loop = ClosedLoop.from_scenarios(
+        scenarios, gains, feedforward=feedforward, residual_limit=residual_limit
+    )
     N, T = loop.n_envs, s0.n_steps
     if record and N * T * len(SIGNALS) * 8 > MAX_RECORD_BYTES:
         raise ConfigError(
@@ -1180,6 +1281,8 @@ def simulate_reference(
     atol: float = 1e-12,
     noise=None,
     residual=None,
+    feedforward: ReferenceFeedforward | None = None,
+    residual_limit: float | None = None,
 ) -> SimulationResult:
     """Independent ``scipy.integrate.solve_ivp`` reference of the closed loop (for validation).
 
@@ -1201,6 +1304,11 @@ def simulate_reference(
         Standard-normal sensor noise draws (sampled mode only).
     residual : array_like, shape (T,), optional
         Residual torque per sample, added to v and to the observer input (sampled mode).
+    feedforward : ReferenceFeedforward, optional
+        Added to the residual (sampled mode), evaluated with its own formula
+        (:meth:`ReferenceFeedforward.__call__`), not the kernel's phasor form.
+    residual_limit : float, optional
+        Bound on the total residual (sampled mode).
 
     Returns
     -------
@@ -1257,8 +1365,12 @@ def simulate_reference(
                 dz[2 + nk :] = Ao @ xo + Bo @ np.array([u - w, th])
             return dz
 
+        z0 = np.zeros(2 + nk + no)
+        z0[0], z0[1] = s.initial_state()
+        if no and s.start != "rest":
+            z0[2 + nk :] = aug.consistent_state(z0[0], z0[1])
         sol = solve_ivp(
-            rhs, (0.0, t_grid[-1]), np.zeros(2 + nk + no), method="DOP853",
+            rhs, (0.0, t_grid[-1]), z0, method="DOP853",
             t_eval=t_grid, rtol=rtol, atol=atol,
         )  # fmt: skip
         if not sol.success:
@@ -1271,7 +1383,14 @@ def simulate_reference(
         bl_state = bl.initial_output() if bl is not None else 0.0
         nz = np.zeros(T) if noise is None else check_finite("noise", noise).ravel()
         rr = np.zeros(T) if residual is None else check_finite("residual", residual).ravel()
+        if feedforward is not None:
+            rr = rr + feedforward(s.reference, t_grid, dt=dt)
+        if residual_limit is not None:
+            rr = np.clip(rr, -residual_limit, residual_limit)
         z = np.zeros(2 + nk + no)
+        z[0], z[1] = s.initial_state()
+        if no and s.start != "rest":
+            z[2 + nk :] = aug.consistent_state(z[0], z[1])
         history = []
         for k in range(T):
             t = t_grid[k]
@@ -1279,7 +1398,7 @@ def simulate_reference(
             xk, xo = z[2 : 2 + nk], z[2 + nk :]
             history.append(th)
             d = s.sensor.delay_steps
-            seen = history[k - d] if k >= d else 0.0
+            seen = history[k - d] if k >= d else history[0]
             y = quantize(seen, s.sensor.quantization) + s.sensor.noise_std * nz[k]
             e = s.reference(t) - y
             u = Ck @ xk + Dk * e
