@@ -1,4 +1,4 @@
-"""Environment speed: ``dob_env/BacklashPendulumResidual-v0`` single and vectorized.
+"""Environment speed: ``dob_env/BacklashPendulumResidual-v1`` single and vectorized.
 
 Env steps per second (one step = 10 physics samples of 1 ms), measured in the same run as
 Gymnasium's peers: ``Pendulum-v1`` unwrapped (single) and ``CartPoleVectorEnv`` at 1024

@@ -1,4 +1,4 @@
-"""``dob_env/BacklashPendulumResidual-v0`` against the classical simulator and the API checkers.
+"""``dob_env/BacklashPendulumResidual-v1`` against the classical simulator and the API checkers.
 
 The independent references: :func:`dob_env.simulation.simulate` (the same loop run by
 ``dob simulate``) for zero, constant and arbitrary residual sequences, the documented
@@ -22,9 +22,11 @@ from gymnasium.utils.env_checker import check_env
 
 from dob_env.designs import load_design
 from dob_env.envs import RESIDUAL_ID
-from dob_env.envs.observation import OBSERVATION_NAMES, PRIVILEGED_NAMES, RATE_SCALE
-from dob_env.envs.residual import INFO_KEYS, BacklashPendulumResidualEnv
+from dob_env.envs.observation import OBSERVATION_NAMES, PRIVILEGED_NAMES, RATE_SCALE, SCALES
+from dob_env.envs.residual import BacklashPendulumResidualEnv
+from dob_env.envs.residual_task import INFO_KEYS
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
+from dob_env.feedforward import ReferenceFeedforward
 from dob_env.randomization import load_distribution
 from dob_env.scenarios import load_scenario
 from dob_env.simulation import simulate
@@ -77,63 +79,94 @@ def test_make_with_module_prefix_and_default_arguments():
 
 
 @pytest.mark.parametrize(
-    ("scenario", "controller", "pattern"),
+    ("scenario", "controller", "pattern", "base"),
     [
-        ("case2", "nlp_implementable", "zero"),
-        ("case2", "paper", "random"),
-        (TRAIN_SAMPLE, "nlp_implementable", "zero"),
-        (TRAIN_SAMPLE, "nlp_implementable", "random"),
-        (TRAIN_SAMPLE, "none", "zero"),
+        ("case2", "nlp_implementable", "zero", "dob"),
+        ("case2", "paper", "random", "dob"),
+        (TRAIN_SAMPLE, "nlp_implementable", "zero", "dob"),
+        (TRAIN_SAMPLE, "nlp_implementable", "random", "dob"),
+        (TRAIN_SAMPLE, "none", "zero", "dob"),
+        ("case2", "nlp_robust", "zero", "two-dof"),
+        (TRAIN_SAMPLE, "nlp_robust", "random", "two-dof"),
     ],
-    ids=["case2-zero", "case2-paper-random", "train-zero", "train-random", "train-nodob-zero"],
+    ids=[
+        "case2-zero",
+        "case2-paper-random",
+        "train-zero",
+        "train-random",
+        "train-nodob-zero",
+        "case2-twodof-zero",
+        "train-twodof-random",
+    ],
 )
 def test_episode_equals_simulate_with_the_same_residual_and_noise_seed(
-    scenario, controller, pattern
+    scenario, controller, pattern, base
 ):
-    """Zero residual = ``dob simulate``; any residual = simulate with it held 10 samples."""
-    limit, e_scale, c, cd = 0.7, 0.1, 0.01, 0.05
+    """Zero residual = ``dob simulate``; any residual = simulate with it held 10 samples.
+
+    With ``base="two-dof"`` the reference = simulate with the nominal feedforward and the
+    bound on the total residual.
+    """
+    scale, limit, e_scale, c, cd = 0.7, 1.1, 0.1, 0.01, 0.05
     n_steps, seed = 120, 4
     rng = np.random.default_rng(2)
     actions = np.zeros(n_steps) if pattern == "zero" else rng.uniform(-1, 1, n_steps)
     actions = actions.astype(np.float32).astype(np.float64)  # what the env receives
-    env = _make(scenario=scenario, controller=controller, residual_limit=limit)
+    env = _make(
+        scenario=scenario,
+        controller=controller,
+        residual_limit=limit,
+        action_scale=scale,
+        base=base,
+    )
     steps = _rollout(env, actions, seed)
     s = env.unwrapped.scenario
     L = env.unwrapped.gain
+    ff = ReferenceFeedforward.nominal(s.plant) if base == "two-dof" else None
+    assert env.unwrapped.feedforward == ff
+    kw = {"feedforward": ff, "residual_limit": limit}
     if pattern == "zero":
-        sim = simulate(s, L, seed=seed)
+        sim = simulate(s, L, seed=seed, **kw)
     else:
         residual = np.zeros(s.n_steps)
-        residual[: n_steps * N_SUB] = np.repeat(actions * limit, N_SUB)
-        sim = simulate(s, L, seed=seed, residual=residual)
+        residual[: n_steps * N_SUB] = np.repeat(actions * scale, N_SUB)
+        sim = simulate(s, L, seed=seed, residual=residual, **kw)
     last = np.arange(1, n_steps + 1) * N_SUB - 1  # the sample each step's observation shows
     infos = [st[4] for st in steps[1:]]
     for key, ref in (("theta", sim.y), ("w_hat", sim.w_hat), ("e", sim.e_true), ("e_meas", sim.e)):
         np.testing.assert_allclose([i[key] for i in infos], ref[last], rtol=0, atol=1e-9)
     for key, ref in (("v", sim.v), ("backlash_output", sim.torque), ("t_dist", sim.t_dist)):
         np.testing.assert_allclose([i[key] for i in infos], ref[last], rtol=0, atol=1e-9)
-    # reward: mean true e^2 over the step's samples, action and action-rate costs
+    np.testing.assert_allclose([i["residual"] for i in infos], sim.residual[last], atol=1e-12)
+    at_bound = (np.abs(sim.residual[: n_steps * N_SUB]) >= limit).reshape(n_steps, N_SUB)
+    np.testing.assert_allclose([i["at_bound"] for i in infos], at_bound.mean(axis=1))
+    # reward: mean true e^2 over the step's samples, costs of the torque and its rate [N m]
     e2 = (sim.e_true[: n_steps * N_SUB] ** 2).reshape(n_steps, N_SUB).mean(axis=1)
-    da = np.diff(np.concatenate([[0.0], actions]))
-    expected = -e2 / e_scale**2 - c * actions**2 - cd * da**2
+    torque = actions * scale
+    dr = np.diff(np.concatenate([[0.0], torque]))
+    expected = -e2 / e_scale**2 - c * torque**2 - cd * dr**2
     rewards = np.array([st[1] for st in steps[1:]])
     np.testing.assert_allclose(rewards, expected, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(
         [i["reward_tracking"] for i in infos], -e2 / e_scale**2, rtol=1e-12, atol=1e-12
     )
     assert not any(st[2] or st[3] for st in steps[1:])
-    # observation entries from the recording (tracking error, reference, ŵ, angle)
+    # observation entries from the recording and the reference's closed form
     obs = np.array([st[0] for st in steps[1:]])
-    np.testing.assert_allclose(obs[:, 0], np.clip(sim.e[last] / 0.1, -10, 10), rtol=1e-6)
-    np.testing.assert_allclose(obs[:, 1], sim.y_ref[last], rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(obs[:, 4], sim.y_meas[last], rtol=1e-6, atol=1e-7)
-    ref_rate = (
-        s.reference.amplitude
-        * s.reference.omega
-        * np.cos(s.reference.omega * sim.t[last] + s.reference.phase)
+    col = {name: j for j, name in enumerate(OBSERVATION_NAMES)}
+    np.testing.assert_allclose(
+        obs[:, col["tracking_error"]], np.clip(sim.e[last] / 0.1, -10, 10), rtol=1e-6
     )
-    np.testing.assert_allclose(obs[:, 2], ref_rate / RATE_SCALE, rtol=1e-6, atol=1e-6)
-    np.testing.assert_array_equal(obs[:, 6], actions.astype(np.float32))
+    np.testing.assert_allclose(obs[:, col["reference"]], sim.y_ref[last], rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(obs[:, col["angle"]], sim.y_meas[last], rtol=1e-6, atol=1e-7)
+    t_obs = sim.t[last]
+    for name, order in (("reference_rate", 1), ("reference_accel", 2)):
+        want = s.reference.derivative(t_obs, order) / SCALES[name]
+        np.testing.assert_allclose(obs[:, col[name]], want, rtol=1e-6, atol=2e-6)
+    np.testing.assert_array_equal(obs[:, col["last_action"]], actions.astype(np.float32))
+    np.testing.assert_allclose(
+        obs[:, col["residual"]], sim.residual[last] / SCALES["residual"], rtol=1e-6, atol=1e-7
+    )
 
 
 def test_same_seed_gives_identical_rollouts_and_another_seed_differs():
@@ -238,21 +271,27 @@ def test_rate_observation_is_an_estimate_never_the_true_rate():
     sim = simulate(env.unwrapped.scenario, env.unwrapped.gain, seed=1)
     last = np.arange(1, 51) * N_SUB - 1
     obs = np.array([st[0] for st in steps[1:]])
-    np.testing.assert_allclose(obs[:, 5] * RATE_SCALE, sim.ydot_hat[last], rtol=1e-6, atol=1e-5)
-    np.testing.assert_allclose(obs[:, 8] * RATE_SCALE, sim.omega[last], rtol=1e-6, atol=1e-5)
+    rate = OBSERVATION_NAMES.index("angle_rate_estimate")
+    true_rate = len(OBSERVATION_NAMES) + PRIVILEGED_NAMES.index("true_rate")
+    np.testing.assert_allclose(obs[:, rate] * RATE_SCALE, sim.ydot_hat[last], rtol=1e-6, atol=1e-5)
+    np.testing.assert_allclose(
+        obs[:, true_rate] * RATE_SCALE, sim.omega[last], rtol=1e-6, atol=1e-5
+    )
     assert np.max(np.abs(sim.ydot_hat[last] - sim.omega[last])) > 1e-3
     # filtered difference of the measurements (default without a DOB)
     env = _make(scenario=TRAIN_SAMPLE, controller="none", rate_filter_hz=15.0)
     steps = _rollout(env, np.zeros(50), seed=1)
     sim = simulate(env.unwrapped.scenario, None, seed=1)
-    y = np.concatenate([[0.0], sim.y_meas[last]])
+    # the filter starts at the initial rate (on the reference: y_ref'(0)) and measurement
+    y0 = sim.y_ref[0] - steps[0][4]["e_meas"]  # the noise-free measurement at reset
+    y = np.concatenate([[y0], sim.y_meas[last]])
     alpha = math.exp(-2 * math.pi * 15.0 * 0.01)
-    f, est = 0.0, []
+    f, est = env.unwrapped.scenario.initial_state()[1], []
     for k in range(50):
         f = alpha * f + (1 - alpha) * (y[k + 1] - y[k]) / 0.01
         est.append(f)
     obs = np.array([st[0] for st in steps[1:]])
-    np.testing.assert_allclose(obs[:, 5] * RATE_SCALE, est, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(obs[:, rate] * RATE_SCALE, est, rtol=1e-5, atol=1e-5)
 
 
 def test_privileged_entries_appear_only_when_asked():
@@ -264,7 +303,9 @@ def test_privileged_entries_appear_only_when_asked():
     o2, _ = priv.reset(seed=5)
     np.testing.assert_array_equal(o1, o2[: len(OBSERVATION_NAMES)])
     s = priv.unwrapped.scenario
-    assert o2[11] == pytest.approx((s.plant.K_N - s.plant.K_N_nominal) / s.plant.r_K, rel=1e-6)
+    assert o2[len(OBSERVATION_NAMES) + PRIVILEGED_NAMES.index("delta_K")] == pytest.approx(
+        (s.plant.K_N - s.plant.K_N_nominal) / s.plant.r_K, rel=1e-6
+    )
 
 
 @pytest.mark.parametrize(
@@ -311,7 +352,12 @@ def test_step_returns_python_types_and_documented_info_keys():
     assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
     assert tuple(info) == INFO_KEYS
     for key, value in info.items():
-        expected = {"diverged": bool, "clipped": bool, "clipped_total": int}.get(key, float)
+        expected = {
+            "diverged": bool,
+            "clipped": bool,
+            "clipped_total": int,
+            "at_bound_total": int,
+        }.get(key, float)
         assert type(value) is expected, key
 
 

@@ -58,7 +58,7 @@ def test_make_vec_builds_the_native_env_and_declares_its_autoreset_mode():
     assert isinstance(env.unwrapped, BacklashPendulumResidualVectorEnv)
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     assert env.unwrapped.max_episode_steps == 400  # from the registration
-    assert env.observation_space.shape == (3, 7) and env.action_space.shape == (3, 1)
+    assert env.observation_space.shape == (3, 9) and env.action_space.shape == (3, 1)
     obs, _ = env.reset(seed=0)
     assert obs.dtype == np.float32 and obs in env.observation_space
     same = _native(2, "SameStep")
@@ -141,7 +141,7 @@ def test_bad_actions_raise_value_errors(actions, error):
 
 
 def test_out_of_range_actions_are_clipped_and_counted_per_env():
-    env = _native(2, "NextStep", max_episode_steps=50)
+    env = _native(2, "NextStep", max_episode_steps=50, theta_limit=3.0)
     env.reset(seed=0)
     *_, info = env.step(np.array([[2.0], [0.5]], np.float32))
     np.testing.assert_array_equal(info["clipped"], [True, False])

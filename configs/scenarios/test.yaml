@@ -5,6 +5,7 @@ description: held-out test distribution, harder than training
 base: case2
 overrides:
   duration: 4.0
+  start: reference     # on the reference: the error measures rejection, not the start-up
   sensor: {noise_std: 0.001, quantization: 0.0015339807878856412, delay_steps: 2}
 uniform:
   plant.K_N: [0.25, 1.75]

@@ -5,6 +5,7 @@ description: training distribution around Case II, sensors on
 base: case2
 overrides:
   duration: 4.0
+  start: reference     # on the reference: the error measures rejection, not the start-up
   sensor: {noise_std: 0.0005, quantization: 0.0015339807878856412, delay_steps: 1}   # 4096-count encoder
 uniform:
   plant.K_N: [0.25, 1.75]              # the whole uncertainty set |delta_K| <= 1 of (30)

@@ -2,7 +2,7 @@
 
 | id | single env | vector env |
 |---|---|---|
-| ``dob_env/BacklashPendulumResidual-v0`` | residual torque on top of the DOB loop | numpy/numba-batched |
+| ``dob_env/BacklashPendulumResidual-v1`` | residual torque on top of the DOB loop | numpy/numba-batched |
 | ``dob_env/ObserverGainTuning-v0`` | choose the observer gain L (contextual bandit) | batched |
 """
 
@@ -12,7 +12,7 @@ import gymnasium as gym
 
 __all__ = ["GAIN_ID", "RESIDUAL_ID", "register_envs"]
 
-RESIDUAL_ID = "dob_env/BacklashPendulumResidual-v0"
+RESIDUAL_ID = "dob_env/BacklashPendulumResidual-v1"
 GAIN_ID = "dob_env/ObserverGainTuning-v0"
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from gymnasium import spaces
 
 __all__ = [
+    "ACCEL_SCALE",
     "ANGLE_SCALE",
     "BACKLASH_WIDTH_SCALE",
     "ERROR_SCALE",
@@ -34,6 +35,9 @@ ERROR_SCALE = 0.1
 ANGLE_SCALE = 1.0
 #: Angular rates [rad/s] (reference rates reach A·2πf ≈ 6.6 rad/s in training).
 RATE_SCALE = 5.0
+#: Angular accelerations [rad/s²] (reference accelerations A·ω² reach 41 in training, 93
+#: in the test distribution).
+ACCEL_SCALE = 50.0
 #: ŵ [N m per unit K̄N] and T_dist [N m]: median RMS of ŵ is about 2.5 in training.
 TORQUE_SCALE = 5.0
 #: Backlash dead-band width Δ1 − Δ2 [same unit as v].
@@ -48,10 +52,12 @@ OBSERVATION_NAMES = (
     "tracking_error",  # (y_ref - y_meas) / ERROR_SCALE
     "reference",  # y_ref / ANGLE_SCALE
     "reference_rate",  # dy_ref/dt / RATE_SCALE
+    "reference_accel",  # d2y_ref/dt2 / ACCEL_SCALE
     "w_hat",  # DOB estimate / TORQUE_SCALE
     "angle",  # y_meas / ANGLE_SCALE
     "angle_rate_estimate",  # observer or filtered-difference rate / RATE_SCALE
     "last_action",  # a in [-1, 1]
+    "residual",  # total residual torque at the last sample (feedforward + correction) / TORQUE_SCALE
 )
 #: Simulator truth appended with ``privileged=True``, in order.
 PRIVILEGED_NAMES = (
@@ -68,10 +74,12 @@ SCALES = {
     "tracking_error": ERROR_SCALE,
     "reference": ANGLE_SCALE,
     "reference_rate": RATE_SCALE,
+    "reference_accel": ACCEL_SCALE,
     "w_hat": TORQUE_SCALE,
     "angle": ANGLE_SCALE,
     "angle_rate_estimate": RATE_SCALE,
     "last_action": 1.0,
+    "residual": TORQUE_SCALE,
     "true_angle": ANGLE_SCALE,
     "true_rate": RATE_SCALE,
     "true_tracking_error": ERROR_SCALE,

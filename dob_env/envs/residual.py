@@ -1,4 +1,4 @@
-"""``dob_env/BacklashPendulumResidual-v0``: a residual torque on top of the DOB-augmented loop.
+"""``dob_env/BacklashPendulumResidual-v1``: a residual torque on top of the DOB-augmented loop.
 
 The env runs the one closed-loop simulator of :mod:`dob_env.simulation` (plant (25),
 backlash, feedback linearization (32), lead compensator (33) and the DOB observer (18)) and
@@ -25,23 +25,20 @@ from dob_env import kernel as _k
 from dob_env.config import from_dict, to_dict
 from dob_env.designs import CONTROLLER_NAMES, DESIGN_DIR, load_design, resolve_controller
 from dob_env.envs.observation import (
-    ANGLE_SCALE,
-    BACKLASH_WIDTH_SCALE,
-    ERROR_SCALE,
-    FREQ_SCALE,
-    OBS_BOUND,
-    RATE_SCALE,
-    TORQUE_SCALE,
     observation_names,
     observation_space,
 )
+from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms, episode_constants
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive
+from dob_env.feedforward import ReferenceFeedforward
 from dob_env.randomization import ScenarioDistribution, load_distribution
 from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
 from dob_env.simulation import ClosedLoop
 
 __all__ = [
+    "BASES",
     "DEFAULT_CONTROLLER",
+    "DEFAULT_RESIDUAL_LIMIT",
     "INFO_KEYS",
     "RATE_ESTIMATES",
     "BacklashPendulumResidualEnv",
@@ -52,35 +49,16 @@ __all__ = [
 
 #: Default observer gain: our NLP design with the implementability bound on |λ|.
 DEFAULT_CONTROLLER = "nlp_robust"
+#: Base controllers under the agent: the DOB loop alone, or with the 2-DOF feedforward.
+BASES = ("dob", "two-dof")
+#: Default bound on the total residual torque [N m]: the 2-DOF feedforward stays below it
+#: on 99.8 % of the test distribution's samples (``benchmarks/bench_residual_limit.py``).
+DEFAULT_RESIDUAL_LIMIT = 5.0
 #: Choices of ``rate_estimate``.
 RATE_ESTIMATES = ("auto", "observer", "difference")
-#: Keys of ``info`` (reset and step), in order.
-INFO_KEYS = (
-    "t",
-    "e",
-    "e_meas",
-    "theta",
-    "w_hat",
-    "t_dist",
-    "u",
-    "v",
-    "backlash_output",
-    "residual",
-    "reward_tracking",
-    "reward_action",
-    "reward_action_rate",
-    "reward_divergence",
-    "diverged",
-    "clipped",
-    "clipped_total",
-)
 _RESET_OPTION = "scenario"
-
-# kernel layout (see dob_env.kernel)
-_G_T, _G_YREF, _G_TH, _G_OM, _G_Y = _k.G_T, _k.G_YREF, _k.G_TH, _k.G_OM, _k.G_Y
-_G_E, _G_ET, _G_U, _G_W, _G_V = _k.G_E, _k.G_ET, _k.G_U, _k.G_W, _k.G_V
-_G_TIN, _G_TD, _G_YD, _G_R = _k.G_TIN, _k.G_TD, _k.G_YD, _k.G_R
-_S_DIV, _S_N, _S_SE2 = _k.S_DIV, _k.S_N, _k.S_SE2
+#: Reset option giving the episode's observer gain (what a gain agent chose).
+_GAIN_OPTION = "controller"
 
 
 # --------------------------------------------------------------------------- configuration
@@ -225,10 +203,12 @@ class ResidualSettings:
 
     source: Scenario | ScenarioDistribution
     controller: Any = DEFAULT_CONTROLLER
+    base: str = "dob"
     control_dt: float = 0.01
     physics_dt: float = 1e-3
     n_substeps: int = 10
-    residual_limit: float = 1.0
+    residual_limit: float = DEFAULT_RESIDUAL_LIMIT
+    action_scale: float = DEFAULT_RESIDUAL_LIMIT
     e_scale: float = 0.1
     action_cost: float = 0.01
     action_rate_cost: float = 0.05
@@ -246,9 +226,11 @@ class ResidualSettings:
         scenario="train",
         *,
         controller=DEFAULT_CONTROLLER,
+        base: str = "dob",
         control_dt: float = 0.01,
         physics_dt: float | None = None,
-        residual_limit: float = 1.0,
+        residual_limit: float = DEFAULT_RESIDUAL_LIMIT,
+        action_scale: float | None = None,
         e_scale: float = 0.1,
         action_cost: float = 0.01,
         action_rate_cost: float = 0.05,
@@ -262,9 +244,11 @@ class ResidualSettings:
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
         source = load_scenario_source(scenario)
-        base = _base_scenario(source)
+        base_scenario = _base_scenario(source)
         control_dt = check_positive("control_dt", control_dt)
-        physics_dt = base.dt if physics_dt is None else check_positive("physics_dt", physics_dt)
+        physics_dt = (
+            base_scenario.dt if physics_dt is None else check_positive("physics_dt", physics_dt)
+        )
         ratio = control_dt / physics_dt
         n_sub = round(ratio)
         if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(1.0, ratio):
@@ -272,6 +256,12 @@ class ResidualSettings:
                 "control_dt",
                 f"must be a whole multiple of the physics step {physics_dt} s, got {control_dt}",
             )
+        if base not in BASES:
+            raise ConfigError("base", f"must be one of {list(BASES)}, got {base!r}")
+        residual_limit = check_positive("residual_limit", residual_limit)
+        if action_scale is None:
+            action_scale = residual_limit
+        action_scale = check_positive("action_scale", action_scale)
         if rate_estimate not in RATE_ESTIMATES:
             raise ConfigError(
                 "rate_estimate", f"must be one of {list(RATE_ESTIMATES)}, got {rate_estimate!r}"
@@ -287,10 +277,12 @@ class ResidualSettings:
         out = cls(
             source=source,
             controller=controller,
+            base=base,
             control_dt=control_dt,
             physics_dt=physics_dt,
             n_substeps=n_sub,
-            residual_limit=check_positive("residual_limit", residual_limit),
+            residual_limit=residual_limit,
+            action_scale=action_scale,
             e_scale=check_positive("e_scale", e_scale),
             action_cost=check_positive("action_cost", action_cost, allow_zero=True),
             action_rate_cost=check_positive("action_rate_cost", action_rate_cost, allow_zero=True),
@@ -306,6 +298,16 @@ class ResidualSettings:
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
+
+    def feedforward(self, scenario: Scenario) -> ReferenceFeedforward | None:
+        """The base controller's reference feedforward for ``scenario`` (``None`` for ``dob``).
+
+        ``two-dof`` uses the nominal model of the scenario's plant and the nominal dead
+        band (:meth:`dob_env.feedforward.ReferenceFeedforward.nominal`).
+        """
+        if self.base == "dob":
+            return None
+        return ReferenceFeedforward.nominal(scenario.plant)
 
     @property
     def rate_filter_alpha(self) -> float:
@@ -327,11 +329,23 @@ class ResidualSettings:
         for key, value in options.items():
             if key == _RESET_OPTION:
                 source = load_scenario_source(value)
+            elif key == _GAIN_OPTION:
+                continue  # see gain_option
             elif key == "dt" or (isinstance(key, str) and key.startswith("dt.")):
                 raise ConfigError("dt", "the physics step is fixed per env; pass physics_dt=...")
             else:
                 overrides[key] = value
         return source, overrides
+
+    @staticmethod
+    def gain_option(options):
+        """The ``"controller"`` of ``reset(options=...)`` (a gain, a name or ``None``), if any.
+
+        Returns ``(given, value)``: ``given`` is False when the option is absent.
+        """
+        if isinstance(options, Mapping) and _GAIN_OPTION in options:
+            return True, options[_GAIN_OPTION]
+        return False, None
 
     def episode_scenario(self, rng, source=None, overrides=None) -> Scenario:
         """Draw (with ``rng``) or take the episode's scenario and apply the env settings.
@@ -351,30 +365,6 @@ class ResidualSettings:
         if overrides:
             s = _apply_overrides(s, overrides)
         return s
-
-
-def episode_constants(s: Scenario) -> tuple[float, ...]:
-    """Per-episode constants of the observation (same floats in single and vector env).
-
-    ``(A ω, ω, φ)`` of the reference rate :math:`A\\omega\\cos(\\omega t + \\varphi)` and the
-    privileged scenario features ``(δ_K, backlash width, f_d)``, scaled.
-    """
-    ref = s.reference
-    p = s.plant
-    dk = (p.K_N - p.K_N_nominal) / p.r_K if p.r_K > 0 else 0.0
-    width = (s.backlash.delta1 - s.backlash.delta2) if s.backlash.enabled else 0.0
-    return (
-        ref.amplitude * ref.omega,
-        ref.omega,
-        ref.phase,
-        dk,
-        width / BACKLASH_WIDTH_SCALE,
-        s.disturbance.freq_hz / FREQ_SCALE,
-    )
-
-
-def _clip(v: float) -> float:
-    return min(max(v, -OBS_BOUND), OBS_BOUND)
 
 
 def _action_value(action) -> float:
@@ -412,11 +402,18 @@ class BacklashPendulumResidualEnv(gym.Env):
     (default: our NLP design with the sensor-robust bound :math:`|\\lambda| \\le 2\\pi\\cdot 20`
     rad/s, ``nlp_robust``; the 40 Hz ``nlp_implementable`` design diverges in some draws of
     the sensor-realistic training and test distributions, see
-    ``configs/synthesis/paper_robust.yaml``). The
-    agent adds a residual torque :math:`r` to that controller's output:
+    ``configs/synthesis/paper_robust.yaml``). The agent adds a correction torque
+    :math:`r_a` to that controller's output, on top of the base controller ``base``:
 
-    :math:`v = -mgl\\sin(y)/\\bar K_N + u - \\hat w + r`, and the observer is driven by
-    :math:`u - \\hat w + r` (not :math:`u - \\hat w`).
+    :math:`v = -mgl\\sin(y)/\\bar K_N + u - \\hat w + r`, with the total residual
+    :math:`r = \\mathrm{clip}(r_{ff} + r_a, \\pm` ``residual_limit``:math:`)`, and the
+    observer is driven by :math:`u - \\hat w + r` (not :math:`u - \\hat w`).
+
+    - ``base="dob"`` (default): :math:`r_{ff} = 0`, the paper's DOB loop alone.
+    - ``base="two-dof"``: :math:`r_{ff}` is the nominal inverse-model reference feedforward
+      with a backlash inverse (:class:`dob_env.feedforward.ReferenceFeedforward`, derived
+      there), evaluated by the loop at every physics sample: the strongest classical
+      design, and an agent on top of it learns a correction to it.
 
     **Why the residual enters the observer.** The DOB estimates every input-side torque the
     nominal model does not explain. If it saw only :math:`u - \\hat w`, the agent's
@@ -429,38 +426,43 @@ class BacklashPendulumResidualEnv(gym.Env):
     :mod:`dob_env.simulation`; one env step holds the action for
     ``control_dt / physics_dt`` samples (default 10 ms / 1 ms = 10). With
     :math:`a \\equiv 0` an episode equals ``dob simulate`` / :func:`dob_env.simulation.simulate`
-    of the same scenario and sensor-noise seed, sample for sample.
+    of the same scenario, sensor-noise seed, feedforward and bound, sample for sample.
 
     ## Action Space
 
-    ``Box(-1, 1, shape=(1,), float32)``, scaled by ``residual_limit`` [N m]:
-    :math:`r = a \\cdot` ``residual_limit``. Out-of-range actions are clipped and counted
-    (``info["clipped"]``, ``info["clipped_total"]``). NaN/inf raise
+    ``Box(-1, 1, shape=(1,), float32)``, scaled by ``action_scale`` [N m] (default:
+    ``residual_limit``): :math:`r_a = a \\cdot` ``action_scale``. Out-of-range actions are
+    clipped and counted (``info["clipped"]``, ``info["clipped_total"]``); samples whose
+    total residual reaches ``residual_limit`` are counted too (``info["at_bound"]``, the
+    fraction of this step's samples, and ``info["at_bound_total"]``). NaN/inf raise
     :class:`~dob_env.errors.NonFiniteError`; a wrong shape or a non-float dtype raises
     :class:`~dob_env.errors.ConfigError` (both are ``ValueError``).
 
-    | Num | Action            | Min | Max |
-    |-----|-------------------|-----|-----|
-    | 0   | residual / limit  | -1  | 1   |
+    | Num | Action                      | Min | Max |
+    |-----|-----------------------------|-----|-----|
+    | 0   | correction / action_scale   | -1  | 1   |
 
     ## Observation Space
 
-    ``Box(-10, 10, shape=(7,), float32)`` (14 with ``privileged=True``). Each entry is a
+    ``Box(-10, 10, shape=(9,), float32)`` (16 with ``privileged=True``). Each entry is a
     quantity divided by a fixed scale (:mod:`dob_env.envs.observation`) and clipped to
     ±10. All of them come from the last physics sample the controller processed (the
     loop is one sample behind the agent's decision: the realistic computation delay).
     The measurements are those of the scenario's sensor: quantized (4096-count encoder in
-    the training and test distributions), noisy and delayed.
+    the training and test distributions), noisy and delayed. The reference and its
+    derivatives are known exactly, as to any real controller.
 
     | Num | Observation                                   | Scale      | Min | Max |
     |-----|-----------------------------------------------|------------|-----|-----|
     | 0   | measured tracking error y_ref − y_meas        | 0.1 rad    | -10 | 10  |
     | 1   | reference y_ref                               | 1 rad      | -10 | 10  |
-    | 2   | reference rate A ω cos(ω t + φ)               | 5 rad/s    | -10 | 10  |
-    | 3   | DOB estimate ŵ                                | 5 (N m/K̄N) | -10 | 10  |
-    | 4   | measured angle y_meas                         | 1 rad      | -10 | 10  |
-    | 5   | angular-rate estimate ẏ̂ (see below)          | 5 rad/s    | -10 | 10  |
-    | 6   | last action a                                 | 1          | -1  | 1   |
+    | 2   | reference rate ẏ_ref = A ω cos(ω t + φ)       | 5 rad/s    | -10 | 10  |
+    | 3   | reference acceleration ÿ_ref = −ω² y_ref      | 50 rad/s²  | -10 | 10  |
+    | 4   | DOB estimate ŵ                                | 5 (N m/K̄N) | -10 | 10  |
+    | 5   | measured angle y_meas                         | 1 rad      | -10 | 10  |
+    | 6   | angular-rate estimate ẏ̂ (see below)          | 5 rad/s    | -10 | 10  |
+    | 7   | last action a                                 | 1          | -1  | 1   |
+    | 8   | total residual r at the last sample           | 5 N m      | -10 | 10  |
 
     The rate estimate is never the true rate. ``rate_estimate="observer"`` reads the
     observer state, :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss``
@@ -473,30 +475,34 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     | Num | Observation                                  | Scale     |
     |-----|----------------------------------------------|-----------|
-    | 7   | true angle θ                                 | 1 rad     |
-    | 8   | true rate θ̇                                  | 5 rad/s   |
-    | 9   | true tracking error y_ref − θ                | 0.1 rad   |
-    | 10  | disturbance torque T_dist                    | 5 N m     |
-    | 11  | slope error δ_K = (K_N − K̄N)/r_K             | 1         |
-    | 12  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
-    | 13  | disturbance frequency f_d                    | 10 Hz     |
+    | 9   | true angle θ                                 | 1 rad     |
+    | 10  | true rate θ̇                                  | 5 rad/s   |
+    | 11  | true tracking error y_ref − θ                | 0.1 rad   |
+    | 12  | disturbance torque T_dist                    | 5 N m     |
+    | 13  | slope error δ_K = (K_N − K̄N)/r_K             | 1         |
+    | 14  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
+    | 15  | disturbance frequency f_d                    | 10 Hz     |
 
     ## Rewards
 
-    :math:`R = -\\overline{e^2}/e_{scale}^2 - c\\,a^2 - c_\\Delta (a - a_{prev})^2
+    :math:`R = -\\overline{e^2}/e_{scale}^2 - c\\,r_a^2 - c_\\Delta (r_a - r_{a,prev})^2
     - P\\,[\\text{diverged}]`, where :math:`\\overline{e^2}` is the mean over the step's
     physics samples of the true tracking error :math:`(y_{ref} - \\theta)^2` (the same
-    samples as the simulator's RMS), ``e_scale`` = 0.1 rad, ``action_cost`` c = 0.01,
-    ``action_rate_cost`` :math:`c_\\Delta` = 0.05 (discourages chattering) and
-    ``divergence_penalty`` P = 1000 (so that ending an episode early never pays). The
-    maximum is 0; each term is in ``info``.
+    samples as the simulator's RMS), :math:`r_a` the correction in N m, ``e_scale`` = 0.1
+    rad, ``action_cost`` c = 0.01 and ``action_rate_cost`` :math:`c_\\Delta` = 0.05 per
+    (N m)² (discourages chattering; in physical units, so that a larger ``action_scale``
+    does not make chattering cheaper) and ``divergence_penalty`` P = 1000 (so that ending
+    an episode early never pays). The maximum is 0; each term is in ``info``.
 
     ## Starting State
 
-    The scenario's zero initial state (θ = θ̇ = 0, controller and observer at rest). With
-    a distribution (default ``"train"``) each reset draws a new scenario from
-    ``self.np_random``; the sensor noise is drawn from ``self.np_random`` too, in blocks
-    of ``noise_block`` steps (standard normals, scaled by the scenario's ``noise_std``).
+    The scenario's initial state (``start``): at rest in the paper's ``case1`` and
+    ``case2`` (θ = θ̇ = 0, controller and observer at zero); on the reference in the
+    ``train`` and ``test`` distributions (θ(0) = y_ref(0), θ̇(0) = ẏ_ref(0), the observer's
+    plant states consistent, its disturbance states at zero). With a distribution
+    (default ``"train"``) each reset draws a new scenario from ``self.np_random``; the
+    sensor noise is drawn from ``self.np_random`` too, in blocks of ``noise_block``
+    steps (standard normals, scaled by the scenario's ``noise_std``).
 
     ## Episode End
 
@@ -510,10 +516,12 @@ class BacklashPendulumResidualEnv(gym.Env):
     ``t`` (time of the sample observed), ``e`` (true tracking error), ``e_meas``,
     ``theta``, ``w_hat``, ``t_dist``, ``u`` (lead compensator), ``v`` (total control (32)
     with the residual), ``backlash_output`` (actuator torque :math:`T_{in}`), ``residual``
-    [N m], ``reward_tracking``, ``reward_action``, ``reward_action_rate``,
-    ``reward_divergence``, ``diverged``, ``clipped`` (this step) and ``clipped_total``
-    (this episode). All Python ``float``/``bool``/``int``. :attr:`scenario` is the
-    episode's scenario.
+    (total residual r at the last sample) and ``correction`` (:math:`r_a`) [N m],
+    ``reward_tracking``, ``reward_action``, ``reward_action_rate``,
+    ``reward_divergence``, ``diverged``, ``clipped`` (this step), ``clipped_total`` (this
+    episode), ``at_bound`` (fraction of this step's samples at ``residual_limit``) and
+    ``at_bound_total`` (samples this episode). All Python ``float``/``bool``/``int``.
+    :attr:`scenario` is the episode's scenario.
 
     ## Arguments
 
@@ -523,28 +531,37 @@ class BacklashPendulumResidualEnv(gym.Env):
     - ``controller``: observer gain: ``"nlp_robust"`` (default), ``"nlp_implementable"``,
       ``"paper"``, ``"nlp"``, ``"l0"``, ``"none"`` (no DOB), a design file, or an array
       (``tf2ss``).
+    - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
-    - ``residual_limit`` (1.0 N m), ``e_scale``, ``action_cost``, ``action_rate_cost``,
-      ``divergence_penalty``, ``theta_limit``.
+    - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the
+      test distribution's samples), ``action_scale`` (default ``residual_limit``),
+      ``e_scale``, ``action_cost``, ``action_rate_cost``, ``divergence_penalty``,
+      ``theta_limit``.
     - ``privileged`` (False), ``rate_estimate`` ("auto"), ``rate_filter_hz`` (20).
     - ``noise_block`` (50 steps), ``max_delay_steps`` (what the scenario needs).
     - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame).
 
     ``reset(options=...)`` overrides scenario keys for that episode, dotted or nested,
-    validated (an unknown key raises :class:`~dob_env.errors.ConfigError` naming it), or
-    takes another ``"scenario"``:
+    validated (an unknown key raises :class:`~dob_env.errors.ConfigError` naming it),
+    takes another ``"scenario"``, or another ``"controller"`` (observer gain: a name or
+    an array, for that episode; what a gain agent chose):
 
     ```python
     >>> import gymnasium as gym, dob_env
-    >>> env = gym.make("dob_env/BacklashPendulumResidual-v0", scenario="train")
+    >>> env = gym.make("dob_env/BacklashPendulumResidual-v1", scenario="train")
     >>> obs, info = env.reset(seed=0, options={"plant.K_N": 1.2})
     >>> obs.shape, obs.dtype
-    ((7,), dtype('float32'))
+    ((9,), dtype('float32'))
 
     ```
 
     ## Version History
 
+    * v1: the reference acceleration and the total residual are observed; ``base``
+      (``"two-dof"``: the reference feedforward under the agent); the action is scaled by
+      ``action_scale`` and the total residual bounded by ``residual_limit`` (default 5 N m,
+      was 1); action costs in N m; the train and test distributions start on the
+      reference. v0 was never released and is not registered.
     * v0: initial version.
     """
 
@@ -566,34 +583,17 @@ class BacklashPendulumResidualEnv(gym.Env):
             self.metadata = {**type(self).metadata, "render_fps": fps}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(st.privileged)
+        self._task = ResidualTask(st, 1)
         self._renderer = None
         self._loop: ClosedLoop | None = None
         self._state = None
         self._scenario: Scenario | None = None
         self._gain = None
-        self._r = np.zeros(1)
         self._n_sub = st.n_substeps
-        self._limit = st.residual_limit
-        self._e2 = st.e_scale * st.e_scale
-        self._c = st.action_cost
-        self._cd = st.action_rate_cost
-        self._pen = st.divergence_penalty
-        self._alpha = st.rate_filter_alpha
-        self._beta = 1.0 - self._alpha
-        self._cdt = st.control_dt
-        self._privileged = st.privileged
         self._block = st.noise_block
         self._noise = np.zeros((self._block, 1, self._n_sub))
         self._noise_pos = self._block
         self._noisy = False
-        self._observer_rate = True
-        self._consts = (0.0,) * 6
-        self._a_prev = 0.0
-        self._clipped_total = 0
-        self._n_acc = 0.0
-        self._se2_acc = 0.0
-        self._y_prev = 0.0
-        self._rate_f = 0.0
 
     # ---- public state
     @property
@@ -605,6 +605,11 @@ class BacklashPendulumResidualEnv(gym.Env):
     def gain(self) -> np.ndarray | None:
         """The episode's observer gain L (``tf2ss``), or ``None`` without a DOB."""
         return None if self._gain is None else self._gain.copy()
+
+    @property
+    def feedforward(self) -> ReferenceFeedforward | None:
+        """The episode's reference feedforward (``base="two-dof"``), else ``None``."""
+        return None if self._loop is None else self._loop.feedforwards[0]
 
     @property
     def n_substeps(self) -> int:
@@ -627,62 +632,48 @@ class BacklashPendulumResidualEnv(gym.Env):
         super().reset(seed=seed)
         st = self.settings
         source, overrides = st.split_options(options)
+        given, gain_spec = st.gain_option(options)
         s = st.episode_scenario(self.np_random, source, overrides)
-        L = self._gains(s)
+        L = _GainResolver(gain_spec)(s) if given else self._gains(s)
+        ff = st.feedforward(s)
         if self._loop is None:
-            self._new_loop(s, L)
+            self._new_loop(s, L, ff)
         else:
             try:
-                self._loop.set_env(0, s, L)
+                self._loop.set_envs([0], [s], [L], feedforward=[ff])
             except ConfigError:  # needs a larger controller, observer or delay buffer
-                self._new_loop(s, L)
+                self._new_loop(s, L, ff)
             else:
                 self._loop.reset(self._state)
         self._scenario, self._gain = s, L
         self._noisy = s.sensor.noise_std > 0.0
         self._noise_pos = self._block
-        self._observer_rate = st.rate_estimate == "observer" or (
-            st.rate_estimate == "auto" and L is not None
-        )
-        self._consts = episode_constants(s)
-        self._a_prev = 0.0
-        self._clipped_total = 0
-        self._n_acc = 0.0
-        self._se2_acc = 0.0
-        sg = self._state.sig[0].tolist()
-        self._y_prev = sg[_G_Y]
-        self._rate_f = 0.0
-        obs = self._observe(sg, 0.0, sg[_G_YD] if self._observer_rate else 0.0)
-        info = self._info(sg, 0.0, 0.0, 0.0, 0.0, False, False)
+        self._task.start([0], [s], [L], self._state)
+        obs = self._task.observe(self._state)[0]
+        info = self._task.info_scalars(self._state, StepTerms.zeros(1))
         if self.render_mode == "human":
             self.render()
         return obs, info
 
-    def _new_loop(self, s: Scenario, L) -> None:
-        self._loop = ClosedLoop.from_scenario(s, L, max_delay=self.settings.max_delay_steps)
+    def _new_loop(self, s: Scenario, L, ff) -> None:
+        st = self.settings
+        self._loop = ClosedLoop.from_scenario(
+            s, L, max_delay=st.max_delay_steps, feedforward=ff, residual_limit=st.residual_limit
+        )
         self._state = self._loop.reset()
 
     def step(self, action):
         """Apply the residual ``action`` for one control period."""
-        if (
+        if not (
             type(action) is np.ndarray
             and action.shape == (1,)
             and action.dtype.kind == "f"
-            and math.isfinite(a := float(action[0]))
+            and math.isfinite(action[0])
         ):
-            pass
-        else:
-            a = _action_value(action)
+            action = np.array([_action_value(action)])
         if self._state is None:
             raise ConfigError("reset", "call reset() before step()")
-        clipped = False
-        if a > 1.0:
-            a, clipped = 1.0, True
-        elif a < -1.0:
-            a, clipped = -1.0, True
-        if clipped:
-            self._clipped_total += 1
-        self._r[0] = a * self._limit
+        a, torque, clipped = self._task.correction(action.astype(np.float64))
         if self._noisy:
             if self._noise_pos == self._block:
                 self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))
@@ -692,83 +683,13 @@ class BacklashPendulumResidualEnv(gym.Env):
         else:
             nz = None
         state = self._state
-        self._loop.step(state, self._n_sub, residual=self._r, noise=nz, validate=False)
-        x = state.x[0].tolist()
-        sg = state.sig[0].tolist()
-        # reward: mean e_true^2 over the samples of this step (the kernel's accumulators)
-        n1, se1 = x[_S_N], x[_S_SE2]
-        mse = (se1 - self._se2_acc) / max(n1 - self._n_acc, 1.0)
-        self._n_acc, self._se2_acc = n1, se1
-        diverged = x[_S_DIV] != 0.0
-        r_track = -(mse / self._e2)
-        r_act = -(self._c * (a * a))
-        d = a - self._a_prev
-        r_rate = -(self._cd * (d * d))
-        r_div = -self._pen if diverged else 0.0
-        reward = r_track + r_act + r_rate + r_div
-        self._a_prev = a
-        if self._observer_rate:
-            rate = sg[_G_YD]
-        else:
-            y = sg[_G_Y]
-            self._rate_f = self._alpha * self._rate_f + self._beta * (
-                (y - self._y_prev) / self._cdt
-            )
-            self._y_prev = y
-            rate = self._rate_f
-        obs = self._observe(sg, a, rate)
-        info = self._info(sg, r_track, r_act, r_rate, r_div, diverged, clipped)
+        self._loop.step(state, self._n_sub, residual=torque, noise=nz, validate=False)
+        terms = self._task.account(state, a, clipped)
+        obs = self._task.observe(state)[0]
+        info = self._task.info_scalars(state, terms)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, diverged, False, info
-
-    def _observe(self, sg: list, a: float, rate: float) -> np.ndarray:
-        # Scalar twin of BacklashPendulumResidualVectorEnv._observe: the same operations in
-        # the same order, so that both give identical floats.
-        aw, w, ph, dk, width, fd = self._consts
-        vals = [
-            sg[_G_E] / ERROR_SCALE,
-            sg[_G_YREF] / ANGLE_SCALE,
-            aw * math.cos(w * sg[_G_T] + ph) / RATE_SCALE,
-            sg[_G_W] / TORQUE_SCALE,
-            sg[_G_Y] / ANGLE_SCALE,
-            rate / RATE_SCALE,
-            a,
-        ]
-        if self._privileged:
-            vals += [
-                sg[_G_TH] / ANGLE_SCALE,
-                sg[_G_OM] / RATE_SCALE,
-                sg[_G_ET] / ERROR_SCALE,
-                sg[_G_TD] / TORQUE_SCALE,
-                dk,
-                width,
-                fd,
-            ]
-        if min(vals) < -OBS_BOUND or max(vals) > OBS_BOUND:
-            vals = [_clip(v) for v in vals]
-        return np.array(vals, dtype=np.float32)
-
-    def _info(self, sg, r_track, r_act, r_rate, r_div, diverged, clipped) -> dict:
-        return {
-            "t": sg[_G_T],
-            "e": sg[_G_ET],
-            "e_meas": sg[_G_E],
-            "theta": sg[_G_TH],
-            "w_hat": sg[_G_W],
-            "t_dist": sg[_G_TD],
-            "u": sg[_G_U],
-            "v": sg[_G_V],
-            "backlash_output": sg[_G_TIN],
-            "residual": sg[_G_R],
-            "reward_tracking": r_track,
-            "reward_action": r_act,
-            "reward_action_rate": r_rate,
-            "reward_divergence": r_div,
-            "diverged": diverged,
-            "clipped": clipped,
-            "clipped_total": self._clipped_total,
-        }
+        return obs, float(terms.reward[0]), bool(terms.diverged[0]), False, info
 
     def render(self):
         """Draw the pendulum, the reference angle and the torques (see ``render_mode``)."""
@@ -791,13 +712,13 @@ class BacklashPendulumResidualEnv(gym.Env):
 
         sg = self._state.sig[i]
         return RenderFrameData(
-            theta=float(sg[_G_TH]),
-            y_ref=float(sg[_G_YREF]),
-            t_dist=float(sg[_G_TD]),
-            w_hat=float(sg[_G_W]),
-            residual=float(sg[_G_R]),
-            residual_limit=self._limit,
-            diverged=bool(self._state.x[i, _S_DIV] != 0.0),
+            theta=float(sg[_k.G_TH]),
+            y_ref=float(sg[_k.G_YREF]),
+            t_dist=float(sg[_k.G_TD]),
+            w_hat=float(sg[_k.G_W]),
+            residual=float(sg[_k.G_R]),
+            residual_limit=self.settings.residual_limit,
+            diverged=bool(self._state.x[i, _k.S_DIV] != 0.0),
         )
 
     def close(self) -> None:

@@ -1,4 +1,4 @@
-"""Native Gymnasium ``VectorEnv`` of ``dob_env/BacklashPendulumResidual-v0``.
+"""Native Gymnasium ``VectorEnv`` of ``dob_env/BacklashPendulumResidual-v1``.
 
 All sub-envs live in one :class:`~dob_env.simulation.ClosedLoop` (state arrays of shape
 ``(num_envs, ...)``) and advance in one call of the numba kernel per step. Each sub-env has
@@ -7,7 +7,7 @@ envs (``seed + i``), and draws its scenario and sensor noise in the same order a
 single env, so sub-env ``i`` gives exactly the numbers of a single env reset with seed
 ``seed + i``, across autoresets too.
 
-Made with ``gym.make_vec("dob_env/BacklashPendulumResidual-v0", num_envs=N,
+Made with ``gym.make_vec("dob_env/BacklashPendulumResidual-v1", num_envs=N,
 vectorization_mode="vector_entry_point", ...)``.
 """
 
@@ -22,51 +22,13 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dob_env import kernel as _k
-from dob_env.envs.observation import (
-    ANGLE_SCALE,
-    ERROR_SCALE,
-    OBS_BOUND,
-    RATE_SCALE,
-    TORQUE_SCALE,
-    observation_names,
-    observation_space,
-)
-from dob_env.envs.residual import (
-    INFO_KEYS,
-    ResidualSettings,
-    _base_scenario,
-    _GainResolver,
-    episode_constants,
-)
+from dob_env.envs.observation import observation_names, observation_space
+from dob_env.envs.residual import ResidualSettings, _base_scenario, _GainResolver
+from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms
 from dob_env.errors import ConfigError, NonFiniteError
 from dob_env.simulation import ClosedLoop
 
 __all__ = ["BacklashPendulumResidualVectorEnv"]
-
-_G_T, _G_YREF, _G_TH, _G_OM, _G_Y = _k.G_T, _k.G_YREF, _k.G_TH, _k.G_OM, _k.G_Y
-_G_E, _G_ET, _G_U, _G_W, _G_V = _k.G_E, _k.G_ET, _k.G_U, _k.G_W, _k.G_V
-_G_TIN, _G_TD, _G_YD, _G_R = _k.G_TIN, _k.G_TD, _k.G_YD, _k.G_R
-_S_DIV, _S_N, _S_SE2 = _k.S_DIV, _k.S_N, _k.S_SE2
-
-#: info key -> signal column (the rest are reward terms and flags)
-_SIGNAL_INFO = (
-    ("t", _G_T),
-    ("e", _G_ET),
-    ("e_meas", _G_E),
-    ("theta", _G_TH),
-    ("w_hat", _G_W),
-    ("t_dist", _G_TD),
-    ("u", _G_U),
-    ("v", _G_V),
-    ("backlash_output", _G_TIN),
-    ("residual", _G_R),
-)
-_INFO_DTYPES = {
-    **{k: np.float64 for k in INFO_KEYS},
-    "diverged": np.bool_,
-    "clipped": np.bool_,
-    "clipped_total": np.int64,
-}
 
 
 def _autoreset_mode(value) -> AutoresetMode:
@@ -174,28 +136,19 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * N
         self._scenarios: list = [None] * N
         self._gain_list: list = [None] * N
+        self._ff_list: list = [None] * N
+        self._task = ResidualTask(st, N)
         self._n_sub = st.n_substeps
         self._block = st.noise_block
-        self._e2 = st.e_scale * st.e_scale
-        self._alpha = st.rate_filter_alpha
-        self._beta = 1.0 - self._alpha
         self._ar = np.arange(N)
         self._steps = np.zeros(N, np.int64)
         self._autoreset = np.zeros(N, bool)
         self._ended = np.zeros(N, bool)
-        self._a_prev = np.zeros(N)
-        self._clipped_total = np.zeros(N, np.int64)
-        self._n_acc = np.zeros(N)
-        self._se2_acc = np.zeros(N)
-        self._y_prev = np.zeros(N)
-        self._rate_f = np.zeros(N)
         self._noisy = np.zeros(N, bool)
-        self._observer_rate = np.zeros(N, bool)
         self._noise = np.zeros((N, self._block, self._n_sub))
         self._ar_block = self._ar * self._block
         self._nz = np.zeros((N, self._n_sub))
         self._noise_pos = np.full(N, self._block, np.int64)
-        self._consts = np.zeros((6, N))
 
     # ---- public state
     @property
@@ -244,17 +197,25 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             seeds = list(seed)
         else:
             raise ConfigError("seed", f"expected None, an int or {N} seeds, got {seed!r}")
-        source, overrides = self.settings.split_options(options)
+        st = self.settings
+        source, overrides = st.split_options(options)
+        given, gain_spec = st.gain_option(options)
+        gains = _GainResolver(gain_spec) if given else self._gains
         idx = self._ar if mask is None else np.flatnonzero(mask)
         for i in idx:
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
-            s = self.settings.episode_scenario(self._rngs[i], source, overrides)
+            s = st.episode_scenario(self._rngs[i], source, overrides)
             self._scenarios[i] = s
-            self._gain_list[i] = self._gains(s)
+            self._gain_list[i] = gains(s)
+            self._ff_list[i] = st.feedforward(s)
         if mask is None:
             self._loop = ClosedLoop.from_scenarios(
-                self._scenarios, self._gain_list, max_delay=self.settings.max_delay_steps
+                self._scenarios,
+                self._gain_list,
+                max_delay=st.max_delay_steps,
+                feedforward=self._ff_list,
+                residual_limit=st.residual_limit,
             )
             self._state = self._loop.reset()
         else:
@@ -267,7 +228,10 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         """Put the drawn scenarios of ``idx`` into the loop (one batch) and reset those loops."""
         try:
             self._loop.set_envs(
-                idx, [self._scenarios[i] for i in idx], [self._gain_list[i] for i in idx]
+                idx,
+                [self._scenarios[i] for i in idx],
+                [self._gain_list[i] for i in idx],
+                feedforward=[self._ff_list[i] for i in idx],
             )
         except ConfigError as exc:
             raise ConfigError(
@@ -279,21 +243,10 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
 
     def _start(self, idx) -> None:
         """Per-episode bookkeeping of the sub-envs ``idx`` after their loop reset."""
-        st = self.settings
         scen = [self._scenarios[i] for i in idx]
-        self._consts[:, idx] = np.array([episode_constants(s) for s in scen]).T
+        self._task.start(idx, scen, [self._gain_list[i] for i in idx], self._state)
         self._noisy[idx] = [s.sensor.noise_std > 0.0 for s in scen]
-        if st.rate_estimate == "auto":
-            self._observer_rate[idx] = [self._gain_list[i] is not None for i in idx]
-        else:
-            self._observer_rate[idx] = st.rate_estimate == "observer"
         self._noise_pos[idx] = self._block
-        self._a_prev[idx] = 0.0
-        self._clipped_total[idx] = 0
-        self._n_acc[idx] = 0.0
-        self._se2_acc[idx] = 0.0
-        self._y_prev[idx] = self._state.sgs[_G_Y, idx]
-        self._rate_f[idx] = 0.0
         self._steps[idx] = 0
         self._autoreset[idx] = False
         self._ended[idx] = False
@@ -327,7 +280,6 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         a = self._check_actions(actions)
         if self._state is None:
             raise ConfigError("reset", "call reset() before step()")
-        st = self.settings
         mode = self._mode
         if mode is AutoresetMode.DISABLED and self._ended.any():
             raise ConfigError(
@@ -337,10 +289,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             )
         pending = self._autoreset.copy()
         active = ~pending
-        clipped = (a > 1.0) | (a < -1.0)
-        a = np.clip(a, -1.0, 1.0)
-        self._clipped_total += clipped & active
-        r = a * st.residual_limit
+        a, r, clipped = self._task.correction(a)
         # sensor noise: each sub-env draws blocks from its own generator, as the single env
         noisy = self._noisy & active
         refill = noisy & (self._noise_pos == self._block)
@@ -355,34 +304,15 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         self._noise_pos += noisy
         state = self._state
         self._loop.step(state, self._n_sub, residual=r, noise=nz, validate=False)
-        x, sig = state.x, state.sig
-        n1 = x[:, _S_N].copy()
-        se1 = x[:, _S_SE2].copy()
-        mse = (se1 - self._se2_acc) / np.maximum(n1 - self._n_acc, 1.0)
-        self._n_acc, self._se2_acc = n1, se1
-        diverged = x[:, _S_DIV] != 0.0
-        r_track = -(mse / self._e2)
-        r_act = -(st.action_cost * (a * a))
-        d = a - self._a_prev
-        r_rate = -(st.action_rate_cost * (d * d))
-        r_div = np.where(diverged, -st.divergence_penalty, 0.0)
-        reward = r_track + r_act + r_rate + r_div
-        self._a_prev = a
-        y = sig[:, _G_Y]
-        diff = ~self._observer_rate
-        if diff.any():
-            f = self._alpha * self._rate_f + self._beta * ((y - self._y_prev) / st.control_dt)
-            self._rate_f = np.where(diff, f, self._rate_f)
-            self._y_prev = np.where(diff, y, self._y_prev)
+        terms = self._task.account(state, a, clipped, active)
+        reward = terms.reward
         self._steps += 1
-        terminated = diverged.copy()
+        terminated = terms.diverged.copy()
         if self.max_episode_steps is None:
             truncated = np.zeros(self.num_envs, bool)
         else:
             truncated = self._steps >= self.max_episode_steps
-        infos = self._step_info(
-            diverged, clipped, r_track, r_act, r_rate, r_div, np.ones(self.num_envs, bool)
-        )
+        infos = self._step_info(terms, np.ones(self.num_envs, bool))
         if mode is AutoresetMode.NEXT_STEP:
             if pending.any():
                 idx = np.flatnonzero(pending)
@@ -428,76 +358,24 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
 
     # ---- observations and infos
     def _observe(self) -> np.ndarray:
-        # Vector twin of BacklashPendulumResidualEnv._observe (same operations, same order).
-        sig = self._state.sig
-        c = self._consts
-        rate = np.where(self._observer_rate, sig[:, _G_YD], self._rate_f)
-        o = np.empty((self.num_envs, self._dim))
-        o[:, 0] = sig[:, _G_E] / ERROR_SCALE
-        o[:, 1] = sig[:, _G_YREF] / ANGLE_SCALE
-        o[:, 2] = c[0] * np.cos(c[1] * sig[:, _G_T] + c[2]) / RATE_SCALE
-        o[:, 3] = sig[:, _G_W] / TORQUE_SCALE
-        o[:, 4] = sig[:, _G_Y] / ANGLE_SCALE
-        o[:, 5] = rate / RATE_SCALE
-        o[:, 6] = self._a_prev
-        if self.settings.privileged:
-            o[:, 7] = sig[:, _G_TH] / ANGLE_SCALE
-            o[:, 8] = sig[:, _G_OM] / RATE_SCALE
-            o[:, 9] = sig[:, _G_ET] / ERROR_SCALE
-            o[:, 10] = sig[:, _G_TD] / TORQUE_SCALE
-            o[:, 11] = c[3]
-            o[:, 12] = c[4]
-            o[:, 13] = c[5]
-        np.clip(o, -OBS_BOUND, OBS_BOUND, out=o)
-        return o.astype(np.float32)
+        return self._task.observe(self._state)
 
-    def _step_info(self, diverged, clipped, r_track, r_act, r_rate, r_div, mask) -> dict:
-        sig = self._state.sig
+    def _step_info(self, terms: StepTerms, mask) -> dict:
         info = {}
-        for key, col in _SIGNAL_INFO:
-            info[key] = sig[:, col].copy()
-            info[f"_{key}"] = mask.copy()
-        for key, value in (
-            ("reward_tracking", r_track),
-            ("reward_action", r_act),
-            ("reward_action_rate", r_rate),
-            ("reward_divergence", r_div),
-            ("diverged", diverged),
-            ("clipped", clipped),
-            ("clipped_total", self._clipped_total),
-        ):
-            info[key] = np.array(value, dtype=_INFO_DTYPES[key])
+        for key, value in self._task.info_arrays(self._state, terms).items():
+            info[key] = value
             info[f"_{key}"] = mask.copy()
         return info
 
     def _overwrite_info(self, infos: dict, idx) -> None:
         """Put the reset info of the freshly reset sub-envs ``idx`` into ``infos``."""
-        sig = self._state.sig
-        for key, col in _SIGNAL_INFO:
-            infos[key][idx] = sig[idx, col]
-        for key in (
-            "reward_tracking",
-            "reward_action",
-            "reward_action_rate",
-            "reward_divergence",
-            "diverged",
-            "clipped",
-            "clipped_total",
-        ):
-            infos[key][idx] = 0
+        fresh = self._task.info_arrays(self._state, StepTerms.zeros(self.num_envs))
+        for key in INFO_KEYS:
+            infos[key][idx] = fresh[key][idx]
 
     def _reset_info(self, idx, mask) -> dict:
         N = self.num_envs
-        zeros = np.zeros(N)
-        info = self._step_info(
-            np.zeros(N, bool),
-            np.zeros(N, bool),
-            zeros,
-            zeros,
-            zeros,
-            zeros,
-            np.ones(N, bool) if mask is None else mask,
-        )
+        info = self._step_info(StepTerms.zeros(N), np.ones(N, bool) if mask is None else mask)
         if mask is not None:  # only the reset sub-envs report (SyncVectorEnv's zeros elsewhere)
             for key in INFO_KEYS:
                 info[key][~mask] = 0
@@ -526,13 +404,13 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             frames.append(
                 self._renderer.render(
                     RenderFrameData(
-                        theta=float(sig[i, _G_TH]),
-                        y_ref=float(sig[i, _G_YREF]),
-                        t_dist=float(sig[i, _G_TD]),
-                        w_hat=float(sig[i, _G_W]),
-                        residual=float(sig[i, _G_R]),
+                        theta=float(sig[i, _k.G_TH]),
+                        y_ref=float(sig[i, _k.G_YREF]),
+                        t_dist=float(sig[i, _k.G_TD]),
+                        w_hat=float(sig[i, _k.G_W]),
+                        residual=float(sig[i, _k.G_R]),
                         residual_limit=self.settings.residual_limit,
-                        diverged=bool(x[i, _S_DIV] != 0.0),
+                        diverged=bool(x[i, _k.S_DIV] != 0.0),
                     )
                 )
             )

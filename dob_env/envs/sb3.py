@@ -269,7 +269,7 @@ def make_sb3_vec_env(
     Parameters
     ----------
     env_id : str
-        E.g. ``"dob_env/BacklashPendulumResidual-v0"``.
+        E.g. ``"dob_env/BacklashPendulumResidual-v1"``.
     num_envs : int
     seed : int, optional
         Seeds the first ``reset()`` (sub-env ``i`` gets ``seed + i``).
@@ -284,7 +284,7 @@ def make_sb3_vec_env(
     Examples
     --------
     >>> from stable_baselines3 import PPO
-    >>> venv = make_sb3_vec_env("dob_env/BacklashPendulumResidual-v0", 8, seed=0)
+    >>> venv = make_sb3_vec_env("dob_env/BacklashPendulumResidual-v1", 8, seed=0)
     >>> model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64)  # doctest: +SKIP
     """
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
