@@ -1,0 +1,119 @@
+"""The one interface every controller of dob-env has: SB3's ``predict``.
+
+Two kinds of agent exist:
+
+* **residual** agents act at every control step of ``dob_env/BacklashPendulumResidual-v1``:
+  ``predict`` maps its observations to residual actions in ``[-1, 1]``. What loop they run
+  on (``base``, ``controller``, ``action_scale``) is their :attr:`Agent.env_kwargs`.
+* **gain** agents decide once per episode: ``predict`` maps the designer's context (the
+  observation of ``dob_env/ObserverGainTuning-v0``) to an action of its pole map, from
+  which :func:`gain_of` builds the observer gain L; the episode then runs with that L and
+  a zero residual.
+
+So one evaluator (:mod:`train.evaluate`) scores classical and learned agents alike, in
+single and vector form (``predict`` accepts one observation or a batch, as SB3's does).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar, Protocol
+
+import numpy as np
+
+__all__ = ["KINDS", "Agent", "PolicyPredictor", "batched"]
+
+#: The kinds of agent.
+KINDS = ("residual", "gain")
+
+
+class PolicyPredictor(Protocol):
+    """What an evaluator needs: SB3's ``predict`` (as ``stable_baselines3.common.type_aliases``)."""
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]: ...
+
+
+def batched(observation: np.ndarray, dim: int) -> tuple[np.ndarray, bool]:
+    """``(obs of shape (n, dim), was_single)``: SB3's convention for one or many observations."""
+    obs = np.asarray(observation)
+    if obs.ndim == 1:
+        if obs.shape != (dim,):
+            raise ValueError(f"observation: expected shape ({dim},), got {obs.shape}")
+        return obs[None, :], True
+    if obs.ndim != 2 or obs.shape[1] != dim:
+        raise ValueError(f"observation: expected shape (n, {dim}), got {obs.shape}")
+    return obs, False
+
+
+class Agent(ABC):
+    """A controller of the benchmark, classical or learned.
+
+    Attributes
+    ----------
+    name : str
+        Registry name (``dob``, ``two-dof``, ``cmaes``, ``residual``, ``gain``, ...).
+    kind : {"residual", "gain"}
+    description : str
+        One line for ``dob agents``.
+    """
+
+    kind: ClassVar[str] = "residual"
+
+    def __init__(self, name: str, description: str = "") -> None:
+        self.name = name
+        self.description = description
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Arguments of the residual env this agent runs on (besides ``scenario``)."""
+        return {}
+
+    @property
+    def action_dim(self) -> int:
+        """Size of one action."""
+        return 1
+
+    @property
+    def obs_dim(self) -> int | None:
+        """Size of one observation (``None``: any)."""
+        return None
+
+    @property
+    def trained_seeds(self) -> tuple[int, ...]:
+        """Training seeds behind this agent (empty for classical agents)."""
+        return ()
+
+    @abstractmethod
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = True,
+    ) -> tuple[np.ndarray, Any]:
+        """Actions for one observation ``(obs_dim,)`` or a batch ``(n, obs_dim)``.
+
+        Parameters
+        ----------
+        observation : ndarray
+        state : any, optional
+            The agent's memory (frame stack, LSTM state) returned by the last call.
+        episode_start : ndarray of bool, shape (n,), optional
+            Which envs start a new episode (their memory is cleared).
+        deterministic : bool
+            Classical agents ignore it; learned ones return their mean action.
+
+        Returns
+        -------
+        (ndarray, state)
+            Actions of shape ``(action_dim,)`` or ``(n, action_dim)``, and the new state.
+        """
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"
