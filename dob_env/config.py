@@ -15,12 +15,87 @@ import yaml
 
 from dob_env.errors import ConfigError, NonFiniteError
 
-__all__ = ["apply_overrides", "from_dict", "load_yaml", "parse_override", "to_dict"]
+__all__ = [
+    "apply_overrides",
+    "from_dict",
+    "load_yaml",
+    "parse_override",
+    "read_yaml",
+    "to_dict",
+    "yaml_error_line",
+]
 
 T = TypeVar("T")
 
 #: A decimal float literal (``1e-3``, ``-2.5E+4``, ``.5``); no ``nan``, ``inf`` or ``_``.
 _FLOAT_LITERAL = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?")
+
+
+def yaml_error_line(exc: yaml.YAMLError) -> str:
+    """One line for a PyYAML error: ``line L, column C: problem (context at line, column)``.
+
+    PyYAML's own message spans four to eight lines (with the offending line and a caret).
+    """
+    mark = getattr(exc, "problem_mark", None)
+    if isinstance(exc, yaml.MarkedYAMLError) and mark is not None:
+        text = f"line {mark.line + 1}, column {mark.column + 1}: {exc.problem}"
+        context_mark = exc.context_mark
+        if exc.context and context_mark is not None:
+            text += f" ({exc.context} at line {context_mark.line + 1}, column {context_mark.column + 1})"
+        elif exc.context:
+            text += f" ({exc.context})"
+    elif isinstance(exc, yaml.reader.ReaderError):
+        text = f"position {exc.position}: {exc.reason} (character {exc.character!r})"
+    else:
+        text = str(exc)
+    return " ".join(text.split())
+
+
+def read_yaml(path: str | Path, field: str = "config") -> dict:
+    """Read a YAML file that must hold a non-empty mapping; each failure is one line.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file; decoded as UTF-8 and read with ``yaml.safe_load`` (no code is ever
+        evaluated).
+    field : str
+        Field named by the errors.
+
+    Returns
+    -------
+    dict
+        The top-level mapping (``{}`` only when the file says so explicitly).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``field``, if the file cannot be read, is not UTF-8 text (a binary file),
+        is not valid YAML (with line, column and problem), is empty (or only comments), or
+        does not hold a mapping.
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise ConfigError(field, f"cannot read {path}: {exc.strerror or exc}") from exc
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            field,
+            f"{path} is not a UTF-8 text file (byte 0x{raw[exc.start]:02x} at offset "
+            f"{exc.start}); expected a YAML file",
+        ) from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(field, f"{path} is not valid YAML: {yaml_error_line(exc)}") from exc
+    if data is None:
+        raise ConfigError(field, f"{path} is empty; write the keys to set (or {{}} for defaults)")
+    if not isinstance(data, Mapping):
+        raise ConfigError(field, f"{path} must hold a mapping at top level")
+    return dict(data)
 
 
 def load_yaml(path: str | Path, cls: type[T], overrides: Sequence[str] = ()) -> T:
@@ -29,7 +104,7 @@ def load_yaml(path: str | Path, cls: type[T], overrides: Sequence[str] = ()) -> 
     Parameters
     ----------
     path : str or Path
-        YAML file; read with ``yaml.safe_load`` (no code is ever evaluated).
+        YAML file, read by :func:`read_yaml`.
     cls : type
         Target dataclass.
     overrides : sequence of str
@@ -38,22 +113,10 @@ def load_yaml(path: str | Path, cls: type[T], overrides: Sequence[str] = ()) -> 
     Raises
     ------
     ConfigError
-        If the file is missing or malformed, a key is unknown, or a value is invalid.
+        If the file is missing, not UTF-8, malformed or empty, a key is unknown, or a value
+        is invalid.
     """
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError("config", f"cannot read {path}: {exc.strerror}") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError("config", f"{path} is not valid YAML: {exc}") from exc
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        raise ConfigError("config", f"{path} must hold a mapping at top level")
-    data = apply_overrides(dict(data), overrides)
+    data = apply_overrides(read_yaml(path), overrides)
     return from_dict(cls, data)
 
 

@@ -48,8 +48,14 @@ def test_load_yaml_builds_nested_dataclasses_with_converted_types(tmp_path):
     assert cfg.mode == "slow" and cfg.limit == 4.0
 
 
-def test_empty_yaml_gives_the_defaults(tmp_path):
-    assert load_yaml(_write(tmp_path, ""), Outer) == Outer()
+@pytest.mark.parametrize("text", ["", "\n", "# only a comment\n"])
+def test_empty_yaml_is_rejected(tmp_path, text):
+    with pytest.raises(ConfigError, match=r"^config: .* is empty"):
+        load_yaml(_write(tmp_path, text), Outer)
+
+
+def test_an_explicit_empty_mapping_gives_the_defaults(tmp_path):
+    assert load_yaml(_write(tmp_path, "{}\n"), Outer) == Outer()
 
 
 @pytest.mark.parametrize(
@@ -161,7 +167,7 @@ def test_dataclass_validators_run_and_name_the_field(tmp_path):
     with pytest.raises(ConfigError, match=r"^plant\.m: must be > 0"):
         load_yaml(_write(tmp_path, "plant:\n  m: -0.25\n"), Outer)
     with pytest.raises(ConfigError, match=r"^plant\.l: must be > 0"):
-        load_yaml(_write(tmp_path, ""), Outer, overrides=["plant.l=0"])
+        load_yaml(_write(tmp_path, "{}\n"), Outer, overrides=["plant.l=0"])
 
 
 @pytest.mark.parametrize("text", ["- 1\n- 2\n", "3\n", "just a string\n"])
