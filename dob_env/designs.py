@@ -10,8 +10,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import yaml
 
+from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, check_finite
 from dob_env.observer import REALIZATION
+from dob_env.resources import configs_root, resolve_config
 
 if TYPE_CHECKING:
     from dob_env.observer import AugmentedSystem
@@ -27,8 +29,8 @@ __all__ = [
     "save_design",
 ]
 
-#: The repository's ``configs/`` directory.
-CONFIG_DIR = Path(__file__).resolve().parents[1] / "configs"
+#: The shipped ``configs/`` directory (see :func:`dob_env.resources.configs_root`).
+CONFIG_DIR = configs_root()
 #: Where named designs (``paper``, ``nlp``, ...) live.
 DESIGN_DIR = CONFIG_DIR / "designs"
 #: Observer poles of the paper's pole-placement gain L0 (§5); an input of the paper.
@@ -59,17 +61,8 @@ def load_design(name_or_path: str | Path) -> np.ndarray:
     The file is a YAML mapping with ``L`` (list of floats), ``realization`` (must be
     ``tf2ss``) and optional free-form ``source``, ``problem`` and ``metrics`` entries.
     """
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml") and not path.exists():
-        path = DESIGN_DIR / f"{name_or_path}.yaml"
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError("design", f"cannot read {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError("design", f"{path} is not valid YAML") from exc
-    if not isinstance(data, Mapping):
-        raise ConfigError("design", f"{path} must hold a mapping")
+    path = resolve_config("designs", name_or_path, field="design")
+    data = read_yaml(path, "design")
     for key in data:
         if key not in _ALLOWED_KEYS:
             raise ConfigError(
@@ -168,15 +161,15 @@ def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.nda
         return None
     if key == "l0":
         return aug.place(L0_POLES)
-    if (
-        key in ("nlp", "nlp_implementable", "nlp_robust")
-        and not (DESIGN_DIR / f"{key}.yaml").exists()
-    ):
-        raise ConfigError(
-            "controller",
-            f"design {key!r} not found ({DESIGN_DIR / (key + '.yaml')}); create it with "
-            f"`make designs` (e.g. `{NLP_HINT}`)",
-        )
+    if key in ("nlp", "nlp_implementable", "nlp_robust"):
+        try:
+            resolve_config("designs", key, field="controller")
+        except ConfigError as exc:
+            raise ConfigError(
+                "controller",
+                f"design {key!r} not found ({exc.message}); create it with "
+                f"`make designs` (e.g. `{NLP_HINT}`)",
+            ) from exc
     if key in CONTROLLER_NAMES:
         name = key
     elif Path(name).suffix not in (".yaml", ".yml") and not Path(name).exists():

@@ -28,13 +28,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 
-from dob_env.config import from_dict, to_dict
+from dob_env.config import from_dict, read_yaml, to_dict
 from dob_env.errors import ConfigError, check_finite
-from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from dob_env.resources import resolve_config
+from dob_env.scenarios import Scenario, load_scenario
 
-__all__ = ["ScenarioDistribution", "load_distribution"]
+__all__ = ["ScenarioDistribution", "load_distribution", "load_scenario_or_distribution"]
 
 
 def _set(data: dict, key: str, value) -> None:
@@ -169,14 +169,9 @@ def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
         On a missing file, an unknown key, a bad range, or a range that produces an invalid
         scenario.
     """
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml") and not path.is_file():
-        path = SCENARIO_DIR / f"{name_or_path}.yaml"
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError("distribution", f"cannot read {path}: {exc.strerror}") from exc
-    if not isinstance(data, Mapping) or "base" not in data:
+    path = resolve_config("scenarios", name_or_path, field="distribution")
+    data = read_yaml(path, "distribution")
+    if "base" not in data:
         raise ConfigError("distribution", f"{path} must be a mapping with a 'base' scenario")
     allowed = {
         "base",
@@ -223,3 +218,21 @@ def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
         backlash_asymmetry=pair("backlash_asymmetry"),
         name=path.stem,
     )
+
+
+def load_scenario_or_distribution(name_or_path: str | Path) -> Scenario | ScenarioDistribution:
+    """A fixed scenario or a distribution, by name (``configs/scenarios/``) or path.
+
+    A file with a ``base`` key is a distribution (:func:`load_distribution`), any other a
+    scenario (:func:`dob_env.scenarios.load_scenario`).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``scenario`` if the name is unknown or the file unreadable, not UTF-8, not
+        valid YAML or empty, or the offending key of the file.
+    """
+    path = resolve_config("scenarios", name_or_path, field="scenario")
+    if "base" in read_yaml(path, "scenario"):
+        return load_distribution(path)
+    return load_scenario(path)

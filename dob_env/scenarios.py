@@ -18,12 +18,13 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.backlash import Backlash
-from dob_env.config import load_yaml
+from dob_env.config import apply_overrides, from_dict, read_yaml
 from dob_env.controller import OuterController, paper_lead_compensator
 from dob_env.disturbance import ExoSystem, paper_exo_system
 from dob_env.errors import ConfigError, check_finite, check_positive
 from dob_env.observer import AugmentedSystem
 from dob_env.plant import PendulumParams
+from dob_env.resources import configs_root, resolve_config
 
 __all__ = [
     "MAX_DELAY_STEPS",
@@ -40,7 +41,7 @@ __all__ = [
 ]
 
 #: Where the named scenarios (``case1``, ``case2``, ...) live.
-SCENARIO_DIR = Path(__file__).resolve().parents[1] / "configs" / "scenarios"
+SCENARIO_DIR = configs_root() / "scenarios"
 #: Largest accepted measurement delay, in samples.
 MAX_DELAY_STEPS = 10_000
 
@@ -351,9 +352,17 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Sc
     Raises
     ------
     ConfigError
-        If the file is missing, a key is unknown or a value invalid (the key is named).
+        If the file is missing, unreadable, empty or a scenario distribution (a file with a
+        ``base`` key, such as ``train``), a key is unknown or a value invalid (the key is
+        named).
     """
-    path = Path(name_or_path)
-    if not path.exists() and path.suffix not in (".yaml", ".yml"):
-        path = SCENARIO_DIR / f"{name_or_path}.yaml"
-    return load_yaml(path, Scenario, overrides)
+    path = resolve_config("scenarios", name_or_path, field="scenario")
+    data = read_yaml(path)
+    if "base" in data:
+        raise ConfigError(
+            "scenario",
+            f"{str(name_or_path)!r} is a scenario distribution ({path} has a 'base' key), "
+            "not a fixed scenario; pass a fixed scenario such as case1 or case2, or the path "
+            "of a scenario file (distributions are for the envs' scenario= argument)",
+        )
+    return from_dict(Scenario, apply_overrides(data, overrides))

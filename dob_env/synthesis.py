@@ -22,6 +22,7 @@ from dob_env.freqresp import FrequencyGrid, ObserverPolynomialMap
 from dob_env.hinf import peak_gain
 from dob_env.observer import REALIZATION, AugmentedSystem
 from dob_env.plant import PendulumParams
+from dob_env.resources import resolve_config
 
 __all__ = [
     "LAZY_METHODS",
@@ -226,8 +227,12 @@ class SynthesisProblem:
 
 
 def load_problem(path, overrides: Sequence[str] = ()) -> SynthesisProblem:
-    """Load a :class:`SynthesisProblem` from YAML (``--set key=value`` overrides allowed)."""
-    return load_yaml(path, SynthesisProblem, overrides)
+    """Load a :class:`SynthesisProblem` from YAML (``--set key=value`` overrides allowed).
+
+    ``path`` is a file or the name of one in ``configs/synthesis/`` (``"paper"``,
+    ``"paper_implementable"``, ...).
+    """
+    return load_yaml(resolve_config("synthesis", path), SynthesisProblem, overrides)
 
 
 def loop_model(problem: SynthesisProblem) -> LoopModel:

@@ -17,10 +17,11 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-import yaml
 
+from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.hinf import is_stable
+from dob_env.resources import resolve_config
 
 __all__ = [
     "ALL_METHODS",
@@ -261,12 +262,10 @@ def paper_columns(problem, path: str | Path | None = None) -> dict[str, dict] | 
     """
     if not is_paper_problem(problem):
         return None
-    if path is None:
-        from dob_env.designs import CONFIG_DIR
-
-        path = CONFIG_DIR / "paper_values.yaml"
-    with open(path, encoding="utf-8") as fh:
-        values = yaml.safe_load(fh)
+    values = read_yaml(
+        resolve_config("", "paper_values" if path is None else path, field="paper_values"),
+        "paper_values",
+    )
     out = {}
     for label, key in _PAPER_COLUMNS:
         col = dict(values.get(key, {}))

@@ -7,7 +7,7 @@ import sys
 import numpy as np
 import pytest
 
-from dob_env import designs
+from dob_env import designs, resources
 from dob_env.designs import load_design, save_design
 from dob_env.scenarios import SCENARIO_DIR, load_scenario
 from dob_env.simulation import simulate
@@ -75,8 +75,9 @@ def test_plot_writes_a_png(capsys, tmp_path):
 
 
 def test_missing_nlp_design_says_how_to_create_it(capsys, tmp_path, monkeypatch):
-    monkeypatch.setattr(designs, "DESIGN_DIR", tmp_path)
-    assert main(["simulate", "--scenario", "case1", "--controller", "nlp", *SHORT]) == 2
+    (tmp_path / "designs").mkdir()
+    monkeypatch.setattr(resources, "configs_root", lambda: tmp_path)
+    assert main(["simulate", "--scenario", CASE1, "--controller", "nlp", *SHORT]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert designs.NLP_HINT in err[0]
@@ -101,12 +102,14 @@ def test_bad_input_prints_one_line_naming_the_field_and_exits_2(capsys, argv, fi
     assert captured.out == ""
 
 
-def test_console_script_runs_end_to_end():
+def test_console_script_runs_end_to_end(tmp_path):
+    # from another working directory: the scenario name resolves to the shipped file
     proc = subprocess.run(
         [sys.executable, "-m", "train.cli", "simulate", "--scenario", "case2", *SHORT, "--json"],
         capture_output=True,
         text=True,
         check=False,
+        cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr
     assert set(json.loads(proc.stdout)) >= {"rms_e", "max_abs_e", "rms_u", "rms_v", "diverged"}

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import control as ct
 import numpy as np
-import yaml
 
 from dob_env.analysis import TWO_PI, DesignMetrics, LoopModel
+from dob_env.config import read_yaml
 from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
 from dob_env.errors import ConfigError
 from dob_env.hinf import peak_gain
@@ -234,7 +234,7 @@ def build_report(
         empty or ``None``.
     """
     t0 = time.perf_counter()
-    paper = yaml.safe_load(PAPER_VALUES.read_text())
+    paper = read_yaml(PAPER_VALUES, "paper_values")
     problem = load_problem(PROBLEM)
     loop = loop_model(problem)
     aug = loop.aug

@@ -18,20 +18,18 @@ from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-import yaml
 from gymnasium import spaces
 
 from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight
 from dob_env.config import from_dict, parse_override, to_dict
 from dob_env.controller import OuterController
-from dob_env.designs import CONFIG_DIR
 from dob_env.disturbance import ExoSystem
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, check_positive
 from dob_env.observer import AugmentedSystem
 from dob_env.plant import PendulumParams
-from dob_env.randomization import ScenarioDistribution, load_distribution
-from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from dob_env.randomization import ScenarioDistribution, load_scenario_or_distribution
+from dob_env.scenarios import Scenario
 from dob_env.simulation import ClosedLoop
 from dob_env.synthesis import SynthesisProblem, load_problem
 
@@ -86,13 +84,6 @@ METRIC_KEYS = tuple(f.name for f in dataclasses.fields(DesignMetrics))
 
 
 # --------------------------------------------------------------------------- sources
-def _resolve(name_or_path, directory: Path) -> Path:
-    path = Path(name_or_path)
-    if path.suffix not in (".yaml", ".yml") and not path.is_file():
-        path = directory / f"{name_or_path}.yaml"
-    return path
-
-
 def load_source(source) -> Scenario | ScenarioDistribution:
     """A fixed scenario or a scenario distribution, from an object, a name or a path.
 
@@ -116,16 +107,7 @@ def load_source(source) -> Scenario | ScenarioDistribution:
             "scenario",
             f"expected a Scenario, a ScenarioDistribution, a name or a path, got {source!r}",
         )
-    path = _resolve(source, SCENARIO_DIR)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ConfigError("scenario", f"cannot read {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise ConfigError("scenario", f"{path} is not valid YAML") from exc
-    if isinstance(data, Mapping) and "base" in data:
-        return load_distribution(path)
-    return load_scenario(path)
+    return load_scenario_or_distribution(source)
 
 
 def _set_dotted(data: dict, key: str, value) -> None:
@@ -221,7 +203,7 @@ class GainTask:
         if isinstance(problem, SynthesisProblem):
             self.problem = problem
         elif isinstance(problem, str | Path):
-            self.problem = load_problem(_resolve(problem, CONFIG_DIR / "synthesis"))
+            self.problem = load_problem(problem)
         else:
             raise ConfigError(
                 "problem", f"expected a SynthesisProblem, a name or a path, got {problem!r}"

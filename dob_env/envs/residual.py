@@ -13,12 +13,10 @@ import dataclasses
 import math
 import os
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import yaml
 from gymnasium import spaces
 
 from dob_env import kernel as _k
@@ -36,8 +34,8 @@ from dob_env.envs.observation import (
     observation_space,
 )
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive
-from dob_env.randomization import ScenarioDistribution, load_distribution
-from dob_env.scenarios import SCENARIO_DIR, Scenario, load_scenario
+from dob_env.randomization import ScenarioDistribution, load_scenario_or_distribution
+from dob_env.scenarios import Scenario
 from dob_env.simulation import ClosedLoop
 
 __all__ = [
@@ -108,20 +106,7 @@ def load_scenario_source(spec) -> Scenario | ScenarioDistribution:
             f"expected a scenario name, path, Scenario or ScenarioDistribution, "
             f"got {type(spec).__name__}",
         )
-    path = Path(spec)
-    if not path.is_file():
-        named = SCENARIO_DIR / f"{spec}.yaml"
-        if not named.is_file():
-            known = sorted(p.stem for p in SCENARIO_DIR.glob("*.yaml"))
-            raise ConfigError("scenario", f"{spec!r} is neither a file nor one of {known}")
-        path = named
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ConfigError("scenario", f"cannot read {path}: {exc}") from exc
-    if isinstance(data, Mapping) and "base" in data:
-        return load_distribution(path)
-    return load_scenario(path)
+    return load_scenario_or_distribution(spec)
 
 
 def _base_scenario(source: Scenario | ScenarioDistribution) -> Scenario:
