@@ -1,5 +1,7 @@
 """The env default design `nlp_robust` survives the sensor-realistic scenario distributions."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -7,6 +9,9 @@ from dob_env.designs import load_design
 from dob_env.randomization import load_distribution
 from dob_env.simulation import simulate_batch
 from dob_env.synthesis import evaluate_gain, load_problem
+
+#: The repository root: config paths are relative to it, not to the working directory.
+ROOT = Path(__file__).resolve().parents[1]
 
 N_DRAWS = 128
 
@@ -20,7 +25,7 @@ def _runs(dist: str, L):
 
 
 def test_robust_design_is_feasible_for_the_printed_constraints():
-    problem = load_problem("configs/synthesis/paper_robust.yaml")
+    problem = load_problem(str(ROOT / "configs/synthesis/paper_robust.yaml"))
     m = evaluate_gain(problem, load_design("nlp_robust"))
     assert m.feasible
     assert m.max_abs_eig <= problem.max_pole_magnitude * (1 + 1e-9)

@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,8 +11,11 @@ from dob_env.designs import load_design
 from dob_env.synthesis import evaluate_gain, load_problem, loop_model
 from train.cli import main
 
-IMPL = "configs/synthesis/paper_implementable.yaml"
-PAPER = "configs/synthesis/paper.yaml"
+#: The repository root: config paths are relative to it, not to the working directory.
+ROOT = Path(__file__).resolve().parents[1]
+
+IMPL = str(ROOT / "configs/synthesis/paper_implementable.yaml")
+PAPER = str(ROOT / "configs/synthesis/paper.yaml")
 TABLE1 = {
     "wu_t",
     "wp_s",
@@ -81,7 +85,7 @@ def test_plot_writes_history_and_bode_figures(tmp_path, capsys):
         ["--config", PAPER, "--set", "band_hz=[8, 1]"],
         ["--config", PAPER, "--set", "no_such=1"],
         ["--config", PAPER, "--set", "gamma"],
-        ["--config", "configs/synthesis/no_such_file.yaml"],
+        ["--config", str(ROOT / "configs/synthesis/no_such_file.yaml")],
         ["--config", PAPER, "--method", "no-such-method"],
     ],
 )
@@ -130,7 +134,7 @@ def test_committed_design_files_record_their_own_metrics(cfg, name):
     from dob_env.designs import DESIGN_DIR
 
     data = yaml.safe_load((DESIGN_DIR / f"{name}.yaml").read_text())
-    assert data["source"].startswith(f"dob synth --config {cfg}")
+    assert data["source"].startswith(f"dob synth --config {Path(cfg).relative_to(ROOT)}")
     m = evaluate_gain(load_problem(cfg), load_design(name)).as_dict()
     for key, stored in data["metrics"].items():
         if isinstance(stored, float) and math.isfinite(stored):

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -32,6 +33,9 @@ from dob_env.synthesis import (
     sampled_spectral_radius,
     synthesize,
 )
+
+#: The repository root: config paths are relative to it, not to the working directory.
+ROOT = Path(__file__).resolve().parents[1]
 
 TWO_PI = 2 * math.pi
 PROBLEM = SynthesisProblem()
@@ -380,8 +384,8 @@ def _yaml(tmp_path, text):
 
 
 def test_shipped_configs_load_and_differ_only_in_the_bound():
-    a = load_problem("configs/synthesis/paper.yaml")
-    b = load_problem("configs/synthesis/paper_implementable.yaml")
+    a = load_problem(str(ROOT / "configs/synthesis/paper.yaml"))
+    b = load_problem(str(ROOT / "configs/synthesis/paper_implementable.yaml"))
     assert a.max_pole_magnitude is None
     assert b.max_pole_magnitude == pytest.approx(R_IMPL)
     assert dataclasses.replace(b, max_pole_magnitude=None) == a
@@ -420,7 +424,7 @@ def test_shipped_configs_load_and_differ_only_in_the_bound():
 )
 def test_bad_config_values_raise_an_error_naming_the_field(override, field):
     with pytest.raises(DobEnvError) as info:
-        load_problem("configs/synthesis/paper.yaml", [override])
+        load_problem(str(ROOT / "configs/synthesis/paper.yaml"), [override])
     assert info.value.field == field
 
 
@@ -485,8 +489,8 @@ def test_many_random_starts_reach_the_same_best_implementable_objective():
 @pytest.mark.slow
 def test_default_configs_reproduce_the_committed_designs():
     for cfg, name in (
-        ("configs/synthesis/paper.yaml", "nlp"),
-        ("configs/synthesis/paper_implementable.yaml", "nlp_implementable"),
+        (str(ROOT / "configs/synthesis/paper.yaml"), "nlp"),
+        (str(ROOT / "configs/synthesis/paper_implementable.yaml"), "nlp_implementable"),
     ):
         res = synthesize(load_problem(cfg))
         np.testing.assert_allclose(res.L, load_design(name), rtol=1e-6)

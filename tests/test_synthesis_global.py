@@ -2,6 +2,7 @@
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,12 +33,15 @@ from dob_env.synthesis_compare import (
 from dob_env.synthesis_global import solve_global
 from train.cli import main
 
+#: The repository root: config paths are relative to it, not to the working directory.
+ROOT = Path(__file__).resolve().parents[1]
+
 TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
 BOUNDED = SynthesisProblem(max_pole_magnitude=R_IMPL)
 TINY = {"runs": 1, "max_evaluations": 120, "polish": 1, "nonsmooth": False}
-OTHER = "configs/synthesis/other_3hz.yaml"
-IMPL = "configs/synthesis/paper_implementable.yaml"
+OTHER = str(ROOT / "configs/synthesis/other_3hz.yaml")
+IMPL = str(ROOT / "configs/synthesis/paper_implementable.yaml")
 
 
 def _quick_problem(problem=BOUNDED, starts=1):
@@ -134,7 +138,7 @@ def test_table1_rows_have_one_column_per_method_with_its_exact_metrics(tiny_resu
 
 
 def test_paper_columns_appear_only_for_the_papers_problem():
-    assert is_paper_problem(load_problem("configs/synthesis/paper.yaml"))
+    assert is_paper_problem(load_problem(str(ROOT / "configs/synthesis/paper.yaml")))
     assert is_paper_problem(load_problem(IMPL))  # the same problem with a pole bound
     other = load_problem(OTHER)
     assert not is_paper_problem(other) and paper_columns(other) is None

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +29,9 @@ from dob_env.synthesis_nonsmooth import (
     refine_nonsmooth,
     solve_nonsmooth,
 )
+
+#: The repository root: config paths are relative to it, not to the working directory.
+ROOT = Path(__file__).resolve().parents[1]
 
 TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
@@ -264,7 +268,7 @@ def test_model_uses_the_loop_of_the_problem():
 def test_default_multistart_finds_a_design_where_the_l0_start_stalls():
     from dob_env.synthesis import load_problem
 
-    problem = load_problem("configs/synthesis/other_3hz.yaml")
+    problem = load_problem(str(ROOT / "configs/synthesis/other_3hz.yaml"))
     with pytest.warns(SynthesisWarning):
         from_l0 = synthesize(problem, "nonsmooth", starts=1)
     assert not from_l0.feasible and "phase I stalled" in from_l0.message

@@ -2,6 +2,7 @@
 
 import dataclasses
 import math
+from pathlib import Path
 
 import control as ct
 import numpy as np
@@ -30,10 +31,13 @@ from dob_env.synthesis_sdp import (
     verify_brl,
 )
 
+#: The repository root: config paths are relative to it, not to the working directory.
+ROOT = Path(__file__).resolve().parents[1]
+
 pytest.importorskip("cvxpy")
 
 TWO_PI = 2 * math.pi
-IMPL = load_problem("configs/synthesis/paper_implementable.yaml")
+IMPL = load_problem(str(ROOT / "configs/synthesis/paper_implementable.yaml"))
 LOOP = loop_model(IMPL)
 AUG = LOOP.aug
 REALS = loop_realizations(LOOP)
@@ -276,7 +280,7 @@ def test_non_proper_weight_is_rejected():
 
 def test_empty_band_is_rejected():
     with pytest.raises(ConfigError, match=r"band_hz.*empty"):
-        load_problem("configs/synthesis/paper.yaml", ["band_hz=[8.0, 0.1]"])
+        load_problem(str(ROOT / "configs/synthesis/paper.yaml"), ["band_hz=[8.0, 0.1]"])
 
 
 def test_destabilizing_outer_controller_is_rejected():
