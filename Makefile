@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 OUT ?= out/reproduce
 
-.PHONY: setup demo test test-all lint format bench designs clean
+.PHONY: setup demo test test-all wheel-check lint format bench designs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -28,6 +28,10 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m ''
+
+# Build the wheel, install it into a clean venv outside the repo, run it from a temp dir.
+wheel-check: $(STAMP)
+	bash .ci/wheel_check.sh
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
