@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.config import from_dict, read_yaml, to_dict
-from dob_env.errors import ConfigError, check_finite
+from dob_env.errors import ConfigError, DobEnvError, check_finite
 from dob_env.resources import resolve_config
 from dob_env.scenarios import Scenario, load_scenario
 
@@ -132,9 +132,52 @@ class ScenarioDistribution:
             self.backlash_asymmetry[0] < -1 or self.backlash_asymmetry[1] > 1
         ):
             raise ConfigError("backlash_asymmetry", "must lie within [-1, 1]")
-        # Validate every key once, at its range ends (a bad key fails at load, not at reset).
-        lows = np.random.default_rng(0)
-        self.sample(lows)
+        # Validate every key at both ends of its range (a bad range fails at load, not at
+        # some later reset): each key alone at each end, then all keys at their low ends
+        # and all at their high ends together.
+        self._check_ends()
+
+    def _check_ends(self) -> None:
+        """Build the scenario at both ends of every range; raise naming the range."""
+        lows: dict = {}
+        highs: dict = {}
+        ends: list[tuple[str, str, dict]] = []
+        for section, ranges in (
+            ("uniform", self.uniform),
+            ("log_uniform", self.log_uniform),
+            ("integer", self.integer),
+        ):
+            conv = int if section == "integer" else float
+            for key, lo, hi in ranges:
+                for end, value, joint in (("low", lo, lows), ("high", hi, highs)):
+                    changes: dict = {}
+                    _set(changes, key, conv(value))
+                    _set(joint, key, conv(value))
+                    ends.append((f"{section}.{key}", f"the {end} end {value!r}", changes))
+        for key, values in self.choice:
+            for value in values:
+                changes = {}
+                _set(changes, key, value)
+                ends.append((f"choice.{key}", f"the value {value!r}", changes))
+        if self.backlash_width is not None:
+            asyms = self.backlash_asymmetry or (0.0, 0.0)
+            for width in self.backlash_width:
+                for asym in asyms:
+                    center = 0.5 * width * asym
+                    changes = {}
+                    _set(changes, "backlash.delta1", float(center + 0.5 * width))
+                    _set(changes, "backlash.delta2", float(center - 0.5 * width))
+                    ends.append(
+                        ("backlash_width", f"width {width!r} at asymmetry {asym!r}", changes)
+                    )
+        if lows:
+            ends.append(("distribution", "every range at its low end", lows))
+            ends.append(("distribution", "every range at its high end", highs))
+        for name, what, changes in ends:
+            try:
+                _replace(self.base, changes, "")
+            except DobEnvError as exc:
+                raise type(exc)(name, f"{what} gives an invalid scenario ({exc})") from exc
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """Draw one scenario, using only ``rng``.
