@@ -15,6 +15,7 @@ __all__ = [
     "check_finite",
     "check_in_range",
     "check_positive",
+    "format_bytes",
     "reject_unknown_keys",
 ]
 
@@ -102,3 +103,14 @@ def reject_unknown_keys(section: str, given: Iterable[str], allowed: Iterable[st
         if key not in allowed:
             name = f"{section}.{key}" if section else str(key)
             raise ConfigError(name, f"unknown key; allowed keys are {sorted(allowed)}")
+
+
+def format_bytes(n: float) -> str:
+    """``n`` bytes as a short binary-prefixed size, e.g. ``"7.11 PiB"`` (for error messages)."""
+    units = ("B", "KiB", "MiB", "GiB", "TiB", "PiB", "EiB")
+    n = float(n)
+    i = 0
+    while abs(n) >= 1024.0 and i < len(units) - 1:
+        n /= 1024.0
+        i += 1
+    return f"{n:.0f} B" if i == 0 else f"{n:.3g} {units[i]}"

@@ -21,13 +21,14 @@ from dob_env.backlash import Backlash
 from dob_env.config import apply_overrides, from_dict, read_yaml
 from dob_env.controller import OuterController, paper_lead_compensator
 from dob_env.disturbance import ExoSystem, paper_exo_system
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
 from dob_env.observer import AugmentedSystem
 from dob_env.plant import PendulumParams
 from dob_env.resources import configs_root, resolve_config
 
 __all__ = [
     "MAX_DELAY_STEPS",
+    "MAX_SAMPLES",
     "SCENARIO_DIR",
     "BacklashConfig",
     "DisturbanceConfig",
@@ -44,6 +45,9 @@ __all__ = [
 SCENARIO_DIR = configs_root() / "scenarios"
 #: Largest accepted measurement delay, in samples.
 MAX_DELAY_STEPS = 10_000
+#: Largest number of samples ``duration / dt`` of one scenario (27.8 h at 1 ms): its noise
+#: draws alone take 8 bytes a sample, a recording of every signal far more.
+MAX_SAMPLES = 10**8
 
 TWO_PI = 2.0 * math.pi
 
@@ -306,8 +310,23 @@ class Scenario:
         if dt > duration:
             raise ConfigError("dt", f"must be <= duration ({duration}), got {dt}")
         ratio = duration / dt
+        if ratio > MAX_SAMPLES:
+            raise ConfigError(
+                "duration",
+                f"{duration:g} s at dt {dt:g} s needs {ratio:.3g} samples ({format_bytes(8 * ratio)} "
+                f"per recorded signal); the limit is {MAX_SAMPLES:.0e} samples",
+            )
         if abs(ratio - round(ratio)) > 1e-6 * max(1.0, ratio):
             raise ConfigError("duration", f"must be a whole multiple of dt ({dt}), got {duration}")
+        nyquist = 0.5 / dt
+        for name in ("reference", "disturbance"):
+            freq = getattr(self, name).freq_hz
+            if freq >= nyquist:
+                raise ConfigError(
+                    f"{name}.freq_hz",
+                    f"must be below the Nyquist frequency 1/(2 dt) = {nyquist:g} Hz of "
+                    f"dt {dt:g} s, got {freq:g}",
+                )
         object.__setattr__(self, "duration", duration)
         object.__setattr__(self, "dt", dt)
         object.__setattr__(self, "theta_limit", check_positive("theta_limit", self.theta_limit))

@@ -35,7 +35,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 from dob_env import kernel as _k
 from dob_env.backlash import backlash_step
 from dob_env.controller import OuterController, feedback_linearization
-from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.errors import ConfigError, NonFiniteError, check_finite, format_bytes
 from dob_env.kernel import PARAMS, SIGNALS, STATE
 from dob_env.observer import AugmentedSystem
 from dob_env.plant import PendulumParams
@@ -51,6 +51,7 @@ __all__ = [
     "LoopState",
     "SimulationResult",
     "W2Extraction",
+    "check_recording",
     "discretize_zoh",
     "extract_w2",
     "simulate",
@@ -1019,6 +1020,33 @@ class W2Extraction:
 
 
 # --------------------------------------------------------------------------- runners
+def check_recording(scenario: Scenario, n_runs: int = 1) -> None:
+    """Raise before recording ``n_runs`` runs of ``scenario`` would pass the size limit.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``duration / dt`` sets the samples of each run.
+    n_runs : int
+        Runs recorded together (:func:`extract_w2` records 2).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``duration``, with the size the recording would need and the limit
+        :data:`MAX_RECORD_BYTES`.
+    """
+    need = n_runs * scenario.n_steps * len(SIGNALS) * 8
+    if need > MAX_RECORD_BYTES:
+        runs = f"{n_runs} runs of " if n_runs > 1 else ""
+        raise ConfigError(
+            "duration",
+            f"{scenario.duration:g} s at dt {scenario.dt:g} s records {runs}"
+            f"{scenario.n_steps:.3g} samples of {len(SIGNALS)} signals ({format_bytes(need)}); "
+            f"the limit is {format_bytes(MAX_RECORD_BYTES)} (MAX_RECORD_BYTES)",
+        )
+
+
 def _draw_noise(scenarios: Sequence[Scenario], n_steps: int, seed, noise) -> np.ndarray | None:
     N = len(scenarios)
     if noise is not None:
@@ -1063,6 +1091,7 @@ def simulate(
     """
     if not isinstance(scenario, Scenario):
         raise ConfigError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    check_recording(scenario, 1)
     loop = ClosedLoop.from_scenario(scenario, L)
     T = scenario.n_steps
     nz = _draw_noise([scenario], T, seed, noise)
@@ -1137,8 +1166,9 @@ def simulate_batch(
     if record and N * T * len(SIGNALS) * 8 > MAX_RECORD_BYTES:
         raise ConfigError(
             "record",
-            f"recording {N} x {T} samples needs {N * T * len(SIGNALS) * 8 / 1e9:.1f} GB; "
-            "pass record=False to keep the metrics only",
+            f"recording {N} x {T} samples needs {format_bytes(N * T * len(SIGNALS) * 8)}; "
+            f"the limit is {format_bytes(MAX_RECORD_BYTES)} (MAX_RECORD_BYTES); pass "
+            "record=False to keep the metrics only",
         )
     nz = _draw_noise(scenarios, T, seed, noise)
     state = loop.reset()
@@ -1154,6 +1184,9 @@ def extract_w2(scenario: Scenario, L, *, seed: int | None = 0, noise=None) -> W2
     Both runs use the same noise draws, so sensor noise cancels as far as the loop is
     linear.
     """
+    if not isinstance(scenario, Scenario):
+        raise ConfigError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
+    check_recording(scenario, 2)
     both = simulate_batch(
         [scenario, scenario.without_disturbance()],
         [L, L],
