@@ -18,7 +18,8 @@ import numpy as np
 from dob_env.designs import CONTROLLER_NAMES, resolve_controller
 from dob_env.errors import ConfigError
 from dob_env.scenarios import load_scenario
-from dob_env.simulation import SimulationResult, extract_w2, simulate
+from dob_env.simulation import SimulationResult, check_recording, extract_w2, simulate
+from train.figures import check_plot_path
 
 __all__ = ["HELP", "add_arguments", "report", "run"]
 
@@ -50,7 +51,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument(
-        "--plot", type=Path, metavar="PNG", help="write e(t) and ŵ2 vs T_dist to this PNG"
+        "--plot",
+        type=Path,
+        metavar="PNG",
+        help="write e(t) and ŵ2 vs T_dist to this file (.png, .pdf or .svg)",
     )
 
 
@@ -81,7 +85,11 @@ def report(result: SimulationResult, controller: str, L) -> dict:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``dob simulate``; bad input raises a :class:`~dob_env.errors.DobEnvError`."""
+    if args.plot is not None:
+        check_plot_path(args.plot)
     scenario = load_scenario(args.scenario, args.overrides)
+    # --plot records 2 runs at once (extract_w2): check the larger recording now
+    check_recording(scenario, 1 if args.plot is None else 2)
     L = resolve_controller(args.controller, scenario.augmented_system())
     result = simulate(scenario, L, seed=args.seed)
     out = report(result, args.controller, L)

@@ -35,6 +35,7 @@ from dob_env.synthesis_compare import (
     runnable_methods,
     table1_rows,
 )
+from train.figures import check_plot_path
 
 __all__ = [
     "HELP",
@@ -350,6 +351,8 @@ def run(args: argparse.Namespace) -> int:
 
     With ``--method all``: 0 if at least one method's design is feasible, 1 if none is.
     """
+    if args.plot is not None:
+        check_plot_path(args.plot)
     problem = load_problem(args.config, args.overrides)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     if args.method == "all":
