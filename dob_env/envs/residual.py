@@ -33,9 +33,9 @@ from dob_env.envs.observation import (
     observation_names,
     observation_space,
 )
-from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive
+from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive, format_bytes
 from dob_env.randomization import ScenarioDistribution, load_scenario_or_distribution
-from dob_env.scenarios import Scenario
+from dob_env.scenarios import MAX_DELAY_STEPS, Scenario
 from dob_env.simulation import ClosedLoop
 
 __all__ = [
@@ -200,6 +200,14 @@ def _check_int(name: str, value, low: int) -> int:
     return int(value)
 
 
+# Limits of the env arguments, checked before anything is allocated: the sensor-noise
+# buffer of one env (noise_block x physics samples per step, 8 bytes each), the delay
+# buffer (as sensor.delay_steps), and the reward weights (the reward stays finite).
+_MAX_NOISE_DRAWS = 2**23  # 64 MiB per env
+_MIN_E_SCALE = 1e-6  # rad
+_MAX_REWARD_WEIGHT = 1e6
+
+
 @dataclasses.dataclass(frozen=True)
 class ResidualSettings:
     """Validated arguments of the residual envs (single and vector); see the env docstring.
@@ -261,10 +269,46 @@ class ResidualSettings:
             raise ConfigError(
                 "rate_estimate", f"must be one of {list(RATE_ESTIMATES)}, got {rate_estimate!r}"
             )
+        if n_sub > _MAX_NOISE_DRAWS:
+            raise ConfigError(
+                "control_dt",
+                f"{control_dt:g} s at physics_dt {physics_dt:g} s is {n_sub:.3g} physics samples "
+                f"per step ({format_bytes(8 * n_sub)} of sensor noise); the limit is "
+                f"{_MAX_NOISE_DRAWS} samples",
+            )
+        noise_block = _check_int("noise_block", noise_block, 1)
+        if noise_block * n_sub > _MAX_NOISE_DRAWS:
+            raise ConfigError(
+                "noise_block",
+                f"{noise_block} steps of {n_sub} physics samples need {noise_block * n_sub:.3g} "
+                f"noise draws ({format_bytes(8 * noise_block * n_sub)}) per env; the limit is "
+                f"{_MAX_NOISE_DRAWS} draws ({format_bytes(8 * _MAX_NOISE_DRAWS)})",
+            )
+        e_scale = check_positive("e_scale", e_scale)
+        if e_scale < _MIN_E_SCALE:
+            raise ConfigError(
+                "e_scale",
+                f"must be >= {_MIN_E_SCALE:g} rad (the reward divides by e_scale**2), got {e_scale!r}",
+            )
+        for name, weight in (
+            ("action_cost", action_cost),
+            ("action_rate_cost", action_rate_cost),
+            ("divergence_penalty", divergence_penalty),
+        ):
+            if check_positive(name, weight, allow_zero=True) > _MAX_REWARD_WEIGHT:
+                raise ConfigError(
+                    name, f"must be <= {_MAX_REWARD_WEIGHT:g} (a finite reward), got {weight!r}"
+                )
         need_delay = _max_delay(source)
         if max_delay_steps is None:
             max_delay_steps = need_delay
         max_delay_steps = _check_int("max_delay_steps", max_delay_steps, 0)
+        if max_delay_steps > MAX_DELAY_STEPS:
+            raise ConfigError(
+                "max_delay_steps",
+                f"must be <= {MAX_DELAY_STEPS} (MAX_DELAY_STEPS, the largest sensor.delay_steps), "
+                f"got {max_delay_steps}",
+            )
         if max_delay_steps < need_delay:
             raise ConfigError(
                 "max_delay_steps", f"the scenario needs {need_delay}, got {max_delay_steps}"
@@ -276,7 +320,7 @@ class ResidualSettings:
             physics_dt=physics_dt,
             n_substeps=n_sub,
             residual_limit=check_positive("residual_limit", residual_limit),
-            e_scale=check_positive("e_scale", e_scale),
+            e_scale=e_scale,
             action_cost=check_positive("action_cost", action_cost, allow_zero=True),
             action_rate_cost=check_positive("action_rate_cost", action_rate_cost, allow_zero=True),
             divergence_penalty=check_positive(
@@ -286,7 +330,7 @@ class ResidualSettings:
             privileged=_check_bool("privileged", privileged),
             rate_estimate=rate_estimate,
             rate_filter_hz=check_positive("rate_filter_hz", rate_filter_hz),
-            noise_block=_check_int("noise_block", noise_block, 1),
+            noise_block=noise_block,
             max_delay_steps=max_delay_steps,
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
@@ -314,6 +358,12 @@ class ResidualSettings:
                 source = load_scenario_source(value)
             elif key == "dt" or (isinstance(key, str) and key.startswith("dt.")):
                 raise ConfigError("dt", "the physics step is fixed per env; pass physics_dt=...")
+            elif key == "duration":
+                raise ConfigError(
+                    "duration",
+                    "the episode length is set by max_episode_steps (the TimeLimit of "
+                    "gym.make), not by the scenario's duration; pass max_episode_steps=...",
+                )
             else:
                 overrides[key] = value
         return source, overrides
