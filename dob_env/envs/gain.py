@@ -240,6 +240,9 @@ class GainTask:
                 "metrics", "penalties on (24b)/(24c) need the exact norms: pass metrics=True"
             )
         base = self.source.base if isinstance(self.source, ScenarioDistribution) else self.source
+        if self.duration is not None and self.duration != base.duration:
+            # the episode length, checked now (size limit, whole multiple of dt), not at reset
+            dataclasses.replace(base, duration=self.duration)
         self.n = 2 + base.exo.n
         self.pole_map = PoleMap(self.n, sigma, radius)
         feats = DESIGNER_FEATURES + (PRIVILEGED_FEATURES if self.privileged else ())
