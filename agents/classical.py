@@ -34,7 +34,9 @@ class ZeroResidualAgent(Agent):
 
     def __init__(self, controller: str = DEFAULT_CONTROLLER, name: str | None = None) -> None:
         if controller not in CONTROLLER_NAMES:
-            raise ValueError(f"controller: expected one of {list(CONTROLLER_NAMES)}, got {controller!r}")
+            raise ValueError(
+                f"controller: expected one of {list(CONTROLLER_NAMES)}, got {controller!r}"
+            )
         if name is None:
             name = "dob" if controller == DEFAULT_CONTROLLER else f"dob:{controller}"
         what = "no DOB" if controller == "none" else f"DOB with the {controller} gain"
