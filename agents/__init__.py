@@ -1,0 +1,30 @@
+"""Agents of dob-env: classical and learned controllers behind SB3's ``predict``.
+
+``agents`` imports :mod:`dob_env` and never the other way round; :mod:`train` (the ``dob``
+command line) imports both.
+"""
+
+from agents.base import KINDS, Agent, PolicyPredictor
+from agents.classical import TwoDofAgent, ZeroResidualAgent
+from agents.gain import FixedGainAgent, GainAgent, gain_for, tune_cmaes
+from agents.learned import SHIPPED_DIR, SB3Agent, load_run
+from agents.registry import NAMES, describe_agents, load_agent, load_agent_seeds
+
+__all__ = [
+    "KINDS",
+    "NAMES",
+    "SHIPPED_DIR",
+    "Agent",
+    "FixedGainAgent",
+    "GainAgent",
+    "PolicyPredictor",
+    "SB3Agent",
+    "TwoDofAgent",
+    "ZeroResidualAgent",
+    "describe_agents",
+    "gain_for",
+    "load_agent",
+    "load_agent_seeds",
+    "load_run",
+    "tune_cmaes",
+]

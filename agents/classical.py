@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.base import Agent, batched
+from agents.base import Agent
 from dob_env.designs import CONTROLLER_NAMES
 from dob_env.envs.residual import DEFAULT_CONTROLLER
 
@@ -84,9 +84,3 @@ class TwoDofAgent(ZeroResidualAgent):
     @property
     def env_kwargs(self) -> dict[str, Any]:
         return {"controller": self.controller, "base": "two-dof"}
-
-
-def _zero_actions(observation, dim: int) -> np.ndarray:  # pragma: no cover - helper
-    obs, single = batched(observation, dim)
-    out = np.zeros((obs.shape[0], 1), np.float32)
-    return out[0] if single else out

@@ -68,13 +68,17 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         ``reset(options={"reset_mask": mask})``).
     render_mode : {"rgb_array"} or None
         ``render()`` then returns one frame per sub-env.
+    record_samples : bool
+        Keep every physics sample of the last step in :attr:`last_samples` (what an
+        evaluator computes its metrics from; default False).
 
     Notes
     -----
     ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (a list gives one seed per
     sub-env); ``options`` are those of the single env, applied to every sub-env being
     reset, plus ``"reset_mask"`` (bool array of shape ``(num_envs,)``) to reset only some
-    of them, in every autoreset mode. Infos are Gymnasium's dict of arrays with ``_key``
+    of them, in every autoreset mode, and ``"controllers"`` (a sequence of ``num_envs``
+    observer gains, names or ``None``) to give each reset sub-env its own gain. Infos are Gymnasium's dict of arrays with ``_key``
     masks, the values and dtypes :class:`gymnasium.vector.SyncVectorEnv` would give.
 
     See Also
@@ -95,6 +99,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         max_episode_steps: int | None = None,
         autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
         render_mode: str | None = None,
+        record_samples: bool = False,
         scenario="train",
         **kwargs,
     ) -> None:
@@ -137,6 +142,10 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         self._scenarios: list = [None] * N
         self._gain_list: list = [None] * N
         self._ff_list: list = [None] * N
+        if not isinstance(record_samples, bool):
+            raise ConfigError("record_samples", f"expected True or False, got {record_samples!r}")
+        self._record = record_samples
+        self.last_samples: np.ndarray | None = None
         self._task = ResidualTask(st, N)
         self._n_sub = st.n_substeps
         self._block = st.noise_block
@@ -198,8 +207,11 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         else:
             raise ConfigError("seed", f"expected None, an int or {N} seeds, got {seed!r}")
         st = self.settings
+        per_env = options.pop("controllers", None)
         source, overrides = st.split_options(options)
         given, gain_spec = st.gain_option(options)
+        if per_env is not None and (not isinstance(per_env, list | tuple) or len(per_env) != N):
+            raise ConfigError("controllers", f"expected a sequence of {N} gains, names or None")
         gains = _GainResolver(gain_spec) if given else self._gains
         idx = self._ar if mask is None else np.flatnonzero(mask)
         for i in idx:
@@ -207,7 +219,10 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
             s = st.episode_scenario(self._rngs[i], source, overrides)
             self._scenarios[i] = s
-            self._gain_list[i] = gains(s)
+            if per_env is not None:
+                self._gain_list[i] = None if per_env[i] is None else _GainResolver(per_env[i])(s)
+            else:
+                self._gain_list[i] = gains(s)
             self._ff_list[i] = st.feedforward(s)
         if mask is None:
             self._loop = ClosedLoop.from_scenarios(
@@ -303,7 +318,11 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         nz = np.take(noise_rows, rows, axis=0, out=self._nz)
         self._noise_pos += noisy
         state = self._state
-        self._loop.step(state, self._n_sub, residual=r, noise=nz, validate=False)
+        rec = self._loop.step(
+            state, self._n_sub, residual=r, noise=nz, record=self._record, validate=False
+        )
+        if self._record:
+            self.last_samples = rec
         terms = self._task.account(state, a, clipped, active)
         reward = terms.reward
         self._steps += 1

@@ -1,0 +1,135 @@
+"""Agent names: ``dob``, ``two-dof``, ``cmaes``, ``residual``, ``gain`` and their variants.
+
+``load_agent(spec)`` accepts
+
+* a registered name (:data:`NAMES`), or ``dob:<controller>`` for the DOB loop with another
+  observer gain (``dob:none``, ``dob:l0``, ``dob:paper``, ``dob:nlp_implementable``);
+* ``residual@<k>`` / ``gain@<k>``: one training seed of a shipped learned agent;
+* the path of a ``dob train`` run folder (needs ``trust=True``: SB3 zips unpickle code),
+  or of a fixed-gain YAML file (``cmaes.yaml`` as written by ``dob tune-gain``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from agents.base import Agent
+from agents.classical import TwoDofAgent, ZeroResidualAgent
+from agents.gain import FixedGainAgent
+from agents.learned import SHIPPED_DIR, load_run
+from dob_env.designs import CONTROLLER_NAMES
+from dob_env.errors import ConfigError
+
+__all__ = [
+    "CLASSICAL_ROWS",
+    "NAMES",
+    "describe_agents",
+    "learned_seeds",
+    "load_agent",
+    "load_agent_seeds",
+]
+
+#: Classical variants of ``dob`` reported by the benchmark.
+CLASSICAL_ROWS = ("dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable", "dob", "two-dof")
+
+
+def _shipped(name: str) -> Path:
+    return SHIPPED_DIR / name
+
+
+def learned_seeds(name: str) -> list[Path]:
+    """Run folders of the shipped learned agent ``name`` (one per training seed)."""
+    root = _shipped(name)
+    if (root / "config.yml").is_file():
+        return [root]
+    return sorted(p for p in root.glob("seed_*") if (p / "config.yml").is_file())
+
+
+def _learned(name: str) -> Callable[[], Agent]:
+    def make() -> Agent:
+        runs = learned_seeds(name)
+        if not runs:
+            raise ConfigError(
+                "agent",
+                f"no shipped {name!r} agent in {_shipped(name)}; train it with "
+                f"`dob train --config configs/agents/{name}.yaml`",
+            )
+        return load_run(runs[0], name=name)
+
+    return make
+
+
+def _cmaes() -> Agent:
+    path = _shipped("cmaes") / "cmaes.yaml"
+    if not path.is_file():
+        raise ConfigError("agent", f"no shipped cmaes result ({path}); run `dob tune-gain`")
+    return FixedGainAgent.from_file(path, "cmaes")
+
+
+#: Registered names -> (factory, one-line description).
+_REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
+    "dob": (ZeroResidualAgent, "the paper's DOB loop with the nlp_robust gain, zero residual"),
+    "two-dof": (
+        TwoDofAgent,
+        "2-DOF: nlp_robust DOB + nominal inverse-model feedforward + backlash inverse",
+    ),
+    "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
+    "residual": (_learned("residual"), "learned correction on top of two-dof (shipped SB3 policy)"),
+    "gain": (_learned("gain"), "learned map from the designer's context to observer poles (SB3)"),
+}
+NAMES = tuple(_REGISTRY)
+
+
+def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
+    """The agent named or stored at ``spec`` (see the module docstring)."""
+    text = str(spec)
+    if text in _REGISTRY:
+        return _REGISTRY[text][0]()
+    if text.startswith("dob:"):
+        controller = text.split(":", 1)[1]
+        if controller not in CONTROLLER_NAMES:
+            raise ConfigError(
+                "agent", f"{text!r}: controller must be one of {list(CONTROLLER_NAMES)}"
+            )
+        return ZeroResidualAgent(controller)
+    if "@" in text and text.split("@", 1)[0] in ("residual", "gain"):
+        name, k = text.split("@", 1)
+        runs = learned_seeds(name)
+        match = [r for r in runs if r.name == f"seed_{k}"]
+        if not match:
+            raise ConfigError("agent", f"{text!r}: shipped seeds are {[r.name for r in runs]}")
+        return load_run(match[0], name=text)
+    path = Path(text)
+    if path.is_dir():
+        return load_run(path, trust=trust)
+    if path.is_file() and path.suffix in (".yaml", ".yml"):
+        return FixedGainAgent.from_file(path)
+    raise ConfigError(
+        "agent",
+        f"{text!r} is neither a registered agent {list(NAMES)}, 'dob:<controller>', "
+        "a run folder nor a gain file",
+    )
+
+
+def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
+    """Every training seed of a learned agent (one agent for anything else)."""
+    text = str(spec)
+    if text in ("residual", "gain"):
+        runs = learned_seeds(text)
+        if runs:
+            return [load_run(r, name=text) for r in runs]
+    return [load_agent(spec, trust=trust)]
+
+
+def describe_agents() -> list[tuple[str, str, str]]:
+    """``(name, kind, description)`` of every registered name and classical variant."""
+    rows = []
+    for name, (_, text) in _REGISTRY.items():
+        kind = "gain" if name in ("cmaes", "gain") else "residual"
+        available = name not in ("cmaes", "residual", "gain") or _shipped(name).exists()
+        rows.append((name, kind, text + ("" if available else " [not shipped yet]")))
+    for spec in CLASSICAL_ROWS:
+        if spec.startswith("dob:"):
+            rows.append((spec, "residual", ZeroResidualAgent(spec.split(":", 1)[1]).description))
+    return rows

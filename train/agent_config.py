@@ -1,0 +1,353 @@
+"""Agent training configs: RL Zoo's hyperparameter format, read into validated dataclasses.
+
+A config file (``configs/agents/<name>.yaml``) holds one section in RL Zoo's format, keyed
+by the env id, and a ``dob`` section with what RL Zoo has no key for::
+
+    dob:
+      name: residual              # agent name; the run folder's default name
+      algo: ppo                   # ppo | sac | td3 | a2c (stable-baselines3)
+      seed: 0
+      env_kwargs: {scenario: train, base: two-dof, action_scale: 1.0}
+      eval: {scenario: train, episodes: 32, seed: 100000, every: 250000, settle: 1.0}
+    dob_env/BacklashPendulumResidual-v1:
+      n_envs: 16
+      n_timesteps: 4.0e6
+      policy: MlpPolicy
+      normalize: {norm_obs: true, norm_reward: true, gamma: 0.98}
+      frame_stack: 1
+      policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
+      n_steps: 256                # every other key is an argument of the algorithm
+      ...
+
+The file is read with ``yaml.safe_load`` (:func:`dob_env.config.read_yaml`); nothing is
+ever evaluated: ``policy_kwargs`` and ``normalize`` are YAML mappings, not Python strings
+(RL Zoo ``eval``\\ s strings; a string here is an error). Unknown keys are rejected, the
+algorithm's arguments against its constructor's signature, naming the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from dob_env.config import from_dict, read_yaml
+from dob_env.errors import ConfigError
+from dob_env.resources import resolve_config
+
+__all__ = [
+    "ALGOS",
+    "ENV_KEYS",
+    "AgentConfig",
+    "EvalConfig",
+    "TrainConfig",
+    "algo_class",
+    "load_agent_config",
+]
+
+#: Algorithms ``dob train`` knows (stable-baselines3 classes, imported when used).
+ALGOS = ("ppo", "a2c", "sac", "td3", "ddpg")
+#: Keys of the env section that are not algorithm arguments (RL Zoo's names).
+ENV_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "policy_kwargs")
+#: Largest training budget accepted (a typo guard: 1e9 steps are days on two cores).
+MAX_TIMESTEPS = 10**9
+
+
+def algo_class(name: str):
+    """The stable-baselines3 class of ``name`` (one of :data:`ALGOS`)."""
+    if name not in ALGOS:
+        raise ConfigError("dob.algo", f"expected one of {list(ALGOS)}, got {name!r}")
+    import stable_baselines3 as sb3
+
+    return getattr(sb3, name.upper())
+
+
+@dataclass(frozen=True)
+class EvalConfig:
+    """Evaluation during training on held-out draws (section ``dob.eval``).
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario or distribution (a name or a path). The default ``train`` with ``seed``
+        far from the training seeds gives draws the agent never trained on.
+    episodes : int
+        Episodes per evaluation (the same draws every time).
+    seed : int
+        Seed of the first draw (episode ``k`` uses ``seed + k``).
+    every : int
+        Environment steps between evaluations (0: only at the end).
+    settle : float
+        Start [s] of the settled window whose RMS error is the score (lower is better).
+    """
+
+    scenario: str = "train"
+    episodes: int = 32
+    seed: int = 100_000
+    every: int = 250_000
+    settle: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name, low in (("episodes", 1), ("seed", 0), ("every", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(
+                    f"dob.eval.{name}", f"expected an integer >= {low}, got {value!r}"
+                )
+        if not (isinstance(self.settle, int | float) and math.isfinite(self.settle)) or (
+            self.settle < 0
+        ):
+            raise ConfigError("dob.eval.settle", f"expected seconds >= 0, got {self.settle!r}")
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """The ``dob`` section: agent name, algorithm, seed, env arguments, evaluation."""
+
+    name: str = "agent"
+    algo: str = "ppo"
+    seed: int = 0
+    description: str = ""
+    env_kwargs: dict = field(default_factory=dict)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+    def __post_init__(self) -> None:
+        algo_class(self.algo)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ConfigError("dob.seed", f"expected an integer >= 0, got {self.seed!r}")
+        if not self.name or any(c in self.name for c in "/\\ "):
+            raise ConfigError(
+                "dob.name", f"expected a name without '/', '\\\\' or spaces, got {self.name!r}"
+            )
+        if "scenario" in self.env_kwargs and not isinstance(self.env_kwargs["scenario"], str):
+            raise ConfigError("dob.env_kwargs.scenario", "expected a scenario name or path")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """A whole training config: the ``dob`` section and the RL Zoo section of one env.
+
+    Attributes
+    ----------
+    agent : AgentConfig
+    env_id : str
+    n_envs, n_timesteps : int
+    policy : str
+    normalize : dict or None
+        ``VecNormalize`` arguments (``None``: no normalization).
+    frame_stack : int
+        Observations stacked by ``VecFrameStack`` (1: none).
+    policy_kwargs : dict
+    hyperparams : dict
+        The algorithm's remaining constructor arguments.
+    path : str
+        The file it came from.
+    """
+
+    agent: AgentConfig
+    env_id: str
+    n_envs: int = 8
+    n_timesteps: int = 100_000
+    policy: str = "MlpPolicy"
+    normalize: dict | None = None
+    frame_stack: int = 1
+    policy_kwargs: dict = field(default_factory=dict)
+    hyperparams: dict = field(default_factory=dict)
+    path: str = ""
+
+    def replace(self, **changes) -> TrainConfig:
+        """A copy with ``changes`` (``seed`` and ``n_timesteps`` are the usual ones)."""
+        agent_changes = {k: changes.pop(k) for k in ("seed",) if k in changes}
+        cfg = self
+        if agent_changes:
+            cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, **agent_changes))
+        return dataclasses.replace(cfg, **changes)
+
+    def to_yaml_dict(self) -> dict:
+        """The config in its file format (what the run folder's ``config.yml`` holds)."""
+        agent = dataclasses.asdict(self.agent)
+        section: dict[str, Any] = {
+            "n_envs": self.n_envs,
+            "n_timesteps": self.n_timesteps,
+            "policy": self.policy,
+            "frame_stack": self.frame_stack,
+        }
+        if self.normalize is not None:
+            section["normalize"] = dict(self.normalize)
+        if self.policy_kwargs:
+            section["policy_kwargs"] = _plain(self.policy_kwargs)
+        section.update(_plain(self.hyperparams))
+        return {"dob": agent, self.env_id: section}
+
+
+def _plain(value):
+    """Tuples to lists, recursively (YAML-safe)."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def _int(name: str, value, low: int, high: int | None = None) -> int:
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)  # RL Zoo writes n_timesteps: !!float 1e6
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
+    if high is not None and value > high:
+        raise ConfigError(name, f"must be <= {high}, got {value}")
+    return int(value)
+
+
+def _check_no_strings(name: str, value) -> None:
+    if isinstance(value, str):
+        raise ConfigError(
+            name,
+            "expected a YAML mapping, got a string (RL Zoo evaluates such strings as "
+            "Python; dob-env never does: write it as a mapping)",
+        )
+
+
+def parse_config(data: Mapping, path: str = "") -> TrainConfig:
+    """Validate a config mapping (see the module docstring)."""
+    data = dict(data)
+    if "dob" not in data:
+        raise ConfigError("dob", f"{path or 'config'} has no 'dob' section (agent name, algo)")
+    agent = from_dict(AgentConfig, data.pop("dob") or {}, "dob")
+    envs = [k for k in data if (isinstance(k, str) and "/" in k) or k in _KNOWN_ENV_NAMES]
+    others = [k for k in data if k not in envs]
+    if others:
+        raise ConfigError(
+            str(others[0]),
+            "unknown top-level key; expected 'dob' and one env id (e.g. "
+            "'dob_env/BacklashPendulumResidual-v1')",
+        )
+    if len(envs) != 1:
+        raise ConfigError("env", f"expected exactly one env section, got {envs}")
+    env_id = envs[0]
+    section = dict(data[env_id] or {})
+    if "env_kwargs" in section:
+        raise ConfigError(f"{env_id}.env_kwargs", "put env arguments in dob.env_kwargs")
+    n_envs = _int(f"{env_id}.n_envs", section.pop("n_envs", 8), 1, 4096)
+    n_timesteps = _int(
+        f"{env_id}.n_timesteps", section.pop("n_timesteps", 100_000), 1, MAX_TIMESTEPS
+    )
+    policy = section.pop("policy", "MlpPolicy")
+    if policy not in ("MlpPolicy",):
+        raise ConfigError(f"{env_id}.policy", f"expected 'MlpPolicy', got {policy!r}")
+    normalize = section.pop("normalize", None)
+    if normalize is True:
+        normalize = {}
+    elif normalize is False:
+        normalize = None
+    if normalize is not None:
+        _check_no_strings(f"{env_id}.normalize", normalize)
+        if not isinstance(normalize, Mapping):
+            raise ConfigError(f"{env_id}.normalize", "expected true, false or a mapping")
+        allowed = {"norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon"}
+        for key in normalize:
+            if key not in allowed:
+                raise ConfigError(
+                    f"{env_id}.normalize.{key}", f"unknown key; allowed are {sorted(allowed)}"
+                )
+        normalize = dict(normalize)
+    frame_stack = _int(f"{env_id}.frame_stack", section.pop("frame_stack", 1), 1, 64)
+    policy_kwargs = section.pop("policy_kwargs", {}) or {}
+    _check_no_strings(f"{env_id}.policy_kwargs", policy_kwargs)
+    if not isinstance(policy_kwargs, Mapping):
+        raise ConfigError(f"{env_id}.policy_kwargs", "expected a mapping")
+    _check_policy_kwargs(f"{env_id}.policy_kwargs", policy_kwargs)
+    cls = algo_class(agent.algo)
+    params = inspect.signature(cls.__init__).parameters
+    forbidden = {
+        "self",
+        "policy",
+        "env",
+        "seed",
+        "device",
+        "tensorboard_log",
+        "verbose",
+        "_init_setup_model",
+        "policy_kwargs",
+    }
+    for key, value in section.items():
+        if key not in params or key in forbidden:
+            allowed = sorted(set(params) - forbidden)
+            raise ConfigError(
+                f"{env_id}.{key}", f"unknown key for {agent.algo}; allowed are {allowed}"
+            )
+        _check_no_strings_deep(f"{env_id}.{key}", key, value)
+    return TrainConfig(
+        agent=agent,
+        env_id=env_id,
+        n_envs=n_envs,
+        n_timesteps=n_timesteps,
+        policy=policy,
+        normalize=normalize,
+        frame_stack=frame_stack,
+        policy_kwargs=dict(policy_kwargs),
+        hyperparams=section,
+        path=path,
+    )
+
+
+#: Env sections without a namespace that are still recognized (none yet).
+_KNOWN_ENV_NAMES: tuple[str, ...] = ()
+#: policy_kwargs keys accepted (plain data only; activation functions by name).
+_POLICY_KEYS = {
+    "net_arch",
+    "log_std_init",
+    "activation_fn",
+    "ortho_init",
+    "squash_output",
+    "n_critics",
+    "share_features_extractor",
+    "use_sde",
+    "full_std",
+}
+_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
+
+
+def _check_policy_kwargs(name: str, kwargs: Mapping) -> None:
+    for key, value in kwargs.items():
+        if key not in _POLICY_KEYS:
+            raise ConfigError(f"{name}.{key}", f"unknown key; allowed are {sorted(_POLICY_KEYS)}")
+        if key == "activation_fn" and value not in _ACTIVATIONS:
+            raise ConfigError(
+                f"{name}.activation_fn", f"expected one of {list(_ACTIVATIONS)}, got {value!r}"
+            )
+
+
+def _check_no_strings_deep(name: str, key: str, value) -> None:
+    # Schedules and the like as strings ("lin_3e-4") would be parsed by RL Zoo; here a
+    # hyperparameter is a number, a bool, a list or a mapping of those.
+    if isinstance(value, str) and key not in ("train_freq",):
+        raise ConfigError(name, f"expected a number, got the string {value!r}")
+
+
+def policy_kwargs_objects(kwargs: Mapping) -> dict:
+    """``policy_kwargs`` with ``activation_fn`` names replaced by the torch classes."""
+    out = dict(kwargs)
+    if "activation_fn" in out:
+        import torch
+
+        table = {
+            "tanh": torch.nn.Tanh,
+            "relu": torch.nn.ReLU,
+            "elu": torch.nn.ELU,
+            "leaky_relu": torch.nn.LeakyReLU,
+            "gelu": torch.nn.GELU,
+            "silu": torch.nn.SiLU,
+        }
+        out["activation_fn"] = table[out["activation_fn"]]
+    return out
+
+
+def load_agent_config(name_or_path: str | Path) -> TrainConfig:
+    """Load ``configs/agents/<name>.yaml`` or a path (see the module docstring)."""
+    path = resolve_config("agents", name_or_path)
+    return parse_config(read_yaml(path, "config"), str(path))
