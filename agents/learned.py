@@ -27,6 +27,8 @@ __all__ = ["SHIPPED_DIR", "SB3Agent", "is_shipped", "load_run"]
 SHIPPED_DIR = Path(__file__).resolve().parent / "models"
 #: Files of a run folder, in order of preference for the policy.
 MODEL_FILES = ("best_model.zip", "model.zip")
+#: The observation statistics saved with each model file.
+NORM_FILES = {"best_model.zip": "best_obs_norm.npz", "model.zip": "obs_norm.npz"}
 
 
 def is_shipped(path: str | Path) -> bool:
@@ -183,7 +185,7 @@ def load_run(
     model = algo_class(cfg.agent.algo).load(zips[0], device="cpu")
     mean = var = None
     clip, eps = 10.0, 1e-8
-    norm_file = run / "obs_norm.npz"
+    norm_file = run / NORM_FILES[zips[0].name]
     if norm_file.is_file():
         with np.load(norm_file, allow_pickle=False) as z:
             mean, var = z["mean"], z["var"]

@@ -307,6 +307,10 @@ class GainTask:
         modes = (dataclasses.replace(s.exo.modes[0], omega=omega), *s.exo.modes[1:])
         return dataclasses.replace(s, exo=dataclasses.replace(s.exo, modes=modes))
 
+    def observe(self, s: Scenario) -> np.ndarray:
+        """The designer's observation of scenario ``s`` (what ``reset`` returns for it)."""
+        return self._observation(s)
+
     def _observation(self, s: Scenario) -> np.ndarray:
         p = s.plant
         f_w = s.exo.modes[0].omega / TWO_PI if s.exo.modes else 0.0

@@ -166,6 +166,18 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         return tuple(self._scenarios)
 
     @property
+    def gains(self) -> tuple:
+        """The current observer gain of each sub-env (``None``: no DOB)."""
+        return tuple(self._gain_list)
+
+    @property
+    def episode_samples(self) -> np.ndarray:
+        """Physics samples taken in each sub-env's current episode (frozen at a divergence)."""
+        if self._state is None:
+            return np.zeros(self.num_envs, np.int64)
+        return self._state.x[:, _k.S_N].astype(np.int64)
+
+    @property
     def n_substeps(self) -> int:
         """Physics samples per env step."""
         return self._n_sub

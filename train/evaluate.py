@@ -1,0 +1,435 @@
+"""The one evaluator: every agent on the same scenario draws and noise seeds, metrics with CIs.
+
+:func:`run_episodes` runs ``episodes`` episodes of ``dob_env/BacklashPendulumResidual-v1``
+in one native vector env: sub-env ``k`` is the single env reset with seed ``seed + k``, so
+its scenario draw and its sensor noise depend on the seed only, never on the agent. The
+agent's :attr:`~agents.base.Agent.env_kwargs` choose the loop (``base``, ``controller``,
+``action_scale``); a gain agent first sees each draw's designer context and its gain is
+installed for that episode. Every physics sample is recorded, and the metrics
+(:func:`episode_metrics`, :func:`summarize`) are computed from exactly the arrays that
+``--trajectories`` writes, so they can be recomputed from the files.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import Agent
+from agents.gain import gain_for
+from dob_env import kernel as _k
+from dob_env.envs.gain import GainTask
+from dob_env.envs.residual import load_scenario_source
+from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
+from dob_env.errors import ConfigError
+from dob_env.randomization import ScenarioDistribution
+from dob_env.scenarios import Scenario
+from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
+
+__all__ = [
+    "DEFAULT_SETTLE",
+    "EpisodeBatch",
+    "episode_metrics",
+    "evaluate",
+    "robust_metrics",
+    "run_episodes",
+    "summarize",
+    "write_trajectories",
+]
+
+#: Default start [s] of the settled window (see ``dob bench``'s report for the measured
+#: transients that justify the per-scenario values of the benchmark).
+DEFAULT_SETTLE = 1.0
+#: Episodes simulated in one vector env (bounds the memory of the recordings).
+BATCH = 64
+_G_ET, _G_R, _G_T = _k.G_ET, _k.G_R, _k.G_T
+
+
+@dataclass
+class EpisodeBatch:
+    """Recorded episodes of one agent on one scenario source.
+
+    Attributes
+    ----------
+    agent : str
+    scenario : str
+        Name of the source.
+    seed : int
+        Seed of episode 0 (episode ``k`` used ``seed + k``).
+    dt : float
+        Physics sample time [s].
+    t : ndarray, shape (T,)
+        Sample times.
+    e : ndarray, shape (E, T)
+        True tracking error :math:`y_{ref} - \\theta` at every sample (frozen after a
+        divergence; see ``n_valid``).
+    action : ndarray, shape (E, T)
+        Total residual torque added to the DOB loop at every sample [N m] (the 2-DOF
+        feedforward plus the correction for agents on ``two-dof``; zeros for gain agents).
+    n_valid : ndarray of int, shape (E,)
+        Samples before the end or the divergence of each episode.
+    diverged : ndarray of bool, shape (E,)
+    residual_limit : float
+        The env's bound on the total residual [N m].
+    gains : list of (ndarray or None)
+        Each episode's observer gain.
+    scenarios : list of Scenario
+    """
+
+    agent: str
+    scenario: str
+    seed: int
+    dt: float
+    t: np.ndarray
+    e: np.ndarray
+    action: np.ndarray
+    n_valid: np.ndarray
+    diverged: np.ndarray
+    residual_limit: float
+    gains: list = field(default_factory=list)
+    scenarios: list = field(default_factory=list)
+
+    @property
+    def episodes(self) -> int:
+        """Number of episodes E."""
+        return self.e.shape[0]
+
+
+def _source_name(spec) -> str:
+    if isinstance(spec, str | Path):
+        return Path(str(spec)).stem
+    if isinstance(spec, ScenarioDistribution):
+        return spec.name or "distribution"
+    return "scenario"
+
+
+def _episode_steps(source, n_sub: int, env) -> int:
+    base = source if isinstance(source, Scenario) else source.base
+    steps = base.n_steps / n_sub
+    if steps != int(steps):
+        raise ConfigError(
+            "scenario", f"duration {base.duration} s is not a whole number of control steps"
+        )
+    return int(steps)
+
+
+def run_episodes(
+    agent: Agent,
+    scenario,
+    episodes: int,
+    seed: int = 0,
+    *,
+    env_overrides: dict | None = None,
+    deterministic: bool = True,
+    batch: int = BATCH,
+) -> EpisodeBatch:
+    """Run ``episodes`` episodes of ``agent`` on ``scenario`` (seeds ``seed + k``).
+
+    Parameters
+    ----------
+    agent : Agent
+    scenario : str, Path, Scenario or ScenarioDistribution
+        A name in ``configs/scenarios/``, a path or an object.
+    episodes : int
+    seed : int
+    env_overrides : dict, optional
+        Env arguments that override the agent's (the benchmark's shared settings).
+    deterministic : bool
+        Passed to ``predict``.
+    batch : int
+        Episodes per vector env.
+
+    Returns
+    -------
+    EpisodeBatch
+    """
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
+    source = load_scenario_source(scenario)
+    kwargs = {**agent.env_kwargs, **(env_overrides or {})}
+    parts = []
+    for start in range(0, episodes, batch):
+        n = min(batch, episodes - start)
+        parts.append(_run_batch(agent, source, n, seed + start, kwargs, deterministic))
+    e = np.concatenate([p["e"] for p in parts])
+    action = np.concatenate([p["action"] for p in parts])
+    first = parts[0]
+    return EpisodeBatch(
+        agent=agent.name,
+        scenario=_source_name(scenario),
+        seed=seed,
+        dt=first["dt"],
+        t=first["t"],
+        e=e,
+        action=action,
+        n_valid=np.concatenate([p["n_valid"] for p in parts]),
+        diverged=np.concatenate([p["diverged"] for p in parts]),
+        residual_limit=first["limit"],
+        gains=[g for p in parts for g in p["gains"]],
+        scenarios=[s for p in parts for s in p["scenarios"]],
+    )
+
+
+def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool):
+    env = BacklashPendulumResidualVectorEnv(
+        num_envs=n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
+    )
+    n_sub = env.n_substeps
+    steps = _episode_steps(source, n_sub, env)
+    options = None
+    if agent.kind == "gain":
+        env.reset(seed=seed)  # the draws, to show the agent each episode's context
+        task = agent.task(source)
+        contexts = np.stack([task.observe(s) for s in env.scenarios])
+        actions, _ = agent.predict(contexts, deterministic=deterministic)
+        gains = [gain_for(task, s, a) for s, a in zip(env.scenarios, actions, strict=True)]
+        options = {"controllers": gains}
+    obs, _ = env.reset(seed=seed, options=options)
+    T = steps * n_sub
+    e = np.zeros((n, T))
+    act = np.zeros((n, T))
+    alive = np.ones(n, bool)
+    n_valid = np.zeros(n, np.int64)
+    diverged = np.zeros(n, bool)
+    state = None
+    start = np.ones(n, bool)
+    for k in range(steps):
+        if agent.kind == "gain":
+            a = np.zeros((n, 1), np.float32)
+        else:
+            a, state = agent.predict(obs, state, start, deterministic)
+            a = np.asarray(a, np.float32).reshape(n, 1)
+        start = np.zeros(n, bool)
+        obs, _, terminated, _, _ = env.step(a)
+        rec = env.last_samples  # (n, n_sub, signals)
+        sl = slice(k * n_sub, (k + 1) * n_sub)
+        e[:, sl] = rec[:, :, _G_ET]
+        act[:, sl] = rec[:, :, _G_R]
+        n_valid[alive] += n_sub
+        hit = terminated & alive
+        if hit.any():
+            # the samples taken before the divergence: the kernel's sample counter
+            n_valid[hit] = env.episode_samples[hit]
+            diverged[hit] = True
+            alive &= ~terminated
+    t = np.arange(T) * env.scenarios[0].dt
+    out = {
+        "e": e,
+        "action": act,
+        "n_valid": n_valid,
+        "diverged": diverged,
+        "t": t,
+        "dt": float(env.scenarios[0].dt),
+        "limit": float(env.settings.residual_limit),
+        "gains": list(env.gains),
+        "scenarios": list(env.scenarios),
+    }
+    env.close()
+    return out
+
+
+def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]:
+    """Per-episode metrics, from the recorded arrays only.
+
+    ``rms_e`` over the episode's valid samples, ``rms_e_settled`` over those with
+    ``t >= settle``, ``max_abs_e``, ``rms_u`` (RMS of the residual action [N m]),
+    ``hf_power_fraction`` (of the action, above 10 Hz), ``at_bound_fraction`` (samples at
+    the bound). Diverged episodes give ``nan`` RMS values (and count in
+    ``diverged``).
+    """
+    if not (isinstance(settle, int | float) and math.isfinite(settle)) or settle < 0:
+        raise ConfigError("settle", f"expected seconds >= 0, got {settle!r}")
+    if settle >= batch.t[-1]:
+        raise ConfigError(
+            "settle", f"{settle} s leaves no sample of the {batch.t[-1] + batch.dt:g} s episodes"
+        )
+    E = batch.episodes
+    out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
+    out["hf_power_fraction"] = np.zeros(E)
+    out["at_bound_fraction"] = np.zeros(E)
+    s0 = math.ceil(settle / batch.dt - 1e-9)
+    fs = 1.0 / batch.dt
+    for i in range(E):
+        n = int(batch.n_valid[i])
+        e = batch.e[i, :n]
+        a = batch.action[i, :n]
+        out["hf_power_fraction"][i] = hf_power_fraction(a, fs)
+        out["at_bound_fraction"][i] = (
+            float(np.mean(np.abs(a) >= batch.residual_limit)) if n else 0.0
+        )
+        if batch.diverged[i] or n == 0:
+            continue
+        out["rms_e"][i] = math.sqrt(float(np.mean(e * e)))
+        out["rms_e_settled"][i] = math.sqrt(float(np.mean(e[s0:] ** 2)))
+        out["max_abs_e"][i] = float(np.max(np.abs(e)))
+        out["rms_u"][i] = math.sqrt(float(np.mean(a * a)))
+    return out
+
+
+def _ci(values, seed: int) -> dict:
+    mean, (lo, hi) = bootstrap_mean_ci(values, seed=seed)
+    return {"mean": _num(mean), "ci95": [_num(lo), _num(hi)]}
+
+
+def _num(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _nanmean_rows(v: np.ndarray) -> np.ndarray:
+    """Mean over the first axis of the finite entries (``nan`` where none is finite)."""
+    ok = np.isfinite(v)
+    count = ok.sum(axis=0)
+    total = np.where(ok, v, 0.0).sum(axis=0)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed: int = 0) -> dict:
+    """The ``metrics`` object of ``dob evaluate --json`` from per-episode metrics.
+
+    Parameters
+    ----------
+    per_seed : list of dict
+        :func:`episode_metrics` of each training seed (one entry for classical agents),
+        all over the same episodes.
+    diverged : ndarray of bool, shape (n_seeds, E)
+    seed : int
+        Seed of the bootstrap.
+    """
+    stack = {k: np.stack([m[k] for m in per_seed]) for k in per_seed[0]}
+    mean_over_seeds = {k: _nanmean_rows(v) for k, v in stack.items()}
+    out: dict[str, Any] = {}
+    for key in ("rms_e", "rms_e_settled"):
+        out[key] = {**_ci(stack[key], seed), "per_episode": [_num(x) for x in mean_over_seeds[key]]}
+    for key in ("max_abs_e", "rms_u"):
+        out[key] = _ci(stack[key], seed)
+    out["cvar10_rms_e_settled"] = _num(cvar(mean_over_seeds["rms_e_settled"], 0.1))
+    out["diverged_fraction"] = float(np.mean(diverged))
+    out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
+    out["at_bound_fraction"] = float(np.mean(stack["at_bound_fraction"]))
+    return out
+
+
+def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
+    """Table 1's metrics of the agent's observer gain(s) on each episode's nominal loop.
+
+    ``wu_t`` (24b), ``wp_s`` (24c) and ``max_re_eig`` (24d) by exact norms
+    (:meth:`dob_env.analysis.LoopModel.metrics`, with the weight, band, γ and σS of
+    ``configs/synthesis/paper_implementable.yaml``). A fixed gain has one value; a gain
+    agent the mean over its episodes, plus ``violation_fraction``, the fraction of
+    episodes whose gain breaks (24b), (24c) or (24d). ``None`` entries: no DOB.
+    """
+    cache: dict[tuple, dict] = {}
+    rows = []
+    task = None
+    for b in batches:
+        for s, L in zip(b.scenarios, b.gains, strict=True):
+            if L is None:
+                rows.append(None)
+                continue
+            if task is None:
+                task = GainTask(b.scenarios[0], duration=None)
+            key = (tuple(np.round(L, 12)), s.plant.K_N_nominal, s.exo)
+            if key not in cache:
+                _, loop = task.context(s)
+                pr = task.problem
+                m = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+                cache[key] = {
+                    "wu_t": m.wu_t,
+                    "wp_s": m.wp_s,
+                    "max_re_eig": m.max_re_eig,
+                    "violates": bool(
+                        m.wu_t >= 1.0 or m.wp_s > pr.gamma or m.max_re_eig > -pr.sigma_s
+                    ),
+                }
+            rows.append(cache[key])
+    finite = [r for r in rows if r is not None]
+    if not finite:
+        return {"wu_t": None, "wp_s": None, "max_re_eig": None}
+    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ("wu_t", "wp_s", "max_re_eig")}
+    if agent.kind == "gain":
+        out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
+    return out
+
+
+def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
+    """One ``episode_<k>.npz`` per episode: ``t``, ``e``, ``action``, ``diverged``, ``n_valid``.
+
+    ``t`` and ``e`` are cut at the last valid sample (the metrics use exactly these).
+    """
+    d = Path(directory)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("trajectories", f"cannot create {d}: {exc.strerror}") from exc
+    paths = []
+    for i in range(batch.episodes):
+        n = int(batch.n_valid[i])
+        path = d / f"episode_{offset + i}.npz"
+        np.savez_compressed(
+            path,
+            t=batch.t[:n],
+            e=batch.e[i, :n],
+            action=batch.action[i, :n],
+            diverged=np.array(bool(batch.diverged[i])),
+            seed=np.array(batch.seed + i),
+            residual_limit=np.array(batch.residual_limit),
+        )
+        paths.append(path)
+    return paths
+
+
+def evaluate(
+    agents: Agent | list[Agent],
+    scenario,
+    *,
+    episodes: int = 50,
+    seed: int = 0,
+    settle: float = DEFAULT_SETTLE,
+    trajectories: str | Path | None = None,
+    env_overrides: dict | None = None,
+    ci_seed: int | None = None,
+) -> dict:
+    """``dob evaluate``'s result for one agent (a list: one entry per training seed).
+
+    Returns
+    -------
+    dict
+        ``{"agent", "scenario", "episodes", "seed", "settle", "training_seeds",
+        "metrics": {...}, "robust": {...}}`` (the JSON of ``dob evaluate --json``).
+    """
+    seeds = agents if isinstance(agents, list) else [agents]
+    batches = [
+        run_episodes(a, scenario, episodes, seed, env_overrides=env_overrides) for a in seeds
+    ]
+    if trajectories is not None:
+        for j, b in enumerate(batches):
+            d = Path(trajectories) if len(batches) == 1 else Path(trajectories) / f"seed_{j}"
+            write_trajectories(b, d)
+    per_seed = [episode_metrics(b, settle) for b in batches]
+    diverged = np.stack([b.diverged for b in batches])
+    first = seeds[0]
+    result = {
+        "agent": first.name,
+        "kind": first.kind,
+        "scenario": batches[0].scenario,
+        "episodes": episodes,
+        "seed": seed,
+        "settle": float(settle),
+        "training_seeds": [s for a in seeds for s in a.trained_seeds],
+        "residual_limit": batches[0].residual_limit,
+        "metrics": summarize(per_seed, diverged, seed if ci_seed is None else ci_seed),
+        "robust": robust_metrics(first, batches),
+    }
+    return result
+
+
+def dumps(result: dict) -> str:
+    """JSON text of a result (``NaN``/``inf`` already mapped to ``null``)."""
+    return json.dumps(result, indent=2, allow_nan=False)

@@ -1,0 +1,293 @@
+"""``dob train``: train an SB3 agent from a config, evaluate it on held-out draws, keep the best.
+
+The workflow reads top to bottom, CleanRL-style: :func:`make_env` builds the SB3 vector env
+(the native dob-env vector env through :func:`dob_env.envs.sb3.make_sb3_vec_env`, then
+``VecFrameStack`` and ``VecNormalize`` as the config says), :func:`make_model` the
+algorithm, :class:`HeldOutEval` scores the policy every ``dob.eval.every`` steps with the
+one evaluator of :mod:`train.evaluate` (settled RMS error on fixed validation draws) and
+keeps the best model, and :func:`train` writes the run folder::
+
+    <out>/config.yml         resolved config (dob train --config <out>/config.yml re-runs it)
+    <out>/command.txt        the command line
+    <out>/model.zip          final model          obs_norm.npz, vecnormalize.pkl
+    <out>/best_model.zip     best on the held-out draws   best_obs_norm.npz, best_vecnormalize.pkl
+    <out>/evaluations.csv    step, seconds, settled RMS, full RMS, diverged fraction
+    <out>/result.json        timing and the best score
+    <out>/tb/                TensorBoard logs
+
+The same config and seed give the same parameters on CPU (one torch thread).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from dob_env.errors import ConfigError
+from train.agent_config import TrainConfig, algo_class, policy_kwargs_objects
+
+__all__ = ["HeldOutEval", "TrainResult", "make_env", "make_model", "save_obs_norm", "train"]
+
+
+def make_env(cfg: TrainConfig, seed: int):
+    """The training VecEnv: native vector env, optional frame stack, optional VecNormalize."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+
+    from dob_env.envs.sb3 import make_sb3_vec_env
+
+    env = make_sb3_vec_env(cfg.env_id, cfg.n_envs, seed=seed, **cfg.agent.env_kwargs)
+    if cfg.frame_stack > 1:
+        env = VecFrameStack(env, cfg.frame_stack)
+    if cfg.normalize is not None:
+        norm = dict(cfg.normalize)
+        norm.setdefault("gamma", cfg.hyperparams.get("gamma", 0.99))
+        env = VecNormalize(env, **norm)
+    return env
+
+
+def make_model(cfg: TrainConfig, env, seed: int, tensorboard_log: str | None = None):
+    """The SB3 algorithm of the config on ``env`` (CPU)."""
+    cls = algo_class(cfg.agent.algo)
+    hp = dict(cfg.hyperparams)
+    if "train_freq" in hp and isinstance(hp["train_freq"], list):
+        hp["train_freq"] = tuple(hp["train_freq"])
+    try:
+        return cls(
+            cfg.policy,
+            env,
+            seed=seed,
+            device="cpu",
+            verbose=0,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs_objects(cfg.policy_kwargs),
+            **hp,
+        )
+    except (TypeError, ValueError, AssertionError) as exc:
+        raise ConfigError(cfg.env_id, f"{cfg.agent.algo}: {exc}") from exc
+
+
+def _vecnormalize(env):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    return env if isinstance(env, VecNormalize) else None
+
+
+def save_obs_norm(env, path: Path) -> None:
+    """The VecNormalize observation statistics as plain arrays (read without unpickling)."""
+    vn = _vecnormalize(env)
+    if vn is None or not vn.norm_obs:
+        return
+    np.savez(
+        path,
+        mean=vn.obs_rms.mean,
+        var=vn.obs_rms.var,
+        count=np.array(vn.obs_rms.count),
+        clip_obs=np.array(vn.clip_obs),
+        epsilon=np.array(vn.epsilon),
+    )
+
+
+def _agent_now(cfg: TrainConfig, model, env):
+    """The current policy as an :class:`agents.learned.SB3Agent` (for the evaluator)."""
+    from agents.learned import SB3Agent
+
+    vn = _vecnormalize(env)
+    mean = var = None
+    clip, eps = 10.0, 1e-8
+    if vn is not None and vn.norm_obs:
+        mean, var = vn.obs_rms.mean.copy(), vn.obs_rms.var.copy()
+        clip, eps = vn.clip_obs, vn.epsilon
+    kind = "gain" if "ObserverGainTuning" in cfg.env_id else "residual"
+    env_kwargs = dict(cfg.agent.env_kwargs)
+    task_kwargs = {k: v for k, v in env_kwargs.items() if k != "scenario"} if kind == "gain" else {}
+    return SB3Agent(
+        cfg.agent.name,
+        model,
+        kind=kind,
+        env_kwargs={"base": "dob"} if kind == "gain" else env_kwargs,
+        obs_mean=mean,
+        obs_var=var,
+        clip_obs=clip,
+        epsilon=eps,
+        frame_stack=cfg.frame_stack,
+        seeds=(cfg.agent.seed,),
+        task_kwargs=task_kwargs,
+    )
+
+
+def _callback_base():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    return BaseCallback
+
+
+class HeldOutEval(_callback_base()):
+    """Every ``every`` env steps: settled RMS error on fixed held-out draws; keep the best.
+
+    Parameters
+    ----------
+    cfg : TrainConfig
+    out : Path
+        The run folder (``best_model.zip``, ``best_obs_norm.npz``, ``evaluations.csv``).
+    """
+
+    def __init__(self, cfg: TrainConfig, out: Path) -> None:
+        super().__init__(verbose=0)
+        self.cfg = cfg
+        self.out = out
+        self.every = cfg.agent.eval.every
+        self.best = np.inf
+        self.best_step = -1
+        self._next = self.every if self.every > 0 else None
+        self._t0 = time.perf_counter()
+        self.rows: list[dict[str, Any]] = []
+
+    def _on_step(self) -> bool:
+        if self._next is not None and self.num_timesteps >= self._next:
+            self._next += self.every
+            self.evaluate()
+        return True
+
+    def evaluate(self) -> float:
+        """Score the current policy, log it, and save it if it is the best so far."""
+        from train.evaluate import episode_metrics, run_episodes
+
+        ev = self.cfg.agent.eval
+        agent = _agent_now(self.cfg, self.model, self.training_env)
+        batch = run_episodes(agent, ev.scenario, ev.episodes, ev.seed)
+        m = episode_metrics(batch, ev.settle)
+        div = float(np.mean(batch.diverged))
+        settled = m["rms_e_settled"]
+        # a diverged episode scores as the worst finite one, doubled: never a gain
+        worst = np.nanmax(settled) if np.isfinite(settled).any() else 1.0
+        score = float(np.mean(np.where(np.isfinite(settled), settled, 2.0 * worst)))
+        row = {
+            "step": int(self.num_timesteps),
+            "seconds": round(time.perf_counter() - self._t0, 2),
+            "rms_e_settled": score,
+            "rms_e": float(np.nanmean(m["rms_e"])) if np.isfinite(m["rms_e"]).any() else None,
+            "diverged_fraction": div,
+            "hf_power_fraction": float(np.mean(m["hf_power_fraction"])),
+        }
+        self.rows.append(row)
+        self.logger.record("eval/rms_e_settled", score)
+        self.logger.record("eval/diverged_fraction", div)
+        self.logger.record("eval/hf_power_fraction", row["hf_power_fraction"])
+        if score < self.best:
+            self.best, self.best_step = score, int(self.num_timesteps)
+            self.model.save(self.out / "best_model.zip")
+            save_obs_norm(self.training_env, self.out / "best_obs_norm.npz")
+            vn = _vecnormalize(self.training_env)
+            if vn is not None:
+                vn.save(str(self.out / "best_vecnormalize.pkl"))
+        with open(self.out / "evaluations.csv", "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(row))
+            w.writeheader()
+            w.writerows(self.rows)
+        return score
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """What :func:`train` did: the run folder, the time, the best held-out score."""
+
+    out: Path
+    seconds: float
+    timesteps: int
+    best_rms_e_settled: float
+    best_step: int
+
+    def as_dict(self) -> dict:
+        """JSON-ready."""
+        return {
+            "out": str(self.out),
+            "seconds": round(self.seconds, 1),
+            "timesteps": self.timesteps,
+            "steps_per_second": round(self.timesteps / max(self.seconds, 1e-9), 1),
+            "best_rms_e_settled": self.best_rms_e_settled,
+            "best_step": self.best_step,
+        }
+
+
+def _prepare_out(out: Path) -> None:
+    if out.exists() and not out.is_dir():
+        raise ConfigError("out", f"{out} exists and is not a folder")
+    if (out / "model.zip").exists() or (out / "best_model.zip").exists():
+        raise ConfigError("out", f"{out} already holds a trained model; pass another --out")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("out", f"cannot create {out}: {exc.strerror}") from exc
+
+
+def train(
+    cfg: TrainConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    command: str | None = None,
+    threads: int = 1,
+) -> TrainResult:
+    """Train ``cfg`` (its ``dob.seed`` and ``n_timesteps``) into the run folder ``out``.
+
+    Parameters
+    ----------
+    cfg : TrainConfig
+    out : str or Path
+        The run folder (created; refused if it already holds a model).
+    progress : bool
+        Show SB3's progress bar.
+    command : str, optional
+        The command line to record (default: ``sys.argv``).
+    threads : int
+        ``torch.set_num_threads`` (1: one process per core, and bit-identical reruns).
+    """
+    import torch
+
+    out = Path(out)
+    _prepare_out(out)
+    torch.set_num_threads(int(threads))
+    seed = cfg.agent.seed
+    (out / "config.yml").write_text(
+        f"# resolved by dob train from {cfg.path or 'a config'}\n"
+        + yaml.safe_dump(cfg.to_yaml_dict(), sort_keys=False)
+    )
+    (out / "command.txt").write_text((command or " ".join(shlex.quote(a) for a in sys.argv)) + "\n")
+    env = make_env(cfg, seed)
+    model = make_model(cfg, env, seed, tensorboard_log=str(out / "tb"))
+    callback = HeldOutEval(cfg, out)
+    t0 = time.perf_counter()
+    model.learn(cfg.n_timesteps, callback=callback, progress_bar=progress, tb_log_name="run")
+    seconds = time.perf_counter() - t0
+    model.save(out / "model.zip")
+    save_obs_norm(env, out / "obs_norm.npz")
+    vn = _vecnormalize(env)
+    if vn is not None:
+        vn.save(str(out / "vecnormalize.pkl"))
+    callback.evaluate()  # the final policy competes for "best" too
+    result = TrainResult(
+        out=out,
+        seconds=seconds,
+        timesteps=int(model.num_timesteps),
+        best_rms_e_settled=float(callback.best),
+        best_step=callback.best_step,
+    )
+    (out / "result.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
+    env.close()
+    return result
+
+
+def default_out(cfg: TrainConfig) -> Path:
+    """``runs/<name>/seed_<seed>`` (under ``$DOB_RUNS`` if set)."""
+    root = Path(os.environ.get("DOB_RUNS", "runs"))
+    return root / cfg.agent.name / f"seed_{cfg.agent.seed}"
