@@ -21,6 +21,7 @@ __all__ = [
     "load_yaml",
     "parse_override",
     "read_yaml",
+    "set_dotted",
     "to_dict",
     "yaml_error_line",
 ]
@@ -150,6 +151,35 @@ def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
             node = child
         node[parts[-1]] = value
     return out
+
+
+def set_dotted(data: dict, key: str, value) -> None:
+    """Set the dotted ``key`` of a nested dict in place, merging mappings into sections.
+
+    ``set_dotted(d, "plant.K_N", 1.2)`` and ``set_dotted(d, "plant", {"K_N": 1.2})`` both
+    change only ``K_N`` of the ``plant`` section; unknown keys are left for
+    :func:`from_dict` to reject. Raises :class:`ConfigError` naming ``key`` if it is not a
+    dotted name or crosses a value that is not a section.
+    """
+    if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
+        raise ConfigError("options", f"keys must be dotted names, got {key!r}")
+    parts = key.split(".")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(key, f"{part!r} is not a section")
+        node = child
+    _merge(node, parts[-1], value)
+
+
+def _merge(node: dict, key: str, value) -> None:
+    """``node[key] = value``, merging a mapping into an existing section."""
+    if isinstance(value, Mapping) and isinstance(node.get(key), dict):
+        for sub_key, sub in value.items():
+            _merge(node[key], str(sub_key), sub)
+    else:
+        node[key] = value
 
 
 def _deep_copy(data):

@@ -11,14 +11,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from dob_env.backlash import Backlash
-from dob_env.config import apply_overrides, from_dict, read_yaml
+from dob_env.config import apply_overrides, from_dict, read_yaml, set_dotted, to_dict
 from dob_env.controller import OuterController, paper_lead_compensator
 from dob_env.disturbance import ExoSystem, paper_exo_system
 from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
@@ -381,6 +381,19 @@ class Scenario:
     def augmented_system(self) -> AugmentedSystem:
         """Nominal plant plus exo-system (16), the model the DOB is built on."""
         return AugmentedSystem(self.plant, self.exo)
+
+    def with_overrides(self, overrides) -> Scenario:
+        """This scenario with dotted or nested key changes, validated like a file.
+
+        ``s.with_overrides({"plant.K_N": 1.2, "disturbance": {"freq_hz": 2.0}})``; an
+        unknown key raises :class:`~dob_env.errors.ConfigError` naming it.
+        """
+        if not isinstance(overrides, Mapping):
+            raise ConfigError("options", f"expected a mapping, got {type(overrides).__name__}")
+        data = to_dict(self)
+        for key, value in overrides.items():
+            set_dotted(data, key, value)
+        return from_dict(Scenario, data)
 
     def without_disturbance(self) -> Scenario:
         """This scenario with :math:`T_{dist} \\equiv 0` (first run of the ŵ2 extraction)."""

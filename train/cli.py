@@ -21,6 +21,7 @@ COMMANDS: dict[str, str] = {
     "synth": "train.synth_cmd",
     "simulate": "train.simulate_cmd",
     "reproduce": "train.reproduce",
+    "agents": "train.agents_cmd",
     "train": "train.train_cmd",
     "evaluate": "train.evaluate_cmd",
     "tune": "train.tune_cmd",

@@ -15,7 +15,7 @@ dob:
     scenario: train
     episodes: 32
     seed: 100000
-    every: 500000
+    every: 250000
     settle: 1.0
 dob_env/BacklashPendulumResidual-v1:
   n_envs: 16

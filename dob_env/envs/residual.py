@@ -20,7 +20,6 @@ import numpy as np
 from gymnasium import spaces
 
 from dob_env import kernel as _k
-from dob_env.config import from_dict, to_dict
 from dob_env.designs import CONTROLLER_NAMES, DESIGN_DIR, load_design, resolve_controller
 from dob_env.envs.observation import (
     observation_names,
@@ -103,32 +102,6 @@ def _max_delay(source: Scenario | ScenarioDistribution) -> int:
             if key == "sensor.delay_steps":
                 d = max(d, *(int(v) for v in values))
     return d
-
-
-def _set_dotted(data: dict, parts: list[str], value, name: str) -> None:
-    """Set ``data[parts]``, merging mappings into existing sections."""
-    node = data
-    for part in parts[:-1]:
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise ConfigError(name, f"{part!r} is not a section")
-        node = child
-    last = parts[-1]
-    if isinstance(value, Mapping) and isinstance(node.get(last), dict):
-        for key, sub in value.items():
-            _set_dotted(node[last], [str(key)], sub, f"{name}.{key}")
-    else:
-        node[last] = value
-
-
-def _apply_overrides(scenario: Scenario, overrides: Mapping[str, Any]) -> Scenario:
-    """``scenario`` with dotted or nested key overrides, validated by :func:`from_dict`."""
-    data = to_dict(scenario)
-    for key, value in overrides.items():
-        if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
-            raise ConfigError("options", f"scenario keys must be dotted names, got {key!r}")
-        _set_dotted(data, key.split("."), value, key)
-    return from_dict(Scenario, data)
 
 
 class _GainResolver:
@@ -398,7 +371,7 @@ class ResidualSettings:
         if changes:
             s = dataclasses.replace(s, **changes)
         if overrides:
-            s = _apply_overrides(s, overrides)
+            s = s.with_overrides(overrides)
         return s
 
 

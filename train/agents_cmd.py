@@ -1,0 +1,24 @@
+"""``dob agents``: list the registered agents, one line each."""
+
+from __future__ import annotations
+
+import argparse
+
+from agents.registry import describe_agents
+
+__all__ = ["HELP", "add_arguments", "run"]
+
+HELP = "list the registered agents (classical and learned), one line each"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """``dob agents`` takes no arguments."""
+
+
+def run(args: argparse.Namespace) -> int:
+    """Print ``name  kind  description`` for every agent."""
+    rows = describe_agents()
+    width = max(len(r[0]) for r in rows)
+    for name, kind, text in rows:
+        print(f"{name:<{width}}  {kind:<8}  {text}")
+    return 0

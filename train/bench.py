@@ -1,0 +1,385 @@
+"""``dob bench``: every registered agent on one suite, with CIs, chattering and robustness.
+
+For each agent (every training seed of a learned one) and each scenario or sweep point of
+the suite (:mod:`train.bench_config`, ``configs/benchmark/default.yaml``), the one
+evaluator (:func:`train.evaluate.evaluate`) runs the same scenario draws and sensor-noise
+seeds. The results are written as ``results.json`` (a list of ``dob evaluate`` objects, with
+a ``sweep`` field where it applies), ``results.csv``, ``report.md`` (the headline table:
+settled RMS e on the headline scenarios with 95 % CIs, the improvement of ``residual`` over
+``two-dof`` with a paired CI, chattering and robustness beside every RMS; the measured
+transients that justify each settle window) and PNG figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.registry import load_agent_seeds
+from dob_env.envs.residual import load_scenario_source
+from dob_env.errors import ConfigError, DobEnvError
+from dob_env.randomization import ScenarioDistribution
+from train.bench_config import BenchConfig, ScenarioRun, SweepRun
+from train.evaluate import (
+    episode_metrics,
+    robust_metrics,
+    run_episodes,
+    summarize,
+)
+from train.stats import paired_improvement_ci, settling_time
+
+__all__ = ["BenchResult", "fixed_source", "run_bench"]
+
+
+def fixed_source(source, key: str, value: float):
+    """``source`` with ``key`` held at ``value`` (a distribution keeps drawing the rest).
+
+    ``backlash_width`` sets a symmetric dead band of that width with the backlash on.
+    """
+    if not isinstance(source, ScenarioDistribution):
+        if key == "backlash_width":
+            changes = {"backlash": {"enabled": True, "delta1": value / 2, "delta2": -value / 2}}
+        else:
+            changes = {key: value}
+        return source.with_overrides(changes)
+    if key == "backlash_width":
+        choice = tuple(c for c in source.choice if c[0] != "backlash.enabled")
+        base = source.base.with_overrides({"backlash.enabled": True})
+        return dataclasses.replace(
+            source,
+            base=base,
+            choice=choice,
+            backlash_width=(value, value),
+            backlash_asymmetry=(0.0, 0.0),
+            name=f"{source.name}[{key}={value:g}]",
+        )
+
+    def keep(rows):
+        return tuple(r for r in rows if r[0] != key)
+
+    return dataclasses.replace(
+        source,
+        base=source.base.with_overrides({key: value}),
+        uniform=keep(source.uniform),
+        log_uniform=keep(source.log_uniform),
+        integer=keep(source.integer),
+        choice=keep(source.choice),
+        name=f"{source.name}[{key}={value:g}]",
+    )
+
+
+@dataclasses.dataclass
+class BenchResult:
+    """Everything ``dob bench`` measured (see :func:`run_bench`)."""
+
+    results: list[dict]
+    per_episode: dict[tuple[str, str], np.ndarray]
+    skipped: dict[str, str]
+    settling: dict[str, dict[str, float]]
+    seconds: float
+    config: BenchConfig
+    quick: bool
+    traces: dict[str, tuple[np.ndarray, np.ndarray]]
+
+
+def _runs(
+    cfg: BenchConfig, quick: bool
+) -> list[tuple[str, Any, ScenarioRun | SweepRun, float | None]]:
+    out = []
+    for sc in cfg.scenarios:
+        eps = min(sc.episodes, cfg.quick.episodes) if quick else sc.episodes
+        out.append((sc.name, sc.scenario, dataclasses.replace(sc, episodes=eps), None))
+    for sw in cfg.sweeps:
+        values = list(sw.values)
+        if quick and len(values) > cfg.quick.sweep_points:
+            idx = np.linspace(0, len(values) - 1, cfg.quick.sweep_points).round().astype(int)
+            values = [values[i] for i in sorted(set(idx.tolist()))]
+        eps = min(sw.episodes, cfg.quick.sweep_episodes) if quick else sw.episodes
+        for v in values:
+            out.append((f"{sw.name}={v:g}", sw.scenario, dataclasses.replace(sw, episodes=eps), v))
+    return out
+
+
+def run_bench(
+    cfg: BenchConfig, *, quick: bool = False, trust: bool = False, progress=None
+) -> BenchResult:
+    """Run the suite ``cfg`` (``quick``: fewer episodes and sweep points).
+
+    Parameters
+    ----------
+    cfg : BenchConfig
+    quick : bool
+    trust : bool
+        Allow agents given as run folders outside the package.
+    progress : callable, optional
+        ``progress(done, total, label)`` after each evaluation.
+    """
+    t0 = time.perf_counter()
+    agents: dict[str, list] = {}
+    skipped: dict[str, str] = {}
+    for spec in cfg.agents:
+        try:
+            agents[spec] = load_agent_seeds(spec, trust=trust)
+        except DobEnvError as exc:
+            if spec in ("residual", "gain", "cmaes"):
+                skipped[spec] = exc.message
+                continue
+            raise
+    runs = _runs(cfg, quick)
+    sources: dict[str, Any] = {}
+    results: list[dict] = []
+    per_episode: dict[tuple[str, str], np.ndarray] = {}
+    settling: dict[str, dict[str, float]] = {}
+    traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    total = len(runs) * len(agents)
+    done = 0
+    env_overrides = {"residual_limit": cfg.residual_limit}
+    for label, scenario, run, value in runs:
+        key = f"{scenario}|{getattr(run, 'key', '')}|{value}"
+        if key not in sources:
+            src = load_scenario_source(scenario)
+            sources[key] = src if value is None else fixed_source(src, run.key, value)
+        source = sources[key]
+        for name, seeds in agents.items():
+            batches = [
+                run_episodes(a, source, run.episodes, run.seed, env_overrides=env_overrides)
+                for a in seeds
+            ]
+            metrics = [episode_metrics(b, run.settle) for b in batches]
+            diverged = np.stack([b.diverged for b in batches])
+            first = seeds[0]
+            entry = {
+                "agent": name,
+                "kind": first.kind,
+                "scenario": label,
+                "source": str(scenario),
+                "episodes": run.episodes,
+                "seed": run.seed,
+                "settle": float(run.settle),
+                "training_seeds": [s for a in seeds for s in a.trained_seeds],
+                "residual_limit": batches[0].residual_limit,
+                "metrics": summarize(metrics, diverged, seed=run.seed),
+                "robust": robust_metrics(first, batches),
+            }
+            if value is not None:
+                entry["sweep"] = {"name": run.name, "key": run.key, "value": float(value)}
+            results.append(entry)
+            per_episode[(name, label)] = np.stack([m["rms_e_settled"] for m in metrics])
+            if value is None and name in ("dob", "two-dof", "residual"):
+                b = batches[0]
+                if name in ("dob", "two-dof"):
+                    ts = [
+                        settling_time(b.e[i, : b.n_valid[i]], b.dt)
+                        for i in range(b.episodes)
+                        if not b.diverged[i]
+                    ]
+                    settling.setdefault(label, {})[name] = float(np.median(ts)) if ts else math.nan
+                if label == "case2":
+                    traces[name] = (b.t[: b.n_valid[0]], b.e[0, : b.n_valid[0]])
+            done += 1
+            if progress is not None:
+                progress(done, total, f"{name} on {label}")
+    return BenchResult(
+        results=results,
+        per_episode=per_episode,
+        skipped=skipped,
+        settling=settling,
+        seconds=time.perf_counter() - t0,
+        config=cfg,
+        quick=quick,
+        traces=traces,
+    )
+
+
+# --------------------------------------------------------------------------- outputs
+def _fmt(entry) -> str:
+    if entry is None or entry.get("mean") is None:
+        return "n/a"
+    lo, hi = entry["ci95"]
+    return f"{entry['mean']:.4f} [{lo:.4f}, {hi:.4f}]"
+
+
+def headline(res: BenchResult) -> dict:
+    """Rows of the headline table and the ``residual`` vs ``two-dof`` comparisons."""
+    names = [r["agent"] for r in res.results]
+    agents = list(dict.fromkeys(names))
+    rows = []
+    for name in agents:
+        row = {"agent": name}
+        for sc in res.config.headline:
+            e = next((r for r in res.results if r["agent"] == name and r["scenario"] == sc), None)
+            row[sc] = e
+        rows.append(row)
+    compare = {}
+    for sc in res.config.headline:
+        cand = res.per_episode.get(("residual", sc))
+        base = res.per_episode.get(("two-dof", sc))
+        if cand is None or base is None:
+            continue
+        point, (lo, hi) = paired_improvement_ci(cand, base[0], seed=0)
+        ec = next(r for r in res.results if r["agent"] == "residual" and r["scenario"] == sc)
+        eb = next(r for r in res.results if r["agent"] == "two-dof" and r["scenario"] == sc)
+        ci_c, ci_b = ec["metrics"]["rms_e_settled"]["ci95"], eb["metrics"]["rms_e_settled"]["ci95"]
+        separate = None
+        if None not in ci_c and None not in ci_b:
+            separate = bool(ci_c[1] < ci_b[0] or ci_b[1] < ci_c[0])
+        compare[sc] = {
+            "improvement_percent": point,
+            "paired_ci95": [lo, hi],
+            "cis_separate": separate,
+            "paired_ci_excludes_zero": bool(lo > 0 or hi < 0),
+        }
+    return {"rows": rows, "residual_vs_two_dof": compare}
+
+
+def headline_markdown(res: BenchResult) -> str:
+    """The headline table as Markdown."""
+    h = headline(res)
+    scs = res.config.headline
+    lines = [
+        "| agent | kind | seeds | "
+        + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
+        + " | HF power | at bound | diverged | ‖WuT‖∞ | ‖Wp(1−Q)‖∞ | max Re λ |",
+        "|---" * (3 + len(scs) + 6) + "|",
+    ]
+    for row in h["rows"]:
+        entries = [row[sc] for sc in scs]
+        first = next((e for e in entries if e is not None), None)
+        if first is None:
+            continue
+        seeds = len(first["training_seeds"]) or "-"
+        hf = max((e["metrics"]["hf_power_fraction"] for e in entries if e), default=0.0)
+        atb = max((e["metrics"]["at_bound_fraction"] for e in entries if e), default=0.0)
+        div = max((e["metrics"]["diverged_fraction"] for e in entries if e), default=0.0)
+        rob = first["robust"]
+
+        def num(x, f="{:.4f}"):
+            return "-" if x is None else f.format(x)
+
+        extra = ""
+        if "violation_fraction" in rob:
+            extra = f" ({rob['violation_fraction']:.0%} break (24))"
+        lines.append(
+            f"| {row['agent']} | {first['kind']} | {seeds} | "
+            + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
+            + f" | {hf:.2%} | {atb:.2%} | {div:.0%} | {num(rob.get('wu_t'))}{extra} | "
+            f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} |"
+        )
+    for sc, c in h["residual_vs_two_dof"].items():
+        lo, hi = c["paired_ci95"]
+        lines.append("")
+        lines.append(
+            f"**residual vs two-dof on {sc}:** settled RMS e {c['improvement_percent']:+.1f} % "
+            f"lower (paired 95 % CI [{lo:+.1f}, {hi:+.1f}] %); the two agents' CIs "
+            f"{'separate' if c['cis_separate'] else 'overlap'}."
+        )
+    return "\n".join(lines)
+
+
+def write_outputs(res: BenchResult, out: str | Path) -> dict[str, Path]:
+    """``results.json``, ``results.csv``, ``report.md`` and the PNGs in ``out``."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("out", f"cannot create {out}: {exc.strerror}") from exc
+    paths = {}
+    p = out / "results.json"
+    p.write_text(json.dumps(res.results, indent=1, allow_nan=False) + "\n")
+    paths["json"] = p
+    p = out / "results.csv"
+    with open(p, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(
+            ["agent", "kind", "scenario", "sweep_key", "sweep_value", "episodes", "seeds", "settle",
+             "rms_e", "rms_e_lo", "rms_e_hi", "rms_e_settled", "settled_lo", "settled_hi",
+             "cvar10_settled", "max_abs_e", "rms_u", "diverged_fraction", "hf_power_fraction",
+             "at_bound_fraction", "wu_t", "wp_s", "max_re_eig", "violation_fraction"]
+        )  # fmt: skip
+        for r in res.results:
+            m, rob, sw = r["metrics"], r["robust"], r.get("sweep", {})
+            w.writerow(
+                [r["agent"], r["kind"], r["scenario"], sw.get("key", ""), sw.get("value", ""),
+                 r["episodes"], len(r["training_seeds"]) or 1, r["settle"],
+                 m["rms_e"]["mean"], *m["rms_e"]["ci95"], m["rms_e_settled"]["mean"],
+                 *m["rms_e_settled"]["ci95"], m["cvar10_rms_e_settled"], m["max_abs_e"]["mean"],
+                 m["rms_u"]["mean"], m["diverged_fraction"], m["hf_power_fraction"],
+                 m["at_bound_fraction"], rob.get("wu_t"), rob.get("wp_s"), rob.get("max_re_eig"),
+                 rob.get("violation_fraction", "")]
+            )  # fmt: skip
+    paths["csv"] = p
+    from train.bench_figures import write_figures
+
+    paths.update(write_figures(res, out))
+    p = out / "report.md"
+    p.write_text(report_markdown(res, paths))
+    paths["report"] = p
+    return paths
+
+
+def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
+    """The whole report."""
+    cfg = res.config
+    lines = [
+        "# dob bench" + (" --quick" if res.quick else ""),
+        "",
+        f"{len(res.results)} evaluations in {res.seconds:.0f} s. Every agent ran the same scenario "
+        "draws and sensor-noise seeds (episode k of a scenario uses seed `seed + k`). Learned "
+        "agents: the mean over their training seeds, with a two-level bootstrap CI (seeds, then "
+        f"episodes). Total residual bounded by {cfg.residual_limit:g} N m for every agent.",
+        "",
+        "## Headline: settled RMS tracking error [rad]",
+        "",
+        headline_markdown(res),
+        "",
+        "HF power: fraction of the residual action's power above 10 Hz (chattering), worst of "
+        "the headline scenarios. At bound: fraction of samples whose total residual reached "
+        "the bound. Robust metrics: Table 1's (24b)-(24d) of the agent's observer gain on the "
+        "nominal loop (for gain agents the mean over episodes, and the fraction of episodes whose "
+        "gain breaks one of them).",
+        "",
+        "## Settled windows",
+        "",
+        "| scenario | settle [s] | measured transient, dob [s] | measured transient, two-dof [s] |",
+        "|---|---|---|---|",
+    ]
+    for sc in cfg.scenarios:
+        st = res.settling.get(sc.name, {})
+        d, t = st.get("dob", math.nan), st.get("two-dof", math.nan)
+        flag = (
+            " (window starts before the measured transient ends)" if sc.settle < max(d, t) else ""
+        )
+        lines.append(f"| {sc.name} | {sc.settle:g}{flag} | {d:.2f} | {t:.2f} |")
+    lines += [
+        "",
+        "Measured transient: the median over the episodes of the time after which the 0.5 s "
+        "windowed RMS error stays below 1.5 times its median over the second half of the "
+        "episode (`train.stats.settling_time`).",
+        "",
+        "## All scenarios",
+        "",
+        "| agent | scenario | settled RMS e [95 % CI] | RMS e (whole) | CVaR10 | diverged | HF power |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in res.results:
+        if "sweep" in r:
+            continue
+        m = r["metrics"]
+        cv = "-" if m["cvar10_rms_e_settled"] is None else f"{m['cvar10_rms_e_settled']:.4f}"
+        lines.append(
+            f"| {r['agent']} | {r['scenario']} | {_fmt(m['rms_e_settled'])} | {_fmt(m['rms_e'])} | "
+            f"{cv} | {m['diverged_fraction']:.0%} | {m['hf_power_fraction']:.2%} |"
+        )
+    if res.skipped:
+        lines += ["", "## Skipped agents", ""]
+        lines += [f"- `{k}`: {v}" for k, v in res.skipped.items()]
+    lines += ["", "## Figures", ""]
+    lines += [f"- `{p.name}`" for k, p in paths.items() if p.suffix == ".png"]
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,52 @@
+"""``dob bench``: every registered agent on the benchmark suite; report, JSON, CSV and PNGs."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from train.bench import headline, headline_markdown, run_bench, write_outputs
+from train.bench_config import load_bench_config
+
+__all__ = ["HELP", "add_arguments", "run"]
+
+HELP = "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95 % CIs"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``dob bench``."""
+    parser.add_argument(
+        "--suite", default="default", help="configs/benchmark/<name>.yaml or a path"
+    )
+    parser.add_argument("--quick", action="store_true", help="fewer episodes and sweep points")
+    parser.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
+    parser.add_argument(
+        "--trust", action="store_true", help="allow run folders outside the package"
+    )
+    parser.add_argument("--json", action="store_true", help="print the headline as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the suite, write the outputs and print the headline table."""
+    from tqdm import tqdm
+
+    cfg = load_bench_config(args.suite)
+    bar = tqdm(total=None, unit="eval", desc="dob bench", leave=False)
+
+    def progress(done, total, label):
+        bar.total = total
+        bar.set_postfix_str(label[:40])
+        bar.update(1)
+
+    res = run_bench(cfg, quick=args.quick, trust=args.trust, progress=progress)
+    bar.close()
+    paths = write_outputs(res, args.out)
+    if args.json:
+        print(json.dumps(headline(res), indent=1, allow_nan=False))
+    else:
+        print(headline_markdown(res))
+        for name, msg in res.skipped.items():
+            print(f"(skipped {name}: {msg})")
+        print(f"\n{len(res.results)} evaluations in {res.seconds:.0f} s; report: {paths['report']}")
+    return 0
