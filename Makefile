@@ -6,7 +6,7 @@ PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 OUT ?= out/reproduce
 
-.PHONY: setup demo test test-all wheel-check lint format bench designs clean
+.PHONY: setup demo reproduce test test-all wheel-check lint format bench designs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -20,7 +20,12 @@ $(STAMP): pyproject.toml | $(PY)
 
 setup: $(STAMP)
 
+# The main job: every shipped agent on the benchmark suite (quick: a few minutes, no training).
 demo: $(STAMP)
+	$(VENV)/bin/dob bench --quick --out out/bench
+
+# The paper reproduction (Table 1, Figs. 5-10, with the paper's values beside ours).
+reproduce: $(STAMP)
 	$(VENV)/bin/dob reproduce --out $(OUT)
 
 test: $(STAMP)

@@ -19,7 +19,7 @@ dob:
     settle: 1.0
 dob_env/BacklashPendulumResidual-v1:
   n_envs: 16
-  n_timesteps: 4000000
+  n_timesteps: 2500000
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1

@@ -1,0 +1,156 @@
+"""The agents: one predict interface, the registry, trust for foreign model files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents import (
+    NAMES,
+    FixedGainAgent,
+    SB3Agent,
+    TwoDofAgent,
+    ZeroResidualAgent,
+    describe_agents,
+    gain_for,
+    load_agent,
+)
+from agents.learned import is_shipped, load_run
+from dob_env.envs.gain import GainTask
+from dob_env.errors import ConfigError
+from dob_env.randomization import load_distribution
+
+
+@pytest.mark.parametrize("spec", ["dob", "two-dof", "dob:none", "dob:paper", "dob:l0"])
+def test_classical_agents_predict_zero_for_one_and_for_a_batch(spec):
+    agent = load_agent(spec)
+    a, state = agent.predict(np.ones(9, np.float32))
+    assert a.shape == (1,) and a.dtype == np.float32 and not a.any() and state is None
+    a, _ = agent.predict(np.ones((4, 9), np.float32), None, np.ones(4, bool))
+    assert a.shape == (4, 1) and not a.any()
+
+
+def test_classical_agents_choose_their_loop():
+    assert ZeroResidualAgent().env_kwargs == {"controller": "nlp_robust", "base": "dob"}
+    assert TwoDofAgent().env_kwargs == {"controller": "nlp_robust", "base": "two-dof"}
+    assert load_agent("dob:none").env_kwargs["controller"] == "none"
+    assert "inverse-model" in TwoDofAgent.__doc__  # the derivation is documented
+
+
+def test_registry_lists_the_required_names_once_each():
+    assert {"dob", "two-dof", "cmaes", "residual", "gain"} <= set(NAMES)
+    names = [row[0] for row in describe_agents()]
+    assert len(names) == len(set(names))
+    assert {"dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable"} <= set(names)
+
+
+@pytest.mark.parametrize(
+    ("spec", "pattern"),
+    [("nope", "registered agent"), ("dob:wrong", "controller"), ("residual@99", "seeds")],
+)
+def test_unknown_agent_specs_raise_config_error(spec, pattern, monkeypatch):
+    with pytest.raises(ConfigError, match=pattern):
+        load_agent(spec)
+
+
+def test_a_run_folder_outside_the_package_needs_trust(tmp_path):
+    (tmp_path / "config.yml").write_text("dob: {name: x}\n")
+    with pytest.raises(ConfigError, match="trust") as err:
+        load_run(tmp_path)
+    assert err.value.field == "trust"
+    assert not is_shipped(tmp_path)
+
+
+class _EchoModel:
+    """A stand-in SB3 model: returns the first entry of each (normalized) observation."""
+
+    def __init__(self, dim: int) -> None:
+        from gymnasium import spaces
+
+        self.observation_space = spaces.Box(-np.inf, np.inf, (dim,), np.float32)
+        self.action_space = spaces.Box(-1, 1, (1,), np.float32)
+        self.seen: list[np.ndarray] = []
+
+    def predict(self, obs, deterministic=True):
+        self.seen.append(obs.copy())
+        return obs[:, :1], None
+
+
+def test_sb3_agent_stacks_frames_as_vec_frame_stack_does():
+    # reference: SB3's VecFrameStack on a one-dimensional counter env
+    import gymnasium as gym
+    from gymnasium import spaces
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack
+
+    class Counter(gym.Env):
+        def __init__(self):
+            self.observation_space = spaces.Box(-np.inf, np.inf, (2,), np.float32)
+            self.action_space = spaces.Box(-1, 1, (1,), np.float32)
+            self.k = 0
+
+        def reset(self, *, seed=None, options=None):
+            self.k = 0
+            return np.array([0.0, 0.0], np.float32), {}
+
+        def step(self, action):
+            self.k += 1
+            return np.array([self.k, -self.k], np.float32), 0.0, False, False, {}
+
+    venv = VecFrameStack(DummyVecEnv([Counter]), 3)
+    ref = [venv.reset()]
+    for _ in range(4):
+        ref.append(venv.step(np.zeros((1, 1)))[0])
+    agent = SB3Agent("x", _EchoModel(6), frame_stack=3)
+    state = None
+    obs = np.array([[0.0, 0.0]])
+    for k, want in enumerate(ref):
+        _, state = agent.predict(obs, state, np.array([k == 0]))
+        np.testing.assert_array_equal(agent.model.seen[-1], want)
+        obs = np.array([[k + 1.0, -(k + 1.0)]])
+
+
+def test_sb3_agent_normalizes_like_vec_normalize():
+    mean, var = np.array([1.0, -2.0]), np.array([4.0, 0.25])
+    agent = SB3Agent("x", _EchoModel(2), obs_mean=mean, obs_var=var, clip_obs=3.0)
+    agent.predict(np.array([5.0, 100.0]))
+    got = agent.model.seen[-1][0]
+    want = np.clip((np.array([5.0, 100.0]) - mean) / np.sqrt(var + 1e-8), -3, 3)
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+
+
+def test_fixed_gain_agent_round_trips_its_file_and_maps_to_the_env_gain(tmp_path):
+    action = np.array([0.1, -0.2, 0.3, 0.0, -0.5])
+    path = tmp_path / "g.yaml"
+    path.write_text(f"name: g\naction: {action.tolist()}\n")
+    agent = FixedGainAgent.from_file(path)
+    a, _ = agent.predict(np.zeros((3, 12), np.float32))
+    np.testing.assert_allclose(a, np.tile(action, (3, 1)), rtol=1e-6)
+    # the gain of an action is the gain env's own (its info["L"])
+    import gymnasium as gym
+
+    from dob_env.envs import GAIN_ID
+
+    env = gym.make(GAIN_ID, metrics=False)
+    env.reset(seed=3)
+    *_, info = env.step(action.astype(np.float32))
+    s = env.unwrapped.episode.scenario
+    L = gain_for(GainTask("train", metrics=False), s, action.astype(np.float32))
+    np.testing.assert_allclose(L, info["L"], rtol=1e-12)
+
+
+def test_fixed_gain_agent_rejects_out_of_box_actions():
+    with pytest.raises(ConfigError, match="action"):
+        FixedGainAgent("g", [2.0, 0, 0, 0, 0])
+
+
+def test_gain_task_observation_is_what_reset_shows():
+    import gymnasium as gym
+
+    from dob_env.envs import GAIN_ID
+
+    env = gym.make(GAIN_ID, metrics=False)
+    obs, _ = env.reset(seed=5)
+    task = GainTask("train", metrics=False)
+    s = load_distribution("train").sample(np.random.default_rng(5))
+    np.testing.assert_array_equal(task.observe(env.unwrapped.episode.scenario), obs)
+    assert env.unwrapped.episode.scenario.reference == s.reference

@@ -1,0 +1,81 @@
+"""``dob bench``: a tiny suite writes every output; sweeps hold their key."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dob_env.envs.residual import load_scenario_source
+from dob_env.errors import ConfigError
+from train.bench import fixed_source
+from train.bench_config import load_bench_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """
+agents: [dob, two-dof]
+headline: [case2, test]
+scenarios:
+  - {name: case2, scenario: case2, episodes: 1, settle: 5.0}
+  - {name: test, scenario: test, episodes: 3, seed: 0, settle: 1.0}
+sweeps:
+  - {name: K_N, scenario: test, key: plant.K_N, values: [0.5, 1.5], episodes: 2}
+"""
+
+
+def test_default_suite_loads_and_names_the_required_agents():
+    cfg = load_bench_config("default")
+    assert {"dob", "two-dof", "cmaes", "gain", "residual"} <= set(cfg.agents)
+    assert {s.name for s in cfg.scenarios} >= {"case1", "case2", "train", "test"}
+    assert {s.key for s in cfg.sweeps} == {"plant.K_N", "backlash_width", "disturbance.freq_hz"}
+
+
+def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
+    suite = tmp_path / "tiny.yaml"
+    suite.write_text(TINY)
+    out = tmp_path / "bench"
+    run = subprocess.run(
+        [sys.executable, "-m", "train.cli", "bench", "--suite", str(suite), "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 0, run.stderr
+    assert "| two-dof |" in run.stdout
+    results = json.loads((out / "results.json").read_text())
+    assert len(results) == 2 * (2 + 2)
+    assert {r["scenario"] for r in results} == {"case2", "test", "K_N=0.5", "K_N=1.5"}
+    assert all(r["sweep"]["key"] == "plant.K_N" for r in results if "sweep" in r)
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert len(rows) == len(results)
+    report = (out / "report.md").read_text()
+    assert "Settled windows" in report and "Headline" in report
+    for png in ("case2_tracking_error.png", "sweep_K_N.png", "bars_test.png", "rms_vs_wut.png"):
+        assert (out / png).stat().st_size > 1000, png
+
+
+def test_fixed_source_holds_the_key_and_keeps_drawing_the_rest():
+    src = load_scenario_source("test")
+    fixed = fixed_source(src, "plant.K_N", 0.5)
+    rng = np.random.default_rng(0)
+    draws = [fixed.sample(rng) for _ in range(5)]
+    assert all(d.plant.K_N == 0.5 for d in draws)
+    assert len({d.reference.freq_hz for d in draws}) == 5
+    wide = fixed_source(src, "backlash_width", 0.45)
+    d = wide.sample(rng)
+    assert d.backlash.enabled and d.backlash.delta1 - d.backlash.delta2 == pytest.approx(0.45)
+
+
+def test_bad_suites_name_the_field(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(TINY.replace("headline: [case2, test]", "headline: [case9]"))
+    with pytest.raises(ConfigError, match="headline"):
+        load_bench_config(bad)
+    bad.write_text(TINY.replace("key: plant.K_N", "key: plant.mass"))
+    with pytest.raises(ConfigError, match="key"):
+        load_bench_config(bad)

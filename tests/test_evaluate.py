@@ -1,0 +1,189 @@
+"""The evaluator: shared draws, metrics recomputable from the trajectory files, statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from agents import FixedGainAgent, load_agent
+from dob_env.designs import load_design
+from dob_env.errors import ConfigError
+from dob_env.feedforward import ReferenceFeedforward
+from dob_env.scenarios import load_scenario
+from dob_env.simulation import simulate
+from train.evaluate import evaluate, run_episodes
+from train.stats import (
+    bootstrap_mean_ci,
+    cvar,
+    hf_power_fraction,
+    paired_improvement_ci,
+    settling_time,
+)
+
+
+def test_every_agent_sees_the_same_scenario_draws():
+    a = run_episodes(load_agent("dob"), "test", 6, seed=40)
+    b = run_episodes(load_agent("two-dof"), "test", 6, seed=40)
+    c = run_episodes(load_agent("dob"), "test", 6, seed=41)
+    assert a.scenarios == b.scenarios
+    assert a.scenarios[1:] == c.scenarios[:5]  # episode k is seed + k
+    np.testing.assert_array_equal(a.e[1:], c.e[:5])
+
+
+def test_episode_equals_simulate_of_its_scenario_with_the_feedforward():
+    batch = run_episodes(load_agent("two-dof"), "case2", 1, seed=0)
+    s = load_scenario("case2")
+    sim = simulate(
+        s,
+        load_design("nlp_robust"),
+        feedforward=ReferenceFeedforward.nominal(s.plant),
+        residual_limit=batch.residual_limit,
+    )
+    np.testing.assert_allclose(batch.e[0], sim.e_true, atol=1e-12)
+    np.testing.assert_allclose(batch.action[0], sim.residual, atol=1e-12)
+
+
+def test_metrics_are_recomputable_from_the_trajectory_files(tmp_path):
+    res = evaluate(
+        load_agent("two-dof"), "test", episodes=4, seed=3, settle=1.0, trajectories=tmp_path
+    )
+    files = sorted(tmp_path.glob("episode_*.npz"))
+    assert [f.name for f in files] == [f"episode_{k}.npz" for k in range(4)]
+    rms, settled, hf = [], [], []
+    for f in files:
+        z = np.load(f)
+        assert {"t", "e", "action", "diverged"} <= set(z.files)
+        e, t, a = z["e"], z["t"], z["action"]
+        rms.append(math.sqrt(np.mean(e**2)))
+        settled.append(math.sqrt(np.mean(e[t >= 1.0 - 1e-12] ** 2)))
+        hf.append(hf_power_fraction(a, 1.0 / (t[1] - t[0])))
+    m = res["metrics"]
+    np.testing.assert_allclose(m["rms_e"]["per_episode"], rms, rtol=1e-12)
+    np.testing.assert_allclose(m["rms_e_settled"]["per_episode"], settled, rtol=1e-12)
+    assert m["hf_power_fraction"] == pytest.approx(np.mean(hf), rel=1e-12)
+    json.dumps(res, allow_nan=False)
+
+
+def test_two_dof_beats_the_dob_alone_on_case2():
+    dob = evaluate(load_agent("dob"), "case2", episodes=1, settle=5.0)
+    two = evaluate(load_agent("two-dof"), "case2", episodes=1, settle=5.0)
+    assert two["metrics"]["rms_e_settled"]["mean"] < 0.5 * dob["metrics"]["rms_e_settled"]["mean"]
+    assert two["metrics"]["at_bound_fraction"] == 0.0
+
+
+def test_robust_metrics_of_the_default_gain_satisfy_the_constraints():
+    r = evaluate(load_agent("dob"), "case2", episodes=1, settle=5.0)["robust"]
+    assert r["wu_t"] < 1.0 and r["wp_s"] < 2.0 and r["max_re_eig"] <= -8.0
+    assert (
+        evaluate(load_agent("dob:none"), "case2", episodes=1, settle=5.0)["robust"]["wu_t"] is None
+    )
+
+
+def test_gain_agents_get_their_gain_per_episode_and_a_violation_fraction():
+    agent = FixedGainAgent("g", [0.0, 0.2, 0.0, -0.3, 0.5])
+    batch = run_episodes(agent, "train", 3, seed=7)
+    assert all(L is not None for L in batch.gains)
+    assert not batch.action.any()  # gain agents add no residual
+    res = evaluate(agent, "train", episodes=3, seed=7)
+    assert 0.0 <= res["robust"]["violation_fraction"] <= 1.0
+
+
+def test_diverged_episodes_are_counted_and_left_out_of_the_means():
+    # the 40 Hz design diverges in some sensor-realistic test draws
+    res = evaluate(load_agent("dob:nlp_implementable"), "test", episodes=20, seed=0)
+    m = res["metrics"]
+    assert m["diverged_fraction"] > 0
+    n_null = sum(x is None for x in m["rms_e"]["per_episode"])
+    assert n_null == round(m["diverged_fraction"] * 20)
+
+
+@pytest.mark.parametrize(
+    ("bad", "field"), [({"settle": 99.0}, "settle"), ({"episodes": 0}, "episodes")]
+)
+def test_bad_evaluation_arguments_name_the_field(bad, field):
+    kwargs = {"episodes": 1, "settle": 1.0, **bad}
+    with pytest.raises(ConfigError) as err:
+        evaluate(load_agent("dob"), "case2", **kwargs)
+    assert err.value.field == field
+
+
+def test_hf_power_fraction_separates_slow_and_fast_signals():
+    t = np.arange(4000) * 1e-3
+    assert hf_power_fraction(np.sin(2 * np.pi * 1.0 * t), 1000.0) < 1e-3
+    assert hf_power_fraction(np.sin(2 * np.pi * 30.0 * t), 1000.0) > 0.999
+    mix = np.sin(2 * np.pi * 1.0 * t) + np.sin(2 * np.pi * 30.0 * t)
+    assert hf_power_fraction(mix, 1000.0) == pytest.approx(0.5, abs=0.01)
+    assert hf_power_fraction(np.zeros(100), 1000.0) == 0.0
+
+
+def test_bootstrap_ci_covers_the_mean_and_narrows_with_more_data():
+    rng = np.random.default_rng(0)
+    small = rng.normal(1.0, 1.0, 20)
+    large = rng.normal(1.0, 1.0, 2000)
+    m, (lo, hi) = bootstrap_mean_ci(small)
+    M, (LO, HI) = bootstrap_mean_ci(large)
+    assert lo < m < hi and LO < M < HI
+    assert (HI - LO) < 0.3 * (hi - lo)
+    # a normal mean's 95 % interval is about mean ± 1.96 sigma/sqrt(n)
+    assert HI - LO == pytest.approx(2 * 1.96 / math.sqrt(2000), rel=0.15)
+
+
+def test_two_level_bootstrap_widens_with_seed_spread():
+    base = np.random.default_rng(1).normal(1.0, 0.1, (1, 50))
+    spread = base + np.array([[-0.5], [0.0], [0.5], [0.2], [-0.2]])
+    _, (lo1, hi1) = bootstrap_mean_ci(np.repeat(base, 5, axis=0))
+    _, (lo2, hi2) = bootstrap_mean_ci(spread)
+    assert (hi2 - lo2) > 3 * (hi1 - lo1)
+
+
+def test_paired_improvement_is_positive_when_the_candidate_is_lower():
+    b = np.random.default_rng(2).uniform(1, 2, 40)
+    point, (lo, hi) = paired_improvement_ci(0.8 * b, b)
+    assert point == pytest.approx(20.0) and lo == pytest.approx(20.0) and hi == pytest.approx(20.0)
+    point, (lo, hi) = paired_improvement_ci(1.1 * b, b)
+    assert point == pytest.approx(-10.0)
+
+
+def test_cvar_is_the_mean_of_the_worst_tail():
+    assert cvar(np.arange(1.0, 11.0), 0.2) == pytest.approx(9.5)
+    assert cvar([1.0, np.nan, 3.0], 0.1) == 3.0
+
+
+def test_settling_time_finds_the_end_of_a_decaying_transient():
+    dt = 1e-3
+    t = np.arange(10000) * dt
+    e = 0.01 * np.sin(2 * np.pi * 3 * t) + np.exp(-t / 0.5)
+    ts = settling_time(e, dt)
+    assert 1.5 <= ts <= 3.5
+    assert settling_time(0.01 * np.sin(2 * np.pi * 3 * t), dt) == 0.0
+
+
+def test_dob_evaluate_cli_prints_json_and_rejects_bad_input_in_one_line(tmp_path):
+    cmd = [sys.executable, "-m", "train.cli", "evaluate", "--agent", "two-dof"]
+    out = subprocess.run(
+        [*cmd, "--scenario", "case2", "--episodes", "1", "--settle", "5", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    res = json.loads(out.stdout)
+    assert res["agent"] == "two-dof" and res["episodes"] == 1
+    assert set(res["metrics"]) >= {
+        "rms_e",
+        "rms_e_settled",
+        "max_abs_e",
+        "rms_u",
+        "cvar10_rms_e_settled",
+        "diverged_fraction",
+        "hf_power_fraction",
+        "at_bound_fraction",
+    }
+    assert set(res["robust"]) >= {"wu_t", "wp_s", "max_re_eig"}
+    bad = subprocess.run([*cmd, "--scenario", "nowhere"], capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert len(bad.stderr.strip().splitlines()) == 1 and "scenario" in bad.stderr
