@@ -17,26 +17,15 @@ single and vector form (``predict`` accepts one observation or a batch, as SB3's
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar
 
 import numpy as np
+from stable_baselines3.common.type_aliases import PolicyPredictor  # the protocol we follow
 
 __all__ = ["KINDS", "Agent", "PolicyPredictor", "batched"]
 
 #: The kinds of agent.
 KINDS = ("residual", "gain")
-
-
-class PolicyPredictor(Protocol):
-    """What an evaluator needs: SB3's ``predict`` (as ``stable_baselines3.common.type_aliases``)."""
-
-    def predict(
-        self,
-        observation: np.ndarray,
-        state: Any = None,
-        episode_start: np.ndarray | None = None,
-        deterministic: bool = True,
-    ) -> tuple[np.ndarray, Any]: ...
 
 
 def batched(observation: np.ndarray, dim: int) -> tuple[np.ndarray, bool]:

@@ -94,6 +94,45 @@ class SB3Agent(Agent):
         self.task_kwargs = dict(task_kwargs or {})
         self._frame_dim = model.observation_space.shape[0] // self.frame_stack
 
+    @classmethod
+    def from_config(
+        cls,
+        cfg,
+        model,
+        *,
+        obs_mean=None,
+        obs_var=None,
+        clip_obs: float = 10.0,
+        epsilon: float = 1e-8,
+        name: str | None = None,
+        description: str = "",
+    ) -> SB3Agent:
+        """The agent a training config describes (``cfg``: :class:`train.agent_config.TrainConfig`).
+
+        A policy of the gain env is a gain agent: its env arguments are its gain task's, and
+        it runs on the DOB loop.
+        """
+        kind = "gain" if "ObserverGainTuning" in cfg.env_id else "residual"
+        env_kwargs = dict(cfg.agent.env_kwargs)
+        task_kwargs = {}
+        if kind == "gain":
+            task_kwargs = {k: v for k, v in env_kwargs.items() if k != "scenario"}
+            env_kwargs = {"base": "dob"}
+        return cls(
+            name or cfg.agent.name,
+            model,
+            kind=kind,
+            env_kwargs=env_kwargs,
+            obs_mean=obs_mean,
+            obs_var=obs_var,
+            clip_obs=clip_obs,
+            epsilon=epsilon,
+            frame_stack=cfg.frame_stack,
+            seeds=(cfg.agent.seed,),
+            description=description,
+            task_kwargs=task_kwargs,
+        )
+
     @property
     def env_kwargs(self) -> dict[str, Any]:
         return dict(self._env_kwargs)
@@ -190,23 +229,13 @@ def load_run(
         with np.load(norm_file, allow_pickle=False) as z:
             mean, var = z["mean"], z["var"]
             clip, eps = float(z["clip_obs"]), float(z["epsilon"])
-    kind = "gain" if "ObserverGainTuning" in cfg.env_id else "residual"
-    env_kwargs = dict(cfg.agent.env_kwargs)
-    task_kwargs = {}
-    if kind == "gain":
-        task_kwargs = {k: v for k, v in env_kwargs.items() if k != "scenario"}
-        env_kwargs = {"base": "dob"}
-    return SB3Agent(
-        name or cfg.agent.name,
+    return SB3Agent.from_config(
+        cfg,
         model,
-        kind=kind,
-        env_kwargs=env_kwargs,
         obs_mean=mean,
         obs_var=var,
         clip_obs=clip,
         epsilon=eps,
-        frame_stack=cfg.frame_stack,
-        seeds=(cfg.agent.seed,),
+        name=name,
         description=cfg.agent.description or f"{cfg.agent.algo.upper()} ({zips[0].name})",
-        task_kwargs=task_kwargs,
     )

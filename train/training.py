@@ -107,22 +107,7 @@ def _agent_now(cfg: TrainConfig, model, env):
     if vn is not None and vn.norm_obs:
         mean, var = vn.obs_rms.mean.copy(), vn.obs_rms.var.copy()
         clip, eps = vn.clip_obs, vn.epsilon
-    kind = "gain" if "ObserverGainTuning" in cfg.env_id else "residual"
-    env_kwargs = dict(cfg.agent.env_kwargs)
-    task_kwargs = {k: v for k, v in env_kwargs.items() if k != "scenario"} if kind == "gain" else {}
-    return SB3Agent(
-        cfg.agent.name,
-        model,
-        kind=kind,
-        env_kwargs={"base": "dob"} if kind == "gain" else env_kwargs,
-        obs_mean=mean,
-        obs_var=var,
-        clip_obs=clip,
-        epsilon=eps,
-        frame_stack=cfg.frame_stack,
-        seeds=(cfg.agent.seed,),
-        task_kwargs=task_kwargs,
-    )
+    return SB3Agent.from_config(cfg, model, obs_mean=mean, obs_var=var, clip_obs=clip, epsilon=eps)
 
 
 def _callback_base():
