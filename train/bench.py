@@ -246,8 +246,8 @@ def headline_markdown(res: BenchResult) -> str:
     lines = [
         "| agent | kind | seeds | "
         + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
-        + " | HF power | at bound | diverged | ‖WuT‖∞ | ‖Wp(1−Q)‖∞ | max Re λ |",
-        "|---" * (3 + len(scs) + 6) + "|",
+        + " | HF power | HF RMS [N m] | at bound | diverged | ‖WuT‖∞ | ‖Wp(1−Q)‖∞ | max Re λ |",
+        "|---" * (3 + len(scs) + 7) + "|",
     ]
     for row in h["rows"]:
         entries = [row[sc] for sc in scs]
@@ -256,6 +256,7 @@ def headline_markdown(res: BenchResult) -> str:
             continue
         seeds = len(first["training_seeds"]) or "-"
         hf = max((e["metrics"]["hf_power_fraction"] for e in entries if e), default=0.0)
+        hf_rms = max((e["metrics"]["hf_rms_u"] for e in entries if e), default=0.0)
         atb = max((e["metrics"]["at_bound_fraction"] for e in entries if e), default=0.0)
         div = max((e["metrics"]["diverged_fraction"] for e in entries if e), default=0.0)
         rob = first["robust"]
@@ -269,7 +270,7 @@ def headline_markdown(res: BenchResult) -> str:
         lines.append(
             f"| {row['agent']} | {first['kind']} | {seeds} | "
             + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
-            + f" | {hf:.2%} | {atb:.2%} | {div:.0%} | {num(rob.get('wu_t'))}{extra} | "
+            + f" | {hf:.2%} | {hf_rms:.4f} | {atb:.2%} | {div:.0%} | {num(rob.get('wu_t'))}{extra} | "
             f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} |"
         )
     for sc, c in h["residual_vs_two_dof"].items():
@@ -340,7 +341,9 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         headline_markdown(res),
         "",
         "HF power: fraction of the residual action's power above 10 Hz (chattering), worst of "
-        "the headline scenarios. At bound: fraction of samples whose total residual reached "
+        "the headline scenarios; HF RMS: the RMS of that part in N m (for agents on `two-dof` "
+        "the action is the feedforward plus the correction, so the fraction is of a larger "
+        "signal). At bound: fraction of samples whose total residual reached "
         "the bound. Robust metrics: Table 1's (24b)-(24d) of the agent's observer gain on the "
         "nominal loop (for gain agents the mean over episodes, and the fraction of episodes whose "
         "gain breaks one of them).",

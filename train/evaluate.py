@@ -240,8 +240,9 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
 
     ``rms_e`` over the episode's valid samples, ``rms_e_settled`` over those with
     ``t >= settle``, ``max_abs_e``, ``rms_u`` (RMS of the residual action [N m]),
-    ``hf_power_fraction`` (of the action, above 10 Hz), ``at_bound_fraction`` (samples at
-    the bound). Diverged episodes give ``nan`` RMS values (and count in
+    ``hf_power_fraction`` (of the action, above 10 Hz), ``hf_rms_u`` (the RMS of that
+    part [N m], comparable across agents whose actions differ in size),
+    ``at_bound_fraction`` (samples at the bound). Diverged episodes give ``nan`` RMS values (and count in
     ``diverged``).
     """
     if not (isinstance(settle, int | float) and math.isfinite(settle)) or settle < 0:
@@ -253,6 +254,7 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     E = batch.episodes
     out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
     out["hf_power_fraction"] = np.zeros(E)
+    out["hf_rms_u"] = np.zeros(E)
     out["at_bound_fraction"] = np.zeros(E)
     s0 = math.ceil(settle / batch.dt - 1e-9)
     fs = 1.0 / batch.dt
@@ -260,7 +262,9 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
         n = int(batch.n_valid[i])
         e = batch.e[i, :n]
         a = batch.action[i, :n]
-        out["hf_power_fraction"][i] = hf_power_fraction(a, fs)
+        hf = hf_power_fraction(a, fs)
+        out["hf_power_fraction"][i] = hf
+        out["hf_rms_u"][i] = math.sqrt(hf * float(np.mean(a * a))) if n else 0.0
         out["at_bound_fraction"][i] = (
             float(np.mean(np.abs(a) >= batch.residual_limit)) if n else 0.0
         )
@@ -312,6 +316,7 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
     out["cvar10_rms_e_settled"] = _num(cvar(mean_over_seeds["rms_e_settled"], 0.1))
     out["diverged_fraction"] = float(np.mean(diverged))
     out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
+    out["hf_rms_u"] = float(np.mean(stack["hf_rms_u"]))
     out["at_bound_fraction"] = float(np.mean(stack["at_bound_fraction"]))
     return out
 
