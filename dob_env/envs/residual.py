@@ -591,7 +591,8 @@ class BacklashPendulumResidualEnv(gym.Env):
             self.metadata = {**type(self).metadata, "render_fps": fps}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(st.privileged)
-        self._task = ResidualTask(st, 1)
+        self._task = ResidualTask(st, None)
+        self._r = np.zeros(1)
         self._renderer = None
         self._loop: ClosedLoop | None = None
         self._state = None
@@ -657,8 +658,8 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._noisy = s.sensor.noise_std > 0.0
         self._noise_pos = self._block
         self._task.start([0], [s], [L], self._state)
-        obs = self._task.observe(self._state)[0]
-        info = self._task.info_scalars(self._state, StepTerms.zeros(1))
+        obs = self._task.observe(self._state)
+        info = self._task.info(self._state, StepTerms.zeros(None))
         if self.render_mode == "human":
             self.render()
         return obs, info
@@ -672,16 +673,19 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     def step(self, action):
         """Apply the residual ``action`` for one control period."""
-        if not (
+        if (
             type(action) is np.ndarray
             and action.shape == (1,)
             and action.dtype.kind == "f"
-            and math.isfinite(action[0])
+            and math.isfinite(a := float(action[0]))
         ):
-            action = np.array([_action_value(action)])
+            pass
+        else:
+            a = _action_value(action)
         if self._state is None:
             raise ConfigError("reset", "call reset() before step()")
-        a, torque, clipped = self._task.correction(action.astype(np.float64))
+        a, torque, clipped = self._task.correction(a)
+        self._r[0] = torque
         if self._noisy:
             if self._noise_pos == self._block:
                 self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))
@@ -691,13 +695,13 @@ class BacklashPendulumResidualEnv(gym.Env):
         else:
             nz = None
         state = self._state
-        self._loop.step(state, self._n_sub, residual=torque, noise=nz, validate=False)
+        self._loop.step(state, self._n_sub, residual=self._r, noise=nz, validate=False)
         terms = self._task.account(state, a, clipped)
-        obs = self._task.observe(state)[0]
-        info = self._task.info_scalars(state, terms)
+        obs = self._task.observe(state)
+        info = self._task.info(state, terms)
         if self.render_mode == "human":
             self.render()
-        return obs, float(terms.reward[0]), bool(terms.diverged[0]), False, info
+        return obs, terms.reward, terms.diverged, False, info
 
     def render(self):
         """Draw the pendulum, the reference angle and the torques (see ``render_mode``)."""

@@ -393,14 +393,14 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
 
     def _step_info(self, terms: StepTerms, mask) -> dict:
         info = {}
-        for key, value in self._task.info_arrays(self._state, terms).items():
+        for key, value in self._task.info(self._state, terms).items():
             info[key] = value
             info[f"_{key}"] = mask.copy()
         return info
 
     def _overwrite_info(self, infos: dict, idx) -> None:
         """Put the reset info of the freshly reset sub-envs ``idx`` into ``infos``."""
-        fresh = self._task.info_arrays(self._state, StepTerms.zeros(self.num_envs))
+        fresh = self._task.info(self._state, StepTerms.zeros(self.num_envs))
         for key in INFO_KEYS:
             infos[key][idx] = fresh[key][idx]
 
