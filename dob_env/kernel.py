@@ -83,6 +83,7 @@ from dob_env.scenarios import disturbance_torque, quantize, reference_signal
 __all__ = [
     "ANCHOR_EVERY",
     "CHUNK",
+    "N_READOUTS",
     "OFFSET_MAX",
     "PARALLEL_MIN_ENVS",
     "PARAMS",
@@ -248,10 +249,16 @@ STATE = (
 ) = range(len(STATE))
 S_BASE = len(STATE)
 
+#: Observer readouts (rows of ``Co``): ŵ, the rate estimate ẏ̂, the predicted output ŷ
+#: and the resonant modes' part of ŵ (:func:`dob_env.simulation._readouts`).
+N_READOUTS = 4
+
 #: Signals at a sampling instant t_k, columns of ``sig`` and of recorded trajectories.
 #: ``e`` is the measured error ``y_ref - y_meas`` the controller uses, ``e_true`` the
 #: tracking error ``y_ref - theta``; ``torque`` is the actuator output T_in held on
-#: ``[t_k, t_k + dt)``; ``ydot_hat`` the observer's rate estimate (0 without DOB).
+#: ``[t_k, t_k + dt)``; ``ydot_hat`` the observer's rate estimate, ``y_hat`` its predicted
+#: output (the innovation is ``y_meas - y_hat``) and ``w_hat_modes`` the resonant modes'
+#: part of ŵ (all 0 without DOB); ``residual`` the total residual (feedforward + r).
 SIGNALS = (
     "t",
     "y_ref",
@@ -267,6 +274,8 @@ SIGNALS = (
     "t_dist",
     "ydot_hat",
     "residual",
+    "y_hat",
+    "w_hat_modes",
 )
 (
     G_T,
@@ -283,6 +292,8 @@ SIGNALS = (
     G_TD,
     G_YD,
     G_R,
+    G_YH,
+    G_WM,
 ) = range(len(SIGNALS))
 
 #: Batches at least this large are split over :data:`THREADS` threads (if more than one).
@@ -400,6 +411,8 @@ WORK = (
     "noise",
     "r_total",
     "at_bound",
+    "y_hat",
+    "w_hat_modes",
 )
 (
     W_ACT,
@@ -436,6 +449,8 @@ WORK = (
     W_NZ,
     W_RT,
     W_ATB,
+    W_YH,
+    W_WM,
 ) = range(len(WORK))
 
 
@@ -474,13 +489,13 @@ def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
     """Row offsets of the per-env constants: ``(Kd, Od, Co, total)`` after :data:`PARAMS`.
 
     ``Kd`` is ``[[A_d, B_d], [C, D]]`` of the controller row by row (``(n_k+1)^2`` rows),
-    ``Od`` the observer ``[A_d, B_d]`` row by row (``n_o (n_o+2)`` rows), ``Co`` the two
-    readouts (``2 n_o`` rows).
+    ``Od`` the observer ``[A_d, B_d]`` row by row (``n_o (n_o+2)`` rows), ``Co`` the
+    :data:`N_READOUTS` readouts (``N_READOUTS n_o`` rows).
     """
     kd0 = len(PARAMS)
     od0 = kd0 + (n_ctrl + 1) ** 2
     co0 = od0 + n_obs * (n_obs + 2)
-    return kd0, od0, co0, co0 + 2 * n_obs
+    return kd0, od0, co0, co0 + N_READOUTS * n_obs
 
 
 def chunk_size(n_envs: int) -> int:
@@ -618,7 +633,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     K1, K2, K3, T2, T3, T4 = W_K1 * chl, W_K2 * chl, W_K3 * chl, W_T2 * chl, W_T3 * chl, W_T4 * chl
     THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
     R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
-    RT, ATB = W_RT * chl, W_ATB * chl
+    RT, ATB, YH, WM = W_RT * chl, W_ATB * chl, W_YH * chl, W_WM * chl
     STEP, TH, OM, BLS = (
         (ts + S_STEP) * chl,
         (ts + S_TH) * chl,
@@ -645,6 +660,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     GY, GE, GET, GU = (tg + G_Y) * chl, (tg + G_E) * chl, (tg + G_ET) * chl, (tg + G_U) * chl
     GW, GV, GTIN, GTD = (tg + G_W) * chl, (tg + G_V) * chl, (tg + G_TIN) * chl, (tg + G_TD) * chl
     GYD, GR = (tg + G_YD) * chl, (tg + G_R) * chl
+    GYH, GWM = (tg + G_YH) * chl, (tg + G_WM) * chl
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def kernel(X, SG, C, residual, noise, traj, T, XN, ch_lo, ch_hi, slot):
@@ -735,12 +751,19 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
                     w_hat = 0.0
                     ydot_hat = 0.0
+                    y_hat = 0.0
+                    w_modes = 0.0
                     for a in range(no):
-                        w_hat += C[co0 + a, _at(i)] * T[_at(o + XO + a * chl)]
-                        ydot_hat += C[co0 + no + a, _at(i)] * T[_at(o + XO + a * chl)]
+                        xa = T[_at(o + XO + a * chl)]
+                        w_hat += C[co0 + a, _at(i)] * xa
+                        ydot_hat += C[co0 + no + a, _at(i)] * xa
+                        y_hat += C[co0 + 2 * no + a, _at(i)] * xa
+                        w_modes += C[co0 + 3 * no + a, _at(i)] * xa
                     T[_at(o + U)] = u
                     T[_at(o + WH)] = w_hat
                     T[_at(o + YD)] = ydot_hat
+                    T[_at(o + YH)] = y_hat
+                    T[_at(o + WM)] = w_modes
                     d = y - th
                     sd, cm1 = _small_sin_cos(d)
                     T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
@@ -835,6 +858,8 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
                     T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
                     T[_at(o + GR)] = _select(good, T[_at(o + RT)], T[_at(o + GR)])
+                    T[_at(o + GYH)] = _select(good, T[_at(o + YH)], T[_at(o + GYH)])
+                    T[_at(o + GWM)] = _select(good, T[_at(o + WM)], T[_at(o + GWM)])
                     ns = T[_at(o + NS)]
                     T[_at(o + NS)] = _select(good, ns + 1.0, ns)
                     se2 = T[_at(o + SE2)]

@@ -159,16 +159,21 @@ def _augmented(key: tuple) -> AugmentedSystem:
 
 
 def _readouts(aug: AugmentedSystem) -> np.ndarray:
-    """Observer readouts ``[C̃w; C_rate]``.
+    """Observer readouts ``[C̃w; C_rate; C̃; C̃w_modes]`` (:data:`~dob_env.kernel.N_READOUTS` rows).
 
     The rate readout is :math:`[C_p A_p,\\ 0]`: with relative degree 2
     (:math:`C_p B_p = 0`), :math:`\\dot y = C_p A_p x_p`, so it gives
     :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss`` realization.
+    :math:`\\tilde C` gives the predicted output :math:`\\hat y`, and ``C̃w_modes`` is
+    :math:`\\tilde C_w` without its integrator entries: the part of :math:`\\hat w` the
+    exo-system's resonant modes explain (:math:`\\hat w_2` of (23)).
     """
     Ap, Cp = np.asarray(aug.plant_ss.A), np.asarray(aug.plant_ss.C)
     rate = np.zeros(aug.n)
     rate[: aug.n_p] = (Cp @ Ap)[0]
-    return np.vstack([np.asarray(aug.Cw)[0], rate])
+    modes = np.asarray(aug.Cw)[0].copy()
+    modes[aug.n_p : aug.n_p + aug.exo.integrator_order] = 0.0
+    return np.vstack([np.asarray(aug.Cw)[0], rate, np.asarray(aug.C)[0], modes])
 
 
 def _observer_blocks_many(aug: AugmentedSystem, gains: Sequence[np.ndarray], dt: float):
@@ -636,7 +641,7 @@ class ClosedLoop:
             od = np.zeros((no_all, no_all + 2))
             od[:n, :n] = Od[:, :n]
             od[:n, no_all:] = Od[:, n:]
-            co = np.zeros((2, no_all))
+            co = np.zeros((_k.N_READOUTS, no_all))
             co[:, :n] = Co
             block[od0:co0, js] = od.reshape(-1, 1)
             block[co0:end, js] = co.reshape(-1, 1)
@@ -722,9 +727,13 @@ class ClosedLoop:
 
     @property
     def Co(self) -> np.ndarray:
-        """Observer readouts (ŵ, rate estimate), shape (N, 2, n_o) (a view)."""
+        """Observer readouts (ŵ, ẏ̂, ŷ, ŵ of the modes), shape (N, 4, n_o) (a view)."""
         _, _, co0, end = self._rows
-        return self._C[co0:end, : self._N].reshape(2, self._n_obs, self._N).transpose(2, 0, 1)
+        return (
+            self._C[co0:end, : self._N]
+            .reshape(_k.N_READOUTS, self._n_obs, self._N)
+            .transpose(2, 0, 1)
+        )
 
     @property
     def n_envs(self) -> int:
@@ -968,6 +977,9 @@ class SimulationResult:
     u, w_hat, v, torque, t_dist, ydot_hat, residual : ndarray
         Outer-controller output, DOB estimate ŵ, total control v (32), actuator output
         :math:`T_{in}`, disturbance, observer rate estimate, residual torque.
+    y_hat, w_hat_modes : ndarray
+        The observer's predicted output (innovation ``y_meas - y_hat``) and the part of ŵ
+        its resonant modes explain.
     metrics : LoopMetrics
         Accumulated by the kernel (over the samples before divergence, if any).
     scenarios : tuple of Scenario
@@ -997,6 +1009,8 @@ class SimulationResult:
     t_dist: np.ndarray | None = None
     ydot_hat: np.ndarray | None = None
     residual: np.ndarray | None = None
+    y_hat: np.ndarray | None = None
+    w_hat_modes: np.ndarray | None = None
     batched: bool = field(default=False)
 
     _FIELDS = (
@@ -1013,6 +1027,8 @@ class SimulationResult:
         ("t_dist", "t_dist"),
         ("ydot_hat", "ydot_hat"),
         ("residual", "residual"),
+        ("y_hat", "y_hat"),
+        ("w_hat_modes", "w_hat_modes"),
     )
 
     @classmethod
@@ -1361,15 +1377,14 @@ def simulate_reference(
         Ao = np.zeros((0, 0))
         Bo = np.zeros((0, 2))
         Cw = np.zeros(0)
-        rate = np.zeros(0)
+        rate = np.zeros((3, 0))
     else:
         aug = s.augmented_system()
         obs = aug.observer_ss(aug.check_gain(L))
         Ao, Bo = np.asarray(obs.A, float), np.asarray(obs.B, float)
         Cw = np.asarray(aug.Cw, float).ravel()
         no = Ao.shape[0]
-        rate = np.zeros(no)
-        rate[: aug.n_p] = (np.asarray(aug.plant_ss.C) @ np.asarray(aug.plant_ss.A))[0]
+        rate = _readouts(aug)[1:]  # the rate, output and modes readouts
     t_grid = np.arange(T) * dt
     rec = {name: np.zeros(T) for name in SIGNALS}
 
@@ -1478,5 +1493,8 @@ def _fill(rec, k, t, s, th, om, y, e, u, w, v, t_in, xo, rate, r) -> None:
     rec["v"][k] = v
     rec["torque"][k] = t_in
     rec["t_dist"][k] = s.disturbance(t)
-    rec["ydot_hat"][k] = rate @ xo if xo.size else 0.0
+    ydot, yhat, wm = (rate @ xo) if xo.size else (0.0, 0.0, 0.0)
+    rec["ydot_hat"][k] = ydot
     rec["residual"][k] = r
+    rec["y_hat"][k] = yhat
+    rec["w_hat_modes"][k] = wm

@@ -24,9 +24,9 @@ from dob_env.randomization import load_distribution
 @pytest.mark.parametrize("spec", ["dob", "two-dof", "dob:none", "dob:paper", "dob:l0"])
 def test_classical_agents_predict_zero_for_one_and_for_a_batch(spec):
     agent = load_agent(spec)
-    a, state = agent.predict(np.ones(9, np.float32))
+    a, state = agent.predict(np.ones(11, np.float32))
     assert a.shape == (1,) and a.dtype == np.float32 and not a.any() and state is None
-    a, _ = agent.predict(np.ones((4, 9), np.float32), None, np.ones(4, bool))
+    a, _ = agent.predict(np.ones((4, 11), np.float32), None, np.ones(4, bool))
     assert a.shape == (4, 1) and not a.any()
 
 

@@ -67,7 +67,7 @@ def test_adapter_equals_dummy_vec_env_of_the_single_envs(mode, vectorization):
 def test_adapter_follows_the_vec_env_contract():
     venv = make_sb3_vec_env(RESIDUAL_ID, 2, seed=0, **KWARGS)
     obs = venv.reset()
-    assert obs.shape == (2, 9) and obs.dtype == np.float32
+    assert obs.shape == (2, 11) and obs.dtype == np.float32
     truncated_seen = terminated_seen = False
     for _ in range(12):
         obs, rewards, dones, infos = venv.step(np.zeros((2, 1), np.float32))
@@ -75,7 +75,7 @@ def test_adapter_follows_the_vec_env_contract():
         for done, info in zip(dones, infos, strict=True):
             assert isinstance(info["TimeLimit.truncated"], bool)
             if done:
-                assert info["terminal_observation"].shape == (9,)
+                assert info["terminal_observation"].shape == (11,)
                 truncated_seen |= info["TimeLimit.truncated"]
                 terminated_seen |= info["diverged"]
                 assert info["TimeLimit.truncated"] is (not info["diverged"])

@@ -58,7 +58,7 @@ def test_make_vec_builds_the_native_env_and_declares_its_autoreset_mode():
     assert isinstance(env.unwrapped, BacklashPendulumResidualVectorEnv)
     assert env.metadata["autoreset_mode"] is AutoresetMode.NEXT_STEP
     assert env.unwrapped.max_episode_steps == 400  # from the registration
-    assert env.observation_space.shape == (3, 9) and env.action_space.shape == (3, 1)
+    assert env.observation_space.shape == (3, 11) and env.action_space.shape == (3, 1)
     obs, _ = env.reset(seed=0)
     assert obs.dtype == np.float32 and obs in env.observation_space
     same = _native(2, "SameStep")

@@ -90,6 +90,26 @@ def test_kernel_with_feedforward_and_limit_matches_solve_ivp(case2, L_robust):
     np.testing.assert_allclose(a.residual, b.residual, atol=1e-13)
     np.testing.assert_allclose(a.e_true, b.e_true, atol=1e-9)
     np.testing.assert_allclose(a.w_hat, b.w_hat, atol=1e-8)
+    np.testing.assert_allclose(a.y_hat, b.y_hat, atol=1e-9)
+    np.testing.assert_allclose(a.w_hat_modes, b.w_hat_modes, atol=1e-8)
+
+
+def test_readouts_split_the_estimate_and_predict_the_output(case2, L_robust):
+    # w_hat = integrator part + modes part; y_hat tracks y_meas once the observer converged
+    s = dataclasses.replace(case2, start="reference", duration=2.0)
+    out = simulate(s, L_robust)
+    aug = s.augmented_system()
+    loop = ClosedLoop.from_scenario(s, L_robust)
+    state = loop.reset()
+    traj = loop.step(state, s.n_steps, record=True)[0]
+    xw_int = aug.exo.integrator_amplitude  # C_w = [A1, A2, 0] of (36)
+    assert xw_int == 100.0
+    np.testing.assert_allclose(traj[:, loop_signal("w_hat_modes")], out.w_hat_modes)
+    innovation = out.y_meas - out.y_hat
+    assert np.abs(innovation[1000:]).max() < 0.05 * np.abs(out.y_meas[1000:]).max()
+    # no DOB: every observer readout is 0
+    none = simulate(s, None)
+    assert not none.y_hat.any() and not none.w_hat_modes.any()
 
 
 def test_samples_at_the_bound_are_counted(case2):

@@ -92,7 +92,7 @@ def test_run_folder_holds_config_command_model_statistics_and_evaluations(tmp_pa
     again = load_agent_config(out / "config.yml")
     assert again.n_timesteps == 1024 and again.agent.env_kwargs["base"] == "two-dof"
     agent = load_run(out, trust=True)
-    a, _ = agent.predict(np.zeros((3, 9), np.float32))
+    a, _ = agent.predict(np.zeros((3, 11), np.float32))
     assert a.shape == (3, 1) and np.all(np.abs(a) <= 1.0)
     assert agent.env_kwargs["base"] == "two-dof" and "scenario" not in agent.env_kwargs
     with pytest.raises(ConfigError, match="already holds"):

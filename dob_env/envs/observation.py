@@ -19,6 +19,7 @@ __all__ = [
     "BACKLASH_WIDTH_SCALE",
     "ERROR_SCALE",
     "FREQ_SCALE",
+    "INNOVATION_SCALE",
     "OBSERVATION_NAMES",
     "OBS_BOUND",
     "PRIVILEGED_NAMES",
@@ -40,6 +41,8 @@ RATE_SCALE = 5.0
 ACCEL_SCALE = 50.0
 #: ŵ [N m per unit K̄N] and T_dist [N m]: median RMS of ŵ is about 2.5 in training.
 TORQUE_SCALE = 5.0
+#: Observer innovation y_meas - y_hat [rad] (RMS about 1.5e-3 in training, mostly noise).
+INNOVATION_SCALE = 0.002
 #: Backlash dead-band width Δ1 − Δ2 [same unit as v].
 BACKLASH_WIDTH_SCALE = 0.5
 #: Disturbance frequency [Hz].
@@ -54,8 +57,10 @@ OBSERVATION_NAMES = (
     "reference_rate",  # dy_ref/dt / RATE_SCALE
     "reference_accel",  # d2y_ref/dt2 / ACCEL_SCALE
     "w_hat",  # DOB estimate / TORQUE_SCALE
+    "w_hat_modes",  # the part of the DOB estimate its resonant modes explain / TORQUE_SCALE
     "angle",  # y_meas / ANGLE_SCALE
     "angle_rate_estimate",  # observer or filtered-difference rate / RATE_SCALE
+    "innovation",  # observer output error y_meas - y_hat / INNOVATION_SCALE
     "last_action",  # a in [-1, 1]
     "residual",  # total residual torque at the last sample (feedforward + correction) / TORQUE_SCALE
 )
@@ -76,6 +81,8 @@ SCALES = {
     "reference_rate": RATE_SCALE,
     "reference_accel": ACCEL_SCALE,
     "w_hat": TORQUE_SCALE,
+    "w_hat_modes": TORQUE_SCALE,
+    "innovation": INNOVATION_SCALE,
     "angle": ANGLE_SCALE,
     "angle_rate_estimate": RATE_SCALE,
     "last_action": 1.0,

@@ -452,7 +452,7 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     ## Observation Space
 
-    ``Box(-10, 10, shape=(9,), float32)`` (16 with ``privileged=True``). Each entry is a
+    ``Box(-10, 10, shape=(11,), float32)`` (18 with ``privileged=True``). Each entry is a
     quantity divided by a fixed scale (:mod:`dob_env.envs.observation`) and clipped to
     ±10. All of them come from the last physics sample the controller processed (the
     loop is one sample behind the agent's decision: the realistic computation delay).
@@ -467,29 +467,34 @@ class BacklashPendulumResidualEnv(gym.Env):
     | 2   | reference rate ẏ_ref = A ω cos(ω t + φ)       | 5 rad/s    | -10 | 10  |
     | 3   | reference acceleration ÿ_ref = −ω² y_ref      | 50 rad/s²  | -10 | 10  |
     | 4   | DOB estimate ŵ                                | 5 (N m/K̄N) | -10 | 10  |
-    | 5   | measured angle y_meas                         | 1 rad      | -10 | 10  |
-    | 6   | angular-rate estimate ẏ̂ (see below)          | 5 rad/s    | -10 | 10  |
-    | 7   | last action a                                 | 1          | -1  | 1   |
-    | 8   | total residual r at the last sample           | 5 N m      | -10 | 10  |
+    | 5   | ŵ of the internal model's resonant modes      | 5 (N m/K̄N) | -10 | 10  |
+    | 6   | measured angle y_meas                         | 1 rad      | -10 | 10  |
+    | 7   | angular-rate estimate ẏ̂ (see below)          | 5 rad/s    | -10 | 10  |
+    | 8   | observer innovation y_meas − ŷ (0 w/o DOB)    | 0.002 rad  | -10 | 10  |
+    | 9   | last action a                                 | 1          | -1  | 1   |
+    | 10  | total residual r at the last sample           | 5 N m      | -10 | 10  |
 
     The rate estimate is never the true rate. ``rate_estimate="observer"`` reads the
     observer state, :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss``
     realization (0 without a DOB); ``"difference"`` low-passes the difference of
     successive measurements at the control rate (first order, ``rate_filter_hz``);
-    ``"auto"`` (default) is the observer with a DOB and the difference without.
+    ``"auto"`` (default) is the observer with a DOB and the difference without. ŵ of the
+    modes (:math:`\\hat w_2` of (23)) and the innovation tell what the DOB's internal model
+    explains and what it does not: a disturbance at the model's 5 Hz is in the first, one
+    off it in the second.
 
     Privileged (simulator truth, opt-in with ``privileged=True``; a real controller does
     not have these):
 
     | Num | Observation                                  | Scale     |
     |-----|----------------------------------------------|-----------|
-    | 9   | true angle θ                                 | 1 rad     |
-    | 10  | true rate θ̇                                  | 5 rad/s   |
-    | 11  | true tracking error y_ref − θ                | 0.1 rad   |
-    | 12  | disturbance torque T_dist                    | 5 N m     |
-    | 13  | slope error δ_K = (K_N − K̄N)/r_K             | 1         |
-    | 14  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
-    | 15  | disturbance frequency f_d                    | 10 Hz     |
+    | 11  | true angle θ                                 | 1 rad     |
+    | 12  | true rate θ̇                                  | 5 rad/s   |
+    | 13  | true tracking error y_ref − θ                | 0.1 rad   |
+    | 14  | disturbance torque T_dist                    | 5 N m     |
+    | 15  | slope error δ_K = (K_N − K̄N)/r_K             | 1         |
+    | 16  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
+    | 17  | disturbance frequency f_d                    | 10 Hz     |
 
     ## Rewards
 
@@ -559,13 +564,14 @@ class BacklashPendulumResidualEnv(gym.Env):
     >>> env = gym.make("dob_env/BacklashPendulumResidual-v1", scenario="train")
     >>> obs, info = env.reset(seed=0, options={"plant.K_N": 1.2})
     >>> obs.shape, obs.dtype
-    ((9,), dtype('float32'))
+    ((11,), dtype('float32'))
 
     ```
 
     ## Version History
 
-    * v1: the reference acceleration and the total residual are observed; ``base``
+    * v1: the reference acceleration, the DOB's resonant-mode estimate, its innovation and
+      the total residual are observed; ``base``
       (``"two-dof"``: the reference feedforward under the agent); the action is scaled by
       ``action_scale`` and the total residual bounded by ``residual_limit`` (default 5 N m,
       was 1); action costs in N m; the train and test distributions start on the

@@ -27,6 +27,7 @@ from dob_env.envs.observation import (
     BACKLASH_WIDTH_SCALE,
     ERROR_SCALE,
     FREQ_SCALE,
+    INNOVATION_SCALE,
     OBS_BOUND,
     RATE_SCALE,
     TORQUE_SCALE,
@@ -189,6 +190,7 @@ class ResidualTask:
             self.at_bound_total = 0
             self._n_acc = self._se2_acc = self._y_prev = self._rate_f = 0.0
             self._observer_rate = True
+            self._has_dob = True
             self._consts: list | np.ndarray = [0.0] * 6
         else:
             N = int(n_envs)
@@ -200,6 +202,7 @@ class ResidualTask:
             self._y_prev = np.zeros(N)
             self._rate_f = np.zeros(N)
             self._observer_rate = np.zeros(N, bool)
+            self._has_dob = np.zeros(N, bool)
             self._consts = np.zeros((6, N))
 
     def _columns(self, state):
@@ -227,6 +230,7 @@ class ResidualTask:
         if self.n_envs is None:
             self._consts = list(episode_constants(scenarios[0]))
             self._observer_rate = observer[0]
+            self._has_dob = gains[0] is not None
             self.a_prev = 0.0
             self.clipped_total = self.at_bound_total = 0
             self._n_acc = self._se2_acc = 0.0
@@ -236,6 +240,7 @@ class ResidualTask:
         idx = np.asarray(idx, dtype=np.int64)
         self._consts[:, idx] = np.array([episode_constants(s) for s in scenarios]).T
         self._observer_rate[idx] = observer
+        self._has_dob[idx] = [g is not None for g in gains]
         self.a_prev[idx] = 0.0
         self.clipped_total[idx] = 0
         self.at_bound_total[idx] = 0
@@ -307,8 +312,10 @@ class ResidualTask:
             c[0] * self._cos(w * sig[_k.G_T] + c[2]) / RATE_SCALE,
             -(w * w) * sig[_k.G_YREF] / ACCEL_SCALE,
             sig[_k.G_W] / TORQUE_SCALE,
+            sig[_k.G_WM] / TORQUE_SCALE,
             sig[_k.G_Y] / ANGLE_SCALE,
             rate / RATE_SCALE,
+            _where(self._has_dob, (sig[_k.G_Y] - sig[_k.G_YH]) / INNOVATION_SCALE, 0.0),
             self.a_prev,
             sig[_k.G_R] / TORQUE_SCALE,
         ]
