@@ -9,6 +9,7 @@ by the env id, and a ``dob`` section with what RL Zoo has no key for::
       seed: 0
       env_kwargs: {scenario: train, base: two-dof, action_scale: 1.0}
       eval: {scenario: train, episodes: 32, seed: 100000, every: 250000, settle: 1.0}
+      checkpoint_every: 100000    # env steps between checkpoints (0: none); see --resume
     dob_env/BacklashPendulumResidual-v1:
       n_envs: 16
       n_timesteps: 4.0e6
@@ -106,7 +107,11 @@ class EvalConfig:
 
 @dataclass(frozen=True)
 class AgentConfig:
-    """The ``dob`` section: agent name, algorithm, seed, env arguments, evaluation."""
+    """The ``dob`` section: agent name, algorithm, seed, env arguments, evaluation.
+
+    ``checkpoint_every`` is the number of env steps between checkpoints (taken at the
+    next rollout boundary; 0: none), from which ``dob train --resume`` continues.
+    """
 
     name: str = "agent"
     algo: str = "ppo"
@@ -114,11 +119,14 @@ class AgentConfig:
     description: str = ""
     env_kwargs: dict = field(default_factory=dict)
     eval: EvalConfig = field(default_factory=EvalConfig)
+    checkpoint_every: int = 100_000
 
     def __post_init__(self) -> None:
         algo_class(self.algo)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ConfigError("dob.seed", f"expected an integer >= 0, got {self.seed!r}")
+        for name in ("seed", "checkpoint_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"dob.{name}", f"expected an integer >= 0, got {value!r}")
         if not self.name or any(c in self.name for c in "/\\ "):
             raise ConfigError(
                 "dob.name", f"expected a name without '/', '\\\\' or spaces, got {self.name!r}"
@@ -160,8 +168,8 @@ class TrainConfig:
     path: str = ""
 
     def replace(self, **changes) -> TrainConfig:
-        """A copy with ``changes`` (``seed`` and ``n_timesteps`` are the usual ones)."""
-        agent_changes = {k: changes.pop(k) for k in ("seed",) if k in changes}
+        """A copy with ``changes`` (``seed``, ``checkpoint_every`` go to the ``dob`` section)."""
+        agent_changes = {k: changes.pop(k) for k in ("seed", "checkpoint_every") if k in changes}
         cfg = self
         if agent_changes:
             cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, **agent_changes))

@@ -8,8 +8,9 @@ import shlex
 import sys
 from pathlib import Path
 
+from dob_env.errors import ConfigError
 from train.agent_config import MAX_TIMESTEPS, load_agent_config
-from train.training import default_out, train
+from train.training import default_out, resume, train
 
 HELP = "train an SB3 agent from configs/agents/<name>.yaml into a run folder"
 
@@ -26,33 +27,62 @@ def _positive_int(text: str) -> int:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``dob train``."""
-    parser.add_argument("--config", required=True, help="configs/agents/<name>.yaml or a name")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--config", help="configs/agents/<name>.yaml or a name")
+    what.add_argument(
+        "--resume",
+        type=Path,
+        metavar="RUN_DIR",
+        help="continue a killed run from its last checkpoint (bit-identical to an "
+        "uninterrupted run; its config.yml is the config)",
+    )
     parser.add_argument("--seed", type=_positive_int, help="training seed (default: the config's)")
     parser.add_argument(
         "--total-timesteps", type=_positive_int, help="training budget (default: n_timesteps)"
     )
     parser.add_argument("--out", type=Path, help="run folder (default runs/<name>/seed_<seed>)")
+    parser.add_argument(
+        "--checkpoint-every",
+        type=_positive_int,
+        metavar="N",
+        help="env steps between checkpoints (default: dob.checkpoint_every; 0: none)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
 def run(args: argparse.Namespace) -> int:
-    """Train and report the run folder, the time and the best held-out score."""
-    cfg = load_agent_config(args.config)
-    changes = {}
-    if args.seed is not None:
-        changes["seed"] = args.seed
-    if args.total_timesteps is not None:
-        if not 1 <= args.total_timesteps <= MAX_TIMESTEPS:
-            from dob_env.errors import ConfigError
-
-            raise ConfigError("--total-timesteps", f"must lie in [1, {MAX_TIMESTEPS}]")
-        changes["n_timesteps"] = args.total_timesteps
-    if changes:
-        cfg = cfg.replace(**changes)
-    out = args.out or default_out(cfg)
+    """Train (or resume) and report the run folder, the time and the best held-out score."""
     command = "dob " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    result = train(cfg, out, progress=not args.no_progress, command=command)
+    if args.resume is not None:
+        for flag, value in (
+            ("--seed", args.seed),
+            ("--total-timesteps", args.total_timesteps),
+            ("--out", args.out),
+            ("--checkpoint-every", args.checkpoint_every),
+        ):
+            if value is not None:
+                raise ConfigError(
+                    flag, "not with --resume (the run folder's config.yml says it all)"
+                )
+        out = args.resume
+        result = resume(out, progress=not args.no_progress, command=command)
+        cfg = load_agent_config(out / "config.yml")
+    else:
+        cfg = load_agent_config(args.config)
+        changes = {}
+        if args.seed is not None:
+            changes["seed"] = args.seed
+        if args.total_timesteps is not None:
+            if not 1 <= args.total_timesteps <= MAX_TIMESTEPS:
+                raise ConfigError("--total-timesteps", f"must lie in [1, {MAX_TIMESTEPS}]")
+            changes["n_timesteps"] = args.total_timesteps
+        if args.checkpoint_every is not None:
+            changes["checkpoint_every"] = args.checkpoint_every
+        if changes:
+            cfg = cfg.replace(**changes)
+        out = args.out or default_out(cfg)
+        result = train(cfg, out, progress=not args.no_progress, command=command)
     if args.json:
         print(json.dumps(result.as_dict(), indent=2))
     else:

@@ -14,8 +14,11 @@ keeps the best model, and :func:`train` writes the run folder::
     <out>/evaluations.csv    step, seconds, settled RMS, full RMS, diverged fraction
     <out>/result.json        timing and the best score
     <out>/tb/                TensorBoard logs
+    <out>/checkpoints/       the last checkpoint (every dob.checkpoint_every steps)
 
-The same config and seed give the same parameters on CPU (one torch thread).
+The same config and seed give the same parameters on CPU (one torch thread), and so does
+:func:`resume` after a kill: a run continued from its last checkpoint (see
+:mod:`train.checkpoint`) ends bit-identical to one that was never interrupted.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ import os
 import shlex
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,9 +38,30 @@ import numpy as np
 import yaml
 
 from dob_env.errors import ConfigError
-from train.agent_config import TrainConfig, algo_class, policy_kwargs_objects
+from train.agent_config import TrainConfig, algo_class, load_agent_config, policy_kwargs_objects
+from train.checkpoint import (
+    Checkpointer,
+    atomic_path,
+    latest_checkpoint,
+    load_checkpoint,
+    restore_best,
+    write_text_atomic,
+)
 
-__all__ = ["HeldOutEval", "TrainResult", "make_env", "make_model", "save_obs_norm", "train"]
+__all__ = [
+    "EvaluationHook",
+    "HeldOutEval",
+    "TrainResult",
+    "make_env",
+    "make_model",
+    "resume",
+    "save_obs_norm",
+    "train",
+]
+
+#: Called after each held-out evaluation with ``(step, score, final)``; what it raises
+#: (``optuna.TrialPruned``) ends the training.
+EvaluationHook = Callable[[int, float, bool], None]
 
 
 def make_env(cfg: TrainConfig, seed: int):
@@ -87,14 +112,26 @@ def save_obs_norm(env, path: Path) -> None:
     vn = _vecnormalize(env)
     if vn is None or not vn.norm_obs:
         return
-    np.savez(
-        path,
-        mean=vn.obs_rms.mean,
-        var=vn.obs_rms.var,
-        count=np.array(vn.obs_rms.count),
-        clip_obs=np.array(vn.clip_obs),
-        epsilon=np.array(vn.epsilon),
-    )
+    with atomic_path(path) as tmp:
+        np.savez(
+            tmp,
+            mean=vn.obs_rms.mean,
+            var=vn.obs_rms.var,
+            count=np.array(vn.obs_rms.count),
+            clip_obs=np.array(vn.clip_obs),
+            epsilon=np.array(vn.epsilon),
+        )
+
+
+def _save_model(model, env, out: Path, prefix: str = "") -> None:
+    """``<prefix>model.zip``, ``<prefix>obs_norm.npz``, ``<prefix>vecnormalize.pkl`` (atomic)."""
+    with atomic_path(out / f"{prefix}model.zip") as tmp:
+        model.save(tmp)
+    save_obs_norm(env, out / f"{prefix}obs_norm.npz")
+    vn = _vecnormalize(env)
+    if vn is not None:
+        with atomic_path(out / f"{prefix}vecnormalize.pkl") as tmp:
+            vn.save(str(tmp))
 
 
 def _agent_now(cfg: TrainConfig, model, env):
@@ -139,18 +176,52 @@ class HeldOutEval(_callback_base()):
     cfg : TrainConfig
     out : Path
         The run folder (``best_model.zip``, ``best_obs_norm.npz``, ``evaluations.csv``).
+    on_evaluation : EvaluationHook, optional
+        Called after each evaluation with ``(step, score, final)`` (``dob tune`` reports
+        to Optuna there, and prunes by raising ``optuna.TrialPruned``).
     """
 
-    def __init__(self, cfg: TrainConfig, out: Path) -> None:
+    def __init__(
+        self, cfg: TrainConfig, out: Path, on_evaluation: EvaluationHook | None = None
+    ) -> None:
         super().__init__(verbose=0)
         self.cfg = cfg
         self.out = out
         self.every = cfg.agent.eval.every
+        self.on_evaluation = on_evaluation
         self.best = np.inf
         self.best_step = -1
         self._next = self.every if self.every > 0 else None
         self._t0 = time.perf_counter()
+        self._seconds_before = 0.0  # spent before a resume
         self.rows: list[dict[str, Any]] = []
+
+    def state_dict(self) -> dict[str, Any]:
+        """What a checkpoint keeps: best score and step, next evaluation, rows, time."""
+        return {
+            "best": self.best,
+            "best_step": self.best_step,
+            "next": self._next,
+            "rows": [dict(r) for r in self.rows],
+            "seconds": self._seconds_before + time.perf_counter() - self._t0,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Continue from :meth:`state_dict` (and rewrite ``evaluations.csv`` to match)."""
+        self.best, self.best_step = float(state["best"]), int(state["best_step"])
+        self._next = state["next"]
+        self.rows = [dict(r) for r in state["rows"]]
+        self._seconds_before, self._t0 = float(state["seconds"]), time.perf_counter()
+        self._write_rows()
+
+    def _write_rows(self) -> None:
+        if not self.rows:
+            (self.out / "evaluations.csv").unlink(missing_ok=True)
+            return
+        with atomic_path(self.out / "evaluations.csv") as tmp, open(tmp, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(self.rows[0]))
+            w.writeheader()
+            w.writerows(self.rows)
 
     def _on_step(self) -> bool:
         if self._next is not None and self.num_timesteps >= self._next:
@@ -158,7 +229,7 @@ class HeldOutEval(_callback_base()):
             self.evaluate()
         return True
 
-    def evaluate(self) -> float:
+    def evaluate(self, final: bool = False) -> float:
         """Score the current policy, log it, and save it if it is the best so far."""
         from train.evaluate import episode_metrics, run_episodes
 
@@ -173,7 +244,7 @@ class HeldOutEval(_callback_base()):
         score = float(np.mean(np.where(np.isfinite(settled), settled, 2.0 * worst)))
         row = {
             "step": int(self.num_timesteps),
-            "seconds": round(time.perf_counter() - self._t0, 2),
+            "seconds": round(self._seconds_before + time.perf_counter() - self._t0, 2),
             "rms_e_settled": score,
             "rms_e": float(np.nanmean(m["rms_e"])) if np.isfinite(m["rms_e"]).any() else None,
             "diverged_fraction": div,
@@ -185,15 +256,10 @@ class HeldOutEval(_callback_base()):
         self.logger.record("eval/hf_power_fraction", row["hf_power_fraction"])
         if score < self.best:
             self.best, self.best_step = score, int(self.num_timesteps)
-            self.model.save(self.out / "best_model.zip")
-            save_obs_norm(self.training_env, self.out / "best_obs_norm.npz")
-            vn = _vecnormalize(self.training_env)
-            if vn is not None:
-                vn.save(str(self.out / "best_vecnormalize.pkl"))
-        with open(self.out / "evaluations.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(row))
-            w.writeheader()
-            w.writerows(self.rows)
+            _save_model(self.model, self.training_env, self.out, "best_")
+        self._write_rows()
+        if self.on_evaluation is not None:
+            self.on_evaluation(int(self.num_timesteps), score, final)
         return score
 
 
@@ -230,6 +296,10 @@ def _prepare_out(out: Path) -> None:
         raise ConfigError("out", f"cannot create {out}: {exc.strerror}") from exc
 
 
+def _command_line(command: str | None) -> str:
+    return command or " ".join(shlex.quote(a) for a in sys.argv)
+
+
 def train(
     cfg: TrainConfig,
     out: str | Path,
@@ -237,6 +307,7 @@ def train(
     progress: bool = True,
     command: str | None = None,
     threads: int = 1,
+    on_evaluation: EvaluationHook | None = None,
 ) -> TrainResult:
     """Train ``cfg`` (its ``dob.seed`` and ``n_timesteps``) into the run folder ``out``.
 
@@ -251,6 +322,8 @@ def train(
         The command line to record (default: ``sys.argv``).
     threads : int
         ``torch.set_num_threads`` (1: one process per core, and bit-identical reruns).
+    on_evaluation : EvaluationHook, optional
+        See :class:`HeldOutEval`.
     """
     import torch
 
@@ -258,23 +331,92 @@ def train(
     _prepare_out(out)
     torch.set_num_threads(int(threads))
     seed = cfg.agent.seed
-    (out / "config.yml").write_text(
+    write_text_atomic(
+        out / "config.yml",
         f"# resolved by dob train from {cfg.path or 'a config'}\n"
-        + yaml.safe_dump(cfg.to_yaml_dict(), sort_keys=False)
+        + yaml.safe_dump(cfg.to_yaml_dict(), sort_keys=False),
     )
-    (out / "command.txt").write_text((command or " ".join(shlex.quote(a) for a in sys.argv)) + "\n")
+    (out / "command.txt").write_text(_command_line(command) + "\n")
     env = make_env(cfg, seed)
     model = make_model(cfg, env, seed, tensorboard_log=str(out / "tb"))
-    callback = HeldOutEval(cfg, out)
+    callback = HeldOutEval(cfg, out, on_evaluation)
+    return _learn(cfg, out, model, env, callback, progress=progress, resumed=False)
+
+
+def resume(
+    out: str | Path,
+    *,
+    progress: bool = True,
+    command: str | None = None,
+    threads: int = 1,
+    on_evaluation: EvaluationHook | None = None,
+) -> TrainResult:
+    """Continue the run folder ``out`` from its last checkpoint to its ``n_timesteps``.
+
+    The config is the run folder's ``config.yml``. Model, optimizer, env (physics,
+    generators, ``VecNormalize``), replay buffer, generators and the held-out evaluation's
+    state come back from ``out/checkpoints`` (see :mod:`train.checkpoint`), so the result
+    is the one of an uninterrupted run. A run without a checkpoint starts again from step 0
+    in the same folder.
+
+    Parameters
+    ----------
+    out : str or Path
+        A ``dob train`` run folder.
+    progress, command, threads, on_evaluation
+        As in :func:`train`.
+
+    Raises
+    ------
+    ConfigError
+        If ``out`` is not a run folder or the run has already finished.
+    """
+    import torch
+
+    out = Path(out)
+    if not (out / "config.yml").is_file():
+        raise ConfigError("--resume", f"{out} is not a dob train run folder (no config.yml)")
+    if (out / "result.json").is_file():
+        raise ConfigError("--resume", f"the run in {out} has finished (result.json exists)")
+    cfg = load_agent_config(out / "config.yml")
+    torch.set_num_threads(int(threads))
+    with open(out / "command.txt", "a") as f:
+        f.write(_command_line(command) + "\n")
+    checkpoint = latest_checkpoint(out)
+    callback = HeldOutEval(cfg, out, on_evaluation)
+    if checkpoint is None:  # killed before its first checkpoint: start again
+        for name in ("best_model.zip", "best_obs_norm.npz", "best_vecnormalize.pkl"):
+            (out / name).unlink(missing_ok=True)
+        env = make_env(cfg, cfg.agent.seed)
+        model = make_model(cfg, env, cfg.agent.seed, tensorboard_log=str(out / "tb"))
+        return _learn(cfg, out, model, env, callback, progress=progress, resumed=False)
+    restore_best(checkpoint, out)
+    model, env, eval_state = load_checkpoint(checkpoint, cfg, tensorboard_log=str(out / "tb"))
+    callback.load_state_dict(eval_state)
+    return _learn(cfg, out, model, env, callback, progress=progress, resumed=True)
+
+
+def _learn(
+    cfg: TrainConfig, out: Path, model, env, callback: HeldOutEval, *, progress: bool, resumed: bool
+) -> TrainResult:
+    """Learn to ``cfg.n_timesteps`` (checkpointing), then save, evaluate and report."""
+    callbacks: list = [callback]
+    if cfg.agent.checkpoint_every > 0:
+        callbacks.append(Checkpointer(out, cfg.agent.checkpoint_every, callback))
     t0 = time.perf_counter()
-    model.learn(cfg.n_timesteps, callback=callback, progress_bar=progress, tb_log_name="run")
-    seconds = time.perf_counter() - t0
-    model.save(out / "model.zip")
-    save_obs_norm(env, out / "obs_norm.npz")
-    vn = _vecnormalize(env)
-    if vn is not None:
-        vn.save(str(out / "vecnormalize.pkl"))
-    callback.evaluate()  # the final policy competes for "best" too
+    try:
+        model.learn(
+            cfg.n_timesteps - (model.num_timesteps if resumed else 0),
+            callback=callbacks,
+            progress_bar=progress,
+            tb_log_name="run",
+            reset_num_timesteps=not resumed,
+        )
+        seconds = time.perf_counter() - t0 + (callback._seconds_before if resumed else 0.0)
+        _save_model(model, env, out)
+        callback.evaluate(final=True)  # the final policy competes for "best" too
+    finally:
+        env.close()
     result = TrainResult(
         out=out,
         seconds=seconds,
@@ -282,8 +424,7 @@ def train(
         best_rms_e_settled=float(callback.best),
         best_step=callback.best_step,
     )
-    (out / "result.json").write_text(json.dumps(result.as_dict(), indent=2) + "\n")
-    env.close()
+    write_text_atomic(out / "result.json", json.dumps(result.as_dict(), indent=2) + "\n")
     return result
 
 
