@@ -20,6 +20,18 @@ by the env id, and a ``dob`` section with what RL Zoo has no key for::
       n_steps: 256                # every other key is an argument of the algorithm
       ...
 
+An optional ``tune`` section holds the search space of ``dob tune`` (:class:`TuneConfig`);
+each parameter is a dotted key of the env section (``learning_rate``,
+``policy_kwargs.log_std_init``) or of the ``dob`` section (``dob.env_kwargs.action_scale``)::
+
+    tune:
+      pruner: median              # median | halving | none
+      evaluations: 4              # held-out evaluations per trial (reported for pruning)
+      params:
+        learning_rate: {low: 1.0e-5, high: 1.0e-3, log: true}
+        n_steps: {choices: [128, 256, 512]}
+        policy_kwargs.log_std_init: {low: -2, high: 0}
+
 The file is read with ``yaml.safe_load`` (:func:`dob_env.config.read_yaml`); nothing is
 ever evaluated: ``policy_kwargs`` and ``normalize`` are YAML mappings, not Python strings
 (RL Zoo ``eval``\\ s strings; a string here is an error). Unknown keys are rejected, the
@@ -34,7 +46,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError
@@ -45,7 +57,9 @@ __all__ = [
     "ENV_KEYS",
     "AgentConfig",
     "EvalConfig",
+    "ParamSpace",
     "TrainConfig",
+    "TuneConfig",
     "algo_class",
     "load_agent_config",
 ]
@@ -136,6 +150,161 @@ class AgentConfig:
 
 
 @dataclass(frozen=True)
+class ParamSpace:
+    """One searched hyperparameter (an entry of ``tune.params``).
+
+    Either a range (``low``, ``high``, optional ``log`` or ``step``, ``type: int`` for
+    integers) or ``choices`` (a list of values; lists and mappings are fine, Optuna then
+    sees their index).
+    """
+
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    step: float | None = None
+    type: Literal["float", "int"] = "float"
+    choices: list[Any] | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        where = f"tune.params.{self.name}"
+        if self.choices is not None:
+            if self.low is not None or self.high is not None or self.step is not None:
+                raise ConfigError(where, "give either choices or low/high, not both")
+            if not self.choices:
+                raise ConfigError(f"{where}.choices", "expected at least one value")
+            return
+        if self.low is None or self.high is None:
+            raise ConfigError(where, "expected low and high, or choices")
+        if not self.low < self.high:
+            raise ConfigError(where, f"expected low < high, got {self.low} and {self.high}")
+        if self.log and self.low <= 0:
+            raise ConfigError(f"{where}.low", f"must be > 0 with log: true, got {self.low}")
+        if self.log and self.step is not None:
+            raise ConfigError(where, "give log or step, not both")
+        if self.step is not None and self.step <= 0:
+            raise ConfigError(f"{where}.step", f"must be > 0, got {self.step}")
+        if self.type == "int":
+            for key in ("low", "high", "step"):
+                value = getattr(self, key)
+                if value is not None and not float(value).is_integer():
+                    raise ConfigError(f"{where}.{key}", f"expected an integer, got {value}")
+
+    @property
+    def scalar_choices(self) -> bool:
+        """Whether every choice is a scalar Optuna stores as such (else it sees indices)."""
+        return all(c is None or isinstance(c, bool | int | float | str) for c in self.choices or ())
+
+    def suggest(self, trial) -> Any:
+        """The value of this parameter in the Optuna ``trial``."""
+        if self.choices is not None:
+            if self.scalar_choices:
+                return trial.suggest_categorical(self.name, list(self.choices))
+            return self.choices[
+                trial.suggest_categorical(self.name, list(range(len(self.choices))))
+            ]
+        if self.type == "int":
+            step = 1 if self.step is None else int(self.step)
+            return trial.suggest_int(
+                self.name, int(self.low), int(self.high), step=step, log=self.log
+            )
+        return trial.suggest_float(self.name, self.low, self.high, step=self.step, log=self.log)
+
+    def value(self, stored) -> Any:
+        """The value a trial's stored parameter stands for (the choice behind an index)."""
+        if self.choices is not None and not self.scalar_choices:
+            return self.choices[int(stored)]
+        return stored
+
+    def corners(self) -> list:
+        """The values that bound the space (to validate it before a study starts)."""
+        if self.choices is not None:
+            return list(self.choices)
+        cast = int if self.type == "int" else float
+        return [cast(self.low), cast(self.high)]
+
+
+@dataclass(frozen=True)
+class TuneConfig:
+    """The ``tune`` section: search space, sampler and pruner of ``dob tune``.
+
+    Parameters
+    ----------
+    params : dict of str to ParamSpace
+        The search space, keyed by dotted config keys (see the module docstring).
+    sampler : {"tpe", "random"}
+        Optuna's ``TPESampler`` (default) or ``RandomSampler``.
+    seed : int, optional
+        Sampler seed (default ``dob.seed``); trial ``k`` samples with ``(seed, k)``.
+    pruner : {"median", "halving", "none"}
+        ``MedianPruner``, ``SuccessiveHalvingPruner`` or none.
+    startup_trials : int
+        Trials sampled at random before TPE models the space, and finished before the
+        median pruner prunes.
+    evaluations : int
+        Held-out evaluations per trial, evenly spaced over its budget (each one reported
+        to the pruner); 0 keeps ``dob.eval.every``.
+    """
+
+    params: dict = field(default_factory=dict)
+    sampler: Literal["tpe", "random"] = "tpe"
+    seed: int | None = None
+    pruner: Literal["median", "halving", "none"] = "median"
+    startup_trials: int = 5
+    evaluations: int = 0
+
+    def __post_init__(self) -> None:
+        for key in ("startup_trials", "evaluations"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ConfigError(f"tune.{key}", f"expected an integer >= 0, got {value!r}")
+        if self.seed is not None and (
+            isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
+        ):
+            raise ConfigError("tune.seed", f"expected an integer >= 0, got {self.seed!r}")
+        if not self.params:
+            raise ConfigError("tune.params", "expected at least one parameter to search")
+        for name, space in self.params.items():
+            if not isinstance(space, ParamSpace):
+                raise ConfigError(f"tune.params.{name}", "expected a ParamSpace")
+
+    @classmethod
+    def from_mapping(cls, data) -> TuneConfig:
+        """Validate the ``tune`` mapping of a config file."""
+        if not isinstance(data, Mapping):
+            raise ConfigError("tune", f"expected a mapping, got {type(data).__name__}")
+        data = dict(data)
+        params = data.pop("params", None)
+        if not isinstance(params, Mapping) or not params:
+            raise ConfigError("tune.params", "expected a mapping of parameter spaces")
+        spaces = {}
+        for name, spec in params.items():
+            if not isinstance(name, str) or not name or name.split(".")[-1] == "":
+                raise ConfigError("tune.params", f"bad parameter name {name!r}")
+            if name in ("n_timesteps", "dob.seed", "dob.name", "dob.algo") or name.startswith(
+                "tune"
+            ):
+                raise ConfigError(
+                    f"tune.params.{name}", "cannot be searched (the budget is --total-timesteps)"
+                )
+            if not isinstance(spec, Mapping):
+                raise ConfigError(f"tune.params.{name}", "expected a mapping (low/high or choices)")
+            if "name" in spec:
+                raise ConfigError(f"tune.params.{name}.name", "unknown key")
+            spaces[name] = from_dict(ParamSpace, {**spec, "name": name}, f"tune.params.{name}")
+        return from_dict(cls, {**data, "params": spaces}, "tune")
+
+    def to_mapping(self) -> dict:
+        """The section in its file format."""
+        out = dataclasses.asdict(self)
+        for spec in out["params"].values():
+            del spec["name"]
+            for key in [k for k, v in spec.items() if v == getattr(ParamSpace, k, None)]:
+                del spec[key]
+        return out
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     """A whole training config: the ``dob`` section and the RL Zoo section of one env.
 
@@ -154,6 +323,8 @@ class TrainConfig:
         The algorithm's remaining constructor arguments.
     path : str
         The file it came from.
+    tune : TuneConfig or None
+        The ``tune`` section (``dob tune``'s search space); ``dob train`` ignores it.
     """
 
     agent: AgentConfig
@@ -166,6 +337,7 @@ class TrainConfig:
     policy_kwargs: dict = field(default_factory=dict)
     hyperparams: dict = field(default_factory=dict)
     path: str = ""
+    tune: TuneConfig | None = None
 
     def replace(self, **changes) -> TrainConfig:
         """A copy with ``changes`` (``seed``, ``checkpoint_every`` go to the ``dob`` section)."""
@@ -189,7 +361,10 @@ class TrainConfig:
         if self.policy_kwargs:
             section["policy_kwargs"] = _plain(self.policy_kwargs)
         section.update(_plain(self.hyperparams))
-        return {"dob": agent, self.env_id: section}
+        out = {"dob": agent, self.env_id: section}
+        if self.tune is not None:
+            out["tune"] = _plain(self.tune.to_mapping())
+        return out
 
 
 def _plain(value):
@@ -226,13 +401,14 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
     if "dob" not in data:
         raise ConfigError("dob", f"{path or 'config'} has no 'dob' section (agent name, algo)")
     agent = from_dict(AgentConfig, data.pop("dob") or {}, "dob")
+    tune = TuneConfig.from_mapping(data.pop("tune")) if "tune" in data else None
     envs = [k for k in data if (isinstance(k, str) and "/" in k) or k in _KNOWN_ENV_NAMES]
     others = [k for k in data if k not in envs]
     if others:
         raise ConfigError(
             str(others[0]),
-            "unknown top-level key; expected 'dob' and one env id (e.g. "
-            "'dob_env/BacklashPendulumResidual-v1')",
+            "unknown top-level key; expected 'dob', one env id (e.g. "
+            "'dob_env/BacklashPendulumResidual-v1') and optionally 'tune'",
         )
     if len(envs) != 1:
         raise ConfigError("env", f"expected exactly one env section, got {envs}")
@@ -300,6 +476,7 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
         policy_kwargs=dict(policy_kwargs),
         hyperparams=section,
         path=path,
+        tune=tune,
     )
 
 

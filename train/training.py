@@ -415,8 +415,12 @@ def _learn(
         seconds = time.perf_counter() - t0 + (callback._seconds_before if resumed else 0.0)
         _save_model(model, env, out)
         callback.evaluate(final=True)  # the final policy competes for "best" too
+        model.logger.dump(model.num_timesteps)
     finally:
         env.close()
+        logger = getattr(model, "_logger", None)  # set by learn()
+        if logger is not None:
+            logger.close()  # TensorBoard's writer thread and file
     result = TrainResult(
         out=out,
         seconds=seconds,
