@@ -32,3 +32,17 @@ dob_env/BacklashPendulumResidual-v1:
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
+# dob tune --config residual --trials N [--total-timesteps N] [--storage URL]: the search
+# space (dotted keys of the section above; each trial trains with the seed above)
+tune:
+  pruner: median
+  startup_trials: 5
+  evaluations: 4             # held-out evaluations per trial, reported to the pruner
+  params:
+    learning_rate: {low: 1.0e-5, high: 1.0e-3, log: true}
+    n_steps: {choices: [128, 256, 512]}
+    n_epochs: {choices: [3, 5, 10]}
+    gamma: {low: 0.95, high: 0.995}
+    clip_range: {low: 0.1, high: 0.3}
+    policy_kwargs.log_std_init: {low: -2.0, high: 0.0}
+    policy_kwargs.net_arch: {choices: [[64, 64], [128, 128], [256, 256]]}
