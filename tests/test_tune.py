@@ -311,3 +311,46 @@ def test_unreachable_database_is_one_line(capsys, tmp_path):
     assert main(["tune", "--config", str(config), "--trials", "1", "--storage", url]) == 2
     err = capsys.readouterr().err
     assert err.startswith("dob tune: error: --storage: ") and err.count("\n") == 1
+
+
+@pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
+@pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used")
+def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path):
+    storage = open_storage(tmp_path / "s.journal", heartbeat=1, grace=2)
+    study = optuna.create_study(storage=storage, study_name="hb")
+    dead = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
+    storage.record_heartbeat(dead._trial_id)  # then its worker dies: no more beats
+    optuna.storages.fail_stale_trials(study)
+    assert study.trials[0].state == optuna.trial.TrialState.RUNNING  # within the grace
+    time.sleep(2.2)
+    optuna.storages.fail_stale_trials(study)
+    states = [t.state for t in study.trials]
+    assert states == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.WAITING]
+    assert study.trials[1].params == study.trials[0].params
+    assert study.trials[1].system_attrs["failed_trial"] == 0
+
+
+def test_timeout_starts_no_trial_after_it(tmp_path):
+    cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
+    result = tune(cfg, 5, tmp_path / "s", timeout=0.5, progress=False)
+    assert result.ran_here == 1 and result.n_finished == 1
+
+
+def test_trial_asked_after_the_budget_was_taken_ends_as_surplus(tmp_path, monkeypatch):
+    import train.tune as tune_module
+
+    cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
+    out = tmp_path / "s"
+    tune(cfg, 1, out, progress=False)
+    real, calls = tune_module._count, []
+
+    def stale_count(study, *names):  # as if another worker finished between count and ask
+        calls.append(names)
+        return 0 if len(calls) == 1 else real(study, *names)
+
+    monkeypatch.setattr(tune_module, "_count", stale_count)
+    result = tune(cfg, 1, out, progress=False)
+    assert (result.ran_here, result.n_finished) == (0, 1)
+    extra = _study(str(out / "study.journal"), "tiny_tune").trials[1]
+    assert extra.state == optuna.trial.TrialState.FAIL and extra.user_attrs["dob:surplus"]
+    assert not (out / "trial_1").exists()
