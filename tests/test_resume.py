@@ -36,6 +36,7 @@ PPO = {
         "n_envs": 4,
         "n_timesteps": 4096,
         "normalize": {"norm_obs": True, "norm_reward": True},
+        "frame_stack": 2,  # VecFrameStack's stack is part of the env state too
         "n_steps": 128,
         "batch_size": 256,
         "n_epochs": 2,
