@@ -213,37 +213,40 @@ def _two_workers(tmp_path: Path, storage: str, trials: int = 4) -> None:
     assert len({t.user_attrs["pid"] for t in finished}) == 2  # both took part
 
 
-def test_two_workers_share_a_journal_study(tmp_path):
-    _two_workers(tmp_path, str(tmp_path / "study.journal"))
-
-
-def test_killed_worker_leaves_its_trial_failed_and_the_study_usable(tmp_path):
+def test_two_workers_share_a_journal_study_and_survive_a_kill(tmp_path):
+    """Two workers on one journal; one is killed (SIGKILL) in its second trial. The study
+    still ends with its N trials, none lost or twice; the killed trial ends FAIL and runs
+    again, with its parameters, in the survivor (which waits for it to go stale)."""
     config = _config(tmp_path)
     storage = str(tmp_path / "study.journal")
     out = tmp_path / "study"
-    victim = _worker(config, out, 4, storage)
-    survivor = _worker(config, out, 4, storage)
-    RUNNING = optuna.trial.TrialState.RUNNING
-    deadline = time.monotonic() + 120
+    victim = _worker(config, out, 6, storage)
+    survivor = _worker(config, out, 6, storage)
+    states = optuna.trial.TrialState
+    deadline = time.monotonic() + 180
     killed = None
     while killed is None:
-        assert time.monotonic() < deadline, "the victim never started a trial"
+        assert time.monotonic() < deadline, "the victim never ran a second trial"
         assert victim.poll() is None, victim.communicate()[1][-2000:]
         if Path(storage).exists():
-            for t in _study(storage).get_trials(deepcopy=False, states=(RUNNING,)):
-                if t.user_attrs.get("pid") == victim.pid:
-                    killed = t
+            mine = [t for t in _study(storage).trials if t.user_attrs.get("pid") == victim.pid]
+            done = [t for t in mine if t.state in (states.COMPLETE, states.PRUNED)]
+            running = [t for t in mine if t.state == states.RUNNING]
+            if done and running:
+                killed = running[0]
         time.sleep(0.05)
     os.kill(victim.pid, signal.SIGKILL)
     victim.communicate()
     _wait(survivor)
     study = _study(storage)
-    _check_study(study, 4, out)
+    finished = _check_study(study, 6, out)
+    assert {t.user_attrs["pid"] for t in finished} == {victim.pid, survivor.pid}
     failed = study.trials[killed.number]
-    assert failed.state == optuna.trial.TrialState.FAIL
+    assert failed.state == states.FAIL
     retries = [t for t in study.trials if t.system_attrs.get("failed_trial") == killed.number]
     assert len(retries) == 1 and retries[0].params == failed.params
-    assert retries[0].state != optuna.trial.TrialState.FAIL
+    assert retries[0].state in (states.COMPLETE, states.PRUNED)
+    assert retries[0].user_attrs["pid"] == survivor.pid
 
 
 # ---- PostgreSQL
@@ -271,7 +274,7 @@ def postgres_url():
             "/usr/lib/postgresql/*/bin): the PostgreSQL study test did not run; "
             "apt-get install postgresql"
         )
-    pytest.importorskip("psycopg2", reason="pip install 'dob-env[postgres]'")
+    pytest.importorskip("psycopg", reason="pip install 'dob-env[postgres]'")
     root = Path(tempfile.mkdtemp(prefix="dob-pg-"))
     prefix: list[str] = []
     if os.geteuid() == 0:  # the server refuses to run as root
@@ -291,7 +294,7 @@ def postgres_url():
     options = f"-c listen_addresses=127.0.0.1 -p {port} -k {root} -c fsync=off"
     run(bindir / "pg_ctl", "-D", data, "-o", options, "-l", root / "log", "-w", "start")
     try:
-        yield f"postgresql+psycopg2://dob@127.0.0.1:{port}/postgres"
+        yield f"postgresql://dob@127.0.0.1:{port}/postgres"
     finally:
         subprocess.run(
             [*prefix, str(bindir / "pg_ctl"), "-D", str(data), "-m", "immediate", "stop"],
@@ -307,7 +310,7 @@ def test_two_workers_share_a_postgresql_study(tmp_path, postgres_url):
 
 def test_unreachable_database_is_one_line(capsys, tmp_path):
     config = _config(tmp_path)
-    url = f"postgresql+psycopg2://dob@127.0.0.1:{_free_port()}/postgres"
+    url = f"postgresql://dob@127.0.0.1:{_free_port()}/postgres"
     assert main(["tune", "--config", str(config), "--trials", "1", "--storage", url]) == 2
     err = capsys.readouterr().err
     assert err.startswith("dob tune: error: --storage: ") and err.count("\n") == 1

@@ -148,11 +148,11 @@ def open_storage(storage: str | Path, *, heartbeat: int = HEARTBEAT, grace: int 
         if "://" in text:
             try:
                 return _rdb_storage(text, heartbeat, grace, retry)
-            except ModuleNotFoundError as exc:
+            except ImportError as exc:  # Optuna's wording of a missing driver
                 raise ConfigError(
                     "--storage",
-                    f"{exc.name} is not installed (pip install 'dob-env[postgres]' for "
-                    "postgresql://)",
+                    f"no database driver for {text.split('://')[0]}:// ({_one_line(exc)}); "
+                    "for postgresql:// pip install 'dob-env[postgres]'",
                 ) from exc
             except Exception as exc:  # sqlalchemy's errors: bad URL, server not there
                 raise ConfigError("--storage", _one_line(exc)) from exc
@@ -360,7 +360,9 @@ def tune(
         With a ``tune`` section; its ``n_timesteps`` is each trial's budget.
     trials : int
         Finished (complete or pruned) trials the study is to have, counted over every
-        worker; the trials running elsewhere count as they will finish.
+        worker. When the trials left to run are running elsewhere, this worker waits for
+        them; one whose worker died (no heartbeat for ``grace`` s) is failed and run
+        again here.
     out : str or Path
         Folder of this worker's trial run folders (``trial_<n>``) and ``best_config.yml``.
     storage : str or Path, optional
@@ -454,14 +456,20 @@ def tune(
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
                 optuna.storages.fail_stale_trials(study)
-            claimed = _count(study, *FINISHED, "RUNNING")
+            finished = _count(study, *FINISHED)
+            running = _count(study, "RUNNING")
             if bar is not None:
-                bar.n = min(_count(study, *FINISHED), trials)
+                bar.n = min(finished, trials)
                 bar.refresh()
-            if claimed >= trials:
+            if finished >= trials:
                 break
             if timeout is not None and time.perf_counter() - t0 >= timeout:
                 break
+            if finished + running >= trials:
+                # the rest runs in other workers: wait till it ends, or goes stale and
+                # comes back as a retry to run here
+                time.sleep(min(heartbeat, 5))
+                continue
             study.sampler = make_sampler(space, seed, len(study.get_trials(deepcopy=False)))
             study.optimize(objective, n_trials=1, catch=(_Surplus,), callbacks=[after_trial])
     finally:
