@@ -16,10 +16,13 @@ it FAIL and queues it again with the same parameters (Optuna's
 its ``JournalStorage`` has none, so :class:`HeartbeatJournalStorage` adds one (the
 heartbeat is a trial system attribute in the journal).
 
-What is written here rather than taken from Optuna: the journal heartbeat, the global
-trial budget checked before each trial (``MaxTrialsCallback`` checks after one, so
-workers would overshoot by one trial each), and the per-trial sampler seed (one seed in
-every worker would draw the same first parameters in each).
+What is written here rather than taken from Optuna: the journal heartbeat; the global
+trial budget, checked before each trial and once more when the trial has its number
+(``MaxTrialsCallback`` checks after a trial, counting none of those running elsewhere,
+so each worker would overshoot), with a wait for the trials running elsewhere when they
+are all that is left (one whose worker died then comes back here as a retry); and the
+per-trial sampler seed (one seed in every worker would draw the same first parameters in
+each, and a worker's own seed would make a one-worker study depend on nothing but it).
 """
 
 from __future__ import annotations
