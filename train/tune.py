@@ -21,8 +21,8 @@ trial budget, checked before each trial and once more when the trial has its num
 (``MaxTrialsCallback`` checks after a trial, counting none of those running elsewhere,
 so each worker would overshoot), with a wait for the trials running elsewhere when they
 are all that is left (one whose worker died then comes back here as a retry); and the
-per-trial sampler seed (one seed in every worker would draw the same first parameters in
-each, and a worker's own seed would make a one-worker study depend on nothing but it).
+per-trial sampler seed (the same seed in every worker would draw the same first
+parameters in each; seeding with the trial number keeps a one-worker study reproducible).
 """
 
 from __future__ import annotations
