@@ -40,7 +40,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--storage",
         help="journal file (default <out>/study.journal) or RDB URL, e.g. "
-        "postgresql://user:password@host:5432/db; workers sharing it share the study",
+        "postgresql://user@host:5432/db (password in ~/.pgpass); workers sharing it share "
+        "the study",
     )
     parser.add_argument("--study-name", help="study name (default: the agent's name)")
     parser.add_argument("--timeout", type=_seconds, help="seconds after which no trial starts")
