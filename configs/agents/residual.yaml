@@ -7,11 +7,14 @@ dob:
   algo: ppo
   seed: 0
   description: PPO correction on top of two-dof (nlp_robust DOB + reference feedforward)
+  # train_mix: train.yaml with 27 % of the disturbances at the DOB's design frequency, so that
+  # the correction does not degrade the design point (trained on train.yaml alone it lost
+  # 20-25 % to two-dof on case2 for one seed in two; see residual_plain.yaml)
   env_kwargs:
-    scenario: train
+    scenario: train_mix
     base: two-dof
     action_scale: 1.0        # N m per unit action (the total residual stays within 5 N m)
-  eval:                      # held-out draws of the training distribution (seeds 100000+)
+  eval:                      # held-out draws of train.yaml (seeds 100000+, never trained on)
     scenario: train
     episodes: 32
     seed: 100000

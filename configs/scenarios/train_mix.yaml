@@ -1,6 +1,6 @@
-# TRAINING distribution with the nominal design point mixed in: 30 % of the draws put the
+# TRAINING distribution with the nominal design point mixed in: 27 % of the draws put the
 # disturbance at the internal model's 5 Hz (where the DOB alone already cancels it), the
-# rest at 3-6.5 Hz on a grid, so that a learned correction learns not to degrade the design
+# rest on a 0.5 Hz grid over 3-7 Hz, so that a learned correction learns not to degrade the design
 # point. Otherwise as train.yaml (which draws the frequency uniformly in [3, 7] Hz).
 description: training distribution around Case II with the DOB's design frequency mixed in
 base: case2
@@ -22,6 +22,6 @@ integer:
   sensor.delay_steps: [0, 2]           # samples of 1 ms
 choice:
   backlash.enabled: [true, true, false]
-  disturbance.freq_hz: [5.0, 5.0, 5.0, 3.0, 3.5, 4.0, 4.5, 5.5, 6.0, 6.5]
+  disturbance.freq_hz: [5.0, 5.0, 5.0, 3.0, 3.5, 4.0, 4.5, 5.5, 6.0, 6.5, 7.0]
 backlash_width: [0.0, 0.4]             # Delta1 - Delta2
 backlash_asymmetry: [-0.5, 0.5]        # (Delta1 + Delta2) / (Delta1 - Delta2)

@@ -10,7 +10,7 @@
 
 # configs/agents/residual.yaml: PPO correction on top of the 2-DOF design
 dob_env/BacklashPendulumResidual-v1:
-  env_kwargs: {scenario: train, base: two-dof, action_scale: 1.0}
+  env_kwargs: {scenario: train_mix, base: two-dof, action_scale: 1.0}
   n_envs: 16
   n_timesteps: 2500000
   policy: MlpPolicy

@@ -1,14 +1,15 @@
-# The shipped learned residual agent: PPO adding a correction on top of the 2-DOF design.
-#   dob train --config residual --seed K        (K = 0..4 for the benchmark's five seeds)
+# Ablation of the shipped `residual` agent: the same PPO config trained on train.yaml, whose
+# disturbance frequency is uniform in [3, 7] Hz (residual trains on train_mix.yaml).
+#   dob train --config residual_plain --seed K
 # RL Zoo's format: the env section is a hyperparameter file for rl_zoo3.train --conf-file;
 # the dob section holds what RL Zoo has no key for (its env kwargs go on --env-kwargs).
 dob:
-  name: residual_mix
+  name: residual_plain
   algo: ppo
   seed: 0
-  description: PPO correction on top of two-dof, trained with the design frequency mixed in
+  description: PPO correction on top of two-dof, trained on train.yaml (the ablation of residual)
   env_kwargs:
-    scenario: train_mix
+    scenario: train
     base: two-dof
     action_scale: 1.0        # N m per unit action (the total residual stays within 5 N m)
   eval:                      # held-out draws of the training distribution (seeds 100000+)
