@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "train": "train.train_cmd",
     "evaluate": "train.evaluate_cmd",
     "tune": "train.tune_cmd",
+    "tune-gain": "train.tune_gain_cmd",
     "bench": "train.bench_cmd",
 }
 

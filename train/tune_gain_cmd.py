@@ -1,0 +1,166 @@
+"""``dob tune-gain``: CMA-ES over one observer pole set, on the gain env's episode reward.
+
+Writes the ``cmaes`` agent: a :class:`agents.gain.FixedGainAgent` YAML file with the
+action, what it scored and what it cost, and the command that produced it
+(:func:`agents.gain.tune_cmaes`; every candidate runs on the same draws and noise).
+
+Examples
+--------
+``dob tune-gain --episodes 128 --generations 150 --popsize 12 --seed 0``
+``dob tune-gain --generations 5 --out out/cmaes_quick.yaml --json``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+from dob_env.errors import ConfigError
+
+__all__ = ["DEFAULT_OUT", "HELP", "add_arguments", "run"]
+
+HELP = "tune one observer pole set by CMA-ES on the gain env's reward (the cmaes agent)"
+#: Where the shipped ``cmaes`` agent lives, relative to the repository root.
+DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
+
+
+def _int_at_least(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
+        return value
+
+    return parse
+
+
+def _step(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not 0.0 < value <= 2.0:
+        raise argparse.ArgumentTypeError(f"expected a step in (0, 2], got {text}")
+    return value
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``dob tune-gain``."""
+    parser.add_argument(
+        "--scenario",
+        default="train",
+        help="scenario or distribution of the tuning draws (name or path; default train)",
+    )
+    parser.add_argument(
+        "--episodes", type=_int_at_least(1), default=64, help="draws per candidate (default 64)"
+    )
+    parser.add_argument(
+        "--generations", type=_int_at_least(1), default=40, help="CMA-ES generations (default 40)"
+    )
+    parser.add_argument(
+        "--popsize", type=_int_at_least(2), default=12, help="candidates per generation (12)"
+    )
+    parser.add_argument(
+        "--seed",
+        type=_int_at_least(0),
+        default=0,
+        help="seed of CMA-ES and of the first draw (draw k uses seed + k; default 0)",
+    )
+    parser.add_argument(
+        "--sigma0", type=_step, default=0.4, help="initial step in action units (default 0.4)"
+    )
+    parser.add_argument(
+        "--out",
+        type=Path,
+        default=DEFAULT_OUT,
+        help=f"the agent file to write (default {DEFAULT_OUT})",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _check_out(out: Path) -> None:
+    if out.is_dir():
+        raise ConfigError("--out", f"{out} is a folder; give a .yaml file name")
+    if out.suffix not in (".yaml", ".yml"):
+        raise ConfigError("--out", f"expected a .yaml or .yml file name, got {out}")
+    parent = out.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ConfigError("--out", f"{parent} is not a folder")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Tune, write the agent file, report the score and the cost."""
+    from agents.gain import FixedGainAgent, tune_cmaes
+    from dob_env.envs.gain import load_source
+
+    _check_out(args.out)
+    load_source(args.scenario)  # a bad source fails now, naming it, not after the set-up
+    bar = None
+    progress = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.generations, desc="cma-es", unit="gen", file=sys.stderr)
+
+        def progress(gen: int, best: float) -> None:
+            bar.update(1)
+            bar.set_postfix(best=f"{best:.5f}")
+
+    try:
+        result = tune_cmaes(
+            args.scenario,
+            episodes=args.episodes,
+            seed=args.seed,
+            generations=args.generations,
+            popsize=args.popsize,
+            sigma0=args.sigma0,
+            progress=progress,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    # every option spelled out: the line re-creates the file whatever the defaults become
+    command = (
+        f"dob tune-gain --scenario {shlex.quote(str(args.scenario))} --episodes "
+        f"{args.episodes} --generations {args.generations} --popsize {args.popsize} "
+        f"--seed {args.seed} --sigma0 {args.sigma0} --out {shlex.quote(str(args.out))}"
+    )
+    info = {
+        "objective": "mean reward of dob_env/ObserverGainTuning-v0 (-RMS e of a 4 s episode, "
+        "-10 if diverged) on the draws reset with seeds seed .. seed+episodes-1",
+        "scenario": str(args.scenario),
+        "episodes": args.episodes,
+        "seed": args.seed,
+        "popsize": args.popsize,
+        "sigma0": args.sigma0,
+        "episodes_simulated": result.evaluations * args.episodes,
+        **{k: v for k, v in result.as_dict().items() if k != "action"},
+    }
+    agent = FixedGainAgent(
+        "cmaes",
+        result.action,
+        "one observer pole set tuned by CMA-ES on the gain env's reward "
+        f"({args.scenario}, {args.episodes} draws from seed {args.seed})",
+        {},
+        result=info,
+        command=command,
+    )
+    path = agent.save(args.out)
+    if args.json:
+        print(json.dumps({"out": str(path), "action": agent.to_dict()["action"], **info}, indent=2))
+    else:
+        print(
+            f"cmaes: mean reward {result.score:.6f} (start {result.start_score:.6f}) on "
+            f"{args.episodes} {args.scenario} draws after {result.generations} generations, "
+            f"{result.evaluations} evaluations in {result.seconds:.1f} s; wrote {path}"
+        )
+    return 0
