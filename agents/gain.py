@@ -139,8 +139,19 @@ class GainObjective:
         """Size of one action (the observer order)."""
         return self.task.n
 
+    def _run(self, actions, m: int) -> tuple[np.ndarray, list[dict]]:
+        """Rewards and infos of ``actions`` (shape ``(m * episodes, n)``, draw-major per block)."""
+        a = np.asarray(actions)
+        if a.dtype.kind in "fiu":
+            a = a.astype(np.float32)  # the env's action dtype: what an agent plays
+        E = self.episodes
+        checked, clipped = self.task.check_actions(a, m * E)
+        rngs = [copy.deepcopy(r) for _ in range(m) for r in self._rngs]
+        r, infos, _ = self.task.evaluate(self.draws * m, checked, rngs, n_clipped=clipped)
+        return r, infos
+
     def rewards(self, actions) -> tuple[np.ndarray, list[list[dict]]]:
-        """Per-episode rewards and infos of each action.
+        """Per-episode rewards and infos of each action (the same action on every draw).
 
         Parameters
         ----------
@@ -155,19 +166,28 @@ class GainObjective:
             The gain env's ``info`` of each episode.
         """
         a = np.asarray(actions)
-        if a.dtype.kind in "fiu":
-            a = a.astype(np.float32)  # the env's action dtype: what an agent plays
         if a.ndim == 1:
             a = a[None, :]
+        if a.ndim != 2:
+            raise ConfigError("action", f"expected shape (m, {self.task.n}), got {a.shape}")
         m, E = a.shape[0], self.episodes
-        checked, clipped = self.task.check_actions(a, m)
-        eps = self.draws * m
-        rngs = [copy.deepcopy(r) for _ in range(m) for r in self._rngs]
-        r, infos, _ = self.task.evaluate(
-            eps, np.repeat(checked, E, axis=0), rngs, n_clipped=np.repeat(clipped, E)
-        )
+        r, infos = self._run(np.repeat(a, E, axis=0), m)
         self.evaluations += m
         return r.reshape(m, E), [infos[k * E : (k + 1) * E] for k in range(m)]
+
+    def contexts(self) -> np.ndarray:
+        """The observations of the draws, shape ``(episodes, obs_dim)`` (what ``reset`` shows)."""
+        return np.stack([d.obs for d in self.draws])
+
+    def agent_rewards(self, agent: Agent) -> tuple[np.ndarray, list[dict]]:
+        """Per-episode rewards and infos of a gain agent that sees each draw's context.
+
+        ``agent.predict(self.contexts())`` chooses one action per draw (deterministic).
+        """
+        actions, _ = agent.predict(self.contexts(), deterministic=True)
+        r, infos = self._run(np.asarray(actions).reshape(self.episodes, -1), 1)
+        self.evaluations += 1
+        return r, infos
 
     def __call__(self, actions) -> np.ndarray:
         """Mean reward of each action, shape ``(m,)`` (a float for one action of shape (n,))."""
