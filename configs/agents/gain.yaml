@@ -1,0 +1,35 @@
+# The shipped learned gain agent: PPO mapping the designer's context to observer poles.
+#   dob train --config gain --seed K        (K = 0..4 for the benchmark's five seeds)
+# dob_env/ObserverGainTuning-v0 is a contextual bandit: reset shows the context (raw
+# physical values, normalized here by VecNormalize), the one step takes a pole-map action
+# in [-1, 1]^5 and returns -RMS e of a 4 s episode. Every step ends every episode, so
+# gamma and gae_lambda do nothing (the advantage is r - V(context)); n_steps is small.
+dob:
+  name: gain
+  algo: ppo
+  seed: 0
+  description: PPO map from the designer's context to observer poles (gain env)
+  env_kwargs:
+    scenario: train
+    metrics: false           # the Table 1 norms cost 5-7 ms per episode; the reward needs none
+  eval:                      # held-out draws of the training distribution (seeds 100000+)
+    scenario: train
+    episodes: 64
+    seed: 100000
+    every: 40000
+    settle: 1.0
+dob_env/ObserverGainTuning-v0:
+  n_envs: 32
+  n_timesteps: 400000
+  policy: MlpPolicy
+  normalize: {norm_obs: true, norm_reward: false}
+  frame_stack: 1
+  n_steps: 8                 # 256 episodes per update
+  batch_size: 64
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 1.0
+  learning_rate: 3.0e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -0.7}
