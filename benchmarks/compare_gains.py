@@ -10,8 +10,14 @@ the test distribution. Every row runs on the same draws and noise
 on the nominal loop (‖WuT‖∞ of (24b), ‖Wp(1-Q)‖∞ of (24c), max Re λ of (24d); for the
 learned agent the mean over draws and the fraction of draws whose gain breaks one).
 
-Usage: ``python -m benchmarks.compare_gains [--episodes 256] [--json]`` (not a ``bench_``
-module: ``make bench`` does not run it).
+``--evaluate`` prints instead what the one evaluator (:func:`train.evaluate.evaluate`,
+the residual env with each agent's gain installed) reports for ``gain`` (every shipped
+seed), ``cmaes``, ``dob`` and ``dob:nlp_implementable`` on ``test`` (seed 0) and on
+held-out ``train`` draws (seed 100000): settled RMS with its CI, the diverged fraction
+and the robust metrics.
+
+Usage: ``python -m benchmarks.compare_gains [--episodes 256] [--evaluate [--eval-episodes
+50]] [--json]`` (not a ``bench_`` module: ``make bench`` does not run it).
 """
 
 from __future__ import annotations
@@ -28,7 +34,7 @@ from agents.learned import SHIPPED_DIR
 from dob_env.designs import resolve_controller
 from train.stats import bootstrap_mean_ci, paired_improvement_ci
 
-__all__ = ["DESIGNS", "compare", "main"]
+__all__ = ["DESIGNS", "EVAL_AGENTS", "compare", "evaluate_agents", "main"]
 
 #: Fixed-gain rows besides ``cmaes``: (agent name, design name).
 DESIGNS = (
@@ -37,6 +43,58 @@ DESIGNS = (
     ("dob:paper", "paper"),
     ("dob:l0", "l0"),
 )
+
+
+#: Agents of ``--evaluate``.
+EVAL_AGENTS = ("gain", "cmaes", "dob", "dob:nlp_implementable")
+
+
+def evaluate_agents(episodes: int = 50, settle: float = 1.0) -> list[dict]:
+    """:func:`train.evaluate.evaluate` of :data:`EVAL_AGENTS` on test and held-out train."""
+    from train.evaluate import evaluate
+
+    out = []
+    for scenario, seed in (("test", 0), ("train", 100_000)):
+        for name in EVAL_AGENTS:
+            if name == "gain" and not _has_gain():
+                continue
+            agents = load_agent_seeds(name)
+            r = evaluate(agents, scenario, episodes=episodes, seed=seed, settle=settle)
+            if name == "gain":
+                # per-seed settled RMS: each seed alone on the same draws
+                r["per_seed_rms_e_settled"] = [
+                    evaluate(a, scenario, episodes=episodes, seed=seed, settle=settle)["metrics"][
+                        "rms_e_settled"
+                    ]["mean"]
+                    for a in agents
+                ]
+            out.append(r)
+    return out
+
+
+def eval_markdown(results: list[dict]) -> str:
+    """The evaluator's results as Markdown."""
+    lines = [
+        "| scenario | agent | settled RMS e (95 % CI) | RMS e | diverged | ‖WuT‖∞ | "
+        "‖Wp(1−Q)‖∞ | max Re λ | breaks (24b-d) |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        m, rb = r["metrics"], r["robust"]
+        s = m["rms_e_settled"]
+        seeds = r.get("training_seeds") or []
+        name = r["agent"] + (f" ({len(seeds)} seeds)" if len(seeds) > 1 else "")
+        viol = rb.get("violation_fraction")
+        lines.append(
+            f"| {r['scenario']} (seed {r['seed']}) | {name} | {_fmt(s['mean'])} "
+            f"[{_fmt(s['ci95'][0])}, {_fmt(s['ci95'][1])}] | {_fmt(m['rms_e']['mean'])} | "
+            f"{m['diverged_fraction']:.3f} | {_fmt(rb['wu_t'], 3)} | {_fmt(rb['wp_s'], 3)} | "
+            f"{_fmt(rb['max_re_eig'], 2)} | {'—' if viol is None else f'{viol:.2f}'} |"
+        )
+        if "per_seed_rms_e_settled" in r:
+            per = ", ".join(_fmt(x) for x in r["per_seed_rms_e_settled"])
+            lines.append(f"| | per seed | {per} | | | | | | |")
+    return "\n".join(lines)
 
 
 def _robust(objective: GainObjective, infos: list[dict], cache: dict) -> dict:
@@ -155,8 +213,14 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m benchmarks.compare_gains", description=__doc__)
     p.add_argument("--episodes", type=int, default=256, help="held-out and test draws (256)")
     p.add_argument("--no-gain", action="store_true", help="leave out the learned gain agent")
+    p.add_argument("--evaluate", action="store_true", help="the evaluator's table instead")
+    p.add_argument("--eval-episodes", type=int, default=50, help="episodes of --evaluate (50)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
+    if args.evaluate:
+        results = evaluate_agents(args.eval_episodes)
+        print(json.dumps(results, indent=2) if args.json else eval_markdown(results))
+        return 0
     tuned = load_agent("cmaes").result
     sets = [
         ("tuning draws", tuned.get("scenario", "train"), tuned.get("seed", 0), tuned["episodes"]),

@@ -12,15 +12,15 @@ dob:
   env_kwargs:
     scenario: train
     metrics: false           # the Table 1 norms cost 5-7 ms per episode; the reward needs none
-  eval:                      # held-out draws of the training distribution (seeds 100000+)
-    scenario: train
-    episodes: 64
-    seed: 100000
-    every: 40000
+  eval:                      # validation draws of the training distribution for model selection:
+    scenario: train          # seeds 200000+, so the benchmark's held-out train draws (seeds
+    episodes: 64             # 100000+) stay unseen by the selection too
+    seed: 200000
+    every: 32000
     settle: 1.0
 dob_env/ObserverGainTuning-v0:
   n_envs: 32
-  n_timesteps: 400000
+  n_timesteps: 384000        # about 8-10 min on one core of a loaded 2-core machine
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: false}
   frame_stack: 1
@@ -29,7 +29,8 @@ dob_env/ObserverGainTuning-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 1.0
-  learning_rate: 3.0e-4
+  learning_rate: 1.0e-3
+  target_kl: 0.03            # the policy's std shrinks; keep the steps of the late updates small
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs: {net_arch: [64, 64], log_std_init: -0.7}
