@@ -11,6 +11,8 @@ dob:
   description: PPO map from the designer's context to observer poles (gain env)
   env_kwargs:
     scenario: train
+    divergence_penalty: 1.0  # training reward only (every agent is compared at the default 10):
+                             # -10 outliers wrecked the value baseline (explained variance < 0)
     metrics: false           # the Table 1 norms cost 5-7 ms per episode; the reward needs none
   eval:                      # validation draws of the training distribution for model selection:
     scenario: train          # seeds 200000+, so the benchmark's held-out train draws (seeds
@@ -20,9 +22,10 @@ dob:
     settle: 1.0
 dob_env/ObserverGainTuning-v0:
   n_envs: 32
-  n_timesteps: 384000        # about 8-10 min on one core of a loaded 2-core machine
+  n_timesteps: 320000        # about 8-9 min on one core of a loaded 2-core machine
   policy: MlpPolicy
-  normalize: {norm_obs: true, norm_reward: false}
+  normalize: {norm_obs: true, norm_reward: true}   # one-step episodes: the return is r, divided
+                                                    # by its running std (value baseline)
   frame_stack: 1
   n_steps: 8                 # 256 episodes per update
   batch_size: 64
