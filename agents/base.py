@@ -7,8 +7,8 @@ Two kinds of agent exist:
   on (``base``, ``controller``, ``action_scale``) is their :attr:`Agent.env_kwargs`.
 * **gain** agents decide once per episode: ``predict`` maps the designer's context (the
   observation of ``dob_env/ObserverGainTuning-v0``) to an action of its pole map, from
-  which :func:`gain_of` builds the observer gain L; the episode then runs with that L and
-  a zero residual.
+  which :func:`agents.gain.gain_for` builds the observer gain L; the episode then runs
+  with that L and a zero residual.
 
 So one evaluator (:mod:`train.evaluate`) scores classical and learned agents alike, in
 single and vector form (``predict`` accepts one observation or a batch, as SB3's does).
