@@ -211,3 +211,19 @@ def test_tune_gain_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, field
     assert lines[0].startswith("dob tune-gain: error: ")
     assert field in lines[0]
     assert out == ""
+
+
+def test_evaluator_keeps_the_gain_and_draw_of_a_diverged_episode():
+    """A diverged sub-env is redrawn with the env's default gain on its next step: the batch
+    must still hold the episode's own gain and scenario (robust metrics are computed on them)."""
+    from train.evaluate import robust_metrics, run_episodes
+
+    # an L that breaks (24b) and diverges on draw 4 of `test` (K_N 1.7, 3 ms delay)
+    agent = FixedGainAgent("fast", [0.9412452, 0.4002425, -0.7566515, 0.0376281, 0.8914605])
+    batch = run_episodes(agent, "test", 1, 4)
+    assert batch.diverged[0]
+    task = agent.task("test")
+    np.testing.assert_array_equal(batch.gains[0], gain_for(task, batch.scenarios[0], agent.action))
+    assert batch.scenarios[0].plant.K_N > 1.5
+    robust = robust_metrics(agent, [batch])
+    assert robust["wu_t"] > 1.0 and robust["violation_fraction"] == 1.0

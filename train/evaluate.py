@@ -192,6 +192,9 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
         gains = [gain_for(task, s, a) for s, a in zip(env.scenarios, actions, strict=True)]
         options = {"controllers": gains}
     obs, _ = env.reset(seed=seed, options=options)
+    # each episode's own draw and gain: a diverged sub-env is redrawn (with the env's default
+    # gain) on its next step, so env.gains / env.scenarios at the end are not the episodes'
+    episode_gains, episode_scenarios = list(env.gains), list(env.scenarios)
     T = steps * n_sub
     e = np.zeros((n, T))
     act = np.zeros((n, T))
@@ -228,8 +231,8 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
         "t": t,
         "dt": float(env.scenarios[0].dt),
         "limit": float(env.settings.residual_limit),
-        "gains": list(env.gains),
-        "scenarios": list(env.scenarios),
+        "gains": episode_gains,
+        "scenarios": episode_scenarios,
     }
     env.close()
     return out
