@@ -29,11 +29,11 @@ dob_env/BacklashPendulumResidual-v1:
 # configs/agents/gain.yaml: PPO map from the designer's context to observer poles (a
 # contextual bandit: every step ends its episode, so gamma and gae_lambda do nothing)
 dob_env/ObserverGainTuning-v0:
-  env_kwargs: {scenario: train, metrics: false}
+  env_kwargs: {scenario: train, divergence_penalty: 1.0, metrics: false}
   n_envs: 32
-  n_timesteps: 384000
+  n_timesteps: 320000
   policy: MlpPolicy
-  normalize: {norm_obs: true, norm_reward: false}
+  normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1
   n_steps: 8
   batch_size: 64
