@@ -66,8 +66,9 @@ class EpisodeBatch:
     t : ndarray, shape (T,)
         Sample times.
     e : ndarray, shape (E, T)
-        True tracking error :math:`y_{ref} - \\theta` at every sample (frozen after a
-        divergence; see ``n_valid``).
+        True tracking error :math:`y_{ref} - \\theta` at every sample; only the first
+        ``n_valid`` samples of an episode are its own (after a divergence the slot holds
+        the next, autoreset episode, which every metric leaves out).
     action : ndarray, shape (E, T)
         Total residual torque added to the DOB loop at every sample [N m] (the 2-DOF
         feedforward plus the correction for agents on ``two-dof``; zeros for gain agents).

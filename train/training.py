@@ -318,7 +318,7 @@ def train(
     seed = cfg.agent.seed
     write_text_atomic(
         out / "config.yml",
-        f"# resolved by dob train from {cfg.path or 'a config'}\n"
+        f"# resolved by dob train from {_config_label(cfg.path)}\n"
         + yaml.safe_dump(cfg.to_yaml_dict(), sort_keys=False),
     )
     (out / "command.txt").write_text(_command_line(command) + "\n")
@@ -415,6 +415,19 @@ def _learn(
     )
     write_text_atomic(out / "result.json", json.dumps(result.as_dict(), indent=2) + "\n")
     return result
+
+
+def _config_label(path: str) -> str:
+    """``configs/<kind>/<name>.yaml`` for a shipped config, else the path as given."""
+    if not path:
+        return "a config"
+    from dob_env.resources import configs_root
+
+    try:
+        rel = Path(path).resolve().relative_to(configs_root().resolve())
+    except ValueError:
+        return path
+    return f"configs/{rel.as_posix()}"
 
 
 def default_out(cfg: TrainConfig) -> Path:
