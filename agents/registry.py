@@ -113,12 +113,20 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
 
 
 def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
-    """Every training seed of a learned agent (one agent for anything else)."""
+    """Every training seed of a learned agent (one agent for anything else).
+
+    ``spec`` may also be a folder of ``seed_<k>`` run folders (``runs/<name>/``).
+    """
     text = str(spec)
     if text in ("residual", "gain"):
         runs = learned_seeds(text)
         if runs:
             return [load_run(r, name=text) for r in runs]
+    path = Path(text)
+    if path.is_dir() and not (path / "config.yml").is_file():
+        runs = sorted(p for p in path.glob("seed_*") if (p / "config.yml").is_file())
+        if runs:  # a folder of training seeds, as dob train writes them
+            return [load_run(r, name=path.name, trust=trust) for r in runs]
     return [load_agent(spec, trust=trust)]
 
 

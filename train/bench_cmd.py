@@ -32,6 +32,10 @@ def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
     cfg = load_bench_config(args.suite)
+    if args.agents:
+        import dataclasses
+
+        cfg = dataclasses.replace(cfg, agents=tuple(args.agents))
     bar = tqdm(total=None, unit="eval", desc="dob bench", leave=False)
 
     def progress(done, total, label):
