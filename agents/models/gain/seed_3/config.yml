@@ -1,4 +1,4 @@
-# resolved by dob train from /work/wtg/configs/agents/gain.yaml
+# resolved by dob train from configs/agents/gain.yaml
 dob:
   name: gain
   algo: ppo
