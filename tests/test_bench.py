@@ -19,7 +19,7 @@ from train.bench_config import load_bench_config
 ROOT = Path(__file__).resolve().parents[1]
 
 TINY = """
-agents: [dob, two-dof]
+agents: [dob, dob:none]
 headline: [case2, test]
 scenarios:
   - {name: case2, scenario: case2, episodes: 1, settle: 5.0}
@@ -41,7 +41,10 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
     suite.write_text(TINY)
     out = tmp_path / "bench"
     run = subprocess.run(
-        [sys.executable, "-m", "train.cli", "bench", "--suite", str(suite), "--out", str(out)],
+        [
+            *(sys.executable, "-m", "train.cli", "bench", "--suite", str(suite)),
+            *("--out", str(out), "--agents", "dob", "two-dof"),
+        ],
         capture_output=True,
         text=True,
     )

@@ -24,6 +24,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--trust", action="store_true", help="allow run folders outside the package"
     )
+    parser.add_argument(
+        "--agents",
+        nargs="+",
+        metavar="AGENT",
+        help="agents to run instead of the suite's (names, run folders or folders of seeds)",
+    )
     parser.add_argument("--json", action="store_true", help="print the headline as JSON")
 
 
