@@ -3,7 +3,7 @@
 Both return a zero residual: what distinguishes them is the loop they run on
 (:attr:`~agents.base.Agent.env_kwargs`), built by the one implementation in
 :mod:`dob_env` (control law (32), lead compensator (33), the DOB and, for ``two-dof``,
-:class:`dob_env.feedforward.ReferenceFeedforward`).
+:class:`dob_env.model.feedforward.ReferenceFeedforward`).
 """
 
 from __future__ import annotations
@@ -70,7 +70,7 @@ class TwoDofAgent(ZeroResidualAgent):
     Fig. 4 delays the output by :math:`\\Delta_1` (rising) or :math:`\\Delta_2` (falling),
     which the inverse adds back. Every parameter is nominal (:math:`J, b, k, \\bar K_N` of
     (25)/(30), :math:`\\Delta_1 = -\\Delta_2 = 0.15` of §5.2.2), none is tuned on the test
-    scenarios (:class:`dob_env.feedforward.ReferenceFeedforward` holds the law and its
+    scenarios (:class:`dob_env.model.feedforward.ReferenceFeedforward` holds the law and its
     full derivation). This agent adds nothing to it: its action is zero.
     """
 

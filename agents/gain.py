@@ -22,7 +22,7 @@ from agents.base import Agent
 from dob_env.config import read_yaml
 from dob_env.envs.gain import GainTask
 from dob_env.errors import ConfigError, check_finite
-from dob_env.scenarios import Scenario
+from dob_env.sim.scenarios import Scenario
 
 __all__ = ["FixedGainAgent", "GainAgent", "TuneResult", "gain_for", "tune_cmaes"]
 

@@ -18,10 +18,10 @@ import time
 
 import numpy as np
 
-from dob_env import kernel
 from dob_env.envs.gain import GainTask, ObserverGainTuningEnv
 from dob_env.envs.gain_vector import ObserverGainTuningVectorEnv
-from dob_env.simulation import ClosedLoop, simulate, simulate_batch, simulate_reference
+from dob_env.sim import kernel
+from dob_env.sim.simulation import ClosedLoop, simulate, simulate_batch, simulate_reference
 
 __all__ = ["main"]
 

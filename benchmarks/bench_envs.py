@@ -5,7 +5,7 @@ Gymnasium's peers: ``Pendulum-v1`` unwrapped (single) and ``CartPoleVectorEnv`` 
 envs (one Euler step each). Episodes of the default training distribution (sensor noise,
 quantization and delay on, a new scenario per reset) run with autoreset, so the reset
 cost is included. Also: the kernel alone (``ClosedLoop.step`` of the same batch) with one
-thread and split over :data:`dob_env.kernel.THREADS`, the time split of one vector step
+thread and split over :data:`dob_env.sim.kernel.THREADS`, the time split of one vector step
 (kernel / autoreset / the rest), and the SB3 adapter.
 
 Every row shows the wall-clock rate, the CPU time this process used per wall second
@@ -28,10 +28,10 @@ import gymnasium as gym
 import numpy as np
 
 import dob_env  # noqa: F401  (registers the envs)
-from dob_env import kernel
 from dob_env.envs import RESIDUAL_ID
 from dob_env.envs import residual_vector as rv
-from dob_env.simulation import ClosedLoop
+from dob_env.sim import kernel
+from dob_env.sim.simulation import ClosedLoop
 
 __all__ = ["main"]
 

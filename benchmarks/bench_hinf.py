@@ -2,7 +2,7 @@
 
 Usage: ``python -m benchmarks.bench_hinf`` (also run by ``make bench``).
 
-For each system the table gives the median wall time of :func:`dob_env.hinf.hinf_norm` and of
+For each system the table gives the median wall time of :func:`dob_env.analysis.hinf.hinf_norm` and of
 ``control.norm(sys, "inf", method="slycot")`` (AB13DD) measured in the same run, their ratio,
 and three relative differences: ours vs SLICOT, and each of them vs the maximum over a
 10^5-point log-spaced frequency grid (plus w = 0) spanning the poles. A norm can never be below
@@ -21,13 +21,13 @@ from collections.abc import Callable
 import control as ct
 import numpy as np
 
-from dob_env.analysis import LoopModel, PerformanceWeight
-from dob_env.controller import paper_lead_compensator
+from dob_env.analysis.hinf import hinf_norm
+from dob_env.analysis.loop import LoopModel, PerformanceWeight
 from dob_env.designs import load_design
-from dob_env.disturbance import paper_exo_system
-from dob_env.hinf import hinf_norm
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
+from dob_env.model.controller import paper_lead_compensator
+from dob_env.model.disturbance import paper_exo_system
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
 
 __all__ = ["main"]
 

@@ -13,10 +13,10 @@ import time
 
 import numpy as np
 
-from dob_env import kernel
 from dob_env.designs import L0_POLES, load_design
-from dob_env.scenarios import load_scenario
-from dob_env.simulation import ClosedLoop, simulate, simulate_reference
+from dob_env.sim import kernel
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import ClosedLoop, simulate, simulate_reference
 
 __all__ = ["main"]
 

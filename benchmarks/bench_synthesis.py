@@ -6,14 +6,14 @@ For the printed problem (``configs/synthesis/paper.yaml``) and the implementable
 (``paper_implementable.yaml``, ``|lambda| <= 2 pi 40 rad/s``) the table gives, measured in
 the same run:
 
-* ``nlp L0``: :func:`dob_env.synthesis.synthesize` with one start, from ``L0`` (the fast
+* ``nlp L0``: :func:`dob_env.synthesis.nlp.synthesize` with one start, from ``L0`` (the fast
   local mode);
 * ``nlp 40``: the shipped config (``L0`` and 39 seeded random starts);
 * ``peer``: plain ``scipy.optimize.minimize(method="SLSQP")`` from ``L0`` directly on the
   gain ``L``, with its default finite-difference gradients, the band objective (38) as the
   max over a grid, and (24b)-(24d) (and the bound) as grid/eigenvalue constraints.
 
-Every design is judged by the exact norms (:meth:`dob_env.analysis.LoopModel.metrics`).
+Every design is judged by the exact norms (:meth:`dob_env.analysis.loop.LoopModel.metrics`).
 ``obj/best`` divides the objective by that of ``nlp 40``; ``time/peer`` divides wall time by
 the peer's. ``hits`` counts the random starts that end within 0.1 % of the best objective:
 many independent starts agreeing is the evidence that the best is the best.
@@ -28,9 +28,9 @@ import warnings
 import numpy as np
 from scipy.optimize import minimize
 
+from dob_env.analysis.freqresp import system_response
 from dob_env.designs import load_design
-from dob_env.freqresp import system_response
-from dob_env.synthesis import (
+from dob_env.synthesis.nlp import (
     SynthesisWarning,
     evaluate_gain,
     initial_gain,
@@ -52,7 +52,7 @@ def plain_slsqp_peer(problem, *, maxiter: int = 200) -> tuple[np.ndarray, int, f
     """Plain SLSQP with finite differences from ``L0`` on the gain itself.
 
     Returns ``(L, iterations, seconds)``. Responses come from the state-space models of
-    :class:`dob_env.analysis.LoopModel` on a fixed grid (no parametrization, no analytic
+    :class:`dob_env.analysis.loop.LoopModel` on a fixed grid (no parametrization, no analytic
     gradient, no exchange, no multi-start): the baseline issue 2 says stalls.
     """
     t0 = time.perf_counter()

@@ -12,12 +12,12 @@ the same run:
 * ``alternate``: 10 rounds of the P-step / L-step alternation from it;
 * ``ccp``: 30 rounds of the pure convex-concave (inner approximation) iteration;
 * ``sdp``: the default method (convex-concave steps with a line search, until converged);
-* ``nlp``: :func:`dob_env.synthesis.synthesize` with the shipped config (the peer).
+* ``nlp``: :func:`dob_env.synthesis.nlp.synthesize` with the shipped config (the peer).
 
 For the iterations ``certified`` and ``exact`` are
 ``max(||Wu T||, ||Wp(1-Q)||/gamma)``: the bound the per-channel LMI certificates of the
 returned gain prove, and its exact value. Every other column is by the exact norms
-(:meth:`dob_env.analysis.LoopModel.metrics`); ``time/nlp`` divides wall time by nlp's.
+(:meth:`dob_env.analysis.loop.LoopModel.metrics`); ``time/nlp`` divides wall time by nlp's.
 The paper's printed Table 1 columns follow for comparison only (nothing is fitted to
 them). ``rounds`` lists the certified bound along the default run (``history``).
 """
@@ -28,8 +28,8 @@ import math
 import time
 import warnings
 
-from dob_env.synthesis import SynthesisWarning, load_problem, synthesize
-from dob_env.synthesis_compare import paper_columns
+from dob_env.synthesis.compare import paper_columns
+from dob_env.synthesis.nlp import SynthesisWarning, load_problem, synthesize
 
 __all__ = ["main"]
 

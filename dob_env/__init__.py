@@ -5,14 +5,14 @@ simulation) and Gymnasium environments built on it.
 """
 
 from dob_env import envs  # noqa: F401  (registers the Gymnasium environments)
-from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
-from dob_env.backlash import Backlash
-from dob_env.controller import OuterController, feedback_linearization, paper_lead_compensator
-from dob_env.disturbance import ExoSystem, ResonantMode, paper_exo_system
+from dob_env.analysis.hinf import PeakGain, hinf_norm, peak_gain
+from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
 from dob_env.errors import AssumptionError, ConfigError, DobEnvError, NonFiniteError
-from dob_env.hinf import PeakGain, hinf_norm, peak_gain
-from dob_env.observer import REALIZATION, AugmentedSystem
-from dob_env.plant import PendulumParams, nominal_realization
+from dob_env.model.backlash import Backlash
+from dob_env.model.controller import OuterController, feedback_linearization, paper_lead_compensator
+from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
+from dob_env.model.observer import REALIZATION, AugmentedSystem
+from dob_env.model.plant import PendulumParams, nominal_realization
 
 __version__ = "0.1.0"
 

@@ -12,11 +12,11 @@ import yaml
 
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, check_finite
-from dob_env.observer import REALIZATION
+from dob_env.model.observer import REALIZATION
 from dob_env.resources import configs_root, resolve_config
 
 if TYPE_CHECKING:
-    from dob_env.observer import AugmentedSystem
+    from dob_env.model.observer import AugmentedSystem
 
 __all__ = [
     "CONFIG_DIR",

@@ -18,7 +18,7 @@ from agents import (
 from agents.learned import is_shipped, load_run
 from dob_env.envs.gain import GainTask
 from dob_env.errors import ConfigError
-from dob_env.randomization import load_distribution
+from dob_env.sim.randomization import load_distribution
 
 
 @pytest.mark.parametrize("spec", ["dob", "two-dof", "dob:none", "dob:paper", "dob:l0"])

@@ -7,13 +7,13 @@ import control as ct
 import numpy as np
 import pytest
 
-from dob_env.analysis import LoopModel, PerformanceWeight, cutoff_frequency
-from dob_env.controller import OuterController, paper_lead_compensator
+from dob_env.analysis.loop import LoopModel, PerformanceWeight, cutoff_frequency
 from dob_env.designs import load_design
-from dob_env.disturbance import paper_exo_system
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
+from dob_env.model.controller import OuterController, paper_lead_compensator
+from dob_env.model.disturbance import paper_exo_system
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
 
 TWO_PI = 2.0 * math.pi
 PLANT = PendulumParams()
@@ -269,7 +269,7 @@ def test_cutoff_frequency_rejects_unstable_filters_and_unreachable_levels():
 
 
 def test_cutoff_fallback_bracket_agrees_with_the_hamiltonian_crossing():
-    from dob_env.analysis import _bracketed_crossing
+    from dob_env.analysis.loop import _bracketed_crossing
 
     aug = AugmentedSystem(PendulumParams(), paper_exo_system())
     Q = aug.Q([1561.3, 15.174, 121.18, 144.91, -163.2])

@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from dob_env.backlash import Backlash, backlash_step
 from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.model.backlash import Backlash, backlash_step
 
 CASE_II = Backlash(0.15, -0.15, 0.75)  # §5.2.2: dead band 0.3, slope 0.75
 

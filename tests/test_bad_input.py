@@ -27,10 +27,10 @@ from dob_env.designs import load_design
 from dob_env.envs import GAIN_ID, RESIDUAL_ID
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError, DobEnvError
-from dob_env.randomization import load_distribution
-from dob_env.scenarios import Scenario, load_scenario
-from dob_env.simulation import simulate
-from dob_env.synthesis import load_problem
+from dob_env.sim.randomization import load_distribution
+from dob_env.sim.scenarios import Scenario, load_scenario
+from dob_env.sim.simulation import simulate
+from dob_env.synthesis.nlp import load_problem
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.

@@ -7,7 +7,7 @@ import pytest
 
 from dob_env.config import apply_overrides, from_dict, load_yaml, parse_override, to_dict
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.plant import PendulumParams
+from dob_env.model.plant import PendulumParams
 
 
 @dataclass(frozen=True)

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from dob_env.controller import OuterController, feedback_linearization, paper_lead_compensator
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.plant import PendulumParams
+from dob_env.model.controller import OuterController, feedback_linearization, paper_lead_compensator
+from dob_env.model.plant import PendulumParams
 
 W = np.geomspace(1e-3, 1e4, 300)
 

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 import yaml
 
-from dob_env.analysis import LoopModel, PerformanceWeight
-from dob_env.controller import paper_lead_compensator
+from dob_env.analysis.loop import LoopModel, PerformanceWeight
 from dob_env.designs import DESIGN_DIR, load_design, save_design
-from dob_env.disturbance import paper_exo_system
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.observer import REALIZATION, AugmentedSystem
-from dob_env.plant import PendulumParams
+from dob_env.model.controller import paper_lead_compensator
+from dob_env.model.disturbance import paper_exo_system
+from dob_env.model.observer import REALIZATION, AugmentedSystem
+from dob_env.model.plant import PendulumParams
 
 
 def _write(tmp_path, data) -> str:

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from dob_env.disturbance import ExoSystem, ResonantMode, paper_exo_system
 from dob_env.errors import AssumptionError, ConfigError, NonFiniteError
+from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
 
 OMEGA_W = 5.0 * 2.0 * math.pi
 ZETA = 0.002

@@ -1,6 +1,6 @@
 """``dob_env/BacklashPendulumResidual-v1`` against the classical simulator and the API checkers.
 
-The independent references: :func:`dob_env.simulation.simulate` (the same loop run by
+The independent references: :func:`dob_env.sim.simulation.simulate` (the same loop run by
 ``dob simulate``) for zero, constant and arbitrary residual sequences, the documented
 reward formula recomputed from the simulator's recording, and the checkers of Gymnasium
 and SB3.
@@ -26,10 +26,10 @@ from dob_env.envs.observation import OBSERVATION_NAMES, PRIVILEGED_NAMES, RATE_S
 from dob_env.envs.residual import BacklashPendulumResidualEnv
 from dob_env.envs.residual_task import INFO_KEYS
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
-from dob_env.feedforward import ReferenceFeedforward
-from dob_env.randomization import load_distribution
-from dob_env.scenarios import load_scenario
-from dob_env.simulation import simulate
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.sim.randomization import load_distribution
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import simulate
 
 N_SUB = 10
 TRAIN_SAMPLE = load_distribution("train").sample(np.random.default_rng(11))

@@ -19,10 +19,10 @@ import pytest
 from gymnasium.utils.env_checker import data_equivalence
 from gymnasium.vector import AutoresetMode
 
-from dob_env import kernel
 from dob_env.envs import RESIDUAL_ID
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.sim import kernel
 
 # episodes end by truncation (max_episode_steps) and by divergence (small theta_limit
 # against references up to pi/3 rad), so both kinds of autoreset happen within 14 steps

@@ -13,9 +13,9 @@ import pytest
 from agents import FixedGainAgent, load_agent
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
-from dob_env.feedforward import ReferenceFeedforward
-from dob_env.scenarios import load_scenario
-from dob_env.simulation import simulate
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import simulate
 from train.evaluate import evaluate, run_episodes
 from train.stats import (
     bootstrap_mean_ci,

@@ -9,9 +9,9 @@ import pytest
 
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
-from dob_env.feedforward import NOMINAL_DEAD_BAND, ReferenceFeedforward
-from dob_env.scenarios import ReferenceConfig, Scenario, load_scenario
-from dob_env.simulation import ClosedLoop, simulate, simulate_reference
+from dob_env.model.feedforward import NOMINAL_DEAD_BAND, ReferenceFeedforward
+from dob_env.sim.scenarios import ReferenceConfig, Scenario, load_scenario
+from dob_env.sim.simulation import ClosedLoop, simulate, simulate_reference
 
 
 @pytest.fixture(scope="module")
@@ -125,13 +125,13 @@ def test_samples_at_the_bound_are_counted(case2):
 
 
 def loop_signal(name: str) -> int:
-    from dob_env.kernel import SIGNALS
+    from dob_env.sim.kernel import SIGNALS
 
     return SIGNALS.index(name)
 
 
 def loop_state(name: str) -> int:
-    from dob_env.kernel import STATE
+    from dob_env.sim.kernel import STATE
 
     return STATE.index(name)
 

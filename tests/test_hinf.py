@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.linalg import block_diag
 
+from dob_env.analysis.hinf import gain_crossings, hinf_norm, is_stable, peak_gain
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.hinf import gain_crossings, hinf_norm, is_stable, peak_gain
 
 
 def _rss(seed: int, states: int, outputs: int = 1, inputs: int = 1, **kw) -> ct.StateSpace:

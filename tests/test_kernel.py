@@ -10,12 +10,12 @@ import math
 import numpy as np
 import pytest
 
-from dob_env import kernel
-from dob_env.controller import feedback_linearization
 from dob_env.designs import load_design
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import disturbance_torque, load_scenario, reference_signal
-from dob_env.simulation import SIGNALS, ClosedLoop, simulate, simulate_batch
+from dob_env.model.controller import feedback_linearization
+from dob_env.model.plant import PendulumParams
+from dob_env.sim import kernel
+from dob_env.sim.scenarios import disturbance_torque, load_scenario, reference_signal
+from dob_env.sim.simulation import SIGNALS, ClosedLoop, simulate, simulate_batch
 
 L_PAPER = load_design("paper")
 

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from dob_env.designs import load_design
-from dob_env.disturbance import ExoSystem, ResonantMode, paper_exo_system
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.observer import REALIZATION, AugmentedSystem
-from dob_env.plant import PendulumParams
+from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
+from dob_env.model.observer import REALIZATION, AugmentedSystem
+from dob_env.model.plant import PendulumParams
 
 PLANT = PendulumParams()
 AUG = AugmentedSystem(PLANT, paper_exo_system())

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from dob_env.errors import AssumptionError, ConfigError, NonFiniteError
-from dob_env.plant import PendulumParams, check_detectable, nominal_realization
+from dob_env.model.plant import PendulumParams, check_detectable, nominal_realization
 
 PAPER = PendulumParams()
 

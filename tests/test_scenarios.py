@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from dob_env.config import from_dict, to_dict
-from dob_env.disturbance import paper_exo_system
 from dob_env.errors import ConfigError, DobEnvError
-from dob_env.scenarios import (
+from dob_env.model.disturbance import paper_exo_system
+from dob_env.sim.scenarios import (
     SCENARIO_DIR,
     BacklashConfig,
     DisturbanceConfig,

@@ -9,8 +9,8 @@ import pytest
 
 from dob_env import designs, resources
 from dob_env.designs import load_design, save_design
-from dob_env.scenarios import SCENARIO_DIR, load_scenario
-from dob_env.simulation import simulate
+from dob_env.sim.scenarios import SCENARIO_DIR, load_scenario
+from dob_env.sim.simulation import simulate
 from train.cli import main
 
 CASE1 = str(SCENARIO_DIR / "case1.yaml")

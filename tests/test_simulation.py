@@ -8,11 +8,11 @@ import control as ct
 import numpy as np
 import pytest
 
-from dob_env import kernel
 from dob_env.designs import L0_POLES, load_design
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.scenarios import load_scenario
-from dob_env.simulation import (
+from dob_env.sim import kernel
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import (
     SIGNALS,
     ClosedLoop,
     LoopMetrics,

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dob_env.designs import load_design
-from dob_env.synthesis import evaluate_gain, load_problem, loop_model
+from dob_env.synthesis.nlp import evaluate_gain, load_problem, loop_model
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.
@@ -120,7 +120,7 @@ def test_committed_designs_are_feasible_and_beat_the_paper_gain(cfg, name):
     paper = evaluate_gain(problem, load_design("paper"))
     assert m.band_objective < paper.band_objective / 5
     # An independent dense-grid check of (24b), which the design holds at its margin.
-    from dob_env.freqresp import system_response
+    from dob_env.analysis.freqresp import system_response
 
     loop = loop_model(problem)
     w = np.geomspace(1e-2, 1e5, 200_000)

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from scipy.optimize import OptimizeResult
 
-from dob_env.analysis import LoopModel
+from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap, system_response
+from dob_env.analysis.loop import LoopModel
 from dob_env.designs import load_design
-from dob_env.disturbance import ExoSystem, ResonantMode
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
-from dob_env.freqresp import FrequencyGrid, ObserverPolynomialMap, system_response
-from dob_env.plant import PendulumParams
-from dob_env.synthesis import (
+from dob_env.model.disturbance import ExoSystem, ResonantMode
+from dob_env.model.plant import PendulumParams
+from dob_env.synthesis.nlp import (
     METHODS,
     PoleParametrization,
     SolverOptions,

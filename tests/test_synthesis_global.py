@@ -10,16 +10,7 @@ import pytest
 from dob_env import synthesis
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
-from dob_env.synthesis import (
-    SynthesisProblem,
-    SynthesisResult,
-    evaluate_gain,
-    initial_gain,
-    load_problem,
-    make_result,
-    synthesize,
-)
-from dob_env.synthesis_compare import (
+from dob_env.synthesis.compare import (
     ALL_METHODS,
     MethodSkippedWarning,
     compare_methods,
@@ -30,7 +21,16 @@ from dob_env.synthesis_compare import (
     table1_rows,
     tradeoff_curve,
 )
-from dob_env.synthesis_global import solve_global
+from dob_env.synthesis.global_search import solve_global
+from dob_env.synthesis.nlp import (
+    SynthesisProblem,
+    SynthesisResult,
+    evaluate_gain,
+    initial_gain,
+    load_problem,
+    make_result,
+    synthesize,
+)
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.

@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dob_env.disturbance import ExoSystem, ResonantMode
+from dob_env.analysis.freqresp import system_response
+from dob_env.analysis.hinf import peak_gain
 from dob_env.errors import ConfigError
-from dob_env.freqresp import system_response
-from dob_env.hinf import peak_gain
-from dob_env.plant import PendulumParams
-from dob_env.synthesis import (
+from dob_env.model.disturbance import ExoSystem, ResonantMode
+from dob_env.model.plant import PendulumParams
+from dob_env.synthesis.nlp import (
     SynthesisProblem,
     SynthesisResult,
     SynthesisWarning,
@@ -21,7 +21,7 @@ from dob_env.synthesis import (
     loop_model,
     synthesize,
 )
-from dob_env.synthesis_nonsmooth import (
+from dob_env.synthesis.nonsmooth import (
     NonsmoothModel,
     gradient_sampling,
     min_norm_element,
@@ -266,7 +266,7 @@ def test_model_uses_the_loop_of_the_problem():
 
 @pytest.mark.slow
 def test_default_multistart_finds_a_design_where_the_l0_start_stalls():
-    from dob_env.synthesis import load_problem
+    from dob_env.synthesis.nlp import load_problem
 
     problem = load_problem(str(ROOT / "configs/synthesis/other_3hz.yaml"))
     with pytest.warns(SynthesisWarning):

@@ -8,12 +8,12 @@ import control as ct
 import numpy as np
 import pytest
 
-from dob_env.controller import OuterController
+from dob_env.analysis.freqresp import system_response
+from dob_env.analysis.hinf import hinf_norm
 from dob_env.designs import load_design
 from dob_env.errors import AssumptionError, ConfigError
-from dob_env.freqresp import system_response
-from dob_env.hinf import hinf_norm
-from dob_env.synthesis import (
+from dob_env.model.controller import OuterController
+from dob_env.synthesis.nlp import (
     SynthesisResult,
     SynthesisWarning,
     evaluate_gain,
@@ -21,7 +21,7 @@ from dob_env.synthesis import (
     loop_model,
     synthesize,
 )
-from dob_env.synthesis_sdp import (
+from dob_env.synthesis.sdp import (
     SDPOptions,
     analysis_certificate,
     check_stable_proper,

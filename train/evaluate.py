@@ -22,13 +22,13 @@ import numpy as np
 
 from agents.base import Agent
 from agents.gain import gain_for
-from dob_env import kernel as _k
 from dob_env.envs.gain import GainTask
 from dob_env.envs.residual import load_scenario_source
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
-from dob_env.randomization import ScenarioDistribution
-from dob_env.scenarios import Scenario
+from dob_env.sim import kernel as _k
+from dob_env.sim.randomization import ScenarioDistribution
+from dob_env.sim.scenarios import Scenario
 from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 
 __all__ = [
@@ -325,7 +325,7 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     """Table 1's metrics of the agent's observer gain(s) on each episode's nominal loop.
 
     ``wu_t`` (24b), ``wp_s`` (24c) and ``max_re_eig`` (24d) by exact norms
-    (:meth:`dob_env.analysis.LoopModel.metrics`, with the weight, band, γ and σS of
+    (:meth:`dob_env.analysis.loop.LoopModel.metrics`, with the weight, band, γ and σS of
     ``configs/synthesis/paper_implementable.yaml``). A fixed gain has one value; a gain
     agent the mean over its episodes, plus ``violation_fraction``, the fraction of
     episodes whose gain breaks (24b), (24c) or (24d). ``None`` entries: no DOB.

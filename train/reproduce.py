@@ -21,15 +21,15 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from dob_env.analysis import TWO_PI, DesignMetrics, LoopModel
+from dob_env.analysis.hinf import peak_gain
+from dob_env.analysis.loop import TWO_PI, DesignMetrics, LoopModel
 from dob_env.config import read_yaml
 from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
 from dob_env.errors import ConfigError
-from dob_env.hinf import peak_gain
-from dob_env.scenarios import load_scenario
-from dob_env.simulation import SimulationResult, extract_w2, simulate
-from dob_env.synthesis import SynthesisResult, load_problem, loop_model, synthesize
-from dob_env.synthesis_compare import _cell
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import SimulationResult, extract_w2, simulate
+from dob_env.synthesis.compare import _cell
+from dob_env.synthesis.nlp import SynthesisResult, load_problem, loop_model, synthesize
 
 __all__ = ["HELP", "Row", "add_arguments", "build_report", "run", "verdict"]
 
@@ -167,8 +167,8 @@ def _evidence(loop: LoopModel, L_paper: np.ndarray, paper: dict, band_hz) -> Evi
     one_minus = ct.ss(q39.A, q39.B, -q39.C, 1.0 - q39.D)
     t39 = 1.0 - loop.S0 * one_minus
     wp39 = loop.Wp * one_minus
-    from dob_env.analysis import cutoff_frequency
-    from dob_env.hinf import gain_crossings
+    from dob_env.analysis.hinf import gain_crossings
+    from dob_env.analysis.loop import cutoff_frequency
 
     return Evidence(
         spread=_rounding_spread(loop, L_paper, band_hz),
@@ -387,7 +387,7 @@ def build_report(
         )
     method_results, method_notes = [], {}
     if methods:
-        from dob_env.synthesis_compare import compare_methods
+        from dob_env.synthesis.compare import compare_methods
 
         method_results = compare_methods(problem, methods, progress, notes=method_notes)
     return Report(
@@ -451,7 +451,7 @@ def _markdown(rep: Report) -> str:
         for k, v in rep.metrics[key].as_dict().items():
             lines.append(f"| {k} | {v:.6g} |" if isinstance(v, float) else f"| {k} | {v} |")
     if rep.methods:
-        from dob_env.synthesis_compare import paper_columns, table1_rows
+        from dob_env.synthesis.compare import paper_columns, table1_rows
 
         trows = table1_rows(rep.methods, paper_columns(rep.methods[0].problem))
         ours = list(trows[0]["ours"])
@@ -608,7 +608,7 @@ def run(args: argparse.Namespace) -> int:
     except OSError as exc:
         raise ConfigError("--out", f"cannot create {out}: {exc.strerror}") from exc
     if args.methods == "all":
-        from dob_env.synthesis_compare import ALL_METHODS
+        from dob_env.synthesis.compare import ALL_METHODS
 
         methods = list(ALL_METHODS)
     elif args.methods in ("none", ""):
@@ -622,7 +622,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         _print_table(rep)
         if rep.methods:
-            from dob_env.synthesis_compare import format_table1, paper_columns, table1_rows
+            from dob_env.synthesis.compare import format_table1, paper_columns, table1_rows
 
             rows = table1_rows(rep.methods, paper_columns(rep.methods[0].problem))
             print(format_table1(rows, title="\nTable 1 in full (printed problem, exact norms)"))

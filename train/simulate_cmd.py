@@ -17,8 +17,8 @@ import numpy as np
 
 from dob_env.designs import CONTROLLER_NAMES, resolve_controller
 from dob_env.errors import ConfigError
-from dob_env.scenarios import load_scenario
-from dob_env.simulation import SimulationResult, check_recording, extract_w2, simulate
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import SimulationResult, check_recording, extract_w2, simulate
 from train.figures import check_plot_path
 
 __all__ = ["HELP", "add_arguments", "report", "run"]

@@ -15,10 +15,18 @@ from pathlib import Path
 
 import numpy as np
 
-from dob_env.analysis import DesignMetrics
+from dob_env.analysis.loop import DesignMetrics
 from dob_env.designs import save_design
 from dob_env.errors import ConfigError
-from dob_env.synthesis import (
+from dob_env.synthesis.compare import (
+    check_necessary_conditions,
+    compare_methods,
+    format_table1,
+    paper_columns,
+    runnable_methods,
+    table1_rows,
+)
+from dob_env.synthesis.nlp import (
     SynthesisResult,
     SynthesisWarning,
     available_methods,
@@ -26,14 +34,6 @@ from dob_env.synthesis import (
     load_problem,
     loop_model,
     synthesize,
-)
-from dob_env.synthesis_compare import (
-    check_necessary_conditions,
-    compare_methods,
-    format_table1,
-    paper_columns,
-    runnable_methods,
-    table1_rows,
 )
 from train.figures import check_plot_path
 
@@ -152,7 +152,7 @@ def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dob_env.freqresp import system_response
+    from dob_env.analysis.freqresp import system_response
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,4 +1,4 @@
-# Randomized TRAINING distribution of the Gymnasium envs (dob_env.randomization).
+# Randomized TRAINING distribution of the Gymnasium envs (dob_env.sim.randomization).
 # Around Case II, with realistic sensors switched on. Every draw comes from the env's
 # self.np_random. The held-out test distribution (test.yaml) differs on purpose.
 description: training distribution around Case II, sensors on

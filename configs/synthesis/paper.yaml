@@ -13,7 +13,7 @@ plant:                      # (25), (30), (31)
 controller:                 # (33): K(s) = 5 (2.5 s + 1) / (0.25 s + 1)
   num: [12.5, 5.0]
   den: [0.25, 1.0]
-exo:                        # (35)-(36), A_w row typo fixed in dob_env.disturbance
+exo:                        # (35)-(36), A_w row typo fixed in dob_env.model.disturbance
   integrator_order: 1
   integrator_amplitude: 100.0
   modes:

@@ -21,9 +21,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dob_env.analysis import LoopModel
+from dob_env.analysis.loop import LoopModel
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
-from dob_env.observer import AugmentedSystem
+from dob_env.model.observer import AugmentedSystem
 
 __all__ = ["FrequencyGrid", "ObserverPolynomialMap", "system_response"]
 

@@ -9,10 +9,10 @@ from functools import cached_property
 import control as ct
 import numpy as np
 
-from dob_env.controller import OuterController
+from dob_env.analysis.hinf import gain_crossings, hinf_norm, is_stable, peak_gain
 from dob_env.errors import ConfigError, check_finite, check_positive
-from dob_env.hinf import gain_crossings, hinf_norm, is_stable, peak_gain
-from dob_env.observer import AugmentedSystem
+from dob_env.model.controller import OuterController
+from dob_env.model.observer import AugmentedSystem
 
 __all__ = [
     "DesignMetrics",
@@ -271,7 +271,7 @@ def cutoff_frequency(Q, level: float = 1.0 / math.sqrt(2.0)) -> float:
     """Highest frequency [rad/s] at which :math:`|Q(j\\omega)|` equals ``level`` (-3 dB).
 
     Exact: the largest imaginary-axis eigenvalue of the Hamiltonian at ``level``
-    (:func:`dob_env.hinf.gain_crossings`), not a grid search. For extreme gains (kHz
+    (:func:`dob_env.analysis.hinf.gain_crossings`), not a grid search. For extreme gains (kHz
     observers whose Hamiltonian is too ill-conditioned for its imaginary eigenvalues to be
     resolved) the crossing is bracketed on a log grid and refined by ``scipy.optimize.brentq``.
 

@@ -3,7 +3,7 @@
 :class:`GainTask` holds everything the single env (:class:`ObserverGainTuningEnv`) and the
 batched one (:class:`dob_env.envs.gain_vector.ObserverGainTuningVectorEnv`) share: the
 scenario source, the observation, the action → L map (:mod:`dob_env.envs.gain_param`), the
-batched evaluation on :class:`dob_env.simulation.ClosedLoop` and the reward. Both envs run
+batched evaluation on :class:`dob_env.sim.simulation.ClosedLoop` and the reward. Both envs run
 their episodes through :meth:`GainTask.evaluate`, so a vector env equals N single envs.
 """
 
@@ -20,18 +20,18 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight
+from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
 from dob_env.config import from_dict, parse_override, to_dict
-from dob_env.controller import OuterController
-from dob_env.disturbance import ExoSystem
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, check_positive
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
-from dob_env.randomization import ScenarioDistribution, load_scenario_or_distribution
-from dob_env.scenarios import Scenario
-from dob_env.simulation import ClosedLoop
-from dob_env.synthesis import SynthesisProblem, load_problem
+from dob_env.model.controller import OuterController
+from dob_env.model.disturbance import ExoSystem
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+from dob_env.sim.scenarios import Scenario
+from dob_env.sim.simulation import ClosedLoop
+from dob_env.synthesis.nlp import SynthesisProblem, load_problem
 
 __all__ = [
     "DESIGNER_FEATURES",
@@ -92,8 +92,8 @@ def load_source(source) -> Scenario | ScenarioDistribution:
     source : Scenario, ScenarioDistribution, str or Path
         A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``: scenarios; ``"train"``,
         ``"test"``: distributions) or a YAML path; a file with a ``base`` key is read as a
-        distribution (:func:`dob_env.randomization.load_distribution`), any other as a
-        scenario (:func:`dob_env.scenarios.load_scenario`).
+        distribution (:func:`dob_env.sim.randomization.load_distribution`), any other as a
+        scenario (:func:`dob_env.sim.scenarios.load_scenario`).
 
     Raises
     ------
@@ -500,7 +500,7 @@ def _violation(excess: float) -> float:
 
 
 def _signal_index(name: str) -> int:
-    from dob_env.kernel import SIGNALS
+    from dob_env.sim.kernel import SIGNALS
 
     return SIGNALS.index(name)
 
@@ -634,14 +634,14 @@ class ObserverGainTuningEnv(gym.Env):
     runs one whole episode (default 4 s at 1 kHz, backlash, disturbance torque and sensor
     as the scenario says) with the observer gain L the agent chooses. One decision per
     episode: ``reset`` draws a scenario and shows what a *designer* knows of it, ``step``
-    takes the design, simulates it with :mod:`dob_env.simulation` and returns
+    takes the design, simulates it with :mod:`dob_env.sim.simulation` and returns
     :math:`-\\mathrm{RMS}(e)` of the true tracking error :math:`e = y_{ref} - \\theta`.
 
     ## Action Space
 
     ``Box(-1, 1, (5,), float32)``: observer **pole locations**
     (:class:`dob_env.envs.gain_param.PoleMap`), mapped to L exactly through the observer
-    polynomial (:class:`dob_env.freqresp.ObserverPolynomialMap`). With
+    polynomial (:class:`dob_env.analysis.freqresp.ObserverPolynomialMap`). With
     :math:`t = (a + 1)/2` and :math:`X = \\ln(R/\\sigma)`:
 
     | Num | Action | Meaning |
@@ -738,7 +738,7 @@ class ObserverGainTuningEnv(gym.Env):
     (inf if not), ``L`` (``tf2ss`` realization), ``poles``, ``action_clipped``,
     ``reward_tracking``, ``penalty``, ``K_N`` and ``dist_freq_hz`` (for evaluation by
     context) and, with ``metrics=True`` (default), every Table 1 quantity of L by exact
-    norms (:meth:`dob_env.analysis.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
+    norms (:meth:`dob_env.analysis.loop.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
     ``max_abs_eig``, ``band_objective``, ``band_peak_hz``, ``cutoff_hz``, ``q_dc``,
     ``stable``, ``feasible``. Those norms cost about 5-7 ms per episode, several times the
     simulation itself (about 0.8 ms per episode batched; ``benchmarks/bench_env_gain.py``);
@@ -754,8 +754,8 @@ class ObserverGainTuningEnv(gym.Env):
     ```
 
     * ``scenario``: ``"train"`` (default), ``"test"``, ``"case1"``, ``"case2"``, a YAML path,
-      a :class:`~dob_env.scenarios.Scenario` or a
-      :class:`~dob_env.randomization.ScenarioDistribution`.
+      a :class:`~dob_env.sim.scenarios.Scenario` or a
+      :class:`~dob_env.sim.randomization.ScenarioDistribution`.
     * ``problem``: synthesis config giving :math:`W_p`, the band, :math:`\\gamma`,
       :math:`\\sigma_S` and the pole bound (default ``"paper_implementable"``).
     * ``sigma``, ``radius``: pole region (default :math:`\\sigma_S` and the problem's

@@ -6,7 +6,7 @@ inside the region
 .. math:: \\mathcal R = \\{\\lambda : \\mathrm{Re}\\,\\lambda \\le -\\sigma,\\ |\\lambda| \\le R\\},
 
 then ``L`` follows from the characteristic polynomial exactly
-(:class:`dob_env.freqresp.ObserverPolynomialMap`, no pole-placement iteration). So every
+(:class:`dob_env.analysis.freqresp.ObserverPolynomialMap`, no pole-placement iteration). So every
 action gives a stable observer with decay rate :math:`\\ge \\sigma` (constraint (24d) with
 :math:`\\sigma = \\sigma_S`) whose fastest mode is :math:`\\le R` rad/s (the implementability
 bound of ``configs/synthesis/paper_implementable.yaml``), and every pole set in
@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.errors import ConfigError, check_finite, check_positive
-from dob_env.freqresp import ObserverPolynomialMap
-from dob_env.observer import AugmentedSystem
+from dob_env.model.observer import AugmentedSystem
 
 __all__ = ["ObserverGainMap", "PoleMap"]
 
@@ -244,7 +244,7 @@ class ObserverGainMap:
 
     Examples
     --------
-    >>> from dob_env.scenarios import load_scenario
+    >>> from dob_env.sim.scenarios import load_scenario
     >>> gm = ObserverGainMap(load_scenario("case2").augmented_system(), PoleMap(5, 8.0, 251.3))
     >>> L = gm.gain([0.0] * 5)
     >>> bool(max(gm.aug.eigenvalues(L).real) <= -8.0)

@@ -38,7 +38,7 @@ class ObserverGainTuningVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`~dob_env.envs.gain.ObserverGainTuningEnv`, simulated together.
 
     Every call to :meth:`step` evaluates the N episodes' gains in one batched run of the
-    closed-loop kernel (:class:`dob_env.simulation.ClosedLoop`, one loop per env, each with
+    closed-loop kernel (:class:`dob_env.sim.simulation.ClosedLoop`, one loop per env, each with
     its own scenario and L), then computes the per-env reward and ``info`` exactly as the
     single env does (:meth:`dob_env.envs.gain.GainTask.evaluate` is shared). Sub-env ``i``
     has its own generator, seeded ``seed + i`` by ``reset(seed=seed)`` (or ``seed[i]`` for a

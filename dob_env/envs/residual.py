@@ -1,6 +1,6 @@
 """``dob_env/BacklashPendulumResidual-v1``: a residual torque on top of the DOB-augmented loop.
 
-The env runs the one closed-loop simulator of :mod:`dob_env.simulation` (plant (25),
+The env runs the one closed-loop simulator of :mod:`dob_env.sim.simulation` (plant (25),
 backlash, feedback linearization (32), lead compensator (33) and the DOB observer (18)) and
 adds the agent's residual torque to the control signal. :class:`ResidualSettings` and
 :func:`load_scenario_source` are shared with the vector env of
@@ -19,7 +19,6 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dob_env import kernel as _k
 from dob_env.designs import CONTROLLER_NAMES, DESIGN_DIR, load_design, resolve_controller
 from dob_env.envs.observation import (
     observation_names,
@@ -27,10 +26,11 @@ from dob_env.envs.observation import (
 )
 from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms, episode_constants
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive, format_bytes
-from dob_env.feedforward import ReferenceFeedforward
-from dob_env.randomization import ScenarioDistribution, load_scenario_or_distribution
-from dob_env.scenarios import MAX_DELAY_STEPS, Scenario
-from dob_env.simulation import ClosedLoop
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.sim import kernel as _k
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+from dob_env.sim.scenarios import MAX_DELAY_STEPS, Scenario
+from dob_env.sim.simulation import ClosedLoop
 
 __all__ = [
     "BASES",
@@ -67,8 +67,8 @@ def load_scenario_source(spec) -> Scenario | ScenarioDistribution:
     spec : str, Path, Scenario or ScenarioDistribution
         A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``, ``"train"``, ``"test"``)
         or a path. A YAML file with a ``base`` key is a distribution
-        (:func:`dob_env.randomization.load_distribution`), any other a scenario
-        (:func:`dob_env.scenarios.load_scenario`).
+        (:func:`dob_env.sim.randomization.load_distribution`), any other a scenario
+        (:func:`dob_env.sim.scenarios.load_scenario`).
 
     Raises
     ------
@@ -305,7 +305,7 @@ class ResidualSettings:
         """The base controller's reference feedforward for ``scenario`` (``None`` for ``dob``).
 
         ``two-dof`` uses the nominal model of the scenario's plant and the nominal dead
-        band (:meth:`dob_env.feedforward.ReferenceFeedforward.nominal`).
+        band (:meth:`dob_env.model.feedforward.ReferenceFeedforward.nominal`).
         """
         if self.base == "dob":
             return None
@@ -419,7 +419,7 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     - ``base="dob"`` (default): :math:`r_{ff} = 0`, the paper's DOB loop alone.
     - ``base="two-dof"``: :math:`r_{ff}` is the nominal inverse-model reference feedforward
-      with a backlash inverse (:class:`dob_env.feedforward.ReferenceFeedforward`, derived
+      with a backlash inverse (:class:`dob_env.model.feedforward.ReferenceFeedforward`, derived
       there), evaluated by the loop at every physics sample: the strongest classical
       design, and an agent on top of it learns a correction to it.
 
@@ -431,9 +431,9 @@ class BacklashPendulumResidualEnv(gym.Env):
     :math:`T_{dist}` and the backlash error η, and the agent's torque reaches the plant.
 
     Every physics sample (``physics_dt``, default 1 ms) runs the one simulator kernel of
-    :mod:`dob_env.simulation`; one env step holds the action for
+    :mod:`dob_env.sim.simulation`; one env step holds the action for
     ``control_dt / physics_dt`` samples (default 10 ms / 1 ms = 10). With
-    :math:`a \\equiv 0` an episode equals ``dob simulate`` / :func:`dob_env.simulation.simulate`
+    :math:`a \\equiv 0` an episode equals ``dob simulate`` / :func:`dob_env.sim.simulation.simulate`
     of the same scenario, sensor-noise seed, feedforward and bound, sample for sample.
 
     ## Action Space
@@ -638,7 +638,7 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     @property
     def loop_state(self):
-        """The :class:`~dob_env.simulation.LoopState` of the running episode (a copy)."""
+        """The :class:`~dob_env.sim.simulation.LoopState` of the running episode (a copy)."""
         return None if self._state is None else self._state.copy()
 
     # ---- gymnasium API

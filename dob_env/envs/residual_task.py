@@ -20,7 +20,6 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dob_env import kernel as _k
 from dob_env.envs.observation import (
     ACCEL_SCALE,
     ANGLE_SCALE,
@@ -33,7 +32,8 @@ from dob_env.envs.observation import (
     TORQUE_SCALE,
     observation_names,
 )
-from dob_env.scenarios import Scenario
+from dob_env.sim import kernel as _k
+from dob_env.sim.scenarios import Scenario
 
 __all__ = [
     "INFO_DTYPES",

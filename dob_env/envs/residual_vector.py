@@ -1,6 +1,6 @@
 """Native Gymnasium ``VectorEnv`` of ``dob_env/BacklashPendulumResidual-v1``.
 
-All sub-envs live in one :class:`~dob_env.simulation.ClosedLoop` (state arrays of shape
+All sub-envs live in one :class:`~dob_env.sim.simulation.ClosedLoop` (state arrays of shape
 ``(num_envs, ...)``) and advance in one call of the numba kernel per step. Each sub-env has
 its own random generator, seeded like :class:`gymnasium.vector.SyncVectorEnv` seeds its
 envs (``seed + i``), and draws its scenario and sensor noise in the same order as the
@@ -21,12 +21,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from dob_env import kernel as _k
 from dob_env.envs.observation import observation_names, observation_space
 from dob_env.envs.residual import ResidualSettings, _base_scenario, _GainResolver
 from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.simulation import ClosedLoop
+from dob_env.sim import kernel as _k
+from dob_env.sim.simulation import ClosedLoop
 
 __all__ = ["BacklashPendulumResidualVectorEnv"]
 

@@ -9,7 +9,7 @@ import control as ct
 import numpy as np
 
 from dob_env.errors import ConfigError, check_finite
-from dob_env.plant import PendulumParams
+from dob_env.model.plant import PendulumParams
 
 __all__ = ["OuterController", "feedback_linearization", "paper_lead_compensator"]
 

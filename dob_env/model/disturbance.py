@@ -10,7 +10,7 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from dob_env.errors import AssumptionError, ConfigError, check_in_range, check_positive
-from dob_env.plant import check_detectable
+from dob_env.model.plant import check_detectable
 
 __all__ = ["ExoSystem", "ResonantMode", "paper_exo_system"]
 

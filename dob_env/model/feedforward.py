@@ -4,7 +4,7 @@ The paper's loop (32)-(33) is one-degree-of-freedom: the lead compensator acts o
 tracking error only, so following :math:`y_{ref} = A\\sin(\\omega t + \\varphi)` needs an
 error. A control engineer who knows the reference (and any real controller does) adds the
 torque the nominal model needs to follow it. This module holds that law once; the kernel of
-:mod:`dob_env.kernel` evaluates the same formula at every controller sample (``tests``
+:mod:`dob_env.sim.kernel` evaluates the same formula at every controller sample (``tests``
 check the kernel against :meth:`ReferenceFeedforward.__call__`).
 """
 
@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dob_env.errors import ConfigError, check_finite, check_positive
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import ReferenceConfig
+from dob_env.model.plant import PendulumParams
+from dob_env.sim.scenarios import ReferenceConfig
 
 __all__ = ["NOMINAL_DEAD_BAND", "ReferenceFeedforward"]
 
@@ -76,7 +76,7 @@ class ReferenceFeedforward:
 
     Examples
     --------
-    >>> from dob_env.scenarios import load_scenario
+    >>> from dob_env.sim.scenarios import load_scenario
     >>> s = load_scenario("case2")
     >>> ff = ReferenceFeedforward.nominal(s.plant)
     >>> round(float(ff(s.reference, 0.2, dt=s.dt)), 4)  # N m per unit v, at t = 0.2 s

@@ -9,9 +9,9 @@ from functools import cached_property
 import control as ct
 import numpy as np
 
-from dob_env.disturbance import ExoSystem
 from dob_env.errors import AssumptionError, ConfigError, check_finite
-from dob_env.plant import PendulumParams, check_detectable, nominal_realization
+from dob_env.model.disturbance import ExoSystem
+from dob_env.model.plant import PendulumParams, check_detectable, nominal_realization
 
 __all__ = ["REALIZATION", "AugmentedSystem"]
 
@@ -27,7 +27,7 @@ class AugmentedSystem:
     ----------
     plant : PendulumParams
         Gives the nominal plant :math:`P_n` in its ``tf2ss`` realization
-        (see :func:`dob_env.plant.nominal_realization`).
+        (see :func:`dob_env.model.plant.nominal_realization`).
     exo : ExoSystem
         Internal model of the disturbance.
 

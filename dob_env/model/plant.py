@@ -111,7 +111,7 @@ class PendulumParams:
         """Angular acceleration of (25) given :math:`\\sin\\theta` (the formula of :meth:`dynamics`).
 
         :meth:`dynamics` is this with ``sin_theta = np.sin(theta)``; the simulation kernel
-        calls it with a sine it obtains more cheaply (:mod:`dob_env.kernel`).
+        calls it with a sine it obtains more cheaply (:mod:`dob_env.sim.kernel`).
 
         Parameters
         ----------

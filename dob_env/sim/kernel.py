@@ -1,11 +1,11 @@
 """Batched numba step kernel of the sampled-data closed loop (25) + (32) + (33) + DOB.
 
-This is the one simulator core: :func:`dob_env.simulation.simulate`, ``dob simulate`` and
+This is the one simulator core: :func:`dob_env.sim.simulation.simulate`, ``dob simulate`` and
 the Gymnasium environments all advance the loop through :func:`step_kernel`. The physics
 and control laws are not re-implemented here: the kernel compiles
-:meth:`dob_env.plant.PendulumParams.dynamics_sin` (the formula of ``dynamics``),
-:func:`dob_env.backlash.backlash_step`, the signal functions of :mod:`dob_env.scenarios`
-and :func:`dob_env.scenarios.quantize` with numba and calls them; the feedback
+:meth:`dob_env.model.plant.PendulumParams.dynamics_sin` (the formula of ``dynamics``),
+:func:`dob_env.model.backlash.backlash_step`, the signal functions of :mod:`dob_env.sim.scenarios`
+and :func:`dob_env.sim.scenarios.quantize` with numba and calls them; the feedback
 linearization (32) enters as its gain ``feedback_linearization(pi/2, plant)`` times
 :math:`\\sin y` (it is linear in :math:`\\sin y`; ``tests/test_kernel.py`` checks this).
 
@@ -27,7 +27,7 @@ code. ``M >= N`` is the padded row length (:func:`padded_width`); column names i
 ``T``   flat          work space (:data:`WORK` rows per chunk), ``XN`` the new
                       controller and observer states (:func:`work_sizes`).
 
-:class:`dob_env.simulation.ClosedLoop` and :class:`~dob_env.simulation.LoopState` own
+:class:`dob_env.sim.simulation.ClosedLoop` and :class:`~dob_env.sim.simulation.LoopState` own
 these arrays and show them as ``(N, ...)`` views (``state.x``, ``state.sig``,
 ``loop.par``, ``loop.Kd``, ``loop.Od``, ``loop.Co``).
 
@@ -74,11 +74,11 @@ import numpy as np
 from numba import types
 from numba.extending import intrinsic
 
-from dob_env.backlash import backlash_step
-from dob_env.controller import feedback_linearization
 from dob_env.errors import ConfigError
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import disturbance_torque, quantize, reference_signal
+from dob_env.model.backlash import backlash_step
+from dob_env.model.controller import feedback_linearization
+from dob_env.model.plant import PendulumParams
+from dob_env.sim.scenarios import disturbance_torque, quantize, reference_signal
 
 __all__ = [
     "ANCHOR_EVERY",
@@ -111,8 +111,8 @@ __all__ = [
 #: Per-env constants, columns of ``par``. ``ref_rot_*`` is :math:`e^{i\omega_r dt}`,
 #: ``dist_rot_*`` is :math:`e^{(-\sigma + i\omega) dt/2}`, ``fl_gain`` is
 #: :math:`-mgl/\bar K_N` (``feedback_linearization(pi/2, plant)``). ``ff_*`` are the
-#: reference feedforward of :class:`dob_env.feedforward.ReferenceFeedforward` in phasor form
-#: (:meth:`~dob_env.feedforward.ReferenceFeedforward.kernel_coefficients`; all 0 without
+#: reference feedforward of :class:`dob_env.model.feedforward.ReferenceFeedforward` in phasor form
+#: (:meth:`~dob_env.model.feedforward.ReferenceFeedforward.kernel_coefficients`; all 0 without
 #: one), ``residual_limit`` the bound on the total residual :math:`|r_{ff} + r|` (inf: none).
 PARAMS = (
     "m",
@@ -250,7 +250,7 @@ STATE = (
 S_BASE = len(STATE)
 
 #: Observer readouts (rows of ``Co``): ŵ, the rate estimate ẏ̂, the predicted output ŷ
-#: and the resonant modes' part of ŵ (:func:`dob_env.simulation._readouts`).
+#: and the resonant modes' part of ŵ (:func:`dob_env.sim.simulation._readouts`).
 N_READOUTS = 4
 
 #: Signals at a sampling instant t_k, columns of ``sig`` and of recorded trajectories.
@@ -333,7 +333,7 @@ OFFSET_MAX = 1.0 / 32.0
 
 HALF_PI = 0.5 * math.pi
 
-#: Stand-in for :class:`~dob_env.plant.PendulumParams` inside numba code: the same fields
+#: Stand-in for :class:`~dob_env.model.plant.PendulumParams` inside numba code: the same fields
 #: plus the derived ``J`` and ``mgl`` (computed by the dataclass's own properties).
 PlantView = collections.namedtuple(
     "PlantView", ["m", "l", "b", "k", "g", "K_N", "K_N_nominal", "r_K", "J", "mgl"]
@@ -773,7 +773,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
                         th = T[_at(o + TH)]
                         T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
-                # --- reference feedforward (dob_env.feedforward) at t + h from the carried
+                # --- reference feedforward (dob_env.model.feedforward) at t + h from the carried
                 # unit phasor of the reference, plus the residual, bounded
                 for q in range(chunk):
                     i = lo + q

@@ -32,7 +32,7 @@ import numpy as np
 from dob_env.config import from_dict, read_yaml, to_dict
 from dob_env.errors import ConfigError, DobEnvError, check_finite
 from dob_env.resources import resolve_config
-from dob_env.scenarios import Scenario, load_scenario
+from dob_env.sim.scenarios import Scenario, load_scenario
 
 __all__ = ["ScenarioDistribution", "load_distribution", "load_scenario_or_distribution"]
 
@@ -267,7 +267,7 @@ def load_scenario_or_distribution(name_or_path: str | Path) -> Scenario | Scenar
     """A fixed scenario or a distribution, by name (``configs/scenarios/``) or path.
 
     A file with a ``base`` key is a distribution (:func:`load_distribution`), any other a
-    scenario (:func:`dob_env.scenarios.load_scenario`).
+    scenario (:func:`dob_env.sim.scenarios.load_scenario`).
 
     Raises
     ------

@@ -4,7 +4,7 @@ A :class:`Scenario` is a frozen, validated dataclass loaded from YAML with
 :func:`dob_env.config.load_yaml` (unknown keys are rejected, ``--set a.b=v`` overrides).
 The signal definitions used by the simulator (:func:`reference_signal`,
 :func:`disturbance_torque`, :func:`quantize`) live here, once: the numba kernel of
-:mod:`dob_env.kernel` compiles these very functions.
+:mod:`dob_env.sim.kernel` compiles these very functions.
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ from pathlib import Path
 
 import numpy as np
 
-from dob_env.backlash import Backlash
 from dob_env.config import apply_overrides, from_dict, read_yaml, set_dotted, to_dict
-from dob_env.controller import OuterController, paper_lead_compensator
-from dob_env.disturbance import ExoSystem, paper_exo_system
 from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
+from dob_env.model.backlash import Backlash
+from dob_env.model.controller import OuterController, paper_lead_compensator
+from dob_env.model.disturbance import ExoSystem, paper_exo_system
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
 from dob_env.resources import configs_root, resolve_config
 
 __all__ = [
@@ -59,7 +59,7 @@ TWO_PI = 2.0 * math.pi
 def reference_signal(t, amplitude, omega, phase):
     """Reference :math:`y_{ref}(t) = A \\sin(\\omega t + \\varphi)` of §5.2.
 
-    Scalar or array ``t``; also compiled by numba in :mod:`dob_env.kernel`.
+    Scalar or array ``t``; also compiled by numba in :mod:`dob_env.sim.kernel`.
     """
     return amplitude * np.sin(omega * t + phase)
 
@@ -69,7 +69,7 @@ def disturbance_torque(t, amplitude, omega, decay, phase):
 
     ``decay`` is the exponential decay rate :math:`\\sigma \\ge 0` [1/s]; §5.2 uses
     :math:`\\sigma = 0`, :math:`a = 1`, :math:`\\omega = 2\\pi\\cdot 5`. Scalar or array ``t``;
-    also compiled by numba in :mod:`dob_env.kernel`. ``decay`` must be a scalar (the
+    also compiled by numba in :mod:`dob_env.sim.kernel`. ``decay`` must be a scalar (the
     exponential is skipped when it is 0).
     """
     wave = amplitude * np.sin(omega * t + phase)

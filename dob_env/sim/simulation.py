@@ -2,14 +2,14 @@
 
 :class:`ClosedLoop` holds ``N`` sampled-data loops as arrays (per-env plant, backlash,
 signals, sensor and exactly discretized controller and observer) and advances them with
-the numba kernel of :mod:`dob_env.kernel`. :func:`simulate` and :func:`simulate_batch` run
+the numba kernel of :mod:`dob_env.sim.kernel`. :func:`simulate` and :func:`simulate_batch` run
 whole scenarios on it; ``dob simulate`` and the Gymnasium environments use the same
 kernel, so a zero-residual env episode equals :func:`simulate` sample for sample.
 :func:`simulate_reference` is an independent ``solve_ivp`` reference for validation.
 
 Examples
 --------
->>> from dob_env.scenarios import load_scenario
+>>> from dob_env.sim.scenarios import load_scenario
 >>> from dob_env.designs import load_design
 >>> res = simulate(load_scenario("case2"), load_design("paper"))
 >>> round(res.rms_e, 3) < 0.1
@@ -32,15 +32,15 @@ try:  # optional: keeps tiny matrix exponentials single-threaded (see _blas_one_
 except ImportError:  # pragma: no cover - depends on the environment
     ThreadpoolController = None
 
-from dob_env import kernel as _k
-from dob_env.backlash import backlash_step
-from dob_env.controller import OuterController, feedback_linearization
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, format_bytes
-from dob_env.feedforward import ReferenceFeedforward
-from dob_env.kernel import PARAMS, SIGNALS, STATE
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import Scenario, quantize, reference_signal
+from dob_env.model.backlash import backlash_step
+from dob_env.model.controller import OuterController, feedback_linearization
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
+from dob_env.sim import kernel as _k
+from dob_env.sim.kernel import PARAMS, SIGNALS, STATE
+from dob_env.sim.scenarios import Scenario, quantize, reference_signal
 
 __all__ = [
     "MAX_RECORD_BYTES",
@@ -159,7 +159,7 @@ def _augmented(key: tuple) -> AugmentedSystem:
 
 
 def _readouts(aug: AugmentedSystem) -> np.ndarray:
-    """Observer readouts ``[C̃w; C_rate; C̃; C̃w_modes]`` (:data:`~dob_env.kernel.N_READOUTS` rows).
+    """Observer readouts ``[C̃w; C_rate; C̃; C̃w_modes]`` (:data:`~dob_env.sim.kernel.N_READOUTS` rows).
 
     The rate readout is :math:`[C_p A_p,\\ 0]`: with relative degree 2
     (:math:`C_p B_p = 0`), :math:`\\dot y = C_p A_p x_p`, so it gives
@@ -216,7 +216,7 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
         )
     out = np.zeros((len(rows), len(PARAMS)))
     out[:, : len(_SCENARIO_PARAMS)] = rows
-    # rotation factors of the carried phasors (dob_env.kernel): e^{i w_r dt} for the
+    # rotation factors of the carried phasors (dob_env.sim.kernel): e^{i w_r dt} for the
     # reference, e^{(-sigma + i w) dt/2} for T_dist
     dt = out[:, _k.P_DT]
     ref_rot = np.exp(1j * out[:, _k.P_RW] * dt)
@@ -296,15 +296,15 @@ class LoopState:
     """Mutable state of ``N`` loops; :meth:`ClosedLoop.step` updates it in place.
 
     The kernel keeps the state env-major (one column per loop, rows padded to ``M >= N``
-    columns, see :mod:`dob_env.kernel`); :attr:`x` and :attr:`sig` are ``(N, ...)`` views
+    columns, see :mod:`dob_env.sim.kernel`); :attr:`x` and :attr:`sig` are ``(N, ...)`` views
     of that storage (writes through them reach the kernel).
 
     Attributes
     ----------
     xs : ndarray, shape (S, M)
-        :data:`~dob_env.kernel.STATE` rows, controller state, observer state, delay buffer.
+        :data:`~dob_env.sim.kernel.STATE` rows, controller state, observer state, delay buffer.
     sgs : ndarray, shape (len(SIGNALS), M)
-        Signals of the latest sampling instant (see :data:`~dob_env.kernel.SIGNALS`).
+        Signals of the latest sampling instant (see :data:`~dob_env.sim.kernel.SIGNALS`).
     n_ctrl, n_obs : int
         Controller and observer orders (padded to the batch maximum).
     dt : ndarray, shape (N,)
@@ -483,7 +483,7 @@ class ClosedLoop:
         scenarios need, so that :meth:`set_env` / :meth:`set_envs` can later install them.
     feedforward : ReferenceFeedforward or sequence of (ReferenceFeedforward or None), optional
         Reference feedforward of each loop (the 2-DOF design,
-        :class:`dob_env.feedforward.ReferenceFeedforward`), evaluated by the kernel at
+        :class:`dob_env.model.feedforward.ReferenceFeedforward`), evaluated by the kernel at
         every sample and added to the residual. Default: none.
     residual_limit : float or sequence of float, optional
         Bound on the total residual :math:`|r_{ff} + r|` [N m per unit v] of each loop
@@ -787,9 +787,9 @@ class ClosedLoop:
             Which loops to reset (default all).
         theta0, omega0 : float or ndarray, optional
             Initial angle and rate of the reset loops. Default: each scenario's
-            :meth:`~dob_env.scenarios.Scenario.initial_state` (0 for ``start: rest``; on
+            :meth:`~dob_env.sim.scenarios.Scenario.initial_state` (0 for ``start: rest``; on
             the reference for ``start: reference``, with the observer's plant states
-            consistent, :meth:`~dob_env.observer.AugmentedSystem.consistent_state`). The
+            consistent, :meth:`~dob_env.model.observer.AugmentedSystem.consistent_state`). The
             delay buffer is filled with ``theta0``; the controller and the observer's
             disturbance states start at 0.
 

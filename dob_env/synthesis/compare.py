@@ -1,6 +1,6 @@
 """Every synthesis method on one problem: Table 1 with a column per method, and the trade-off.
 
-``compare_methods`` runs the methods of :func:`dob_env.synthesis.synthesize` on one problem;
+``compare_methods`` runs the methods of :func:`dob_env.synthesis.nlp.synthesize` on one problem;
 ``table1_rows`` / ``format_table1`` lay their results out as Table 1 of the paper, beside the
 paper's three printed columns when the problem is the paper's; ``tradeoff_curve`` sweeps the
 implementability bound on the observer poles.
@@ -18,9 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from dob_env.analysis.hinf import is_stable
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, DobEnvError
-from dob_env.hinf import is_stable
 from dob_env.resources import resolve_config
 
 __all__ = [
@@ -75,7 +75,7 @@ def check_necessary_conditions(problem) -> None:
         Naming the field that makes the problem infeasible (``gamma``, ``plant.r_K`` or
         ``controller``) and the bound.
     """
-    from dob_env.synthesis import loop_model
+    from dob_env.synthesis.nlp import loop_model
 
     loop = loop_model(problem)
     if not is_stable(loop.S0):
@@ -111,7 +111,7 @@ def runnable_methods(methods: Sequence[str] | None = None) -> tuple[list[str], d
     ConfigError
         For a name that is no method at all.
     """
-    from dob_env.synthesis import LAZY_METHODS, METHODS, available_methods
+    from dob_env.synthesis.nlp import LAZY_METHODS, METHODS, available_methods
 
     names = list(ALL_METHODS if methods is None else methods)
     ok, skipped = [], {}
@@ -139,9 +139,9 @@ def runnable_methods(methods: Sequence[str] | None = None) -> tuple[list[str], d
 #: Option classes (``from_options`` validators) of the built-in methods, checked before any
 #: method runs so that a typo is an error, not a failed column.
 _OPTION_CLASSES = {
-    "nonsmooth": "dob_env.synthesis_nonsmooth:NonsmoothOptions",
-    "global": "dob_env.synthesis_global:GlobalOptions",
-    "sdp": "dob_env.synthesis_sdp:SDPOptions",
+    "nonsmooth": "dob_env.synthesis.nonsmooth:NonsmoothOptions",
+    "global": "dob_env.synthesis.global_search:GlobalOptions",
+    "sdp": "dob_env.synthesis.sdp:SDPOptions",
 }
 
 
@@ -201,7 +201,7 @@ def compare_methods(
         (:func:`check_necessary_conditions`). A method that raises one of dob-env's errors
         while running is reported as failed (in ``notes``) and the others still run.
     """
-    from dob_env.synthesis import SynthesisWarning, synthesize
+    from dob_env.synthesis.nlp import SynthesisWarning, synthesize
 
     check_necessary_conditions(problem)
     names, skipped = runnable_methods(methods)
@@ -247,7 +247,7 @@ _ROWS = (
 
 def is_paper_problem(problem) -> bool:
     """Whether ``problem`` is §5.1's problem (solver options and pole bound aside)."""
-    from dob_env.synthesis import SynthesisProblem
+    from dob_env.synthesis.nlp import SynthesisProblem
 
     ref = SynthesisProblem(solver=problem.solver, max_pole_magnitude=problem.max_pole_magnitude)
     return problem == ref
@@ -366,7 +366,7 @@ def tradeoff_curve(
         Synthesis method for each point.
     dt : float
         Sample time [s] of the implementation check
-        (:func:`dob_env.synthesis.sampled_spectral_radius`, worst over the slope range).
+        (:func:`dob_env.synthesis.nlp.sampled_spectral_radius`, worst over the slope range).
     progress : bool
         Progress bar over the bounds.
     **options
@@ -379,7 +379,7 @@ def tradeoff_curve(
         ``feasible``, ``spectral_radius`` (``< 1``: the ``1/dt`` Hz sampled loop is
         stable for every slope), ``seconds``, ``L``.
     """
-    from dob_env.synthesis import SynthesisWarning, sampled_spectral_radius, synthesize
+    from dob_env.synthesis.nlp import SynthesisWarning, sampled_spectral_radius, synthesize
 
     rows = []
     it = list(bounds)

@@ -1,6 +1,6 @@
 """Global search for the observer gain: seeded CMA-ES restarts, polished locally.
 
-The method ``"global"`` of :func:`dob_env.synthesis.synthesize`: its best feasible point is
+The method ``"global"`` of :func:`dob_env.synthesis.nlp.synthesize`: its best feasible point is
 the "best known" design of a problem config, the reference the local methods are measured
 against (``benchmarks/bench_synthesis_methods.py``).
 """
@@ -16,9 +16,10 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.errors import ConfigError, NonFiniteError, check_positive, reject_unknown_keys
-from dob_env.freqresp import ObserverPolynomialMap
-from dob_env.synthesis import (
+from dob_env.synthesis.compare import check_necessary_conditions, compare_methods, table1_rows
+from dob_env.synthesis.nlp import (
     PoleParametrization,
     SynthesisProblem,
     SynthesisResult,
@@ -32,7 +33,6 @@ from dob_env.synthesis import (
     make_result,
     solve_nlp,
 )
-from dob_env.synthesis_compare import check_necessary_conditions, compare_methods, table1_rows
 
 __all__ = ["GlobalOptions", "compare_methods", "solve_global", "table1_rows"]
 
@@ -222,7 +222,7 @@ def solve_global(
     Returns
     -------
     SynthesisResult
-        Built by :func:`dob_env.synthesis.make_result`; ``candidates`` lists the exact
+        Built by :func:`dob_env.synthesis.nlp.make_result`; ``candidates`` lists the exact
         objective of every polished candidate (``inf`` when infeasible).
 
     Raises
@@ -232,7 +232,7 @@ def solve_global(
 
     Notes
     -----
-    1. Variables: the pole coordinates of :class:`~dob_env.synthesis.PoleParametrization`
+    1. Variables: the pole coordinates of :class:`~dob_env.synthesis.nlp.PoleParametrization`
        scaled to the unit box, so (24d) and a coarse form of the disk bound are the box.
     2. Fitness: :math:`\\log` of the grid band peak plus ``penalty`` times the largest
        grid violation of (24b), (24c) and the disk bound (log units), on the grid of
@@ -322,7 +322,7 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
         judged = [(name, L, res, evaluate_gain(problem, L, loop)) for name, L, res in designs]
         ok = [d for d in judged if _feasible(problem, d[3])]
         if opt.nonsmooth and ok:
-            from dob_env.synthesis_nonsmooth import refine_nonsmooth
+            from dob_env.synthesis.nonsmooth import refine_nonsmooth
 
             name, L, _, _ = min(ok, key=lambda d: d[3].band_objective)
             res = refine_nonsmooth(problem, L, max_evaluations=opt.nonsmooth_evaluations)
@@ -366,7 +366,7 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
 
 
 def _feasible(problem: SynthesisProblem, m) -> bool:
-    """Feasibility as :func:`dob_env.synthesis.make_result` judges it."""
+    """Feasibility as :func:`dob_env.synthesis.nlp.make_result` judges it."""
     if not m.feasible:
         return False
     r = problem.max_pole_magnitude

@@ -13,15 +13,15 @@ from typing import Any
 import numpy as np
 from scipy.optimize import OptimizeResult, minimize
 
-from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight
+from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap
+from dob_env.analysis.hinf import peak_gain
+from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
 from dob_env.config import load_yaml, to_dict
-from dob_env.controller import OuterController
-from dob_env.disturbance import ExoSystem, paper_exo_system
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive
-from dob_env.freqresp import FrequencyGrid, ObserverPolynomialMap
-from dob_env.hinf import peak_gain
-from dob_env.observer import REALIZATION, AugmentedSystem
-from dob_env.plant import PendulumParams
+from dob_env.model.controller import OuterController
+from dob_env.model.disturbance import ExoSystem, paper_exo_system
+from dob_env.model.observer import REALIZATION, AugmentedSystem
+from dob_env.model.plant import PendulumParams
 from dob_env.resources import resolve_config
 
 __all__ = [
@@ -249,7 +249,7 @@ def initial_gain(problem: SynthesisProblem, loop: LoopModel | None = None) -> np
 
 
 def evaluate_gain(problem: SynthesisProblem, L, loop: LoopModel | None = None) -> DesignMetrics:
-    """Every Table 1 quantity of ``L`` for ``problem``, by the exact norms of :mod:`dob_env.hinf`."""
+    """Every Table 1 quantity of ``L`` for ``problem``, by the exact norms of :mod:`dob_env.analysis.hinf`."""
     loop = loop_model(problem) if loop is None else loop
     return loop.metrics(L, problem.band_hz, gamma=problem.gamma, sigma_s=problem.sigma_s)
 
@@ -1018,7 +1018,7 @@ def solve_nlp(
        of quadratics in :math:`p = s + \\sigma_S` with log1p-scaled coefficients. (24d)
        becomes box bounds; the implementability bound is a pair of smooth inequalities per
        factor.
-    2. Responses (:mod:`dob_env.freqresp`): :math:`1 - Q = \\Delta_w r/\\Delta` and
+    2. Responses (:mod:`dob_env.analysis.freqresp`): :math:`1 - Q = \\Delta_w r/\\Delta` and
        :math:`T = 1 - S_0 (1 - Q)` in closed form, with analytic gradients, vectorized over
        the grid; ``L`` is recovered exactly from :math:`\\Delta`.
     3. Epigraph / semi-infinite form: minimize :math:`t` subject to
@@ -1027,7 +1027,7 @@ def solve_nlp(
        \\log(1 - m)` everywhere, solved by SLSQP on an active set of grid points.
     4. Multi-start: ``L0`` (projected onto (24d)) then seeded random polynomials.
     5. Exchange: the best grid solutions are checked with the exact norms of
-       :mod:`dob_env.hinf`; the exact peak frequencies (and neighbours) join the grid and
+       :mod:`dob_env.analysis.hinf`; the exact peak frequencies (and neighbours) join the grid and
        SLSQP restarts warm, until the exact norms satisfy the constraints and the exact
        band peak equals the grid one.
     """
@@ -1184,9 +1184,9 @@ METHODS: dict[str, Callable[..., SynthesisResult]] = {"nlp": solve_nlp}
 
 #: Built-in methods living in their own modules, imported on first use.
 LAZY_METHODS: dict[str, str] = {
-    "sdp": "dob_env.synthesis_sdp:solve_sdp",
-    "nonsmooth": "dob_env.synthesis_nonsmooth:solve_nonsmooth",
-    "global": "dob_env.synthesis_global:solve_global",
+    "sdp": "dob_env.synthesis.sdp:solve_sdp",
+    "nonsmooth": "dob_env.synthesis.nonsmooth:solve_nonsmooth",
+    "global": "dob_env.synthesis.global_search:solve_global",
 }
 
 

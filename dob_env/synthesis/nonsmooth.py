@@ -1,9 +1,9 @@
 """Non-smooth H∞ synthesis of the observer gain (hinfstruct-like): BFGS and gradient sampling.
 
-The method ``"nonsmooth"`` of :func:`dob_env.synthesis.synthesize`. Every function value is an
-exact norm (the Hamiltonian level-set peaks of :mod:`dob_env.hinf`), and every gradient is the
+The method ``"nonsmooth"`` of :func:`dob_env.synthesis.nlp.synthesize`. Every function value is an
+exact norm (the Hamiltonian level-set peaks of :mod:`dob_env.analysis.hinf`), and every gradient is the
 derivative of the response at the peak frequency (Danskin), from the closed forms of
-:mod:`dob_env.freqresp`. No frequency grid is involved.
+:mod:`dob_env.analysis.freqresp`. No frequency grid is involved.
 """
 
 from __future__ import annotations
@@ -16,9 +16,10 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 from scipy.optimize import minimize
 
+from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap
 from dob_env.errors import ConfigError, NonFiniteError, check_positive, reject_unknown_keys
-from dob_env.freqresp import FrequencyGrid, ObserverPolynomialMap
-from dob_env.synthesis import (
+from dob_env.synthesis.compare import check_necessary_conditions
+from dob_env.synthesis.nlp import (
     PoleParametrization,
     SynthesisProblem,
     SynthesisResult,
@@ -29,7 +30,6 @@ from dob_env.synthesis import (
     loop_model,
     make_result,
 )
-from dob_env.synthesis_compare import check_necessary_conditions
 
 __all__ = [
     "ExactPoint",
@@ -148,7 +148,7 @@ class ExactPoint:
     Attributes
     ----------
     x : ndarray
-        Pole coordinates (:class:`~dob_env.synthesis.PoleParametrization`, all ``>= 0``).
+        Pole coordinates (:class:`~dob_env.synthesis.nlp.PoleParametrization`, all ``>= 0``).
     L : ndarray
         Observer gain (``tf2ss`` realization).
     band, wu_t, wp_s : float
@@ -200,7 +200,7 @@ class NonsmoothModel:
 
     Notes
     -----
-    Why pole coordinates (:class:`~dob_env.synthesis.PoleParametrization`) and not ``L``:
+    Why pole coordinates (:class:`~dob_env.synthesis.nlp.PoleParametrization`) and not ``L``:
 
     * every point is a stable observer with decay rate :math:`\\ge \\sigma_S`, so (24d) is
       the bound ``x >= 0`` and every H∞ norm is finite (in ``L`` the norms are ``inf``
@@ -751,14 +751,14 @@ def solve_nonsmooth(
     Returns
     -------
     SynthesisResult
-        Built by :func:`dob_env.synthesis.make_result`. ``stationarity`` is the last
+        Built by :func:`dob_env.synthesis.nlp.make_result`. ``stationarity`` is the last
         min-norm gradient measure; ``evaluations`` counts exact evaluations.
 
     Raises
     ------
     ConfigError
         On an unknown option, or a problem that no gain can satisfy
-        (:func:`dob_env.synthesis_compare.check_necessary_conditions`).
+        (:func:`dob_env.synthesis.compare.check_necessary_conditions`).
 
     Notes
     -----
@@ -767,7 +767,7 @@ def solve_nonsmooth(
     frequency of :math:`|W_p(1 - Q)|` (band and whole axis) and :math:`|W_u T|`, evaluated
     exactly; at the peak frequency :math:`\\omega^*` their gradient is that of
     :math:`\\log|G(j\\omega^*, x)|` (Danskin), from the closed forms of
-    :mod:`dob_env.freqresp`.
+    :mod:`dob_env.analysis.freqresp`.
 
     1. Variables: pole coordinates :math:`x = |y|` (see :class:`NonsmoothModel`).
     2. Phase I (only from an infeasible start): minimize the largest constraint value

@@ -28,7 +28,7 @@ import control as ct
 import numpy as np
 import scipy.linalg as sla
 
-from dob_env.analysis import LoopModel
+from dob_env.analysis.loop import LoopModel
 from dob_env.errors import (
     AssumptionError,
     ConfigError,
@@ -36,7 +36,8 @@ from dob_env.errors import (
     NonFiniteError,
     check_finite,
 )
-from dob_env.synthesis import (
+from dob_env.synthesis.compare import check_necessary_conditions
+from dob_env.synthesis.nlp import (
     SynthesisProblem,
     SynthesisResult,
     _single_threaded_blas,
@@ -45,7 +46,6 @@ from dob_env.synthesis import (
     loop_model,
     make_result,
 )
-from dob_env.synthesis_compare import check_necessary_conditions
 
 __all__ = [
     "AffineRealization",
@@ -994,7 +994,7 @@ class _CCPIteration:
         margin is under half the margin of the true eigenvalues. The pole regions
         are constraints, not objectives: re-centering them never worsens the bound.
         """
-        from dob_env.hinf import hinf_norm
+        from dob_env.analysis.hinf import hinf_norm
 
         opts = self.opts
         vals = [st.verify(L) for st in self.states]
@@ -1016,7 +1016,7 @@ class _CCPIteration:
 
     def _score(self, L) -> float:
         """Exact objective ``max_j ||G_j(L)||/b_j``, ``inf`` outside the pole region."""
-        from dob_env.hinf import hinf_norm
+        from dob_env.analysis.hinf import hinf_norm
 
         lam = np.linalg.eigvals(self.obs.A(L))
         if np.max(lam.real) > -self.sigma:
@@ -1140,7 +1140,7 @@ def solve_sdp(
     Returns
     -------
     SynthesisResult
-        Built by :func:`dob_env.synthesis.make_result` (feasibility by the exact norms).
+        Built by :func:`dob_env.synthesis.nlp.make_result` (feasibility by the exact norms).
         Extra fields: ``one_shot`` (the SDP of [9]: gain ``L``, solver optimum
         ``lmi_gamma``, verified certificate ``gamma``, exact stacked norm
         ``stacked_exact``, certified ``sigma`` and ``radius``, ``metrics``; ``None`` when
@@ -1154,7 +1154,7 @@ def solve_sdp(
     ------
     ConfigError
         Unknown or invalid option; unstable or non-proper weight; a problem no gain can
-        satisfy (:func:`dob_env.synthesis_compare.check_necessary_conditions`: ``K`` does
+        satisfy (:func:`dob_env.synthesis.compare.check_necessary_conditions`: ``K`` does
         not stabilize :math:`P_n`, :math:`\\gamma < |W_p(j\\infty)|`, :math:`W_u \\ge 1`).
 
     Notes
@@ -1403,6 +1403,6 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
 
 
 def _exact_norm(real: AffineRealization, L) -> float:
-    from dob_env.hinf import hinf_norm
+    from dob_env.analysis.hinf import hinf_norm
 
     return float(hinf_norm(real.system(L)).value)
