@@ -21,7 +21,6 @@ many independent starts agreeing is the evidence that the best is the best.
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 
@@ -38,10 +37,10 @@ from dob_env.synthesis.nlp import (
     loop_model,
     synthesize,
 )
+from dob_env.units import TWO_PI
 
 __all__ = ["main", "plain_slsqp_peer"]
 
-TWO_PI = 2.0 * math.pi
 CONFIGS = (
     ("printed", "configs/synthesis/paper.yaml"),
     ("|lam|<=2pi40", "configs/synthesis/paper_implementable.yaml"),

@@ -37,10 +37,10 @@ import numpy as np
 from dob_env.designs import load_design
 from dob_env.synthesis.compare import tradeoff_curve
 from dob_env.synthesis.nlp import SynthesisWarning, evaluate_gain, load_problem, synthesize
+from dob_env.units import TWO_PI
 
 __all__ = ["main", "run_targets", "run_tradeoff"]
 
-TWO_PI = 2.0 * math.pi
 PROBLEMS = (
     ("paper, no bound", "configs/synthesis/paper.yaml", ()),
     ("paper, |lam|<=2pi40", "configs/synthesis/paper_implementable.yaml", ()),

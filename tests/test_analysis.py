@@ -14,8 +14,8 @@ from dob_env.model.controller import OuterController, paper_lead_compensator
 from dob_env.model.disturbance import paper_exo_system
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
+from dob_env.units import TWO_PI
 
-TWO_PI = 2.0 * math.pi
 PLANT = PendulumParams()
 AUG = AugmentedSystem(PLANT, paper_exo_system())
 LOOP = LoopModel(AUG, paper_lead_compensator(), PerformanceWeight())

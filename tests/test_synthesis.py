@@ -33,11 +33,11 @@ from dob_env.synthesis.nlp import (
     sampled_spectral_radius,
     synthesize,
 )
+from dob_env.units import TWO_PI
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
 
-TWO_PI = 2 * math.pi
 PROBLEM = SynthesisProblem()
 LOOP = loop_model(PROBLEM)
 AUG = LOOP.aug

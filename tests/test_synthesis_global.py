@@ -1,7 +1,6 @@
 """The ``global`` method, the method comparison (Table 1) and ``dob synth --method all``."""
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -31,12 +30,12 @@ from dob_env.synthesis.nlp import (
     make_result,
     synthesize,
 )
+from dob_env.units import TWO_PI
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
 
-TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
 BOUNDED = SynthesisProblem(max_pole_magnitude=R_IMPL)
 TINY = {"runs": 1, "max_evaluations": 120, "polish": 1, "nonsmooth": False}

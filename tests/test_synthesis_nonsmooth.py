@@ -29,11 +29,11 @@ from dob_env.synthesis.nonsmooth import (
     refine_nonsmooth,
     solve_nonsmooth,
 )
+from dob_env.units import TWO_PI
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
 
-TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
 BOUNDED = SynthesisProblem(max_pole_magnitude=R_IMPL)
 MODEL = NonsmoothModel(BOUNDED)

@@ -36,7 +36,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 pytest.importorskip("cvxpy")
 
-TWO_PI = 2 * math.pi
 IMPL = load_problem(str(ROOT / "configs/synthesis/paper_implementable.yaml"))
 LOOP = loop_model(IMPL)
 AUG = LOOP.aug

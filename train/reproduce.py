@@ -22,7 +22,7 @@ import control as ct
 import numpy as np
 
 from dob_env.analysis.hinf import peak_gain
-from dob_env.analysis.loop import TWO_PI, DesignMetrics, LoopModel
+from dob_env.analysis.loop import DesignMetrics, LoopModel
 from dob_env.config import read_yaml
 from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
 from dob_env.errors import ConfigError
@@ -30,6 +30,7 @@ from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, extract_w2, simulate
 from dob_env.synthesis.compare import _cell
 from dob_env.synthesis.nlp import SynthesisResult, load_problem, loop_model, synthesize
+from dob_env.units import TWO_PI
 
 __all__ = ["HELP", "Row", "add_arguments", "build_report", "run", "verdict"]
 

@@ -13,6 +13,7 @@ from dob_env.analysis.hinf import gain_crossings, hinf_norm, is_stable, peak_gai
 from dob_env.errors import ConfigError, check_finite, check_positive
 from dob_env.model.controller import OuterController
 from dob_env.model.observer import AugmentedSystem
+from dob_env.units import TWO_PI
 
 __all__ = [
     "DesignMetrics",
@@ -20,8 +21,6 @@ __all__ = [
     "PerformanceWeight",
     "cutoff_frequency",
 ]
-
-TWO_PI = 2.0 * math.pi
 
 
 @dataclass(frozen=True)

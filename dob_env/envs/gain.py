@@ -32,6 +32,7 @@ from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_dis
 from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
 from dob_env.synthesis.nlp import SynthesisProblem, load_problem
+from dob_env.units import TWO_PI
 
 __all__ = [
     "DESIGNER_FEATURES",
@@ -44,7 +45,6 @@ __all__ = [
     "render_episode",
 ]
 
-TWO_PI = 2.0 * math.pi
 
 #: Observation entries every designer knows: (name, scenario key, unit, low, high). The
 #: bounds are finite (Gymnasium's checker asks for it) and generous; a scenario outside them

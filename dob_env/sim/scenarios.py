@@ -25,6 +25,7 @@ from dob_env.model.disturbance import ExoSystem, paper_exo_system
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
 from dob_env.resources import configs_root, resolve_config
+from dob_env.units import TWO_PI
 
 __all__ = [
     "MAX_DELAY_STEPS",
@@ -51,8 +52,6 @@ START_MODES = ("rest", "reference")
 #: Largest number of samples ``duration / dt`` of one scenario (27.8 h at 1 ms): its noise
 #: draws alone take 8 bytes a sample, a recording of every signal far more.
 MAX_SAMPLES = 10**8
-
-TWO_PI = 2.0 * math.pi
 
 
 # --------------------------------------------------------------------------- signals

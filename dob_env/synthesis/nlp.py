@@ -23,6 +23,7 @@ from dob_env.model.disturbance import ExoSystem, paper_exo_system
 from dob_env.model.observer import REALIZATION, AugmentedSystem
 from dob_env.model.plant import PendulumParams
 from dob_env.resources import resolve_config
+from dob_env.units import TWO_PI
 
 __all__ = [
     "LAZY_METHODS",
@@ -43,8 +44,6 @@ __all__ = [
     "solve_nlp",
     "synthesize",
 ]
-
-TWO_PI = 2.0 * math.pi
 
 
 class SynthesisWarning(RuntimeWarning):
