@@ -6,7 +6,7 @@ For the printed problem (``configs/synthesis/paper.yaml``) and the implementable
 (``paper_implementable.yaml``, ``|lambda| <= 2 pi 40 rad/s``) the table gives, measured in
 the same run:
 
-* ``nlp L0``: :func:`dob_env.synthesis.nlp.synthesize` with one start, from ``L0`` (the fast
+* ``nlp L0``: :func:`dob_env.synthesis.registry.synthesize` with one start, from ``L0`` (the fast
   local mode);
 * ``nlp 40``: the shipped config (``L0`` and 39 seeded random starts);
 * ``peer``: plain ``scipy.optimize.minimize(method="SLSQP")`` from ``L0`` directly on the
@@ -29,14 +29,9 @@ from scipy.optimize import minimize
 
 from dob_env.analysis.freqresp import system_response
 from dob_env.designs import load_design
-from dob_env.synthesis.nlp import (
-    SynthesisWarning,
-    evaluate_gain,
-    initial_gain,
-    load_problem,
-    loop_model,
-    synthesize,
-)
+from dob_env.synthesis.problem import evaluate_gain, initial_gain, load_problem, loop_model
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisWarning
 from dob_env.units import TWO_PI
 
 __all__ = ["main", "plain_slsqp_peer"]

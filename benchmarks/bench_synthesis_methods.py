@@ -14,12 +14,12 @@ Part 1, the targets of issue 4, for the paper's problem and the non-paper one
 ``gap`` is the objective's excess over the best feasible design of the row's problem (the
 best of every method run here, normally ``global``'s), in percent; ``<=5%&<10s`` marks the
 target "within 5 % of the best known in under 10 s". Every design is judged by the exact
-norms (:func:`dob_env.synthesis.nlp.make_result`); wall times are this machine's, measured in the
+norms (:func:`dob_env.synthesis.result.make_result`); wall times are this machine's, measured in the
 same run.
 
 Part 2, the trade-off between the band objective (38) and the bound
 :math:`|\\lambda| \\le R` on the observer poles, for 8 bounds from the paper's L (126 rad/s)
-to 2 pi 1 kHz, with :func:`dob_env.synthesis.nlp.sampled_spectral_radius` at 1 ms: a value
+to 2 pi 1 kHz, with :func:`dob_env.synthesis.problem.sampled_spectral_radius` at 1 ms: a value
 ``>= 1`` means a 1 kHz implementation of that design is unstable for some K_N in the
 uncertainty set. Written as a table and as ``DIR/tradeoff.png``.
 """
@@ -36,7 +36,9 @@ import numpy as np
 
 from dob_env.designs import load_design
 from dob_env.synthesis.compare import tradeoff_curve
-from dob_env.synthesis.nlp import SynthesisWarning, evaluate_gain, load_problem, synthesize
+from dob_env.synthesis.problem import evaluate_gain, load_problem
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisWarning
 from dob_env.units import TWO_PI
 
 __all__ = ["main", "run_targets", "run_tradeoff"]

@@ -12,7 +12,7 @@ the same run:
 * ``alternate``: 10 rounds of the P-step / L-step alternation from it;
 * ``ccp``: 30 rounds of the pure convex-concave (inner approximation) iteration;
 * ``sdp``: the default method (convex-concave steps with a line search, until converged);
-* ``nlp``: :func:`dob_env.synthesis.nlp.synthesize` with the shipped config (the peer).
+* ``nlp``: :func:`dob_env.synthesis.registry.synthesize` with the shipped config (the peer).
 
 For the iterations ``certified`` and ``exact`` are
 ``max(||Wu T||, ||Wp(1-Q)||/gamma)``: the bound the per-channel LMI certificates of the
@@ -29,7 +29,9 @@ import time
 import warnings
 
 from dob_env.synthesis.compare import paper_columns
-from dob_env.synthesis.nlp import SynthesisWarning, load_problem, synthesize
+from dob_env.synthesis.problem import load_problem
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisWarning
 
 __all__ = ["main"]
 

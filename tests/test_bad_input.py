@@ -30,7 +30,7 @@ from dob_env.errors import ConfigError, DobEnvError
 from dob_env.sim.randomization import load_distribution
 from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
-from dob_env.synthesis.nlp import load_problem
+from dob_env.synthesis.problem import load_problem
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.

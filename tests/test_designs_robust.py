@@ -8,7 +8,7 @@ import pytest
 from dob_env.designs import load_design
 from dob_env.sim.randomization import load_distribution
 from dob_env.sim.simulation import simulate_batch
-from dob_env.synthesis.nlp import evaluate_gain, load_problem
+from dob_env.synthesis.problem import evaluate_gain, load_problem
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]

@@ -24,7 +24,7 @@ from dob_env.envs.sb3 import make_sb3_vec_env
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import simulate
-from dob_env.synthesis.nlp import evaluate_gain, load_problem
+from dob_env.synthesis.problem import evaluate_gain, load_problem
 
 SIGMA, RADIUS = 8.0, 2.0 * math.pi * 40.0
 L_REF = load_design("nlp_implementable")

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dob_env.designs import load_design
-from dob_env.synthesis.nlp import evaluate_gain, load_problem, loop_model
+from dob_env.synthesis.problem import evaluate_gain, load_problem, loop_model
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.

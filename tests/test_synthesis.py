@@ -15,24 +15,18 @@ from dob_env.designs import load_design
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
 from dob_env.model.disturbance import ExoSystem, ResonantMode
 from dob_env.model.plant import PendulumParams
-from dob_env.synthesis.nlp import (
-    METHODS,
-    PoleParametrization,
+from dob_env.synthesis.problem import (
     SolverOptions,
     SynthesisProblem,
-    SynthesisResult,
-    SynthesisWarning,
-    _base_grid,
-    _GridNLP,
     evaluate_gain,
     initial_gain,
     load_problem,
     loop_model,
-    make_result,
-    register_method,
     sampled_spectral_radius,
-    synthesize,
 )
+from dob_env.synthesis.registry import METHODS, register_method, synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning, make_result
+from dob_env.synthesis.toolkit import GridNLP, PoleParametrization, base_grid
 from dob_env.units import TWO_PI
 
 #: The repository root: config paths are relative to it, not to the working directory.
@@ -58,7 +52,7 @@ def _nlp(problem):
     param = PoleParametrization(
         loop.aug.n, problem.sigma_s * (1 + opt.pole_margin), problem.radius * (1 - opt.pole_margin)
     )
-    return _GridNLP(problem, loop, pmap, param, _base_grid(problem, loop))
+    return GridNLP(problem, loop, pmap, param, base_grid(problem, loop))
 
 
 def _random_stable_gain(rng):

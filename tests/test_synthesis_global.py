@@ -21,15 +21,9 @@ from dob_env.synthesis.compare import (
     tradeoff_curve,
 )
 from dob_env.synthesis.global_search import solve_global
-from dob_env.synthesis.nlp import (
-    SynthesisProblem,
-    SynthesisResult,
-    evaluate_gain,
-    initial_gain,
-    load_problem,
-    make_result,
-    synthesize,
-)
+from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, initial_gain, load_problem
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult, make_result
 from dob_env.units import TWO_PI
 from train.cli import main
 

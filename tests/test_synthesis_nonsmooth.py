@@ -12,15 +12,6 @@ from dob_env.analysis.hinf import peak_gain
 from dob_env.errors import ConfigError
 from dob_env.model.disturbance import ExoSystem, ResonantMode
 from dob_env.model.plant import PendulumParams
-from dob_env.synthesis.nlp import (
-    SynthesisProblem,
-    SynthesisResult,
-    SynthesisWarning,
-    evaluate_gain,
-    initial_gain,
-    loop_model,
-    synthesize,
-)
 from dob_env.synthesis.nonsmooth import (
     NonsmoothModel,
     gradient_sampling,
@@ -29,6 +20,9 @@ from dob_env.synthesis.nonsmooth import (
     refine_nonsmooth,
     solve_nonsmooth,
 )
+from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, initial_gain, loop_model
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from dob_env.units import TWO_PI
 
 #: The repository root: config paths are relative to it, not to the working directory.
@@ -266,7 +260,7 @@ def test_model_uses_the_loop_of_the_problem():
 
 @pytest.mark.slow
 def test_default_multistart_finds_a_design_where_the_l0_start_stalls():
-    from dob_env.synthesis.nlp import load_problem
+    from dob_env.synthesis.problem import load_problem
 
     problem = load_problem(str(ROOT / "configs/synthesis/other_3hz.yaml"))
     with pytest.warns(SynthesisWarning):

@@ -13,14 +13,9 @@ from dob_env.analysis.hinf import hinf_norm
 from dob_env.designs import load_design
 from dob_env.errors import AssumptionError, ConfigError
 from dob_env.model.controller import OuterController
-from dob_env.synthesis.nlp import (
-    SynthesisResult,
-    SynthesisWarning,
-    evaluate_gain,
-    load_problem,
-    loop_model,
-    synthesize,
-)
+from dob_env.synthesis.problem import evaluate_gain, load_problem, loop_model
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from dob_env.synthesis.sdp import (
     SDPOptions,
     analysis_certificate,

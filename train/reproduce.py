@@ -28,8 +28,10 @@ from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
 from dob_env.errors import ConfigError
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, extract_w2, simulate
-from dob_env.synthesis.compare import _cell
-from dob_env.synthesis.nlp import SynthesisResult, load_problem, loop_model, synthesize
+from dob_env.synthesis.compare import format_cell
+from dob_env.synthesis.problem import load_problem, loop_model
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult
 from dob_env.units import TWO_PI
 
 __all__ = ["HELP", "Row", "add_arguments", "build_report", "run", "verdict"]
@@ -468,8 +470,8 @@ def _markdown(rep: Report) -> str:
             "|---|" + "---|" * (len(ours) + len(paper_cols)),
         ]
         for tr in trows:
-            cells = [_cell(tr["ours"][m]) for m in ours]
-            cells += [_cell(tr["paper"][c]) for c in paper_cols]
+            cells = [format_cell(tr["ours"][m]) for m in ours]
+            cells += [format_cell(tr["paper"][c]) for c in paper_cols]
             label = tr["quantity"].replace("|", "\\|")
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")

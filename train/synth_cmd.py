@@ -19,22 +19,20 @@ from dob_env.analysis.loop import DesignMetrics
 from dob_env.designs import save_design
 from dob_env.errors import ConfigError
 from dob_env.synthesis.compare import (
-    check_necessary_conditions,
     compare_methods,
     format_table1,
     paper_columns,
     runnable_methods,
     table1_rows,
 )
-from dob_env.synthesis.nlp import (
-    SynthesisResult,
-    SynthesisWarning,
-    available_methods,
+from dob_env.synthesis.problem import (
+    check_necessary_conditions,
     evaluate_gain,
     load_problem,
     loop_model,
-    synthesize,
 )
+from dob_env.synthesis.registry import available_methods, synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from train.figures import check_plot_path
 
 __all__ = [

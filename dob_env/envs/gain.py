@@ -31,7 +31,7 @@ from dob_env.model.plant import PendulumParams
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
-from dob_env.synthesis.nlp import SynthesisProblem, load_problem
+from dob_env.synthesis.problem import SynthesisProblem, load_problem
 from dob_env.units import TWO_PI
 
 __all__ = [

@@ -1,27 +1,41 @@
 """Observer-gain synthesis (24)/(38): one problem, several methods, one result type.
 
-Stage-one placeholder: re-exports the public names of :mod:`dob_env.synthesis.nlp`.
+- :mod:`~dob_env.synthesis.problem`: :class:`SynthesisProblem` (and the ``nlp`` options),
+  the loop it defines, the exact judgement of a gain, the infeasibility checks;
+- :mod:`~dob_env.synthesis.result`: :class:`SynthesisResult`, built by :func:`make_result`
+  for every method, so that every design is judged the same way;
+- :mod:`~dob_env.synthesis.toolkit`: what the methods share (pole coordinates, the grid
+  NLP, the exact peaks, the BLAS limit);
+- one module per method: :mod:`~dob_env.synthesis.nlp`, :mod:`~dob_env.synthesis.sdp`,
+  :mod:`~dob_env.synthesis.nonsmooth`, :mod:`~dob_env.synthesis.global_search`
+  (method ``"global"``);
+- :mod:`~dob_env.synthesis.registry`: the methods by name and :func:`synthesize`;
+- :mod:`~dob_env.synthesis.compare`: every method on one problem, Table 1, the trade-off.
+
+Imports flow problem → result → toolkit → methods → registry → compare; the floor uses
+:mod:`dob_env.model` and :mod:`dob_env.analysis`, never :mod:`dob_env.sim` or the envs.
 """
 
-from dob_env.synthesis.nlp import (
-    LAZY_METHODS,
-    METHODS,
-    PoleParametrization,
+from dob_env.synthesis.nlp import solve_nlp
+from dob_env.synthesis.problem import (
     SolverOptions,
     SynthesisProblem,
-    SynthesisResult,
-    SynthesisWarning,
-    available_methods,
+    check_necessary_conditions,
     evaluate_gain,
     initial_gain,
     load_problem,
     loop_model,
-    make_result,
-    register_method,
     sampled_spectral_radius,
-    solve_nlp,
+)
+from dob_env.synthesis.registry import (
+    LAZY_METHODS,
+    METHODS,
+    available_methods,
+    register_method,
     synthesize,
 )
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning, is_feasible, make_result
+from dob_env.synthesis.toolkit import PoleParametrization
 
 __all__ = [
     "LAZY_METHODS",
@@ -32,8 +46,10 @@ __all__ = [
     "SynthesisResult",
     "SynthesisWarning",
     "available_methods",
+    "check_necessary_conditions",
     "evaluate_gain",
     "initial_gain",
+    "is_feasible",
     "load_problem",
     "loop_model",
     "make_result",

@@ -1,6 +1,6 @@
 """Every synthesis method on one problem: Table 1 with a column per method, and the trade-off.
 
-``compare_methods`` runs the methods of :func:`dob_env.synthesis.nlp.synthesize` on one problem;
+``compare_methods`` runs the methods of :func:`dob_env.synthesis.registry.synthesize` on one problem;
 ``table1_rows`` / ``format_table1`` lay their results out as Table 1 of the paper, beside the
 paper's three printed columns when the problem is the paper's; ``tradeoff_curve`` sweeps the
 implementability bound on the observer poles.
@@ -17,17 +17,24 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
-from dob_env.analysis.hinf import is_stable
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.resources import resolve_config
+from dob_env.synthesis.problem import (
+    SynthesisProblem,
+    check_necessary_conditions,
+    sampled_spectral_radius,
+)
+from dob_env.synthesis.registry import LAZY_METHODS, METHODS, available_methods, synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 
 __all__ = [
     "ALL_METHODS",
     "MethodSkippedWarning",
-    "check_necessary_conditions",
     "compare_methods",
+    "format_cell",
     "format_table1",
     "is_paper_problem",
     "paper_columns",
@@ -51,52 +58,6 @@ class MethodSkippedWarning(UserWarning):
     """A method of the comparison is not installed or failed; the others still ran."""
 
 
-def check_necessary_conditions(problem) -> None:
-    """Raise :class:`ConfigError` when no observer gain can satisfy (24b)-(24c).
-
-    Two bounds hold for every stabilizing ``L``, whatever the method:
-
-    * :math:`Q` is strictly proper, so :math:`1 - Q(j\\omega) \\to 1` and
-      :math:`\\|W_p(1 - Q)\\|_\\infty \\ge |W_p(j\\infty)|`: (24c) needs
-      :math:`\\gamma \\ge |W_p(j\\infty)|`;
-    * :math:`Q(0) = 1` (Theorem 1), so :math:`T(0) = 1` and
-      :math:`\\|W_u T\\|_\\infty \\ge W_u`: (24b) needs :math:`W_u = r_K/\\bar K_N < 1`;
-
-    and :math:`T` is stable only if :math:`K` stabilizes :math:`P_n`.
-
-    Parameters
-    ----------
-    problem : SynthesisProblem
-        The problem (24)/(38).
-
-    Raises
-    ------
-    ConfigError
-        Naming the field that makes the problem infeasible (``gamma``, ``plant.r_K`` or
-        ``controller``) and the bound.
-    """
-    from dob_env.synthesis.nlp import loop_model
-
-    loop = loop_model(problem)
-    if not is_stable(loop.S0):
-        raise ConfigError(
-            "controller", "K(s) does not stabilize P_n: T is unstable for every observer gain"
-        )
-    wp_inf = float(np.abs(np.asarray(loop.Wp.D, dtype=float)[0, 0]))
-    if problem.gamma < wp_inf:
-        raise ConfigError(
-            "gamma",
-            f"infeasible: every gain has ||Wp(1-Q)||_inf >= |Wp(j inf)| = {wp_inf:.6g} "
-            f"(Q is strictly proper, 1 - Q -> 1), but gamma = {problem.gamma:g}",
-        )
-    if loop.Wu >= 1.0:
-        raise ConfigError(
-            "plant.r_K",
-            f"infeasible: every gain has ||Wu T||_inf >= Wu = r_K/K_N_nominal = {loop.Wu:.6g} "
-            "(T(0) = 1 since Q(0) = 1), so (24b) < 1 cannot hold",
-        )
-
-
 # --------------------------------------------------------------------------- running
 
 
@@ -111,8 +72,6 @@ def runnable_methods(methods: Sequence[str] | None = None) -> tuple[list[str], d
     ConfigError
         For a name that is no method at all.
     """
-    from dob_env.synthesis.nlp import LAZY_METHODS, METHODS, available_methods
-
     names = list(ALL_METHODS if methods is None else methods)
     ok, skipped = [], {}
     for name in names:
@@ -163,13 +122,13 @@ def _validate_options(name: str, opts: dict) -> None:
 
 
 def compare_methods(
-    problem,
+    problem: SynthesisProblem,
     methods: Sequence[str] | None = None,
     progress: bool = False,
     *,
     options: dict[str, dict] | None = None,
     notes: dict[str, str] | None = None,
-) -> list:
+) -> list[SynthesisResult]:
     """Run each synthesis method on ``problem``; one :class:`SynthesisResult` per method run.
 
     Parameters
@@ -201,8 +160,6 @@ def compare_methods(
         (:func:`check_necessary_conditions`). A method that raises one of dob-env's errors
         while running is reported as failed (in ``notes``) and the others still run.
     """
-    from dob_env.synthesis.nlp import SynthesisWarning, synthesize
-
     check_necessary_conditions(problem)
     names, skipped = runnable_methods(methods)
     options = options or {}
@@ -245,15 +202,15 @@ _ROWS = (
 )
 
 
-def is_paper_problem(problem) -> bool:
+def is_paper_problem(problem: SynthesisProblem) -> bool:
     """Whether ``problem`` is §5.1's problem (solver options and pole bound aside)."""
-    from dob_env.synthesis.nlp import SynthesisProblem
-
     ref = SynthesisProblem(solver=problem.solver, max_pole_magnitude=problem.max_pole_magnitude)
     return problem == ref
 
 
-def paper_columns(problem, path: str | Path | None = None) -> dict[str, dict] | None:
+def paper_columns(
+    problem: SynthesisProblem, path: str | Path | None = None
+) -> dict[str, dict] | None:
     """The paper's three Table 1 columns, or ``None`` when ``problem`` is not the paper's.
 
     Read from ``configs/paper_values.yaml`` (``table1``, ``table1_sdp``,
@@ -275,7 +232,9 @@ def paper_columns(problem, path: str | Path | None = None) -> dict[str, dict] | 
     return out
 
 
-def table1_rows(results: Sequence, paper: dict[str, dict] | None = None) -> list[dict]:
+def table1_rows(
+    results: Sequence[SynthesisResult], paper: dict[str, dict] | None = None
+) -> list[dict]:
     """Table 1 as rows: one column per result (by method) and, optionally, the paper's.
 
     Parameters
@@ -310,7 +269,8 @@ def table1_rows(results: Sequence, paper: dict[str, dict] | None = None) -> list
     return rows
 
 
-def _cell(v) -> str:
+def format_cell(v) -> str:
+    """One cell of :func:`format_table1`: ``-`` for none, yes/NO, an integer, or 4 digits."""
     if v is None:
         return "-"
     if isinstance(v, bool | np.bool_):
@@ -334,7 +294,9 @@ def format_table1(rows: Sequence[dict], *, title: str = "") -> str:
     lines = [title] if title else []
     lines.append(" " * w0 + "".join(h.rjust(w) for h, w in zip(head, widths, strict=True)))
     for r in rows:
-        cells = [_cell(r["ours"][m]) for m in ours] + [_cell(r["paper"][c]) for c in paper]
+        cells = [format_cell(r["ours"][m]) for m in ours] + [
+            format_cell(r["paper"][c]) for c in paper
+        ]
         lines.append(
             r["quantity"].ljust(w0)
             + "".join(c.rjust(w) for c, w in zip(cells, widths, strict=True))
@@ -346,7 +308,7 @@ def format_table1(rows: Sequence[dict], *, title: str = "") -> str:
 
 
 def tradeoff_curve(
-    problem,
+    problem: SynthesisProblem,
     bounds: Sequence[float | None],
     *,
     method: str = "nlp",
@@ -366,7 +328,7 @@ def tradeoff_curve(
         Synthesis method for each point.
     dt : float
         Sample time [s] of the implementation check
-        (:func:`dob_env.synthesis.nlp.sampled_spectral_radius`, worst over the slope range).
+        (:func:`dob_env.synthesis.problem.sampled_spectral_radius`, worst over the slope range).
     progress : bool
         Progress bar over the bounds.
     **options
@@ -379,13 +341,9 @@ def tradeoff_curve(
         ``feasible``, ``spectral_radius`` (``< 1``: the ``1/dt`` Hz sampled loop is
         stable for every slope), ``seconds``, ``L``.
     """
-    from dob_env.synthesis.nlp import SynthesisWarning, sampled_spectral_radius, synthesize
-
     rows = []
     it = list(bounds)
     if progress:
-        from tqdm import tqdm
-
         it = tqdm(it, desc=f"trade-off ({method})", unit="bound", leave=False)
     for b in it:
         p = dataclasses.replace(problem, max_pole_magnitude=None if b is None else float(b))

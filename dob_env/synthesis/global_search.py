@@ -1,6 +1,6 @@
 """Global search for the observer gain: seeded CMA-ES restarts, polished locally.
 
-The method ``"global"`` of :func:`dob_env.synthesis.nlp.synthesize`: its best feasible point is
+The method ``"global"`` of :func:`dob_env.synthesis.registry.synthesize`: its best feasible point is
 the "best known" design of a problem config, the reference the local methods are measured
 against (``benchmarks/bench_synthesis_methods.py``).
 """
@@ -15,26 +15,28 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
+from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.errors import ConfigError, NonFiniteError, check_positive, reject_unknown_keys
-from dob_env.synthesis.compare import check_necessary_conditions, compare_methods, table1_rows
-from dob_env.synthesis.nlp import (
-    PoleParametrization,
+from dob_env.synthesis.nlp import solve_nlp
+from dob_env.synthesis.nonsmooth import refine_nonsmooth
+from dob_env.synthesis.problem import (
     SynthesisProblem,
-    SynthesisResult,
-    SynthesisWarning,
-    _base_grid,
-    _GridNLP,
-    _single_threaded_blas,
+    check_necessary_conditions,
     evaluate_gain,
     initial_gain,
     loop_model,
-    make_result,
-    solve_nlp,
+)
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning, is_feasible, make_result
+from dob_env.synthesis.toolkit import (
+    GridNLP,
+    PoleParametrization,
+    base_grid,
+    single_threaded_blas,
 )
 
-__all__ = ["GlobalOptions", "compare_methods", "solve_global", "table1_rows"]
+__all__ = ["GlobalOptions", "solve_global"]
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,7 @@ def _preserved_numpy_rng():
 class _Fitness:
     """Grid penalty fitness of normalized pole coordinates ``z`` in ``[0, 1]^n``."""
 
-    def __init__(self, nlp: _GridNLP, penalty: float) -> None:
+    def __init__(self, nlp: GridNLP, penalty: float) -> None:
         self.nlp = nlp
         lo, hi = np.array(nlp.param.bounds()).T
         self.lo, self.span = lo, hi - lo
@@ -146,7 +148,7 @@ class _Fitness:
 
 def _cma_run(fit: _Fitness, z0, opt: GlobalOptions, seed: int, budget, bar, hist) -> list[dict]:
     """One CMA-ES run; returns its evaluated points ranked (feasible on the grid first)."""
-    import cma
+    import cma  # optional (the global extra): loaded when the method runs
 
     cma_opts = {
         "seed": seed,
@@ -222,7 +224,7 @@ def solve_global(
     Returns
     -------
     SynthesisResult
-        Built by :func:`dob_env.synthesis.nlp.make_result`; ``candidates`` lists the exact
+        Built by :func:`dob_env.synthesis.result.make_result`; ``candidates`` lists the exact
         objective of every polished candidate (``inf`` when infeasible).
 
     Raises
@@ -232,7 +234,7 @@ def solve_global(
 
     Notes
     -----
-    1. Variables: the pole coordinates of :class:`~dob_env.synthesis.nlp.PoleParametrization`
+    1. Variables: the pole coordinates of :class:`~dob_env.synthesis.toolkit.PoleParametrization`
        scaled to the unit box, so (24d) and a coarse form of the disk bound are the box.
     2. Fitness: :math:`\\log` of the grid band peak plus ``penalty`` times the largest
        grid violation of (24b), (24c) and the disk bound (log units), on the grid of
@@ -246,12 +248,12 @@ def solve_global(
     opt = GlobalOptions.from_options(options)
     check_necessary_conditions(problem)
     try:
-        import cma  # noqa: F401
+        import cma  # noqa: F401  (optional, the global extra: checked before the method runs)
     except ImportError as exc:  # pragma: no cover - cma is a declared extra
         raise ConfigError(
             "method", "method 'global' needs the cma package (pip install cma)"
         ) from exc
-    with _single_threaded_blas():
+    with single_threaded_blas():
         return _solve(problem, opt, progress=progress, x0=x0)
 
 
@@ -266,7 +268,7 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
         problem.sigma_s * (1.0 + solver.pole_margin),
         problem.radius * (1.0 - solver.pole_margin),
     )
-    nlp = _GridNLP(problem, loop, pmap, param, _base_grid(problem, loop))
+    nlp = GridNLP(problem, loop, pmap, param, base_grid(problem, loop))
     fit = _Fitness(nlp, opt.penalty)
 
     start_L = initial_gain(problem, loop) if x0 is None else aug.check_gain(x0, "x0")
@@ -278,8 +280,6 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
 
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(
             total=opt.runs * opt.max_evaluations,
             desc="dob synth (global: cma-es)",
@@ -303,8 +303,6 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
     designs: list[tuple[str, np.ndarray, SynthesisResult | None]] = [(start_name, start_L, None)]
     pbar = None
     if progress:
-        from tqdm import tqdm
-
         pbar = tqdm(
             total=len(pick) + int(opt.nonsmooth), desc="dob synth (global: polish)", leave=False
         )
@@ -320,10 +318,8 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
             if pbar is not None:
                 pbar.update(1)
         judged = [(name, L, res, evaluate_gain(problem, L, loop)) for name, L, res in designs]
-        ok = [d for d in judged if _feasible(problem, d[3])]
+        ok = [d for d in judged if is_feasible(problem, d[3])]
         if opt.nonsmooth and ok:
-            from dob_env.synthesis.nonsmooth import refine_nonsmooth
-
             name, L, _, _ = min(ok, key=lambda d: d[3].band_objective)
             res = refine_nonsmooth(problem, L, max_evaluations=opt.nonsmooth_evaluations)
             nit += res.get("total_iterations", res.iterations)
@@ -332,7 +328,7 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
                 pbar.update(1)
     if pbar is not None:
         pbar.close()
-    ok = [d for d in judged if _feasible(problem, d[3])]
+    ok = [d for d in judged if is_feasible(problem, d[3])]
     if ok:
         name, L, res, _ = min(ok, key=lambda d: d[3].band_objective)
         msg = f"{opt.runs} CMA-ES runs ({fit.evaluations} grid evaluations), best from {name}"
@@ -359,18 +355,10 @@ def _solve(problem: SynthesisProblem, opt: GlobalOptions, *, progress: bool, x0)
         starts=opt.runs,
         evaluations=fit.evaluations,
         candidates={
-            d[0]: (d[3].band_objective if _feasible(problem, d[3]) else math.inf) for d in judged
+            d[0]: (d[3].band_objective if is_feasible(problem, d[3]) else math.inf) for d in judged
         },
         start_objectives=sorted(d[3].band_objective for d in ok),
     )
-
-
-def _feasible(problem: SynthesisProblem, m) -> bool:
-    """Feasibility as :func:`dob_env.synthesis.nlp.make_result` judges it."""
-    if not m.feasible:
-        return False
-    r = problem.max_pole_magnitude
-    return r is None or m.max_abs_eig <= r * (1 + 1e-9)
 
 
 def _violation_key(problem: SynthesisProblem, m) -> float:

@@ -1,6 +1,6 @@
 """Non-smooth H∞ synthesis of the observer gain (hinfstruct-like): BFGS and gradient sampling.
 
-The method ``"nonsmooth"`` of :func:`dob_env.synthesis.nlp.synthesize`. Every function value is an
+The method ``"nonsmooth"`` of :func:`dob_env.synthesis.registry.synthesize`. Every function value is an
 exact norm (the Hamiltonian level-set peaks of :mod:`dob_env.analysis.hinf`), and every gradient is the
 derivative of the response at the peak frequency (Danskin), from the closed forms of
 :mod:`dob_env.analysis.freqresp`. No frequency grid is involved.
@@ -15,20 +15,22 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 from scipy.optimize import minimize
+from tqdm import tqdm
 
 from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap
 from dob_env.errors import ConfigError, NonFiniteError, check_positive, reject_unknown_keys
-from dob_env.synthesis.compare import check_necessary_conditions
-from dob_env.synthesis.nlp import (
-    PoleParametrization,
+from dob_env.synthesis.problem import (
     SynthesisProblem,
-    SynthesisResult,
-    _exact_check,
-    _GridNLP,
-    _single_threaded_blas,
+    check_necessary_conditions,
     initial_gain,
     loop_model,
-    make_result,
+)
+from dob_env.synthesis.result import SynthesisResult, make_result
+from dob_env.synthesis.toolkit import (
+    GridNLP,
+    PoleParametrization,
+    exact_peaks,
+    single_threaded_blas,
 )
 
 __all__ = [
@@ -148,7 +150,7 @@ class ExactPoint:
     Attributes
     ----------
     x : ndarray
-        Pole coordinates (:class:`~dob_env.synthesis.nlp.PoleParametrization`, all ``>= 0``).
+        Pole coordinates (:class:`~dob_env.synthesis.toolkit.PoleParametrization`, all ``>= 0``).
     L : ndarray
         Observer gain (``tf2ss`` realization).
     band, wu_t, wp_s : float
@@ -200,7 +202,7 @@ class NonsmoothModel:
 
     Notes
     -----
-    Why pole coordinates (:class:`~dob_env.synthesis.nlp.PoleParametrization`) and not ``L``:
+    Why pole coordinates (:class:`~dob_env.synthesis.toolkit.PoleParametrization`) and not ``L``:
 
     * every point is a stable observer with decay rate :math:`\\ge \\sigma_S`, so (24d) is
       the bound ``x >= 0`` and every H∞ norm is finite (in ``L`` the norms are ``inf``
@@ -224,7 +226,7 @@ class NonsmoothModel:
             problem.sigma_s * (1.0 + opt.pole_margin),
             problem.radius * (1.0 - opt.pole_margin),
         )
-        self._nlp = _GridNLP(
+        self._nlp = GridNLP(
             problem, self.loop, self.pmap, self.param, FrequencyGrid(self.loop, np.ones(1))
         )
         self.log_wut_max = math.log(1.0 - opt.wu_t_margin)
@@ -286,7 +288,7 @@ class NonsmoothModel:
         if not np.all(np.isfinite(x)) or np.any(x < 0) or np.max(x) > 60.0:
             return None
         L = self.gain(x)
-        (bv, bw), (tv, tw), (pv, pw) = _exact_check(self.problem, self.loop, L)
+        (bv, bw), (tv, tw), (pv, pw) = exact_peaks(self.problem, self.loop, L)
         if not all(math.isfinite(v) and v > 0 for v in (bv, tv, pv)):
             return None
         dps, dut = self.peak_gradients(x, [bw, tw, pw])
@@ -751,14 +753,14 @@ def solve_nonsmooth(
     Returns
     -------
     SynthesisResult
-        Built by :func:`dob_env.synthesis.nlp.make_result`. ``stationarity`` is the last
+        Built by :func:`dob_env.synthesis.result.make_result`. ``stationarity`` is the last
         min-norm gradient measure; ``evaluations`` counts exact evaluations.
 
     Raises
     ------
     ConfigError
         On an unknown option, or a problem that no gain can satisfy
-        (:func:`dob_env.synthesis.compare.check_necessary_conditions`).
+        (:func:`dob_env.synthesis.problem.check_necessary_conditions`).
 
     Notes
     -----
@@ -783,7 +785,7 @@ def solve_nonsmooth(
     t0 = time.perf_counter()
     opt = NonsmoothOptions.from_options(options)
     check_necessary_conditions(problem)
-    with _single_threaded_blas():
+    with single_threaded_blas():
         model = NonsmoothModel(problem)
         starts = [("L0", model.start(initial_gain(problem, model.loop)))]
         if x0 is not None:
@@ -805,7 +807,7 @@ def refine_nonsmooth(
     t0 = time.perf_counter()
     opt = NonsmoothOptions.from_options(options)
     check_necessary_conditions(problem)
-    with _single_threaded_blas():
+    with single_threaded_blas():
         model = NonsmoothModel(problem)
         return _solve(model, opt, [("x0", model.start(L))], progress=progress, t0=t0)
 
@@ -823,8 +825,6 @@ def _solve(model: NonsmoothModel, opt: NonsmoothOptions, starts, *, progress: bo
     iterator = starts
     bar = None
     if progress:
-        from tqdm import tqdm
-
         bar = tqdm(starts, desc="dob synth (nonsmooth)", unit="start", leave=False)
         iterator = bar
     screen = opt

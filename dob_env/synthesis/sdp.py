@@ -27,7 +27,9 @@ from typing import Any
 import control as ct
 import numpy as np
 import scipy.linalg as sla
+from tqdm import tqdm
 
+from dob_env.analysis.hinf import hinf_norm
 from dob_env.analysis.loop import LoopModel
 from dob_env.errors import (
     AssumptionError,
@@ -36,16 +38,15 @@ from dob_env.errors import (
     NonFiniteError,
     check_finite,
 )
-from dob_env.synthesis.compare import check_necessary_conditions
-from dob_env.synthesis.nlp import (
+from dob_env.synthesis.problem import (
     SynthesisProblem,
-    SynthesisResult,
-    _single_threaded_blas,
+    check_necessary_conditions,
     evaluate_gain,
     initial_gain,
     loop_model,
-    make_result,
 )
+from dob_env.synthesis.result import SynthesisResult, make_result
+from dob_env.synthesis.toolkit import single_threaded_blas
 
 __all__ = [
     "AffineRealization",
@@ -433,7 +434,7 @@ def _sym(M):
 
 def _solve(problem, opts: SDPOptions) -> str:
     """Solve a cvxpy problem with the chosen solver, falling back to the other one."""
-    import cvxpy as cp
+    import cvxpy as cp  # optional (the sdp extra): loaded when the method runs
 
     order = [opts.solver] + [s for s in _SOLVERS if s != opts.solver]
     status, last_err = None, None
@@ -580,7 +581,7 @@ def analysis_certificate(
     Certificate
         ``value`` is the bound verified for the returned ``P`` (:func:`verify_brl`).
     """
-    import cvxpy as cp
+    import cvxpy as cp  # optional (the sdp extra): loaded when the method runs
 
     opts = options or SDPOptions()
     sys = real.system(L)
@@ -636,7 +637,7 @@ def pole_certificate(
     coordinates ``T`` (default: the real modal ones of :func:`_modal`; the observer
     matrices are far from normal and the LMI is ill-posed in the ``tf2ss`` ones).
     """
-    import cvxpy as cp
+    import cvxpy as cp  # optional (the sdp extra): loaded when the method runs
 
     opts = options or SDPOptions()
     n = A_o.shape[0]
@@ -672,7 +673,7 @@ def _one_shot(stack: AffineRealization, sigma: float, radius: float | None, Lref
     Returns a dict with the gain, the LMI optimum and the verified certificate values, or
     ``None`` in ``"L"`` when the LMIs are infeasible.
     """
-    import cvxpy as cp
+    import cvxpy as cp  # optional (the sdp extra): loaded when the method runs
 
     n, N = stack.n_obs, stack.N
     T, Ti = _block_balancing(stack, Lref)
@@ -745,7 +746,7 @@ def _l_step(channels, shift, disk, aug, L_k, sigma, radius, bounds, opts):
     Returns a dict (``L``, verified bounds ``brl`` per channel, ``sigma``, ``radius``) or
     ``None`` if the SDP failed.
     """
-    import cvxpy as cp
+    import cvxpy as cp  # optional (the sdp extra): loaded when the method runs
 
     n = aug.n
     w = np.maximum(np.abs(L_k), 1e-3 * max(float(np.max(np.abs(L_k))), 1.0))
@@ -861,7 +862,7 @@ class _CCPStep:
     """
 
     def __init__(self, states: list[_CertState], n: int, eps: float) -> None:
-        import cvxpy as cp
+        import cvxpy as cp  # optional (the sdp extra): loaded when the method runs
 
         self.n = n
         self.delta = cp.Variable(n)
@@ -994,8 +995,6 @@ class _CCPIteration:
         margin is under half the margin of the true eigenvalues. The pole regions
         are constraints, not objectives: re-centering them never worsens the bound.
         """
-        from dob_env.analysis.hinf import hinf_norm
-
         opts = self.opts
         vals = [st.verify(L) for st in self.states]
         count = 0
@@ -1016,8 +1015,6 @@ class _CCPIteration:
 
     def _score(self, L) -> float:
         """Exact objective ``max_j ||G_j(L)||/b_j``, ``inf`` outside the pole region."""
-        from dob_env.analysis.hinf import hinf_norm
-
         lam = np.linalg.eigvals(self.obs.A(L))
         if np.max(lam.real) > -self.sigma:
             return math.inf
@@ -1140,7 +1137,7 @@ def solve_sdp(
     Returns
     -------
     SynthesisResult
-        Built by :func:`dob_env.synthesis.nlp.make_result` (feasibility by the exact norms).
+        Built by :func:`dob_env.synthesis.result.make_result` (feasibility by the exact norms).
         Extra fields: ``one_shot`` (the SDP of [9]: gain ``L``, solver optimum
         ``lmi_gamma``, verified certificate ``gamma``, exact stacked norm
         ``stacked_exact``, certified ``sigma`` and ``radius``, ``metrics``; ``None`` when
@@ -1154,7 +1151,7 @@ def solve_sdp(
     ------
     ConfigError
         Unknown or invalid option; unstable or non-proper weight; a problem no gain can
-        satisfy (:func:`dob_env.synthesis.compare.check_necessary_conditions`: ``K`` does
+        satisfy (:func:`dob_env.synthesis.problem.check_necessary_conditions`: ``K`` does
         not stabilize :math:`P_n`, :math:`\\gamma < |W_p(j\\infty)|`, :math:`W_u \\ge 1`).
 
     Notes
@@ -1195,10 +1192,10 @@ def solve_sdp(
     opts = SDPOptions.from_options(options)
     check_necessary_conditions(problem)
     try:
-        import cvxpy  # noqa: F401
+        import cvxpy  # noqa: F401  (optional, the sdp extra: checked before the method runs)
     except ImportError as exc:  # pragma: no cover - optional dependency
         raise ConfigError("method", "method 'sdp' needs cvxpy (pip install '.[sdp]')") from exc
-    with _single_threaded_blas():
+    with single_threaded_blas():
         return _solve_sdp(problem, opts, progress)
 
 
@@ -1310,8 +1307,6 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
     trail = [cur]
     bar = None
     if progress and opts.iterations:
-        from tqdm import tqdm
-
         bar = tqdm(total=opts.iterations, desc="dob synth (sdp)", unit="round", leave=False)
     ccp = None
 
@@ -1403,6 +1398,4 @@ def _solve_sdp(problem: SynthesisProblem, opts: SDPOptions, progress: bool) -> S
 
 
 def _exact_norm(real: AffineRealization, L) -> float:
-    from dob_env.analysis.hinf import hinf_norm
-
     return float(hinf_norm(real.system(L)).value)
