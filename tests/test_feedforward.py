@@ -10,7 +10,8 @@ import pytest
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
 from dob_env.model.feedforward import NOMINAL_DEAD_BAND, ReferenceFeedforward
-from dob_env.sim.scenarios import ReferenceConfig, Scenario, load_scenario
+from dob_env.model.signals import ReferenceConfig
+from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import ClosedLoop, simulate, simulate_reference
 
 

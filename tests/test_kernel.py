@@ -13,8 +13,9 @@ import pytest
 from dob_env.designs import load_design
 from dob_env.model.controller import feedback_linearization
 from dob_env.model.plant import PendulumParams
+from dob_env.model.signals import disturbance_torque, reference_signal
 from dob_env.sim import kernel
-from dob_env.sim.scenarios import disturbance_torque, load_scenario, reference_signal
+from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SIGNALS, ClosedLoop, simulate, simulate_batch
 
 L_PAPER = load_design("paper")

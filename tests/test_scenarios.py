@@ -9,16 +9,8 @@ import pytest
 from dob_env.config import from_dict, to_dict
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.model.disturbance import paper_exo_system
-from dob_env.sim.scenarios import (
-    SCENARIO_DIR,
-    BacklashConfig,
-    DisturbanceConfig,
-    ReferenceConfig,
-    Scenario,
-    SensorConfig,
-    load_scenario,
-    quantize,
-)
+from dob_env.model.signals import DisturbanceConfig, ReferenceConfig, SensorConfig, quantize
+from dob_env.sim.scenarios import SCENARIO_DIR, BacklashConfig, Scenario, load_scenario
 
 
 def test_case1_is_the_paper_case_without_backlash():

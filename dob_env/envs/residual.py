@@ -27,9 +27,10 @@ from dob_env.envs.observation import (
 from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms, episode_constants
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive, format_bytes
 from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
-from dob_env.sim.scenarios import MAX_DELAY_STEPS, Scenario
+from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
 
 __all__ = [

@@ -1,26 +1,49 @@
-"""The paper's model, one concept per module: plant (25), backlash, controller (32)-(33),
-exo-system (35)-(36), observer (16)-(18) and the reference feedforward of the 2-DOF design.
+"""The paper's model, one concept per module, in the order of the loop.
 
-This floor imports only :mod:`dob_env.errors` (and its own modules); everything else in
+- :mod:`~dob_env.model.plant`: the pendulum (25) and its nominal model (30)-(31);
+- :mod:`~dob_env.model.backlash`: the actuator backlash of Fig. 4;
+- :mod:`~dob_env.model.signals`: the reference, the disturbance torque and the sensor (§5.2);
+- :mod:`~dob_env.model.controller`: the lead compensator (33) and the control law (32);
+- :mod:`~dob_env.model.disturbance`: the exo-system (35)-(36), the DOB's internal model;
+- :mod:`~dob_env.model.observer`: the augmented system (16) and the observer (18);
+- :mod:`~dob_env.model.feedforward`: the reference feedforward of the 2-DOF design.
+
+This floor imports only :mod:`dob_env.errors` and :mod:`dob_env.units`; everything else in
 dob-env builds on it.
 """
 
 from dob_env.model.backlash import Backlash
 from dob_env.model.controller import OuterController, feedback_linearization, paper_lead_compensator
 from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
+from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import REALIZATION, AugmentedSystem
 from dob_env.model.plant import PendulumParams, nominal_realization
+from dob_env.model.signals import (
+    DisturbanceConfig,
+    ReferenceConfig,
+    SensorConfig,
+    disturbance_torque,
+    quantize,
+    reference_signal,
+)
 
 __all__ = [
     "REALIZATION",
     "AugmentedSystem",
     "Backlash",
+    "DisturbanceConfig",
     "ExoSystem",
     "OuterController",
     "PendulumParams",
+    "ReferenceConfig",
+    "ReferenceFeedforward",
     "ResonantMode",
+    "SensorConfig",
+    "disturbance_torque",
     "feedback_linearization",
     "nominal_realization",
     "paper_exo_system",
     "paper_lead_compensator",
+    "quantize",
+    "reference_signal",
 ]

@@ -17,7 +17,7 @@ import numpy as np
 
 from dob_env.errors import ConfigError, check_finite, check_positive
 from dob_env.model.plant import PendulumParams
-from dob_env.sim.scenarios import ReferenceConfig
+from dob_env.model.signals import ReferenceConfig
 
 __all__ = ["NOMINAL_DEAD_BAND", "ReferenceFeedforward"]
 

@@ -4,8 +4,9 @@ This is the one simulator core: :func:`dob_env.sim.simulation.simulate`, ``dob s
 the Gymnasium environments all advance the loop through :func:`step_kernel`. The physics
 and control laws are not re-implemented here: the kernel compiles
 :meth:`dob_env.model.plant.PendulumParams.dynamics_sin` (the formula of ``dynamics``),
-:func:`dob_env.model.backlash.backlash_step`, the signal functions of :mod:`dob_env.sim.scenarios`
-and :func:`dob_env.sim.scenarios.quantize` with numba and calls them; the feedback
+:func:`dob_env.model.backlash.backlash_step` and the signal functions of
+:mod:`dob_env.model.signals` (reference, disturbance torque, encoder quantization) with numba
+and calls them; the feedback
 linearization (32) enters as its gain ``feedback_linearization(pi/2, plant)`` times
 :math:`\\sin y` (it is linear in :math:`\\sin y`; ``tests/test_kernel.py`` checks this).
 
@@ -78,7 +79,7 @@ from dob_env.errors import ConfigError
 from dob_env.model.backlash import backlash_step
 from dob_env.model.controller import feedback_linearization
 from dob_env.model.plant import PendulumParams
-from dob_env.sim.scenarios import disturbance_torque, quantize, reference_signal
+from dob_env.model.signals import disturbance_torque, quantize, reference_signal
 
 __all__ = [
     "ANCHOR_EVERY",

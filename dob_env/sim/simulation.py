@@ -38,9 +38,10 @@ from dob_env.model.controller import OuterController, feedback_linearization
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
+from dob_env.model.signals import quantize, reference_signal
 from dob_env.sim import kernel as _k
 from dob_env.sim.kernel import PARAMS, SIGNALS, STATE
-from dob_env.sim.scenarios import Scenario, quantize, reference_signal
+from dob_env.sim.scenarios import Scenario
 
 __all__ = [
     "MAX_RECORD_BYTES",
