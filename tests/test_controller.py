@@ -1,4 +1,4 @@
-"""Outer controller K(s) of (33) and the feedback linearization (32)."""
+"""Outer controller K(s) of (33) and the control law (32) with its feedback linearization."""
 
 import math
 
@@ -6,7 +6,12 @@ import numpy as np
 import pytest
 
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.model.controller import OuterController, feedback_linearization, paper_lead_compensator
+from dob_env.model.controller import (
+    OuterController,
+    control_law,
+    feedback_linearization,
+    paper_lead_compensator,
+)
 from dob_env.model.plant import PendulumParams
 
 W = np.geomspace(1e-3, 1e4, 300)
@@ -79,3 +84,12 @@ def test_feedback_linearization_cancels_gravity_in_25_when_the_slope_is_nominal(
     torque = p.K_N * (feedback_linearization(th, p) + u)  # N(v) = K_N v without backlash
     linear = (u - p.b * om - p.k * th) / p.J  # the nominal linear plant (30)
     np.testing.assert_allclose(p.dynamics(th, om, torque), linear, rtol=1e-12, atol=1e-12)
+
+
+def test_control_law_32_is_the_linearization_plus_u_minus_w_hat_plus_r():
+    rng = np.random.default_rng(3)
+    p = PendulumParams(m=0.7, l=0.3, K_N_nominal=1.3)
+    y, u, w, r = rng.normal(size=(4, 50))
+    expected = -p.mgl * np.sin(y) / p.K_N_nominal + u - w + r
+    np.testing.assert_allclose(control_law(y, u, w, r, p), expected, rtol=1e-13, atol=1e-15)
+    assert control_law(0.4, 0.0, 0.0, 0.0, p) == feedback_linearization(0.4, p)

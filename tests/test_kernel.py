@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from dob_env.designs import load_design
-from dob_env.model.controller import feedback_linearization
+from dob_env.model.controller import control_law, feedback_linearization
+from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.plant import PendulumParams
 from dob_env.model.signals import disturbance_torque, reference_signal
 from dob_env.sim import kernel
@@ -163,6 +164,23 @@ def test_feedback_linearization_is_its_gain_times_sin_y():
         np.testing.assert_allclose(
             feedback_linearization(y, p), gain * np.sin(y), rtol=1e-15, atol=1e-15 * abs(gain)
         )
+
+
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_kernel_applies_the_control_law_32(feedforward):
+    """The recorded v is control_law(y_meas, u, w_hat, residual) at every sample."""
+    s = load_scenario("case2", ["duration=0.5", "sensor.noise_std=1e-3", "sensor.delay_steps=2"])
+    rng = np.random.default_rng(7)
+    residual = 0.3 * np.sin(np.arange(s.n_steps) * 0.05)
+    if feedforward:
+        res = simulate(
+            s, L_PAPER, seed=3, residual=residual, feedforward=ReferenceFeedforward.nominal(s.plant)
+        )
+    else:
+        res = simulate(s, L_PAPER, noise=rng.standard_normal(s.n_steps), residual=residual)
+    v = control_law(res.y_meas, res.u, res.w_hat, res.residual, s.plant)
+    assert np.ptp(res.residual) > 0.1 and np.ptp(res.w_hat) > 0.1
+    np.testing.assert_allclose(res.v, v, rtol=1e-13, atol=1e-13)
 
 
 def test_chunk_sizes_and_padding_give_the_single_loop_numbers():

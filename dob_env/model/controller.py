@@ -1,4 +1,4 @@
-"""Outer controller K(s) of (33) and the feedback linearization (32)."""
+"""Outer controller K(s) of (33) and the control law (32) with its feedback linearization."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 from dob_env.errors import ConfigError, check_finite
 from dob_env.model.plant import PendulumParams
 
-__all__ = ["OuterController", "feedback_linearization", "paper_lead_compensator"]
+__all__ = ["OuterController", "control_law", "feedback_linearization", "paper_lead_compensator"]
 
 
 @dataclass(frozen=True)
@@ -69,6 +69,47 @@ def paper_lead_compensator() -> OuterController:
 def feedback_linearization(y, params: PendulumParams):
     """Gravity-cancelling term of (32): :math:`-m g l \\sin(y) / \\bar K_N`.
 
-    The total control is ``v = feedback_linearization(y) + u`` with ``u = K(s) e``.
+    The whole law is :func:`control_law`.
     """
     return -params.mgl * np.sin(y) / params.K_N_nominal
+
+
+def control_law(y, u, w_hat, r, params: PendulumParams):
+    """The control law (32): :math:`v = -m g l \\sin(y)/\\bar K_N + u - \\hat w + r`.
+
+    Parameters
+    ----------
+    y : float or ndarray
+        Measured angle :math:`y` [rad] (delayed, quantized and noisy in a scenario with a
+        sensor model).
+    u : float or ndarray
+        Output :math:`u = K(s) e` of the outer controller (33), :math:`e = y_{ref} - y`.
+    w_hat : float or ndarray
+        The DOB's disturbance estimate :math:`\\hat w` (0 without the DOB).
+    r : float or ndarray
+        Residual command: the reference feedforward plus an agent's residual (0 in the
+        paper's loop).
+    params : PendulumParams
+        Gives :math:`mgl` and the nominal slope :math:`\\bar K_N`.
+
+    Returns
+    -------
+    float or ndarray
+        The actuator command :math:`v`; the actuator applies :math:`N(v)` (backlash) or
+        :math:`K_N v`.
+
+    Notes
+    -----
+    Evaluated as ``feedback_linearization(y) + (u - w_hat + r)``: the bracket is the known
+    input of the observer (18). The kernel of :mod:`dob_env.sim.kernel` evaluates the same
+    sum, with :math:`\\sin y` taken as an offset from the carried :math:`\\sin\\theta`
+    (``tests/test_kernel.py`` checks its recorded ``v`` against this function), and
+    :func:`dob_env.sim.simulation.simulate_reference` calls it.
+
+    Examples
+    --------
+    >>> p = PendulumParams()
+    >>> float(control_law(0.0, 1.0, 0.25, 0.0, p))  # sin(0) = 0: v = u - w_hat
+    0.75
+    """
+    return feedback_linearization(y, params) + (u - w_hat + r)

@@ -8,7 +8,9 @@ and control laws are not re-implemented here: the kernel compiles
 :mod:`dob_env.model.signals` (reference, disturbance torque, encoder quantization) with numba
 and calls them; the feedback
 linearization (32) enters as its gain ``feedback_linearization(pi/2, plant)`` times
-:math:`\\sin y` (it is linear in :math:`\\sin y`; ``tests/test_kernel.py`` checks this).
+:math:`\\sin y` (it is linear in :math:`\\sin y`; ``tests/test_kernel.py`` checks this), and
+the whole law (32) is the sum :func:`dob_env.model.controller.control_law` evaluates (the
+tests compare the kernel's recorded ``v`` with it).
 
 Array layout
 ------------
@@ -795,7 +797,8 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     lim = C[P_RLIM, _at(i)]
                     T[_at(o + ATB)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
                     T[_at(o + RT)] = min(max(r_tot, -lim), lim)
-                # --- control law (32), actuator, validity; T_dist at t + dt/2 and t + dt
+                # --- control law (32) as model.controller.control_law: v = fl(y) + (u - ŵ + r);
+                # actuator, validity; T_dist at t + dt/2 and t + dt
                 for q in range(chunk):
                     i = lo + q
                     o = tb + q

@@ -34,7 +34,7 @@ except ImportError:  # pragma: no cover - depends on the environment
 
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, format_bytes
 from dob_env.model.backlash import backlash_step
-from dob_env.model.controller import OuterController, feedback_linearization
+from dob_env.model.controller import OuterController, control_law, feedback_linearization
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
@@ -1401,7 +1401,7 @@ def simulate_reference(
             e = s.reference(t) - th
             u = Ck @ xk + Dk * e
             w = Cw @ xo if no else 0.0
-            v = feedback_linearization(th, p) + u - w
+            v = control_law(th, u, w, 0.0, p)
             return th, om, xk, xo, e, u, w, v
 
         def rhs(t, z):
@@ -1452,8 +1452,8 @@ def simulate_reference(
             e = s.reference(t) - y
             u = Ck @ xk + Dk * e
             w = Cw @ xo if no else 0.0
-            v_obs = u - w + rr[k]
-            v = feedback_linearization(y, p) + v_obs
+            v = control_law(y, u, w, rr[k], p)
+            v_obs = u - w + rr[k]  # the observer's known input (18)
             if bl is not None:
                 bl_state = bl(v, bl_state)
                 t_in = bl_state
