@@ -183,6 +183,48 @@ def test_kernel_applies_the_control_law_32(feedforward):
     np.testing.assert_allclose(res.v, v, rtol=1e-13, atol=1e-13)
 
 
+def test_constant_rows_are_filled_by_name():
+    """Every PARAMS column of ClosedLoop.par holds the scenario value of its name."""
+    s = load_scenario(
+        "case2", ["sensor.delay_steps=3", "sensor.noise_std=2e-3", "disturbance.damping=0.4"]
+    )
+    ff = ReferenceFeedforward.nominal(s.plant)
+    par = ClosedLoop.from_scenario(s, L_PAPER, feedforward=ff, residual_limit=4.0).par[0]
+    col = {name: par[kernel.PARAM_INDEX[name]] for name in kernel.PARAMS}
+    bl = s.backlash_operator()
+    expected = {
+        **{f: getattr(s.plant, f) for f in kernel.PlantView._fields},
+        "backlash": 1.0,
+        "delta1": bl.delta1,
+        "delta2": bl.delta2,
+        "slope_up": bl.slope_up,
+        "slope_down": bl.slope_down,
+        "ref_amplitude": s.reference.amplitude,
+        "ref_omega": s.reference.omega,
+        "ref_phase": s.reference.phase,
+        "dist_amplitude": s.disturbance.amplitude,
+        "dist_omega": s.disturbance.omega,
+        "dist_decay": 0.4,
+        "dist_phase": s.disturbance.phase,
+        "noise_std": 2e-3,
+        "quantization": s.sensor.quantization,
+        "delay_steps": 3.0,
+        "theta_limit": s.theta_limit,
+        "dt": s.dt,
+        "fl_gain": feedback_linearization(0.5 * np.pi, s.plant),
+        "residual_limit": 4.0,
+        **{f"ff_{k}": v for k, v in ff.kernel_coefficients(s.reference, s.dt)._asdict().items()},
+    }
+    for name, value in expected.items():
+        assert col[name] == value, name
+    rot = np.exp(1j * s.reference.omega * s.dt)
+    assert (col["ref_rot_re"], col["ref_rot_im"]) == (rot.real, rot.imag)
+    assert set(expected) | {"ref_rot_re", "ref_rot_im", "dist_rot_re", "dist_rot_im"} == set(
+        kernel.PARAMS
+    )
+    assert kernel.P_DT == kernel.PARAMS.index("dt") and kernel.G_V == kernel.SIGNALS.index("v")
+
+
 def test_chunk_sizes_and_padding_give_the_single_loop_numbers():
     """N = 1 (chunk 1), 5 (chunk 16) and 45 (two chunks of 32, padded) agree exactly."""
     base = load_scenario("case2", ["duration=0.3"])

@@ -28,6 +28,7 @@ from dob_env.model.controller import OuterController
 from dob_env.model.disturbance import ExoSystem
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
+from dob_env.sim.kernel import SIGNAL_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
@@ -499,14 +500,8 @@ def _violation(excess: float) -> float:
     return min(max(excess, 0.0), MAX_VIOLATION)
 
 
-def _signal_index(name: str) -> int:
-    from dob_env.sim.kernel import SIGNALS
-
-    return SIGNALS.index(name)
-
-
-_SIG_YREF = _signal_index("y_ref")
-_SIG_E = _signal_index("e_true")
+_SIG_YREF = SIGNAL_INDEX["y_ref"]
+_SIG_E = SIGNAL_INDEX["e_true"]
 
 
 # --------------------------------------------------------------------------- rendering

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -19,10 +20,25 @@ from dob_env.errors import ConfigError, check_finite, check_positive
 from dob_env.model.plant import PendulumParams
 from dob_env.model.signals import ReferenceConfig
 
-__all__ = ["NOMINAL_DEAD_BAND", "ReferenceFeedforward"]
+__all__ = ["NOMINAL_DEAD_BAND", "PhasorCoefficients", "ReferenceFeedforward"]
 
 #: Nominal dead band :math:`(\Delta_1, \Delta_2)` of the backlash, §5.2.2 (width 0.3).
 NOMINAL_DEAD_BAND = (0.15, -0.15)
+
+
+class PhasorCoefficients(NamedTuple):
+    """The law in phasor form (:meth:`ReferenceFeedforward.kernel_coefficients`).
+
+    The kernel keeps them in its ``par`` columns ``ff_<field>`` (``ff_sin``, ``ff_cos``,
+    ..., :data:`dob_env.sim.kernel.PARAMS`).
+    """
+
+    sin: float  #: :math:`F_s`, the coefficient of :math:`\sin x`
+    cos: float  #: :math:`F_c`, the coefficient of :math:`\cos x`
+    delta1: float  #: shift while :math:`r_{lin}` rises
+    delta2: float  #: shift while it falls
+    rot_re: float  #: :math:`\cos \omega h`
+    rot_im: float  #: :math:`\sin \omega h`
 
 
 @dataclass(frozen=True)
@@ -156,7 +172,7 @@ class ReferenceFeedforward:
         out = lin + shift
         return float(out) if np.ndim(out) == 0 else out
 
-    def kernel_coefficients(self, reference: ReferenceConfig, dt: float) -> tuple[float, ...]:
+    def kernel_coefficients(self, reference: ReferenceConfig, dt: float) -> PhasorCoefficients:
         """``(F_s, F_c, Δ1, Δ2, cos ωh, sin ωh)``: the law in the kernel's phasor form.
 
         With :math:`x = \\omega(t + h) + \\varphi`,
@@ -169,5 +185,7 @@ class ReferenceFeedforward:
         fs = A * (self.k - self.J * w * w) / self.K_N_nominal
         fc = A * self.b * w / self.K_N_nominal
         if w == 0.0:  # a constant reference: no direction, no backlash shift
-            return (fs, fc, 0.0, 0.0, 1.0, 0.0)
-        return (fs, fc, self.delta1, self.delta2, math.cos(w * h), math.sin(w * h))
+            return PhasorCoefficients(fs, fc, 0.0, 0.0, 1.0, 0.0)
+        return PhasorCoefficients(
+            fs, fc, self.delta1, self.delta2, math.cos(w * h), math.sin(w * h)
+        )

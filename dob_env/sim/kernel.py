@@ -90,11 +90,15 @@ __all__ = [
     "OFFSET_MAX",
     "PARALLEL_MIN_ENVS",
     "PARAMS",
+    "PARAM_INDEX",
     "PIECES_PER_THREAD",
     "SIGNALS",
+    "SIGNAL_INDEX",
     "STATE",
+    "STATE_INDEX",
     "THREADS",
     "WORK",
+    "WORK_INDEX",
     "PlantView",
     "chunk_size",
     "compiled_kernel",
@@ -110,6 +114,19 @@ __all__ = [
     "work_sizes",
     "work_slots",
 ]
+
+
+def _index(names: tuple[str, ...]) -> dict[str, int]:
+    """``{name: position}`` of a layout tuple; the names must be distinct.
+
+    The ``P_*``, ``S_*``, ``G_*`` and ``W_*`` constants are looked up by name here, so that
+    adding or moving a name cannot shift another constant silently.
+    """
+    index = {name: i for i, name in enumerate(names)}
+    if len(index) != len(names):
+        raise ValueError(f"duplicate names in {names}")
+    return index
+
 
 #: Per-env constants, columns of ``par``. ``ref_rot_*`` is :math:`e^{i\omega_r dt}`,
 #: ``dist_rot_*`` is :math:`e^{(-\sigma + i\omega) dt/2}`, ``fl_gain`` is
@@ -158,47 +175,47 @@ PARAMS = (
     "ff_rot_im",
     "residual_limit",
 )
-(
-    P_M,
-    P_L,
-    P_B,
-    P_K,
-    P_G,
-    P_KN,
-    P_KNN,
-    P_RK,
-    P_J,
-    P_MGL,
-    P_BL,
-    P_D1,
-    P_D2,
-    P_M1,
-    P_M2,
-    P_RA,
-    P_RW,
-    P_RP,
-    P_DA,
-    P_DW,
-    P_DS,
-    P_DP,
-    P_NOISE,
-    P_QUANT,
-    P_DELAY,
-    P_THLIM,
-    P_DT,
-    P_RQR,
-    P_RQI,
-    P_DQR,
-    P_DQI,
-    P_FLG,
-    P_FFS,
-    P_FFC,
-    P_FFD1,
-    P_FFD2,
-    P_FFQR,
-    P_FFQI,
-    P_RLIM,
-) = range(len(PARAMS))
+#: Index of each name of :data:`PARAMS`: its column of ``par`` (row of ``C``).
+PARAM_INDEX = _index(PARAMS)
+P_M = PARAM_INDEX["m"]
+P_L = PARAM_INDEX["l"]
+P_B = PARAM_INDEX["b"]
+P_K = PARAM_INDEX["k"]
+P_G = PARAM_INDEX["g"]
+P_KN = PARAM_INDEX["K_N"]
+P_KNN = PARAM_INDEX["K_N_nominal"]
+P_RK = PARAM_INDEX["r_K"]
+P_J = PARAM_INDEX["J"]
+P_MGL = PARAM_INDEX["mgl"]
+P_BL = PARAM_INDEX["backlash"]
+P_D1 = PARAM_INDEX["delta1"]
+P_D2 = PARAM_INDEX["delta2"]
+P_M1 = PARAM_INDEX["slope_up"]
+P_M2 = PARAM_INDEX["slope_down"]
+P_RA = PARAM_INDEX["ref_amplitude"]
+P_RW = PARAM_INDEX["ref_omega"]
+P_RP = PARAM_INDEX["ref_phase"]
+P_DA = PARAM_INDEX["dist_amplitude"]
+P_DW = PARAM_INDEX["dist_omega"]
+P_DS = PARAM_INDEX["dist_decay"]
+P_DP = PARAM_INDEX["dist_phase"]
+P_NOISE = PARAM_INDEX["noise_std"]
+P_QUANT = PARAM_INDEX["quantization"]
+P_DELAY = PARAM_INDEX["delay_steps"]
+P_THLIM = PARAM_INDEX["theta_limit"]
+P_DT = PARAM_INDEX["dt"]
+P_RQR = PARAM_INDEX["ref_rot_re"]
+P_RQI = PARAM_INDEX["ref_rot_im"]
+P_DQR = PARAM_INDEX["dist_rot_re"]
+P_DQI = PARAM_INDEX["dist_rot_im"]
+P_FLG = PARAM_INDEX["fl_gain"]
+P_FFS = PARAM_INDEX["ff_sin"]
+P_FFC = PARAM_INDEX["ff_cos"]
+P_FFD1 = PARAM_INDEX["ff_delta1"]
+P_FFD2 = PARAM_INDEX["ff_delta2"]
+P_FFQR = PARAM_INDEX["ff_rot_re"]
+P_FFQI = PARAM_INDEX["ff_rot_im"]
+P_RLIM = PARAM_INDEX["residual_limit"]
 
 #: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
 #: ``step`` is the sample counter k (time ``k*dt``); ``diverged`` is 0/1 and
@@ -229,27 +246,27 @@ STATE = (
     "dist_im",
     "n_at_bound",
 )
-(
-    S_STEP,
-    S_TH,
-    S_OM,
-    S_BLS,
-    S_DIV,
-    S_DIVK,
-    S_N,
-    S_SE2,
-    S_SU2,
-    S_SV2,
-    S_EMAX,
-    S_SEM2,
-    S_SIN,
-    S_COS,
-    S_RRE,
-    S_RIM,
-    S_DRE,
-    S_DIM,
-    S_NBND,
-) = range(len(STATE))
+#: Index of each name of :data:`STATE`: its row of ``X``.
+STATE_INDEX = _index(STATE)
+S_STEP = STATE_INDEX["step"]
+S_TH = STATE_INDEX["theta"]
+S_OM = STATE_INDEX["omega"]
+S_BLS = STATE_INDEX["backlash_state"]
+S_DIV = STATE_INDEX["diverged"]
+S_DIVK = STATE_INDEX["diverged_step"]
+S_N = STATE_INDEX["n_samples"]
+S_SE2 = STATE_INDEX["sum_e2"]
+S_SU2 = STATE_INDEX["sum_u2"]
+S_SV2 = STATE_INDEX["sum_v2"]
+S_EMAX = STATE_INDEX["max_abs_e"]
+S_SEM2 = STATE_INDEX["sum_e_meas2"]
+S_SIN = STATE_INDEX["sin_theta"]
+S_COS = STATE_INDEX["cos_theta"]
+S_RRE = STATE_INDEX["ref_re"]
+S_RIM = STATE_INDEX["ref_im"]
+S_DRE = STATE_INDEX["dist_re"]
+S_DIM = STATE_INDEX["dist_im"]
+S_NBND = STATE_INDEX["n_at_bound"]
 S_BASE = len(STATE)
 
 #: Observer readouts (rows of ``Co``): ŵ, the rate estimate ẏ̂, the predicted output ŷ
@@ -280,24 +297,24 @@ SIGNALS = (
     "y_hat",
     "w_hat_modes",
 )
-(
-    G_T,
-    G_YREF,
-    G_TH,
-    G_OM,
-    G_Y,
-    G_E,
-    G_ET,
-    G_U,
-    G_W,
-    G_V,
-    G_TIN,
-    G_TD,
-    G_YD,
-    G_R,
-    G_YH,
-    G_WM,
-) = range(len(SIGNALS))
+#: Index of each name of :data:`SIGNALS`: its column of ``sig`` (row of ``SG``).
+SIGNAL_INDEX = _index(SIGNALS)
+G_T = SIGNAL_INDEX["t"]
+G_YREF = SIGNAL_INDEX["y_ref"]
+G_TH = SIGNAL_INDEX["theta"]
+G_OM = SIGNAL_INDEX["omega"]
+G_Y = SIGNAL_INDEX["y_meas"]
+G_E = SIGNAL_INDEX["e"]
+G_ET = SIGNAL_INDEX["e_true"]
+G_U = SIGNAL_INDEX["u"]
+G_W = SIGNAL_INDEX["w_hat"]
+G_V = SIGNAL_INDEX["v"]
+G_TIN = SIGNAL_INDEX["torque"]
+G_TD = SIGNAL_INDEX["t_dist"]
+G_YD = SIGNAL_INDEX["ydot_hat"]
+G_R = SIGNAL_INDEX["residual"]
+G_YH = SIGNAL_INDEX["y_hat"]
+G_WM = SIGNAL_INDEX["w_hat_modes"]
 
 #: Batches at least this large are split over :data:`THREADS` threads (if more than one).
 #: Each thread runs the GIL-free (``nogil``) kernel on its share of the chunks: numba's
@@ -417,44 +434,44 @@ WORK = (
     "y_hat",
     "w_hat_modes",
 )
-(
-    W_ACT,
-    W_Y,
-    W_E,
-    W_ET,
-    W_YREF,
-    W_U,
-    W_WH,
-    W_YD,
-    W_VOBS,
-    W_V,
-    W_TIN,
-    W_TD0,
-    W_TDH,
-    W_TD1,
-    W_ZRE,
-    W_OK,
-    W_SA,
-    W_FLAG,
-    W_D,
-    W_K1,
-    W_K2,
-    W_K3,
-    W_T2,
-    W_T3,
-    W_T4,
-    W_THN,
-    W_OMN,
-    W_SN,
-    W_CN,
-    W_R,
-    W_POS,
-    W_NZ,
-    W_RT,
-    W_ATB,
-    W_YH,
-    W_WM,
-) = range(len(WORK))
+#: Index of each name of :data:`WORK`: its row of a work-space chunk of ``T``.
+WORK_INDEX = _index(WORK)
+W_ACT = WORK_INDEX["active"]
+W_Y = WORK_INDEX["y"]
+W_E = WORK_INDEX["e"]
+W_ET = WORK_INDEX["e_true"]
+W_YREF = WORK_INDEX["y_ref"]
+W_U = WORK_INDEX["u"]
+W_WH = WORK_INDEX["w_hat"]
+W_YD = WORK_INDEX["ydot_hat"]
+W_VOBS = WORK_INDEX["v_obs"]
+W_V = WORK_INDEX["v"]
+W_TIN = WORK_INDEX["t_in"]
+W_TD0 = WORK_INDEX["td0"]
+W_TDH = WORK_INDEX["td_half"]
+W_TD1 = WORK_INDEX["td1"]
+W_ZRE = WORK_INDEX["z1_re"]
+W_OK = WORK_INDEX["ok"]
+W_SA = WORK_INDEX["sin_a"]
+W_FLAG = WORK_INDEX["flag"]
+W_D = WORK_INDEX["offset"]
+W_K1 = WORK_INDEX["k1"]
+W_K2 = WORK_INDEX["k2"]
+W_K3 = WORK_INDEX["k3"]
+W_T2 = WORK_INDEX["t2"]
+W_T3 = WORK_INDEX["t3"]
+W_T4 = WORK_INDEX["t4"]
+W_THN = WORK_INDEX["th_new"]
+W_OMN = WORK_INDEX["om_new"]
+W_SN = WORK_INDEX["sin_new"]
+W_CN = WORK_INDEX["cos_new"]
+W_R = WORK_INDEX["residual"]
+W_POS = WORK_INDEX["ring_pos"]
+W_NZ = WORK_INDEX["noise"]
+W_RT = WORK_INDEX["r_total"]
+W_ATB = WORK_INDEX["at_bound"]
+W_YH = WORK_INDEX["y_hat"]
+W_WM = WORK_INDEX["w_hat_modes"]
 
 
 def t_state_row(n_ctrl: int, n_obs: int) -> int:

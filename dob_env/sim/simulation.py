@@ -40,7 +40,7 @@ from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
 from dob_env.model.signals import quantize, reference_signal
 from dob_env.sim import kernel as _k
-from dob_env.sim.kernel import PARAMS, SIGNALS, STATE
+from dob_env.sim.kernel import PARAM_INDEX, PARAMS, SIGNAL_INDEX, SIGNALS, STATE
 from dob_env.sim.scenarios import Scenario
 
 __all__ = [
@@ -63,8 +63,6 @@ __all__ = [
 
 #: Largest trajectory array :func:`simulate_batch` records (bytes); use ``record=False`` above.
 MAX_RECORD_BYTES = 2_000_000_000
-
-_SIG = {name: i for i, name in enumerate(SIGNALS)}
 
 
 # --------------------------------------------------------------------------- discretization
@@ -193,30 +191,42 @@ def _observer_block(key: tuple, L: tuple, dt: float) -> tuple[np.ndarray, np.nda
     return _readonly(Od, _readouts(aug))
 
 
-#: The :data:`PARAMS` read from a scenario by :func:`_params_rows` (the rest are derived).
-_SCENARIO_PARAMS = PARAMS[: PARAMS.index("dt") + 1]
+def _scenario_params(s: Scenario) -> dict[str, float]:
+    """The :data:`PARAMS` a scenario gives directly, by name (the rest are derived)."""
+    p, bl_cfg, ref, dist, sen = s.plant, s.backlash, s.reference, s.disturbance, s.sensor
+    bl = bl_cfg.operator(p.K_N)
+    return {
+        **{name: getattr(p, name) for name in _k.PlantView._fields},  # m, l, ..., J, mgl
+        "backlash": 1.0 if bl_cfg.enabled else 0.0,
+        "delta1": bl.delta1,
+        "delta2": bl.delta2,
+        "slope_up": bl.slope_up,
+        "slope_down": bl.slope_down,
+        "ref_amplitude": ref.amplitude,
+        "ref_omega": ref.omega,
+        "ref_phase": ref.phase,
+        "dist_amplitude": dist.amplitude,
+        "dist_omega": dist.omega,
+        "dist_decay": dist.damping,
+        "dist_phase": dist.phase,
+        "noise_std": sen.noise_std,
+        "quantization": sen.quantization,
+        "delay_steps": float(sen.delay_steps),
+        "theta_limit": s.theta_limit,
+        "dt": s.dt,
+    }
 
 
 def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
-    """The kernel's per-env constants (:data:`PARAMS`) of ``scenarios``, shape (n, P)."""
-    rows = []
-    for s in scenarios:
-        p, bl_cfg, ref, dist, sen = s.plant, s.backlash, s.reference, s.disturbance, s.sensor
-        bl = bl_cfg.operator(p.K_N)
-        rows.append(
-            (
-                *(p.m, p.l, p.b, p.k, p.g, p.K_N, p.K_N_nominal, p.r_K, p.J, p.mgl),
-                1.0 if bl_cfg.enabled else 0.0,
-                *(bl.delta1, bl.delta2, bl.slope_up, bl.slope_down),
-                *(ref.amplitude, ref.omega, ref.phase),
-                *(dist.amplitude, dist.omega, dist.damping, dist.phase),
-                *(sen.noise_std, sen.quantization, float(sen.delay_steps)),
-                s.theta_limit,
-                s.dt,
-            )
-        )
-    out = np.zeros((len(rows), len(PARAMS)))
-    out[:, : len(_SCENARIO_PARAMS)] = rows
+    """The kernel's per-env constants (:data:`PARAMS`) of ``scenarios``, shape (n, P).
+
+    Every column is filled by its name (:data:`~dob_env.sim.kernel.PARAM_INDEX`); the
+    feedforward columns stay 0 (:meth:`ClosedLoop.set_envs` writes them).
+    """
+    out = np.zeros((len(scenarios), len(PARAMS)))
+    for j, s in enumerate(scenarios):
+        for name, value in _scenario_params(s).items():
+            out[j, PARAM_INDEX[name]] = value
     # rotation factors of the carried phasors (dob_env.sim.kernel): e^{i w_r dt} for the
     # reference, e^{(-sigma + i w) dt/2} for T_dist
     dt = out[:, _k.P_DT]
@@ -225,17 +235,10 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
     out[:, _k.P_RQR], out[:, _k.P_RQI] = ref_rot.real, ref_rot.imag
     out[:, _k.P_DQR], out[:, _k.P_DQI] = dist_rot.real, dist_rot.imag
     # (32) is -mgl sin(y)/K̄N: its gain, from the control law itself (kernel docstring)
-    plant = _k.PlantView(*out[:, : len(_k.PlantView._fields)].T)
+    plant = _k.PlantView(*(out[:, PARAM_INDEX[name]] for name in _k.PlantView._fields))
     out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
     out[:, _k.P_RLIM] = np.inf
     return out
-
-
-#: The :data:`PARAMS` of the reference feedforward, in the order of
-#: :meth:`ReferenceFeedforward.kernel_coefficients`.
-_FF_PARAMS = [PARAMS.index(n) for n in ("ff_sin", "ff_cos", "ff_delta1", "ff_delta2")] + [
-    PARAMS.index(n) for n in ("ff_rot_re", "ff_rot_im")
-]
 
 
 def _feedforward_list(feedforward, n_envs: int) -> list[ReferenceFeedforward | None]:
@@ -393,9 +396,9 @@ class LoopState:
 
     def signal(self, name: str) -> np.ndarray:
         """Column ``name`` of :attr:`sig` (a view), e.g. ``"w_hat"`` or ``"e"``."""
-        if name not in _SIG:
+        if name not in SIGNAL_INDEX:
             raise ConfigError("signal", f"unknown signal {name!r}; known: {list(SIGNALS)}")
-        return self.sig[:, _SIG[name]]
+        return self.sig[:, SIGNAL_INDEX[name]]
 
     def copy(self) -> LoopState:
         """Deep copy."""
@@ -607,7 +610,8 @@ class ClosedLoop:
         block[_k.P_RLIM] = self._limits[envs]
         for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
             if ff is not None:
-                block[_FF_PARAMS, j] = ff.kernel_coefficients(s.reference, s.dt)
+                for name, value in ff.kernel_coefficients(s.reference, s.dt)._asdict().items():
+                    block[PARAM_INDEX[f"ff_{name}"], j] = value
         ctrl: dict[tuple, list[int]] = {}
         obs: dict[tuple, list[int]] = {}
         checked: list[np.ndarray | None] = [None] * envs.size
@@ -1037,7 +1041,7 @@ class SimulationResult:
         arrays = {}
         if traj is not None:
             for attr, sig in cls._FIELDS:
-                col = traj[:, :, _SIG[sig]]
+                col = traj[:, :, SIGNAL_INDEX[sig]]
                 arrays[attr] = col if batched else col[0]
         return cls(
             t=t,
