@@ -14,7 +14,7 @@ import numpy as np
 
 from agents.base import Agent
 from dob_env.designs import CONTROLLER_NAMES
-from dob_env.envs.residual import DEFAULT_CONTROLLER
+from dob_env.envs.residual_task import DEFAULT_CONTROLLER
 
 __all__ = ["TwoDofAgent", "ZeroResidualAgent"]
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dob_env.envs.residual import load_scenario_source
+from dob_env.envs.residual_task import load_scenario_source
 from dob_env.errors import ConfigError
 from train.bench import fixed_source
 from train.bench_config import load_bench_config

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from agents.registry import load_agent_seeds
-from dob_env.envs.residual import load_scenario_source
+from dob_env.envs.residual_task import load_scenario_source
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.sim.randomization import ScenarioDistribution
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun

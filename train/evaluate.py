@@ -23,7 +23,7 @@ import numpy as np
 from agents.base import Agent
 from agents.gain import gain_for
 from dob_env.envs.gain import GainTask
-from dob_env.envs.residual import load_scenario_source
+from dob_env.envs.residual_task import load_scenario_source
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
 from dob_env.sim import kernel as _k

@@ -10,8 +10,10 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from dob_env.envs.gain import Episode, GainTask, _Renderer, _title
+from dob_env.envs.gain import Episode, GainTask
+from dob_env.envs.gain_rendering import GainRenderer, episode_title
 from dob_env.errors import ConfigError
+from dob_env.sim.scenarios import Scenario
 
 __all__ = ["ObserverGainTuningVectorEnv"]
 
@@ -130,8 +132,8 @@ class ObserverGainTuningVectorEnv(VectorEnv):
         self._needs_reset = np.zeros(self.num_envs, dtype=bool)
         self._elapsed = np.zeros(self.num_envs, dtype=np.int64)
         self._last: list[tuple[dict, np.ndarray | None] | None] = [None] * self.num_envs
-        self._renderer: _Renderer | None = None
-        self._renderers: list[_Renderer] = []
+        self._renderer: GainRenderer | None = None
+        self._renderers: list[GainRenderer] = []
 
     # ---- seeding and resets
     def _seed(self, seed) -> None:
@@ -254,6 +256,10 @@ class ObserverGainTuningVectorEnv(VectorEnv):
         return self._observations(), rewards, terminated, truncated, infos
 
     # ---- rendering
+    def _scenario(self, i: int) -> Scenario | None:
+        ep = self._episodes[i]
+        return None if ep is None else ep.scenario
+
     def render(self):
         """``rgb_array``: a tuple of frames (one per sub-env); ``human``: sub-env 0."""
         if self.render_mode is None:
@@ -261,19 +267,21 @@ class ObserverGainTuningVectorEnv(VectorEnv):
         fps = self.metadata["render_fps"]
         if self.render_mode == "human":
             if self._renderer is None:
-                self._renderer = _Renderer("human", fps)
+                self._renderer = GainRenderer("human", fps)
             info, record = self._last[0] if self._last[0] is not None else (None, None)
             poles = None if info is None else info["poles"]
-            self._renderer.draw(record, poles, self.task.pole_map, _title(self._episodes[0], info))
+            self._renderer.draw(
+                record, poles, self.task.pole_map, episode_title(self._scenario(0), info)
+            )
             return None
         while len(self._renderers) < self.num_envs:
-            self._renderers.append(_Renderer("rgb_array", fps))
+            self._renderers.append(GainRenderer("rgb_array", fps))
         frames = []
         for i, rend in enumerate(self._renderers[: self.num_envs]):
             info, record = self._last[i] if self._last[i] is not None else (None, None)
             poles = None if info is None else info["poles"]
             frames.append(
-                rend.draw(record, poles, self.task.pole_map, _title(self._episodes[i], info))
+                rend.draw(record, poles, self.task.pole_map, episode_title(self._scenario(i), info))
             )
         return tuple(frames)
 

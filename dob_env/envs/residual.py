@@ -2,378 +2,38 @@
 
 The env runs the one closed-loop simulator of :mod:`dob_env.sim.simulation` (plant (25),
 backlash, feedback linearization (32), lead compensator (33) and the DOB observer (18)) and
-adds the agent's residual torque to the control signal. :class:`ResidualSettings` and
-:func:`load_scenario_source` are shared with the vector env of
+adds the agent's residual torque to the control signal. Its settings, gain choice, reward,
+observation and info are :mod:`dob_env.envs.residual_task`'s, shared with the vector env of
 :mod:`dob_env.envs.residual_vector`, which gives the same numbers.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import os
-from collections.abc import Mapping
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dob_env.designs import CONTROLLER_NAMES, DESIGN_DIR, load_design, resolve_controller
 from dob_env.envs.observation import (
     observation_names,
     observation_space,
 )
-from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms, episode_constants
-from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_positive, format_bytes
+from dob_env.envs.residual_task import (
+    GainResolver,
+    ResidualSettings,
+    ResidualTask,
+    StepTerms,
+    base_scenario,
+)
+from dob_env.errors import ConfigError, NonFiniteError
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
-from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
 
-__all__ = [
-    "BASES",
-    "DEFAULT_CONTROLLER",
-    "DEFAULT_RESIDUAL_LIMIT",
-    "INFO_KEYS",
-    "RATE_ESTIMATES",
-    "BacklashPendulumResidualEnv",
-    "ResidualSettings",
-    "episode_constants",
-    "load_scenario_source",
-]
-
-#: Default observer gain: our NLP design with the implementability bound on |λ|.
-DEFAULT_CONTROLLER = "nlp_robust"
-#: Base controllers under the agent: the DOB loop alone, or with the 2-DOF feedforward.
-BASES = ("dob", "two-dof")
-#: Default bound on the total residual torque [N m]: the 2-DOF feedforward stays below it
-#: on 99.8 % of the test distribution's samples (``benchmarks/bench_residual_limit.py``).
-DEFAULT_RESIDUAL_LIMIT = 5.0
-#: Choices of ``rate_estimate``.
-RATE_ESTIMATES = ("auto", "observer", "difference")
-_RESET_OPTION = "scenario"
-#: Reset option giving the episode's observer gain (what a gain agent chose).
-_GAIN_OPTION = "controller"
-
-
-# --------------------------------------------------------------------------- configuration
-def load_scenario_source(spec) -> Scenario | ScenarioDistribution:
-    """A fixed scenario or a scenario distribution, from a name, a path or an object.
-
-    Parameters
-    ----------
-    spec : str, Path, Scenario or ScenarioDistribution
-        A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``, ``"train"``, ``"test"``)
-        or a path. A YAML file with a ``base`` key is a distribution
-        (:func:`dob_env.sim.randomization.load_distribution`), any other a scenario
-        (:func:`dob_env.sim.scenarios.load_scenario`).
-
-    Raises
-    ------
-    ConfigError
-        Naming ``scenario`` if the file does not exist, or the offending key of the file.
-    """
-    if isinstance(spec, Scenario | ScenarioDistribution):
-        return spec
-    if not isinstance(spec, str | os.PathLike):
-        raise ConfigError(
-            "scenario",
-            f"expected a scenario name, path, Scenario or ScenarioDistribution, "
-            f"got {type(spec).__name__}",
-        )
-    return load_scenario_or_distribution(spec)
-
-
-def _base_scenario(source: Scenario | ScenarioDistribution) -> Scenario:
-    return source if isinstance(source, Scenario) else source.base
-
-
-def _max_delay(source: Scenario | ScenarioDistribution) -> int:
-    """The largest sensor delay [samples] the source can produce."""
-    base = _base_scenario(source)
-    d = base.sensor.delay_steps
-    if isinstance(source, ScenarioDistribution):
-        for key, _, hi in source.integer:
-            if key == "sensor.delay_steps":
-                d = max(d, int(hi))
-        for key, values in source.choice:
-            if key == "sensor.delay_steps":
-                d = max(d, *(int(v) for v in values))
-    return d
-
-
-class _GainResolver:
-    """Observer gain of each scenario's nominal model (cached by that model)."""
-
-    def __init__(self, controller) -> None:
-        if isinstance(controller, str | os.PathLike):
-            self._spec = controller
-            self._array = None
-        else:
-            self._spec = None
-            self._array = check_finite("controller", controller).ravel()
-        self._cache: dict[tuple, np.ndarray | None] = {}
-
-    def __call__(self, scenario: Scenario) -> np.ndarray | None:
-        p = scenario.plant
-        key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
-        if key in self._cache:
-            return self._cache[key]
-        aug = scenario.augmented_system()
-        if self._array is not None:
-            L = aug.check_gain(self._array, field="controller")
-        else:
-            name = str(self._spec)
-            if name.lower() in CONTROLLER_NAMES:
-                L = resolve_controller(name.lower(), aug)
-            elif (DESIGN_DIR / f"{name}.yaml").is_file():
-                L = aug.check_gain(load_design(name), field="controller")
-            else:
-                L = resolve_controller(name, aug)
-        if L is not None:
-            L = np.array(L, dtype=float)
-            L.setflags(write=False)
-        self._cache[key] = L
-        return L
-
-
-def _check_bool(name: str, value) -> bool:
-    if not isinstance(value, bool | np.bool_):
-        raise ConfigError(name, f"expected True or False, got {value!r}")
-    return bool(value)
-
-
-def _check_int(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
-    return int(value)
-
-
-# Limits of the env arguments, checked before anything is allocated: the sensor-noise
-# buffer of one env (noise_block x physics samples per step, 8 bytes each), the delay
-# buffer (as sensor.delay_steps), and the reward weights (the reward stays finite).
-_MAX_NOISE_DRAWS = 2**23  # 64 MiB per env
-_MIN_E_SCALE = 1e-6  # rad
-_MAX_REWARD_WEIGHT = 1e6
-
-
-@dataclasses.dataclass(frozen=True)
-class ResidualSettings:
-    """Validated arguments of the residual envs (single and vector); see the env docstring.
-
-    Build with :meth:`from_kwargs`; ``physics_dt``, ``n_substeps`` and
-    ``max_delay_steps`` are then resolved.
-    """
-
-    source: Scenario | ScenarioDistribution
-    controller: Any = DEFAULT_CONTROLLER
-    base: str = "dob"
-    control_dt: float = 0.01
-    physics_dt: float = 1e-3
-    n_substeps: int = 10
-    residual_limit: float = DEFAULT_RESIDUAL_LIMIT
-    action_scale: float = DEFAULT_RESIDUAL_LIMIT
-    e_scale: float = 0.1
-    action_cost: float = 0.01
-    action_rate_cost: float = 0.05
-    divergence_penalty: float = 1000.0
-    theta_limit: float | None = None
-    privileged: bool = False
-    rate_estimate: str = "auto"
-    rate_filter_hz: float = 20.0
-    noise_block: int = 50
-    max_delay_steps: int = 0
-
-    @classmethod
-    def from_kwargs(
-        cls,
-        scenario="train",
-        *,
-        controller=DEFAULT_CONTROLLER,
-        base: str = "dob",
-        control_dt: float = 0.01,
-        physics_dt: float | None = None,
-        residual_limit: float = DEFAULT_RESIDUAL_LIMIT,
-        action_scale: float | None = None,
-        e_scale: float = 0.1,
-        action_cost: float = 0.01,
-        action_rate_cost: float = 0.05,
-        divergence_penalty: float = 1000.0,
-        theta_limit: float | None = None,
-        privileged: bool = False,
-        rate_estimate: str = "auto",
-        rate_filter_hz: float = 20.0,
-        noise_block: int = 50,
-        max_delay_steps: int | None = None,
-    ) -> ResidualSettings:
-        """Validate the env arguments (each error names its argument)."""
-        source = load_scenario_source(scenario)
-        base_scenario = _base_scenario(source)
-        control_dt = check_positive("control_dt", control_dt)
-        physics_dt = (
-            base_scenario.dt if physics_dt is None else check_positive("physics_dt", physics_dt)
-        )
-        ratio = control_dt / physics_dt
-        n_sub = round(ratio)
-        if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(1.0, ratio):
-            raise ConfigError(
-                "control_dt",
-                f"must be a whole multiple of the physics step {physics_dt} s, got {control_dt}",
-            )
-        if base not in BASES:
-            raise ConfigError("base", f"must be one of {list(BASES)}, got {base!r}")
-        residual_limit = check_positive("residual_limit", residual_limit)
-        if action_scale is None:
-            action_scale = residual_limit
-        action_scale = check_positive("action_scale", action_scale)
-        if rate_estimate not in RATE_ESTIMATES:
-            raise ConfigError(
-                "rate_estimate", f"must be one of {list(RATE_ESTIMATES)}, got {rate_estimate!r}"
-            )
-        if n_sub > _MAX_NOISE_DRAWS:
-            raise ConfigError(
-                "control_dt",
-                f"{control_dt:g} s at physics_dt {physics_dt:g} s is {n_sub:.3g} physics samples "
-                f"per step ({format_bytes(8 * n_sub)} of sensor noise); the limit is "
-                f"{_MAX_NOISE_DRAWS} samples",
-            )
-        noise_block = _check_int("noise_block", noise_block, 1)
-        if noise_block * n_sub > _MAX_NOISE_DRAWS:
-            raise ConfigError(
-                "noise_block",
-                f"{noise_block} steps of {n_sub} physics samples need {noise_block * n_sub:.3g} "
-                f"noise draws ({format_bytes(8 * noise_block * n_sub)}) per env; the limit is "
-                f"{_MAX_NOISE_DRAWS} draws ({format_bytes(8 * _MAX_NOISE_DRAWS)})",
-            )
-        e_scale = check_positive("e_scale", e_scale)
-        if e_scale < _MIN_E_SCALE:
-            raise ConfigError(
-                "e_scale",
-                f"must be >= {_MIN_E_SCALE:g} rad (the reward divides by e_scale**2), got {e_scale!r}",
-            )
-        for name, weight in (
-            ("action_cost", action_cost),
-            ("action_rate_cost", action_rate_cost),
-            ("divergence_penalty", divergence_penalty),
-        ):
-            if check_positive(name, weight, allow_zero=True) > _MAX_REWARD_WEIGHT:
-                raise ConfigError(
-                    name, f"must be <= {_MAX_REWARD_WEIGHT:g} (a finite reward), got {weight!r}"
-                )
-        need_delay = _max_delay(source)
-        if max_delay_steps is None:
-            max_delay_steps = need_delay
-        max_delay_steps = _check_int("max_delay_steps", max_delay_steps, 0)
-        if max_delay_steps > MAX_DELAY_STEPS:
-            raise ConfigError(
-                "max_delay_steps",
-                f"must be <= {MAX_DELAY_STEPS} (MAX_DELAY_STEPS, the largest sensor.delay_steps), "
-                f"got {max_delay_steps}",
-            )
-        if max_delay_steps < need_delay:
-            raise ConfigError(
-                "max_delay_steps", f"the scenario needs {need_delay}, got {max_delay_steps}"
-            )
-        out = cls(
-            source=source,
-            controller=controller,
-            base=base,
-            control_dt=control_dt,
-            physics_dt=physics_dt,
-            n_substeps=n_sub,
-            residual_limit=residual_limit,
-            action_scale=action_scale,
-            e_scale=e_scale,
-            action_cost=check_positive("action_cost", action_cost, allow_zero=True),
-            action_rate_cost=check_positive("action_rate_cost", action_rate_cost, allow_zero=True),
-            divergence_penalty=check_positive(
-                "divergence_penalty", divergence_penalty, allow_zero=True
-            ),
-            theta_limit=None if theta_limit is None else check_positive("theta_limit", theta_limit),
-            privileged=_check_bool("privileged", privileged),
-            rate_estimate=rate_estimate,
-            rate_filter_hz=check_positive("rate_filter_hz", rate_filter_hz),
-            noise_block=noise_block,
-            max_delay_steps=max_delay_steps,
-        )
-        out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
-        return out
-
-    def feedforward(self, scenario: Scenario) -> ReferenceFeedforward | None:
-        """The base controller's reference feedforward for ``scenario`` (``None`` for ``dob``).
-
-        ``two-dof`` uses the nominal model of the scenario's plant and the nominal dead
-        band (:meth:`dob_env.model.feedforward.ReferenceFeedforward.nominal`).
-        """
-        if self.base == "dob":
-            return None
-        return ReferenceFeedforward.nominal(scenario.plant)
-
-    @property
-    def rate_filter_alpha(self) -> float:
-        """Pole :math:`e^{-2\\pi f_c \\Delta t_c}` of the difference filter."""
-        return math.exp(-2.0 * math.pi * self.rate_filter_hz * self.control_dt)
-
-    def split_options(self, options) -> tuple[Scenario | ScenarioDistribution | None, dict]:
-        """``(source, overrides)`` of ``reset(options=...)``.
-
-        ``options`` may hold ``"scenario"`` (a name, path or object, for this episode) and
-        scenario keys, dotted (``"plant.K_N": 1.2``) or nested (``"plant": {"K_N": 1.2}``);
-        the keys are validated when :meth:`episode_scenario` applies them.
-        """
-        if options is None:
-            return None, {}
-        if not isinstance(options, Mapping):
-            raise ConfigError("options", f"expected a mapping, got {type(options).__name__}")
-        source, overrides = None, {}
-        for key, value in options.items():
-            if key == _RESET_OPTION:
-                source = load_scenario_source(value)
-            elif key == _GAIN_OPTION:
-                continue  # see gain_option
-            elif key == "dt" or (isinstance(key, str) and key.startswith("dt.")):
-                raise ConfigError("dt", "the physics step is fixed per env; pass physics_dt=...")
-            elif key == "duration":
-                raise ConfigError(
-                    "duration",
-                    "the episode length is set by max_episode_steps (the TimeLimit of "
-                    "gym.make), not by the scenario's duration; pass max_episode_steps=...",
-                )
-            else:
-                overrides[key] = value
-        return source, overrides
-
-    @staticmethod
-    def gain_option(options):
-        """The ``"controller"`` of ``reset(options=...)`` (a gain, a name or ``None``), if any.
-
-        Returns ``(given, value)``: ``given`` is False when the option is absent.
-        """
-        if isinstance(options, Mapping) and _GAIN_OPTION in options:
-            return True, options[_GAIN_OPTION]
-        return False, None
-
-    def episode_scenario(self, rng, source=None, overrides=None) -> Scenario:
-        """Draw (with ``rng``) or take the episode's scenario and apply the env settings.
-
-        Precedence: ``overrides`` > env arguments (``physics_dt``, ``theta_limit``) >
-        the scenario file.
-        """
-        source = self.source if source is None else source
-        s = source.sample(rng) if isinstance(source, ScenarioDistribution) else source
-        changes = {}
-        if s.dt != self.physics_dt:
-            changes["dt"] = self.physics_dt
-        if self.theta_limit is not None and s.theta_limit != self.theta_limit:
-            changes["theta_limit"] = self.theta_limit
-        if changes:
-            s = dataclasses.replace(s, **changes)
-        if overrides:
-            s = s.with_overrides(overrides)
-        return s
+__all__ = ["BacklashPendulumResidualEnv"]
 
 
 def _action_value(action) -> float:
@@ -585,8 +245,8 @@ class BacklashPendulumResidualEnv(gym.Env):
     def __init__(self, scenario="train", *, render_mode: str | None = None, **kwargs) -> None:
         self.settings = ResidualSettings.from_kwargs(scenario, **kwargs)
         st = self.settings
-        self._gains = _GainResolver(st.controller)
-        self._gains(_base_scenario(st.source))  # fail now on a bad controller
+        self._gains = GainResolver(st.controller)
+        self._gains(base_scenario(st.source))  # fail now on a bad controller
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 "render_mode",
@@ -650,7 +310,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         source, overrides = st.split_options(options)
         given, gain_spec = st.gain_option(options)
         s = st.episode_scenario(self.np_random, source, overrides)
-        L = _GainResolver(gain_spec)(s) if given else self._gains(s)
+        L = GainResolver(gain_spec)(s) if given else self._gains(s)
         ff = st.feedforward(s)
         if self._loop is None:
             self._new_loop(s, L, ff)

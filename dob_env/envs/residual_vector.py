@@ -22,8 +22,14 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dob_env.envs.observation import observation_names, observation_space
-from dob_env.envs.residual import ResidualSettings, _base_scenario, _GainResolver
-from dob_env.envs.residual_task import INFO_KEYS, ResidualTask, StepTerms
+from dob_env.envs.residual_task import (
+    INFO_KEYS,
+    GainResolver,
+    ResidualSettings,
+    ResidualTask,
+    StepTerms,
+    base_scenario,
+)
 from dob_env.errors import ConfigError, NonFiniteError
 from dob_env.sim import kernel as _k
 from dob_env.sim.simulation import ClosedLoop
@@ -119,8 +125,8 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
                 f"must be one of {self.metadata['render_modes']}, got {render_mode!r}",
             )
         self.settings = st = ResidualSettings.from_kwargs(scenario, **kwargs)
-        self._gains = _GainResolver(st.controller)
-        self._gains(_base_scenario(st.source))  # fail now on a bad controller
+        self._gains = GainResolver(st.controller)
+        self._gains(base_scenario(st.source))  # fail now on a bad controller
         self._mode = _autoreset_mode(autoreset_mode)
         self.metadata = {
             **type(self).metadata,
@@ -224,7 +230,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         given, gain_spec = st.gain_option(options)
         if per_env is not None and (not isinstance(per_env, list | tuple) or len(per_env) != N):
             raise ConfigError("controllers", f"expected a sequence of {N} gains, names or None")
-        gains = _GainResolver(gain_spec) if given else self._gains
+        gains = GainResolver(gain_spec) if given else self._gains
         idx = self._ar if mask is None else np.flatnonzero(mask)
         for i in idx:
             if seeds[i] is not None or self._rngs[i] is None:
@@ -232,7 +238,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             s = st.episode_scenario(self._rngs[i], source, overrides)
             self._scenarios[i] = s
             if per_env is not None:
-                self._gain_list[i] = None if per_env[i] is None else _GainResolver(per_env[i])(s)
+                self._gain_list[i] = None if per_env[i] is None else GainResolver(per_env[i])(s)
             else:
                 self._gain_list[i] = gains(s)
             self._ff_list[i] = st.feedforward(s)
