@@ -137,36 +137,58 @@ def parse_override(text: str) -> tuple[list[str], Any]:
 
 
 def apply_overrides(data: dict, overrides: Sequence[str]) -> dict:
-    """Return a copy of ``data`` with each ``"dotted.key=value"`` override set."""
+    """Return a copy of ``data`` with each ``"dotted.key=value"`` override set.
+
+    Each override is parsed by :func:`parse_override` and set by :func:`set_dotted`, in
+    order, so ``--set plant.K_N=1.2`` and ``--set 'plant={K_N: 1.2}'`` both change only
+    ``K_N`` of the ``plant`` section.
+    """
     out = _deep_copy(data)
     for text in overrides:
         parts, value = parse_override(text)
-        node = out
-        for part in parts[:-1]:
-            child = node.get(part)
-            if child is None:
-                child = node[part] = {}
-            if not isinstance(child, dict):
-                raise ConfigError(".".join(parts), f"{part!r} is not a section")
-            node = child
-        node[parts[-1]] = value
+        set_dotted(out, ".".join(parts), value)
     return out
 
 
-def set_dotted(data: dict, key: str, value) -> None:
-    """Set the dotted ``key`` of a nested dict in place, merging mappings into sections.
+def set_dotted(data: dict, key: str, value, *, field: str = "key") -> None:
+    """Set the dotted ``key`` of a nested dict in place: the one dotted-key setter of dob-env.
 
     ``set_dotted(d, "plant.K_N", 1.2)`` and ``set_dotted(d, "plant", {"K_N": 1.2})`` both
-    change only ``K_N`` of the ``plant`` section; unknown keys are left for
-    :func:`from_dict` to reject. Raises :class:`ConfigError` naming ``key`` if it is not a
-    dotted name or crosses a value that is not a section.
+    change only ``K_N`` of the ``plant`` section: a mapping is merged into an existing
+    section (and copied, never stored by reference). A missing or null section on the way
+    is created; unknown keys are left for :func:`from_dict` to reject, naming them.
+
+    Parameters
+    ----------
+    data : dict
+        Nested mapping, changed in place.
+    key : str
+        Dotted name, e.g. ``"sensor.delay_steps"``.
+    value
+        The value; a mapping is merged key by key.
+    field : str
+        Field named by the error for a key that is not a dotted name.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``field`` if ``key`` is not a dotted name, or naming ``key`` if it crosses a
+        value that is not a section.
+
+    Notes
+    -----
+    Used by :func:`apply_overrides` (``--set``), :meth:`dob_env.sim.scenarios.Scenario.with_overrides`
+    (the envs' reset options and ``set``), and the scenario distributions of
+    :mod:`dob_env.sim.randomization`.
     """
     if not isinstance(key, str) or not key or any(not p for p in key.split(".")):
-        raise ConfigError("options", f"keys must be dotted names, got {key!r}")
+        raise ConfigError(field, f"keys must be dotted names, got {key!r}")
     parts = key.split(".")
     node = data
     for part in parts[:-1]:
-        child = node.setdefault(part, {})
+        child = node.get(part)
+        if child is None:
+            child = node[part] = {}
         if not isinstance(child, dict):
             raise ConfigError(key, f"{part!r} is not a section")
         node = child
@@ -174,8 +196,10 @@ def set_dotted(data: dict, key: str, value) -> None:
 
 
 def _merge(node: dict, key: str, value) -> None:
-    """``node[key] = value``, merging a mapping into an existing section."""
-    if isinstance(value, Mapping) and isinstance(node.get(key), dict):
+    """``node[key] = value``, merging a mapping into the section ``node[key]`` (a copy)."""
+    if isinstance(value, Mapping):
+        if not isinstance(node.get(key), dict):
+            node[key] = {}
         for sub_key, sub in value.items():
             _merge(node[key], str(sub_key), sub)
     else:

@@ -13,7 +13,7 @@ import yaml
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, check_finite
 from dob_env.model.observer import REALIZATION
-from dob_env.resources import configs_root, resolve_config
+from dob_env.resources import config_names, configs_root, resolve_config
 
 if TYPE_CHECKING:
     from dob_env.model.observer import AugmentedSystem
@@ -133,14 +133,15 @@ def _plain(value: Any) -> Any:
 
 
 def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.ndarray | None:
-    """Observer gain selected by name or design file (``dob simulate --controller``).
+    """Observer gain selected by name or design file (``dob simulate --controller``, the envs).
 
     Parameters
     ----------
     name_or_path : str or Path
         ``"none"`` (no DOB), ``"l0"`` (pole placement at :data:`L0_POLES`), ``"paper"``
-        (the L printed in §5.1), ``"nlp"`` (our synthesis, ``configs/designs/nlp.yaml``)
-        or the path of a design file.
+        (the L printed in §5.1), ``"nlp"`` (our synthesis, ``configs/designs/nlp.yaml``),
+        any other of :data:`CONTROLLER_NAMES` (case-insensitive), the name of another
+        shipped design in ``configs/designs/``, or the path of a design file.
     aug : AugmentedSystem
         The augmented system the gain is for (sets the expected length).
 
@@ -152,8 +153,8 @@ def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.nda
     Raises
     ------
     ConfigError
-        If the design is missing (for ``nlp``: with the command that creates it) or has
-        the wrong length.
+        If the design is missing (for ``nlp``: with the command that creates it), unknown,
+        or has the wrong length.
     """
     name = str(name_or_path)
     key = name.lower()
@@ -161,20 +162,20 @@ def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.nda
         return None
     if key == "l0":
         return aug.place(L0_POLES)
-    if key in ("nlp", "nlp_implementable", "nlp_robust"):
-        try:
-            resolve_config("designs", key, field="controller")
-        except ConfigError as exc:
+    if key in CONTROLLER_NAMES:
+        name = key
+    try:
+        path = resolve_config("designs", name, field="controller")
+    except ConfigError as exc:
+        if key in ("nlp", "nlp_implementable", "nlp_robust"):
             raise ConfigError(
                 "controller",
                 f"design {key!r} not found ({exc.message}); create it with "
                 f"`make designs` (e.g. `{NLP_HINT}`)",
             ) from exc
-    if key in CONTROLLER_NAMES:
-        name = key
-    elif Path(name).suffix not in (".yaml", ".yml") and not Path(name).exists():
         raise ConfigError(
             "controller",
-            f"expected one of {list(CONTROLLER_NAMES)} or a design file, got {name!r}",
-        )
-    return aug.check_gain(load_design(name), field="controller")
+            f"expected one of {list(CONTROLLER_NAMES)}, a shipped design "
+            f"{config_names('designs')} or a design file, got {name!r}",
+        ) from exc
+    return aug.check_gain(load_design(path), field="controller")

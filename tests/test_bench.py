@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dob_env.envs.residual_task import load_scenario_source
 from dob_env.errors import ConfigError
+from dob_env.sim.randomization import load_scenario_or_distribution
 from train.bench import fixed_source
 from train.bench_config import load_bench_config
 
@@ -60,7 +60,7 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
 
 
 def test_fixed_source_holds_the_key_and_keeps_drawing_the_rest():
-    src = load_scenario_source("test")
+    src = load_scenario_or_distribution("test")
     fixed = fixed_source(src, "plant.K_N", 0.5)
     rng = np.random.default_rng(0)
     draws = [fixed.sample(rng) for _ in range(5)]

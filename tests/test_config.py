@@ -5,7 +5,14 @@ from typing import Literal
 
 import pytest
 
-from dob_env.config import apply_overrides, from_dict, load_yaml, parse_override, to_dict
+from dob_env.config import (
+    apply_overrides,
+    from_dict,
+    load_yaml,
+    parse_override,
+    set_dotted,
+    to_dict,
+)
 from dob_env.errors import ConfigError, NonFiniteError
 from dob_env.model.plant import PendulumParams
 
@@ -84,6 +91,21 @@ def test_override_creates_missing_sections_and_leaves_input_untouched():
     out = apply_overrides(data, ["plant.m=0.3", "inner.values=[1, 2]"])
     assert out == {"inner": {"x": 2.0, "values": [1, 2]}, "plant": {"m": 0.3}}
     assert data == {"inner": {"x": 2.0}}
+
+
+def test_one_setter_merges_mappings_into_sections_and_copies_them():
+    """set_dotted is the one setter: --set, with_overrides, the envs' set and distributions."""
+    data = {"inner": {"x": 2.0, "values": [1]}, "plant": None}
+    section = {"x": 3.0}
+    set_dotted(data, "inner", section)  # merged: values kept
+    set_dotted(data, "plant.m", 0.3)  # a null section is created
+    assert data == {"inner": {"x": 3.0, "values": [1]}, "plant": {"m": 0.3}}
+    data["inner"]["x"] = 4.0
+    assert section == {"x": 3.0}  # stored as a copy
+    out = apply_overrides(data, ["inner={x: 5.0}"])  # --set merges the same way
+    assert out["inner"] == {"x": 5.0, "values": [1]}
+    with pytest.raises(ConfigError, match=r"^where: keys must be dotted names"):
+        set_dotted(data, "a..b", 1, field="where")
 
 
 def test_exponent_literals_without_a_dot_are_numbers():

@@ -3,6 +3,7 @@ pole placement and the reference design, seeding, vector = single, pickling, div
 rewards against the recorded error and the exact-norm metrics, bad input, rendering."""
 
 import copy
+import dataclasses
 import math
 import pickle
 import sys
@@ -324,6 +325,8 @@ def test_reset_options_override_the_scenario_and_name_bad_keys():
     assert info["K_N"] == 1.4
     env.reset(seed=0, options={"set": ["reference.freq_hz=0.5"]})
     assert env.episode.obs[8] == pytest.approx(0.5)
+    env.reset(seed=0, options={"scenario": "case2", "set": {"plant": {"K_N": 1.3}}})
+    assert env.episode.scenario.plant == dataclasses.replace(load_scenario("case2").plant, K_N=1.3)
     with pytest.raises(ConfigError, match=r"options\.foo"):
         env.reset(options={"foo": 1})
     with pytest.raises(ConfigError, match=r"options\.set\.plant\.mass"):

@@ -23,9 +23,8 @@ from typing import Any
 import numpy as np
 
 from agents.registry import load_agent_seeds
-from dob_env.envs.residual_task import load_scenario_source
 from dob_env.errors import ConfigError, DobEnvError
-from dob_env.sim.randomization import ScenarioDistribution
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun
 from train.evaluate import (
     episode_metrics,
@@ -144,7 +143,7 @@ def run_bench(
     for label, scenario, run, value in runs:
         key = f"{scenario}|{getattr(run, 'key', '')}|{value}"
         if key not in sources:
-            src = load_scenario_source(scenario)
+            src = load_scenario_or_distribution(scenario)
             sources[key] = src if value is None else fixed_source(src, run.key, value)
         source = sources[key]
         for name, seeds in agents.items():

@@ -23,11 +23,10 @@ import numpy as np
 from agents.base import Agent
 from agents.gain import gain_for
 from dob_env.envs.gain import GainTask
-from dob_env.envs.residual_task import load_scenario_source
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
 from dob_env.sim import kernel as _k
-from dob_env.sim.randomization import ScenarioDistribution
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 
@@ -152,7 +151,7 @@ def run_episodes(
         raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
-    source = load_scenario_source(scenario)
+    source = load_scenario_or_distribution(scenario)
     kwargs = {**agent.env_kwargs, **(env_overrides or {})}
     parts = []
     for start in range(0, episodes, batch):

@@ -21,7 +21,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
-from dob_env.config import from_dict, parse_override, to_dict
+from dob_env.config import parse_override
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
 from dob_env.envs.gain_rendering import GainRenderer, episode_title
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, check_positive
@@ -43,7 +43,6 @@ __all__ = [
     "Episode",
     "GainTask",
     "ObserverGainTuningEnv",
-    "load_source",
 ]
 
 
@@ -85,65 +84,28 @@ METRIC_KEYS = tuple(f.name for f in dataclasses.fields(DesignMetrics))
 
 
 # --------------------------------------------------------------------------- sources
-def load_source(source) -> Scenario | ScenarioDistribution:
-    """A fixed scenario or a scenario distribution, from an object, a name or a path.
-
-    Parameters
-    ----------
-    source : Scenario, ScenarioDistribution, str or Path
-        A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``: scenarios; ``"train"``,
-        ``"test"``: distributions) or a YAML path; a file with a ``base`` key is read as a
-        distribution (:func:`dob_env.sim.randomization.load_distribution`), any other as a
-        scenario (:func:`dob_env.sim.scenarios.load_scenario`).
-
-    Raises
-    ------
-    ConfigError
-        Naming ``scenario`` (unreadable, wrong type) or the offending key of the file.
-    """
-    if isinstance(source, Scenario | ScenarioDistribution):
-        return source
-    if not isinstance(source, str | Path):
-        raise ConfigError(
-            "scenario",
-            f"expected a Scenario, a ScenarioDistribution, a name or a path, got {source!r}",
-        )
-    return load_scenario_or_distribution(source)
-
-
-def _set_dotted(data: dict, key: str, value) -> None:
-    node = data
-    *head, last = key.split(".")
-    for part in head:
-        child = node.get(part)
-        if not isinstance(child, dict):
-            raise ConfigError(f"set.{key}", f"{part!r} is not a section of the scenario")
-        node = child
-    if last not in node:
-        raise ConfigError(f"set.{key}", f"unknown key; allowed keys are {sorted(node)}")
-    node[last] = value
-
-
 def _apply_set(scenario: Scenario, changes) -> Scenario:
-    """``scenario`` with dotted-key changes (a mapping, or ``"a.b=v"`` strings), validated."""
+    """``scenario`` with dotted-key changes (a mapping, or ``"a.b=v"`` strings), validated.
+
+    The keys are set by :meth:`Scenario.with_overrides` (:func:`dob_env.config.set_dotted`);
+    every error names its key under ``set.``.
+    """
     if isinstance(changes, Mapping):
-        items = [(str(k), v) for k, v in changes.items()]
+        overrides = {str(k): v for k, v in changes.items()}
     elif isinstance(changes, Sequence) and not isinstance(changes, str):
-        items = []
+        overrides = {}
         for text in changes:
             parts, value = parse_override(text)
-            items.append((".".join(parts), value))
+            overrides[".".join(parts)] = value
     else:
         raise ConfigError(
             "set", f"expected a mapping of dotted keys or 'key=value' strings, got {changes!r}"
         )
-    data = to_dict(scenario)
-    for key, value in items:
-        _set_dotted(data, key, value)
     try:
-        return from_dict(Scenario, data)
+        return scenario.with_overrides(overrides)
     except DobEnvError as exc:
-        raise type(exc)(f"set.{exc.field}", exc.message) from exc
+        field = "" if exc.field == "options" else f".{exc.field}"
+        raise type(exc)(f"set{field}", exc.message) from exc
 
 
 # --------------------------------------------------------------------------- design context
@@ -200,7 +162,7 @@ class GainTask:
         penalty_decay: float = 0.0,
         divergence_penalty: float = 10.0,
     ) -> None:
-        self.source = load_source(scenario)
+        self.source = load_scenario_or_distribution(scenario)
         if isinstance(problem, SynthesisProblem):
             self.problem = problem
         elif isinstance(problem, str | Path):
@@ -266,7 +228,7 @@ class GainTask:
             The only source of randomness (the env's ``np_random``).
         options : mapping, optional
             ``{"scenario": source, "set": {dotted key: value}}``: this episode's source (see
-            :func:`load_source`) and changes to the drawn scenario. Other keys are rejected.
+            :func:`dob_env.sim.randomization.load_scenario_or_distribution`) and changes to the drawn scenario. Other keys are rejected.
         """
         options = {} if options is None else options
         if not isinstance(options, Mapping):
@@ -279,7 +241,7 @@ class GainTask:
         source = self.source
         if options.get("scenario") is not None:
             try:
-                source = load_source(options["scenario"])
+                source = load_scenario_or_distribution(options["scenario"])
             except DobEnvError as exc:
                 raise type(exc)(f"options.{exc.field}", exc.message) from exc
         s = source.sample(rng) if isinstance(source, ScenarioDistribution) else source

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from dob_env.designs import CONTROLLER_NAMES, DESIGN_DIR, load_design, resolve_controller
+from dob_env.designs import resolve_controller
 from dob_env.envs.observation import (
     ACCEL_SCALE,
     ANGLE_SCALE,
@@ -59,7 +59,6 @@ __all__ = [
     "StepTerms",
     "base_scenario",
     "episode_constants",
-    "load_scenario_source",
 ]
 
 #: Keys of ``info`` (reset and step), in order.
@@ -123,33 +122,6 @@ _RESET_OPTION = "scenario"
 _GAIN_OPTION = "controller"
 
 
-def load_scenario_source(spec) -> Scenario | ScenarioDistribution:
-    """A fixed scenario or a scenario distribution, from a name, a path or an object.
-
-    Parameters
-    ----------
-    spec : str, Path, Scenario or ScenarioDistribution
-        A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``, ``"train"``, ``"test"``)
-        or a path. A YAML file with a ``base`` key is a distribution
-        (:func:`dob_env.sim.randomization.load_distribution`), any other a scenario
-        (:func:`dob_env.sim.scenarios.load_scenario`).
-
-    Raises
-    ------
-    ConfigError
-        Naming ``scenario`` if the file does not exist, or the offending key of the file.
-    """
-    if isinstance(spec, Scenario | ScenarioDistribution):
-        return spec
-    if not isinstance(spec, str | os.PathLike):
-        raise ConfigError(
-            "scenario",
-            f"expected a scenario name, path, Scenario or ScenarioDistribution, "
-            f"got {type(spec).__name__}",
-        )
-    return load_scenario_or_distribution(spec)
-
-
 def base_scenario(source: Scenario | ScenarioDistribution) -> Scenario:
     """The scenario itself, or the base scenario of a distribution."""
     return source if isinstance(source, Scenario) else source.base
@@ -175,8 +147,8 @@ class GainResolver:
     Parameters
     ----------
     controller : str, path or array_like
-        A controller name (:data:`dob_env.designs.CONTROLLER_NAMES`), a design name or
-        file, or a gain in the ``tf2ss`` realization (checked against each scenario's
+        A controller name or design, as :func:`dob_env.designs.resolve_controller` takes
+        it, or a gain in the ``tf2ss`` realization (checked against each scenario's
         augmented system, errors naming ``controller``).
     """
 
@@ -199,13 +171,7 @@ class GainResolver:
         if self._array is not None:
             L = aug.check_gain(self._array, field="controller")
         else:
-            name = str(self._spec)
-            if name.lower() in CONTROLLER_NAMES:
-                L = resolve_controller(name.lower(), aug)
-            elif (DESIGN_DIR / f"{name}.yaml").is_file():
-                L = aug.check_gain(load_design(name), field="controller")
-            else:
-                L = resolve_controller(name, aug)
+            L = resolve_controller(self._spec, aug)
         if L is not None:
             L = np.array(L, dtype=float)
             L.setflags(write=False)
@@ -283,7 +249,7 @@ class ResidualSettings:
         max_delay_steps: int | None = None,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
-        source = load_scenario_source(scenario)
+        source = load_scenario_or_distribution(scenario)
         scenario0 = base_scenario(source)
         control_dt = check_positive("control_dt", control_dt)
         physics_dt = (
@@ -404,7 +370,7 @@ class ResidualSettings:
         source, overrides = None, {}
         for key, value in options.items():
             if key == _RESET_OPTION:
-                source = load_scenario_source(value)
+                source = load_scenario_or_distribution(value)
             elif key == _GAIN_OPTION:
                 continue  # see gain_option
             elif key == "dt" or (isinstance(key, str) and key.startswith("dt.")):

@@ -23,30 +23,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from dob_env.config import from_dict, read_yaml, to_dict
+from dob_env.config import from_dict, read_yaml, set_dotted, to_dict
 from dob_env.errors import ConfigError, DobEnvError, check_finite
 from dob_env.resources import resolve_config
 from dob_env.sim.scenarios import Scenario, load_scenario
 
 __all__ = ["ScenarioDistribution", "load_distribution", "load_scenario_or_distribution"]
-
-
-def _set(data: dict, key: str, value) -> None:
-    """Set dotted ``key`` of a nested dict (unknown keys are rejected later by from_dict)."""
-    node = data
-    *head, last = key.split(".")
-    for part in head:
-        child = node.setdefault(part, {})
-        if not isinstance(child, dict):
-            raise ConfigError(key, f"{part!r} is not a section")
-        node = child
-    node[last] = value
 
 
 _INIT_FIELDS: dict[type, tuple[str, ...]] = {}
@@ -151,13 +140,13 @@ class ScenarioDistribution:
             for key, lo, hi in ranges:
                 for end, value, joint in (("low", lo, lows), ("high", hi, highs)):
                     changes: dict = {}
-                    _set(changes, key, conv(value))
-                    _set(joint, key, conv(value))
+                    set_dotted(changes, key, conv(value), field=f"{section}.{key}")
+                    set_dotted(joint, key, conv(value))
                     ends.append((f"{section}.{key}", f"the {end} end {value!r}", changes))
         for key, values in self.choice:
             for value in values:
                 changes = {}
-                _set(changes, key, value)
+                set_dotted(changes, key, value, field=f"choice.{key}")
                 ends.append((f"choice.{key}", f"the value {value!r}", changes))
         if self.backlash_width is not None:
             asyms = self.backlash_asymmetry or (0.0, 0.0)
@@ -165,8 +154,8 @@ class ScenarioDistribution:
                 for asym in asyms:
                     center = 0.5 * width * asym
                     changes = {}
-                    _set(changes, "backlash.delta1", float(center + 0.5 * width))
-                    _set(changes, "backlash.delta2", float(center - 0.5 * width))
+                    set_dotted(changes, "backlash.delta1", float(center + 0.5 * width))
+                    set_dotted(changes, "backlash.delta2", float(center - 0.5 * width))
                     ends.append(
                         ("backlash_width", f"width {width!r} at asymmetry {asym!r}", changes)
                     )
@@ -187,19 +176,19 @@ class ScenarioDistribution:
         """
         changes: dict = {}
         for key, lo, hi in self.uniform:
-            _set(changes, key, float(rng.uniform(lo, hi)))
+            set_dotted(changes, key, float(rng.uniform(lo, hi)))
         for key, lo, hi in self.log_uniform:
-            _set(changes, key, math.exp(rng.uniform(math.log(lo), math.log(hi))))
+            set_dotted(changes, key, math.exp(rng.uniform(math.log(lo), math.log(hi))))
         for key, lo, hi in self.integer:
-            _set(changes, key, int(rng.integers(int(lo), int(hi) + 1)))
+            set_dotted(changes, key, int(rng.integers(int(lo), int(hi) + 1)))
         for key, values in self.choice:
-            _set(changes, key, values[int(rng.integers(len(values)))])
+            set_dotted(changes, key, values[int(rng.integers(len(values)))])
         if self.backlash_width is not None:
             width = rng.uniform(*self.backlash_width)
             asym = rng.uniform(*self.backlash_asymmetry) if self.backlash_asymmetry else 0.0
             center = 0.5 * width * asym
-            _set(changes, "backlash.delta1", float(center + 0.5 * width))
-            _set(changes, "backlash.delta2", float(center - 0.5 * width))
+            set_dotted(changes, "backlash.delta1", float(center + 0.5 * width))
+            set_dotted(changes, "backlash.delta2", float(center - 0.5 * width))
         return _replace(self.base, changes, "")
 
 
@@ -235,7 +224,7 @@ def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
         raise ConfigError("distribution.overrides", "expected a mapping of dotted keys")
     base_data = to_dict(load_scenario(data["base"]))
     for key, value in overrides.items():
-        _set(base_data, str(key), value)
+        set_dotted(base_data, str(key), value, field=f"distribution.overrides.{key}")
     base = from_dict(Scenario, base_data)
     choice = data.get("choice") or {}
     if not isinstance(choice, Mapping):
@@ -263,19 +252,32 @@ def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
     )
 
 
-def load_scenario_or_distribution(name_or_path: str | Path) -> Scenario | ScenarioDistribution:
-    """A fixed scenario or a distribution, by name (``configs/scenarios/``) or path.
+def load_scenario_or_distribution(
+    source: Scenario | ScenarioDistribution | str | os.PathLike,
+) -> Scenario | ScenarioDistribution:
+    """A fixed scenario or a distribution: an object, or a name (``configs/scenarios/``) or path.
 
-    A file with a ``base`` key is a distribution (:func:`load_distribution`), any other a
-    scenario (:func:`dob_env.sim.scenarios.load_scenario`).
+    The one resolver of the envs' ``scenario=`` argument (and of ``dob bench`` and ``dob
+    evaluate``): a :class:`Scenario` or :class:`ScenarioDistribution` is returned as it is;
+    of a file, one with a ``base`` key is a distribution (:func:`load_distribution`), any
+    other a scenario (:func:`dob_env.sim.scenarios.load_scenario`).
 
     Raises
     ------
     ConfigError
-        Naming ``scenario`` if the name is unknown or the file unreadable, not UTF-8, not
-        valid YAML or empty, or the offending key of the file.
+        Naming ``scenario`` if ``source`` is of another type, the name is unknown or the
+        file unreadable, not UTF-8, not valid YAML or empty, or the offending key of the
+        file.
     """
-    path = resolve_config("scenarios", name_or_path, field="scenario")
+    if isinstance(source, Scenario | ScenarioDistribution):
+        return source
+    if not isinstance(source, str | os.PathLike):
+        raise ConfigError(
+            "scenario",
+            "expected a Scenario, a ScenarioDistribution, a name or a path, got "
+            f"{type(source).__name__}",
+        )
+    path = resolve_config("scenarios", source, field="scenario")
     if "base" in read_yaml(path, "scenario"):
         return load_distribution(path)
     return load_scenario(path)

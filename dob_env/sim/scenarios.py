@@ -212,7 +212,7 @@ class Scenario:
             raise ConfigError("options", f"expected a mapping, got {type(overrides).__name__}")
         data = to_dict(self)
         for key, value in overrides.items():
-            set_dotted(data, key, value)
+            set_dotted(data, key, value, field="options")
         return from_dict(Scenario, data)
 
     def without_disturbance(self) -> Scenario:
