@@ -583,8 +583,8 @@ class ObserverGainTuningEnv(gym.Env):
     context) and, with ``metrics=True`` (default), every Table 1 quantity of L by exact
     norms (:meth:`dob_env.analysis.loop.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
     ``max_abs_eig``, ``band_objective``, ``band_peak_hz``, ``cutoff_hz``, ``q_dc``,
-    ``stable``, ``feasible``. Those norms cost about 5-7 ms per episode, several times the
-    simulation itself (about 0.8 ms per episode batched; ``benchmarks/bench_env_gain.py``);
+    ``stable``, ``feasible``. Those norms cost several times the simulation itself
+    (``benchmarks/bench_env_gain.py`` measures both on your machine);
     ``metrics=False`` keeps only ``max_re_eig``, ``max_abs_eig`` and ``stable`` (from the
     chosen poles, free) and forbids the (24b)/(24c) penalties.
 

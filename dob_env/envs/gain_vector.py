@@ -67,8 +67,9 @@ class ObserverGainTuningVectorEnv(VectorEnv):
     **kwargs
         Everything else goes to :class:`~dob_env.envs.gain.GainTask` (``scenario``,
         ``metrics``, penalties ...). With ``metrics=True`` (default) the exact Table 1
-        norms (5-7 ms per env, serial, against about 0.8 ms of batched simulation)
-        dominate a step; ``metrics=False`` leaves the batched simulation.
+        norms (computed per env, serially) cost several times the batched simulation and
+        dominate a step; ``metrics=False`` leaves the batched simulation
+        (``benchmarks/bench_env_gain.py`` measures both).
 
     Examples
     --------

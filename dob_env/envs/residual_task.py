@@ -10,7 +10,7 @@ they cannot drift apart; the envs keep only what differs (random generators, sen
 blocks, autoreset).
 
 One code path, two number types: with ``n_envs=None`` (the single env) every quantity is a
-Python ``float``, so that a step costs microseconds; with ``n_envs=N`` it is an array of
+Python ``float``, so that a step carries no array overhead; with ``n_envs=N`` it is an array of
 shape ``(N,)``. The formulas use only arithmetic and :func:`_where`/:func:`_clip`, which
 take either, so the floats of sub-env ``i`` are the single env's, bit for bit.
 """

@@ -317,15 +317,15 @@ G_YH = SIGNAL_INDEX["y_hat"]
 G_WM = SIGNAL_INDEX["w_hat_modes"]
 
 #: Batches at least this large are split over :data:`THREADS` threads (if more than one).
-#: Each thread runs the GIL-free (``nogil``) kernel on its share of the chunks: numba's
-#: ``parallel=True`` code for the same loops ran about 45 % slower per thread (measured
-#: with one thread), and a thread that a shared machine deschedules only delays the
-#: pieces it took.
+#: Each thread runs the GIL-free (``nogil``) kernel on its share of the chunks rather than
+#: numba's ``parallel=True`` code for the same loops, which was slower per thread, and a
+#: thread that a shared machine deschedules only delays the pieces it took
+#: (``benchmarks/bench_envs.py`` and ``bench_simulation.py`` time the splits).
 PARALLEL_MIN_ENVS = 64
 #: Kernel threads for large batches (environment variable ``DOB_ENV_THREADS``, default
 #: 1). Work-space slots are allocated for this many, so set it before building a
-#: ClosedLoop. On the shared 2-vCPU machine of December 2026 two threads gave no gain: with
-#: both busy each ran at about half speed (``benchmarks/bench_envs.py`` measures both).
+#: ClosedLoop. More threads help only with idle cores: on a shared machine whose cores are
+#: busy each thread runs slower (``benchmarks/bench_envs.py`` measures 1 and 2 threads).
 
 
 def _threads_from_env() -> int:
@@ -338,8 +338,9 @@ def _threads_from_env() -> int:
 THREADS = _threads_from_env()
 #: Pieces of work per thread (threads take the next piece when they finish one).
 PIECES_PER_THREAD = 4
-#: Envs per chunk (the unit of the SIMD loops, :func:`chunk_size`); 64 and 128 were not
-#: faster on this machine (the work space of a chunk stays in L1 at 32).
+#: Envs per chunk (the unit of the SIMD loops, :func:`chunk_size`): the work space of a
+#: chunk stays in L1 at 32; larger chunks gave no gain (``benchmarks/bench_simulation.py``
+#: times the batched kernel).
 CHUNK = 32
 #: The carried sines, cosines and phasors are recomputed exactly at every sample k with
 #: ``k % ANCHOR_EVERY == 0`` (a multiple of the residual env's 10 samples per step). Over

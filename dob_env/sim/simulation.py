@@ -72,10 +72,11 @@ _BLAS_CONTROLLER = None
 def _blas_one_thread():
     """Limit BLAS/LAPACK to one thread for the duration of a small ``expm``.
 
-    ``scipy.linalg.expm`` of a 7x7 matrix took 5-8 ms instead of 10 us on a shared 2-core
-    machine: its LAPACK solve wakes an OpenBLAS worker thread that must wait for a CPU.
-    With ``threadpoolctl`` installed the limit is scoped to the call; without it this is a
-    no-op (same results, only slower under CPU contention).
+    On a busy machine ``scipy.linalg.expm`` of a 7x7 matrix can take orders of magnitude
+    longer than its arithmetic: its LAPACK solve wakes an OpenBLAS worker thread that must
+    wait for a CPU (``benchmarks/bench_envs.py`` times the resets that discretize). With
+    ``threadpoolctl`` installed the limit is scoped to the call; without it this is a no-op
+    (same results, only slower under CPU contention).
     """
     global _BLAS_CONTROLLER
     if ThreadpoolController is None:
