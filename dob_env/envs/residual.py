@@ -20,6 +20,7 @@ from dob_env.envs.observation import (
     observation_names,
     observation_space,
 )
+from dob_env.envs.rendering import PendulumRenderer, RenderFrameData
 from dob_env.envs.residual_task import (
     GainResolver,
     ResidualSettings,
@@ -381,14 +382,10 @@ class BacklashPendulumResidualEnv(gym.Env):
         if self._state is None:
             raise ConfigError("reset", "call reset() before render()")
         if self._renderer is None:
-            from dob_env.envs.rendering import PendulumRenderer
-
             self._renderer = PendulumRenderer(self.render_mode, fps=self.metadata["render_fps"])
         return self._renderer.render(self._frame(0))
 
-    def _frame(self, i: int):
-        from dob_env.envs.rendering import RenderFrameData
-
+    def _frame(self, i: int) -> RenderFrameData:
         sg = self._state.sig[i]
         return RenderFrameData(
             theta=float(sg[_k.G_TH]),

@@ -22,6 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from dob_env.envs.observation import observation_names, observation_space
+from dob_env.envs.rendering import PendulumRenderer, RenderFrameData
 from dob_env.envs.residual_task import (
     INFO_KEYS,
     GainResolver,
@@ -431,8 +432,6 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             return None
         if self._state is None:
             raise ConfigError("reset", "call reset() before render()")
-        from dob_env.envs.rendering import PendulumRenderer, RenderFrameData
-
         if self._renderer is None:
             self._renderer = PendulumRenderer(self.render_mode, fps=self.metadata["render_fps"])
         sig, x = self._state.sig, self._state.x

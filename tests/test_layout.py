@@ -1,0 +1,170 @@
+"""The layout of ``dob_env`` shows its architecture, and these tests keep it so.
+
+- floors: ``model`` imports only the base modules (errors, units, config, resources);
+  ``analysis`` adds ``model``; ``synthesis`` adds ``analysis``; ``sim`` uses ``model`` only;
+  ``envs`` may use everything; nothing in ``dob_env`` imports ``agents`` or ``train``;
+- no module imports a private name (``_x``) of another module;
+- no import cycle between modules, and no ``dob_env`` import hidden inside a function;
+- every module and package has ``__all__``, and every name in it exists.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "dob_env"
+
+BASE = {"dob_env.errors", "dob_env.units", "dob_env.config", "dob_env.resources"}
+#: Floor of each module (by its first dotted components) -> floors it may import.
+ALLOWED = {
+    "base": {"base"},
+    "model": {"base", "model"},
+    "analysis": {"base", "model", "analysis"},
+    "designs": {"base", "model"},
+    "synthesis": {"base", "model", "analysis", "synthesis"},
+    "sim": {"base", "model", "sim"},
+    "envs": {"base", "model", "analysis", "designs", "synthesis", "sim", "envs"},
+}
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PACKAGE.rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        parts = list(rel.parts)
+        if any(p.startswith("_") and p != "__init__" for p in parts):
+            continue  # _configs and the like
+        if parts[-1] == "__init__":
+            parts = parts[:-1]
+        out[".".join(parts)] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _floor(module: str) -> str | None:
+    if module == "dob_env":
+        return None  # the package itself re-exports everything
+    if module in BASE:
+        return "base"
+    return module.split(".")[1]
+
+
+def _runtime_imports(tree: ast.Module):
+    """Import nodes executed at import time (module level, not under TYPE_CHECKING)."""
+    for node in tree.body:
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            continue
+        for sub in ast.walk(node):
+            if isinstance(sub, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda):
+                break
+            if isinstance(sub, ast.Import | ast.ImportFrom):
+                yield sub
+
+
+def _targets(node: ast.Import | ast.ImportFrom) -> list[tuple[str, str | None]]:
+    """``(module, imported name or None)`` of every dob_env-internal target of ``node``."""
+    if isinstance(node, ast.Import):
+        return [(a.name, None) for a in node.names]
+    if node.level or not node.module:
+        return [(f"<relative>.{node.module}", None)]
+    out = []
+    for a in node.names:
+        sub = f"{node.module}.{a.name}"
+        out.append((sub, None) if sub in MODULES else (node.module, a.name))
+    return out
+
+
+def _edges(module: str) -> dict[str, list[tuple[str, str | None, int]]]:
+    tree = ast.parse(MODULES[module].read_text())
+    edges: dict[str, list] = {}
+    for node in _runtime_imports(tree):
+        for target, name in _targets(node):
+            if target.split(".")[0] in ("dob_env", "agents", "train") or target.startswith("<"):
+                edges.setdefault(target, []).append((target, name, node.lineno))
+    return edges
+
+
+GRAPH = {m: _edges(m) for m in MODULES}
+
+
+def test_every_floor_imports_only_the_floors_below_it():
+    bad = []
+    for module, edges in GRAPH.items():
+        floor = _floor(module)
+        for target in edges:
+            if target.split(".")[0] in ("agents", "train") or target.startswith("<"):
+                bad.append(f"{module} imports {target}")
+            elif floor is not None and _floor(target) not in ALLOWED[floor]:
+                bad.append(f"{module} ({floor}) imports {target} ({_floor(target)})")
+    assert not bad, "\n".join(bad)
+
+
+def test_no_module_imports_a_private_name_of_another():
+    bad = []
+    for module, path in MODULES.items():
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dob_env"):
+                bad += [
+                    f"{module}:{node.lineno} imports {node.module}.{a.name}"
+                    for a in node.names
+                    if a.name.startswith("_")
+                ]
+            if isinstance(node, ast.Import):
+                bad += [
+                    f"{module}:{node.lineno} imports {a.name}"
+                    for a in node.names
+                    if any(p.startswith("_") for p in a.name.split("."))
+                ]
+    assert not bad, "\n".join(bad)
+
+
+def test_no_import_cycle_and_no_import_hidden_in_a_function():
+    graph = {m: {t for t in edges if t in MODULES} for m, edges in GRAPH.items()}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(m: str) -> None:
+        state[m] = 1
+        stack.append(m)
+        for t in sorted(graph[m]):
+            if state.get(t) == 1:
+                cycle = [*stack[stack.index(t) :], t]
+                pytest.fail("import cycle: " + " -> ".join(cycle))
+            if t not in state:
+                visit(t)
+        stack.pop()
+        state[m] = 2
+
+    for m in graph:
+        if m not in state:
+            visit(m)
+    hidden = []
+    for module, path in MODULES.items():
+        tree = ast.parse(path.read_text())
+        for fn in ast.walk(tree):
+            if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
+                continue
+            for node in ast.walk(fn):
+                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dob_env"):
+                    hidden.append(f"{module}:{node.lineno} {ast.unparse(node)}")
+                if isinstance(node, ast.Import) and any(
+                    a.name.startswith("dob_env") for a in node.names
+                ):
+                    hidden.append(f"{module}:{node.lineno} {ast.unparse(node)}")
+    assert not hidden, "\n".join(hidden)
+
+
+@pytest.mark.parametrize("module", sorted(MODULES))
+def test_every_module_declares_all_and_its_names_exist(module):
+    mod = importlib.import_module(module)
+    assert isinstance(getattr(mod, "__all__", None), list | tuple), f"{module} has no __all__"
+    missing = [name for name in mod.__all__ if not hasattr(mod, name)]
+    assert not missing, f"{module}.__all__ names missing attributes: {missing}"
