@@ -50,7 +50,9 @@ def build_parser() -> argparse.ArgumentParser:
             if exc.name == modname:
                 continue  # not built yet
             raise
-        p = sub.add_parser(name, help=mod.HELP, description=mod.HELP)
+        # argparse %-formats help strings (HELP texts say "95 % CIs")
+        text = mod.HELP.replace("%", "%%")
+        p = sub.add_parser(name, help=text, description=text)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
