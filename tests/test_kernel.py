@@ -10,12 +10,14 @@ import math
 import numpy as np
 import pytest
 
-from dob_env import kernel
-from dob_env.controller import feedback_linearization
 from dob_env.designs import load_design
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import disturbance_torque, load_scenario, reference_signal
-from dob_env.simulation import SIGNALS, ClosedLoop, simulate, simulate_batch
+from dob_env.model.controller import control_law, feedback_linearization
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.model.plant import PendulumParams
+from dob_env.model.signals import disturbance_torque, reference_signal
+from dob_env.sim import kernel
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import SIGNALS, ClosedLoop, simulate, simulate_batch
 
 L_PAPER = load_design("paper")
 
@@ -162,6 +164,65 @@ def test_feedback_linearization_is_its_gain_times_sin_y():
         np.testing.assert_allclose(
             feedback_linearization(y, p), gain * np.sin(y), rtol=1e-15, atol=1e-15 * abs(gain)
         )
+
+
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_kernel_applies_the_control_law_32(feedforward):
+    """The recorded v is control_law(y_meas, u, w_hat, residual) at every sample."""
+    s = load_scenario("case2", ["duration=0.5", "sensor.noise_std=1e-3", "sensor.delay_steps=2"])
+    rng = np.random.default_rng(7)
+    residual = 0.3 * np.sin(np.arange(s.n_steps) * 0.05)
+    if feedforward:
+        res = simulate(
+            s, L_PAPER, seed=3, residual=residual, feedforward=ReferenceFeedforward.nominal(s.plant)
+        )
+    else:
+        res = simulate(s, L_PAPER, noise=rng.standard_normal(s.n_steps), residual=residual)
+    v = control_law(res.y_meas, res.u, res.w_hat, res.residual, s.plant)
+    assert np.ptp(res.residual) > 0.1 and np.ptp(res.w_hat) > 0.1
+    np.testing.assert_allclose(res.v, v, rtol=1e-13, atol=1e-13)
+
+
+def test_constant_rows_are_filled_by_name():
+    """Every PARAMS column of ClosedLoop.par holds the scenario value of its name."""
+    s = load_scenario(
+        "case2", ["sensor.delay_steps=3", "sensor.noise_std=2e-3", "disturbance.damping=0.4"]
+    )
+    ff = ReferenceFeedforward.nominal(s.plant)
+    par = ClosedLoop.from_scenario(s, L_PAPER, feedforward=ff, residual_limit=4.0).par[0]
+    col = {name: par[kernel.PARAM_INDEX[name]] for name in kernel.PARAMS}
+    bl = s.backlash_operator()
+    expected = {
+        **{f: getattr(s.plant, f) for f in kernel.PlantView._fields},
+        "backlash": 1.0,
+        "delta1": bl.delta1,
+        "delta2": bl.delta2,
+        "slope_up": bl.slope_up,
+        "slope_down": bl.slope_down,
+        "ref_amplitude": s.reference.amplitude,
+        "ref_omega": s.reference.omega,
+        "ref_phase": s.reference.phase,
+        "dist_amplitude": s.disturbance.amplitude,
+        "dist_omega": s.disturbance.omega,
+        "dist_decay": 0.4,
+        "dist_phase": s.disturbance.phase,
+        "noise_std": 2e-3,
+        "quantization": s.sensor.quantization,
+        "delay_steps": 3.0,
+        "theta_limit": s.theta_limit,
+        "dt": s.dt,
+        "fl_gain": feedback_linearization(0.5 * np.pi, s.plant),
+        "residual_limit": 4.0,
+        **{f"ff_{k}": v for k, v in ff.kernel_coefficients(s.reference, s.dt)._asdict().items()},
+    }
+    for name, value in expected.items():
+        assert col[name] == value, name
+    rot = np.exp(1j * s.reference.omega * s.dt)
+    assert (col["ref_rot_re"], col["ref_rot_im"]) == (rot.real, rot.imag)
+    assert set(expected) | {"ref_rot_re", "ref_rot_im", "dist_rot_re", "dist_rot_im"} == set(
+        kernel.PARAMS
+    )
+    assert kernel.P_DT == kernel.PARAMS.index("dt") and kernel.G_V == kernel.SIGNALS.index("v")
 
 
 def test_chunk_sizes_and_padding_give_the_single_loop_numbers():

@@ -9,35 +9,29 @@ import numpy as np
 import pytest
 from scipy.optimize import OptimizeResult
 
-from dob_env.analysis import LoopModel
+from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap, system_response
+from dob_env.analysis.loop import LoopModel
 from dob_env.designs import load_design
-from dob_env.disturbance import ExoSystem, ResonantMode
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
-from dob_env.freqresp import FrequencyGrid, ObserverPolynomialMap, system_response
-from dob_env.plant import PendulumParams
-from dob_env.synthesis import (
-    METHODS,
-    PoleParametrization,
+from dob_env.model.disturbance import ExoSystem, ResonantMode
+from dob_env.model.plant import PendulumParams
+from dob_env.synthesis.problem import (
     SolverOptions,
     SynthesisProblem,
-    SynthesisResult,
-    SynthesisWarning,
-    _base_grid,
-    _GridNLP,
     evaluate_gain,
     initial_gain,
     load_problem,
     loop_model,
-    make_result,
-    register_method,
     sampled_spectral_radius,
-    synthesize,
 )
+from dob_env.synthesis.registry import METHODS, register_method, synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning, make_result
+from dob_env.synthesis.toolkit import GridNLP, PoleParametrization, base_grid
+from dob_env.units import TWO_PI
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
 
-TWO_PI = 2 * math.pi
 PROBLEM = SynthesisProblem()
 LOOP = loop_model(PROBLEM)
 AUG = LOOP.aug
@@ -58,7 +52,7 @@ def _nlp(problem):
     param = PoleParametrization(
         loop.aug.n, problem.sigma_s * (1 + opt.pole_margin), problem.radius * (1 - opt.pole_margin)
     )
-    return _GridNLP(problem, loop, pmap, param, _base_grid(problem, loop))
+    return GridNLP(problem, loop, pmap, param, base_grid(problem, loop))
 
 
 def _random_stable_gain(rng):

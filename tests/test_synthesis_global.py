@@ -1,7 +1,6 @@
 """The ``global`` method, the method comparison (Table 1) and ``dob synth --method all``."""
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -10,16 +9,7 @@ import pytest
 from dob_env import synthesis
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
-from dob_env.synthesis import (
-    SynthesisProblem,
-    SynthesisResult,
-    evaluate_gain,
-    initial_gain,
-    load_problem,
-    make_result,
-    synthesize,
-)
-from dob_env.synthesis_compare import (
+from dob_env.synthesis.compare import (
     ALL_METHODS,
     MethodSkippedWarning,
     compare_methods,
@@ -30,13 +20,16 @@ from dob_env.synthesis_compare import (
     table1_rows,
     tradeoff_curve,
 )
-from dob_env.synthesis_global import solve_global
+from dob_env.synthesis.global_search import solve_global
+from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, initial_gain, load_problem
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult, make_result
+from dob_env.units import TWO_PI
 from train.cli import main
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
 
-TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
 BOUNDED = SynthesisProblem(max_pole_magnitude=R_IMPL)
 TINY = {"runs": 1, "max_evaluations": 120, "polish": 1, "nonsmooth": False}

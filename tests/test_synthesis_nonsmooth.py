@@ -7,21 +7,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dob_env.disturbance import ExoSystem, ResonantMode
+from dob_env.analysis.freqresp import system_response
+from dob_env.analysis.hinf import peak_gain
 from dob_env.errors import ConfigError
-from dob_env.freqresp import system_response
-from dob_env.hinf import peak_gain
-from dob_env.plant import PendulumParams
-from dob_env.synthesis import (
-    SynthesisProblem,
-    SynthesisResult,
-    SynthesisWarning,
-    evaluate_gain,
-    initial_gain,
-    loop_model,
-    synthesize,
-)
-from dob_env.synthesis_nonsmooth import (
+from dob_env.model.disturbance import ExoSystem, ResonantMode
+from dob_env.model.plant import PendulumParams
+from dob_env.synthesis.nonsmooth import (
     NonsmoothModel,
     gradient_sampling,
     min_norm_element,
@@ -29,11 +20,14 @@ from dob_env.synthesis_nonsmooth import (
     refine_nonsmooth,
     solve_nonsmooth,
 )
+from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, initial_gain, loop_model
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
+from dob_env.units import TWO_PI
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
 
-TWO_PI = 2 * math.pi
 R_IMPL = TWO_PI * 40.0
 BOUNDED = SynthesisProblem(max_pole_magnitude=R_IMPL)
 MODEL = NonsmoothModel(BOUNDED)
@@ -266,7 +260,7 @@ def test_model_uses_the_loop_of_the_problem():
 
 @pytest.mark.slow
 def test_default_multistart_finds_a_design_where_the_l0_start_stalls():
-    from dob_env.synthesis import load_problem
+    from dob_env.synthesis.problem import load_problem
 
     problem = load_problem(str(ROOT / "configs/synthesis/other_3hz.yaml"))
     with pytest.warns(SynthesisWarning):

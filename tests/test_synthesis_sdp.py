@@ -8,20 +8,15 @@ import control as ct
 import numpy as np
 import pytest
 
-from dob_env.controller import OuterController
+from dob_env.analysis.freqresp import system_response
+from dob_env.analysis.hinf import hinf_norm
 from dob_env.designs import load_design
 from dob_env.errors import AssumptionError, ConfigError
-from dob_env.freqresp import system_response
-from dob_env.hinf import hinf_norm
-from dob_env.synthesis import (
-    SynthesisResult,
-    SynthesisWarning,
-    evaluate_gain,
-    load_problem,
-    loop_model,
-    synthesize,
-)
-from dob_env.synthesis_sdp import (
+from dob_env.model.controller import OuterController
+from dob_env.synthesis.problem import evaluate_gain, load_problem, loop_model
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
+from dob_env.synthesis.sdp import (
     SDPOptions,
     analysis_certificate,
     check_stable_proper,
@@ -36,7 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 
 pytest.importorskip("cvxpy")
 
-TWO_PI = 2 * math.pi
 IMPL = load_problem(str(ROOT / "configs/synthesis/paper_implementable.yaml"))
 LOOP = loop_model(IMPL)
 AUG = LOOP.aug

@@ -15,26 +15,24 @@ from pathlib import Path
 
 import numpy as np
 
-from dob_env.analysis import DesignMetrics
+from dob_env.analysis.loop import DesignMetrics
 from dob_env.designs import save_design
 from dob_env.errors import ConfigError
-from dob_env.synthesis import (
-    SynthesisResult,
-    SynthesisWarning,
-    available_methods,
-    evaluate_gain,
-    load_problem,
-    loop_model,
-    synthesize,
-)
-from dob_env.synthesis_compare import (
-    check_necessary_conditions,
+from dob_env.synthesis.compare import (
     compare_methods,
     format_table1,
     paper_columns,
     runnable_methods,
     table1_rows,
 )
+from dob_env.synthesis.problem import (
+    check_necessary_conditions,
+    evaluate_gain,
+    load_problem,
+    loop_model,
+)
+from dob_env.synthesis.registry import available_methods, synthesize
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from train.figures import check_plot_path
 
 __all__ = [
@@ -152,7 +150,7 @@ def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from dob_env.freqresp import system_response
+    from dob_env.analysis.freqresp import system_response
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -3,7 +3,7 @@
 :class:`GainTask` holds everything the single env (:class:`ObserverGainTuningEnv`) and the
 batched one (:class:`dob_env.envs.gain_vector.ObserverGainTuningVectorEnv`) share: the
 scenario source, the observation, the action → L map (:mod:`dob_env.envs.gain_param`), the
-batched evaluation on :class:`dob_env.simulation.ClosedLoop` and the reward. Both envs run
+batched evaluation on :class:`dob_env.sim.simulation.ClosedLoop` and the reward. Both envs run
 their episodes through :meth:`GainTask.evaluate`, so a vector env equals N single envs.
 """
 
@@ -20,18 +20,21 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from dob_env.analysis import DesignMetrics, LoopModel, PerformanceWeight
-from dob_env.config import from_dict, parse_override, to_dict
-from dob_env.controller import OuterController
-from dob_env.disturbance import ExoSystem
+from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
+from dob_env.config import parse_override
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
+from dob_env.envs.gain_rendering import GainRenderer, episode_title
 from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, check_positive
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
-from dob_env.randomization import ScenarioDistribution, load_scenario_or_distribution
-from dob_env.scenarios import Scenario
-from dob_env.simulation import ClosedLoop
-from dob_env.synthesis import SynthesisProblem, load_problem
+from dob_env.model.controller import OuterController
+from dob_env.model.disturbance import ExoSystem
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
+from dob_env.sim.kernel import SIGNAL_INDEX
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+from dob_env.sim.scenarios import Scenario
+from dob_env.sim.simulation import ClosedLoop
+from dob_env.synthesis.problem import SynthesisProblem, load_problem
+from dob_env.units import TWO_PI
 
 __all__ = [
     "DESIGNER_FEATURES",
@@ -40,11 +43,8 @@ __all__ = [
     "Episode",
     "GainTask",
     "ObserverGainTuningEnv",
-    "load_source",
-    "render_episode",
 ]
 
-TWO_PI = 2.0 * math.pi
 
 #: Observation entries every designer knows: (name, scenario key, unit, low, high). The
 #: bounds are finite (Gymnasium's checker asks for it) and generous; a scenario outside them
@@ -84,65 +84,28 @@ METRIC_KEYS = tuple(f.name for f in dataclasses.fields(DesignMetrics))
 
 
 # --------------------------------------------------------------------------- sources
-def load_source(source) -> Scenario | ScenarioDistribution:
-    """A fixed scenario or a scenario distribution, from an object, a name or a path.
-
-    Parameters
-    ----------
-    source : Scenario, ScenarioDistribution, str or Path
-        A name in ``configs/scenarios/`` (``"case1"``, ``"case2"``: scenarios; ``"train"``,
-        ``"test"``: distributions) or a YAML path; a file with a ``base`` key is read as a
-        distribution (:func:`dob_env.randomization.load_distribution`), any other as a
-        scenario (:func:`dob_env.scenarios.load_scenario`).
-
-    Raises
-    ------
-    ConfigError
-        Naming ``scenario`` (unreadable, wrong type) or the offending key of the file.
-    """
-    if isinstance(source, Scenario | ScenarioDistribution):
-        return source
-    if not isinstance(source, str | Path):
-        raise ConfigError(
-            "scenario",
-            f"expected a Scenario, a ScenarioDistribution, a name or a path, got {source!r}",
-        )
-    return load_scenario_or_distribution(source)
-
-
-def _set_dotted(data: dict, key: str, value) -> None:
-    node = data
-    *head, last = key.split(".")
-    for part in head:
-        child = node.get(part)
-        if not isinstance(child, dict):
-            raise ConfigError(f"set.{key}", f"{part!r} is not a section of the scenario")
-        node = child
-    if last not in node:
-        raise ConfigError(f"set.{key}", f"unknown key; allowed keys are {sorted(node)}")
-    node[last] = value
-
-
 def _apply_set(scenario: Scenario, changes) -> Scenario:
-    """``scenario`` with dotted-key changes (a mapping, or ``"a.b=v"`` strings), validated."""
+    """``scenario`` with dotted-key changes (a mapping, or ``"a.b=v"`` strings), validated.
+
+    The keys are set by :meth:`Scenario.with_overrides` (:func:`dob_env.config.set_dotted`);
+    every error names its key under ``set.``.
+    """
     if isinstance(changes, Mapping):
-        items = [(str(k), v) for k, v in changes.items()]
+        overrides = {str(k): v for k, v in changes.items()}
     elif isinstance(changes, Sequence) and not isinstance(changes, str):
-        items = []
+        overrides = {}
         for text in changes:
             parts, value = parse_override(text)
-            items.append((".".join(parts), value))
+            overrides[".".join(parts)] = value
     else:
         raise ConfigError(
             "set", f"expected a mapping of dotted keys or 'key=value' strings, got {changes!r}"
         )
-    data = to_dict(scenario)
-    for key, value in items:
-        _set_dotted(data, key, value)
     try:
-        return from_dict(Scenario, data)
+        return scenario.with_overrides(overrides)
     except DobEnvError as exc:
-        raise type(exc)(f"set.{exc.field}", exc.message) from exc
+        field = "" if exc.field == "options" else f".{exc.field}"
+        raise type(exc)(f"set{field}", exc.message) from exc
 
 
 # --------------------------------------------------------------------------- design context
@@ -199,7 +162,7 @@ class GainTask:
         penalty_decay: float = 0.0,
         divergence_penalty: float = 10.0,
     ) -> None:
-        self.source = load_source(scenario)
+        self.source = load_scenario_or_distribution(scenario)
         if isinstance(problem, SynthesisProblem):
             self.problem = problem
         elif isinstance(problem, str | Path):
@@ -265,7 +228,7 @@ class GainTask:
             The only source of randomness (the env's ``np_random``).
         options : mapping, optional
             ``{"scenario": source, "set": {dotted key: value}}``: this episode's source (see
-            :func:`load_source`) and changes to the drawn scenario. Other keys are rejected.
+            :func:`dob_env.sim.randomization.load_scenario_or_distribution`) and changes to the drawn scenario. Other keys are rejected.
         """
         options = {} if options is None else options
         if not isinstance(options, Mapping):
@@ -278,7 +241,7 @@ class GainTask:
         source = self.source
         if options.get("scenario") is not None:
             try:
-                source = load_source(options["scenario"])
+                source = load_scenario_or_distribution(options["scenario"])
             except DobEnvError as exc:
                 raise type(exc)(f"options.{exc.field}", exc.message) from exc
         s = source.sample(rng) if isinstance(source, ScenarioDistribution) else source
@@ -499,128 +462,8 @@ def _violation(excess: float) -> float:
     return min(max(excess, 0.0), MAX_VIOLATION)
 
 
-def _signal_index(name: str) -> int:
-    from dob_env.kernel import SIGNALS
-
-    return SIGNALS.index(name)
-
-
-_SIG_YREF = _signal_index("y_ref")
-_SIG_E = _signal_index("e_true")
-
-
-# --------------------------------------------------------------------------- rendering
-def _pyplot():
-    try:
-        import matplotlib
-
-        return matplotlib
-    except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
-        raise gym.error.DependencyNotInstalled(
-            'rendering needs matplotlib: pip install "matplotlib>=3.8"'
-        ) from exc
-
-
-def render_episode(
-    fig, record: np.ndarray | None, poles: np.ndarray | None, pole_map: PoleMap, title: str
-) -> None:
-    """Draw an episode on a matplotlib figure: e(t) and y_ref(t), and the observer pole map.
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        Cleared and redrawn.
-    record : ndarray, shape (3, T), or None
-        ``(t, y_ref, e)`` of the episode (None before the first step).
-    poles : ndarray of complex or None
-        The chosen observer poles.
-    pole_map : PoleMap
-        Gives the region drawn (Re λ = -σ, |λ| = R).
-    title : str
-    """
-    fig.clf()
-    ax_e, ax_p = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 2]})
-    if record is not None:
-        t, yref, e = record
-        ax_e.plot(t, yref, color="0.7", lw=1.0, label="y_ref")
-        ax_e.plot(t, e, color="C3", lw=1.0, label="e = y_ref - θ")
-        ax_e.legend(loc="upper right", fontsize=8)
-    else:
-        ax_e.text(0.5, 0.5, "no episode yet", ha="center", va="center", transform=ax_e.transAxes)
-    ax_e.set_xlabel("t [s]")
-    ax_e.set_ylabel("[rad]")
-    ax_e.set_title(title, fontsize=9)
-    sig, R = pole_map.sigma, pole_map.radius
-    phi = np.linspace(0.5 * math.pi, 1.5 * math.pi, 200)
-    ax_p.plot(R * np.cos(phi), R * np.sin(phi), color="0.6", lw=0.8)
-    ax_p.axvline(-sig, color="0.6", lw=0.8, ls="--")
-    if poles is not None:
-        ax_p.plot(poles.real, poles.imag, "x", color="C0", ms=8, mew=2)
-    ax_p.set_xlim(-1.1 * R, 0.1 * R)
-    ax_p.set_ylim(-1.1 * R, 1.1 * R)
-    ax_p.set_xlabel("Re λ [1/s]")
-    ax_p.set_ylabel("Im λ [rad/s]")
-    ax_p.set_title("observer poles", fontsize=9)
-    fig.tight_layout()
-
-
-def _agg_figure():
-    _pyplot()
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 3.2), dpi=80)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _rgb(fig) -> np.ndarray:
-    fig.canvas.draw()
-    return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-
-
-class _Renderer:
-    """Lazily created matplotlib figure (Agg for ``rgb_array``, pyplot for ``human``)."""
-
-    def __init__(self, mode: str, fps: float) -> None:
-        self.mode, self.fps, self.fig = mode, fps, None
-
-    def draw(self, record, poles, pole_map: PoleMap, title: str):
-        if self.mode == "rgb_array":
-            if self.fig is None:
-                self.fig = _agg_figure()
-            render_episode(self.fig, record, poles, pole_map, title)
-            return _rgb(self.fig)
-        mpl = _pyplot()
-        import matplotlib.pyplot as plt
-
-        if self.fig is None:
-            self.fig = plt.figure(figsize=(8, 3.2))
-        render_episode(self.fig, record, poles, pole_map, title)
-        if mpl.get_backend().lower() not in ("agg", "pdf", "ps", "svg", "cairo", "template"):
-            plt.pause(1.0 / self.fps)
-        else:
-            self.fig.canvas.draw()
-        return None
-
-    def close(self) -> None:
-        if self.fig is not None and self.mode == "human":
-            import matplotlib.pyplot as plt
-
-            plt.close(self.fig)
-        self.fig = None
-
-
-def _title(ep: Episode | None, info: dict | None) -> str:
-    if ep is None:
-        return ""
-    s = ep.scenario
-    head = f"K_N={s.plant.K_N:.2f}, f_d={s.disturbance.freq_hz:.2f} Hz"
-    if info is None:
-        return head
-    if info["diverged"]:
-        return f"{head}: diverged at {info['diverged_at']:.3f} s"
-    return f"{head}: RMS e = {info['rms_e']:.4f} rad"
+_SIG_YREF = SIGNAL_INDEX["y_ref"]
+_SIG_E = SIGNAL_INDEX["e_true"]
 
 
 # --------------------------------------------------------------------------- the env
@@ -634,14 +477,14 @@ class ObserverGainTuningEnv(gym.Env):
     runs one whole episode (default 4 s at 1 kHz, backlash, disturbance torque and sensor
     as the scenario says) with the observer gain L the agent chooses. One decision per
     episode: ``reset`` draws a scenario and shows what a *designer* knows of it, ``step``
-    takes the design, simulates it with :mod:`dob_env.simulation` and returns
+    takes the design, simulates it with :mod:`dob_env.sim.simulation` and returns
     :math:`-\\mathrm{RMS}(e)` of the true tracking error :math:`e = y_{ref} - \\theta`.
 
     ## Action Space
 
     ``Box(-1, 1, (5,), float32)``: observer **pole locations**
     (:class:`dob_env.envs.gain_param.PoleMap`), mapped to L exactly through the observer
-    polynomial (:class:`dob_env.freqresp.ObserverPolynomialMap`). With
+    polynomial (:class:`dob_env.analysis.freqresp.ObserverPolynomialMap`). With
     :math:`t = (a + 1)/2` and :math:`X = \\ln(R/\\sigma)`:
 
     | Num | Action | Meaning |
@@ -738,10 +581,10 @@ class ObserverGainTuningEnv(gym.Env):
     (inf if not), ``L`` (``tf2ss`` realization), ``poles``, ``action_clipped``,
     ``reward_tracking``, ``penalty``, ``K_N`` and ``dist_freq_hz`` (for evaluation by
     context) and, with ``metrics=True`` (default), every Table 1 quantity of L by exact
-    norms (:meth:`dob_env.analysis.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
+    norms (:meth:`dob_env.analysis.loop.LoopModel.metrics`): ``wu_t``, ``wp_s``, ``max_re_eig``,
     ``max_abs_eig``, ``band_objective``, ``band_peak_hz``, ``cutoff_hz``, ``q_dc``,
-    ``stable``, ``feasible``. Those norms cost about 5-7 ms per episode, several times the
-    simulation itself (about 0.8 ms per episode batched; ``benchmarks/bench_env_gain.py``);
+    ``stable``, ``feasible``. Those norms cost several times the simulation itself
+    (``benchmarks/bench_env_gain.py`` measures both on your machine);
     ``metrics=False`` keeps only ``max_re_eig``, ``max_abs_eig`` and ``stable`` (from the
     chosen poles, free) and forbids the (24b)/(24c) penalties.
 
@@ -754,8 +597,8 @@ class ObserverGainTuningEnv(gym.Env):
     ```
 
     * ``scenario``: ``"train"`` (default), ``"test"``, ``"case1"``, ``"case2"``, a YAML path,
-      a :class:`~dob_env.scenarios.Scenario` or a
-      :class:`~dob_env.randomization.ScenarioDistribution`.
+      a :class:`~dob_env.sim.scenarios.Scenario` or a
+      :class:`~dob_env.sim.randomization.ScenarioDistribution`.
     * ``problem``: synthesis config giving :math:`W_p`, the band, :math:`\\gamma`,
       :math:`\\sigma_S` and the pole bound (default ``"paper_implementable"``).
     * ``sigma``, ``radius``: pole region (default :math:`\\sigma_S` and the problem's
@@ -786,7 +629,7 @@ class ObserverGainTuningEnv(gym.Env):
         self.action_space = self.task.action_space
         self._episode: Episode | None = None
         self._last: tuple[dict, np.ndarray | None] | None = None
-        self._renderer: _Renderer | None = None
+        self._renderer: GainRenderer | None = None
 
     @property
     def episode(self) -> Episode | None:
@@ -825,10 +668,15 @@ class ObserverGainTuningEnv(gym.Env):
             gym.logger.warn("render() called without a render_mode; pass render_mode= to make()")
             return None
         if self._renderer is None:
-            self._renderer = _Renderer(self.render_mode, self.metadata["render_fps"])
+            self._renderer = GainRenderer(self.render_mode, self.metadata["render_fps"])
         info, record = self._last if self._last is not None else (None, None)
         poles = None if info is None else info["poles"]
-        return self._renderer.draw(record, poles, self.task.pole_map, _title(self._episode, info))
+        return self._renderer.draw(
+            record,
+            poles,
+            self.task.pole_map,
+            episode_title(None if self._episode is None else self._episode.scenario, info),
+        )
 
     def close(self) -> None:
         """Close the render window, if any (safe to call twice)."""

@@ -2,14 +2,14 @@
 
 :class:`ClosedLoop` holds ``N`` sampled-data loops as arrays (per-env plant, backlash,
 signals, sensor and exactly discretized controller and observer) and advances them with
-the numba kernel of :mod:`dob_env.kernel`. :func:`simulate` and :func:`simulate_batch` run
+the numba kernel of :mod:`dob_env.sim.kernel`. :func:`simulate` and :func:`simulate_batch` run
 whole scenarios on it; ``dob simulate`` and the Gymnasium environments use the same
 kernel, so a zero-residual env episode equals :func:`simulate` sample for sample.
 :func:`simulate_reference` is an independent ``solve_ivp`` reference for validation.
 
 Examples
 --------
->>> from dob_env.scenarios import load_scenario
+>>> from dob_env.sim.scenarios import load_scenario
 >>> from dob_env.designs import load_design
 >>> res = simulate(load_scenario("case2"), load_design("paper"))
 >>> round(res.rms_e, 3) < 0.1
@@ -32,15 +32,16 @@ try:  # optional: keeps tiny matrix exponentials single-threaded (see _blas_one_
 except ImportError:  # pragma: no cover - depends on the environment
     ThreadpoolController = None
 
-from dob_env import kernel as _k
-from dob_env.backlash import backlash_step
-from dob_env.controller import OuterController, feedback_linearization
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, format_bytes
-from dob_env.feedforward import ReferenceFeedforward
-from dob_env.kernel import PARAMS, SIGNALS, STATE
-from dob_env.observer import AugmentedSystem
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import Scenario, quantize, reference_signal
+from dob_env.model.backlash import backlash_step
+from dob_env.model.controller import OuterController, control_law, feedback_linearization
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.model.observer import AugmentedSystem
+from dob_env.model.plant import PendulumParams
+from dob_env.model.signals import quantize, reference_signal
+from dob_env.sim import kernel as _k
+from dob_env.sim.kernel import PARAM_INDEX, PARAMS, SIGNAL_INDEX, SIGNALS, STATE
+from dob_env.sim.scenarios import Scenario
 
 __all__ = [
     "MAX_RECORD_BYTES",
@@ -63,8 +64,6 @@ __all__ = [
 #: Largest trajectory array :func:`simulate_batch` records (bytes); use ``record=False`` above.
 MAX_RECORD_BYTES = 2_000_000_000
 
-_SIG = {name: i for i, name in enumerate(SIGNALS)}
-
 
 # --------------------------------------------------------------------------- discretization
 _BLAS_CONTROLLER = None
@@ -73,10 +72,11 @@ _BLAS_CONTROLLER = None
 def _blas_one_thread():
     """Limit BLAS/LAPACK to one thread for the duration of a small ``expm``.
 
-    ``scipy.linalg.expm`` of a 7x7 matrix took 5-8 ms instead of 10 us on a shared 2-core
-    machine: its LAPACK solve wakes an OpenBLAS worker thread that must wait for a CPU.
-    With ``threadpoolctl`` installed the limit is scoped to the call; without it this is a
-    no-op (same results, only slower under CPU contention).
+    On a busy machine ``scipy.linalg.expm`` of a 7x7 matrix can take orders of magnitude
+    longer than its arithmetic: its LAPACK solve wakes an OpenBLAS worker thread that must
+    wait for a CPU (``benchmarks/bench_envs.py`` times the resets that discretize). With
+    ``threadpoolctl`` installed the limit is scoped to the call; without it this is a no-op
+    (same results, only slower under CPU contention).
     """
     global _BLAS_CONTROLLER
     if ThreadpoolController is None:
@@ -159,7 +159,7 @@ def _augmented(key: tuple) -> AugmentedSystem:
 
 
 def _readouts(aug: AugmentedSystem) -> np.ndarray:
-    """Observer readouts ``[C̃w; C_rate; C̃; C̃w_modes]`` (:data:`~dob_env.kernel.N_READOUTS` rows).
+    """Observer readouts ``[C̃w; C_rate; C̃; C̃w_modes]`` (:data:`~dob_env.sim.kernel.N_READOUTS` rows).
 
     The rate readout is :math:`[C_p A_p,\\ 0]`: with relative degree 2
     (:math:`C_p B_p = 0`), :math:`\\dot y = C_p A_p x_p`, so it gives
@@ -192,31 +192,43 @@ def _observer_block(key: tuple, L: tuple, dt: float) -> tuple[np.ndarray, np.nda
     return _readonly(Od, _readouts(aug))
 
 
-#: The :data:`PARAMS` read from a scenario by :func:`_params_rows` (the rest are derived).
-_SCENARIO_PARAMS = PARAMS[: PARAMS.index("dt") + 1]
+def _scenario_params(s: Scenario) -> dict[str, float]:
+    """The :data:`PARAMS` a scenario gives directly, by name (the rest are derived)."""
+    p, bl_cfg, ref, dist, sen = s.plant, s.backlash, s.reference, s.disturbance, s.sensor
+    bl = bl_cfg.operator(p.K_N)
+    return {
+        **{name: getattr(p, name) for name in _k.PlantView._fields},  # m, l, ..., J, mgl
+        "backlash": 1.0 if bl_cfg.enabled else 0.0,
+        "delta1": bl.delta1,
+        "delta2": bl.delta2,
+        "slope_up": bl.slope_up,
+        "slope_down": bl.slope_down,
+        "ref_amplitude": ref.amplitude,
+        "ref_omega": ref.omega,
+        "ref_phase": ref.phase,
+        "dist_amplitude": dist.amplitude,
+        "dist_omega": dist.omega,
+        "dist_decay": dist.damping,
+        "dist_phase": dist.phase,
+        "noise_std": sen.noise_std,
+        "quantization": sen.quantization,
+        "delay_steps": float(sen.delay_steps),
+        "theta_limit": s.theta_limit,
+        "dt": s.dt,
+    }
 
 
 def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
-    """The kernel's per-env constants (:data:`PARAMS`) of ``scenarios``, shape (n, P)."""
-    rows = []
-    for s in scenarios:
-        p, bl_cfg, ref, dist, sen = s.plant, s.backlash, s.reference, s.disturbance, s.sensor
-        bl = bl_cfg.operator(p.K_N)
-        rows.append(
-            (
-                *(p.m, p.l, p.b, p.k, p.g, p.K_N, p.K_N_nominal, p.r_K, p.J, p.mgl),
-                1.0 if bl_cfg.enabled else 0.0,
-                *(bl.delta1, bl.delta2, bl.slope_up, bl.slope_down),
-                *(ref.amplitude, ref.omega, ref.phase),
-                *(dist.amplitude, dist.omega, dist.damping, dist.phase),
-                *(sen.noise_std, sen.quantization, float(sen.delay_steps)),
-                s.theta_limit,
-                s.dt,
-            )
-        )
-    out = np.zeros((len(rows), len(PARAMS)))
-    out[:, : len(_SCENARIO_PARAMS)] = rows
-    # rotation factors of the carried phasors (dob_env.kernel): e^{i w_r dt} for the
+    """The kernel's per-env constants (:data:`PARAMS`) of ``scenarios``, shape (n, P).
+
+    Every column is filled by its name (:data:`~dob_env.sim.kernel.PARAM_INDEX`); the
+    feedforward columns stay 0 (:meth:`ClosedLoop.set_envs` writes them).
+    """
+    out = np.zeros((len(scenarios), len(PARAMS)))
+    for j, s in enumerate(scenarios):
+        for name, value in _scenario_params(s).items():
+            out[j, PARAM_INDEX[name]] = value
+    # rotation factors of the carried phasors (dob_env.sim.kernel): e^{i w_r dt} for the
     # reference, e^{(-sigma + i w) dt/2} for T_dist
     dt = out[:, _k.P_DT]
     ref_rot = np.exp(1j * out[:, _k.P_RW] * dt)
@@ -224,17 +236,10 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
     out[:, _k.P_RQR], out[:, _k.P_RQI] = ref_rot.real, ref_rot.imag
     out[:, _k.P_DQR], out[:, _k.P_DQI] = dist_rot.real, dist_rot.imag
     # (32) is -mgl sin(y)/K̄N: its gain, from the control law itself (kernel docstring)
-    plant = _k.PlantView(*out[:, : len(_k.PlantView._fields)].T)
+    plant = _k.PlantView(*(out[:, PARAM_INDEX[name]] for name in _k.PlantView._fields))
     out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
     out[:, _k.P_RLIM] = np.inf
     return out
-
-
-#: The :data:`PARAMS` of the reference feedforward, in the order of
-#: :meth:`ReferenceFeedforward.kernel_coefficients`.
-_FF_PARAMS = [PARAMS.index(n) for n in ("ff_sin", "ff_cos", "ff_delta1", "ff_delta2")] + [
-    PARAMS.index(n) for n in ("ff_rot_re", "ff_rot_im")
-]
 
 
 def _feedforward_list(feedforward, n_envs: int) -> list[ReferenceFeedforward | None]:
@@ -296,15 +301,15 @@ class LoopState:
     """Mutable state of ``N`` loops; :meth:`ClosedLoop.step` updates it in place.
 
     The kernel keeps the state env-major (one column per loop, rows padded to ``M >= N``
-    columns, see :mod:`dob_env.kernel`); :attr:`x` and :attr:`sig` are ``(N, ...)`` views
+    columns, see :mod:`dob_env.sim.kernel`); :attr:`x` and :attr:`sig` are ``(N, ...)`` views
     of that storage (writes through them reach the kernel).
 
     Attributes
     ----------
     xs : ndarray, shape (S, M)
-        :data:`~dob_env.kernel.STATE` rows, controller state, observer state, delay buffer.
+        :data:`~dob_env.sim.kernel.STATE` rows, controller state, observer state, delay buffer.
     sgs : ndarray, shape (len(SIGNALS), M)
-        Signals of the latest sampling instant (see :data:`~dob_env.kernel.SIGNALS`).
+        Signals of the latest sampling instant (see :data:`~dob_env.sim.kernel.SIGNALS`).
     n_ctrl, n_obs : int
         Controller and observer orders (padded to the batch maximum).
     dt : ndarray, shape (N,)
@@ -392,9 +397,9 @@ class LoopState:
 
     def signal(self, name: str) -> np.ndarray:
         """Column ``name`` of :attr:`sig` (a view), e.g. ``"w_hat"`` or ``"e"``."""
-        if name not in _SIG:
+        if name not in SIGNAL_INDEX:
             raise ConfigError("signal", f"unknown signal {name!r}; known: {list(SIGNALS)}")
-        return self.sig[:, _SIG[name]]
+        return self.sig[:, SIGNAL_INDEX[name]]
 
     def copy(self) -> LoopState:
         """Deep copy."""
@@ -483,7 +488,7 @@ class ClosedLoop:
         scenarios need, so that :meth:`set_env` / :meth:`set_envs` can later install them.
     feedforward : ReferenceFeedforward or sequence of (ReferenceFeedforward or None), optional
         Reference feedforward of each loop (the 2-DOF design,
-        :class:`dob_env.feedforward.ReferenceFeedforward`), evaluated by the kernel at
+        :class:`dob_env.model.feedforward.ReferenceFeedforward`), evaluated by the kernel at
         every sample and added to the residual. Default: none.
     residual_limit : float or sequence of float, optional
         Bound on the total residual :math:`|r_{ff} + r|` [N m per unit v] of each loop
@@ -606,7 +611,8 @@ class ClosedLoop:
         block[_k.P_RLIM] = self._limits[envs]
         for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
             if ff is not None:
-                block[_FF_PARAMS, j] = ff.kernel_coefficients(s.reference, s.dt)
+                for name, value in ff.kernel_coefficients(s.reference, s.dt)._asdict().items():
+                    block[PARAM_INDEX[f"ff_{name}"], j] = value
         ctrl: dict[tuple, list[int]] = {}
         obs: dict[tuple, list[int]] = {}
         checked: list[np.ndarray | None] = [None] * envs.size
@@ -787,9 +793,9 @@ class ClosedLoop:
             Which loops to reset (default all).
         theta0, omega0 : float or ndarray, optional
             Initial angle and rate of the reset loops. Default: each scenario's
-            :meth:`~dob_env.scenarios.Scenario.initial_state` (0 for ``start: rest``; on
+            :meth:`~dob_env.sim.scenarios.Scenario.initial_state` (0 for ``start: rest``; on
             the reference for ``start: reference``, with the observer's plant states
-            consistent, :meth:`~dob_env.observer.AugmentedSystem.consistent_state`). The
+            consistent, :meth:`~dob_env.model.observer.AugmentedSystem.consistent_state`). The
             delay buffer is filled with ``theta0``; the controller and the observer's
             disturbance states start at 0.
 
@@ -1036,7 +1042,7 @@ class SimulationResult:
         arrays = {}
         if traj is not None:
             for attr, sig in cls._FIELDS:
-                col = traj[:, :, _SIG[sig]]
+                col = traj[:, :, SIGNAL_INDEX[sig]]
                 arrays[attr] = col if batched else col[0]
         return cls(
             t=t,
@@ -1400,7 +1406,7 @@ def simulate_reference(
             e = s.reference(t) - th
             u = Ck @ xk + Dk * e
             w = Cw @ xo if no else 0.0
-            v = feedback_linearization(th, p) + u - w
+            v = control_law(th, u, w, 0.0, p)
             return th, om, xk, xo, e, u, w, v
 
         def rhs(t, z):
@@ -1451,8 +1457,8 @@ def simulate_reference(
             e = s.reference(t) - y
             u = Ck @ xk + Dk * e
             w = Cw @ xo if no else 0.0
-            v_obs = u - w + rr[k]
-            v = feedback_linearization(y, p) + v_obs
+            v = control_law(y, u, w, rr[k], p)
+            v_obs = u - w + rr[k]  # the observer's known input (18)
             if bl is not None:
                 bl_state = bl(v, bl_state)
                 t_in = bl_state

@@ -4,7 +4,7 @@ The paper's loop (32)-(33) is one-degree-of-freedom: the lead compensator acts o
 tracking error only, so following :math:`y_{ref} = A\\sin(\\omega t + \\varphi)` needs an
 error. A control engineer who knows the reference (and any real controller does) adds the
 torque the nominal model needs to follow it. This module holds that law once; the kernel of
-:mod:`dob_env.kernel` evaluates the same formula at every controller sample (``tests``
+:mod:`dob_env.sim.kernel` evaluates the same formula at every controller sample (``tests``
 check the kernel against :meth:`ReferenceFeedforward.__call__`).
 """
 
@@ -12,17 +12,33 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from dob_env.errors import ConfigError, check_finite, check_positive
-from dob_env.plant import PendulumParams
-from dob_env.scenarios import ReferenceConfig
+from dob_env.model.plant import PendulumParams
+from dob_env.model.signals import ReferenceConfig
 
-__all__ = ["NOMINAL_DEAD_BAND", "ReferenceFeedforward"]
+__all__ = ["NOMINAL_DEAD_BAND", "PhasorCoefficients", "ReferenceFeedforward"]
 
 #: Nominal dead band :math:`(\Delta_1, \Delta_2)` of the backlash, §5.2.2 (width 0.3).
 NOMINAL_DEAD_BAND = (0.15, -0.15)
+
+
+class PhasorCoefficients(NamedTuple):
+    """The law in phasor form (:meth:`ReferenceFeedforward.kernel_coefficients`).
+
+    The kernel keeps them in its ``par`` columns ``ff_<field>`` (``ff_sin``, ``ff_cos``,
+    ..., :data:`dob_env.sim.kernel.PARAMS`).
+    """
+
+    sin: float  #: :math:`F_s`, the coefficient of :math:`\sin x`
+    cos: float  #: :math:`F_c`, the coefficient of :math:`\cos x`
+    delta1: float  #: shift while :math:`r_{lin}` rises
+    delta2: float  #: shift while it falls
+    rot_re: float  #: :math:`\cos \omega h`
+    rot_im: float  #: :math:`\sin \omega h`
 
 
 @dataclass(frozen=True)
@@ -76,7 +92,7 @@ class ReferenceFeedforward:
 
     Examples
     --------
-    >>> from dob_env.scenarios import load_scenario
+    >>> from dob_env.sim.scenarios import load_scenario
     >>> s = load_scenario("case2")
     >>> ff = ReferenceFeedforward.nominal(s.plant)
     >>> round(float(ff(s.reference, 0.2, dt=s.dt)), 4)  # N m per unit v, at t = 0.2 s
@@ -156,7 +172,7 @@ class ReferenceFeedforward:
         out = lin + shift
         return float(out) if np.ndim(out) == 0 else out
 
-    def kernel_coefficients(self, reference: ReferenceConfig, dt: float) -> tuple[float, ...]:
+    def kernel_coefficients(self, reference: ReferenceConfig, dt: float) -> PhasorCoefficients:
         """``(F_s, F_c, Δ1, Δ2, cos ωh, sin ωh)``: the law in the kernel's phasor form.
 
         With :math:`x = \\omega(t + h) + \\varphi`,
@@ -169,5 +185,7 @@ class ReferenceFeedforward:
         fs = A * (self.k - self.J * w * w) / self.K_N_nominal
         fc = A * self.b * w / self.K_N_nominal
         if w == 0.0:  # a constant reference: no direction, no backlash shift
-            return (fs, fc, 0.0, 0.0, 1.0, 0.0)
-        return (fs, fc, self.delta1, self.delta2, math.cos(w * h), math.sin(w * h))
+            return PhasorCoefficients(fs, fc, 0.0, 0.0, 1.0, 0.0)
+        return PhasorCoefficients(
+            fs, fc, self.delta1, self.delta2, math.cos(w * h), math.sin(w * h)
+        )
