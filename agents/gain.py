@@ -111,7 +111,7 @@ class GainObjective:
     Parameters
     ----------
     scenario : str, Path, Scenario or ScenarioDistribution
-        Source of the draws (see :func:`dob_env.envs.gain.load_source`).
+        Source of the draws (see :func:`dob_env.sim.randomization.load_scenario_or_distribution`).
     episodes : int
         Number of draws.
     seed : int

@@ -12,10 +12,13 @@ from dob_env.errors import ConfigError
 from train.agent_config import MAX_TIMESTEPS, load_agent_config
 from train.training import default_out, resume, train
 
+__all__ = ["HELP", "add_arguments", "positive_int", "run"]
+
 HELP = "train an SB3 agent from configs/agents/<name>.yaml into a run folder"
 
 
-def _positive_int(text: str) -> int:
+def positive_int(text: str) -> int:
+    """argparse type: an integer >= 0 (``1e6`` accepted)."""
     try:
         value = int(float(text)) if "e" in text.lower() else int(text)
     except ValueError:
@@ -36,14 +39,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="continue a killed run from its last checkpoint (bit-identical to an "
         "uninterrupted run; its config.yml is the config)",
     )
-    parser.add_argument("--seed", type=_positive_int, help="training seed (default: the config's)")
+    parser.add_argument("--seed", type=positive_int, help="training seed (default: the config's)")
     parser.add_argument(
-        "--total-timesteps", type=_positive_int, help="training budget (default: n_timesteps)"
+        "--total-timesteps", type=positive_int, help="training budget (default: n_timesteps)"
     )
     parser.add_argument("--out", type=Path, help="run folder (default runs/<name>/seed_<seed>)")
     parser.add_argument(
         "--checkpoint-every",
-        type=_positive_int,
+        type=positive_int,
         metavar="N",
         help="env steps between checkpoints (default: dob.checkpoint_every; 0: none)",
     )

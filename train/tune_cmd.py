@@ -9,7 +9,7 @@ from pathlib import Path
 
 from dob_env.errors import ConfigError
 from train.agent_config import MAX_TIMESTEPS, load_agent_config
-from train.train_cmd import _positive_int
+from train.train_cmd import positive_int
 from train.tune import GRACE, HEARTBEAT, tune
 
 HELP = "tune an agent's hyperparameters with Optuna (search space: the config's tune section)"
@@ -30,12 +30,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, help="configs/agents/<name>.yaml or a name")
     parser.add_argument(
         "--trials",
-        type=_positive_int,
+        type=positive_int,
         required=True,
         help="finished trials the study is to have, over all its workers",
     )
     parser.add_argument(
-        "--total-timesteps", type=_positive_int, help="each trial's budget (default n_timesteps)"
+        "--total-timesteps", type=positive_int, help="each trial's budget (default n_timesteps)"
     )
     parser.add_argument(
         "--storage",
@@ -50,13 +50,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--heartbeat",
-        type=_positive_int,
+        type=positive_int,
         default=HEARTBEAT,
         help=f"seconds between a running trial's heartbeats (default {HEARTBEAT})",
     )
     parser.add_argument(
         "--grace",
-        type=_positive_int,
+        type=positive_int,
         default=GRACE,
         help=f"seconds without heartbeat after which a trial is failed and retried "
         f"(default {GRACE})",

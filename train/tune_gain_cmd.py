@@ -100,10 +100,12 @@ def _check_out(out: Path) -> None:
 def run(args: argparse.Namespace) -> int:
     """Tune, write the agent file, report the score and the cost."""
     from agents.gain import FixedGainAgent, tune_cmaes
-    from dob_env.envs.gain import load_source
+    from dob_env.sim.randomization import load_scenario_or_distribution
 
     _check_out(args.out)
-    load_source(args.scenario)  # a bad source fails now, naming it, not after the set-up
+    load_scenario_or_distribution(
+        args.scenario
+    )  # a bad source fails now, naming it, not after the set-up
     bar = None
     progress = None
     if not args.no_progress:
