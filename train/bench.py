@@ -275,10 +275,13 @@ def headline_markdown(res: BenchResult) -> str:
     for sc, c in h["residual_vs_two_dof"].items():
         lo, hi = c["paired_ci95"]
         lines.append("")
+        p = c["improvement_percent"]
+        word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
         lines.append(
-            f"**residual vs two-dof on {sc}:** settled RMS e {c['improvement_percent']:+.1f} % "
-            f"lower (paired 95 % CI [{lo:+.1f}, {hi:+.1f}] %); the two agents' CIs "
-            f"{'separate' if c['cis_separate'] else 'overlap'}."
+            f"**residual vs two-dof on {sc}:** residual's settled RMS e is {word} "
+            f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
+            f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero); the two "
+            f"agents' own CIs {'separate' if c['cis_separate'] else 'overlap'}."
         )
     return "\n".join(lines)
 
