@@ -214,9 +214,9 @@ def main() -> None:
     res = _interleaved(runs)
     pend = res["pendulum"][0]
     _row("Pendulum-v1 unwrapped (peer)", *res["pendulum"])
-    _row("Residual-v0 unwrapped (train, reset / 400)", *res["train"], pend, "of Pendulum-v1")
-    _row("Residual-v0 unwrapped (case2, no noise)", *res["case2"], pend, "of Pendulum-v1")
-    _row("Residual-v0 via gym.make (TimeLimit etc.)", *res["made"], pend, "of Pendulum-v1")
+    _row("Residual-v1 unwrapped (train, reset / 400)", *res["train"], pend, "of Pendulum-v1")
+    _row("Residual-v1 unwrapped (case2, no noise)", *res["case2"], pend, "of Pendulum-v1")
+    _row("Residual-v1 via gym.make (TimeLimit etc.)", *res["made"], pend, "of Pendulum-v1")
     _row("Pendulum-v1 via gym.make (peer)", *res["pendulum_made"], pend, "of Pendulum-v1")
     _row("  ClosedLoop.step alone (1 env, 10 samples)", *res["kernel1"], pend, "of Pendulum-v1")
     single = res["train"][0]
@@ -238,10 +238,10 @@ def main() -> None:
     cart_rate = per_step["cart"][0]
     _row("CartPoleVectorEnv, 1024 envs (peer)", *per_step["cart"])
     for n in BATCHES:
-        _row(f"Residual-v0 vector, {n} envs", *per_step[f"vec{n}"], cart_rate, "of CartPole")
-    _row("Residual-v0 vector, 1024 envs, kernel 2 threads", *per_step["vec1024_t2"],
+        _row(f"Residual-v1 vector, {n} envs", *per_step[f"vec{n}"], cart_rate, "of CartPole")
+    _row("Residual-v1 vector, 1024 envs, kernel 2 threads", *per_step["vec1024_t2"],
          cart_rate, "of CartPole")  # fmt: skip
-    _row("Residual-v0 vector, 1024 envs, case2 (no noise)", *per_step["case2"],
+    _row("Residual-v1 vector, 1024 envs, case2 (no noise)", *per_step["case2"],
          cart_rate, "of CartPole")  # fmt: skip
     _row("  ClosedLoop.step alone (1024 envs, 1 thread)", *per_step["kernel"],
          cart_rate, "of CartPole")  # fmt: skip
