@@ -12,34 +12,12 @@ import argparse
 from pathlib import Path
 
 from agents.registry import load_agent_seeds
+from train.argtypes import int_at_least, seconds
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate
 
 __all__ = ["HELP", "add_arguments", "run"]
 
 HELP = "evaluate an agent (name or run folder) on a scenario: RMS e with 95 % CIs, chattering, robustness"
-
-
-def _int_at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
-        return value
-
-    return parse
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value >= 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected finite seconds >= 0, got {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,11 +28,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         required=True,
         help="case1, case2, train, test or a scenario/distribution file",
     )
-    parser.add_argument("--episodes", type=_int_at_least(1), default=50, help="episodes (50)")
-    parser.add_argument("--seed", type=_int_at_least(0), default=0, help="seed of episode 0 (0)")
+    parser.add_argument("--episodes", type=int_at_least(1), default=50, help="episodes (50)")
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="seed of episode 0 (0)")
     parser.add_argument(
         "--settle",
-        type=_seconds,
+        type=seconds(),
         default=DEFAULT_SETTLE,
         help="start [s] of the settled window (1.0)",
     )

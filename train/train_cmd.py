@@ -10,22 +10,12 @@ from pathlib import Path
 
 from dob_env.errors import ConfigError
 from train.agent_config import MAX_TIMESTEPS, load_agent_config
+from train.argtypes import positive_int
 from train.training import default_out, resume, train
 
-__all__ = ["HELP", "add_arguments", "positive_int", "run"]
+__all__ = ["HELP", "add_arguments", "run"]
 
 HELP = "train an SB3 agent from configs/agents/<name>.yaml into a run folder"
-
-
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 0 (``1e6`` accepted)."""
-    try:
-        value = int(float(text)) if "e" in text.lower() else int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

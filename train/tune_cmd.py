@@ -9,20 +9,10 @@ from pathlib import Path
 
 from dob_env.errors import ConfigError
 from train.agent_config import MAX_TIMESTEPS, load_agent_config
-from train.train_cmd import positive_int
+from train.argtypes import positive_int, seconds
 from train.tune import GRACE, HEARTBEAT, tune
 
 HELP = "tune an agent's hyperparameters with Optuna (search space: the config's tune section)"
-
-
-def _seconds(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not value > 0 or value == float("inf"):
-        raise argparse.ArgumentTypeError(f"expected seconds > 0, got {text!r}")
-    return value
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -44,7 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "the study",
     )
     parser.add_argument("--study-name", help="study name (default: the agent's name)")
-    parser.add_argument("--timeout", type=_seconds, help="seconds after which no trial starts")
+    parser.add_argument(
+        "--timeout", type=seconds(allow_zero=False), help="seconds after which no trial starts"
+    )
     parser.add_argument(
         "--out", type=Path, help="folder of the trial run folders (default runs/<name>/tune)"
     )

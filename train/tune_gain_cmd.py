@@ -19,25 +19,13 @@ import sys
 from pathlib import Path
 
 from dob_env.errors import ConfigError
+from train.argtypes import int_at_least
 
 __all__ = ["DEFAULT_OUT", "HELP", "add_arguments", "run"]
 
 HELP = "tune one observer pole set by CMA-ES on the gain env's reward (the cmaes agent)"
 #: Where the shipped ``cmaes`` agent lives, relative to the repository root.
 DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
-
-
-def _int_at_least(low: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {value}")
-        return value
-
-    return parse
 
 
 def _step(text: str) -> float:
@@ -58,17 +46,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="scenario or distribution of the tuning draws (name or path; default train)",
     )
     parser.add_argument(
-        "--episodes", type=_int_at_least(1), default=64, help="draws per candidate (default 64)"
+        "--episodes", type=int_at_least(1), default=64, help="draws per candidate (default 64)"
     )
     parser.add_argument(
-        "--generations", type=_int_at_least(1), default=40, help="CMA-ES generations (default 40)"
+        "--generations", type=int_at_least(1), default=40, help="CMA-ES generations (default 40)"
     )
     parser.add_argument(
-        "--popsize", type=_int_at_least(2), default=12, help="candidates per generation (12)"
+        "--popsize", type=int_at_least(2), default=12, help="candidates per generation (12)"
     )
     parser.add_argument(
         "--seed",
-        type=_int_at_least(0),
+        type=int_at_least(0),
         default=0,
         help="seed of CMA-ES and of the first draw (draw k uses seed + k; default 0)",
     )
