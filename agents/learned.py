@@ -93,6 +93,10 @@ class SB3Agent(Agent):
         self._seeds = tuple(seeds)
         self.task_kwargs = dict(task_kwargs or {})
         self._frame_dim = model.observation_space.shape[0] // self.frame_stack
+        #: Whether the policy is recurrent (``predict``'s state is then its LSTM state).
+        self.recurrent = hasattr(getattr(model, "policy", None), "lstm_actor")
+        if self.recurrent and self.frame_stack > 1:
+            raise ConfigError("frame_stack", "a recurrent policy keeps its own memory: use 1")
 
     @classmethod
     def from_config(
@@ -178,7 +182,19 @@ class SB3Agent(Agent):
             stacked = state
         else:
             stacked = obs
-        action, _ = self.model.predict(self.normalize(stacked), deterministic=deterministic)
+        obs_n = self.normalize(stacked)
+        if self.recurrent:  # sb3-contrib's LSTM policies: the state is the LSTM state
+            starts = np.ones(n, bool) if state is None else episode_start
+            if starts is None:
+                starts = np.zeros(n, bool)
+            action, state = self.model.predict(
+                obs_n,
+                state=state,
+                episode_start=np.asarray(starts, bool),
+                deterministic=deterministic,
+            )
+        else:
+            action, _ = self.model.predict(obs_n, deterministic=deterministic)
         action = np.asarray(action, np.float32).reshape(n, -1)
         return (action[0] if single else action), state
 

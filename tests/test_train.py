@@ -119,3 +119,32 @@ def test_dob_train_cli_trains_and_rejects_bad_input_in_one_line(tmp_path):
     bad = subprocess.run([*cmd, "--out", str(tmp_path / "s")], capture_output=True, text=True)
     assert bad.returncode == 2
     assert len(bad.stderr.strip().splitlines()) == 1 and "learning_rat" in bad.stderr
+
+
+def test_recurrent_ppo_trains_and_its_agent_carries_the_lstm_state(tmp_path):
+    pytest.importorskip("sb3_contrib")
+    import dataclasses
+
+    cfg = load_agent_config("residual_lstm").replace(n_timesteps=256, n_envs=2)
+    ev = dataclasses.replace(cfg.agent.eval, episodes=1, every=0)
+    cfg = dataclasses.replace(
+        cfg,
+        agent=dataclasses.replace(cfg.agent, eval=ev),
+        hyperparams={**cfg.hyperparams, "n_steps": 64, "batch_size": 64, "n_epochs": 1},
+    )
+    train(cfg, tmp_path / "r", progress=False)
+    agent = load_run(tmp_path / "r", trust=True)
+    assert agent.recurrent
+    obs = np.zeros((3, 11), np.float32)
+    start, go_on = np.ones(3, bool), np.zeros(3, bool)
+    a_fresh, state = agent.predict(obs, None, start)
+    assert a_fresh.shape == (3, 1) and state is not None
+    # the memory matters: the same observation after another history gives another action
+    _, after_ones = agent.predict(obs + 1.0, None, start)
+    a_after_ones, _ = agent.predict(obs, after_ones, go_on)
+    _, after_zeros = agent.predict(obs, None, start)
+    a_after_zeros, _ = agent.predict(obs, after_zeros, go_on)
+    assert not np.allclose(a_after_ones, a_after_zeros)
+    # and episode_start clears it: a new episode acts as a fresh start
+    a_restart, _ = agent.predict(obs, after_ones, start)
+    np.testing.assert_allclose(a_restart, a_fresh, rtol=1e-6)

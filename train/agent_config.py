@@ -65,7 +65,9 @@ __all__ = [
 ]
 
 #: Algorithms ``dob train`` knows (stable-baselines3 classes, imported when used).
-ALGOS = ("ppo", "a2c", "sac", "td3", "ddpg")
+ALGOS = ("ppo", "a2c", "sac", "td3", "ddpg", "recurrent_ppo")
+#: The policy class each algorithm takes (``recurrent_ppo`` is sb3-contrib's, an LSTM).
+POLICIES = {name: "MlpPolicy" for name in ALGOS} | {"recurrent_ppo": "MlpLstmPolicy"}
 #: Keys of the env section that are not algorithm arguments (RL Zoo's names).
 ENV_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "policy_kwargs")
 #: Largest training budget accepted (a typo guard: 1e9 steps are days on two cores).
@@ -76,6 +78,14 @@ def algo_class(name: str):
     """The stable-baselines3 class of ``name`` (one of :data:`ALGOS`)."""
     if name not in ALGOS:
         raise ConfigError("dob.algo", f"expected one of {list(ALGOS)}, got {name!r}")
+    if name == "recurrent_ppo":
+        try:
+            from sb3_contrib import RecurrentPPO
+        except ImportError as exc:  # an optional extra
+            raise ConfigError(
+                "dob.algo", "recurrent_ppo needs sb3-contrib: pip install 'dob-env[contrib]'"
+            ) from exc
+        return RecurrentPPO
     import stable_baselines3 as sb3
 
     return getattr(sb3, name.upper())
@@ -420,9 +430,10 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
     n_timesteps = _int(
         f"{env_id}.n_timesteps", section.pop("n_timesteps", 100_000), 1, MAX_TIMESTEPS
     )
-    policy = section.pop("policy", "MlpPolicy")
-    if policy not in ("MlpPolicy",):
-        raise ConfigError(f"{env_id}.policy", f"expected 'MlpPolicy', got {policy!r}")
+    want = POLICIES[agent.algo]
+    policy = section.pop("policy", want)
+    if policy != want:
+        raise ConfigError(f"{env_id}.policy", f"{agent.algo} takes {want!r}, got {policy!r}")
     normalize = section.pop("normalize", None)
     if normalize is True:
         normalize = {}
@@ -493,6 +504,10 @@ _POLICY_KEYS = {
     "share_features_extractor",
     "use_sde",
     "full_std",
+    "lstm_hidden_size",
+    "n_lstm_layers",
+    "enable_critic_lstm",
+    "shared_lstm",
 }
 _ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
 
