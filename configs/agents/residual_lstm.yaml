@@ -19,11 +19,11 @@ dob:
     scenario: train
     episodes: 32
     seed: 100000
-    every: 250000
+    every: 200000
     settle: 1.0
 dob_env/BacklashPendulumResidual-v1:
   n_envs: 16
-  n_timesteps: 2500000
+  n_timesteps: 1200000
   policy: MlpLstmPolicy
   normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1
