@@ -14,13 +14,17 @@ from typing import Any, TypeVar
 import yaml
 
 from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.files import MAX_CONFIG_BYTES, read_regular_file
 
 __all__ = [
+    "ALIAS_BUDGET",
+    "MAX_CONFIG_BYTES",
     "apply_overrides",
     "from_dict",
     "load_yaml",
     "parse_override",
     "read_yaml",
+    "safe_load_bounded",
     "set_dotted",
     "to_dict",
     "yaml_error_line",
@@ -52,14 +56,142 @@ def yaml_error_line(exc: yaml.YAMLError) -> str:
     return " ".join(text.split())
 
 
+#: Nodes that YAML aliases may add to a document when expanded (a few anchors reused in
+#: a config are fine; a "billion laughs" document expands to 10**9 nodes and is refused).
+ALIAS_BUDGET = 10_000
+_MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that refuses a key given twice in one mapping.
+
+    PyYAML keeps the last value of a duplicate key silently; YAML 1.2 requires the keys of
+    a mapping to be unique. Merge keys (``<<: *base``) may still be overridden.
+    """
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen: dict = {}
+            for key_node, _ in node.value:
+                if key_node.tag == _MERGE_TAG:
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node)
+                except TypeError:
+                    continue  # unhashable: PyYAML reports it
+                if first is not key_node:
+                    raise yaml.constructor.ConstructorError(
+                        None,
+                        None,
+                        f"found duplicate key {key!r} (first at line {first.start_mark.line + 1})",
+                        key_node.start_mark,
+                    )
+        return super().construct_mapping(node, deep=deep)
+
+
+def _children(node) -> list:
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    if isinstance(node, yaml.MappingNode):
+        return [n for pair in node.value for n in pair]
+    return []
+
+
+def _check_aliases(root, budget: int) -> None:
+    """Refuse a node graph whose aliases expand to more than ``budget`` extra nodes.
+
+    PyYAML composes an alias as a second reference to the anchored node, so the document
+    is small in memory; but every consumer that walks or copies it (validation, overrides,
+    ``to_dict``) expands it. The expanded size is counted on the graph (each node once,
+    iteratively: no recursion), and a cycle (a recursive alias) is refused too.
+    """
+    distinct: set[int] = set()
+    todo = [root]
+    while todo:
+        node = todo.pop()
+        if id(node) not in distinct:
+            distinct.add(id(node))
+            todo.extend(_children(node))
+    limit = len(distinct) + budget
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+    stack = [(root, False)]
+    while stack:
+        node, done = stack.pop()
+        key = id(node)
+        if done:
+            active.discard(key)
+            sizes[key] = 1 + sum(sizes[id(c)] for c in _children(node))
+            if sizes[key] > limit:
+                mark = node.start_mark
+                raise ConfigError(
+                    "yaml",
+                    f"the aliases of the node at line {mark.line + 1} expand it to "
+                    f"{sizes[key]:.3g} nodes, more than the {budget} an alias may add "
+                    "(a YAML alias bomb?); write the values out",
+                )
+            continue
+        if key in sizes:
+            continue
+        if key in active:
+            mark = node.start_mark
+            raise ConfigError(
+                "yaml", f"recursive alias at line {mark.line + 1} (a node that contains itself)"
+            )
+        active.add(key)
+        stack.append((node, True))
+        stack.extend((c, False) for c in _children(node) if id(c) not in sizes)
+
+
+def safe_load_bounded(text: str, *, alias_budget: int = ALIAS_BUDGET):
+    """``yaml.safe_load`` of ``text``, bounded: no duplicate key, no alias bomb, no deep nest.
+
+    Parameters
+    ----------
+    text : str
+        One YAML document.
+    alias_budget : int
+        Nodes the aliases may add when the document is expanded.
+
+    Returns
+    -------
+    object
+        What ``yaml.safe_load`` returns (``None`` for an empty document).
+
+    Raises
+    ------
+    yaml.YAMLError
+        For malformed YAML and for a duplicate key (with its line and column).
+    ConfigError
+        Naming ``yaml``, for aliases that expand beyond ``alias_budget`` nodes, a
+        recursive alias, nesting too deep to compose, or a scalar Python cannot hold.
+    """
+    loader = _BoundedLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_aliases(node, alias_budget)
+        return loader.construct_document(node)
+    except RecursionError as exc:
+        raise ConfigError("yaml", "nested too deeply to read") from exc
+    except ValueError as exc:
+        if isinstance(exc, ConfigError):
+            raise
+        raise ConfigError("yaml", f"a value cannot be read: {exc}") from exc
+    finally:
+        loader.dispose()
+
+
 def read_yaml(path: str | Path, field: str = "config") -> dict:
     """Read a YAML file that must hold a non-empty mapping; each failure is one line.
 
     Parameters
     ----------
     path : str or Path
-        The file; decoded as UTF-8 and read with ``yaml.safe_load`` (no code is ever
-        evaluated).
+        The file; decoded as UTF-8 and read with :func:`safe_load_bounded`
+        (``yaml.safe_load``: no code is ever evaluated).
     field : str
         Field named by the errors.
 
@@ -71,15 +203,15 @@ def read_yaml(path: str | Path, field: str = "config") -> dict:
     Raises
     ------
     ConfigError
-        Naming ``field``, if the file cannot be read, is not UTF-8 text (a binary file),
-        is not valid YAML (with line, column and problem), is empty (or only comments), or
-        does not hold a mapping.
+        Naming ``field``, if the file cannot be read, is not a regular file (a FIFO, a
+        device) or holds more than :data:`MAX_CONFIG_BYTES` (both checked before a byte
+        is read), is not UTF-8 text (a binary file), is not valid YAML (with line, column
+        and problem), gives a key twice, has aliases that expand beyond
+        :data:`ALIAS_BUDGET` nodes, is empty (or only comments), or does not hold a
+        mapping.
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise ConfigError(field, f"cannot read {path}: {exc.strerror or exc}") from exc
+    raw = read_regular_file(path, field=field, max_bytes=MAX_CONFIG_BYTES)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -89,9 +221,11 @@ def read_yaml(path: str | Path, field: str = "config") -> dict:
             f"{exc.start}); expected a YAML file",
         ) from exc
     try:
-        data = yaml.safe_load(text)
+        data = safe_load_bounded(text)
     except yaml.YAMLError as exc:
         raise ConfigError(field, f"{path} is not valid YAML: {yaml_error_line(exc)}") from exc
+    except ConfigError as exc:
+        raise ConfigError(field, f"{path}: {exc.message}") from exc
     if data is None:
         raise ConfigError(field, f"{path} is empty; write the keys to set (or {{}} for defaults)")
     if not isinstance(data, Mapping):
@@ -130,9 +264,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     if not key or any(not part for part in key.split(".")):
         raise ConfigError("--set", f"empty key in {text!r}")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = safe_load_bounded(raw) if raw.strip() else None
     except yaml.YAMLError as exc:
-        raise ConfigError(key, f"cannot parse value {raw!r}: {exc}") from exc
+        raise ConfigError(key, f"cannot parse value {raw!r}: {yaml_error_line(exc)}") from exc
+    except ConfigError as exc:
+        raise ConfigError(key, f"cannot parse value {raw!r}: {exc.message}") from exc
     return key.split("."), value
 
 

@@ -12,6 +12,7 @@ import yaml
 
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, check_finite
+from dob_env.files import write_error, write_text_atomic
 from dob_env.model.observer import REALIZATION
 from dob_env.resources import config_names, configs_root, resolve_config
 
@@ -112,9 +113,11 @@ def save_design(path: str | Path, L, **extra: Any) -> Path:
     except yaml.YAMLError as exc:
         raise ConfigError("design", f"cannot write as YAML: {exc}") from exc
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(text)
-    return path
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise write_error("design", path, exc) from exc
+    return write_text_atomic(path, text, field="design")
 
 
 def _plain(value: Any) -> Any:

@@ -1,6 +1,7 @@
 """The layout of ``dob_env`` shows its architecture, and these tests keep it so.
 
-- floors: ``model`` imports only the base modules (errors, units, config, resources);
+- floors: ``model`` imports only the base modules (errors, units, config, resources,
+  files, memory);
   ``analysis`` adds ``model``; ``synthesis`` adds ``analysis``; ``sim`` uses ``model`` only;
   ``envs`` may use everything; nothing in ``dob_env`` imports ``agents`` or ``train``;
 - no module imports a private name (``_x``) of another module;
@@ -19,7 +20,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "dob_env"
 
-BASE = {"dob_env.errors", "dob_env.units", "dob_env.config", "dob_env.resources"}
+BASE = {
+    "dob_env.errors",
+    "dob_env.units",
+    "dob_env.config",
+    "dob_env.resources",
+    "dob_env.files",
+    "dob_env.memory",
+}
 #: Floor of each module (by its first dotted components) -> floors it may import.
 ALLOWED = {
     "base": {"base"},
