@@ -51,6 +51,7 @@ from typing import Any, Literal
 from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError
 from dob_env.resources import resolve_config
+from train.hyperparams import check_hyperparams, check_policy_kwargs
 
 __all__ = [
     "ALGOS",
@@ -134,7 +135,9 @@ class AgentConfig:
     """The ``dob`` section: agent name, algorithm, seed, env arguments, evaluation.
 
     ``checkpoint_every`` is the number of env steps between checkpoints (taken at the
-    next rollout boundary; 0: none), from which ``dob train --resume`` continues.
+    next rollout boundary; 0: none), from which ``dob train --resume`` continues;
+    ``keep_checkpoints`` how many of the last ones are kept (the newest damaged, resume
+    falls back to the one before).
     """
 
     name: str = "agent"
@@ -144,13 +147,14 @@ class AgentConfig:
     env_kwargs: dict = field(default_factory=dict)
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint_every: int = 100_000
+    keep_checkpoints: int = 2
 
     def __post_init__(self) -> None:
         algo_class(self.algo)
-        for name in ("seed", "checkpoint_every"):
+        for name, low in (("seed", 0), ("checkpoint_every", 0), ("keep_checkpoints", 1)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"dob.{name}", f"expected an integer >= 0, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ConfigError(f"dob.{name}", f"expected an integer >= {low}, got {value!r}")
         if not self.name or any(c in self.name for c in "/\\ "):
             raise ConfigError(
                 "dob.name", f"expected a name without '/', '\\\\' or spaces, got {self.name!r}"
@@ -350,8 +354,10 @@ class TrainConfig:
     tune: TuneConfig | None = None
 
     def replace(self, **changes) -> TrainConfig:
-        """A copy with ``changes`` (``seed``, ``checkpoint_every`` go to the ``dob`` section)."""
-        agent_changes = {k: changes.pop(k) for k in ("seed", "checkpoint_every") if k in changes}
+        """A copy with ``changes`` (``seed``, ``checkpoint_every``, ``keep_checkpoints`` go to
+        the ``dob`` section)."""
+        agent_keys = ("seed", "checkpoint_every", "keep_checkpoints")
+        agent_changes = {k: changes.pop(k) for k in agent_keys if k in changes}
         cfg = self
         if agent_changes:
             cfg = dataclasses.replace(cfg, agent=dataclasses.replace(cfg.agent, **agent_changes))
@@ -455,7 +461,7 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
     _check_no_strings(f"{env_id}.policy_kwargs", policy_kwargs)
     if not isinstance(policy_kwargs, Mapping):
         raise ConfigError(f"{env_id}.policy_kwargs", "expected a mapping")
-    _check_policy_kwargs(f"{env_id}.policy_kwargs", policy_kwargs)
+    check_policy_kwargs(f"{env_id}.policy_kwargs", policy_kwargs)
     cls = algo_class(agent.algo)
     params = inspect.signature(cls.__init__).parameters
     forbidden = {
@@ -476,6 +482,8 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
                 f"{env_id}.{key}", f"unknown key for {agent.algo}; allowed are {allowed}"
             )
         _check_no_strings_deep(f"{env_id}.{key}", key, value)
+    defaults = {k: p.default for k, p in params.items() if p.default is not inspect.Parameter.empty}
+    check_hyperparams(env_id, agent.algo, section, n_envs, defaults)
     return TrainConfig(
         agent=agent,
         env_id=env_id,
@@ -493,33 +501,6 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
 
 #: Env sections without a namespace that are still recognized (none yet).
 _KNOWN_ENV_NAMES: tuple[str, ...] = ()
-#: policy_kwargs keys accepted (plain data only; activation functions by name).
-_POLICY_KEYS = {
-    "net_arch",
-    "log_std_init",
-    "activation_fn",
-    "ortho_init",
-    "squash_output",
-    "n_critics",
-    "share_features_extractor",
-    "use_sde",
-    "full_std",
-    "lstm_hidden_size",
-    "n_lstm_layers",
-    "enable_critic_lstm",
-    "shared_lstm",
-}
-_ACTIVATIONS = ("tanh", "relu", "elu", "leaky_relu", "gelu", "silu")
-
-
-def _check_policy_kwargs(name: str, kwargs: Mapping) -> None:
-    for key, value in kwargs.items():
-        if key not in _POLICY_KEYS:
-            raise ConfigError(f"{name}.{key}", f"unknown key; allowed are {sorted(_POLICY_KEYS)}")
-        if key == "activation_fn" and value not in _ACTIVATIONS:
-            raise ConfigError(
-                f"{name}.activation_fn", f"expected one of {list(_ACTIVATIONS)}, got {value!r}"
-            )
 
 
 def _check_no_strings_deep(name: str, key: str, value) -> None:
