@@ -145,10 +145,13 @@ def test_killed_and_resumed_run_is_bit_identical(tmp_path, spec):
     assert 0 < step < cfg.n_timesteps
     assert main(["train", "--resume", str(tmp_path / "killed"), "--no-progress"]) == 0
     _assert_identical(tmp_path / "uninterrupted", tmp_path / "killed")
-    # the run folder keeps one checkpoint, the last
-    assert [p.name for p in (tmp_path / "killed" / "checkpoints").iterdir() if p.is_dir()] == [
-        f"step_{json.loads((tmp_path / 'killed' / 'checkpoints' / 'latest.json').read_text())['step']}"
-    ]
+    # the run folder keeps the last two checkpoints (dob.keep_checkpoints), the newest latest
+    kept = ckpt.checkpoint_folders(tmp_path / "killed")
+    last = json.loads((tmp_path / "killed" / "checkpoints" / "latest.json").read_text())["step"]
+    every = spec["dob"]["checkpoint_every"]
+    assert [p.name for p in kept] == [f"step_{last}", f"step_{last - every}"]
+    assert all(ckpt.verify_checkpoint(p) is None for p in kept)
+    assert not (tmp_path / "killed" / ".dob.lock").exists()  # released (the stale one too)
 
 
 def test_checkpoint_interrupted_while_written_keeps_the_previous_one(tmp_path, monkeypatch):

@@ -15,7 +15,7 @@ writes ``<run>/checkpoints/step_<N>/``:
 ``state.pkl``          the random generators (python ``random``, numpy's global one,
                        torch's, the action space's) and the :class:`HeldOutEval` state
 ``best/``              the best model so far, as the run folder had it at that step
-``checkpoint.json``    step, time and files, for people
+``checkpoint.json``    the manifest: step, time, and the size and SHA-256 of every file
 =====================  ==============================================================
 
 Nothing SB3 already saves is saved again by hand; what is written here is what SB3 has no
@@ -25,8 +25,13 @@ re-seeds them all from the model's seed).
 
 A checkpoint is written into a temporary folder, renamed into place, and only then named
 by ``checkpoints/latest.json`` (written to a temporary file and ``os.replace``\\ d); the
-previous checkpoint is removed after that. A kill at any moment leaves ``latest.json``
-naming a complete checkpoint.
+checkpoints beyond the last ``dob.keep_checkpoints`` (default 2) are removed after that.
+A kill at any moment leaves ``latest.json`` naming a complete checkpoint.
+
+Before ``--resume`` uses a checkpoint, :func:`verify_checkpoint` compares every file with
+the size and hash its manifest recorded. If the newest is damaged (a truncated file, a
+disk error), :func:`load_latest` resumes from the previous one and says so in one line;
+if none is whole, it is one :class:`ConfigError`.
 
 A checkpoint unpickles Python objects when loaded (as SB3 model zips do): resume only run
 folders you wrote.
@@ -35,30 +40,36 @@ folders you wrote.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import pickle
 import random
 import shutil
+import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from dob_env.errors import ConfigError
+from dob_env.files import atomic_path, write_error, write_text_atomic
 
 __all__ = [
     "CHECKPOINTS",
     "Checkpointer",
     "atomic_path",
+    "checkpoint_folders",
     "latest_checkpoint",
     "load_checkpoint",
+    "load_latest",
     "restore_best",
     "rng_state",
     "save_checkpoint",
     "set_rng_state",
+    "verify_checkpoint",
     "write_text_atomic",
 ]
 
@@ -68,6 +79,10 @@ CHECKPOINTS = "checkpoints"
 LATEST = "latest.json"
 #: Files of the run folder's best model, copied into each checkpoint.
 BEST_FILES = ("best_model.zip", "best_obs_norm.npz", "best_vecnormalize.pkl")
+
+
+#: Files every checkpoint holds.
+REQUIRED = ("model.zip", "env.pkl", "state.pkl")
 
 
 def _fsync_dir(path: Path) -> None:
@@ -84,34 +99,19 @@ def _fsync_file(path: Path) -> None:
         os.fsync(f.fileno())
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | Path) -> Iterator[Path]:
-    """A temporary path beside ``path`` that replaces it (``os.replace``) when all went well.
-
-    The temporary name keeps the suffix (SB3 and numpy add ``.zip``/``.npz`` otherwise).
-
-    Examples
-    --------
-    >>> with atomic_path(out / "model.zip") as tmp:  # doctest: +SKIP
-    ...     model.save(tmp)
-    """
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
-    try:
-        yield tmp
-        _fsync_file(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            tmp.unlink()
-        raise
-    _fsync_dir(path.parent)
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and ``os.replace``."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
+def _step_of(folder: Path) -> int | None:
+    name = folder.name
+    if not name.startswith("step_") or not name[5:].isdigit():
+        return None
+    return int(name[5:])
 
 
 # ---- random generators
@@ -137,11 +137,16 @@ def set_rng_state(model, state: dict[str, Any]) -> None:
     model.action_space.np_random.bit_generator.state = state["action_space"]
 
 
-# ---- the env chain (native vector env, VecFrameStack, VecNormalize)
+# ---- the env chain (native vector env, VecMonitor, VecFrameStack, VecNormalize)
 def _env_state(env) -> dict[str, Any]:
-    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
-    state: dict[str, Any] = {"stacked_obs": None, "vecnormalize": None, "returns": None}
+    state: dict[str, Any] = {
+        "stacked_obs": None,
+        "vecnormalize": None,
+        "returns": None,
+        "monitor": None,
+    }
     e = env
     if isinstance(e, VecNormalize):
         state["vecnormalize"], state["returns"] = e, e.returns.copy()
@@ -149,15 +154,27 @@ def _env_state(env) -> dict[str, Any]:
     if isinstance(e, VecFrameStack):
         state["stacked_obs"] = e.stacked_obs
         e = e.venv
+    if isinstance(e, VecMonitor):  # the episodes in progress (rollout/ep_rew_mean)
+        state["monitor"] = {
+            "returns": e.episode_returns.copy(),
+            "lengths": e.episode_lengths.copy(),
+            "count": e.episode_count,
+        }
+        e = e.venv
     state["base"] = e  # the SB3 adapter of the native vector env, pickled whole
     state["base_seeds"] = list(e._seeds)  # what the next reset() would seed
     return state
 
 
 def _restore_env(state: dict[str, Any], frame_stack: int):
-    from stable_baselines3.common.vec_env import VecFrameStack
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor
 
-    env = state["base"]
+    env = VecMonitor(state["base"])
+    monitor = state.get("monitor")  # absent from checkpoints written before VecMonitor
+    if monitor is not None:
+        env.episode_returns = monitor["returns"]
+        env.episode_lengths = monitor["lengths"]
+        env.episode_count = monitor["count"]
     if frame_stack > 1:
         env = VecFrameStack(env, frame_stack)
         env.stacked_obs = state["stacked_obs"]
@@ -175,7 +192,10 @@ def _checkpoint_root(run_dir: Path) -> Path:
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
-    """The folder of the last complete checkpoint of ``run_dir`` (``None``: there is none)."""
+    """The checkpoint folder ``checkpoints/latest.json`` names (``None``: there is none).
+
+    It is the newest one written; :func:`verify_checkpoint` says whether it is whole.
+    """
     root = _checkpoint_root(Path(run_dir))
     try:
         latest = json.loads((root / LATEST).read_text())
@@ -183,13 +203,72 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
         return None
     except (OSError, ValueError) as exc:
         raise ConfigError("resume", f"cannot read {root / LATEST}: {exc}") from exc
-    path = root / str(latest.get("dir", ""))
-    if not (path / "model.zip").is_file():
-        raise ConfigError("resume", f"{root / LATEST} names {path}, which holds no model.zip")
-    return path
+    if not isinstance(latest, dict):
+        raise ConfigError("resume", f"{root / LATEST} does not name a checkpoint")
+    return root / str(latest.get("dir", ""))
 
 
-def save_checkpoint(run_dir: str | Path, model, eval_state: dict[str, Any]) -> Path:
+def checkpoint_folders(run_dir: str | Path) -> list[Path]:
+    """The checkpoint folders of ``run_dir``, newest step first (temporary ones left out)."""
+    root = _checkpoint_root(Path(run_dir))
+    if not root.is_dir():
+        return []
+    steps = [(_step_of(p), p) for p in root.iterdir() if p.is_dir()]
+    return [p for step, p in sorted((x for x in steps if x[0] is not None), reverse=True)]
+
+
+def _manifest(folder: Path) -> dict[str, dict[str, Any]]:
+    """``{relative path: {"bytes", "sha256"}}`` of every file of a checkpoint folder."""
+    out = {}
+    for p in sorted(folder.rglob("*")):
+        if p.is_file() and p.name != "checkpoint.json":
+            out[p.relative_to(folder).as_posix()] = {
+                "bytes": p.stat().st_size,
+                "sha256": _sha256(p),
+            }
+    return out
+
+
+def verify_checkpoint(path: str | Path) -> str | None:
+    """``None`` if the checkpoint folder ``path`` is whole, else what is wrong (one phrase).
+
+    Every file its manifest (``checkpoint.json``) lists must have the recorded size and
+    SHA-256, and the model, env and state files must be among them. A manifest without
+    sizes (written by an older dob-env) is checked for the files only.
+    """
+    path = Path(path)
+    try:
+        manifest = json.loads((path / "checkpoint.json").read_text())
+    except FileNotFoundError:
+        return "no checkpoint.json (manifest)"
+    except (OSError, ValueError) as exc:
+        return f"its manifest checkpoint.json cannot be read ({exc})"
+    files = manifest.get("files") if isinstance(manifest, dict) else None
+    if isinstance(files, list):  # an older manifest: names only
+        missing = [n for n in REQUIRED if n not in files or not (path / n).is_file()]
+        return f"{missing[0]} is missing" if missing else None
+    if not isinstance(files, dict):
+        return "its manifest checkpoint.json lists no files"
+    for name in REQUIRED:
+        if name not in files:
+            return f"its manifest lists no {name}"
+    for name, entry in files.items():
+        p = path / name
+        try:
+            size = p.stat().st_size
+        except OSError:
+            return f"{name} is missing"
+        if not isinstance(entry, dict) or size != entry.get("bytes"):
+            want = entry.get("bytes") if isinstance(entry, dict) else "?"
+            return f"{name} has {size} bytes, the manifest says {want}"
+        if _sha256(p) != entry.get("sha256"):
+            return f"{name} does not match the SHA-256 of its manifest"
+    return None
+
+
+def save_checkpoint(
+    run_dir: str | Path, model, eval_state: dict[str, Any], *, keep: int = 2
+) -> Path:
     """Write a checkpoint of ``model`` (and its env) into ``run_dir/checkpoints``.
 
     Parameters
@@ -200,15 +279,22 @@ def save_checkpoint(run_dir: str | Path, model, eval_state: dict[str, Any]) -> P
         At a rollout boundary.
     eval_state : dict
         :meth:`train.training.HeldOutEval.state_dict`.
+    keep : int
+        Checkpoints kept, this one included (the older ones are removed).
 
     Returns
     -------
     Path
         The checkpoint folder (named by ``checkpoints/latest.json`` on return).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``out`` when the disk is full (or read-only); the previous checkpoints
+        stay as they were, the partial one is removed.
     """
     run_dir = Path(run_dir)
     root = _checkpoint_root(run_dir)
-    root.mkdir(parents=True, exist_ok=True)
     step = int(model.num_timesteps)
     name = f"step_{step}"
     final = root / name
@@ -216,14 +302,33 @@ def save_checkpoint(run_dir: str | Path, model, eval_state: dict[str, Any]) -> P
     if current is not None and current.name == name:
         return final  # resumed from this very checkpoint
     tmp = root / f".tmp-{name}-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir()
-    files = ["model.zip", "env.pkl", "state.pkl"]
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        if tmp.exists():
+            shutil.rmtree(tmp)
+        tmp.mkdir()
+        _write_checkpoint(tmp, run_dir, model, eval_state, step)
+        if final.exists():  # a leftover of a run killed before it named this one latest
+            shutil.rmtree(final)
+        os.rename(tmp, final)
+    except OSError as exc:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise write_error("out", final, exc) from exc
+    _fsync_dir(root)
+    write_text_atomic(root / LATEST, json.dumps({"step": step, "dir": name}) + "\n")
+    for old in checkpoint_folders(run_dir)[max(1, int(keep)) :]:
+        shutil.rmtree(old, ignore_errors=True)
+    for old in root.iterdir():  # killed writes
+        if old.is_dir() and old.name.startswith(".tmp-"):
+            shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def _write_checkpoint(tmp: Path, run_dir: Path, model, eval_state, step: int) -> None:
+    """The files of one checkpoint, then its manifest, all flushed to disk."""
     model.save(tmp / "model.zip")
     if getattr(model, "replay_buffer", None) is not None:
         model.save_replay_buffer(tmp / "replay_buffer.pkl")
-        files.append("replay_buffer.pkl")
     with open(tmp / "env.pkl", "wb") as f:
         pickle.dump(_env_state(model.get_env()), f, protocol=pickle.HIGHEST_PROTOCOL)
     state = {"step": step, "rng": rng_state(model), "eval": eval_state}
@@ -234,22 +339,12 @@ def save_checkpoint(run_dir: str | Path, model, eval_state: dict[str, Any]) -> P
         (tmp / "best").mkdir()
         for n in best:
             shutil.copy2(run_dir / n, tmp / "best" / n)
-    (tmp / "checkpoint.json").write_text(
-        json.dumps({"step": step, "time": time.time(), "files": files, "best": best}, indent=2)
-        + "\n"
-    )
     for p in tmp.rglob("*"):
         if p.is_file():
             _fsync_file(p)
-    if final.exists():  # a leftover of a run killed before it named this one latest
-        shutil.rmtree(final)
-    os.rename(tmp, final)
-    _fsync_dir(root)
-    write_text_atomic(root / LATEST, json.dumps({"step": step, "dir": name}) + "\n")
-    for old in root.iterdir():  # the previous checkpoint and any killed writes
-        if old.is_dir() and old.name != name:
-            shutil.rmtree(old, ignore_errors=True)
-    return final
+    manifest = {"step": step, "time": time.time(), "files": _manifest(tmp), "best": best}
+    (tmp / "checkpoint.json").write_text(json.dumps(manifest, indent=2) + "\n")
+    _fsync_file(tmp / "checkpoint.json")
 
 
 def load_checkpoint(path: str | Path, cfg, **load_kwargs):
@@ -258,7 +353,7 @@ def load_checkpoint(path: str | Path, cfg, **load_kwargs):
     Parameters
     ----------
     path : str or Path
-        A folder returned by :func:`latest_checkpoint`.
+        A checkpoint folder (see :func:`load_latest`, which verifies it first).
     cfg : TrainConfig
         The run's config (its algorithm and frame stack).
     **load_kwargs
@@ -284,6 +379,80 @@ def load_checkpoint(path: str | Path, cfg, **load_kwargs):
     env_state["base"]._seeds = env_state["base_seeds"]  # load() seeded the next reset
     set_rng_state(model, state["rng"])
     return model, env, state["eval"]
+
+
+def _note(line: str) -> None:
+    sys.stderr.write(line + "\n")
+
+
+def load_latest(
+    run_dir: str | Path, cfg, *, report: Callable[[str], None] | None = None, **load_kwargs
+):
+    """Load the newest whole checkpoint of ``run_dir``, falling back past damaged ones.
+
+    The candidates are the checkpoint ``latest.json`` names, then the others, newest
+    first. Each is verified (:func:`verify_checkpoint`) and loaded; the first that
+    passes both is used. When it is not the newest, ``report`` gets one line naming the
+    damaged checkpoint(s) and the one used, the damaged ones are removed, and
+    ``latest.json`` names the one used. Its best-model files are put back in the run
+    folder (:func:`restore_best`).
+
+    Parameters
+    ----------
+    run_dir : str or Path
+    cfg : TrainConfig
+    report : callable, optional
+        Receives the one line about a fallback (default: stderr).
+    **load_kwargs
+        Passed to :func:`load_checkpoint`.
+
+    Returns
+    -------
+    tuple or None
+        ``(path, model, env, eval_state)``, or ``None`` if the run has no checkpoint.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``--resume``, if there are checkpoints but none is whole.
+    """
+    report = _note if report is None else report
+    run_dir = Path(run_dir)
+    root = _checkpoint_root(run_dir)
+    try:
+        named = latest_checkpoint(run_dir)
+        named_problem = None
+    except ConfigError as exc:
+        named, named_problem = None, exc.message
+    candidates = [] if named is None else [named]
+    candidates += [p for p in checkpoint_folders(run_dir) if named is None or p != named]
+    if not candidates:
+        if named_problem is not None:
+            raise ConfigError("--resume", f"{named_problem}, and there is no checkpoint folder")
+        return None
+    damaged: list[tuple[Path, str]] = []
+    for path in candidates:
+        problem = "missing" if not path.is_dir() else verify_checkpoint(path)
+        if problem is None:
+            try:
+                model, env, eval_state = load_checkpoint(path, cfg, **load_kwargs)
+            except Exception as exc:  # any unpickling or SB3 failure
+                problem = f"cannot be loaded ({type(exc).__name__}: {exc})".splitlines()[0]
+        if problem is not None:
+            damaged.append((path, problem))
+            continue
+        if damaged:
+            said = "; ".join(f"{p.name}: {why}" for p, why in damaged)
+            report(f"note: damaged checkpoint ({said}); resuming from {path.name}")
+            for p, _ in damaged:
+                if p.is_dir() and (_step_of(p) or 0) > (_step_of(path) or 0):
+                    shutil.rmtree(p, ignore_errors=True)
+            step = _step_of(path)
+            write_text_atomic(root / LATEST, json.dumps({"step": step, "dir": path.name}) + "\n")
+        restore_best(path, run_dir)
+        return path, model, env, eval_state
+    said = "; ".join(f"{p.name}: {why}" for p, why in damaged)
+    raise ConfigError("--resume", f"no whole checkpoint in {root} ({said})")
 
 
 def restore_best(path: str | Path, run_dir: str | Path) -> None:
@@ -315,12 +484,15 @@ class Checkpointer(_callback_base()):
         Env steps between checkpoints (> 0).
     held_out : HeldOutEval
         Its :meth:`~train.training.HeldOutEval.state_dict` goes into each checkpoint.
+    keep : int
+        Checkpoints kept (``dob.keep_checkpoints``).
     """
 
-    def __init__(self, run_dir: Path, every: int, held_out) -> None:
+    def __init__(self, run_dir: Path, every: int, held_out, keep: int = 2) -> None:
         super().__init__(verbose=0)
         self.run_dir = Path(run_dir)
         self.every = int(every)
+        self.keep = int(keep)
         self.held_out = held_out
         self._next: int | None = None
         self.saved: list[int] = []
@@ -332,7 +504,7 @@ class Checkpointer(_callback_base()):
     def _on_rollout_start(self) -> None:
         step = int(self.model.num_timesteps)
         if self._next is not None and step >= self._next:
-            save_checkpoint(self.run_dir, self.model, self.held_out.state_dict())
+            save_checkpoint(self.run_dir, self.model, self.held_out.state_dict(), keep=self.keep)
             self.saved.append(step)
             self._next = (step // self.every + 1) * self.every
 

@@ -179,9 +179,7 @@ def check_hyperparams(
     if algo in _OFF_POLICY:
         buffer = value("buffer_size")
         if buffer > MAX_BUFFER:
-            raise ConfigError(
-                f"{section}.buffer_size", f"{buffer} samples, more than {MAX_BUFFER}"
-            )
+            raise ConfigError(f"{section}.buffer_size", f"{buffer} samples, more than {MAX_BUFFER}")
         batch = value("batch_size")
         if batch > buffer:
             raise ConfigError(

@@ -13,8 +13,18 @@ keeps the best model, and :func:`train` writes the run folder::
     <out>/best_model.zip     best on the held-out draws   best_obs_norm.npz, best_vecnormalize.pkl
     <out>/evaluations.csv    step, seconds, settled RMS, full RMS, diverged fraction
     <out>/result.json        timing and the best score
-    <out>/tb/                TensorBoard logs
-    <out>/checkpoints/       the last checkpoint (every dob.checkpoint_every steps)
+    <out>/learning_curve.png training episode return and held-out score over the steps
+    <out>/tb/                TensorBoard logs (rollout/ep_rew_mean and ep_len_mean from
+                             VecMonitor, train/*, eval/*)
+    <out>/checkpoints/       the last dob.keep_checkpoints checkpoints (every
+                             dob.checkpoint_every steps), each with a manifest
+    <out>/.dob.lock          while it runs: the owner's pid and host (train.output_lock)
+
+Nothing is written before the whole config has been checked: its values and ranges
+(:mod:`train.agent_config`, :mod:`train.hyperparams`), the env and the held-out scenario,
+the memory of the rollout or replay buffer, and the model itself, which is built once
+before the run folder is created (what SB3 refuses, it refuses there). The run folder is
+then locked: a second process on it fails at once.
 
 The same config and seed give the same parameters on CPU (one torch thread), and so does
 :func:`resume` after a kill: a run continued from its last checkpoint (see
@@ -23,6 +33,7 @@ The same config and seed give the same parameters on CPU (one torch thread), and
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import os
@@ -38,20 +49,19 @@ import numpy as np
 import yaml
 
 from dob_env.errors import ConfigError
+from dob_env.files import atomic_path, write_text_atomic
+from dob_env.memory import check_allocation
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.agent_config import TrainConfig, algo_class, load_agent_config, policy_kwargs_objects
-from train.checkpoint import (
-    Checkpointer,
-    atomic_path,
-    latest_checkpoint,
-    load_checkpoint,
-    restore_best,
-    write_text_atomic,
-)
+from train.checkpoint import Checkpointer, load_latest
+from train.learning_curve import write_learning_curve
+from train.output_lock import OutputLock
 
 __all__ = [
     "EvaluationHook",
     "HeldOutEval",
     "TrainResult",
+    "check_config",
     "make_env",
     "make_model",
     "resume",
@@ -65,12 +75,14 @@ EvaluationHook = Callable[[int, float, bool], None]
 
 
 def make_env(cfg: TrainConfig, seed: int):
-    """The training VecEnv: native vector env, optional frame stack, optional VecNormalize."""
-    from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
+    """The training VecEnv: native vector env, ``VecMonitor`` (the training episodes'
+    return and length for ``rollout/ep_rew_mean``), optional frame stack, optional
+    ``VecNormalize``."""
+    from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
     from dob_env.envs.sb3 import make_sb3_vec_env
 
-    env = make_sb3_vec_env(cfg.env_id, cfg.n_envs, seed=seed, **cfg.agent.env_kwargs)
+    env = VecMonitor(make_sb3_vec_env(cfg.env_id, cfg.n_envs, seed=seed, **cfg.agent.env_kwargs))
     if cfg.frame_stack > 1:
         env = VecFrameStack(env, cfg.frame_stack)
     if cfg.normalize is not None:
@@ -180,6 +192,8 @@ class HeldOutEval(_callback_base()):
         self._t0 = time.perf_counter()
         self._seconds_before = 0.0  # spent before a resume
         self.rows: list[dict[str, Any]] = []
+        #: ``{"step", "ep_rew_mean", "ep_len_mean"}`` after each rollout (the curve).
+        self.rollouts: list[dict[str, float]] = []
 
     def state_dict(self) -> dict[str, Any]:
         """What a checkpoint keeps: best score and step, next evaluation, rows, time."""
@@ -188,6 +202,7 @@ class HeldOutEval(_callback_base()):
             "best_step": self.best_step,
             "next": self._next,
             "rows": [dict(r) for r in self.rows],
+            "rollouts": [dict(r) for r in self.rollouts],
             "seconds": self._seconds_before + time.perf_counter() - self._t0,
         }
 
@@ -196,8 +211,27 @@ class HeldOutEval(_callback_base()):
         self.best, self.best_step = float(state["best"]), int(state["best_step"])
         self._next = state["next"]
         self.rows = [dict(r) for r in state["rows"]]
+        self.rollouts = [dict(r) for r in state.get("rollouts", [])]
         self._seconds_before, self._t0 = float(state["seconds"]), time.perf_counter()
         self._write_rows()
+
+    def _on_rollout_end(self) -> None:
+        episodes = self.model.ep_info_buffer  # VecMonitor's last 100 training episodes
+        if episodes:
+            self.rollouts.append(
+                {
+                    "step": int(self.num_timesteps),
+                    "ep_rew_mean": float(np.mean([e["r"] for e in episodes])),
+                    "ep_len_mean": float(np.mean([e["l"] for e in episodes])),
+                }
+            )
+
+    def write_curve(self) -> Path:
+        """``learning_curve.png`` of the run so far."""
+        a = self.cfg.agent
+        return write_learning_curve(
+            self.out, self.rollouts, self.rows, title=f"{a.name} ({a.algo}, seed {a.seed})"
+        )
 
     def _write_rows(self) -> None:
         if not self.rows:
@@ -270,19 +304,79 @@ class TrainResult:
         }
 
 
-def _prepare_out(out: Path) -> None:
+def _check_out(out: Path) -> None:
+    """Refuse a run folder that is a file or already holds a trained model (no writes)."""
     if out.exists() and not out.is_dir():
         raise ConfigError("out", f"{out} exists and is not a folder")
     if (out / "model.zip").exists() or (out / "best_model.zip").exists():
         raise ConfigError("out", f"{out} already holds a trained model; pass another --out")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError("out", f"cannot create {out}: {exc.strerror}") from exc
+    if (out / "config.yml").exists():
+        raise ConfigError(
+            "out",
+            f"{out} holds an unfinished run (config.yml); continue it with "
+            f"dob train --resume {out}, or pass another --out",
+        )
 
 
 def _command_line(command: str | None) -> str:
     return command or " ".join(shlex.quote(a) for a in sys.argv)
+
+
+def _scenario_seconds(source) -> float:
+    base = source.base if isinstance(source, ScenarioDistribution) else source
+    return float(base.duration)
+
+
+def check_config(cfg: TrainConfig) -> None:
+    """What a config needs besides its own values: the held-out scenario and settle window.
+
+    (The training scenario and the env arguments are checked when the env is built.)
+
+    Raises
+    ------
+    ConfigError
+        Naming ``dob.eval.scenario`` or ``dob.eval.settle``.
+    """
+    ev = cfg.agent.eval
+    try:
+        source = load_scenario_or_distribution(ev.scenario)
+    except ConfigError as exc:
+        raise ConfigError("dob.eval.scenario", exc.message) from exc
+    seconds = _scenario_seconds(source)
+    if ev.settle >= seconds:
+        raise ConfigError(
+            "dob.eval.settle",
+            f"{ev.settle:g} s leaves no sample of the {seconds:g} s episodes of {ev.scenario}",
+        )
+
+
+def _check_buffers(cfg: TrainConfig, env) -> None:
+    """The rollout or replay buffer the model will allocate, against the memory there is."""
+    obs = int(np.prod(env.observation_space.shape))
+    act = int(np.prod(env.action_space.shape))
+    hp = cfg.hyperparams
+    if "buffer_size" in hp or cfg.agent.algo in ("sac", "td3", "ddpg"):
+        n = int(hp.get("buffer_size", 1_000_000))
+        per = 4 * (obs * (1 if hp.get("optimize_memory_usage") else 2) + act + 3)
+        field, what = "buffer_size", f"a replay buffer of {n} samples"
+    else:
+        n = int(hp.get("n_steps", 2048)) * cfg.n_envs
+        per = 4 * (obs + act + 6)
+        field, what = "n_steps", f"a rollout of {n} samples"
+    check_allocation(f"{cfg.env_id}.{field}", n * per, what)
+
+
+def _new_model(cfg: TrainConfig, out: Path):
+    """Env and model of a run from step 0: every check that can fail, before any write."""
+    check_config(cfg)
+    env = make_env(cfg, cfg.agent.seed)
+    try:
+        _check_buffers(cfg, env)
+        model = make_model(cfg, env, cfg.agent.seed, tensorboard_log=str(out / "tb"))
+    except BaseException:
+        env.close()
+        raise
+    return model, env
 
 
 def train(
@@ -296,36 +390,63 @@ def train(
 ) -> TrainResult:
     """Train ``cfg`` (its ``dob.seed`` and ``n_timesteps``) into the run folder ``out``.
 
+    The config is checked whole (the env and the model are built) before anything is
+    written; then ``out`` is locked (:class:`train.output_lock.OutputLock`) for the
+    whole run, and a folder this call created is removed again if the run fails before
+    it has started.
+
     Parameters
     ----------
     cfg : TrainConfig
     out : str or Path
-        The run folder (created; refused if it already holds a model).
+        The run folder (created; refused if it already holds a model, or another process
+        holds its lock).
     progress : bool
-        Show SB3's progress bar.
+        Show SB3's progress bar (only when stderr is a terminal).
     command : str, optional
         The command line to record (default: ``sys.argv``).
     threads : int
         ``torch.set_num_threads`` (1: one process per core, and bit-identical reruns).
     on_evaluation : EvaluationHook, optional
         See :class:`HeldOutEval`.
+
+    Raises
+    ------
+    ConfigError
+        For a bad config (naming the field), an ``out`` that holds a model or is in use,
+        or a write that fails (a full disk).
     """
     import torch
 
     out = Path(out)
-    _prepare_out(out)
+    _check_out(out)
     torch.set_num_threads(int(threads))
-    seed = cfg.agent.seed
-    write_text_atomic(
-        out / "config.yml",
-        f"# resolved by dob train from {_config_label(cfg.path)}\n"
-        + yaml.safe_dump(cfg.to_yaml_dict(), sort_keys=False),
-    )
-    (out / "command.txt").write_text(_command_line(command) + "\n")
-    env = make_env(cfg, seed)
-    model = make_model(cfg, env, seed, tensorboard_log=str(out / "tb"))
-    callback = HeldOutEval(cfg, out, on_evaluation)
-    return _learn(cfg, out, model, env, callback, progress=progress, resumed=False)
+    model, env = _new_model(cfg, out)
+    created = not out.exists()
+    lock = OutputLock(out, field="out", command=_command_line(command))
+    try:
+        lock.acquire()
+        _check_out(out)  # again, holding the lock
+        write_text_atomic(
+            out / "config.yml",
+            f"# resolved by dob train from {_config_label(cfg.path)}\n"
+            + yaml.safe_dump(cfg.to_yaml_dict(), sort_keys=False),
+        )
+        write_text_atomic(out / "command.txt", _command_line(command) + "\n")
+    except BaseException:
+        env.close()
+        lock.release()
+        if created:
+            with contextlib.suppress(OSError):
+                for name in ("config.yml", "command.txt"):
+                    (out / name).unlink(missing_ok=True)
+                out.rmdir()
+        raise
+    try:
+        callback = HeldOutEval(cfg, out, on_evaluation)
+        return _learn(cfg, out, model, env, callback, progress=progress, resumed=False)
+    finally:
+        lock.release()
 
 
 def resume(
@@ -336,25 +457,28 @@ def resume(
     threads: int = 1,
     on_evaluation: EvaluationHook | None = None,
 ) -> TrainResult:
-    """Continue the run folder ``out`` from its last checkpoint to its ``n_timesteps``.
+    """Continue the run folder ``out`` from its last whole checkpoint to its ``n_timesteps``.
 
     The config is the run folder's ``config.yml``. Model, optimizer, env (physics,
     generators, ``VecNormalize``), replay buffer, generators and the held-out evaluation's
     state come back from ``out/checkpoints`` (see :mod:`train.checkpoint`), so the result
-    is the one of an uninterrupted run. A run without a checkpoint starts again from step 0
-    in the same folder.
+    is the one of an uninterrupted run. Each checkpoint is verified against its manifest
+    first; a damaged newest one is passed over for the previous one, in one line on
+    stderr. A run without a checkpoint starts again from step 0 in the same folder.
 
     Parameters
     ----------
     out : str or Path
-        A ``dob train`` run folder.
+        A ``dob train`` run folder (locked while it runs; a stale lock of a killed run is
+        taken over, in one line on stderr).
     progress, command, threads, on_evaluation
         As in :func:`train`.
 
     Raises
     ------
     ConfigError
-        If ``out`` is not a run folder or the run has already finished.
+        If ``out`` is not a run folder, the run has already finished, another process
+        holds it, or no checkpoint is whole.
     """
     import torch
 
@@ -365,20 +489,22 @@ def resume(
         raise ConfigError("--resume", f"the run in {out} has finished (result.json exists)")
     cfg = load_agent_config(out / "config.yml")
     torch.set_num_threads(int(threads))
-    with open(out / "command.txt", "a") as f:
-        f.write(_command_line(command) + "\n")
-    checkpoint = latest_checkpoint(out)
-    callback = HeldOutEval(cfg, out, on_evaluation)
-    if checkpoint is None:  # killed before its first checkpoint: start again
-        for name in ("best_model.zip", "best_obs_norm.npz", "best_vecnormalize.pkl"):
-            (out / name).unlink(missing_ok=True)
-        env = make_env(cfg, cfg.agent.seed)
-        model = make_model(cfg, env, cfg.agent.seed, tensorboard_log=str(out / "tb"))
-        return _learn(cfg, out, model, env, callback, progress=progress, resumed=False)
-    restore_best(checkpoint, out)
-    model, env, eval_state = load_checkpoint(checkpoint, cfg, tensorboard_log=str(out / "tb"))
-    callback.load_state_dict(eval_state)
-    return _learn(cfg, out, model, env, callback, progress=progress, resumed=True)
+    with OutputLock(out, field="--resume", command=_command_line(command)):
+        loaded = load_latest(out, cfg, tensorboard_log=str(out / "tb"))
+        callback = HeldOutEval(cfg, out, on_evaluation)
+        if loaded is None:  # killed before its first checkpoint: start again
+            model, env = _new_model(cfg, out)
+            for name in ("best_model.zip", "best_obs_norm.npz", "best_vecnormalize.pkl"):
+                (out / name).unlink(missing_ok=True)
+        else:
+            _, model, env, eval_state = loaded
+            callback.load_state_dict(eval_state)
+        try:
+            history = (out / "command.txt").read_text()
+        except OSError:
+            history = ""
+        write_text_atomic(out / "command.txt", history + _command_line(command) + "\n")
+        return _learn(cfg, out, model, env, callback, progress=progress, resumed=loaded is not None)
 
 
 def _learn(
@@ -386,14 +512,15 @@ def _learn(
 ) -> TrainResult:
     """Learn to ``cfg.n_timesteps`` (checkpointing), then save, evaluate and report."""
     callbacks: list = [callback]
-    if cfg.agent.checkpoint_every > 0:
-        callbacks.append(Checkpointer(out, cfg.agent.checkpoint_every, callback))
+    a = cfg.agent
+    if a.checkpoint_every > 0:
+        callbacks.append(Checkpointer(out, a.checkpoint_every, callback, keep=a.keep_checkpoints))
     t0 = time.perf_counter()
     try:
         model.learn(
             cfg.n_timesteps - (model.num_timesteps if resumed else 0),
             callback=callbacks,
-            progress_bar=progress,
+            progress_bar=progress and sys.stderr.isatty(),
             tb_log_name="run",
             reset_num_timesteps=not resumed,
         )
@@ -406,6 +533,7 @@ def _learn(
         logger = getattr(model, "_logger", None)  # set by learn()
         if logger is not None:
             logger.close()  # TensorBoard's writer thread and file
+    callback.write_curve()
     result = TrainResult(
         out=out,
         seconds=seconds,
