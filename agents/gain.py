@@ -28,6 +28,8 @@ from agents.base import Agent
 from dob_env.config import read_yaml
 from dob_env.envs.gain import GainTask
 from dob_env.errors import ConfigError, check_finite
+from dob_env.files import write_text_atomic
+from dob_env.memory import check_allocation
 from dob_env.sim.scenarios import Scenario
 
 __all__ = [
@@ -262,22 +264,23 @@ class FixedGainAgent(GainAgent):
         return out
 
     def save(self, path: str | Path) -> Path:
-        """Write :meth:`to_dict` as YAML (what :meth:`from_file` reads); parents are created."""
+        """Write :meth:`to_dict` as YAML (what :meth:`from_file` reads), atomically; parents
+        are created."""
         p = Path(path)
         if p.is_dir():
             raise ConfigError("out", f"{p} is a folder; give a .yaml file name")
         if p.suffix not in (".yaml", ".yml"):
             raise ConfigError("out", f"expected a .yaml or .yml file name, got {p}")
+        text = (
+            f"# fixed-gain agent {self.name!r}: one observer pole-map action "
+            "(dob_env/ObserverGainTuning-v0)\n"
+            + yaml.safe_dump(self.to_dict(), sort_keys=False, width=1000)
+        )
         try:
             p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_text(
-                f"# fixed-gain agent {self.name!r}: one observer pole-map action "
-                "(dob_env/ObserverGainTuning-v0)\n"
-                + yaml.safe_dump(self.to_dict(), sort_keys=False, width=1000)
-            )
         except OSError as exc:
             raise ConfigError("out", f"cannot write {p}: {exc.strerror}") from exc
-        return p
+        return write_text_atomic(p, text, field="out")
 
     @classmethod
     def from_file(cls, path: str | Path, name: str | None = None) -> FixedGainAgent:
@@ -363,6 +366,12 @@ class TuneResult:
         }
 
 
+#: Memory of one draw kept by :class:`GainObjective` (its scenario and generator) and of
+#: one candidate's episode in a generation's batch [bytes]: measured (tracemalloc) at about
+#: 4 KiB and 45 KiB for the gain env's 4 s episodes, doubled as a margin.
+_DRAW_BYTES, _EPISODE_BYTES = 8 << 10, 96 << 10
+
+
 def tune_cmaes(
     scenario="train",
     *,
@@ -420,8 +429,14 @@ def tune_cmaes(
 
     generations = _check_count("generations", generations, 1)
     popsize = _check_count("popsize", popsize, 2)
+    episodes = _check_count("episodes", episodes, 1)
     if not (isinstance(sigma0, int | float) and math.isfinite(sigma0) and 0 < sigma0 <= 2):
         raise ConfigError("sigma0", f"expected a step in (0, 2], got {sigma0!r}")
+    check_allocation(
+        "episodes",
+        episodes * (_DRAW_BYTES + popsize * _EPISODE_BYTES),
+        f"{episodes} draws for {popsize} candidates a generation",
+    )
     objective = GainObjective(scenario, episodes=episodes, seed=seed, task_kwargs=task_kwargs)
     n = objective.action_dim
     start = np.zeros(n) if x0 is None else check_finite("x0", x0).ravel()

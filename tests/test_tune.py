@@ -105,7 +105,7 @@ def _check_study(study, trials: int, out: Path) -> list:
     assert len(set(dirs)) == trials
     for t in finished:
         run = Path(t.user_attrs["run_dir"])
-        assert run == (out / f"trial_{t.number}").resolve()
+        assert run.parent == out.resolve() and run.name.startswith(f"trial_{t.number}_")
         assert (run / "config.yml").is_file() and (run / "evaluations.csv").is_file()
         if t.state == states.COMPLETE:
             assert (run / "result.json").is_file()
@@ -183,10 +183,18 @@ def test_study_continues_and_best_config_retrains_unchanged(tmp_path):
     assert tune(cfg, 3, out, progress=False).ran_here == 0
     study = _study(str(out / "study.journal"), "tiny_tune")
     _check_study(study, 3, out)
-    # the best trial's resolved config is its run folder's config.yml
+    # the best trial's config is its run folder's config.yml, with the file's own budget
+    # (n_timesteps, eval.every) instead of the study's, and the name <name>_tuned
     best = yaml.safe_load(again.best_config.read_text())
     run = Path(study.best_trial.user_attrs["run_dir"])
-    assert best == yaml.safe_load((run / "config.yml").read_text())
+    trained = yaml.safe_load((run / "config.yml").read_text())
+    assert trained["dob"]["eval"]["every"] == 512  # 1024 steps, tune.evaluations: 2
+    assert best["dob"]["eval"]["every"] == cfg.agent.eval.every != 512
+    assert best["dob"]["name"] == "tiny_tune_tuned" and trained["dob"]["name"] == "tiny_tune"
+    for section in (trained, best):
+        section["dob"]["eval"].pop("every")
+        section["dob"].pop("name")
+    assert best == trained
     assert "tune" not in best and best[RESIDUAL_ID]["n_timesteps"] == 1024
     # another budget or config is another study
     with pytest.raises(ConfigError, match="another config"):
@@ -356,4 +364,4 @@ def test_trial_asked_after_the_budget_was_taken_ends_as_surplus(tmp_path, monkey
     assert (result.ran_here, result.n_finished) == (0, 1)
     extra = _study(str(out / "study.journal"), "tiny_tune").trials[1]
     assert extra.state == optuna.trial.TrialState.FAIL and extra.user_attrs["dob:surplus"]
-    assert not (out / "trial_1").exists()
+    assert not list(out.glob("trial_1_*"))

@@ -11,7 +11,7 @@ from train.bench_config import load_bench_config
 
 __all__ = ["HELP", "add_arguments", "run"]
 
-HELP = "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95 % CIs"
+HELP = "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95-percent CIs"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

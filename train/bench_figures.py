@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from train.figures import save_figure
+
 __all__ = ["write_figures"]
 
 
@@ -20,9 +22,7 @@ def _plt():
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    _plt().close(fig)
-    return path
+    return save_figure(fig, path, dpi=110, field="--out")
 
 
 def _entries(results, **match):

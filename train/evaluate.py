@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,8 @@ from agents.gain import gain_for
 from dob_env.envs.gain import GainTask
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
+from dob_env.files import atomic_path, check_writable
+from dob_env.memory import check_allocation
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
@@ -33,11 +36,14 @@ from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 __all__ = [
     "DEFAULT_SETTLE",
     "EpisodeBatch",
+    "check_recording",
     "episode_metrics",
     "evaluate",
+    "is_deterministic",
     "robust_metrics",
     "run_episodes",
     "summarize",
+    "trajectory_dirs",
     "write_trajectories",
 ]
 
@@ -108,6 +114,49 @@ def _source_name(spec) -> str:
     return "scenario"
 
 
+#: Bytes recorded per physics sample of an episode: ``e`` and ``action`` (float64), and
+#: once more while the batches are joined.
+_SAMPLE_BYTES = 2 * 2 * 8
+
+
+def _base(source) -> Scenario:
+    return source if isinstance(source, Scenario) else source.base
+
+
+def is_deterministic(source) -> bool:
+    """Whether every episode of ``source`` is the same, whatever its seed.
+
+    True for a fixed :class:`~dob_env.sim.scenarios.Scenario` without sensor noise (the
+    paper's case1 and case2): nothing is drawn, so a deterministic agent repeats one
+    episode exactly. A distribution, or any sensor noise, makes episodes differ.
+    """
+    source = load_scenario_or_distribution(source)
+    return isinstance(source, Scenario) and source.sensor.noise_std == 0
+
+
+def check_recording(source, episodes: int, copies: int = 1) -> None:
+    """Raise before running if ``copies`` recordings of ``episodes`` episodes do not fit.
+
+    Every physics sample of every episode is recorded (``e`` and ``action``); the
+    estimate is compared with the available memory (:func:`dob_env.memory.check_allocation`).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``episodes``.
+    """
+    source = load_scenario_or_distribution(source)
+    base = _base(source)
+    nbytes = float(copies) * episodes * base.n_steps * _SAMPLE_BYTES
+    seeds = f" of each of {copies} training seeds" if copies > 1 else ""
+    check_allocation(
+        "episodes",
+        nbytes,
+        f"{episodes} episodes{seeds} of {base.duration:g} s recorded at every physics sample "
+        f"({base.n_steps} samples each)",
+    )
+
+
 def _episode_steps(source, n_sub: int, env) -> int:
     base = source if isinstance(source, Scenario) else source.base
     steps = base.n_steps / n_sub
@@ -127,6 +176,7 @@ def run_episodes(
     env_overrides: dict | None = None,
     deterministic: bool = True,
     batch: int = BATCH,
+    progress: Callable[[float], None] | None = None,
 ) -> EpisodeBatch:
     """Run ``episodes`` episodes of ``agent`` on ``scenario`` (seeds ``seed + k``).
 
@@ -143,21 +193,30 @@ def run_episodes(
         Passed to ``predict``.
     batch : int
         Episodes per vector env.
+    progress : callable, optional
+        Called after every control step with the episodes it advanced (a fraction).
 
     Returns
     -------
     EpisodeBatch
+
+    Raises
+    ------
+    ConfigError
+        Naming ``episodes`` or ``seed`` for a bad count, and ``episodes`` when the
+        recording would not fit in memory (checked before anything is allocated).
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
     source = load_scenario_or_distribution(scenario)
+    check_recording(source, episodes)
     kwargs = {**agent.env_kwargs, **(env_overrides or {})}
     parts = []
     for start in range(0, episodes, batch):
         n = min(batch, episodes - start)
-        parts.append(_run_batch(agent, source, n, seed + start, kwargs, deterministic))
+        parts.append(_run_batch(agent, source, n, seed + start, kwargs, deterministic, progress))
     e = np.concatenate([p["e"] for p in parts])
     action = np.concatenate([p["action"] for p in parts])
     first = parts[0]
@@ -177,7 +236,9 @@ def run_episodes(
     )
 
 
-def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool):
+def _run_batch(
+    agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool, progress=None
+):
     env = BacklashPendulumResidualVectorEnv(
         num_envs=n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
     )
@@ -222,6 +283,8 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
             n_valid[hit] = env.episode_samples[hit]
             diverged[hit] = True
             alive &= ~terminated
+        if progress is not None:
+            progress(n / steps)
     t = np.arange(T) * env.scenarios[0].dt
     out = {
         "e": e,
@@ -367,30 +430,49 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
 
 
 def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
-    """One ``episode_<k>.npz`` per episode: ``t``, ``e``, ``action``, ``diverged``, ``n_valid``.
+    """One ``episode_<k>.npz`` per episode: ``t``, ``e``, ``action``, ``diverged``, ``seed``.
 
     ``t`` and ``e`` are cut at the last valid sample (the metrics use exactly these).
+    Each file is written under a temporary name and renamed when complete, so a full
+    disk leaves no partial file (and is one :class:`ConfigError` naming
+    ``--trajectories``).
     """
     d = Path(directory)
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError("trajectories", f"cannot create {d}: {exc.strerror}") from exc
+        raise ConfigError("--trajectories", f"cannot create {d}: {exc.strerror}") from exc
     paths = []
     for i in range(batch.episodes):
         n = int(batch.n_valid[i])
         path = d / f"episode_{offset + i}.npz"
-        np.savez_compressed(
-            path,
-            t=batch.t[:n],
-            e=batch.e[i, :n],
-            action=batch.action[i, :n],
-            diverged=np.array(bool(batch.diverged[i])),
-            seed=np.array(batch.seed + i),
-            residual_limit=np.array(batch.residual_limit),
-        )
+        with atomic_path(path, field="--trajectories") as tmp:
+            np.savez_compressed(
+                tmp,
+                t=batch.t[:n],
+                e=batch.e[i, :n],
+                action=batch.action[i, :n],
+                diverged=np.array(bool(batch.diverged[i])),
+                seed=np.array(batch.seed + i),
+                residual_limit=np.array(batch.residual_limit),
+            )
         paths.append(path)
     return paths
+
+
+def trajectory_dirs(agents: list[Agent], directory: str | Path) -> list[Path]:
+    """Where each training seed's trajectories go: ``DIR`` for one agent, else
+    ``DIR/seed_<k>`` with ``k`` each agent's training seed (its index if it has none)."""
+    d = Path(directory)
+    if len(agents) == 1:
+        return [d]
+    out = []
+    for j, a in enumerate(agents):
+        k = a.trained_seeds[0] if len(a.trained_seeds) == 1 else j
+        out.append(d / f"seed_{k}")
+    if len(set(out)) != len(out):  # two agents of one training seed: number them
+        out = [d / f"seed_{j}" for j in range(len(agents))]
+    return out
 
 
 def evaluate(
@@ -403,22 +485,49 @@ def evaluate(
     trajectories: str | Path | None = None,
     env_overrides: dict | None = None,
     ci_seed: int | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> dict:
     """``dob evaluate``'s result for one agent (a list: one entry per training seed).
+
+    Parameters
+    ----------
+    agents : Agent or list of Agent
+    scenario : str, Path, Scenario or ScenarioDistribution
+    episodes, seed, settle, env_overrides
+        As in :func:`run_episodes` and :func:`episode_metrics`.
+    trajectories : str or Path, optional
+        Folder of the ``episode_<k>.npz`` files (:func:`trajectory_dirs`: ``DIR`` for one
+        agent, ``DIR/seed_<k>`` for each training seed of a learned one); checked
+        writable before the episodes run.
+    ci_seed : int, optional
+        Seed of the bootstrap (default ``seed``).
+    progress : callable, optional
+        Called with the episodes advanced after every control step (of every seed).
 
     Returns
     -------
     dict
-        ``{"agent", "scenario", "episodes", "seed", "settle", "training_seeds",
-        "metrics": {...}, "robust": {...}}`` (the JSON of ``dob evaluate --json``).
+        ``{"agent", "scenario", "deterministic", "episodes", "seed", "settle",
+        "training_seeds", "metrics": {...}, "robust": {...}}`` (the JSON of
+        ``dob evaluate --json``; ``deterministic``: :func:`is_deterministic`).
     """
     seeds = agents if isinstance(agents, list) else [agents]
-    batches = [
-        run_episodes(a, scenario, episodes, seed, env_overrides=env_overrides) for a in seeds
-    ]
+    source = load_scenario_or_distribution(scenario)
+    if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
+        check_recording(source, episodes, copies=len(seeds))
+    dirs = None
     if trajectories is not None:
-        for j, b in enumerate(batches):
-            d = Path(trajectories) if len(batches) == 1 else Path(trajectories) / f"seed_{j}"
+        dirs = trajectory_dirs(seeds, trajectories)
+        for d in dirs:
+            check_writable(d, field="--trajectories")
+    batches = [
+        run_episodes(a, source, episodes, seed, env_overrides=env_overrides, progress=progress)
+        for a in seeds
+    ]
+    for b in batches:
+        b.scenario = _source_name(scenario)
+    if dirs is not None:
+        for b, d in zip(batches, dirs, strict=True):
             write_trajectories(b, d)
     per_seed = [episode_metrics(b, settle) for b in batches]
     diverged = np.stack([b.diverged for b in batches])
@@ -427,6 +536,7 @@ def evaluate(
         "agent": first.name,
         "kind": first.kind,
         "scenario": batches[0].scenario,
+        "deterministic": is_deterministic(source),
         "episodes": episodes,
         "seed": seed,
         "settle": float(settle),

@@ -9,15 +9,22 @@ Examples
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from agents.registry import load_agent_seeds
+from dob_env.sim.randomization import load_scenario_or_distribution
 from train.argtypes import int_at_least, seconds
-from train.evaluate import DEFAULT_SETTLE, dumps, evaluate
+from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
-__all__ = ["HELP", "add_arguments", "run"]
+__all__ = ["DEFAULT_EPISODES", "HELP", "add_arguments", "format_table", "result_name", "run"]
 
-HELP = "evaluate an agent (name or run folder) on a scenario: RMS e with 95 % CIs, chattering, robustness"
+HELP = (
+    "evaluate an agent (name or run folder) on a scenario: RMS e with 95-percent CIs, "
+    "chattering, robustness"
+)
+#: Episodes of a scenario with random draws or sensor noise (a deterministic one runs 1).
+DEFAULT_EPISODES = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -28,7 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         required=True,
         help="case1, case2, train, test or a scenario/distribution file",
     )
-    parser.add_argument("--episodes", type=int_at_least(1), default=50, help="episodes (50)")
+    parser.add_argument(
+        "--episodes",
+        type=int_at_least(1),
+        help=f"episodes (default {DEFAULT_EPISODES}; 1 for a deterministic scenario such as "
+        "case1 or case2, whose episodes are all the same)",
+    )
     parser.add_argument("--seed", type=int_at_least(0), default=0, help="seed of episode 0 (0)")
     parser.add_argument(
         "--settle",
@@ -36,58 +48,116 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_SETTLE,
         help="start [s] of the settled window (1.0)",
     )
-    parser.add_argument("--trajectories", type=Path, help="write episode_<k>.npz files here")
+    parser.add_argument(
+        "--trajectories",
+        type=Path,
+        metavar="DIR",
+        help="write DIR/episode_<k>.npz (DIR/seed_<s>/episode_<k>.npz for each training "
+        "seed s of a learned agent)",
+    )
     parser.add_argument(
         "--trust", action="store_true", help="allow loading a model zip from outside the package"
     )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
+
+
+def _ci(entry: dict, digits: int = 5) -> tuple[str, str]:
+    if entry["mean"] is None:
+        return "n/a", "(all diverged)"
+    lo, hi = entry["ci95"]
+    if lo is None or hi is None:
+        return f"{entry['mean']:.{digits}f}", ""
+    return f"{entry['mean']:.{digits}f}", f"[{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def result_name(scenario) -> str:
+    """The scenario's name as results show it (a file's stem)."""
+    return Path(str(scenario)).stem
+
+
+def format_table(result: dict) -> str:
+    """The text summary of :func:`train.evaluate.evaluate`: one aligned, rounded table."""
+    m, rob = result["metrics"], result["robust"]
+    rows: list[tuple[str, str, str]] = [
+        ("RMS e, whole episode [rad]", *_ci(m["rms_e"])),
+        (f"RMS e, t >= {result['settle']:g} s [rad]", *_ci(m["rms_e_settled"])),
+        ("max |e| [rad]", *_ci(m["max_abs_e"])),
+        ("RMS residual [N m]", *_ci(m["rms_u"], 4)),
+    ]
+    cvar = m["cvar10_rms_e_settled"]
+    rows.append(("CVaR10 of settled RMS e [rad]", "n/a" if cvar is None else f"{cvar:.5f}", ""))
+    rows += [
+        ("diverged", f"{m['diverged_fraction']:.1%}", ""),
+        ("HF power (> 10 Hz)", f"{m['hf_power_fraction']:.2%}", ""),
+        ("at the residual bound", f"{m['at_bound_fraction']:.2%}", ""),
+    ]
+    if rob.get("wu_t") is not None:
+        rows += [
+            ("||Wu T||inf (24b)", f"{rob['wu_t']:.4f}", ""),
+            ("||Wp (1 - Q)||inf (24c)", f"{rob['wp_s']:.4f}", ""),
+            ("max Re eig (24d) [1/s]", f"{rob['max_re_eig']:.2f}", ""),
+        ]
+        if "violation_fraction" in rob:
+            rows.append(("episodes breaking (24b)-(24d)", f"{rob['violation_fraction']:.0%}", ""))
+    w0 = max(len(r[0]) for r in rows)
+    w1 = max(len(r[1]) for r in rows)
+    lines = [f"  {'':<{w0}}  {'mean':>{w1}}  95 % CI"]
+    lines += [f"  {a:<{w0}}  {b:>{w1}}  {c}".rstrip() for a, b, c in rows]
+    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print a summary (or the JSON object)."""
+    source = load_scenario_or_distribution(args.scenario)  # a bad name fails first
     agents = load_agent_seeds(args.agent, trust=args.trust)
-    result = evaluate(
-        agents,
-        args.scenario,
-        episodes=args.episodes,
-        seed=args.seed,
-        settle=args.settle,
-        trajectories=args.trajectories,
-    )
+    deterministic = is_deterministic(source)
+    episodes = args.episodes or (1 if deterministic else DEFAULT_EPISODES)
+    note = None
+    if deterministic and args.episodes is None:
+        note = (
+            f"{result_name(args.scenario)} is deterministic, a fixed scenario without sensor "
+            "noise whose episodes are all the same: 1 episode ran (--episodes N for more)"
+        )
+    bar = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=episodes * len(agents),
+            desc=f"evaluate {agents[0].name}",
+            unit="episode",
+            file=sys.stderr,
+            disable=None,  # no bar on a non-terminal stderr (a log file)
+            bar_format="{l_bar}{bar}| {n:.0f}/{total_fmt} episodes [{elapsed}<{remaining}]",
+            leave=False,
+        )
+    try:
+        result = evaluate(
+            agents,
+            source,
+            episodes=episodes,
+            seed=args.seed,
+            settle=args.settle,
+            trajectories=args.trajectories,
+            progress=None if bar is None else bar.update,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    result["scenario"] = result_name(args.scenario)
     if args.json:
         print(dumps(result))
         return 0
-    m = result["metrics"]
-    rob = result["robust"]
-
-    def fmt(entry):
-        if entry["mean"] is None:
-            return "n/a (all diverged)"
-        lo, hi = entry["ci95"]
-        return f"{entry['mean']:.5f} [{lo:.5f}, {hi:.5f}]"
-
     seeds = result["training_seeds"]
+    count = f"{episodes} episode{'s' if episodes != 1 else ''}"
     print(
-        f"{result['agent']} on {result['scenario']}: {result['episodes']} episodes from seed "
-        f"{result['seed']}" + (f", training seeds {seeds}" if seeds else "")
+        f"{result['agent']} on {result['scenario']}: {count} from seed {result['seed']}"
+        + (f", training seeds {seeds}" if seeds else "")
     )
-    print(f"  RMS e (whole episode)     {fmt(m['rms_e'])} rad")
-    print(f"  RMS e (t >= {result['settle']:g} s)       {fmt(m['rms_e_settled'])} rad")
-    print(f"  CVaR10 settled RMS e      {m['cvar10_rms_e_settled']}")
-    print(
-        f"  diverged {m['diverged_fraction']:.1%}  HF power (>10 Hz) {m['hf_power_fraction']:.2%}"
-        f"  at bound {m['at_bound_fraction']:.2%}"
-    )
-    if rob.get("wu_t") is not None:
-        extra = (
-            f"  breaks (24b)-(24d) in {rob['violation_fraction']:.0%} of episodes"
-            if "violation_fraction" in rob
-            else ""
-        )
-        print(
-            f"  ||WuT|| {rob['wu_t']:.4f}  ||Wp(1-Q)|| {rob['wp_s']:.4f}  "
-            f"max Re eig {rob['max_re_eig']:.2f}{extra}"
-        )
+    if note:
+        print(f"  note: {note}")
+    print(format_table(result))
     if args.trajectories:
         print(f"  trajectories in {args.trajectories}")
     return 0

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,7 +26,7 @@ from dob_env.analysis.hinf import peak_gain
 from dob_env.analysis.loop import DesignMetrics, LoopModel
 from dob_env.config import read_yaml
 from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
-from dob_env.errors import ConfigError
+from dob_env.files import check_writable, write_text_atomic
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, extract_w2, simulate
 from dob_env.synthesis.compare import format_cell
@@ -33,6 +34,7 @@ from dob_env.synthesis.problem import load_problem, loop_model
 from dob_env.synthesis.registry import synthesize
 from dob_env.synthesis.result import SynthesisResult
 from dob_env.units import TWO_PI
+from train.figures import save_figure
 
 __all__ = ["HELP", "Row", "add_arguments", "build_report", "run", "verdict"]
 
@@ -510,13 +512,9 @@ def _markdown(rep: Report) -> str:
 
 
 def _save(fig, path: Path) -> Path:
-    """Write ``fig`` as a PNG and close it."""
-    import matplotlib.pyplot as plt
-
+    """Write ``fig`` as a PNG (atomically) and close it."""
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi=120, field="--out")
 
 
 def _plots(rep: Report, out: Path) -> list[Path]:
@@ -606,10 +604,7 @@ def _print_table(rep: Report) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``dob reproduce``."""
     out: Path = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError("--out", f"cannot create {out}: {exc.strerror}") from exc
+    check_writable(out, field="--out")
     if args.methods == "all":
         from dob_env.synthesis.compare import ALL_METHODS
 
@@ -618,8 +613,11 @@ def run(args: argparse.Namespace) -> int:
         methods = []
     else:
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    rep = build_report(args.stored, progress=not args.quiet, methods=methods)
-    (out / "report.md").write_text(_markdown(rep))
+    # progress bars only on a terminal: a log file would collect every redraw
+    rep = build_report(
+        args.stored, progress=not args.quiet and sys.stderr.isatty(), methods=methods
+    )
+    write_text_atomic(out / "report.md", _markdown(rep), field="--out")
     if not args.no_plots:
         _plots(rep, out)
     if not args.quiet:

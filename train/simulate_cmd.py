@@ -19,7 +19,7 @@ from dob_env.designs import CONTROLLER_NAMES, resolve_controller
 from dob_env.errors import ConfigError
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, check_recording, extract_w2, simulate
-from train.figures import check_plot_path
+from train.figures import check_plot_path, save_figure
 
 __all__ = ["HELP", "add_arguments", "report", "run"]
 
@@ -150,8 +150,10 @@ def _plot(path: Path, scenario, L, result: SimulationResult, seed: int) -> None:
     fig.tight_layout()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=120)
+    except OSError as exc:
+        plt.close(fig)
+        raise ConfigError("--plot", f"cannot write {path}: {exc.strerror}") from exc
+    try:
+        save_figure(fig, path, dpi=120, field="--plot")
     except OSError as exc:
         raise ConfigError("--plot", f"cannot write {path}: {exc.strerror}") from exc
-    finally:
-        plt.close(fig)

@@ -33,7 +33,7 @@ from dob_env.synthesis.problem import (
 )
 from dob_env.synthesis.registry import available_methods, synthesize
 from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
-from train.figures import check_plot_path
+from train.figures import check_plot_path, save_figure
 
 __all__ = [
     "HELP",
@@ -169,8 +169,7 @@ def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120, field="--plot")
 
     loop = loop_model(res.problem)
     w = np.geomspace(1e-2, 1e4, 2000)
@@ -188,8 +187,7 @@ def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     bode = path.with_name(f"{path.stem}_bode{path.suffix or '.png'}")
-    fig.savefig(bode, dpi=120)
-    plt.close(fig)
+    save_figure(fig, bode, dpi=120, field="--plot")
     return [path, bode]
 
 
@@ -265,8 +263,7 @@ def plot_methods(results, path: Path) -> list[Path]:
     ax.legend()
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120, field="--plot")
     return [path]
 
 

@@ -3,8 +3,19 @@
 The objective is the held-out score of :class:`train.training.HeldOutEval` (the settled
 RMS error on the config's fixed validation draws, lower is better), reported at each
 evaluation so that the pruner (median or successive halving) can stop a poor trial early.
-Trial ``n`` trains the config with the sampled values into ``<out>/trial_<n>``, a
-``dob train`` run folder whose ``config.yml`` re-trains it with ``dob train --config``.
+Trial ``n`` trains the config with the sampled values into
+``<out>/trial_<n>_<study>_<token>``, a ``dob train`` run folder whose ``config.yml``
+re-trains it with ``dob train --config``. The folder is created exclusively, its name
+holds the study's name and a random token, and the trial records it (``run_dir``): no
+two trials of any study can share one, and a folder left by an earlier study is never
+taken for this one's. The ``<out>`` folder itself belongs to one study (``study.json``
+names it; the workers of that study share it, another study is refused).
+
+``<out>/best_config.yml`` is the config file given with the best trial's values: its
+own ``n_timesteps`` and ``dob.eval.every`` (not the study's per-trial budget and
+evaluations), no ``tune`` section, and the agent name ``<name>_tuned`` (so that
+``dob train --config <out>/best_config.yml`` trains into ``runs/<name>_tuned/seed_<k>``,
+beside the untuned runs).
 
 Storage: a journal file by default (``<out>/study.journal``, Optuna's ``JournalStorage``
 with a ``JournalFileBackend``), or any RDB URL (``postgresql://``, ``mysql://``,
@@ -32,6 +43,8 @@ import hashlib
 import json
 import math
 import os
+import re
+import secrets
 import socket
 import time
 import warnings
@@ -46,18 +59,20 @@ from optuna.storages._heartbeat import BaseHeartbeat
 from optuna.trial import TrialState
 
 from dob_env.errors import ConfigError
+from dob_env.files import check_writable, write_text_atomic
 from train.agent_config import TrainConfig, TuneConfig, parse_config
-from train.checkpoint import write_text_atomic
 
 __all__ = [
     "FINISHED",
     "HeartbeatJournalStorage",
     "TuneResult",
     "apply_params",
+    "best_config",
     "make_pruner",
     "make_sampler",
     "open_storage",
     "trial_config",
+    "trial_dir",
     "trial_values",
     "tune",
 ]
@@ -236,6 +251,69 @@ def trial_config(cfg: TrainConfig, values: dict[str, Any]) -> TrainConfig:
     return out
 
 
+def best_config(cfg: TrainConfig, values: dict[str, Any]) -> TrainConfig:
+    """What ``best_config.yml`` holds: the config file's own budget with the searched values.
+
+    :func:`apply_params` of ``cfg`` (its ``n_timesteps`` and ``dob.eval.every``, not the
+    study's per-trial budget and evaluations), named ``<name>_tuned``.
+    """
+    out = apply_params(cfg, values)
+    agent = dataclasses.replace(out.agent, name=f"{cfg.agent.name}_tuned")
+    return dataclasses.replace(out, agent=agent)
+
+
+def trial_dir(out: str | Path, study_name: str, number: int) -> Path:
+    """Create the run folder of trial ``number`` of ``study_name`` in ``out``, exclusively.
+
+    ``<out>/trial_<number>_<study>_<token>``: the study name (made file-safe) and a random
+    token, created with ``mkdir`` without ``exist_ok``, so that no two trials of any study
+    (a number taken twice, a retried trial, an earlier study in the same ``out``) can ever
+    share a folder.
+    """
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "-", study_name).strip("-.")[:40] or "study"
+    for _ in range(100):
+        path = Path(out) / f"trial_{number}_{safe}_{secrets.token_hex(3)}"
+        try:
+            path.mkdir(parents=True)
+        except FileExistsError:
+            continue
+        except OSError as exc:
+            raise ConfigError("--out", f"cannot create {path}: {exc.strerror}") from exc
+        return path
+    raise ConfigError("--out", f"no free trial folder name in {out}")  # pragma: no cover
+
+
+def _claim_out(out: Path, study_name: str, storage: str) -> None:
+    """Make ``out`` the folder of this study (``study.json``), or refuse another study's."""
+    mine = {"study_name": study_name, "storage": storage}
+    marker = out / "study.json"
+    try:
+        fd = os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    except FileExistsError:
+        try:
+            theirs = json.loads(marker.read_text())
+        except (OSError, ValueError):
+            theirs = None
+        if not isinstance(theirs, dict) or {k: theirs.get(k) for k in mine} != mine:
+            who = theirs if isinstance(theirs, dict) else {}
+            raise ConfigError(
+                "--out",
+                f"{out} holds the trials of study {who.get('study_name')!r} "
+                f"({who.get('storage')}); pass another --out, or that study's "
+                "--study-name and --storage",
+            ) from None
+        return
+    except OSError as exc:
+        raise ConfigError("--out", f"cannot write in {out}: {exc.strerror}") from exc
+    with os.fdopen(fd, "w") as f:
+        f.write(json.dumps(mine) + "\n")
+
+
+def _storage_id(storage: str) -> str:
+    """The storage as every worker of one machine names it (a journal: its absolute path)."""
+    return storage if "://" in storage else str(Path(storage).resolve())
+
+
 def trial_values(space: TuneConfig, params: dict[str, Any]) -> dict[str, Any]:
     """The config values of a trial's stored ``params`` (indices back to their choices)."""
     return {name: spec.value(params[name]) for name, spec in space.params.items()}
@@ -347,6 +425,7 @@ def tune(
     trials: int,
     out: str | Path,
     *,
+    total_timesteps: int | None = None,
     storage: str | Path | None = None,
     study_name: str | None = None,
     timeout: float | None = None,
@@ -360,14 +439,20 @@ def tune(
     Parameters
     ----------
     cfg : TrainConfig
-        With a ``tune`` section; its ``n_timesteps`` is each trial's budget.
+        With a ``tune`` section; its ``n_timesteps`` is each trial's budget unless
+        ``total_timesteps`` says otherwise, and the budget of ``best_config.yml``.
+    total_timesteps : int, optional
+        Each trial's budget (``dob tune --total-timesteps``); ``best_config.yml`` keeps
+        ``cfg``'s own.
     trials : int
         Finished (complete or pruned) trials the study is to have, counted over every
         worker. When the trials left to run are running elsewhere, this worker waits for
         them; one whose worker died (no heartbeat for ``grace`` s) is failed and run
         again here.
     out : str or Path
-        Folder of this worker's trial run folders (``trial_<n>``) and ``best_config.yml``.
+        Folder of this study's trial run folders (``trial_<n>_<study>_<token>``, see
+        :func:`trial_dir`) and ``best_config.yml``; checked writable before the first
+        trial, and refused if it holds another study's trials (``study.json``).
     storage : str or Path, optional
         RDB URL or journal file (default ``<out>/study.journal``).
     study_name : str, optional
@@ -387,12 +472,16 @@ def tune(
         raise ConfigError("--trials", f"expected an integer >= 1, got {trials!r}")
     if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
         raise ConfigError("--timeout", f"expected seconds > 0, got {timeout!r}")
+    release = cfg  # what best_config.yml starts from: the file's own budget
+    if total_timesteps is not None:
+        cfg = cfg.replace(n_timesteps=int(total_timesteps))  # each trial's budget
     check_space(cfg)
     space = cfg.tune
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_writable(out, field="--out")
     storage_name = os.fspath(storage) if storage is not None else str(out / "study.journal")
     study_name = study_name or cfg.agent.name
+    _claim_out(out, study_name, _storage_id(storage_name))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     store = open_storage(storage_name, heartbeat=heartbeat, grace=grace)
     study = _open_study(cfg, store, study_name, space)
@@ -410,7 +499,7 @@ def tune(
             trial.set_user_attr(_SURPLUS, True)
             raise _Surplus(f"the study has its {trials} trials")
         tcfg = trial_config(cfg, {n: spec.suggest(trial) for n, spec in space.params.items()})
-        run_dir = out / f"trial_{trial.number}"
+        run_dir = trial_dir(out, study_name, trial.number)
         trial.set_user_attr("run_dir", str(run_dir.resolve()))
         trial.set_user_attr("host", host)
         trial.set_user_attr("pid", os.getpid())
@@ -480,16 +569,23 @@ def tune(
             bar.close()
     seconds = time.perf_counter() - t0
     best = _best(study)
-    best_config = None
+    best_path = None
     if best is not None:
-        best_cfg = trial_config(cfg, trial_values(space, best.params))
-        best_config = out / "best_config.yml"
+        best_cfg = best_config(release, trial_values(space, best.params))
+        best_path = out / "best_config.yml"
         text = (
             f"# best trial {best.number} of study {study_name} ({storage_name}): "
-            f"held-out settled RMS e {best.value:.6g}\n# dob train --config {best_config}\n"
+            f"held-out settled RMS e {best.value:.6g} in {cfg.n_timesteps} steps\n"
+            f"# its run folder: {best.user_attrs.get('run_dir')}\n"
+            f"# the searched values with this file's own budget ({best_cfg.n_timesteps} "
+            f"steps, evaluated every {best_cfg.agent.eval.every}):\n"
+            f"# dob train --config {best_path} --seed 0"
+            f"   (-> runs/{best_cfg.agent.name}/seed_0)\n"
         )
         write_text_atomic(
-            best_config, text + yaml.safe_dump(best_cfg.to_yaml_dict(), sort_keys=False)
+            best_path,
+            text + yaml.safe_dump(best_cfg.to_yaml_dict(), sort_keys=False),
+            field="--out",
         )
     return TuneResult(
         study_name=study_name,
@@ -504,7 +600,7 @@ def tune(
         best_number=None if best is None else best.number,
         best_value=None if best is None else float(best.value),
         best_params={} if best is None else trial_values(space, best.params),
-        best_config=best_config,
+        best_config=best_path,
     )
 
 

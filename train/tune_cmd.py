@@ -12,6 +12,8 @@ from train.agent_config import MAX_TIMESTEPS, load_agent_config
 from train.argtypes import positive_int, seconds
 from train.tune import GRACE, HEARTBEAT, tune
 
+__all__ = ["HELP", "add_arguments", "run"]
+
 HELP = "tune an agent's hyperparameters with Optuna (search space: the config's tune section)"
 
 
@@ -25,7 +27,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="finished trials the study is to have, over all its workers",
     )
     parser.add_argument(
-        "--total-timesteps", type=positive_int, help="each trial's budget (default n_timesteps)"
+        "--total-timesteps",
+        type=positive_int,
+        help="each trial's budget (default n_timesteps; best_config.yml keeps the config's)",
     )
     parser.add_argument(
         "--storage",
@@ -60,10 +64,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run trials until the study has ``--trials``; report the best trial and its config."""
     cfg = load_agent_config(args.config)
-    if args.total_timesteps is not None:
-        if not 1 <= args.total_timesteps <= MAX_TIMESTEPS:
-            raise ConfigError("--total-timesteps", f"must lie in [1, {MAX_TIMESTEPS}]")
-        cfg = cfg.replace(n_timesteps=args.total_timesteps)
+    if args.total_timesteps is not None and not 1 <= args.total_timesteps <= MAX_TIMESTEPS:
+        raise ConfigError("--total-timesteps", f"must lie in [1, {MAX_TIMESTEPS}]")
     if args.trials < 1:
         raise ConfigError("--trials", "expected an integer >= 1")
     out = args.out or Path(os.environ.get("DOB_RUNS", "runs")) / cfg.agent.name / "tune"
@@ -72,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         cfg,
         args.trials,
         out,
+        total_timesteps=args.total_timesteps,
         storage=args.storage,
         study_name=args.study_name,
         timeout=args.timeout,
@@ -92,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
     if result.best_number is not None:
         print(
             f"best: trial {result.best_number}, held-out settled RMS e {result.best_value:.5g}, "
-            f"{result.best_params}; re-train with: dob train --config {result.best_config}"
+            f"{result.best_params}; re-train with: dob train --config {result.best_config} "
+            "--seed 0"
         )
     return 0

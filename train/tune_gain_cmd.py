@@ -19,7 +19,9 @@ import sys
 from pathlib import Path
 
 from dob_env.errors import ConfigError
+from dob_env.files import check_writable
 from train.argtypes import int_at_least
+from train.output_lock import lock_for_file
 
 __all__ = ["DEFAULT_OUT", "HELP", "add_arguments", "run"]
 
@@ -74,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _check_out(out: Path) -> None:
+    """Fail now, not after the CMA-ES run: a bad name, or a folder that refuses a file."""
     if out.is_dir():
         raise ConfigError("--out", f"{out} is a folder; give a .yaml file name")
     if out.suffix not in (".yaml", ".yml"):
@@ -83,23 +86,28 @@ def _check_out(out: Path) -> None:
         parent = parent.parent
     if not parent.is_dir():
         raise ConfigError("--out", f"{parent} is not a folder")
+    check_writable(out.parent, field="--out")
 
 
 def run(args: argparse.Namespace) -> int:
     """Tune, write the agent file, report the score and the cost."""
-    from agents.gain import FixedGainAgent, tune_cmaes
     from dob_env.sim.randomization import load_scenario_or_distribution
 
+    load_scenario_or_distribution(args.scenario)  # a bad source fails now, naming it
     _check_out(args.out)
-    load_scenario_or_distribution(
-        args.scenario
-    )  # a bad source fails now, naming it, not after the set-up
+    with lock_for_file(args.out, field="--out"):  # one process writes this agent file
+        return _tune(args)
+
+
+def _tune(args: argparse.Namespace) -> int:
+    from agents.gain import FixedGainAgent, tune_cmaes
+
     bar = None
     progress = None
     if not args.no_progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=args.generations, desc="cma-es", unit="gen", file=sys.stderr)
+        bar = tqdm(total=args.generations, desc="cma-es", unit="gen", file=sys.stderr, disable=None)
 
         def progress(gen: int, best: float) -> None:
             bar.update(1)
