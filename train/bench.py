@@ -3,7 +3,9 @@
 For each agent (every training seed of a learned one) and each scenario or sweep point of
 the suite (:mod:`train.bench_config`, ``configs/benchmark/default.yaml``), the one
 evaluator (:func:`train.evaluate.evaluate`) runs the same scenario draws and sensor-noise
-seeds. The results are written as ``results.json`` (a list of ``dob evaluate`` objects, with
+seeds. Each evaluation is appended to ``results.jsonl`` as it finishes
+(:mod:`train.bench_journal`; ``dob bench --resume`` skips the ones there). At the end the
+results are written as ``results.json`` (a list of ``dob evaluate`` objects, with
 a ``sweep`` field where it applies), ``results.csv``, ``report.md`` (the headline table:
 settled RMS e on the headline scenarios with 95 % CIs, the improvement of ``residual`` over
 ``two-dof`` with a paired CI, chattering and robustness beside every RMS; the measured
@@ -24,8 +26,10 @@ import numpy as np
 
 from agents.registry import load_agent_seeds
 from dob_env.errors import ConfigError, DobEnvError
+from dob_env.files import atomic_path, write_text_atomic
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun
+from train.bench_journal import BenchJournal
 from train.evaluate import (
     episode_metrics,
     robust_metrics,
@@ -86,6 +90,8 @@ class BenchResult:
     config: BenchConfig
     quick: bool
     traces: dict[str, tuple[np.ndarray, np.ndarray]]
+    #: Evaluations read back from ``results.jsonl`` (``--resume``) rather than run.
+    resumed: int = 0
 
 
 def _runs(
@@ -107,7 +113,12 @@ def _runs(
 
 
 def run_bench(
-    cfg: BenchConfig, *, quick: bool = False, trust: bool = False, progress=None
+    cfg: BenchConfig,
+    *,
+    quick: bool = False,
+    trust: bool = False,
+    progress=None,
+    journal: BenchJournal | None = None,
 ) -> BenchResult:
     """Run the suite ``cfg`` (``quick``: fewer episodes and sweep points).
 
@@ -119,6 +130,9 @@ def run_bench(
         Allow agents given as run folders outside the package.
     progress : callable, optional
         ``progress(done, total, label)`` after each evaluation.
+    journal : BenchJournal, optional
+        Each finished evaluation is appended to it at once (``results.jsonl``), and the
+        evaluations it already holds (``--resume``) are read back instead of run.
     """
     t0 = time.perf_counter()
     agents: dict[str, list] = {}
@@ -138,7 +152,7 @@ def run_bench(
     settling: dict[str, dict[str, float]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     total = len(runs) * len(agents)
-    done = 0
+    done = resumed = 0
     env_overrides = {"residual_limit": cfg.residual_limit}
     for label, scenario, run, value in runs:
         key = f"{scenario}|{getattr(run, 'key', '')}|{value}"
@@ -147,41 +161,22 @@ def run_bench(
             sources[key] = src if value is None else fixed_source(src, run.key, value)
         source = sources[key]
         for name, seeds in agents.items():
-            batches = [
-                run_episodes(a, source, run.episodes, run.seed, env_overrides=env_overrides)
-                for a in seeds
-            ]
-            metrics = [episode_metrics(b, run.settle) for b in batches]
-            diverged = np.stack([b.diverged for b in batches])
-            first = seeds[0]
-            entry = {
-                "agent": name,
-                "kind": first.kind,
-                "scenario": label,
-                "source": str(scenario),
-                "episodes": run.episodes,
-                "seed": run.seed,
-                "settle": float(run.settle),
-                "training_seeds": [s for a in seeds for s in a.trained_seeds],
-                "residual_limit": batches[0].residual_limit,
-                "metrics": summarize(metrics, diverged, seed=run.seed),
-                "robust": robust_metrics(first, batches),
-            }
-            if value is not None:
-                entry["sweep"] = {"name": run.name, "key": run.key, "value": float(value)}
+            row = None if journal is None else journal.done.get((name, label))
+            if row is not None:  # finished by an earlier run (--resume)
+                entry, per_ep, settle_time, trace = BenchJournal.unpack(row)
+                resumed += 1
+            else:
+                entry, per_ep, settle_time, trace = _evaluate_row(
+                    name, seeds, label, scenario, source, run, value, env_overrides
+                )
+                if journal is not None:
+                    journal.append(BenchJournal.row(entry, label, per_ep, settle_time, trace))
             results.append(entry)
-            per_episode[(name, label)] = np.stack([m["rms_e_settled"] for m in metrics])
-            if value is None and name in ("dob", "two-dof", "residual"):
-                b = batches[0]
-                if name in ("dob", "two-dof"):
-                    ts = [
-                        settling_time(b.e[i, : b.n_valid[i]], b.dt)
-                        for i in range(b.episodes)
-                        if not b.diverged[i]
-                    ]
-                    settling.setdefault(label, {})[name] = float(np.median(ts)) if ts else math.nan
-                if label == "case2":
-                    traces[name] = (b.t[: b.n_valid[0]], b.e[0, : b.n_valid[0]])
+            per_episode[(name, label)] = per_ep
+            if settle_time is not None:
+                settling.setdefault(label, {})[name] = settle_time
+            if trace is not None:
+                traces[name] = trace
             done += 1
             if progress is not None:
                 progress(done, total, f"{name} on {label}")
@@ -194,7 +189,47 @@ def run_bench(
         config=cfg,
         quick=quick,
         traces=traces,
+        resumed=resumed,
     )
+
+
+def _evaluate_row(name, seeds, label, scenario, source, run, value, env_overrides):
+    """One evaluation of the suite: the entry, per-episode settled RMS, transient, trace."""
+    batches = [
+        run_episodes(a, source, run.episodes, run.seed, env_overrides=env_overrides) for a in seeds
+    ]
+    metrics = [episode_metrics(b, run.settle) for b in batches]
+    diverged = np.stack([b.diverged for b in batches])
+    first = seeds[0]
+    entry = {
+        "agent": name,
+        "kind": first.kind,
+        "scenario": label,
+        "source": str(scenario),
+        "episodes": run.episodes,
+        "seed": run.seed,
+        "settle": float(run.settle),
+        "training_seeds": [s for a in seeds for s in a.trained_seeds],
+        "residual_limit": batches[0].residual_limit,
+        "metrics": summarize(metrics, diverged, seed=run.seed),
+        "robust": robust_metrics(first, batches),
+    }
+    if value is not None:
+        entry["sweep"] = {"name": run.name, "key": run.key, "value": float(value)}
+    per_ep = np.stack([m["rms_e_settled"] for m in metrics])
+    settle_time = trace = None
+    if value is None and name in ("dob", "two-dof", "residual"):
+        b = batches[0]
+        if name in ("dob", "two-dof"):
+            ts = [
+                settling_time(b.e[i, : b.n_valid[i]], b.dt)
+                for i in range(b.episodes)
+                if not b.diverged[i]
+            ]
+            settle_time = float(np.median(ts)) if ts else math.nan
+        if label == "case2":
+            trace = (b.t[: b.n_valid[0]], b.e[0, : b.n_valid[0]])
+    return entry, per_ep, settle_time, trace
 
 
 # --------------------------------------------------------------------------- outputs
@@ -292,13 +327,13 @@ def write_outputs(res: BenchResult, out: str | Path) -> dict[str, Path]:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError("out", f"cannot create {out}: {exc.strerror}") from exc
+        raise ConfigError("--out", f"cannot create {out}: {exc.strerror}") from exc
     paths = {}
     p = out / "results.json"
-    p.write_text(json.dumps(res.results, indent=1, allow_nan=False) + "\n")
+    write_text_atomic(p, json.dumps(res.results, indent=1, allow_nan=False) + "\n", field="--out")
     paths["json"] = p
     p = out / "results.csv"
-    with open(p, "w", newline="") as f:
+    with atomic_path(p, field="--out") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(
             ["agent", "kind", "scenario", "sweep_key", "sweep_value", "episodes", "seeds", "settle",
@@ -322,7 +357,7 @@ def write_outputs(res: BenchResult, out: str | Path) -> dict[str, Path]:
 
     paths.update(write_figures(res, out))
     p = out / "report.md"
-    p.write_text(report_markdown(res, paths))
+    write_text_atomic(p, report_markdown(res, paths), field="--out")
     paths["report"] = p
     return paths
 
@@ -333,7 +368,9 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
     lines = [
         "# dob bench" + (" --quick" if res.quick else ""),
         "",
-        f"{len(res.results)} evaluations in {res.seconds:.0f} s. Every agent ran the same scenario "
+        f"{len(res.results)} evaluations in {res.seconds:.0f} s"
+        + (f" ({res.resumed} of them read back from results.jsonl)" if res.resumed else "")
+        + ". Every agent ran the same scenario "
         "draws and sensor-noise seeds (episode k of a scenario uses seed `seed + k`). Learned "
         "agents: the mean over their training seeds, with a two-level bootstrap CI (seeds, then "
         f"episodes). Total residual bounded by {cfg.residual_limit:g} N m for every agent.",

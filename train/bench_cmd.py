@@ -8,6 +8,8 @@ from pathlib import Path
 
 from train.bench import headline, headline_markdown, run_bench, write_outputs
 from train.bench_config import load_bench_config
+from train.bench_journal import BenchJournal, suite_header
+from train.output_lock import OutputLock
 
 __all__ = ["HELP", "add_arguments", "run"]
 
@@ -30,6 +32,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="AGENT",
         help="agents to run instead of the suite's (names, run folders or folders of seeds)",
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the evaluations already in OUT/results.jsonl (of the same suite, agents "
+        "and --quick) and run only the others",
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the headline as JSON")
 
 
@@ -42,21 +51,37 @@ def run(args: argparse.Namespace) -> int:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, agents=tuple(args.agents))
-    bar = tqdm(total=None, unit="eval", desc="dob bench", leave=False)
+    with OutputLock(args.out, field="--out"):
+        journal = BenchJournal(args.out, suite_header(cfg, args.quick), resume=args.resume)
+        bar = tqdm(
+            total=None,
+            unit="eval",
+            desc="dob bench",
+            leave=False,
+            disable=True if args.no_progress else None,  # None: no bar on a non-terminal
+        )
 
-    def progress(done, total, label):
-        bar.total = total
-        bar.set_postfix_str(label[:40])
-        bar.update(1)
+        def progress(done, total, label):
+            bar.total = total
+            bar.set_postfix_str(label[:40])
+            bar.update(1)
 
-    res = run_bench(cfg, quick=args.quick, trust=args.trust, progress=progress)
-    bar.close()
-    paths = write_outputs(res, args.out)
+        try:
+            res = run_bench(
+                cfg, quick=args.quick, trust=args.trust, progress=progress, journal=journal
+            )
+        finally:
+            bar.close()
+        paths = write_outputs(res, args.out)
     if args.json:
         print(json.dumps(headline(res), indent=1, allow_nan=False))
     else:
         print(headline_markdown(res))
         for name, msg in res.skipped.items():
             print(f"(skipped {name}: {msg})")
-        print(f"\n{len(res.results)} evaluations in {res.seconds:.0f} s; report: {paths['report']}")
+        again = f" ({res.resumed} read back from results.jsonl)" if res.resumed else ""
+        print(
+            f"\n{len(res.results)} evaluations{again} in {res.seconds:.0f} s; "
+            f"report: {paths['report']}"
+        )
     return 0
