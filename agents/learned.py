@@ -8,20 +8,39 @@ SB3 model zips unpickle Python objects when loaded, which can run code. So a mod
 only from :data:`SHIPPED_DIR` (the agents this package ships) or with ``trust=True``
 (``dob evaluate --trust``). The observation statistics are read from ``obs_norm.npz``
 with ``allow_pickle=False``, never from the pickle.
+
+A run folder loads only if it is whole (:func:`check_model_file`,
+:func:`load_obs_norm`): the zip readable with SB3's data and policy in it, its
+observation and action spaces those of the env its config builds, and its observation
+statistics present (and of the observation's shape) when the config normalizes
+observations. Anything else is one :class:`ConfigError` naming the file: a policy fed
+raw observations where it learned normalized ones would score a plausible, wrong number.
 """
 
 from __future__ import annotations
 
+import json
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from agents.base import Agent, batched
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError
 
-__all__ = ["SHIPPED_DIR", "SB3Agent", "is_shipped", "load_run"]
+__all__ = [
+    "SHIPPED_DIR",
+    "SB3Agent",
+    "check_model_file",
+    "expected_spaces",
+    "is_shipped",
+    "load_obs_norm",
+    "load_run",
+]
 
 #: The trained agents this package ships (``agents/models/<name>/``).
 SHIPPED_DIR = Path(__file__).resolve().parent / "models"
@@ -199,6 +218,135 @@ class SB3Agent(Agent):
         return (action[0] if single else action), state
 
 
+def expected_spaces(cfg) -> tuple[gym.spaces.Space, gym.spaces.Space]:
+    """The observation (frame-stacked) and action spaces a policy of ``cfg`` must have.
+
+    The env the config describes is built once (``gym.make(cfg.env_id, **env_kwargs)``)
+    and its spaces read; the frame stack repeats the observation bounds as SB3's
+    ``VecFrameStack`` does.
+    """
+    env = gym.make(cfg.env_id, disable_env_checker=True, **cfg.agent.env_kwargs)
+    try:
+        obs, act = env.observation_space, env.action_space
+    finally:
+        env.close()
+    if cfg.frame_stack > 1 and isinstance(obs, gym.spaces.Box):
+        n = cfg.frame_stack
+        obs = gym.spaces.Box(
+            np.repeat(obs.low, n, axis=-1), np.repeat(obs.high, n, axis=-1), dtype=obs.dtype
+        )
+    return obs, act
+
+
+def _same_space(a, b) -> bool:
+    if isinstance(a, gym.spaces.Box) and isinstance(b, gym.spaces.Box):
+        return (
+            a.shape == b.shape
+            and a.dtype == b.dtype
+            and np.array_equal(a.low, b.low)
+            and np.array_equal(a.high, b.high)
+        )
+    return a == b
+
+
+def check_model_file(path: str | Path, cfg, spaces: tuple | None = None) -> None:
+    """Refuse a model zip that SB3 could not load, or that is a policy of another env.
+
+    Checks, without loading the policy: a readable zip (every member passes its CRC),
+    SB3's ``data`` and ``policy.pth`` in it, and its observation and action spaces equal
+    to ``spaces`` (default :func:`expected_spaces` of ``cfg``). Reading the spaces
+    unpickles them (as SB3's ``load`` does): call it only on a file you trust.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``agent``, with the file and what is wrong.
+    """
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = set(zf.namelist())
+            bad = zf.testzip()
+            raw = zf.read("data") if "data" in names else None
+    except (zipfile.BadZipFile, EOFError, OSError, zlib.error) as exc:
+        raise ConfigError(
+            "agent", f"{path} is not a readable zip file (truncated or damaged): {exc}"
+        ) from exc
+    missing = [n for n in ("data", "policy.pth") if n not in names]
+    if missing:
+        raise ConfigError("agent", f"{path} is a zip without SB3 model data (no {missing[0]!r})")
+    if bad is not None:
+        raise ConfigError("agent", f"{path} is damaged: {bad} fails its CRC check")
+    try:
+        data = json.loads(raw.decode("utf-8"))
+    except ValueError as exc:  # UnicodeDecodeError and JSONDecodeError
+        raise ConfigError("agent", f"{path}: its SB3 data cannot be read ({exc})") from exc
+    if not isinstance(data, dict):
+        raise ConfigError("agent", f"{path}: its SB3 data is not a mapping")
+    from stable_baselines3.common.save_util import json_to_data
+
+    spaces = expected_spaces(cfg) if spaces is None else spaces
+    wanted = dict(zip(("observation_space", "action_space"), spaces, strict=True))
+    for key, want in wanted.items():
+        if key not in data:
+            raise ConfigError("agent", f"{path}: its SB3 data has no {key}")
+        try:
+            got = json_to_data(json.dumps({key: data[key]}))[key]
+        except Exception as exc:  # a space pickled by another library version
+            raise ConfigError("agent", f"{path}: its {key} cannot be read ({exc})") from exc
+        if not _same_space(got, want):
+            raise ConfigError(
+                "agent",
+                f"{path} is a policy of another env: its {key} {got} differs from the "
+                f"{want} of {cfg.env_id} as its config.yml builds it",
+            )
+
+
+def load_obs_norm(path: str | Path, shape: tuple[int, ...]) -> dict[str, Any]:
+    """The observation statistics of ``path`` (``obs_norm.npz``), checked.
+
+    Returns
+    -------
+    dict
+        ``mean``, ``var``, ``clip_obs``, ``epsilon``.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``agent``: the file is missing, unreadable, or its statistics are not of
+        the observation's ``shape`` or not finite (a variance below zero).
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            out = {
+                "mean": np.asarray(z["mean"], np.float64),
+                "var": np.asarray(z["var"], np.float64),
+                "clip_obs": float(z["clip_obs"]),
+                "epsilon": float(z["epsilon"]),
+            }
+    except FileNotFoundError as exc:
+        raise ConfigError("agent", f"{path} is missing") from exc
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise ConfigError(
+            "agent", f"{path} cannot be read (truncated or damaged): {exc}".splitlines()[0]
+        ) from exc
+    for key in ("mean", "var"):
+        if out[key].shape != tuple(shape):
+            raise ConfigError(
+                "agent", f"{path}: {key} has shape {out[key].shape}, the observation {shape}"
+            )
+    if not (np.all(np.isfinite(out["mean"])) and np.all(np.isfinite(out["var"]))):
+        raise ConfigError("agent", f"{path}: the statistics are not finite")
+    if np.any(out["var"] < 0) or not out["epsilon"] > 0 or not out["clip_obs"] > 0:
+        raise ConfigError("agent", f"{path}: a variance < 0, or clip_obs or epsilon <= 0")
+    return out
+
+
+def _normalizes(cfg) -> bool:
+    return cfg.normalize is not None and bool(cfg.normalize.get("norm_obs", True))
+
+
 def load_run(
     path: str | Path, *, name: str | None = None, trust: bool = False, model_file: str | None = None
 ) -> SB3Agent:
@@ -219,7 +367,10 @@ def load_run(
     Raises
     ------
     ConfigError
-        Naming ``trust`` for an untrusted folder, ``agent`` for a folder that is not a run.
+        Naming ``trust`` for an untrusted folder; ``agent`` for a folder that is not a
+        run, or whose model file or observation statistics are not whole
+        (:func:`check_model_file`, :func:`load_obs_norm`): a run that normalizes
+        observations never loads without its statistics.
     """
     from train.agent_config import algo_class, parse_config
 
@@ -237,14 +388,31 @@ def load_run(
     zips = [run / f for f in files if (run / f).is_file()]
     if not zips:
         raise ConfigError("agent", f"{run} holds none of {list(files)}")
-    model = algo_class(cfg.agent.algo).load(zips[0], device="cpu")
+    zip_path = zips[0]
+    spaces = expected_spaces(cfg)
+    check_model_file(zip_path, cfg, spaces)
     mean = var = None
     clip, eps = 10.0, 1e-8
-    norm_file = run / NORM_FILES[zips[0].name]
-    if norm_file.is_file():
-        with np.load(norm_file, allow_pickle=False) as z:
-            mean, var = z["mean"], z["var"]
-            clip, eps = float(z["clip_obs"]), float(z["epsilon"])
+    norm_file = run / NORM_FILES.get(zip_path.name, "obs_norm.npz")
+    if _normalizes(cfg):
+        if not norm_file.is_file():
+            raise ConfigError(
+                "agent",
+                f"{norm_file} is missing: the config normalizes observations (normalize."
+                f"norm_obs), and {zip_path.name} without its statistics would see raw "
+                "observations and score a wrong number",
+            )
+        stats = load_obs_norm(norm_file, spaces[0].shape)
+        mean, var = stats["mean"], stats["var"]
+        clip, eps = stats["clip_obs"], stats["epsilon"]
+    try:
+        model = algo_class(cfg.agent.algo).load(zip_path, device="cpu")
+    except Exception as exc:  # SB3's and torch's errors of a file that passed the checks
+        raise ConfigError(
+            "agent",
+            f"{zip_path} cannot be loaded by {cfg.agent.algo} ({type(exc).__name__}: "
+            f"{exc})".splitlines()[0],
+        ) from exc
     return SB3Agent.from_config(
         cfg,
         model,
