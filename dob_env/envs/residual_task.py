@@ -247,8 +247,29 @@ class ResidualSettings:
         rate_filter_hz: float = 20.0,
         noise_block: int = 50,
         max_delay_steps: int | None = None,
+        **unknown,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
+        if unknown:
+            raise ConfigError(
+                sorted(unknown)[0],
+                "unknown argument of the residual env; see help(dob_env.envs.residual."
+                "BacklashPendulumResidualEnv) for its arguments",
+            )
+        for name, value in (
+            ("control_dt", control_dt),
+            ("physics_dt", physics_dt),
+            ("residual_limit", residual_limit),
+            ("action_scale", action_scale),
+            ("e_scale", e_scale),
+            ("action_cost", action_cost),
+            ("action_rate_cost", action_rate_cost),
+            ("divergence_penalty", divergence_penalty),
+            ("theta_limit", theta_limit),
+            ("rate_filter_hz", rate_filter_hz),
+        ):
+            if isinstance(value, str):  # float("1") would take it
+                raise ConfigError(name, f"expected a number, got the string {value!r}")
         source = load_scenario_or_distribution(scenario)
         scenario0 = base_scenario(source)
         control_dt = check_positive("control_dt", control_dt)

@@ -22,6 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
+from dob_env.envs import GAIN_ID, RESIDUAL_ID, check_num_envs
 from dob_env.errors import ConfigError
 
 __all__ = ["SB3VecEnvAdapter", "make_sb3_vec_env"]
@@ -271,6 +272,8 @@ def make_sb3_vec_env(
     env_id : str
         E.g. ``"dob_env/BacklashPendulumResidual-v1"``.
     num_envs : int
+        For the dob-env envs, checked first (:func:`dob_env.envs.check_num_envs`: at most
+        :data:`dob_env.envs.MAX_NUM_ENVS`, and within the memory there is).
     seed : int, optional
         Seeds the first ``reset()`` (sub-env ``i`` gets ``seed + i``).
     vectorization_mode : str
@@ -287,6 +290,8 @@ def make_sb3_vec_env(
     >>> venv = make_sb3_vec_env("dob_env/BacklashPendulumResidual-v1", 8, seed=0)
     >>> model = PPO("MlpPolicy", venv, n_steps=16, batch_size=64)  # doctest: +SKIP
     """
+    if env_id in (RESIDUAL_ID, GAIN_ID):  # before any sub-env is built, in every mode
+        num_envs = check_num_envs(env_id, num_envs)
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
     adapter = SB3VecEnvAdapter(venv, info_keys=info_keys)
     if seed is not None:
