@@ -2,12 +2,16 @@
 
 pygame is imported lazily (it is the ``render`` extra: ``pip install "dob-env[render]"``);
 without it :meth:`PendulumRenderer.render` raises
-:class:`gymnasium.error.DependencyNotInstalled`.
+:class:`gymnasium.error.DependencyNotInstalled`. The ``rgb_array`` mode draws on an
+off-screen surface without initializing a display, so a headless machine prints
+nothing (SDL's "XDG_RUNTIME_DIR is invalid or not set" comes from the display), and
+pygame's import greeting is silenced.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -57,6 +61,8 @@ class RenderFrameData:
 
 
 def _import_pygame():
+    # pygame prints a greeting on stdout when imported: not in a library
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
     try:
         import pygame
         from pygame import gfxdraw
@@ -94,8 +100,8 @@ class PendulumRenderer:
     def _init(self) -> None:
         pygame, gfx = _import_pygame()
         self._pygame, self._gfx = pygame, gfx
-        pygame.display.init()
         if self.render_mode == "human":
+            pygame.display.init()  # only a window needs the display (and XDG_RUNTIME_DIR)
             self._screen = pygame.display.set_mode((self.size, self.size))
             pygame.display.set_caption("dob_env BacklashPendulumResidual")
         else:
