@@ -63,7 +63,7 @@ def test_zoo_entries_mirror_the_agents_configs():
 
 
 def _zoo(module: str, tmp_path: Path, *args: str, env: str = RESIDUAL_ID) -> str:
-    common = ["--algo", "ppo", "--env", env, "--gym-packages", "dob_env"]
+    common = ["--algo", "ppo", "--env", env, "--gym-packages", "dob_env", "--num-threads", "1"]
     proc = subprocess.run(
         [sys.executable, "-m", f"rl_zoo3.{module}", *common, "-f", str(tmp_path / "logs"), *args],
         cwd=tmp_path,
@@ -128,3 +128,15 @@ def test_rl_zoo_trains_the_gain_env_and_optimizes_on_a_journal(tmp_path):
     )
     study = optuna.load_study(study_name="zoo", storage=storage)
     assert len(study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))) == 2
+
+
+def test_the_documented_zoo_commands_run_torch_on_one_thread():
+    """torch's default threads make RL Zoo 10x slower than dob train on a busy machine."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    for text in (readme, (ZOO / "ppo.yml").read_text()):
+        commands = []
+        for part in text.split("python -m rl_zoo3.train")[1:]:
+            lines = part.splitlines()
+            n = next(i for i, line in enumerate(lines) if not line.rstrip().endswith("\\"))
+            commands.append(" ".join(lines[: n + 1]))
+        assert commands and all("--num-threads 1" in c for c in commands), commands
