@@ -16,22 +16,31 @@ must fail fast, with the peak traced memory of a second, warm call below
 
 from __future__ import annotations
 
+import os
 import re
+import shutil
 import tracemalloc
+import zipfile
 from pathlib import Path
 
 import gymnasium as gym
 import pytest
+import yaml
 
+from agents.gain import tune_cmaes
+from agents.learned import load_run
 from dob_env.designs import load_design
 from dob_env.envs import GAIN_ID, RESIDUAL_ID
+from dob_env.envs.residual import BacklashPendulumResidualEnv
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
+from dob_env.envs.sb3 import make_sb3_vec_env
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.sim.randomization import load_distribution
 from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
 from dob_env.synthesis.problem import load_problem
 from train.cli import main
+from train.evaluate import run_episodes
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]
@@ -46,7 +55,36 @@ FILES = {
     "empty": b"",
     "comments": b"# nothing but a comment\n",
     "kn_range": b"base: case2\nuniform:\n  plant.K_N: [-0.1, 1.75]\n",
+    # a key given twice: PyYAML keeps the last one silently
+    "duplicate": b"duration: 2.0\ndt: 0.001\nduration: 3.0\n",
 }
+
+
+def _alias_bomb() -> bytes:
+    """A "billion laughs": nine levels of nine aliases, 9**9 strings when expanded."""
+    lines = ['a: &a ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    prev = "a"
+    for name in "bcdefghi":
+        lines.append(f"{name}: &{name} [{', '.join([f'*{prev}'] * 9)}]")
+        prev = name
+    return ("\n".join(lines) + "\n").encode()
+
+
+FILES["bomb"] = _alias_bomb()
+FILES["large"] = b"# " + b"x" * (1 << 20) + b"\nduration: 2.0\n"
+#: An agent config (residual.yaml) with one entry changed, for ``dob train``.
+AGENT_CONFIGS = {
+    "lr_negative": {"learning_rate": -3e-4},
+    "n_steps_zero": {"n_steps": 0},
+    "gamma_two": {"gamma": 2.0},
+    "batch_too_big": {"batch_size": 100000},
+    "net_arch_string": {"policy_kwargs": {"net_arch": "128,128"}},
+    "gae_lambda": {"gae_lambda": 1.5},
+    "no_scenario": {"dob.env_kwargs.scenario": "nowhere"},
+    "no_eval_scenario": {"dob.eval.scenario": "nowhere"},
+}
+#: The field each of them is refused by (after the env section's name).
+ENV_SECTION = "dob_env/BacklashPendulumResidual-v1"
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +98,49 @@ def files(tmp_path_factory) -> dict[str, str]:
     (root / "plotdir").mkdir()
     out["plotdir"] = str(root / "plotdir")
     out["txt"] = str(root / "e.txt")
+    os.mkfifo(root / "fifo.yaml")  # no writer: a plain open() would block forever
+    out["fifo"] = str(root / "fifo.yaml")
+    out["under_a_file"] = str(root / "e.txt" / "out")  # e.txt is a file: nothing below it
+    (root / "e.txt").write_text("not a folder\n")
+    for name, change in AGENT_CONFIGS.items():
+        data = yaml.safe_load((ROOT / "configs/agents/residual.yaml").read_text())
+        for key, value in change.items():
+            if key.startswith("dob."):
+                node = data["dob"]
+                *path, last = key.split(".")[1:]
+                for part in path:
+                    node = node[part]
+                node[last] = value
+            elif key == "policy_kwargs":
+                data[ENV_SECTION]["policy_kwargs"].update(value)
+            else:
+                data[ENV_SECTION][key] = value
+        path = root / f"agent_{name}.yaml"
+        path.write_text(yaml.safe_dump(data, sort_keys=False))
+        out[f"agent_{name}"] = str(path)
+        out[f"run_{name}"] = str(root / f"run_{name}")
+    _damaged_runs(root, out)
     return out
+
+
+def _damaged_runs(root: Path, out: dict) -> None:
+    """Copies of a shipped residual run folder, each damaged in one way."""
+    shipped = ROOT / "agents/models/residual/seed_0"
+    good = (shipped / "best_model.zip").read_bytes()
+    for name in ("truncated_zip", "not_sb3", "other_env", "no_stats", "truncated_stats"):
+        run = root / f"model_{name}"
+        shutil.copytree(shipped, run)
+        out[f"model_{name}"] = str(run)
+    (root / "model_truncated_zip" / "best_model.zip").write_bytes(good[: len(good) // 2])
+    with zipfile.ZipFile(root / "model_not_sb3" / "best_model.zip", "w") as z:
+        z.writestr("notes.txt", "a zip, but no SB3 model")
+    from stable_baselines3 import PPO
+
+    other = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=64, batch_size=64, device="cpu")
+    other.save(root / "model_other_env" / "best_model.zip")
+    (root / "model_no_stats" / "best_obs_norm.npz").unlink()
+    stats = root / "model_truncated_stats" / "best_obs_norm.npz"
+    stats.write_bytes(stats.read_bytes()[:100])
 
 
 def _residual_reset(options):
@@ -150,6 +230,66 @@ ROWS = [
     # ---- the residual env's episode length is max_episode_steps, not a reset option
     ("reset(options={'duration': 2.0})", _residual_reset({"duration": 2.0}), ConfigError, "duration"),
     ("vector reset(options={'duration': 2.0})", _vector_reset({"duration": 2.0}), ConfigError, "duration"),
+    # ---- YAML bounded before parsing: aliases, duplicate keys, FIFOs, size
+    ("alias bomb scenario", lambda f: load_scenario(f["bomb"]), ConfigError, "config"),
+    ("alias bomb, residual env", lambda f: gym.make(RESIDUAL_ID, scenario=f["bomb"]), ConfigError, "scenario"),
+    ("CLI: alias bomb, simulate", ["simulate", "--scenario", "{bomb}"], 2, "config"),
+    ("CLI: alias bomb, evaluate", ["evaluate", "--agent", "dob", "--scenario", "{bomb}"], 2, "scenario"),
+    ("FIFO scenario", lambda f: load_scenario(f["fifo"]), ConfigError, "config"),
+    ("CLI: FIFO scenario, simulate", ["simulate", "--scenario", "{fifo}"], 2, "config"),
+    ("CLI: FIFO scenario, evaluate", ["evaluate", "--agent", "dob", "--scenario", "{fifo}"], 2, "scenario"),
+    ("CLI: /dev/zero as a scenario", ["simulate", "--scenario", "/dev/zero"], 2, "config"),
+    ("scenario file above 1 MiB", lambda f: load_scenario(f["large"]), ConfigError, "config"),
+    ("duplicate key in a scenario", lambda f: load_scenario(f["duplicate"]), ConfigError, "config"),
+    ("CLI: duplicate key, simulate", ["simulate", "--scenario", "{duplicate}"], 2, "config"),
+    ("CLI: --set with an alias bomb", ["simulate", "--scenario", "case2", "--set", "reference={{" + _alias_bomb().decode().strip().replace("\n", ", ") + "}}"], 2, "reference"),
+    # ---- sizes that allocate: checked against the memory before allocating
+    ("CLI: evaluate --episodes 1000000000", ["evaluate", "--agent", "dob", "--scenario", "test", "--episodes", "1000000000"], 2, "episodes"),
+    ("run_episodes(episodes=10**9)", lambda f: run_episodes(load_agent_dob(), "test", 10**9), ConfigError, "episodes"),
+    ("gym.make_vec(num_envs=10**9)", lambda f: gym.make_vec(RESIDUAL_ID, num_envs=10**9), ConfigError, "num_envs"),
+    ("gym.make_vec(gain, num_envs=10**9)", lambda f: gym.make_vec(GAIN_ID, num_envs=10**9), ConfigError, "num_envs"),
+    ("gym.make_vec(num_envs=10**6)", lambda f: gym.make_vec(RESIDUAL_ID, num_envs=10**6), ConfigError, "num_envs"),
+    ("make_sb3_vec_env(10**9)", lambda f: make_sb3_vec_env(RESIDUAL_ID, 10**9), ConfigError, "num_envs"),
+    ("make_sb3_vec_env(10**9, sync)", lambda f: make_sb3_vec_env(RESIDUAL_ID, 10**9, vectorization_mode="sync"), ConfigError, "num_envs"),
+    ("tune_cmaes(episodes=10**9)", lambda f: tune_cmaes(episodes=10**9), ConfigError, "episodes"),
+    # ---- env kwargs: types and names
+    ("action_scale='1' (a string)", lambda f: gym.make(RESIDUAL_ID, action_scale="1"), ConfigError, "action_scale"),
+    ("residual env class, action_scale='1'", lambda f: BacklashPendulumResidualEnv(action_scale="1"), ConfigError, "action_scale"),
+    ("vector env, e_scale='0.1'", lambda f: gym.make_vec(RESIDUAL_ID, num_envs=2, e_scale="0.1"), ConfigError, "e_scale"),
+    ("unknown residual env kwarg", lambda f: gym.make(RESIDUAL_ID, action_scael=1.0), ConfigError, "action_scael"),
+    ("unknown vector env kwarg", lambda f: gym.make_vec(RESIDUAL_ID, num_envs=2, colour=1), ConfigError, "colour"),
+    ("gain env duration='4'", lambda f: gym.make(GAIN_ID, duration="4"), ConfigError, "duration"),
+    ("unknown gain env kwarg", lambda f: gym.make(GAIN_ID, sigma_s=1.0), ConfigError, "sigma_s"),
+    ("unknown gain vector env kwarg", lambda f: gym.make_vec(GAIN_ID, num_envs=2, sigma_s=1.0), ConfigError, "sigma_s"),
+    ("max_episode_steps=-1 (drops the TimeLimit)", lambda f: gym.make(RESIDUAL_ID, max_episode_steps=-1), ConfigError, "max_episode_steps"),
+    ("max_episode_steps=0", lambda f: gym.make(RESIDUAL_ID, max_episode_steps=0), ConfigError, "max_episode_steps"),
+    # ---- training configs: the algorithm's ranges, before anything is written
+    *[
+        (f"CLI: train, {name}", ["train", "--config", f"{{agent_{name}}}", "--out", f"{{run_{name}}}", "--no-progress"], 2, field)
+        for name, field in (
+            ("lr_negative", rf"{ENV_SECTION}\.learning_rate"),
+            ("n_steps_zero", rf"{ENV_SECTION}\.n_steps"),
+            ("gamma_two", rf"{ENV_SECTION}\.gamma"),
+            ("batch_too_big", rf"{ENV_SECTION}\.batch_size"),
+            ("net_arch_string", rf"{ENV_SECTION}\.policy_kwargs\.net_arch"),
+            ("gae_lambda", rf"{ENV_SECTION}\.gae_lambda"),
+            ("no_scenario", "scenario"),
+            ("no_eval_scenario", r"dob\.eval\.scenario"),
+        )
+    ],
+    # ---- outputs that cannot be written fail before the work
+    ("CLI: tune-gain --out under a file", ["tune-gain", "--generations", "1", "--episodes", "1", "--out", "{under_a_file}/cmaes.yaml"], 2, "--out"),
+    ("CLI: tune --out under a file", ["tune", "--config", "residual", "--trials", "1", "--out", "{under_a_file}"], 2, "--out"),
+    ("CLI: evaluate --trajectories under a file", ["evaluate", "--agent", "dob", "--scenario", "case2", "--trajectories", "{under_a_file}"], 2, "--trajectories"),
+    # ---- model files: whole, of this env, with their statistics
+    ("truncated model zip", lambda f: load_run(f["model_truncated_zip"], trust=True), ConfigError, "agent"),
+    ("zip without SB3 data", lambda f: load_run(f["model_not_sb3"], trust=True), ConfigError, "agent"),
+    ("SB3 zip of Pendulum-v1", lambda f: load_run(f["model_other_env"], trust=True), ConfigError, "agent"),
+    ("missing observation statistics", lambda f: load_run(f["model_no_stats"], trust=True), ConfigError, "agent"),
+    ("truncated observation statistics", lambda f: load_run(f["model_truncated_stats"], trust=True), ConfigError, "agent"),
+    ("CLI: evaluate a truncated zip", ["evaluate", "--agent", "{model_truncated_zip}", "--trust", "--scenario", "case2"], 2, "agent"),
+    ("CLI: evaluate a Pendulum-v1 zip", ["evaluate", "--agent", "{model_other_env}", "--trust", "--scenario", "case2"], 2, "agent"),
+    ("CLI: evaluate without statistics", ["evaluate", "--agent", "{model_no_stats}", "--trust", "--scenario", "case2"], 2, "agent"),
 ]
 # fmt: on
 #: Rows whose input asked for a huge allocation.
@@ -164,7 +304,26 @@ BIG_ROWS = {
     "residual env max_delay_steps=10**9",
     "vector residual env noise_block=10**9",
     "gain env duration=1e9",
+    "CLI: evaluate --episodes 1000000000",
+    "run_episodes(episodes=10**9)",
+    "gym.make_vec(num_envs=10**9)",
+    "gym.make_vec(gain, num_envs=10**9)",
+    "gym.make_vec(num_envs=10**6)",
+    "make_sb3_vec_env(10**9)",
+    "make_sb3_vec_env(10**9, sync)",
+    "tune_cmaes(episodes=10**9)",
+    "alias bomb scenario",
+    "alias bomb, residual env",
+    "CLI: alias bomb, simulate",
+    "CLI: alias bomb, evaluate",
+    "CLI: --set with an alias bomb",
 }
+
+
+def load_agent_dob():
+    from agents.registry import load_agent
+
+    return load_agent("dob")
 
 
 def _cli(argv, files, capsys):
@@ -193,7 +352,7 @@ def test_bad_input_fails_in_one_line_naming_the_field(
         lines = err.splitlines()
         assert len(lines) == 1, err
         assert "Traceback" not in err
-        assert re.match(rf"dob \w+: error: {field}: ", lines[0]), lines[0]
+        assert re.match(rf"dob [\w-]+: error: {field}: ", lines[0]), lines[0]
         assert out == ""
 
 
@@ -216,6 +375,38 @@ def test_huge_sizes_fail_before_allocating(description, files, capsys):
     finally:
         tracemalloc.stop()
     assert peak < PEAK_LIMIT, f"{description}: peak {peak / 2**20:.1f} MiB before failing"
+
+
+@pytest.mark.parametrize(
+    "name", [n for n in AGENT_CONFIGS], ids=[f"train {n}" for n in AGENT_CONFIGS]
+)
+def test_a_refused_training_config_writes_nothing(name, files, capsys):
+    assert main(["train", "--config", files[f"agent_{name}"], "--out", files[f"run_{name}"]]) == 2
+    assert not Path(files[f"run_{name}"]).exists()
+
+
+@pytest.mark.parametrize("name", ["bomb", "fifo"])
+def test_alias_bombs_and_fifos_fail_within_a_second_and_a_few_mib(name, files):
+    """The time and memory bound on the test itself: SIGALRM after 10 s (a FIFO opened for
+    reading blocks, an alias bomb expands to 19 GB), traced peak below PEAK_LIMIT."""
+    import signal
+
+    def too_slow(signum, frame):
+        raise AssertionError(f"{name}: still reading after 10 s")
+
+    load_scenario("case2")  # warm: imports and caches
+    previous = signal.signal(signal.SIGALRM, too_slow)
+    signal.alarm(10)
+    tracemalloc.start()
+    try:
+        with pytest.raises(ConfigError, match=r"FIFO|alias"):
+            load_scenario(files[name])
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert peak < PEAK_LIMIT, f"{name}: peak {peak / 2**20:.1f} MiB"
 
 
 def test_the_table_covers_every_issue_item():
