@@ -175,6 +175,28 @@ class OutputLock:
         self._fd = fd
         return self
 
+    def check_free(self) -> None:
+        """Raise as :meth:`acquire` would if another process holds the lock; write nothing.
+
+        For the checks made before anything is written (a folder in use is refused as
+        such, not for what its owner has written so far).
+        """
+        try:
+            fd = os.open(self.path, os.O_RDONLY)
+        except OSError:
+            return  # no lock file (or none readable): acquire() will tell
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = _read(fd)
+            raise ConfigError(
+                self.field,
+                f"{self.folder} is in use by {_describe(holder)}; wait for it to end or "
+                "pass another --out",
+            ) from None
+        finally:
+            os.close(fd)
+
     def release(self) -> None:
         """Remove the lock file and drop the lock (a second call does nothing)."""
         if self._fd is None:

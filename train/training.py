@@ -419,11 +419,12 @@ def train(
     import torch
 
     out = Path(out)
+    lock = OutputLock(out, field="out", command=_command_line(command))
+    lock.check_free()
     _check_out(out)
     torch.set_num_threads(int(threads))
     model, env = _new_model(cfg, out)
     created = not out.exists()
-    lock = OutputLock(out, field="out", command=_command_line(command))
     try:
         lock.acquire()
         _check_out(out)  # again, holding the lock
@@ -483,13 +484,15 @@ def resume(
     import torch
 
     out = Path(out)
+    lock = OutputLock(out, field="--resume", command=_command_line(command))
+    lock.check_free()
     if not (out / "config.yml").is_file():
         raise ConfigError("--resume", f"{out} is not a dob train run folder (no config.yml)")
     if (out / "result.json").is_file():
         raise ConfigError("--resume", f"the run in {out} has finished (result.json exists)")
     cfg = load_agent_config(out / "config.yml")
     torch.set_num_threads(int(threads))
-    with OutputLock(out, field="--resume", command=_command_line(command)):
+    with lock:
         loaded = load_latest(out, cfg, tensorboard_log=str(out / "tb"))
         callback = HeldOutEval(cfg, out, on_evaluation)
         if loaded is None:  # killed before its first checkpoint: start again
