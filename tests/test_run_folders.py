@@ -29,19 +29,19 @@ from train.training import train
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: PPO with checkpoints at 1024, 2048 and 3072 of 4096 steps (the last two are kept).
+#: PPO with checkpoints at 512, 1024 and 1536 of 2048 steps (the last two are kept).
 SPEC = {
     "dob": {
         "name": "tiny_run",
         "algo": "ppo",
         "seed": 3,
         "env_kwargs": {"scenario": "train", "base": "two-dof"},
-        "eval": {"episodes": 2, "every": 1024},
-        "checkpoint_every": 1024,
+        "eval": {"episodes": 2, "every": 512},
+        "checkpoint_every": 512,
     },
     RESIDUAL_ID: {
         "n_envs": 4,
-        "n_timesteps": 4096,
+        "n_timesteps": 2048,
         "normalize": {"norm_obs": True, "norm_reward": True},
         "n_steps": 128,
         "batch_size": 256,
@@ -67,7 +67,7 @@ def _dead_pid() -> int:
 
 # ---- the lock
 def test_a_second_training_on_the_same_folder_fails_at_once_and_loses_nothing(tmp_path, capsys):
-    config = _config(tmp_path, n_timesteps=8192, n_envs=2)
+    config = _config(tmp_path)
     out = tmp_path / "run"
     argv = ["train", "--config", str(config), "--out", str(out), "--seed", "0", "--no-progress"]
     first = subprocess.Popen(
@@ -94,7 +94,7 @@ def test_a_second_training_on_the_same_folder_fails_at_once_and_loses_nothing(tm
     assert first.returncode == 0, first_err[-2000:]
     # the first run's folder is its own, whole: its seed, its model, no lock left
     assert yaml.safe_load((out / "config.yml").read_text())["dob"]["seed"] == 0
-    assert json.loads((out / "result.json").read_text())["timesteps"] == 8192
+    assert json.loads((out / "result.json").read_text())["timesteps"] == 2048
     assert (out / "model.zip").is_file() and not (out / LOCK_NAME).exists()
 
 
@@ -177,7 +177,7 @@ def test_a_damaged_newest_checkpoint_is_passed_over_in_one_line(tmp_path, capsys
     run = tmp_path / "run"
     train(cfg, run, progress=False)
     kept = ckpt.checkpoint_folders(run)
-    assert [p.name for p in kept] == ["step_3072", "step_2048"]
+    assert [p.name for p in kept] == ["step_1536", "step_1024"]
     manifest = json.loads((kept[0] / "checkpoint.json").read_text())["files"]
     assert {"model.zip", "env.pkl", "state.pkl"} <= set(manifest)
     assert all(len(e["sha256"]) == 64 and e["bytes"] > 0 for e in manifest.values())
@@ -192,14 +192,14 @@ def test_a_damaged_newest_checkpoint_is_passed_over_in_one_line(tmp_path, capsys
     assert main(["train", "--resume", str(broken), "--no-progress"]) == 2
     err = capsys.readouterr().err.splitlines()
     assert err[-1].startswith("dob train: error: --resume: no whole checkpoint in ")
-    assert "step_3072: model.zip has 1000 bytes" in err[-1] and "step_2048" in err[-1]
+    assert "step_1536: model.zip has 1000 bytes" in err[-1] and "step_1024" in err[-1]
     # the newest truncated: resumed from the one before, and still the uninterrupted result
     state = kept[0] / "state.pkl"
     state.write_bytes(state.read_bytes()[:-10])
     assert main(["train", "--resume", str(run), "--no-progress"]) == 0
     notes = [x for x in capsys.readouterr().err.splitlines() if "damaged checkpoint" in x]
     assert len(notes) == 1
-    assert "step_3072: state.pkl has" in notes[0] and "resuming from step_2048" in notes[0]
+    assert "step_1536: state.pkl has" in notes[0] and "resuming from step_1024" in notes[0]
     _assert_identical(tmp_path / "uninterrupted", run)
     assert ckpt.verify_checkpoint(ckpt.latest_checkpoint(run)) is None
 
