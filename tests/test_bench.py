@@ -60,6 +60,22 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
     assert "Settled windows" in report and "Headline" in report
     for png in ("case2_tracking_error.png", "sweep_K_N.png", "bars_test.png", "rms_vs_wut.png"):
         assert (out / png).stat().st_size > 1000, png
+    # results.jsonl: its header and one row per evaluation, written as each finished
+    lines = (out / "results.jsonl").read_text().splitlines()
+    assert "suite" in json.loads(lines[0]) and len(lines) == 1 + len(results)
+    # stopped after three rows, the fourth cut by the kill: --resume runs the other five
+    (out / "results.jsonl").write_text("\n".join(lines[:4]) + "\n" + lines[4][:50])
+    again = subprocess.run([*run.args, "--resume"], capture_output=True, text=True)
+    assert again.returncode == 0, again.stderr
+    assert "8 evaluations (3 read back from results.jsonl)" in again.stdout
+    assert json.loads((out / "results.json").read_text()) == results
+    assert len((out / "results.jsonl").read_text().splitlines()) == 1 + len(results)
+    # another suite's journal is not resumed
+    other = subprocess.run(
+        [*run.args[:-3], "--agents", "dob", "--resume"], capture_output=True, text=True
+    )
+    assert other.returncode == 2 and other.stderr.count("\n") == 1
+    assert "--resume: " in other.stderr and "another suite" in other.stderr
 
 
 def test_fixed_source_holds_the_key_and_keeps_drawing_the_rest():

@@ -187,3 +187,66 @@ def test_dob_evaluate_cli_prints_json_and_rejects_bad_input_in_one_line(tmp_path
     bad = subprocess.run([*cmd, "--scenario", "nowhere"], capture_output=True, text=True)
     assert bad.returncode == 2
     assert len(bad.stderr.strip().splitlines()) == 1 and "scenario" in bad.stderr
+
+
+def test_a_deterministic_scenario_runs_one_episode_and_says_so():
+    cmd = [sys.executable, "-m", "train.cli", "evaluate", "--agent", "two-dof"]
+    text = subprocess.run(
+        [*cmd, "--scenario", "case2", "--settle", "5"], capture_output=True, text=True, check=True
+    )
+    assert text.stdout.startswith("two-dof on case2: 1 episode from seed 0\n")
+    assert "case2 is deterministic" in text.stdout and "--episodes N" in text.stdout
+    assert text.stderr == ""  # no progress bar on a non-terminal stderr
+    # the table: the values right-aligned under "mean", the CIs starting in one column
+    lines = text.stdout.splitlines()
+    head = next(i for i, line in enumerate(lines) if line.rstrip().endswith("mean  95 % CI"))
+    end = lines[head].index("mean") + len("mean")
+    rows = lines[head + 1 : head + 12]
+    assert all(r[end - 1] != " " and (r + "  ")[end : end + 2] == "  " for r in rows), rows
+    cis = [r for r in rows if r[end + 2 :].startswith("[")]
+    assert len(cis) == 4  # RMS e twice, max |e|, RMS residual
+    cvar = next(line for line in text.stdout.splitlines() if "CVaR10" in line)
+    assert len(cvar.split()[-1].split(".")[1]) == 5  # rounded, not 16 digits
+    told = subprocess.run(
+        [*cmd, "--scenario", "case2", "--episodes", "3", "--settle", "5", "--json"],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    res = json.loads(told.stdout)
+    assert res["deterministic"] is True and res["episodes"] == 3
+    spread = res["metrics"]["rms_e"]["per_episode"]
+    assert spread[0] == spread[1] == spread[2]  # every seed the same episode, as said
+
+
+def test_is_deterministic_only_for_a_fixed_scenario_without_noise():
+    from train.evaluate import is_deterministic
+
+    assert is_deterministic("case1") and is_deterministic("case2")
+    assert not is_deterministic("test") and not is_deterministic("train")
+    noisy = load_scenario("case2", ["sensor.noise_std=1e-4"])
+    assert not is_deterministic(noisy)
+
+
+def test_trajectories_of_a_multi_seed_agent_go_to_one_folder_per_training_seed(tmp_path):
+    from agents import load_agent_seeds
+
+    agents = load_agent_seeds("gain")[:2]
+    seeds = [a.trained_seeds[0] for a in agents]
+    res = evaluate(agents, "test", episodes=2, trajectories=tmp_path, settle=1.0)
+    assert res["training_seeds"] == seeds
+    for k in seeds:
+        files = sorted(p.name for p in (tmp_path / f"seed_{k}").iterdir())
+        assert files == ["episode_0.npz", "episode_1.npz"]
+    single = evaluate(load_agent("dob"), "test", episodes=2, trajectories=tmp_path / "one")
+    assert sorted(p.name for p in (tmp_path / "one").iterdir()) == [
+        "episode_0.npz",
+        "episode_1.npz",
+    ]
+    assert single["deterministic"] is False
+
+
+def test_evaluate_reports_progress_per_control_step():
+    seen = []
+    evaluate(load_agent("dob"), "test", episodes=3, progress=seen.append)
+    assert sum(seen) == pytest.approx(3.0) and len(seen) == 400  # 3 episodes of 400 steps

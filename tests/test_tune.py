@@ -365,3 +365,47 @@ def test_trial_asked_after_the_budget_was_taken_ends_as_surplus(tmp_path, monkey
     extra = _study(str(out / "study.journal"), "tiny_tune").trials[1]
     assert extra.state == optuna.trial.TrialState.FAIL and extra.user_attrs["dob:surplus"]
     assert not list(out.glob("trial_1_*"))
+
+
+# ---- trial folders and the study's folder
+def test_trial_folders_are_never_shared_and_leftovers_never_reused(tmp_path):
+    from train.tune import trial_dir
+
+    cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
+    out = tmp_path / "s"
+    # what an earlier study left here, its study.json and journal gone: trial folders with
+    # trained models under the plain names an older dob-env used, and one of the new form
+    for name in ("trial_0", "trial_1", "trial_0_tiny_tune_abcdef"):
+        (out / name).mkdir(parents=True)
+        (out / name / "model.zip").write_bytes(b"an earlier study's model")
+    result = tune(cfg, 2, out, progress=False)
+    assert result.ran_here == 2
+    study = _study(str(out / "study.journal"), "tiny_tune")
+    dirs = {Path(t.user_attrs["run_dir"]) for t in study.trials}
+    assert len(dirs) == 2 and not dirs & {(out / n).resolve() for n in ("trial_0", "trial_1")}
+    for name in ("trial_0", "trial_1", "trial_0_tiny_tune_abcdef"):  # untouched
+        assert (out / name / "model.zip").read_bytes() == b"an earlier study's model"
+    # the same number of the same study twice: two folders
+    assert trial_dir(out, "tiny_tune", 7) != trial_dir(out, "tiny_tune", 7)
+    # another study in this folder is refused before it runs a trial
+    with pytest.raises(ConfigError, match=r"holds the trials of study 'tiny_tune'"):
+        tune(cfg, 1, out, study_name="another", progress=False)
+
+
+def test_best_config_keeps_the_files_budget_not_the_studys(tmp_path):
+    cfg = load_agent_config(_config(tmp_path, pruner="none"))
+    result = tune(cfg, 1, tmp_path / "s", total_timesteps=256, progress=False)
+    best = load_agent_config(result.best_config)
+    trained = load_agent_config(
+        Path(
+            _study(str(tmp_path / "s" / "study.journal"), "tiny_tune")
+            .trials[0]
+            .user_attrs["run_dir"]
+        )
+        / "config.yml"
+    )
+    assert trained.n_timesteps == 256 and trained.agent.eval.every == 128
+    assert best.n_timesteps == cfg.n_timesteps == 1024
+    assert best.agent.eval.every == cfg.agent.eval.every
+    assert best.agent.name == "tiny_tune_tuned" and best.tune is None
+    assert best.hyperparams["learning_rate"] == trained.hyperparams["learning_rate"]
