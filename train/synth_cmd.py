@@ -18,6 +18,7 @@ import numpy as np
 from dob_env.analysis.loop import DesignMetrics
 from dob_env.designs import save_design
 from dob_env.errors import ConfigError
+from dob_env.files import check_writable
 from dob_env.synthesis.compare import (
     compare_methods,
     format_table1,
@@ -349,6 +350,9 @@ def run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_plot_path(args.plot)
     problem = load_problem(args.config, args.overrides)
+    for flag, path in (("--save", args.save), ("--plot", args.plot)):
+        if path is not None:  # fail now, not after the synthesis
+            check_writable(Path(path).parent, field=flag)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     if args.method == "all":
         return _run_all(args, problem, progress)

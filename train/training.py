@@ -54,6 +54,7 @@ from dob_env.memory import check_allocation
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.agent_config import TrainConfig, algo_class, load_agent_config, policy_kwargs_objects
 from train.checkpoint import Checkpointer, load_latest
+from train.evaluate import check_recording
 from train.learning_curve import write_learning_curve
 from train.output_lock import OutputLock
 
@@ -335,7 +336,8 @@ def check_config(cfg: TrainConfig) -> None:
     Raises
     ------
     ConfigError
-        Naming ``dob.eval.scenario`` or ``dob.eval.settle``.
+        Naming ``dob.eval.scenario``, ``dob.eval.settle`` or ``dob.eval.episodes`` (a
+        recording that would not fit in memory).
     """
     ev = cfg.agent.eval
     try:
@@ -348,6 +350,10 @@ def check_config(cfg: TrainConfig) -> None:
             "dob.eval.settle",
             f"{ev.settle:g} s leaves no sample of the {seconds:g} s episodes of {ev.scenario}",
         )
+    try:
+        check_recording(source, ev.episodes)
+    except ConfigError as exc:
+        raise ConfigError("dob.eval.episodes", exc.message) from exc
 
 
 def _check_buffers(cfg: TrainConfig, env) -> None:

@@ -287,8 +287,10 @@ def _claim_out(out: Path, study_name: str, storage: str) -> None:
     """Make ``out`` the folder of this study (``study.json``), or refuse another study's."""
     mine = {"study_name": study_name, "storage": storage}
     marker = out / "study.json"
+    tmp = out / f".study.json.tmp{os.getpid()}"
     try:
-        fd = os.open(marker, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        tmp.write_text(json.dumps(mine) + "\n")
+        os.link(tmp, marker)  # atomic, and fails if another worker was first
     except FileExistsError:
         try:
             theirs = json.loads(marker.read_text())
@@ -302,11 +304,10 @@ def _claim_out(out: Path, study_name: str, storage: str) -> None:
                 f"({who.get('storage')}); pass another --out, or that study's "
                 "--study-name and --storage",
             ) from None
-        return
     except OSError as exc:
         raise ConfigError("--out", f"cannot write in {out}: {exc.strerror}") from exc
-    with os.fdopen(fd, "w") as f:
-        f.write(json.dumps(mine) + "\n")
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _storage_id(storage: str) -> str:
@@ -523,7 +524,7 @@ def tune(
     if progress:
         from tqdm.auto import tqdm
 
-        bar = tqdm(total=trials, desc=f"study {study_name}", unit="trial")
+        bar = tqdm(total=trials, desc=f"study {study_name}", unit="trial", disable=None)
 
     ran = 0
 
