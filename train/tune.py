@@ -482,10 +482,10 @@ def tune(
     check_writable(out, field="--out")
     storage_name = os.fspath(storage) if storage is not None else str(out / "study.journal")
     study_name = study_name or cfg.agent.name
-    _claim_out(out, study_name, _storage_id(storage_name))
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     store = open_storage(storage_name, heartbeat=heartbeat, grace=grace)
     study = _open_study(cfg, store, study_name, space)
+    _claim_out(out, study_name, _storage_id(storage_name))  # before its first trial
     seed = cfg.agent.seed if space.seed is None else space.seed
     host = socket.gethostname()
 
