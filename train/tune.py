@@ -479,13 +479,15 @@ def tune(
     check_space(cfg)
     space = cfg.tune
     out = Path(out)
-    check_writable(out, field="--out")
+    if out.exists() and not out.is_dir():
+        raise ConfigError("--out", f"{out} exists and is not a folder")
     storage_name = os.fspath(storage) if storage is not None else str(out / "study.journal")
     study_name = study_name or cfg.agent.name
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     store = open_storage(storage_name, heartbeat=heartbeat, grace=grace)
     study = _open_study(cfg, store, study_name, space)
-    _claim_out(out, study_name, _storage_id(storage_name))  # before its first trial
+    check_writable(out, field="--out")  # before the first trial
+    _claim_out(out, study_name, _storage_id(storage_name))
     seed = cfg.agent.seed if space.seed is None else space.seed
     host = socket.gethostname()
 
