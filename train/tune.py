@@ -479,8 +479,8 @@ def tune(
     check_space(cfg)
     space = cfg.tune
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise ConfigError("--out", f"{out} exists and is not a folder")
+    if storage is None:  # the journal goes in out: check it first
+        check_writable(out, field="--out")
     storage_name = os.fspath(storage) if storage is not None else str(out / "study.journal")
     study_name = study_name or cfg.agent.name
     optuna.logging.set_verbosity(optuna.logging.WARNING)
