@@ -15,6 +15,7 @@ from dob_env.errors import ConfigError
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.bench import fixed_source
 from train.bench_config import load_bench_config
+from train.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,7 +37,7 @@ def test_default_suite_loads_and_names_the_required_agents():
     assert {s.key for s in cfg.sweeps} == {"plant.K_N", "backlash_width", "disturbance.freq_hz"}
 
 
-def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
+def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path, capsys):
     suite = tmp_path / "tiny.yaml"
     suite.write_text(TINY)
     out = tmp_path / "bench"
@@ -65,17 +66,16 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
     assert "suite" in json.loads(lines[0]) and len(lines) == 1 + len(results)
     # stopped after three rows, the fourth cut by the kill: --resume runs the other five
     (out / "results.jsonl").write_text("\n".join(lines[:4]) + "\n" + lines[4][:50])
-    again = subprocess.run([*run.args, "--resume"], capture_output=True, text=True)
-    assert again.returncode == 0, again.stderr
-    assert "8 evaluations (3 read back from results.jsonl)" in again.stdout
+    argv = [*run.args[3:], "--no-progress"]  # the same command, in this process
+    assert main([*argv, "--resume"]) == 0
+    again = capsys.readouterr()
+    assert "8 evaluations (3 read back from results.jsonl)" in again.out
     assert json.loads((out / "results.json").read_text()) == results
     assert len((out / "results.jsonl").read_text().splitlines()) == 1 + len(results)
     # another suite's journal is not resumed
-    other = subprocess.run(
-        [*run.args[:-3], "--agents", "dob", "--resume"], capture_output=True, text=True
-    )
-    assert other.returncode == 2 and other.stderr.count("\n") == 1
-    assert "--resume: " in other.stderr and "another suite" in other.stderr
+    assert main([*argv[:-4], "--agents", "dob", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--resume: " in err and "another suite" in err
 
 
 def test_fixed_source_holds_the_key_and_keeps_drawing_the_rest():

@@ -189,31 +189,27 @@ def test_dob_evaluate_cli_prints_json_and_rejects_bad_input_in_one_line(tmp_path
     assert len(bad.stderr.strip().splitlines()) == 1 and "scenario" in bad.stderr
 
 
-def test_a_deterministic_scenario_runs_one_episode_and_says_so():
-    cmd = [sys.executable, "-m", "train.cli", "evaluate", "--agent", "two-dof"]
-    text = subprocess.run(
-        [*cmd, "--scenario", "case2", "--settle", "5"], capture_output=True, text=True, check=True
-    )
-    assert text.stdout.startswith("two-dof on case2: 1 episode from seed 0\n")
-    assert "case2 is deterministic" in text.stdout and "--episodes N" in text.stdout
-    assert text.stderr == ""  # no progress bar on a non-terminal stderr
+def test_a_deterministic_scenario_runs_one_episode_and_says_so(capsys):
+    from train.cli import main
+
+    assert main(["evaluate", "--agent", "two-dof", "--scenario", "case2", "--settle", "5"]) == 0
+    text = capsys.readouterr()
+    assert text.out.startswith("two-dof on case2: 1 episode from seed 0\n")
+    assert "case2 is deterministic" in text.out and "--episodes N" in text.out
+    assert text.err == ""  # no progress bar on a non-terminal stderr
     # the table: the values right-aligned under "mean", the CIs starting in one column
-    lines = text.stdout.splitlines()
+    lines = text.out.splitlines()
     head = next(i for i, line in enumerate(lines) if line.rstrip().endswith("mean  95 % CI"))
     end = lines[head].index("mean") + len("mean")
     rows = lines[head + 1 : head + 12]
     assert all(r[end - 1] != " " and (r + "  ")[end : end + 2] == "  " for r in rows), rows
     cis = [r for r in rows if r[end + 2 :].startswith("[")]
     assert len(cis) == 4  # RMS e twice, max |e|, RMS residual
-    cvar = next(line for line in text.stdout.splitlines() if "CVaR10" in line)
+    cvar = next(line for line in lines if "CVaR10" in line)
     assert len(cvar.split()[-1].split(".")[1]) == 5  # rounded, not 16 digits
-    told = subprocess.run(
-        [*cmd, "--scenario", "case2", "--episodes", "3", "--settle", "5", "--json"],
-        capture_output=True,
-        text=True,
-        check=True,
-    )
-    res = json.loads(told.stdout)
+    argv = ["evaluate", "--agent", "two-dof", "--scenario", "case2", "--episodes", "3"]
+    assert main([*argv, "--settle", "5", "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
     assert res["deterministic"] is True and res["episodes"] == 3
     spread = res["metrics"]["rms_e"]["per_episode"]
     assert spread[0] == spread[1] == spread[2]  # every seed the same episode, as said

@@ -67,7 +67,7 @@ def _dead_pid() -> int:
 
 # ---- the lock
 def test_a_second_training_on_the_same_folder_fails_at_once_and_loses_nothing(tmp_path, capsys):
-    config = _config(tmp_path)
+    config = _config(tmp_path, n_timesteps=1024)
     out = tmp_path / "run"
     argv = ["train", "--config", str(config), "--out", str(out), "--seed", "0", "--no-progress"]
     first = subprocess.Popen(
@@ -94,7 +94,7 @@ def test_a_second_training_on_the_same_folder_fails_at_once_and_loses_nothing(tm
     assert first.returncode == 0, first_err[-2000:]
     # the first run's folder is its own, whole: its seed, its model, no lock left
     assert yaml.safe_load((out / "config.yml").read_text())["dob"]["seed"] == 0
-    assert json.loads((out / "result.json").read_text())["timesteps"] == 2048
+    assert json.loads((out / "result.json").read_text())["timesteps"] == 1024
     assert (out / "model.zip").is_file() and not (out / LOCK_NAME).exists()
 
 
