@@ -263,12 +263,13 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     key = key.strip()
     if not key or any(not part for part in key.split(".")):
         raise ConfigError("--set", f"empty key in {text!r}")
+    shown = raw if len(raw) <= 60 else raw[:57] + "..."
     try:
         value = safe_load_bounded(raw) if raw.strip() else None
     except yaml.YAMLError as exc:
-        raise ConfigError(key, f"cannot parse value {raw!r}: {yaml_error_line(exc)}") from exc
+        raise ConfigError(key, f"cannot parse value {shown!r}: {yaml_error_line(exc)}") from exc
     except ConfigError as exc:
-        raise ConfigError(key, f"cannot parse value {raw!r}: {exc.message}") from exc
+        raise ConfigError(key, f"cannot parse value {shown!r}: {exc.message}") from exc
     return key.split("."), value
 
 

@@ -166,8 +166,8 @@ def read_regular_file(
         if info.st_size > max_bytes:
             raise ConfigError(
                 field,
-                f"{path} holds {format_bytes(info.st_size)}, more than the "
-                f"{format_bytes(max_bytes)} a config file may hold",
+                f"{path} holds {info.st_size} bytes, more than the {max_bytes} "
+                f"({format_bytes(max_bytes)}) a config file may hold",
             )
         chunks = []
         size = 0

@@ -273,7 +273,7 @@ ROWS = [
             ("batch_too_big", rf"{ENV_SECTION}\.batch_size"),
             ("net_arch_string", rf"{ENV_SECTION}\.policy_kwargs\.net_arch"),
             ("gae_lambda", rf"{ENV_SECTION}\.gae_lambda"),
-            ("no_scenario", "scenario"),
+            ("no_scenario", r"dob\.env_kwargs\.scenario"),
             ("no_eval_scenario", r"dob\.eval\.scenario"),
         )
     ],

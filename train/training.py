@@ -375,7 +375,12 @@ def _check_buffers(cfg: TrainConfig, env) -> None:
 def _new_model(cfg: TrainConfig, out: Path):
     """Env and model of a run from step 0: every check that can fail, before any write."""
     check_config(cfg)
-    env = make_env(cfg, cfg.agent.seed)
+    try:
+        env = make_env(cfg, cfg.agent.seed)
+    except ConfigError as exc:  # an env argument: name it as the config does
+        if exc.field.split(".")[0] in cfg.agent.env_kwargs:
+            raise ConfigError(f"dob.env_kwargs.{exc.field}", exc.message) from exc
+        raise
     try:
         _check_buffers(cfg, env)
         model = make_model(cfg, env, cfg.agent.seed, tensorboard_log=str(out / "tb"))
