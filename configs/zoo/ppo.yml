@@ -2,9 +2,9 @@
 #   python -m rl_zoo3.train --algo ppo --env dob_env/BacklashPendulumResidual-v1 \
 #       --gym-packages dob_env --conf-file configs/zoo/ppo.yml -f logs/ --num-threads 1
 # --num-threads 1 as dob train runs (torch.set_num_threads(1)): with torch's default of
-# one thread per core, its threads spin against each other and the env on a busy 2-core
-# machine and the small MLP's forward passes dominate (10x slower: 290 against 4 000
-# steps/s measured); a file of hyperparameters cannot set it.
+# one thread per core, its threads spin against each other and the env on a busy machine
+# and the small MLP's forward passes dominate (several times slower than dob train;
+# python -m benchmarks.bench_zoo measures both); a file of hyperparameters cannot set it.
 #   python -m rl_zoo3.enjoy --algo ppo --env dob_env/BacklashPendulumResidual-v1 \
 #       --gym-packages dob_env -f logs/ --exp-id 1 --no-render
 # Each entry is the env section of configs/agents/<name>.yaml with that file's
