@@ -15,6 +15,8 @@ import numpy as np
 from agents.base import Agent
 from dob_env.designs import CONTROLLER_NAMES
 from dob_env.envs.residual_task import DEFAULT_CONTROLLER
+from dob_env.errors import ConfigError
+from dob_env.synthesis.schedule import is_schedule
 
 __all__ = ["TwoDofAgent", "ZeroResidualAgent"]
 
@@ -32,20 +34,28 @@ class ZeroResidualAgent(Agent):
         Registry name (default ``"dob"``, or ``"dob:<controller>"``).
     """
 
-    def __init__(self, controller: str = DEFAULT_CONTROLLER, name: str | None = None) -> None:
-        if controller not in CONTROLLER_NAMES:
-            raise ValueError(
-                f"controller: expected one of {list(CONTROLLER_NAMES)}, got {controller!r}"
+    def __init__(
+        self,
+        controller: str = DEFAULT_CONTROLLER,
+        name: str | None = None,
+        *,
+        loop: dict[str, Any] | None = None,
+    ) -> None:
+        if controller not in CONTROLLER_NAMES and not is_schedule(controller):
+            raise ConfigError(
+                "controller",
+                f"expected one of {list(CONTROLLER_NAMES)} or a gain schedule, got {controller!r}",
             )
         if name is None:
             name = "dob" if controller == DEFAULT_CONTROLLER else f"dob:{controller}"
         what = "no DOB" if controller == "none" else f"DOB with the {controller} gain"
         super().__init__(name, f"paper's loop (32)+(33), {what}, zero residual")
         self.controller = controller
+        self.loop = dict(loop or {})
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
-        return {"controller": self.controller, "base": "dob"}
+        return {"controller": self.controller, "base": "dob", **self.loop}
 
     def predict(self, observation, state=None, episode_start=None, deterministic=True):
         obs = np.asarray(observation)
@@ -74,8 +84,14 @@ class TwoDofAgent(ZeroResidualAgent):
     full derivation). This agent adds nothing to it: its action is zero.
     """
 
-    def __init__(self, controller: str = DEFAULT_CONTROLLER, name: str = "two-dof") -> None:
-        super().__init__(controller, name)
+    def __init__(
+        self,
+        controller: str = DEFAULT_CONTROLLER,
+        name: str = "two-dof",
+        *,
+        loop: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(controller, name, loop=loop)
         self.description = (
             f"2-DOF: {controller} DOB + nominal inverse-model reference feedforward "
             "+ backlash inverse, zero residual"
@@ -83,4 +99,4 @@ class TwoDofAgent(ZeroResidualAgent):
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
-        return {"controller": self.controller, "base": "two-dof"}
+        return {"controller": self.controller, "base": "two-dof", **self.loop}

@@ -156,7 +156,9 @@ def set_dotted(data: dict, key: str, value, *, field: str = "key") -> None:
     ``set_dotted(d, "plant.K_N", 1.2)`` and ``set_dotted(d, "plant", {"K_N": 1.2})`` both
     change only ``K_N`` of the ``plant`` section: a mapping is merged into an existing
     section (and copied, never stored by reference). A missing or null section on the way
-    is created; unknown keys are left for :func:`from_dict` to reject, naming them.
+    is created; unknown keys are left for :func:`from_dict` to reject, naming them. A
+    numeric part indexes a list: ``"exo.modes.1.omega"`` sets the second mode's
+    ``omega``, and the index one past the end appends an entry.
 
     Parameters
     ----------
@@ -185,14 +187,53 @@ def set_dotted(data: dict, key: str, value, *, field: str = "key") -> None:
         raise ConfigError(field, f"keys must be dotted names, got {key!r}")
     parts = key.split(".")
     node = data
-    for part in parts[:-1]:
+    for depth, part in enumerate(parts[:-1]):
+        if isinstance(node, list):
+            node = _list_item(node, part, ".".join(parts[: depth + 1]), key)
+            continue
         child = node.get(part)
         if child is None:
             child = node[part] = {}
-        if not isinstance(child, dict):
+        if not isinstance(child, dict | list):
             raise ConfigError(key, f"{part!r} is not a section")
         node = child
+    if isinstance(node, list):
+        index = _list_index(node, parts[-1], key)
+        if index == len(node):
+            node.append({} if isinstance(value, Mapping) else None)
+        if isinstance(value, Mapping) and isinstance(node[index], dict):
+            for sub_key, sub in value.items():
+                _merge(node[index], str(sub_key), sub)
+        else:
+            node[index] = _deep_copy(value)
+        return
     _merge(node, parts[-1], value)
+
+
+def _list_index(items: list, part: str, key: str) -> int:
+    """The index ``part`` names in ``items``: 0 .. len (len appends), or a ConfigError."""
+    if not part.isdigit():
+        raise ConfigError(key, f"{part!r} is not an index of a list of {len(items)} entries")
+    index = int(part)
+    if index > len(items):
+        raise ConfigError(
+            key,
+            f"index {index} is out of range: the list has {len(items)} entries "
+            f"(indices 0..{len(items) - 1}, or {len(items)} to append one)",
+        )
+    return index
+
+
+def _list_item(items: list, part: str, path: str, key: str) -> dict:
+    """The mapping at index ``part`` of ``items`` (a new one when appending)."""
+    index = _list_index(items, part, key)
+    if index == len(items):
+        items.append({})
+    if items[index] is None:
+        items[index] = {}
+    if not isinstance(items[index], dict):
+        raise ConfigError(key, f"{path!r} is not a section")
+    return items[index]
 
 
 def _merge(node: dict, key: str, value) -> None:
@@ -203,7 +244,7 @@ def _merge(node: dict, key: str, value) -> None:
         for sub_key, sub in value.items():
             _merge(node[key], str(sub_key), sub)
     else:
-        node[key] = value
+        node[key] = _deep_copy(value)
 
 
 def _deep_copy(data):

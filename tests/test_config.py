@@ -220,3 +220,29 @@ def test_to_dict_round_trips_through_from_dict():
     data = to_dict(cfg)
     assert data["inner"]["pair"] == [2.0, 3.0]
     assert from_dict(Outer, data) == cfg
+
+
+def test_set_dotted_indexes_lists_and_appends_one_past_the_end():
+    from dob_env.config import set_dotted
+
+    data = {"exo": {"modes": [{"omega": 1.0, "zeta": 0.1}]}}
+    set_dotted(data, "exo.modes.0.omega", 2.0)
+    set_dotted(data, "exo.modes.1.omega", 4.7)
+    assert data == {"exo": {"modes": [{"omega": 2.0, "zeta": 0.1}, {"omega": 4.7}]}}
+    with pytest.raises(ConfigError, match="out of range"):
+        set_dotted(data, "exo.modes.5.omega", 1.0)
+    with pytest.raises(ConfigError, match="not an index"):
+        set_dotted(data, "exo.modes.first.omega", 1.0)
+
+
+def test_indexed_override_reaches_the_synthesis_problem():
+    from dob_env.synthesis.problem import load_problem
+
+    sets = [
+        "exo.modes.0.zeta=0.01",
+        "exo.modes.1={omega: 4.7}",
+        "initial_poles=[-8, -9, -10, -11, -12, -13, -14]",
+    ]
+    p = load_problem("paper_robust", sets)
+    assert p.exo.modes[0].zeta == 0.01
+    assert p.exo.modes[1].omega == 4.7

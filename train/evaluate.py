@@ -12,6 +12,7 @@ installed for that episode. Every physics sample is recorded, and the metrics
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -22,12 +23,13 @@ import numpy as np
 
 from agents.base import Agent
 from agents.gain import gain_for
-from dob_env.envs.gain import GainTask
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
+from dob_env.model.plant import PendulumParams
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
+from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
 from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 
 __all__ = [
@@ -324,45 +326,77 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
     return out
 
 
+#: The keys of :func:`robust_metrics` averaged over the episodes.
+ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wp_s", "max_re_eig")
+
+
 def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     """Table 1's metrics of the agent's observer gain(s) on each episode's nominal loop.
 
     ``wu_t`` (24b), ``wp_s`` (24c) and ``max_re_eig`` (24d) by exact norms
     (:meth:`dob_env.analysis.loop.LoopModel.metrics`, with the weight, band, γ and σS of
-    ``configs/synthesis/paper_implementable.yaml``). A fixed gain has one value; a gain
-    agent the mean over its episodes, plus ``violation_fraction``, the fraction of
-    episodes whose gain breaks (24b), (24c) or (24d). ``None`` entries: no DOB.
+    ``configs/synthesis/paper_implementable.yaml`` and the episode's own internal model),
+    and ``wu_t_sampled``, (24b) on the loop sampled as the env runs it (the episode's
+    ``dt``, the agent's observer discretization and readout;
+    :class:`dob_env.analysis.sampled.SampledLoop`). A fixed gain has one value; a gain
+    schedule or a gain agent the mean over its episodes, plus ``worst`` (the largest of
+    each) and ``violation_fraction``, the fraction of episodes whose gain breaks (24b),
+    (24c), (24d) or the sampled (24b). ``None`` entries: no DOB.
     """
+    kwargs = agent.env_kwargs
     cache: dict[tuple, dict] = {}
     rows = []
-    task = None
+    base = load_problem("paper_implementable")
     for b in batches:
         for s, L in zip(b.scenarios, b.gains, strict=True):
             if L is None:
                 rows.append(None)
                 continue
-            if task is None:
-                task = GainTask(b.scenarios[0], duration=None)
-            key = (tuple(np.round(L, 12)), s.plant.K_N_nominal, s.exo)
+            key = (tuple(np.round(L, 12)), s.plant, s.exo, s.controller, s.dt)
             if key not in cache:
-                _, loop = task.context(s)
-                pr = task.problem
-                m = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+                p = s.plant
+                nominal = PendulumParams(
+                    m=p.m, l=p.l, b=p.b, k=p.k, g=p.g, K_N=p.K_N_nominal,
+                    K_N_nominal=p.K_N_nominal, r_K=p.r_K,
+                )  # fmt: skip
+                weight = base.weight
+                if s.exo.modes and weight.omega > 0.0 and weight.omega != s.exo.modes[0].omega:
+                    weight = dataclasses.replace(weight, omega=s.exo.modes[0].omega)
+                n = 2 + s.exo.n
+                problem = dataclasses.replace(
+                    base,
+                    plant=nominal,
+                    exo=s.exo,
+                    controller=s.controller,
+                    weight=weight,
+                    initial_poles=tuple(-8.0 - 4.0 * k for k in range(n)),
+                    max_pole_magnitude=None,
+                    sampled=SampledConstraint(
+                        dt=s.dt,
+                        observer_hold=kwargs.get("observer_hold", "zoh"),
+                        w_hat_lookahead=kwargs.get("w_hat_lookahead", 0.0),
+                    ),
+                )
+                m = evaluate_gain(problem, L)
                 cache[key] = {
                     "wu_t": m.wu_t,
+                    "wu_t_sampled": m.wu_t_sampled,
                     "wp_s": m.wp_s,
                     "max_re_eig": m.max_re_eig,
                     "violates": bool(
-                        m.wu_t >= 1.0 or m.wp_s > pr.gamma or m.max_re_eig > -pr.sigma_s
+                        not m.wu_t < 1.0
+                        or not m.wu_t_sampled < 1.0
+                        or m.wp_s > problem.gamma
+                        or m.max_re_eig > -problem.sigma_s
                     ),
                 }
             rows.append(cache[key])
     finite = [r for r in rows if r is not None]
     if not finite:
-        return {"wu_t": None, "wp_s": None, "max_re_eig": None}
-    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ("wu_t", "wp_s", "max_re_eig")}
-    if agent.kind == "gain":
-        out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
+        return {k: None for k in ROBUST_KEYS}
+    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["worst"] = {k: _num(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
     return out
 
 

@@ -114,7 +114,11 @@ class DesignMetrics:
     stable : bool
         Whether :math:`\\tilde A - L\\tilde C` is Hurwitz.
     feasible : bool
-        (24b) < 1, (24c) <= gamma and (24d) <= -sigma_S all hold (when limits are given).
+        (24b) < 1, (24c) <= gamma and (24d) <= -sigma_S all hold (when limits are given),
+        and the sampled (24b) when the problem requires it.
+    wu_t_sampled : float
+        (24b) on the loop sampled as it runs (:meth:`dob_env.analysis.sampled.SampledLoop.wu_t`);
+        ``nan`` when not computed.
     """
 
     wu_t: float
@@ -127,6 +131,7 @@ class DesignMetrics:
     q_dc: float
     stable: bool
     feasible: bool
+    wu_t_sampled: float = math.nan
 
     def as_dict(self) -> dict:
         """Plain dict (JSON-ready)."""

@@ -204,8 +204,14 @@ class BacklashPendulumResidualEnv(gym.Env):
       (``case1``, ``case2``, ``train`` (default), ``test``), a path, or a ``Scenario`` /
       ``ScenarioDistribution``.
     - ``controller``: observer gain: ``"nlp_robust"`` (default), ``"nlp_implementable"``,
-      ``"paper"``, ``"nlp"``, ``"l0"``, ``"none"`` (no DOB), a design file, or an array
+      ``"paper"``, ``"nlp"``, ``"l0"``, ``"none"`` (no DOB), a design file, a gain schedule
+      over the reference frequency (``"im_schedule"``: it brings its own internal model,
+      the paper's modes plus one at the episode's reference frequency), or an array
       (``tf2ss``).
+    - ``observer_hold``: ``"zoh"`` (default, the paper's observer with the measurement held
+      over the sample) or ``"foh"`` (its first-order-hold equivalent), and
+      ``w_hat_lookahead`` (0 s): the time ahead at which ŵ is read
+      (:mod:`dob_env.model.discrete`).
     - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the
@@ -247,7 +253,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         self.settings = ResidualSettings.from_kwargs(scenario, **kwargs)
         st = self.settings
         self._gains = GainResolver(st.controller)
-        self._gains(base_scenario(st.source))  # fail now on a bad controller
+        self._gains.resolve(base_scenario(st.source))  # fail now on a bad controller
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 "render_mode",
@@ -311,7 +317,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         source, overrides = st.split_options(options)
         given, gain_spec = st.gain_option(options)
         s = st.episode_scenario(self.np_random, source, overrides)
-        L = GainResolver(gain_spec)(s) if given else self._gains(s)
+        s, L = (GainResolver(gain_spec) if given else self._gains).resolve(s)
         ff = st.feedforward(s)
         if self._loop is None:
             self._new_loop(s, L, ff)
@@ -334,9 +340,7 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     def _new_loop(self, s: Scenario, L, ff) -> None:
         st = self.settings
-        self._loop = ClosedLoop.from_scenario(
-            s, L, max_delay=st.max_delay_steps, feedforward=ff, residual_limit=st.residual_limit
-        )
+        self._loop = ClosedLoop.from_scenario(s, L, feedforward=ff, **st.loop_kwargs())
         self._state = self._loop.reset()
 
     def step(self, action):

@@ -39,11 +39,13 @@ from dob_env.envs.observation import (
     observation_names,
 )
 from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
+from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
+from dob_env.synthesis.schedule import ReferenceSchedule, is_schedule, load_schedule
 
 __all__ = [
     "BASES",
@@ -148,18 +150,42 @@ class GainResolver:
     ----------
     controller : str, path or array_like
         A controller name or design, as :func:`dob_env.designs.resolve_controller` takes
-        it, or a gain in the ``tf2ss`` realization (checked against each scenario's
-        augmented system, errors naming ``controller``).
+        it, a gain schedule over the reference frequency (a ``kind: reference_schedule``
+        file of ``configs/designs/``, :mod:`dob_env.synthesis.schedule`), or a gain in the
+        ``tf2ss`` realization (checked against each scenario's augmented system, errors
+        naming ``controller``).
+
+    Notes
+    -----
+    A schedule brings its own internal model: :meth:`resolve` gives the scenario with the
+    schedule's modes, the last one at the reference frequency, and the scheduled gain.
     """
 
     def __init__(self, controller) -> None:
+        self._schedule = None
         if isinstance(controller, str | os.PathLike):
             self._spec = controller
             self._array = None
+            if is_schedule(controller):
+                self._schedule = load_schedule(controller)
         else:
             self._spec = None
             self._array = check_finite("controller", controller).ravel()
         self._cache: dict[tuple, np.ndarray | None] = {}
+
+    @property
+    def schedule(self) -> ReferenceSchedule | None:
+        """The gain schedule, if the controller is one."""
+        return self._schedule
+
+    def resolve(self, scenario: Scenario) -> tuple[Scenario, np.ndarray | None]:
+        """``(scenario, L)``: the scenario with the controller's internal model, and its gain."""
+        if self._schedule is not None:
+            f = scenario.reference.freq_hz
+            exo = self._schedule.exo_for(f)
+            if scenario.exo != exo:
+                scenario = dataclasses.replace(scenario, exo=exo)
+        return scenario, self(scenario)
 
     def __call__(self, scenario: Scenario) -> np.ndarray | None:
         """The (read-only) gain for ``scenario``, or ``None`` for the loop without the DOB."""
@@ -170,6 +196,16 @@ class GainResolver:
         aug = scenario.augmented_system()
         if self._array is not None:
             L = aug.check_gain(self._array, field="controller")
+        elif self._schedule is not None:
+            if scenario.exo != self._schedule.exo_for(scenario.reference.freq_hz):
+                raise ConfigError(
+                    "controller",
+                    f"the gain schedule {self._spec!r} needs its own internal model; "
+                    "use GainResolver.resolve(scenario)",
+                )
+            L = aug.check_gain(
+                self._schedule.gain(scenario.reference.freq_hz, plant=p), field="controller"
+            )
         else:
             L = resolve_controller(self._spec, aug)
         if L is not None:
@@ -225,6 +261,8 @@ class ResidualSettings:
     rate_filter_hz: float = 20.0
     noise_block: int = 50
     max_delay_steps: int = 0
+    observer_hold: str = "zoh"
+    w_hat_lookahead: float = 0.0
 
     @classmethod
     def from_kwargs(
@@ -247,6 +285,8 @@ class ResidualSettings:
         rate_filter_hz: float = 20.0,
         noise_block: int = 50,
         max_delay_steps: int | None = None,
+        observer_hold: str = "zoh",
+        w_hat_lookahead: float = 0.0,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
         source = load_scenario_or_distribution(scenario)
@@ -316,6 +356,17 @@ class ResidualSettings:
             raise ConfigError(
                 "max_delay_steps", f"the scenario needs {need_delay}, got {max_delay_steps}"
             )
+        if observer_hold not in OBSERVER_HOLDS:
+            raise ConfigError(
+                "observer_hold", f"must be one of {list(OBSERVER_HOLDS)}, got {observer_hold!r}"
+            )
+        w_hat_lookahead = check_positive("w_hat_lookahead", w_hat_lookahead, allow_zero=True)
+        if w_hat_lookahead > control_dt:
+            raise ConfigError(
+                "w_hat_lookahead",
+                f"must be <= control_dt ({control_dt:g} s): it is a sampled-data correction "
+                f"of at most a few physics samples, got {w_hat_lookahead:g}",
+            )
         out = cls(
             source=source,
             controller=controller,
@@ -337,9 +388,20 @@ class ResidualSettings:
             rate_filter_hz=check_positive("rate_filter_hz", rate_filter_hz),
             noise_block=noise_block,
             max_delay_steps=max_delay_steps,
+            observer_hold=observer_hold,
+            w_hat_lookahead=w_hat_lookahead,
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
+
+    def loop_kwargs(self) -> dict:
+        """The :class:`~dob_env.sim.simulation.ClosedLoop` arguments these settings fix."""
+        return {
+            "max_delay": self.max_delay_steps,
+            "residual_limit": self.residual_limit,
+            "observer_hold": self.observer_hold,
+            "w_hat_lookahead": self.w_hat_lookahead,
+        }
 
     def feedforward(self, scenario: Scenario) -> ReferenceFeedforward | None:
         """The base controller's reference feedforward for ``scenario`` (``None`` for ``dob``).

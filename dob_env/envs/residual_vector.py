@@ -127,7 +127,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             )
         self.settings = st = ResidualSettings.from_kwargs(scenario, **kwargs)
         self._gains = GainResolver(st.controller)
-        self._gains(base_scenario(st.source))  # fail now on a bad controller
+        self._gains.resolve(base_scenario(st.source))  # fail now on a bad controller
         self._mode = _autoreset_mode(autoreset_mode)
         self.metadata = {
             **type(self).metadata,
@@ -237,19 +237,18 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             if seeds[i] is not None or self._rngs[i] is None:
                 self._rngs[i] = seeding.np_random(seeds[i])[0]
             s = st.episode_scenario(self._rngs[i], source, overrides)
-            self._scenarios[i] = s
             if per_env is not None:
-                self._gain_list[i] = None if per_env[i] is None else GainResolver(per_env[i])(s)
+                L = None
+                if per_env[i] is not None:
+                    s, L = GainResolver(per_env[i]).resolve(s)
             else:
-                self._gain_list[i] = gains(s)
+                s, L = gains.resolve(s)
+            self._scenarios[i] = s
+            self._gain_list[i] = L
             self._ff_list[i] = st.feedforward(s)
         if mask is None:
             self._loop = ClosedLoop.from_scenarios(
-                self._scenarios,
-                self._gain_list,
-                max_delay=st.max_delay_steps,
-                feedforward=self._ff_list,
-                residual_limit=st.residual_limit,
+                self._scenarios, self._gain_list, feedforward=self._ff_list, **st.loop_kwargs()
             )
             self._state = self._loop.reset()
         else:
@@ -388,9 +387,9 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
     def _redraw(self, idx) -> None:
         """Autoreset the sub-envs ``idx``: next draw of their generator, as ``env.reset()``."""
         for i in idx:
-            s = self.settings.episode_scenario(self._rngs[i])
+            s, L = self._gains.resolve(self.settings.episode_scenario(self._rngs[i]))
             self._scenarios[i] = s
-            self._gain_list[i] = self._gains(s)
+            self._gain_list[i] = L
         self._install(idx)
         self._start(idx)
 

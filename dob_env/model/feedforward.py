@@ -58,6 +58,12 @@ class ReferenceFeedforward:
         Time [s] ahead of the sample at which the law is evaluated; ``None`` (default)
         means half the controller sample time, the middle of the interval over which the
         zero-order hold applies the value.
+    shift_known : bool
+        Whether the DOB's known input includes the backlash-inverse shift (True, the
+        shipped ``two-dof``: the observer then sees the shift, which the backlash absorbs,
+        as a square-wave disturbance of :math:`\\pm\\Delta` and works against it), or
+        treats the inverse as part of the actuator, whose model is then
+        :math:`\\bar K_N v` before the inverse (False).
 
     Notes
     -----
@@ -106,6 +112,7 @@ class ReferenceFeedforward:
     delta1: float = NOMINAL_DEAD_BAND[0]
     delta2: float = NOMINAL_DEAD_BAND[1]
     lookahead: float | None = None
+    shift_known: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "J", check_positive("feedforward.J", self.J))
@@ -134,6 +141,7 @@ class ReferenceFeedforward:
         backlash_inverse: bool = True,
         dead_band: tuple[float, float] = NOMINAL_DEAD_BAND,
         lookahead: float | None = None,
+        shift_known: bool = True,
     ) -> ReferenceFeedforward:
         """The law of the nominal model of ``plant`` (its ``K_N_nominal``, not ``K_N``)."""
         d1, d2 = dead_band if backlash_inverse else (0.0, 0.0)
@@ -145,6 +153,7 @@ class ReferenceFeedforward:
             delta1=d1,
             delta2=d2,
             lookahead=lookahead,
+            shift_known=bool(shift_known),
         )
 
     def horizon(self, dt: float) -> float:

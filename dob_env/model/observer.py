@@ -8,6 +8,7 @@ from functools import cached_property
 
 import control as ct
 import numpy as np
+from scipy.linalg import expm
 
 from dob_env.errors import AssumptionError, ConfigError, check_finite
 from dob_env.model.disturbance import ExoSystem
@@ -132,6 +133,37 @@ class AugmentedSystem:
         """:math:`G_2(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1} L` of (20)."""
         L = self.check_gain(L)
         return ct.ss(self.error_matrix(L), L.reshape(-1, 1), self.Cw, 0.0)
+
+    def readouts(self, lookahead: float = 0.0) -> np.ndarray:
+        """The observer's readouts ``[C̃w; C_rate; C̃; C̃w_modes]``, shape ``(4, n)``.
+
+        Rows: :math:`\\hat w = \\tilde C_w \\hat x`; the rate estimate
+        :math:`\\hat{\\dot y} = [C_p A_p,\\ 0]\\hat x` (relative degree 2,
+        :math:`C_p B_p = 0`, so :math:`\\dot y = C_p A_p x_p`; for the pendulum
+        :math:`\\hat x_p[0]\\,\\bar K_N/J`); the predicted output
+        :math:`\\hat y = \\tilde C \\hat x`; and the part of :math:`\\hat w` the internal
+        model's resonant modes explain (:math:`\\hat w_2` of (23): :math:`\\tilde C_w`
+        without its integrator entries).
+
+        Parameters
+        ----------
+        lookahead : float
+            Time :math:`h \\ge 0` [s] ahead at which :math:`\\hat w` (and its modes' part)
+            is read: :math:`[0\\ \\ C_w e^{A_w h}]\\hat x`, the internal model's own
+            prediction of the disturbance (0: the paper's :math:`\\tilde C_w \\hat x`).
+        """
+        h = check_finite("w_hat_lookahead", lookahead).item()
+        if h < 0:
+            raise ConfigError("w_hat_lookahead", f"must be >= 0, got {h}")
+        Ap, Cp = np.asarray(self.plant_ss.A), np.asarray(self.plant_ss.C)
+        cw = np.asarray(self.Cw, dtype=float)[0].copy()
+        if h > 0.0:
+            cw[self.n_p :] = (self.exo.C @ expm(self.exo.A * h))[0]
+        rate = np.zeros(self.n)
+        rate[: self.n_p] = (Cp @ Ap)[0]
+        modes = cw.copy()
+        modes[self.n_p : self.n_p + self.exo.integrator_order] = 0.0
+        return np.vstack([cw, rate, np.asarray(self.C, dtype=float)[0], modes])
 
     def consistent_state(self, y, ydot) -> np.ndarray:
         """Observer state :math:`\\hat{\\tilde x}` matching an output and its rate, no disturbance.

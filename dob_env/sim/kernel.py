@@ -103,6 +103,7 @@ __all__ = [
     "chunk_size",
     "compiled_kernel",
     "const_rows",
+    "feedthrough_row",
     "padded_width",
     "rotate",
     "run_kernel",
@@ -133,7 +134,10 @@ def _index(names: tuple[str, ...]) -> dict[str, int]:
 #: :math:`-mgl/\bar K_N` (``feedback_linearization(pi/2, plant)``). ``ff_*`` are the
 #: reference feedforward of :class:`dob_env.model.feedforward.ReferenceFeedforward` in phasor form
 #: (:meth:`~dob_env.model.feedforward.ReferenceFeedforward.kernel_coefficients`; all 0 without
-#: one), ``residual_limit`` the bound on the total residual :math:`|r_{ff} + r|` (inf: none).
+#: one), ``residual_limit`` the bound on the total residual :math:`|r_{ff} + r|` (inf: none),
+#: ``ff_shift_known`` 1 if the observer's known input includes the feedforward's backlash-
+#: inverse shift (the shipped ``two-dof``), 0 if the inverse counts as part of the actuator
+#: (:attr:`dob_env.model.feedforward.ReferenceFeedforward.shift_known`).
 PARAMS = (
     "m",
     "l",
@@ -174,6 +178,7 @@ PARAMS = (
     "ff_rot_re",
     "ff_rot_im",
     "residual_limit",
+    "ff_shift_known",
 )
 #: Index of each name of :data:`PARAMS`: its column of ``par`` (row of ``C``).
 PARAM_INDEX = _index(PARAMS)
@@ -216,6 +221,7 @@ P_FFD2 = PARAM_INDEX["ff_delta2"]
 P_FFQR = PARAM_INDEX["ff_rot_re"]
 P_FFQI = PARAM_INDEX["ff_rot_im"]
 P_RLIM = PARAM_INDEX["residual_limit"]
+P_FFSK = PARAM_INDEX["ff_shift_known"]
 
 #: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
 #: ``step`` is the sample counter k (time ``k*dt``); ``diverged`` is 0/1 and
@@ -270,7 +276,7 @@ S_NBND = STATE_INDEX["n_at_bound"]
 S_BASE = len(STATE)
 
 #: Observer readouts (rows of ``Co``): ŵ, the rate estimate ẏ̂, the predicted output ŷ
-#: and the resonant modes' part of ŵ (:func:`dob_env.sim.simulation._readouts`).
+#: and the resonant modes' part of ŵ (:meth:`dob_env.model.observer.AugmentedSystem.readouts`).
 N_READOUTS = 4
 
 #: Signals at a sampling instant t_k, columns of ``sig`` and of recorded trajectories.
@@ -434,6 +440,7 @@ WORK = (
     "at_bound",
     "y_hat",
     "w_hat_modes",
+    "ff_shift",
 )
 #: Index of each name of :data:`WORK`: its row of a work-space chunk of ``T``.
 WORK_INDEX = _index(WORK)
@@ -473,6 +480,7 @@ W_RT = WORK_INDEX["r_total"]
 W_ATB = WORK_INDEX["at_bound"]
 W_YH = WORK_INDEX["y_hat"]
 W_WM = WORK_INDEX["w_hat_modes"]
+W_SH = WORK_INDEX["ff_shift"]
 
 
 def t_state_row(n_ctrl: int, n_obs: int) -> int:
@@ -511,12 +519,19 @@ def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
 
     ``Kd`` is ``[[A_d, B_d], [C, D]]`` of the controller row by row (``(n_k+1)^2`` rows),
     ``Od`` the observer ``[A_d, B_d]`` row by row (``n_o (n_o+2)`` rows), ``Co`` the
-    :data:`N_READOUTS` readouts (``N_READOUTS n_o`` rows).
+    :data:`N_READOUTS` readouts (``N_READOUTS n_o`` rows), then their feedthroughs from the
+    measured angle (:data:`N_READOUTS` rows from :func:`feedthrough_row`; 0 for the paper's
+    ZOH observer, see :class:`dob_env.model.discrete.DiscreteObserver`).
     """
     kd0 = len(PARAMS)
     od0 = kd0 + (n_ctrl + 1) ** 2
     co0 = od0 + n_obs * (n_obs + 2)
-    return kd0, od0, co0, co0 + N_READOUTS * n_obs
+    return kd0, od0, co0, co0 + N_READOUTS * (n_obs + 1)
+
+
+def feedthrough_row(n_ctrl: int, n_obs: int) -> int:
+    """First row of the readouts' feedthroughs :math:`f` (:func:`const_rows`)."""
+    return const_rows(n_ctrl, n_obs)[2] + N_READOUTS * n_obs
 
 
 def chunk_size(n_envs: int) -> int:
@@ -636,6 +651,7 @@ def _finite(x):
 def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     anchor = ANCHOR_EVERY
     kd0, od0, co0, _ = const_rows(nk, no)
+    cf0 = feedthrough_row(nk, no)
     kdd = kd0 + nk * (nk + 1) + nk  # D of the controller
     xk0 = S_BASE
     xo0 = S_BASE + nk
@@ -654,7 +670,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     K1, K2, K3, T2, T3, T4 = W_K1 * chl, W_K2 * chl, W_K3 * chl, W_T2 * chl, W_T3 * chl, W_T4 * chl
     THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
     R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
-    RT, ATB, YH, WM = W_RT * chl, W_ATB * chl, W_YH * chl, W_WM * chl
+    RT, ATB, YH, WM, SH = W_RT * chl, W_ATB * chl, W_YH * chl, W_WM * chl, W_SH * chl
     STEP, TH, OM, BLS = (
         (ts + S_STEP) * chl,
         (ts + S_TH) * chl,
@@ -770,10 +786,10 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     u = C[kdd, _at(i)] * e
                     for a in range(nk):
                         u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
-                    w_hat = 0.0
-                    ydot_hat = 0.0
-                    y_hat = 0.0
-                    w_modes = 0.0
+                    w_hat = C[cf0, _at(i)] * y
+                    ydot_hat = C[cf0 + 1, _at(i)] * y
+                    y_hat = C[cf0 + 2, _at(i)] * y
+                    w_modes = C[cf0 + 3, _at(i)] * y
                     for a in range(no):
                         xa = T[_at(o + XO + a * chl)]
                         w_hat += C[co0 + a, _at(i)] * xa
@@ -815,6 +831,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     lim = C[P_RLIM, _at(i)]
                     T[_at(o + ATB)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
                     T[_at(o + RT)] = min(max(r_tot, -lim), lim)
+                    T[_at(o + SH)] = (1.0 - C[P_FFSK, _at(i)]) * shift
                 # --- control law (32) as model.controller.control_law: v = fl(y) + (u - ŵ + r);
                 # actuator, validity; T_dist at t + dt/2 and t + dt
                 for q in range(chunk):
@@ -822,8 +839,9 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     o = tb + q
                     u = T[_at(o + U)]
                     w_hat = T[_at(o + WH)]
-                    v_obs = u - w_hat + T[_at(o + RT)]
-                    v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_obs
+                    v_cmd = u - w_hat + T[_at(o + RT)]
+                    v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_cmd
+                    v_obs = v_cmd - T[_at(o + SH)]  # the observer's known input
                     t_bl = _backlash(
                         v,
                         T[_at(o + BLS)],

@@ -18,23 +18,22 @@ True
 
 from __future__ import annotations
 
-import contextlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.linalg import expm
-
-try:  # optional: keeps tiny matrix exponentials single-threaded (see _blas_one_thread)
-    from threadpoolctl import ThreadpoolController
-except ImportError:  # pragma: no cover - depends on the environment
-    ThreadpoolController = None
 
 from dob_env.errors import ConfigError, NonFiniteError, check_finite, format_bytes
 from dob_env.model.backlash import backlash_step
 from dob_env.model.controller import OuterController, control_law, feedback_linearization
+from dob_env.model.discrete import (
+    OBSERVER_HOLDS,
+    DiscreteObserver,
+    discrete_observers,
+    discretize_zoh,
+)
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
@@ -66,61 +65,6 @@ MAX_RECORD_BYTES = 2_000_000_000
 
 
 # --------------------------------------------------------------------------- discretization
-_BLAS_CONTROLLER = None
-
-
-def _blas_one_thread():
-    """Limit BLAS/LAPACK to one thread for the duration of a small ``expm``.
-
-    On a busy machine ``scipy.linalg.expm`` of a 7x7 matrix can take orders of magnitude
-    longer than its arithmetic: its LAPACK solve wakes an OpenBLAS worker thread that must
-    wait for a CPU (``benchmarks/bench_envs.py`` times the resets that discretize). With
-    ``threadpoolctl`` installed the limit is scoped to the call; without it this is a no-op
-    (same results, only slower under CPU contention).
-    """
-    global _BLAS_CONTROLLER
-    if ThreadpoolController is None:
-        return contextlib.nullcontext()
-    if _BLAS_CONTROLLER is None:
-        _BLAS_CONTROLLER = ThreadpoolController()
-    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
-
-
-def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact zero-order-hold discretization :math:`A_d = e^{A\\,dt}`, :math:`B_d = \\int_0^{dt} e^{As}ds\\,B`.
-
-    Computed as one matrix exponential of ``[[A, B], [0, 0]] dt`` (``scipy.linalg.expm``),
-    which stays exact and stable for stiff (kHz) observers at a 1 ms sample time.
-
-    Parameters
-    ----------
-    A : array_like, shape (n, n) or (k, n, n)
-        One system matrix or a stack of them (discretized in one ``expm`` call).
-    B : array_like, shape (n, m) or (k, n, m)
-    dt : float
-
-    Raises
-    ------
-    NonFiniteError
-        If the result is not finite (an unstable system growing past float range).
-    """
-    A = np.asarray(A, dtype=float)
-    stacked = A.ndim == 3
-    A = A if stacked else np.atleast_2d(A)[None]
-    n = A.shape[-1]
-    B = np.asarray(B, dtype=float).reshape(A.shape[0], n, -1)
-    m = B.shape[-1]
-    M = np.zeros((A.shape[0], n + m, n + m))
-    M[:, :n, :n] = A * dt
-    M[:, :n, n:] = B * dt
-    with _blas_one_thread():
-        E = expm(M)
-    Ad, Bd = E[:, :n, :n], E[:, :n, n:]
-    check_finite("discretization", Ad)
-    check_finite("discretization", Bd)
-    return (Ad, Bd) if stacked else (Ad[0], Bd[0])
-
-
 def _readonly(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
     for a in arrays:
         a.setflags(write=False)
@@ -158,38 +102,21 @@ def _augmented(key: tuple) -> AugmentedSystem:
     return AugmentedSystem(plant, exo)
 
 
-def _readouts(aug: AugmentedSystem) -> np.ndarray:
-    """Observer readouts ``[C̃w; C_rate; C̃; C̃w_modes]`` (:data:`~dob_env.sim.kernel.N_READOUTS` rows).
-
-    The rate readout is :math:`[C_p A_p,\\ 0]`: with relative degree 2
-    (:math:`C_p B_p = 0`), :math:`\\dot y = C_p A_p x_p`, so it gives
-    :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss`` realization.
-    :math:`\\tilde C` gives the predicted output :math:`\\hat y`, and ``C̃w_modes`` is
-    :math:`\\tilde C_w` without its integrator entries: the part of :math:`\\hat w` the
-    exo-system's resonant modes explain (:math:`\\hat w_2` of (23)).
-    """
-    Ap, Cp = np.asarray(aug.plant_ss.A), np.asarray(aug.plant_ss.C)
-    rate = np.zeros(aug.n)
-    rate[: aug.n_p] = (Cp @ Ap)[0]
-    modes = np.asarray(aug.Cw)[0].copy()
-    modes[aug.n_p : aug.n_p + aug.exo.integrator_order] = 0.0
-    return np.vstack([np.asarray(aug.Cw)[0], rate, np.asarray(aug.C)[0], modes])
-
-
-def _observer_blocks_many(aug: AugmentedSystem, gains: Sequence[np.ndarray], dt: float):
-    """ZOH observers ``[A_d, B_d]`` (inputs ``[u - ŵ + r, y]``) of many gains, one ``expm``."""
-    A = np.stack([aug.error_matrix(L) for L in gains])
-    B = np.stack([np.hstack([aug.B, L.reshape(-1, 1)]) for L in gains])
-    Ad, Bd = discretize_zoh(A, B, dt)
-    return np.concatenate([Ad, Bd], axis=-1)
+def _observer_blocks_many(
+    aug: AugmentedSystem, gains: Sequence[np.ndarray], dt: float, hold: str, lookahead: float
+) -> list[DiscreteObserver]:
+    """Discrete observers of many gains (:func:`dob_env.model.discrete.discrete_observers`)."""
+    return discrete_observers(aug, gains, dt, hold=hold, lookahead=lookahead)
 
 
 @lru_cache(maxsize=256)
-def _observer_block(key: tuple, L: tuple, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """ZOH observer of one gain and its readouts (cached)."""
-    aug = _augmented(key)
-    Od = _observer_blocks_many(aug, [np.asarray(L)], dt)[0]
-    return _readonly(Od, _readouts(aug))
+def _observer_block(
+    key: tuple, L: tuple, dt: float, hold: str, lookahead: float
+) -> DiscreteObserver:
+    """Discrete observer of one gain (cached; its arrays are read-only)."""
+    obs = _observer_blocks_many(_augmented(key), [np.asarray(L)], dt, hold, lookahead)[0]
+    _readonly(obs.Od, obs.readouts, obs.feedthrough, obs.gamma1)
+    return obs
 
 
 def _scenario_params(s: Scenario) -> dict[str, float]:
@@ -239,6 +166,7 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
     plant = _k.PlantView(*(out[:, PARAM_INDEX[name]] for name in _k.PlantView._fields))
     out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
     out[:, _k.P_RLIM] = np.inf
+    out[:, _k.P_FFSK] = 1.0
     return out
 
 
@@ -493,6 +421,13 @@ class ClosedLoop:
     residual_limit : float or sequence of float, optional
         Bound on the total residual :math:`|r_{ff} + r|` [N m per unit v] of each loop
         (clipped sample by sample and counted in ``n_at_bound``). Default: none (inf).
+    observer_hold : {"zoh", "foh"}
+        How the observer is discretized (:mod:`dob_env.model.discrete`): the paper's form
+        with the measurement held over the sample (``"zoh"``, default), or its exact
+        first-order-hold equivalent (``"foh"``, the sampled-data correction). All loops.
+    w_hat_lookahead : float
+        Time [s] ahead at which the DOB estimate is read
+        (:meth:`dob_env.model.observer.AugmentedSystem.readouts`); 0 (default) is the paper's.
 
     Notes
     -----
@@ -510,7 +445,17 @@ class ClosedLoop:
         max_delay: int | None = None,
         feedforward=None,
         residual_limit=None,
+        observer_hold: str = "zoh",
+        w_hat_lookahead: float = 0.0,
     ) -> None:
+        if observer_hold not in OBSERVER_HOLDS:
+            raise ConfigError(
+                "observer_hold", f"must be one of {list(OBSERVER_HOLDS)}, got {observer_hold!r}"
+            )
+        self._hold = observer_hold
+        self._lookahead = float(check_finite("w_hat_lookahead", w_hat_lookahead))
+        if self._lookahead < 0:
+            raise ConfigError("w_hat_lookahead", f"must be >= 0, got {self._lookahead}")
         scenarios = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
         if not scenarios:
             raise ConfigError("scenarios", "need at least one scenario")
@@ -532,6 +477,7 @@ class ClosedLoop:
         self._C = np.zeros((self._rows[3], self._M))
         self._scenarios: list[Scenario] = [None] * N  # type: ignore[list-item]
         self._gains: list[np.ndarray | None] = [None] * N
+        self._observers: list[DiscreteObserver | None] = [None] * N
         self._ff: list[ReferenceFeedforward | None] = _feedforward_list(feedforward, N)
         self._limits = _limit_list(residual_limit, N)
         self.set_envs(np.arange(N), scenarios, gl)
@@ -600,8 +546,8 @@ class ClosedLoop:
         gl = [None] * envs.size if gains is None else list(gains)
         if len(gl) != envs.size:
             raise ConfigError("gains", f"expected {envs.size} gains, got {len(gl)}")
-        kd0, od0, co0, end = self._rows
-        nk_all, no_all = self._n_ctrl, self._n_obs
+        kd0, od0, _, end = self._rows
+        nk_all = self._n_ctrl
         if isinstance(feedforward, str) and feedforward == "keep":
             ffl = [self._ff[i] for i in envs.tolist()]
         else:
@@ -613,6 +559,7 @@ class ClosedLoop:
             if ff is not None:
                 for name, value in ff.kernel_coefficients(s.reference, s.dt)._asdict().items():
                     block[PARAM_INDEX[f"ff_{name}"], j] = value
+                block[_k.P_FFSK, j] = 1.0 if ff.shift_known else 0.0
         ctrl: dict[tuple, list[int]] = {}
         obs: dict[tuple, list[int]] = {}
         checked: list[np.ndarray | None] = [None] * envs.size
@@ -639,23 +586,18 @@ class ClosedLoop:
             kd[nk_all, :nk] = Kd[nk, :nk]
             kd[nk_all, nk_all] = Kd[nk, nk]
             block[kd0:od0, js] = kd.reshape(-1, 1)
+        observers: list[DiscreteObserver | None] = [None] * envs.size
         for (key, Lt, dt), js in obs.items():
-            Od, Co = _observer_block(key, Lt, dt)
-            n = Od.shape[0]
-            if n > no_all:
-                raise ConfigError("exo", f"observer order {n} exceeds the allocated {no_all}")
-            od = np.zeros((no_all, no_all + 2))
-            od[:n, :n] = Od[:, :n]
-            od[:n, no_all:] = Od[:, n:]
-            co = np.zeros((_k.N_READOUTS, no_all))
-            co[:, :n] = Co
-            block[od0:co0, js] = od.reshape(-1, 1)
-            block[co0:end, js] = co.reshape(-1, 1)
+            ob = _observer_block(key, Lt, dt, self._hold, self._lookahead)
+            block[od0:end, js] = self._observer_rows(ob).reshape(-1, 1)
+            for j in js:
+                observers[j] = ob
         self._C[:, envs] = block
         for j, i in enumerate(envs.tolist()):
             self._ff[i] = ffl[j]
             self._scenarios[i] = scenarios[j]
             self._gains[i] = None if checked[j] is None else np.array(checked[j], dtype=float)
+            self._observers[i] = observers[j]
 
     def set_gain(self, i: int, L=None) -> None:
         """Replace the observer gain of loop ``i`` (``None``: no DOB), keeping its scenario."""
@@ -682,34 +624,41 @@ class ClosedLoop:
         for (key, dt), js in groups.items():
             aug = _augmented(key)
             checked = [aug.check_gain(gains[j], field=f"gains[{j}]") for j in js]
-            Od = _observer_blocks_many(aug, checked, dt)
-            Co = _readouts(aug)
-            for j, L, od in zip(js, checked, Od, strict=True):
-                self._write_observer(envs[j], aug.n, od, Co, L)
+            obs = _observer_blocks_many(aug, checked, dt, self._hold, self._lookahead)
+            for j, L, ob in zip(js, checked, obs, strict=True):
+                self._write_observer(envs[j], ob, L)
 
     def _install_gain(self, i: int, L) -> None:
         if L is None:
-            self.Od[i] = 0.0
-            self.Co[i] = 0.0
+            _, od0, _, end = self._rows
+            self._C[od0:end, i] = 0.0
             self._gains[i] = None
+            self._observers[i] = None
             return
         s = self._scenarios[i]
         key = _nominal_key(s)
         aug = _augmented(key)
         L = aug.check_gain(L, field="L")
-        Od, Co = _observer_block(key, tuple(L.tolist()), s.dt)
-        self._write_observer(i, aug.n, Od, Co, L)
+        ob = _observer_block(key, tuple(L.tolist()), s.dt, self._hold, self._lookahead)
+        self._write_observer(i, ob, L)
 
-    def _write_observer(self, i: int, n: int, Od, Co, L) -> None:
-        if n > self._n_obs:
-            raise ConfigError("exo", f"observer order {n} exceeds the allocated {self._n_obs}")
-        od, co = self.Od[i], self.Co[i]
-        od[...] = 0.0
-        co[...] = 0.0
-        od[:n, :n] = Od[:, :n]
-        od[:n, self._n_obs :] = Od[:, n:]
-        co[:, :n] = Co
+    def _observer_rows(self, ob: DiscreteObserver) -> np.ndarray:
+        """The constant rows ``Od``, ``Co`` and the feedthroughs of one observer, zero-padded."""
+        n, no_all = ob.n, self._n_obs
+        if n > no_all:
+            raise ConfigError("exo", f"observer order {n} exceeds the allocated {no_all}")
+        od = np.zeros((no_all, no_all + 2))
+        od[:n, :n] = ob.Od[:, :n]
+        od[:n, no_all:] = ob.Od[:, n:]
+        co = np.zeros((_k.N_READOUTS, no_all))
+        co[:, :n] = ob.readouts
+        return np.concatenate([od.ravel(), co.ravel(), ob.feedthrough])
+
+    def _write_observer(self, i: int, ob: DiscreteObserver, L) -> None:
+        _, od0, _, end = self._rows
+        self._C[od0:end, i] = self._observer_rows(ob)
         self._gains[i] = np.array(L, dtype=float)
+        self._observers[i] = ob
 
     # ---- properties
     @property
@@ -734,12 +683,29 @@ class ClosedLoop:
     @property
     def Co(self) -> np.ndarray:
         """Observer readouts (ŵ, ẏ̂, ŷ, ŵ of the modes), shape (N, 4, n_o) (a view)."""
-        _, _, co0, end = self._rows
+        _, _, co0, _ = self._rows
+        cf0 = _k.feedthrough_row(self._n_ctrl, self._n_obs)
         return (
-            self._C[co0:end, : self._N]
+            self._C[co0:cf0, : self._N]
             .reshape(_k.N_READOUTS, self._n_obs, self._N)
             .transpose(2, 0, 1)
         )
+
+    @property
+    def Cf(self) -> np.ndarray:
+        """Feedthroughs of the readouts from the measured angle, shape (N, 4) (a view)."""
+        cf0 = _k.feedthrough_row(self._n_ctrl, self._n_obs)
+        return self._C[cf0 : self._rows[3], : self._N].T
+
+    @property
+    def observer_hold(self) -> str:
+        """How the observers are discretized (``"zoh"`` or ``"foh"``)."""
+        return self._hold
+
+    @property
+    def w_hat_lookahead(self) -> float:
+        """Time [s] ahead at which ŵ is read."""
+        return self._lookahead
 
     @property
     def n_envs(self) -> int:
@@ -857,6 +823,12 @@ class ClosedLoop:
         for q in np.unique(steps):  # quantize takes one step size at a time
             sel = steps == q
             y[sel] = quantize(th0[sel], float(q))
+        if self._hold != "zoh":  # the FOH observer's state is xi = x_hat - Gamma_1 y
+            xo0 = _k.S_BASE + self._n_ctrl
+            for j, i in enumerate(idx.tolist()):
+                ob = self._observers[i]
+                if ob is not None:
+                    x[xo0 : xo0 + ob.n, j] = ob.initial_state(x[xo0 : xo0 + ob.n, j], y[j])
         sig[_k.G_YREF] = yref
         sig[_k.G_TH] = th0
         sig[_k.G_OM] = om0
@@ -1176,6 +1148,8 @@ def simulate(
     residual=None,
     feedforward: ReferenceFeedforward | None = None,
     residual_limit: float | None = None,
+    observer_hold: str = "zoh",
+    w_hat_lookahead: float = 0.0,
 ) -> SimulationResult:
     """Run ``scenario`` from its initial state (``scenario.start``) with observer gain ``L``.
 
@@ -1197,6 +1171,8 @@ def simulate(
         Reference feedforward (the 2-DOF design) added to the residual at every sample.
     residual_limit : float, optional
         Bound on the total residual :math:`|r_{ff} + r|` (default none).
+    observer_hold, w_hat_lookahead
+        The DOB's discretization and readout (see :class:`ClosedLoop`).
 
     Returns
     -------
@@ -1206,7 +1182,12 @@ def simulate(
         raise ConfigError("scenario", f"expected a Scenario, got {type(scenario).__name__}")
     check_recording(scenario, 1)
     loop = ClosedLoop.from_scenario(
-        scenario, L, feedforward=feedforward, residual_limit=residual_limit
+        scenario,
+        L,
+        feedforward=feedforward,
+        residual_limit=residual_limit,
+        observer_hold=observer_hold,
+        w_hat_lookahead=w_hat_lookahead,
     )
     T = scenario.n_steps
     nz = _draw_noise([scenario], T, seed, noise)
@@ -1242,6 +1223,8 @@ def simulate_batch(
     record: bool = True,
     feedforward=None,
     residual_limit=None,
+    observer_hold: str = "zoh",
+    w_hat_lookahead: float = 0.0,
 ) -> SimulationResult:
     """Run many scenarios and/or gains as one batch on the kernel.
 
@@ -1262,6 +1245,8 @@ def simulate_batch(
         Reference feedforward of every loop, or one per loop.
     residual_limit : float or sequence of float, optional
         Bound on the total residual of every loop, or one per loop.
+    observer_hold, w_hat_lookahead
+        The DOB's discretization and readout (see :class:`ClosedLoop`).
 
     Returns
     -------
@@ -1283,7 +1268,12 @@ def simulate_batch(
                 f"scenarios[{i}]", "all scenarios of a batch need the same dt and duration"
             )
     loop = ClosedLoop.from_scenarios(
-        scenarios, gains, feedforward=feedforward, residual_limit=residual_limit
+        scenarios,
+        gains,
+        feedforward=feedforward,
+        residual_limit=residual_limit,
+        observer_hold=observer_hold,
+        w_hat_lookahead=w_hat_lookahead,
     )
     N, T = loop.n_envs, s0.n_steps
     if record and N * T * len(SIGNALS) * 8 > MAX_RECORD_BYTES:
@@ -1338,6 +1328,8 @@ def simulate_reference(
     residual=None,
     feedforward: ReferenceFeedforward | None = None,
     residual_limit: float | None = None,
+    observer_hold: str = "zoh",
+    w_hat_lookahead: float = 0.0,
 ) -> SimulationResult:
     """Independent ``scipy.integrate.solve_ivp`` reference of the closed loop (for validation).
 
@@ -1364,12 +1356,23 @@ def simulate_reference(
         (:meth:`ReferenceFeedforward.__call__`), not the kernel's phasor form.
     residual_limit : float, optional
         Bound on the total residual (sampled mode).
+    observer_hold : {"zoh", "foh"}
+        Sampled mode: the observer (18) integrated with the measurement held over the sample
+        (``"zoh"``), or moving linearly from :math:`y_k` to :math:`y_{k+1}` (``"foh"``: the
+        interval is integrated once :math:`y_{k+1}` is measured, before :math:`\\hat w_{k+1}`
+        is read), as :mod:`dob_env.model.discrete` discretizes them.
+    w_hat_lookahead : float
+        Time [s] ahead at which ŵ is read (:meth:`AugmentedSystem.readouts`).
 
     Returns
     -------
     SimulationResult
         Single run; metrics computed with NumPy from the arrays.
     """
+    if observer_hold not in OBSERVER_HOLDS:
+        raise ConfigError(
+            "observer_hold", f"must be one of {list(OBSERVER_HOLDS)}, got {observer_hold!r}"
+        )
     s = scenario
     T = s.n_steps if n_steps is None else int(n_steps)
     dt = s.dt
@@ -1388,9 +1391,10 @@ def simulate_reference(
         aug = s.augmented_system()
         obs = aug.observer_ss(aug.check_gain(L))
         Ao, Bo = np.asarray(obs.A, float), np.asarray(obs.B, float)
-        Cw = np.asarray(aug.Cw, float).ravel()
+        readouts = aug.readouts(w_hat_lookahead)
+        Cw = readouts[0]
         no = Ao.shape[0]
-        rate = _readouts(aug)[1:]  # the rate, output and modes readouts
+        rate = readouts[1:]  # the rate, output and modes readouts
     t_grid = np.arange(T) * dt
     rec = {name: np.zeros(T) for name in SIGNALS}
 
@@ -1446,14 +1450,18 @@ def simulate_reference(
         if no and s.start != "rest":
             z[2 + nk :] = aug.consistent_state(z[0], z[1])
         history = []
+        foh = observer_hold == "foh" and no > 0
+        pending = None  # FOH: the observer interval waiting for the next measurement
         for k in range(T):
             t = t_grid[k]
             th, om = z[0], z[1]
-            xk, xo = z[2 : 2 + nk], z[2 + nk :]
             history.append(th)
             d = s.sensor.delay_steps
             seen = history[k - d] if k >= d else history[0]
             y = quantize(seen, s.sensor.quantization) + s.sensor.noise_std * nz[k]
+            if pending is not None:
+                z[2 + nk :] = _observer_interval(Ao, Bo, z[2 + nk :], *pending, y, dt, rtol, atol)
+            xk, xo = z[2 : 2 + nk], z[2 + nk :]
             e = s.reference(t) - y
             u = Ck @ xk + Dk * e
             w = Cw @ xo if no else 0.0
@@ -1473,16 +1481,30 @@ def simulate_reference(
                 dz[1] = p.dynamics(zz[0], zz[1], t_in, s.disturbance(tt))
                 dz[2 : 2 + nk] = Ak @ zz[2 : 2 + nk] + Bk * e
                 if no:
-                    dz[2 + nk :] = Ao @ zz[2 + nk :] + Bo @ obs_in
+                    dz[2 + nk :] = 0.0 if foh else Ao @ zz[2 + nk :] + Bo @ obs_in
                 return dz
 
             sol = solve_ivp(rhs, (t, t + dt), z, method="DOP853", rtol=rtol, atol=atol)
             if not sol.success:
                 raise NonFiniteError("reference", f"solve_ivp failed at t={t}: {sol.message}")
-            z = sol.y[:, -1]
+            z = sol.y[:, -1].copy()
+            if foh:
+                pending = (v_obs, y)
     traj = np.stack([rec[name] for name in SIGNALS], axis=-1)[None]
     metrics = LoopMetrics.from_arrays(rec["e_true"], rec["e"], rec["u"], rec["v"], dt)
     return SimulationResult._from_traj(t_grid, traj, metrics, [s], [L], batched=False)
+
+
+def _observer_interval(Ao, Bo, xo, v_obs, y0, y1, dt, rtol, atol) -> np.ndarray:
+    """The observer (18) over one sample with ``v_obs`` held and ``y`` linear from ``y0`` to ``y1``."""
+
+    def rhs(tau, x):
+        return Ao @ x + Bo @ np.array([v_obs, y0 + (y1 - y0) * tau / dt])
+
+    sol = solve_ivp(rhs, (0.0, dt), xo, method="DOP853", rtol=rtol, atol=atol)
+    if not sol.success:
+        raise NonFiniteError("reference", f"solve_ivp failed: {sol.message}")
+    return sol.y[:, -1]
 
 
 def _fill(rec, k, t, s, th, om, y, e, u, w, v, t_in, xo, rate, r) -> None:

@@ -11,7 +11,7 @@ from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.errors import NonFiniteError
-from dob_env.synthesis.problem import SynthesisProblem, initial_gain, loop_model
+from dob_env.synthesis.problem import SynthesisProblem, initial_gain, loop_model, sampled_loop
 from dob_env.synthesis.result import SynthesisResult, make_result
 from dob_env.synthesis.toolkit import (
     FEAS_TOL,
@@ -172,11 +172,16 @@ def _exchange(problem, loop, nlp: GridNLP, run) -> dict:
         history["wp_s"].append(pv)
         history["phase"].append("exact")
         feasible = bool(tv < 1.0 - 0.5 * margin and pv <= problem.gamma)
+        sw = math.nan
+        if problem.sampled is not None:  # the sampled (24b), exactly (slycot's ab13dd)
+            peak = sampled_loop(problem, L).wu_t()
+            feasible = feasible and peak.value < 1.0 - 0.5 * margin
+            sw = 2.0 * math.pi * peak.frequency_hz
         exact_obj = bv
         agree = bv <= grid_nlp.peaks(x)[0] * (1.0 + 1e-6)
         if (feasible and agree) or rounds == opt.max_exchange:
             break
-        new = np.array([f for f in (bw, tw, pw) if math.isfinite(f) and f > 0])
+        new = np.array([f for f in (bw, tw, pw, sw) if math.isfinite(f) and f > 0])
         extra_w = np.concatenate([new * k for k in (0.995, 0.999, 1.0, 1.001, 1.005)])
         grid_nlp = grid_nlp.with_grid(grid_nlp.grid.extended(extra_w))
         x, k, path = grid_nlp.solve(x, max_iter=opt.max_iterations, ftol=opt.ftol)

@@ -9,6 +9,8 @@ satisfy, before any method runs.
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -17,9 +19,11 @@ import numpy as np
 
 from dob_env.analysis.hinf import is_stable
 from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
+from dob_env.analysis.sampled import SampledLoop
 from dob_env.config import load_yaml, to_dict
 from dob_env.errors import ConfigError, check_finite, check_positive
 from dob_env.model.controller import OuterController
+from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.disturbance import ExoSystem, paper_exo_system
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
@@ -27,6 +31,7 @@ from dob_env.resources import resolve_config
 from dob_env.units import TWO_PI
 
 __all__ = [
+    "SampledConstraint",
     "SolverOptions",
     "SynthesisProblem",
     "check_necessary_conditions",
@@ -34,6 +39,7 @@ __all__ = [
     "initial_gain",
     "load_problem",
     "loop_model",
+    "sampled_loop",
     "sampled_spectral_radius",
 ]
 
@@ -107,6 +113,44 @@ class SolverOptions:
         object.__setattr__(self, "ftol", check_positive("solver.ftol", self.ftol))
 
 
+@dataclass(frozen=True)
+class SampledConstraint:
+    """(24b) on the loop as it runs, sampled at ``dt`` (section ``sampled`` of a problem).
+
+    With this section the synthesis also requires :math:`\\|W_u T_d\\|_\\infty < 1` for
+    the loop of :class:`dob_env.analysis.sampled.SampledLoop` (the design model of (11),
+    plant and controller discretized by ZOH, the observer as the simulator runs it): the
+    small-gain guarantee of (24b) where the loop actually runs, not only on the
+    continuous-time model.
+
+    Parameters
+    ----------
+    dt : float
+        Sample time [s] (the simulator's 1 ms).
+    observer_hold : {"zoh", "foh"}
+        The observer's discretization (:mod:`dob_env.model.discrete`).
+    w_hat_lookahead : float
+        Time [s] ahead at which the estimate is read (:meth:`AugmentedSystem.readouts`).
+    """
+
+    dt: float = 1e-3
+    observer_hold: str = "zoh"
+    w_hat_lookahead: float = 0.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dt", check_positive("sampled.dt", self.dt))
+        if self.observer_hold not in OBSERVER_HOLDS:
+            raise ConfigError(
+                "sampled.observer_hold",
+                f"must be one of {list(OBSERVER_HOLDS)}, got {self.observer_hold!r}",
+            )
+        object.__setattr__(
+            self,
+            "w_hat_lookahead",
+            check_positive("sampled.w_hat_lookahead", self.w_hat_lookahead, allow_zero=True),
+        )
+
+
 def _check_int(name: str, value, low: int) -> None:
     if isinstance(value, bool) or not isinstance(value, int | np.integer):
         raise ConfigError(name, f"expected an integer, got {value!r}")
@@ -140,6 +184,9 @@ class SynthesisProblem:
     max_pole_magnitude : float or None
         Implementability bound [rad/s] on :math:`|\\lambda_i(\\tilde A - L\\tilde C)|`;
         ``None`` is the problem as printed.
+    sampled : SampledConstraint or None
+        Also require (24b) on the sampled loop (:class:`SampledConstraint`); ``None``
+        (default) is the problem as printed, continuous time only.
     solver : SolverOptions
         Options of the ``nlp`` method.
 
@@ -160,6 +207,7 @@ class SynthesisProblem:
     sigma_s: float = 8.0
     initial_poles: tuple[float, ...] = (-8.0, -12.0, -18.0, -24.0, -34.0)
     max_pole_magnitude: float | None = None
+    sampled: SampledConstraint | None = None
     solver: SolverOptions = field(default_factory=SolverOptions)
 
     def __post_init__(self) -> None:
@@ -232,10 +280,41 @@ def initial_gain(problem: SynthesisProblem, loop: LoopModel | None = None) -> np
     return loop.aug.place(problem.initial_poles)
 
 
-def evaluate_gain(problem: SynthesisProblem, L, loop: LoopModel | None = None) -> DesignMetrics:
-    """Every Table 1 quantity of ``L`` for ``problem``, by the exact norms of :mod:`dob_env.analysis.hinf`."""
+def evaluate_gain(
+    problem: SynthesisProblem, L, loop: LoopModel | None = None, *, dt: float | None = None
+) -> DesignMetrics:
+    """Every Table 1 quantity of ``L`` for ``problem``, by the exact norms of :mod:`dob_env.analysis.hinf`.
+
+    ``wu_t_sampled`` is (24b) on the loop sampled at the problem's ``sampled.dt`` (or at
+    ``dt`` if given; ``nan`` when neither is set); it enters ``feasible`` only when the
+    problem has a ``sampled`` section.
+    """
     loop = loop_model(problem) if loop is None else loop
-    return loop.metrics(L, problem.band_hz, gamma=problem.gamma, sigma_s=problem.sigma_s)
+    m = loop.metrics(L, problem.band_hz, gamma=problem.gamma, sigma_s=problem.sigma_s)
+    if problem.sampled is None and dt is None:
+        return m
+    wu_td = sampled_loop(problem, L, dt=dt).wu_t().value if m.stable else math.inf
+    feasible = m.feasible and (problem.sampled is None or wu_td < 1.0)
+    return dataclasses.replace(m, wu_t_sampled=float(wu_td), feasible=bool(feasible))
+
+
+def sampled_loop(problem: SynthesisProblem, L, *, dt: float | None = None) -> SampledLoop:
+    """The design model of ``problem`` sampled as the simulator runs it (:class:`SampledLoop`).
+
+    Observer discretization and readout from ``problem.sampled`` (default: the paper's ZOH
+    form at 1 ms); ``dt`` overrides the sample time.
+    """
+    spec = problem.sampled or SampledConstraint()
+    return SampledLoop(
+        problem.plant,
+        problem.controller,
+        AugmentedSystem(problem.plant, problem.exo),
+        L,
+        spec.dt if dt is None else dt,
+        observer_hold=spec.observer_hold,
+        w_hat_lookahead=spec.w_hat_lookahead,
+        gravity=False,
+    )
 
 
 def sampled_spectral_radius(

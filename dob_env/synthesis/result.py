@@ -148,6 +148,11 @@ def _violations(problem: SynthesisProblem, m: DesignMetrics) -> list[str]:
         out.append("observer unstable")
     if not m.wu_t < 1.0:
         out.append(f"(24b) ||Wu T|| = {m.wu_t:.6g} >= 1")
+    if problem.sampled is not None and not m.wu_t_sampled < 1.0:
+        out.append(
+            f"(24b) on the loop sampled at {problem.sampled.dt:g} s: ||Wu T_d|| = "
+            f"{m.wu_t_sampled:.6g} >= 1"
+        )
     if not m.wp_s <= problem.gamma:
         out.append(f"(24c) ||Wp(1-Q)|| = {m.wp_s:.6g} > gamma = {problem.gamma:g}")
     if not m.max_re_eig <= -problem.sigma_s:

@@ -23,7 +23,7 @@ from dob_env.analysis.freqresp import FrequencyGrid
 from dob_env.analysis.hinf import peak_gain
 from dob_env.analysis.loop import LoopModel
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.synthesis.problem import SynthesisProblem
+from dob_env.synthesis.problem import SynthesisProblem, sampled_loop
 from dob_env.units import TWO_PI
 
 __all__ = [
@@ -277,6 +277,8 @@ _RESTORE_MARGIN = 0.05
 _TRUST_MAX, _TRUST_MIN = 8.0, 1e-3
 #: Stride of the grid skeleton always passed to SLSQP (see ``GridNLP.active_points``).
 _SKELETON = 16
+#: ``log|W_u T_d|`` assigned to every grid point when the sampled loop is unstable.
+_UNSTABLE_LOG = 5.0
 
 
 class GridNLP:
@@ -284,7 +286,12 @@ class GridNLP:
 
     Variables ``z = [x, tau]``; minimize ``tau`` subject to, at grid frequencies,
     ``log|W_p(1-Q)| <= tau`` (band), ``log|W_p(1-Q)| <= log gamma`` and
-    ``log|W_u T| <= log(1 - margin)`` (whole grid), and the disk bound.
+    ``log|W_u T| <= log(1 - margin)`` (whole grid), and the disk bound. A problem with a
+    ``sampled`` section adds ``log|W_u T_d(e^{j w dt})| <= log(1 - margin)`` at the grid
+    frequencies below the Nyquist frequency (the sampled (24b), family ``wutd``); its
+    responses come from :class:`dob_env.analysis.sampled.SampledLoop` and its gradients by
+    forward differences in the pole coordinates (the sampled loop has no closed form in
+    the observer polynomial: the observer enters through a matrix exponential).
 
     SLSQP sees only an *active set* of grid points (local maxima of each constrained
     response near its bound, with their neighbours); after each solve the whole grid is
@@ -308,6 +315,14 @@ class GridNLP:
         self.log_wut_max = math.log(1.0 - problem.solver.wu_t_margin)
         self._cache_key = None
         self._cache = None
+        self.sampled = problem.sampled
+        if self.sampled is not None:
+            self.theta = w * self.sampled.dt
+            self.sidx = np.flatnonzero(self.theta < math.pi * (1.0 - 1e-9))
+        else:
+            self.theta = np.zeros(0)
+            self.sidx = np.zeros(0, dtype=int)
+        self._scache: dict = {}
 
     def with_grid(self, grid: FrequencyGrid) -> GridNLP:
         """The same problem on another grid."""
@@ -349,6 +364,48 @@ class GridNLP:
         self._cache = (wps, dlogF.real, wut, dwut)
         return self._cache
 
+    def _log_wutd(self, x, idx: np.ndarray) -> np.ndarray:
+        """``log|W_u T_d|`` of the sampled loop at grid indices ``idx`` (cached per ``x``)."""
+        key = (np.asarray(x, dtype=float).tobytes(), idx.tobytes())
+        out = self._scache.get(key)
+        if out is None:
+            if len(self._scache) > 64:
+                self._scache.clear()
+            L = self.pmap.gain(self.param.coefficients(x))
+            loop = sampled_loop(self.problem, L)
+            if loop.spectral_radius() >= 1.0:
+                out = np.full(idx.size, _UNSTABLE_LOG)
+            else:
+                r = loop.wu_t_response(self.theta[idx])
+                out = np.log(np.maximum(r, 1e-300))
+            self._scache[key] = out
+        return out
+
+    def sampled_responses(self, x, idx: np.ndarray | None = None, *, gradient: bool = True):
+        """``log|W_u T_d|`` at grid indices ``idx`` (default: all below Nyquist) and its gradient.
+
+        Returns ``(values (k,), gradient (n, k) or None)``; the gradient is by forward
+        differences of step ``1e-6 max(1, |x_i|)``.
+        """
+        x = np.asarray(x, dtype=float)
+        idx = self.sidx if idx is None else np.asarray(idx, dtype=int)
+        f0 = self._log_wutd(x, idx)
+        if not gradient:
+            return f0, None
+        grad = np.empty((x.size, idx.size))
+        for i in range(x.size):
+            h = 1e-6 * max(1.0, abs(x[i]))
+            xp = x.copy()
+            xp[i] += h
+            grad[i] = (self._log_wutd(xp, idx) - f0) / h
+        return f0, grad
+
+    def sampled_peak(self, x) -> float:
+        """Grid peak of :math:`W_u |T_d|` (``nan`` without a ``sampled`` section)."""
+        if self.sampled is None or self.sidx.size == 0:
+            return math.nan
+        return float(np.exp(np.max(self.sampled_responses(x, gradient=False)[0])))
+
     def peaks(self, x) -> tuple[float, float, float]:
         """Grid peaks: band objective, ``||Wu T||``, ``||Wp (1-Q)||``."""
         wps, _, wut, _ = self.responses(x)
@@ -364,6 +421,9 @@ class GridNLP:
         v = max(np.max(wps) - self.log_gamma, np.max(wut) - self.log_wut_max, 0.0)
         if self.param.n_quad:
             v = max(v, float(-np.min(self.param.disk(x)[0])))
+        if self.sampled is not None and self.sidx.size:
+            wutd = self.sampled_responses(x, gradient=False)[0]
+            v = max(v, float(np.max(wutd)) - self.log_wut_max)
         return float(v)
 
     # active set ----------------------------------------------------------------
@@ -388,7 +448,7 @@ class GridNLP:
         wps, _, wut, _ = self.responses(x)
         fb = wps[self.band]
         skel = np.arange(0, wps.size, _SKELETON)
-        return {
+        act = {
             "band": np.union1d(
                 self.band_idx[self._local_max(fb, np.max(fb) - tau_floor)],
                 self.band_idx[:: _SKELETON // 2],
@@ -396,6 +456,13 @@ class GridNLP:
             "wps": np.union1d(self._local_max(wps, self.log_gamma - tau_floor), skel),
             "wut": np.union1d(self._local_max(wut, self.log_wut_max - tau_floor), skel),
         }
+        if self.sampled is not None:
+            wutd = self.sampled_responses(x, gradient=False)[0]
+            local = self.sidx[self._local_max(wutd, self.log_wut_max - tau_floor)]
+            act["wutd"] = np.union1d(local, self.sidx[::_SKELETON])
+        else:
+            act["wutd"] = np.zeros(0, dtype=int)
+        return act
 
     # SLSQP --------------------------------------------------------------------
     def _box(self, x0, radius):
@@ -417,8 +484,10 @@ class GridNLP:
         minimize the largest violation ``t`` of the constraints (24b), (24c) and the disk,
         ``z = [x, t]``, stopping once every one holds with margin ``_RESTORE_MARGIN``.
         """
-        allidx = np.unique(np.concatenate([act["band"], act["wps"], act["wut"]]))
-        pos = {k: np.searchsorted(allidx, v) for k, v in act.items()}
+        continuous = {k: v for k, v in act.items() if k != "wutd"}
+        allidx = np.unique(np.concatenate(list(continuous.values())))
+        pos = {k: np.searchsorted(allidx, v) for k, v in continuous.items()}
+        sidx = act.get("wutd", np.zeros(0, dtype=int))
         disk = self.param.n_quad > 0
         slack = 1.0 if restore else 0.0  # weight of z[-1] in the constraint rows
 
@@ -433,6 +502,9 @@ class GridNLP:
                 parts.insert(0, t - wps[pos["band"]])
             if disk:
                 parts.append(self.param.disk(x)[0] + slack * t)
+            if sidx.size:
+                wutd = self.sampled_responses(x, sidx, gradient=False)[0]
+                parts.append(self.log_wut_max - wutd + slack * t)
             return np.concatenate(parts)
 
         def cons_jac(z):
@@ -449,13 +521,20 @@ class GridNLP:
             if disk:
                 Jd = self.param.disk(x)[1]
                 blocks.append(np.hstack([Jd, np.full((Jd.shape[0], 1), slack)]))
+            if sidx.size:
+                dwutd = self.sampled_responses(x, sidx)[1]
+                blocks.append(np.hstack([-dwutd.T, np.full((sidx.size, 1), slack)]))
             return np.vstack(blocks)
 
         wps0, _, wut0, _ = self.responses(x0, allidx)
         if restore:
+            wutd0 = (
+                self.sampled_responses(x0, sidx, gradient=False)[0] if sidx.size else np.zeros(0)
+            )
             t0 = max(
                 float(np.max(wps0[pos["wps"]], initial=-np.inf)) - self.log_gamma,
                 float(np.max(wut0[pos["wut"]], initial=-np.inf)) - self.log_wut_max,
+                float(np.max(wutd0, initial=-np.inf)) - self.log_wut_max,
                 float(-np.min(self.param.disk(x0)[0])) if disk else -np.inf,
                 0.0,
             )

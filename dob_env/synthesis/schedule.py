@@ -1,0 +1,319 @@
+"""Gain schedules over the reference frequency: an internal model that knows the reference.
+
+A controller knows its reference, hence its frequency. Adding a mode at that frequency to
+the DOB's internal model (Remark 1 (iii) of the paper: "a wide variety of exogenous
+disturbances can be transparently accommodated into this design by incorporating their
+signal models in A_w") cancels what the paper's model cannot: the actuator-slope mismatch
+:math:`(K_N/\\bar K_N - 1) v`, whose largest part oscillates with the reference.
+
+The reference frequency changes from episode to episode, so one gain is not enough. A
+:class:`ReferenceSchedule` holds gains synthesized offline (:func:`synthesize_schedule`)
+on a grid of reference frequencies, each for the problem's internal model with its *last*
+mode moved to that frequency, and each feasible for (24b)-(24d) (and the sampled (24b) when
+the problem asks for it). Between grid points it interpolates the observer polynomial in
+the pole coordinates of :class:`dob_env.synthesis.toolkit.PoleParametrization` (so (24d)
+and the pole bound hold by construction) and maps it to the gain of the episode's own
+internal model (:class:`dob_env.analysis.freqresp.ObserverPolynomialMap`);
+:func:`verify_schedule` checks every constraint on a dense grid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+from tqdm import tqdm
+
+from dob_env.analysis.freqresp import ObserverPolynomialMap
+from dob_env.config import from_dict, read_yaml, to_dict
+from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.model.disturbance import ExoSystem, ResonantMode
+from dob_env.model.observer import AugmentedSystem
+from dob_env.resources import resolve_config
+from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, sampled_loop
+from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.toolkit import PoleParametrization
+from dob_env.units import TWO_PI
+
+__all__ = [
+    "SCHEDULE_KIND",
+    "ReferenceSchedule",
+    "is_schedule",
+    "load_schedule",
+    "save_schedule",
+    "synthesize_schedule",
+    "verify_schedule",
+    "with_reference_mode",
+]
+
+log = logging.getLogger(__name__)
+
+#: The ``kind`` of a schedule file in ``configs/designs/``.
+SCHEDULE_KIND = "reference_schedule"
+_KEYS = frozenset(
+    {"kind", "realization", "problem", "freqs_hz", "coords", "metrics", "source", "notes"}
+)
+
+
+def with_reference_mode(exo: ExoSystem, freq_hz: float) -> ExoSystem:
+    """``exo`` with its last mode moved to ``freq_hz`` (its damping and amplitude kept)."""
+    if not exo.modes:
+        raise ConfigError("exo.modes", "a reference schedule needs a mode to move (the last one)")
+    f = float(check_finite("freq_hz", freq_hz))
+    if f <= 0:
+        raise ConfigError("freq_hz", f"the reference frequency must be > 0, got {f}")
+    last = exo.modes[-1]
+    mode = ResonantMode(omega=TWO_PI * f, zeta=last.zeta, amplitude=last.amplitude)
+    return dataclasses.replace(exo, modes=(*exo.modes[:-1], mode))
+
+
+def _param(problem: SynthesisProblem, n: int) -> PoleParametrization:
+    m = problem.solver.pole_margin
+    return PoleParametrization(n, problem.sigma_s * (1.0 + m), problem.radius * (1.0 - m))
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceSchedule:
+    """Observer gains over the reference frequency (see the module docstring).
+
+    Parameters
+    ----------
+    problem : SynthesisProblem
+        The problem each grid point solved, its internal model's last mode being the
+        reference mode (its frequency in the file is a placeholder).
+    freqs_hz : tuple of float
+        Grid of reference frequencies [Hz], increasing.
+    coords : tuple of tuple of float
+        Pole coordinates (:class:`PoleParametrization`) of the design at each grid point.
+    metrics : tuple of dict
+        Exact Table 1 quantities of each grid design (informative).
+    """
+
+    problem: SynthesisProblem
+    freqs_hz: tuple[float, ...]
+    coords: tuple[tuple[float, ...], ...]
+    metrics: tuple[dict, ...] = ()
+    _cache: dict = field(init=False, repr=False, default_factory=dict)
+
+    def __post_init__(self) -> None:
+        f = check_finite("schedule.freqs_hz", self.freqs_hz).ravel()
+        if f.size < 1 or np.any(f <= 0) or np.any(np.diff(f) <= 0):
+            raise ConfigError("schedule.freqs_hz", "expected increasing frequencies > 0")
+        x = check_finite("schedule.coords", self.coords)
+        n = 2 + self.problem.exo.n
+        if x.shape != (f.size, n):
+            raise ConfigError(
+                "schedule.coords", f"expected {f.size} rows of {n} coordinates, got {x.shape}"
+            )
+        object.__setattr__(self, "freqs_hz", tuple(float(v) for v in f))
+        object.__setattr__(self, "coords", tuple(tuple(float(v) for v in row) for row in x))
+
+    @property
+    def range_hz(self) -> tuple[float, float]:
+        """The scheduled band of reference frequencies."""
+        return self.freqs_hz[0], self.freqs_hz[-1]
+
+    def exo_for(self, freq_hz: float) -> ExoSystem:
+        """The internal model at reference frequency ``freq_hz``."""
+        return with_reference_mode(self.problem.exo, freq_hz)
+
+    def problem_for(self, freq_hz: float) -> SynthesisProblem:
+        """The synthesis problem at reference frequency ``freq_hz``."""
+        return dataclasses.replace(self.problem, exo=self.exo_for(freq_hz))
+
+    def coordinates(self, freq_hz: float) -> np.ndarray:
+        """Pole coordinates at ``freq_hz``: linear interpolation between grid points.
+
+        Raises
+        ------
+        ConfigError
+            If ``freq_hz`` lies outside the scheduled band (no gain was proven there).
+        """
+        f = float(check_finite("freq_hz", freq_hz))
+        lo, hi = self.range_hz
+        if not lo * (1 - 1e-12) <= f <= hi * (1 + 1e-12):
+            raise ConfigError(
+                "reference.freq_hz",
+                f"{f:g} Hz lies outside the gain schedule's band [{lo:g}, {hi:g}] Hz",
+            )
+        x = np.asarray(self.coords)
+        return np.array([np.interp(f, self.freqs_hz, x[:, j]) for j in range(x.shape[1])])
+
+    def gain(self, freq_hz: float, plant=None) -> np.ndarray:
+        """The observer gain ``L`` (``tf2ss``) for reference frequency ``freq_hz``.
+
+        ``plant`` (default the problem's) gives the nominal model of the realization.
+        """
+        key = (float(freq_hz), None if plant is None else plant)
+        L = self._cache.get(key)
+        if L is None:
+            p = self.problem.plant if plant is None else plant
+            aug = AugmentedSystem(p, self.exo_for(freq_hz))
+            param = _param(self.problem, aug.n)
+            L = ObserverPolynomialMap(aug).gain(param.coefficients(self.coordinates(freq_hz)))
+            L.setflags(write=False)
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            self._cache[key] = L
+        return L
+
+    def as_dict(self, source: str = "") -> dict:
+        """The YAML-ready content of a schedule file."""
+        out = {
+            "kind": SCHEDULE_KIND,
+            "realization": "tf2ss",
+            "problem": to_dict(self.problem),
+            "freqs_hz": list(self.freqs_hz),
+            "coords": [list(row) for row in self.coords],
+            "metrics": [dict(m) for m in self.metrics],
+        }
+        if source:
+            out["source"] = source
+        return out
+
+
+def is_schedule(name_or_path) -> bool:
+    """Whether ``name_or_path`` names a schedule file (``kind: reference_schedule``)."""
+    try:
+        path = resolve_config("designs", name_or_path, field="controller")
+    except ConfigError:
+        return False
+    try:
+        with open(path, encoding="utf-8") as fh:
+            head = fh.read(4096)
+    except OSError:
+        return False
+    return f"kind: {SCHEDULE_KIND}" in head
+
+
+def load_schedule(name_or_path: str | Path) -> ReferenceSchedule:
+    """Load a schedule file (a name in ``configs/designs/`` or a path)."""
+    path = resolve_config("designs", name_or_path, field="schedule")
+    data = read_yaml(path, "schedule")
+    unknown = set(data) - _KEYS
+    if unknown:
+        raise ConfigError(
+            f"schedule.{sorted(unknown)[0]}", f"unknown key; allowed keys are {sorted(_KEYS)}"
+        )
+    if data.get("kind") != SCHEDULE_KIND:
+        raise ConfigError("schedule.kind", f"must be {SCHEDULE_KIND!r}, got {data.get('kind')!r}")
+    if data.get("realization") != "tf2ss":
+        raise ConfigError("schedule.realization", "must be 'tf2ss'")
+    for key in ("problem", "freqs_hz", "coords"):
+        if key not in data:
+            raise ConfigError(f"schedule.{key}", f"missing in {path}")
+    problem = from_dict(SynthesisProblem, data["problem"], "schedule.problem")
+    metrics = data.get("metrics") or []
+    if not isinstance(metrics, list):
+        raise ConfigError("schedule.metrics", "expected a list")
+    return ReferenceSchedule(
+        problem, tuple(data["freqs_hz"]), tuple(map(tuple, data["coords"])), tuple(metrics)
+    )
+
+
+def save_schedule(path: str | Path, schedule: ReferenceSchedule, source: str = "") -> Path:
+    """Write ``schedule`` to ``path`` (YAML), atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = yaml.safe_dump(schedule.as_dict(source), sort_keys=False)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    tmp.replace(path)
+    return path
+
+
+def _point_metrics(problem: SynthesisProblem, L) -> dict:
+    m = evaluate_gain(problem, L)
+    out = {k: float(v) if isinstance(v, float) else v for k, v in m.as_dict().items()}
+    return {
+        k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()
+    }
+
+
+def synthesize_schedule(
+    problem: SynthesisProblem, freqs_hz: Sequence[float], *, progress: bool = False
+) -> ReferenceSchedule:
+    """Synthesize one gain per reference frequency (``nlp``), warm-started along the grid.
+
+    Each point solves ``problem`` with the last internal-model mode at that frequency;
+    the solution of the previous point (its observer poles placed on the new model) is an
+    extra start of the next, so that neighbouring designs stay close and the interpolation
+    between them stays feasible (:func:`verify_schedule` checks it).
+
+    Raises
+    ------
+    ConfigError
+        If a grid point has no feasible design (naming the frequency and the constraint).
+    """
+    freqs = sorted(float(f) for f in check_finite("freqs_hz", freqs_hz).ravel())
+    coords, metrics = [], []
+    prev_poles = None
+    bar = tqdm(freqs, desc="dob synth (schedule)", unit="point", disable=not progress)
+    for f in bar:
+        prob = dataclasses.replace(problem, exo=with_reference_mode(problem.exo, f))
+        aug = AugmentedSystem(prob.plant, prob.exo)
+        x0 = None if prev_poles is None else aug.place(prev_poles)
+        try:
+            res = synthesize(prob, "nlp", x0=x0)
+        except NonFiniteError:
+            res = None
+        if (res is None or not res.feasible) and x0 is not None:
+            res = synthesize(prob, "nlp")  # the warm start led nowhere: cold starts only
+        if not res.feasible:
+            raise ConfigError("schedule", f"no feasible design at {f:g} Hz: {res.message}")
+        param = _param(prob, aug.n)
+        coords.append(param.from_poles(aug.eigenvalues(res.L)))
+        metrics.append({"freq_hz": f, **_point_metrics(prob, res.L)})
+        prev_poles = _distinct_poles(aug.eigenvalues(res.L))
+        bar.set_postfix(f=f"{f:g}", obj=f"{res.objective:.3g}")
+        if not progress:
+            log.info("schedule point %g Hz: objective %.4g", f, res.objective)
+    return ReferenceSchedule(problem, tuple(freqs), tuple(map(tuple, coords)), tuple(metrics))
+
+
+def _distinct_poles(poles: np.ndarray) -> np.ndarray:
+    """``poles`` nudged apart where two coincide (pole placement needs distinct poles)."""
+    out = np.array(poles, dtype=complex)
+    for i in range(out.size):
+        for j in range(i):
+            if abs(out[i] - out[j]) < 1e-6 * max(1.0, abs(out[i])):
+                out[i] = out[i] * (1 + 1e-5) if out[i].imag == 0 else out[i]
+    return out
+
+
+def verify_schedule(
+    schedule: ReferenceSchedule, freqs_hz: Sequence[float], *, delays: Sequence[int] = (0,)
+) -> list[dict]:
+    """Every constraint of every scheduled gain at the frequencies ``freqs_hz`` (a dense grid).
+
+    Returns one row per frequency: the exact (24b), (24c), (24d), the pole bound, the
+    sampled (24b) (``wu_t_sampled``, on the problem's sampled loop), ``feasible`` (all of
+    them), and, for each delay in ``delays``, the stable range of :math:`K_N` of the
+    sampled loop as it runs (gravity and the sampled feedback linearization included).
+    """
+    rows = []
+    for f in freqs_hz:
+        prob = schedule.problem_for(f)
+        L = schedule.gain(f)
+        m = evaluate_gain(prob, L, dt=(prob.sampled.dt if prob.sampled else 1e-3))
+        r = prob.max_pole_magnitude
+        feasible = bool(
+            m.feasible and m.wu_t_sampled < 1.0 and (r is None or m.max_abs_eig <= r * (1 + 1e-9))
+        )
+        row = {"freq_hz": float(f), **m.as_dict(), "feasible": feasible}
+        loop = sampled_loop(prob, L)
+        spec = prob.sampled
+        for d in delays:
+            lo, hi = dataclasses.replace(loop, delay_steps=int(d), gravity=True).stable_slopes(
+                high=4.0 * prob.plant.K_N_nominal
+            )
+            row[f"stable_K_N_delay{d}"] = [lo, hi]
+        del spec
+        rows.append(row)
+    return rows
