@@ -23,6 +23,7 @@ from dob_env.errors import ConfigError
 
 __all__ = [
     "CLASSICAL_ROWS",
+    "IM_LOOP",
     "NAMES",
     "describe_agents",
     "learned_seeds",
@@ -31,7 +32,19 @@ __all__ = [
 ]
 
 #: Classical variants of ``dob`` reported by the benchmark.
-CLASSICAL_ROWS = ("dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable", "dob", "two-dof")
+CLASSICAL_ROWS = (
+    "dob:none",
+    "dob:l0",
+    "dob:paper",
+    "dob:nlp_implementable",
+    "dob",
+    "two-dof",
+    "two-dof:im",
+)
+#: The loop of ``two-dof:im``: the observer's exact first-order-hold form, its estimate read
+#: half a sample ahead, and the backlash inverse counted as part of the actuator (the closing
+#: notes of issue 12 measure each; ``configs/synthesis/reference_im.yaml`` designs for it).
+IM_LOOP = {"observer_hold": "foh", "w_hat_lookahead": 5e-4, "inverse_in_observer": False}
 
 
 def _shipped(name: str) -> Path:
@@ -67,12 +80,21 @@ def _cmaes() -> Agent:
     return FixedGainAgent.from_file(path, "cmaes")
 
 
+def _two_dof_im() -> Agent:
+    return TwoDofAgent("im_schedule", "two-dof:im", loop=IM_LOOP)
+
+
 #: Registered names -> (factory, one-line description).
 _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
     "dob": (ZeroResidualAgent, "the paper's DOB loop with the nlp_robust gain, zero residual"),
     "two-dof": (
         TwoDofAgent,
         "2-DOF: nlp_robust DOB + nominal inverse-model feedforward + backlash inverse",
+    ),
+    "two-dof:im": (
+        _two_dof_im,
+        "2-DOF with an internal model that knows the reference: a mode at its frequency, "
+        "gains scheduled over it inside (24b)-(24d) and the sampled (24b)",
     ),
     "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
     "residual": (_learned("residual"), "learned correction on top of two-dof (shipped SB3 policy)"),

@@ -214,6 +214,9 @@ def test_constant_rows_are_filled_by_name():
         "fl_gain": feedback_linearization(0.5 * np.pi, s.plant),
         "residual_limit": 4.0,
         "ff_shift_known": 1.0,
+        "exo_table": 0.0,
+        "slopes_drift": 0.0,
+        "sensor_bias": 0.0,
         **{f"ff_{k}": v for k, v in ff.kernel_coefficients(s.reference, s.dt)._asdict().items()},
     }
     for name, value in expected.items():

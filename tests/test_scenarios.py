@@ -63,7 +63,8 @@ def test_dict_round_trip_reproduces_the_scenario():
     [
         ("plant.mass=1.0", "plant.mass"),
         ("backlash.width=0.3", "backlash.width"),
-        ("sensor.bias=0.1", "sensor.bias"),
+        ("sensor.offset=0.1", "sensor.offset"),
+        ("reference.steps.width=0.1", "reference.steps.width"),
         ("reference.omega=3.0", "reference.omega"),
         ("horizon=3.0", "horizon"),
     ],

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.registry import load_agent_seeds
+from agents.registry import CLASSICAL_ROWS, load_agent_seeds
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun
@@ -34,7 +34,15 @@ from train.evaluate import (
 )
 from train.stats import paired_improvement_ci, settling_time
 
-__all__ = ["BenchResult", "fixed_source", "run_bench"]
+__all__ = [
+    "BenchResult",
+    "compare_agents",
+    "fixed_source",
+    "headline",
+    "keeps_guarantees",
+    "run_bench",
+    "strongest_classical",
+]
 
 
 def fixed_source(source, key: str, value: float):
@@ -205,26 +213,57 @@ def _fmt(entry) -> str:
     return f"{entry['mean']:.4f} [{lo:.4f}, {hi:.4f}]"
 
 
-def headline(res: BenchResult) -> dict:
-    """Rows of the headline table and the ``residual`` vs ``two-dof`` comparisons."""
-    names = [r["agent"] for r in res.results]
-    agents = list(dict.fromkeys(names))
-    rows = []
-    for name in agents:
-        row = {"agent": name}
-        for sc in res.config.headline:
-            e = next((r for r in res.results if r["agent"] == name and r["scenario"] == sc), None)
-            row[sc] = e
-        rows.append(row)
+def _entry(res: BenchResult, agent: str, scenario: str) -> dict | None:
+    return next((r for r in res.results if r["agent"] == agent and r["scenario"] == scenario), None)
+
+
+def keeps_guarantees(res: BenchResult, agent: str) -> bool:
+    """Whether a classical agent's gains keep (24b)-(24d) and the sampled (24b) everywhere.
+
+    Every headline scenario's episodes: no gain breaks a constraint
+    (``robust.violation_fraction == 0``) and no episode diverged.
+    """
+    for sc in res.config.headline:
+        e = _entry(res, agent, sc)
+        if e is None:
+            return False
+        rob = e["robust"]
+        if rob.get("wu_t") is None or rob.get("violation_fraction", 1.0) > 0.0:
+            return False
+        if e["metrics"]["diverged_fraction"] > 0.0:
+            return False
+    return True
+
+
+def strongest_classical(res: BenchResult) -> str | None:
+    """The classical agent with the lowest settled RMS on the last headline scenario among
+    those that keep their guarantees (:func:`keeps_guarantees`); ``None`` if none does."""
+    sc = res.config.headline[-1]
+    best, best_rms = None, math.inf
+    for name in dict.fromkeys(r["agent"] for r in res.results):
+        e = _entry(res, name, sc)
+        if e is None or name not in CLASSICAL_ROWS or not keeps_guarantees(res, name):
+            continue
+        rms = e["metrics"]["rms_e_settled"]["mean"]
+        if rms is not None and rms < best_rms:
+            best, best_rms = name, rms
+    return best
+
+
+def compare_agents(res: BenchResult, candidate: str, base: str) -> dict:
+    """Paired comparison of ``candidate`` against ``base`` on each headline scenario.
+
+    ``improvement_percent`` is the reduction of the settled RMS (positive: the candidate is
+    better) with a bootstrap CI over the shared episodes (and the candidate's seeds).
+    """
     compare = {}
     for sc in res.config.headline:
-        cand = res.per_episode.get(("residual", sc))
-        base = res.per_episode.get(("two-dof", sc))
-        if cand is None or base is None:
+        cand = res.per_episode.get((candidate, sc))
+        ref = res.per_episode.get((base, sc))
+        if cand is None or ref is None:
             continue
-        point, (lo, hi) = paired_improvement_ci(cand, base[0], seed=0)
-        ec = next(r for r in res.results if r["agent"] == "residual" and r["scenario"] == sc)
-        eb = next(r for r in res.results if r["agent"] == "two-dof" and r["scenario"] == sc)
+        point, (lo, hi) = paired_improvement_ci(cand, ref[0], seed=0)
+        ec, eb = _entry(res, candidate, sc), _entry(res, base, sc)
         ci_c, ci_b = ec["metrics"]["rms_e_settled"]["ci95"], eb["metrics"]["rms_e_settled"]["ci95"]
         separate = None
         if None not in ci_c and None not in ci_b:
@@ -235,7 +274,37 @@ def headline(res: BenchResult) -> dict:
             "cis_separate": separate,
             "paired_ci_excludes_zero": bool(lo > 0 or hi < 0),
         }
-    return {"rows": rows, "residual_vs_two_dof": compare}
+    return compare
+
+
+def headline(res: BenchResult) -> dict:
+    """Rows of the headline table, the strongest classical row and the comparisons.
+
+    ``strongest`` is :func:`strongest_classical`; every learned agent is compared with it
+    (``vs_strongest``) and with ``two-dof`` (``residual_vs_two_dof``, kept for the shipped
+    ``residual``).
+    """
+    names = [r["agent"] for r in res.results]
+    agents = list(dict.fromkeys(names))
+    rows = []
+    for name in agents:
+        row = {"agent": name}
+        for sc in res.config.headline:
+            row[sc] = _entry(res, name, sc)
+        rows.append(row)
+    strongest = strongest_classical(res)
+    learned = [
+        n for n in agents if n not in CLASSICAL_ROWS and _entry(res, n, res.config.headline[-1])
+    ]
+    vs_strongest = {}
+    if strongest is not None:
+        vs_strongest = {n: compare_agents(res, n, strongest) for n in learned}
+    return {
+        "rows": rows,
+        "strongest": strongest,
+        "vs_strongest": vs_strongest,
+        "residual_vs_two_dof": compare_agents(res, "residual", "two-dof"),
+    }
 
 
 def headline_markdown(res: BenchResult) -> str:
@@ -245,8 +314,9 @@ def headline_markdown(res: BenchResult) -> str:
     lines = [
         "| agent | kind | seeds | "
         + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
-        + " | HF power | HF RMS [N m] | at bound | diverged | ‖WuT‖∞ | ‖Wp(1−Q)‖∞ | max Re λ |",
-        "|---" * (3 + len(scs) + 7) + "|",
+        + " | HF power | HF RMS [N m] | at bound | diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | "
+        "‖Wp(1−Q)‖∞ | max Re λ |",
+        "|---" * (3 + len(scs) + 8) + "|",
     ]
     for row in h["rows"]:
         entries = [row[sc] for sc in scs]
@@ -264,14 +334,36 @@ def headline_markdown(res: BenchResult) -> str:
             return "-" if x is None else f.format(x)
 
         extra = ""
-        if "violation_fraction" in rob:
-            extra = f" ({rob['violation_fraction']:.0%} break (24))"
+        if rob.get("violation_fraction"):
+            extra = f" ({rob['violation_fraction']:.0%} of episodes break (24))"
+        worst = rob.get("worst", {})
+        sampled = num(worst.get("wu_t_sampled", rob.get("wu_t_sampled")))
+        name = row["agent"] + (" ★" if row["agent"] == h["strongest"] else "")
         lines.append(
-            f"| {row['agent']} | {first['kind']} | {seeds} | "
+            f"| {name} | {first['kind']} | {seeds} | "
             + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
-            + f" | {hf:.2%} | {hf_rms:.4f} | {atb:.2%} | {div:.0%} | {num(rob.get('wu_t'))}{extra} | "
+            + f" | {hf:.2%} | {hf_rms:.4f} | {atb:.2%} | {div:.0%} | "
+            f"{num(worst.get('wu_t', rob.get('wu_t')))}{extra} | {sampled} | "
             f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} |"
         )
+    if h["strongest"] is not None:
+        lines.append("")
+        lines.append(
+            f"★ **The strongest classical design is `{h['strongest']}`**: the lowest settled RMS "
+            f"on {scs[-1]} among the classical agents whose gains keep (24b)-(24d) and the "
+            "sampled (24b) on every episode, with no diverged episode."
+        )
+    for name, comp in h["vs_strongest"].items():
+        for sc, c in comp.items():
+            lo, hi = c["paired_ci95"]
+            p = c["improvement_percent"]
+            word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
+            lines.append("")
+            lines.append(
+                f"**{name} vs {h['strongest']} on {sc}:** {name}'s settled RMS e is {word} "
+                f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
+                f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero)."
+            )
     for sc, c in h["residual_vs_two_dof"].items():
         lo, hi = c["paired_ci95"]
         lines.append("")

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.analysis.loop import DesignMetrics
-from dob_env.designs import save_design
+from dob_env.designs import load_design, save_design
 from dob_env.errors import ConfigError
 from dob_env.synthesis.compare import (
     compare_methods,
@@ -32,7 +32,8 @@ from dob_env.synthesis.problem import (
     loop_model,
 )
 from dob_env.synthesis.registry import available_methods, synthesize
-from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
+from dob_env.synthesis.result import SAMPLED_REPORT_DT, SynthesisResult, SynthesisWarning
+from dob_env.synthesis.schedule import ReferenceSchedule, save_schedule, synthesize_schedule
 from train.figures import check_plot_path
 
 __all__ = [
@@ -50,6 +51,7 @@ HELP = "Synthesize the DOB observer gain L by the constrained H-inf problem (24)
 
 _ROWS = (
     ("||Wu T||_inf        (24b) < 1", "wu_t"),
+    ("||Wu T_d||_inf      (24b), sampled loop", "wu_t_sampled"),
     ("||Wp (1-Q)||_inf    (24c) <= gamma", "wp_s"),
     ("max Re lambda       (24d) <= -sigma_S", "max_re_eig"),
     ("max |lambda| [rad/s]", "max_abs_eig"),
@@ -96,6 +98,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="override a config value, e.g. --set solver.starts=1 (repeatable)",
+    )
+    parser.add_argument(
+        "--schedule",
+        metavar="START:STOP:STEP",
+        help="synthesize a gain schedule over the reference frequency [Hz] instead of one "
+        "design: the config's LAST internal-model mode moves along the grid; --save writes "
+        "the schedule file (configs/designs/)",
+    )
+    parser.add_argument(
+        "--fallback",
+        default=None,
+        help="with --schedule: the design for references without a line in the band "
+        "(e.g. nlp_robust_sampled)",
     )
     parser.add_argument(
         "--progress",
@@ -344,6 +359,57 @@ def _save(args, problem, res: SynthesisResult, source: str) -> None:
         raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
 
 
+def _schedule_grid(text: str) -> np.ndarray:
+    parts = text.split(":")
+    try:
+        start, stop, step = (float(p) for p in parts)
+    except ValueError:
+        raise ConfigError("--schedule", f"expected START:STOP:STEP in Hz, got {text!r}") from None
+    if not (0 < start < stop and step > 0) or (stop - start) / step > 1000:
+        raise ConfigError(
+            "--schedule",
+            f"expected 0 < START < STOP and 0 < STEP (at most 1000 points), got {text!r}",
+        )
+    n = math.floor((stop - start) / step + 1e-9) + 1
+    return np.round(start + step * np.arange(n), 9)
+
+
+def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
+    """``dob synth --schedule``: one design per reference frequency, then the file."""
+    if args.method != "nlp":
+        raise ConfigError("--method", "a schedule is synthesized by the nlp method")
+    grid = _schedule_grid(args.schedule)
+    if args.fallback is not None:
+        load_design(args.fallback)  # fail now, not after the schedule
+    sch = synthesize_schedule(problem, grid, progress=progress)
+    if args.fallback is not None:
+        sch = ReferenceSchedule(sch.problem, sch.freqs_hz, sch.coords, sch.metrics, args.fallback)
+    if args.save is not None:
+        source = f"dob synth --config {args.config} --schedule {args.schedule}"
+        if args.fallback:
+            source += f" --fallback {args.fallback}"
+        source += "".join(f" --set {o}" for o in args.overrides)
+        try:
+            save_schedule(args.save, sch, source=source)
+        except OSError as exc:
+            raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
+    if args.json:
+        print(json.dumps({"freqs_hz": list(sch.freqs_hz), "metrics": list(sch.metrics)}))
+    else:
+        print(f"dob synth --schedule: {len(sch.freqs_hz)} designs")
+        print(f"  {'f_ref [Hz]':>10s} {'(38)':>8s} {'(24b)':>8s} {'(24b) sampled':>14s} "
+              f"{'(24c)':>8s} {'(24d)':>8s} {'max|λ| [Hz]':>12s}")  # fmt: skip
+        for m in sch.metrics:
+            print(
+                f"  {m['freq_hz']:10.4g} {m['band_objective']:8.4f} {m['wu_t']:8.4f} "
+                f"{m['wu_t_sampled']:14.4f} {m['wp_s']:8.4f} {m['max_re_eig']:8.3f} "
+                f"{m['max_abs_eig'] / (2 * math.pi):12.2f}"
+            )
+        if args.save:
+            print(f"  wrote {args.save}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``dob synth``; exit status 0 if the design is feasible, 1 if not.
 
@@ -353,6 +419,8 @@ def run(args: argparse.Namespace) -> int:
         check_plot_path(args.plot)
     problem = load_problem(args.config, args.overrides)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
+    if args.schedule is not None:
+        return _run_schedule(args, problem, progress)
     if args.method == "all":
         return _run_all(args, problem, progress)
     options = parse_method_options(args.method_options, [args.method])
@@ -372,7 +440,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result_json(res)))
     else:
-        print(_table(res, evaluate_gain(problem, res.L0)))
+        print(_table(res, evaluate_gain(problem, res.L0, dt=SAMPLED_REPORT_DT)))
         for p in ([args.save] if args.save else []) + written:
             print(f"  wrote {p}")
     return 0 if res.success else 1

@@ -34,15 +34,14 @@ band_hz: [0.1, 8.0]         # objective band of (38)
 gamma: 2.0                  # (24c)
 sigma_s: 8.0                # (24d)
 initial_poles: [-8.0, -12.0, -18.0, -24.0, -34.0, -40.0, -50.0]   # L0's poles and two more
-# |lambda| <= 2 pi * 36 Hz: with the reference mode no gain inside 2 pi * 20 keeps (24b)
-# (the nlp, global and nonsmooth methods all stop near ||Wu T|| = 1.075), and the sampled
-# (24b) needs a little more room than the continuous one (see `make designs` and the
-# trade-off in the closing notes).
-max_pole_magnitude: 226.1946710584651
-sampled:                    # (24b) also on the 1 kHz sampled loop, as the simulator runs it
+# |lambda| <= 2 pi * 32 Hz: with the reference mode no gain inside 2 pi * 20 keeps (24b)
+# (the nlp, global and nonsmooth methods all stop near ||Wu T|| = 1.075); at 2 pi * 28 the
+# sampled (24b) fails (1.0066 at 0.75 Hz), at 2 pi * 32 it holds (0.999).
+max_pole_magnitude: 201.06192982974676
+sampled:                    # (24b) also on the 1 kHz sampled loop, as two-dof:im runs it
   dt: 0.001
-  observer_hold: zoh
-  w_hat_lookahead: 0.0
+  observer_hold: foh        # the observer's exact first-order-hold form (model/discrete.py)
+  w_hat_lookahead: 0.0005   # estimate read half a sample ahead, the middle of the hold
 solver:
   starts: 8                 # L0 + 7 seeded random starts (plus the previous grid point's design)
   seed: 0

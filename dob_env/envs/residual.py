@@ -212,6 +212,9 @@ class BacklashPendulumResidualEnv(gym.Env):
       over the sample) or ``"foh"`` (its first-order-hold equivalent), and
       ``w_hat_lookahead`` (0 s): the time ahead at which ŵ is read
       (:mod:`dob_env.model.discrete`).
+    - ``inverse_in_observer`` (True): whether the DOB's known input includes the 2-DOF
+      feedforward's backlash-inverse shift (True, the shipped ``two-dof``) or treats the
+      inverse as part of the actuator (False; ``two-dof:im``).
     - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the

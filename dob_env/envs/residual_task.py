@@ -131,6 +131,8 @@ def base_scenario(source: Scenario | ScenarioDistribution) -> Scenario:
 
 def _max_delay(source: Scenario | ScenarioDistribution) -> int:
     """The largest sensor delay [samples] the source can produce."""
+    if isinstance(source, ScenarioDistribution) and source.families:
+        return max(_max_delay(f) for f in source.members)
     base = base_scenario(source)
     d = base.sensor.delay_steps
     if isinstance(source, ScenarioDistribution):
@@ -179,13 +181,38 @@ class GainResolver:
         return self._schedule
 
     def resolve(self, scenario: Scenario) -> tuple[Scenario, np.ndarray | None]:
-        """``(scenario, L)``: the scenario with the controller's internal model, and its gain."""
-        if self._schedule is not None:
-            f = scenario.reference.freq_hz
-            exo = self._schedule.exo_for(f)
-            if scenario.exo != exo:
-                scenario = dataclasses.replace(scenario, exo=exo)
-        return scenario, self(scenario)
+        """``(scenario, L)``: the scenario with the controller's internal model, and its gain.
+
+        A schedule puts a mode at the reference's main line
+        (:meth:`~dob_env.synthesis.schedule.ReferenceSchedule.reference_line`) and takes its
+        scheduled gain; without a line in its band (steps, ramps, chirps) its internal
+        model drops that mode and the gain is the schedule's ``fallback`` design.
+        """
+        sch = self._schedule
+        if sch is None:
+            return scenario, self(scenario)
+        f = sch.reference_line(scenario.reference, scenario.plant)
+        exo = sch.fallback_exo() if f is None else sch.exo_for(f)
+        if scenario.exo != exo:
+            scenario = dataclasses.replace(scenario, exo=exo)
+        p = scenario.plant
+        key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
+        L = self._cache.get(key)
+        if L is None:
+            aug = scenario.augmented_system()
+            if f is None:
+                if sch.fallback is None:
+                    raise ConfigError(
+                        "controller",
+                        f"the reference has no line in the schedule's band {sch.range_hz} Hz "
+                        "and the schedule names no fallback design",
+                    )
+                L = np.array(resolve_controller(sch.fallback, aug), dtype=float)
+            else:
+                L = np.array(aug.check_gain(sch.gain(f, plant=p), field="controller"))
+            L.setflags(write=False)
+            self._cache[key] = L
+        return scenario, L
 
     def __call__(self, scenario: Scenario) -> np.ndarray | None:
         """The (read-only) gain for ``scenario``, or ``None`` for the loop without the DOB."""
@@ -197,15 +224,14 @@ class GainResolver:
         if self._array is not None:
             L = aug.check_gain(self._array, field="controller")
         elif self._schedule is not None:
-            if scenario.exo != self._schedule.exo_for(scenario.reference.freq_hz):
+            scheduled, L = self.resolve(scenario)
+            if scheduled.exo != scenario.exo:
                 raise ConfigError(
                     "controller",
                     f"the gain schedule {self._spec!r} needs its own internal model; "
                     "use GainResolver.resolve(scenario)",
                 )
-            L = aug.check_gain(
-                self._schedule.gain(scenario.reference.freq_hz, plant=p), field="controller"
-            )
+            return L
         else:
             L = resolve_controller(self._spec, aug)
         if L is not None:
@@ -263,6 +289,7 @@ class ResidualSettings:
     max_delay_steps: int = 0
     observer_hold: str = "zoh"
     w_hat_lookahead: float = 0.0
+    inverse_in_observer: bool = True
 
     @classmethod
     def from_kwargs(
@@ -287,6 +314,7 @@ class ResidualSettings:
         max_delay_steps: int | None = None,
         observer_hold: str = "zoh",
         w_hat_lookahead: float = 0.0,
+        inverse_in_observer: bool = True,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
         source = load_scenario_or_distribution(scenario)
@@ -390,6 +418,7 @@ class ResidualSettings:
             max_delay_steps=max_delay_steps,
             observer_hold=observer_hold,
             w_hat_lookahead=w_hat_lookahead,
+            inverse_in_observer=_check_bool("inverse_in_observer", inverse_in_observer),
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
@@ -407,11 +436,13 @@ class ResidualSettings:
         """The base controller's reference feedforward for ``scenario`` (``None`` for ``dob``).
 
         ``two-dof`` uses the nominal model of the scenario's plant and the nominal dead
-        band (:meth:`dob_env.model.feedforward.ReferenceFeedforward.nominal`).
+        band (:meth:`dob_env.model.feedforward.ReferenceFeedforward.nominal`);
+        ``inverse_in_observer`` says whether the DOB's known input includes the backlash
+        inverse's shift.
         """
         if self.base == "dob":
             return None
-        return ReferenceFeedforward.nominal(scenario.plant)
+        return ReferenceFeedforward.nominal(scenario.plant, shift_known=self.inverse_in_observer)
 
     @property
     def rate_filter_alpha(self) -> float:
@@ -579,6 +610,7 @@ class ResidualTask:
             self._n_acc = self._se2_acc = self._y_prev = self._rate_f = 0.0
             self._observer_rate = True
             self._has_dob = True
+            self._table = False
             self._consts: list | np.ndarray = [0.0] * 6
         else:
             N = int(n_envs)
@@ -591,6 +623,7 @@ class ResidualTask:
             self._rate_f = np.zeros(N)
             self._observer_rate = np.zeros(N, bool)
             self._has_dob = np.zeros(N, bool)
+            self._table = np.zeros(N, bool)
             self._consts = np.zeros((6, N))
 
     def _columns(self, state):
@@ -619,6 +652,7 @@ class ResidualTask:
             self._consts = list(episode_constants(scenarios[0]))
             self._observer_rate = observer[0]
             self._has_dob = gains[0] is not None
+            self._table = not scenarios[0].is_sine
             self.a_prev = 0.0
             self.clipped_total = self.at_bound_total = 0
             self._n_acc = self._se2_acc = 0.0
@@ -629,6 +663,7 @@ class ResidualTask:
         self._consts[:, idx] = np.array([episode_constants(s) for s in scenarios]).T
         self._observer_rate[idx] = observer
         self._has_dob[idx] = [g is not None for g in gains]
+        self._table[idx] = [not s.is_sine for s in scenarios]
         self.a_prev[idx] = 0.0
         self.clipped_total[idx] = 0
         self.at_bound_total[idx] = 0
@@ -694,11 +729,22 @@ class ResidualTask:
         c = self._consts
         rate = _where(self._observer_rate, sig[_k.G_YD], self._rate_f)
         w = c[1]
+        if self.n_envs is None:
+            tab = self._table
+            any_tab = tab
+        else:
+            tab = self._table
+            any_tab = bool(tab.any())
+        ref_rate = c[0] * self._cos(w * sig[_k.G_T] + c[2])
+        ref_acc = -(w * w) * sig[_k.G_YREF]
+        if any_tab:  # a general reference: its exact rate and acceleration, from the kernel
+            ref_rate = _where(tab, sig[_k.G_YDR], ref_rate)
+            ref_acc = _where(tab, sig[_k.G_YDDR], ref_acc)
         vals = [
             sig[_k.G_E] / ERROR_SCALE,
             sig[_k.G_YREF] / ANGLE_SCALE,
-            c[0] * self._cos(w * sig[_k.G_T] + c[2]) / RATE_SCALE,
-            -(w * w) * sig[_k.G_YREF] / ACCEL_SCALE,
+            ref_rate / RATE_SCALE,
+            ref_acc / ACCEL_SCALE,
             sig[_k.G_W] / TORQUE_SCALE,
             sig[_k.G_WM] / TORQUE_SCALE,
             sig[_k.G_Y] / ANGLE_SCALE,

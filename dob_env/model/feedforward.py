@@ -168,8 +168,8 @@ class ReferenceFeedforward:
             + self.k * reference(t)
         ) / self.K_N_nominal
 
-    def __call__(self, reference: ReferenceConfig, t, *, dt: float):
-        """:math:`r_{ff}(t + h)` [N m per unit v] at scalar or array sample times ``t``."""
+    def parts(self, reference: ReferenceConfig, t, *, dt: float):
+        """``(r_lin, shift)`` at ``t + h``: the inverse-model torque and the backlash-inverse shift."""
         tt = np.asarray(t, dtype=float) + self.horizon(dt)
         lin = self.linear(reference, tt)
         slope = (  # d r_lin / dt: the direction of the command v
@@ -178,6 +178,11 @@ class ReferenceFeedforward:
             + self.k * reference.derivative(tt, 1)
         ) / self.K_N_nominal
         shift = np.where(slope > 0, self.delta1, np.where(slope < 0, self.delta2, 0.0))
+        return lin, shift
+
+    def __call__(self, reference: ReferenceConfig, t, *, dt: float):
+        """:math:`r_{ff}(t + h)` [N m per unit v] at scalar or array sample times ``t``."""
+        lin, shift = self.parts(reference, t, dt=dt)
         out = lin + shift
         return float(out) if np.ndim(out) == 0 else out
 

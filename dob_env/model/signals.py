@@ -5,16 +5,27 @@ once: the numba kernel of :mod:`dob_env.sim.kernel` compiles these very function
 :class:`ReferenceConfig`, :class:`DisturbanceConfig` and :class:`SensorConfig` are the
 validated sections ``reference``, ``disturbance`` and ``sensor`` of a scenario
 (:class:`dob_env.sim.scenarios.Scenario`).
+
+Each of ``reference`` and ``disturbance`` is a *sum of components*: the paper's sine (the
+keys ``amplitude``, ``freq_hz``, ``phase``, and ``damping`` for the disturbance) plus any of
+the optional sub-sections of :mod:`dob_env.model.waveforms` (``multisine``, ``steps``,
+``chirp``, ``ramp`` and a constant ``hold`` for references; ``multisine``, ``steps``,
+``chirp``, ``pulse`` and colored ``noise`` for disturbances). A section with none of them is
+*sine-only* (:attr:`ReferenceConfig.is_sine`), the only case the paper and the kernel's
+phasor recurrences know; the others reach the kernel as per-sample tables
+(:mod:`dob_env.sim.exogenous`).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.model.waveforms import Chirp, ColoredNoise, MultiSine, Pulse, Ramp, Steps
 from dob_env.units import TWO_PI
 
 __all__ = [
@@ -63,6 +74,36 @@ def quantize(x, step):
     return x
 
 
+#: Optional components of each section: (field, class).
+_REF_PARTS = (("multisine", MultiSine), ("steps", Steps), ("chirp", Chirp), ("ramp", Ramp))
+_DIST_PARTS = (
+    ("multisine", MultiSine),
+    ("steps", Steps),
+    ("chirp", Chirp),
+    ("pulse", Pulse),
+    ("noise", ColoredNoise),
+)
+
+
+def _check_parts(obj, section: str, parts) -> None:
+    """Each optional component is ``None`` or its class (a mapping is converted)."""
+    for name, cls in parts:
+        value = getattr(obj, name)
+        if value is None or isinstance(value, cls):
+            continue
+        if isinstance(value, dict):
+            allowed = {f.name for f in dataclasses.fields(cls)}
+            unknown = set(value) - allowed
+            if unknown:
+                raise ConfigError(
+                    f"{section}.{name}.{sorted(unknown)[0]}",
+                    f"unknown key; allowed keys are {sorted(allowed)}",
+                )
+            object.__setattr__(obj, name, cls(**value))
+            continue
+        raise ConfigError(f"{section}.{name}", f"expected a mapping, got {value!r}")
+
+
 def _finite(name: str, value) -> float:
     if isinstance(value, bool):
         raise ConfigError(name, f"expected a real number, got {value!r}")
@@ -90,8 +131,14 @@ class DisturbanceConfig:
     freq_hz: float = 5.0
     damping: float = 0.0
     phase: float = 0.0
+    multisine: MultiSine | None = None
+    steps: Steps | None = None
+    chirp: Chirp | None = None
+    pulse: Pulse | None = None
+    noise: ColoredNoise | None = None
 
     def __post_init__(self) -> None:
+        _check_parts(self, "disturbance", _DIST_PARTS)
         object.__setattr__(self, "amplitude", _finite("disturbance.amplitude", self.amplitude))
         object.__setattr__(
             self, "freq_hz", check_positive("disturbance.freq_hz", self.freq_hz, allow_zero=True)
@@ -106,9 +153,28 @@ class DisturbanceConfig:
         """Angular frequency :math:`2\\pi f_d` [rad/s]."""
         return TWO_PI * self.freq_hz
 
+    @property
+    def is_sine(self) -> bool:
+        """Whether the torque is the paper's (decaying) sine alone."""
+        return all(getattr(self, name) is None for name, _ in _DIST_PARTS)
+
+    @property
+    def max_freq_hz(self) -> float:
+        """Highest frequency of a periodic component (the Nyquist check)."""
+        f = [self.freq_hz]
+        f += [p.max_freq_hz for p in (self.multisine, self.chirp) if p is not None]
+        return max(f)
+
     def __call__(self, t):
-        """:math:`T_{dist}(t)` for scalar or array ``t``."""
-        return disturbance_torque(t, self.amplitude, self.omega, self.damping, self.phase)
+        """:math:`T_{dist}(t)` for scalar or array ``t``: the sine plus every component."""
+        out = disturbance_torque(t, self.amplitude, self.omega, self.damping, self.phase)
+        if self.is_sine:
+            return out
+        for name, _ in _DIST_PARTS:
+            part = getattr(self, name)
+            if part is not None:
+                out = out + part(t)
+        return out
 
 
 @dataclass(frozen=True)
@@ -128,8 +194,20 @@ class ReferenceConfig:
     amplitude: float = math.pi / 3.0
     freq_hz: float = 0.75
     phase: float = 0.0
+    multisine: MultiSine | None = None
+    steps: Steps | None = None
+    chirp: Chirp | None = None
+    ramp: Ramp | None = None
+    hold: float = 0.0
 
     def __post_init__(self) -> None:
+        _check_parts(self, "reference", _REF_PARTS)
+        if self.steps is not None and self.steps.transition <= 0:
+            raise ConfigError(
+                "reference.steps.transition",
+                "must be > 0: a reference needs bounded derivatives (the feedforward uses them)",
+            )
+        object.__setattr__(self, "hold", _finite("reference.hold", self.hold))
         object.__setattr__(self, "amplitude", _finite("reference.amplitude", self.amplitude))
         object.__setattr__(
             self, "freq_hz", check_positive("reference.freq_hz", self.freq_hz, allow_zero=True)
@@ -141,20 +219,65 @@ class ReferenceConfig:
         """Angular frequency :math:`2\\pi f` [rad/s]."""
         return TWO_PI * self.freq_hz
 
+    @property
+    def is_sine(self) -> bool:
+        """Whether the reference is the paper's sine alone."""
+        return self.hold == 0.0 and all(getattr(self, name) is None for name, _ in _REF_PARTS)
+
+    @property
+    def max_freq_hz(self) -> float:
+        """Highest frequency of a periodic component (the Nyquist check)."""
+        f = [self.freq_hz]
+        f += [p.max_freq_hz for p in (self.multisine, self.chirp) if p is not None]
+        return max(f)
+
+    def lines(self) -> list[tuple[float, float]]:
+        """``(freq_hz, amplitude)`` of every sinusoidal line (the sine and the multisine's).
+
+        What a controller knows of the reference's spectrum: the internal model of
+        ``two-dof:im`` adds a mode at these frequencies.
+        """
+        out = []
+        if self.amplitude != 0.0 and self.freq_hz > 0.0:
+            out.append((self.freq_hz, abs(self.amplitude)))
+        if self.multisine is not None:
+            out += [(ln.freq_hz, abs(ln.amplitude)) for ln in self.multisine.lines if ln.amplitude]
+        return out
+
     def __call__(self, t):
-        """:math:`y_{ref}(t)` for scalar or array ``t``."""
-        return reference_signal(t, self.amplitude, self.omega, self.phase)
+        """:math:`y_{ref}(t)` for scalar or array ``t``: the sine plus every component."""
+        out = reference_signal(t, self.amplitude, self.omega, self.phase)
+        if self.is_sine:
+            return out
+        return out + self._parts(t, 0)
+
+    def _parts(self, t, order: int):
+        t = np.asarray(t, dtype=float)
+        out = np.full(t.shape, self.hold if order == 0 else 0.0)
+        for name, _ in _REF_PARTS:
+            part = getattr(self, name)
+            if part is not None:
+                out = out + part(t, order)
+        return out
 
     def derivative(self, t, order: int = 1):
-        """:math:`d^n y_{ref}/dt^n` at scalar or array ``t`` (closed form, ``order`` >= 0).
+        """:math:`d^n y_{ref}/dt^n` at scalar or array ``t`` (closed form, ``order`` 0..3).
 
-        :math:`A\\omega^n \\sin(\\omega t + \\varphi + n\\pi/2)`: the reference is known to
-        the controller, so its derivatives are exact, not estimated.
+        The sine's is :math:`A\\omega^n \\sin(\\omega t + \\varphi + n\\pi/2)`, each
+        component's its own closed form (:mod:`dob_env.model.waveforms`): the reference is
+        known to the controller, so its derivatives are exact, not estimated.
         """
         if isinstance(order, bool) or not isinstance(order, int) or order < 0:
             raise ConfigError("order", f"expected an integer >= 0, got {order!r}")
         w = self.omega
-        return (self.amplitude * w**order) * np.sin(w * t + self.phase + order * (0.5 * math.pi))
+        out = (self.amplitude * w**order) * np.sin(w * t + self.phase + order * (0.5 * math.pi))
+        if self.is_sine:
+            return out
+        if order > 3:
+            raise ConfigError(
+                "order", f"the reference components give derivatives up to 3, got {order}"
+            )
+        return out + self._parts(t, order)
 
 
 @dataclass(frozen=True)
@@ -169,10 +292,12 @@ class SensorConfig:
         Encoder resolution [rad]; 0 = ideal (see :func:`quantize`).
     delay_steps : int
         Measurement delay in samples of ``dt``, 0..:data:`MAX_DELAY_STEPS`.
+    bias : float
+        Constant offset [rad] added to every measurement (0: none).
 
     Notes
     -----
-    :math:`y_{meas,k} = \\mathrm{quantize}(\\theta(t_k - d\\,dt)) + \\sigma_n n_k` with
+    :math:`y_{meas,k} = \\mathrm{quantize}(\\theta(t_k - d\\,dt)) + \\sigma_n n_k + b` with
     :math:`n_k \\sim \\mathcal N(0, 1)`: the encoder quantizes the (delayed) angle, then
     noise is added. Before the first ``d`` samples the delayed angle is the initial angle.
     """
@@ -180,8 +305,10 @@ class SensorConfig:
     noise_std: float = 0.0
     quantization: float = 0.0
     delay_steps: int = 0
+    bias: float = 0.0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "bias", _finite("sensor.bias", self.bias))
         object.__setattr__(
             self, "noise_std", check_positive("sensor.noise_std", self.noise_std, allow_zero=True)
         )

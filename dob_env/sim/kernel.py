@@ -86,6 +86,7 @@ from dob_env.model.signals import disturbance_torque, quantize, reference_signal
 __all__ = [
     "ANCHOR_EVERY",
     "CHUNK",
+    "EXO_ROWS",
     "N_READOUTS",
     "OFFSET_MAX",
     "PARALLEL_MIN_ENVS",
@@ -104,6 +105,7 @@ __all__ = [
     "compiled_kernel",
     "const_rows",
     "feedthrough_row",
+    "no_tables",
     "padded_width",
     "rotate",
     "run_kernel",
@@ -137,7 +139,11 @@ def _index(names: tuple[str, ...]) -> dict[str, int]:
 #: one), ``residual_limit`` the bound on the total residual :math:`|r_{ff} + r|` (inf: none),
 #: ``ff_shift_known`` 1 if the observer's known input includes the feedforward's backlash-
 #: inverse shift (the shipped ``two-dof``), 0 if the inverse counts as part of the actuator
-#: (:attr:`dob_env.model.feedforward.ReferenceFeedforward.shift_known`).
+#: (:attr:`dob_env.model.feedforward.ReferenceFeedforward.shift_known`). ``exo_table`` is 1
+#: for an env whose signals come from the per-sample tables ``EX``/``TD`` (a scenario that
+#: is not sine-only, :mod:`dob_env.sim.exogenous`; its phasor amplitudes are then 0), and
+#: ``slopes_drift`` 1 if its backlash slopes follow a drifting :math:`K_N`;
+#: ``sensor_bias`` the constant measurement offset.
 PARAMS = (
     "m",
     "l",
@@ -179,6 +185,9 @@ PARAMS = (
     "ff_rot_im",
     "residual_limit",
     "ff_shift_known",
+    "exo_table",
+    "slopes_drift",
+    "sensor_bias",
 )
 #: Index of each name of :data:`PARAMS`: its column of ``par`` (row of ``C``).
 PARAM_INDEX = _index(PARAMS)
@@ -222,6 +231,9 @@ P_FFQR = PARAM_INDEX["ff_rot_re"]
 P_FFQI = PARAM_INDEX["ff_rot_im"]
 P_RLIM = PARAM_INDEX["residual_limit"]
 P_FFSK = PARAM_INDEX["ff_shift_known"]
+P_TAB = PARAM_INDEX["exo_table"]
+P_SLD = PARAM_INDEX["slopes_drift"]
+P_BIAS = PARAM_INDEX["sensor_bias"]
 
 #: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
 #: ``step`` is the sample counter k (time ``k*dt``); ``diverged`` is 0/1 and
@@ -302,6 +314,8 @@ SIGNALS = (
     "residual",
     "y_hat",
     "w_hat_modes",
+    "ydot_ref",
+    "yddot_ref",
 )
 #: Index of each name of :data:`SIGNALS`: its column of ``sig`` (row of ``SG``).
 SIGNAL_INDEX = _index(SIGNALS)
@@ -321,6 +335,8 @@ G_YD = SIGNAL_INDEX["ydot_hat"]
 G_R = SIGNAL_INDEX["residual"]
 G_YH = SIGNAL_INDEX["y_hat"]
 G_WM = SIGNAL_INDEX["w_hat_modes"]
+G_YDR = SIGNAL_INDEX["ydot_ref"]
+G_YDDR = SIGNAL_INDEX["yddot_ref"]
 
 #: Batches at least this large are split over :data:`THREADS` threads (if more than one).
 #: Each thread runs the GIL-free (``nogil``) kernel on its share of the chunks rather than
@@ -441,6 +457,15 @@ WORK = (
     "y_hat",
     "w_hat_modes",
     "ff_shift",
+    "x_y_ref",
+    "x_ff_lin",
+    "x_ff_shift",
+    "x_dK_N",
+    "x_ydot_ref",
+    "x_yddot_ref",
+    "x_td0",
+    "x_td_half",
+    "x_td1",
 )
 #: Index of each name of :data:`WORK`: its row of a work-space chunk of ``T``.
 WORK_INDEX = _index(WORK)
@@ -481,6 +506,17 @@ W_ATB = WORK_INDEX["at_bound"]
 W_YH = WORK_INDEX["y_hat"]
 W_WM = WORK_INDEX["w_hat_modes"]
 W_SH = WORK_INDEX["ff_shift"]
+W_XY = WORK_INDEX["x_y_ref"]
+W_XFL = WORK_INDEX["x_ff_lin"]
+W_XFS = WORK_INDEX["x_ff_shift"]
+W_XKN = WORK_INDEX["x_dK_N"]
+W_XYD = WORK_INDEX["x_ydot_ref"]
+W_XYDD = WORK_INDEX["x_yddot_ref"]
+W_XT0 = WORK_INDEX["x_td0"]
+W_XTH = WORK_INDEX["x_td_half"]
+W_XT1 = WORK_INDEX["x_td1"]
+#: Rows of the per-sample table ``EX`` (:func:`dob_env.sim.exogenous.exogenous_tables`).
+EXO_ROWS = ("y_ref", "ff_lin", "ff_shift", "dK_N", "ydot_ref", "yddot_ref")
 
 
 def t_state_row(n_ctrl: int, n_obs: int) -> int:
@@ -671,6 +707,8 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
     R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
     RT, ATB, YH, WM, SH = W_RT * chl, W_ATB * chl, W_YH * chl, W_WM * chl, W_SH * chl
+    XY, XFL, XFS, XKN = W_XY * chl, W_XFL * chl, W_XFS * chl, W_XKN * chl
+    XYD, XYDD, XT0, XTH, XT1 = W_XYD * chl, W_XYDD * chl, W_XT0 * chl, W_XTH * chl, W_XT1 * chl
     STEP, TH, OM, BLS = (
         (ts + S_STEP) * chl,
         (ts + S_TH) * chl,
@@ -698,15 +736,17 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     GW, GV, GTIN, GTD = (tg + G_W) * chl, (tg + G_V) * chl, (tg + G_TIN) * chl, (tg + G_TD) * chl
     GYD, GR = (tg + G_YD) * chl, (tg + G_R) * chl
     GYH, GWM = (tg + G_YH) * chl, (tg + G_WM) * chl
+    GYDR, GYDDR = (tg + G_YDR) * chl, (tg + G_YDDR) * chl
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
-    def kernel(X, SG, C, residual, noise, traj, T, XN, ch_lo, ch_hi, slot):
+    def kernel(X, SG, C, residual, noise, traj, T, XN, EX, TD, ch_lo, ch_hi, slot):
         if stamp < 0:  # pragma: no cover - never true; keys the cache
             return
         n_env = noise.shape[0]
         n_sub = noise.shape[1]
         nbuf = X.shape[0] - b0
         record = traj.shape[1] > 0
+        n_tab = EX.shape[2]
         # Chunks ch_lo..ch_hi-1 of envs, using work-space slot `slot`. A chunk's state and
         # signals are copied into the work space T, whose rows are a compile-time
         # distance apart; every sample is then a sequence of loops over the chunk's envs
@@ -723,6 +763,10 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
             for c in range(n_sig):
                 for q in range(chunk):
                     T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
+            for q in range(chunk):
+                o = tb + q
+                for r in (XY, XFL, XFS, XKN, XYD, XYDD, XT0, XTH, XT1):
+                    T[_at(o + r)] = 0.0
             for q in range(chunk):
                 i = lo + q
                 o = tb + q
@@ -741,6 +785,17 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         T[_at(o + ACT)] = 0.0
                         continue
                     T[_at(o + ACT)] = 1.0
+                    if C[P_TAB, _at(i)] != 0.0:  # signals from the per-sample tables
+                        kt = min(int(T[_at(o + STEP)]), n_tab - 1)
+                        T[_at(o + XY)] = EX[i, 0, kt]
+                        T[_at(o + XFL)] = EX[i, 1, kt]
+                        T[_at(o + XFS)] = EX[i, 2, kt]
+                        T[_at(o + XKN)] = EX[i, 3, kt]
+                        T[_at(o + XYD)] = EX[i, 4, kt]
+                        T[_at(o + XYDD)] = EX[i, 5, kt]
+                        T[_at(o + XT0)] = TD[i, 2 * kt]
+                        T[_at(o + XTH)] = TD[i, 2 * kt + 1]
+                        T[_at(o + XT1)] = TD[i, 2 * kt + 2]
                     th = T[_at(o + TH)]
                     if int(T[_at(o + STEP)]) % anchor == 0:
                         t = T[_at(o + STEP)] * C[P_DT, _at(i)]
@@ -771,14 +826,14 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     th_seen = T[_at(o + Y)]
                     T[_at(o + Y)] = (
                         _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * T[_at(o + NZ)]
-                    )
+                    ) + C[P_BIAS, _at(i)]
                 # --- controller (33), observer readouts, sin(y) as an offset from theta
                 for q in range(chunk):
                     i = lo + q
                     o = tb + q
                     th = T[_at(o + TH)]
                     y = T[_at(o + Y)]
-                    yref = C[P_RA, _at(i)] * T[_at(o + RIM)]
+                    yref = C[P_RA, _at(i)] * T[_at(o + RIM)] + T[_at(o + XY)]
                     e = yref - y
                     T[_at(o + YREF)] = yref
                     T[_at(o + E)] = e
@@ -827,11 +882,13 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         C[P_FFD1, _at(i)],
                         _select(slope < 0.0, C[P_FFD2, _at(i)], 0.0),
                     )
-                    r_tot = T[_at(o + R)] + (fs * s_h + fc * c_h + shift)
+                    r_tot = T[_at(o + R)] + (
+                        (fs * s_h + fc * c_h + shift) + (T[_at(o + XFL)] + T[_at(o + XFS)])
+                    )
                     lim = C[P_RLIM, _at(i)]
                     T[_at(o + ATB)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
                     T[_at(o + RT)] = min(max(r_tot, -lim), lim)
-                    T[_at(o + SH)] = (1.0 - C[P_FFSK, _at(i)]) * shift
+                    T[_at(o + SH)] = (1.0 - C[P_FFSK, _at(i)]) * (shift + T[_at(o + XFS)])
                 # --- control law (32) as model.controller.control_law: v = fl(y) + (u - ŵ + r);
                 # actuator, validity; T_dist at t + dt/2 and t + dt
                 for q in range(chunk):
@@ -842,15 +899,17 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     v_cmd = u - w_hat + T[_at(o + RT)]
                     v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_cmd
                     v_obs = v_cmd - T[_at(o + SH)]  # the observer's known input
+                    dkn = T[_at(o + XKN)]
+                    dsl = C[P_SLD, _at(i)] * dkn
                     t_bl = _backlash(
                         v,
                         T[_at(o + BLS)],
                         C[P_D1, _at(i)],
                         C[P_D2, _at(i)],
-                        C[P_M1, _at(i)],
-                        C[P_M2, _at(i)],
+                        C[P_M1, _at(i)] + dsl,
+                        C[P_M2, _at(i)] + dsl,
                     )
-                    t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, C[P_KN, _at(i)] * v)
+                    t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, (C[P_KN, _at(i)] + dkn) * v)
                     bad = (
                         _finite(u)
                         + _finite(w_hat)
@@ -895,7 +954,14 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
                     T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
                     T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
-                    T[_at(o + GTD)] = _select(good, T[_at(o + TD0)], T[_at(o + GTD)])
+                    T[_at(o + GTD)] = _select(
+                        good, T[_at(o + TD0)] + T[_at(o + XT0)], T[_at(o + GTD)]
+                    )
+                    ydr = C[P_RA, _at(i)] * C[P_RW, _at(i)] * T[_at(o + RRE)] + T[_at(o + XYD)]
+                    w2 = C[P_RW, _at(i)] * C[P_RW, _at(i)]
+                    yddr = -w2 * (C[P_RA, _at(i)] * T[_at(o + RIM)]) + T[_at(o + XYDD)]
+                    T[_at(o + GYDR)] = _select(good, ydr, T[_at(o + GYDR)])
+                    T[_at(o + GYDDR)] = _select(good, yddr, T[_at(o + GYDDR)])
                     T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
                     T[_at(o + GR)] = _select(good, T[_at(o + RT)], T[_at(o + GR)])
                     T[_at(o + GYH)] = _select(good, T[_at(o + YH)], T[_at(o + GYH)])
@@ -932,7 +998,12 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     th = T[_at(o + TH)]
                     om = T[_at(o + OM)]
                     k1 = _dynamics(
-                        _plant(C, i), T[_at(o + SIN)], th, om, T[_at(o + TIN)], T[_at(o + TD0)]
+                        _plant(C, i),
+                        T[_at(o + SIN)],
+                        th,
+                        om,
+                        T[_at(o + TIN)],
+                        T[_at(o + TD0)] + T[_at(o + XT0)],
                     )
                     hh = 0.5 * C[P_DT, _at(i)]
                     T[_at(o + K1)] = k1
@@ -957,7 +1028,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         th + T[_at(o + D)],
                         t2,
                         T[_at(o + TIN)],
-                        T[_at(o + TDH)],
+                        T[_at(o + TDH)] + T[_at(o + XTH)],
                     )
                     hh = 0.5 * C[P_DT, _at(i)]
                     T[_at(o + K2)] = k2
@@ -982,7 +1053,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         th + T[_at(o + D)],
                         t3,
                         T[_at(o + TIN)],
-                        T[_at(o + TDH)],
+                        T[_at(o + TDH)] + T[_at(o + XTH)],
                     )
                     h = C[P_DT, _at(i)]
                     T[_at(o + K3)] = k3
@@ -1008,7 +1079,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                         th + T[_at(o + D)],
                         t4,
                         T[_at(o + TIN)],
-                        T[_at(o + TD1)],
+                        T[_at(o + TD1)] + T[_at(o + XT1)],
                     )
                     h6 = C[P_DT, _at(i)] / 6.0
                     th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
@@ -1130,7 +1201,7 @@ def _pool(workers: int) -> ThreadPoolExecutor:
 def compiled_kernel(n_ctrl: int, n_obs: int, n_envs: int):
     """The compiled kernel :func:`step_kernel` runs for these orders and batch size.
 
-    ``kern(X, SG, C, residual, noise, traj, T, XN, ch_lo, ch_hi, slot)`` advances the
+    ``kern(X, SG, C, residual, noise, traj, T, XN, EX, TD, ch_lo, ch_hi, slot)`` advances the
     chunks ``ch_lo .. ch_hi - 1`` (:func:`chunk_size` envs each) using work-space slot
     ``slot``; it releases the GIL.
     """
@@ -1171,7 +1242,9 @@ def run_kernel(kern, args: tuple, n_envs: int, slots: int) -> None:
             f.result()
 
 
-def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int) -> None:
+def step_kernel(
+    X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int, EX=None, TD=None
+) -> None:
     """Advance ``N`` closed loops by ``noise.shape[1]`` samples of ``dt``, in place.
 
     Parameters
@@ -1194,6 +1267,10 @@ def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int)
         Work spaces.
     n_ctrl, n_obs : int
         Controller and observer orders (compile-time constants of the kernel).
+    EX, TD : ndarray, shapes (N, len(EXO_ROWS), K) and (N, 2K + 1), optional
+        Per-sample signal tables of the envs whose ``exo_table`` is 1 (sample ``k``, and
+        the disturbance at every half sample; past ``K`` the last entry holds). Default:
+        none (every env sine-only).
 
     Notes
     -----
@@ -1211,4 +1288,12 @@ def step_kernel(X, SG, C, residual, noise, traj, T, XN, n_ctrl: int, n_obs: int)
     if X.shape[1] < -(-n // chunk) * chunk:
         raise ValueError("kernel arrays are narrower than padded_width(N)")
     kern = compiled_kernel(n_ctrl, n_obs, n)
-    run_kernel(kern, (X, SG, C, residual, noise, traj, T, XN), n, work_slots(T, n, n_ctrl, n_obs))
+    if EX is None or TD is None:
+        EX, TD = no_tables()
+    args = (X, SG, C, residual, noise, traj, T, XN, EX, TD)
+    run_kernel(kern, args, n, work_slots(T, n, n_ctrl, n_obs))
+
+
+def no_tables() -> tuple[np.ndarray, np.ndarray]:
+    """Empty ``EX``/``TD`` tables for batches of sine-only envs (never read by the kernel)."""
+    return np.zeros((1, len(EXO_ROWS), 1)), np.zeros((1, 3))

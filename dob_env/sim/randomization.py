@@ -14,6 +14,14 @@ A distribution file (``configs/scenarios/train.yaml``, ``test.yaml``) reads::
     backlash_width: [0.0, 0.4]          # optional: dead band Δ1 - Δ2
     backlash_asymmetry: [-0.3, 0.3]     # optional: (Δ1 + Δ2)/(Δ1 - Δ2)
 
+Dotted keys may index lists: ``reference.steps.values.1`` or
+``reference.multisine.lines.0.freq_hz``. A *mixture* of signal families replaces ``base``
+and the ranges by a list of distributions, each drawn with its weight::
+
+    families:
+      - {distribution: train, weight: 2}
+      - {distribution: family_steps, weight: 1}
+
 Every sample is built through :func:`dob_env.config.from_dict`, so it is validated exactly
 like a scenario file, and every random number comes from the generator passed in (an env's
 ``self.np_random``).
@@ -58,12 +66,28 @@ def _replace(obj, changes: dict, prefix: str):
         current = getattr(obj, key)
         if isinstance(value, dict) and dataclasses.is_dataclass(current):
             kwargs[key] = _replace(current, value, f"{prefix}{key}.")
+        elif isinstance(value, dict) and isinstance(current, tuple | list):
+            kwargs[key] = _replace_items(current, value, f"{prefix}{key}.")
         else:
             kwargs[key] = value
     for name in names:
         if name not in kwargs:
             kwargs[name] = getattr(obj, name)
     return cls(**kwargs)
+
+
+def _replace_items(items, changes: dict, prefix: str) -> tuple:
+    """``items`` with the entries named by index in ``changes`` replaced (recursively)."""
+    out = list(items)
+    for key, value in changes.items():
+        if not str(key).isdigit() or int(key) >= len(out):
+            raise ConfigError(f"{prefix}{key}", f"is not an index of a list of {len(out)} entries")
+        i = int(key)
+        if isinstance(value, dict) and dataclasses.is_dataclass(out[i]):
+            out[i] = _replace(out[i], value, f"{prefix}{key}.")
+        else:
+            out[i] = value
+    return tuple(out)
 
 
 def _pairs(section: str, data) -> tuple[tuple[str, float, float], ...]:
@@ -100,6 +124,10 @@ class ScenarioDistribution:
         :math:`(\\Delta_1 + \\Delta_2)/(\\Delta_1 - \\Delta_2) \\in [-1, 1]`.
     name : str
         Label (the file stem).
+    families : tuple of (float, ScenarioDistribution)
+        A mixture: each draw first picks a family with probability proportional to its
+        weight (one ``rng.random()``), then draws from it; ``base`` is then the first
+        family's base and the ranges are empty.
     """
 
     base: Scenario
@@ -110,8 +138,19 @@ class ScenarioDistribution:
     backlash_width: tuple[float, float] | None = None
     backlash_asymmetry: tuple[float, float] | None = None
     name: str = field(default="")
+    families: tuple[tuple[float, ScenarioDistribution], ...] = ()
 
     def __post_init__(self) -> None:
+        if self.families:
+            weights = [w for w, _ in self.families]
+            if any(not (w > 0 and math.isfinite(w)) for w in weights):
+                raise ConfigError("families", f"weights must be > 0, got {weights}")
+            for _, fam in self.families:
+                if not isinstance(fam, ScenarioDistribution):
+                    raise ConfigError("families", "each family must be a distribution")
+            if self.uniform or self.log_uniform or self.integer or self.choice:
+                raise ConfigError("families", "a mixture has no ranges of its own")
+            return
         for key, lo, _ in self.log_uniform:
             if lo <= 0:
                 raise ConfigError(f"log_uniform.{key}", f"low must be > 0, got {lo}")
@@ -172,8 +211,11 @@ class ScenarioDistribution:
         """Draw one scenario, using only ``rng``.
 
         The draws happen in a fixed order (uniform, log-uniform, integer, choice, backlash
-        width, asymmetry), so the same generator state gives the same scenario.
+        width, asymmetry), so the same generator state gives the same scenario. A mixture
+        draws its family first.
         """
+        if self.families:
+            return self.family(rng).sample(rng)
         changes: dict = {}
         for key, lo, hi in self.uniform:
             set_dotted(changes, key, float(rng.uniform(lo, hi)))
@@ -191,6 +233,42 @@ class ScenarioDistribution:
             set_dotted(changes, "backlash.delta2", float(center - 0.5 * width))
         return _replace(self.base, changes, "")
 
+    def family(self, rng: np.random.Generator) -> ScenarioDistribution:
+        """The family of the next draw of a mixture (one ``rng.random()``)."""
+        w = np.array([w for w, _ in self.families])
+        u = float(rng.random()) * float(w.sum())
+        k = int(np.searchsorted(np.cumsum(w), u, side="right"))
+        return self.families[min(k, len(self.families) - 1)][1]
+
+    @property
+    def members(self) -> tuple[ScenarioDistribution, ...]:
+        """The families of a mixture (itself otherwise)."""
+        return tuple(f for _, f in self.families) if self.families else (self,)
+
+
+def _load_mixture(data: dict, path: Path) -> ScenarioDistribution:
+    fams = data["families"]
+    if not isinstance(fams, Sequence) or isinstance(fams, str) or not fams:
+        raise ConfigError("distribution.families", "expected a non-empty list")
+    out = []
+    for i, item in enumerate(fams):
+        name = f"distribution.families[{i}]"
+        if not isinstance(item, Mapping) or set(item) - {"distribution", "weight"}:
+            raise ConfigError(name, "expected {distribution: NAME, weight: W}")
+        if "distribution" not in item:
+            raise ConfigError(f"{name}.distribution", "missing")
+        weight = item.get("weight", 1.0)
+        if isinstance(weight, bool) or not isinstance(weight, int | float) or not weight > 0:
+            raise ConfigError(f"{name}.weight", f"expected a number > 0, got {weight!r}")
+        target = resolve_config("scenarios", item["distribution"], field=f"{name}.distribution")
+        if target.resolve() == path.resolve():
+            raise ConfigError(f"{name}.distribution", "a mixture cannot contain itself")
+        fam = load_distribution(target)
+        if fam.families:
+            raise ConfigError(f"{name}.distribution", "nested mixtures are not supported")
+        out.append((float(weight), fam))
+    return ScenarioDistribution(base=out[0][1].base, name=path.stem, families=tuple(out))
+
 
 def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
     """Load a distribution file (a path, or a name in ``configs/scenarios/``).
@@ -203,8 +281,18 @@ def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
     """
     path = resolve_config("scenarios", name_or_path, field="distribution")
     data = read_yaml(path, "distribution")
+    if "families" in data:
+        unknown = set(data) - {"families", "description"}
+        if unknown:
+            raise ConfigError(
+                f"distribution.{sorted(unknown)[0]}",
+                "a mixture holds only 'families' and 'description'",
+            )
+        return _load_mixture(data, path)
     if "base" not in data:
-        raise ConfigError("distribution", f"{path} must be a mapping with a 'base' scenario")
+        raise ConfigError(
+            "distribution", f"{path} must be a mapping with a 'base' scenario or 'families'"
+        )
     allowed = {
         "base",
         "overrides",
@@ -278,6 +366,7 @@ def load_scenario_or_distribution(
             f"{type(source).__name__}",
         )
     path = resolve_config("scenarios", source, field="scenario")
-    if "base" in read_yaml(path, "scenario"):
+    data = read_yaml(path, "scenario")
+    if "base" in data or "families" in data:
         return load_distribution(path)
     return load_scenario(path)

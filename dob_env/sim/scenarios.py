@@ -25,6 +25,7 @@ from dob_env.model.disturbance import ExoSystem, paper_exo_system
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
 from dob_env.model.signals import DisturbanceConfig, ReferenceConfig, SensorConfig
+from dob_env.model.waveforms import Drift
 from dob_env.resources import configs_root, resolve_config
 
 __all__ = [
@@ -109,6 +110,10 @@ class Scenario:
         whole multiple of it.
     theta_limit : float
         Divergence bound on :math:`|\\theta|` [rad] (default :math:`\\pi`).
+    drift : Drift
+        Drift of the actuator slope within the episode (default none;
+        :class:`dob_env.model.waveforms.Drift`). The backlash slopes that follow
+        ``plant.K_N`` (``null``) follow the drift too.
     start : {"rest", "reference"}
         Initial state. ``"rest"`` (default, the paper's Cases I and II): pendulum,
         controller and observer at zero. ``"reference"``: the pendulum starts on the
@@ -134,6 +139,7 @@ class Scenario:
     dt: float = 1e-3
     theta_limit: float = math.pi
     start: str = "rest"
+    drift: Drift = field(default_factory=Drift)
 
     def __post_init__(self) -> None:
         for name, cls in (
@@ -144,6 +150,7 @@ class Scenario:
             ("sensor", SensorConfig),
             ("controller", OuterController),
             ("exo", ExoSystem),
+            ("drift", Drift),
         ):
             if not isinstance(getattr(self, name), cls):
                 raise ConfigError(name, f"expected a {cls.__name__} section")
@@ -162,7 +169,7 @@ class Scenario:
             raise ConfigError("duration", f"must be a whole multiple of dt ({dt}), got {duration}")
         nyquist = 0.5 / dt
         for name in ("reference", "disturbance"):
-            freq = getattr(self, name).freq_hz
+            freq = getattr(self, name).max_freq_hz
             if freq >= nyquist:
                 raise ConfigError(
                     f"{name}.freq_hz",
@@ -176,6 +183,18 @@ class Scenario:
             raise ConfigError("start", f"must be one of {list(START_MODES)}, got {self.start!r}")
         # Builds the operator with the plant slope; raises naming backlash.<key>.
         self.backlash_operator()
+        lo, _ = self.drift.range(self.plant.K_N)
+        if lo <= 0.0:
+            raise ConfigError("drift", f"the slope must stay > 0; the drift reaches {lo:g}")
+
+    @property
+    def is_sine(self) -> bool:
+        """Whether the signals are the paper's sines alone and the slope does not drift.
+
+        Such a scenario runs on the kernel's phasor recurrences; any other on per-sample
+        tables of its signals (:mod:`dob_env.sim.exogenous`).
+        """
+        return self.reference.is_sine and self.disturbance.is_sine and not self.drift.active
 
     @property
     def n_steps(self) -> int:
@@ -241,7 +260,7 @@ def load_scenario(name_or_path: str | Path, overrides: Sequence[str] = ()) -> Sc
     """
     path = resolve_config("scenarios", name_or_path, field="scenario")
     data = read_yaml(path)
-    if "base" in data:
+    if "base" in data or "families" in data:
         raise ConfigError(
             "scenario",
             f"{str(name_or_path)!r} is a scenario distribution ({path} has a 'base' key), "

@@ -39,6 +39,7 @@ from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
 from dob_env.model.signals import quantize, reference_signal
 from dob_env.sim import kernel as _k
+from dob_env.sim.exogenous import exogenous_tables, table_samples
 from dob_env.sim.kernel import PARAM_INDEX, PARAMS, SIGNAL_INDEX, SIGNALS, STATE
 from dob_env.sim.scenarios import Scenario
 
@@ -120,20 +121,29 @@ def _observer_block(
 
 
 def _scenario_params(s: Scenario) -> dict[str, float]:
-    """The :data:`PARAMS` a scenario gives directly, by name (the rest are derived)."""
+    """The :data:`PARAMS` a scenario gives directly, by name (the rest are derived).
+
+    A scenario that is not sine-only runs on its tables (:mod:`dob_env.sim.exogenous`):
+    its phasor amplitudes are 0 and ``exo_table`` is 1.
+    """
     p, bl_cfg, ref, dist, sen = s.plant, s.backlash, s.reference, s.disturbance, s.sensor
     bl = bl_cfg.operator(p.K_N)
+    table = not s.is_sine
+    follow = bl_cfg.slope_up is None and bl_cfg.slope_down is None
     return {
+        "exo_table": 1.0 if table else 0.0,
+        "slopes_drift": 1.0 if (table and follow) else 0.0,
+        "sensor_bias": sen.bias,
         **{name: getattr(p, name) for name in _k.PlantView._fields},  # m, l, ..., J, mgl
         "backlash": 1.0 if bl_cfg.enabled else 0.0,
         "delta1": bl.delta1,
         "delta2": bl.delta2,
         "slope_up": bl.slope_up,
         "slope_down": bl.slope_down,
-        "ref_amplitude": ref.amplitude,
+        "ref_amplitude": 0.0 if table else ref.amplitude,
         "ref_omega": ref.omega,
         "ref_phase": ref.phase,
-        "dist_amplitude": dist.amplitude,
+        "dist_amplitude": 0.0 if table else dist.amplitude,
         "dist_omega": dist.omega,
         "dist_decay": dist.damping,
         "dist_phase": dist.phase,
@@ -478,6 +488,8 @@ class ClosedLoop:
         self._scenarios: list[Scenario] = [None] * N  # type: ignore[list-item]
         self._gains: list[np.ndarray | None] = [None] * N
         self._observers: list[DiscreteObserver | None] = [None] * N
+        self._EX: np.ndarray | None = None
+        self._TD: np.ndarray | None = None
         self._ff: list[ReferenceFeedforward | None] = _feedforward_list(feedforward, N)
         self._limits = _limit_list(residual_limit, N)
         self.set_envs(np.arange(N), scenarios, gl)
@@ -557,9 +569,12 @@ class ClosedLoop:
         block[_k.P_RLIM] = self._limits[envs]
         for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
             if ff is not None:
+                block[_k.P_FFSK, j] = 1.0 if ff.shift_known else 0.0
+                if not s.is_sine:  # the table carries the feedforward
+                    continue
                 for name, value in ff.kernel_coefficients(s.reference, s.dt)._asdict().items():
                     block[PARAM_INDEX[f"ff_{name}"], j] = value
-                block[_k.P_FFSK, j] = 1.0 if ff.shift_known else 0.0
+        self._install_tables(envs, scenarios, ffl)
         ctrl: dict[tuple, list[int]] = {}
         obs: dict[tuple, list[int]] = {}
         checked: list[np.ndarray | None] = [None] * envs.size
@@ -598,6 +613,39 @@ class ClosedLoop:
             self._scenarios[i] = scenarios[j]
             self._gains[i] = None if checked[j] is None else np.array(checked[j], dtype=float)
             self._observers[i] = observers[j]
+
+    def _install_tables(self, envs: np.ndarray, scenarios, ffl) -> None:
+        """Signal tables of the envs whose scenario is not sine-only (grown as needed)."""
+        need = [(j, s) for j, s in enumerate(scenarios) if not s.is_sine]
+        if not need:
+            return
+        n = max(table_samples(s) for _, s in need)
+        if self._EX is None or self._EX.shape[2] < n:
+            K = n if self._EX is None else max(n, self._EX.shape[2])
+            ex = np.zeros((self._N, len(_k.EXO_ROWS), K))
+            td = np.zeros((self._N, 2 * K + 1))
+            if self._EX is not None:
+                k0 = self._EX.shape[2]
+                ex[:, :, :k0] = self._EX
+                td[:, : 2 * k0 + 1] = self._TD
+            self._EX, self._TD = ex, td
+        K = self._EX.shape[2]
+        for j, s in need:
+            i = int(envs[j])
+            ex, td = exogenous_tables(s, ffl[j], table_samples(s))
+            m = ex.shape[1]
+            self._EX[i, :, :m] = ex
+            self._EX[i, :, m:] = ex[:, -1:]  # past the episode the last sample holds
+            self._TD[i, : 2 * m + 1] = td
+            self._TD[i, 2 * m + 1 :] = td[-1]
+        del K
+
+    @property
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel's ``EX`` and ``TD`` tables (empty when every env is sine-only)."""
+        if self._EX is None:
+            return _k.no_tables()
+        return self._EX, self._TD
 
     def set_gain(self, i: int, L=None) -> None:
         """Replace the observer gain of loop ``i`` (``None``: no DOB), keeping its scenario."""
@@ -818,11 +866,15 @@ class ClosedLoop:
         x[_k.S_DIM] = p[_k.P_DA] * np.sin(p[_k.P_DP])
         sig = np.zeros((len(SIGNALS), n))
         yref = reference_signal(0.0, p[_k.P_RA], p[_k.P_RW], p[_k.P_RP])
+        if self._EX is not None:
+            tab = p[_k.P_TAB] != 0.0
+            yref = np.where(tab, self._EX[idx, _k.EXO_ROWS.index("y_ref"), 0], yref)
         y = np.empty(n)
         steps = p[_k.P_QUANT]
         for q in np.unique(steps):  # quantize takes one step size at a time
             sel = steps == q
             y[sel] = quantize(th0[sel], float(q))
+        y = y + p[_k.P_BIAS]
         if self._hold != "zoh":  # the FOH observer's state is xi = x_hat - Gamma_1 y
             xo0 = _k.S_BASE + self._n_ctrl
             for j, i in enumerate(idx.tolist()):
@@ -926,7 +978,8 @@ class ClosedLoop:
         kern = self._kernel
         if kern is None:  # the compiled kernel of step_kernel, looked up once per loop
             kern = self._kernel = _k.compiled_kernel(self._n_ctrl, self._n_obs, N)
-        args = (state.xs, state.sgs, self._C, r, nz, traj, self._T, self._XN)
+        EX, TD = self.tables
+        args = (state.xs, state.sgs, self._C, r, nz, traj, self._T, self._XN, EX, TD)
         if N < _k.PARALLEL_MIN_ENVS:
             kern(*args, 0, self._n_chunks, 0)
         else:
@@ -1417,7 +1470,8 @@ def simulate_reference(
             th, om, xk, xo, e, u, w, v = signals(t, z)
             dz = np.empty_like(z)
             dz[0] = om
-            dz[1] = p.dynamics(th, om, p.K_N * v, s.disturbance(t))
+            kn = float(s.drift.slope(p.K_N, t)) if s.drift.active else p.K_N
+            dz[1] = p.dynamics(th, om, kn * v, s.disturbance(t))
             dz[2 : 2 + nk] = Ak @ xk + Bk * e
             if no:
                 dz[2 + nk :] = Ao @ xo + Bo @ np.array([u - w, th])
@@ -1458,7 +1512,7 @@ def simulate_reference(
             history.append(th)
             d = s.sensor.delay_steps
             seen = history[k - d] if k >= d else history[0]
-            y = quantize(seen, s.sensor.quantization) + s.sensor.noise_std * nz[k]
+            y = quantize(seen, s.sensor.quantization) + s.sensor.noise_std * nz[k] + s.sensor.bias
             if pending is not None:
                 z[2 + nk :] = _observer_interval(Ao, Bo, z[2 + nk :], *pending, y, dt, rtol, atol)
             xk, xo = z[2 : 2 + nk], z[2 + nk :]
@@ -1467,11 +1521,14 @@ def simulate_reference(
             w = Cw @ xo if no else 0.0
             v = control_law(y, u, w, rr[k], p)
             v_obs = u - w + rr[k]  # the observer's known input (18)
+            kn = float(s.drift.slope(p.K_N, t)) if s.drift.active else p.K_N
             if bl is not None:
-                bl_state = bl(v, bl_state)
+                follow = s.backlash.slope_up is None and s.backlash.slope_down is None
+                op = s.backlash.operator(kn) if (s.drift.active and follow) else bl
+                bl_state = op(v, bl_state)
                 t_in = bl_state
             else:
-                t_in = p.K_N * v
+                t_in = kn * v
             _fill(rec, k, t, s, th, om, y, e, u, w, v, t_in, xo, rate, rr[k])
             obs_in = np.array([v_obs, y])
 

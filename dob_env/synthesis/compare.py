@@ -192,6 +192,7 @@ def compare_methods(
 #: Rows of the comparison: label, key (metrics field or result attribute).
 _ROWS = (
     ("||Wu T||_inf      (24b) < 1", "wu_t"),
+    ("||Wu T_d||_inf    (24b) on the 1 kHz loop", "wu_t_sampled"),
     ("||Wp(1-Q)||_inf   (24c) <= gamma", "wp_s"),
     ("max Re lambda     (24d) <= -sigma_S", "max_re_eig"),
     ("band objective    (38)", "band_objective"),

@@ -57,7 +57,17 @@ log = logging.getLogger(__name__)
 #: The ``kind`` of a schedule file in ``configs/designs/``.
 SCHEDULE_KIND = "reference_schedule"
 _KEYS = frozenset(
-    {"kind", "realization", "problem", "freqs_hz", "coords", "metrics", "source", "notes"}
+    {
+        "kind",
+        "realization",
+        "problem",
+        "freqs_hz",
+        "coords",
+        "metrics",
+        "fallback",
+        "source",
+        "notes",
+    }
 )
 
 
@@ -93,12 +103,16 @@ class ReferenceSchedule:
         Pole coordinates (:class:`PoleParametrization`) of the design at each grid point.
     metrics : tuple of dict
         Exact Table 1 quantities of each grid design (informative).
+    fallback : str or None
+        The design (a name in ``configs/designs/``) for references without a line in the
+        band, with the internal model without its reference mode (:meth:`fallback_exo`).
     """
 
     problem: SynthesisProblem
     freqs_hz: tuple[float, ...]
     coords: tuple[tuple[float, ...], ...]
     metrics: tuple[dict, ...] = ()
+    fallback: str | None = None
     _cache: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -122,6 +136,29 @@ class ReferenceSchedule:
     def exo_for(self, freq_hz: float) -> ExoSystem:
         """The internal model at reference frequency ``freq_hz``."""
         return with_reference_mode(self.problem.exo, freq_hz)
+
+    def fallback_exo(self) -> ExoSystem:
+        """The internal model without its reference mode (for :attr:`fallback`)."""
+        return dataclasses.replace(self.problem.exo, modes=self.problem.exo.modes[:-1])
+
+    def reference_line(self, reference, plant=None) -> float | None:
+        """The reference line [Hz] the internal model gets, or ``None`` (use the fallback).
+
+        Of the reference's lines (:meth:`dob_env.model.signals.ReferenceConfig.lines`)
+        inside the scheduled band, the one whose inverse-model torque
+        :math:`A |k - J\\omega^2|` is largest: the actuator-slope mismatch is proportional
+        to the torque, so that line carries most of the disturbance it causes.
+        """
+        p = self.problem.plant if plant is None else plant
+        lo, hi = self.range_hz
+        best, best_torque = None, -1.0
+        for f, a in reference.lines():
+            if not lo * (1 - 1e-12) <= f <= hi * (1 + 1e-12):
+                continue
+            torque = a * abs(p.k - p.J * (TWO_PI * f) ** 2)
+            if torque > best_torque:
+                best, best_torque = f, torque
+        return best
 
     def problem_for(self, freq_hz: float) -> SynthesisProblem:
         """The synthesis problem at reference frequency ``freq_hz``."""
@@ -173,6 +210,8 @@ class ReferenceSchedule:
             "coords": [list(row) for row in self.coords],
             "metrics": [dict(m) for m in self.metrics],
         }
+        if self.fallback is not None:
+            out["fallback"] = self.fallback
         if source:
             out["source"] = source
         return out
@@ -212,8 +251,15 @@ def load_schedule(name_or_path: str | Path) -> ReferenceSchedule:
     metrics = data.get("metrics") or []
     if not isinstance(metrics, list):
         raise ConfigError("schedule.metrics", "expected a list")
+    fallback = data.get("fallback")
+    if fallback is not None and not isinstance(fallback, str):
+        raise ConfigError("schedule.fallback", f"expected a design name, got {fallback!r}")
     return ReferenceSchedule(
-        problem, tuple(data["freqs_hz"]), tuple(map(tuple, data["coords"])), tuple(metrics)
+        problem,
+        tuple(data["freqs_hz"]),
+        tuple(map(tuple, data["coords"])),
+        tuple(metrics),
+        fallback,
     )
 
 

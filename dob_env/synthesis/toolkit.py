@@ -649,10 +649,15 @@ def base_grid(problem: SynthesisProblem, loop: LoopModel) -> FrequencyGrid:
     lo, hi = problem.band_hz
     band = np.geomspace(TWO_PI * lo, TWO_PI * hi, opt.band_points)
     wide = np.geomspace(*opt.wide_range_rad_s, opt.wide_points)
-    # Resolve the lightly damped exo modes and the plant resonance.
-    special = [m.omega for m in problem.exo.modes]
-    special.append(math.sqrt(problem.plant.k / problem.plant.J) if problem.plant.k > 0 else 1.0)
-    local = np.concatenate([w * np.linspace(0.9, 1.1, 41) for w in special])
+    # Resolve the lightly damped exo modes and the plant resonance. An undamped mode's own
+    # frequency is left out: there 1 - Q is exactly 0 (the internal model), log|.| = -inf.
+    special = [(m.omega, m.zeta == 0.0) for m in problem.exo.modes]
+    special.append(
+        (math.sqrt(problem.plant.k / problem.plant.J) if problem.plant.k > 0 else 1.0, False)
+    )
+    ratios = np.linspace(0.9, 1.1, 41)
+    off_center = ratios[np.abs(ratios - 1.0) > 1e-6]
+    local = np.concatenate([w * (off_center if undamped else ratios) for w, undamped in special])
     return FrequencyGrid(loop, np.concatenate([band, wide, local]))
 
 

@@ -1,0 +1,84 @@
+L:
+- 2029.3119636394977
+- 15.58187981233683
+- 235.81663614217211
+- 242.57381009601113
+- 1263.000329222475
+realization: tf2ss
+source: dob synth --config configs/synthesis/paper_robust_sampled.yaml --method nlp
+problem:
+  plant:
+    m: 0.25
+    l: 0.5
+    b: 0.001
+    k: 0.1
+    g: 9.81
+    K_N: 1.0
+    K_N_nominal: 1.0
+    r_K: 0.75
+  controller:
+    num:
+    - 12.5
+    - 5.0
+    den:
+    - 0.25
+    - 1.0
+  exo:
+    integrator_order: 1
+    integrator_amplitude: 100.0
+    modes:
+    - omega: 31.41592653589793
+      zeta: 0.002
+      amplitude: 500.0
+  weight:
+    gain: 0.5
+    zero: 12.566370614359172
+    pole: 0.5
+    omega: 31.41592653589793
+    zeta: 0.002
+    num_damping: 0.8
+    den_damping: 1.5
+  band_hz:
+  - 0.1
+  - 8.0
+  gamma: 2.0
+  sigma_s: 8.0
+  initial_poles:
+  - -8.0
+  - -12.0
+  - -18.0
+  - -24.0
+  - -34.0
+  max_pole_magnitude: 125.66370614359172
+  sampled:
+    dt: 0.001
+    observer_hold: foh
+    w_hat_lookahead: 0.0005
+  solver:
+    starts: 16
+    seed: 0
+    max_iterations: 300
+    max_exchange: 6
+    refine: 3
+    band_points: 160
+    wide_points: 700
+    wide_range_rad_s:
+    - 0.01
+    - 100000.0
+    wu_t_margin: 0.001
+    pole_margin: 0.0001
+    pole_cap: 6283.185307179586
+    ftol: 1.0e-10
+metrics:
+  wu_t: 0.9979207484953059
+  wp_s: 0.8956439560167737
+  max_re_eig: -9.326182616472291
+  max_abs_eig: 125.65113977297732
+  band_objective: 0.5798891772141244
+  band_peak_hz: 1.2370192291755984
+  cutoff_hz: 23.588794064947344
+  q_dc: 1.0000000000000018
+  stable: true
+  feasible: true
+  wu_t_sampled: 0.9990000018377395
+notes: 16 starts, best from random4, 2 exchange rounds
