@@ -26,6 +26,9 @@ scenarios:
   - {name: test, scenario: test, episodes: 3, seed: 0, settle: 1.0}
 sweeps:
   - {name: K_N, scenario: test, key: plant.K_N, values: [0.5, 1.5], episodes: 2}
+families:
+  - {name: steps, scenario: family_steps, episodes: 2, settle: 1.0}
+family_base: two-dof
 """
 
 
@@ -51,14 +54,16 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path):
     assert run.returncode == 0, run.stderr
     assert "| two-dof |" in run.stdout
     results = json.loads((out / "results.json").read_text())
-    assert len(results) == 2 * (2 + 2)
-    assert {r["scenario"] for r in results} == {"case2", "test", "K_N=0.5", "K_N=1.5"}
+    assert len(results) == 2 * (2 + 1 + 2)
+    assert {r["scenario"] for r in results} == {"case2", "test", "steps", "K_N=0.5", "K_N=1.5"}
     assert all(r["sweep"]["key"] == "plant.K_N" for r in results if "sweep" in r)
     rows = list(csv.DictReader(open(out / "results.csv")))
     assert len(rows) == len(results)
     report = (out / "report.md").read_text()
     assert "Settled windows" in report and "Headline" in report
-    for png in ("case2_tracking_error.png", "sweep_K_N.png", "bars_test.png", "rms_vs_wut.png"):
+    assert "Signal families" in report and "| two-dof | 1.00 [1.00, 1.00]" in report
+    pngs = ("case2_tracking_error.png", "sweep_K_N.png", "bars_test.png", "rms_vs_wut.png")
+    for png in (*pngs, "family_steps.png", "families_heatmap.png"):
         assert (out / png).stat().st_size > 1000, png
 
 

@@ -37,6 +37,8 @@ from train.stats import paired_improvement_ci, settling_time
 __all__ = [
     "BenchResult",
     "compare_agents",
+    "family_markdown",
+    "family_summary",
     "fixed_source",
     "headline",
     "keeps_guarantees",
@@ -94,6 +96,9 @@ class BenchResult:
     config: BenchConfig
     quick: bool
     traces: dict[str, tuple[np.ndarray, np.ndarray]]
+    family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = dataclasses.field(
+        default_factory=dict
+    )
 
 
 def _runs(
@@ -103,6 +108,9 @@ def _runs(
     for sc in cfg.scenarios:
         eps = min(sc.episodes, cfg.quick.episodes) if quick else sc.episodes
         out.append((sc.name, sc.scenario, dataclasses.replace(sc, episodes=eps), None))
+    for fam in cfg.families:
+        eps = min(fam.episodes, cfg.quick.episodes) if quick else fam.episodes
+        out.append((fam.name, fam.scenario, dataclasses.replace(fam, episodes=eps), None))
     for sw in cfg.sweeps:
         values = list(sw.values)
         if quick and len(values) > cfg.quick.sweep_points:
@@ -145,6 +153,8 @@ def run_bench(
     per_episode: dict[tuple[str, str], np.ndarray] = {}
     settling: dict[str, dict[str, float]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    family_names = {f.name for f in cfg.families}
     total = len(runs) * len(agents)
     done = 0
     env_overrides = {"residual_limit": cfg.residual_limit}
@@ -177,6 +187,12 @@ def run_bench(
             }
             if value is not None:
                 entry["sweep"] = {"name": run.name, "key": run.key, "value": float(value)}
+            if label in family_names:
+                entry["family"] = label
+                b = batches[0]
+                if name in TRACE_AGENTS:
+                    n0 = int(b.n_valid[0])
+                    family_traces.setdefault(label, {})[name] = (b.t[:n0], b.e[0, :n0])
             results.append(entry)
             per_episode[(name, label)] = np.stack([m["rms_e_settled"] for m in metrics])
             if value is None and name in ("dob", "two-dof", "residual"):
@@ -202,10 +218,96 @@ def run_bench(
         config=cfg,
         quick=quick,
         traces=traces,
+        family_traces=family_traces,
     )
 
 
 # --------------------------------------------------------------------------- outputs
+#: Agents whose first episode of every family is drawn in its PNG.
+TRACE_AGENTS = ("dob", "two-dof", "two-dof:im", "residual")
+
+
+def family_summary(res: BenchResult) -> dict:
+    """Per agent and family: settled RMS, its ratio to ``family_base`` with a paired CI.
+
+    The ratio is ``1 - improvement`` of :func:`train.stats.paired_improvement_ci` over the
+    episodes both agents share (and the candidate's training seeds); ``worst`` is the
+    family with the largest ratio, ``diverged`` the fraction of episodes that diverged.
+    """
+    base = res.config.family_base
+    out: dict[str, dict] = {}
+    for fam in res.config.families:
+        ref = res.per_episode.get((base, fam.name))
+        for name in dict.fromkeys(r["agent"] for r in res.results):
+            e = _entry(res, name, fam.name)
+            if e is None:
+                continue
+            row = out.setdefault(name, {"families": {}})
+            cell = {
+                "rms": e["metrics"]["rms_e_settled"]["mean"],
+                "ci95": e["metrics"]["rms_e_settled"]["ci95"],
+                "diverged": e["metrics"]["diverged_fraction"],
+                "ratio": None,
+                "ratio_ci95": [None, None],
+            }
+            cand = res.per_episode.get((name, fam.name))
+            if ref is not None and cand is not None:
+                ok = np.isfinite(ref[0]) & np.all(np.isfinite(cand), axis=0)
+                if ok.sum() >= 2:
+                    point, (lo, hi) = paired_improvement_ci(cand[:, ok], ref[0][ok], seed=0)
+                    cell["ratio"] = 1.0 - point / 100.0
+                    cell["ratio_ci95"] = [1.0 - hi / 100.0, 1.0 - lo / 100.0]
+            row["families"][fam.name] = cell
+    for row in out.values():
+        ratios = {k: c["ratio"] for k, c in row["families"].items() if c["ratio"] is not None}
+        row["worst"] = max(ratios, key=ratios.get) if ratios else None
+    return out
+
+
+def family_markdown(res: BenchResult) -> str:
+    """The per-family tables and the summary (ratio to the family base, worst family)."""
+    if not res.config.families:
+        return ""
+    summ = family_summary(res)
+    base = res.config.family_base
+    fams = [f.name for f in res.config.families]
+    lines = [
+        f"## Signal families (settled RMS e as a ratio to `{base}`, paired 95 % CI)",
+        "",
+        "| agent | " + " | ".join(fams) + " | worst family |",
+        "|---" * (len(fams) + 2) + "|",
+    ]
+    for name, row in summ.items():
+        cells = []
+        for f in fams:
+            c = row["families"].get(f)
+            if c is None or c["ratio"] is None:
+                cells.append("n/a" if c is None else f"{c['rms']:.4f}" if c["rms"] else "n/a")
+                continue
+            lo, hi = c["ratio_ci95"]
+            div = f", {c['diverged']:.0%} div" if c["diverged"] else ""
+            cells.append(f"{c['ratio']:.2f} [{lo:.2f}, {hi:.2f}]{div}")
+        worst = row["worst"] or "-"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {worst} |")
+    for fam in res.config.families:
+        lines += [
+            "",
+            f"### {fam.name} (`{fam.scenario}`, {fam.episodes if not res.quick else '≤'} episodes)",
+            "",
+            "| agent | settled RMS e [95 % CI] | diverged | HF power | HF RMS [N m] |",
+            "|---|---|---|---|---|",
+        ]
+        for r in res.results:
+            if r.get("family") != fam.name:
+                continue
+            m = r["metrics"]
+            lines.append(
+                f"| {r['agent']} | {_fmt(m['rms_e_settled'])} | {m['diverged_fraction']:.0%} | "
+                f"{m['hf_power_fraction']:.2%} | {m['hf_rms_u']:.4f} |"
+            )
+    return "\n".join(lines)
+
+
 def _fmt(entry) -> str:
     if entry is None or entry.get("mean") is None:
         return "n/a"
@@ -442,6 +544,8 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "nominal loop (for gain agents the mean over episodes, and the fraction of episodes whose "
         "gain breaks one of them).",
         "",
+        family_markdown(res),
+        "",
         "## Settled windows",
         "",
         "| scenario | settle [s] | measured transient, dob [s] | measured transient, two-dof [s] |",
@@ -466,7 +570,7 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for r in res.results:
-        if "sweep" in r:
+        if "sweep" in r or "family" in r:
             continue
         m = r["metrics"]
         cv = "-" if m["cvar10_rms_e_settled"] is None else f"{m['cvar10_rms_e_settled']:.4f}"

@@ -8,6 +8,9 @@ A suite file::
       - {name: test, scenario: test, episodes: 50, seed: 0, settle: 1.0}
     sweeps:                        # one key of a distribution held at each value
       - {name: K_N, scenario: test, key: plant.K_N, values: [0.25, 0.5, 1.0], episodes: 10}
+    families:                      # held-out signal families, each a distribution
+      - {name: steps, scenario: family_steps, episodes: 30, seed: 0, settle: 1.0}
+    family_base: two-dof           # the agent every family's ratios are taken against
     quick: {episodes: 10, sweep_episodes: 3, sweep_points: 4}
     headline: [case2, test]        # the scenarios of the headline table
 """
@@ -103,11 +106,17 @@ class BenchConfig:
     headline: tuple[str, ...] = ("case2", "test")
     residual_limit: float = 5.0
     description: str = ""
+    families: tuple[ScenarioRun, ...] = ()
+    family_base: str = "two-dof"
 
     def __post_init__(self) -> None:
         if not self.agents:
             raise ConfigError("agents", "expected at least one agent")
         names = [s.name for s in self.scenarios]
+        fams = [f.name for f in self.families]
+        clash = set(names) & set(fams)
+        if clash or len(set(fams)) != len(fams):
+            raise ConfigError("families", f"names must be distinct from the scenarios', got {fams}")
         for h in self.headline:
             if h not in names:
                 raise ConfigError("headline", f"{h!r} is not one of the scenarios {names}")

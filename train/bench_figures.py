@@ -135,4 +135,52 @@ def write_figures(res, out: Path) -> dict[str, Path]:
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3)
         paths["rms_vs_wut"] = _save(fig, out / "rms_vs_wut.png")
+    paths.update(_family_figures(res, out))
+    return paths
+
+
+def _family_figures(res, out: Path) -> dict[str, Path]:
+    """A representative episode per family (its first draw) and the agents x families map."""
+    from train.bench import family_summary
+
+    plt = _plt()
+    paths: dict[str, Path] = {}
+    for fam, traces in res.family_traces.items():
+        fig, ax = plt.subplots(figsize=(8, 3.2))
+        for name, (t, e) in traces.items():
+            ax.plot(t, e, lw=0.7, label=name)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("e [rad]")
+        ax.set_title(f"family {fam}: tracking error of its first episode")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        paths[f"family_{fam}"] = _save(fig, out / f"family_{fam}.png")
+    summ = family_summary(res)
+    fams = [f.name for f in res.config.families]
+    agents = [
+        a for a, row in summ.items() if any(row["families"].get(f, {}).get("ratio") for f in fams)
+    ]
+    if agents and fams:
+        M = np.array(
+            [
+                [
+                    np.nan
+                    if summ[a]["families"].get(f, {}).get("ratio") is None
+                    else summ[a]["families"][f]["ratio"]
+                    for f in fams
+                ]
+                for a in agents
+            ]
+        )
+        fig, ax = plt.subplots(figsize=(1.2 * len(fams) + 3, 0.45 * len(agents) + 1.5))
+        im = ax.imshow(np.log2(M), cmap="RdYlGn_r", vmin=-2, vmax=2, aspect="auto")
+        ax.set_xticks(range(len(fams)), fams, rotation=30, fontsize=8)
+        ax.set_yticks(range(len(agents)), agents, fontsize=8)
+        for i in range(len(agents)):
+            for j in range(len(fams)):
+                if np.isfinite(M[i, j]):
+                    ax.text(j, i, f"{M[i, j]:.2f}", ha="center", va="center", fontsize=7)
+        fig.colorbar(im, ax=ax, label=f"log2 ratio to {res.config.family_base}")
+        ax.set_title(f"settled RMS e / {res.config.family_base}'s, per family")
+        paths["families_heatmap"] = _save(fig, out / "families_heatmap.png")
     return paths

@@ -42,6 +42,11 @@ sampled:                    # (24b) also on the 1 kHz sampled loop, as two-dof:i
   dt: 0.001
   observer_hold: foh        # the observer's exact first-order-hold form (model/discrete.py)
   w_hat_lookahead: 0.0005   # estimate read half a sample ahead, the middle of the hold
+  # stable as it runs (gravity, sampled feedback linearization) at the corners of the
+  # uncertainty set and of the envs' sensor delays (0-3 samples): without these, K_N > 1.6
+  # with a 3 ms delay is unstable and diverged in 1 of 50 test episodes
+  stability: [[1.75, 3], [0.25, 3], [1.75, 0], [0.25, 0]]
+  stability_margin: 0.0002
 solver:
   starts: 8                 # L0 + 7 seeded random starts (plus the previous grid point's design)
   seed: 0

@@ -119,6 +119,9 @@ class DesignMetrics:
     wu_t_sampled : float
         (24b) on the loop sampled as it runs (:meth:`dob_env.analysis.sampled.SampledLoop.wu_t`);
         ``nan`` when not computed.
+    rho_sampled : float
+        Largest spectral radius of the sampled loop as it runs over the problem's
+        ``sampled.stability`` corners (slope, delay); ``nan`` when none are set.
     """
 
     wu_t: float
@@ -132,6 +135,7 @@ class DesignMetrics:
     stable: bool
     feasible: bool
     wu_t_sampled: float = math.nan
+    rho_sampled: float = math.nan
 
     def as_dict(self) -> dict:
         """Plain dict (JSON-ready)."""

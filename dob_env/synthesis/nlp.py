@@ -11,7 +11,13 @@ from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.errors import NonFiniteError
-from dob_env.synthesis.problem import SynthesisProblem, initial_gain, loop_model, sampled_loop
+from dob_env.synthesis.problem import (
+    SynthesisProblem,
+    corner_radii,
+    initial_gain,
+    loop_model,
+    sampled_loop,
+)
 from dob_env.synthesis.result import SynthesisResult, make_result
 from dob_env.synthesis.toolkit import (
     FEAS_TOL,
@@ -177,6 +183,9 @@ def _exchange(problem, loop, nlp: GridNLP, run) -> dict:
             peak = sampled_loop(problem, L).wu_t()
             feasible = feasible and peak.value < 1.0 - 0.5 * margin
             sw = 2.0 * math.pi * peak.frequency_hz
+            if problem.sampled.stability:
+                rho = max(corner_radii(problem, L))
+                feasible = feasible and rho < 1.0 - 0.5 * problem.sampled.stability_margin
         exact_obj = bv
         agree = bv <= grid_nlp.peaks(x)[0] * (1.0 + 1e-6)
         if (feasible and agree) or rounds == opt.max_exchange:

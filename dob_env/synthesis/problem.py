@@ -35,6 +35,7 @@ __all__ = [
     "SolverOptions",
     "SynthesisProblem",
     "check_necessary_conditions",
+    "corner_radii",
     "evaluate_gain",
     "initial_gain",
     "load_problem",
@@ -131,11 +132,21 @@ class SampledConstraint:
         The observer's discretization (:mod:`dob_env.model.discrete`).
     w_hat_lookahead : float
         Time [s] ahead at which the estimate is read (:meth:`AugmentedSystem.readouts`).
+    stability : tuple of (float, int)
+        Corners ``(K_N, delay_steps)`` at which the sampled loop *as it runs* (gravity and
+        the sampled feedback linearization linearized,
+        :class:`~dob_env.analysis.sampled.SampledLoop` with ``gravity=True``) must be
+        stable with spectral radius at most ``1 - stability_margin``: robust stability to
+        the sensor delays of the envs, which (24b) does not cover. Default none.
+    stability_margin : float
+        Margin on those spectral radii.
     """
 
     dt: float = 1e-3
     observer_hold: str = "zoh"
     w_hat_lookahead: float = 0.0
+    stability: tuple[tuple[float, int], ...] = ()
+    stability_margin: float = 2e-4
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dt", check_positive("sampled.dt", self.dt))
@@ -149,6 +160,21 @@ class SampledConstraint:
             "w_hat_lookahead",
             check_positive("sampled.w_hat_lookahead", self.w_hat_lookahead, allow_zero=True),
         )
+        corners = []
+        for i, corner in enumerate(self.stability):
+            name = f"sampled.stability[{i}]"
+            if not isinstance(corner, tuple | list) or len(corner) != 2:
+                raise ConfigError(name, f"expected [K_N, delay_steps], got {corner!r}")
+            kn = check_positive(name, corner[0])
+            d = corner[1]
+            if isinstance(d, bool) or not isinstance(d, int | float) or int(d) != d or d < 0:
+                raise ConfigError(name, f"delay_steps must be an integer >= 0, got {d!r}")
+            corners.append((float(kn), int(d)))
+        object.__setattr__(self, "stability", tuple(corners))
+        m = check_positive("sampled.stability_margin", self.stability_margin, allow_zero=True)
+        if m >= 0.5:
+            raise ConfigError("sampled.stability_margin", f"must be < 0.5, got {m}")
+        object.__setattr__(self, "stability_margin", m)
 
 
 def _check_int(name: str, value, low: int) -> None:
@@ -295,7 +321,22 @@ def evaluate_gain(
         return m
     wu_td = sampled_loop(problem, L, dt=dt).wu_t().value if m.stable else math.inf
     feasible = m.feasible and (problem.sampled is None or wu_td < 1.0)
-    return dataclasses.replace(m, wu_t_sampled=float(wu_td), feasible=bool(feasible))
+    rho = math.nan
+    if problem.sampled is not None and problem.sampled.stability:
+        rho = max(corner_radii(problem, L)) if m.stable else math.inf
+        feasible = feasible and rho < 1.0
+    return dataclasses.replace(
+        m, wu_t_sampled=float(wu_td), rho_sampled=float(rho), feasible=bool(feasible)
+    )
+
+
+def corner_radii(problem: SynthesisProblem, L) -> list[float]:
+    """Spectral radii of the sampled loop as it runs at the ``sampled.stability`` corners."""
+    base = dataclasses.replace(sampled_loop(problem, L), gravity=True)
+    out = []
+    for kn, d in problem.sampled.stability:
+        out.append(dataclasses.replace(base, delay_steps=d).spectral_radius(kn))
+    return out
 
 
 def sampled_loop(problem: SynthesisProblem, L, *, dt: float | None = None) -> SampledLoop:

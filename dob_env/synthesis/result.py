@@ -154,6 +154,10 @@ def _violations(problem: SynthesisProblem, m: DesignMetrics) -> list[str]:
         out.append("observer unstable")
     if not m.wu_t < 1.0:
         out.append(f"(24b) ||Wu T|| = {m.wu_t:.6g} >= 1")
+    if problem.sampled is not None and problem.sampled.stability and not m.rho_sampled < 1.0:
+        out.append(
+            f"sampled loop unstable at a (K_N, delay) corner: spectral radius {m.rho_sampled:.6g}"
+        )
     if problem.sampled is not None and not m.wu_t_sampled < 1.0:
         out.append(
             f"(24b) on the loop sampled at {problem.sampled.dt:g} s: ||Wu T_d|| = "

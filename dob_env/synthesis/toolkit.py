@@ -23,7 +23,7 @@ from dob_env.analysis.freqresp import FrequencyGrid
 from dob_env.analysis.hinf import peak_gain
 from dob_env.analysis.loop import LoopModel
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.synthesis.problem import SynthesisProblem, sampled_loop
+from dob_env.synthesis.problem import SynthesisProblem, corner_radii, sampled_loop
 from dob_env.units import TWO_PI
 
 __all__ = [
@@ -323,6 +323,9 @@ class GridNLP:
             self.theta = np.zeros(0)
             self.sidx = np.zeros(0, dtype=int)
         self._scache: dict = {}
+        self.corners = () if self.sampled is None else self.sampled.stability
+        self.log_rho_max = math.log(1.0 - self.sampled.stability_margin) if self.corners else 0.0
+        self._rcache: dict = {}
 
     def with_grid(self, grid: FrequencyGrid) -> GridNLP:
         """The same problem on another grid."""
@@ -400,6 +403,32 @@ class GridNLP:
             grad[i] = (self._log_wutd(xp, idx) - f0) / h
         return f0, grad
 
+    def _log_rho(self, x) -> np.ndarray:
+        """``log`` of the spectral radius at each ``sampled.stability`` corner (cached)."""
+        key = np.asarray(x, dtype=float).tobytes()
+        out = self._rcache.get(key)
+        if out is None:
+            if len(self._rcache) > 64:
+                self._rcache.clear()
+            L = self.pmap.gain(self.param.coefficients(x))
+            out = np.log(np.array(corner_radii(self.problem, L)))
+            self._rcache[key] = out
+        return out
+
+    def stability_responses(self, x, *, gradient: bool = True):
+        """``log rho`` at the corners and its gradient ``(n, corners)`` (forward differences)."""
+        x = np.asarray(x, dtype=float)
+        f0 = self._log_rho(x)
+        if not gradient:
+            return f0, None
+        grad = np.empty((x.size, f0.size))
+        for i in range(x.size):
+            h = 1e-6 * max(1.0, abs(x[i]))
+            xp = x.copy()
+            xp[i] += h
+            grad[i] = (self._log_rho(xp) - f0) / h
+        return f0, grad
+
     def sampled_peak(self, x) -> float:
         """Grid peak of :math:`W_u |T_d|` (``nan`` without a ``sampled`` section)."""
         if self.sampled is None or self.sidx.size == 0:
@@ -424,6 +453,10 @@ class GridNLP:
         if self.sampled is not None and self.sidx.size:
             wutd = self.sampled_responses(x, gradient=False)[0]
             v = max(v, float(np.max(wutd)) - self.log_wut_max)
+        if self.corners:
+            v = max(
+                v, float(np.max(self.stability_responses(x, gradient=False)[0])) - self.log_rho_max
+            )
         return float(v)
 
     # active set ----------------------------------------------------------------
@@ -505,6 +538,9 @@ class GridNLP:
             if sidx.size:
                 wutd = self.sampled_responses(x, sidx, gradient=False)[0]
                 parts.append(self.log_wut_max - wutd + slack * t)
+            if self.corners:
+                rho = self.stability_responses(x, gradient=False)[0]
+                parts.append(self.log_rho_max - rho + slack * t)
             return np.concatenate(parts)
 
         def cons_jac(z):
@@ -524,6 +560,9 @@ class GridNLP:
             if sidx.size:
                 dwutd = self.sampled_responses(x, sidx)[1]
                 blocks.append(np.hstack([-dwutd.T, np.full((sidx.size, 1), slack)]))
+            if self.corners:
+                drho = self.stability_responses(x)[1]
+                blocks.append(np.hstack([-drho.T, np.full((drho.shape[1], 1), slack)]))
             return np.vstack(blocks)
 
         wps0, _, wut0, _ = self.responses(x0, allidx)
@@ -531,10 +570,12 @@ class GridNLP:
             wutd0 = (
                 self.sampled_responses(x0, sidx, gradient=False)[0] if sidx.size else np.zeros(0)
             )
+            rho0 = self.stability_responses(x0, gradient=False)[0] if self.corners else np.zeros(0)
             t0 = max(
                 float(np.max(wps0[pos["wps"]], initial=-np.inf)) - self.log_gamma,
                 float(np.max(wut0[pos["wut"]], initial=-np.inf)) - self.log_wut_max,
                 float(np.max(wutd0, initial=-np.inf)) - self.log_wut_max,
+                float(np.max(rho0, initial=-np.inf)) - self.log_rho_max,
                 float(-np.min(self.param.disk(x0)[0])) if disk else -np.inf,
                 0.0,
             )

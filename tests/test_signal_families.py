@@ -1,0 +1,145 @@
+"""Signal families in the kernel: sine-only numbers unchanged, general signals exact."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from dob_env.designs import load_design
+from dob_env.errors import ConfigError
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.sim import kernel
+from dob_env.sim.randomization import load_distribution
+from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.simulation import ClosedLoop, simulate, simulate_batch, simulate_reference
+
+L = load_design("nlp_robust")
+FAMILIES = (
+    "family_steps",
+    "family_multisine",
+    "family_chirp",
+    "family_noise",
+    "family_drift",
+    "family_ood",
+)
+
+
+def test_sine_only_scenarios_give_the_numbers_of_before_the_signal_families():
+    # pinned on the tree before this change (b9e7018) with the same calls
+    s = load_scenario("case2")
+    r = simulate(s, L, feedforward=ReferenceFeedforward.nominal(s.plant), residual_limit=5.0)
+    assert r.rms_e == 0.02239142017438058
+    assert r.e_true[1234] == 0.013080076092218007
+    assert r.w_hat[4321] == -0.2984064964697567
+    assert r.v[9999] == -0.11221079211272512
+    d = load_distribution("test")
+    b = simulate_batch([d.sample(np.random.default_rng(k)) for k in range(3)], L, seed=7)
+    assert b.rms_e.tolist() == [0.07085822887017848, 0.030497380753421555, 0.08277506228093041]
+    assert b.e_true[2, 777] == -0.09641750429404405
+
+
+def test_the_table_path_reproduces_the_phasor_path_for_a_sine():
+    s = load_scenario("case2", ["duration=1.0"])
+    line = {"amplitude": s.reference.amplitude, "freq_hz": s.reference.freq_hz, "phase": 0.0}
+    as_table = s.with_overrides({"reference": {"amplitude": 0.0, "multisine": {"lines": [line]}}})
+    assert s.is_sine and not as_table.is_sine
+    ff = ReferenceFeedforward.nominal(s.plant)
+    a = simulate(s, L, feedforward=ff)
+    b = simulate(as_table, L, feedforward=ff)
+    np.testing.assert_allclose(b.y, a.y, atol=1e-11)
+    np.testing.assert_allclose(b.residual, a.residual, atol=1e-11)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [
+            "reference.amplitude=0",
+            "reference.steps={times: [0.1], values: [0.4], transition: 0.15}",
+            "disturbance.steps={times: [0.2], values: [0.5], transition: 0.05}",
+        ],
+        [
+            "reference.amplitude=0",
+            "reference.chirp={amplitude: 0.4, f0_hz: 0.5, f1_hz: 3, duration: 0.3}",
+            "disturbance.amplitude=0",
+            "disturbance.pulse={amplitude: 0.8, start: 0.1, width: 0.1, shape: half_sine}",
+        ],
+        [
+            "reference.ramp={slope: 0.5, start: 0.05, stop: 0.2, corner: 0.05}",
+            "reference.hold=0.1",
+            "drift={kind: sine, amplitude: 0.3, period: 0.2}",
+            "sensor.bias=0.002",
+        ],
+    ],
+    ids=["steps", "chirp_pulse", "ramp_drift_bias"],
+)
+def test_general_signals_match_the_solve_ivp_reference(overrides):
+    s = load_scenario("case2", ["duration=0.3", *overrides])
+    ff = ReferenceFeedforward.nominal(s.plant)
+    a = simulate(s, L, feedforward=ff, residual_limit=5.0)
+    b = simulate_reference(s, L, feedforward=ff, residual_limit=5.0)
+    np.testing.assert_allclose(a.y, b.y, atol=1e-9)
+    np.testing.assert_allclose(a.t_dist, b.t_dist, atol=1e-12)
+    np.testing.assert_allclose(a.y_ref, b.y_ref, atol=1e-12)
+
+
+def test_the_kernel_reports_the_exact_reference_rate_and_acceleration():
+    s = load_scenario(
+        "case2",
+        [
+            "duration=0.5",
+            "reference.amplitude=0",
+            "reference.steps={times: [0.1], values: [0.4], transition: 0.3}",
+        ],
+    )
+    loop = ClosedLoop.from_scenario(s, L)
+    state = loop.reset()
+    traj = loop.step(state, 400, record=True)[0]
+    t = traj[:, kernel.G_T]
+    np.testing.assert_allclose(traj[:, kernel.G_YDR], s.reference.derivative(t, 1), atol=1e-12)
+    np.testing.assert_allclose(traj[:, kernel.G_YDDR], s.reference.derivative(t, 2), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", FAMILIES)
+def test_every_family_loads_and_draws_reproducibly(name):
+    d = load_distribution(name)
+    a = d.sample(np.random.default_rng(3))
+    b = d.sample(np.random.default_rng(3))
+    assert a == b
+    assert name == "family_ood" or not a.is_sine
+
+
+def test_a_mixture_draws_its_families_by_weight(tmp_path):
+    path = tmp_path / "mix.yaml"
+    path.write_text(
+        "families:\n  - {distribution: test, weight: 3}\n  - {distribution: family_steps, weight: 1}\n"
+    )
+    d = load_distribution(path)
+    rng = np.random.default_rng(0)
+    draws = [d.sample(rng) for _ in range(400)]
+    steps = sum(s.reference.steps is not None for s in draws)
+    assert 70 < steps < 130  # expected 100
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [
+        (
+            "reference.steps={times: [1.0], values: [0.5], transition: 0.0}",
+            "reference.steps.transition",
+        ),
+        ("reference.steps={times: [1.0, 2.0], values: [0.5]}", "steps.values"),
+        ("disturbance.noise={rms: 0.5, bandwidth_hz: 900}", "noise.bandwidth_hz"),
+        ("disturbance.pulse={amplitude: 1, shape: square}", "pulse.shape"),
+        ("reference.chirp={amplitude: 1, f1_hz: 600}", "reference.freq_hz"),
+        ("drift={kind: ramp, K_N_end: -1}", "drift.K_N_end"),
+        (
+            "reference.multisine={lines: [{amplitude: 1, freq_hz: 1, width: 2}]}",
+            "reference.multisine.lines[0].width",
+        ),
+    ],
+)
+def test_bad_signal_sections_name_the_field(override, field):
+    with pytest.raises(ConfigError) as info:
+        load_scenario("case2", [override])
+    assert info.value.field == field
