@@ -46,8 +46,11 @@ sampled:
   dt: 0.001
   observer_hold: foh
   w_hat_lookahead: 0.0005
+  # stable as it runs at the corners of the uncertainty set and of the envs' delays
+  stability: [[1.75, 3], [0.25, 3], [1.75, 0], [0.25, 0]]
+  stability_margin: 0.0002
 solver:
-  starts: 16                # L0 + 15 seeded random starts
+  starts: 8                 # L0 + 7 seeded random starts
   seed: 0
   max_iterations: 300
   max_exchange: 6

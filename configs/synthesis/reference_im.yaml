@@ -48,7 +48,7 @@ sampled:                    # (24b) also on the 1 kHz sampled loop, as two-dof:i
   stability: [[1.75, 3], [0.25, 3], [1.75, 0], [0.25, 0]]
   stability_margin: 0.0002
 solver:
-  starts: 8                 # L0 + 7 seeded random starts (plus the previous grid point's design)
+  starts: 4                 # L0 + 3 seeded random starts (plus the previous grid point's design)
   seed: 0
   max_iterations: 300
   max_exchange: 6

@@ -46,8 +46,9 @@ INPUTS = ("q", "r", "n", "d")
 #: Outputs: ``v`` the total command (32), ``theta`` the true angle, ``y`` the measured
 #: angle, ``e`` the measured error (reference 0), ``u`` the lead compensator's output,
 #: ``w_hat`` the DOB estimate (with its readout), ``y_hat`` the observer's predicted
-#: output and ``ydot_hat`` its rate estimate.
-OUTPUTS = ("v", "theta", "y", "e", "u", "w_hat", "y_hat", "ydot_hat")
+#: output, ``ydot_hat`` its rate estimate and ``w_hat_modes`` the part of ŵ its resonant
+#: modes explain (the readouts of :data:`dob_env.model.discrete.READOUTS`).
+OUTPUTS = ("v", "theta", "y", "e", "u", "w_hat", "y_hat", "ydot_hat", "w_hat_modes")
 
 
 @dataclass(frozen=True)
@@ -94,6 +95,9 @@ class SampledLoop:
         [0\\ C_w e^{A_w h}] \\hat x_k` (0: the paper's readout :math:`\\tilde C_w \\hat x_k`).
     observer_hold : {"zoh", "foh"}
         The observer's discretization (:mod:`dob_env.model.discrete`), as the simulator runs it.
+    observer : DiscreteObserver or None
+        The discretized observer, if already computed (it depends on ``L``, ``dt``, the hold
+        and the lookahead only; loops that differ in slope or delay can share it).
     gravity : bool
         Linearize gravity :math:`mgl\\,\\theta` and the sampled feedback linearization
         :math:`-mgl\\,y_k/\\bar K_N` (True, the loop as it runs) or assume the feedback
@@ -123,6 +127,7 @@ class SampledLoop:
     w_hat_lookahead: float = 0.0
     observer_hold: str = "zoh"
     gravity: bool = True
+    observer: DiscreteObserver | None = None
     _blocks: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -154,8 +159,10 @@ class SampledLoop:
         return _controller_blocks(self.controller, self.dt)
 
     @cached_property
-    def _observer_d(self) -> DiscreteObserver:
+    def observer_model(self) -> DiscreteObserver:
         """The observer as the kernel runs it (:func:`dob_env.model.discrete.discrete_observer`)."""
+        if self.observer is not None:
+            return self.observer
         return discrete_observer(
             self.aug, self.L, self.dt, hold=self.observer_hold, lookahead=self.w_hat_lookahead
         )
@@ -176,14 +183,15 @@ class SampledLoop:
         Ak, Bk, Ck, Dk = self._controller_d
         nk = Ak.shape[0] if Ak.size else 0
         if self.has_dob:
-            ob = self._observer_d
+            ob = self.observer_model
             no = ob.n
             Ao, Bo = ob.Od[:, :no], ob.Od[:, no:]
-            R = ob.readouts[[READOUTS.index(r) for r in ("w_hat", "y_hat", "ydot_hat")]]
-            F = ob.feedthrough[[READOUTS.index(r) for r in ("w_hat", "y_hat", "ydot_hat")]]
+            names = ("w_hat", "y_hat", "ydot_hat", "w_hat_modes")
+            R = ob.readouts[[READOUTS.index(r) for r in names]]
+            F = ob.feedthrough[[READOUTS.index(r) for r in names]]
         else:
-            Ao, Bo, R = np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((3, 0))
-            F = np.zeros(3)
+            Ao, Bo, R = np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((4, 0))
+            F = np.zeros(4)
             no = 0
         d = self.delay_steps
         ns = 2 + nk + no + d
@@ -244,12 +252,14 @@ class SampledLoop:
         theta = np.zeros(ns)
         theta[0] = 1.0
         rows["theta"] = (theta, np.zeros(ni))
-        yh, ydh = F[1] * Y, F[2] * Y
+        yh, ydh, wm = F[1] * Y, F[2] * Y, F[3] * Y
         if no:
             yh[i_o : i_o + no] += R[1]
             ydh[i_o : i_o + no] += R[2]
+            wm[i_o : i_o + no] += R[3]
         rows["y_hat"] = (yh, F[1] * Yn)
         rows["ydot_hat"] = (ydh, F[2] * Yn)
+        rows["w_hat_modes"] = (wm, F[3] * Yn)
         for j, name in enumerate(OUTPUTS):
             C[j], D[j] = rows[name]
         out = (A, B, C, D)

@@ -332,7 +332,8 @@ def evaluate_gain(
 
 def corner_radii(problem: SynthesisProblem, L) -> list[float]:
     """Spectral radii of the sampled loop as it runs at the ``sampled.stability`` corners."""
-    base = dataclasses.replace(sampled_loop(problem, L), gravity=True)
+    loop = sampled_loop(problem, L)
+    base = dataclasses.replace(loop, gravity=True, observer=loop.observer_model)
     out = []
     for kn, d in problem.sampled.stability:
         out.append(dataclasses.replace(base, delay_steps=d).spectral_radius(kn))
