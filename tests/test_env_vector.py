@@ -74,8 +74,30 @@ def test_make_vec_builds_the_native_env_and_declares_its_autoreset_mode():
         (AutoresetMode.SAME_STEP, True, {}),
         (AutoresetMode.NEXT_STEP, False, {"controller": "none", "privileged": True}),
         (AutoresetMode.SAME_STEP, True, {"rate_estimate": "difference", "controller": "l0"}),
+        (AutoresetMode.NEXT_STEP, False, {"scenario": "train_families", "base": "two-dof"}),
+        (
+            AutoresetMode.SAME_STEP,
+            True,
+            {
+                "scenario": "family_chirp",
+                "controller": "im_schedule",
+                "base": "two-dof",
+                "observer_hold": "foh",
+                "w_hat_lookahead": 5e-4,
+                "inverse_in_observer": False,
+            },
+        ),
     ],
-    ids=["next", "next-parallel", "same", "same-parallel", "next-nodob-priv", "same-diff-l0"],
+    ids=[
+        "next",
+        "next-parallel",
+        "same",
+        "same-parallel",
+        "next-nodob-priv",
+        "same-diff-l0",
+        "next-families",
+        "same-chirp-im",
+    ],
 )
 def test_vector_env_equals_sync_vector_env_of_single_envs(mode, parallel, extra, monkeypatch):
     if parallel:  # the vector env on the parallel kernel, the single envs on the serial one

@@ -416,9 +416,9 @@ def headline_markdown(res: BenchResult) -> str:
     lines = [
         "| agent | kind | seeds | "
         + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
-        + " | HF power | HF RMS [N m] | at bound | diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | "
-        "‖Wp(1−Q)‖∞ | max Re λ |",
-        "|---" * (3 + len(scs) + 8) + "|",
+        + " | HF power | HF RMS [N m] | correction HF | correction HF RMS [N m] | at bound | "
+        "diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | ‖Wp(1−Q)‖∞ | max Re λ |",
+        "|---" * (3 + len(scs) + 10) + "|",
     ]
     for row in h["rows"]:
         entries = [row[sc] for sc in scs]
@@ -428,6 +428,12 @@ def headline_markdown(res: BenchResult) -> str:
         seeds = len(first["training_seeds"]) or "-"
         hf = max((e["metrics"]["hf_power_fraction"] for e in entries if e), default=0.0)
         hf_rms = max((e["metrics"]["hf_rms_u"] for e in entries if e), default=0.0)
+        chf = max(
+            (e["metrics"].get("correction_hf_fraction", 0.0) for e in entries if e), default=0.0
+        )
+        chf_rms = max(
+            (e["metrics"].get("correction_hf_rms", 0.0) for e in entries if e), default=0.0
+        )
         atb = max((e["metrics"]["at_bound_fraction"] for e in entries if e), default=0.0)
         div = max((e["metrics"]["diverged_fraction"] for e in entries if e), default=0.0)
         rob = first["robust"]
@@ -444,7 +450,7 @@ def headline_markdown(res: BenchResult) -> str:
         lines.append(
             f"| {name} | {first['kind']} | {seeds} | "
             + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
-            + f" | {hf:.2%} | {hf_rms:.4f} | {atb:.2%} | {div:.0%} | "
+            + f" | {hf:.2%} | {hf_rms:.4f} | {chf:.1%} | {chf_rms:.4f} | {atb:.2%} | {div:.0%} | "
             f"{num(worst.get('wu_t', rob.get('wu_t')))}{extra} | {sampled} | "
             f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} |"
         )

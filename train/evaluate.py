@@ -73,6 +73,10 @@ class EpisodeBatch:
     action : ndarray, shape (E, T)
         Total residual torque added to the DOB loop at every sample [N m] (the 2-DOF
         feedforward plus the correction for agents on ``two-dof``; zeros for gain agents).
+    correction : ndarray, shape (E, T)
+        The agent's own correction [N m] (its action times the action scale, held over
+        each control step), before it is added to the base's feedforward and bounded:
+        what a learned residual itself adds (zeros for classical agents).
     n_valid : ndarray of int, shape (E,)
         Samples before the end or the divergence of each episode.
     diverged : ndarray of bool, shape (E,)
@@ -90,6 +94,7 @@ class EpisodeBatch:
     t: np.ndarray
     e: np.ndarray
     action: np.ndarray
+    correction: np.ndarray
     n_valid: np.ndarray
     diverged: np.ndarray
     residual_limit: float
@@ -171,6 +176,7 @@ def run_episodes(
         t=first["t"],
         e=e,
         action=action,
+        correction=np.concatenate([p["correction"] for p in parts]),
         n_valid=np.concatenate([p["n_valid"] for p in parts]),
         diverged=np.concatenate([p["diverged"] for p in parts]),
         residual_limit=first["limit"],
@@ -200,6 +206,8 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
     T = steps * n_sub
     e = np.zeros((n, T))
     act = np.zeros((n, T))
+    corr = np.zeros((n, T))
+    scale = float(env.settings.action_scale)
     alive = np.ones(n, bool)
     n_valid = np.zeros(n, np.int64)
     diverged = np.zeros(n, bool)
@@ -217,6 +225,7 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
         sl = slice(k * n_sub, (k + 1) * n_sub)
         e[:, sl] = rec[:, :, _G_ET]
         act[:, sl] = rec[:, :, _G_R]
+        corr[:, sl] = (np.clip(a[:, :1], -1.0, 1.0) * scale).astype(float)
         n_valid[alive] += n_sub
         hit = terminated & alive
         if hit.any():
@@ -228,6 +237,7 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
     out = {
         "e": e,
         "action": act,
+        "correction": corr,
         "n_valid": n_valid,
         "diverged": diverged,
         "t": t,
@@ -247,6 +257,9 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     ``t >= settle``, ``max_abs_e``, ``rms_u`` (RMS of the residual action [N m]),
     ``hf_power_fraction`` (of the action, above 10 Hz), ``hf_rms_u`` (the RMS of that
     part [N m], comparable across agents whose actions differ in size),
+    ``correction_hf_fraction`` and ``correction_hf_rms`` (the same of the agent's own
+    correction alone, :attr:`EpisodeBatch.correction`: chattering a learned residual adds
+    that the feedforward would hide), ``correction_rms`` (its RMS [N m]),
     ``at_bound_fraction`` (samples at the bound). Diverged episodes give ``nan`` RMS values (and count in
     ``diverged``).
     """
@@ -260,6 +273,9 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
     out["hf_power_fraction"] = np.zeros(E)
     out["hf_rms_u"] = np.zeros(E)
+    out["correction_hf_fraction"] = np.zeros(E)
+    out["correction_hf_rms"] = np.zeros(E)
+    out["correction_rms"] = np.zeros(E)
     out["at_bound_fraction"] = np.zeros(E)
     s0 = math.ceil(settle / batch.dt - 1e-9)
     fs = 1.0 / batch.dt
@@ -270,6 +286,12 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
         hf = hf_power_fraction(a, fs)
         out["hf_power_fraction"][i] = hf
         out["hf_rms_u"][i] = math.sqrt(hf * float(np.mean(a * a))) if n else 0.0
+        c = batch.correction[i, :n]
+        c2 = float(np.mean(c * c)) if n else 0.0
+        chf = hf_power_fraction(c, fs) if c2 > 0 else 0.0
+        out["correction_hf_fraction"][i] = chf
+        out["correction_hf_rms"][i] = math.sqrt(chf * c2)
+        out["correction_rms"][i] = math.sqrt(c2)
         out["at_bound_fraction"][i] = (
             float(np.mean(np.abs(a) >= batch.residual_limit)) if n else 0.0
         )
@@ -322,6 +344,8 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
     out["diverged_fraction"] = float(np.mean(diverged))
     out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
     out["hf_rms_u"] = float(np.mean(stack["hf_rms_u"]))
+    for key in ("correction_hf_fraction", "correction_hf_rms", "correction_rms"):
+        out[key] = float(np.mean(stack[key]))
     out["at_bound_fraction"] = float(np.mean(stack["at_bound_fraction"]))
     return out
 

@@ -52,6 +52,7 @@ HELP = "Synthesize the DOB observer gain L by the constrained H-inf problem (24)
 _ROWS = (
     ("||Wu T||_inf        (24b) < 1", "wu_t"),
     ("||Wu T_d||_inf      (24b), sampled loop", "wu_t_sampled"),
+    ("spectral radius, (K_N, delay) corners", "rho_sampled"),
     ("||Wp (1-Q)||_inf    (24c) <= gamma", "wp_s"),
     ("max Re lambda       (24d) <= -sigma_S", "max_re_eig"),
     ("max |lambda| [rad/s]", "max_abs_eig"),

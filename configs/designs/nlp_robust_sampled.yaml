@@ -1,9 +1,9 @@
 L:
-- 2029.3119636394977
-- 15.58187981233683
-- 235.81663614217211
-- 242.57381009601113
-- 1263.000329222475
+- 2029.3119636358776
+- 15.581879812315039
+- 235.81663614166536
+- 242.57381009575693
+- 1263.0003292066074
 realization: tf2ss
 source: dob synth --config configs/synthesis/paper_robust_sampled.yaml --method nlp
 problem:
@@ -54,8 +54,18 @@ problem:
     dt: 0.001
     observer_hold: foh
     w_hat_lookahead: 0.0005
+    stability:
+    - - 1.75
+      - 3
+    - - 0.25
+      - 3
+    - - 1.75
+      - 0
+    - - 0.25
+      - 0
+    stability_margin: 0.0002
   solver:
-    starts: 16
+    starts: 8
     seed: 0
     max_iterations: 300
     max_exchange: 6
@@ -70,15 +80,16 @@ problem:
     pole_cap: 6283.185307179586
     ftol: 1.0e-10
 metrics:
-  wu_t: 0.9979207484953059
-  wp_s: 0.8956439560167737
-  max_re_eig: -9.326182616472291
-  max_abs_eig: 125.65113977297732
-  band_objective: 0.5798891772141244
-  band_peak_hz: 1.2370192291755984
-  cutoff_hz: 23.588794064947344
-  q_dc: 1.0000000000000018
+  wu_t: 0.9979207484954022
+  wp_s: 0.8956439560174314
+  max_re_eig: -9.326182616430307
+  max_abs_eig: 125.65113977297773
+  band_objective: 0.5798891772153666
+  band_peak_hz: 1.237019229181384
+  cutoff_hz: 23.58879406495694
+  q_dc: 1.0000000000000024
   stable: true
   feasible: true
-  wu_t_sampled: 0.9990000018377395
-notes: 16 starts, best from random4, 2 exchange rounds
+  wu_t_sampled: 0.9990000770151866
+  rho_sampled: 0.9995942177707758
+notes: 8 starts, best from random4, 2 exchange rounds
