@@ -15,7 +15,7 @@ $(PY):
 # torch's CPU wheel first: a bare `torch` requirement would pull a multi-GB CUDA build.
 $(STAMP): pyproject.toml | $(PY)
 	$(PIP) install --quiet torch==2.13.0
-	$(PIP) install --quiet -e '.[dev,sdp,global,render,zoo,postgres,contrib]'
+	$(PIP) install --quiet -e '.[dev,sdp,global,render,zoo,postgres,contrib,stats]'
 	touch $(STAMP)
 
 setup: $(STAMP)

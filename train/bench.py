@@ -25,6 +25,7 @@ import numpy as np
 from agents.registry import CLASSICAL_ROWS, load_agent_seeds
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun
 from train.evaluate import (
     episode_metrics,
@@ -36,6 +37,7 @@ from train.stats import paired_improvement_ci, settling_time
 
 __all__ = [
     "BenchResult",
+    "aggregates_markdown",
     "compare_agents",
     "family_markdown",
     "family_summary",
@@ -308,6 +310,30 @@ def family_markdown(res: BenchResult) -> str:
     return "\n".join(lines)
 
 
+def aggregates_markdown(res: BenchResult) -> str:
+    """IQM over the families and the probability of improvement over the strongest row."""
+    h = headline(res)
+    learned = list(h["vs_strongest"])
+    agg = rliable_aggregates(res, h["strongest"], learned)
+    if not agg:
+        return ""
+    lines = [
+        f"## Aggregates over the families (rliable; score = {res.config.family_base}'s settled "
+        "RMS / the agent's, higher is better)",
+        "",
+        "| agent | IQM [95 % CI] | P(improvement over the strongest classical) [95 % CI] |",
+        "|---|---|---|",
+    ]
+    for name, v in agg["iqm"].items():
+        lo, hi = v["ci95"]
+        p = agg["probability_of_improvement"].get(name)
+        ptxt = "-"
+        if p is not None and p["value"] is not None:
+            ptxt = f"{p['value']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}] over {p['over']}"
+        lines.append(f"| {name} | {v['value']:.3f} [{lo:.3f}, {hi:.3f}] | {ptxt} |")
+    return "\n".join(lines)
+
+
 def _fmt(entry) -> str:
     if entry is None or entry.get("mean") is None:
         return "n/a"
@@ -551,6 +577,8 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "gain breaks one of them).",
         "",
         family_markdown(res),
+        "",
+        aggregates_markdown(res),
         "",
         "## Settled windows",
         "",

@@ -136,6 +136,11 @@ def write_figures(res, out: Path) -> dict[str, Path]:
         ax.grid(alpha=0.3)
         paths["rms_vs_wut"] = _save(fig, out / "rms_vs_wut.png")
     paths.update(_family_figures(res, out))
+    from train.aggregates import write_profile_figure
+
+    prof = write_profile_figure(res, out / "performance_profiles.png")
+    if prof is not None:
+        paths["performance_profiles"] = prof
     return paths
 
 
