@@ -15,40 +15,47 @@ The library, floor by floor (each imports only the floors above it in this list)
 The names below are the public API, importable from ``dob_env`` directly.
 """
 
+from typing import TYPE_CHECKING
+
 from dob_env import envs  # noqa: F401  (registers the Gymnasium environments)
-from dob_env.analysis.hinf import PeakGain, hinf_norm, peak_gain
-from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
-from dob_env.designs import load_design, save_design
 from dob_env.errors import AssumptionError, ConfigError, DobEnvError, NonFiniteError
-from dob_env.model.backlash import Backlash
-from dob_env.model.controller import (
-    OuterController,
-    control_law,
-    feedback_linearization,
-    paper_lead_compensator,
-)
-from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
-from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.observer import REALIZATION, AugmentedSystem
-from dob_env.model.plant import PendulumParams, nominal_realization
-from dob_env.model.signals import DisturbanceConfig, ReferenceConfig, SensorConfig
-from dob_env.sim.randomization import (
-    ScenarioDistribution,
-    load_distribution,
-    load_scenario_or_distribution,
-)
-from dob_env.sim.scenarios import BacklashConfig, Scenario, load_scenario
-from dob_env.sim.simulation import (
-    ClosedLoop,
-    SimulationResult,
-    simulate,
-    simulate_batch,
-    simulate_reference,
-)
-from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, load_problem
-from dob_env.synthesis.registry import available_methods, synthesize
-from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
+from dob_env.lazy import attach
 from dob_env.units import TWO_PI
+
+if TYPE_CHECKING:  # the lazy re-exports (dob_env.lazy): each imported on first use
+    from dob_env.analysis.hinf import PeakGain, hinf_norm, peak_gain
+    from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
+    from dob_env.designs import load_design, save_design
+    from dob_env.model.backlash import Backlash
+    from dob_env.model.controller import (
+        OuterController,
+        control_law,
+        feedback_linearization,
+        paper_lead_compensator,
+    )
+    from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
+    from dob_env.model.feedforward import ReferenceFeedforward
+    from dob_env.model.observer import REALIZATION, AugmentedSystem
+    from dob_env.model.plant import PendulumParams, nominal_realization
+    from dob_env.model.signals import DisturbanceConfig, ReferenceConfig, SensorConfig
+    from dob_env.sim.randomization import (
+        ScenarioDistribution,
+        load_distribution,
+        load_scenario_or_distribution,
+    )
+    from dob_env.sim.scenarios import BacklashConfig, Scenario, load_scenario
+    from dob_env.sim.simulation import (
+        ClosedLoop,
+        SimulationResult,
+        simulate,
+        simulate_batch,
+        simulate_reference,
+    )
+    from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, load_problem
+    from dob_env.synthesis.registry import available_methods, synthesize
+    from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __version__ = "0.1.0"
 

@@ -4,7 +4,11 @@
   ``analysis`` adds ``model``; ``synthesis`` adds ``analysis``; ``sim`` uses ``model`` only;
   ``envs`` may use everything; nothing in ``dob_env`` imports ``agents`` or ``train``;
 - no module imports a private name (``_x``) of another module;
-- no import cycle between modules, and no ``dob_env`` import hidden inside a function;
+- no import cycle between modules; an import inside a function is a lazy import of a heavy
+  or optional third-party module (:data:`LAZY_ALLOWED`: torch, SB3, python-control,
+  matplotlib, ...), never of a project module nor of anything else;
+- a package re-exports lazily (:mod:`dob_env.lazy`, PEP 562): its ``__all__`` lists exactly
+  its eager and lazy names, and every lazy name resolves;
 - every module and package has ``__all__``, and every name in it exists.
 """
 
@@ -16,10 +20,38 @@ from pathlib import Path
 
 import pytest
 
+from dob_env.lazy import lazy_names
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "dob_env"
 
-BASE = {"dob_env.errors", "dob_env.units", "dob_env.config", "dob_env.resources"}
+BASE = {
+    "dob_env.errors",
+    "dob_env.units",
+    "dob_env.config",
+    "dob_env.resources",
+    "dob_env.lazy",
+}
+#: Third-party modules a function may import on first use: heavy to import (seconds of
+#: start-up: torch, SB3, python-control, matplotlib, SciPy's signal and optimize, optuna,
+#: numba) or optional extras (pygame, cvxpy, cma). Submodules count (``matplotlib.pyplot``).
+LAZY_ALLOWED = frozenset(
+    {
+        "torch",
+        "stable_baselines3",
+        "sb3_contrib",
+        "control",
+        "slycot",
+        "matplotlib",
+        "scipy.signal",
+        "scipy.optimize",
+        "optuna",
+        "numba",
+        "pygame",
+        "cvxpy",
+        "cma",
+    }
+)
 #: Floor of each module (by its first dotted components) -> floors it may import.
 ALLOWED = {
     "base": {"base"},
@@ -126,7 +158,12 @@ def test_no_module_imports_a_private_name_of_another():
     assert not bad, "\n".join(bad)
 
 
-def test_no_import_cycle_and_no_import_hidden_in_a_function():
+def _lazy_allowed(module: str) -> bool:
+    parts = module.split(".")
+    return any(".".join(parts[:k]) in LAZY_ALLOWED for k in range(1, len(parts) + 1))
+
+
+def test_no_import_cycle():
     graph = {m: {t for t in edges if t in MODULES} for m, edges in GRAPH.items()}
     state: dict[str, int] = {}
     stack: list[str] = []
@@ -146,6 +183,9 @@ def test_no_import_cycle_and_no_import_hidden_in_a_function():
     for m in graph:
         if m not in state:
             visit(m)
+
+
+def test_functions_import_only_heavy_or_optional_third_party_modules():
     hidden = []
     for module, path in MODULES.items():
         tree = ast.parse(path.read_text())
@@ -153,13 +193,50 @@ def test_no_import_cycle_and_no_import_hidden_in_a_function():
             if not isinstance(fn, ast.FunctionDef | ast.AsyncFunctionDef):
                 continue
             for node in ast.walk(fn):
-                if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dob_env"):
-                    hidden.append(f"{module}:{node.lineno} {ast.unparse(node)}")
-                if isinstance(node, ast.Import) and any(
-                    a.name.startswith("dob_env") for a in node.names
-                ):
+                if isinstance(node, ast.ImportFrom):
+                    base = ("." * node.level) + (node.module or "")
+                    targets = [
+                        base if _lazy_allowed(base) else f"{base}.{a.name}" for a in node.names
+                    ]
+                elif isinstance(node, ast.Import):
+                    targets = [a.name for a in node.names]
+                else:
+                    continue
+                if not all(_lazy_allowed(t) for t in targets):
                     hidden.append(f"{module}:{node.lineno} {ast.unparse(node)}")
     assert not hidden, "\n".join(hidden)
+
+
+def test_the_allow_list_of_lazy_imports_names_no_project_module():
+    assert not [m for m in LAZY_ALLOWED if m.split(".")[0] in ("dob_env", "agents", "train")]
+
+
+PACKAGES = sorted(m for m, p in MODULES.items() if p.name == "__init__.py")
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_a_package_all_lists_exactly_its_eager_and_lazy_names(package):
+    mod = importlib.import_module(package)
+    tree = ast.parse(MODULES[package].read_text())
+    eager = set()
+    for node in _runtime_imports(tree):
+        eager |= {(a.asname or a.name).split(".")[0] for a in node.names}
+    eager |= {
+        t.id
+        for node in tree.body
+        if isinstance(node, ast.Assign)
+        for t in node.targets
+        if isinstance(t, ast.Name)
+    }
+    eager |= {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
+    lazy = set(lazy_names(MODULES[package]))
+    public = (eager | lazy) - {"TYPE_CHECKING", "attach"}
+    assert set(mod.__all__) <= public, (
+        f"{package}.__all__ names nothing: {set(mod.__all__) - public}"
+    )
+    missing = lazy - set(mod.__all__)
+    assert not missing, f"{package}.__all__ misses lazy names {sorted(missing)}"
+    assert set(mod.__all__) <= set(dir(mod))
 
 
 @pytest.mark.parametrize("module", sorted(MODULES))

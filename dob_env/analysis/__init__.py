@@ -9,9 +9,16 @@
 Imports :mod:`dob_env.model`, never the floors above it.
 """
 
-from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap, system_response
-from dob_env.analysis.hinf import PeakGain, gain_crossings, hinf_norm, is_stable, peak_gain
-from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
+from typing import TYPE_CHECKING
+
+from dob_env.lazy import attach
+
+if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
+    from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap, system_response
+    from dob_env.analysis.hinf import PeakGain, gain_crossings, hinf_norm, is_stable, peak_gain
+    from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight, cutoff_frequency
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "DesignMetrics",

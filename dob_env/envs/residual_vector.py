@@ -16,7 +16,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium import spaces
+from gymnasium import logger, spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -423,8 +423,6 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One ``rgb_array`` frame per sub-env (``render_mode="rgb_array"``)."""
         if self.render_mode is None:
-            from gymnasium import logger
-
             logger.warn(
                 "You are calling render method without specifying any render mode. "
                 'Pass render_mode="rgb_array" to gym.make_vec.'

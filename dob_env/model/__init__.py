@@ -12,20 +12,31 @@ This floor imports only :mod:`dob_env.errors` and :mod:`dob_env.units`; everythi
 dob-env builds on it.
 """
 
-from dob_env.model.backlash import Backlash
-from dob_env.model.controller import OuterController, feedback_linearization, paper_lead_compensator
-from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
-from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.observer import REALIZATION, AugmentedSystem
-from dob_env.model.plant import PendulumParams, nominal_realization
-from dob_env.model.signals import (
-    DisturbanceConfig,
-    ReferenceConfig,
-    SensorConfig,
-    disturbance_torque,
-    quantize,
-    reference_signal,
-)
+from typing import TYPE_CHECKING
+
+from dob_env.lazy import attach
+
+if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
+    from dob_env.model.backlash import Backlash
+    from dob_env.model.controller import (
+        OuterController,
+        feedback_linearization,
+        paper_lead_compensator,
+    )
+    from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
+    from dob_env.model.feedforward import ReferenceFeedforward
+    from dob_env.model.observer import REALIZATION, AugmentedSystem
+    from dob_env.model.plant import PendulumParams, nominal_realization
+    from dob_env.model.signals import (
+        DisturbanceConfig,
+        ReferenceConfig,
+        SensorConfig,
+        disturbance_torque,
+        quantize,
+        reference_signal,
+    )
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "REALIZATION",

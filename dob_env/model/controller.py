@@ -4,12 +4,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from dob_env.errors import ConfigError, check_finite
 from dob_env.model.plant import PendulumParams
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["OuterController", "control_law", "feedback_linearization", "paper_lead_compensator"]
 
@@ -54,10 +57,14 @@ class OuterController:
 
     def tf(self) -> ct.TransferFunction:
         """:math:`K(s)` as a python-control transfer function."""
+        import control as ct
+
         return ct.tf(list(self.num), list(self.den))
 
     def ss(self) -> ct.StateSpace:
         """A minimal state-space realization ``(A_k, B_k, C_k, D_k)`` of (5)."""
+        import control as ct
+
         return ct.tf2ss(self.tf())
 
 

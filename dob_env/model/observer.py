@@ -5,13 +5,16 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
 
 from dob_env.errors import AssumptionError, ConfigError, check_finite
 from dob_env.model.disturbance import ExoSystem
 from dob_env.model.plant import PendulumParams, check_detectable, nominal_realization
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["REALIZATION", "AugmentedSystem"]
 
@@ -48,6 +51,8 @@ class AugmentedSystem:
     exo: ExoSystem
 
     def __post_init__(self) -> None:
+        import control as ct
+
         self.exo.check_plant_zeros(ct.zeros(self.plant_ss))
         check_detectable("(17)", self.A, self.C)
         if not np.any(np.abs(np.linalg.eigvals(self.exo.A)) <= 1e-12):
@@ -112,6 +117,8 @@ class AugmentedSystem:
         Uses :func:`control.place` on the dual pair. For the paper's poles
         ``{-8, -12, -18, -24, -34}`` this gives :math:`L_0` of §5.
         """
+        import control as ct
+
         poles = np.asarray(poles, dtype=complex).ravel()
         if poles.size != self.n:
             raise ConfigError("poles", f"expected {self.n} poles, got {poles.size}")
@@ -120,16 +127,22 @@ class AugmentedSystem:
 
     def observer_ss(self, L) -> ct.StateSpace:
         """The observer (18) as a system with inputs ``[v, y]`` and output :math:`\\hat w`."""
+        import control as ct
+
         A = self.error_matrix(L)
         B = np.hstack([self.B, self.check_gain(L).reshape(-1, 1)])
         return ct.ss(A, B, self.Cw, np.zeros((1, 2)))
 
     def Q(self, L) -> ct.StateSpace:
         """:math:`Q(s, L) = G_1(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1}(-\\tilde B)`, (20)."""
+        import control as ct
+
         return ct.ss(self.error_matrix(L), -self.B, self.Cw, 0.0)
 
     def G2(self, L) -> ct.StateSpace:
         """:math:`G_2(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1} L` of (20)."""
+        import control as ct
+
         L = self.check_gain(L)
         return ct.ss(self.error_matrix(L), L.reshape(-1, 1), self.Cw, 0.0)
 

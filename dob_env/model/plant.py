@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
-from scipy import signal
 
 from dob_env.errors import AssumptionError, check_finite, check_positive
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["PendulumParams", "check_detectable", "nominal_realization"]
 
@@ -72,10 +74,14 @@ class PendulumParams:
 
     def nominal_tf(self) -> ct.TransferFunction:
         """Nominal plant :math:`P_n(s) = \\bar K_N / (J s^2 + b s + k)`, eq. (30)."""
+        import control as ct
+
         return ct.tf([self.K_N_nominal], [self.J, self.b, self.k])
 
     def true_tf(self) -> ct.TransferFunction:
         """Linear part of the true plant :math:`P(s) = K_N / (J s^2 + b s + k)`, eq. (30)."""
+        import control as ct
+
         return ct.tf([self.K_N], [self.J, self.b, self.k])
 
     def uncertainty_weight(self) -> float:
@@ -145,6 +151,9 @@ def nominal_realization(params: PendulumParams) -> ct.StateSpace:
     AssumptionError
         If :math:`P_n` is not minimum phase (A1) or :math:`(A_p, C_p)` not detectable (A2).
     """
+    import control as ct
+    from scipy import signal
+
     A, B, C, D = signal.tf2ss([params.K_N_nominal], [params.J, params.b, params.k])
     sys = ct.ss(A, B, C, D)
     zeros = np.atleast_1d(ct.zeros(sys))

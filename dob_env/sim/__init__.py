@@ -11,22 +11,29 @@ Imports :mod:`dob_env.model`, never :mod:`dob_env.analysis`, :mod:`dob_env.synth
 :mod:`dob_env.envs`.
 """
 
-from dob_env.sim.randomization import (
-    ScenarioDistribution,
-    load_distribution,
-    load_scenario_or_distribution,
-)
-from dob_env.sim.scenarios import Scenario, load_scenario
-from dob_env.sim.simulation import (
-    ClosedLoop,
-    LoopMetrics,
-    LoopState,
-    SimulationResult,
-    extract_w2,
-    simulate,
-    simulate_batch,
-    simulate_reference,
-)
+from typing import TYPE_CHECKING
+
+from dob_env.lazy import attach
+
+if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
+    from dob_env.sim.randomization import (
+        ScenarioDistribution,
+        load_distribution,
+        load_scenario_or_distribution,
+    )
+    from dob_env.sim.scenarios import Scenario, load_scenario
+    from dob_env.sim.simulation import (
+        ClosedLoop,
+        LoopMetrics,
+        LoopState,
+        SimulationResult,
+        extract_w2,
+        simulate,
+        simulate_batch,
+        simulate_reference,
+    )
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "ClosedLoop",

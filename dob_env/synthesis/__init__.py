@@ -16,26 +16,33 @@ Imports flow problem → result → toolkit → methods → registry → compare
 :mod:`dob_env.model` and :mod:`dob_env.analysis`, never :mod:`dob_env.sim` or the envs.
 """
 
-from dob_env.synthesis.nlp import solve_nlp
-from dob_env.synthesis.problem import (
-    SolverOptions,
-    SynthesisProblem,
-    check_necessary_conditions,
-    evaluate_gain,
-    initial_gain,
-    load_problem,
-    loop_model,
-    sampled_spectral_radius,
-)
-from dob_env.synthesis.registry import (
-    LAZY_METHODS,
-    METHODS,
-    available_methods,
-    register_method,
-    synthesize,
-)
-from dob_env.synthesis.result import SynthesisResult, SynthesisWarning, is_feasible, make_result
-from dob_env.synthesis.toolkit import PoleParametrization
+from typing import TYPE_CHECKING
+
+from dob_env.lazy import attach
+
+if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
+    from dob_env.synthesis.nlp import solve_nlp
+    from dob_env.synthesis.problem import (
+        SolverOptions,
+        SynthesisProblem,
+        check_necessary_conditions,
+        evaluate_gain,
+        initial_gain,
+        load_problem,
+        loop_model,
+        sampled_spectral_radius,
+    )
+    from dob_env.synthesis.registry import (
+        LAZY_METHODS,
+        METHODS,
+        available_methods,
+        register_method,
+        synthesize,
+    )
+    from dob_env.synthesis.result import SynthesisResult, SynthesisWarning, is_feasible, make_result
+    from dob_env.synthesis.toolkit import PoleParametrization
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "LAZY_METHODS",

@@ -19,6 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import minimize
 
+try:  # optional: keeps the many tiny solves single-threaded (see single_threaded_blas)
+    from threadpoolctl import threadpool_limits
+except ImportError:  # pragma: no cover - depends on the environment
+    threadpool_limits = None
+
 from dob_env.analysis.freqresp import FrequencyGrid
 from dob_env.analysis.hinf import peak_gain
 from dob_env.analysis.loop import LoopModel
@@ -604,9 +609,7 @@ def single_threaded_blas():
     The matrices here are tiny: threads only add wake-up latency to the many small solves,
     worst on a shared machine. Without ``threadpoolctl`` this is a no-op.
     """
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:  # pragma: no cover - optional
+    if threadpool_limits is None:  # pragma: no cover - optional
         yield
         return
     with threadpool_limits(limits=1, user_api="blas"):
