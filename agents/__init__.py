@@ -4,11 +4,18 @@
 command line) imports both.
 """
 
-from agents.base import KINDS, Agent, PolicyPredictor
-from agents.classical import TwoDofAgent, ZeroResidualAgent
-from agents.gain import FixedGainAgent, GainAgent, gain_for, tune_cmaes
-from agents.learned import SHIPPED_DIR, SB3Agent, load_run
-from agents.registry import NAMES, describe_agents, load_agent, load_agent_seeds
+from typing import TYPE_CHECKING
+
+from dob_env.lazy import attach
+
+if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
+    from agents.base import KINDS, Agent, PolicyPredictor
+    from agents.classical import TwoDofAgent, ZeroResidualAgent
+    from agents.gain import FixedGainAgent, GainAgent, gain_for, tune_cmaes
+    from agents.learned import SHIPPED_DIR, SB3Agent, load_run
+    from agents.registry import NAMES, describe_agents, load_agent, load_agent_seeds
+
+__getattr__, __dir__ = attach(__name__, __file__)
 
 __all__ = [
     "KINDS",

@@ -17,15 +17,34 @@ single and vector form (``predict`` accepts one observation or a batch, as SB3's
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
-from stable_baselines3.common.type_aliases import PolicyPredictor  # the protocol we follow
 
 __all__ = ["KINDS", "Agent", "PolicyPredictor", "batched"]
 
 #: The kinds of agent.
 KINDS = ("residual", "gain")
+
+
+@runtime_checkable
+class PolicyPredictor(Protocol):
+    """What an evaluator needs of a policy: SB3's ``predict``.
+
+    The protocol :class:`stable_baselines3.common.type_aliases.PolicyPredictor`, restated
+    here so that importing an agent does not import SB3 (and torch): every SB3 model and
+    every :class:`Agent` satisfies it (``tests/test_agents.py`` checks the signatures).
+    """
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: Any = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, Any]:
+        """Actions for ``observation`` and the policy's next state (``None``: none)."""
+        ...
 
 
 def batched(observation: np.ndarray, dim: int) -> tuple[np.ndarray, bool]:

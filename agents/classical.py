@@ -13,8 +13,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
-from dob_env.designs import CONTROLLER_NAMES
-from dob_env.envs.residual_task import DEFAULT_CONTROLLER
+from dob_env.designs import CONTROLLER_NAMES, DEFAULT_CONTROLLER
 
 __all__ = ["TwoDofAgent", "ZeroResidualAgent"]
 

@@ -7,22 +7,28 @@
 * ``residual@<k>`` / ``gain@<k>``: one training seed of a shipped learned agent;
 * the path of a ``dob train`` run folder (needs ``trust=True``: SB3 zips unpickle code),
   or of a fixed-gain YAML file (``cmaes.yaml`` as written by ``dob tune-gain``).
+
+Listing the agents (:func:`describe_agents`, ``dob agents``) imports neither torch nor
+python-control: a learned agent imports SB3 when it is loaded, and the gain agents'
+module (:mod:`agents.gain`, built on the gain env and so on python-control) is imported by
+name, as Gymnasium's entry points are, when a gain file is loaded.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from pathlib import Path
 
 from agents.base import Agent
 from agents.classical import TwoDofAgent, ZeroResidualAgent
-from agents.gain import FixedGainAgent
 from agents.learned import SHIPPED_DIR, load_run
 from dob_env.designs import CONTROLLER_NAMES
 from dob_env.errors import ConfigError
 
 __all__ = [
     "CLASSICAL_ROWS",
+    "FIXED_GAIN_ENTRY",
     "NAMES",
     "describe_agents",
     "learned_seeds",
@@ -60,11 +66,20 @@ def _learned(name: str) -> Callable[[], Agent]:
     return make
 
 
+#: Entry point of the agent of a gain file (``module:class``), imported on first use.
+FIXED_GAIN_ENTRY = "agents.gain:FixedGainAgent"
+
+
+def _gain_file_agent(path: Path, name: str | None = None) -> Agent:
+    module, cls = FIXED_GAIN_ENTRY.split(":")
+    return getattr(importlib.import_module(module), cls).from_file(path, name)
+
+
 def _cmaes() -> Agent:
     path = _shipped("cmaes") / "cmaes.yaml"
     if not path.is_file():
         raise ConfigError("agent", f"no shipped cmaes result ({path}); run `dob tune-gain`")
-    return FixedGainAgent.from_file(path, "cmaes")
+    return _gain_file_agent(path, "cmaes")
 
 
 #: Registered names -> (factory, one-line description).
@@ -104,7 +119,7 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
     if path.is_dir():
         return load_run(path, trust=trust)
     if path.is_file() and path.suffix in (".yaml", ".yml"):
-        return FixedGainAgent.from_file(path)
+        return _gain_file_agent(path)
     raise ConfigError(
         "agent",
         f"{text!r} is neither a registered agent {list(NAMES)}, 'dob:<controller>', "

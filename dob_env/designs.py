@@ -21,6 +21,7 @@ if TYPE_CHECKING:
 __all__ = [
     "CONFIG_DIR",
     "CONTROLLER_NAMES",
+    "DEFAULT_CONTROLLER",
     "DESIGN_DIR",
     "L0_POLES",
     "NLP_HINT",
@@ -37,6 +38,9 @@ DESIGN_DIR = CONFIG_DIR / "designs"
 L0_POLES = (-8.0, -12.0, -18.0, -24.0, -34.0)
 #: Named controllers of ``dob simulate --controller`` (besides a design file path).
 CONTROLLER_NAMES = ("none", "l0", "paper", "nlp", "nlp_implementable", "nlp_robust")
+#: Default observer gain of the residual env and the classical agents: our NLP design with
+#: the implementability bound on |λ|.
+DEFAULT_CONTROLLER = "nlp_robust"
 #: How to produce ``configs/designs/nlp.yaml`` when it is missing.
 NLP_HINT = "dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml"
 #: Keys a design file may hold.

@@ -141,6 +141,68 @@ def test_two_level_bootstrap_widens_with_seed_spread():
     assert (hi2 - lo2) > 3 * (hi1 - lo1)
 
 
+def _shared_episode_ci(values, seed=0, n_boot=2000, level=0.95):
+    """Reference two-level bootstrap, one resample at a time: episodes, then seeds."""
+    rng = np.random.default_rng(seed)
+    S, E = values.shape
+    stats = []
+    for _ in range(n_boot):
+        idx = rng.integers(E, size=E)
+        rows = rng.integers(S, size=S)
+        stats.append(np.mean([np.nanmean(values[r, idx]) for r in rows]))
+    return tuple(np.quantile(stats, [(1 - level) / 2, (1 + level) / 2]))
+
+
+def _independent_episode_ci(values, seed=0, n_boot=2000, level=0.95):
+    """What the bootstrap used to do: episodes drawn independently within each seed."""
+    rng = np.random.default_rng(seed)
+    S, E = values.shape
+    stats = []
+    for _ in range(n_boot):
+        rows = rng.integers(S, size=S)
+        stats.append(np.mean([np.nanmean(values[r, rng.integers(E, size=E)]) for r in rows]))
+    return tuple(np.quantile(stats, [(1 - level) / 2, (1 + level) / 2]))
+
+
+def test_two_level_bootstrap_shares_the_resampled_episodes_among_the_seeds():
+    # five seeds scored on the same 60 draws: the draw's difficulty dominates, the seeds
+    # barely differ, so the seeds do not average out the draws
+    rng = np.random.default_rng(4)
+    S, E, sigma = 5, 60, 0.3
+    difficulty = rng.normal(1.0, sigma, E)
+    values = difficulty + rng.normal(0.0, 0.01, (S, E))
+    values[2, 7] = np.nan  # a diverged episode of one seed
+    mean, (lo, hi) = bootstrap_mean_ci(values, seed=1)
+    assert mean == pytest.approx(np.mean([np.nanmean(r) for r in values]), rel=1e-12)
+    # the same interval as a resample-at-a-time reference of the shared-episode scheme
+    ref_lo, ref_hi = _shared_episode_ci(values, seed=1)
+    assert (lo, hi) == pytest.approx((ref_lo, ref_hi), rel=1e-12)
+    # whose width is that of the draws' mean, 2 * 1.96 * sigma / sqrt(E) ...
+    sd = np.std(difficulty, ddof=1)
+    assert hi - lo == pytest.approx(2 * 1.96 * sd / math.sqrt(E), rel=0.15)
+    # ... about sqrt(S) wider than resampling the episodes of each seed independently
+    ind_lo, ind_hi = _independent_episode_ci(values, seed=1)
+    assert (hi - lo) > 1.8 * (ind_hi - ind_lo)
+    assert (ind_hi - ind_lo) == pytest.approx(2 * 1.96 * sd / math.sqrt(S * E), rel=0.2)
+
+
+def test_one_seed_bootstrap_and_paired_ci_keep_their_values():
+    # pinned: the numbers of the resample-at-a-time implementation these replace
+    x = np.random.default_rng(0).normal(1.0, 1.0, 21)
+    x[4] = np.nan
+    assert bootstrap_mean_ci(x) == (0.8371784180821269, (0.43301472265210306, 1.1984680942624535))
+    rng = np.random.default_rng(3)
+    c, b = rng.uniform(0.5, 2.0, (5, 40)), rng.uniform(1.0, 2.0, 40)
+    assert paired_improvement_ci(c, b, seed=7) == (
+        16.793471972628314,
+        (9.320638344405156, 23.746741783026202),
+    )
+    assert paired_improvement_ci(c[0], b, seed=7) == (
+        19.533332990556072,
+        (8.017417939223995, 29.562387236592507),
+    )
+
+
 def test_paired_improvement_is_positive_when_the_candidate_is_lower():
     b = np.random.default_rng(2).uniform(1, 2, 40)
     point, (lo, hi) = paired_improvement_ci(0.8 * b, b)

@@ -6,9 +6,7 @@ import argparse
 
 from agents.registry import describe_agents
 
-__all__ = ["HELP", "add_arguments", "run"]
-
-HELP = "list the registered agents (classical and learned), one line each"
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -9,9 +9,7 @@ from pathlib import Path
 from train.bench import headline, headline_markdown, run_bench, write_outputs
 from train.bench_config import load_bench_config
 
-__all__ = ["HELP", "add_arguments", "run"]
-
-HELP = "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95 % CIs"
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

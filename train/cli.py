@@ -1,8 +1,12 @@
 """The ``dob`` command line: ``dob synth``, ``dob simulate``, ``dob reproduce`` and more.
 
-Each subcommand lives in its own module of :mod:`train` exposing ``HELP`` (one line),
-``add_arguments(parser)`` and ``run(args) -> int``. Errors in user input print one line on
-stderr and exit with status 2.
+The sub-commands are a static table, :data:`COMMANDS` (name, module, one-line help), as
+pip keeps its own: ``dob --help`` and ``dob --version`` import none of them. The module
+of the chosen sub-command (which exposes ``add_arguments(parser)`` and ``run(args) ->
+int``) is imported only when that sub-command is named on the command line, so ``dob
+agents`` never loads torch or python-control, and each sub-command's arguments stay beside
+the code that reads them. Errors in user input print one line on stderr and exit with
+status 2.
 """
 
 from __future__ import annotations
@@ -11,22 +15,67 @@ import argparse
 import importlib
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 
+from dob_env import __version__
 from dob_env.errors import DobEnvError
 
-__all__ = ["COMMANDS", "main"]
+__all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
-#: Subcommand name -> module implementing it.
-COMMANDS: dict[str, str] = {
-    "synth": "train.synth_cmd",
-    "simulate": "train.simulate_cmd",
-    "reproduce": "train.reproduce",
-    "agents": "train.agents_cmd",
-    "train": "train.train_cmd",
-    "evaluate": "train.evaluate_cmd",
-    "tune": "train.tune_cmd",
-    "tune-gain": "train.tune_gain_cmd",
-    "bench": "train.bench_cmd",
+
+@dataclass(frozen=True)
+class Command:
+    """One ``dob`` sub-command.
+
+    Attributes
+    ----------
+    module : str
+        The module implementing it: ``add_arguments(parser)`` and ``run(args) -> int``.
+    help : str
+        One line for ``dob --help`` (and the sub-command's own description).
+    """
+
+    module: str
+    help: str
+
+
+#: Sub-command name -> its module and help, in the order ``dob --help`` lists them.
+COMMANDS: dict[str, Command] = {
+    "synth": Command(
+        "train.synth_cmd",
+        "Synthesize the DOB observer gain L by the constrained H-inf problem (24)/(38).",
+    ),
+    "simulate": Command(
+        "train.simulate_cmd",
+        "Simulate the closed loop (25)+(32)+(33)+DOB for a scenario and report RMS tracking error.",
+    ),
+    "reproduce": Command(
+        "train.reproduce",
+        "Reproduce every number of the paper beside ours: writes DIR/report.md and figures.",
+    ),
+    "agents": Command(
+        "train.agents_cmd", "list the registered agents (classical and learned), one line each"
+    ),
+    "train": Command(
+        "train.train_cmd", "train an SB3 agent from configs/agents/<name>.yaml into a run folder"
+    ),
+    "evaluate": Command(
+        "train.evaluate_cmd",
+        "evaluate an agent (name or run folder) on a scenario: RMS e with 95 % CIs, "
+        "chattering, robustness",
+    ),
+    "tune": Command(
+        "train.tune_cmd",
+        "tune an agent's hyperparameters with Optuna (search space: the config's tune section)",
+    ),
+    "tune-gain": Command(
+        "train.tune_gain_cmd",
+        "tune one observer pole set by CMA-ES on the gain env's reward (the cmaes agent)",
+    ),
+    "bench": Command(
+        "train.bench_cmd",
+        "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95 % CIs",
+    ),
 }
 
 
@@ -38,30 +87,52 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the ``dob`` parser with every available subcommand."""
+def _chosen(argv: Sequence[str]) -> str | None:
+    """The sub-command named in ``argv``: its first token that is not an option.
+
+    The top-level options (``-h``, ``--version``) take no value, so the first other token
+    is the sub-command (or an unknown name, which argparse then rejects).
+    """
+    for token in argv:
+        if token == "--":
+            return None
+        if not token.startswith("-"):
+            return token
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``dob`` parser, with the arguments of the sub-command ``argv`` names.
+
+    Parameters
+    ----------
+    argv : sequence of str, optional
+        The command line (without the program name; default ``sys.argv[1:]``). Only the
+        module of the sub-command it names is imported; every other sub-command appears
+        with its help alone.
+    """
+    argv = sys.argv[1:] if argv is None else argv
     parser = _Parser(
         prog="dob", description="Robust disturbance rejection with disturbance observers."
     )
+    parser.add_argument("--version", action="version", version=f"dob {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name, modname in COMMANDS.items():
-        try:
-            mod = importlib.import_module(modname)
-        except ModuleNotFoundError as exc:
-            if exc.name == modname:
-                continue  # not built yet
-            raise
-        # argparse %-formats help strings (HELP texts say "95 % CIs")
-        text = mod.HELP.replace("%", "%%")
+    chosen = _chosen(argv)
+    for name, cmd in COMMANDS.items():
+        # argparse %-formats help strings (the texts say "95 % CIs")
+        text = cmd.help.replace("%", "%%")
         p = sub.add_parser(name, help=text, description=text)
-        mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        if name == chosen:
+            mod = importlib.import_module(cmd.module)
+            mod.add_arguments(p)
+            p.set_defaults(_run=mod.run)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``dob`` console script."""
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args._run(args) or 0)

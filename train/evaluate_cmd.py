@@ -15,9 +15,7 @@ from agents.registry import load_agent_seeds
 from train.argtypes import int_at_least, seconds
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate
 
-__all__ = ["HELP", "add_arguments", "run"]
-
-HELP = "evaluate an agent (name or run folder) on a scenario: RMS e with 95 % CIs, chattering, robustness"
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

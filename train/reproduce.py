@@ -34,9 +34,8 @@ from dob_env.synthesis.registry import synthesize
 from dob_env.synthesis.result import SynthesisResult
 from dob_env.units import TWO_PI
 
-__all__ = ["HELP", "Row", "add_arguments", "build_report", "run", "verdict"]
+__all__ = ["Row", "add_arguments", "build_report", "run", "verdict"]
 
-HELP = "Reproduce every number of the paper beside ours: writes DIR/report.md and figures."
 
 PAPER_VALUES = CONFIG_DIR / "paper_values.yaml"
 PROBLEM = CONFIG_DIR / "synthesis" / "paper.yaml"

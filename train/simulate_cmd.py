@@ -21,9 +21,7 @@ from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, check_recording, extract_w2, simulate
 from train.figures import check_plot_path
 
-__all__ = ["HELP", "add_arguments", "report", "run"]
-
-HELP = "Simulate the closed loop (25)+(32)+(33)+DOB for a scenario and report RMS tracking error."
+__all__ = ["add_arguments", "report", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -4,6 +4,10 @@ Written here because none of SciPy's routines does exactly this: ``scipy.stats.b
 gives the percentile interval of one sample but not the two-level (training seed, then
 episode) resampling that learned agents need, nor a paired difference over shared
 episodes; the spectral fraction uses :func:`scipy.signal.periodogram`.
+
+Every bootstrap draws its resamples with :func:`resample_indices` (the episodes of one
+resample, then its training seeds) and evaluates all of them at once with array
+operations.
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ __all__ = [
     "cvar",
     "hf_power_fraction",
     "paired_improvement_ci",
+    "resample_indices",
     "settling_time",
 ]
 
@@ -26,6 +31,36 @@ __all__ = [
 HF_CUTOFF_HZ = 10.0
 #: Bootstrap resamples.
 N_BOOT = 2000
+
+
+def resample_indices(
+    rng: np.random.Generator, n: int, n_seeds: int, n_boot: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The episodes and training seeds of ``n_boot`` resamples.
+
+    Resample ``b`` draws ``n`` episodes with replacement, then (when ``n_seeds > 1``)
+    ``n_seeds`` training seeds with replacement, in this order from ``rng``; the episodes
+    are shared by every seed of the resample (all seeds were evaluated on the same draws).
+
+    Returns
+    -------
+    (ndarray, ndarray)
+        ``episodes`` of shape ``(n_boot, n)`` and ``seeds`` of shape ``(n_boot, n_seeds)``
+        (all zeros for one seed).
+    """
+    if n_seeds == 1:  # one call draws the same numbers as n_boot calls of size n
+        return rng.integers(n, size=(n_boot, n)), np.zeros((n_boot, 1), np.intp)
+    episodes = np.empty((n_boot, n), np.int64)
+    seeds = np.empty((n_boot, n_seeds), np.int64)
+    for b in range(n_boot):  # interleaved draws: the order the resamples always had
+        episodes[b] = rng.integers(n, size=n)
+        seeds[b] = rng.integers(n_seeds, size=n_seeds)
+    return episodes, seeds
+
+
+def _interval(stats: np.ndarray, level: float) -> tuple[float, float]:
+    lo, hi = np.quantile(stats, [(1 - level) / 2, (1 + level) / 2])
+    return float(lo), float(hi)
 
 
 def bootstrap_mean_ci(
@@ -36,10 +71,13 @@ def bootstrap_mean_ci(
     Parameters
     ----------
     values : array_like, shape (n,) or (n_seeds, n)
-        One value per episode, or one row per training seed. With rows, each resample
-        draws seeds with replacement, then episodes with replacement within them (the
-        two-level bootstrap of a learned agent: both its training seed and the scenario
-        draw vary). NaN entries are left out.
+        One value per episode, or one row per training seed, every row over the same
+        episodes (column ``k`` is episode ``k`` for every seed). With rows, each resample
+        draws episodes with replacement and training seeds with replacement
+        (:func:`resample_indices`), and every drawn seed is scored on the same drawn
+        episodes: the two-level bootstrap of a learned agent, whose training seed and
+        scenario draw both vary, and whose seeds share their draws. NaN entries are left
+        out (a seed's mean is over its finite values among the drawn episodes).
     level : float
         Coverage (0.95).
     seed : int
@@ -48,24 +86,42 @@ def bootstrap_mean_ci(
     Returns
     -------
     (float, (float, float))
-        Mean and interval; ``nan`` when no finite value exists.
+        Mean (over seeds of each seed's mean) and interval; ``nan`` when no finite value
+        exists.
+
+    Notes
+    -----
+    Resampling episodes independently within each seed would treat the seeds' shared
+    draws as independent ones and understate the episode-to-episode spread by about
+    :math:`\\sqrt{n_{seeds}}` when the draws, not the seeds, dominate the variance.
     """
     arr = np.asarray(values, dtype=float)
     if arr.ndim == 1:
         arr = arr[None, :]
-    rows = [r[np.isfinite(r)] for r in arr]
-    rows = [r for r in rows if r.size]
-    if not rows:
+    finite = np.isfinite(arr)
+    arr, finite = arr[finite.any(axis=1)], finite[finite.any(axis=1)]
+    if arr.size == 0:
         return math.nan, (math.nan, math.nan)
-    mean = float(np.mean([r.mean() for r in rows]))
     rng = np.random.default_rng(seed)
-    stats = np.empty(n_boot)
-    for b in range(n_boot):
-        pick = rng.integers(len(rows), size=len(rows)) if len(rows) > 1 else [0]
-        means = [rows[i][rng.integers(rows[i].size, size=rows[i].size)].mean() for i in pick]
-        stats[b] = np.mean(means)
-    lo, hi = np.quantile(stats, [(1 - level) / 2, (1 + level) / 2])
-    return mean, (float(lo), float(hi))
+    if arr.shape[0] == 1:
+        row = arr[0][finite[0]]
+        episodes, _ = resample_indices(rng, row.size, 1, n_boot)
+        return float(row.mean()), _interval(row[episodes].mean(axis=1), level)
+    keep = finite.any(axis=0)  # episodes with a finite value for some seed
+    arr, finite = arr[:, keep], finite[:, keep]
+    mean = float(np.mean([r[f].mean() for r, f in zip(arr, finite, strict=True)]))
+    n_seeds, n = arr.shape
+    episodes, seeds = resample_indices(rng, n, n_seeds, n_boot)
+    # how often each resample drew each episode, then every seed's mean over its draws
+    counts = np.zeros((n_boot, n))
+    np.add.at(counts, (np.arange(n_boot)[:, None], episodes), 1.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        seed_means = (counts @ np.where(finite, arr, 0.0).T) / (counts @ finite.T)
+    drawn = np.take_along_axis(seed_means, seeds, axis=1)
+    ok = np.isfinite(drawn)
+    stats = np.where(ok, drawn, 0.0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)
+    stats = stats[ok.any(axis=1)]
+    return mean, _interval(stats, level)
 
 
 def paired_improvement_ci(
@@ -75,7 +131,8 @@ def paired_improvement_ci(
 
     ``candidate`` (shape ``(n,)`` or ``(n_seeds, n)``) and ``baseline`` (shape ``(n,)``)
     hold the same episodes in the same order, so each resample draws the same episodes
-    for both (and seeds for the candidate). Positive: the candidate's mean is lower.
+    for both (and seeds for the candidate, :func:`resample_indices`). Positive: the
+    candidate's mean is lower.
     """
     c = np.asarray(candidate, dtype=float)
     if c.ndim == 1:
@@ -87,14 +144,13 @@ def paired_improvement_ci(
         return math.nan, (math.nan, math.nan)
     point = 100.0 * (1.0 - c.mean() / b.mean())
     rng = np.random.default_rng(seed)
-    stats = np.empty(n_boot)
-    n = b.size
-    for k in range(n_boot):
-        idx = rng.integers(n, size=n)
-        rows = rng.integers(c.shape[0], size=c.shape[0]) if c.shape[0] > 1 else [0]
-        stats[k] = 100.0 * (1.0 - c[rows][:, idx].mean() / b[idx].mean())
-    lo, hi = np.quantile(stats, [(1 - level) / 2, (1 + level) / 2])
-    return float(point), (float(lo), float(hi))
+    n_seeds, n = c.shape
+    episodes, seeds = resample_indices(rng, n, n_seeds, n_boot)
+    # each resample's (seed, episode) values in the memory order of c[seeds][:, episodes]
+    # (episode-major), so that its mean adds them in the order the loop always did
+    drawn = c[seeds[:, None, :], episodes[:, :, None]].reshape(n_boot, n * n_seeds)
+    stats = 100.0 * (1.0 - drawn.mean(axis=1) / b[episodes].mean(axis=1))
+    return float(point), _interval(stats, level)
 
 
 def cvar(values, fraction: float = 0.1) -> float:

@@ -36,7 +36,6 @@ from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from train.figures import check_plot_path
 
 __all__ = [
-    "HELP",
     "add_arguments",
     "all_json",
     "parse_method_options",
@@ -46,7 +45,6 @@ __all__ = [
     "run",
 ]
 
-HELP = "Synthesize the DOB observer gain L by the constrained H-inf problem (24)/(38)."
 
 _ROWS = (
     ("||Wu T||_inf        (24b) < 1", "wu_t"),

@@ -13,9 +13,7 @@ from train.agent_config import MAX_TIMESTEPS, load_agent_config
 from train.argtypes import positive_int
 from train.training import default_out, resume, train
 
-__all__ = ["HELP", "add_arguments", "run"]
-
-HELP = "train an SB3 agent from configs/agents/<name>.yaml into a run folder"
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

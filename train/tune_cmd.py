@@ -12,8 +12,6 @@ from train.agent_config import MAX_TIMESTEPS, load_agent_config
 from train.argtypes import positive_int, seconds
 from train.tune import GRACE, HEARTBEAT, tune
 
-HELP = "tune an agent's hyperparameters with Optuna (search space: the config's tune section)"
-
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``dob tune``."""

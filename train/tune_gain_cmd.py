@@ -21,9 +21,8 @@ from pathlib import Path
 from dob_env.errors import ConfigError
 from train.argtypes import int_at_least
 
-__all__ = ["DEFAULT_OUT", "HELP", "add_arguments", "run"]
+__all__ = ["DEFAULT_OUT", "add_arguments", "run"]
 
-HELP = "tune one observer pole set by CMA-ES on the gain env's reward (the cmaes agent)"
 #: Where the shipped ``cmaes`` agent lives, relative to the repository root.
 DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from dob_env.designs import resolve_controller
+from dob_env.designs import DEFAULT_CONTROLLER, resolve_controller
 from dob_env.envs.observation import (
     ACCEL_SCALE,
     ANGLE_SCALE,
@@ -108,8 +108,6 @@ INFO_DTYPES = {
 
 
 # --------------------------------------------------------------------------- settings
-#: Default observer gain: our NLP design with the implementability bound on |λ|.
-DEFAULT_CONTROLLER = "nlp_robust"
 #: Base controllers under the agent: the DOB loop alone, or with the 2-DOF feedforward.
 BASES = ("dob", "two-dof")
 #: Default bound on the total residual torque [N m]: the 2-DOF feedforward stays below it
