@@ -8,10 +8,22 @@ SB3 model zips unpickle Python objects when loaded, which can run code. So a mod
 only from :data:`SHIPPED_DIR` (the agents this package ships) or with ``trust=True``
 (``dob evaluate --trust``). The observation statistics are read from ``obs_norm.npz``
 with ``allow_pickle=False``, never from the pickle.
+
+The deterministic action of an on-policy MLP policy (PPO, A2C: SB3's
+``ActorCriticPolicy`` with a diagonal Gaussian) is computed by calling the policy's own
+modules directly under ``torch.inference_mode`` (:func:`direct_actor`): the same layers on
+the same float32 batch as ``model.predict``, without its per-call conversions and checks
+and the action distribution object it builds, so the actions are identical
+(``tests/test_agents.py`` compares them). Every other policy goes through ``predict``.
+
+Such a policy is also loaded without its algorithm (:class:`InferenceModel`): loading a
+PPO builds its rollout buffer and its torch optimizer, and the first torch optimizer of a
+process imports ``torch._dynamo`` (seconds), all for a policy that never trains.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +33,15 @@ from agents.base import Agent, batched
 from dob_env.config import read_yaml
 from dob_env.errors import ConfigError
 
-__all__ = ["SHIPPED_DIR", "SB3Agent", "is_shipped", "load_run"]
+__all__ = [
+    "SHIPPED_DIR",
+    "InferenceModel",
+    "SB3Agent",
+    "direct_actor",
+    "is_shipped",
+    "load_model",
+    "load_run",
+]
 
 #: The trained agents this package ships (``agents/models/<name>/``).
 SHIPPED_DIR = Path(__file__).resolve().parent / "models"
@@ -38,6 +58,146 @@ def is_shipped(path: str | Path) -> bool:
     except ValueError:
         return False
     return True
+
+
+class _NoOptimizer:
+    """The optimizer of a policy loaded for inference: it never steps, so it holds nothing."""
+
+    def __init__(self, params, **kwargs) -> None:
+        pass
+
+
+def _constant_zero(_progress: float) -> float:
+    return 0.0
+
+
+class InferenceModel:
+    """An SB3 on-policy model's policy, loaded without the algorithm, for inference.
+
+    It offers what an evaluator uses of a ``BaseAlgorithm``: :attr:`policy`, the spaces
+    and :meth:`predict` (the algorithm's own predict is ``policy.predict``).
+
+    Parameters
+    ----------
+    policy : stable_baselines3.common.policies.ActorCriticPolicy
+    """
+
+    def __init__(self, policy) -> None:
+        self.policy = policy
+        self.observation_space = policy.observation_space
+        self.action_space = policy.action_space
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        """``BaseAlgorithm.predict``: the policy's action (and state)."""
+        return self.policy.predict(observation, state, episode_start, deterministic)
+
+
+def load_model(cls: type, path: str | Path):
+    """The model of an SB3 zip: an :class:`InferenceModel` where possible, else ``algo.load``.
+
+    A PPO or A2C ``MlpPolicy`` (SB3's ``ActorCriticPolicy``, no gSDE) is rebuilt from the
+    zip's stored spaces and policy arguments and given its stored parameters (a strict
+    ``load_state_dict``, as ``load`` does), with a no-op optimizer: the policy of
+    ``algo.load`` without the algorithm. Any other model is loaded by ``algo.load``.
+
+    Parameters
+    ----------
+    cls : type
+        The SB3 algorithm class (``PPO``, ``SAC``, sb3-contrib's ``RecurrentPPO``, ...).
+    path : str or Path
+        The model zip (it unpickles code: check trust first).
+    """
+    from gymnasium import spaces
+    from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    if issubclass(cls, OnPolicyAlgorithm) and cls.__module__.startswith("stable_baselines3."):
+        data, params, variables = load_from_zip_file(path, device="cpu")
+        kwargs = dict(data.get("policy_kwargs") or {})
+        kwargs.pop("device", None)
+        net_arch = kwargs.get("net_arch")
+        if (
+            data.get("policy_class") is ActorCriticPolicy
+            and not data.get("use_sde", False)
+            and not variables
+            and isinstance(data.get("observation_space"), spaces.Box)
+            and isinstance(data.get("action_space"), spaces.Box)
+            and not (isinstance(net_arch, list) and net_arch and isinstance(net_arch[0], dict))
+        ):
+            kwargs["optimizer_class"] = _NoOptimizer
+            policy = ActorCriticPolicy(
+                data["observation_space"],
+                data["action_space"],
+                _constant_zero,
+                use_sde=False,
+                **kwargs,
+            )
+            policy.load_state_dict(params["policy"], strict=True)
+            policy.set_training_mode(False)
+            return InferenceModel(policy.to("cpu"))
+    return cls.load(path, device="cpu")
+
+
+def direct_actor(model) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The deterministic actions of ``model`` by a direct call of its policy's modules.
+
+    Parameters
+    ----------
+    model : stable_baselines3.common.base_class.BaseAlgorithm or InferenceModel
+        A loaded SB3 model.
+
+    Returns
+    -------
+    callable or None
+        ``act(obs)`` mapping a float32 batch ``(n, obs_dim)`` (already normalized) to the
+        actions ``(n, action_dim)`` that ``model.predict(obs, deterministic=True)`` returns:
+        the actor's mean action (``action_net`` on ``mlp_extractor.forward_actor`` of the
+        features), clipped to the action space. ``None`` when the policy is not exactly an
+        ``ActorCriticPolicy`` with a diagonal Gaussian on a Box action space and SB3's
+        own ``predict`` (a recurrent, squashed, gSDE or SAC policy, a subclass overriding
+        any of these steps, or no SB3 model at all): then use ``predict``.
+    """
+    try:
+        import torch
+        from gymnasium import spaces
+        from stable_baselines3.common.base_class import BaseAlgorithm
+        from stable_baselines3.common.distributions import DiagGaussianDistribution
+        from stable_baselines3.common.policies import ActorCriticPolicy, BaseModel, BasePolicy
+    except ImportError:  # pragma: no cover - SB3 is a dependency
+        return None
+    policy = getattr(model, "policy", None)
+    cls = type(policy)
+    if not (
+        (
+            type(model) is InferenceModel
+            or (isinstance(model, BaseAlgorithm) and type(model).predict is BaseAlgorithm.predict)
+        )
+        and isinstance(policy, ActorCriticPolicy)
+        and cls.predict is BasePolicy.predict
+        and cls._predict is ActorCriticPolicy._predict
+        and cls.get_distribution is ActorCriticPolicy.get_distribution
+        and cls._get_action_dist_from_latent is ActorCriticPolicy._get_action_dist_from_latent
+        and type(policy.action_dist) is DiagGaussianDistribution
+        and not policy.squash_output
+        and isinstance(policy.action_space, spaces.Box)
+        and type(policy.observation_space) is spaces.Box
+        and len(policy.observation_space.shape) == 1
+        and not hasattr(policy, "lstm_actor")
+    ):
+        return None
+    shape = policy.action_space.shape
+    low, high = policy.action_space.low, policy.action_space.high
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        policy.set_training_mode(False)  # as predict does (no dropout or batch norm here)
+        with torch.inference_mode():
+            obs_t = torch.as_tensor(obs, device=policy.device)
+            features = BaseModel.extract_features(policy, obs_t, policy.pi_features_extractor)
+            mean = policy.action_net(policy.mlp_extractor.forward_actor(features))
+        return np.clip(mean.cpu().numpy().reshape((-1, *shape)), low, high)
+
+    return act
 
 
 class SB3Agent(Agent):
@@ -97,6 +257,8 @@ class SB3Agent(Agent):
         self.recurrent = hasattr(getattr(model, "policy", None), "lstm_actor")
         if self.recurrent and self.frame_stack > 1:
             raise ConfigError("frame_stack", "a recurrent policy keeps its own memory: use 1")
+        #: The deterministic actor called directly (:func:`direct_actor`), or ``None``.
+        self.actor = None if self.recurrent else direct_actor(model)
 
     @classmethod
     def from_config(
@@ -193,6 +355,8 @@ class SB3Agent(Agent):
                 episode_start=np.asarray(starts, bool),
                 deterministic=deterministic,
             )
+        elif deterministic and self.actor is not None:
+            action = self.actor(obs_n)
         else:
             action, _ = self.model.predict(obs_n, deterministic=deterministic)
         action = np.asarray(action, np.float32).reshape(n, -1)
@@ -237,7 +401,7 @@ def load_run(
     zips = [run / f for f in files if (run / f).is_file()]
     if not zips:
         raise ConfigError("agent", f"{run} holds none of {list(files)}")
-    model = algo_class(cfg.agent.algo).load(zips[0], device="cpu")
+    model = load_model(algo_class(cfg.agent.algo), zips[0])
     mean = var = None
     clip, eps = 10.0, 1e-8
     norm_file = run / NORM_FILES[zips[0].name]

@@ -154,3 +154,89 @@ def test_gain_task_observation_is_what_reset_shows():
     s = load_distribution("train").sample(np.random.default_rng(5))
     np.testing.assert_array_equal(task.observe(env.unwrapped.episode.scenario), obs)
     assert env.unwrapped.episode.scenario.reference == s.reference
+
+
+def test_policy_predictor_restates_sb3s_protocol_and_agents_follow_it():
+    import inspect
+
+    from stable_baselines3.common.type_aliases import PolicyPredictor as SB3PolicyPredictor
+
+    from agents import PolicyPredictor
+
+    ours = inspect.signature(PolicyPredictor.predict).parameters
+    theirs = inspect.signature(SB3PolicyPredictor.predict).parameters
+    assert [(p.name, p.default) for p in ours.values()] == [
+        (p.name, p.default) for p in theirs.values()
+    ]
+    agent = load_agent("residual@0")
+    assert isinstance(agent, PolicyPredictor) and isinstance(agent.model, PolicyPredictor)
+    assert isinstance(load_agent("two-dof"), PolicyPredictor)
+
+
+@pytest.mark.parametrize("name", ["residual", "gain"])
+def test_the_direct_actor_gives_exactly_the_actions_of_predict(name):
+    from agents import load_agent_seeds
+
+    rng = np.random.default_rng(0)
+    for agent in load_agent_seeds(name):
+        assert agent.actor is not None, "the shipped PPO MLP policies take the direct path"
+        dim = agent.model.observation_space.shape[0]
+        # normalized observations, wide enough that some actions hit the bounds
+        obs = rng.normal(0.0, 3.0, (257, dim)).astype(np.float32)
+        want, _ = agent.model.predict(obs, deterministic=True)
+        got = agent.actor(obs)
+        assert got.dtype == want.dtype and got.shape == want.shape
+        np.testing.assert_array_equal(got, want)
+        if name == "residual":  # the clip to the action box is exercised
+            assert np.any(np.abs(want) == 1.0)
+        one, _ = agent.model.predict(obs[3], deterministic=True)
+        np.testing.assert_array_equal(agent.actor(obs[3:4])[0], one)
+
+
+def test_sb3_agent_predict_on_env_observations_equals_the_models_predict():
+    from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
+
+    agent = load_agent("residual@1")
+    env = BacklashPendulumResidualVectorEnv(num_envs=50, scenario="test", **agent.env_kwargs)
+    obs, _ = env.reset(seed=11)
+    for _ in range(30):
+        got, _ = agent.predict(obs)
+        want, _ = agent.model.predict(agent.normalize(obs), deterministic=True)
+        np.testing.assert_array_equal(got, want)
+        obs, *_ = env.step(got)
+    env.close()
+
+
+def test_policies_other_than_a_gaussian_mlp_actor_critic_keep_predict():
+    from stable_baselines3 import PPO, SAC
+
+    from agents.learned import direct_actor
+
+    assert direct_actor(PPO("MlpPolicy", "Pendulum-v1", n_steps=64, seed=0)) is not None
+    assert direct_actor(PPO("MlpPolicy", "Pendulum-v1", n_steps=64, use_sde=True)) is None
+    assert direct_actor(SAC("MlpPolicy", "Pendulum-v1", buffer_size=100)) is None
+    assert direct_actor(_EchoModel(3)) is None
+    assert SB3Agent("x", _EchoModel(3)).actor is None
+
+
+@pytest.mark.parametrize(("name", "seed"), [("residual", 0), ("gain", 3)])
+def test_a_policy_loaded_without_its_algorithm_equals_the_algorithms(name, seed):
+    import torch
+    from stable_baselines3 import PPO
+
+    from agents.learned import SHIPPED_DIR, InferenceModel
+
+    agent = load_agent(f"{name}@{seed}")
+    assert isinstance(agent.model, InferenceModel)  # the fast path
+    full = PPO.load(SHIPPED_DIR / name / f"seed_{seed}" / "best_model.zip", device="cpu")
+    ours, theirs = agent.model.policy.state_dict(), full.policy.state_dict()
+    assert ours.keys() == theirs.keys()
+    assert all(torch.equal(ours[k], theirs[k]) for k in ours)
+    obs = np.random.default_rng(1).normal(0.0, 2.0, (64, agent.model.observation_space.shape[0]))
+    obs = obs.astype(np.float32)
+    for deterministic in (True, False):
+        torch.manual_seed(0)
+        a, _ = agent.model.predict(obs, deterministic=deterministic)
+        torch.manual_seed(0)
+        b, _ = full.predict(obs, deterministic=deterministic)
+        np.testing.assert_array_equal(a, b)

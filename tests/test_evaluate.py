@@ -16,7 +16,7 @@ from dob_env.errors import ConfigError
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import simulate
-from train.evaluate import evaluate, run_episodes
+from train.evaluate import evaluate, run_episodes, run_seeds
 from train.stats import (
     bootstrap_mean_ci,
     cvar,
@@ -33,6 +33,20 @@ def test_every_agent_sees_the_same_scenario_draws():
     assert a.scenarios == b.scenarios
     assert a.scenarios[1:] == c.scenarios[:5]  # episode k is seed + k
     np.testing.assert_array_equal(a.e[1:], c.e[:5])
+
+
+@pytest.mark.parametrize("name", ["residual", "gain"])
+def test_training_seeds_run_together_give_exactly_what_each_gives_alone(name):
+    seeds = [load_agent(f"{name}@{k}") for k in (0, 3)]
+    together = run_seeds(seeds, "test", 5, seed=21)
+    for agent, batch in zip(seeds, together, strict=True):
+        alone = run_episodes(agent, "test", 5, seed=21)
+        assert batch.agent == alone.agent and batch.scenarios == alone.scenarios
+        for key in ("e", "action", "n_valid", "diverged", "t"):
+            np.testing.assert_array_equal(getattr(batch, key), getattr(alone, key))
+        for g, h in zip(batch.gains, alone.gains, strict=True):
+            np.testing.assert_array_equal(g, h)
+    assert not np.array_equal(together[0].e, together[1].e)  # two different policies
 
 
 def test_episode_equals_simulate_of_its_scenario_with_the_feedforward():

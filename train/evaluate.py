@@ -2,7 +2,10 @@
 
 :func:`run_episodes` runs ``episodes`` episodes of ``dob_env/BacklashPendulumResidual-v1``
 in one native vector env: sub-env ``k`` is the single env reset with seed ``seed + k``, so
-its scenario draw and its sensor noise depend on the seed only, never on the agent. The
+its scenario draw and its sensor noise depend on the seed only, never on the agent.
+:func:`run_seeds` runs the training seeds of a learned agent in one pass: one vector env
+holds every seed's episodes (each seed's sub-env ``k`` seeded ``seed + k``), so the seeds
+see the same draws and each gives exactly the numbers it gives alone. The
 agent's :attr:`~agents.base.Agent.env_kwargs` choose the loop (``base``, ``controller``,
 ``action_scale``); a gain agent first sees each draw's designer context and its gain is
 installed for that episode. Every physics sample is recorded, and the metrics
@@ -12,8 +15,10 @@ installed for that episode. Every physics sample is recorded, and the metrics
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -37,6 +42,7 @@ __all__ = [
     "evaluate",
     "robust_metrics",
     "run_episodes",
+    "run_seeds",
     "summarize",
     "write_trajectories",
 ]
@@ -148,18 +154,84 @@ def run_episodes(
     -------
     EpisodeBatch
     """
+    return run_seeds(
+        [agent],
+        scenario,
+        episodes,
+        seed,
+        env_overrides=env_overrides,
+        deterministic=deterministic,
+        batch=batch,
+    )[0]
+
+
+def run_seeds(
+    agents: list[Agent],
+    scenario,
+    episodes: int,
+    seed: int = 0,
+    *,
+    env_overrides: dict | None = None,
+    deterministic: bool = True,
+    batch: int = BATCH,
+) -> list[EpisodeBatch]:
+    """:func:`run_episodes` of each agent (the training seeds of one agent), in one pass.
+
+    Agents with the same kind and env arguments share one vector env per ``batch`` of
+    episodes (``len(agents) * batch`` sub-envs): one step of the simulator serves them
+    all, and each agent's ``predict`` sees its own sub-envs only. Every sub-env is seeded
+    as in :func:`run_episodes`, so each batch is exactly the one its agent gives alone.
+
+    Returns
+    -------
+    list of EpisodeBatch
+        One per agent, in order.
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
+    if not agents:
+        raise ConfigError("agents", "expected at least one agent")
     source = load_scenario_or_distribution(scenario)
-    kwargs = {**agent.env_kwargs, **(env_overrides or {})}
-    parts = []
-    for start in range(0, episodes, batch):
-        n = min(batch, episodes - start)
-        parts.append(_run_batch(agent, source, n, seed + start, kwargs, deterministic))
-    e = np.concatenate([p["e"] for p in parts])
-    action = np.concatenate([p["action"] for p in parts])
+    groups: dict[tuple, list[int]] = {}  # agents that can share a vector env
+    for j, a in enumerate(agents):
+        kwargs = {**a.env_kwargs, **(env_overrides or {})}
+        groups.setdefault((a.kind, repr(sorted(kwargs.items()))), []).append(j)
+    parts: list[list] = [[] for _ in agents]
+    for members in groups.values():
+        group = [agents[j] for j in members]
+        kwargs = {**group[0].env_kwargs, **(env_overrides or {})}
+        for start in range(0, episodes, batch):
+            n = min(batch, episodes - start)
+            with _one_torch_thread():
+                outs = _run_batch(group, source, n, seed + start, kwargs, deterministic)
+            for j, out in zip(members, outs, strict=True):
+                parts[j].append(out)
+    return [_episode_batch(a, scenario, seed, p) for a, p in zip(agents, parts, strict=True)]
+
+
+@contextlib.contextmanager
+def _one_torch_thread():
+    """torch on one thread while the episodes run (none to limit if no agent loaded torch).
+
+    A policy's batch of a few hundred rows is too small to split: extra threads only wait
+    for each other, and worse on a shared machine (the project's one thread per process).
+    The actions do not depend on the thread count.
+    """
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _episode_batch(agent: Agent, scenario, seed: int, parts: list[dict]) -> EpisodeBatch:
     first = parts[0]
     return EpisodeBatch(
         agent=agent.name,
@@ -167,8 +239,8 @@ def run_episodes(
         seed=seed,
         dt=first["dt"],
         t=first["t"],
-        e=e,
-        action=action,
+        e=np.concatenate([p["e"] for p in parts]),
+        action=np.concatenate([p["action"] for p in parts]),
         n_valid=np.concatenate([p["n_valid"] for p in parts]),
         diverged=np.concatenate([p["diverged"] for p in parts]),
         residual_limit=first["limit"],
@@ -177,41 +249,51 @@ def run_episodes(
     )
 
 
-def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool):
+def _run_batch(
+    agents: list[Agent], source, n: int, seed: int, kwargs: dict, deterministic: bool
+) -> list[dict]:
+    """``n`` episodes (seeds ``seed + k``) of each agent, agent ``j`` on sub-envs ``j n + k``."""
+    S = len(agents)
     env = BacklashPendulumResidualVectorEnv(
-        num_envs=n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
+        num_envs=S * n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
     )
+    seeds = [seed + k for _ in range(S) for k in range(n)]
+    rows = [slice(j * n, (j + 1) * n) for j in range(S)]
     n_sub = env.n_substeps
     steps = _episode_steps(source, n_sub, env)
     options = None
-    if agent.kind == "gain":
-        env.reset(seed=seed)  # the draws, to show the agent each episode's context
-        task = agent.task(source)
-        contexts = np.stack([task.observe(s) for s in env.scenarios])
-        actions, _ = agent.predict(contexts, deterministic=deterministic)
-        gains = [gain_for(task, s, a) for s, a in zip(env.scenarios, actions, strict=True)]
+    if agents[0].kind == "gain":
+        env.reset(seed=seeds)  # the draws, to show each agent each episode's context
+        gains = []
+        for agent, sl in zip(agents, rows, strict=True):
+            task = agent.task(source)
+            draws = env.scenarios[sl]
+            contexts = np.stack([task.observe(s) for s in draws])
+            actions, _ = agent.predict(contexts, deterministic=deterministic)
+            gains += [gain_for(task, s, a) for s, a in zip(draws, actions, strict=True)]
         options = {"controllers": gains}
-    obs, _ = env.reset(seed=seed, options=options)
+    obs, _ = env.reset(seed=seeds, options=options)
     # each episode's own draw and gain: a diverged sub-env is redrawn (with the env's default
     # gain) on its next step, so env.gains / env.scenarios at the end are not the episodes'
     episode_gains, episode_scenarios = list(env.gains), list(env.scenarios)
+    N = S * n
     T = steps * n_sub
-    e = np.zeros((n, T))
-    act = np.zeros((n, T))
-    alive = np.ones(n, bool)
-    n_valid = np.zeros(n, np.int64)
-    diverged = np.zeros(n, bool)
-    state = None
+    e = np.zeros((N, T))
+    act = np.zeros((N, T))
+    alive = np.ones(N, bool)
+    n_valid = np.zeros(N, np.int64)
+    diverged = np.zeros(N, bool)
+    states = [None] * S
     start = np.ones(n, bool)
     for k in range(steps):
-        if agent.kind == "gain":
-            a = np.zeros((n, 1), np.float32)
-        else:
-            a, state = agent.predict(obs, state, start, deterministic)
-            a = np.asarray(a, np.float32).reshape(n, 1)
+        a = np.zeros((N, 1), np.float32)  # a new array: the env may keep the last one
+        if agents[0].kind != "gain":
+            for j, (agent, sl) in enumerate(zip(agents, rows, strict=True)):
+                aj, states[j] = agent.predict(obs[sl], states[j], start, deterministic)
+                a[sl] = np.asarray(aj, np.float32).reshape(n, 1)
         start = np.zeros(n, bool)
         obs, _, terminated, _, _ = env.step(a)
-        rec = env.last_samples  # (n, n_sub, signals)
+        rec = env.last_samples  # (N, n_sub, signals)
         sl = slice(k * n_sub, (k + 1) * n_sub)
         e[:, sl] = rec[:, :, _G_ET]
         act[:, sl] = rec[:, :, _G_R]
@@ -223,17 +305,23 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
             diverged[hit] = True
             alive &= ~terminated
     t = np.arange(T) * env.scenarios[0].dt
-    out = {
-        "e": e,
-        "action": act,
-        "n_valid": n_valid,
-        "diverged": diverged,
+    common = {
         "t": t,
         "dt": float(env.scenarios[0].dt),
         "limit": float(env.settings.residual_limit),
-        "gains": episode_gains,
-        "scenarios": episode_scenarios,
     }
+    out = [
+        {
+            **common,
+            "e": e[sl],
+            "action": act[sl],
+            "n_valid": n_valid[sl],
+            "diverged": diverged[sl],
+            "gains": episode_gains[sl],
+            "scenarios": episode_scenarios[sl],
+        }
+        for sl in rows
+    ]
     env.close()
     return out
 
@@ -413,9 +501,7 @@ def evaluate(
         "metrics": {...}, "robust": {...}}`` (the JSON of ``dob evaluate --json``).
     """
     seeds = agents if isinstance(agents, list) else [agents]
-    batches = [
-        run_episodes(a, scenario, episodes, seed, env_overrides=env_overrides) for a in seeds
-    ]
+    batches = run_seeds(seeds, scenario, episodes, seed, env_overrides=env_overrides)
     if trajectories is not None:
         for j, b in enumerate(batches):
             d = Path(trajectories) if len(batches) == 1 else Path(trajectories) / f"seed_{j}"
