@@ -1,15 +1,21 @@
-"""H-infinity norm: our Boyd-Balakrishnan ``hinf_norm`` against SLICOT AB13DD and a 1e5 grid.
+"""H-infinity norm: ``hinf_norm`` (slycot's AB13DD, called directly) against python-control.
 
 Usage: ``python -m benchmarks.bench_hinf`` (also run by ``make bench``).
 
-For each system the table gives the median wall time of :func:`dob_env.analysis.hinf.hinf_norm` and of
-``control.norm(sys, "inf", method="slycot")`` (AB13DD) measured in the same run, their ratio,
-and three relative differences: ours vs SLICOT, and each of them vs the maximum over a
-10^5-point log-spaced frequency grid (plus w = 0) spanning the poles. A norm can never be below
-the grid maximum; ``ours-grid`` and ``slicot-grid`` are >= 0 up to rounding, and small only
-when the grid resolves the peak. ``local`` refines the grid with 4001 points within 0.1 % of
-each resonance and of our peak frequency: on lightly damped systems (``light #k``, damping
-ratios down to 1e-5) the plain grid misses the peak and only the refined grid is a reference.
+For each system the table gives the median wall time, measured in the same run, of
+:func:`dob_env.analysis.hinf.hinf_norm` (``slycot.ab13dd`` on the system's matrices, with
+the peak frequency), of its peer ``control.norm(sys, "inf", method="slycot")`` (the same
+AB13DD behind python-control's checks and conversions, no frequency) and of the project's
+own Boyd-Balakrishnan level-set iteration run over every frequency (``peak_gain(sys, (0,
+inf))``, which ``hinf_norm`` was before and which now serves band-limited peaks only),
+their ratios to the peer, and relative differences: ours vs the level sets, and each vs the
+maximum over a 10^5-point log-spaced frequency grid (plus w = 0) spanning the poles. A norm
+can never be below the grid maximum; ``-grid`` columns are >= 0 up to rounding, and small
+only when the grid resolves the peak. ``local`` refines the grid with 4001 points within
+0.1 % of each resonance and of our peak frequency: on lightly damped systems (``light #k``,
+damping ratios down to 1e-5) the plain grid misses the peak and only the refined grid is a
+reference. Discrete-time systems (``zoh ...``: the paper's loops sampled at 1 kHz) compare
+against python-control alone.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from collections.abc import Callable
 import control as ct
 import numpy as np
 
-from dob_env.analysis.hinf import hinf_norm
+from dob_env.analysis.hinf import hinf_norm, peak_gain
 from dob_env.analysis.loop import LoopModel, PerformanceWeight
 from dob_env.designs import load_design
 from dob_env.model.controller import paper_lead_compensator
@@ -31,8 +37,8 @@ from dob_env.model.plant import PendulumParams
 
 __all__ = ["main"]
 
-#: Tolerance handed to AB13DD; ours runs at its default ``rtol=1e-9``.
-SLICOT_TOL = 1e-10
+#: Relative accuracy of every method here (``hinf_norm``'s default ``rtol``).
+TOL = 1e-9
 GRID_POINTS = 100_000
 
 
@@ -117,16 +123,23 @@ def _rel(a: float, b: float) -> float:
     return (a - b) / abs(b) if b else math.nan
 
 
+def _peer(sys) -> float:
+    return float(ct.norm(sys, "inf", tol=TOL, method="slycot"))
+
+
+def _discrete_systems() -> list[tuple[str, ct.StateSpace]]:
+    return [(f"zoh {name}", ct.c2d(sys, 1e-3, "zoh")) for name, sys in _paper_systems()[:2]]
+
+
 def main() -> list[dict]:
     """Time and compare the norms; print the table and return its rows."""
     rows = []
     for name, sys in _paper_systems() + _random_systems() + _lightly_damped_systems():
-        ours = hinf_norm(sys)
-        slicot = float(ct.norm(sys, "inf", tol=SLICOT_TOL, method="slycot"))
-        t_ours = _median_time(lambda sys=sys: hinf_norm(sys))
-        t_slicot = _median_time(
-            lambda sys=sys: ct.norm(sys, "inf", tol=SLICOT_TOL, method="slycot")
-        )
+        ours = hinf_norm(sys, rtol=TOL)
+        levels = peak_gain(sys, (0.0, math.inf), rtol=TOL)
+        t_ours = _median_time(lambda sys=sys: hinf_norm(sys, rtol=TOL))
+        t_peer = _median_time(lambda sys=sys: _peer(sys))
+        t_levels = _median_time(lambda sys=sys: peak_gain(sys, (0.0, math.inf), rtol=TOL))
         grid = _grid_max(sys)
         poles = np.linalg.eigvals(np.asarray(sys.A))
         local = max(grid, _local_max(sys, [ours.frequency, *np.abs(poles.imag)]))
@@ -136,37 +149,66 @@ def main() -> list[dict]:
                 "n": sys.nstates,
                 "norm": ours.value,
                 "ours_ms": 1e3 * t_ours,
-                "slicot_ms": 1e3 * t_slicot,
-                "ratio": t_ours / t_slicot,
-                "ours_vs_slicot": _rel(ours.value, slicot),
+                "peer_ms": 1e3 * t_peer,
+                "levels_ms": 1e3 * t_levels,
+                "ratio": t_ours / t_peer,
+                "levels_ratio": t_levels / t_peer,
+                "ours_vs_peer": _rel(ours.value, _peer(sys)),
+                "ours_vs_levels": _rel(ours.value, levels.value),
                 "ours_vs_grid": _rel(ours.value, grid),
-                "slicot_vs_grid": _rel(slicot, grid),
                 "ours_vs_local": _rel(ours.value, local),
-                "slicot_vs_local": _rel(slicot, local),
-                "iterations": ours.iterations,
+                "levels_vs_local": _rel(levels.value, local),
+            }
+        )
+    for name, sys in _discrete_systems():
+        ours = hinf_norm(sys, rtol=TOL)
+        t_ours = _median_time(lambda sys=sys: hinf_norm(sys, rtol=TOL))
+        t_peer = _median_time(lambda sys=sys: _peer(sys))
+        rows.append(
+            {
+                "system": name,
+                "n": sys.nstates,
+                "norm": ours.value,
+                "ours_ms": 1e3 * t_ours,
+                "peer_ms": 1e3 * t_peer,
+                "levels_ms": math.nan,
+                "ratio": t_ours / t_peer,
+                "levels_ratio": math.nan,
+                "ours_vs_peer": _rel(ours.value, _peer(sys)),
+                "ours_vs_levels": math.nan,
+                "ours_vs_grid": math.nan,
+                "ours_vs_local": math.nan,
+                "levels_vs_local": math.nan,
             }
         )
     head = (
-        f"{'system':<20} {'n':>3} {'norm':>12} {'ours ms':>8} {'slicot ms':>9} {'ratio':>6} "
-        f"{'ours-slicot':>12} {'ours-grid':>10} {'slicot-grid':>11} {'ours-local':>10} "
-        f"{'slicot-local':>12} {'iter':>4}"
+        f"{'system':<20} {'n':>3} {'norm':>12} {'ours ms':>8} {'ct ms':>7} {'ratio':>6} "
+        f"{'levels ms':>9} {'ratio':>6} {'ours-ct':>9} {'ours-lev':>9} {'ours-grid':>10} "
+        f"{'ours-local':>10} {'lev-local':>10}"
     )
-    print(f"H-inf norm: ours (rtol 1e-9) vs SLICOT AB13DD (tol {SLICOT_TOL:g}); grid = 1e5 points")
+    print(
+        f"H-inf norm (tol {TOL:g}): ours = slycot.ab13dd directly; ct = control.norm(sys, "
+        "'inf', method='slycot'); levels = our level sets on [0, inf] (the old hinf_norm)"
+    )
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
             f"{r['system']:<20} {r['n']:>3} {r['norm']:>12.6g} {r['ours_ms']:>8.3f} "
-            f"{r['slicot_ms']:>9.3f} {r['ratio']:>6.2f} {r['ours_vs_slicot']:>12.2e} "
-            f"{r['ours_vs_grid']:>10.2e} {r['slicot_vs_grid']:>11.2e} "
-            f"{r['ours_vs_local']:>10.2e} {r['slicot_vs_local']:>12.2e} {r['iterations']:>4}"
+            f"{r['peer_ms']:>7.3f} {r['ratio']:>6.2f} {r['levels_ms']:>9.3f} "
+            f"{r['levels_ratio']:>6.2f} {r['ours_vs_peer']:>9.1e} {r['ours_vs_levels']:>9.1e} "
+            f"{r['ours_vs_grid']:>10.2e} {r['ours_vs_local']:>10.2e} "
+            f"{r['levels_vs_local']:>10.2e}"
         )
     ratios = np.array([r["ratio"] for r in rows])
-    agree = np.array([abs(r["ours_vs_slicot"]) for r in rows])
+    levels = np.array([r["levels_ratio"] for r in rows if math.isfinite(r["levels_ratio"])])
+    paper = np.array([r["ratio"] for r in rows if r["system"].startswith(("WuT", "Wp"))])
+    agree = max(abs(r["ours_vs_levels"]) for r in rows if math.isfinite(r["ours_vs_levels"]))
     print(
-        f"time ratio ours/slicot: median {np.median(ratios):.2f} (range {ratios.min():.2f}"
-        f"-{ratios.max():.2f}); |ours-slicot| max {agree.max():.1e}; "
-        f"min(ours-grid) {min(r['ours_vs_grid'] for r in rows):.1e}"
+        f"time ratio ours/ct: median {np.median(ratios):.2f} (range {ratios.min():.2f}"
+        f"-{ratios.max():.2f}; the paper's loops {np.median(paper):.2f}); "
+        f"levels/ct: median {np.median(levels):.2f}; |ours-levels| max {agree:.1e}; "
+        f"min(ours-grid) {min(r['ours_vs_grid'] for r in rows if math.isfinite(r['ours_vs_grid'])):.1e}"
     )
     return rows
 

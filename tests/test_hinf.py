@@ -1,4 +1,5 @@
-"""Exact H-infinity and band-limited peak gains against SLICOT, dense grids and closed forms."""
+"""Exact H-infinity norms (SLICOT AB13DD) and band-limited peak gains (our Hamiltonian
+level sets) against each other, python-control, dense grids and closed forms."""
 
 import math
 
@@ -96,16 +97,21 @@ def _grid(sys, n: int = 100_000) -> np.ndarray:
     return np.concatenate([[0.0], np.geomspace(1e-3 * p.min(), 1e3 * p.max(), n)])
 
 
-def test_hinf_norm_matches_slicot_ab13dd_on_random_stable_systems():
+def test_hinf_norm_equals_our_level_set_iteration_over_all_frequencies():
+    # AB13DD (hinf_norm) against the independent Hamiltonian routine run on [0, inf]
     for seed in range(120):
         n = 1 + seed % 12
         p, m = 1 + (seed // 12) % 3, 1 + (seed // 36) % 2
         sys = _rss(seed, n, p, m, strictly_proper=bool(seed % 2))
         res = hinf_norm(sys)
-        assert res.stable
+        ours = peak_gain(sys, (0.0, math.inf))
+        assert res.stable and res.iterations == 0 and ours.iterations > 0
+        assert res.value == pytest.approx(ours.value, rel=1e-8), seed
         assert res.value == pytest.approx(_slicot(sys), rel=1e-8), seed
-        # the value is attained at the returned frequency
-        assert _sigma(sys, [res.frequency])[0] == pytest.approx(res.value, rel=1e-10)
+        # the value is attained at the returned frequency (to AB13DD's tolerance: the peak
+        # is flat there, so the frequency is only as accurate as sqrt(rtol) allows)
+        assert _sigma(sys, [res.frequency])[0] == pytest.approx(res.value, rel=1e-9)
+        assert _sigma(sys, [ours.frequency])[0] == pytest.approx(ours.value, rel=1e-10)
 
 
 def test_hinf_norm_bounds_a_dense_grid_from_above_and_agrees_with_it():
@@ -292,10 +298,77 @@ def test_invalid_bands_are_rejected(band):
         peak_gain(ct.tf([1.0], [1.0, 1.0]), band)
 
 
-def test_non_lti_discrete_and_non_finite_systems_are_rejected():
+def test_non_lti_and_non_finite_systems_and_discrete_bands_are_rejected():
     with pytest.raises(ConfigError, match=r"^sys: expected a python-control LTI system"):
         hinf_norm(np.eye(2))
+    discrete = ct.tf([1.0], [1.0, 0.5], 0.1)
     with pytest.raises(ConfigError, match=r"^sys: only continuous-time"):
-        hinf_norm(ct.tf([1.0], [1.0, 0.5], 0.1))
+        peak_gain(discrete, (1.0, 2.0))
+    with pytest.raises(ConfigError, match=r"^sys: only continuous-time"):
+        gain_crossings(discrete, 0.5)
     with pytest.raises(NonFiniteError, match=r"^sys\.A: must be finite"):
         hinf_norm(ct.ss([[math.nan]], [[1.0]], [[1.0]], [[0.0]]))
+
+
+def _sigma_z(sys, w) -> np.ndarray:
+    """Largest singular value of ``C (zI - A)^-1 B + D`` at ``z = exp(j w dt)``."""
+    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    z = np.exp(1j * np.asarray(w, dtype=float) * sys.dt)
+    G = C @ np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A, B) + D
+    return np.linalg.norm(G, 2, axis=(1, 2))
+
+
+@pytest.mark.parametrize(("a", "peak_at_nyquist"), [(0.9, False), (-0.6, True), (0.2, False)])
+def test_discrete_first_order_norm_is_b_over_1_minus_abs_a(a, peak_at_nyquist):
+    # G(z) = b/(z - a): |G| peaks at z = 1 (w = 0) for a > 0 and z = -1 (w = pi/dt) for a < 0
+    b, dt = 0.3, 0.01
+    res = hinf_norm(ct.tf([b], [1.0, -a], dt))
+    assert res.stable
+    assert res.value == pytest.approx(b / (1.0 - abs(a)), rel=1e-12)
+    want = math.pi / dt if peak_at_nyquist else 0.0
+    assert res.frequency == pytest.approx(want, abs=1e-6 / dt)
+
+
+def test_discrete_norm_of_sampled_systems_matches_a_dense_grid_and_python_control():
+    for seed in range(500, 520):
+        dt = [1e-3, 1e-2, 0.1][seed % 3]
+        sys = ct.c2d(_rss(seed, 2 + seed % 7, 1 + seed % 2, 1), dt, "zoh")
+        res = hinf_norm(sys)
+        assert res.stable and 0.0 <= res.frequency <= math.pi / dt * (1 + 1e-12)
+        nyquist = math.pi / dt
+        # a global grid, refined within 0.1 % of each pole's frequency (the resonances)
+        centres = np.abs(np.angle(np.linalg.eigvals(np.asarray(sys.A)))) / dt
+        w = np.concatenate(
+            [
+                np.linspace(0.0, nyquist, 20_001),
+                np.geomspace(1e-6 * nyquist, nyquist, 100_000),
+                *(np.linspace(c * (1 - 1e-3), c * (1 + 1e-3), 4001) for c in centres if c > 0),
+            ]
+        )
+        grid_max = float(np.max(_sigma_z(sys, w)))
+        assert res.value >= grid_max * (1 - 1e-9)
+        assert res.value <= grid_max * (1 + 1e-6)
+        assert _sigma_z(sys, [res.frequency])[0] == pytest.approx(res.value, rel=1e-8)
+        gpeak, fpeak = ct.linfnorm(sys, 1e-9)
+        assert res.value == pytest.approx(gpeak, rel=1e-12)
+        assert res.frequency == pytest.approx(fpeak, rel=1e-12)
+
+
+def test_a_sampled_resonance_keeps_its_continuous_peak():
+    # ZOH of a lightly damped mode sampled 100x faster: the same peak, at the same frequency
+    zeta, omega, dt = 0.01, 3.0, 1e-4
+    cont = ct.tf([omega**2], [1.0, 2 * zeta * omega, omega**2])
+    res = hinf_norm(ct.c2d(cont, dt, "zoh"))
+    assert res.value == pytest.approx(1.0 / (2 * zeta * math.sqrt(1 - zeta**2)), rel=1e-3)
+    assert res.frequency == pytest.approx(omega * math.sqrt(1 - 2 * zeta**2), rel=1e-3)
+
+
+def test_unstable_and_marginal_discrete_systems_have_infinite_norms():
+    unstable = hinf_norm(ct.tf([1.0], [1.0, -1.5], 0.1))
+    assert math.isinf(unstable.value) and not unstable.stable
+    assert peak_gain(ct.tf([1.0], [1.0, -1.5], 0.1)).value == pytest.approx(2.0, rel=1e-12)
+    on_circle = hinf_norm(ct.ss([[0.0, -1.0], [1.0, 0.0]], [[1.0], [0.0]], [[1.0, 0.0]], 0, 0.5))
+    assert math.isinf(on_circle.value) and not on_circle.stable
+    assert on_circle.frequency == pytest.approx((math.pi / 2) / 0.5)  # z = +-j
+    assert is_stable(ct.tf([1.0], [1.0, -0.5], 0.1))
+    assert not is_stable(ct.tf([1.0], [1.0, -0.5], 0.1), margin=-math.log(0.5) / 0.1)

@@ -29,7 +29,7 @@ from train.bench_config import BenchConfig, ScenarioRun, SweepRun
 from train.evaluate import (
     episode_metrics,
     robust_metrics,
-    run_episodes,
+    run_seeds,
     summarize,
 )
 from train.stats import paired_improvement_ci, settling_time
@@ -147,10 +147,7 @@ def run_bench(
             sources[key] = src if value is None else fixed_source(src, run.key, value)
         source = sources[key]
         for name, seeds in agents.items():
-            batches = [
-                run_episodes(a, source, run.episodes, run.seed, env_overrides=env_overrides)
-                for a in seeds
-            ]
+            batches = run_seeds(seeds, source, run.episodes, run.seed, env_overrides=env_overrides)
             metrics = [episode_metrics(b, run.settle) for b in batches]
             diverged = np.stack([b.diverged for b in batches])
             first = seeds[0]

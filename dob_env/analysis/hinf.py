@@ -1,4 +1,13 @@
-"""Exact H-infinity and band-limited peak gains by the Boyd-Balakrishnan Hamiltonian method."""
+"""Exact H-infinity norms (SLICOT AB13DD) and band-limited peak gains (Hamiltonian level sets).
+
+- :func:`hinf_norm` and :func:`peak_gain` without a band: SLICOT's ``AB13DD`` (through
+  ``slycot``, called directly: it returns the peak frequency, which python-control's
+  ``norm(sys, "inf")`` drops), for continuous- and discrete-time systems;
+- :func:`peak_gain` over a band: the Boyd-Balakrishnan / Bruinsma-Steinbuch level-set
+  iteration restricted to the band, which no library offers (the objective (38) of the
+  synthesis is such a peak);
+- :func:`gain_crossings`: the frequencies where the gain crosses a level.
+"""
 
 from __future__ import annotations
 
@@ -24,11 +33,14 @@ class PeakGain:
         the band, or for :func:`hinf_norm` if the system is unstable).
     frequency : float
         A frequency [rad/s] where the peak is attained (``inf`` for the feed-through at
-        infinite frequency).
+        infinite frequency); for a discrete-time system with sample time ``dt``, the
+        frequency of :math:`z = e^{j \\omega\\, dt}`, in ``[0, pi/dt]``.
     stable : bool
-        Whether every pole has a negative real part.
+        Whether every pole has a negative real part (lies inside the unit circle for a
+        discrete-time system).
     iterations : int
-        Hamiltonian eigenvalue problems solved.
+        Hamiltonian eigenvalue problems solved (0 when SLICOT AB13DD computed the peak: it
+        does not report its iterations).
     """
 
     value: float
@@ -37,16 +49,28 @@ class PeakGain:
     iterations: int
 
 
-def _matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _system(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(A, B, C, D, dt)`` of a python-control system (``dt = 0``: continuous time).
+
+    ``dt=True`` (a discrete-time system of unspecified sample time) counts as ``dt = 1``:
+    frequencies are then in rad per sample.
+    """
     if isinstance(sys, ct.TransferFunction):
         sys = ct.tf2ss(sys)
     if not isinstance(sys, ct.StateSpace):
         raise ConfigError("sys", f"expected a python-control LTI system, got {type(sys).__name__}")
-    if not sys.isctime():
-        raise ConfigError("sys", "only continuous-time systems are supported")
+    dt = 0.0 if sys.isctime() else (1.0 if sys.dt is True else float(sys.dt))
     A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
     for name, M in zip("ABCD", (A, B, C, D), strict=True):
         check_finite(f"sys.{name}", M)
+    return A, B, C, D, dt
+
+
+def _matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C, D)`` of a continuous-time system (the Hamiltonian routines need one)."""
+    A, B, C, D, dt = _system(sys)
+    if dt:
+        raise ConfigError("sys", "only continuous-time systems are supported")
     return A, B, C, D
 
 
@@ -59,17 +83,82 @@ def _on_axis(poles: np.ndarray) -> np.ndarray:
     return np.abs(poles.real) <= _AXIS_TOL * np.maximum(1.0, np.abs(poles))
 
 
+def _on_boundary(poles: np.ndarray, dt: float) -> np.ndarray:
+    """Mask of the poles on the stability boundary (the unit circle when ``dt > 0``)."""
+    if not dt:
+        return _on_axis(poles)
+    return np.abs(np.abs(poles) - 1.0) <= _AXIS_TOL
+
+
+def _stable(poles: np.ndarray, dt: float, margin: float = 0.0) -> bool:
+    if poles.size == 0:
+        return True
+    if np.any(_on_boundary(poles, dt)):
+        return False
+    if not dt:
+        return bool(np.max(poles.real) < -margin)
+    return bool(np.max(np.abs(poles)) < math.exp(-margin * dt))
+
+
 def is_stable(sys, margin: float = 0.0) -> bool:
     """True when every pole of ``sys`` has real part ``< -margin``.
 
-    A pole on the imaginary axis up to rounding (``|Re p| <= 1e-12 max(1, |p|)``) counts as
-    unstable even if its computed real part is a tiny negative number.
+    For a discrete-time system with sample time ``dt``: every pole has
+    :math:`|z| < e^{-\\mathrm{margin}\\, dt}` (the image of that half-plane). A pole on the
+    boundary up to rounding (``|Re p| <= 1e-12 max(1, |p|)``, or ``||z| - 1| <= 1e-12``)
+    counts as unstable even if its computed real part is a tiny negative number.
     """
-    A = _matrices(sys)[0]
-    if A.shape[0] == 0:
-        return True
-    poles = np.linalg.eigvals(A)
-    return bool(np.max(poles.real) < -margin and not np.any(_on_axis(poles)))
+    A, _, _, _, dt = _system(sys)
+    return _stable(np.linalg.eigvals(A) if A.shape[0] else np.zeros(0), dt, margin)
+
+
+def _boundary_frequency(poles: np.ndarray, dt: float) -> float:
+    """Frequency [rad/s] of the first pole on the stability boundary."""
+    p = poles[_on_boundary(poles, dt)][0]
+    return float(abs(p.imag)) if not dt else float(abs(np.angle(p))) / dt
+
+
+def _ab13dd(A, B, C, D, dt: float, tol: float) -> tuple[float, float]:
+    """``(L-infinity norm, peak frequency [rad/s])`` by SLICOT AB13DD (``slycot.ab13dd``).
+
+    The system must have no pole on the stability boundary (its norm is then infinite).
+    """
+    from slycot import ab13dd
+
+    n = A.shape[0]
+    p, m = D.shape
+    if n == 0:  # AB13DD takes no empty matrices; a static gain peaks everywhere
+        return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
+    gpeak, fpeak = ab13dd(
+        "D" if dt else "C",
+        "I",  # E = identity
+        "S",  # balance (A, B, C) first, as python-control's linfnorm does
+        "D" if np.any(D) else "Z",
+        n,
+        m,
+        p,
+        A,
+        np.eye(n),
+        B,
+        C,
+        D,
+        tol,
+    )
+    gpeak, fpeak = float(gpeak), float(fpeak)
+    if dt and math.isfinite(fpeak):
+        fpeak /= dt
+    return gpeak, fpeak
+
+
+def _linf(sys, tol: float) -> PeakGain:
+    """The L-infinity peak of ``sys`` (continuous or discrete time) by AB13DD."""
+    A, B, C, D, dt = _system(sys)
+    poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
+    stable = _stable(poles, dt)
+    if poles.size and np.any(_on_boundary(poles, dt)):
+        return PeakGain(math.inf, _boundary_frequency(poles, dt), stable, 0)
+    value, frequency = _ab13dd(A, B, C, D, dt, tol)
+    return PeakGain(value, frequency, stable, 0)
 
 
 def _sigma_max(A, B, C, D, w: np.ndarray) -> np.ndarray:
@@ -169,13 +258,14 @@ def peak_gain(
     Parameters
     ----------
     sys : control.StateSpace or control.TransferFunction
-        Continuous-time LTI system.
+        LTI system: continuous-time, or discrete-time without a band.
     band : (float, float), optional
-        Frequency interval [rad/s]; ``None`` means ``[0, inf]``. The upper end may be inf.
+        Frequency interval [rad/s]; ``None`` means every frequency (the L-infinity norm,
+        by SLICOT AB13DD). The upper end may be inf.
     rtol : float
-        Relative accuracy of the returned value.
+        Relative accuracy of the returned value (AB13DD's tolerance without a band).
     max_iter : int
-        Bound on the number of Hamiltonian iterations.
+        Bound on the number of Hamiltonian iterations (over a band).
 
     Returns
     -------
@@ -183,15 +273,18 @@ def peak_gain(
 
     Notes
     -----
-    The Boyd-Balakrishnan (1990) / Bruinsma-Steinbuch (1990) level-set iteration, restricted
-    to a band: a lower bound gamma is raised to the largest gain at the midpoints between the
-    crossings of level ``(1 + 2 rtol) gamma`` inside the band until no crossing remains. It
-    converges quadratically and needs no frequency grid. python-control's ``norm(sys, 'inf')``
-    (SLICOT AB13DD) computes the unrestricted norm only and does not return the peak
-    frequency, which the synthesis needs for gradients; hence this implementation.
+    Over a band, the Boyd-Balakrishnan (1990) / Bruinsma-Steinbuch (1990) level-set
+    iteration restricted to it: a lower bound gamma is raised to the largest gain at the
+    midpoints between the crossings of level ``(1 + 2 rtol) gamma`` inside the band until
+    no crossing remains. It converges quadratically and needs no frequency grid. SLICOT's
+    AB13DD, which computes the norm over all frequencies (with its peak frequency, which the
+    synthesis needs for gradients), takes no band; hence this implementation, used for
+    bands only. ``band=(0, inf)`` runs it over every frequency (the tests compare the two).
     """
+    if band is None:
+        return _linf(sys, rtol)
     A, B, C, D = _matrices(sys)
-    lo, hi = (0.0, math.inf) if band is None else (float(band[0]), float(band[1]))
+    lo, hi = float(band[0]), float(band[1])
     if not (0.0 <= lo < hi) or math.isnan(hi):
         raise ConfigError("band", f"expected 0 <= low < high, got {band!r}")
     n = A.shape[0]
@@ -248,12 +341,38 @@ def peak_gain(
 
 
 def hinf_norm(sys, *, rtol: float = 1e-9) -> PeakGain:
-    """H-infinity norm of a stable system; ``value = inf`` when ``sys`` is unstable.
+    """H-infinity norm and peak frequency of a stable system; ``value = inf`` when unstable.
 
-    The L-infinity norm of the frequency response equals the H-infinity norm only for a stable
-    system, so stability is checked first.
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        Continuous-time (``dt = 0``) or discrete-time (``dt > 0``) LTI system.
+    rtol : float
+        Relative accuracy (SLICOT AB13DD's tolerance).
+
+    Returns
+    -------
+    PeakGain
+        ``value`` :math:`\\|G\\|_\\infty`, ``frequency`` [rad/s] where it is attained
+        (:math:`z = e^{j\\omega\\, dt}` in discrete time; ``inf`` for a feed-through
+        supremum), ``stable``.
+
+    Notes
+    -----
+    The L-infinity norm of the frequency response equals the H-infinity norm only for a
+    stable system, so stability is checked first; an unstable system reports the frequency
+    of its L-infinity peak (or of a pole on the stability boundary). The norm is SLICOT's
+    AB13DD (Bruinsma-Steinbuch two-step algorithm) through ``slycot.ab13dd``, as
+    python-control's ``linfnorm`` calls it, without its conversions on every call.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> res = hinf_norm(ct.tf([4.0], [1.0, 0.2, 4.0]))  # 1/(2 zeta sqrt(1 - zeta^2))
+    >>> round(res.value, 6), round(res.frequency, 4)
+    (10.012523, 1.995)
     """
-    res = peak_gain(sys, None, rtol=rtol)
+    res = _linf(sys, rtol)
     if not res.stable:
         return PeakGain(math.inf, res.frequency, False, res.iterations)
     return res
