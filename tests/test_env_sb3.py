@@ -126,3 +126,35 @@ def test_ppo_and_sac_train_for_64_steps_through_the_adapter(algo):
     assert model.num_timesteps >= 64
     action, _ = model.predict(venv.reset(), deterministic=True)
     assert action.shape == (2, 1) and np.all(np.abs(action) <= 1)
+
+
+@pytest.mark.parametrize("algo", ["PPO", "SAC"])
+def test_training_without_info_keys_learns_exactly_the_same_policy(algo):
+    # dob train passes info_keys=(): SB3 reads only terminal_observation and
+    # TimeLimit.truncated, which the adapter always sets (episodes end every 5 steps here)
+    import stable_baselines3 as sb3
+    import torch
+
+    params = []
+    for keys in (None, ()):
+        venv = VecNormalize(make_sb3_vec_env(RESIDUAL_ID, 2, seed=0, info_keys=keys, **KWARGS))
+        kwargs = {"policy_kwargs": {"net_arch": [16]}, "seed": 0, "device": "cpu"}
+        if algo == "PPO":
+            model = sb3.PPO("MlpPolicy", venv, n_steps=16, batch_size=16, n_epochs=1, **kwargs)
+        else:
+            model = sb3.SAC("MlpPolicy", venv, learning_starts=16, batch_size=16, **kwargs)
+        model.learn(total_timesteps=64)
+        params.append(model.policy.state_dict())
+    assert params[0].keys() == params[1].keys()
+    assert all(torch.equal(params[0][k], params[1][k]) for k in params[0])
+
+
+def test_dob_train_builds_its_env_without_info_keys():
+    from train.agent_config import load_agent_config
+    from train.training import make_env
+
+    cfg = load_agent_config("residual").replace(n_envs=2)
+    env = make_env(cfg, 0)
+    adapter = env.venv if hasattr(env, "venv") else env
+    assert isinstance(adapter, SB3VecEnvAdapter) and adapter.info_keys == frozenset()
+    env.close()

@@ -65,12 +65,17 @@ EvaluationHook = Callable[[int, float, bool], None]
 
 
 def make_env(cfg: TrainConfig, seed: int):
-    """The training VecEnv: native vector env, optional frame stack, optional VecNormalize."""
+    """The training VecEnv: native vector env, optional frame stack, optional VecNormalize.
+
+    The adapter copies no info key into SB3's per-env dicts (``info_keys=()``: the
+    algorithms read only ``terminal_observation`` and ``TimeLimit.truncated``, which it
+    always sets), which saves building ``n_envs`` dicts per key and step.
+    """
     from stable_baselines3.common.vec_env import VecFrameStack, VecNormalize
 
     from dob_env.envs.sb3 import make_sb3_vec_env
 
-    env = make_sb3_vec_env(cfg.env_id, cfg.n_envs, seed=seed, **cfg.agent.env_kwargs)
+    env = make_sb3_vec_env(cfg.env_id, cfg.n_envs, seed=seed, info_keys=(), **cfg.agent.env_kwargs)
     if cfg.frame_stack > 1:
         env = VecFrameStack(env, cfg.frame_stack)
     if cfg.normalize is not None:

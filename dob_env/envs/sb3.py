@@ -93,6 +93,11 @@ class SB3VecEnvAdapter(VecEnv):
         self._actions: np.ndarray | None = None
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
 
+    @property
+    def info_keys(self) -> frozenset[str] | None:
+        """The info keys copied into the per-env dicts (``None``: all)."""
+        return self._info_keys
+
     # ---- reset / step
     def _reset_args(self) -> tuple[Any, Any]:
         seeds = self._seeds
