@@ -98,7 +98,8 @@ def load_model(cls: type, path: str | Path):
     A PPO or A2C ``MlpPolicy`` (SB3's ``ActorCriticPolicy``, no gSDE) is rebuilt from the
     zip's stored spaces and policy arguments and given its stored parameters (a strict
     ``load_state_dict``, as ``load`` does), with a no-op optimizer: the policy of
-    ``algo.load`` without the algorithm. Any other model is loaded by ``algo.load``.
+    ``algo.load`` without the algorithm (nor its orthogonal initialization, which the
+    stored parameters overwrite). Any other model is loaded by ``algo.load``.
 
     Parameters
     ----------
@@ -126,6 +127,7 @@ def load_model(cls: type, path: str | Path):
             and not (isinstance(net_arch, list) and net_arch and isinstance(net_arch[0], dict))
         ):
             kwargs["optimizer_class"] = _NoOptimizer
+            kwargs["ortho_init"] = False  # the stored parameters replace any initialization
             policy = ActorCriticPolicy(
                 data["observation_space"],
                 data["action_space"],
@@ -190,7 +192,8 @@ def direct_actor(model) -> Callable[[np.ndarray], np.ndarray] | None:
     low, high = policy.action_space.low, policy.action_space.high
 
     def act(obs: np.ndarray) -> np.ndarray:
-        policy.set_training_mode(False)  # as predict does (no dropout or batch norm here)
+        if policy.training:  # predict sets eval mode on every call; once is enough here
+            policy.set_training_mode(False)
         with torch.inference_mode():
             obs_t = torch.as_tensor(obs, device=policy.device)
             features = BaseModel.extract_features(policy, obs_t, policy.pi_features_extractor)

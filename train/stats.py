@@ -12,6 +12,7 @@ operations.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -33,14 +34,15 @@ HF_CUTOFF_HZ = 10.0
 N_BOOT = 2000
 
 
-def resample_indices(
-    rng: np.random.Generator, n: int, n_seeds: int, n_boot: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """The episodes and training seeds of ``n_boot`` resamples.
+def resample_indices(seed, n: int, n_seeds: int, n_boot: int) -> tuple[np.ndarray, np.ndarray]:
+    """The episodes and training seeds of ``n_boot`` resamples drawn with ``seed``.
 
     Resample ``b`` draws ``n`` episodes with replacement, then (when ``n_seeds > 1``)
-    ``n_seeds`` training seeds with replacement, in this order from ``rng``; the episodes
-    are shared by every seed of the resample (all seeds were evaluated on the same draws).
+    ``n_seeds`` training seeds with replacement, in this order from
+    ``numpy.random.default_rng(seed)``; the episodes are shared by every seed of the
+    resample (all seeds were evaluated on the same draws). For an integer seed the result
+    is cached (read-only arrays): the CIs of one evaluation's metrics reuse the same
+    resamples.
 
     Returns
     -------
@@ -48,14 +50,27 @@ def resample_indices(
         ``episodes`` of shape ``(n_boot, n)`` and ``seeds`` of shape ``(n_boot, n_seeds)``
         (all zeros for one seed).
     """
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        return _cached_indices(int(seed), int(n), int(n_seeds), int(n_boot))
+    return _draw_indices(seed, n, n_seeds, n_boot)
+
+
+def _draw_indices(seed, n: int, n_seeds: int, n_boot: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
     if n_seeds == 1:  # one call draws the same numbers as n_boot calls of size n
-        return rng.integers(n, size=(n_boot, n)), np.zeros((n_boot, 1), np.intp)
-    episodes = np.empty((n_boot, n), np.int64)
-    seeds = np.empty((n_boot, n_seeds), np.int64)
-    for b in range(n_boot):  # interleaved draws: the order the resamples always had
-        episodes[b] = rng.integers(n, size=n)
-        seeds[b] = rng.integers(n_seeds, size=n_seeds)
+        episodes, seeds = rng.integers(n, size=(n_boot, n)), np.zeros((n_boot, 1), np.intp)
+    else:
+        episodes = np.empty((n_boot, n), np.int64)
+        seeds = np.empty((n_boot, n_seeds), np.int64)
+        for b in range(n_boot):  # interleaved draws: the order the resamples always had
+            episodes[b] = rng.integers(n, size=n)
+            seeds[b] = rng.integers(n_seeds, size=n_seeds)
+    episodes.setflags(write=False)
+    seeds.setflags(write=False)
     return episodes, seeds
+
+
+_cached_indices = functools.lru_cache(maxsize=16)(_draw_indices)
 
 
 def _interval(stats: np.ndarray, level: float) -> tuple[float, float]:
@@ -102,16 +117,15 @@ def bootstrap_mean_ci(
     arr, finite = arr[finite.any(axis=1)], finite[finite.any(axis=1)]
     if arr.size == 0:
         return math.nan, (math.nan, math.nan)
-    rng = np.random.default_rng(seed)
     if arr.shape[0] == 1:
         row = arr[0][finite[0]]
-        episodes, _ = resample_indices(rng, row.size, 1, n_boot)
+        episodes, _ = resample_indices(seed, row.size, 1, n_boot)
         return float(row.mean()), _interval(row[episodes].mean(axis=1), level)
     keep = finite.any(axis=0)  # episodes with a finite value for some seed
     arr, finite = arr[:, keep], finite[:, keep]
     mean = float(np.mean([r[f].mean() for r, f in zip(arr, finite, strict=True)]))
     n_seeds, n = arr.shape
-    episodes, seeds = resample_indices(rng, n, n_seeds, n_boot)
+    episodes, seeds = resample_indices(seed, n, n_seeds, n_boot)
     # how often each resample drew each episode, then every seed's mean over its draws
     counts = np.zeros((n_boot, n))
     np.add.at(counts, (np.arange(n_boot)[:, None], episodes), 1.0)
@@ -143,9 +157,8 @@ def paired_improvement_ci(
     if b.size == 0 or b.mean() == 0.0:
         return math.nan, (math.nan, math.nan)
     point = 100.0 * (1.0 - c.mean() / b.mean())
-    rng = np.random.default_rng(seed)
     n_seeds, n = c.shape
-    episodes, seeds = resample_indices(rng, n, n_seeds, n_boot)
+    episodes, seeds = resample_indices(seed, n, n_seeds, n_boot)
     # each resample's (seed, episode) values in the memory order of c[seeds][:, episodes]
     # (episode-major), so that its mean adds them in the order the loop always did
     drawn = c[seeds[:, None, :], episodes[:, :, None]].reshape(n_boot, n * n_seeds)
