@@ -12,7 +12,10 @@ The library, floor by floor (each imports only the floors above it in this list)
 - :mod:`dob_env.sim`: scenarios, randomization, the numba kernel and the simulator;
 - :mod:`dob_env.envs`: the Gymnasium environments, registered on ``import dob_env``.
 
-The names below are the public API, importable from ``dob_env`` directly.
+The names below are the public API, importable from ``dob_env`` directly. Only the
+exceptions, ``TWO_PI`` and the environments' registration are imported with the package;
+every other name imports its module when it is first read (PEP 562, :mod:`dob_env.lazy`),
+so ``import dob_env`` loads neither torch, SB3, python-control nor matplotlib.
 """
 
 from typing import TYPE_CHECKING
