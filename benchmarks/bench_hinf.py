@@ -4,8 +4,10 @@ Usage: ``python -m benchmarks.bench_hinf`` (also run by ``make bench``).
 
 For each system the table gives the median wall time, measured in the same run, of
 :func:`dob_env.analysis.hinf.hinf_norm` (``slycot.ab13dd`` on the system's matrices, with
-the peak frequency), of its peer ``control.norm(sys, "inf", method="slycot")`` (the same
-AB13DD behind python-control's checks and conversions, no frequency) and of the project's
+the peak frequency, and certified by one Hamiltonian level-set test), of the same without
+the certificate (``certify=False``: AB13DD alone), of its peer ``control.norm(sys, "inf",
+method="slycot")`` (the same AB13DD behind python-control's checks and conversions, no
+frequency) and of the project's
 own Boyd-Balakrishnan level-set iteration run over every frequency (``peak_gain(sys, (0,
 inf))``, which ``hinf_norm`` was before and which now serves band-limited peaks only),
 their ratios to the peer, and relative differences: ours vs the level sets, and each vs the
@@ -138,6 +140,7 @@ def main() -> list[dict]:
         ours = hinf_norm(sys, rtol=TOL)
         levels = peak_gain(sys, (0.0, math.inf), rtol=TOL)
         t_ours = _median_time(lambda sys=sys: hinf_norm(sys, rtol=TOL))
+        t_bare = _median_time(lambda sys=sys: hinf_norm(sys, rtol=TOL, certify=False))
         t_peer = _median_time(lambda sys=sys: _peer(sys))
         t_levels = _median_time(lambda sys=sys: peak_gain(sys, (0.0, math.inf), rtol=TOL))
         grid = _grid_max(sys)
@@ -152,6 +155,7 @@ def main() -> list[dict]:
                 "peer_ms": 1e3 * t_peer,
                 "levels_ms": 1e3 * t_levels,
                 "ratio": t_ours / t_peer,
+                "bare_ratio": t_bare / t_peer,
                 "levels_ratio": t_levels / t_peer,
                 "ours_vs_peer": _rel(ours.value, _peer(sys)),
                 "ours_vs_levels": _rel(ours.value, levels.value),
@@ -163,6 +167,7 @@ def main() -> list[dict]:
     for name, sys in _discrete_systems():
         ours = hinf_norm(sys, rtol=TOL)
         t_ours = _median_time(lambda sys=sys: hinf_norm(sys, rtol=TOL))
+        t_bare = _median_time(lambda sys=sys: hinf_norm(sys, rtol=TOL, certify=False))
         t_peer = _median_time(lambda sys=sys: _peer(sys))
         rows.append(
             {
@@ -173,6 +178,7 @@ def main() -> list[dict]:
                 "peer_ms": 1e3 * t_peer,
                 "levels_ms": math.nan,
                 "ratio": t_ours / t_peer,
+                "bare_ratio": t_bare / t_peer,
                 "levels_ratio": math.nan,
                 "ours_vs_peer": _rel(ours.value, _peer(sys)),
                 "ours_vs_levels": math.nan,
@@ -182,32 +188,34 @@ def main() -> list[dict]:
             }
         )
     head = (
-        f"{'system':<20} {'n':>3} {'norm':>12} {'ours ms':>8} {'ct ms':>7} {'ratio':>6} "
+        f"{'system':<20} {'n':>3} {'norm':>12} {'ours ms':>8} {'ct ms':>7} {'ratio':>6} {'bare':>5} "
         f"{'levels ms':>9} {'ratio':>6} {'ours-ct':>9} {'ours-lev':>9} {'ours-grid':>10} "
         f"{'ours-local':>10} {'lev-local':>10}"
     )
     print(
         f"H-inf norm (tol {TOL:g}): ours = slycot.ab13dd directly; ct = control.norm(sys, "
-        "'inf', method='slycot'); levels = our level sets on [0, inf] (the old hinf_norm)"
+        "'inf', method='slycot'); bare = ours with certify=False over ct; levels = our level "
+        "sets on [0, inf] (the old hinf_norm)"
     )
     print(head)
     print("-" * len(head))
     for r in rows:
         print(
             f"{r['system']:<20} {r['n']:>3} {r['norm']:>12.6g} {r['ours_ms']:>8.3f} "
-            f"{r['peer_ms']:>7.3f} {r['ratio']:>6.2f} {r['levels_ms']:>9.3f} "
+            f"{r['peer_ms']:>7.3f} {r['ratio']:>6.2f} {r['bare_ratio']:>5.2f} {r['levels_ms']:>9.3f} "
             f"{r['levels_ratio']:>6.2f} {r['ours_vs_peer']:>9.1e} {r['ours_vs_levels']:>9.1e} "
             f"{r['ours_vs_grid']:>10.2e} {r['ours_vs_local']:>10.2e} "
             f"{r['levels_vs_local']:>10.2e}"
         )
     ratios = np.array([r["ratio"] for r in rows])
+    bare = np.array([r["bare_ratio"] for r in rows])
     levels = np.array([r["levels_ratio"] for r in rows if math.isfinite(r["levels_ratio"])])
     paper = np.array([r["ratio"] for r in rows if r["system"].startswith(("WuT", "Wp"))])
     agree = max(abs(r["ours_vs_levels"]) for r in rows if math.isfinite(r["ours_vs_levels"]))
     print(
         f"time ratio ours/ct: median {np.median(ratios):.2f} (range {ratios.min():.2f}"
-        f"-{ratios.max():.2f}; the paper's loops {np.median(paper):.2f}); "
-        f"levels/ct: median {np.median(levels):.2f}; |ours-levels| max {agree:.1e}; "
+        f"-{ratios.max():.2f}; the paper's loops {np.median(paper):.2f}); AB13DD alone "
+        f"(certify=False)/ct: median {np.median(bare):.2f}; levels/ct: median {np.median(levels):.2f}; |ours-levels| max {agree:.1e}; "
         f"min(ours-grid) {min(r['ours_vs_grid'] for r in rows if math.isfinite(r['ours_vs_grid'])):.1e}"
     )
     return rows

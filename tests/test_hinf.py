@@ -105,12 +105,11 @@ def test_hinf_norm_equals_our_level_set_iteration_over_all_frequencies():
         sys = _rss(seed, n, p, m, strictly_proper=bool(seed % 2))
         res = hinf_norm(sys)
         ours = peak_gain(sys, (0.0, math.inf))
-        assert res.stable and res.iterations == 0 and ours.iterations > 0
+        assert res.stable and res.iterations >= 1 and ours.iterations >= 1
         assert res.value == pytest.approx(ours.value, rel=1e-8), seed
         assert res.value == pytest.approx(_slicot(sys), rel=1e-8), seed
-        # the value is attained at the returned frequency (to AB13DD's tolerance: the peak
-        # is flat there, so the frequency is only as accurate as sqrt(rtol) allows)
-        assert _sigma(sys, [res.frequency])[0] == pytest.approx(res.value, rel=1e-9)
+        # the value is the gain at the returned frequency
+        assert _sigma(sys, [res.frequency])[0] == pytest.approx(res.value, rel=1e-10)
         assert _sigma(sys, [ours.frequency])[0] == pytest.approx(ours.value, rel=1e-10)
 
 
@@ -298,6 +297,38 @@ def test_invalid_bands_are_rejected(band):
         peak_gain(ct.tf([1.0], [1.0, 1.0]), band)
 
 
+def test_a_peak_that_slicot_ab13dd_misses_is_found():
+    # Wp(1 - Q) of a gain the shipped gain agent chose on a test draw: a kHz observer beside
+    # the lightly damped 5 Hz exo mode (||A|| ~ 2e5). AB13DD returns the feed-through 0.5;
+    # the gain peaks at 0.97 near 109 rad/s (dense grid, level sets, python-control's SciPy)
+    from dob_env.analysis.loop import LoopModel, PerformanceWeight
+    from dob_env.model.controller import paper_lead_compensator
+    from dob_env.model.disturbance import paper_exo_system
+    from dob_env.model.observer import AugmentedSystem
+    from dob_env.model.plant import PendulumParams
+
+    loop = LoopModel(
+        AugmentedSystem(PendulumParams(), paper_exo_system()),
+        paper_lead_compensator(),
+        PerformanceWeight(),
+    )
+    L = [2953.37070541, 20.53885276, 1384.94449398, 161.32152755, 12837.7942895]
+    sys = loop.Wp_S(L)
+    assert _slicot(sys) == pytest.approx(0.5, rel=1e-6)  # AB13DD alone is wrong here
+    assert hinf_norm(sys, certify=False).value == pytest.approx(0.5, rel=1e-6)
+    w = np.geomspace(1e-2, 1e5, 200_001)
+    grid_max = float(np.max(_sigma(sys, w)))
+    res = hinf_norm(sys)
+    assert res.value >= grid_max * (1 - 1e-9) and res.value <= grid_max * (1 + 1e-6)
+    assert res.value == pytest.approx(peak_gain(sys, (0.0, math.inf)).value, rel=1e-8)
+    assert res.value == pytest.approx(0.97165, rel=1e-4) and res.iterations > 1
+    assert peak_gain(sys).value == res.value  # the L-infinity peak too
+    # sampled at 1 kHz, the same loop trips AB13DD's discrete-time code the same way
+    disc = ct.c2d(sys, 1e-3, "zoh")
+    wd = np.linspace(0.0, math.pi / 1e-3, 200_001)
+    assert hinf_norm(disc).value >= float(np.max(_sigma_z(disc, wd))) * (1 - 1e-9)
+
+
 def test_non_lti_and_non_finite_systems_and_discrete_bands_are_rejected():
     with pytest.raises(ConfigError, match=r"^sys: expected a python-control LTI system"):
         hinf_norm(np.eye(2))
@@ -349,9 +380,9 @@ def test_discrete_norm_of_sampled_systems_matches_a_dense_grid_and_python_contro
         assert res.value >= grid_max * (1 - 1e-9)
         assert res.value <= grid_max * (1 + 1e-6)
         assert _sigma_z(sys, [res.frequency])[0] == pytest.approx(res.value, rel=1e-8)
-        gpeak, fpeak = ct.linfnorm(sys, 1e-9)
-        assert res.value == pytest.approx(gpeak, rel=1e-12)
-        assert res.frequency == pytest.approx(fpeak, rel=1e-12)
+        gpeak, fpeak = ct.linfnorm(sys, 1e-9)  # python-control's AB13DD wrapper
+        assert res.value == pytest.approx(gpeak, rel=1e-8)
+        assert _sigma_z(sys, [fpeak])[0] == pytest.approx(res.value, rel=1e-8)
 
 
 def test_a_sampled_resonance_keeps_its_continuous_peak():

@@ -39,8 +39,8 @@ class PeakGain:
         Whether every pole has a negative real part (lies inside the unit circle for a
         discrete-time system).
     iterations : int
-        Hamiltonian eigenvalue problems solved (0 when SLICOT AB13DD computed the peak: it
-        does not report its iterations).
+        Hamiltonian eigenvalue problems solved (over a band: the level-set iteration; over
+        all frequencies: those that certified SLICOT AB13DD's peak, usually one).
     """
 
     value: float
@@ -150,15 +150,18 @@ def _ab13dd(A, B, C, D, dt: float, tol: float) -> tuple[float, float]:
     return gpeak, fpeak
 
 
-def _linf(sys, tol: float) -> PeakGain:
+def _linf(sys, tol: float, certify: bool = True) -> PeakGain:
     """The L-infinity peak of ``sys`` (continuous or discrete time) by AB13DD."""
     A, B, C, D, dt = _system(sys)
     poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
     stable = _stable(poles, dt)
     if poles.size and np.any(_on_boundary(poles, dt)):
         return PeakGain(math.inf, _boundary_frequency(poles, dt), stable, 0)
-    value, frequency = _ab13dd(A, B, C, D, dt, tol)
-    return PeakGain(value, frequency, stable, 0)
+    gpeak, fpeak = _ab13dd(A, B, C, D, dt, tol)
+    if A.shape[0] == 0 or not certify:
+        return PeakGain(gpeak, fpeak, stable, 0)
+    value, frequency, iterations = _certified(A, B, C, D, dt, gpeak, fpeak, tol)
+    return PeakGain(value, frequency, stable, iterations)
 
 
 def _sigma_max(A, B, C, D, w: np.ndarray) -> np.ndarray:
@@ -297,7 +300,15 @@ def peak_gain(
     if hit:
         return PeakGain(math.inf, hit[0], stable, 0)
 
-    # Initial candidates: band edges, resonant pole frequencies, a coarse log grid.
+    gamma, w_peak = _best_candidate(A, B, C, D, poles, lo, hi)
+    if gamma == 0.0:
+        return PeakGain(0.0, w_peak, stable, 0)
+    gamma, w_peak, it = _level_sets(A, B, C, D, lo, hi, gamma, w_peak, rtol, max_iter)
+    return PeakGain(gamma, w_peak, stable, it)
+
+
+def _best_candidate(A, B, C, D, poles, lo: float, hi: float) -> tuple[float, float]:
+    """The largest gain among the band edges, the resonant pole frequencies, a log grid."""
     cand = [lo, hi]
     for p in poles:
         wr = abs(p)
@@ -312,9 +323,19 @@ def peak_gain(
     cand = np.unique(np.asarray(cand, dtype=float))
     sig = _sigma_max(A, B, C, D, cand)
     i = int(np.argmax(sig))
-    gamma, w_peak = float(sig[i]), float(cand[i])
-    if gamma == 0.0:
-        return PeakGain(0.0, w_peak, stable, 0)
+    return float(sig[i]), float(cand[i])
+
+
+def _level_sets(
+    A, B, C, D, lo: float, hi: float, gamma: float, w_peak: float, rtol: float, max_iter: int
+) -> tuple[float, float, int]:
+    """Raise ``gamma``, the gain at ``w_peak``, to the peak over ``[lo, hi]``.
+
+    Each iteration solves the Hamiltonian at level ``(1 + 2 rtol) gamma``: no crossing
+    inside the band proves that gamma is the peak to ``2 rtol`` (the loop ends after one
+    iteration when it is); otherwise gamma rises to the largest gain at the midpoints
+    between the crossings. Returns ``(gamma, w_peak, iterations)``.
+    """
     d_norm = float(np.linalg.norm(D, 2))
     it = 0
     while it < max_iter:
@@ -337,10 +358,50 @@ def peak_gain(
         gamma, w_peak = float(sm[j]), float(mids[j])
     if not math.isfinite(gamma):
         raise NonFiniteError("peak_gain", "frequency response is not finite inside the band")
-    return PeakGain(gamma, w_peak, stable, it)
+    return gamma, w_peak, it
 
 
-def hinf_norm(sys, *, rtol: float = 1e-9) -> PeakGain:
+def _to_continuous(A, B, C, D):
+    """The bilinear image ``s = 2 (z - 1)/(z + 1)`` of a discrete-time system.
+
+    Its gain at :math:`\\omega_c = 2 \\tan(\\theta/2)` is the discrete system's at
+    :math:`z = e^{j\\theta}` (python-control's transform for its own discrete norm).
+    """
+    inv = np.linalg.inv(A + np.eye(A.shape[0]))
+    return 2.0 * (A - np.eye(A.shape[0])) @ inv, 2.0 * inv @ B, 2.0 * C @ inv, D - C @ inv @ B
+
+
+def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
+    """AB13DD's peak, checked by the level-set test: ``(value, frequency, iterations)``.
+
+    AB13DD can miss the peak: on badly scaled loops (a kHz observer beside a lightly damped
+    exo mode, ``||A|| ~ 2e5``) it returned the feed-through 0.5 for a peak of 0.97 that a
+    dense grid, the level sets and python-control's SciPy method all find
+    (``tests/test_hinf.py`` keeps that loop). So the gain at AB13DD's frequency starts
+    :func:`_level_sets` over every frequency (of the bilinear image for a discrete system):
+    one Hamiltonian without crossings above it certifies the value; if AB13DD reports the
+    feed-through or a value its frequency does not attain, the poles and a log grid are
+    checked first. A wrong peak is thus raised to the true one.
+    """
+    if dt:
+        A, B, C, D = _to_continuous(A, B, C, D)
+        theta = fpeak * dt
+        w0 = math.inf if not math.isfinite(fpeak) or theta >= math.pi else 2.0 * math.tan(theta / 2)
+    else:
+        w0 = fpeak
+    gamma = float(_sigma_max(A, B, C, D, np.array([w0]))[0])
+    d_norm = float(np.linalg.norm(D, 2))
+    if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
+        g, w = _best_candidate(A, B, C, D, np.linalg.eigvals(A), 0.0, math.inf)
+        if g > gamma:
+            gamma, w0 = g, w
+    gamma, w0, it = _level_sets(A, B, C, D, 0.0, math.inf, gamma, w0, rtol, 60)
+    if dt:
+        w0 = math.pi / dt if not math.isfinite(w0) else 2.0 * math.atan(w0 / 2.0) / dt
+    return gamma, w0, it
+
+
+def hinf_norm(sys, *, rtol: float = 1e-9, certify: bool = True) -> PeakGain:
     """H-infinity norm and peak frequency of a stable system; ``value = inf`` when unstable.
 
     Parameters
@@ -349,6 +410,10 @@ def hinf_norm(sys, *, rtol: float = 1e-9) -> PeakGain:
         Continuous-time (``dt = 0``) or discrete-time (``dt > 0``) LTI system.
     rtol : float
         Relative accuracy (SLICOT AB13DD's tolerance).
+    certify : bool
+        Check AB13DD's peak with one Hamiltonian level-set test and correct it if AB13DD
+        missed it (default). ``False`` returns AB13DD's value alone (about half the time;
+        ``benchmarks/bench_hinf.py`` times both), which can be wrong (see Notes).
 
     Returns
     -------
@@ -363,7 +428,10 @@ def hinf_norm(sys, *, rtol: float = 1e-9) -> PeakGain:
     stable system, so stability is checked first; an unstable system reports the frequency
     of its L-infinity peak (or of a pole on the stability boundary). The norm is SLICOT's
     AB13DD (Bruinsma-Steinbuch two-step algorithm) through ``slycot.ab13dd``, as
-    python-control's ``linfnorm`` calls it, without its conversions on every call.
+    python-control's ``linfnorm`` calls it, without its conversions on every call, and its
+    peak is then certified by one Hamiltonian level-set test (and corrected when AB13DD
+    missed it, which it does on some badly scaled loops: see :func:`_certified`). The value
+    is the exact gain at the returned frequency.
 
     Examples
     --------
@@ -372,7 +440,7 @@ def hinf_norm(sys, *, rtol: float = 1e-9) -> PeakGain:
     >>> round(res.value, 6), round(res.frequency, 4)
     (10.012523, 1.995)
     """
-    res = _linf(sys, rtol)
+    res = _linf(sys, rtol, certify)
     if not res.stable:
         return PeakGain(math.inf, res.frequency, False, res.iterations)
     return res
