@@ -13,10 +13,8 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
-from dob_env.designs import CONTROLLER_NAMES
-from dob_env.envs.residual_task import DEFAULT_CONTROLLER
+from dob_env.designs import CONTROLLER_NAMES, DEFAULT_CONTROLLER, is_schedule
 from dob_env.errors import ConfigError
-from dob_env.synthesis.schedule import is_schedule
 
 __all__ = ["TwoDofAgent", "ZeroResidualAgent"]
 

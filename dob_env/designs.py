@@ -21,9 +21,12 @@ if TYPE_CHECKING:
 __all__ = [
     "CONFIG_DIR",
     "CONTROLLER_NAMES",
+    "DEFAULT_CONTROLLER",
     "DESIGN_DIR",
     "L0_POLES",
     "NLP_HINT",
+    "SCHEDULE_KIND",
+    "is_schedule",
     "load_design",
     "resolve_controller",
     "save_design",
@@ -37,10 +40,34 @@ DESIGN_DIR = CONFIG_DIR / "designs"
 L0_POLES = (-8.0, -12.0, -18.0, -24.0, -34.0)
 #: Named controllers of ``dob simulate --controller`` (besides a design file path).
 CONTROLLER_NAMES = ("none", "l0", "paper", "nlp", "nlp_implementable", "nlp_robust")
+#: Default observer gain of the residual env and the classical agents: our NLP design with
+#: the implementability bound on |λ|.
+DEFAULT_CONTROLLER = "nlp_robust"
 #: How to produce ``configs/designs/nlp.yaml`` when it is missing.
 NLP_HINT = "dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml"
 #: Keys a design file may hold.
 _ALLOWED_KEYS = frozenset({"L", "realization", "source", "problem", "metrics", "notes"})
+
+
+#: The ``kind`` of a gain-schedule file in ``configs/designs/`` (:mod:`dob_env.synthesis.schedule`).
+SCHEDULE_KIND = "reference_schedule"
+
+
+def is_schedule(name_or_path) -> bool:
+    """Whether ``name_or_path`` names a gain-schedule file (``kind: reference_schedule``).
+
+    Reads the file's first 4 kB only, so that listing agents stays cheap.
+    """
+    try:
+        path = resolve_config("designs", name_or_path, field="controller")
+    except ConfigError:
+        return False
+    try:
+        with open(path, encoding="utf-8") as fh:
+            head = fh.read(4096)
+    except (OSError, UnicodeDecodeError):
+        return False
+    return f"kind: {SCHEDULE_KIND}" in head
 
 
 def load_design(name_or_path: str | Path) -> np.ndarray:

@@ -16,7 +16,7 @@ from dob_env.errors import ConfigError
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import simulate
-from train.evaluate import evaluate, run_episodes
+from train.evaluate import evaluate, run_episodes, run_seeds
 from train.stats import (
     bootstrap_mean_ci,
     cvar,
@@ -33,6 +33,20 @@ def test_every_agent_sees_the_same_scenario_draws():
     assert a.scenarios == b.scenarios
     assert a.scenarios[1:] == c.scenarios[:5]  # episode k is seed + k
     np.testing.assert_array_equal(a.e[1:], c.e[:5])
+
+
+@pytest.mark.parametrize("name", ["residual", "gain"])
+def test_training_seeds_run_together_give_exactly_what_each_gives_alone(name):
+    seeds = [load_agent(f"{name}@{k}") for k in (0, 3)]
+    together = run_seeds(seeds, "test", 5, seed=21)
+    for agent, batch in zip(seeds, together, strict=True):
+        alone = run_episodes(agent, "test", 5, seed=21)
+        assert batch.agent == alone.agent and batch.scenarios == alone.scenarios
+        for key in ("e", "action", "n_valid", "diverged", "t"):
+            np.testing.assert_array_equal(getattr(batch, key), getattr(alone, key))
+        for g, h in zip(batch.gains, alone.gains, strict=True):
+            np.testing.assert_array_equal(g, h)
+    assert not np.array_equal(together[0].e, together[1].e)  # two different policies
 
 
 def test_episode_equals_simulate_of_its_scenario_with_the_feedforward():
@@ -139,6 +153,68 @@ def test_two_level_bootstrap_widens_with_seed_spread():
     _, (lo1, hi1) = bootstrap_mean_ci(np.repeat(base, 5, axis=0))
     _, (lo2, hi2) = bootstrap_mean_ci(spread)
     assert (hi2 - lo2) > 3 * (hi1 - lo1)
+
+
+def _shared_episode_ci(values, seed=0, n_boot=2000, level=0.95):
+    """Reference two-level bootstrap, one resample at a time: episodes, then seeds."""
+    rng = np.random.default_rng(seed)
+    S, E = values.shape
+    stats = []
+    for _ in range(n_boot):
+        idx = rng.integers(E, size=E)
+        rows = rng.integers(S, size=S)
+        stats.append(np.mean([np.nanmean(values[r, idx]) for r in rows]))
+    return tuple(np.quantile(stats, [(1 - level) / 2, (1 + level) / 2]))
+
+
+def _independent_episode_ci(values, seed=0, n_boot=2000, level=0.95):
+    """What the bootstrap used to do: episodes drawn independently within each seed."""
+    rng = np.random.default_rng(seed)
+    S, E = values.shape
+    stats = []
+    for _ in range(n_boot):
+        rows = rng.integers(S, size=S)
+        stats.append(np.mean([np.nanmean(values[r, rng.integers(E, size=E)]) for r in rows]))
+    return tuple(np.quantile(stats, [(1 - level) / 2, (1 + level) / 2]))
+
+
+def test_two_level_bootstrap_shares_the_resampled_episodes_among_the_seeds():
+    # five seeds scored on the same 60 draws: the draw's difficulty dominates, the seeds
+    # barely differ, so the seeds do not average out the draws
+    rng = np.random.default_rng(4)
+    S, E, sigma = 5, 60, 0.3
+    difficulty = rng.normal(1.0, sigma, E)
+    values = difficulty + rng.normal(0.0, 0.01, (S, E))
+    values[2, 7] = np.nan  # a diverged episode of one seed
+    mean, (lo, hi) = bootstrap_mean_ci(values, seed=1)
+    assert mean == pytest.approx(np.mean([np.nanmean(r) for r in values]), rel=1e-12)
+    # the same interval as a resample-at-a-time reference of the shared-episode scheme
+    ref_lo, ref_hi = _shared_episode_ci(values, seed=1)
+    assert (lo, hi) == pytest.approx((ref_lo, ref_hi), rel=1e-12)
+    # whose width is that of the draws' mean, 2 * 1.96 * sigma / sqrt(E) ...
+    sd = np.std(difficulty, ddof=1)
+    assert hi - lo == pytest.approx(2 * 1.96 * sd / math.sqrt(E), rel=0.15)
+    # ... about sqrt(S) wider than resampling the episodes of each seed independently
+    ind_lo, ind_hi = _independent_episode_ci(values, seed=1)
+    assert (hi - lo) > 1.8 * (ind_hi - ind_lo)
+    assert (ind_hi - ind_lo) == pytest.approx(2 * 1.96 * sd / math.sqrt(S * E), rel=0.2)
+
+
+def test_one_seed_bootstrap_and_paired_ci_keep_their_values():
+    # pinned: the numbers of the resample-at-a-time implementation these replace
+    x = np.random.default_rng(0).normal(1.0, 1.0, 21)
+    x[4] = np.nan
+    assert bootstrap_mean_ci(x) == (0.8371784180821269, (0.43301472265210306, 1.1984680942624535))
+    rng = np.random.default_rng(3)
+    c, b = rng.uniform(0.5, 2.0, (5, 40)), rng.uniform(1.0, 2.0, 40)
+    assert paired_improvement_ci(c, b, seed=7) == (
+        16.793471972628314,
+        (9.320638344405156, 23.746741783026202),
+    )
+    assert paired_improvement_ci(c[0], b, seed=7) == (
+        19.533332990556072,
+        (8.017417939223995, 29.562387236592507),
+    )
 
 
 def test_paired_improvement_is_positive_when_the_candidate_is_lower():

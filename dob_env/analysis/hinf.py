@@ -1,4 +1,13 @@
-"""Exact H-infinity and band-limited peak gains by the Boyd-Balakrishnan Hamiltonian method."""
+"""Exact H-infinity norms (SLICOT AB13DD) and band-limited peak gains (Hamiltonian level sets).
+
+- :func:`hinf_norm` and :func:`peak_gain` without a band: SLICOT's ``AB13DD`` (through
+  ``slycot``, called directly: it returns the peak frequency, which python-control's
+  ``norm(sys, "inf")`` drops), for continuous- and discrete-time systems;
+- :func:`peak_gain` over a band: the Boyd-Balakrishnan / Bruinsma-Steinbuch level-set
+  iteration restricted to the band, which no library offers (the objective (38) of the
+  synthesis is such a peak);
+- :func:`gain_crossings`: the frequencies where the gain crosses a level.
+"""
 
 from __future__ import annotations
 
@@ -24,11 +33,14 @@ class PeakGain:
         the band, or for :func:`hinf_norm` if the system is unstable).
     frequency : float
         A frequency [rad/s] where the peak is attained (``inf`` for the feed-through at
-        infinite frequency).
+        infinite frequency); for a discrete-time system with sample time ``dt``, the
+        frequency of :math:`z = e^{j \\omega\\, dt}`, in ``[0, pi/dt]``.
     stable : bool
-        Whether every pole has a negative real part.
+        Whether every pole has a negative real part (lies inside the unit circle for a
+        discrete-time system).
     iterations : int
-        Hamiltonian eigenvalue problems solved.
+        Hamiltonian eigenvalue problems solved (over a band: the level-set iteration; over
+        all frequencies: those that certified SLICOT AB13DD's peak, usually one).
     """
 
     value: float
@@ -37,16 +49,28 @@ class PeakGain:
     iterations: int
 
 
-def _matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _system(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """``(A, B, C, D, dt)`` of a python-control system (``dt = 0``: continuous time).
+
+    ``dt=True`` (a discrete-time system of unspecified sample time) counts as ``dt = 1``:
+    frequencies are then in rad per sample.
+    """
     if isinstance(sys, ct.TransferFunction):
         sys = ct.tf2ss(sys)
     if not isinstance(sys, ct.StateSpace):
         raise ConfigError("sys", f"expected a python-control LTI system, got {type(sys).__name__}")
-    if not sys.isctime():
-        raise ConfigError("sys", "only continuous-time systems are supported")
+    dt = 0.0 if sys.isctime() else (1.0 if sys.dt is True else float(sys.dt))
     A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
     for name, M in zip("ABCD", (A, B, C, D), strict=True):
         check_finite(f"sys.{name}", M)
+    return A, B, C, D, dt
+
+
+def _matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, C, D)`` of a continuous-time system (the Hamiltonian routines need one)."""
+    A, B, C, D, dt = _system(sys)
+    if dt:
+        raise ConfigError("sys", "only continuous-time systems are supported")
     return A, B, C, D
 
 
@@ -59,17 +83,85 @@ def _on_axis(poles: np.ndarray) -> np.ndarray:
     return np.abs(poles.real) <= _AXIS_TOL * np.maximum(1.0, np.abs(poles))
 
 
+def _on_boundary(poles: np.ndarray, dt: float) -> np.ndarray:
+    """Mask of the poles on the stability boundary (the unit circle when ``dt > 0``)."""
+    if not dt:
+        return _on_axis(poles)
+    return np.abs(np.abs(poles) - 1.0) <= _AXIS_TOL
+
+
+def _stable(poles: np.ndarray, dt: float, margin: float = 0.0) -> bool:
+    if poles.size == 0:
+        return True
+    if np.any(_on_boundary(poles, dt)):
+        return False
+    if not dt:
+        return bool(np.max(poles.real) < -margin)
+    return bool(np.max(np.abs(poles)) < math.exp(-margin * dt))
+
+
 def is_stable(sys, margin: float = 0.0) -> bool:
     """True when every pole of ``sys`` has real part ``< -margin``.
 
-    A pole on the imaginary axis up to rounding (``|Re p| <= 1e-12 max(1, |p|)``) counts as
-    unstable even if its computed real part is a tiny negative number.
+    For a discrete-time system with sample time ``dt``: every pole has
+    :math:`|z| < e^{-\\mathrm{margin}\\, dt}` (the image of that half-plane). A pole on the
+    boundary up to rounding (``|Re p| <= 1e-12 max(1, |p|)``, or ``||z| - 1| <= 1e-12``)
+    counts as unstable even if its computed real part is a tiny negative number.
     """
-    A = _matrices(sys)[0]
-    if A.shape[0] == 0:
-        return True
-    poles = np.linalg.eigvals(A)
-    return bool(np.max(poles.real) < -margin and not np.any(_on_axis(poles)))
+    A, _, _, _, dt = _system(sys)
+    return _stable(np.linalg.eigvals(A) if A.shape[0] else np.zeros(0), dt, margin)
+
+
+def _boundary_frequency(poles: np.ndarray, dt: float) -> float:
+    """Frequency [rad/s] of the first pole on the stability boundary."""
+    p = poles[_on_boundary(poles, dt)][0]
+    return float(abs(p.imag)) if not dt else float(abs(np.angle(p))) / dt
+
+
+def _ab13dd(A, B, C, D, dt: float, tol: float) -> tuple[float, float]:
+    """``(L-infinity norm, peak frequency [rad/s])`` by SLICOT AB13DD (``slycot.ab13dd``).
+
+    The system must have no pole on the stability boundary (its norm is then infinite).
+    """
+    from slycot import ab13dd
+
+    n = A.shape[0]
+    p, m = D.shape
+    if n == 0:  # AB13DD takes no empty matrices; a static gain peaks everywhere
+        return float(np.linalg.norm(D, 2)) if D.size else 0.0, 0.0
+    gpeak, fpeak = ab13dd(
+        "D" if dt else "C",
+        "I",  # E = identity
+        "S",  # balance (A, B, C) first, as python-control's linfnorm does
+        "D" if np.any(D) else "Z",
+        n,
+        m,
+        p,
+        A,
+        np.eye(n),
+        B,
+        C,
+        D,
+        tol,
+    )
+    gpeak, fpeak = float(gpeak), float(fpeak)
+    if dt and math.isfinite(fpeak):
+        fpeak /= dt
+    return gpeak, fpeak
+
+
+def _linf(sys, tol: float, certify: bool = True) -> PeakGain:
+    """The L-infinity peak of ``sys`` (continuous or discrete time) by AB13DD."""
+    A, B, C, D, dt = _system(sys)
+    poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
+    stable = _stable(poles, dt)
+    if poles.size and np.any(_on_boundary(poles, dt)):
+        return PeakGain(math.inf, _boundary_frequency(poles, dt), stable, 0)
+    gpeak, fpeak = _ab13dd(A, B, C, D, dt, tol)
+    if A.shape[0] == 0 or not certify:
+        return PeakGain(gpeak, fpeak, stable, 0)
+    value, frequency, iterations = _certified(A, B, C, D, dt, gpeak, fpeak, tol)
+    return PeakGain(value, frequency, stable, iterations)
 
 
 def _sigma_max(A, B, C, D, w: np.ndarray) -> np.ndarray:
@@ -169,13 +261,14 @@ def peak_gain(
     Parameters
     ----------
     sys : control.StateSpace or control.TransferFunction
-        Continuous-time LTI system.
+        LTI system: continuous-time, or discrete-time without a band.
     band : (float, float), optional
-        Frequency interval [rad/s]; ``None`` means ``[0, inf]``. The upper end may be inf.
+        Frequency interval [rad/s]; ``None`` means every frequency (the L-infinity norm,
+        by SLICOT AB13DD). The upper end may be inf.
     rtol : float
-        Relative accuracy of the returned value.
+        Relative accuracy of the returned value (AB13DD's tolerance without a band).
     max_iter : int
-        Bound on the number of Hamiltonian iterations.
+        Bound on the number of Hamiltonian iterations (over a band).
 
     Returns
     -------
@@ -183,15 +276,18 @@ def peak_gain(
 
     Notes
     -----
-    The Boyd-Balakrishnan (1990) / Bruinsma-Steinbuch (1990) level-set iteration, restricted
-    to a band: a lower bound gamma is raised to the largest gain at the midpoints between the
-    crossings of level ``(1 + 2 rtol) gamma`` inside the band until no crossing remains. It
-    converges quadratically and needs no frequency grid. python-control's ``norm(sys, 'inf')``
-    (SLICOT AB13DD) computes the unrestricted norm only and does not return the peak
-    frequency, which the synthesis needs for gradients; hence this implementation.
+    Over a band, the Boyd-Balakrishnan (1990) / Bruinsma-Steinbuch (1990) level-set
+    iteration restricted to it: a lower bound gamma is raised to the largest gain at the
+    midpoints between the crossings of level ``(1 + 2 rtol) gamma`` inside the band until
+    no crossing remains. It converges quadratically and needs no frequency grid. SLICOT's
+    AB13DD, which computes the norm over all frequencies (with its peak frequency, which the
+    synthesis needs for gradients), takes no band; hence this implementation, used for
+    bands only. ``band=(0, inf)`` runs it over every frequency (the tests compare the two).
     """
+    if band is None:
+        return _linf(sys, rtol)
     A, B, C, D = _matrices(sys)
-    lo, hi = (0.0, math.inf) if band is None else (float(band[0]), float(band[1]))
+    lo, hi = float(band[0]), float(band[1])
     if not (0.0 <= lo < hi) or math.isnan(hi):
         raise ConfigError("band", f"expected 0 <= low < high, got {band!r}")
     n = A.shape[0]
@@ -204,7 +300,15 @@ def peak_gain(
     if hit:
         return PeakGain(math.inf, hit[0], stable, 0)
 
-    # Initial candidates: band edges, resonant pole frequencies, a coarse log grid.
+    gamma, w_peak = _best_candidate(A, B, C, D, poles, lo, hi)
+    if gamma == 0.0:
+        return PeakGain(0.0, w_peak, stable, 0)
+    gamma, w_peak, it = _level_sets(A, B, C, D, lo, hi, gamma, w_peak, rtol, max_iter)
+    return PeakGain(gamma, w_peak, stable, it)
+
+
+def _best_candidate(A, B, C, D, poles, lo: float, hi: float) -> tuple[float, float]:
+    """The largest gain among the band edges, the resonant pole frequencies, a log grid."""
     cand = [lo, hi]
     for p in poles:
         wr = abs(p)
@@ -219,9 +323,19 @@ def peak_gain(
     cand = np.unique(np.asarray(cand, dtype=float))
     sig = _sigma_max(A, B, C, D, cand)
     i = int(np.argmax(sig))
-    gamma, w_peak = float(sig[i]), float(cand[i])
-    if gamma == 0.0:
-        return PeakGain(0.0, w_peak, stable, 0)
+    return float(sig[i]), float(cand[i])
+
+
+def _level_sets(
+    A, B, C, D, lo: float, hi: float, gamma: float, w_peak: float, rtol: float, max_iter: int
+) -> tuple[float, float, int]:
+    """Raise ``gamma``, the gain at ``w_peak``, to the peak over ``[lo, hi]``.
+
+    Each iteration solves the Hamiltonian at level ``(1 + 2 rtol) gamma``: no crossing
+    inside the band proves that gamma is the peak to ``2 rtol`` (the loop ends after one
+    iteration when it is); otherwise gamma rises to the largest gain at the midpoints
+    between the crossings. Returns ``(gamma, w_peak, iterations)``.
+    """
     d_norm = float(np.linalg.norm(D, 2))
     it = 0
     while it < max_iter:
@@ -244,16 +358,89 @@ def peak_gain(
         gamma, w_peak = float(sm[j]), float(mids[j])
     if not math.isfinite(gamma):
         raise NonFiniteError("peak_gain", "frequency response is not finite inside the band")
-    return PeakGain(gamma, w_peak, stable, it)
+    return gamma, w_peak, it
 
 
-def hinf_norm(sys, *, rtol: float = 1e-9) -> PeakGain:
-    """H-infinity norm of a stable system; ``value = inf`` when ``sys`` is unstable.
+def _to_continuous(A, B, C, D):
+    """The bilinear image ``s = 2 (z - 1)/(z + 1)`` of a discrete-time system.
 
-    The L-infinity norm of the frequency response equals the H-infinity norm only for a stable
-    system, so stability is checked first.
+    Its gain at :math:`\\omega_c = 2 \\tan(\\theta/2)` is the discrete system's at
+    :math:`z = e^{j\\theta}` (python-control's transform for its own discrete norm).
     """
-    res = peak_gain(sys, None, rtol=rtol)
+    inv = np.linalg.inv(A + np.eye(A.shape[0]))
+    return 2.0 * (A - np.eye(A.shape[0])) @ inv, 2.0 * inv @ B, 2.0 * C @ inv, D - C @ inv @ B
+
+
+def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
+    """AB13DD's peak, checked by the level-set test: ``(value, frequency, iterations)``.
+
+    AB13DD can miss the peak: on badly scaled loops (a kHz observer beside a lightly damped
+    exo mode, ``||A|| ~ 2e5``) it returned the feed-through 0.5 for a peak of 0.97 that a
+    dense grid, the level sets and python-control's SciPy method all find
+    (``tests/test_hinf.py`` keeps that loop). So the gain at AB13DD's frequency starts
+    :func:`_level_sets` over every frequency (of the bilinear image for a discrete system):
+    one Hamiltonian without crossings above it certifies the value; if AB13DD reports the
+    feed-through or a value its frequency does not attain, the poles and a log grid are
+    checked first. A wrong peak is thus raised to the true one.
+    """
+    if dt:
+        A, B, C, D = _to_continuous(A, B, C, D)
+        theta = fpeak * dt
+        w0 = math.inf if not math.isfinite(fpeak) or theta >= math.pi else 2.0 * math.tan(theta / 2)
+    else:
+        w0 = fpeak
+    gamma = float(_sigma_max(A, B, C, D, np.array([w0]))[0])
+    d_norm = float(np.linalg.norm(D, 2))
+    if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
+        g, w = _best_candidate(A, B, C, D, np.linalg.eigvals(A), 0.0, math.inf)
+        if g > gamma:
+            gamma, w0 = g, w
+    gamma, w0, it = _level_sets(A, B, C, D, 0.0, math.inf, gamma, w0, rtol, 60)
+    if dt:
+        w0 = math.pi / dt if not math.isfinite(w0) else 2.0 * math.atan(w0 / 2.0) / dt
+    return gamma, w0, it
+
+
+def hinf_norm(sys, *, rtol: float = 1e-9, certify: bool = True) -> PeakGain:
+    """H-infinity norm and peak frequency of a stable system; ``value = inf`` when unstable.
+
+    Parameters
+    ----------
+    sys : control.StateSpace or control.TransferFunction
+        Continuous-time (``dt = 0``) or discrete-time (``dt > 0``) LTI system.
+    rtol : float
+        Relative accuracy (SLICOT AB13DD's tolerance).
+    certify : bool
+        Check AB13DD's peak with one Hamiltonian level-set test and correct it if AB13DD
+        missed it (default). ``False`` returns AB13DD's value alone (about half the time;
+        ``benchmarks/bench_hinf.py`` times both), which can be wrong (see Notes).
+
+    Returns
+    -------
+    PeakGain
+        ``value`` :math:`\\|G\\|_\\infty`, ``frequency`` [rad/s] where it is attained
+        (:math:`z = e^{j\\omega\\, dt}` in discrete time; ``inf`` for a feed-through
+        supremum), ``stable``.
+
+    Notes
+    -----
+    The L-infinity norm of the frequency response equals the H-infinity norm only for a
+    stable system, so stability is checked first; an unstable system reports the frequency
+    of its L-infinity peak (or of a pole on the stability boundary). The norm is SLICOT's
+    AB13DD (Bruinsma-Steinbuch two-step algorithm) through ``slycot.ab13dd``, as
+    python-control's ``linfnorm`` calls it, without its conversions on every call, and its
+    peak is then certified by one Hamiltonian level-set test (and corrected when AB13DD
+    missed it, which it does on some badly scaled loops: see :func:`_certified`). The value
+    is the exact gain at the returned frequency.
+
+    Examples
+    --------
+    >>> import control as ct
+    >>> res = hinf_norm(ct.tf([4.0], [1.0, 0.2, 4.0]))  # 1/(2 zeta sqrt(1 - zeta^2))
+    >>> round(res.value, 6), round(res.frequency, 4)
+    (10.012523, 1.995)
+    """
+    res = _linf(sys, rtol, certify)
     if not res.stable:
         return PeakGain(math.inf, res.frequency, False, res.iterations)
     return res

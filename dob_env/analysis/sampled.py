@@ -30,6 +30,7 @@ from functools import cached_property, lru_cache
 import control as ct
 import numpy as np
 
+from dob_env.analysis.hinf import hinf_norm
 from dob_env.errors import ConfigError, check_finite, check_positive
 from dob_env.model.controller import OuterController
 from dob_env.model.discrete import READOUTS, DiscreteObserver, discrete_observer
@@ -307,18 +308,18 @@ class SampledLoop:
     def wu_t(self, K_N: float | None = None) -> SampledNorm:
         """:math:`\\|W_u T_d\\|_\\infty`, the sampled (24b), at slope ``K_N`` (default nominal).
 
-        :math:`T_d = -G_{q \\to v}` on the unit circle, by ``slycot.ab13dd`` (exact to its
-        tolerance); ``W_u = r_K/\\bar K_N`` of (31). ``inf`` if the loop is unstable.
+        :math:`T_d = -G_{q \\to v}` on the unit circle, by
+        :func:`dob_env.analysis.hinf.hinf_norm` (SLICOT's AB13DD, its peak certified by a
+        level-set test); ``W_u = r_K/\\bar K_N`` of (31). ``inf`` if the loop is unstable.
         """
         A, B, C, D = self.matrices(K_N)
         if float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
             return SampledNorm(math.inf, math.nan, False)
         iq, iv = INPUTS.index("q"), OUTPUTS.index("v")
-        value, theta = _discrete_peak(
-            A, B[:, iq : iq + 1], C[iv : iv + 1], D[iv : iv + 1, iq : iq + 1]
-        )
+        sys = ct.ss(A, B[:, iq : iq + 1], C[iv : iv + 1], D[iv : iv + 1, iq : iq + 1], self.dt)
+        peak = hinf_norm(sys)  # AB13DD, its peak certified by a level-set test
         wu = self.plant.uncertainty_weight()
-        return SampledNorm(wu * value, theta / (2.0 * math.pi * self.dt), True)
+        return SampledNorm(wu * peak.value, peak.frequency / (2.0 * math.pi), True)
 
     def stable_slopes(self, low: float = 0.0, high: float | None = None, points: int = 401):
         """The interval of slopes :math:`K_N` around the nominal one that keeps the loop stable.
@@ -389,14 +390,3 @@ def _plant_blocks(m, l, b, k, g, dt: float, gravity: bool) -> tuple[np.ndarray, 
     for M in out:
         M.setflags(write=False)
     return out
-
-
-def _discrete_peak(A, B, C, D) -> tuple[float, float]:
-    """Peak gain and its frequency [rad/sample] of a stable discrete system (``slycot.ab13dd``)."""
-    from slycot import ab13dd
-
-    n, m, p = A.shape[0], B.shape[1], C.shape[0]
-    gpeak, fpeak = ab13dd(
-        "D", "I", "N", "D", n, m, p, np.array(A), np.eye(n), np.array(B), np.array(C), np.array(D)
-    )
-    return float(gpeak), float(fpeak)

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from dob_env.designs import resolve_controller
+from dob_env.designs import DEFAULT_CONTROLLER, is_schedule, resolve_controller
 from dob_env.envs.observation import (
     ACCEL_SCALE,
     ANGLE_SCALE,
@@ -45,7 +45,7 @@ from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
-from dob_env.synthesis.schedule import ReferenceSchedule, is_schedule, load_schedule
+from dob_env.synthesis.schedule import ReferenceSchedule, load_schedule
 
 __all__ = [
     "BASES",
@@ -110,8 +110,6 @@ INFO_DTYPES = {
 
 
 # --------------------------------------------------------------------------- settings
-#: Default observer gain: our NLP design with the implementability bound on |λ|.
-DEFAULT_CONTROLLER = "nlp_robust"
 #: Base controllers under the agent: the DOB loop alone, or with the 2-DOF feedforward.
 BASES = ("dob", "two-dof")
 #: Default bound on the total residual torque [N m]: the 2-DOF feedforward stays below it

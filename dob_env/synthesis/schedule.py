@@ -32,6 +32,7 @@ from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.config import from_dict, read_yaml, to_dict
+from dob_env.designs import SCHEDULE_KIND
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 from dob_env.model.disturbance import ExoSystem, ResonantMode
 from dob_env.model.observer import AugmentedSystem
@@ -42,9 +43,7 @@ from dob_env.synthesis.toolkit import PoleParametrization
 from dob_env.units import TWO_PI
 
 __all__ = [
-    "SCHEDULE_KIND",
     "ReferenceSchedule",
-    "is_schedule",
     "load_schedule",
     "save_schedule",
     "synthesize_schedule",
@@ -54,8 +53,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-#: The ``kind`` of a schedule file in ``configs/designs/``.
-SCHEDULE_KIND = "reference_schedule"
 _KEYS = frozenset(
     {
         "kind",
@@ -215,20 +212,6 @@ class ReferenceSchedule:
         if source:
             out["source"] = source
         return out
-
-
-def is_schedule(name_or_path) -> bool:
-    """Whether ``name_or_path`` names a schedule file (``kind: reference_schedule``)."""
-    try:
-        path = resolve_config("designs", name_or_path, field="controller")
-    except ConfigError:
-        return False
-    try:
-        with open(path, encoding="utf-8") as fh:
-            head = fh.read(4096)
-    except OSError:
-        return False
-    return f"kind: {SCHEDULE_KIND}" in head
 
 
 def load_schedule(name_or_path: str | Path) -> ReferenceSchedule:
