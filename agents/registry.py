@@ -7,22 +7,29 @@
 * ``residual@<k>`` / ``gain@<k>``: one training seed of a shipped learned agent;
 * the path of a ``dob train`` run folder (needs ``trust=True``: SB3 zips unpickle code),
   or of a fixed-gain YAML file (``cmaes.yaml`` as written by ``dob tune-gain``).
+
+Listing the agents (:func:`describe_agents`, ``dob agents``) imports neither torch nor
+python-control: a learned agent imports SB3 when it is loaded, and the gain agents'
+module (:mod:`agents.gain`, built on the gain env and so on python-control) is imported by
+name, as Gymnasium's entry points are, when a gain file is loaded.
 """
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from pathlib import Path
 
 from agents.base import Agent
 from agents.classical import TwoDofAgent, ZeroResidualAgent
-from agents.gain import FixedGainAgent
 from agents.learned import SHIPPED_DIR, load_run
 from dob_env.designs import CONTROLLER_NAMES
 from dob_env.errors import ConfigError
 
 __all__ = [
     "CLASSICAL_ROWS",
+    "FIXED_GAIN_ENTRY",
+    "IM_LOOP",
     "NAMES",
     "describe_agents",
     "learned_seeds",
@@ -31,7 +38,19 @@ __all__ = [
 ]
 
 #: Classical variants of ``dob`` reported by the benchmark.
-CLASSICAL_ROWS = ("dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable", "dob", "two-dof")
+CLASSICAL_ROWS = (
+    "dob:none",
+    "dob:l0",
+    "dob:paper",
+    "dob:nlp_implementable",
+    "dob",
+    "two-dof",
+    "two-dof:im",
+)
+#: The loop of ``two-dof:im``: the observer's exact first-order-hold form, its estimate read
+#: half a sample ahead, and the backlash inverse counted as part of the actuator (the closing
+#: notes of issue 12 measure each; ``configs/synthesis/reference_im.yaml`` designs for it).
+IM_LOOP = {"observer_hold": "foh", "w_hat_lookahead": 5e-4, "inverse_in_observer": False}
 
 
 def _shipped(name: str) -> Path:
@@ -60,11 +79,24 @@ def _learned(name: str) -> Callable[[], Agent]:
     return make
 
 
+#: Entry point of the agent of a gain file (``module:class``), imported on first use.
+FIXED_GAIN_ENTRY = "agents.gain:FixedGainAgent"
+
+
+def _gain_file_agent(path: Path, name: str | None = None) -> Agent:
+    module, cls = FIXED_GAIN_ENTRY.split(":")
+    return getattr(importlib.import_module(module), cls).from_file(path, name)
+
+
 def _cmaes() -> Agent:
     path = _shipped("cmaes") / "cmaes.yaml"
     if not path.is_file():
         raise ConfigError("agent", f"no shipped cmaes result ({path}); run `dob tune-gain`")
-    return FixedGainAgent.from_file(path, "cmaes")
+    return _gain_file_agent(path, "cmaes")
+
+
+def _two_dof_im() -> Agent:
+    return TwoDofAgent("im_schedule", "two-dof:im", loop=IM_LOOP)
 
 
 #: Registered names -> (factory, one-line description).
@@ -73,6 +105,11 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
     "two-dof": (
         TwoDofAgent,
         "2-DOF: nlp_robust DOB + nominal inverse-model feedforward + backlash inverse",
+    ),
+    "two-dof:im": (
+        _two_dof_im,
+        "2-DOF with an internal model that knows the reference: a mode at its frequency, "
+        "gains scheduled over it inside (24b)-(24d) and the sampled (24b)",
     ),
     "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
     "residual": (_learned("residual"), "learned correction on top of two-dof (shipped SB3 policy)"),
@@ -104,7 +141,7 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
     if path.is_dir():
         return load_run(path, trust=trust)
     if path.is_file() and path.suffix in (".yaml", ".yml"):
-        return FixedGainAgent.from_file(path)
+        return _gain_file_agent(path)
     raise ConfigError(
         "agent",
         f"{text!r} is neither a registered agent {list(NAMES)}, 'dob:<controller>', "

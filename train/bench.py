@@ -24,21 +24,33 @@ from typing import Any
 
 import numpy as np
 
-from agents.registry import load_agent_seeds
+from agents.registry import CLASSICAL_ROWS, load_agent_seeds
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun
 from train.bench_journal import BenchJournal
 from train.evaluate import (
     episode_metrics,
     robust_metrics,
-    run_episodes,
+    run_seeds,
     summarize,
 )
 from train.stats import paired_improvement_ci, settling_time
 
-__all__ = ["BenchResult", "fixed_source", "run_bench"]
+__all__ = [
+    "BenchResult",
+    "aggregates_markdown",
+    "compare_agents",
+    "family_markdown",
+    "family_summary",
+    "fixed_source",
+    "headline",
+    "keeps_guarantees",
+    "run_bench",
+    "strongest_classical",
+]
 
 
 def fixed_source(source, key: str, value: float):
@@ -90,6 +102,9 @@ class BenchResult:
     config: BenchConfig
     quick: bool
     traces: dict[str, tuple[np.ndarray, np.ndarray]]
+    family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = dataclasses.field(
+        default_factory=dict
+    )
     #: Evaluations read back from ``results.jsonl`` (``--resume``) rather than run.
     resumed: int = 0
 
@@ -101,6 +116,9 @@ def _runs(
     for sc in cfg.scenarios:
         eps = min(sc.episodes, cfg.quick.episodes) if quick else sc.episodes
         out.append((sc.name, sc.scenario, dataclasses.replace(sc, episodes=eps), None))
+    for fam in cfg.families:
+        eps = min(fam.episodes, cfg.quick.episodes) if quick else fam.episodes
+        out.append((fam.name, fam.scenario, dataclasses.replace(fam, episodes=eps), None))
     for sw in cfg.sweeps:
         values = list(sw.values)
         if quick and len(values) > cfg.quick.sweep_points:
@@ -151,6 +169,8 @@ def run_bench(
     per_episode: dict[tuple[str, str], np.ndarray] = {}
     settling: dict[str, dict[str, float]] = {}
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+    family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+    family_names = {f.name for f in cfg.families}
     total = len(runs) * len(agents)
     done = resumed = 0
     env_overrides = {"residual_limit": cfg.residual_limit}
@@ -163,14 +183,18 @@ def run_bench(
         for name, seeds in agents.items():
             row = None if journal is None else journal.done.get((name, label))
             if row is not None:  # finished by an earlier run (--resume)
-                entry, per_ep, settle_time, trace = BenchJournal.unpack(row)
+                entry, per_ep, settle_time, trace, family_trace = BenchJournal.unpack(row)
                 resumed += 1
             else:
-                entry, per_ep, settle_time, trace = _evaluate_row(
-                    name, seeds, label, scenario, source, run, value, env_overrides
+                entry, per_ep, settle_time, trace, family_trace = _evaluate_row(
+                    name, seeds, label, scenario, source, run, value, env_overrides, family_names
                 )
                 if journal is not None:
-                    journal.append(BenchJournal.row(entry, label, per_ep, settle_time, trace))
+                    journal.append(
+                        BenchJournal.row(entry, label, per_ep, settle_time, trace, family_trace)
+                    )
+            if family_trace is not None:
+                family_traces.setdefault(label, {})[name] = family_trace
             results.append(entry)
             per_episode[(name, label)] = per_ep
             if settle_time is not None:
@@ -189,15 +213,15 @@ def run_bench(
         config=cfg,
         quick=quick,
         traces=traces,
+        family_traces=family_traces,
         resumed=resumed,
     )
 
 
-def _evaluate_row(name, seeds, label, scenario, source, run, value, env_overrides):
-    """One evaluation of the suite: the entry, per-episode settled RMS, transient, trace."""
-    batches = [
-        run_episodes(a, source, run.episodes, run.seed, env_overrides=env_overrides) for a in seeds
-    ]
+def _evaluate_row(name, seeds, label, scenario, source, run, value, env_overrides, families):
+    """One evaluation of the suite: the entry, per-episode settled RMS, transient, trace,
+    family trace."""
+    batches = run_seeds(seeds, source, run.episodes, run.seed, env_overrides=env_overrides)
     metrics = [episode_metrics(b, run.settle) for b in batches]
     diverged = np.stack([b.diverged for b in batches])
     first = seeds[0]
@@ -216,6 +240,13 @@ def _evaluate_row(name, seeds, label, scenario, source, run, value, env_override
     }
     if value is not None:
         entry["sweep"] = {"name": run.name, "key": run.key, "value": float(value)}
+    family_trace = None
+    if label in families:
+        entry["family"] = label
+        if name in TRACE_AGENTS:
+            b = batches[0]
+            n0 = int(b.n_valid[0])
+            family_trace = (b.t[:n0], b.e[0, :n0])
     per_ep = np.stack([m["rms_e_settled"] for m in metrics])
     settle_time = trace = None
     if value is None and name in ("dob", "two-dof", "residual"):
@@ -229,10 +260,119 @@ def _evaluate_row(name, seeds, label, scenario, source, run, value, env_override
             settle_time = float(np.median(ts)) if ts else math.nan
         if label == "case2":
             trace = (b.t[: b.n_valid[0]], b.e[0, : b.n_valid[0]])
-    return entry, per_ep, settle_time, trace
+    return entry, per_ep, settle_time, trace, family_trace
 
 
 # --------------------------------------------------------------------------- outputs
+#: Agents whose first episode of every family is drawn in its PNG.
+TRACE_AGENTS = ("dob", "two-dof", "two-dof:im", "residual")
+
+
+def family_summary(res: BenchResult) -> dict:
+    """Per agent and family: settled RMS, its ratio to ``family_base`` with a paired CI.
+
+    The ratio is ``1 - improvement`` of :func:`train.stats.paired_improvement_ci` over the
+    episodes both agents share (and the candidate's training seeds); ``worst`` is the
+    family with the largest ratio, ``diverged`` the fraction of episodes that diverged.
+    """
+    base = res.config.family_base
+    out: dict[str, dict] = {}
+    for fam in res.config.families:
+        ref = res.per_episode.get((base, fam.name))
+        for name in dict.fromkeys(r["agent"] for r in res.results):
+            e = _entry(res, name, fam.name)
+            if e is None:
+                continue
+            row = out.setdefault(name, {"families": {}})
+            cell = {
+                "rms": e["metrics"]["rms_e_settled"]["mean"],
+                "ci95": e["metrics"]["rms_e_settled"]["ci95"],
+                "diverged": e["metrics"]["diverged_fraction"],
+                "ratio": None,
+                "ratio_ci95": [None, None],
+            }
+            cand = res.per_episode.get((name, fam.name))
+            if ref is not None and cand is not None:
+                ok = np.isfinite(ref[0]) & np.all(np.isfinite(cand), axis=0)
+                if ok.sum() >= 2:
+                    point, (lo, hi) = paired_improvement_ci(cand[:, ok], ref[0][ok], seed=0)
+                    cell["ratio"] = 1.0 - point / 100.0
+                    cell["ratio_ci95"] = [1.0 - hi / 100.0, 1.0 - lo / 100.0]
+            row["families"][fam.name] = cell
+    for row in out.values():
+        ratios = {k: c["ratio"] for k, c in row["families"].items() if c["ratio"] is not None}
+        row["worst"] = max(ratios, key=ratios.get) if ratios else None
+    return out
+
+
+def family_markdown(res: BenchResult) -> str:
+    """The per-family tables and the summary (ratio to the family base, worst family)."""
+    if not res.config.families:
+        return ""
+    summ = family_summary(res)
+    base = res.config.family_base
+    fams = [f.name for f in res.config.families]
+    lines = [
+        f"## Signal families (settled RMS e as a ratio to `{base}`, paired 95 % CI)",
+        "",
+        "| agent | " + " | ".join(fams) + " | worst family |",
+        "|---" * (len(fams) + 2) + "|",
+    ]
+    for name, row in summ.items():
+        cells = []
+        for f in fams:
+            c = row["families"].get(f)
+            if c is None or c["ratio"] is None:
+                cells.append("n/a" if c is None else f"{c['rms']:.4f}" if c["rms"] else "n/a")
+                continue
+            lo, hi = c["ratio_ci95"]
+            div = f", {c['diverged']:.0%} div" if c["diverged"] else ""
+            cells.append(f"{c['ratio']:.2f} [{lo:.2f}, {hi:.2f}]{div}")
+        worst = row["worst"] or "-"
+        lines.append(f"| {name} | " + " | ".join(cells) + f" | {worst} |")
+    for fam in res.config.families:
+        lines += [
+            "",
+            f"### {fam.name} (`{fam.scenario}`, {fam.episodes if not res.quick else '≤'} episodes)",
+            "",
+            "| agent | settled RMS e [95 % CI] | diverged | HF power | HF RMS [N m] |",
+            "|---|---|---|---|---|",
+        ]
+        for r in res.results:
+            if r.get("family") != fam.name:
+                continue
+            m = r["metrics"]
+            lines.append(
+                f"| {r['agent']} | {_fmt(m['rms_e_settled'])} | {m['diverged_fraction']:.0%} | "
+                f"{m['hf_power_fraction']:.2%} | {m['hf_rms_u']:.4f} |"
+            )
+    return "\n".join(lines)
+
+
+def aggregates_markdown(res: BenchResult) -> str:
+    """IQM over the families and the probability of improvement over the strongest row."""
+    h = headline(res)
+    learned = list(h["vs_strongest"])
+    agg = rliable_aggregates(res, h["strongest"], learned)
+    if not agg:
+        return ""
+    lines = [
+        f"## Aggregates over the families (rliable; score = {res.config.family_base}'s settled "
+        "RMS / the agent's, higher is better)",
+        "",
+        "| agent | IQM [95 % CI] | P(improvement over the strongest classical) [95 % CI] |",
+        "|---|---|---|",
+    ]
+    for name, v in agg["iqm"].items():
+        lo, hi = v["ci95"]
+        p = agg["probability_of_improvement"].get(name)
+        ptxt = "-"
+        if p is not None and p["value"] is not None:
+            ptxt = f"{p['value']:.2f} [{p['ci95'][0]:.2f}, {p['ci95'][1]:.2f}] over {p['over']}"
+        lines.append(f"| {name} | {v['value']:.3f} [{lo:.3f}, {hi:.3f}] | {ptxt} |")
+    return "\n".join(lines)
+
+
 def _fmt(entry) -> str:
     if entry is None or entry.get("mean") is None:
         return "n/a"
@@ -240,26 +380,57 @@ def _fmt(entry) -> str:
     return f"{entry['mean']:.4f} [{lo:.4f}, {hi:.4f}]"
 
 
-def headline(res: BenchResult) -> dict:
-    """Rows of the headline table and the ``residual`` vs ``two-dof`` comparisons."""
-    names = [r["agent"] for r in res.results]
-    agents = list(dict.fromkeys(names))
-    rows = []
-    for name in agents:
-        row = {"agent": name}
-        for sc in res.config.headline:
-            e = next((r for r in res.results if r["agent"] == name and r["scenario"] == sc), None)
-            row[sc] = e
-        rows.append(row)
+def _entry(res: BenchResult, agent: str, scenario: str) -> dict | None:
+    return next((r for r in res.results if r["agent"] == agent and r["scenario"] == scenario), None)
+
+
+def keeps_guarantees(res: BenchResult, agent: str) -> bool:
+    """Whether a classical agent's gains keep (24b)-(24d) and the sampled (24b) everywhere.
+
+    Every headline scenario's episodes: no gain breaks a constraint
+    (``robust.violation_fraction == 0``) and no episode diverged.
+    """
+    for sc in res.config.headline:
+        e = _entry(res, agent, sc)
+        if e is None:
+            return False
+        rob = e["robust"]
+        if rob.get("wu_t") is None or rob.get("violation_fraction", 1.0) > 0.0:
+            return False
+        if e["metrics"]["diverged_fraction"] > 0.0:
+            return False
+    return True
+
+
+def strongest_classical(res: BenchResult) -> str | None:
+    """The classical agent with the lowest settled RMS on the last headline scenario among
+    those that keep their guarantees (:func:`keeps_guarantees`); ``None`` if none does."""
+    sc = res.config.headline[-1]
+    best, best_rms = None, math.inf
+    for name in dict.fromkeys(r["agent"] for r in res.results):
+        e = _entry(res, name, sc)
+        if e is None or name not in CLASSICAL_ROWS or not keeps_guarantees(res, name):
+            continue
+        rms = e["metrics"]["rms_e_settled"]["mean"]
+        if rms is not None and rms < best_rms:
+            best, best_rms = name, rms
+    return best
+
+
+def compare_agents(res: BenchResult, candidate: str, base: str) -> dict:
+    """Paired comparison of ``candidate`` against ``base`` on each headline scenario.
+
+    ``improvement_percent`` is the reduction of the settled RMS (positive: the candidate is
+    better) with a bootstrap CI over the shared episodes (and the candidate's seeds).
+    """
     compare = {}
     for sc in res.config.headline:
-        cand = res.per_episode.get(("residual", sc))
-        base = res.per_episode.get(("two-dof", sc))
-        if cand is None or base is None:
+        cand = res.per_episode.get((candidate, sc))
+        ref = res.per_episode.get((base, sc))
+        if cand is None or ref is None:
             continue
-        point, (lo, hi) = paired_improvement_ci(cand, base[0], seed=0)
-        ec = next(r for r in res.results if r["agent"] == "residual" and r["scenario"] == sc)
-        eb = next(r for r in res.results if r["agent"] == "two-dof" and r["scenario"] == sc)
+        point, (lo, hi) = paired_improvement_ci(cand, ref[0], seed=0)
+        ec, eb = _entry(res, candidate, sc), _entry(res, base, sc)
         ci_c, ci_b = ec["metrics"]["rms_e_settled"]["ci95"], eb["metrics"]["rms_e_settled"]["ci95"]
         separate = None
         if None not in ci_c and None not in ci_b:
@@ -270,7 +441,37 @@ def headline(res: BenchResult) -> dict:
             "cis_separate": separate,
             "paired_ci_excludes_zero": bool(lo > 0 or hi < 0),
         }
-    return {"rows": rows, "residual_vs_two_dof": compare}
+    return compare
+
+
+def headline(res: BenchResult) -> dict:
+    """Rows of the headline table, the strongest classical row and the comparisons.
+
+    ``strongest`` is :func:`strongest_classical`; every learned agent is compared with it
+    (``vs_strongest``) and with ``two-dof`` (``residual_vs_two_dof``, kept for the shipped
+    ``residual``).
+    """
+    names = [r["agent"] for r in res.results]
+    agents = list(dict.fromkeys(names))
+    rows = []
+    for name in agents:
+        row = {"agent": name}
+        for sc in res.config.headline:
+            row[sc] = _entry(res, name, sc)
+        rows.append(row)
+    strongest = strongest_classical(res)
+    learned = [
+        n for n in agents if n not in CLASSICAL_ROWS and _entry(res, n, res.config.headline[-1])
+    ]
+    vs_strongest = {}
+    if strongest is not None:
+        vs_strongest = {n: compare_agents(res, n, strongest) for n in learned}
+    return {
+        "rows": rows,
+        "strongest": strongest,
+        "vs_strongest": vs_strongest,
+        "residual_vs_two_dof": compare_agents(res, "residual", "two-dof"),
+    }
 
 
 def headline_markdown(res: BenchResult) -> str:
@@ -280,8 +481,9 @@ def headline_markdown(res: BenchResult) -> str:
     lines = [
         "| agent | kind | seeds | "
         + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
-        + " | HF power | HF RMS [N m] | at bound | diverged | ‖WuT‖∞ | ‖Wp(1−Q)‖∞ | max Re λ |",
-        "|---" * (3 + len(scs) + 7) + "|",
+        + " | HF power | HF RMS [N m] | correction HF | correction HF RMS [N m] | at bound | "
+        "diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | ‖Wp(1−Q)‖∞ | max Re λ |",
+        "|---" * (3 + len(scs) + 10) + "|",
     ]
     for row in h["rows"]:
         entries = [row[sc] for sc in scs]
@@ -291,6 +493,12 @@ def headline_markdown(res: BenchResult) -> str:
         seeds = len(first["training_seeds"]) or "-"
         hf = max((e["metrics"]["hf_power_fraction"] for e in entries if e), default=0.0)
         hf_rms = max((e["metrics"]["hf_rms_u"] for e in entries if e), default=0.0)
+        chf = max(
+            (e["metrics"].get("correction_hf_fraction", 0.0) for e in entries if e), default=0.0
+        )
+        chf_rms = max(
+            (e["metrics"].get("correction_hf_rms", 0.0) for e in entries if e), default=0.0
+        )
         atb = max((e["metrics"]["at_bound_fraction"] for e in entries if e), default=0.0)
         div = max((e["metrics"]["diverged_fraction"] for e in entries if e), default=0.0)
         rob = first["robust"]
@@ -299,14 +507,36 @@ def headline_markdown(res: BenchResult) -> str:
             return "-" if x is None else f.format(x)
 
         extra = ""
-        if "violation_fraction" in rob:
-            extra = f" ({rob['violation_fraction']:.0%} break (24))"
+        if rob.get("violation_fraction"):
+            extra = f" ({rob['violation_fraction']:.0%} of episodes break (24))"
+        worst = rob.get("worst", {})
+        sampled = num(worst.get("wu_t_sampled", rob.get("wu_t_sampled")))
+        name = row["agent"] + (" ★" if row["agent"] == h["strongest"] else "")
         lines.append(
-            f"| {row['agent']} | {first['kind']} | {seeds} | "
+            f"| {name} | {first['kind']} | {seeds} | "
             + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
-            + f" | {hf:.2%} | {hf_rms:.4f} | {atb:.2%} | {div:.0%} | {num(rob.get('wu_t'))}{extra} | "
+            + f" | {hf:.2%} | {hf_rms:.4f} | {chf:.1%} | {chf_rms:.4f} | {atb:.2%} | {div:.0%} | "
+            f"{num(worst.get('wu_t', rob.get('wu_t')))}{extra} | {sampled} | "
             f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} |"
         )
+    if h["strongest"] is not None:
+        lines.append("")
+        lines.append(
+            f"★ **The strongest classical design is `{h['strongest']}`**: the lowest settled RMS "
+            f"on {scs[-1]} among the classical agents whose gains keep (24b)-(24d) and the "
+            "sampled (24b) on every episode, with no diverged episode."
+        )
+    for name, comp in h["vs_strongest"].items():
+        for sc, c in comp.items():
+            lo, hi = c["paired_ci95"]
+            p = c["improvement_percent"]
+            word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
+            lines.append("")
+            lines.append(
+                f"**{name} vs {h['strongest']} on {sc}:** {name}'s settled RMS e is {word} "
+                f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
+                f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero)."
+            )
     for sc, c in h["residual_vs_two_dof"].items():
         lo, hi = c["paired_ci95"]
         lines.append("")
@@ -387,6 +617,10 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "nominal loop (for gain agents the mean over episodes, and the fraction of episodes whose "
         "gain breaks one of them).",
         "",
+        family_markdown(res),
+        "",
+        aggregates_markdown(res),
+        "",
         "## Settled windows",
         "",
         "| scenario | settle [s] | measured transient, dob [s] | measured transient, two-dof [s] |",
@@ -411,7 +645,7 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "|---|---|---|---|---|---|---|",
     ]
     for r in res.results:
-        if "sweep" in r:
+        if "sweep" in r or "family" in r:
             continue
         m = r["metrics"]
         cv = "-" if m["cvar10_rms_e_settled"] is None else f"{m['cvar10_rms_e_settled']:.4f}"

@@ -11,9 +11,7 @@ from train.bench_config import load_bench_config
 from train.bench_journal import BenchJournal, suite_header
 from train.output_lock import OutputLock
 
-__all__ = ["HELP", "add_arguments", "run"]
-
-HELP = "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95-percent CIs"
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -131,6 +131,7 @@ class BenchJournal:
         per_episode: np.ndarray,
         settling: float | None = None,
         trace: tuple[np.ndarray, np.ndarray] | None = None,
+        family_trace: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> dict:
         """The journal row of one evaluation."""
         return {
@@ -140,19 +141,25 @@ class BenchJournal:
             "per_episode": per_episode,
             "settling": None if settling is None else [settling],  # [NaN]: none measured
             "trace": None if trace is None else [trace[0], trace[1]],
+            "family_trace": None if family_trace is None else [family_trace[0], family_trace[1]],
         }
 
     @staticmethod
     def unpack(row: dict):
-        """``(entry, per_episode, settling, trace)`` of a row read back."""
-        trace, settling = row.get("trace"), row.get("settling")
+        """``(entry, per_episode, settling, trace, family_trace)`` of a row read back."""
+        settling = row.get("settling")
         if settling is not None:
             settling = math.nan if settling[0] is None else float(settling[0])
+
+        def pair(value):
+            return None if value is None else (_array(value[0]), _array(value[1]))
+
         return (
             row["entry"],
             _array(row["per_episode"]),
             settling,
-            None if trace is None else (_array(trace[0]), _array(trace[1])),
+            pair(row.get("trace")),
+            pair(row.get("family_trace")),
         )
 
 

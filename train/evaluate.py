@@ -2,7 +2,10 @@
 
 :func:`run_episodes` runs ``episodes`` episodes of ``dob_env/BacklashPendulumResidual-v1``
 in one native vector env: sub-env ``k`` is the single env reset with seed ``seed + k``, so
-its scenario draw and its sensor noise depend on the seed only, never on the agent. The
+its scenario draw and its sensor noise depend on the seed only, never on the agent.
+:func:`run_seeds` runs the training seeds of a learned agent in one pass: one vector env
+holds every seed's episodes (each seed's sub-env ``k`` seeded ``seed + k``), so the seeds
+see the same draws and each gives exactly the numbers it gives alone. The
 agent's :attr:`~agents.base.Agent.env_kwargs` choose the loop (``base``, ``controller``,
 ``action_scale``); a gain agent first sees each draw's designer context and its gain is
 installed for that episode. Every physics sample is recorded, and the metrics
@@ -12,8 +15,11 @@ installed for that episode. Every physics sample is recorded, and the metrics
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import json
 import math
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,14 +29,15 @@ import numpy as np
 
 from agents.base import Agent
 from agents.gain import gain_for
-from dob_env.envs.gain import GainTask
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, check_writable
 from dob_env.memory import check_allocation
+from dob_env.model.plant import PendulumParams
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
+from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
 from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 
 __all__ = [
@@ -42,6 +49,7 @@ __all__ = [
     "is_deterministic",
     "robust_metrics",
     "run_episodes",
+    "run_seeds",
     "summarize",
     "trajectory_dirs",
     "write_trajectories",
@@ -77,6 +85,10 @@ class EpisodeBatch:
     action : ndarray, shape (E, T)
         Total residual torque added to the DOB loop at every sample [N m] (the 2-DOF
         feedforward plus the correction for agents on ``two-dof``; zeros for gain agents).
+    correction : ndarray, shape (E, T)
+        The agent's own correction [N m] (its action times the action scale, held over
+        each control step), before it is added to the base's feedforward and bounded:
+        what a learned residual itself adds (zeros for classical agents).
     n_valid : ndarray of int, shape (E,)
         Samples before the end or the divergence of each episode.
     diverged : ndarray of bool, shape (E,)
@@ -94,6 +106,7 @@ class EpisodeBatch:
     t: np.ndarray
     e: np.ndarray
     action: np.ndarray
+    correction: np.ndarray
     n_valid: np.ndarray
     diverged: np.ndarray
     residual_limit: float
@@ -114,9 +127,9 @@ def _source_name(spec) -> str:
     return "scenario"
 
 
-#: Bytes recorded per physics sample of an episode: ``e`` and ``action`` (float64), and
-#: once more while the batches are joined.
-_SAMPLE_BYTES = 2 * 2 * 8
+#: Bytes recorded per physics sample of an episode: ``e``, ``action`` and ``correction``
+#: (float64), and once more while the batches are joined.
+_SAMPLE_BYTES = 3 * 2 * 8
 
 
 def _base(source) -> Scenario:
@@ -206,19 +219,95 @@ def run_episodes(
         Naming ``episodes`` or ``seed`` for a bad count, and ``episodes`` when the
         recording would not fit in memory (checked before anything is allocated).
     """
+    return run_seeds(
+        [agent],
+        scenario,
+        episodes,
+        seed,
+        env_overrides=env_overrides,
+        deterministic=deterministic,
+        batch=batch,
+        progress=progress,
+    )[0]
+
+
+def run_seeds(
+    agents: list[Agent],
+    scenario,
+    episodes: int,
+    seed: int = 0,
+    *,
+    env_overrides: dict | None = None,
+    deterministic: bool = True,
+    batch: int = BATCH,
+    progress: Callable[[float], None] | None = None,
+) -> list[EpisodeBatch]:
+    """:func:`run_episodes` of each agent (the training seeds of one agent), in one pass.
+
+    Agents with the same kind and env arguments share one vector env per ``batch`` of
+    episodes (``len(agents) * batch`` sub-envs): one step of the simulator serves them
+    all, and each agent's ``predict`` sees its own sub-envs only. Every sub-env is seeded
+    as in :func:`run_episodes`, so each batch is exactly the one its agent gives alone.
+    The recordings of every agent are checked against the memory first
+    (:func:`check_recording`).
+
+    Returns
+    -------
+    list of EpisodeBatch
+        One per agent, in order.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``episodes`` for a count that is not >= 1 or whose recordings would not
+        fit in memory, ``seed`` for a bad seed.
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
+    if not agents:
+        raise ConfigError("agents", "expected at least one agent")
     source = load_scenario_or_distribution(scenario)
-    check_recording(source, episodes)
-    kwargs = {**agent.env_kwargs, **(env_overrides or {})}
-    parts = []
-    for start in range(0, episodes, batch):
-        n = min(batch, episodes - start)
-        parts.append(_run_batch(agent, source, n, seed + start, kwargs, deterministic, progress))
-    e = np.concatenate([p["e"] for p in parts])
-    action = np.concatenate([p["action"] for p in parts])
+    check_recording(source, episodes, copies=len(agents))
+    groups: dict[tuple, list[int]] = {}  # agents that can share a vector env
+    for j, a in enumerate(agents):
+        kwargs = {**a.env_kwargs, **(env_overrides or {})}
+        groups.setdefault((a.kind, repr(sorted(kwargs.items()))), []).append(j)
+    parts: list[list] = [[] for _ in agents]
+    for members in groups.values():
+        group = [agents[j] for j in members]
+        kwargs = {**group[0].env_kwargs, **(env_overrides or {})}
+        for start in range(0, episodes, batch):
+            n = min(batch, episodes - start)
+            with _one_torch_thread():
+                outs = _run_batch(group, source, n, seed + start, kwargs, deterministic, progress)
+            for j, out in zip(members, outs, strict=True):
+                parts[j].append(out)
+    return [_episode_batch(a, scenario, seed, p) for a, p in zip(agents, parts, strict=True)]
+
+
+@contextlib.contextmanager
+def _one_torch_thread():
+    """torch on one thread while the episodes run (none to limit if no agent loaded torch).
+
+    A policy's batch of a few hundred rows is too small to split: extra threads only wait
+    for each other, and worse on a shared machine (the project's one thread per process).
+    The actions do not depend on the thread count.
+    """
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _episode_batch(agent: Agent, scenario, seed: int, parts: list[dict]) -> EpisodeBatch:
     first = parts[0]
     return EpisodeBatch(
         agent=agent.name,
@@ -226,8 +315,9 @@ def run_episodes(
         seed=seed,
         dt=first["dt"],
         t=first["t"],
-        e=e,
-        action=action,
+        e=np.concatenate([p["e"] for p in parts]),
+        action=np.concatenate([p["action"] for p in parts]),
+        correction=np.concatenate([p["correction"] for p in parts]),
         n_valid=np.concatenate([p["n_valid"] for p in parts]),
         diverged=np.concatenate([p["diverged"] for p in parts]),
         residual_limit=first["limit"],
@@ -237,45 +327,62 @@ def run_episodes(
 
 
 def _run_batch(
-    agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool, progress=None
-):
+    agents: list[Agent],
+    source,
+    n: int,
+    seed: int,
+    kwargs: dict,
+    deterministic: bool,
+    progress: Callable[[float], None] | None = None,
+) -> list[dict]:
+    """``n`` episodes (seeds ``seed + k``) of each agent, agent ``j`` on sub-envs ``j n + k``."""
+    S = len(agents)
     env = BacklashPendulumResidualVectorEnv(
-        num_envs=n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
+        num_envs=S * n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
     )
+    seeds = [seed + k for _ in range(S) for k in range(n)]
+    rows = [slice(j * n, (j + 1) * n) for j in range(S)]
     n_sub = env.n_substeps
     steps = _episode_steps(source, n_sub, env)
     options = None
-    if agent.kind == "gain":
-        env.reset(seed=seed)  # the draws, to show the agent each episode's context
-        task = agent.task(source)
-        contexts = np.stack([task.observe(s) for s in env.scenarios])
-        actions, _ = agent.predict(contexts, deterministic=deterministic)
-        gains = [gain_for(task, s, a) for s, a in zip(env.scenarios, actions, strict=True)]
+    if agents[0].kind == "gain":
+        env.reset(seed=seeds)  # the draws, to show each agent each episode's context
+        gains = []
+        for agent, sl in zip(agents, rows, strict=True):
+            task = agent.task(source)
+            draws = env.scenarios[sl]
+            contexts = np.stack([task.observe(s) for s in draws])
+            actions, _ = agent.predict(contexts, deterministic=deterministic)
+            gains += [gain_for(task, s, a) for s, a in zip(draws, actions, strict=True)]
         options = {"controllers": gains}
-    obs, _ = env.reset(seed=seed, options=options)
+    obs, _ = env.reset(seed=seeds, options=options)
     # each episode's own draw and gain: a diverged sub-env is redrawn (with the env's default
     # gain) on its next step, so env.gains / env.scenarios at the end are not the episodes'
     episode_gains, episode_scenarios = list(env.gains), list(env.scenarios)
+    N = S * n
     T = steps * n_sub
-    e = np.zeros((n, T))
-    act = np.zeros((n, T))
-    alive = np.ones(n, bool)
-    n_valid = np.zeros(n, np.int64)
-    diverged = np.zeros(n, bool)
-    state = None
+    e = np.zeros((N, T))
+    act = np.zeros((N, T))
+    corr = np.zeros((N, T))
+    scale = float(env.settings.action_scale)
+    alive = np.ones(N, bool)
+    n_valid = np.zeros(N, np.int64)
+    diverged = np.zeros(N, bool)
+    states = [None] * S
     start = np.ones(n, bool)
     for k in range(steps):
-        if agent.kind == "gain":
-            a = np.zeros((n, 1), np.float32)
-        else:
-            a, state = agent.predict(obs, state, start, deterministic)
-            a = np.asarray(a, np.float32).reshape(n, 1)
+        a = np.zeros((N, 1), np.float32)  # a new array: the env may keep the last one
+        if agents[0].kind != "gain":
+            for j, (agent, sl) in enumerate(zip(agents, rows, strict=True)):
+                aj, states[j] = agent.predict(obs[sl], states[j], start, deterministic)
+                a[sl] = np.asarray(aj, np.float32).reshape(n, 1)
         start = np.zeros(n, bool)
         obs, _, terminated, _, _ = env.step(a)
-        rec = env.last_samples  # (n, n_sub, signals)
+        rec = env.last_samples  # (N, n_sub, signals)
         sl = slice(k * n_sub, (k + 1) * n_sub)
         e[:, sl] = rec[:, :, _G_ET]
         act[:, sl] = rec[:, :, _G_R]
+        corr[:, sl] = np.clip(a[:, :1].astype(float), -1.0, 1.0) * scale
         n_valid[alive] += n_sub
         hit = terminated & alive
         if hit.any():
@@ -284,19 +391,26 @@ def _run_batch(
             diverged[hit] = True
             alive &= ~terminated
         if progress is not None:
-            progress(n / steps)
+            progress(S * n / steps)
     t = np.arange(T) * env.scenarios[0].dt
-    out = {
-        "e": e,
-        "action": act,
-        "n_valid": n_valid,
-        "diverged": diverged,
+    common = {
         "t": t,
         "dt": float(env.scenarios[0].dt),
         "limit": float(env.settings.residual_limit),
-        "gains": episode_gains,
-        "scenarios": episode_scenarios,
     }
+    out = [
+        {
+            **common,
+            "e": e[sl],
+            "action": act[sl],
+            "correction": corr[sl],
+            "n_valid": n_valid[sl],
+            "diverged": diverged[sl],
+            "gains": episode_gains[sl],
+            "scenarios": episode_scenarios[sl],
+        }
+        for sl in rows
+    ]
     env.close()
     return out
 
@@ -308,6 +422,9 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     ``t >= settle``, ``max_abs_e``, ``rms_u`` (RMS of the residual action [N m]),
     ``hf_power_fraction`` (of the action, above 10 Hz), ``hf_rms_u`` (the RMS of that
     part [N m], comparable across agents whose actions differ in size),
+    ``correction_hf_fraction`` and ``correction_hf_rms`` (the same of the agent's own
+    correction alone, :attr:`EpisodeBatch.correction`: chattering a learned residual adds
+    that the feedforward would hide), ``correction_rms`` (its RMS [N m]),
     ``at_bound_fraction`` (samples at the bound). Diverged episodes give ``nan`` RMS values (and count in
     ``diverged``).
     """
@@ -321,6 +438,9 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
     out["hf_power_fraction"] = np.zeros(E)
     out["hf_rms_u"] = np.zeros(E)
+    out["correction_hf_fraction"] = np.zeros(E)
+    out["correction_hf_rms"] = np.zeros(E)
+    out["correction_rms"] = np.zeros(E)
     out["at_bound_fraction"] = np.zeros(E)
     s0 = math.ceil(settle / batch.dt - 1e-9)
     fs = 1.0 / batch.dt
@@ -331,6 +451,12 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
         hf = hf_power_fraction(a, fs)
         out["hf_power_fraction"][i] = hf
         out["hf_rms_u"][i] = math.sqrt(hf * float(np.mean(a * a))) if n else 0.0
+        c = batch.correction[i, :n]
+        c2 = float(np.mean(c * c)) if n else 0.0
+        chf = hf_power_fraction(c, fs) if c2 > 0 else 0.0
+        out["correction_hf_fraction"][i] = chf
+        out["correction_hf_rms"][i] = math.sqrt(chf * c2)
+        out["correction_rms"][i] = math.sqrt(c2)
         out["at_bound_fraction"][i] = (
             float(np.mean(np.abs(a) >= batch.residual_limit)) if n else 0.0
         )
@@ -383,8 +509,14 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
     out["diverged_fraction"] = float(np.mean(diverged))
     out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
     out["hf_rms_u"] = float(np.mean(stack["hf_rms_u"]))
+    for key in ("correction_hf_fraction", "correction_hf_rms", "correction_rms"):
+        out[key] = float(np.mean(stack[key]))
     out["at_bound_fraction"] = float(np.mean(stack["at_bound_fraction"]))
     return out
+
+
+#: The keys of :func:`robust_metrics` averaged over the episodes.
+ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wp_s", "max_re_eig")
 
 
 def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
@@ -392,40 +524,68 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
 
     ``wu_t`` (24b), ``wp_s`` (24c) and ``max_re_eig`` (24d) by exact norms
     (:meth:`dob_env.analysis.loop.LoopModel.metrics`, with the weight, band, γ and σS of
-    ``configs/synthesis/paper_implementable.yaml``). A fixed gain has one value; a gain
-    agent the mean over its episodes, plus ``violation_fraction``, the fraction of
-    episodes whose gain breaks (24b), (24c) or (24d). ``None`` entries: no DOB.
+    ``configs/synthesis/paper_implementable.yaml`` and the episode's own internal model),
+    and ``wu_t_sampled``, (24b) on the loop sampled as the env runs it (the episode's
+    ``dt``, the agent's observer discretization and readout;
+    :class:`dob_env.analysis.sampled.SampledLoop`). A fixed gain has one value; a gain
+    schedule or a gain agent the mean over its episodes, plus ``worst`` (the largest of
+    each) and ``violation_fraction``, the fraction of episodes whose gain breaks (24b),
+    (24c), (24d) or the sampled (24b). ``None`` entries: no DOB.
     """
+    kwargs = agent.env_kwargs
     cache: dict[tuple, dict] = {}
     rows = []
-    task = None
+    base = load_problem("paper_implementable")
     for b in batches:
         for s, L in zip(b.scenarios, b.gains, strict=True):
             if L is None:
                 rows.append(None)
                 continue
-            if task is None:
-                task = GainTask(b.scenarios[0], duration=None)
-            key = (tuple(np.round(L, 12)), s.plant.K_N_nominal, s.exo)
+            key = (tuple(np.round(L, 12)), s.plant, s.exo, s.controller, s.dt)
             if key not in cache:
-                _, loop = task.context(s)
-                pr = task.problem
-                m = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+                p = s.plant
+                nominal = PendulumParams(
+                    m=p.m, l=p.l, b=p.b, k=p.k, g=p.g, K_N=p.K_N_nominal,
+                    K_N_nominal=p.K_N_nominal, r_K=p.r_K,
+                )  # fmt: skip
+                weight = base.weight
+                if s.exo.modes and weight.omega > 0.0 and weight.omega != s.exo.modes[0].omega:
+                    weight = dataclasses.replace(weight, omega=s.exo.modes[0].omega)
+                n = 2 + s.exo.n
+                problem = dataclasses.replace(
+                    base,
+                    plant=nominal,
+                    exo=s.exo,
+                    controller=s.controller,
+                    weight=weight,
+                    initial_poles=tuple(-8.0 - 4.0 * k for k in range(n)),
+                    max_pole_magnitude=None,
+                    sampled=SampledConstraint(
+                        dt=s.dt,
+                        observer_hold=kwargs.get("observer_hold", "zoh"),
+                        w_hat_lookahead=kwargs.get("w_hat_lookahead", 0.0),
+                    ),
+                )
+                m = evaluate_gain(problem, L)
                 cache[key] = {
                     "wu_t": m.wu_t,
+                    "wu_t_sampled": m.wu_t_sampled,
                     "wp_s": m.wp_s,
                     "max_re_eig": m.max_re_eig,
                     "violates": bool(
-                        m.wu_t >= 1.0 or m.wp_s > pr.gamma or m.max_re_eig > -pr.sigma_s
+                        not m.wu_t < 1.0
+                        or not m.wu_t_sampled < 1.0
+                        or m.wp_s > problem.gamma
+                        or m.max_re_eig > -problem.sigma_s
                     ),
                 }
             rows.append(cache[key])
     finite = [r for r in rows if r is not None]
     if not finite:
-        return {"wu_t": None, "wp_s": None, "max_re_eig": None}
-    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ("wu_t", "wp_s", "max_re_eig")}
-    if agent.kind == "gain":
-        out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
+        return {k: None for k in ROBUST_KEYS}
+    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["worst"] = {k: _num(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
     return out
 
 
@@ -513,17 +673,16 @@ def evaluate(
     """
     seeds = agents if isinstance(agents, list) else [agents]
     source = load_scenario_or_distribution(scenario)
-    if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
-        check_recording(source, episodes, copies=len(seeds))
     dirs = None
     if trajectories is not None:
+        if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
+            check_recording(source, episodes, copies=len(seeds))  # before a folder is made
         dirs = trajectory_dirs(seeds, trajectories)
         for d in dirs:
             check_writable(d, field="--trajectories")
-    batches = [
-        run_episodes(a, source, episodes, seed, env_overrides=env_overrides, progress=progress)
-        for a in seeds
-    ]
+    batches = run_seeds(
+        seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
+    )
     for b in batches:
         b.scenario = _source_name(scenario)
     if dirs is not None:

@@ -17,12 +17,8 @@ from dob_env.sim.randomization import load_scenario_or_distribution
 from train.argtypes import int_at_least, seconds
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
-__all__ = ["DEFAULT_EPISODES", "HELP", "add_arguments", "format_table", "result_name", "run"]
+__all__ = ["DEFAULT_EPISODES", "add_arguments", "format_table", "result_name", "run"]
 
-HELP = (
-    "evaluate an agent (name or run folder) on a scenario: RMS e with 95-percent CIs, "
-    "chattering, robustness"
-)
 #: Episodes of a scenario with random draws or sensor noise (a deterministic one runs 1).
 DEFAULT_EPISODES = 50
 

@@ -12,9 +12,7 @@ from train.agent_config import MAX_TIMESTEPS, load_agent_config
 from train.argtypes import positive_int, seconds
 from train.tune import GRACE, HEARTBEAT, tune
 
-__all__ = ["HELP", "add_arguments", "run"]
-
-HELP = "tune an agent's hyperparameters with Optuna (search space: the config's tune section)"
+__all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -23,9 +23,8 @@ from dob_env.files import check_writable
 from train.argtypes import int_at_least
 from train.output_lock import lock_for_file
 
-__all__ = ["DEFAULT_OUT", "HELP", "add_arguments", "run"]
+__all__ = ["DEFAULT_OUT", "add_arguments", "run"]
 
-HELP = "tune one observer pole set by CMA-ES on the gain env's reward (the cmaes agent)"
 #: Where the shipped ``cmaes`` agent lives, relative to the repository root.
 DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from dob_env.designs import resolve_controller
+from dob_env.designs import DEFAULT_CONTROLLER, is_schedule, resolve_controller
 from dob_env.envs.observation import (
     ACCEL_SCALE,
     ANGLE_SCALE,
@@ -39,11 +39,13 @@ from dob_env.envs.observation import (
     observation_names,
 )
 from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
+from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
+from dob_env.synthesis.schedule import ReferenceSchedule, load_schedule
 
 __all__ = [
     "BASES",
@@ -108,8 +110,6 @@ INFO_DTYPES = {
 
 
 # --------------------------------------------------------------------------- settings
-#: Default observer gain: our NLP design with the implementability bound on |λ|.
-DEFAULT_CONTROLLER = "nlp_robust"
 #: Base controllers under the agent: the DOB loop alone, or with the 2-DOF feedforward.
 BASES = ("dob", "two-dof")
 #: Default bound on the total residual torque [N m]: the 2-DOF feedforward stays below it
@@ -129,6 +129,8 @@ def base_scenario(source: Scenario | ScenarioDistribution) -> Scenario:
 
 def _max_delay(source: Scenario | ScenarioDistribution) -> int:
     """The largest sensor delay [samples] the source can produce."""
+    if isinstance(source, ScenarioDistribution) and source.families:
+        return max(_max_delay(f) for f in source.members)
     base = base_scenario(source)
     d = base.sensor.delay_steps
     if isinstance(source, ScenarioDistribution):
@@ -148,18 +150,67 @@ class GainResolver:
     ----------
     controller : str, path or array_like
         A controller name or design, as :func:`dob_env.designs.resolve_controller` takes
-        it, or a gain in the ``tf2ss`` realization (checked against each scenario's
-        augmented system, errors naming ``controller``).
+        it, a gain schedule over the reference frequency (a ``kind: reference_schedule``
+        file of ``configs/designs/``, :mod:`dob_env.synthesis.schedule`), or a gain in the
+        ``tf2ss`` realization (checked against each scenario's augmented system, errors
+        naming ``controller``).
+
+    Notes
+    -----
+    A schedule brings its own internal model: :meth:`resolve` gives the scenario with the
+    schedule's modes, the last one at the reference frequency, and the scheduled gain.
     """
 
     def __init__(self, controller) -> None:
+        self._schedule = None
         if isinstance(controller, str | os.PathLike):
             self._spec = controller
             self._array = None
+            if is_schedule(controller):
+                self._schedule = load_schedule(controller)
         else:
             self._spec = None
             self._array = check_finite("controller", controller).ravel()
         self._cache: dict[tuple, np.ndarray | None] = {}
+
+    @property
+    def schedule(self) -> ReferenceSchedule | None:
+        """The gain schedule, if the controller is one."""
+        return self._schedule
+
+    def resolve(self, scenario: Scenario) -> tuple[Scenario, np.ndarray | None]:
+        """``(scenario, L)``: the scenario with the controller's internal model, and its gain.
+
+        A schedule puts a mode at the reference's main line
+        (:meth:`~dob_env.synthesis.schedule.ReferenceSchedule.reference_line`) and takes its
+        scheduled gain; without a line in its band (steps, ramps, chirps) its internal
+        model drops that mode and the gain is the schedule's ``fallback`` design.
+        """
+        sch = self._schedule
+        if sch is None:
+            return scenario, self(scenario)
+        f = sch.reference_line(scenario.reference, scenario.plant)
+        exo = sch.fallback_exo() if f is None else sch.exo_for(f)
+        if scenario.exo != exo:
+            scenario = dataclasses.replace(scenario, exo=exo)
+        p = scenario.plant
+        key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
+        L = self._cache.get(key)
+        if L is None:
+            aug = scenario.augmented_system()
+            if f is None:
+                if sch.fallback is None:
+                    raise ConfigError(
+                        "controller",
+                        f"the reference has no line in the schedule's band {sch.range_hz} Hz "
+                        "and the schedule names no fallback design",
+                    )
+                L = np.array(resolve_controller(sch.fallback, aug), dtype=float)
+            else:
+                L = np.array(aug.check_gain(sch.gain(f, plant=p), field="controller"))
+            L.setflags(write=False)
+            self._cache[key] = L
+        return scenario, L
 
     def __call__(self, scenario: Scenario) -> np.ndarray | None:
         """The (read-only) gain for ``scenario``, or ``None`` for the loop without the DOB."""
@@ -170,6 +221,15 @@ class GainResolver:
         aug = scenario.augmented_system()
         if self._array is not None:
             L = aug.check_gain(self._array, field="controller")
+        elif self._schedule is not None:
+            scheduled, L = self.resolve(scenario)
+            if scheduled.exo != scenario.exo:
+                raise ConfigError(
+                    "controller",
+                    f"the gain schedule {self._spec!r} needs its own internal model; "
+                    "use GainResolver.resolve(scenario)",
+                )
+            return L
         else:
             L = resolve_controller(self._spec, aug)
         if L is not None:
@@ -225,6 +285,9 @@ class ResidualSettings:
     rate_filter_hz: float = 20.0
     noise_block: int = 50
     max_delay_steps: int = 0
+    observer_hold: str = "zoh"
+    w_hat_lookahead: float = 0.0
+    inverse_in_observer: bool = True
 
     @classmethod
     def from_kwargs(
@@ -247,6 +310,9 @@ class ResidualSettings:
         rate_filter_hz: float = 20.0,
         noise_block: int = 50,
         max_delay_steps: int | None = None,
+        observer_hold: str = "zoh",
+        w_hat_lookahead: float = 0.0,
+        inverse_in_observer: bool = True,
         **unknown,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
@@ -267,6 +333,7 @@ class ResidualSettings:
             ("divergence_penalty", divergence_penalty),
             ("theta_limit", theta_limit),
             ("rate_filter_hz", rate_filter_hz),
+            ("w_hat_lookahead", w_hat_lookahead),
         ):
             if isinstance(value, str):  # float("1") would take it
                 raise ConfigError(name, f"expected a number, got the string {value!r}")
@@ -337,6 +404,17 @@ class ResidualSettings:
             raise ConfigError(
                 "max_delay_steps", f"the scenario needs {need_delay}, got {max_delay_steps}"
             )
+        if observer_hold not in OBSERVER_HOLDS:
+            raise ConfigError(
+                "observer_hold", f"must be one of {list(OBSERVER_HOLDS)}, got {observer_hold!r}"
+            )
+        w_hat_lookahead = check_positive("w_hat_lookahead", w_hat_lookahead, allow_zero=True)
+        if w_hat_lookahead > control_dt:
+            raise ConfigError(
+                "w_hat_lookahead",
+                f"must be <= control_dt ({control_dt:g} s): it is a sampled-data correction "
+                f"of at most a few physics samples, got {w_hat_lookahead:g}",
+            )
         out = cls(
             source=source,
             controller=controller,
@@ -358,19 +436,33 @@ class ResidualSettings:
             rate_filter_hz=check_positive("rate_filter_hz", rate_filter_hz),
             noise_block=noise_block,
             max_delay_steps=max_delay_steps,
+            observer_hold=observer_hold,
+            w_hat_lookahead=w_hat_lookahead,
+            inverse_in_observer=_check_bool("inverse_in_observer", inverse_in_observer),
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
+
+    def loop_kwargs(self) -> dict:
+        """The :class:`~dob_env.sim.simulation.ClosedLoop` arguments these settings fix."""
+        return {
+            "max_delay": self.max_delay_steps,
+            "residual_limit": self.residual_limit,
+            "observer_hold": self.observer_hold,
+            "w_hat_lookahead": self.w_hat_lookahead,
+        }
 
     def feedforward(self, scenario: Scenario) -> ReferenceFeedforward | None:
         """The base controller's reference feedforward for ``scenario`` (``None`` for ``dob``).
 
         ``two-dof`` uses the nominal model of the scenario's plant and the nominal dead
-        band (:meth:`dob_env.model.feedforward.ReferenceFeedforward.nominal`).
+        band (:meth:`dob_env.model.feedforward.ReferenceFeedforward.nominal`);
+        ``inverse_in_observer`` says whether the DOB's known input includes the backlash
+        inverse's shift.
         """
         if self.base == "dob":
             return None
-        return ReferenceFeedforward.nominal(scenario.plant)
+        return ReferenceFeedforward.nominal(scenario.plant, shift_known=self.inverse_in_observer)
 
     @property
     def rate_filter_alpha(self) -> float:
@@ -538,6 +630,7 @@ class ResidualTask:
             self._n_acc = self._se2_acc = self._y_prev = self._rate_f = 0.0
             self._observer_rate = True
             self._has_dob = True
+            self._table = False
             self._consts: list | np.ndarray = [0.0] * 6
         else:
             N = int(n_envs)
@@ -550,6 +643,7 @@ class ResidualTask:
             self._rate_f = np.zeros(N)
             self._observer_rate = np.zeros(N, bool)
             self._has_dob = np.zeros(N, bool)
+            self._table = np.zeros(N, bool)
             self._consts = np.zeros((6, N))
 
     def _columns(self, state):
@@ -578,6 +672,7 @@ class ResidualTask:
             self._consts = list(episode_constants(scenarios[0]))
             self._observer_rate = observer[0]
             self._has_dob = gains[0] is not None
+            self._table = not scenarios[0].is_sine
             self.a_prev = 0.0
             self.clipped_total = self.at_bound_total = 0
             self._n_acc = self._se2_acc = 0.0
@@ -588,6 +683,7 @@ class ResidualTask:
         self._consts[:, idx] = np.array([episode_constants(s) for s in scenarios]).T
         self._observer_rate[idx] = observer
         self._has_dob[idx] = [g is not None for g in gains]
+        self._table[idx] = [not s.is_sine for s in scenarios]
         self.a_prev[idx] = 0.0
         self.clipped_total[idx] = 0
         self.at_bound_total[idx] = 0
@@ -653,11 +749,22 @@ class ResidualTask:
         c = self._consts
         rate = _where(self._observer_rate, sig[_k.G_YD], self._rate_f)
         w = c[1]
+        if self.n_envs is None:
+            tab = self._table
+            any_tab = tab
+        else:
+            tab = self._table
+            any_tab = bool(tab.any())
+        ref_rate = c[0] * self._cos(w * sig[_k.G_T] + c[2])
+        ref_acc = -(w * w) * sig[_k.G_YREF]
+        if any_tab:  # a general reference: its exact rate and acceleration, from the kernel
+            ref_rate = _where(tab, sig[_k.G_YDR], ref_rate)
+            ref_acc = _where(tab, sig[_k.G_YDDR], ref_acc)
         vals = [
             sig[_k.G_E] / ERROR_SCALE,
             sig[_k.G_YREF] / ANGLE_SCALE,
-            c[0] * self._cos(w * sig[_k.G_T] + c[2]) / RATE_SCALE,
-            -(w * w) * sig[_k.G_YREF] / ACCEL_SCALE,
+            ref_rate / RATE_SCALE,
+            ref_acc / ACCEL_SCALE,
             sig[_k.G_W] / TORQUE_SCALE,
             sig[_k.G_WM] / TORQUE_SCALE,
             sig[_k.G_Y] / ANGLE_SCALE,

@@ -5,13 +5,17 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import control as ct
 import numpy as np
+from scipy.linalg import expm
 
 from dob_env.errors import AssumptionError, ConfigError, check_finite
 from dob_env.model.disturbance import ExoSystem
 from dob_env.model.plant import PendulumParams, check_detectable, nominal_realization
+
+if TYPE_CHECKING:
+    import control as ct
 
 __all__ = ["REALIZATION", "AugmentedSystem"]
 
@@ -48,6 +52,8 @@ class AugmentedSystem:
     exo: ExoSystem
 
     def __post_init__(self) -> None:
+        import control as ct
+
         self.exo.check_plant_zeros(ct.zeros(self.plant_ss))
         check_detectable("(17)", self.A, self.C)
         if not np.any(np.abs(np.linalg.eigvals(self.exo.A)) <= 1e-12):
@@ -112,6 +118,8 @@ class AugmentedSystem:
         Uses :func:`control.place` on the dual pair. For the paper's poles
         ``{-8, -12, -18, -24, -34}`` this gives :math:`L_0` of §5.
         """
+        import control as ct
+
         poles = np.asarray(poles, dtype=complex).ravel()
         if poles.size != self.n:
             raise ConfigError("poles", f"expected {self.n} poles, got {poles.size}")
@@ -120,18 +128,55 @@ class AugmentedSystem:
 
     def observer_ss(self, L) -> ct.StateSpace:
         """The observer (18) as a system with inputs ``[v, y]`` and output :math:`\\hat w`."""
+        import control as ct
+
         A = self.error_matrix(L)
         B = np.hstack([self.B, self.check_gain(L).reshape(-1, 1)])
         return ct.ss(A, B, self.Cw, np.zeros((1, 2)))
 
     def Q(self, L) -> ct.StateSpace:
         """:math:`Q(s, L) = G_1(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1}(-\\tilde B)`, (20)."""
+        import control as ct
+
         return ct.ss(self.error_matrix(L), -self.B, self.Cw, 0.0)
 
     def G2(self, L) -> ct.StateSpace:
         """:math:`G_2(s) = \\tilde C_w (sI - \\tilde A + L\\tilde C)^{-1} L` of (20)."""
+        import control as ct
+
         L = self.check_gain(L)
         return ct.ss(self.error_matrix(L), L.reshape(-1, 1), self.Cw, 0.0)
+
+    def readouts(self, lookahead: float = 0.0) -> np.ndarray:
+        """The observer's readouts ``[C̃w; C_rate; C̃; C̃w_modes]``, shape ``(4, n)``.
+
+        Rows: :math:`\\hat w = \\tilde C_w \\hat x`; the rate estimate
+        :math:`\\hat{\\dot y} = [C_p A_p,\\ 0]\\hat x` (relative degree 2,
+        :math:`C_p B_p = 0`, so :math:`\\dot y = C_p A_p x_p`; for the pendulum
+        :math:`\\hat x_p[0]\\,\\bar K_N/J`); the predicted output
+        :math:`\\hat y = \\tilde C \\hat x`; and the part of :math:`\\hat w` the internal
+        model's resonant modes explain (:math:`\\hat w_2` of (23): :math:`\\tilde C_w`
+        without its integrator entries).
+
+        Parameters
+        ----------
+        lookahead : float
+            Time :math:`h \\ge 0` [s] ahead at which :math:`\\hat w` (and its modes' part)
+            is read: :math:`[0\\ \\ C_w e^{A_w h}]\\hat x`, the internal model's own
+            prediction of the disturbance (0: the paper's :math:`\\tilde C_w \\hat x`).
+        """
+        h = check_finite("w_hat_lookahead", lookahead).item()
+        if h < 0:
+            raise ConfigError("w_hat_lookahead", f"must be >= 0, got {h}")
+        Ap, Cp = np.asarray(self.plant_ss.A), np.asarray(self.plant_ss.C)
+        cw = np.asarray(self.Cw, dtype=float)[0].copy()
+        if h > 0.0:
+            cw[self.n_p :] = (self.exo.C @ expm(self.exo.A * h))[0]
+        rate = np.zeros(self.n)
+        rate[: self.n_p] = (Cp @ Ap)[0]
+        modes = cw.copy()
+        modes[self.n_p : self.n_p + self.exo.integrator_order] = 0.0
+        return np.vstack([cw, rate, np.asarray(self.C, dtype=float)[0], modes])
 
     def consistent_state(self, y, ydot) -> np.ndarray:
         """Observer state :math:`\\hat{\\tilde x}` matching an output and its rate, no disturbance.
