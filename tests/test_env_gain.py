@@ -18,7 +18,7 @@ from gymnasium.vector import AutoresetMode
 import dob_env  # noqa: F401  (registers the envs)
 from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
 from dob_env.envs import GAIN_ID
-from dob_env.envs.gain import ObserverGainTuningEnv
+from dob_env.envs.gain import METRIC_KEYS, ObserverGainTuningEnv
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
 from dob_env.envs.gain_vector import ObserverGainTuningVectorEnv
 from dob_env.envs.sb3 import make_sb3_vec_env
@@ -187,8 +187,8 @@ def test_info_holds_the_exact_table1_metrics_of_the_chosen_gain(gain_map):
     expected = evaluate_gain(
         load_problem(CONFIG_DIR / "synthesis" / "paper_implementable.yaml"), info["L"]
     )
-    for key, value in expected.as_dict().items():
-        assert info[key] == value, key
+    for key in METRIC_KEYS:
+        assert info[key] == expected.as_dict()[key], key
     assert info["stable"] and info["max_re_eig"] <= -SIGMA
     no_metrics = _case2_env(metrics=False)
     no_metrics.reset(seed=0)

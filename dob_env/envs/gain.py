@@ -79,8 +79,13 @@ INTERNAL_MODELS = ("scenario", "tuned")
 RESET_OPTIONS = ("scenario", "set")
 #: Constraint violations are capped here so that a penalized reward stays finite.
 MAX_VIOLATION = 1e3
-#: The Table 1 keys of ``info`` when ``metrics=True``.
-METRIC_KEYS = tuple(f.name for f in dataclasses.fields(DesignMetrics))
+#: The Table 1 keys of ``info`` when ``metrics=True`` (the continuous-time design model's;
+#: the sampled-loop fields of :class:`DesignMetrics` are computed by the evaluator).
+METRIC_KEYS = tuple(
+    f.name
+    for f in dataclasses.fields(DesignMetrics)
+    if f.name not in ("wu_t_sampled", "rho_sampled")
+)
 
 
 # --------------------------------------------------------------------------- sources
@@ -438,7 +443,7 @@ class GainTask:
         pr = self.problem
         if self.metrics:
             dm = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
-            info.update(dm.as_dict())
+            info.update({k: v for k, v in dm.as_dict().items() if k in METRIC_KEYS})
         else:
             info["max_re_eig"] = float(np.max(poles.real))
             info["max_abs_eig"] = float(np.max(np.abs(poles)))
