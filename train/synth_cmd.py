@@ -32,7 +32,7 @@ from dob_env.synthesis.problem import (
     loop_model,
 )
 from dob_env.synthesis.registry import available_methods, synthesize
-from dob_env.synthesis.result import SAMPLED_REPORT_DT, SynthesisResult, SynthesisWarning
+from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from dob_env.synthesis.schedule import ReferenceSchedule, save_schedule, synthesize_schedule
 from train.figures import check_plot_path
 
@@ -439,7 +439,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(result_json(res)))
     else:
-        print(_table(res, evaluate_gain(problem, res.L0, dt=SAMPLED_REPORT_DT)))
+        print(_table(res, evaluate_gain(problem, res.L0)))
         for p in ([args.save] if args.save else []) + written:
             print(f"  wrote {p}")
     return 0 if res.success else 1

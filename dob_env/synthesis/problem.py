@@ -31,6 +31,7 @@ from dob_env.resources import resolve_config
 from dob_env.units import TWO_PI
 
 __all__ = [
+    "SAMPLED_REPORT_DT",
     "SampledConstraint",
     "SolverOptions",
     "SynthesisProblem",
@@ -306,19 +307,25 @@ def initial_gain(problem: SynthesisProblem, loop: LoopModel | None = None) -> np
     return loop.aug.place(problem.initial_poles)
 
 
+#: Sample time [s] at which :func:`evaluate_gain` reports the sampled (24b) of a problem
+#: without a ``sampled`` section (the simulator's 1 ms).
+SAMPLED_REPORT_DT = 1e-3
+
+
 def evaluate_gain(
     problem: SynthesisProblem, L, loop: LoopModel | None = None, *, dt: float | None = None
 ) -> DesignMetrics:
     """Every Table 1 quantity of ``L`` for ``problem``, by the exact norms of :mod:`dob_env.analysis.hinf`.
 
-    ``wu_t_sampled`` is (24b) on the loop sampled at the problem's ``sampled.dt`` (or at
-    ``dt`` if given; ``nan`` when neither is set); it enters ``feasible`` only when the
-    problem has a ``sampled`` section.
+    ``wu_t_sampled`` is (24b) on the loop sampled at ``dt`` (default: the problem's
+    ``sampled.dt``, or :data:`SAMPLED_REPORT_DT` without a ``sampled`` section), reported
+    for every design; it enters ``feasible`` only when the problem has a ``sampled``
+    section.
     """
     loop = loop_model(problem) if loop is None else loop
     m = loop.metrics(L, problem.band_hz, gamma=problem.gamma, sigma_s=problem.sigma_s)
     if problem.sampled is None and dt is None:
-        return m
+        dt = SAMPLED_REPORT_DT
     wu_td = sampled_loop(problem, L, dt=dt).wu_t().value if m.stable else math.inf
     feasible = m.feasible and (problem.sampled is None or wu_td < 1.0)
     rho = math.nan

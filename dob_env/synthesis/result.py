@@ -11,12 +11,7 @@ from dob_env.analysis.loop import DesignMetrics, LoopModel
 from dob_env.model.observer import REALIZATION
 from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, initial_gain, loop_model
 
-__all__ = ["SAMPLED_REPORT_DT", "SynthesisResult", "SynthesisWarning", "is_feasible", "make_result"]
-
-
-#: Sample time [s] at which every result reports the sampled (24b) when its problem has no
-#: ``sampled`` section (the simulator's 1 ms).
-SAMPLED_REPORT_DT = 1e-3
+__all__ = ["SynthesisResult", "SynthesisWarning", "is_feasible", "make_result"]
 
 
 class SynthesisWarning(RuntimeWarning):
@@ -116,8 +111,7 @@ def make_result(
     """
     loop = loop_model(problem) if loop is None else loop
     L = loop.aug.check_gain(L)
-    # the sampled (24b) is reported for every design (at 1 ms without a sampled section)
-    metrics = evaluate_gain(problem, L, loop, dt=None if problem.sampled else SAMPLED_REPORT_DT)
+    metrics = evaluate_gain(problem, L, loop)  # with the sampled (24b), for every design
     feasible = is_feasible(problem, metrics)
     success = bool(converged and feasible)
     if not feasible:
