@@ -74,7 +74,7 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path, capsys):
     argv = [*run.args[3:], "--no-progress"]  # the same command, in this process
     assert main([*argv, "--resume"]) == 0
     again = capsys.readouterr()
-    assert "8 evaluations (3 read back from results.jsonl)" in again.out
+    assert f"{len(results)} evaluations (3 read back from results.jsonl)" in again.out
     assert json.loads((out / "results.json").read_text()) == results
     assert len((out / "results.jsonl").read_text().splitlines()) == 1 + len(results)
     # another suite's journal is not resumed

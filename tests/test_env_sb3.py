@@ -155,6 +155,8 @@ def test_dob_train_builds_its_env_without_info_keys():
 
     cfg = load_agent_config("residual").replace(n_envs=2)
     env = make_env(cfg, 0)
-    adapter = env.venv if hasattr(env, "venv") else env
+    adapter = env
+    while not isinstance(adapter, SB3VecEnvAdapter) and hasattr(adapter, "venv"):
+        adapter = adapter.venv  # VecNormalize, VecMonitor
     assert isinstance(adapter, SB3VecEnvAdapter) and adapter.info_keys == frozenset()
     env.close()

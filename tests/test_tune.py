@@ -236,8 +236,12 @@ def test_two_workers_share_a_journal_study_and_survive_a_kill(tmp_path):
     while killed is None:
         assert time.monotonic() < deadline, "the victim never ran a second trial"
         assert victim.poll() is None, victim.communicate()[1][-2000:]
-        if Path(storage).exists():
-            mine = [t for t in _study(storage).trials if t.user_attrs.get("pid") == victim.pid]
+        try:  # the journal file exists a moment before the study is written into it
+            trials = _study(storage).trials if Path(storage).exists() else []
+        except KeyError:
+            trials = []
+        if trials:
+            mine = [t for t in trials if t.user_attrs.get("pid") == victim.pid]
             done = [t for t in mine if t.state in (states.COMPLETE, states.PRUNED)]
             running = [t for t in mine if t.state == states.RUNNING]
             if done and running:
