@@ -13,8 +13,9 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
-from dob_env.designs import CONTROLLER_NAMES, DEFAULT_CONTROLLER, is_schedule
+from dob_env.designs import CONTROLLER_NAMES, DEFAULT_CONTROLLER
 from dob_env.errors import ConfigError
+from dob_env.resources import config_names
 
 __all__ = ["TwoDofAgent", "ZeroResidualAgent"]
 
@@ -39,10 +40,11 @@ class ZeroResidualAgent(Agent):
         *,
         loop: dict[str, Any] | None = None,
     ) -> None:
-        if controller not in CONTROLLER_NAMES and not is_schedule(controller):
+        if controller not in CONTROLLER_NAMES and controller not in config_names("designs"):
             raise ConfigError(
                 "controller",
-                f"expected one of {list(CONTROLLER_NAMES)} or a gain schedule, got {controller!r}",
+                f"expected one of {list(CONTROLLER_NAMES)}, a shipped design or gain schedule "
+                f"{config_names('designs')}, got {controller!r}",
             )
         if name is None:
             name = "dob" if controller == DEFAULT_CONTROLLER else f"dob:{controller}"
