@@ -21,10 +21,13 @@ from pathlib import Path
 from dob_env.errors import ConfigError
 from train.argtypes import int_at_least
 
-__all__ = ["DEFAULT_OUT", "add_arguments", "run"]
+__all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "run"]
 
 #: Where the shipped ``cmaes`` agent lives, relative to the repository root.
 DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
+#: Reward cost per unit of violation of (24b), (24c) or (24d) with ``--constrained``: an
+#: RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs as much.
+CONSTRAINT_PENALTY = 1000.0
 
 
 def _step(text: str) -> float:
@@ -68,6 +71,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=DEFAULT_OUT,
         help=f"the agent file to write (default {DEFAULT_OUT})",
     )
+    parser.add_argument(
+        "--constrained",
+        action="store_true",
+        help="score a candidate that breaks (24b), (24c) or (24d) (the exact norms of the "
+        f"synthesis) as infeasible: each violation costs {CONSTRAINT_PENALTY:g} per unit",
+    )
+    parser.add_argument("--name", default="cmaes", help="the agent's name in its file")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
@@ -104,6 +114,14 @@ def run(args: argparse.Namespace) -> int:
             bar.update(1)
             bar.set_postfix(best=f"{best:.5f}")
 
+    task_kwargs = {}
+    if args.constrained:
+        task_kwargs = {
+            "metrics": True,
+            "penalty_wu_t": CONSTRAINT_PENALTY,
+            "penalty_wp_s": CONSTRAINT_PENALTY,
+            "penalty_decay": CONSTRAINT_PENALTY,
+        }
     try:
         result = tune_cmaes(
             args.scenario,
@@ -112,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
             generations=args.generations,
             popsize=args.popsize,
             sigma0=args.sigma0,
+            task_kwargs=task_kwargs or None,
             progress=progress,
         )
     finally:
@@ -122,6 +141,8 @@ def run(args: argparse.Namespace) -> int:
         f"dob tune-gain --scenario {shlex.quote(str(args.scenario))} --episodes "
         f"{args.episodes} --generations {args.generations} --popsize {args.popsize} "
         f"--seed {args.seed} --sigma0 {args.sigma0} --out {shlex.quote(str(args.out))}"
+        + (" --constrained" if args.constrained else "")
+        + (f" --name {shlex.quote(args.name)}" if args.name != "cmaes" else "")
     )
     info = {
         "objective": "mean reward of dob_env/ObserverGainTuning-v0 (-RMS e of a 4 s episode, "
@@ -135,11 +156,12 @@ def run(args: argparse.Namespace) -> int:
         **{k: v for k, v in result.as_dict().items() if k != "action"},
     }
     agent = FixedGainAgent(
-        "cmaes",
+        args.name,
         result.action,
         "one observer pole set tuned by CMA-ES on the gain env's reward "
-        f"({args.scenario}, {args.episodes} draws from seed {args.seed})",
-        {},
+        f"({args.scenario}, {args.episodes} draws from seed {args.seed})"
+        + (", infeasible gains penalized out ((24b)-(24d))" if args.constrained else ""),
+        task_kwargs,
         result=info,
         command=command,
     )
