@@ -27,9 +27,12 @@ from dob_env.designs import CONTROLLER_NAMES
 from dob_env.errors import ConfigError
 
 __all__ = [
+    "BASES",
     "CLASSICAL_ROWS",
     "FIXED_GAIN_ENTRY",
+    "GAIN_AGENTS",
     "IM_LOOP",
+    "LEARNED",
     "NAMES",
     "describe_agents",
     "learned_seeds",
@@ -95,6 +98,16 @@ def _cmaes() -> Agent:
     return _gain_file_agent(path, "cmaes")
 
 
+def _cmaes_constrained() -> Agent:
+    path = _shipped("cmaes_constrained") / "cmaes.yaml"
+    if not path.is_file():
+        raise ConfigError(
+            "agent",
+            f"no shipped cmaes:constrained result ({path}); run `dob tune-gain --constrained`",
+        )
+    return _gain_file_agent(path, "cmaes:constrained")
+
+
 def _two_dof_im() -> Agent:
     return TwoDofAgent("im_schedule", "two-dof:im", loop=IM_LOOP)
 
@@ -112,10 +125,24 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         "gains scheduled over it inside (24b)-(24d) and the sampled (24b)",
     ),
     "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
+    "cmaes:constrained": (
+        _cmaes_constrained,
+        "one observer-pole set tuned by CMA-ES with gains that break (24b)-(24d) penalized out",
+    ),
     "residual": (_learned("residual"), "learned correction on top of two-dof (shipped SB3 policy)"),
+    "residual_im": (
+        _learned("residual_im"),
+        "learned correction on top of two-dof:im, trained on a mixture of signal families",
+    ),
     "gain": (_learned("gain"), "learned map from the designer's context to observer poles (SB3)"),
 }
 NAMES = tuple(_REGISTRY)
+#: The registered learned agents (shipped as ``agents/models/<name>/seed_<k>``).
+LEARNED = ("residual", "residual_im", "gain")
+#: Gain agents (one decision per episode: the observer gain).
+GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
+#: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
+BASES = {"residual": "two-dof", "residual_im": "two-dof:im"}
 
 
 def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
@@ -130,7 +157,7 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
                 "agent", f"{text!r}: controller must be one of {list(CONTROLLER_NAMES)}"
             )
         return ZeroResidualAgent(controller)
-    if "@" in text and text.split("@", 1)[0] in ("residual", "gain"):
+    if "@" in text and text.split("@", 1)[0] in LEARNED:
         name, k = text.split("@", 1)
         runs = learned_seeds(name)
         match = [r for r in runs if r.name == f"seed_{k}"]
@@ -155,7 +182,7 @@ def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
     ``spec`` may also be a folder of ``seed_<k>`` run folders (``runs/<name>/``).
     """
     text = str(spec)
-    if text in ("residual", "gain"):
+    if text in LEARNED:
         runs = learned_seeds(text)
         if runs:
             return [load_run(r, name=text) for r in runs]
@@ -171,8 +198,10 @@ def describe_agents() -> list[tuple[str, str, str]]:
     """``(name, kind, description)`` of every registered name and classical variant."""
     rows = []
     for name, (_, text) in _REGISTRY.items():
-        kind = "gain" if name in ("cmaes", "gain") else "residual"
-        available = name not in ("cmaes", "residual", "gain") or _shipped(name).exists()
+        kind = "gain" if name in GAIN_AGENTS else "residual"
+        folder = {"cmaes:constrained": "cmaes_constrained"}.get(name, name)
+        shipped_kinds = (*GAIN_AGENTS, *LEARNED)
+        available = name not in shipped_kinds or _shipped(folder).exists()
         rows.append((name, kind, text + ("" if available else " [not shipped yet]")))
     for spec in CLASSICAL_ROWS:
         if spec.startswith("dob:"):

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.registry import CLASSICAL_ROWS, load_agent_seeds
+from agents.registry import BASES, CLASSICAL_ROWS, GAIN_AGENTS, LEARNED, load_agent_seeds
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
@@ -159,7 +159,7 @@ def run_bench(
         try:
             agents[spec] = load_agent_seeds(spec, trust=trust)
         except DobEnvError as exc:
-            if spec in ("residual", "gain", "cmaes"):
+            if spec in (*LEARNED, *GAIN_AGENTS):
                 skipped[spec] = exc.message
                 continue
             raise
@@ -274,9 +274,21 @@ def family_summary(res: BenchResult) -> dict:
     The ratio is ``1 - improvement`` of :func:`train.stats.paired_improvement_ci` over the
     episodes both agents share (and the candidate's training seeds); ``worst`` is the
     family with the largest ratio, ``diverged`` the fraction of episodes that diverged.
+    A learned agent with a classical base (:data:`agents.registry.BASES`) also gets
+    ``vs_base``: the same ratio to its own base, and ``worst_vs_base``.
     """
     base = res.config.family_base
     out: dict[str, dict] = {}
+
+    def ratio(cand, ref):
+        if ref is None or cand is None:
+            return None, [None, None]
+        ok = np.isfinite(ref[0]) & np.all(np.isfinite(cand), axis=0)
+        if ok.sum() < 2:
+            return None, [None, None]
+        point, (lo, hi) = paired_improvement_ci(cand[:, ok], ref[0][ok], seed=0)
+        return 1.0 - point / 100.0, [1.0 - hi / 100.0, 1.0 - lo / 100.0]
+
     for fam in res.config.families:
         ref = res.per_episode.get((base, fam.name))
         for name in dict.fromkeys(r["agent"] for r in res.results):
@@ -292,16 +304,19 @@ def family_summary(res: BenchResult) -> dict:
                 "ratio_ci95": [None, None],
             }
             cand = res.per_episode.get((name, fam.name))
-            if ref is not None and cand is not None:
-                ok = np.isfinite(ref[0]) & np.all(np.isfinite(cand), axis=0)
-                if ok.sum() >= 2:
-                    point, (lo, hi) = paired_improvement_ci(cand[:, ok], ref[0][ok], seed=0)
-                    cell["ratio"] = 1.0 - point / 100.0
-                    cell["ratio_ci95"] = [1.0 - hi / 100.0, 1.0 - lo / 100.0]
+            cell["ratio"], cell["ratio_ci95"] = ratio(cand, ref)
+            own = BASES.get(name)
+            if own is not None:
+                row["base"] = own
+                r, ci = ratio(cand, res.per_episode.get((own, fam.name)))
+                row.setdefault("vs_base", {})[fam.name] = {"ratio": r, "ratio_ci95": ci}
             row["families"][fam.name] = cell
     for row in out.values():
         ratios = {k: c["ratio"] for k, c in row["families"].items() if c["ratio"] is not None}
         row["worst"] = max(ratios, key=ratios.get) if ratios else None
+        own = {k: c["ratio"] for k, c in row.get("vs_base", {}).items() if c["ratio"] is not None}
+        if own:
+            row["worst_vs_base"] = max(own, key=own.get)
     return out
 
 
@@ -330,6 +345,31 @@ def family_markdown(res: BenchResult) -> str:
             cells.append(f"{c['ratio']:.2f} [{lo:.2f}, {hi:.2f}]{div}")
         worst = row["worst"] or "-"
         lines.append(f"| {name} | " + " | ".join(cells) + f" | {worst} |")
+    own_rows = [(n, r) for n, r in summ.items() if r.get("vs_base")]
+    if own_rows:
+        lines += [
+            "",
+            "Learned agents against their own classical base (ratio of settled RMS, paired "
+            "95 % CI; the target is <= 1.1 on every family):",
+            "",
+            "| agent | base | " + " | ".join(fams) + " | worst family |",
+            "|---" * (len(fams) + 3) + "|",
+        ]
+        for name, row in own_rows:
+            cells = []
+            for f in fams:
+                c = row["vs_base"].get(f)
+                if c is None or c["ratio"] is None:
+                    cells.append("n/a")
+                    continue
+                lo, hi = c["ratio_ci95"]
+                flag = " ✗" if c["ratio"] > 1.1 else ""
+                cells.append(f"{c['ratio']:.2f} [{lo:.2f}, {hi:.2f}]{flag}")
+            lines.append(
+                f"| {name} | {row['base']} | "
+                + " | ".join(cells)
+                + f" | {row.get('worst_vs_base', '-')} |"
+            )
     for fam in res.config.families:
         lines += [
             "",
@@ -466,10 +506,16 @@ def headline(res: BenchResult) -> dict:
     vs_strongest = {}
     if strongest is not None:
         vs_strongest = {n: compare_agents(res, n, strongest) for n in learned}
+    vs_base = {
+        n: {"base": BASES[n], **compare_agents(res, n, BASES[n])}
+        for n in learned
+        if n in BASES and _entry(res, BASES[n], res.config.headline[-1])
+    }
     return {
         "rows": rows,
         "strongest": strongest,
         "vs_strongest": vs_strongest,
+        "vs_base": vs_base,
         "residual_vs_two_dof": compare_agents(res, "residual", "two-dof"),
     }
 
@@ -537,17 +583,21 @@ def headline_markdown(res: BenchResult) -> str:
                 f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
                 f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero)."
             )
-    for sc, c in h["residual_vs_two_dof"].items():
-        lo, hi = c["paired_ci95"]
-        lines.append("")
-        p = c["improvement_percent"]
-        word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
-        lines.append(
-            f"**residual vs two-dof on {sc}:** residual's settled RMS e is {word} "
-            f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
-            f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero); the two "
-            f"agents' own CIs {'separate' if c['cis_separate'] else 'overlap'}."
-        )
+    for name, comp in h["vs_base"].items():
+        base = comp["base"]
+        for sc, c in comp.items():
+            if sc == "base":
+                continue
+            lo, hi = c["paired_ci95"]
+            lines.append("")
+            p = c["improvement_percent"]
+            word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
+            lines.append(
+                f"**{name} vs its base {base} on {sc}:** {name}'s settled RMS e is {word} "
+                f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
+                f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero); the two "
+                f"agents' own CIs {'separate' if c['cis_separate'] else 'overlap'}."
+            )
     return "\n".join(lines)
 
 

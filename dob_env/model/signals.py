@@ -167,9 +167,12 @@ class DisturbanceConfig:
 
     def __call__(self, t):
         """:math:`T_{dist}(t)` for scalar or array ``t``: the sine plus every component."""
-        out = disturbance_torque(t, self.amplitude, self.omega, self.damping, self.phase)
         if self.is_sine:
-            return out
+            return disturbance_torque(t, self.amplitude, self.omega, self.damping, self.phase)
+        if self.amplitude == 0.0:  # the sine off: skip its transcendentals
+            out = np.zeros(np.shape(t))
+        else:
+            out = disturbance_torque(t, self.amplitude, self.omega, self.damping, self.phase)
         for name, _ in _DIST_PARTS:
             part = getattr(self, name)
             if part is not None:
@@ -249,6 +252,8 @@ class ReferenceConfig:
         out = reference_signal(t, self.amplitude, self.omega, self.phase)
         if self.is_sine:
             return out
+        if self.amplitude == 0.0:
+            return self._parts(t, 0)
         return out + self._parts(t, 0)
 
     def _parts(self, t, order: int):
@@ -270,13 +275,15 @@ class ReferenceConfig:
         if isinstance(order, bool) or not isinstance(order, int) or order < 0:
             raise ConfigError("order", f"expected an integer >= 0, got {order!r}")
         w = self.omega
-        out = (self.amplitude * w**order) * np.sin(w * t + self.phase + order * (0.5 * math.pi))
-        if self.is_sine:
-            return out
-        if order > 3:
+        if not self.is_sine and order > 3:
             raise ConfigError(
                 "order", f"the reference components give derivatives up to 3, got {order}"
             )
+        if not self.is_sine and self.amplitude == 0.0:  # the sine off
+            return self._parts(t, order)
+        out = (self.amplitude * w**order) * np.sin(w * t + self.phase + order * (0.5 * math.pi))
+        if self.is_sine:
+            return out
         return out + self._parts(t, order)
 
 

@@ -46,8 +46,8 @@ CHIRP_METHODS = ("linear", "log")
 PULSE_SHAPES = ("rect", "half_sine")
 #: Grid [s] on which :class:`ColoredNoise` is generated (linear between its points).
 NOISE_GRID_DT = 5e-4
-#: Samples per generated block of :class:`ColoredNoise` (each block has its own seed).
-_NOISE_BLOCK = 1 << 15
+#: Samples per generated block of :class:`ColoredNoise` (each block has its own seed): 4.1 s.
+_NOISE_BLOCK = 1 << 13
 
 
 def _real(name: str, value) -> float:
@@ -63,21 +63,28 @@ def _check_order(order: int) -> int:
 
 
 def minimum_jerk(s, order: int = 0):
-    """The quintic :math:`p(s)` (0 below 0, 1 above 1) or its ``order``-th derivative in ``s``."""
-    s = np.asarray(s, dtype=float)
-    c = np.clip(s, 0.0, 1.0)
-    inside = (s > 0.0) & (s < 1.0)
-    if order == 0:
-        return c * c * c * (10.0 + c * (-15.0 + 6.0 * c))
-    if order == 1:
-        v = 30.0 * c * c * (1.0 - c) ** 2
-    elif order == 2:
-        v = 60.0 * c * (1.0 - c) * (1.0 - 2.0 * c)
-    elif order == 3:
-        v = 60.0 - 360.0 * c + 360.0 * c * c
-    else:
+    """The quintic :math:`p(s)` (0 below 0, 1 above 1) or its ``order``-th derivative in ``s``.
+
+    The polynomial is evaluated only where :math:`0 < s < 1` (a transition is short
+    against an episode).
+    """
+    if order not in (0, 1, 2, 3):
         raise ConfigError("order", f"expected 0..3, got {order!r}")
-    return np.where(inside, v, 0.0)
+    s = np.asarray(s, dtype=float)
+    inside = (s > 0.0) & (s < 1.0)
+    out = np.array(s >= 1.0, dtype=float) if order == 0 else np.zeros(s.shape)
+    c = s[inside]
+    if c.size:
+        if order == 0:
+            v = c * c * c * (10.0 + c * (-15.0 + 6.0 * c))
+        elif order == 1:
+            v = 30.0 * c * c * (1.0 - c) ** 2
+        elif order == 2:
+            v = 60.0 * c * (1.0 - c) * (1.0 - 2.0 * c)
+        else:
+            v = 60.0 - 360.0 * c + 360.0 * c * c
+        out[inside] = v
+    return out
 
 
 def _integral_minimum_jerk(s, order: int):
