@@ -22,6 +22,8 @@ from typing import Any, ClassVar
 import numpy as np
 from stable_baselines3.common.type_aliases import PolicyPredictor  # the protocol we follow
 
+from dob_env.errors import ConfigError
+
 __all__ = ["KINDS", "Agent", "PolicyPredictor", "batched"]
 
 #: The kinds of agent.
@@ -103,6 +105,33 @@ class Agent(ABC):
         (ndarray, state)
             Actions of shape ``(action_dim,)`` or ``(n, action_dim)``, and the new state.
         """
+
+    def observation_jacobian(self, observation: np.ndarray) -> np.ndarray:
+        """:math:`\\partial a/\\partial obs` of the deterministic action at each observation.
+
+        Parameters
+        ----------
+        observation : ndarray, shape (n, obs_dim)
+
+        Returns
+        -------
+        ndarray, shape (n, obs_dim)
+            The derivative of the (clipped) action in ``[-1, 1]`` with respect to each
+            observation entry, in the env's units (:mod:`agents.jacobian` converts them).
+
+        Raises
+        ------
+        ConfigError
+            Naming ``agent``, for an agent that cannot be differentiated (the default).
+        """
+        raise ConfigError("agent", f"{self.name}: its policy has no Jacobian (not differentiable)")
+
+    def network(self):
+        """The policy as a :class:`~agents.lipschitz.FeedforwardNetwork` (``None``: no weights).
+
+        The Lipschitz bounds of :mod:`agents.lipschitz` take it.
+        """
+        return None
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(name={self.name!r})"

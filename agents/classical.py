@@ -13,7 +13,9 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
+from agents.lipschitz import FeedforwardNetwork
 from dob_env.designs import CONTROLLER_NAMES
+from dob_env.envs.observation import OBSERVATION_NAMES
 from dob_env.envs.residual_task import DEFAULT_CONTROLLER
 from dob_env.errors import ConfigError
 from dob_env.synthesis.schedule import is_schedule
@@ -62,6 +64,14 @@ class ZeroResidualAgent(Agent):
         if obs.ndim == 1:
             return np.zeros(1, np.float32), state
         return np.zeros((obs.shape[0], 1), np.float32), state
+
+    def observation_jacobian(self, observation) -> np.ndarray:
+        """Zeros: the residual does not depend on the observation."""
+        return np.zeros(np.atleast_2d(np.asarray(observation)).shape)
+
+    def network(self) -> FeedforwardNetwork:
+        """The zero policy (every Lipschitz bound is 0)."""
+        return FeedforwardNetwork.zero(OBSERVATION_NAMES)
 
 
 class TwoDofAgent(ZeroResidualAgent):

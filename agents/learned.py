@@ -19,6 +19,7 @@ import numpy as np
 
 from agents.base import Agent, batched
 from dob_env.config import read_yaml
+from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
 from dob_env.errors import ConfigError
 
 __all__ = ["SHIPPED_DIR", "SB3Agent", "is_shipped", "load_run"]
@@ -197,6 +198,30 @@ class SB3Agent(Agent):
             action, _ = self.model.predict(obs_n, deterministic=deterministic)
         action = np.asarray(action, np.float32).reshape(n, -1)
         return (action[0] if single else action), state
+
+    def observation_jacobian(self, observation) -> np.ndarray:
+        """:math:`\\partial a/\\partial obs` by autograd (:func:`agents.jacobian.sb3_jacobian`)."""
+        from agents.jacobian import sb3_jacobian
+
+        return sb3_jacobian(self, observation)[0]
+
+    def network(self):
+        """The actor as weights, with the normalization gains and the action scale."""
+        from agents.jacobian import sb3_actor
+        from agents.lipschitz import network_of_modules
+        from dob_env.envs.observation import observation_names
+
+        _, modules = sb3_actor(self)
+        gain = (
+            np.ones(self.obs_dim)
+            if self.obs_mean is None
+            else 1.0 / np.sqrt(self.obs_var + self.epsilon)
+        )
+        scale = self._env_kwargs.get("action_scale")
+        if scale is None:
+            scale = self._env_kwargs.get("residual_limit", DEFAULT_RESIDUAL_LIMIT)
+        names = observation_names(bool(self._env_kwargs.get("privileged", False)))
+        return network_of_modules(modules, input_gain=gain, output_scale=float(scale), names=names)
 
 
 def load_run(

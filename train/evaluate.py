@@ -81,6 +81,11 @@ class EpisodeBatch:
     gains : list of (ndarray or None)
         Each episode's observer gain.
     scenarios : list of Scenario
+    observations : ndarray, shape (E, T / n_sub, obs_dim), or None
+        With ``record_observations``: the observation each control step acted on (step
+        ``k`` saw the state after step ``k - 1``; valid for ``k < n_valid / n_sub``).
+    n_substeps : int
+        Physics samples per control step.
     """
 
     agent: str
@@ -95,6 +100,8 @@ class EpisodeBatch:
     residual_limit: float
     gains: list = field(default_factory=list)
     scenarios: list = field(default_factory=list)
+    observations: np.ndarray | None = None
+    n_substeps: int = 1
 
     @property
     def episodes(self) -> int:
@@ -129,6 +136,7 @@ def run_episodes(
     env_overrides: dict | None = None,
     deterministic: bool = True,
     batch: int = BATCH,
+    record_observations: bool = False,
 ) -> EpisodeBatch:
     """Run ``episodes`` episodes of ``agent`` on ``scenario`` (seeds ``seed + k``).
 
@@ -145,6 +153,8 @@ def run_episodes(
         Passed to ``predict``.
     batch : int
         Episodes per vector env.
+    record_observations : bool
+        Keep every observation the agent acted on (:attr:`EpisodeBatch.observations`).
 
     Returns
     -------
@@ -159,7 +169,9 @@ def run_episodes(
     parts = []
     for start in range(0, episodes, batch):
         n = min(batch, episodes - start)
-        parts.append(_run_batch(agent, source, n, seed + start, kwargs, deterministic))
+        parts.append(
+            _run_batch(agent, source, n, seed + start, kwargs, deterministic, record_observations)
+        )
     e = np.concatenate([p["e"] for p in parts])
     action = np.concatenate([p["action"] for p in parts])
     first = parts[0]
@@ -176,10 +188,14 @@ def run_episodes(
         residual_limit=first["limit"],
         gains=[g for p in parts for g in p["gains"]],
         scenarios=[s for p in parts for s in p["scenarios"]],
+        observations=(np.concatenate([p["obs"] for p in parts]) if record_observations else None),
+        n_substeps=first["n_sub"],
     )
 
 
-def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool):
+def _run_batch(
+    agent: Agent, source, n: int, seed: int, kwargs: dict, deterministic: bool, record_obs: bool
+):
     env = BacklashPendulumResidualVectorEnv(
         num_envs=n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
     )
@@ -205,7 +221,10 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
     diverged = np.zeros(n, bool)
     state = None
     start = np.ones(n, bool)
+    observations = np.zeros((n, steps, obs.shape[1]), np.float32) if record_obs else None
     for k in range(steps):
+        if record_obs:
+            observations[:, k] = obs
         if agent.kind == "gain":
             a = np.zeros((n, 1), np.float32)
         else:
@@ -235,6 +254,8 @@ def _run_batch(agent: Agent, source, n: int, seed: int, kwargs: dict, determinis
         "limit": float(env.settings.residual_limit),
         "gains": episode_gains,
         "scenarios": episode_scenarios,
+        "obs": observations,
+        "n_sub": n_sub,
     }
     env.close()
     return out

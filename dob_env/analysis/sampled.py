@@ -36,7 +36,7 @@ from dob_env.model.discrete import READOUTS, DiscreteObserver, discrete_observer
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
 
-__all__ = ["INPUTS", "OUTPUTS", "SampledLoop", "SampledNorm"]
+__all__ = ["INPUTS", "OUTPUTS", "SampledLoop", "SampledNorm", "discrete_peak"]
 
 #: Inputs of :meth:`SampledLoop.system`: ``q`` the perturbation added to the held command
 #: (v units, before the actuator slope), ``r`` a residual torque added to v and to the
@@ -173,8 +173,11 @@ class SampledLoop:
         return _plant_blocks(p.m, p.l, p.b, p.k, p.g, self.dt, self.gravity)
 
     # ------------------------------------------------------------------ the loop
-    def matrices(self, K_N: float | None = None) -> tuple[np.ndarray, ...]:
-        """``(A, B, C, D)`` of the loop at slope ``K_N`` (inputs :data:`INPUTS`, outputs :data:`OUTPUTS`)."""
+    def matrices(self, K_N: float | None = None, *, cache: bool = True) -> tuple[np.ndarray, ...]:
+        """``(A, B, C, D)`` of the loop at slope ``K_N`` (inputs :data:`INPUTS`, outputs :data:`OUTPUTS`).
+
+        Kept per slope unless ``cache`` is False (sweeps that visit many slopes).
+        """
         p = self.plant
         kn = p.K_N_nominal if K_N is None else float(check_finite("K_N", K_N))
         key = kn
@@ -265,7 +268,8 @@ class SampledLoop:
         out = (A, B, C, D)
         for M in out:
             M.setflags(write=False)
-        self._blocks[key] = out
+        if cache:
+            self._blocks[key] = out
         return out
 
     def system(self, K_N: float | None = None) -> ct.StateSpace:
@@ -314,7 +318,7 @@ class SampledLoop:
         if float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
             return SampledNorm(math.inf, math.nan, False)
         iq, iv = INPUTS.index("q"), OUTPUTS.index("v")
-        value, theta = _discrete_peak(
+        value, theta = discrete_peak(
             A, B[:, iq : iq + 1], C[iv : iv + 1], D[iv : iv + 1, iq : iq + 1]
         )
         wu = self.plant.uncertainty_weight()
@@ -391,8 +395,13 @@ def _plant_blocks(m, l, b, k, g, dt: float, gravity: bool) -> tuple[np.ndarray, 
     return out
 
 
-def _discrete_peak(A, B, C, D) -> tuple[float, float]:
-    """Peak gain and its frequency [rad/sample] of a stable discrete system (``slycot.ab13dd``)."""
+def discrete_peak(A, B, C, D) -> tuple[float, float]:
+    """Peak gain and its frequency [rad/sample] of a stable discrete system (``slycot.ab13dd``).
+
+    The largest singular value of :math:`C (zI - A)^{-1} B + D` on the unit circle, exact to
+    the routine's tolerance; the caller checks stability first (the value means nothing
+    for an unstable ``A``).
+    """
     from slycot import ab13dd
 
     n, m, p = A.shape[0], B.shape[1], C.shape[0]
