@@ -89,7 +89,7 @@ def test_a_linear_policy_gives_python_controls_margins_of_the_loop_with_gain_K(K
     g = _row(e=K)
     rho = float(np.max(np.abs(np.linalg.eigvals(closed.A))))
     assert lifted.spectral_radius(g, K_N=K_N) == pytest.approx(rho, rel=1e-12)
-    DM, DGM, DPM = ct.disk_margins(_open_loop(closed), OMEGA)
+    DM, _, DPM = ct.disk_margins(_open_loop(closed), OMEGA)
     dm = lifted.disk_margin(g, K_N=K_N)
     assert dm.alpha == pytest.approx(DM, rel=2e-5)
     assert dm.phase_margin_deg == pytest.approx(DPM, rel=1e-4)
@@ -120,7 +120,7 @@ def test_delay_margin_is_the_first_destabilizing_sensor_delay():
 
 def _monodromy(loop: SampledLoop, g: np.ndarray, n_sub: int, K_N: float) -> np.ndarray:
     """The period map written sample by sample (no lifting formulas): an independent reference."""
-    A, B, C, D = loop.matrices(K_N)
+    A, B, C, _ = loop.matrices(K_N)
     ir = INPUTS.index("r")
     rows = {n: C[OUTPUTS.index(n)] for n in ("e", "w_hat", "w_hat_modes", "y", "ydot_hat")}
     rows["innovation"] = C[OUTPUTS.index("y")] - C[OUTPUTS.index("y_hat")]
