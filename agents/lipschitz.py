@@ -151,6 +151,7 @@ class LipSDPResult:
     status: str
     seconds: float
     solver: str
+    multipliers: np.ndarray | None = None
 
 
 def _lmi_parts(net: FeedforwardNetwork):
@@ -203,7 +204,12 @@ def _certified_rho(parts, t: np.ndarray) -> float:
 
 
 def lipsdp_neuron(
-    net: FeedforwardNetwork, *, solver: str = "SCS", margin: float = 1e-3, max_iters: int = 20000
+    net: FeedforwardNetwork,
+    *,
+    solver: str = "SCS",
+    margin: float = 1e-3,
+    max_iters: int = 20000,
+    eps: float = 3e-4,
 ) -> LipSDPResult:
     """LipSDP-Neuron upper bound of the network's Lipschitz constant (Euclidean norms).
 
@@ -232,6 +238,11 @@ def lipsdp_neuron(
         :math:`\\epsilon` above.
     max_iters : int
         Iteration limit passed to SCS.
+    eps : float
+        SCS's absolute and relative tolerance: the exact re-check makes the bound a proof
+        whatever the solver's accuracy, so a loose tolerance only costs tightness (on the
+        shipped ``residual``'s 2 x 128 tanh actor: 1e-3 gives 3.50 in 25 s, 3e-4 gives
+        2.79 in 2 min, 1e-4 gives 2.58 in 7 min, against 3.18 for the layer norms).
     """
     if not net.slopes:  # a linear map: its Lipschitz constant is its norm
         value = net.output_scale * float(np.linalg.norm(net.weights[0], 2))
@@ -259,7 +270,9 @@ def lipsdp_neuron(
     M = 0.5 * (M + M.T)
     cons = [M << -margin * scale * np.eye(N)]
     prob = cp.Problem(cp.Minimize(rho), cons)
-    kwargs = {"max_iters": max_iters} if solver.upper() == "SCS" else {}
+    kwargs = {}
+    if solver.upper() == "SCS":
+        kwargs = {"max_iters": max_iters, "eps_abs": eps, "eps_rel": eps}
     start = time.perf_counter()
     try:
         prob.solve(solver=solver, **kwargs)
@@ -273,11 +286,25 @@ def lipsdp_neuron(
         return LipSDPResult(math.inf, math.inf, status, seconds, solver)
     solver_bound = net.output_scale * math.sqrt(max(float(rho.value), 0.0))
     tv = np.asarray(t.value, dtype=float)
-    best = math.inf
-    for c in (1.0, 1.001, 1.01, 1.1):  # the re-check, with the multipliers scaled up slightly
-        best = min(best, _certified_rho(parts, c * tv))
+    best = _recheck(parts, tv)
     bound = net.output_scale * math.sqrt(best) if math.isfinite(best) else math.inf
-    return LipSDPResult(bound, solver_bound, status, seconds, solver)
+    return LipSDPResult(bound, solver_bound, status, seconds, solver, tv)
+
+
+def _recheck(parts, t: np.ndarray) -> float:
+    """The smallest :math:`\\rho` that the solver's multipliers, or slightly lifted ones, prove.
+
+    A first-order solver returns some multipliers at (or a little below) zero, where the
+    hidden-neuron block of the LMI is only semidefinite; lifting every multiplier by a small
+    fraction of the largest one makes it definite again at a small cost in :math:`\\rho`.
+    """
+    t = np.maximum(t, 0.0)
+    top = float(t.max()) if t.size else 0.0
+    best = _certified_rho(parts, t)
+    for lift in (1e-6, 1e-4, 1e-3, 3e-3, 1e-2):
+        for c in (1.0, 1.05, 1.2):
+            best = min(best, _certified_rho(parts, c * t + lift * top))
+    return best
 
 
 def network_of_modules(modules, *, input_gain, output_scale: float, names) -> FeedforwardNetwork:

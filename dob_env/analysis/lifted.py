@@ -363,9 +363,14 @@ class LiftedLoop:
         return DiskMargin.from_alpha(1.0 / peak)
 
     def disk_margin_response(self, gain, theta, mask=None, K_N: float | None = None) -> np.ndarray:
-        """:math:`1/\\bar\\sigma(S_L(e^{j\\theta}) - I/2)` at ``theta`` [rad per control period]."""
+        """:math:`1/\\bar\\sigma(S_L(e^{j\\theta}) - I/2)` at ``theta`` [rad per control period].
+
+        ``nan`` everywhere if the loop is unstable (the frequency response means nothing).
+        """
         A, B, C, D = self.sensitivity_matrices(gain, mask, K_N)
         z = np.exp(1j * np.asarray(theta, dtype=float))
+        if float(np.max(np.abs(np.linalg.eigvals(A)))) >= 1.0:
+            return np.full(z.shape, np.nan)
         eye = np.eye(A.shape[0])
         half = D + 0.5 * np.eye(D.shape[0])
         out = np.empty(z.shape)

@@ -1,0 +1,117 @@
+"""``dob certify``: the margins of the loop a residual agent closes, base vs with its policy.
+
+Examples
+--------
+``dob certify --agent residual --out out/certify``
+``dob certify --agent two-dof --json``
+``dob certify --agent runs/residual/seed_0 --trust --episodes 20 --sdp``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from agents.registry import load_agent_seeds
+from train.argtypes import int_at_least, seconds
+from train.certify import CertifyOptions, certify
+from train.certify_report import format_table, write_certificate
+from train.outdir import claim_folder
+
+__all__ = ["HELP", "add_arguments", "run"]
+
+HELP = (
+    "certify a residual agent: disk, delay and slope margins, Lyapunov exponents and "
+    "Lipschitz bounds of its loop, base vs with the policy"
+)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``dob certify``."""
+    parser.add_argument("--agent", required=True, help="registered name (dob agents) or run folder")
+    parser.add_argument(
+        "--trust", action="store_true", help="allow loading a model zip from outside the package"
+    )
+    parser.add_argument("--json", action="store_true", help="print the certificate as JSON")
+    parser.add_argument("--out", type=Path, help="write report.md, certificate.json and a PNG here")
+    parser.add_argument(
+        "--episodes", type=int_at_least(1), default=50, help="episodes of each distribution (50)"
+    )
+    parser.add_argument("--seed", type=int_at_least(0), default=0, help="seed of episode 0 (0)")
+    parser.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=["case2", "test"],
+        metavar="SCENARIO",
+        help="scenarios and distributions of the operating points (case2 test)",
+    )
+    parser.add_argument(
+        "--points", type=int_at_least(1), default=64, help="visited states with own margins (64)"
+    )
+    parser.add_argument(
+        "--kn-points", type=int_at_least(2), default=7, help="slopes of the K_N set (7)"
+    )
+    parser.add_argument(
+        "--max-delay", type=int_at_least(1), default=40, help="largest extra delay tried (40)"
+    )
+    parser.add_argument(
+        "--delay", type=int_at_least(0), default=0, help="sensor delay of the nominal model (0)"
+    )
+    parser.add_argument(
+        "--burn-in", type=seconds(), default=1.0, help="Lyapunov estimate's transient [s] (1)"
+    )
+    parser.add_argument(
+        "--sdp", action="store_true", help="also solve LipSDP-Neuron (SCS; minutes per policy)"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Certify, print the table (or the JSON) and write the report."""
+    options = CertifyOptions(
+        scenarios=tuple(args.scenarios),
+        episodes=args.episodes,
+        seed=args.seed,
+        kn_points=args.kn_points,
+        points=args.points,
+        max_delay=args.max_delay,
+        delay_steps=args.delay,
+        burn_in=args.burn_in,
+        sdp=args.sdp,
+    )
+    agents = load_agent_seeds(args.agent, trust=args.trust)
+    if args.out is not None:
+        with claim_folder(args.out):
+            cert = _certify(agents, options, args.no_progress)
+            paths = write_certificate(cert, args.out)
+    else:
+        cert = _certify(agents, options, args.no_progress)
+        paths = {}
+    if args.json:
+        print(json.dumps(cert, indent=1, allow_nan=False))
+        return 0
+    print(format_table(cert))
+    print(f"({cert['seconds']:.0f} s)")
+    for p in paths.values():
+        print(f"  wrote {p}")
+    return 0
+
+
+def _certify(agents, options: CertifyOptions, quiet: bool) -> dict:
+    if quiet:
+        return certify(agents, options)
+    from tqdm import tqdm
+
+    bar = tqdm(total=None, desc="dob certify", unit="stage", leave=False, file=sys.stderr)
+
+    def progress(done, total, label):
+        bar.total = total
+        bar.set_postfix_str(label[:48])
+        bar.update(1)
+
+    try:
+        return certify(agents, options, progress=progress)
+    finally:
+        bar.close()
