@@ -142,7 +142,7 @@ def _check_agent(agent: Agent) -> None:
     kw = agent.env_kwargs
     if kw.get("privileged", False):
         raise ConfigError("agent", f"{agent.name} observes simulator truth (privileged=True)")
-    if kw.get("control_dt", 0.01) <= 0 or kw.get("rate_estimate", "auto") == "difference":
+    if kw.get("rate_estimate", "auto") == "difference":
         raise ConfigError(
             "agent",
             f"{agent.name}: the lifted loop models the observer's rate estimate "
