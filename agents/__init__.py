@@ -8,6 +8,7 @@ from agents.base import KINDS, Agent, PolicyPredictor
 from agents.classical import TwoDofAgent, ZeroResidualAgent
 from agents.gain import FixedGainAgent, GainAgent, gain_for, tune_cmaes
 from agents.learned import SHIPPED_DIR, SB3Agent, load_run
+from agents.linear import LinearFeedbackAgent
 from agents.registry import NAMES, describe_agents, load_agent, load_agent_seeds
 
 __all__ = [
@@ -17,6 +18,7 @@ __all__ = [
     "Agent",
     "FixedGainAgent",
     "GainAgent",
+    "LinearFeedbackAgent",
     "PolicyPredictor",
     "SB3Agent",
     "TwoDofAgent",

@@ -111,6 +111,11 @@ class CertifyOptions:
             raise ConfigError("burn_in", f"expected seconds >= 0, got {b!r}")
 
 
+def _quantile(values, q: float) -> float:
+    """The ``q`` percentile, a value of the sample (no interpolation between ``inf`` and a number)."""
+    return float(np.percentile(values, q, method="nearest"))
+
+
 def _num(x) -> float | None:
     if x is None:
         return None
@@ -198,7 +203,7 @@ def _record(agent: Agent, opts: CertifyOptions, loops: _Loops | None) -> tuple[l
     for spec in opts.scenarios:
         source = load_scenario_or_distribution(spec)
         batch = run_episodes(
-            agent, source, _episode_count(source, opts.episodes), opts.seed,
+            agent, spec, _episode_count(source, opts.episodes), opts.seed,
             record_observations=True,
         )  # fmt: skip
         n_sub = batch.n_substeps
@@ -310,8 +315,8 @@ def _distribution(values: np.ndarray) -> dict:
     v = np.asarray(values, dtype=float)
     return {
         "median": _num(np.median(v)),
-        "p5": _num(np.percentile(v, 5)),
-        "p95": _num(np.percentile(v, 95)),
+        "p5": _num(_quantile(v, 5)),
+        "p95": _num(_quantile(v, 95)),
         "worst": _num(np.min(v)),
     }
 
@@ -326,8 +331,8 @@ def _jacobian_stats(episodes: list[_Episode]) -> dict:
             "unit": f"N m/{OBSERVATION_UNITS[name]}",
             "loop": OBSERVATION_CHANNELS[name] is not None,
             "median": _num(np.median(col)),
-            "p5": _num(np.percentile(col, 5)),
-            "p95": _num(np.percentile(col, 95)),
+            "p5": _num(_quantile(col, 5)),
+            "p95": _num(_quantile(col, 95)),
             "worst": _num(col[k]),
         }
     return {"points": int(J.shape[0]), "entries": stats}
@@ -348,7 +353,7 @@ def _frozen(episodes: list[_Episode], grid) -> dict:
     return {
         "spectral_radius": {
             "median": _num(np.median(nominal)),
-            "p95": _num(np.percentile(nominal, 95)),
+            "p95": _num(_quantile(nominal, 95)),
             "worst": _num(np.max(nominal)),
         },
         "unstable_fraction": float(np.mean(nominal >= 1.0)),
@@ -358,26 +363,42 @@ def _frozen(episodes: list[_Episode], grid) -> dict:
 
 
 def _lyapunov(episodes: list[_Episode], burn_in: float, zero: bool) -> dict:
-    """Top Lyapunov exponent along each episode (its own slope and delay)."""
-    values, by_source = [], {}
+    """Top Lyapunov exponent along each episode (its own slope and delay).
+
+    ``positive``: after the first ``burn_in`` seconds (the estimate's transient, from a
+    random direction, discarded); ``positive_whole_episode``: the finite-time growth rate
+    over the whole episode, transient included.
+    """
+    values, whole, by_source = [], [], {}
     for i, e in enumerate(episodes):
         S = e.gains.shape[0]
         b = min(round(burn_in / e.own.dt), S - 1)
         g = np.zeros_like(e.gains) if zero else e.gains
-        lam = top_lyapunov_exponent(e.own, g, e.masks, K_N=e.scenario.plant.K_N, burn_in=b, seed=i)
+        kn = e.scenario.plant.K_N
+        lam = top_lyapunov_exponent(e.own, g, e.masks, K_N=kn, burn_in=b, seed=i)
+        lam0 = top_lyapunov_exponent(e.own, g, e.masks, K_N=kn, burn_in=0, seed=i)
         values.append(lam)
-        by_source.setdefault(e.source, []).append(lam)
-    v = np.array(values)
+        whole.append(lam0)
+        by_source.setdefault(e.source, []).append((lam, lam0))
+    v, w = np.array(values), np.array(whole)
     return {
         "positive_fraction": float(np.mean(v > 0.0)),
         "positive": int(np.sum(v > 0.0)),
+        "positive_whole_episode": int(np.sum(w > 0.0)),
         "episodes": len(values),
         "max": _num(np.max(v)),
+        "max_whole_episode": _num(np.max(w)),
         "median": _num(np.median(v)),
         "by_scenario": {
-            k: {"positive": int(np.sum(np.array(x) > 0)), "episodes": len(x), "max": _num(max(x))}
-            for k, x in by_source.items()
+            k: {
+                "positive": int(sum(x[0] > 0 for x in xs)),
+                "positive_whole_episode": int(sum(x[1] > 0 for x in xs)),
+                "episodes": len(xs),
+                "max": _num(max(x[0] for x in xs)),
+            }
+            for k, xs in by_source.items()
         },
+        "burn_in_s": burn_in,
         "unit": "1/s",
     }
 
@@ -475,7 +496,7 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
             },
             "wu_t": {
                 "median": _num(np.median(sampled["wu_t"])),
-                "p95": _num(np.percentile(sampled["wu_t"], 95)),
+                "p95": _num(_quantile(sampled["wu_t"], 95)),
                 "worst": _num(np.max(sampled["wu_t"])),
             },
             "kn_set_inside_fraction": float(np.mean(covers)),

@@ -14,6 +14,10 @@ def _f(x, fmt: str = ".3f", none: str = "n/a") -> str:
     return none if x is None else format(x, fmt)
 
 
+def _delay(k: int) -> str:
+    return "unstable" if k < 0 else str(k)
+
+
 def _range(r) -> str:
     if r is None or r[0] is None or r[1] is None:
         return "unstable"
@@ -49,18 +53,18 @@ def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
     add("disk margin α worst K_N, states: median / 5 % / worst", "–", states("disk_margin_kn_set"))
     add(
         "delay margin [samples] at K̄N / worst K_N, median J",
-        f"{b['delay_margin_samples']} / {b['delay_margin_kn_set']}",
+        f"{_delay(b['delay_margin_samples'])} / {_delay(b['delay_margin_kn_set'])}",
         lambda s: (
-            f"{s['at_median_jacobian']['delay_margin_samples']} / "
-            f"{s['at_median_jacobian']['delay_margin_kn_set']}"
+            f"{_delay(s['at_median_jacobian']['delay_margin_samples'])} / "
+            f"{_delay(s['at_median_jacobian']['delay_margin_kn_set'])}"
         ),
     )
     add(
         "delay margin [samples] at K̄N / worst K_N, worst state",
         "–",
         lambda s: (
-            f"{s['operating_points']['delay_margin_samples']['worst']} / "
-            f"{s['operating_points']['delay_margin_samples']['worst_kn_set']}"
+            f"{_delay(s['operating_points']['delay_margin_samples']['worst'])} / "
+            f"{_delay(s['operating_points']['delay_margin_samples']['worst_kn_set'])}"
         ),
     )
     add(
@@ -92,13 +96,14 @@ def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
             )
         ),
     )
-    ly = b["lyapunov"]
+
+    def lyap(x):
+        return f"{x['positive']}/{x['episodes']} ({x['positive_whole_episode']} whole episode)"
+
     add(
         "episodes with a positive Lyapunov exponent",
-        f"{ly['positive']}/{ly['episodes']}",
-        lambda s: (
-            f"{s['lyapunov']['positive']}/{s['lyapunov']['episodes']} (max {_f(s['lyapunov']['max'], '+.2f')}/s)"
-        ),
+        lyap(b["lyapunov"]),
+        lambda s: lyap(s["lyapunov"]) + f", max {_f(s['lyapunov']['max'], '+.2f')}/s",
     )
     add(
         "median ∂ρ/∂e [N m/rad]",
