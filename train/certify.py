@@ -479,6 +479,7 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
     covers = (sampled["slopes"][:, 0] <= kn_set[0]) & (sampled["slopes"][:, 1] >= kn_set[1])
     med = _summary_of(at_median, kn_set)
     base_dm = base["disk_margin"]
+    lyapunov = _lyapunov(episodes, opts.burn_in, zero=False)
     return {
         "agent": agent.name,
         "training_seeds": list(agent.trained_seeds),
@@ -500,13 +501,14 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
                 "worst": _num(np.max(sampled["wu_t"])),
             },
             "kn_set_inside_fraction": float(np.mean(covers)),
-            "stable_kn_worst": [
-                _num(np.nanmax(sampled["slopes"][:, 0])) if covers.any() else None,
-                _num(np.nanmin(sampled["slopes"][:, 1])) if covers.any() else None,
-            ],
+            "stable_kn_narrowest": (
+                None
+                if np.any(np.isnan(sampled["slopes"]))
+                else [_num(np.max(sampled["slopes"][:, 0])), _num(np.min(sampled["slopes"][:, 1]))]
+            ),
         },
         "frozen": _frozen(episodes, grid),
-        "lyapunov": _lyapunov(episodes, opts.burn_in, zero=False),
+        "lyapunov": lyapunov,
         "lipschitz": _lipschitz(agent, {k: loops.nominal[k] for k in keys}, grid, opts),
         "diverged": int(sum(e.diverged for e in episodes)),
         "targets": {
@@ -519,6 +521,7 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
                 and med["disk_margin"] >= 0.8 * base_dm
             ),
             "kn_set_inside": med["kn_set_inside"],
+            "no_positive_exponent": lyapunov["positive"] == 0,
         },
     }
 
@@ -564,31 +567,21 @@ def _proofs(base: dict, seeds: list[dict]) -> list[dict]:
 
 
 def _summary(seeds: list[dict]) -> dict:
-    def worst(path, fn):
-        vals = []
-        for s in seeds:
-            v = s
-            for p in path:
-                v = v[p]
-            vals.append(v)
-        vals = [v for v in vals if v is not None]
-        return fn(vals) if vals else None
-
+    """The worst seed of each headline figure (``None``: unstable or unbounded somewhere)."""
+    med = [s["at_median_jacobian"] for s in seeds]
+    wu = [m["wu_t"] for m in med]
+    lo = [m["stable_kn"][0] for m in med]
+    hi = [m["stable_kn"][1] for m in med]
+    unstable = any(x is None for x in lo + hi)
     return {
-        "disk_margin_at_median": worst(("at_median_jacobian", "disk_margin"), min),
-        "disk_margin_p5": worst(("operating_points", "disk_margin", "p5"), min),
-        "delay_margin_at_median": worst(("at_median_jacobian", "delay_margin_samples"), min),
-        "wu_t_at_median": worst(("at_median_jacobian", "wu_t"), max),
-        "kn_low_at_median": worst(
-            ("at_median_jacobian", "stable_kn"),
-            lambda v: (
-                max(x[0] for x in v if x[0] is not None)
-                if any(x[0] is not None for x in v)
-                else None
-            ),
-        ),
-        "positive_lyapunov_fraction": worst(("lyapunov", "positive_fraction"), max),
-        "frozen_unstable_fraction": worst(("frozen", "unstable_fraction"), max),
+        "disk_margin_at_median": min(m["disk_margin"] for m in med),
+        "disk_margin_p5": min(s["operating_points"]["disk_margin"]["p5"] for s in seeds),
+        "delay_margin_at_median": min(m["delay_margin_samples"] for m in med),
+        "wu_t_at_median": None if None in wu else max(wu),
+        "stable_kn_at_median": None if unstable else [max(lo), min(hi)],
+        "kn_set_inside_at_median": all(m["kn_set_inside"] for m in med),
+        "positive_lyapunov_fraction": max(s["lyapunov"]["positive_fraction"] for s in seeds),
+        "frozen_unstable_fraction": max(s["frozen"]["unstable_fraction"] for s in seeds),
         "small_gain_certified": all(
             s["lipschitz"].get("small_gain", {}).get("certified", False) for s in seeds
         ),
@@ -652,9 +645,9 @@ def certify(
     base["lyapunov"] = _lyapunov(recorded[0], opts.burn_in, zero=True)
     base["loops"] = len(loops.nominal)
     tick("base loop")
-    rng = np.random.default_rng(opts.seed)
     out_seeds = []
-    for a, eps in zip(seeds, recorded, strict=True):
+    for i, (a, eps) in enumerate(zip(seeds, recorded, strict=True)):
+        rng = np.random.default_rng([opts.seed, i])  # the states sampled for this policy
         out_seeds.append(_seed_certificate(a, eps, loops, grid, kn_set, base, opts, rng))
         tick(f"{a.name}: margins, exponents, Lipschitz")
     rows = {"base": zero}

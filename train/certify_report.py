@@ -173,8 +173,8 @@ def report_markdown(cert: dict) -> str:
             f"- {s['agent']} seed {s['training_seeds']}: disk margin at the median Jacobian "
             f"{_f(t['disk_margin_ratio'], '.2f')}× the base's ({'ok' if t['disk_margin_ratio_ok'] else 'below 0.8×'}), "
             f"K_N set inside the stable range: {'yes' if t['kn_set_inside'] else 'no'}, "
-            f"test episodes with a positive exponent: "
-            f"{s['lyapunov']['by_scenario'].get('test', {}).get('positive', 'n/a')}"
+            f"episodes with a positive exponent: {s['lyapunov']['positive']} "
+            f"({'ok' if t['no_positive_exponent'] else 'not ok'})"
         )
     lines += ["", "## Settings", "", f"- linearization: {st['linearization']}"]
     lines += [f"- {k}: {v}" for k, v in st.items() if k not in ("linearization", "kn_grid")]
