@@ -556,9 +556,10 @@ def _proofs(base: dict, seeds: list[dict]) -> list[dict]:
             "holds": base["kn_set_inside"],
         },
         {
-            "claim": "with the policy: disk margin, delay margin, stable K_N range and weighted T "
-            "at the median Jacobian and at sampled states, frozen-time spectral radii, "
-            "Lyapunov exponents along the episodes",
+            "claim": "with the policy, the stable K_N range at the median Jacobian holds the "
+            "uncertainty set and no episode has a positive Lyapunov exponent after the burn-in "
+            "(the disk and delay margins, weighted T and frozen spectral radii at the median "
+            "Jacobian and at sampled states are estimates of the same kind)",
             "kind": "local, linearized estimate (frozen gains; finite horizon)",
             "holds": all(s["at_median_jacobian"]["kn_set_inside"] for s in seeds)
             and all(s["lyapunov"]["positive"] == 0 for s in seeds),
