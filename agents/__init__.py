@@ -13,6 +13,7 @@ if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
     from agents.classical import TwoDofAgent, ZeroResidualAgent
     from agents.gain import FixedGainAgent, GainAgent, gain_for, tune_cmaes
     from agents.learned import SHIPPED_DIR, SB3Agent, load_run
+    from agents.linear import LinearFeedbackAgent
     from agents.registry import NAMES, describe_agents, load_agent, load_agent_seeds
 
 __getattr__, __dir__ = attach(__name__, __file__)
@@ -24,6 +25,7 @@ __all__ = [
     "Agent",
     "FixedGainAgent",
     "GainAgent",
+    "LinearFeedbackAgent",
     "PolicyPredictor",
     "SB3Agent",
     "TwoDofAgent",

@@ -74,7 +74,13 @@ COMMANDS: dict[str, Command] = {
     ),
     "bench": Command(
         "train.bench_cmd",
-        "benchmark every agent on one suite (case1, case2, train, test, sweeps) with 95 % CIs",
+        "benchmark every agent on one suite (case1, case2, train, test, sweeps, families) "
+        "with 95 % CIs",
+    ),
+    "certify": Command(
+        "train.certify_cmd",
+        "certify a residual agent: disk, delay and slope margins, Lyapunov exponents and "
+        "Lipschitz bounds of its loop, base vs with the policy",
     ),
 }
 

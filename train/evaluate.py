@@ -97,6 +97,11 @@ class EpisodeBatch:
     gains : list of (ndarray or None)
         Each episode's observer gain.
     scenarios : list of Scenario
+    observations : ndarray, shape (E, T / n_sub, obs_dim), or None
+        With ``record_observations``: the observation each control step acted on (step
+        ``k`` saw the state after step ``k - 1``; valid for ``k < n_valid / n_sub``).
+    n_substeps : int
+        Physics samples per control step.
     """
 
     agent: str
@@ -112,6 +117,8 @@ class EpisodeBatch:
     residual_limit: float
     gains: list = field(default_factory=list)
     scenarios: list = field(default_factory=list)
+    observations: np.ndarray | None = None
+    n_substeps: int = 1
 
     @property
     def episodes(self) -> int:
@@ -190,6 +197,7 @@ def run_episodes(
     deterministic: bool = True,
     batch: int = BATCH,
     progress: Callable[[float], None] | None = None,
+    record_observations: bool = False,
 ) -> EpisodeBatch:
     """Run ``episodes`` episodes of ``agent`` on ``scenario`` (seeds ``seed + k``).
 
@@ -208,6 +216,8 @@ def run_episodes(
         Episodes per vector env.
     progress : callable, optional
         Called after every control step with the episodes it advanced (a fraction).
+    record_observations : bool
+        Keep every observation the agent acted on (:attr:`EpisodeBatch.observations`).
 
     Returns
     -------
@@ -228,6 +238,7 @@ def run_episodes(
         deterministic=deterministic,
         batch=batch,
         progress=progress,
+        record_observations=record_observations,
     )[0]
 
 
@@ -241,6 +252,7 @@ def run_seeds(
     deterministic: bool = True,
     batch: int = BATCH,
     progress: Callable[[float], None] | None = None,
+    record_observations: bool = False,
 ) -> list[EpisodeBatch]:
     """:func:`run_episodes` of each agent (the training seeds of one agent), in one pass.
 
@@ -281,7 +293,10 @@ def run_seeds(
         for start in range(0, episodes, batch):
             n = min(batch, episodes - start)
             with _one_torch_thread():
-                outs = _run_batch(group, source, n, seed + start, kwargs, deterministic, progress)
+                outs = _run_batch(
+                    group, source, n, seed + start, kwargs, deterministic, progress,
+                    record_observations,
+                )  # fmt: skip
             for j, out in zip(members, outs, strict=True):
                 parts[j].append(out)
     return [_episode_batch(a, scenario, seed, p) for a, p in zip(agents, parts, strict=True)]
@@ -323,6 +338,10 @@ def _episode_batch(agent: Agent, scenario, seed: int, parts: list[dict]) -> Epis
         residual_limit=first["limit"],
         gains=[g for p in parts for g in p["gains"]],
         scenarios=[s for p in parts for s in p["scenarios"]],
+        observations=(
+            np.concatenate([p["obs"] for p in parts]) if parts[0]["obs"] is not None else None
+        ),
+        n_substeps=first["n_sub"],
     )
 
 
@@ -334,6 +353,7 @@ def _run_batch(
     kwargs: dict,
     deterministic: bool,
     progress: Callable[[float], None] | None = None,
+    record_obs: bool = False,
 ) -> list[dict]:
     """``n`` episodes (seeds ``seed + k``) of each agent, agent ``j`` on sub-envs ``j n + k``."""
     S = len(agents)
@@ -370,7 +390,10 @@ def _run_batch(
     diverged = np.zeros(N, bool)
     states = [None] * S
     start = np.ones(n, bool)
+    observations = np.zeros((N, steps, obs.shape[1]), np.float32) if record_obs else None
     for k in range(steps):
+        if observations is not None:
+            observations[:, k] = obs
         a = np.zeros((N, 1), np.float32)  # a new array: the env may keep the last one
         if agents[0].kind != "gain":
             for j, (agent, sl) in enumerate(zip(agents, rows, strict=True)):
@@ -397,6 +420,7 @@ def _run_batch(
         "t": t,
         "dt": float(env.scenarios[0].dt),
         "limit": float(env.settings.residual_limit),
+        "n_sub": n_sub,
     }
     out = [
         {
@@ -408,6 +432,7 @@ def _run_batch(
             "diverged": diverged[sl],
             "gains": episode_gains[sl],
             "scenarios": episode_scenarios[sl],
+            "obs": None if observations is None else observations[sl],
         }
         for sl in rows
     ]

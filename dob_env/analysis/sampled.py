@@ -37,7 +37,7 @@ from dob_env.model.discrete import READOUTS, DiscreteObserver, discrete_observer
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
 
-__all__ = ["INPUTS", "OUTPUTS", "SampledLoop", "SampledNorm"]
+__all__ = ["INPUTS", "OUTPUTS", "SampledLoop", "SampledNorm", "discrete_peak"]
 
 #: Inputs of :meth:`SampledLoop.system`: ``q`` the perturbation added to the held command
 #: (v units, before the actuator slope), ``r`` a residual torque added to v and to the
@@ -174,8 +174,11 @@ class SampledLoop:
         return _plant_blocks(p.m, p.l, p.b, p.k, p.g, self.dt, self.gravity)
 
     # ------------------------------------------------------------------ the loop
-    def matrices(self, K_N: float | None = None) -> tuple[np.ndarray, ...]:
-        """``(A, B, C, D)`` of the loop at slope ``K_N`` (inputs :data:`INPUTS`, outputs :data:`OUTPUTS`)."""
+    def matrices(self, K_N: float | None = None, *, cache: bool = True) -> tuple[np.ndarray, ...]:
+        """``(A, B, C, D)`` of the loop at slope ``K_N`` (inputs :data:`INPUTS`, outputs :data:`OUTPUTS`).
+
+        Kept per slope unless ``cache`` is False (sweeps that visit many slopes).
+        """
         p = self.plant
         kn = p.K_N_nominal if K_N is None else float(check_finite("K_N", K_N))
         key = kn
@@ -266,7 +269,8 @@ class SampledLoop:
         out = (A, B, C, D)
         for M in out:
             M.setflags(write=False)
-        self._blocks[key] = out
+        if cache:
+            self._blocks[key] = out
         return out
 
     def system(self, K_N: float | None = None) -> ct.StateSpace:
@@ -390,3 +394,14 @@ def _plant_blocks(m, l, b, k, g, dt: float, gravity: bool) -> tuple[np.ndarray, 
     for M in out:
         M.setflags(write=False)
     return out
+
+
+def discrete_peak(A, B, C, D) -> tuple[float, float]:
+    """Peak gain and its frequency [rad/sample] of a stable discrete system.
+
+    The largest singular value of :math:`C (zI - A)^{-1} B + D` on the unit circle, by
+    :func:`dob_env.analysis.hinf.hinf_norm` (SLICOT's AB13DD, its peak certified by a
+    level-set test: AB13DD alone misses some peaks); the caller checks stability first.
+    """
+    peak = hinf_norm(ct.ss(A, B, C, D, 1.0))
+    return float(peak.value), float(peak.frequency)
