@@ -21,7 +21,7 @@ import dataclasses
 import math
 import os
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -45,7 +45,9 @@ from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
-from dob_env.synthesis.schedule import ReferenceSchedule, load_schedule
+
+if TYPE_CHECKING:  # the schedule module loads python-control: imported where a schedule is read
+    from dob_env.synthesis.schedule import ReferenceSchedule
 
 __all__ = [
     "BASES",
@@ -167,6 +169,8 @@ class GainResolver:
             self._spec = controller
             self._array = None
             if is_schedule(controller):
+                from dob_env.synthesis.schedule import load_schedule
+
                 self._schedule = load_schedule(controller)
         else:
             self._spec = None
