@@ -5,6 +5,8 @@ PY := $(VENV)/bin/python
 PIP := $(VENV)/bin/pip
 STAMP := $(VENV)/.installed
 OUT ?= out/reproduce
+# pytest-xdist workers for make test (the machine's 2 cores; TEST_WORKERS=0 runs in one process)
+TEST_WORKERS ?= 2
 
 .PHONY: setup demo reproduce test test-all wheel-check lint format bench designs clean
 
@@ -29,10 +31,10 @@ reproduce: $(STAMP)
 	$(VENV)/bin/dob reproduce --out $(OUT)
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS)
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -m ''
+	$(PY) -m pytest -q -n $(TEST_WORKERS) -m ''
 
 # Build the wheel, install it into a clean venv outside the repo, run it from a temp dir.
 wheel-check: $(STAMP)

@@ -18,6 +18,7 @@ take either, so the floats of sub-env ``i`` are the single env's, bit for bit.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -46,8 +47,11 @@ from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 
-if TYPE_CHECKING:  # the schedule module loads python-control: imported where a schedule is read
+if TYPE_CHECKING:
     from dob_env.synthesis.schedule import ReferenceSchedule
+
+#: The module that reads gain schedules, imported when a schedule is first read.
+SCHEDULE_MODULE = "dob_env.synthesis.schedule"
 
 __all__ = [
     "BASES",
@@ -169,9 +173,10 @@ class GainResolver:
             self._spec = controller
             self._array = None
             if is_schedule(controller):
-                from dob_env.synthesis.schedule import load_schedule
-
-                self._schedule = load_schedule(controller)
+                # by name on first use, as Gymnasium's entry points: the schedule module
+                # loads python-control, which `dob agents` and env registration never need
+                schedule = importlib.import_module(SCHEDULE_MODULE)
+                self._schedule = schedule.load_schedule(controller)
         else:
             self._spec = None
             self._array = check_finite("controller", controller).ravel()
