@@ -127,6 +127,22 @@ def _design_context(
     return ObserverGainMap(aug, pole_map), LoopModel(aug, controller, weight)
 
 
+def _loop_metrics(loop: LoopModel, L: np.ndarray, pr) -> Any:
+    """``loop.metrics`` of ``L``, memoized on the (cached, immutable) loop.
+
+    A fixed-gain search (``dob tune-gain --constrained``) scores one gain on hundreds of
+    draws that share one design context; the exact norms are the same for each.
+    """
+    memo = loop.__dict__.setdefault("_gain_env_metrics", {})
+    key = (L.tobytes(), tuple(pr.band_hz), pr.gamma, pr.sigma_s)
+    dm = memo.get(key)
+    if dm is None:
+        if len(memo) >= 1024:
+            memo.clear()
+        dm = memo[key] = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+    return dm
+
+
 @dataclasses.dataclass(frozen=True)
 class Episode:
     """One drawn episode: the scenario as simulated and the observation a designer gets.
@@ -442,7 +458,7 @@ class GainTask:
         }
         pr = self.problem
         if self.metrics:
-            dm = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+            dm = _loop_metrics(loop, np.asarray(L, dtype=float), pr)
             info.update({k: v for k, v in dm.as_dict().items() if k in METRIC_KEYS})
         else:
             info["max_re_eig"] = float(np.max(poles.real))
