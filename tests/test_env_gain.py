@@ -198,6 +198,18 @@ def test_info_holds_the_exact_table1_metrics_of_the_chosen_gain(gain_map):
     assert r2 == info["reward_tracking"]
 
 
+def test_metrics_of_a_repeated_gain_equal_a_fresh_computation_for_every_gain(gain_map):
+    env = _case2_env()
+    for action in (np.zeros(5), np.full(5, 0.3), np.zeros(5)):  # the last one is memoized
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(action)
+        expected = evaluate_gain(
+            load_problem(CONFIG_DIR / "synthesis" / "paper_implementable.yaml"), info["L"]
+        )
+        for key in METRIC_KEYS:
+            assert info[key] == expected.as_dict()[key], key
+
+
 def test_penalties_add_the_weighted_constraint_violations():
     env = _case2_env(penalty_wu_t=2.0, penalty_wp_s=3.0, penalty_decay=5.0)
     env.reset(seed=0)
