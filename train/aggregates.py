@@ -11,7 +11,9 @@ CI, and performance profiles (the fraction of run-task scores above a threshold)
 
 from __future__ import annotations
 
+import contextlib
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -66,6 +68,23 @@ def rliable_aggregates(res, strongest: str | None, learned: list[str]) -> dict:
     if not scores or not tasks:
         return {}
     rs = np.random.RandomState(0)
+    with _quiet_arch():
+        return _aggregates(rly, metrics, scores, tasks, rs, strongest, learned)
+
+
+@contextlib.contextmanager
+def _quiet_arch():
+    """rliable hands ``arch`` a ``RandomState`` (its seeded stream), which ``arch`` >= 7 warns
+    about on every call: the stream is what makes the intervals reproducible, so say it once
+    here instead."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message="random_state is deprecated", category=FutureWarning
+        )
+        yield
+
+
+def _aggregates(rly, metrics, scores, tasks, rs, strongest, learned) -> dict:
     point, ci = rly.get_interval_estimates(
         scores, lambda x: np.array([metrics.aggregate_iqm(x)]), reps=REPS, random_state=rs
     )
@@ -107,7 +126,8 @@ def write_profile_figure(res, path: Path) -> Path | None:
     if not scores:
         return None
     taus = np.linspace(0.0, 3.0, 61)
-    prof, cis = rly.create_performance_profile(scores, taus, reps=REPS)
+    with _quiet_arch():
+        prof, cis = rly.create_performance_profile(scores, taus, reps=REPS)
     fig, ax = plt.subplots(figsize=(7, 4))
     for name in scores:
         (line,) = ax.plot(taus, prof[name], label=name)
