@@ -338,7 +338,10 @@ def family_markdown(res: BenchResult) -> str:
         for f in fams:
             c = row["families"].get(f)
             if c is None or c["ratio"] is None:
-                cells.append("n/a" if c is None else f"{c['rms']:.4f}" if c["rms"] else "n/a")
+                if c is None or not c["rms"]:
+                    cells.append("n/a")
+                else:  # fewer than two episodes where both ran to the end: no paired ratio
+                    cells.append(f"n/a (RMS {c['rms']:.4f}, {c['diverged']:.0%} div)")
                 continue
             lo, hi = c["ratio_ci95"]
             div = f", {c['diverged']:.0%} div" if c["diverged"] else ""
