@@ -31,10 +31,10 @@ reproduce: $(STAMP)
 	$(VENV)/bin/dob reproduce --out $(OUT)
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS)
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 test-all: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) -m ''
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m ''
 
 # Build the wheel, install it into a clean venv outside the repo, run it from a temp dir.
 wheel-check: $(STAMP)

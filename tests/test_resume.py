@@ -135,7 +135,9 @@ def _assert_identical(a: Path, b: Path) -> None:
     assert strip(ea) == strip(eb)  # all but the seconds column
 
 
-@pytest.mark.parametrize("spec", [PPO, SAC], ids=["ppo", "sac"])
+@pytest.mark.parametrize(
+    "spec", [PPO, pytest.param(SAC, marks=pytest.mark.slow)], ids=["ppo", "sac"]
+)
 def test_killed_and_resumed_run_is_bit_identical(tmp_path, spec):
     config = _write(tmp_path, spec)
     cfg = load_agent_config(config)

@@ -75,6 +75,7 @@ def _zoo(module: str, tmp_path: Path, *args: str, env: str = RESIDUAL_ID) -> str
     return proc.stdout
 
 
+@pytest.mark.slow  # about a minute: RL Zoo trains, then enjoys (make test-all runs it)
 def test_rl_zoo_trains_and_enjoys_the_residual_env(tmp_path):
     conf = str(ZOO / "ppo.yml")
     out = _zoo(
