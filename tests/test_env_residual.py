@@ -403,6 +403,7 @@ def test_render_rgb_array_and_human():
         ({"residual_limit": -1.0}, "residual_limit"),
         ({"rate_estimate": "true"}, "rate_estimate"),
         ({"privileged": "yes"}, "privileged"),
+        ({"residual_in_observer": "no"}, "residual_in_observer"),
         ({"render_mode": "ascii"}, "render_mode"),
         ({"max_delay_steps": 0}, "max_delay_steps"),
     ],

@@ -85,6 +85,7 @@ def test_make_vec_builds_the_native_env_and_declares_its_autoreset_mode():
                 "observer_hold": "foh",
                 "w_hat_lookahead": 5e-4,
                 "inverse_in_observer": False,
+                "residual_in_observer": False,
             },
         ),
     ],

@@ -217,6 +217,7 @@ def test_constant_rows_are_filled_by_name():
         "exo_table": 0.0,
         "slopes_drift": 0.0,
         "sensor_bias": 0.0,
+        "residual_known": 1.0,
         **{f"ff_{k}": v for k, v in ff.kernel_coefficients(s.reference, s.dt)._asdict().items()},
     }
     for name, value in expected.items():

@@ -46,8 +46,11 @@ def test_spectral_radius_equals_the_independent_zoh_model():
     assert worst == pytest.approx(sampled_spectral_radius(problem, L_ROBUST, 1e-3), rel=1e-12)
 
 
-@pytest.mark.parametrize(("delay", "hold", "K_N"), [(0, "zoh", 1.0), (2, "foh", 0.75)])
-def test_linear_loop_reproduces_the_simulator_at_small_angles(delay, hold, K_N):
+@pytest.mark.parametrize(
+    ("delay", "hold", "K_N", "known"),
+    [(0, "zoh", 1.0, True), (2, "foh", 0.75, True), (1, "zoh", 1.25, False)],
+)
+def test_linear_loop_reproduces_the_simulator_at_small_angles(delay, hold, K_N, known):
     # no backlash, ideal sensor but a delay, no disturbance: the simulator's loop is the
     # linearization up to sin(theta) - theta ~ theta^3 / 6 (1e-10 relative at 1e-4 rad)
     s = CASE.with_overrides(
@@ -63,13 +66,15 @@ def test_linear_loop_reproduces_the_simulator_at_small_angles(delay, hold, K_N):
     steps = 300
     rng = np.random.default_rng(3)
     r = 1e-2 * rng.choice([-1.0, 1.0], size=steps)  # a PRBS residual torque
-    loop = ClosedLoop.from_scenario(s, L_ROBUST, observer_hold=hold)
+    loop = ClosedLoop.from_scenario(s, L_ROBUST, observer_hold=hold, residual_known=known)
     state = loop.reset()
     theta = np.empty(steps)
     for k in range(steps):
         theta[k] = state.theta[0]
         loop.step(state, 1, residual=r[k : k + 1])
-    lin = dataclasses.replace(_loop(observer_hold=hold, delay_steps=delay), gravity=True)
+    lin = dataclasses.replace(
+        _loop(observer_hold=hold, delay_steps=delay, residual_known=known), gravity=True
+    )
     A, B, _, _ = lin.matrices(K_N)
     x = np.zeros(A.shape[0])
     th_lin = np.empty(steps)
@@ -78,6 +83,20 @@ def test_linear_loop_reproduces_the_simulator_at_small_angles(delay, hold, K_N):
         x = A @ x + B[:, 1] * r[k]
     assert np.max(np.abs(th_lin)) > 1e-6
     np.testing.assert_allclose(theta, th_lin, atol=1e-9 * np.max(np.abs(th_lin)) + 1e-15)
+
+
+def test_a_residual_outside_the_known_input_is_rejected_at_the_internal_models_modes():
+    # the DOB's internal model holds DC (an integrator) and the 5 Hz mode (zeta 0.002): a
+    # residual the observer does not know is estimated with the disturbance and cancelled
+    # there (exactly at DC, 60-fold at the lightly damped 5 Hz mode), and still acts between
+    known, unknown = _loop(residual_known=True), _loop(residual_known=False)
+    at = np.array([0.0, CASE.exo.modes[0].omega * 1e-3, 2 * np.pi * 2.0 * 1e-3])  # rad/sample
+    g_known = np.abs(known.response(at, output="theta", input="r"))
+    g_unknown = np.abs(unknown.response(at, output="theta", input="r"))
+    assert g_known[0] > 0.1 and g_known[1] > 0.01
+    assert g_unknown[0] < 1e-9 * g_known[0]
+    assert g_unknown[1] < 0.05 * g_known[1]
+    assert g_unknown[2] > 0.3 * g_known[2]
 
 
 def test_stable_slope_edges_are_where_the_spectral_radius_reaches_one():

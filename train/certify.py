@@ -160,6 +160,7 @@ def _loop_key(s: Scenario, L, kw: dict) -> tuple:
         s.plant.m, s.plant.l, s.plant.b, s.plant.k, s.plant.g, s.plant.K_N_nominal,
         s.plant.r_K, s.exo, s.controller, s.dt, None if L is None else np.asarray(L).tobytes(),
         kw.get("observer_hold", "zoh"), float(kw.get("w_hat_lookahead", 0.0)),
+        bool(kw.get("residual_in_observer", True)),
     )  # fmt: skip
 
 
@@ -180,6 +181,7 @@ class _Loops:
                 delay_steps=self.delay,
                 observer_hold=self.kw.get("observer_hold", "zoh"),
                 w_hat_lookahead=float(self.kw.get("w_hat_lookahead", 0.0)),
+                residual_known=bool(self.kw.get("residual_in_observer", True)),
             )  # fmt: skip
             self.nominal[key] = LiftedLoop(loop, self.n_sub)
         nominal = self.nominal[key]

@@ -104,6 +104,10 @@ class SampledLoop:
         :math:`-mgl\\,y_k/\\bar K_N` (True, the loop as it runs) or assume the feedback
         linearization exact, :math:`P = P_n (K_N/\\bar K_N)` (False, the design model of
         (11) sampled).
+    residual_known : bool
+        Whether the observer's known input includes the residual ``r`` (True, the envs'
+        default) or the residual reaches the plant outside it (False, the envs'
+        ``residual_in_observer=False``).
 
     Notes
     -----
@@ -129,6 +133,7 @@ class SampledLoop:
     observer_hold: str = "zoh"
     gravity: bool = True
     observer: DiscreteObserver | None = None
+    residual_known: bool = True
     _blocks: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -219,9 +224,11 @@ class SampledLoop:
         if no:
             W[i_o : i_o + no] += R[0]
         Vobs, Vobs_n = U - W, Un - Wn
-        Vobs_n[ir] += 1.0
         fl = p.mgl / p.K_N_nominal if self.gravity else 0.0
         V, Vn = Vobs - fl * Y, Vobs_n - fl * Yn
+        Vn[ir] += 1.0  # r reaches v, and the observer's known input unless it is unknown
+        if self.residual_known:
+            Vobs_n[ir] += 1.0
         Pa, Pb = self._plant_d(kn)
         scale = kn  # torque = K_N (v + q)
         A = np.zeros((ns, ns))

@@ -215,6 +215,11 @@ class BacklashPendulumResidualEnv(gym.Env):
     - ``inverse_in_observer`` (True): whether the DOB's known input includes the 2-DOF
       feedforward's backlash-inverse shift (True, the shipped ``two-dof``) or treats the
       inverse as part of the actuator (False; ``two-dof:im``).
+    - ``residual_in_observer`` (True): whether the DOB's known input includes the residual.
+      False sends the correction to the plant outside it: the DOB then estimates it with
+      the disturbance and rejects it at its internal model's modes (the reference line,
+      5 Hz, DC), so the correction acts only through :math:`1 - Q`, where the base is
+      not already exact (``residual_im_shaped``).
     - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the

@@ -297,6 +297,7 @@ class ResidualSettings:
     observer_hold: str = "zoh"
     w_hat_lookahead: float = 0.0
     inverse_in_observer: bool = True
+    residual_in_observer: bool = True
 
     @classmethod
     def from_kwargs(
@@ -322,6 +323,7 @@ class ResidualSettings:
         observer_hold: str = "zoh",
         w_hat_lookahead: float = 0.0,
         inverse_in_observer: bool = True,
+        residual_in_observer: bool = True,
         **unknown,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
@@ -448,6 +450,7 @@ class ResidualSettings:
             observer_hold=observer_hold,
             w_hat_lookahead=w_hat_lookahead,
             inverse_in_observer=_check_bool("inverse_in_observer", inverse_in_observer),
+            residual_in_observer=_check_bool("residual_in_observer", residual_in_observer),
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
@@ -459,6 +462,7 @@ class ResidualSettings:
             "residual_limit": self.residual_limit,
             "observer_hold": self.observer_hold,
             "w_hat_lookahead": self.w_hat_lookahead,
+            "residual_known": self.residual_in_observer,
         }
 
     def feedforward(self, scenario: Scenario) -> ReferenceFeedforward | None:

@@ -146,6 +146,7 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
     out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
     out[:, _k.P_RLIM] = np.inf
     out[:, _k.P_FFSK] = 1.0
+    out[:, _k.P_RKN] = 1.0
     return out
 
 
@@ -229,6 +230,10 @@ class ClosedLoop:
     w_hat_lookahead : float
         Time [s] ahead at which the DOB estimate is read
         (:meth:`dob_env.model.observer.AugmentedSystem.readouts`); 0 (default) is the paper's.
+    residual_known : bool
+        Whether the observer's known input includes the residual ``r`` (default True). With
+        False the correction reaches the plant outside it: the DOB estimates and rejects it
+        like a disturbance at its internal model's modes. All loops.
 
     Notes
     -----
@@ -248,7 +253,11 @@ class ClosedLoop:
         residual_limit=None,
         observer_hold: str = "zoh",
         w_hat_lookahead: float = 0.0,
+        residual_known: bool = True,
     ) -> None:
+        if not isinstance(residual_known, bool | np.bool_):
+            raise ConfigError("residual_known", f"expected true or false, got {residual_known!r}")
+        self._residual_known = bool(residual_known)
         if observer_hold not in OBSERVER_HOLDS:
             raise ConfigError(
                 "observer_hold", f"must be one of {list(OBSERVER_HOLDS)}, got {observer_hold!r}"
@@ -358,6 +367,7 @@ class ClosedLoop:
         block = np.zeros((end, envs.size))
         block[: len(PARAMS)] = _params_rows(scenarios).T
         block[_k.P_RLIM] = self._limits[envs]
+        block[_k.P_RKN] = 1.0 if self._residual_known else 0.0
         for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
             if ff is not None:
                 block[_k.P_FFSK, j] = 1.0 if ff.shift_known else 0.0
@@ -545,6 +555,11 @@ class ClosedLoop:
     def w_hat_lookahead(self) -> float:
         """Time [s] ahead at which ŵ is read."""
         return self._lookahead
+
+    @property
+    def residual_known(self) -> bool:
+        """Whether the observer's known input includes the residual."""
+        return self._residual_known
 
     @property
     def n_envs(self) -> int:

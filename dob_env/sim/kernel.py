@@ -143,7 +143,10 @@ def _index(names: tuple[str, ...]) -> dict[str, int]:
 #: for an env whose signals come from the per-sample tables ``EX``/``TD`` (a scenario that
 #: is not sine-only, :mod:`dob_env.sim.exogenous`; its phasor amplitudes are then 0), and
 #: ``slopes_drift`` 1 if its backlash slopes follow a drifting :math:`K_N`;
-#: ``sensor_bias`` the constant measurement offset.
+#: ``sensor_bias`` the constant measurement offset; ``residual_known`` 1 if the observer's
+#: known input includes the residual r (the default: the DOB does not reject the correction),
+#: 0 if the correction reaches the plant outside it, so that the DOB rejects it like a
+#: disturbance at its internal model's modes and the correction acts through :math:`1-Q`.
 PARAMS = (
     "m",
     "l",
@@ -188,6 +191,7 @@ PARAMS = (
     "exo_table",
     "slopes_drift",
     "sensor_bias",
+    "residual_known",
 )
 #: Index of each name of :data:`PARAMS`: its column of ``par`` (row of ``C``).
 PARAM_INDEX = _index(PARAMS)
@@ -234,6 +238,7 @@ P_FFSK = PARAM_INDEX["ff_shift_known"]
 P_TAB = PARAM_INDEX["exo_table"]
 P_SLD = PARAM_INDEX["slopes_drift"]
 P_BIAS = PARAM_INDEX["sensor_bias"]
+P_RKN = PARAM_INDEX["residual_known"]
 
 #: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
 #: ``step`` is the sample counter k (time ``k*dt``); ``diverged`` is 0/1 and
@@ -898,7 +903,8 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     w_hat = T[_at(o + WH)]
                     v_cmd = u - w_hat + T[_at(o + RT)]
                     v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_cmd
-                    v_obs = v_cmd - T[_at(o + SH)]  # the observer's known input
+                    # the observer's known input (without the residual r if it is unknown)
+                    v_obs = v_cmd - T[_at(o + SH)] - (1.0 - C[P_RKN, _at(i)]) * T[_at(o + R)]
                     dkn = T[_at(o + XKN)]
                     dsl = C[P_SLD, _at(i)] * dkn
                     t_bl = _backlash(
