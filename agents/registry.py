@@ -134,20 +134,15 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         _learned("residual_im"),
         "learned correction on top of two-dof:im, trained on a mixture of signal families",
     ),
-    "residual_im_shaped": (
-        _learned("residual_im_shaped"),
-        "residual_im with the correction outside the DOB's known input: the DOB rejects it "
-        "at its internal model's modes, so it acts through 1 - Q",
-    ),
     "gain": (_learned("gain"), "learned map from the designer's context to observer poles (SB3)"),
 }
 NAMES = tuple(_REGISTRY)
 #: The registered learned agents (shipped as ``agents/models/<name>/seed_<k>``).
-LEARNED = ("residual", "residual_im", "residual_im_shaped", "gain")
+LEARNED = ("residual", "residual_im", "gain")
 #: Gain agents (one decision per episode: the observer gain).
 GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
 #: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
-BASES = {"residual": "two-dof", "residual_im": "two-dof:im", "residual_im_shaped": "two-dof:im"}
+BASES = {"residual": "two-dof", "residual_im": "two-dof:im"}
 
 
 def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:

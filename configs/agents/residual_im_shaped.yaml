@@ -4,6 +4,9 @@
 # 1 - Q, where the base is not exact. Otherwise residual_im.yaml, at half its budget (its
 # best held-out models were at 0.75-1.25 M steps).
 #   dob train --config residual_im_shaped --seed K        (K = 0..4)
+# Measured (seeds 0-1, 30 draws, against two-dof:im on the same draws): case2 1.78e-3 vs
+# 1.61e-3, test +2 %, steps +4 %, ood +6 %: the DOB cancels what the correction would gain
+# inside its bandwidth as well as what it would lose. Not shipped.
 # The env kwargs reproduce two-dof:im's loop (agents/registry.py IM_LOOP). The correction is
 # bounded at 0.5 N m per unit action and its rate costs more than residual.yaml's, so that
 # a chattering correction does not pay.

@@ -219,7 +219,7 @@ class BacklashPendulumResidualEnv(gym.Env):
       False sends the correction to the plant outside it: the DOB then estimates it with
       the disturbance and rejects it at its internal model's modes (the reference line,
       5 Hz, DC), so the correction acts only through :math:`1 - Q`, where the base is
-      not already exact (``residual_im_shaped``).
+      not already exact (``configs/agents/residual_im_shaped.yaml``).
     - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the
