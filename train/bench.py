@@ -557,7 +557,7 @@ def headline_markdown(res: BenchResult) -> str:
 
         extra = ""
         if rob.get("violation_fraction"):
-            extra = f" ({rob['violation_fraction']:.0%} of episodes break (24))"
+            extra = f" ({rob['violation_fraction']:.0%} of episodes break (24b)-(24d) or the sampled (24b))"
         worst = rob.get("worst", {})
         sampled = num(worst.get("wu_t_sampled", rob.get("wu_t_sampled")))
         name = row["agent"] + (" ★" if row["agent"] == h["strongest"] else "")
