@@ -210,6 +210,23 @@ def test_metrics_of_a_repeated_gain_equal_a_fresh_computation_for_every_gain(gai
             assert info[key] == expected.as_dict()[key], key
 
 
+def test_sampled_penalty_charges_the_sampled_24b_the_synthesis_reports(gain_map):
+    env = _case2_env(penalty_wu_t_sampled=3.0)
+    plain = _case2_env()
+    for action in (np.zeros(5), np.full(5, 0.5)):
+        env.reset(seed=0)
+        plain.reset(seed=0)
+        _, reward, _, _, info = env.step(action)
+        _, reward0, _, _, _ = plain.step(action)
+        expected = evaluate_gain(
+            load_problem(CONFIG_DIR / "synthesis" / "paper_implementable.yaml"), info["L"]
+        ).wu_t_sampled
+        assert info["wu_t_sampled"] == pytest.approx(expected, rel=1e-9)
+        assert reward == pytest.approx(reward0 - 3.0 * max(expected - 1.0, 0.0), rel=1e-12)
+    with pytest.raises(ConfigError, match="metrics"):
+        _case2_env(metrics=False, penalty_wu_t_sampled=1.0)
+
+
 def test_penalties_add_the_weighted_constraint_violations():
     env = _case2_env(penalty_wu_t=2.0, penalty_wp_s=3.0, penalty_decay=5.0)
     env.reset(seed=0)

@@ -27,8 +27,9 @@ __all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "run"]
 
 #: Where the shipped ``cmaes`` agent lives, relative to the repository root.
 DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
-#: Reward cost per unit of violation of (24b), (24c) or (24d) with ``--constrained``: an
-#: RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs as much.
+#: Reward cost per unit of violation of (24b), (24c), (24d) or the sampled (24b) with
+#: ``--constrained``: an RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs
+#: as much.
 CONSTRAINT_PENALTY = 1000.0
 
 
@@ -76,8 +77,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--constrained",
         action="store_true",
-        help="score a candidate that breaks (24b), (24c) or (24d) (the exact norms of the "
-        f"synthesis) as infeasible: each violation costs {CONSTRAINT_PENALTY:g} per unit",
+        help="score a candidate that breaks (24b), (24c), (24d) or the sampled (24b) (the "
+        f"exact norms of the synthesis) as infeasible: each violation costs "
+        f"{CONSTRAINT_PENALTY:g} per unit",
     )
     parser.add_argument("--name", default="cmaes", help="the agent's name in its file")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -129,6 +131,7 @@ def _tune(args: argparse.Namespace) -> int:
             "penalty_wu_t": CONSTRAINT_PENALTY,
             "penalty_wp_s": CONSTRAINT_PENALTY,
             "penalty_decay": CONSTRAINT_PENALTY,
+            "penalty_wu_t_sampled": CONSTRAINT_PENALTY,
         }
     try:
         result = tune_cmaes(
@@ -168,7 +171,11 @@ def _tune(args: argparse.Namespace) -> int:
         result.action,
         "one observer pole set tuned by CMA-ES on the gain env's reward "
         f"({args.scenario}, {args.episodes} draws from seed {args.seed})"
-        + (", infeasible gains penalized out ((24b)-(24d))" if args.constrained else ""),
+        + (
+            ", infeasible gains penalized out ((24b)-(24d) and the sampled (24b))"
+            if args.constrained
+            else ""
+        ),
         task_kwargs,
         result=info,
         command=command,

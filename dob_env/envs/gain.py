@@ -21,6 +21,7 @@ import numpy as np
 from gymnasium import spaces
 
 from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
+from dob_env.analysis.sampled import SampledLoop
 from dob_env.config import parse_override
 from dob_env.envs.gain_param import ObserverGainMap, PoleMap
 from dob_env.envs.gain_rendering import GainRenderer, episode_title
@@ -143,6 +144,27 @@ def _loop_metrics(loop: LoopModel, L: np.ndarray, pr) -> Any:
     return dm
 
 
+def _sampled_wu_t(loop: LoopModel, L: np.ndarray, s: Scenario, dm) -> float:
+    """(24b) of ``L`` on the design model sampled at the scenario's ``dt`` (memoized).
+
+    The loop the simulator runs: the paper's ZOH observer, the design model's slope
+    uncertainty (:func:`dob_env.synthesis.problem.sampled_loop`); inf for an unstable L.
+    """
+    memo = loop.__dict__.setdefault("_gain_env_sampled", {})
+    key = (L.tobytes(), float(s.dt))
+    value = memo.get(key)
+    if value is None:
+        if len(memo) >= 1024:
+            memo.clear()
+        value = math.inf
+        if dm.stable:
+            aug = loop.aug
+            value = SampledLoop(aug.plant, loop.controller, aug, L, s.dt, gravity=False)
+            value = float(value.wu_t().value)
+        memo[key] = value
+    return value
+
+
 @dataclasses.dataclass(frozen=True)
 class Episode:
     """One drawn episode: the scenario as simulated and the observation a designer gets.
@@ -182,6 +204,7 @@ class GainTask:
         penalty_wp_s: float = 0.0,
         penalty_decay: float = 0.0,
         divergence_penalty: float = 10.0,
+        penalty_wu_t_sampled: float = 0.0,
     ) -> None:
         self.source = load_scenario_or_distribution(scenario)
         if isinstance(problem, SynthesisProblem):
@@ -216,10 +239,15 @@ class GainTask:
         self.penalty_wu_t = check_positive("penalty_wu_t", penalty_wu_t, allow_zero=True)
         self.penalty_wp_s = check_positive("penalty_wp_s", penalty_wp_s, allow_zero=True)
         self.penalty_decay = check_positive("penalty_decay", penalty_decay, allow_zero=True)
+        self.penalty_wu_t_sampled = check_positive(
+            "penalty_wu_t_sampled", penalty_wu_t_sampled, allow_zero=True
+        )
         self.divergence_penalty = check_positive(
             "divergence_penalty", divergence_penalty, allow_zero=True
         )
-        if not self.metrics and (self.penalty_wu_t > 0 or self.penalty_wp_s > 0):
+        if not self.metrics and (
+            self.penalty_wu_t > 0 or self.penalty_wp_s > 0 or self.penalty_wu_t_sampled > 0
+        ):
             raise ConfigError(
                 "metrics", "penalties on (24b)/(24c) need the exact norms: pass metrics=True"
             )
@@ -460,6 +488,8 @@ class GainTask:
         if self.metrics:
             dm = _loop_metrics(loop, np.asarray(L, dtype=float), pr)
             info.update({k: v for k, v in dm.as_dict().items() if k in METRIC_KEYS})
+            if self.penalty_wu_t_sampled > 0:
+                info["wu_t_sampled"] = _sampled_wu_t(loop, np.asarray(L, dtype=float), s, dm)
         else:
             info["max_re_eig"] = float(np.max(poles.real))
             info["max_abs_eig"] = float(np.max(np.abs(poles)))
@@ -469,6 +499,8 @@ class GainTask:
         if self.metrics:
             penalty += self.penalty_wu_t * _violation(info["wu_t"] - 1.0)
             penalty += self.penalty_wp_s * _violation(info["wp_s"] - pr.gamma)
+            if self.penalty_wu_t_sampled > 0:
+                penalty += self.penalty_wu_t_sampled * _violation(info["wu_t_sampled"] - 1.0)
         info["reward_tracking"] = float(tracking)
         info["penalty"] = float(penalty)
         info["K_N"] = float(s.plant.K_N)
@@ -629,6 +661,9 @@ class ObserverGainTuningEnv(gym.Env):
     * ``privileged``: append the hidden scenario facts to the observation.
     * ``metrics``: compute the Table 1 metrics (default True).
     * ``penalty_wu_t``, ``penalty_wp_s``, ``penalty_decay``, ``divergence_penalty``.
+    * ``penalty_wu_t_sampled`` (default 0): cost per unit of (24b) above 1 on the design
+      model sampled at the scenario's ``dt`` as the simulator runs it (the sampled (24b) of
+      :func:`dob_env.synthesis.problem.evaluate_gain`); its value is ``info["wu_t_sampled"]``.
     * ``render_mode``: ``"rgb_array"`` (e(t) and the pole map, matplotlib Agg) or ``"human"``.
 
     ## Version History
