@@ -15,6 +15,7 @@ __all__ = [
     "check_finite",
     "check_in_range",
     "check_positive",
+    "check_real",
     "format_bytes",
     "reject_unknown_keys",
 ]
@@ -63,6 +64,13 @@ def check_finite(field: str, value) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise NonFiniteError(field, f"must be finite, got {value!r}")
     return arr
+
+
+def check_real(field: str, value) -> float:
+    """Return ``value`` as a finite float; a boolean is refused (``True`` is no number here)."""
+    if isinstance(value, bool):
+        raise ConfigError(field, f"expected a real number, got {value!r}")
+    return float(check_finite(field, value))
 
 
 def _scalar(field: str, value) -> float:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_positive, check_real
 from dob_env.model.waveforms import Chirp, ColoredNoise, MultiSine, Pulse, Ramp, Steps
 from dob_env.units import TWO_PI
 
@@ -104,12 +104,6 @@ def _check_parts(obj, section: str, parts) -> None:
         raise ConfigError(f"{section}.{name}", f"expected a mapping, got {value!r}")
 
 
-def _finite(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise ConfigError(name, f"expected a real number, got {value!r}")
-    return float(check_finite(name, value))
-
-
 @dataclass(frozen=True)
 class DisturbanceConfig:
     """External torque :math:`T_{dist}` (section ``disturbance``), see :func:`disturbance_torque`.
@@ -139,14 +133,14 @@ class DisturbanceConfig:
 
     def __post_init__(self) -> None:
         _check_parts(self, "disturbance", _DIST_PARTS)
-        object.__setattr__(self, "amplitude", _finite("disturbance.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", check_real("disturbance.amplitude", self.amplitude))
         object.__setattr__(
             self, "freq_hz", check_positive("disturbance.freq_hz", self.freq_hz, allow_zero=True)
         )
         object.__setattr__(
             self, "damping", check_positive("disturbance.damping", self.damping, allow_zero=True)
         )
-        object.__setattr__(self, "phase", _finite("disturbance.phase", self.phase))
+        object.__setattr__(self, "phase", check_real("disturbance.phase", self.phase))
 
     @property
     def omega(self) -> float:
@@ -210,12 +204,12 @@ class ReferenceConfig:
                 "reference.steps.transition",
                 "must be > 0: a reference needs bounded derivatives (the feedforward uses them)",
             )
-        object.__setattr__(self, "hold", _finite("reference.hold", self.hold))
-        object.__setattr__(self, "amplitude", _finite("reference.amplitude", self.amplitude))
+        object.__setattr__(self, "hold", check_real("reference.hold", self.hold))
+        object.__setattr__(self, "amplitude", check_real("reference.amplitude", self.amplitude))
         object.__setattr__(
             self, "freq_hz", check_positive("reference.freq_hz", self.freq_hz, allow_zero=True)
         )
-        object.__setattr__(self, "phase", _finite("reference.phase", self.phase))
+        object.__setattr__(self, "phase", check_real("reference.phase", self.phase))
 
     @property
     def omega(self) -> float:
@@ -315,7 +309,7 @@ class SensorConfig:
     bias: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "bias", _finite("sensor.bias", self.bias))
+        object.__setattr__(self, "bias", check_real("sensor.bias", self.bias))
         object.__setattr__(
             self, "noise_std", check_positive("sensor.noise_std", self.noise_std, allow_zero=True)
         )

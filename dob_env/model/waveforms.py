@@ -22,7 +22,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_finite, check_positive, check_real
 from dob_env.units import TWO_PI
 
 __all__ = [
@@ -48,12 +48,6 @@ PULSE_SHAPES = ("rect", "half_sine")
 NOISE_GRID_DT = 5e-4
 #: Samples per generated block of :class:`ColoredNoise` (each block has its own seed): 4.1 s.
 _NOISE_BLOCK = 1 << 13
-
-
-def _real(name: str, value) -> float:
-    if isinstance(value, bool):
-        raise ConfigError(name, f"expected a real number, got {value!r}")
-    return float(check_finite(name, value))
 
 
 def _check_order(order: int) -> int:
@@ -106,9 +100,9 @@ class Line:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", _real("lines.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", check_real("lines.amplitude", self.amplitude))
         object.__setattr__(self, "freq_hz", check_positive("lines.freq_hz", self.freq_hz))
-        object.__setattr__(self, "phase", _real("lines.phase", self.phase))
+        object.__setattr__(self, "phase", check_real("lines.phase", self.phase))
 
 
 @dataclass(frozen=True)
@@ -174,7 +168,7 @@ class Steps:
             raise ConfigError("steps.times", f"must be >= 0 and increasing, got {times.tolist()}")
         object.__setattr__(self, "times", tuple(float(v) for v in times))
         object.__setattr__(self, "values", tuple(float(v) for v in values))
-        object.__setattr__(self, "initial", _real("steps.initial", self.initial))
+        object.__setattr__(self, "initial", check_real("steps.initial", self.initial))
         object.__setattr__(
             self, "transition", check_positive("steps.transition", self.transition, allow_zero=True)
         )
@@ -213,7 +207,7 @@ class Chirp:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", _real("chirp.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", check_real("chirp.amplitude", self.amplitude))
         object.__setattr__(self, "f0_hz", check_positive("chirp.f0_hz", self.f0_hz))
         object.__setattr__(self, "f1_hz", check_positive("chirp.f1_hz", self.f1_hz))
         object.__setattr__(
@@ -224,7 +218,7 @@ class Chirp:
             raise ConfigError(
                 "chirp.method", f"must be one of {list(CHIRP_METHODS)}, got {self.method!r}"
             )
-        object.__setattr__(self, "phase", _real("chirp.phase", self.phase))
+        object.__setattr__(self, "phase", check_real("chirp.phase", self.phase))
 
     @property
     def max_freq_hz(self) -> float:
@@ -283,9 +277,9 @@ class Ramp:
     corner: float = 0.2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "slope", _real("ramp.slope", self.slope))
+        object.__setattr__(self, "slope", check_real("ramp.slope", self.slope))
         object.__setattr__(self, "start", check_positive("ramp.start", self.start, allow_zero=True))
-        object.__setattr__(self, "stop", _real("ramp.stop", self.stop))
+        object.__setattr__(self, "stop", check_real("ramp.stop", self.stop))
         if self.stop <= self.start:
             raise ConfigError("ramp.stop", f"must be > start ({self.start}), got {self.stop}")
         object.__setattr__(self, "corner", check_positive("ramp.corner", self.corner))
@@ -312,7 +306,7 @@ class Pulse:
     shape: str = "rect"
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", _real("pulse.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", check_real("pulse.amplitude", self.amplitude))
         object.__setattr__(
             self, "start", check_positive("pulse.start", self.start, allow_zero=True)
         )
@@ -437,7 +431,7 @@ class Drift:
             self, "start", check_positive("drift.start", self.start, allow_zero=True)
         )
         object.__setattr__(self, "duration", check_positive("drift.duration", self.duration))
-        object.__setattr__(self, "amplitude", _real("drift.amplitude", self.amplitude))
+        object.__setattr__(self, "amplitude", check_real("drift.amplitude", self.amplitude))
         object.__setattr__(self, "period", check_positive("drift.period", self.period))
 
     @property
