@@ -41,6 +41,17 @@ __all__ = [
 ]
 
 
+def _forward_differences(f, x: np.ndarray, f0: np.ndarray) -> np.ndarray:
+    """Jacobian ``(x.size, f0.size)`` of ``f`` at ``x`` by forward steps ``1e-6 max(1, |x_i|)``."""
+    grad = np.empty((x.size, f0.size))
+    for i in range(x.size):
+        h = 1e-6 * max(1.0, abs(x[i]))
+        xp = x.copy()
+        xp[i] += h
+        grad[i] = (f(xp) - f0) / h
+    return grad
+
+
 @dataclass(frozen=True)
 class PoleParametrization:
     """Observer polynomial as factors in the shifted variable :math:`p = s + \\sigma`.
@@ -400,13 +411,7 @@ class GridNLP:
         f0 = self._log_wutd(x, idx)
         if not gradient:
             return f0, None
-        grad = np.empty((x.size, idx.size))
-        for i in range(x.size):
-            h = 1e-6 * max(1.0, abs(x[i]))
-            xp = x.copy()
-            xp[i] += h
-            grad[i] = (self._log_wutd(xp, idx) - f0) / h
-        return f0, grad
+        return f0, _forward_differences(lambda xp: self._log_wutd(xp, idx), x, f0)
 
     def _log_rho(self, x) -> np.ndarray:
         """``log`` of the spectral radius at each ``sampled.stability`` corner (cached)."""
@@ -426,13 +431,7 @@ class GridNLP:
         f0 = self._log_rho(x)
         if not gradient:
             return f0, None
-        grad = np.empty((x.size, f0.size))
-        for i in range(x.size):
-            h = 1e-6 * max(1.0, abs(x[i]))
-            xp = x.copy()
-            xp[i] += h
-            grad[i] = (self._log_rho(xp) - f0) / h
-        return f0, grad
+        return f0, _forward_differences(self._log_rho, x, f0)
 
     def sampled_peak(self, x) -> float:
         """Grid peak of :math:`W_u |T_d|` (``nan`` without a ``sampled`` section)."""
