@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, ClassVar
@@ -128,20 +128,27 @@ def _design_context(
     return ObserverGainMap(aug, pole_map), LoopModel(aug, controller, weight)
 
 
-def _loop_metrics(loop: LoopModel, L: np.ndarray, pr) -> Any:
-    """``loop.metrics`` of ``L``, memoized on the (cached, immutable) loop.
+def _memoized(loop: LoopModel, key: tuple, compute: Callable[[], Any]) -> Any:
+    """``compute()``, memoized on the (cached, immutable) loop under ``key`` (1024 at most).
 
     A fixed-gain search (``dob tune-gain --constrained``) scores one gain on hundreds of
-    draws that share one design context; the exact norms are the same for each.
+    draws that share one design context; its exact norms are the same for each.
     """
-    memo = loop.__dict__.setdefault("_gain_env_metrics", {})
-    key = (L.tobytes(), tuple(pr.band_hz), pr.gamma, pr.sigma_s)
-    dm = memo.get(key)
-    if dm is None:
+    memo = loop.__dict__.setdefault("_gain_env_memo", {})
+    value = memo.get(key)
+    if value is None:
         if len(memo) >= 1024:
             memo.clear()
-        dm = memo[key] = loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
-    return dm
+        value = memo[key] = compute()
+    return value
+
+
+def _loop_metrics(loop: LoopModel, L: np.ndarray, pr) -> Any:
+    """``loop.metrics`` of ``L`` (memoized)."""
+    key = ("metrics", L.tobytes(), tuple(pr.band_hz), pr.gamma, pr.sigma_s)
+    return _memoized(
+        loop, key, lambda: loop.metrics(L, pr.band_hz, gamma=pr.gamma, sigma_s=pr.sigma_s)
+    )
 
 
 def _sampled_wu_t(loop: LoopModel, L: np.ndarray, s: Scenario, dm) -> float:
@@ -150,19 +157,14 @@ def _sampled_wu_t(loop: LoopModel, L: np.ndarray, s: Scenario, dm) -> float:
     The loop the simulator runs: the paper's ZOH observer, the design model's slope
     uncertainty (:func:`dob_env.synthesis.problem.sampled_loop`); inf for an unstable L.
     """
-    memo = loop.__dict__.setdefault("_gain_env_sampled", {})
-    key = (L.tobytes(), float(s.dt))
-    value = memo.get(key)
-    if value is None:
-        if len(memo) >= 1024:
-            memo.clear()
-        value = math.inf
-        if dm.stable:
-            aug = loop.aug
-            value = SampledLoop(aug.plant, loop.controller, aug, L, s.dt, gravity=False)
-            value = float(value.wu_t().value)
-        memo[key] = value
-    return value
+
+    def compute() -> float:
+        if not dm.stable:
+            return math.inf
+        sampled = SampledLoop(loop.aug.plant, loop.controller, loop.aug, L, s.dt, gravity=False)
+        return float(sampled.wu_t().value)
+
+    return _memoized(loop, ("sampled_wu_t", L.tobytes(), float(s.dt)), compute)
 
 
 @dataclasses.dataclass(frozen=True)
