@@ -99,6 +99,11 @@ class Agent(ABC):
         """Training seeds behind this agent (empty for classical agents)."""
         return ()
 
+    @property
+    def model_files(self) -> dict[str, str]:
+        """``{file name: SHA-256}`` of the files the agent was loaded from (empty: none)."""
+        return {}
+
     @abstractmethod
     def predict(
         self,

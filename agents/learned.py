@@ -43,6 +43,7 @@ from agents.base import Agent, batched
 from dob_env.config import read_yaml
 from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
 from dob_env.errors import ConfigError
+from dob_env.files import sha256_file
 
 __all__ = [
     "SHIPPED_DIR",
@@ -256,6 +257,7 @@ class SB3Agent(Agent):
         seeds: tuple[int, ...] = (),
         description: str = "",
         task_kwargs: dict | None = None,
+        model_files: dict[str, str] | None = None,
     ) -> None:
         super().__init__(name, description)
         self.kind = kind
@@ -269,6 +271,7 @@ class SB3Agent(Agent):
         self.frame_stack = int(frame_stack)
         self._seeds = tuple(seeds)
         self.task_kwargs = dict(task_kwargs or {})
+        self._model_files = dict(model_files or {})
         self._frame_dim = model.observation_space.shape[0] // self.frame_stack
         #: Whether the policy is recurrent (``predict``'s state is then its LSTM state).
         self.recurrent = hasattr(getattr(model, "policy", None), "lstm_actor")
@@ -289,6 +292,7 @@ class SB3Agent(Agent):
         epsilon: float = 1e-8,
         name: str | None = None,
         description: str = "",
+        model_files: dict[str, str] | None = None,
     ) -> SB3Agent:
         """The agent a training config describes (``cfg``: :class:`train.agent_config.TrainConfig`).
 
@@ -314,6 +318,7 @@ class SB3Agent(Agent):
             seeds=(cfg.agent.seed,),
             description=description,
             task_kwargs=task_kwargs,
+            model_files=model_files,
         )
 
     @property
@@ -323,6 +328,12 @@ class SB3Agent(Agent):
     @property
     def trained_seeds(self) -> tuple[int, ...]:
         return self._seeds
+
+    @property
+    def model_files(self) -> dict[str, str]:
+        """``{file name: SHA-256}`` of the model zip and its observation statistics as loaded
+        (a stored certificate names the files it measured by these)."""
+        return dict(self._model_files)
 
     @property
     def obs_dim(self) -> int:
@@ -599,6 +610,9 @@ def load_run(
         stats = load_obs_norm(norm_file, spaces[0].shape)
         mean, var = stats["mean"], stats["var"]
         clip, eps = stats["clip_obs"], stats["epsilon"]
+    hashes = {zip_path.name: sha256_file(zip_path)}
+    if mean is not None:
+        hashes[norm_file.name] = sha256_file(norm_file)
     try:
         model = load_model(algo_class(cfg.agent.algo), zip_path)
     except Exception as exc:  # SB3's and torch's errors of a file that passed the checks
@@ -616,4 +630,5 @@ def load_run(
         epsilon=eps,
         name=name,
         description=cfg.agent.description or f"{cfg.agent.algo.upper()} ({zips[0].name})",
+        model_files=hashes,
     )

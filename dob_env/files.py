@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import hashlib
 import os
 import stat
 import tempfile
@@ -28,6 +29,7 @@ __all__ = [
     "atomic_path",
     "check_writable",
     "read_regular_file",
+    "sha256_file",
     "write_bytes_atomic",
     "write_error",
     "write_text_atomic",
@@ -37,6 +39,15 @@ __all__ = [
 MAX_CONFIG_BYTES = 1 << 20
 #: errno values of a write that cannot succeed here (one line, not a traceback).
 _WRITE_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EFBIG}
+
+
+def sha256_file(path: str | os.PathLike) -> str:
+    """The SHA-256 of a file's bytes, as hex (read in 1 MiB blocks)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
 
 
 def write_error(field: str, path: str | os.PathLike, exc: OSError) -> ConfigError:

@@ -42,6 +42,7 @@ from train.stats import paired_improvement_ci, settling_time
 __all__ = [
     "BenchResult",
     "aggregates_markdown",
+    "certificate_markdown",
     "compare_agents",
     "family_markdown",
     "family_summary",
@@ -107,6 +108,8 @@ class BenchResult:
     )
     #: Evaluations read back from ``results.jsonl`` (``--resume``) rather than run.
     resumed: int = 0
+    #: Per agent: its certificate cells (:func:`train.certificates.agent_certificate`).
+    certificates: dict[str, dict] = dataclasses.field(default_factory=dict)
 
 
 def _runs(
@@ -137,6 +140,8 @@ def run_bench(
     trust: bool = False,
     progress=None,
     journal: BenchJournal | None = None,
+    certify: bool = False,
+    certificates_out: str | Path | None = None,
 ) -> BenchResult:
     """Run the suite ``cfg`` (``quick``: fewer episodes and sweep points).
 
@@ -151,6 +156,13 @@ def run_bench(
     journal : BenchJournal, optional
         Each finished evaluation is appended to it at once (``results.jsonl``), and the
         evaluations it already holds (``--resume``) are read back instead of run.
+    certify : bool
+        Compute the certificate (``dob certify``) of every residual agent with a policy that
+        has no stored certificate of its files (:mod:`train.certificates`); otherwise such
+        an agent's certificate cells say it is missing and how to make it.
+    certificates_out : str or Path, optional
+        Folder where computed certificates are written (``<folder>/<agent>/``) and looked
+        up again (``--resume``).
     """
     t0 = time.perf_counter()
     agents: dict[str, list] = {}
@@ -163,6 +175,9 @@ def run_bench(
                 skipped[spec] = exc.message
                 continue
             raise
+    certificates = {
+        spec: _certificate(spec, seeds, certify, certificates_out) for spec, seeds in agents.items()
+    }
     runs = _runs(cfg, quick)
     sources: dict[str, Any] = {}
     results: list[dict] = []
@@ -215,7 +230,18 @@ def run_bench(
         traces=traces,
         family_traces=family_traces,
         resumed=resumed,
+        certificates=certificates,
     )
+
+
+def _certificate(spec: str, seeds: list, compute: bool, out: str | Path | None) -> dict:
+    """The certificate cells of one agent of the bench (stored, computed or missing)."""
+    from train.certificates import agent_certificate
+
+    folder = None
+    if out is not None:
+        folder = Path(out) / "".join(c if c.isalnum() or c in "-_@" else "_" for c in spec)
+    return agent_certificate(spec, seeds, compute=compute, out=folder, also=folder)
 
 
 def _evaluate_row(name, seeds, label, scenario, source, run, value, env_overrides, families):
@@ -498,7 +524,7 @@ def headline(res: BenchResult) -> dict:
     agents = list(dict.fromkeys(names))
     rows = []
     for name in agents:
-        row = {"agent": name}
+        row = {"agent": name, "certificate": res.certificates.get(name)}
         for sc in res.config.headline:
             row[sc] = _entry(res, name, sc)
         rows.append(row)
@@ -531,8 +557,9 @@ def headline_markdown(res: BenchResult) -> str:
         "| agent | kind | seeds | "
         + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
         + " | HF power | HF RMS [N m] | correction HF | correction HF RMS [N m] | at bound | "
-        "diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | ‖Wp(1−Q)‖∞ | max Re λ |",
-        "|---" * (3 + len(scs) + 10) + "|",
+        "diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | ‖Wp(1−Q)‖∞ | max Re λ | disk margin: with "
+        "policy / base | certificate |",
+        "|---" * (3 + len(scs) + 12) + "|",
     ]
     for row in h["rows"]:
         entries = [row[sc] for sc in scs]
@@ -566,7 +593,8 @@ def headline_markdown(res: BenchResult) -> str:
             + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
             + f" | {hf:.2%} | {hf_rms:.4f} | {chf:.1%} | {chf_rms:.4f} | {atb:.2%} | {div:.0%} | "
             f"{num(worst.get('wu_t', rob.get('wu_t')))}{extra} | {sampled} | "
-            f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} |"
+            f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} | "
+            f"{_certificate_cells_md(row.get('certificate'))} |"
         )
     if h["strongest"] is not None:
         lines.append("")
@@ -601,6 +629,58 @@ def headline_markdown(res: BenchResult) -> str:
                 f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero); the two "
                 f"agents' own CIs {'separate' if c['cis_separate'] else 'overlap'}."
             )
+    return "\n".join(lines)
+
+
+def _certificate_cells_md(cert: dict | None) -> str:
+    """``disk margin | verdict`` of a row's certificate (see :func:`certificate_markdown`)."""
+    if not cert or cert["status"] in ("not certifiable", "missing"):
+        word = "-" if not cert else ("n/a" if cert["status"] == "not certifiable" else "missing")
+        return f"- | {word}"
+    dm, base = cert["disk_margin"], cert["base_disk_margin"]
+    dm_s = "unstable" if dm is None else f"{dm:.2f}"
+    base_s = "-" if base is None else f"{base:.2f}"
+    verdict = "✓ bars kept" if cert["meets_bars"] else "✗ " + "; ".join(cert["failed"])
+    return f"{dm_s} / {base_s} | {verdict}"
+
+
+def certificate_markdown(res: BenchResult) -> str:
+    """The certificate of every agent: margins of the loop with its policy beside the base's."""
+    if not res.certificates:
+        return ""
+    lines = [
+        "## Certificates: the loop each residual policy closes (`dob certify`)",
+        "",
+        "Linearized at θ = 0 without backlash, the policy at its median Jacobian along the "
+        "case2 and test episodes (worst training seed of each figure): a local, linearized "
+        "estimate, not a proof; the Lipschitz small-gain column is the proof, where it holds. "
+        "Bars: disk margin ≥ 0.8× the base's, the K_N uncertainty set inside the stable range, "
+        "no episode with a positive top Lyapunov exponent.",
+        "",
+        "| agent | status | disk margin: with policy / base | delay margin [samples]: with / "
+        "base | stable K_N: with policy / base | episodes with λ > 0 | small gain | bars |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def rng(r):
+        return "unstable" if not r or None in r else f"[{r[0]:.2f}, {r[1]:.2f}]"
+
+    for name, c in res.certificates.items():
+        if c["status"] in ("not certifiable", "missing"):
+            lines.append(f"| {name} | {c['status']}: {c['reason']} | | | | | | |")
+            continue
+        dm = "unstable" if c["disk_margin"] is None else f"{c['disk_margin']:.3f}"
+        bdm = "-" if c["base_disk_margin"] is None else f"{c['base_disk_margin']:.3f}"
+        ratio = "" if c["disk_margin_ratio"] is None else f" ({c['disk_margin_ratio']:.2f}×)"
+        where = f"{c['status']} ({c['seeds']} seeds, {c['episodes']} episodes/distribution)"
+        verdict = "✓" if c["meets_bars"] else "✗ " + "; ".join(c["failed"])
+        lines.append(
+            f"| {name} | {where} | {dm} / {bdm}{ratio} | {c['delay_margin_samples']} / "
+            f"{c['base_delay_margin_samples']} | {rng(c['stable_kn'])} / "
+            f"{rng(c['base_stable_kn'])} | {c['positive_lyapunov_fraction']:.0%} of "
+            f"{c['lyapunov_episodes']} | {'certified' if c['small_gain_certified'] else 'no'} | "
+            f"{verdict} |"
+        )
     return "\n".join(lines)
 
 
@@ -673,6 +753,8 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         family_markdown(res),
         "",
         aggregates_markdown(res),
+        "",
+        certificate_markdown(res),
         "",
         "## Settled windows",
         "",

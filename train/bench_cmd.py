@@ -36,6 +36,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="keep the evaluations already in OUT/results.jsonl (of the same suite, agents "
         "and --quick) and run only the others",
     )
+    parser.add_argument(
+        "--certify",
+        action="store_true",
+        help="compute the certificate (dob certify, about 3 min per five-seed agent) of every "
+        "residual policy without a stored one; written to OUT/certificates/",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the headline as JSON")
 
@@ -66,7 +72,13 @@ def run(args: argparse.Namespace) -> int:
 
         try:
             res = run_bench(
-                cfg, quick=args.quick, trust=args.trust, progress=progress, journal=journal
+                cfg,
+                quick=args.quick,
+                trust=args.trust,
+                progress=progress,
+                journal=journal,
+                certify=args.certify,
+                certificates_out=args.out / "certificates",
             )
         finally:
             bar.close()

@@ -611,8 +611,10 @@ def certify(
     Returns
     -------
     dict
-        ``{"agent", "settings", "base", "seeds", "summary", "proofs", "curves", "seconds"}``,
-        JSON-ready (``None`` for non-finite values).
+        ``{"agent", "kind", "settings", "models", "base", "seeds", "summary", "proofs",
+        "curves", "seconds"}``, JSON-ready (``None`` for non-finite values); ``models`` holds
+        each seed's ``{file name: SHA-256}`` (:attr:`agents.base.Agent.model_files`), by which
+        a stored certificate is matched to the files it measured.
     """
     opts = options or CertifyOptions()
     seeds = list(agents) if isinstance(agents, Sequence) else [agents]
@@ -669,6 +671,7 @@ def certify(
             "linearization": "theta = 0, no backlash, nominal slope, "
             f"sensor delay {opts.delay_steps} samples (Lyapunov: each episode's slope and delay)",
         },
+        "models": [a.model_files for a in seeds],
         "base": base,
         "seeds": out_seeds,
         "summary": _summary(out_seeds),

@@ -40,7 +40,6 @@ folders you wrote.
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import os
 import pickle
@@ -55,7 +54,7 @@ from typing import Any
 import numpy as np
 
 from dob_env.errors import ConfigError
-from dob_env.files import atomic_path, write_error, write_text_atomic
+from dob_env.files import atomic_path, sha256_file, write_error, write_text_atomic
 
 __all__ = [
     "CHECKPOINTS",
@@ -97,14 +96,6 @@ def _fsync_dir(path: Path) -> None:
 def _fsync_file(path: Path) -> None:
     with open(path, "rb") as f:
         os.fsync(f.fileno())
-
-
-def _sha256(path: Path) -> str:
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _step_of(folder: Path) -> int | None:
@@ -224,7 +215,7 @@ def _manifest(folder: Path) -> dict[str, dict[str, Any]]:
         if p.is_file() and p.name != "checkpoint.json":
             out[p.relative_to(folder).as_posix()] = {
                 "bytes": p.stat().st_size,
-                "sha256": _sha256(p),
+                "sha256": sha256_file(p),
             }
     return out
 
@@ -261,7 +252,7 @@ def verify_checkpoint(path: str | Path) -> str | None:
         if not isinstance(entry, dict) or size != entry.get("bytes"):
             want = entry.get("bytes") if isinstance(entry, dict) else "?"
             return f"{name} has {size} bytes, the manifest says {want}"
-        if _sha256(p) != entry.get("sha256"):
+        if sha256_file(p) != entry.get("sha256"):
             return f"{name} does not match the SHA-256 of its manifest"
     return None
 

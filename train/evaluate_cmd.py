@@ -17,7 +17,14 @@ from dob_env.sim.randomization import load_scenario_or_distribution
 from train.argtypes import int_at_least, seconds
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
-__all__ = ["DEFAULT_EPISODES", "add_arguments", "format_table", "result_name", "run"]
+__all__ = [
+    "DEFAULT_EPISODES",
+    "add_arguments",
+    "certificate_line",
+    "format_table",
+    "result_name",
+    "run",
+]
 
 #: Episodes of a scenario with random draws or sensor noise (a deterministic one runs 1).
 DEFAULT_EPISODES = 50
@@ -53,6 +60,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--trust", action="store_true", help="allow loading a model zip from outside the package"
+    )
+    parser.add_argument(
+        "--certify",
+        action="store_true",
+        help="compute the certificate (dob certify) of a residual policy without a stored "
+        "one; without it, a stored certificate of the agent's files is reported",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -103,6 +116,23 @@ def format_table(result: dict) -> str:
     return "\n".join(lines)
 
 
+def certificate_line(cert: dict) -> str:
+    """One line of a certificate's cells (:func:`train.certificates.agent_certificate`)."""
+    if cert["status"] in ("not certifiable", "missing"):
+        return f"{cert['status']} ({cert['reason']})"
+
+    def rng(r):
+        return "unstable" if not r or None in r else f"[{r[0]:.2f}, {r[1]:.2f}]"
+
+    dm = "unstable" if cert["disk_margin"] is None else f"{cert['disk_margin']:.3f}"
+    verdict = "bars kept" if cert["meets_bars"] else "misses: " + "; ".join(cert["failed"])
+    return (
+        f"{cert['status']}: disk margin {dm} (base {cert['base_disk_margin']:.3f}), stable K_N "
+        f"{rng(cert['stable_kn'])}, {cert['positive_lyapunov_fraction']:.0%} of episodes with "
+        f"a positive exponent; {verdict}"
+    )
+
+
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print a summary (or the JSON object)."""
     source = load_scenario_or_distribution(args.scenario)  # a bad name fails first
@@ -142,6 +172,9 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     result["scenario"] = result_name(args.scenario)
+    from train.certificates import agent_certificate
+
+    result["certificate"] = agent_certificate(args.agent, agents, compute=args.certify)
     if args.json:
         print(dumps(result))
         return 0
@@ -154,6 +187,7 @@ def run(args: argparse.Namespace) -> int:
     if note:
         print(f"  note: {note}")
     print(format_table(result))
+    print(f"  certificate: {certificate_line(result['certificate'])}")
     if args.trajectories:
         print(f"  trajectories in {args.trajectories}")
     return 0

@@ -1,0 +1,236 @@
+"""Certificates beside the RMS: a stored ``dob certify`` result, matched to the files it measured.
+
+``dob certify`` takes about 3 minutes for a five-seed agent, longer than the whole
+evaluation of that agent in ``dob bench``. So the certificate of an agent is computed once,
+by ``dob certify --agent NAME --out <agent folder>/certificate``, and stored beside its
+models: ``agents/models/<name>/certificate/certificate.json`` for a shipped agent,
+``<folder>/certificate/certificate.json`` for a folder of training seeds or a run folder.
+The certificate lists the SHA-256 of every model zip and observation-statistics file it
+measured (``models``); :func:`agent_certificate` uses it only for agents whose loaded files
+have exactly those hashes (a retrained or edited model has none), and only for the seeds it
+measured. ``dob bench --certify`` and ``dob evaluate --certify`` compute the certificate of
+an agent that has no valid stored one instead.
+
+:func:`certificate_cells` reduces a certificate to the figures the bench prints beside
+every RMS: the disk margin, delay margin and stable :math:`K_N` range of the loop with the
+policy at its median Jacobian (worst training seed) beside the base loop's, the fraction of
+episodes with a positive top Lyapunov exponent, whether the Lipschitz small-gain test
+certifies, and which of the issue's bars (disk margin >= 0.8x the base's, the K_N set inside
+the stable range, no positive exponent) the agent misses.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from agents.base import Agent
+from dob_env.errors import ConfigError
+from dob_env.files import read_regular_file
+
+__all__ = [
+    "CERTIFICATE_FILE",
+    "CERTIFICATE_FOLDER",
+    "agent_certificate",
+    "certificate_candidates",
+    "certificate_cells",
+    "read_certificate",
+]
+
+#: The folder beside an agent's seeds that holds its stored certificate.
+CERTIFICATE_FOLDER = "certificate"
+#: The certificate itself, as ``dob certify --out`` writes it.
+CERTIFICATE_FILE = "certificate.json"
+#: Largest certificate read [bytes] (a five-seed certificate is about 0.3 MB).
+MAX_CERTIFICATE_BYTES = 32 << 20
+#: The bars of issue 14 a shipped residual keeps, by the key of each seed's ``targets``.
+BARS = {
+    "disk_margin_ratio_ok": "disk margin < 0.8x the base's",
+    "kn_set_inside": "K_N set not inside the stable range",
+    "no_positive_exponent": "an episode with a positive Lyapunov exponent",
+}
+
+
+def certificate_candidates(spec: str | Path) -> list[Path]:
+    """Where the stored certificate of the agent named or stored at ``spec`` may be."""
+    from agents.learned import SHIPPED_DIR
+    from agents.registry import LEARNED
+
+    text = str(spec)
+    name = text.split("@", 1)[0]
+    if name in LEARNED:
+        return [SHIPPED_DIR / name / CERTIFICATE_FOLDER / CERTIFICATE_FILE]
+    path = Path(text)
+    if not path.is_dir():
+        return []
+    return [
+        path / CERTIFICATE_FOLDER / CERTIFICATE_FILE,
+        path.parent / CERTIFICATE_FOLDER / CERTIFICATE_FILE,
+    ]
+
+
+def read_certificate(path: str | Path) -> dict[str, Any]:
+    """A certificate file (bounded read; a damaged one is a :class:`ConfigError`)."""
+    raw = read_regular_file(path, field="certificate", max_bytes=MAX_CERTIFICATE_BYTES)
+    try:
+        cert = json.loads(raw)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ConfigError("certificate", f"{path} is not JSON ({exc})") from exc
+    if not isinstance(cert, dict):
+        raise ConfigError("certificate", f"{path} holds no certificate object")
+    for key in ("models", "base", "seeds"):
+        if not isinstance(cert.get(key), list if key != "base" else dict):
+            raise ConfigError("certificate", f"{path} has no valid {key!r} (not a dob certificate)")
+    if len(cert["models"]) != len(cert["seeds"]):
+        raise ConfigError("certificate", f"{path}: {len(cert['models'])} models for "
+                          f"{len(cert['seeds'])} seeds")  # fmt: skip
+    return cert
+
+
+def _select(cert: dict, agents: Sequence[Agent]) -> dict | None:
+    """``cert`` restricted to the seeds of ``agents`` (``None``: a file does not match)."""
+    index = {}
+    for i, files in enumerate(cert["models"]):
+        if isinstance(files, dict) and files:
+            index[tuple(sorted(files.items()))] = i
+    picked = []
+    for a in agents:
+        files = a.model_files
+        i = index.get(tuple(sorted(files.items()))) if files else None
+        if i is None:
+            return None
+        picked.append(i)
+    return cert | {"seeds": [cert["seeds"][i] for i in picked],
+                   "models": [cert["models"][i] for i in picked]}  # fmt: skip
+
+
+def _not_certifiable(agents: Sequence[Agent]) -> str | None:
+    from agents.classical import ZeroResidualAgent
+
+    first = agents[0]
+    if first.kind != "residual":
+        return f"a {first.kind} agent (its gain's (24b)-(24d) are the robust columns)"
+    if isinstance(first, ZeroResidualAgent):
+        return "classical: no policy (its loop is the base loop)"
+    if getattr(first, "recurrent", False) or getattr(first, "frame_stack", 1) != 1:
+        return "a policy with memory (recurrent or frame-stacked) adds states the lifted loop does not model"
+    return None
+
+
+def _worst(values, pick):
+    vals = list(values)
+    return None if any(v is None for v in vals) else pick(vals)
+
+
+def certificate_cells(cert: dict) -> dict[str, Any]:
+    """The figures printed beside the RMS (worst training seed of each; ``None``: unstable)."""
+    base, seeds = cert["base"], cert["seeds"]
+    med = [s["at_median_jacobian"] for s in seeds]
+    lo = _worst([m["stable_kn"][0] if m["stable_kn"] else None for m in med], max)
+    hi = _worst([m["stable_kn"][1] if m["stable_kn"] else None for m in med], min)
+    failed = sorted(
+        {text for s in seeds for key, text in BARS.items() if not s["targets"].get(key, False)}
+    )
+    settings = cert.get("settings", {})
+    return {
+        "disk_margin": _worst([m["disk_margin"] for m in med], min),
+        "base_disk_margin": base.get("disk_margin"),
+        "disk_margin_ratio": _worst([s["targets"]["disk_margin_ratio"] for s in seeds], min),
+        "delay_margin_samples": min(m["delay_margin_samples"] for m in med),
+        "base_delay_margin_samples": base.get("delay_margin_samples"),
+        "stable_kn": None if lo is None or hi is None else [lo, hi],
+        "base_stable_kn": base.get("stable_kn"),
+        "kn_set": settings.get("kn_set"),
+        "kn_set_inside": all(m["kn_set_inside"] for m in med),
+        "positive_lyapunov_fraction": max(s["lyapunov"]["positive_fraction"] for s in seeds),
+        "lyapunov_episodes": min(s["lyapunov"]["episodes"] for s in seeds),
+        "small_gain_certified": all(
+            s["lipschitz"].get("small_gain", {}).get("certified", False) for s in seeds
+        ),
+        "seeds": len(seeds),
+        "episodes": settings.get("episodes"),
+        "meets_bars": not failed,
+        "failed": failed,
+    }
+
+
+def agent_certificate(
+    spec: str | Path,
+    agents: Sequence[Agent],
+    *,
+    compute: bool = False,
+    options=None,
+    out: str | Path | None = None,
+    also: str | Path | None = None,
+    progress=None,
+) -> dict[str, Any]:
+    """The certificate cells of an agent (every training seed in ``agents``), and where they came from.
+
+    Parameters
+    ----------
+    spec : str or Path
+        How the agent was named (``dob agents`` name, ``name@k``, run folder, folder of seeds).
+    agents : sequence of Agent
+        Its loaded seeds.
+    compute : bool
+        Run ``dob certify`` (:func:`train.certify.certify`) when no stored certificate
+        matches the loaded files.
+    options : train.certify.CertifyOptions, optional
+        Settings of a computed certificate (default: ``dob certify``'s).
+    out : str or Path, optional
+        Folder to write a computed certificate to (``certificate.json``, report, PNG).
+    also : str or Path, optional
+        Another folder to look for a stored certificate in first (a bench's own).
+    progress : callable, optional
+        Passed to :func:`train.certify.certify`.
+
+    Returns
+    -------
+    dict
+        ``{"status", "reason", "source"}`` plus, for ``status`` ``"stored"`` or
+        ``"computed"``, the :func:`certificate_cells`. ``status`` is ``"not certifiable"``
+        (gain, classical and recurrent agents, with the reason) or ``"missing"`` (with the
+        command that makes it).
+    """
+    if not agents:
+        raise ConfigError("agent", "no agent to certify")
+    why = _not_certifiable(agents)
+    if why is not None:
+        return {"status": "not certifiable", "reason": why, "source": None}
+    mismatch = None
+    extra = [] if also is None else [Path(also) / CERTIFICATE_FILE]
+    for path in extra + certificate_candidates(spec):
+        if not path.is_file():
+            continue
+        cert = _select(read_certificate(path), agents)
+        if cert is not None:
+            return {"status": "stored", "reason": None, "source": str(path)} | certificate_cells(
+                cert
+            )
+        mismatch = path
+    if compute:
+        from train.certify import certify
+
+        cert = certify(list(agents), options, progress=progress)
+        source = None
+        if out is not None:
+            from train.certify_report import write_certificate
+            from train.outdir import claim_folder
+
+            with claim_folder(out):
+                source = str(write_certificate(cert, Path(out))["json"])
+        return {"status": "computed", "reason": None, "source": source} | certificate_cells(cert)
+    folder = certificate_candidates(spec)
+    where = folder[0].parent if folder else "DIR"
+    reason = (
+        f"{mismatch} measured other model files (retrained?)"
+        if mismatch is not None
+        else "no stored certificate"
+    )
+    return {
+        "status": "missing",
+        "reason": f"{reason}: dob certify --agent {spec} --out {where} (or --certify)",
+        "source": None,
+    }
