@@ -55,6 +55,10 @@ class NonFiniteError(DobEnvError):
 
 def check_finite(field: str, value) -> np.ndarray:
     """Return ``value`` as a float array, raising :class:`NonFiniteError` on NaN/inf."""
+    if type(value) is float:  # the common case, without the array reductions
+        if math.isfinite(value):
+            return np.array(value)
+        raise NonFiniteError(field, f"must be finite, got {value!r}")
     try:
         arr = np.asarray(value, dtype=float)
     except OverflowError as exc:
@@ -68,6 +72,8 @@ def check_finite(field: str, value) -> np.ndarray:
 
 def check_real(field: str, value) -> float:
     """Return ``value`` as a finite float; a boolean is refused (``True`` is no number here)."""
+    if type(value) is float and math.isfinite(value):
+        return value
     if isinstance(value, bool):
         raise ConfigError(field, f"expected a real number, got {value!r}")
     return float(check_finite(field, value))

@@ -42,6 +42,7 @@ from dob_env.envs.observation import (
 from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
 from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.model.observer import nominal_augmented
 from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim import kernel as _k
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
@@ -206,7 +207,7 @@ class GainResolver:
         key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
         L = self._cache.get(key)
         if L is None:
-            aug = scenario.augmented_system()
+            aug = nominal_augmented(*key)
             if f is None:
                 if sch.fallback is None:
                     raise ConfigError(
@@ -227,7 +228,7 @@ class GainResolver:
         key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
         if key in self._cache:
             return self._cache[key]
-        aug = scenario.augmented_system()
+        aug = nominal_augmented(*key)
         if self._array is not None:
             L = aug.check_gain(self._array, field="controller")
         elif self._schedule is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -17,7 +17,7 @@ from dob_env.model.plant import PendulumParams, check_detectable, nominal_realiz
 if TYPE_CHECKING:
     import control as ct
 
-__all__ = ["REALIZATION", "AugmentedSystem"]
+__all__ = ["REALIZATION", "AugmentedSystem", "nominal_augmented"]
 
 #: Name of the coordinates every observer gain ``L`` of dob-env is expressed in.
 REALIZATION = "tf2ss"
@@ -206,3 +206,29 @@ class AugmentedSystem:
     def eigenvalues(self, L) -> np.ndarray:
         """Eigenvalues of :math:`\\tilde A - L\\tilde C`."""
         return np.linalg.eigvals(self.error_matrix(L))
+
+
+#: Augmented systems kept by :func:`nominal_augmented` (a bench's mass reset of 1024 envs
+#: builds each one once between drawing the scenarios and installing their observers).
+NOMINAL_CACHE_SIZE = 2048
+
+
+@lru_cache(maxsize=NOMINAL_CACHE_SIZE)
+def nominal_augmented(
+    m: float, l: float, b: float, k: float, K_N_nominal: float, exo: ExoSystem
+) -> AugmentedSystem:
+    """The augmented system (16) of a nominal model and ``exo``, built once.
+
+    :class:`AugmentedSystem` depends on the plant only through its nominal model
+    (:math:`m, l, b, k, \\bar K_N`), and building one checks (A1)-(A3) (a few
+    milliseconds), so the envs, the gain schedule and the simulator share one object per
+    nominal model and internal model (an LRU cache of :data:`NOMINAL_CACHE_SIZE`). Its
+    ``plant`` has :math:`K_N = \\bar K_N`.
+
+    Examples
+    --------
+    >>> p = scenario.plant  # doctest: +SKIP
+    >>> aug = nominal_augmented(p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)  # doctest: +SKIP
+    """
+    plant = PendulumParams(m=m, l=l, b=b, k=k, K_N=K_N_nominal, K_N_nominal=K_N_nominal)
+    return AugmentedSystem(plant, exo)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -137,6 +138,9 @@ class PendulumParams:
 def nominal_realization(params: PendulumParams) -> ct.StateSpace:
     """Controllable canonical realization of :math:`P_n` returned by ``scipy.signal.tf2ss``.
 
+    Built and checked once per nominal model (:math:`\\bar K_N, J, b, k`); the object is
+    shared, so treat it as read-only.
+
     Every observer gain ``L`` in dob-env is expressed in this realization (MATLAB's
     ``tf2ss`` gives the same one):
 
@@ -151,10 +155,15 @@ def nominal_realization(params: PendulumParams) -> ct.StateSpace:
     AssumptionError
         If :math:`P_n` is not minimum phase (A1) or :math:`(A_p, C_p)` not detectable (A2).
     """
+    return _nominal_realization(params.K_N_nominal, params.J, params.b, params.k)
+
+
+@lru_cache(maxsize=256)
+def _nominal_realization(kn: float, J: float, b: float, k: float) -> ct.StateSpace:
     import control as ct
     from scipy import signal
 
-    A, B, C, D = signal.tf2ss([params.K_N_nominal], [params.J, params.b, params.k])
+    A, B, C, D = signal.tf2ss([kn], [J, b, k])
     sys = ct.ss(A, B, C, D)
     zeros = np.atleast_1d(ct.zeros(sys))
     if np.any(np.real(zeros) >= 0):

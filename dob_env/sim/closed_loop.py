@@ -23,8 +23,7 @@ from dob_env.model.discrete import (
     discretize_zoh,
 )
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.observer import AugmentedSystem
-from dob_env.model.plant import PendulumParams
+from dob_env.model.observer import AugmentedSystem, nominal_augmented
 from dob_env.model.signals import quantize, reference_signal
 from dob_env.sim import kernel as _k
 from dob_env.sim.exogenous import exogenous_tables, table_samples
@@ -64,12 +63,9 @@ def _nominal_key(s: Scenario) -> tuple:
     return (p.m, p.l, p.b, p.k, p.K_N_nominal, s.exo)
 
 
-@lru_cache(maxsize=64)
 def _augmented(key: tuple) -> AugmentedSystem:
-    """The augmented system (16) of a nominal model (cached; see :func:`_nominal_key`)."""
-    m, l, b, k, knn, exo = key
-    plant = PendulumParams(m=m, l=l, b=b, k=k, K_N=knn, K_N_nominal=knn)
-    return AugmentedSystem(plant, exo)
+    """The augmented system (16) of a nominal model (shared; see :func:`_nominal_key`)."""
+    return nominal_augmented(*key)
 
 
 def _observer_blocks_many(

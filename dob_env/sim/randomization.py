@@ -49,6 +49,37 @@ __all__ = ["ScenarioDistribution", "load_distribution", "load_scenario_or_distri
 _INIT_FIELDS: dict[type, tuple[str, ...]] = {}
 
 
+#: Dotted keys of the draws split once: ``key -> parts``, or ``None`` where a part is a
+#: list index (those go through :func:`~dob_env.config.set_dotted`).
+_PARTS: dict[str, tuple[str, ...] | None] = {}
+
+
+def _put(changes: dict, key: str, value) -> None:
+    """``set_dotted(changes, key, value)`` for a draw: the same nested dict, built faster.
+
+    A scalar at a key of section names is set through :meth:`dict.setdefault` (what
+    :func:`set_dotted` does for such a key into a dict of dicts); list indices and
+    mapping values take :func:`set_dotted` itself.
+    """
+    parts = _PARTS.get(key, ())
+    if parts == ():
+        split = tuple(key.split("."))
+        parts = _PARTS[key] = None if any(p.isdigit() for p in split) else split
+    if parts is None or isinstance(value, dict | list):
+        set_dotted(changes, key, value)
+        return
+    node = changes
+    for part in parts[:-1]:
+        child = node.get(part)
+        if child is None:  # a missing section is created, as set_dotted does
+            child = node[part] = {}
+        elif not isinstance(child, dict):
+            set_dotted(changes, key, value)  # its error, naming the key
+            return
+        node = child
+    node[parts[-1]] = value
+
+
 def _replace(obj, changes: dict, prefix: str):
     """``dataclasses.replace`` applied recursively; validators of changed sections re-run.
 
@@ -218,19 +249,19 @@ class ScenarioDistribution:
             return self.family(rng).sample(rng)
         changes: dict = {}
         for key, lo, hi in self.uniform:
-            set_dotted(changes, key, float(rng.uniform(lo, hi)))
+            _put(changes, key, float(rng.uniform(lo, hi)))
         for key, lo, hi in self.log_uniform:
-            set_dotted(changes, key, math.exp(rng.uniform(math.log(lo), math.log(hi))))
+            _put(changes, key, math.exp(rng.uniform(math.log(lo), math.log(hi))))
         for key, lo, hi in self.integer:
-            set_dotted(changes, key, int(rng.integers(int(lo), int(hi) + 1)))
+            _put(changes, key, int(rng.integers(int(lo), int(hi) + 1)))
         for key, values in self.choice:
-            set_dotted(changes, key, values[int(rng.integers(len(values)))])
+            _put(changes, key, values[int(rng.integers(len(values)))])
         if self.backlash_width is not None:
             width = rng.uniform(*self.backlash_width)
             asym = rng.uniform(*self.backlash_asymmetry) if self.backlash_asymmetry else 0.0
             center = 0.5 * width * asym
-            set_dotted(changes, "backlash.delta1", float(center + 0.5 * width))
-            set_dotted(changes, "backlash.delta2", float(center - 0.5 * width))
+            _put(changes, "backlash.delta1", float(center + 0.5 * width))
+            _put(changes, "backlash.delta2", float(center - 0.5 * width))
         return _replace(self.base, changes, "")
 
     def family(self, rng: np.random.Generator) -> ScenarioDistribution:

@@ -35,7 +35,7 @@ from dob_env.config import from_dict, read_yaml, to_dict
 from dob_env.designs import SCHEDULE_KIND
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 from dob_env.model.disturbance import ExoSystem, ResonantMode
-from dob_env.model.observer import AugmentedSystem
+from dob_env.model.observer import AugmentedSystem, nominal_augmented
 from dob_env.resources import resolve_config
 from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, sampled_loop
 from dob_env.synthesis.registry import synthesize
@@ -131,8 +131,18 @@ class ReferenceSchedule:
         return self.freqs_hz[0], self.freqs_hz[-1]
 
     def exo_for(self, freq_hz: float) -> ExoSystem:
-        """The internal model at reference frequency ``freq_hz``."""
-        return with_reference_mode(self.problem.exo, freq_hz)
+        """The internal model at reference frequency ``freq_hz`` (one object per frequency)."""
+        key = ("exo", float(freq_hz))
+        exo = self._cache.get(key)
+        if exo is None:
+            exo = with_reference_mode(self.problem.exo, freq_hz)
+            self._remember(key, exo)
+        return exo
+
+    def _remember(self, key, value) -> None:
+        if len(self._cache) > 4096:
+            self._cache.clear()
+        self._cache[key] = value
 
     def fallback_exo(self) -> ExoSystem:
         """The internal model without its reference mode (for :attr:`fallback`)."""
@@ -188,13 +198,11 @@ class ReferenceSchedule:
         L = self._cache.get(key)
         if L is None:
             p = self.problem.plant if plant is None else plant
-            aug = AugmentedSystem(p, self.exo_for(freq_hz))
+            aug = nominal_augmented(p.m, p.l, p.b, p.k, p.K_N_nominal, self.exo_for(freq_hz))
             param = _param(self.problem, aug.n)
             L = ObserverPolynomialMap(aug).gain(param.coefficients(self.coordinates(freq_hz)))
             L.setflags(write=False)
-            if len(self._cache) > 4096:
-                self._cache.clear()
-            self._cache[key] = L
+            self._remember(key, L)
         return L
 
     def as_dict(self, source: str = "") -> dict:
