@@ -17,7 +17,7 @@ import weakref
 import numpy as np
 
 from dob_env.analysis.lifted import CHANNELS
-from dob_env.envs.observation import OBS_BOUND, OBSERVATION_NAMES, SCALES
+from dob_env.envs.observation import OBS_BOUND, OBSERVATION_ENTRIES, OBSERVATION_NAMES, SCALES
 from dob_env.errors import ConfigError
 
 __all__ = [
@@ -31,36 +31,13 @@ __all__ = [
     "sb3_jacobian",
 ]
 
-#: Observation entry -> the loop channel it reads (``None``: exogenous, the reference).
-OBSERVATION_CHANNELS = {
-    "tracking_error": "e",
-    "reference": None,
-    "reference_rate": None,
-    "reference_accel": None,
-    "w_hat": "w_hat",
-    "w_hat_modes": "w_hat_modes",
-    "angle": "y",
-    "angle_rate_estimate": "ydot_hat",
-    "innovation": "innovation",
-    "last_action": "correction",
-    "residual": "residual",
-}
+#: Observation entry -> the loop channel it reads (``None``: exogenous, the reference);
+#: from the one observation table (:data:`dob_env.envs.observation.OBSERVATION_TABLE`).
+OBSERVATION_CHANNELS = {n: OBSERVATION_ENTRIES[n].channel for n in OBSERVATION_NAMES}
 #: The exogenous entries (not driven by the loop).
 EXOGENOUS = tuple(k for k, v in OBSERVATION_CHANNELS.items() if v is None)
 #: Physical unit of each entry of :func:`physical_jacobian` (the derivative is N m per unit).
-OBSERVATION_UNITS = {
-    "tracking_error": "rad",
-    "reference": "rad",
-    "reference_rate": "rad/s",
-    "reference_accel": "rad/s²",
-    "w_hat": "N m/K̄N",
-    "w_hat_modes": "N m/K̄N",
-    "angle": "rad",
-    "angle_rate_estimate": "rad/s",
-    "innovation": "rad",
-    "last_action": "N m",
-    "residual": "N m",
-}
+OBSERVATION_UNITS = {n: OBSERVATION_ENTRIES[n].unit for n in OBSERVATION_NAMES}
 
 
 #: The float64 actors built so far (one per agent, dropped with it).

@@ -10,6 +10,8 @@ by a fixed scale (:data:`SCALES`) so that typical values are O(1), then clipped 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from gymnasium import spaces
 
@@ -20,14 +22,18 @@ __all__ = [
     "ERROR_SCALE",
     "FREQ_SCALE",
     "INNOVATION_SCALE",
+    "OBSERVATION_ENTRIES",
     "OBSERVATION_NAMES",
+    "OBSERVATION_TABLE",
     "OBS_BOUND",
     "PRIVILEGED_NAMES",
     "RATE_SCALE",
     "SCALES",
     "TORQUE_SCALE",
+    "ObservationEntry",
     "observation_names",
     "observation_space",
+    "observation_table_markdown",
 ]
 
 #: Tracking errors [rad]: the training scenarios give RMS errors of about 0.09 rad.
@@ -50,51 +56,112 @@ FREQ_SCALE = 10.0
 #: Every scaled entry is clipped to [-OBS_BOUND, OBS_BOUND] (finite Box bounds).
 OBS_BOUND = 10.0
 
+
+@dataclass(frozen=True)
+class ObservationEntry:
+    """One entry of the observation: the one place it is defined.
+
+    Attributes
+    ----------
+    name : str
+        Its name (:data:`OBSERVATION_NAMES`, :data:`PRIVILEGED_NAMES`).
+    scale : float
+        The observation is the quantity divided by ``scale`` (then clipped).
+    scale_text : str
+        ``scale`` with its unit, as the env's docstring prints it.
+    description : str
+        The quantity and its formula, as the env's docstring prints it.
+    unit : str
+        Physical unit of the quantity (the policy Jacobian's N m per unit of it; the last
+        action counts in N m of correction).
+    channel : str or None
+        The loop channel of :mod:`dob_env.analysis.lifted` it reads (``None``: exogenous,
+        the reference, or simulator truth).
+    signal : str or None
+        The kernel signal (:data:`dob_env.sim.kernel.SIGNALS`) that is the quantity itself,
+        where it is one (``None``: computed by the task, see its description).
+    privileged : bool
+        Simulator truth, appended with ``privileged=True`` only.
+    bounds : tuple of float
+        Min and max of the entry.
+    """
+
+    name: str
+    scale: float
+    scale_text: str
+    description: str
+    unit: str
+    channel: str | None = None
+    signal: str | None = None
+    privileged: bool = False
+    bounds: tuple[float, float] = (-OBS_BOUND, OBS_BOUND)
+
+
+_E = ObservationEntry
+#: Every observation entry, in order: the measurable ones, then the privileged ones.
+OBSERVATION_TABLE: tuple[ObservationEntry, ...] = (
+    _E("tracking_error", ERROR_SCALE, "0.1 rad", "measured tracking error y_ref − y_meas",
+       "rad", "e", "e"),
+    _E("reference", ANGLE_SCALE, "1 rad", "reference y_ref", "rad", None, "y_ref"),
+    _E("reference_rate", RATE_SCALE, "5 rad/s", "reference rate ẏ_ref = A ω cos(ω t + φ)",
+       "rad/s"),
+    _E("reference_accel", ACCEL_SCALE, "50 rad/s²", "reference acceleration ÿ_ref = −ω² y_ref",
+       "rad/s²"),
+    _E("w_hat", TORQUE_SCALE, "5 (N m/K̄N)", "DOB estimate ŵ", "N m/K̄N", "w_hat", "w_hat"),
+    _E("w_hat_modes", TORQUE_SCALE, "5 (N m/K̄N)", "ŵ of the internal model's resonant modes",
+       "N m/K̄N", "w_hat_modes", "w_hat_modes"),
+    _E("angle", ANGLE_SCALE, "1 rad", "measured angle y_meas", "rad", "y", "y_meas"),
+    _E("angle_rate_estimate", RATE_SCALE, "5 rad/s", "angular-rate estimate ẏ̂ (see below)",
+       "rad/s", "ydot_hat"),
+    _E("innovation", INNOVATION_SCALE, "0.002 rad", "observer innovation y_meas − ŷ (0 w/o DOB)",
+       "rad", "innovation"),
+    _E("last_action", 1.0, "1", "last action a", "N m", "correction", bounds=(-1.0, 1.0)),
+    _E("residual", TORQUE_SCALE, "5 N m", "total residual r at the last sample", "N m",
+       "residual", "residual"),
+    _E("true_angle", ANGLE_SCALE, "1 rad", "true angle θ", "rad", None, "theta", True),
+    _E("true_rate", RATE_SCALE, "5 rad/s", "true rate θ̇", "rad/s", None, "omega", True),
+    _E("true_tracking_error", ERROR_SCALE, "0.1 rad", "true tracking error y_ref − θ", "rad",
+       None, "e_true", True),
+    _E("t_dist", TORQUE_SCALE, "5 N m", "disturbance torque T_dist", "N m", None, "t_dist",
+       True),
+    _E("delta_K", 1.0, "1", "slope error δ_K = (K_N − K̄N)/r_K", "1", privileged=True),
+    _E("backlash_width", BACKLASH_WIDTH_SCALE, "0.5", "backlash dead band Δ1 − Δ2 (0 if disabled)",
+       "same as v", privileged=True),
+    _E("disturbance_freq", FREQ_SCALE, "10 Hz", "disturbance frequency f_d", "Hz",
+       privileged=True),
+)  # fmt: skip
+del _E
+#: The entries by name.
+OBSERVATION_ENTRIES: dict[str, ObservationEntry] = {e.name: e for e in OBSERVATION_TABLE}
 #: Measurable entries, in order.
-OBSERVATION_NAMES = (
-    "tracking_error",  # (y_ref - y_meas) / ERROR_SCALE
-    "reference",  # y_ref / ANGLE_SCALE
-    "reference_rate",  # dy_ref/dt / RATE_SCALE
-    "reference_accel",  # d2y_ref/dt2 / ACCEL_SCALE
-    "w_hat",  # DOB estimate / TORQUE_SCALE
-    "w_hat_modes",  # the part of the DOB estimate its resonant modes explain / TORQUE_SCALE
-    "angle",  # y_meas / ANGLE_SCALE
-    "angle_rate_estimate",  # observer or filtered-difference rate / RATE_SCALE
-    "innovation",  # observer output error y_meas - y_hat / INNOVATION_SCALE
-    "last_action",  # a in [-1, 1]
-    "residual",  # total residual torque at the last sample (feedforward + correction) / TORQUE_SCALE
-)
+OBSERVATION_NAMES = tuple(e.name for e in OBSERVATION_TABLE if not e.privileged)
 #: Simulator truth appended with ``privileged=True``, in order.
-PRIVILEGED_NAMES = (
-    "true_angle",  # theta / ANGLE_SCALE
-    "true_rate",  # dtheta/dt / RATE_SCALE
-    "true_tracking_error",  # (y_ref - theta) / ERROR_SCALE
-    "t_dist",  # T_dist / TORQUE_SCALE
-    "delta_K",  # (K_N - K̄N) / r_K, in [-1, 1] on the uncertainty set
-    "backlash_width",  # (Δ1 - Δ2) / BACKLASH_WIDTH_SCALE, 0 without backlash
-    "disturbance_freq",  # f_d / FREQ_SCALE
-)
+PRIVILEGED_NAMES = tuple(e.name for e in OBSERVATION_TABLE if e.privileged)
 #: Scale of each entry (physical value = scale × observation, inside the clip bound).
-SCALES = {
-    "tracking_error": ERROR_SCALE,
-    "reference": ANGLE_SCALE,
-    "reference_rate": RATE_SCALE,
-    "reference_accel": ACCEL_SCALE,
-    "w_hat": TORQUE_SCALE,
-    "w_hat_modes": TORQUE_SCALE,
-    "innovation": INNOVATION_SCALE,
-    "angle": ANGLE_SCALE,
-    "angle_rate_estimate": RATE_SCALE,
-    "last_action": 1.0,
-    "residual": TORQUE_SCALE,
-    "true_angle": ANGLE_SCALE,
-    "true_rate": RATE_SCALE,
-    "true_tracking_error": ERROR_SCALE,
-    "t_dist": TORQUE_SCALE,
-    "delta_K": 1.0,
-    "backlash_width": BACKLASH_WIDTH_SCALE,
-    "disturbance_freq": FREQ_SCALE,
-}
+SCALES = {e.name: e.scale for e in OBSERVATION_TABLE}
+
+
+def observation_table_markdown(privileged: bool = False) -> str:
+    """The env docstring's table of the measurable (or the privileged) entries."""
+    rows = [(i, e) for i, e in enumerate(OBSERVATION_TABLE) if e.privileged == privileged]
+    w = 44 if privileged else 45
+    if privileged:
+        head = [
+            f"| Num | {'Observation':<{w}} | {'Scale':<9} |",
+            f"|-----|{'-' * (w + 2)}|-----------|",
+        ]
+        body = [f"| {i:<3} | {e.description:<{w}} | {e.scale_text:<9} |" for i, e in rows]
+    else:
+        head = [
+            f"| Num | {'Observation':<{w}} | {'Scale':<10} | Min | Max |",
+            f"|-----|{'-' * (w + 2)}|------------|-----|-----|",
+        ]
+        body = [
+            f"| {i:<3} | {e.description:<{w}} | {e.scale_text:<10} | {e.bounds[0]:<3g} | "
+            f"{e.bounds[1]:<3g} |"
+            for i, e in rows
+        ]
+    return "\n".join(head + body)
 
 
 def observation_names(privileged: bool = False) -> tuple[str, ...]:

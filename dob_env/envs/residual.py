@@ -151,10 +151,10 @@ class BacklashPendulumResidualEnv(gym.Env):
     | Num | Observation                                  | Scale     |
     |-----|----------------------------------------------|-----------|
     | 11  | true angle θ                                 | 1 rad     |
-    | 12  | true rate θ̇                                  | 5 rad/s   |
+    | 12  | true rate θ̇                                 | 5 rad/s   |
     | 13  | true tracking error y_ref − θ                | 0.1 rad   |
     | 14  | disturbance torque T_dist                    | 5 N m     |
-    | 15  | slope error δ_K = (K_N − K̄N)/r_K             | 1         |
+    | 15  | slope error δ_K = (K_N − K̄N)/r_K            | 1         |
     | 16  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
     | 17  | disturbance frequency f_d                    | 10 Hz     |
 
