@@ -114,6 +114,11 @@ def _not_certifiable(agents: Sequence[Agent]) -> str | None:
         return f"a {first.kind} agent (its gain's (24b)-(24d) are the robust columns)"
     if isinstance(first, ZeroResidualAgent):
         return "classical: no policy (its loop is the base loop)"
+    if getattr(first, "inner", None) is not None:
+        return (
+            "a guarded policy: the guard's running error adds a state the lifted loop does not "
+            f"model (at g = 1 its loop is {first.inner.name}'s, whose certificate is its own)"
+        )
     if getattr(first, "recurrent", False) or getattr(first, "frame_stack", 1) != 1:
         return "a policy with memory (recurrent or frame-stacked) adds states the lifted loop does not model"
     return None
