@@ -566,9 +566,10 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
             if L is None:
                 rows.append(None)
                 continue
-            key = (tuple(np.round(L, 12)), s.plant, s.exo, s.controller, s.dt)
+            p = s.plant  # the metrics read its nominal model only: K_N is not in the key
+            nom = (p.m, p.l, p.b, p.k, p.g, p.K_N_nominal, p.r_K)
+            key = (tuple(np.round(L, 12)), nom, s.exo, s.controller, s.dt)
             if key not in cache:
-                p = s.plant
                 nominal = PendulumParams(
                     m=p.m, l=p.l, b=p.b, k=p.k, g=p.g, K_N=p.K_N_nominal,
                     K_N_nominal=p.K_N_nominal, r_K=p.r_K,
