@@ -248,3 +248,34 @@ def test_every_module_declares_all_and_its_names_exist(module):
     assert isinstance(getattr(mod, "__all__", None), list | tuple), f"{module} has no __all__"
     missing = [name for name in mod.__all__ if not hasattr(mod, name)]
     assert not missing, f"{module}.__all__ names missing attributes: {missing}"
+
+
+def test_only_the_simulator_uses_the_kernels_column_offsets():
+    # outside dob_env/sim, rows and columns are read by name (SIGNAL_INDEX, STATE_INDEX,
+    # LoopState's accessors), never through the kernel's G_/S_/P_ offset constants
+    offsets = []
+    for folder in ("dob_env", "agents", "train"):
+        for path in sorted((ROOT / folder).rglob("*.py")):
+            if path.is_relative_to(PACKAGE / "sim"):
+                continue
+            tree = ast.parse(path.read_text(), str(path))
+            aliases = set()
+            for node in ast.walk(tree):
+                if isinstance(node, ast.ImportFrom) and node.module in (
+                    "dob_env.sim",
+                    "dob_env.sim.kernel",
+                ):
+                    for a in node.names:
+                        if a.name == "kernel":
+                            aliases.add(a.asname or a.name)
+                        elif a.name[:2] in ("G_", "S_", "P_"):
+                            offsets.append(f"{path.relative_to(ROOT)} imports {a.name}")
+            for node in ast.walk(tree):
+                if (
+                    isinstance(node, ast.Attribute)
+                    and isinstance(node.value, ast.Name)
+                    and node.value.id in aliases
+                    and node.attr[:2] in ("G_", "S_", "P_")
+                ):
+                    offsets.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.attr}")
+    assert not offsets, offsets

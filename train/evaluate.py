@@ -34,7 +34,7 @@ from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, check_writable
 from dob_env.memory import check_allocation
 from dob_env.model.plant import PendulumParams
-from dob_env.sim import kernel as _k
+from dob_env.sim.kernel import SIGNAL_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
@@ -60,7 +60,8 @@ __all__ = [
 DEFAULT_SETTLE = 1.0
 #: Episodes simulated in one vector env (bounds the memory of the recordings).
 BATCH = 64
-_G_ET, _G_R, _G_T = _k.G_ET, _k.G_R, _k.G_T
+#: Columns of the recorded samples (``env.last_samples``), by name.
+_G_ET, _G_R, _G_T = (SIGNAL_INDEX[k] for k in ("e_true", "residual", "t"))
 
 
 @dataclass

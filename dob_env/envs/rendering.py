@@ -59,6 +59,19 @@ class RenderFrameData:
     residual_limit: float = 1.0
     diverged: bool = False
 
+    @classmethod
+    def from_state(cls, state, i: int, residual_limit: float) -> RenderFrameData:
+        """The frame of loop ``i`` of a :class:`~dob_env.sim.loop_state.LoopState`."""
+        return cls(
+            theta=float(state.theta[i]),
+            y_ref=float(state.signal("y_ref")[i]),
+            t_dist=float(state.signal("t_dist")[i]),
+            w_hat=float(state.signal("w_hat")[i]),
+            residual=float(state.signal("residual")[i]),
+            residual_limit=residual_limit,
+            diverged=bool(state.diverged[i]),
+        )
+
 
 def _import_pygame():
     # pygame prints a greeting on stdout when imported: not in a library

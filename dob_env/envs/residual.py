@@ -30,7 +30,6 @@ from dob_env.envs.residual_task import (
 )
 from dob_env.errors import ConfigError, NonFiniteError
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.sim import kernel as _k
 from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
 
@@ -398,16 +397,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         return self._renderer.render(self._frame(0))
 
     def _frame(self, i: int) -> RenderFrameData:
-        sg = self._state.sig[i]
-        return RenderFrameData(
-            theta=float(sg[_k.G_TH]),
-            y_ref=float(sg[_k.G_YREF]),
-            t_dist=float(sg[_k.G_TD]),
-            w_hat=float(sg[_k.G_W]),
-            residual=float(sg[_k.G_R]),
-            residual_limit=self.settings.residual_limit,
-            diverged=bool(self._state.x[i, _k.S_DIV] != 0.0),
-        )
+        return RenderFrameData.from_state(self._state, i, self.settings.residual_limit)
 
     def close(self) -> None:
         """Close the render window, if any."""

@@ -22,6 +22,7 @@ import importlib
 import math
 import os
 from collections.abc import Mapping, Sequence
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -44,7 +45,7 @@ from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import nominal_augmented
 from dob_env.model.signals import MAX_DELAY_STEPS
-from dob_env.sim import kernel as _k
+from dob_env.sim.kernel import SIGNAL_INDEX, STATE_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 
@@ -53,6 +54,11 @@ if TYPE_CHECKING:
 
 #: The module that reads gain schedules, imported when a schedule is first read.
 SCHEDULE_MODULE = "dob_env.synthesis.schedule"
+
+#: Rows of the loop's signals and state the task reads, by the simulator's names (the
+#: layout itself is the simulator's: :data:`~dob_env.sim.kernel.SIGNALS`, ``STATE``).
+_SIG = SimpleNamespace(**SIGNAL_INDEX)
+_ST = SimpleNamespace(**STATE_INDEX)
 
 __all__ = [
     "BASES",
@@ -95,16 +101,16 @@ INFO_KEYS = (
 )
 #: info key -> signal column of the kernel (the other keys are task terms and flags).
 SIGNAL_INFO = (
-    ("t", _k.G_T),
-    ("e", _k.G_ET),
-    ("e_meas", _k.G_E),
-    ("theta", _k.G_TH),
-    ("w_hat", _k.G_W),
-    ("t_dist", _k.G_TD),
-    ("u", _k.G_U),
-    ("v", _k.G_V),
-    ("backlash_output", _k.G_TIN),
-    ("residual", _k.G_R),
+    ("t", _SIG.t),
+    ("e", _SIG.e_true),
+    ("e_meas", _SIG.e),
+    ("theta", _SIG.theta),
+    ("w_hat", _SIG.w_hat),
+    ("t_dist", _SIG.t_dist),
+    ("u", _SIG.u),
+    ("v", _SIG.v),
+    ("backlash_output", _SIG.torque),
+    ("residual", _SIG.residual),
 )
 #: dtype of each info value in the vector env (floats elsewhere).
 INFO_DTYPES = {
@@ -690,7 +696,7 @@ class ResidualTask:
             self.a_prev = 0.0
             self.clipped_total = self.at_bound_total = 0
             self._n_acc = self._se2_acc = 0.0
-            self._y_prev = float(state.sgs[_k.G_Y, 0])
+            self._y_prev = float(state.sgs[_SIG.y_meas, 0])
             self._rate_f = float(rate0[0])
             return
         idx = np.asarray(idx, dtype=np.int64)
@@ -703,7 +709,7 @@ class ResidualTask:
         self.at_bound_total[idx] = 0
         self._n_acc[idx] = 0.0
         self._se2_acc[idx] = 0.0
-        self._y_prev[idx] = state.sgs[_k.G_Y, idx]
+        self._y_prev[idx] = state.sgs[_SIG.y_meas, idx]
         self._rate_f[idx] = rate0
 
     # ---- step
@@ -721,9 +727,9 @@ class ResidualTask:
         """
         self._cache = None
         x, sig = self._columns(state)
-        n1 = x[_k.S_N] + 0.0  # a copy for arrays
-        se1 = x[_k.S_SE2] + 0.0
-        nb1 = x[_k.S_NBND] + 0.0
+        n1 = x[_ST.n_samples] + 0.0  # a copy for arrays
+        se1 = x[_ST.sum_e2] + 0.0
+        nb1 = x[_ST.n_at_bound] + 0.0
         samples = n1 - self._n_acc
         denom = _where(samples > 1.0, samples, 1.0)
         mse = (se1 - self._se2_acc) / denom
@@ -735,7 +741,7 @@ class ResidualTask:
         else:
             self.at_bound_total = nb1.astype(np.int64)
             self.clipped_total += clipped if active is None else clipped & active
-        diverged = x[_k.S_DIV] != 0.0
+        diverged = x[_ST.diverged] != 0.0
         r_track = -(mse / self._e2)
         torque = a * self._scale
         r_act = -(self._c * (torque * torque))
@@ -750,7 +756,7 @@ class ResidualTask:
             diff = ~self._observer_rate
             any_diff = bool(diff.any())
         if any_diff:
-            y = sig[_k.G_Y]
+            y = sig[_SIG.y_meas]
             f = self._alpha * self._rate_f + self._beta * ((y - self._y_prev) / self._cdt)
             self._rate_f = _where(diff, f, self._rate_f)
             self._y_prev = _where(diff, y + 0.0, self._y_prev)
@@ -761,7 +767,7 @@ class ResidualTask:
         """float32 observation: shape ``(dim,)`` (single) or ``(N, dim)`` (layout: the env docstring)."""
         _, sig = self._columns(state)
         c = self._consts
-        rate = _where(self._observer_rate, sig[_k.G_YD], self._rate_f)
+        rate = _where(self._observer_rate, sig[_SIG.ydot_hat], self._rate_f)
         w = c[1]
         if self.n_envs is None:
             tab = self._table
@@ -769,30 +775,30 @@ class ResidualTask:
         else:
             tab = self._table
             any_tab = bool(tab.any())
-        ref_rate = c[0] * self._cos(w * sig[_k.G_T] + c[2])
-        ref_acc = -(w * w) * sig[_k.G_YREF]
+        ref_rate = c[0] * self._cos(w * sig[_SIG.t] + c[2])
+        ref_acc = -(w * w) * sig[_SIG.y_ref]
         if any_tab:  # a general reference: its exact rate and acceleration, from the kernel
-            ref_rate = _where(tab, sig[_k.G_YDR], ref_rate)
-            ref_acc = _where(tab, sig[_k.G_YDDR], ref_acc)
+            ref_rate = _where(tab, sig[_SIG.ydot_ref], ref_rate)
+            ref_acc = _where(tab, sig[_SIG.yddot_ref], ref_acc)
         vals = [
-            sig[_k.G_E] / ERROR_SCALE,
-            sig[_k.G_YREF] / ANGLE_SCALE,
+            sig[_SIG.e] / ERROR_SCALE,
+            sig[_SIG.y_ref] / ANGLE_SCALE,
             ref_rate / RATE_SCALE,
             ref_acc / ACCEL_SCALE,
-            sig[_k.G_W] / TORQUE_SCALE,
-            sig[_k.G_WM] / TORQUE_SCALE,
-            sig[_k.G_Y] / ANGLE_SCALE,
+            sig[_SIG.w_hat] / TORQUE_SCALE,
+            sig[_SIG.w_hat_modes] / TORQUE_SCALE,
+            sig[_SIG.y_meas] / ANGLE_SCALE,
             rate / RATE_SCALE,
-            _where(self._has_dob, (sig[_k.G_Y] - sig[_k.G_YH]) / INNOVATION_SCALE, 0.0),
+            _where(self._has_dob, (sig[_SIG.y_meas] - sig[_SIG.y_hat]) / INNOVATION_SCALE, 0.0),
             self.a_prev,
-            sig[_k.G_R] / TORQUE_SCALE,
+            sig[_SIG.residual] / TORQUE_SCALE,
         ]
         if self._privileged:
             vals += [
-                sig[_k.G_TH] / ANGLE_SCALE,
-                sig[_k.G_OM] / RATE_SCALE,
-                sig[_k.G_ET] / ERROR_SCALE,
-                sig[_k.G_TD] / TORQUE_SCALE,
+                sig[_SIG.theta] / ANGLE_SCALE,
+                sig[_SIG.omega] / RATE_SCALE,
+                sig[_SIG.e_true] / ERROR_SCALE,
+                sig[_SIG.t_dist] / TORQUE_SCALE,
                 c[3],
                 c[4],
                 c[5],

@@ -32,7 +32,6 @@ from dob_env.envs.residual_task import (
     base_scenario,
 )
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.sim import kernel as _k
 from dob_env.sim.simulation import ClosedLoop
 
 __all__ = ["BacklashPendulumResidualVectorEnv"]
@@ -182,7 +181,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         """Physics samples taken in each sub-env's current episode (frozen at a divergence)."""
         if self._state is None:
             return np.zeros(self.num_envs, np.int64)
-        return self._state.x[:, _k.S_N].astype(np.int64)
+        return self._state.n_samples
 
     @property
     def n_substeps(self) -> int:
@@ -431,22 +430,10 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             raise ConfigError("reset", "call reset() before render()")
         if self._renderer is None:
             self._renderer = PendulumRenderer(self.render_mode, fps=self.metadata["render_fps"])
-        sig, x = self._state.sig, self._state.x
+        limit = self.settings.residual_limit
         frames = []
         for i in range(self.num_envs):
-            frames.append(
-                self._renderer.render(
-                    RenderFrameData(
-                        theta=float(sig[i, _k.G_TH]),
-                        y_ref=float(sig[i, _k.G_YREF]),
-                        t_dist=float(sig[i, _k.G_TD]),
-                        w_hat=float(sig[i, _k.G_W]),
-                        residual=float(sig[i, _k.G_R]),
-                        residual_limit=self.settings.residual_limit,
-                        diverged=bool(x[i, _k.S_DIV] != 0.0),
-                    )
-                )
-            )
+            frames.append(self._renderer.render(RenderFrameData.from_state(self._state, i, limit)))
         return tuple(frames)
 
     def close_extras(self, **kwargs) -> None:

@@ -81,6 +81,11 @@ class LoopState:
         return self.x[:, _k.S_STEP].astype(np.int64)
 
     @property
+    def n_samples(self) -> np.ndarray:
+        """Samples the metrics accumulated so far (frozen at a divergence; int array)."""
+        return self.x[:, _k.S_N].astype(np.int64)
+
+    @property
     def t(self) -> np.ndarray:
         """Current time :math:`k\\,dt` of each loop [s]."""
         return self.x[:, _k.S_STEP] * self.dt
