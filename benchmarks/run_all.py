@@ -27,11 +27,14 @@ def main(argv: list[str] | None = None) -> int:
     for name in names:
         print(f"\n=== {name} ===", flush=True)
         t0 = time.perf_counter()
+        saved, sys.argv = sys.argv, [f"benchmarks.{name}"]  # each parses its own (none)
         try:
             importlib.import_module(f"benchmarks.{name}").main()
         except Exception as exc:  # report and go on with the other benchmarks
             print(f"{name} failed: {type(exc).__name__}: {exc}", flush=True)
             failed.append(name)
+        finally:
+            sys.argv = saved
         print(f"--- {name}: {time.perf_counter() - t0:.1f} s", flush=True)
     if failed:
         print(f"\nfailed: {', '.join(failed)}")
