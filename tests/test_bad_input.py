@@ -219,6 +219,8 @@ ROWS = [
     # ---- reward scale and weights: the reward stays finite
     ("e_scale=1e-300 (division by zero)", lambda f: gym.make(RESIDUAL_ID, e_scale=1e-300), ConfigError, "e_scale"),
     ("e_scale=1e-160 (reward -inf)", lambda f: gym.make(RESIDUAL_ID, e_scale=1e-160), ConfigError, "e_scale"),
+    ("tracking_reward='abs'", lambda f: gym.make(RESIDUAL_ID, tracking_reward="abs"), ConfigError, "tracking_reward"),
+    ("e_floor=0", lambda f: gym.make(RESIDUAL_ID, tracking_reward="log", e_floor=0.0), ConfigError, "e_floor"),
     ("action_cost=1e300", lambda f: gym.make(RESIDUAL_ID, action_cost=1e300), ConfigError, "action_cost"),
     ("action_rate_cost=1e300", lambda f: gym.make(RESIDUAL_ID, action_rate_cost=1e300), ConfigError, "action_rate_cost"),
     ("divergence_penalty=1e300", lambda f: gym.make(RESIDUAL_ID, divergence_penalty=1e300), ConfigError, "divergence_penalty"),

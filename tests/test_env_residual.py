@@ -412,3 +412,29 @@ def test_bad_env_arguments_raise_config_error_naming_the_argument(kwargs, field)
     with pytest.raises(ConfigError) as err:
         BacklashPendulumResidualEnv(**kwargs)
     assert err.value.field == field
+
+
+@pytest.mark.parametrize("vector", [False, True])
+def test_log_tracking_reward_is_log1p_of_the_quadratic_terms_mean_square(vector):
+    # the same rollout: the quadratic term is -mean(e^2)/e_scale^2, the log one
+    # -log(1 + mean(e^2)/e_floor^2); the dynamics and the other terms are unchanged
+    kw = {"scenario": "train", "e_floor": 2e-3}
+    rng = np.random.default_rng(5)
+    actions = rng.uniform(-1, 1, (30, 1)).astype(np.float32)
+    out = {}
+    for reward in ("quadratic", "log"):
+        if vector:
+            env = gym.make_vec(RESIDUAL_ID, num_envs=3, vectorization_mode="vector_entry_point",
+                               tracking_reward=reward, **kw)  # fmt: skip
+        else:
+            env = gym.make(RESIDUAL_ID, tracking_reward=reward, **kw)
+        env.reset(seed=7)
+        rows = []
+        for a in actions:
+            _, r, _, _, info = env.step(np.tile(a, (3, 1)) if vector else a)
+            rows.append((np.asarray(info["reward_tracking"]), np.asarray(r)))
+        out[reward] = rows
+    for (q, rq), (g, rg) in zip(out["quadratic"], out["log"], strict=True):
+        e2 = -q * 0.1**2
+        np.testing.assert_allclose(g, -np.log1p(e2 / 2e-3**2), rtol=1e-12)
+        np.testing.assert_allclose(rg - g, rq - q, rtol=1e-9, atol=1e-12)

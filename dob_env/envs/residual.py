@@ -167,6 +167,10 @@ class BacklashPendulumResidualEnv(gym.Env):
     (N m)² (discourages chattering; in physical units, so that a larger ``action_scale``
     does not make chattering cheaper) and ``divergence_penalty`` P = 1000 (so that ending
     an episode early never pays). The maximum is 0; each term is in ``info``.
+    ``tracking_reward="log"`` replaces the first term by
+    :math:`-\\log(1 + \\overline{e^2}/e_{floor}^2)` (``e_floor`` = 1e-3 rad): every doubling
+    of the error then costs about the same, so an error of 2 mrad where the base is
+    nearly exact weighs as much as one of 20 mrad elsewhere.
 
     ## Starting State
 
@@ -224,7 +228,7 @@ class BacklashPendulumResidualEnv(gym.Env):
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the
       test distribution's samples), ``action_scale`` (default ``residual_limit``),
       ``e_scale``, ``action_cost``, ``action_rate_cost``, ``divergence_penalty``,
-      ``theta_limit``.
+      ``theta_limit``, ``tracking_reward`` ("quadratic" or "log") and ``e_floor``.
     - ``privileged`` (False), ``rate_estimate`` ("auto"), ``rate_filter_hz`` (20).
     - ``noise_block`` (50 steps), ``max_delay_steps`` (what the scenario needs).
     - ``render_mode``: ``"rgb_array"`` or ``"human"`` (pygame).

@@ -272,6 +272,9 @@ def _check_int(name: str, value, low: int) -> int:
 # buffer (as sensor.delay_steps), and the reward weights (the reward stays finite).
 _MAX_NOISE_DRAWS = 2**23  # 64 MiB per env
 _MIN_E_SCALE = 1e-6  # rad
+#: The tracking term of the reward: ``-mean(e^2)/e_scale^2`` ("quadratic", the default)
+#: or ``-log(1 + mean(e^2)/e_floor^2)`` ("log": relative accuracy at every error level).
+TRACKING_REWARDS = ("quadratic", "log")
 _MAX_REWARD_WEIGHT = 1e6
 
 
@@ -298,6 +301,8 @@ class ResidualSettings:
     theta_limit: float | None = None
     privileged: bool = False
     rate_estimate: str = "auto"
+    tracking_reward: str = "quadratic"
+    e_floor: float = 1e-3
     rate_filter_hz: float = 20.0
     noise_block: int = 50
     max_delay_steps: int = 0
@@ -324,6 +329,8 @@ class ResidualSettings:
         theta_limit: float | None = None,
         privileged: bool = False,
         rate_estimate: str = "auto",
+        tracking_reward: str = "quadratic",
+        e_floor: float = 1e-3,
         rate_filter_hz: float = 20.0,
         noise_block: int = 50,
         max_delay_steps: int | None = None,
@@ -399,6 +406,14 @@ class ResidualSettings:
                 "e_scale",
                 f"must be >= {_MIN_E_SCALE:g} rad (the reward divides by e_scale**2), got {e_scale!r}",
             )
+        if tracking_reward not in TRACKING_REWARDS:
+            raise ConfigError(
+                "tracking_reward",
+                f"must be one of {list(TRACKING_REWARDS)}, got {tracking_reward!r}",
+            )
+        e_floor = check_positive("e_floor", e_floor)
+        if e_floor < _MIN_E_SCALE:
+            raise ConfigError("e_floor", f"must be >= {_MIN_E_SCALE:g} rad, got {e_floor!r}")
         for name, weight in (
             ("action_cost", action_cost),
             ("action_rate_cost", action_rate_cost),
@@ -451,6 +466,8 @@ class ResidualSettings:
             theta_limit=None if theta_limit is None else check_positive("theta_limit", theta_limit),
             privileged=_check_bool("privileged", privileged),
             rate_estimate=rate_estimate,
+            tracking_reward=tracking_reward,
+            e_floor=e_floor,
             rate_filter_hz=check_positive("rate_filter_hz", rate_filter_hz),
             noise_block=noise_block,
             max_delay_steps=max_delay_steps,
@@ -634,6 +651,9 @@ class ResidualTask:
         self._privileged = st.privileged
         self._scale = st.action_scale
         self._e2 = st.e_scale * st.e_scale
+        self._log_track = st.tracking_reward == "log"
+        self._f2 = st.e_floor * st.e_floor
+        self._log1p = math.log1p if n_envs is None else np.log1p
         self._c = st.action_cost
         self._cd = st.action_rate_cost
         self._pen = st.divergence_penalty
@@ -742,7 +762,10 @@ class ResidualTask:
             self.at_bound_total = nb1.astype(np.int64)
             self.clipped_total += clipped if active is None else clipped & active
         diverged = x[_ST.diverged] != 0.0
-        r_track = -(mse / self._e2)
+        if self._log_track:  # every doubling of the error costs about the same
+            r_track = -self._log1p(mse / self._f2)
+        else:
+            r_track = -(mse / self._e2)
         torque = a * self._scale
         r_act = -(self._c * (torque * torque))
         d = torque - self.a_prev * self._scale
