@@ -134,6 +134,11 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         _learned("residual_im"),
         "learned correction on top of two-dof:im, trained on a mixture of signal families",
     ),
+    "residual_im_log": (
+        _learned("residual_im_log"),
+        "learned correction on top of two-dof:im with a log tracking reward, trained on "
+        "signal families and sensors",
+    ),
     "residual_lstm": (
         _learned("residual_lstm"),
         "RecurrentPPO (LSTM) correction on top of two-dof, with memory (sb3-contrib)",
@@ -142,11 +147,16 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
 }
 NAMES = tuple(_REGISTRY)
 #: The registered learned agents (shipped as ``agents/models/<name>/seed_<k>``).
-LEARNED = ("residual", "residual_im", "residual_lstm", "gain")
+LEARNED = ("residual", "residual_im", "residual_im_log", "residual_lstm", "gain")
 #: Gain agents (one decision per episode: the observer gain).
 GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
 #: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
-BASES = {"residual": "two-dof", "residual_im": "two-dof:im", "residual_lstm": "two-dof"}
+BASES = {
+    "residual": "two-dof",
+    "residual_im": "two-dof:im",
+    "residual_im_log": "two-dof:im",
+    "residual_lstm": "two-dof",
+}
 
 
 def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
