@@ -31,6 +31,7 @@ from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_dis
 from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig, ScenarioRun, SweepRun
 from train.bench_journal import BenchJournal
+from train.certify_report import format_range
 from train.evaluate import (
     episode_metrics,
     robust_metrics,
@@ -662,9 +663,6 @@ def certificate_markdown(res: BenchResult) -> str:
         "|---|---|---|---|---|---|---|---|",
     ]
 
-    def rng(r):
-        return "unstable" if not r or None in r else f"[{r[0]:.2f}, {r[1]:.2f}]"
-
     for name, c in res.certificates.items():
         if c["status"] in ("not certifiable", "missing"):
             lines.append(f"| {name} | {c['status']}: {c['reason']} | | | | | | |")
@@ -676,8 +674,8 @@ def certificate_markdown(res: BenchResult) -> str:
         verdict = "✓" if c["meets_bars"] else "✗ " + "; ".join(c["failed"])
         lines.append(
             f"| {name} | {where} | {dm} / {bdm}{ratio} | {c['delay_margin_samples']} / "
-            f"{c['base_delay_margin_samples']} | {rng(c['stable_kn'])} / "
-            f"{rng(c['base_stable_kn'])} | {c['positive_lyapunov_fraction']:.0%} of "
+            f"{c['base_delay_margin_samples']} | {format_range(c['stable_kn'])} / "
+            f"{format_range(c['base_stable_kn'])} | {c['positive_lyapunov_fraction']:.0%} of "
             f"{c['lyapunov_episodes']} | {'certified' if c['small_gain_certified'] else 'no'} | "
             f"{verdict} |"
         )

@@ -7,7 +7,7 @@ from pathlib import Path
 
 from train.checkpoint import atomic_path, write_text_atomic
 
-__all__ = ["format_table", "report_markdown", "write_certificate"]
+__all__ = ["format_range", "format_table", "report_markdown", "write_certificate"]
 
 
 def _f(x, fmt: str = ".3f", none: str = "n/a") -> str:
@@ -18,8 +18,9 @@ def _delay(k: int) -> str:
     return "unstable" if k < 0 else str(k)
 
 
-def _range(r) -> str:
-    if r is None or r[0] is None or r[1] is None:
+def format_range(r) -> str:
+    """``[lo, hi]`` of a stable range, or ``"unstable"`` where either end is missing."""
+    if not r or r[0] is None or r[1] is None:
         return "unstable"
     return f"[{r[0]:.2f}, {r[1]:.2f}]"
 
@@ -69,8 +70,8 @@ def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
     )
     add(
         "stable K_N range, median J",
-        _range(b["stable_kn"]),
-        lambda s: _range(s["at_median_jacobian"]["stable_kn"]),
+        format_range(b["stable_kn"]),
+        lambda s: format_range(s["at_median_jacobian"]["stable_kn"]),
     )
     add(
         "states whose range holds the K_N set",

@@ -15,6 +15,7 @@ from pathlib import Path
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.argtypes import int_at_least, seconds
+from train.certify_report import format_range
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
 __all__ = [
@@ -121,14 +122,11 @@ def certificate_line(cert: dict) -> str:
     if cert["status"] in ("not certifiable", "missing"):
         return f"{cert['status']} ({cert['reason']})"
 
-    def rng(r):
-        return "unstable" if not r or None in r else f"[{r[0]:.2f}, {r[1]:.2f}]"
-
     dm = "unstable" if cert["disk_margin"] is None else f"{cert['disk_margin']:.3f}"
     verdict = "bars kept" if cert["meets_bars"] else "misses: " + "; ".join(cert["failed"])
     return (
         f"{cert['status']}: disk margin {dm} (base {cert['base_disk_margin']:.3f}), stable K_N "
-        f"{rng(cert['stable_kn'])}, {cert['positive_lyapunov_fraction']:.0%} of episodes with "
+        f"{format_range(cert['stable_kn'])}, {cert['positive_lyapunov_fraction']:.0%} of episodes with "
         f"a positive exponent; {verdict}"
     )
 

@@ -43,7 +43,7 @@ from dob_env.envs.observation import (
 from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
 from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.observer import nominal_augmented
+from dob_env.model.observer import nominal_augmented, nominal_key
 from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim.kernel import SIGNAL_INDEX, STATE_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
@@ -209,8 +209,7 @@ class GainResolver:
         exo = sch.fallback_exo() if f is None else sch.exo_for(f)
         if scenario.exo != exo:
             scenario = dataclasses.replace(scenario, exo=exo)
-        p = scenario.plant
-        key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
+        key = nominal_key(scenario.plant, scenario.exo)
         L = self._cache.get(key)
         if L is None:
             aug = nominal_augmented(*key)
@@ -223,15 +222,14 @@ class GainResolver:
                     )
                 L = np.array(resolve_controller(sch.fallback, aug), dtype=float)
             else:
-                L = np.array(aug.check_gain(sch.gain(f, plant=p), field="controller"))
+                L = np.array(aug.check_gain(sch.gain(f, plant=scenario.plant), field="controller"))
             L.setflags(write=False)
             self._cache[key] = L
         return scenario, L
 
     def __call__(self, scenario: Scenario) -> np.ndarray | None:
         """The (read-only) gain for ``scenario``, or ``None`` for the loop without the DOB."""
-        p = scenario.plant
-        key = (p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)
+        key = nominal_key(scenario.plant, scenario.exo)
         if key in self._cache:
             return self._cache[key]
         aug = nominal_augmented(*key)

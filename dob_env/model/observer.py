@@ -17,7 +17,7 @@ from dob_env.model.plant import PendulumParams, check_detectable, nominal_realiz
 if TYPE_CHECKING:
     import control as ct
 
-__all__ = ["REALIZATION", "AugmentedSystem", "nominal_augmented"]
+__all__ = ["REALIZATION", "AugmentedSystem", "nominal_augmented", "nominal_key"]
 
 #: Name of the coordinates every observer gain ``L`` of dob-env is expressed in.
 REALIZATION = "tf2ss"
@@ -213,6 +213,14 @@ class AugmentedSystem:
 NOMINAL_CACHE_SIZE = 2048
 
 
+def nominal_key(plant: PendulumParams, exo: ExoSystem) -> tuple:
+    """What an observer depends on: the nominal model (m, l, b, k, K̄N) and the exo-system.
+
+    The arguments of :func:`nominal_augmented`, and the key of every memo of observer gains.
+    """
+    return (plant.m, plant.l, plant.b, plant.k, plant.K_N_nominal, exo)
+
+
 @lru_cache(maxsize=NOMINAL_CACHE_SIZE)
 def nominal_augmented(
     m: float, l: float, b: float, k: float, K_N_nominal: float, exo: ExoSystem
@@ -227,8 +235,7 @@ def nominal_augmented(
 
     Examples
     --------
-    >>> p = scenario.plant  # doctest: +SKIP
-    >>> aug = nominal_augmented(p.m, p.l, p.b, p.k, p.K_N_nominal, scenario.exo)  # doctest: +SKIP
+    >>> aug = nominal_augmented(*nominal_key(scenario.plant, scenario.exo))  # doctest: +SKIP
     """
     plant = PendulumParams(m=m, l=l, b=b, k=k, K_N=K_N_nominal, K_N_nominal=K_N_nominal)
     return AugmentedSystem(plant, exo)

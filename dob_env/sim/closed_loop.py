@@ -23,7 +23,7 @@ from dob_env.model.discrete import (
     discretize_zoh,
 )
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.observer import AugmentedSystem, nominal_augmented
+from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
 from dob_env.model.signals import quantize, reference_signal
 from dob_env.sim import kernel as _k
 from dob_env.sim.exogenous import exogenous_tables, table_samples
@@ -59,8 +59,7 @@ def _controller_block(controller: OuterController, dt: float) -> np.ndarray:
 
 def _nominal_key(s: Scenario) -> tuple:
     """What the observer depends on: the nominal model (J, b, k, K̄N) and the exo-system."""
-    p = s.plant
-    return (p.m, p.l, p.b, p.k, p.K_N_nominal, s.exo)
+    return nominal_key(s.plant, s.exo)
 
 
 def _augmented(key: tuple) -> AugmentedSystem:

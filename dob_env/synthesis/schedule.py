@@ -35,7 +35,7 @@ from dob_env.config import from_dict, read_yaml, to_dict
 from dob_env.designs import SCHEDULE_KIND
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 from dob_env.model.disturbance import ExoSystem, ResonantMode
-from dob_env.model.observer import AugmentedSystem, nominal_augmented
+from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
 from dob_env.resources import resolve_config
 from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, sampled_loop
 from dob_env.synthesis.registry import synthesize
@@ -198,7 +198,7 @@ class ReferenceSchedule:
         L = self._cache.get(key)
         if L is None:
             p = self.problem.plant if plant is None else plant
-            aug = nominal_augmented(p.m, p.l, p.b, p.k, p.K_N_nominal, self.exo_for(freq_hz))
+            aug = nominal_augmented(*nominal_key(p, self.exo_for(freq_hz)))
             param = _param(self.problem, aug.n)
             L = ObserverPolynomialMap(aug).gain(param.coefficients(self.coordinates(freq_hz)))
             L.setflags(write=False)
