@@ -51,6 +51,7 @@ from typing import Any, Literal
 from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError
 from dob_env.resources import resolve_config
+from train.argtypes import MAX_SEED
 from train.hyperparams import check_hyperparams, check_policy_kwargs
 
 __all__ = [
@@ -155,6 +156,8 @@ class AgentConfig:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ConfigError(f"dob.{name}", f"expected an integer >= {low}, got {value!r}")
+        if self.seed > MAX_SEED:  # np.random.seed, which SB3 calls, takes no larger one
+            raise ConfigError("dob.seed", f"expected an integer <= {MAX_SEED}, got {self.seed!r}")
         if not self.name or any(c in self.name for c in "/\\ "):
             raise ConfigError(
                 "dob.name", f"expected a name without '/', '\\\\' or spaces, got {self.name!r}"

@@ -6,11 +6,16 @@ import argparse
 import math
 from collections.abc import Callable
 
-__all__ = ["int_at_least", "positive_int", "seconds"]
+__all__ = ["MAX_SEED", "int_at_least", "positive_int", "seconds", "seed_int"]
 
 
-def int_at_least(low: int) -> Callable[[str], int]:
-    """An integer ``>= low``; ``1e6``-style literals are accepted when they are whole."""
+#: Largest seed: numpy's ``np.random.seed`` (which SB3's ``set_random_seed`` calls) takes
+#: seeds in ``[0, 2**32 - 1]``, and every command takes the same range.
+MAX_SEED = 2**32 - 1
+
+
+def int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
+    """An integer ``>= low`` (and ``<= high``); ``1e6``-style literals are accepted when whole."""
 
     def parse(text: str) -> int:
         try:
@@ -20,16 +25,20 @@ def int_at_least(low: int) -> Callable[[str], int]:
         if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
         value = int(value)
-        if value < low:
-            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}")
+        if value < low or (high is not None and value > high):
+            bound = f">= {low}" if high is None else f"in [{low}, {high}]"
+            raise argparse.ArgumentTypeError(f"expected an integer {bound}, got {text!r}")
         return value
 
-    parse.__name__ = f"integer >= {low}"
+    parse.__name__ = f"integer >= {low}" if high is None else f"integer in [{low}, {high}]"
     return parse
 
 
-#: An integer >= 0 (steps, seeds, counts).
+#: An integer >= 0 (steps, counts).
 positive_int = int_at_least(0)
+#: A seed: an integer in ``[0, MAX_SEED]`` (``--seed`` of every command).
+seed_int = int_at_least(0, MAX_SEED)
+seed_int.__name__ = "seed"
 
 
 def seconds(*, allow_zero: bool = True) -> Callable[[str], float]:

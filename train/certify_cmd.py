@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from agents.registry import load_agent_seeds
-from train.argtypes import int_at_least, seconds
+from train.argtypes import int_at_least, seconds, seed_int
 from train.certify import CertifyOptions, certify
 from train.certify_report import format_table, write_certificate
 from train.outdir import claim_folder
@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--episodes", type=int_at_least(1), default=50, help="episodes of each distribution (50)"
     )
-    parser.add_argument("--seed", type=int_at_least(0), default=0, help="seed of episode 0 (0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of episode 0 (0)")
     parser.add_argument(
         "--scenarios",
         nargs="+",

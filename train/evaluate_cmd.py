@@ -14,7 +14,7 @@ from pathlib import Path
 
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
-from train.argtypes import int_at_least, seconds
+from train.argtypes import int_at_least, seconds, seed_int
 from train.certify_report import format_range
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
@@ -45,7 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help=f"episodes (default {DEFAULT_EPISODES}; 1 for a deterministic scenario such as "
         "case1 or case2, whose episodes are all the same)",
     )
-    parser.add_argument("--seed", type=int_at_least(0), default=0, help="seed of episode 0 (0)")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of episode 0 (0)")
     parser.add_argument(
         "--settle",
         type=seconds(),

@@ -19,6 +19,7 @@ from dob_env.designs import CONTROLLER_NAMES, resolve_controller
 from dob_env.errors import ConfigError
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, check_recording, extract_w2, simulate
+from train.argtypes import seed_int
 from train.figures import check_plot_path, save_figure
 
 __all__ = ["add_arguments", "report", "run"]
@@ -46,7 +47,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         metavar="KEY=VALUE",
         help="override a scenario key, e.g. --set plant.K_N=1.4 (repeatable)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
+    parser.add_argument("--seed", type=seed_int, default=0, help="seed of the sensor noise")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
     parser.add_argument(
         "--plot",

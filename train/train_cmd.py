@@ -10,7 +10,7 @@ from pathlib import Path
 
 from dob_env.errors import ConfigError
 from train.agent_config import MAX_TIMESTEPS, load_agent_config
-from train.argtypes import positive_int
+from train.argtypes import positive_int, seed_int
 from train.training import default_out, resume, train
 
 __all__ = ["add_arguments", "run"]
@@ -27,7 +27,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="continue a killed run from its last checkpoint (bit-identical to an "
         "uninterrupted run; its config.yml is the config)",
     )
-    parser.add_argument("--seed", type=positive_int, help="training seed (default: the config's)")
+    parser.add_argument("--seed", type=seed_int, help="training seed (default: the config's)")
     parser.add_argument(
         "--total-timesteps", type=positive_int, help="training budget (default: n_timesteps)"
     )

@@ -20,7 +20,7 @@ from pathlib import Path
 
 from dob_env.errors import ConfigError
 from dob_env.files import check_writable
-from train.argtypes import int_at_least
+from train.argtypes import int_at_least, seed_int
 from train.output_lock import lock_for_file
 
 __all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "run"]
@@ -61,7 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--seed",
-        type=int_at_least(0),
+        type=seed_int,
         default=0,
         help="seed of CMA-ES and of the first draw (draw k uses seed + k; default 0)",
     )
