@@ -224,3 +224,39 @@ def test_a_folder_holding_an_unfinished_run_is_refused_pointing_at_resume(tmp_pa
     with pytest.raises(ConfigError, match=r"unfinished run.*--resume"):
         train(cfg, out, progress=False)
     assert os.listdir(out) == ["config.yml"]
+
+
+def test_a_damaged_latest_json_resumes_from_the_newest_whole_checkpoint(tmp_path, capsys):
+    cfg = load_agent_config(_config(tmp_path))
+    done = tmp_path / "uninterrupted"
+    train(cfg, done, progress=False)
+    run = tmp_path / "run"
+    shutil.copytree(done, run)
+    _as_if_killed(run)
+    shutil.rmtree(run / "checkpoints" / "step_1536")  # so that resuming writes one again
+    (run / "checkpoints" / "latest.json").write_text("garbage{")
+    capsys.readouterr()
+    assert main(["train", "--resume", str(run), "--no-progress"]) == 0
+    notes = [x for x in capsys.readouterr().err.splitlines() if "latest.json" in x]
+    assert len(notes) == 1, notes
+    assert notes[0].startswith("note: ") and "resuming from step_1024, the newest whole" in notes[0]
+    _assert_identical(done, run)
+    assert ckpt.latest_checkpoint(run).name == "step_1536"  # named again, and written anew
+    assert ckpt.verify_checkpoint(run / "checkpoints" / "step_1536") is None
+
+
+def test_a_damaged_latest_json_without_a_whole_checkpoint_is_one_error(tmp_path):
+    root = tmp_path / "checkpoints"
+    (root / "step_512").mkdir(parents=True)  # no manifest
+    (root / "latest.json").write_text('{"dir": "/etc"}')
+    with pytest.raises(ConfigError, match=r"^--resume: no whole checkpoint in ") as info:
+        ckpt.load_latest(tmp_path, None)
+    assert "does not name a checkpoint folder" in str(info.value)
+    assert "step_512: no checkpoint.json" in str(info.value)
+    # a pointer never leads out of checkpoints/
+    for pointer in ('{"dir": "../../.."}', '{"dir": "step_1/../.."}', '{"step": 1}', "[]", "5"):
+        (root / "latest.json").write_text(pointer)
+        with pytest.raises(ConfigError, match="does not name a checkpoint folder"):
+            ckpt.latest_checkpoint(tmp_path)
+    (root / "latest.json").write_text('{"step": 512, "dir": "step_512"}')
+    assert ckpt.latest_checkpoint(tmp_path) == root / "step_512"

@@ -31,7 +31,8 @@ A kill at any moment leaves ``latest.json`` naming a complete checkpoint.
 Before ``--resume`` uses a checkpoint, :func:`verify_checkpoint` compares every file with
 the size and hash its manifest recorded. If the newest is damaged (a truncated file, a
 disk error), :func:`load_latest` resumes from the previous one and says so in one line;
-if none is whole, it is one :class:`ConfigError`.
+if ``latest.json`` itself is damaged, it resumes from the newest whole checkpoint folder,
+in one line too; if none is whole, it is one :class:`ConfigError`.
 
 A checkpoint unpickles Python objects when loaded (as SB3 model zips do): resume only run
 folders you wrote.
@@ -194,9 +195,11 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
         return None
     except (OSError, ValueError) as exc:
         raise ConfigError("resume", f"cannot read {root / LATEST}: {exc}") from exc
-    if not isinstance(latest, dict):
-        raise ConfigError("resume", f"{root / LATEST} does not name a checkpoint")
-    return root / str(latest.get("dir", ""))
+    name = latest.get("dir") if isinstance(latest, dict) else None
+    # only a checkpoint folder's own name (step_<N>): never a path out of checkpoints/
+    if not isinstance(name, str) or _step_of(Path(name)) is None or name != Path(name).name:
+        raise ConfigError("resume", f"{root / LATEST} does not name a checkpoint folder")
+    return root / name
 
 
 def checkpoint_folders(run_dir: str | Path) -> list[Path]:
@@ -235,6 +238,9 @@ def verify_checkpoint(path: str | Path) -> str | None:
     except (OSError, ValueError) as exc:
         return f"its manifest checkpoint.json cannot be read ({exc})"
     files = manifest.get("files") if isinstance(manifest, dict) else None
+    step = manifest.get("step") if isinstance(manifest, dict) else None
+    if step is not None and _step_of(path) is not None and step != _step_of(path):
+        return f"its manifest is of step {step!r}, not {_step_of(path)}"
     if isinstance(files, list):  # an older manifest: names only
         missing = [n for n in REQUIRED if n not in files or not (path / n).is_file()]
         return f"{missing[0]} is missing" if missing else None
@@ -289,7 +295,10 @@ def save_checkpoint(
     step = int(model.num_timesteps)
     name = f"step_{step}"
     final = root / name
-    current = latest_checkpoint(run_dir)
+    try:
+        current = latest_checkpoint(run_dir)
+    except ConfigError:  # a damaged pointer: this checkpoint replaces it
+        current = None
     if current is not None and current.name == name:
         return final  # resumed from this very checkpoint
     tmp = root / f".tmp-{name}-{os.getpid()}"
@@ -385,7 +394,9 @@ def load_latest(
     first. Each is verified (:func:`verify_checkpoint`) and loaded; the first that
     passes both is used. When it is not the newest, ``report`` gets one line naming the
     damaged checkpoint(s) and the one used, the damaged ones are removed, and
-    ``latest.json`` names the one used. Its best-model files are put back in the run
+    ``latest.json`` names the one used. A damaged ``latest.json`` (not JSON, or naming no
+    ``step_<N>`` folder) is passed over the same way: the newest whole checkpoint folder
+    is used, in one line, and ``latest.json`` names it again. Its best-model files are put back in the run
     folder (:func:`restore_best`).
 
     Parameters
@@ -432,9 +443,16 @@ def load_latest(
         if problem is not None:
             damaged.append((path, problem))
             continue
-        if damaged:
+        if named_problem is not None:  # the pointer, not a checkpoint, was damaged
+            said = "".join(f"; damaged checkpoint {p.name}: {why}" for p, why in damaged)
+            report(
+                f"note: {named_problem}{said}; resuming from {path.name}, the newest whole "
+                "checkpoint (verified against its checkpoint.json)"
+            )
+        elif damaged:
             said = "; ".join(f"{p.name}: {why}" for p, why in damaged)
             report(f"note: damaged checkpoint ({said}); resuming from {path.name}")
+        if damaged or named_problem is not None:
             for p, _ in damaged:
                 if p.is_dir() and (_step_of(p) or 0) > (_step_of(path) or 0):
                     shutil.rmtree(p, ignore_errors=True)
@@ -442,7 +460,10 @@ def load_latest(
             write_text_atomic(root / LATEST, json.dumps({"step": step, "dir": path.name}) + "\n")
         restore_best(path, run_dir)
         return path, model, env, eval_state
-    said = "; ".join(f"{p.name}: {why}" for p, why in damaged)
+    said = "; ".join(
+        ([] if named_problem is None else [named_problem])
+        + [f"{p.name}: {why}" for p, why in damaged]
+    )
     raise ConfigError("--resume", f"no whole checkpoint in {root} ({said})")
 
 
