@@ -32,7 +32,7 @@ from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.config import from_dict, read_yaml, to_dict
-from dob_env.designs import SCHEDULE_KIND
+from dob_env.designs import SCHEDULE_KIND, is_schedule, resolve_controller
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 from dob_env.model.disturbance import ExoSystem, ResonantMode
 from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
@@ -85,6 +85,39 @@ def _param(problem: SynthesisProblem, n: int) -> PoleParametrization:
     return PoleParametrization(n, problem.sigma_s * (1.0 + m), problem.radius * (1.0 - m))
 
 
+#: Relative slack of the coordinate bounds (a design on a bound, rounded in the file).
+_BOUND_SLACK = 1e-6
+
+
+def _check_coordinates(x: np.ndarray, bounds: list[tuple[float, float]]) -> None:
+    """Every pole coordinate inside the box of :meth:`PoleParametrization.bounds`.
+
+    A coordinate outside it is no design of the problem: its poles lie right of
+    :math:`-\\sigma_s` or beyond the pole bound, and a huge one overflows the polynomial.
+    """
+    lo, hi = np.array(bounds, dtype=float).T
+    slack = _BOUND_SLACK * np.maximum(1.0, np.abs(hi))
+    bad = np.argwhere((x < lo - slack) | (x > hi + slack))
+    if bad.size:
+        i, j = (int(v) for v in bad[0])
+        raise ConfigError(
+            f"schedule.coords[{i}][{j}]",
+            f"{x[i, j]:.6g} lies outside [{lo[j]:g}, {hi[j]:.6g}], the pole coordinates of "
+            "the problem's decay rate sigma_s and pole bound",
+        )
+
+
+def _check_fallback(name: str, problem: SynthesisProblem, exo: ExoSystem) -> None:
+    """The fallback design exists and has the length of the internal model it serves."""
+    if is_schedule(name):
+        raise ConfigError("schedule.fallback", f"{name!r} is a gain schedule, not one design")
+    try:
+        resolve_controller(name, AugmentedSystem(problem.plant, exo))
+    except ConfigError as exc:
+        why = exc.message if exc.field == "controller" else str(exc)
+        raise ConfigError("schedule.fallback", f"{name!r}: {why}") from exc
+
+
 @dataclass(frozen=True, eq=False)
 class ReferenceSchedule:
     """Observer gains over the reference frequency (see the module docstring).
@@ -116,12 +149,23 @@ class ReferenceSchedule:
         f = check_finite("schedule.freqs_hz", self.freqs_hz).ravel()
         if f.size < 1 or np.any(f <= 0) or np.any(np.diff(f) <= 0):
             raise ConfigError("schedule.freqs_hz", "expected increasing frequencies > 0")
+        top = self.problem.solver.wide_range_rad_s[1] / TWO_PI  # the grid the solver checks
+        if self.problem.sampled is not None:
+            top = min(top, 0.5 / self.problem.sampled.dt)  # Nyquist of the sampled loop
+        if f[-1] >= top:
+            raise ConfigError(
+                f"schedule.freqs_hz[{f.size - 1}]",
+                f"{f[-1]:.6g} Hz is not below {top:.6g} Hz (the problem's frequency range)",
+            )
         x = check_finite("schedule.coords", self.coords)
         n = 2 + self.problem.exo.n
         if x.shape != (f.size, n):
             raise ConfigError(
                 "schedule.coords", f"expected {f.size} rows of {n} coordinates, got {x.shape}"
             )
+        _check_coordinates(x, _param(self.problem, n).bounds())
+        if self.fallback is not None:
+            _check_fallback(self.fallback, self.problem, self.fallback_exo())
         object.__setattr__(self, "freqs_hz", tuple(float(v) for v in f))
         object.__setattr__(self, "coords", tuple(tuple(float(v) for v in row) for row in x))
 
