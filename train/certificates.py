@@ -36,6 +36,7 @@ __all__ = [
     "agent_certificate",
     "certificate_candidates",
     "certificate_cells",
+    "check_certificate_fields",
     "read_certificate",
 ]
 
@@ -86,6 +87,7 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
     if len(cert["models"]) != len(cert["seeds"]):
         raise ConfigError("certificate", f"{path}: {len(cert['models'])} models for "
                           f"{len(cert['seeds'])} seeds")  # fmt: skip
+    check_certificate_fields(cert, path)
     return cert
 
 
@@ -138,7 +140,7 @@ def certificate_cells(cert: dict) -> dict[str, Any]:
     failed = sorted(
         {text for s in seeds for key, text in BARS.items() if not s["targets"].get(key, False)}
     )
-    settings = cert.get("settings", {})
+    settings = cert.get("settings") or {}
     return {
         "disk_margin": _worst([m["disk_margin"] for m in med], min),
         "base_disk_margin": base.get("disk_margin"),
@@ -152,13 +154,125 @@ def certificate_cells(cert: dict) -> dict[str, Any]:
         "positive_lyapunov_fraction": max(s["lyapunov"]["positive_fraction"] for s in seeds),
         "lyapunov_episodes": min(s["lyapunov"]["episodes"] for s in seeds),
         "small_gain_certified": all(
-            s["lipschitz"].get("small_gain", {}).get("certified", False) for s in seeds
+            (s["lipschitz"].get("small_gain") or {}).get("certified", False) for s in seeds
         ),
         "seeds": len(seeds),
         "episodes": settings.get("episodes"),
         "meets_bars": not failed,
         "failed": failed,
     }
+
+
+#: What :func:`certificate_cells` reads, by dotted key: ``"number"`` (an int or float,
+#: never a boolean), ``"int"``, ``"bool"``, ``"range"`` (``null``, ``[]`` or two numbers or
+#: nulls), ``"dict"``; a trailing ``?`` allows ``null``. Keys of ``seeds[]`` are per seed.
+CELL_FIELDS = {
+    "base": "dict",
+    "base.disk_margin": "number?",
+    "base.delay_margin_samples": "int?",
+    "base.stable_kn": "range",
+    "settings": "dict?",
+    "settings.kn_set": "range",
+    "settings.episodes": "int?",
+    "seeds[].at_median_jacobian": "dict",
+    "seeds[].at_median_jacobian.disk_margin": "number?",
+    "seeds[].at_median_jacobian.delay_margin_samples": "int",
+    "seeds[].at_median_jacobian.stable_kn": "range",
+    "seeds[].at_median_jacobian.kn_set_inside": "bool",
+    "seeds[].targets": "dict",
+    "seeds[].targets.disk_margin_ratio": "number?",
+    **{f"seeds[].targets.{key}": "bool?" for key in BARS},
+    "seeds[].lyapunov": "dict",
+    "seeds[].lyapunov.positive_fraction": "number",
+    "seeds[].lyapunov.episodes": "int",
+    "seeds[].lipschitz": "dict",
+    "seeds[].lipschitz.small_gain": "dict?",
+    "seeds[].lipschitz.small_gain.certified": "bool?",
+}
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
+
+
+def _has_kind(value, kind: str) -> bool:
+    if kind.endswith("?"):
+        if value is None:
+            return True
+        kind = kind[:-1]
+    if kind == "number":
+        return _is_number(value)
+    if kind == "int":
+        return isinstance(value, int) and not isinstance(value, bool)
+    if kind == "bool":
+        return isinstance(value, bool)
+    if kind == "dict":
+        return isinstance(value, dict)
+    # a range: null, [] (unstable everywhere) or [lo, hi], each a number or null
+    return value is None or (
+        isinstance(value, list)
+        and len(value) in (0, 2)
+        and all(v is None or _is_number(v) for v in value)
+    )
+
+
+_WANT = {
+    "number": "a number",
+    "int": "an integer",
+    "bool": "true or false",
+    "dict": "an object",
+    "range": "null or [low, high]",
+}
+
+
+def check_certificate_fields(cert: dict[str, Any], path: str | Path) -> None:
+    """Raise :class:`ConfigError` naming the first field :func:`certificate_cells` reads
+    that has the wrong type (:data:`CELL_FIELDS`), e.g. a margin stored as a string.
+
+    Checked when the certificate is read, before anything runs, so that a damaged file
+    is one line, not a traceback after the evaluations. The ``models`` entries must be
+    objects of file name to SHA-256.
+    """
+    for i, files in enumerate(cert["models"]):
+        if not isinstance(files, dict) or not all(
+            isinstance(k, str) and isinstance(v, str) for k, v in files.items()
+        ):
+            raise ConfigError(
+                f"certificate.models[{i}]",
+                f"{path} is damaged: expected an object of file name to SHA-256, got "
+                f"{_shown(files)}",
+            )
+    for key, kind in CELL_FIELDS.items():
+        head, _, rest = key.partition("[].")
+        if rest:  # a key of every seed
+            objects = [(f"{head}[{i}]", s) for i, s in enumerate(cert["seeds"])]
+        else:
+            objects, rest = [("", cert)], key
+        for where, obj in objects:
+            if not isinstance(obj, dict):
+                raise ConfigError(
+                    f"certificate.{where}",
+                    f"{path} is damaged: expected an object, got {_shown(obj)}",
+                )
+            *parents, last = rest.split(".")
+            for part in parents:
+                obj = obj.get(part) if isinstance(obj, dict) else None
+                where = f"{where}.{part}" if where else part
+            if obj is None:  # an optional parent left out (a required one was checked)
+                continue
+            value = obj.get(last)
+            if not _has_kind(value, kind):
+                want = _WANT[kind.rstrip("?")] + (" or null" if kind.endswith("?") else "")
+                raise ConfigError(
+                    f"certificate.{where}.{last}" if where else f"certificate.{last}",
+                    f"{path} is damaged: expected {want}, got {_shown(value)}",
+                )
+
+
+def _shown(value) -> str:
+    """``value`` as its JSON, cut to 60 characters (``null`` also for a missing key)."""
+    text = json.dumps(value, default=str)
+    return text if len(text) <= 60 else text[:57] + "..."
 
 
 def agent_certificate(

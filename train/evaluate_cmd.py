@@ -135,6 +135,10 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate and print a summary (or the JSON object)."""
     source = load_scenario_or_distribution(args.scenario)  # a bad name fails first
     agents = load_agent_seeds(args.agent, trust=args.trust)
+    from train.certificates import agent_certificate
+
+    # a stored certificate is read (and a damaged one refused) before the episodes run
+    certificate = agent_certificate(args.agent, agents)
     deterministic = is_deterministic(source)
     episodes = args.episodes or (1 if deterministic else DEFAULT_EPISODES)
     note = None
@@ -170,9 +174,9 @@ def run(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     result["scenario"] = result_name(args.scenario)
-    from train.certificates import agent_certificate
-
-    result["certificate"] = agent_certificate(args.agent, agents, compute=args.certify)
+    if args.certify and certificate["status"] == "missing":
+        certificate = agent_certificate(args.agent, agents, compute=True)
+    result["certificate"] = certificate
     if args.json:
         print(dumps(result))
         return 0
