@@ -20,7 +20,7 @@ from train.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 
 TINY = """
-agents: [dob, dob:none]
+agents: [dob, two-dof]
 headline: [case2, test]
 scenarios:
   - {name: case2, scenario: case2, episodes: 1, settle: 5.0}
@@ -78,7 +78,7 @@ def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path, capsys):
     assert json.loads((out / "results.json").read_text()) == results
     assert len((out / "results.jsonl").read_text().splitlines()) == 1 + len(results)
     # another suite's journal is not resumed
-    assert main([*argv[:-4], "--agents", "dob", "--resume"]) == 2
+    assert main([*argv[:-4], "--agents", "two-dof", "--resume"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--resume: " in err and "another suite" in err
 

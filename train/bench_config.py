@@ -18,6 +18,7 @@ A suite file::
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,10 +26,43 @@ from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError
 from dob_env.resources import resolve_config
 
-__all__ = ["BenchConfig", "QuickConfig", "ScenarioRun", "SweepRun", "load_bench_config"]
+__all__ = [
+    "NAME_PATTERN",
+    "BenchConfig",
+    "QuickConfig",
+    "ScenarioRun",
+    "SweepRun",
+    "check_name",
+    "load_bench_config",
+]
 
 #: Keys a sweep may hold at a value (``backlash_width`` sets a symmetric dead band).
 SWEEP_KEYS = ("plant.K_N", "disturbance.freq_hz", "backlash_width")
+
+
+#: A suite entry's name: it becomes part of file names (``family_<name>.png``) and of
+#: result labels (``<sweep>=<value>``), so letters, digits and ``_ . + -`` only, starting
+#: with a letter or digit (no path separator, no ``..``, no ``=``), at most 64 characters.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
+
+
+def check_name(field: str, name) -> str:
+    """``name`` if it is a safe entry name (:data:`NAME_PATTERN`), else a :class:`ConfigError`."""
+    if not isinstance(name, str) or not NAME_PATTERN.fullmatch(name):
+        raise ConfigError(
+            field,
+            f"expected a name of letters, digits and _ . + - (starting with a letter or digit, "
+            f"at most 64 characters), got {name!r}",
+        )
+    return name
+
+
+def _check_distinct(field: str, names: list[str]) -> None:
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise ConfigError(field, f"{name!r} is listed twice")
+        seen.add(name)
 
 
 def _check_count(name: str, value, low: int) -> None:
@@ -112,14 +146,31 @@ class BenchConfig:
     def __post_init__(self) -> None:
         if not self.agents:
             raise ConfigError("agents", "expected at least one agent")
+        _check_distinct("agents", list(self.agents))
+        for section in ("scenarios", "sweeps", "families"):
+            for i, entry in enumerate(getattr(self, section)):
+                check_name(f"{section}[{i}].name", entry.name)
         names = [s.name for s in self.scenarios]
         fams = [f.name for f in self.families]
+        _check_distinct("scenarios", names)
+        _check_distinct("sweeps", [s.name for s in self.sweeps])
+        _check_distinct("families", fams)
         clash = set(names) & set(fams)
-        if clash or len(set(fams)) != len(fams):
-            raise ConfigError("families", f"names must be distinct from the scenarios', got {fams}")
+        if clash:
+            raise ConfigError(
+                "families", f"names must be distinct from the scenarios', got {sorted(clash)}"
+            )
+        for sw in self.sweeps:  # each value is a label <name>=<value:g> of the results
+            _check_distinct(f"sweeps.{sw.name}.values", [f"{v:g}" for v in sw.values])
         for h in self.headline:
             if h not in names:
                 raise ConfigError("headline", f"{h!r} is not one of the scenarios {names}")
+        if self.families and self.family_base not in self.agents:
+            raise ConfigError(
+                "family_base",
+                f"{self.family_base!r}, which every family's ratios are taken against, is not "
+                f"among the agents {list(self.agents)}: add it (to --agents too) or name one",
+            )
         if not (math.isfinite(self.residual_limit) and self.residual_limit > 0):
             raise ConfigError("residual_limit", f"expected N m > 0, got {self.residual_limit!r}")
 

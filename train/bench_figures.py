@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from train.bench_config import check_name
 from train.figures import save_figure
 
 __all__ = ["write_figures"]
@@ -23,6 +24,11 @@ def _plt():
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
     return save_figure(fig, path, dpi=110, field="--out")
+
+
+def _named(out: Path, prefix: str, name: str) -> Path:
+    """``out/<prefix>_<name>.png``, a suite entry's name checked again before it is a path."""
+    return out / f"{prefix}_{check_name(f'{prefix} figure', name)}.png"
 
 
 def _entries(results, **match):
@@ -75,7 +81,7 @@ def write_figures(res, out: Path) -> dict[str, Path]:
             ax.axvline(5.0, color="k", lw=0.6, ls=":")
         ax.legend(fontsize=7, ncol=2)
         ax.grid(alpha=0.3, which="both")
-        paths[f"sweep_{sname}"] = _save(fig, out / f"sweep_{sname}.png")
+        paths[f"sweep_{sname}"] = _save(fig, _named(out, "sweep", sname))
     # 3. bars with CIs on the last headline scenario (test)
     for sc in res.config.headline:
         rows = [
@@ -101,7 +107,7 @@ def write_figures(res, out: Path) -> dict[str, Path]:
         ax.set_title(f"{sc}: settled RMS e per agent (95 % CI)")
         ax.tick_params(axis="x", rotation=30, labelsize=7)
         ax.grid(alpha=0.3, axis="y")
-        paths[f"bars_{sc}"] = _save(fig, out / f"bars_{sc}.png")
+        paths[f"bars_{sc}"] = _save(fig, _named(out, "bars", sc))
     # 4. gain agents: RMS against ||WuT||
     rows = [
         r
@@ -159,7 +165,7 @@ def _family_figures(res, out: Path) -> dict[str, Path]:
         ax.set_title(f"family {fam}: tracking error of its first episode")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
-        paths[f"family_{fam}"] = _save(fig, out / f"family_{fam}.png")
+        paths[f"family_{fam}"] = _save(fig, _named(out, "family", fam))
     summ = family_summary(res)
     fams = [f.name for f in res.config.families]
     agents = [
