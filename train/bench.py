@@ -29,7 +29,8 @@ from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.aggregates import rliable_aggregates
-from train.bench_config import BenchConfig, ScenarioRun, SweepRun
+from train.bench_config import BenchConfig
+from train.bench_config import suite_runs as _runs
 from train.bench_journal import BenchJournal
 from train.certify_report import format_range
 from train.evaluate import (
@@ -111,27 +112,6 @@ class BenchResult:
     resumed: int = 0
     #: Per agent: its certificate cells (:func:`train.certificates.agent_certificate`).
     certificates: dict[str, dict] = dataclasses.field(default_factory=dict)
-
-
-def _runs(
-    cfg: BenchConfig, quick: bool
-) -> list[tuple[str, Any, ScenarioRun | SweepRun, float | None]]:
-    out = []
-    for sc in cfg.scenarios:
-        eps = min(sc.episodes, cfg.quick.episodes) if quick else sc.episodes
-        out.append((sc.name, sc.scenario, dataclasses.replace(sc, episodes=eps), None))
-    for fam in cfg.families:
-        eps = min(fam.episodes, cfg.quick.episodes) if quick else fam.episodes
-        out.append((fam.name, fam.scenario, dataclasses.replace(fam, episodes=eps), None))
-    for sw in cfg.sweeps:
-        values = list(sw.values)
-        if quick and len(values) > cfg.quick.sweep_points:
-            idx = np.linspace(0, len(values) - 1, cfg.quick.sweep_points).round().astype(int)
-            values = [values[i] for i in sorted(set(idx.tolist()))]
-        eps = min(sw.episodes, cfg.quick.sweep_episodes) if quick else sw.episodes
-        for v in values:
-            out.append((f"{sw.name}={v:g}", sw.scenario, dataclasses.replace(sw, episodes=eps), v))
-    return out
 
 
 def run_bench(

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from train.bench import headline, headline_markdown, run_bench, write_outputs
 from train.bench_config import load_bench_config
-from train.bench_journal import BenchJournal, suite_header
+from train.bench_journal import BenchJournal, expected_rows, suite_header
 from train.output_lock import OutputLock
 
 __all__ = ["add_arguments", "run"]
@@ -56,7 +56,12 @@ def run(args: argparse.Namespace) -> int:
 
         cfg = dataclasses.replace(cfg, agents=tuple(args.agents))
     with OutputLock(args.out, field="--out"):
-        journal = BenchJournal(args.out, suite_header(cfg, args.quick), resume=args.resume)
+        journal = BenchJournal(
+            args.out,
+            suite_header(cfg, args.quick),
+            resume=args.resume,
+            expected=expected_rows(cfg, args.quick),
+        )
         bar = tqdm(
             total=None,
             unit="eval",

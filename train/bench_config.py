@@ -17,10 +17,13 @@ A suite file::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError
@@ -34,6 +37,7 @@ __all__ = [
     "SweepRun",
     "check_name",
     "load_bench_config",
+    "suite_runs",
 ]
 
 #: Keys a sweep may hold at a value (``backlash_width`` sets a symmetric dead band).
@@ -173,6 +177,32 @@ class BenchConfig:
             )
         if not (math.isfinite(self.residual_limit) and self.residual_limit > 0):
             raise ConfigError("residual_limit", f"expected N m > 0, got {self.residual_limit!r}")
+
+
+def suite_runs(
+    cfg: BenchConfig, quick: bool
+) -> list[tuple[str, str, ScenarioRun | SweepRun, float | None]]:
+    """Every evaluation of the suite for each agent: ``(label, scenario, run, sweep value)``.
+
+    ``run`` holds the episodes the evaluation runs (``--quick`` cuts them, and the points
+    of a sweep); a sweep point's label is ``<name>=<value:g>``.
+    """
+    out = []
+    for sc in cfg.scenarios:
+        eps = min(sc.episodes, cfg.quick.episodes) if quick else sc.episodes
+        out.append((sc.name, sc.scenario, dataclasses.replace(sc, episodes=eps), None))
+    for fam in cfg.families:
+        eps = min(fam.episodes, cfg.quick.episodes) if quick else fam.episodes
+        out.append((fam.name, fam.scenario, dataclasses.replace(fam, episodes=eps), None))
+    for sw in cfg.sweeps:
+        values = list(sw.values)
+        if quick and len(values) > cfg.quick.sweep_points:
+            idx = np.linspace(0, len(values) - 1, cfg.quick.sweep_points).round().astype(int)
+            values = [values[i] for i in sorted(set(idx.tolist()))]
+        eps = min(sw.episodes, cfg.quick.sweep_episodes) if quick else sw.episodes
+        for v in values:
+            out.append((f"{sw.name}={v:g}", sw.scenario, dataclasses.replace(sw, episodes=eps), v))
+    return out
 
 
 def load_bench_config(name_or_path: str | Path = "default") -> BenchConfig:

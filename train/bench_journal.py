@@ -22,8 +22,9 @@ import numpy as np
 
 from dob_env.errors import ConfigError
 from dob_env.files import write_error, write_text_atomic
+from train.bench_config import suite_runs
 
-__all__ = ["JOURNAL", "BenchJournal", "suite_header"]
+__all__ = ["JOURNAL", "BenchJournal", "expected_rows", "suite_header"]
 
 #: File name of the journal in the output folder.
 JOURNAL = "results.jsonl"
@@ -62,6 +63,10 @@ class BenchJournal:
     resume : bool
         Keep the rows of a journal already there (and refuse one of another suite);
         otherwise start a new journal.
+    expected : dict, optional
+        :func:`expected_rows` of the suite: every row read back must be one of them, with
+        its scenario, episodes, seed, settled window and sweep value, and the rows of one
+        agent must share its training seeds (else the journal is refused, in one line).
 
     Attributes
     ----------
@@ -69,9 +74,17 @@ class BenchJournal:
         ``{(agent, scenario label): row}`` of the rows read back.
     """
 
-    def __init__(self, out: str | Path, header: dict, *, resume: bool = False) -> None:
+    def __init__(
+        self,
+        out: str | Path,
+        header: dict,
+        *,
+        resume: bool = False,
+        expected: dict[tuple[str, str], dict] | None = None,
+    ) -> None:
         self.path = Path(out) / JOURNAL
         self.header = {"dob_bench": 1, **_plain(header)}
+        self.expected = expected
         self.done: dict[tuple[str, str], dict] = {}
         self._started = False  # a new journal replaces the old one at its first row
         if resume and self.path.is_file():
@@ -92,16 +105,34 @@ class BenchJournal:
                 "without --resume to start again, or pass another --out",
             )
         good = len(lines[0]) + 1
-        for line in lines[1:]:
+        seeds: dict[str, tuple] = {}  # per agent: its training seeds, as its first row says
+        for number, line in enumerate(lines[1:], start=2):
             if not line.strip():
                 good += len(line) + 1
                 continue
             try:
                 row = json.loads(line)
-                key = (row["agent"], row["label"])
-            except (ValueError, KeyError, TypeError):
+            except ValueError:
                 break  # a line cut by a kill: it and anything after it run again
-            self.done[key] = row
+            ok = isinstance(row, dict) and all(
+                isinstance(row.get(k), str) for k in ("agent", "label")
+            )
+            if not ok and self.expected is None:
+                break
+            if self.expected is not None:
+                key = (row["agent"], row["label"]) if ok else None
+                problem = (
+                    "a line that is no row of dob bench"
+                    if key is None
+                    else _row_problem(row, self.expected.get(key), key in self.done, seeds)
+                )
+                if problem is not None:
+                    raise ConfigError(
+                        "--resume",
+                        f"{self.path} line {number}: {problem} (a row of another suite, agent "
+                        "or --quick); run without --resume to start again, or pass another --out",
+                    )
+            self.done[(row["agent"], row["label"])] = row
             good += len(line) + 1
         if good < len(raw):
             with open(self.path, "r+b") as f:
@@ -161,6 +192,71 @@ class BenchJournal:
             pair(row.get("trace")),
             pair(row.get("family_trace")),
         )
+
+
+def expected_rows(cfg, quick: bool) -> dict[tuple[str, str], dict]:
+    """``{(agent, label): what its row holds}`` for every evaluation of the suite ``cfg``.
+
+    What a row must hold: the ``scenario`` label, the ``source`` scenario or distribution,
+    the ``episodes``, ``seed`` and ``settle`` of the run (after ``--quick``), and the
+    sweep value (``None`` outside a sweep).
+    """
+    out = {}
+    for label, scenario, run, value in suite_runs(cfg, quick):
+        want = {
+            "scenario": label,
+            "source": str(scenario),
+            "episodes": run.episodes,
+            "seed": run.seed,
+            "settle": float(run.settle),
+            "sweep": None if value is None else float(value),
+        }
+        for agent in cfg.agents:
+            out[(agent, label)] = want
+    return out
+
+
+def _row_problem(row: dict, want: dict | None, seen: bool, seeds: dict[str, tuple]) -> str | None:
+    """What is wrong with a row read back against the suite's ``want`` (``None``: nothing)."""
+    agent, label = row["agent"], row["label"]
+    who = f"{agent!r} on {label!r}"
+    if want is None:
+        return f"{who} is no evaluation of this suite"
+    if seen:
+        return f"{who} is there twice"
+    entry = row.get("entry")
+    if not isinstance(entry, dict):
+        return f"{who} holds no evaluation"
+    sweep = entry.get("sweep")
+    got = {
+        "agent": entry.get("agent"),
+        **{k: entry.get(k) for k in ("scenario", "source", "episodes", "seed", "settle")},
+        "sweep": sweep.get("value") if isinstance(sweep, dict) else None,
+    }
+    for k, v in {"agent": agent, **want}.items():
+        if got[k] != v or isinstance(got[k], bool):
+            return f"{who} has {k} {got[k]!r} where the suite has {v!r}"
+    per = row.get("per_episode")
+    if not (isinstance(per, list) and per and all(isinstance(p, list) for p in per)):
+        return f"{who} holds no per-episode errors"
+    lengths = sorted({len(p) for p in per})
+    if lengths != [want["episodes"]]:
+        return f"{who} has per-episode errors of {lengths} episodes, not {want['episodes']}"
+    if not all(v is None or _is_number(v) for p in per for v in p):
+        return f"{who} has per-episode errors that are not numbers"
+    trained = entry.get("training_seeds")
+    mine = (len(per), tuple(trained) if isinstance(trained, list) else None)
+    if seeds.setdefault(agent, mine) != mine:
+        first = seeds[agent]
+        return (
+            f"{who} is of {mine[0]} agent(s) with training seeds {mine[1]}, the rows before of "
+            f"{first[0]} with {first[1]}"
+        )
+    return None
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def suite_header(cfg, quick: bool) -> dict:
