@@ -14,8 +14,11 @@ __all__ = ["MAX_SEED", "int_at_least", "positive_int", "seconds", "seed_int"]
 MAX_SEED = 2**32 - 1
 
 
-def int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
-    """An integer ``>= low`` (and ``<= high``); ``1e6``-style literals are accepted when whole."""
+def int_at_least(low: int, high: int | None = None, why: str = "") -> Callable[[str], int]:
+    """An integer ``>= low`` (and ``<= high``); ``1e6``-style literals when they are whole.
+
+    ``why`` (a bound's reason) ends the message of a value above ``high``.
+    """
 
     def parse(text: str) -> int:
         try:
@@ -25,9 +28,13 @@ def int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
         if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
             raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}")
         value = int(value)
-        if value < low or (high is not None and value > high):
-            bound = f">= {low}" if high is None else f"in [{low}, {high}]"
-            raise argparse.ArgumentTypeError(f"expected an integer {bound}, got {text!r}")
+        if value < low:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {low}, got {text!r}")
+        if high is not None and value > high:
+            reason = f" ({why})" if why else ""
+            raise argparse.ArgumentTypeError(
+                f"expected an integer in [{low}, {high}], got {text!r}{reason}"
+            )
         return value
 
     parse.__name__ = f"integer >= {low}" if high is None else f"integer in [{low}, {high}]"
@@ -37,7 +44,7 @@ def int_at_least(low: int, high: int | None = None) -> Callable[[str], int]:
 #: An integer >= 0 (steps, counts).
 positive_int = int_at_least(0)
 #: A seed: an integer in ``[0, MAX_SEED]`` (``--seed`` of every command).
-seed_int = int_at_least(0, MAX_SEED)
+seed_int = int_at_least(0, MAX_SEED, "numpy's np.random.seed takes no larger seed")
 seed_int.__name__ = "seed"
 
 
