@@ -17,7 +17,7 @@ $(PY):
 # torch's CPU wheel first: a bare `torch` requirement would pull a multi-GB CUDA build.
 $(STAMP): pyproject.toml | $(PY)
 	$(PIP) install --quiet torch==2.13.0
-	$(PIP) install --quiet -e '.[dev,sdp,global,render,zoo,postgres,contrib,stats]'
+	$(PIP) install --quiet -e '.[dev,sdp,global,render,zoo,postgres,contrib,stats,onnx]'
 	touch $(STAMP)
 
 setup: $(STAMP)

@@ -6,7 +6,11 @@
   observer gain (``dob:none``, ``dob:l0``, ``dob:paper``, ``dob:nlp_implementable``);
 * ``residual@<k>`` / ``gain@<k>``: one training seed of a shipped learned agent;
 * the path of a ``dob train`` run folder (needs ``trust=True``: SB3 zips unpickle code),
-  or of a fixed-gain YAML file (``cmaes.yaml`` as written by ``dob tune-gain``).
+  or of a fixed-gain YAML file (``cmaes.yaml`` as written by ``dob tune-gain``);
+* ``package.module:attribute``: a controller of your own (:mod:`agents.plugin`; needs
+  ``trust=True``: importing runs its code);
+* an ONNX policy, ``policy.onnx`` or a folder of ``seed_<k>.onnx`` as ``dob export``
+  writes them (:mod:`agents.onnx_agent`, run by onnxruntime: the ``onnx`` extra).
 
 Listing the agents (:func:`describe_agents`, ``dob agents``) imports neither torch nor
 python-control: a learned agent imports SB3 when it is loaded, and the gain agents'
@@ -23,6 +27,7 @@ from pathlib import Path
 from agents.base import Agent
 from agents.classical import TwoDofAgent, ZeroResidualAgent
 from agents.learned import SHIPPED_DIR, load_run
+from agents.plugin import is_plugin_spec, load_plugin
 from dob_env.designs import CONTROLLER_NAMES
 from dob_env.errors import ConfigError
 
@@ -179,6 +184,12 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
             raise ConfigError("agent", f"{text!r}: shipped seeds are {[r.name for r in runs]}")
         return load_run(match[0], name=text)
     path = Path(text)
+    if is_plugin_spec(text) and not path.exists():
+        return load_plugin(text, trust=trust)
+    if path.suffix == ".onnx":
+        return _onnx_agents(path)[0]
+    if path.is_dir() and not (path / "config.yml").is_file() and any(path.glob("seed_*.onnx")):
+        return _onnx_agents(path)[0]
     if path.is_dir():
         return load_run(path, trust=trust)
     if path.is_file() and path.suffix in (".yaml", ".yml"):
@@ -186,8 +197,14 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
     raise ConfigError(
         "agent",
         f"{text!r} is neither a registered agent {list(NAMES)}, 'dob:<controller>', "
-        "a run folder nor a gain file",
+        "a run folder, a gain file, an .onnx policy nor package.module:attribute",
     )
+
+
+def _onnx_agents(path: Path) -> list[Agent]:
+    from agents.onnx_agent import load_onnx_agents  # onnxruntime on first use
+
+    return load_onnx_agents(path)
 
 
 def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
@@ -201,6 +218,8 @@ def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
         if runs:
             return [load_run(r, name=text) for r in runs]
     path = Path(text)
+    if path.suffix == ".onnx" or (path.is_dir() and any(path.glob("seed_*.onnx"))):
+        return _onnx_agents(path)  # every seed_<k>.onnx of a folder dob export wrote
     if path.is_dir() and not (path / "config.yml").is_file():
         runs = sorted(p for p in path.glob("seed_*") if (p / "config.yml").is_file())
         if runs:  # a folder of training seeds, as dob train writes them

@@ -82,6 +82,11 @@ COMMANDS: dict[str, Command] = {
         "certify a residual agent: disk, delay and slope margins, Lyapunov exponents and "
         "Lipschitz bounds of its loop, base vs with the policy",
     ),
+    "export": Command(
+        "train.export_cmd",
+        "export a learned agent's actor (each training seed) as ONNX, its observation "
+        "normalization folded in",
+    ),
 }
 
 

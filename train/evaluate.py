@@ -29,6 +29,7 @@ import numpy as np
 
 from agents.base import Agent
 from agents.gain import gain_for
+from agents.plugin import PredictError
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, check_writable
@@ -373,7 +374,10 @@ def _run_batch(
             task = agent.task(source)
             draws = env.scenarios[sl]
             contexts = np.stack([task.observe(s) for s in draws])
-            actions, _ = agent.predict(contexts, deterministic=deterministic)
+            try:
+                actions, _ = agent.predict(contexts, deterministic=deterministic)
+            except PredictError as exc:
+                raise exc.located(seeds[sl], None) from exc
             gains += [gain_for(task, s, a) for s, a in zip(draws, actions, strict=True)]
         options = {"controllers": gains}
     obs, _ = env.reset(seed=seeds, options=options)
@@ -398,7 +402,10 @@ def _run_batch(
         a = np.zeros((N, 1), np.float32)  # a new array: the env may keep the last one
         if agents[0].kind != "gain":
             for j, (agent, sl) in enumerate(zip(agents, rows, strict=True)):
-                aj, states[j] = agent.predict(obs[sl], states[j], start, deterministic)
+                try:
+                    aj, states[j] = agent.predict(obs[sl], states[j], start, deterministic)
+                except PredictError as exc:  # a plugin's: name the episode and the step
+                    raise exc.located(seeds[sl], k, env.settings.control_dt) from exc
                 a[sl] = np.asarray(aj, np.float32).reshape(n, 1)
         start = np.zeros(n, bool)
         obs, _, terminated, _, _ = env.step(a)
