@@ -14,6 +14,8 @@ if TYPE_CHECKING:  # lazy re-exports (dob_env.lazy): each imported on first use
     from agents.gain import FixedGainAgent, GainAgent, gain_for, tune_cmaes
     from agents.learned import SHIPPED_DIR, SB3Agent, load_run
     from agents.linear import LinearFeedbackAgent
+    from agents.onnx_agent import OnnxAgent, load_onnx_agents
+    from agents.plugin import PluginAgent, load_plugin
     from agents.registry import NAMES, describe_agents, load_agent, load_agent_seeds
 
 __getattr__, __dir__ = attach(__name__, __file__)
@@ -26,6 +28,8 @@ __all__ = [
     "FixedGainAgent",
     "GainAgent",
     "LinearFeedbackAgent",
+    "OnnxAgent",
+    "PluginAgent",
     "PolicyPredictor",
     "SB3Agent",
     "TwoDofAgent",
@@ -34,6 +38,8 @@ __all__ = [
     "gain_for",
     "load_agent",
     "load_agent_seeds",
+    "load_onnx_agents",
+    "load_plugin",
     "load_run",
     "tune_cmaes",
 ]

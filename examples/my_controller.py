@@ -8,8 +8,9 @@ an agent (``agents/plugin.py``). The correction torque [N m] is
     u = kp * e + kd * (dy_ref - dy_hat)
 
 with e the measured tracking error and dy_hat the observer's rate estimate, divided by the
-action scale into the residual action in [-1, 1]. The gains were chosen on validation draws
-of ``train`` (20 episodes from seed 200000), never on ``test``.
+action scale into the residual action in [-1, 1]. The gains score best on validation draws
+of ``train`` (20 episodes from seed 200000, never ``test``) among those whose loop keeps
+``dob certify``'s bars (kp = 20 breaks them: the loop is unstable at K_N = 0.25).
 """
 
 import numpy as np
@@ -26,7 +27,7 @@ class PDCorrection:
     obs_dim = 11
     action_scale = 0.5  # N m per unit of action
 
-    def __init__(self, kp: float = 20.0, kd: float = 0.5) -> None:
+    def __init__(self, kp: float = 10.0, kd: float = 0.2) -> None:
         # the loop it runs on: two-dof:im's (agents/registry.py, IM_LOOP), as residual_im's
         self.env_kwargs = {"base": "two-dof", "controller": "im_schedule", "observer_hold": "foh",
                            "w_hat_lookahead": 5e-4, "inverse_in_observer": False,

@@ -72,7 +72,7 @@ def test_the_example_is_the_linear_feedback_it_documents_on_case2():
     assert isinstance(agent, PluginAgent) and agent.name == EXAMPLE
     assert agent.env_kwargs == {"base": "two-dof", "controller": "im_schedule", **IM_LOOP,
                                 "action_scale": 0.5}  # fmt: skip
-    kp, kd = 20.0, 0.5  # the example's defaults
+    kp, kd = 10.0, 0.2  # the example's defaults
     gains = {"tracking_error": kp, "reference_rate": kd, "angle_rate_estimate": -kd}
     ref = LinearFeedbackAgent(
         gains, base="two-dof", controller="im_schedule", action_scale=0.5, loop=IM_LOOP
@@ -100,20 +100,14 @@ def test_the_example_runs_through_dob_evaluate(capsys, monkeypatch):
     assert res["certificate"]["status"] == "missing"  # computable (it has a Jacobian)
 
 
-def test_the_example_runs_through_dob_bench_beside_two_dof_im(tmp_path):
+def test_the_example_runs_through_dob_bench_beside_two_dof_im(tmp_path, monkeypatch, capsys):
     suite = tmp_path / "tiny.yaml"
     suite.write_text(TINY)
     out = tmp_path / "bench"
-    run = subprocess.run(
-        [
-            *(sys.executable, "-m", "train.cli", "bench", "--suite", str(suite), "--quick"),
-            *("--out", str(out), "--agents", "two-dof:im", EXAMPLE, "--trust", "--no-progress"),
-        ],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-    )
-    assert run.returncode == 0, run.stderr
+    monkeypatch.chdir(ROOT)
+    argv = ["bench", "--suite", str(suite), "--quick", "--out", str(out), "--no-progress"]
+    assert main([*argv, "--agents", "two-dof:im", EXAMPLE, "--trust"]) == 0
+    assert EXAMPLE in capsys.readouterr().out
     results = json.loads((out / "results.json").read_text())
     assert {(r["agent"], r["scenario"]) for r in results} == {
         (a, s) for a in ("two-dof:im", EXAMPLE) for s in ("case2", "test")
@@ -124,7 +118,7 @@ def test_the_example_runs_through_dob_bench_beside_two_dof_im(tmp_path):
     row = next(r for r in results if r["agent"] == EXAMPLE and r["scenario"] == "case2")
     alone = episode_metrics(run_episodes(load_plugin(EXAMPLE, trust=True), "case2", 1), 5.0)
     assert row["metrics"]["rms_e_settled"]["mean"] == pytest.approx(alone["rms_e_settled"][0])
-    assert f"`{EXAMPLE}`" in (out / "report.md").read_text() or EXAMPLE in run.stdout
+    assert EXAMPLE in (out / "report.md").read_text()
 
 
 @pytest.mark.slow
@@ -288,3 +282,23 @@ def test_a_plugin_agent_is_one_seed_and_keeps_its_spec_as_name(tmp_path, monkeyp
     agents = load_agent_seeds(EXAMPLE, trust=True)
     assert [a.name for a in agents] == [EXAMPLE] and agents[0].trained_seeds == ()
     assert hash(agents[0].name) == hash(EXAMPLE)
+
+
+def test_the_example_runs_through_dob_certify_and_its_gains_are_its_pd_law(capsys, monkeypatch):
+    monkeypatch.chdir(ROOT)
+    argv = ["certify", "--agent", EXAMPLE, "--trust", "--scenarios", "case2", "--episodes", "1"]
+    assert main([*argv, "--points", "4", "--kn-points", "3", "--no-progress", "--json"]) == 0
+    cert = json.loads(capsys.readouterr().out)
+    (seed,) = cert["seeds"]
+    # the certificate reads the loop gains off the plugin's Jacobian, in N m per physical unit
+    assert seed["median_gains"]["e"] == pytest.approx(10.0)  # kp [N m/rad]
+    assert seed["median_gains"]["ydot_hat"] == pytest.approx(-0.2)  # -kd [N m s/rad]
+    assert seed["targets"]["kn_set_inside"] and seed["targets"]["disk_margin_ratio_ok"]
+
+
+def test_a_plugin_without_a_jacobian_is_not_certified_in_one_line(tmp_path, monkeypatch, capsys):
+    name = _module(tmp_path, monkeypatch, "dob_plugin_nojac", GOOD_CLASS)
+    argv = ["certify", "--agent", f"{name}:A", "--trust", "--scenarios", "case2"]
+    assert main([*argv, "--episodes", "1", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "its policy has no Jacobian (not differentiable)" in err
