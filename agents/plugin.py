@@ -44,6 +44,7 @@ import numpy as np
 
 from agents.base import KINDS, Agent
 from dob_env.errors import ConfigError, DobEnvError
+from dob_env.files import sha256_file
 
 __all__ = ["PLUGIN_SPEC", "PluginAgent", "PredictError", "is_plugin_spec", "load_plugin"]
 
@@ -133,7 +134,7 @@ def _import(spec: str):
         if not hasattr(obj, part):
             raise ConfigError("agent", f"{spec}: module {module_name} has no attribute {attr!r}")
         obj = getattr(obj, part)
-    return obj
+    return obj, getattr(module, "__file__", None)
 
 
 def _check_env_kwargs(spec: str, env_kwargs: Any) -> dict[str, Any]:
@@ -190,9 +191,12 @@ class PluginAgent(Agent):
         ``package.module:attribute``: the agent's name.
     plugin : object
         What the attribute made (see the module docstring).
+    source : str or Path, optional
+        The file of its module: its SHA-256 is the agent's :attr:`model_files`, so a
+        certificate names the code it measured.
     """
 
-    def __init__(self, spec: str, plugin: Any) -> None:
+    def __init__(self, spec: str, plugin: Any, source: str | Path | None = None) -> None:
         _check_predict(spec, plugin)
         kind = getattr(plugin, "kind", "residual")
         if kind not in KINDS:
@@ -209,6 +213,9 @@ class PluginAgent(Agent):
         #: Whether it keeps a memory: declared (``recurrent``), or seen in a returned state.
         self.recurrent = bool(getattr(plugin, "recurrent", False))
         self._step = 0
+        self._files = {}
+        if source is not None and Path(source).is_file():
+            self._files = {Path(source).name: sha256_file(source)}
 
     @property
     def env_kwargs(self) -> dict[str, Any]:
@@ -217,6 +224,11 @@ class PluginAgent(Agent):
     @property
     def obs_dim(self) -> int | None:
         return self._obs_dim
+
+    @property
+    def model_files(self) -> dict[str, str]:
+        """``{module file name: SHA-256}`` of the code it was imported from."""
+        return dict(self._files)
 
     @property
     def action_dim(self) -> int:
@@ -277,10 +289,12 @@ class PluginAgent(Agent):
             raise self._fail(f"its actions are not numbers ({err})", range(n)) from err
         d = self._action_dim
         want = (d,) if single else (n, d)
-        if a.shape == want or (d == 1 and a.shape == ((n,) if not single else ())):
-            a = a.reshape(want)
-        else:
+        accepted = {(n, d)} | ({(n,)} if d == 1 else set())
+        if single:
+            accepted |= {(d,)} | ({()} if d == 1 else set())
+        if a.shape not in accepted:
             raise self._fail(f"actions of shape {a.shape}, expected {want}", range(n))
+        a = a.reshape(want)
         bad = ~np.all(np.isfinite(a.reshape(-1, d)), axis=1)
         if bad.any():
             raise self._fail("actions that are not finite", np.flatnonzero(bad))
@@ -323,7 +337,7 @@ def load_plugin(spec: str, *, trust: bool = False) -> PluginAgent:
             f"{spec} is a controller of your own (module:attribute); importing it runs its "
             "code, so pass --trust (trust=True) if you trust it",
         )
-    attr = _import(spec)
+    attr, source = _import(spec)
     if isinstance(attr, Agent):
         obj = attr
     elif callable(attr):
@@ -341,4 +355,4 @@ def load_plugin(spec: str, *, trust: bool = False) -> PluginAgent:
             f"{spec}: expected a class or a factory returning an agent, got an object of "
             f"type {type(attr).__name__}",
         )
-    return PluginAgent(spec, obj)
+    return PluginAgent(spec, obj, source)

@@ -15,6 +15,7 @@ from agents.linear import LinearFeedbackAgent
 from agents.plugin import PluginAgent, is_plugin_spec, load_plugin
 from agents.registry import IM_LOOP, load_agent, load_agent_seeds
 from dob_env.errors import ConfigError
+from dob_env.files import sha256_file
 from train.cli import main
 from train.evaluate import episode_metrics, run_episodes
 
@@ -281,7 +282,16 @@ def test_a_plugin_agent_is_one_seed_and_keeps_its_spec_as_name(tmp_path, monkeyp
     monkeypatch.chdir(ROOT)
     agents = load_agent_seeds(EXAMPLE, trust=True)
     assert [a.name for a in agents] == [EXAMPLE] and agents[0].trained_seeds == ()
-    assert hash(agents[0].name) == hash(EXAMPLE)
+    # a certificate names the code it measured, as it names a model zip
+    example = ROOT / "examples" / "my_controller.py"
+    assert agents[0].model_files == {"my_controller.py": sha256_file(example)}
+    # one observation or a batch, as SB3's predict
+    obs = np.zeros((3, 11), np.float32)
+    obs[:, 0] = [0.01, 0.02, -1.0]
+    batch, _ = agents[0].predict(obs)
+    assert batch.shape == (3, 1) and agents[0].predict(obs[1])[0].shape == (1,)
+    assert agents[0].predict(obs[1])[0][0] == batch[1, 0]
+    assert batch[2, 0] == -1.0  # -0.1 rad of error: -1 N m, beyond the 0.5 N m scale: clipped
 
 
 def test_the_example_runs_through_dob_certify_and_its_gains_are_its_pd_law(capsys, monkeypatch):
