@@ -22,13 +22,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="fewer episodes and sweep points")
     parser.add_argument("--out", type=Path, default=Path("out/bench"), help="output folder")
     parser.add_argument(
-        "--trust", action="store_true", help="allow run folders outside the package"
+        "--trust",
+        action="store_true",
+        help="allow run folders outside the package and package.module:attribute controllers",
     )
     parser.add_argument(
         "--agents",
         nargs="+",
         metavar="AGENT",
-        help="agents to run instead of the suite's (names, run folders or folders of seeds)",
+        help="agents to run instead of the suite's (names, run folders, folders of seeds, "
+        "package.module:attribute controllers, .onnx policies)",
     )
     parser.add_argument(
         "--resume",

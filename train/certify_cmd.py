@@ -25,9 +25,17 @@ __all__ = ["add_arguments", "run"]
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``dob certify``."""
-    parser.add_argument("--agent", required=True, help="registered name (dob agents) or run folder")
     parser.add_argument(
-        "--trust", action="store_true", help="allow loading a model zip from outside the package"
+        "--agent",
+        required=True,
+        help="registered name (dob agents), run folder, package.module:attribute (a controller "
+        "of your own, with --trust) or an .onnx policy (or a folder of seed_<k>.onnx)",
+    )
+    parser.add_argument(
+        "--trust",
+        action="store_true",
+        help="allow loading a model zip from outside the package, or importing a "
+        "package.module:attribute controller (both run code)",
     )
     parser.add_argument("--json", action="store_true", help="print the certificate as JSON")
     parser.add_argument("--out", type=Path, help="write report.md, certificate.json and a PNG here")

@@ -33,7 +33,12 @@ DEFAULT_EPISODES = 50
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``dob evaluate``."""
-    parser.add_argument("--agent", required=True, help="registered name (dob agents) or run folder")
+    parser.add_argument(
+        "--agent",
+        required=True,
+        help="registered name (dob agents), run folder, package.module:attribute (a controller "
+        "of your own, with --trust) or an .onnx policy (or a folder of seed_<k>.onnx)",
+    )
     parser.add_argument(
         "--scenario",
         required=True,
@@ -60,7 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "seed s of a learned agent)",
     )
     parser.add_argument(
-        "--trust", action="store_true", help="allow loading a model zip from outside the package"
+        "--trust",
+        action="store_true",
+        help="allow loading a model zip from outside the package, or importing a "
+        "package.module:attribute controller (both run code)",
     )
     parser.add_argument(
         "--certify",
