@@ -105,6 +105,12 @@ class PredictError(ConfigError):
         return ConfigError("agent", f"{self.spec}: {self.what} {when} of {where}")
 
 
+def _one_line(exc: BaseException) -> str:
+    """``Type: message``, the message's first line (the CLI prints one line)."""
+    lines = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {lines[0] if lines else ''}".rstrip(": ")
+
+
 def _import(spec: str):
     module_name, attr = spec.split(":", 1)
     cwd = str(Path.cwd())
@@ -124,7 +130,7 @@ def _import(spec: str):
         ) from exc
     except Exception as exc:  # the module's own code: SyntaxError, anything it raises
         raise ConfigError(
-            "agent", f"{spec}: importing {module_name} raised {type(exc).__name__}: {exc}"
+            "agent", f"{spec}: importing {module_name} raised {_one_line(exc)}"
         ) from exc
     finally:
         if added:
@@ -275,7 +281,7 @@ class PluginAgent(Agent):
                         break
             elif n == 1:
                 rows = (0,)
-            raise self._fail(f"predict raised {type(exc).__name__}: {exc}", rows) from exc
+            raise self._fail(f"predict raised {_one_line(exc)}", rows) from exc
         if not (isinstance(out, tuple) and len(out) == 2):
             raise self._fail(
                 f"predict must return (actions, state), got {type(out).__name__}", range(n)
@@ -346,9 +352,7 @@ def load_plugin(spec: str, *, trust: bool = False) -> PluginAgent:
         except DobEnvError:
             raise
         except Exception as exc:
-            raise ConfigError(
-                "agent", f"{spec}: calling it raised {type(exc).__name__}: {exc}"
-            ) from exc
+            raise ConfigError("agent", f"{spec}: calling it raised {_one_line(exc)}") from exc
     else:
         raise ConfigError(
             "agent",

@@ -175,7 +175,7 @@ def _one_line_error(capsys, spec: str, scenario: str = "case2") -> str:
             "env_kwargs: gains: unknown argument of the residual env",
         ),
         (
-            "def make():\n    raise RuntimeError('no licence')\n",
+            "def make():\n    raise RuntimeError('no licence\\nsee the log')\n",
             "make",
             "calling it raised RuntimeError: no licence",
         ),
