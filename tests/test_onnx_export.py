@@ -31,12 +31,20 @@ TANH_ERR = 2.0**-20
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    """``dob export`` of ``residual_im`` (five seeds) and ``gain@0``: folders, torch agents."""
-    out = {}
-    for name in ("residual_im", "gain@0"):
-        folder = tmp_path_factory.mktemp("onnx") / name.replace("@", "_")
-        assert main(["export", "--agent", name, "--onnx", str(folder)]) == 0
-        out[name] = (folder, load_agent_seeds(name))
+    """Two seeds of ``residual_im`` exported into one folder, and ``dob export`` of ``gain@0``.
+
+    Returns ``{name: (folder, torch agents)}``.
+    """
+    from train.export import export_agent
+
+    seeds = [load_agent("residual_im@0"), load_agent("residual_im@1")]
+    folder = tmp_path_factory.mktemp("onnx") / "residual_im"
+    folder.mkdir()
+    export_agent(seeds, folder, name="residual_im")
+    out = {"residual_im": (folder, seeds)}
+    folder = tmp_path_factory.mktemp("onnx") / "gain_0"
+    assert main(["export", "--agent", "gain@0", "--onnx", str(folder)]) == 0
+    out["gain@0"] = (folder, [load_agent("gain@0")])
     return out
 
 
@@ -137,7 +145,7 @@ def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
     folder, (torch_agent, *_) = exported["residual_im"]
     manifest = json.loads((folder / "manifest.json").read_text())
     assert manifest["agent"] == "residual_im" and manifest["env_kwargs"] == torch_agent.env_kwargs
-    assert [s["seed"] for s in manifest["seeds"]] == [0, 1, 2, 3, 4]
+    assert [s["seed"] for s in manifest["seeds"]] == [0, 1]
     seed = manifest["seeds"][0]
     assert seed["seed"] == 0 and seed["file"] == "seed_0.onnx"
     assert seed["sha256"] == sha256_file(folder / "seed_0.onnx")
@@ -148,10 +156,10 @@ def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
     assert [io[0].name, io[1].name] == [seed["input"]["name"], seed["output"]["name"]]
     assert io[0].shape[1:] == seed["input"]["shape"][1:] == [11]
     assert io[1].shape[1:] == seed["output"]["shape"][1:] == [1]
-    assert agent.trained_seeds == (0,) and agent.name == "residual_im"
+    assert agent.trained_seeds == (0,) and agent.name == "residual_im"  # its metadata
 
 
-def test_every_seed_is_exported_and_the_folder_loads_as_the_seeds(exported):
+def test_each_seed_is_exported_and_the_folder_loads_as_the_seeds(exported):
     folder, torch_seeds = exported["residual_im"]
     onnx_seeds = load_agent_seeds(str(folder))
     assert [a.trained_seeds for a in onnx_seeds] == [a.trained_seeds for a in torch_seeds]

@@ -109,7 +109,7 @@ def actor_module(agent: SB3Agent):
     return Actor().eval()
 
 
-def _onnx_bytes(agent: SB3Agent) -> bytes:
+def _onnx_bytes(agent: SB3Agent, name: str) -> bytes:
     import logging
     import warnings
 
@@ -146,7 +146,7 @@ def _onnx_bytes(agent: SB3Agent) -> bytes:
             registry_log.setLevel(level)
     model = program.model_proto
     props: dict[str, str] = {
-        "dob.agent": agent.name,
+        "dob.agent": name,
         "dob.kind": agent.kind,
         "dob.env_kwargs": json.dumps(agent.env_kwargs, sort_keys=True),
         "dob.version": __version__,
@@ -163,7 +163,11 @@ def _onnx_bytes(agent: SB3Agent) -> bytes:
 
 
 def export_agent(
-    agents: list, out: str | Path, *, sources: list[dict[str, str]] | None = None
+    agents: list,
+    out: str | Path,
+    *,
+    name: str | None = None,
+    sources: list[dict[str, str]] | None = None,
 ) -> dict[str, Any]:
     """Write ``out/seed_<k>.onnx`` for each training seed and ``out/manifest.json``.
 
@@ -173,6 +177,9 @@ def export_agent(
         The training seeds of one agent (:func:`agents.registry.load_agent_seeds`).
     out : str or Path
         The folder (claimed by the caller).
+    name : str, optional
+        The agent's name in the manifest and each file's metadata (default: the first
+        seed's).
     sources : list of dict, optional
         Each seed's source files ``{path: SHA-256}`` (default: its model files).
 
@@ -184,15 +191,16 @@ def export_agent(
     for a in agents:
         _check_exportable(a)
     out = Path(out)
+    name = name or agents[0].name
     seeds = []
     for j, a in enumerate(agents):
         seed = a.trained_seeds[0] if a.trained_seeds else j
-        name = f"seed_{seed}.onnx"
-        path = write_bytes_atomic(out / name, _onnx_bytes(a), field="onnx")
+        file = f"seed_{seed}.onnx"
+        path = write_bytes_atomic(out / file, _onnx_bytes(a, name), field="onnx")
         seeds.append(
             {
                 "seed": seed,
-                "file": name,
+                "file": file,
                 "sha256": sha256_file(path),
                 "input": {"name": INPUT_NAME, "shape": ["batch", a.obs_dim], "dtype": "float32"},
                 "output": {
@@ -205,7 +213,7 @@ def export_agent(
         )
     first = agents[0]
     manifest = {
-        "agent": first.name,
+        "agent": name,
         "kind": first.kind,
         "env_kwargs": first.env_kwargs,
         "opset": OPSET,
