@@ -160,6 +160,12 @@ class OnnxAgent(Agent):
         except DobEnvError as exc:
             raise ConfigError("agent", f"{self.path}: dob.env_kwargs: {exc}") from exc
 
+    #: Why ``dob certify`` does not measure it (it needs the policy's Jacobian).
+    not_certifiable = (
+        "an ONNX policy has no autograd Jacobian here: certify the torch agent it was "
+        "exported from (the same actions)"
+    )
+
     @property
     def env_kwargs(self) -> dict[str, Any]:
         return dict(self._env)

@@ -307,6 +307,15 @@ class PluginAgent(Agent):
         self._step += 1
         return a.astype(np.float32), new_state
 
+    @property
+    def not_certifiable(self) -> str | None:
+        """Why ``dob certify`` cannot measure its loop (``None``: it can)."""
+        if self.recurrent:
+            return "a controller with memory adds states the lifted loop does not model"
+        if not callable(getattr(self.plugin, "observation_jacobian", None)):
+            return "a controller without observation_jacobian (dob certify linearizes it)"
+        return None
+
     def observation_jacobian(self, observation) -> np.ndarray:
         """The plugin's own ``observation_jacobian`` (else: not differentiable)."""
         if self.recurrent:

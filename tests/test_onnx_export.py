@@ -157,6 +157,10 @@ def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
     assert io[0].shape[1:] == seed["input"]["shape"][1:] == [11]
     assert io[1].shape[1:] == seed["output"]["shape"][1:] == [1]
     assert agent.trained_seeds == (0,) and agent.name == "residual_im"  # its metadata
+    from train.certificates import agent_certificate
+
+    cert = agent_certificate(folder, [agent])
+    assert cert["status"] == "not certifiable" and "torch agent" in cert["reason"]
 
 
 def test_each_seed_is_exported_and_the_folder_loads_as_the_seeds(exported):

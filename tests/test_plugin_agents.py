@@ -312,3 +312,8 @@ def test_a_plugin_without_a_jacobian_is_not_certified_in_one_line(tmp_path, monk
     assert main([*argv, "--episodes", "1", "--no-progress"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "its policy has no Jacobian (not differentiable)" in err
+    # and the bench's and dob evaluate's certificate cell says why, instead of "missing"
+    argv = ["evaluate", "--agent", f"{name}:A", "--trust", "--scenario", "case2", "--json"]
+    assert main([*argv, "--no-progress"]) == 0
+    cert = json.loads(capsys.readouterr().out)["certificate"]
+    assert cert["status"] == "not certifiable" and "without observation_jacobian" in cert["reason"]

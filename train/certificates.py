@@ -121,6 +121,9 @@ def _not_certifiable(agents: Sequence[Agent]) -> str | None:
             "a guarded policy: the guard's running error adds a state the lifted loop does not "
             f"model (at g = 1 its loop is {first.inner.name}'s, whose certificate is its own)"
         )
+    reason = getattr(first, "not_certifiable", None)  # plugin and ONNX agents say why
+    if reason:
+        return reason
     if getattr(first, "recurrent", False) or getattr(first, "frame_stack", 1) != 1:
         return "a policy with memory (recurrent or frame-stacked) adds states the lifted loop does not model"
     return None
