@@ -220,3 +220,43 @@ def test_agents_without_an_exportable_actor_are_one_line(agent, reason, tmp_path
     assert main(["export", "--agent", agent, "--onnx", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and reason in err
+
+
+def test_an_onnx_policy_made_elsewhere_is_an_agent(tmp_path):
+    """A graph built by hand with onnx.helper (a linear law and a clip) scores as the same law
+    in agents.linear on case2."""
+    from onnx import TensorProto, helper, numpy_helper
+
+    from agents.linear import LinearFeedbackAgent
+    from agents.registry import IM_LOOP
+
+    gains = {"tracking_error": 10.0, "reference_rate": 0.2, "angle_rate_estimate": -0.2}
+    ref = LinearFeedbackAgent(
+        gains, base="two-dof", controller="im_schedule", action_scale=0.5, loop=IM_LOOP
+    )
+    row = ref.observation_jacobian(np.zeros((1, 11)))[0]  # d action / d obs inside the clip
+    graph = helper.make_graph(
+        [
+            helper.make_node("MatMul", ["obs", "W"], ["raw"]),
+            helper.make_node("Clip", ["raw", "lo", "hi"], ["act"]),
+        ],
+        "linear",
+        [helper.make_tensor_value_info("obs", TensorProto.FLOAT, ["n", 11])],
+        [helper.make_tensor_value_info("act", TensorProto.FLOAT, ["n", 1])],
+        initializer=[
+            numpy_helper.from_array(row[:, None].astype(np.float32), "W"),
+            numpy_helper.from_array(np.array(-1.0, np.float32), "lo"),
+            numpy_helper.from_array(np.array(1.0, np.float32), "hi"),
+        ],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 18)], ir_version=10)
+    helper.set_model_props(model, {"dob.env_kwargs": json.dumps(ref.env_kwargs)})
+    path = tmp_path / "linear.onnx"
+    onnx.save_model(model, path)
+    agent = load_agent(path)
+    assert agent.name == str(path) and agent.env_kwargs == ref.env_kwargs
+    a = episode_metrics(run_episodes(agent, "case2", 1), 5.0)
+    b = episode_metrics(run_episodes(ref, "case2", 1), 5.0)
+    # float32 weights against float64 ones: a relative change of ~1e-7 in the correction,
+    # which the smooth case2 loop (ideal sensor) turns into far less than 1e-6 of the RMS
+    np.testing.assert_allclose(a["rms_e_settled"], b["rms_e_settled"], rtol=1e-6)
