@@ -1,4 +1,4 @@
-"""A user's controller as an agent: ``--agent package.module:attribute``.
+"""A user's controller as an agent: ``--agent package.module:attribute`` (or ``file.py:attribute``).
 
 The attribute is a class or a factory (called without arguments) that returns an object
 with the :class:`~agents.base.Agent` protocol; it need not subclass :class:`Agent`:
@@ -19,7 +19,7 @@ Importing a module runs its code, so :func:`load_plugin` imports only with ``tru
 (``--trust``), as a model zip from elsewhere is unpickled only then. The module is looked
 up on ``sys.path`` with the current directory first, as ``uvicorn`` and ``gunicorn`` do
 for their ``module:attribute`` specs, so ``examples.my_controller:PDCorrection`` works from
-the repository root.
+the repository root; ``path/to/file.py:attribute`` imports that file.
 
 Every bad form is one :class:`~dob_env.errors.ConfigError` naming ``agent`` and the spec:
 a missing module or attribute, an object without the protocol, bad ``kind`` or
@@ -50,11 +50,13 @@ __all__ = ["PLUGIN_SPEC", "PluginAgent", "PredictError", "is_plugin_spec", "load
 
 #: ``package.module:attribute`` (dotted names on both sides).
 PLUGIN_SPEC = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*:[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
+#: ``path/to/file.py:attribute``.
+FILE_SPEC = re.compile(r"^(?P<file>.+\.py):(?P<attr>[A-Za-z_]\w*(\.[A-Za-z_]\w*)*)$")
 
 
 def is_plugin_spec(text: str) -> bool:
-    """Whether ``text`` has the form ``package.module:attribute``."""
-    return bool(PLUGIN_SPEC.match(text))
+    """Whether ``text`` has the form ``package.module:attribute`` or ``file.py:attribute``."""
+    return bool(PLUGIN_SPEC.match(text) or FILE_SPEC.match(text))
 
 
 class PredictError(ConfigError):
@@ -111,7 +113,32 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {lines[0] if lines else ''}".rstrip(": ")
 
 
+def _import_file(spec: str, file: str):
+    """The module of ``file`` (a ``.py`` path), imported under a name of its own."""
+    import importlib.util
+
+    path = Path(file)
+    if not path.is_file():
+        raise ConfigError("agent", f"{spec}: no file {path}")
+    name = "dob_plugin_" + "".join(c if c.isalnum() else "_" for c in str(path.resolve()))
+    if name in sys.modules:
+        return sys.modules[name]
+    loader_spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(loader_spec)
+    sys.modules[name] = module
+    try:
+        loader_spec.loader.exec_module(module)
+    except Exception as exc:  # the module's own code: SyntaxError, ImportError, anything
+        del sys.modules[name]
+        raise ConfigError("agent", f"{spec}: importing {path} raised {_one_line(exc)}") from exc
+    return module
+
+
 def _import(spec: str):
+    match = FILE_SPEC.match(spec)
+    if match:
+        module = _import_file(spec, match["file"])
+        return _attribute(spec, module, match["file"], match["attr"])
     module_name, attr = spec.split(":", 1)
     cwd = str(Path.cwd())
     added = cwd not in sys.path
@@ -135,6 +162,10 @@ def _import(spec: str):
     finally:
         if added:
             sys.path.remove(cwd)
+    return _attribute(spec, module, module_name, attr)
+
+
+def _attribute(spec: str, module, module_name: str, attr: str):
     obj = module
     for part in attr.split("."):
         if not hasattr(obj, part):

@@ -51,7 +51,8 @@ GOOD_CLASS = "class A:\n" + GOOD_PREDICT
 
 def test_plugin_specs_are_module_colon_attribute():
     assert is_plugin_spec(EXAMPLE) and is_plugin_spec("pkg.mod:Factory.make")
-    for text in ("residual", "runs/x", "a.onnx", "mod:", ":Attr", "a b:c", "a/b:c"):
+    assert is_plugin_spec("my dir/ctrl.py:PID") and is_plugin_spec("/abs/ctrl.py:make")
+    for text in ("residual", "runs/x", "a.onnx", "mod:", ":Attr", "a b:c", "a/b:c", "x.py:"):
         assert not is_plugin_spec(text), text
     assert is_plugin_spec("dob:none") and load_agent("dob:none").name == "dob:none"  # names first
 
@@ -317,3 +318,19 @@ def test_a_plugin_without_a_jacobian_is_not_certified_in_one_line(tmp_path, monk
     assert main([*argv, "--no-progress"]) == 0
     cert = json.loads(capsys.readouterr().out)["certificate"]
     assert cert["status"] == "not certifiable" and "without observation_jacobian" in cert["reason"]
+
+
+def test_a_file_of_ones_own_is_a_plugin_by_its_path(tmp_path):
+    ctrl = tmp_path / "my dir" / "pd.py"
+    ctrl.parent.mkdir()
+    ctrl.write_text((ROOT / "examples" / "my_controller.py").read_text())
+    agent = load_agent(f"{ctrl}:PDCorrection", trust=True)
+    same = load_agent(EXAMPLE, trust=True)
+    obs = np.random.default_rng(0).normal(size=(50, 11)).astype(np.float32)
+    np.testing.assert_array_equal(agent.predict(obs)[0], same.predict(obs)[0])
+    assert agent.model_files == {"pd.py": sha256_file(ctrl)}
+    with pytest.raises(ConfigError, match="no file"):
+        load_agent(f"{tmp_path / 'nowhere.py'}:A", trust=True)
+    (tmp_path / "bad.py").write_text("raise OSError('no device')\n")
+    with pytest.raises(ConfigError, match="raised OSError: no device"):
+        load_agent(f"{tmp_path / 'bad.py'}:A", trust=True)
