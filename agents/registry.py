@@ -31,6 +31,7 @@ __all__ = [
     "CLASSICAL_ROWS",
     "FIXED_GAIN_ENTRY",
     "GAIN_AGENTS",
+    "IM_LAT_LOOP",
     "IM_LOOP",
     "LEARNED",
     "NAMES",
@@ -49,11 +50,16 @@ CLASSICAL_ROWS = (
     "dob",
     "two-dof",
     "two-dof:im",
+    "two-dof:im+lat",
 )
 #: The loop of ``two-dof:im``: the observer's exact first-order-hold form, its estimate read
 #: half a sample ahead, and the backlash inverse counted as part of the actuator (the closing
 #: notes of issue 12 measure each; ``configs/synthesis/reference_im.yaml`` designs for it).
 IM_LOOP = {"observer_hold": "foh", "w_hat_lookahead": 5e-4, "inverse_in_observer": False}
+#: ``two-dof:im``'s loop comparing the measurement with the reference delayed by the
+#: sensor's datasheet latency (``sensor.nominal_delay``, never a draw's true delay): the
+#: same feedback loop and gains, so the same guarantees (``ClosedLoop``'s ``reference_lag``).
+IM_LAT_LOOP = {**IM_LOOP, "reference_lag": "nominal"}
 
 
 def _shipped(name: str) -> Path:
@@ -112,6 +118,12 @@ def _two_dof_im() -> Agent:
     return TwoDofAgent("im_schedule", "two-dof:im", loop=IM_LOOP)
 
 
+def _two_dof_im_lat() -> Agent:
+    agent = TwoDofAgent("im_schedule", "two-dof:im+lat", loop=IM_LAT_LOOP)
+    agent.description += "; compares with the reference delayed by the sensor's nominal latency"
+    return agent
+
+
 #: Registered names -> (factory, one-line description).
 _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
     "dob": (ZeroResidualAgent, "the paper's DOB loop with the nlp_robust gain, zero residual"),
@@ -123,6 +135,11 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         _two_dof_im,
         "2-DOF with an internal model that knows the reference: a mode at its frequency, "
         "gains scheduled over it inside (24b)-(24d) and the sampled (24b)",
+    ),
+    "two-dof:im+lat": (
+        _two_dof_im_lat,
+        "two-dof:im comparing the measurement with the reference delayed by the sensor's "
+        "datasheet latency (sensor.nominal_delay_steps): the same loop and guarantees",
     ),
     "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
     "cmaes:constrained": (

@@ -223,6 +223,11 @@ class BacklashPendulumResidualEnv(gym.Env):
       the disturbance and rejects it at its internal model's modes (the reference line,
       5 Hz, DC), so the correction acts only through :math:`1 - Q`, where the base is
       not already exact (``configs/agents/residual_im_shaped.yaml``).
+    - ``reference_lag`` ("none"): ``"nominal"`` compares the measurement with the
+      reference delayed by the sensor's datasheet latency ``sensor.nominal_delay`` (never
+      the draw's true delay), :math:`e = y_{ref}(t - \\hat d\\,dt) - y_{meas}`
+      (``two-dof:im+lat``). The observation's ``e`` is then that compared error; its
+      reference and derivatives stay :math:`y_{ref}(t)`, the reference as it is known.
     - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the

@@ -45,6 +45,7 @@ from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import nominal_augmented, nominal_key
 from dob_env.model.signals import MAX_DELAY_STEPS
+from dob_env.sim.closed_loop import REFERENCE_LAGS
 from dob_env.sim.kernel import SIGNAL_INDEX, STATE_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
@@ -308,6 +309,7 @@ class ResidualSettings:
     w_hat_lookahead: float = 0.0
     inverse_in_observer: bool = True
     residual_in_observer: bool = True
+    reference_lag: str = "none"
 
     @classmethod
     def from_kwargs(
@@ -336,6 +338,7 @@ class ResidualSettings:
         w_hat_lookahead: float = 0.0,
         inverse_in_observer: bool = True,
         residual_in_observer: bool = True,
+        reference_lag: str = "none",
         **unknown,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
@@ -446,6 +449,10 @@ class ResidualSettings:
                 f"must be <= control_dt ({control_dt:g} s): it is a sampled-data correction "
                 f"of at most a few physics samples, got {w_hat_lookahead:g}",
             )
+        if reference_lag not in REFERENCE_LAGS:
+            raise ConfigError(
+                "reference_lag", f"must be one of {list(REFERENCE_LAGS)}, got {reference_lag!r}"
+            )
         out = cls(
             source=source,
             controller=controller,
@@ -473,6 +480,7 @@ class ResidualSettings:
             w_hat_lookahead=w_hat_lookahead,
             inverse_in_observer=_check_bool("inverse_in_observer", inverse_in_observer),
             residual_in_observer=_check_bool("residual_in_observer", residual_in_observer),
+            reference_lag=reference_lag,
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
@@ -485,6 +493,7 @@ class ResidualSettings:
             "observer_hold": self.observer_hold,
             "w_hat_lookahead": self.w_hat_lookahead,
             "residual_known": self.residual_in_observer,
+            "reference_lag": self.reference_lag,
         }
 
     def feedforward(self, scenario: Scenario) -> ReferenceFeedforward | None:

@@ -295,6 +295,13 @@ class SensorConfig:
         Measurement delay in samples of ``dt``, 0..:data:`MAX_DELAY_STEPS`.
     bias : float
         Constant offset [rad] added to every measurement (0: none).
+    nominal_delay_steps : int or None
+        The sensor's datasheet latency [samples]: what a controller may know of
+        ``delay_steps`` (:attr:`nominal_delay`). ``None`` (default): the sensor is as its
+        datasheet says, ``delay_steps``. A scenario distribution fixes it to its base
+        scenario's delay when the file does not give it
+        (:class:`dob_env.sim.randomization.ScenarioDistribution`), so that a drawn delay
+        never reaches a controller through it.
 
     Notes
     -----
@@ -307,6 +314,7 @@ class SensorConfig:
     quantization: float = 0.0
     delay_steps: int = 0
     bias: float = 0.0
+    nominal_delay_steps: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "bias", check_real("sensor.bias", self.bias))
@@ -326,3 +334,22 @@ class SensorConfig:
                 "sensor.delay_steps", f"must lie in [0, {MAX_DELAY_STEPS}], got {int(d)}"
             )
         object.__setattr__(self, "delay_steps", int(d))
+        n = self.nominal_delay_steps
+        if n is not None:
+            if isinstance(n, bool) or not isinstance(n, int | np.integer):
+                raise ConfigError(
+                    "sensor.nominal_delay_steps", f"expected an integer or null, got {n!r}"
+                )
+            if not 0 <= int(n) <= MAX_DELAY_STEPS:
+                raise ConfigError(
+                    "sensor.nominal_delay_steps",
+                    f"must lie in [0, {MAX_DELAY_STEPS}], got {int(n)}",
+                )
+            object.__setattr__(self, "nominal_delay_steps", int(n))
+
+    @property
+    def nominal_delay(self) -> int:
+        """The latency [samples] a controller may know: ``nominal_delay_steps``, else
+        ``delay_steps`` (a sensor without a separate datasheet figure)."""
+        n = self.nominal_delay_steps
+        return self.delay_steps if n is None else n

@@ -24,14 +24,21 @@ from dob_env.model.discrete import (
 )
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
-from dob_env.model.signals import quantize, reference_signal
+from dob_env.model.signals import MAX_DELAY_STEPS, quantize, reference_signal
 from dob_env.sim import kernel as _k
 from dob_env.sim.exogenous import exogenous_tables, table_samples
 from dob_env.sim.kernel import PARAM_INDEX, PARAMS, SIGNALS
 from dob_env.sim.loop_state import LoopMetrics, LoopState
 from dob_env.sim.scenarios import Scenario
 
-__all__ = ["ClosedLoop", "gain_list", "is_single_gain"]
+__all__ = [
+    "REFERENCE_LAGS",
+    "ClosedLoop",
+    "check_lag_steps",
+    "gain_list",
+    "is_single_gain",
+    "lag_columns",
+]
 
 
 def _readonly(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -142,7 +149,44 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
     out[:, _k.P_RLIM] = np.inf
     out[:, _k.P_FFSK] = 1.0
     out[:, _k.P_RKN] = 1.0
+    out[:, _k.P_LAGC] = 1.0  # no reference lag: y_ref(t) (ClosedLoop.set_reference_lags)
     return out
+
+
+#: Choices of :class:`ClosedLoop`'s ``reference_lag``: the controller compares the
+#: measurement with :math:`y_{ref}(t)` (``"none"``) or with the reference delayed by its
+#: sensor's datasheet latency, ``sensor.nominal_delay`` (``"nominal"``).
+REFERENCE_LAGS = ("none", "nominal")
+
+
+def check_lag_steps(steps, n: int) -> np.ndarray:
+    """Lags [samples] as integers in ``[0, MAX_DELAY_STEPS]``, shape ``(n,)``."""
+    arr = np.asarray(steps)
+    arr = np.broadcast_to(arr, (n,)) if arr.ndim == 0 else arr.ravel()
+    if arr.shape != (n,):
+        raise ConfigError("reference_lag", f"expected {n} lags, got {arr.size}")
+    if arr.dtype.kind not in "iu" and not (
+        arr.dtype.kind == "f" and np.all(np.isfinite(arr)) and np.all(arr == np.round(arr))
+    ):
+        raise ConfigError("reference_lag", f"expected whole numbers of samples, got {arr.tolist()}")
+    out = arr.astype(np.int64)
+    if (out < 0).any() or (out > MAX_DELAY_STEPS).any():
+        raise ConfigError(
+            "reference_lag", f"must lie in [0, {MAX_DELAY_STEPS}] samples, got {out.tolist()}"
+        )
+    return out
+
+
+def lag_columns(steps: np.ndarray, omega: np.ndarray, dt: np.ndarray) -> np.ndarray:
+    """The kernel's ``ref_lag_steps``, ``ref_lag_cos``, ``ref_lag_sin`` rows, shape (3, n).
+
+    :math:`\\sin(\\varphi - \\omega\\hat d\\,dt) = \\sin\\varphi\\cos(\\omega\\hat d\\,dt)
+    - \\cos\\varphi\\sin(\\omega\\hat d\\,dt)`: the carried unit phasor rotated back.
+    A lag of 0 is exactly ``(0, 1, 0)``.
+    """
+    steps = np.asarray(steps, dtype=np.int64)
+    angle = omega * (steps * dt)
+    return np.stack([steps.astype(float), np.cos(angle), np.sin(angle)])
 
 
 def _feedforward_list(feedforward, n_envs: int) -> list[ReferenceFeedforward | None]:
@@ -229,6 +273,15 @@ class ClosedLoop:
         Whether the observer's known input includes the residual ``r`` (default True). With
         False the correction reaches the plant outside it: the DOB estimates and rejects it
         like a disturbance at its internal model's modes. All loops.
+    reference_lag : {"none", "nominal"}
+        What the controller compares the measurement with: :math:`y_{ref}(t)` (``"none"``,
+        default), or the reference delayed by each loop's datasheet sensor latency
+        :math:`\\hat d` = ``scenario.sensor.nominal_delay`` (``"nominal"``, never the
+        true ``delay_steps`` of a draw): :math:`e = y_{ref}(t - \\hat d\\,dt) - y_{meas}`.
+        Only the reference input of the comparison changes, not the feedback loop, so the
+        loop's stability and its guarantees do not depend on :math:`\\hat d`;
+        :meth:`set_reference_lags` changes it online. The true error ``e_true`` is always
+        :math:`y_{ref}(t) - \\theta(t)`.
 
     Notes
     -----
@@ -249,7 +302,13 @@ class ClosedLoop:
         observer_hold: str = "zoh",
         w_hat_lookahead: float = 0.0,
         residual_known: bool = True,
+        reference_lag: str = "none",
     ) -> None:
+        if reference_lag not in REFERENCE_LAGS:
+            raise ConfigError(
+                "reference_lag", f"must be one of {list(REFERENCE_LAGS)}, got {reference_lag!r}"
+            )
+        self._lag_mode = reference_lag
         if not isinstance(residual_known, bool | np.bool_):
             raise ConfigError("residual_known", f"expected true or false, got {residual_known!r}")
         self._residual_known = bool(residual_known)
@@ -363,6 +422,11 @@ class ClosedLoop:
         block[: len(PARAMS)] = _params_rows(scenarios).T
         block[_k.P_RLIM] = self._limits[envs]
         block[_k.P_RKN] = 1.0 if self._residual_known else 0.0
+        if self._lag_mode == "nominal":  # the datasheet latency, never the draw's delay
+            lags = np.array([s.sensor.nominal_delay for s in scenarios], dtype=np.int64)
+            block[[_k.P_LAGK, _k.P_LAGC, _k.P_LAGS]] = lag_columns(
+                lags, block[_k.P_RW], block[_k.P_DT]
+            )
         for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
             if ff is not None:
                 block[_k.P_FFSK, j] = 1.0 if ff.shift_known else 0.0
@@ -552,6 +616,29 @@ class ClosedLoop:
         return self._lookahead
 
     @property
+    def reference_lag(self) -> str:
+        """How the loops' reference lags are chosen (``"none"`` or ``"nominal"``)."""
+        return self._lag_mode
+
+    @property
+    def reference_lags(self) -> np.ndarray:
+        """Each loop's reference lag :math:`\\hat d` [samples] (a copy)."""
+        return self.par[:, _k.P_LAGK].astype(np.int64)
+
+    def set_reference_lags(self, envs, steps) -> None:
+        """Compare the loops ``envs`` with the reference delayed by ``steps`` samples.
+
+        Takes effect at the next sample (an online estimate of the latency may call it
+        between steps); only the comparator's reference changes, not the loop.
+        """
+        envs = np.atleast_1d(np.asarray(envs, dtype=np.int64))
+        lags = check_lag_steps(steps, envs.size)
+        cols = lag_columns(lags, self._C[_k.P_RW, envs], self._C[_k.P_DT, envs])
+        self._C[_k.P_LAGK, envs] = cols[0]
+        self._C[_k.P_LAGC, envs] = cols[1]
+        self._C[_k.P_LAGS, envs] = cols[2]
+
+    @property
     def residual_known(self) -> bool:
         """Whether the observer's known input includes the residual."""
         return self._residual_known
@@ -686,7 +773,11 @@ class ClosedLoop:
         sig[_k.G_TH] = th0
         sig[_k.G_OM] = om0
         sig[_k.G_Y] = y
-        sig[_k.G_E] = yref - y
+        lag = p[_k.P_LAGK]
+        ylag = reference_signal(-lag * p[_k.P_DT], p[_k.P_RA], p[_k.P_RW], p[_k.P_RP])
+        if self._EX is not None:  # a table's reference before t = 0 is its first sample
+            ylag = np.where(p[_k.P_TAB] != 0.0, self._EX[idx, _k.EXO_ROWS.index("y_ref"), 0], ylag)
+        sig[_k.G_E] = ylag - y
         sig[_k.G_ET] = yref - th0
         if envs is None:
             state.xs[:, :N] = x

@@ -147,6 +147,12 @@ def _index(names: tuple[str, ...]) -> dict[str, int]:
 #: known input includes the residual r (the default: the DOB does not reject the correction),
 #: 0 if the correction reaches the plant outside it, so that the DOB rejects it like a
 #: disturbance at its internal model's modes and the correction acts through :math:`1-Q`.
+#: ``ref_lag_*`` are the controller's estimate :math:`\hat d` of its sensor's latency
+#: [samples] and :math:`(\cos \omega_r \hat d\,dt, \sin \omega_r \hat d\,dt)`: the
+#: controller compares the measurement with the reference delayed by :math:`\hat d`,
+#: :math:`e = y_{ref}(t - \hat d\,dt) - y_{meas}` (the carried phasor rotated back, the
+#: table read :math:`\hat d` samples back); 0, 1, 0 (the default) is :math:`y_{ref}(t)`.
+#: The true tracking error ``e_true`` is always :math:`y_{ref}(t) - \theta(t)`.
 PARAMS = (
     "m",
     "l",
@@ -192,6 +198,9 @@ PARAMS = (
     "slopes_drift",
     "sensor_bias",
     "residual_known",
+    "ref_lag_steps",
+    "ref_lag_cos",
+    "ref_lag_sin",
 )
 #: Index of each name of :data:`PARAMS`: its column of ``par`` (row of ``C``).
 PARAM_INDEX = _index(PARAMS)
@@ -239,6 +248,9 @@ P_TAB = PARAM_INDEX["exo_table"]
 P_SLD = PARAM_INDEX["slopes_drift"]
 P_BIAS = PARAM_INDEX["sensor_bias"]
 P_RKN = PARAM_INDEX["residual_known"]
+P_LAGK = PARAM_INDEX["ref_lag_steps"]
+P_LAGC = PARAM_INDEX["ref_lag_cos"]
+P_LAGS = PARAM_INDEX["ref_lag_sin"]
 
 #: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
 #: ``step`` is the sample counter k (time ``k*dt``); ``diverged`` is 0/1 and
@@ -463,6 +475,7 @@ WORK = (
     "w_hat_modes",
     "ff_shift",
     "x_y_ref",
+    "x_y_ref_lag",
     "x_ff_lin",
     "x_ff_shift",
     "x_dK_N",
@@ -512,6 +525,7 @@ W_YH = WORK_INDEX["y_hat"]
 W_WM = WORK_INDEX["w_hat_modes"]
 W_SH = WORK_INDEX["ff_shift"]
 W_XY = WORK_INDEX["x_y_ref"]
+W_XYL = WORK_INDEX["x_y_ref_lag"]
 W_XFL = WORK_INDEX["x_ff_lin"]
 W_XFS = WORK_INDEX["x_ff_shift"]
 W_XKN = WORK_INDEX["x_dK_N"]
@@ -713,6 +727,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
     R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
     RT, ATB, YH, WM, SH = W_RT * chl, W_ATB * chl, W_YH * chl, W_WM * chl, W_SH * chl
     XY, XFL, XFS, XKN = W_XY * chl, W_XFL * chl, W_XFS * chl, W_XKN * chl
+    XYL = W_XYL * chl
     XYD, XYDD, XT0, XTH, XT1 = W_XYD * chl, W_XYDD * chl, W_XT0 * chl, W_XTH * chl, W_XT1 * chl
     STEP, TH, OM, BLS = (
         (ts + S_STEP) * chl,
@@ -770,7 +785,7 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
             for q in range(chunk):
                 o = tb + q
-                for r in (XY, XFL, XFS, XKN, XYD, XYDD, XT0, XTH, XT1):
+                for r in (XY, XYL, XFL, XFS, XKN, XYD, XYDD, XT0, XTH, XT1):
                     T[_at(o + r)] = 0.0
             for q in range(chunk):
                 i = lo + q
@@ -793,6 +808,8 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     if C[P_TAB, _at(i)] != 0.0:  # signals from the per-sample tables
                         kt = min(int(T[_at(o + STEP)]), n_tab - 1)
                         T[_at(o + XY)] = EX[i, 0, kt]
+                        # the reference the controller compares with: d̂ samples back
+                        T[_at(o + XYL)] = EX[i, 0, max(kt - int(C[P_LAGK, _at(i)]), 0)]
                         T[_at(o + XFL)] = EX[i, 1, kt]
                         T[_at(o + XFS)] = EX[i, 2, kt]
                         T[_at(o + XKN)] = EX[i, 3, kt]
@@ -839,7 +856,11 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
                     th = T[_at(o + TH)]
                     y = T[_at(o + Y)]
                     yref = C[P_RA, _at(i)] * T[_at(o + RIM)] + T[_at(o + XY)]
-                    e = yref - y
+                    # y_ref(t - d̂ dt): sin(φ - ω d̂ dt) = Im(phasor) cos - Re(phasor) sin
+                    lag_im = (
+                        T[_at(o + RIM)] * C[P_LAGC, _at(i)] - T[_at(o + RRE)] * C[P_LAGS, _at(i)]
+                    )
+                    e = (C[P_RA, _at(i)] * lag_im + T[_at(o + XYL)]) - y
                     T[_at(o + YREF)] = yref
                     T[_at(o + E)] = e
                     T[_at(o + ET)] = yref - th
@@ -1280,7 +1301,9 @@ def step_kernel(
 
     Notes
     -----
-    Per sample ``t_k = k dt`` and env: measure :math:`y_k`; :math:`e_k = y_{ref}(t_k) - y_k`;
+    Per sample ``t_k = k dt`` and env: measure :math:`y_k`;
+    :math:`e_k = y_{ref}(t_k - \\hat d\\,dt) - y_k` (:math:`\\hat d` the ``ref_lag_steps`` of
+    :data:`PARAMS`, 0 by default);
     :math:`u_k = C_k x_k + D_k e_k`; :math:`\\hat w_k = \\tilde C_w \\hat x_k`;
     :math:`v_k = -mgl\\sin(y_k)/\\bar K_N + u_k - \\hat w_k + r` (32); :math:`T_{in} = N(v_k)`
     or :math:`K_N v_k`; RK4 of (25) over one ``dt`` with :math:`T_{in}` held and

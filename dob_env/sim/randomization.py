@@ -159,6 +159,12 @@ class ScenarioDistribution:
         A mixture: each draw first picks a family with probability proportional to its
         weight (one ``rng.random()``), then draws from it; ``base`` is then the first
         family's base and the ranges are empty.
+
+    Notes
+    -----
+    The sensor's datasheet latency, ``sensor.nominal_delay_steps``, is the base scenario's
+    ``delay_steps`` unless the file gives it: every draw keeps it whatever ``delay_steps``
+    it draws, so a controller that reads it never learns the draw's true delay.
     """
 
     base: Scenario
@@ -182,6 +188,11 @@ class ScenarioDistribution:
             if self.uniform or self.log_uniform or self.integer or self.choice:
                 raise ConfigError("families", "a mixture has no ranges of its own")
             return
+        sensor = self.base.sensor
+        if sensor.nominal_delay_steps is None:
+            # the datasheet latency is the base's: a draw of delay_steps leaves it alone
+            nominal = dataclasses.replace(sensor, nominal_delay_steps=sensor.delay_steps)
+            object.__setattr__(self, "base", dataclasses.replace(self.base, sensor=nominal))
         for key, lo, _ in self.log_uniform:
             if lo <= 0:
                 raise ConfigError(f"log_uniform.{key}", f"low must be > 0, got {lo}")
