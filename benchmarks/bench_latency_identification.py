@@ -18,7 +18,11 @@ the loop as it runs (``two-dof:im+lat``, datasheet latency 2), against the draws
   no disturbance, ideal sensor: a design-time calibration, no draw's values).
 
 Printed: the fraction of draws whose delay each picks, on clean sensors (no noise or
-quantization) and on the test draws as they are, for two windows (how fast).
+quantization) and on the test draws as they are, for two windows (how fast); then what it
+is worth, end to end: the settled RMS (window [1, 4) s) of the same draws and sensor
+noise with the reference lag set to the datasheet's 2, to each draw's true delay (an
+oracle, what a perfect identification gives), and to the probe's pick from 0.5 s on (the
+probe off from then).
 
 Usage: ``python -m benchmarks.bench_latency_identification [--episodes 50] [--amplitude 2]``.
 """
@@ -26,13 +30,16 @@ Usage: ``python -m benchmarks.bench_latency_identification [--episodes 50] [--am
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 
 from agents.registry import IM_LAT_LOOP
+from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT, GainResolver
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
-from dob_env.sim.simulation import SIGNALS
+from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.sim.simulation import SIGNALS, ClosedLoop
 
 __all__ = ["main"]
 
@@ -67,6 +74,39 @@ def _lockin(x: np.ndarray, k0: int, k1: int, dt: float) -> np.ndarray:
     return (x[..., k0:k1] * np.hanning(k1 - k0) * np.exp(-2j * np.pi * PROBE_HZ * k * dt)).sum(-1)
 
 
+def _settled_rms(draws, lags_after, amplitude: float, switch_step: int = STEPS) -> float:
+    """Mean settled RMS e of ``two-dof:im+lat``'s loop on ``draws`` (4 s, seeded noise).
+
+    The probe (±``amplitude``) runs for ``switch_step`` control steps, then the lags become
+    ``lags_after``; before that they are the datasheet's (2).
+    """
+    resolver = GainResolver("im_schedule")
+    pairs = [resolver.resolve(s) for s in draws]
+    loop = ClosedLoop(
+        [s for s, _ in pairs],
+        [L for _, L in pairs],
+        feedforward=[ReferenceFeedforward.nominal(s.plant, shift_known=False) for s, _ in pairs],
+        observer_hold=IM_LAT_LOOP["observer_hold"],
+        w_hat_lookahead=IM_LAT_LOOP["w_hat_lookahead"],
+        reference_lag="nominal",
+        max_delay=max(CANDIDATES),
+        residual_limit=DEFAULT_RESIDUAL_LIMIT,  # the env's bound on feedforward + probe
+    )
+    n = len(draws)
+    rng = np.random.default_rng(12345)
+    state = loop.reset()
+    e = []
+    for k in range(400):
+        if k == switch_step:
+            loop.set_reference_lags(range(n), lags_after)
+        r = (amplitude if k % 2 == 0 else -amplitude) if k < switch_step else 0.0
+        rec = loop.step(state, 10, residual=np.full(n, r), noise=rng.standard_normal((n, 10)),
+                        record=True)  # fmt: skip
+        e.append(rec[:, :, _G["e_true"]].copy())
+    e = np.concatenate(e, axis=1)
+    return float(np.sqrt(np.mean(e[:, 1000:] ** 2, axis=1)).mean())
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=50)
@@ -96,6 +136,8 @@ def main() -> None:
                 f"  {label}, window [{k0}, {k1}) ms: picks the true delay in "
                 f"{np.mean(pick == true):.0%} (datasheet 2: {np.mean(true == 2):.0%})"
             )
+        if options is None:  # what the last pick is worth on these draws
+            picks, test_draws = pick, [dataclasses.replace(s, duration=4.0) for s in draws]
     draws, rec = _run("test", 0.0, seeds)
     true = np.array([s.sensor.delay_steps for s in draws])
     w, yd = rec[:, 200:500, _G["w_hat"]], rec[:, 200:500, _G["ydot_ref"]]
@@ -104,6 +146,13 @@ def main() -> None:
     for d in sorted(set(true.tolist())):
         q = quad[true == d]
         print(f"  delay {d}: {q.mean():+.3f} ± {q.std():.3f} (n = {q.size})")
+    print("settled RMS e [rad] of the same draws and noise, by the lag the controller uses:")
+    for label, lags, amp in (
+        ("datasheet 2", 2, 0.0),
+        ("true delay (oracle)", [s.sensor.delay_steps for s in test_draws], 0.0),
+        (f"the probe's pick (probe ±{args.amplitude:g} N m for 0.5 s)", picks, args.amplitude),
+    ):
+        print(f"  {label}: {_settled_rms(test_draws, lags, amp):.5f}")
     print(f"{time.perf_counter() - t0:.1f} s")
 
 
