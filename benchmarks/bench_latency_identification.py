@@ -151,6 +151,12 @@ def main() -> None:
         ("datasheet 2", 2, 0.0),
         ("true delay (oracle)", [s.sensor.delay_steps for s in test_draws], 0.0),
         (f"the probe's pick (probe ±{args.amplitude:g} N m for 0.5 s)", picks, args.amplitude),
+        ("the probe, then the datasheet's 2 (its own cost)", 2, args.amplitude),
+        (
+            "the probe, then the true delay",
+            [s.sensor.delay_steps for s in test_draws],
+            args.amplitude,
+        ),
     ):
         print(f"  {label}: {_settled_rms(test_draws, lags, amp):.5f}")
     print(f"{time.perf_counter() - t0:.1f} s")
