@@ -1,4 +1,4 @@
-"""What each step from ``two-dof`` to ``two-dof:im`` buys: settled RMS on case2 and test.
+"""What each step from ``two-dof`` to ``two-dof:im+lat`` buys: settled RMS on case2 and test.
 
 Every variant is the zero-residual 2-DOF agent with some of the classical improvements of
 issue 12, evaluated by the one evaluator on the same draws: case2 (one episode, window
@@ -10,7 +10,8 @@ Variants: the observer gain (``nlp_robust``, ``nlp_robust_sampled``, the schedul
 ``im_schedule`` with a mode at the reference frequency), the observer's discretization
 (``zoh``, the paper's, or its exact first-order-hold form ``foh``), ŵ read half a sample
 ahead (``la``), and whether the backlash inverse's shift is part of the DOB's known input
-(``inv-in-obs``, today's ``two-dof``) or of the actuator.
+(``inv-in-obs``, today's ``two-dof``) or of the actuator; and the comparison with the
+reference delayed by the sensor's datasheet latency (``two-dof:im+lat``, issue 21).
 
 Usage: ``python -m benchmarks.bench_classical_variants [--episodes 50]``.
 """
@@ -54,6 +55,16 @@ VARIANTS = (
         "two-dof:im (im_schedule, foh, inverse in the actuator, la)",
         "im_schedule",
         {"observer_hold": "foh", "inverse_in_observer": False, "w_hat_lookahead": 5e-4},
+    ),
+    (
+        "two-dof:im+lat (+ the reference delayed by the datasheet latency)",
+        "im_schedule",
+        {
+            "observer_hold": "foh",
+            "inverse_in_observer": False,
+            "w_hat_lookahead": 5e-4,
+            "reference_lag": "nominal",
+        },
     ),
 )
 
