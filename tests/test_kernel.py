@@ -218,6 +218,9 @@ def test_constant_rows_are_filled_by_name():
         "slopes_drift": 0.0,
         "sensor_bias": 0.0,
         "residual_known": 1.0,
+        "ref_lag_steps": 0.0,  # compared with y_ref(t) (reference_lag="none")
+        "ref_lag_cos": 1.0,
+        "ref_lag_sin": 0.0,
         **{f"ff_{k}": v for k, v in ff.kernel_coefficients(s.reference, s.dt)._asdict().items()},
     }
     for name, value in expected.items():
