@@ -22,7 +22,8 @@ quantization) and on the test draws as they are, for two windows (how fast); the
 is worth, end to end: the settled RMS (window [1, 4) s) of the same draws and sensor
 noise with the reference lag set to the datasheet's 2, to each draw's true delay (an
 oracle, what a perfect identification gives), and to the probe's pick from 0.5 s on (the
-probe off from then).
+probe off from then). Last, ``two-dof:im`` and ``two-dof:im+lat`` on the test draws of
+``dob evaluate --scenario test --episodes 50 --seed 0 --settle 1``, split by drawn delay.
 
 Usage: ``python -m benchmarks.bench_latency_identification [--episodes 50] [--amplitude 2]``.
 """
@@ -35,11 +36,12 @@ import time
 
 import numpy as np
 
-from agents.registry import IM_LAT_LOOP
+from agents.registry import IM_LAT_LOOP, load_agent
 from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT, GainResolver
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim.simulation import SIGNALS, ClosedLoop
+from train.evaluate import episode_metrics, run_episodes
 
 __all__ = ["main"]
 
@@ -107,6 +109,20 @@ def _settled_rms(draws, lags_after, amplitude: float, switch_step: int = STEPS) 
     return float(np.sqrt(np.mean(e[:, 1000:] ** 2, axis=1)).mean())
 
 
+def _split_by_delay(episodes: int) -> None:
+    """``two-dof:im`` and ``two-dof:im+lat`` on test (``dob evaluate``'s draws), by drawn delay."""
+    print(f"settled RMS e on test ({episodes} draws, seed 0) by the draw's delay:")
+    for name in ("two-dof:im", "two-dof:im+lat"):
+        batch = run_episodes(load_agent(name), "test", episodes, seed=0)
+        rms = np.asarray(episode_metrics(batch, 1.0)["rms_e_settled"]).ravel()
+        delay = np.array([s.sensor.delay_steps for s in batch.scenarios])
+        parts = ", ".join(
+            f"delay {d}: {rms[delay == d].mean():.4f} ({int((delay == d).sum())})"
+            for d in sorted(set(delay.tolist()))
+        )
+        print(f"  {name}: all {rms.mean():.4f}; {parts}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=50)
@@ -159,6 +175,7 @@ def main() -> None:
         ),
     ):
         print(f"  {label}: {_settled_rms(test_draws, lags, amp):.5f}")
+    _split_by_delay(args.episodes)
     print(f"{time.perf_counter() - t0:.1f} s")
 
 
