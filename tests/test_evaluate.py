@@ -14,9 +14,10 @@ from agents import FixedGainAgent, load_agent
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
 from dob_env.model.feedforward import ReferenceFeedforward
+from dob_env.sim.randomization import load_distribution
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import simulate
-from train.evaluate import evaluate, run_episodes, run_seeds
+from train.evaluate import episode_metrics, evaluate, run_episodes, run_seeds
 from train.stats import (
     bootstrap_mean_ci,
     cvar,
@@ -322,3 +323,40 @@ def test_evaluate_reports_progress_per_control_step():
     seen = []
     evaluate(load_agent("dob"), "test", episodes=3, progress=seen.append)
     assert sum(seen) == pytest.approx(3.0) and len(seen) == 400  # 3 episodes of 400 steps
+
+
+def _mixture(tmp_path, order: list[str]) -> str:
+    """A mixture of a 4 s family (case1 cut to 4 s) and a 10 s one (case2), in ``order``."""
+    (tmp_path / "short.yaml").write_text("base: case1\noverrides: {duration: 4.0}\n")
+    (tmp_path / "long.yaml").write_text("base: case2\n")
+    lines = "".join(f"  - {{distribution: {tmp_path / n}.yaml, weight: 1}}\n" for n in order)
+    path = tmp_path / f"mix_{'_'.join(order)}.yaml"
+    path.write_text("families:\n" + lines)
+    return str(path)
+
+
+def test_each_draw_of_a_mixture_keeps_its_own_familys_duration_in_either_order(tmp_path):
+    # the families are fixed noise-free scenarios: each family's episodes are all one episode,
+    # that of the family's scenario run alone, whichever family the file lists first
+    agent = load_agent("dob")
+    alone = {
+        4.0: run_episodes(agent, load_scenario("case1", ["duration=4.0"]), 1),
+        10.0: run_episodes(agent, "case2", 1),
+    }
+    for order in (["short", "long"], ["long", "short"]):
+        mix = _mixture(tmp_path, order)
+        assert load_distribution(mix).durations == (4.0, 10.0)
+        batch = run_episodes(agent, mix, 8, seed=5, batch=3)  # batches of other lengths
+        per_ep = episode_metrics(batch, settle=1.0)
+        durations = [s.duration for s in batch.scenarios]
+        assert set(durations) == {4.0, 10.0}
+        for i, d in enumerate(durations):
+            ref = alone[d]
+            assert batch.n_valid[i] == ref.n_valid[0] == round(d / 1e-3)
+            n = int(ref.n_valid[0])
+            np.testing.assert_allclose(batch.e[i, :n], ref.e[0, :n], rtol=0, atol=1e-12)
+            want = episode_metrics(ref, settle=1.0)["rms_e_settled"][0]
+            assert per_ep["rms_e_settled"][i] == pytest.approx(want, rel=1e-12)
+        with pytest.raises(ConfigError, match="4 s episodes") as err:
+            episode_metrics(batch, settle=5.0)  # the 4 s episodes have no sample after 5 s
+        assert err.value.field == "settle"

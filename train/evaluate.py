@@ -104,6 +104,9 @@ class EpisodeBatch:
         ``k`` saw the state after step ``k - 1``; valid for ``k < n_valid / n_sub``).
     n_substeps : int
         Physics samples per control step.
+    n_samples : ndarray of int, shape (E,), or None
+        Samples of each episode's own duration (its draw's; the families of a mixture may
+        differ): ``n_valid <= n_samples <= T``. ``None``: every episode has ``T``.
     """
 
     agent: str
@@ -121,6 +124,7 @@ class EpisodeBatch:
     scenarios: list = field(default_factory=list)
     observations: np.ndarray | None = None
     n_substeps: int = 1
+    n_samples: np.ndarray | None = None
 
     @property
     def episodes(self) -> int:
@@ -143,6 +147,13 @@ _SAMPLE_BYTES = 3 * 2 * 8
 
 def _base(source) -> Scenario:
     return source if isinstance(source, Scenario) else source.base
+
+
+def _durations(source) -> tuple[float, float]:
+    """``(shortest, longest)`` episode [s] of ``source`` (each draw keeps its own duration)."""
+    if isinstance(source, Scenario):
+        return source.duration, source.duration
+    return source.durations
 
 
 def is_deterministic(source) -> bool:
@@ -169,22 +180,24 @@ def check_recording(source, episodes: int, copies: int = 1) -> None:
     """
     source = load_scenario_or_distribution(source)
     base = _base(source)
-    nbytes = float(copies) * episodes * base.n_steps * _SAMPLE_BYTES
+    seconds = _durations(source)[1]
+    n_steps = round(seconds / base.dt)
+    nbytes = float(copies) * episodes * n_steps * _SAMPLE_BYTES
     seeds = f" of each of {copies} training seeds" if copies > 1 else ""
     check_allocation(
         "episodes",
         nbytes,
-        f"{episodes} episodes{seeds} of {base.duration:g} s recorded at every physics sample "
-        f"({base.n_steps} samples each)",
+        f"{episodes} episodes{seeds} of up to {seconds:g} s recorded at every physics sample "
+        f"({n_steps} samples each)",
     )
 
 
-def _episode_steps(source, n_sub: int, env) -> int:
-    base = source if isinstance(source, Scenario) else source.base
-    steps = base.n_steps / n_sub
+def _episode_steps(scenario: Scenario, n_sub: int) -> int:
+    """Control steps of an episode of ``scenario``: its own duration."""
+    steps = scenario.n_steps / n_sub
     if steps != int(steps):
         raise ConfigError(
-            "scenario", f"duration {base.duration} s is not a whole number of control steps"
+            "scenario", f"duration {scenario.duration} s is not a whole number of control steps"
         )
     return int(steps)
 
@@ -324,24 +337,36 @@ def _one_torch_thread():
         torch.set_num_threads(threads)
 
 
+def _pad(arrays: list[np.ndarray], T: int) -> np.ndarray:
+    """The arrays joined along episodes, each zero-padded to ``T`` samples along axis 1."""
+    return np.concatenate(
+        [np.pad(a, [(0, 0), (0, T - a.shape[1])] + [(0, 0)] * (a.ndim - 2)) for a in arrays]
+    )
+
+
 def _episode_batch(agent: Agent, scenario, seed: int, parts: list[dict]) -> EpisodeBatch:
     first = parts[0]
+    longest = max(parts, key=lambda p: p["t"].shape[0])  # batches of other durations
+    T = longest["t"].shape[0]
     return EpisodeBatch(
         agent=agent.name,
         scenario=_source_name(scenario),
         seed=seed,
         dt=first["dt"],
-        t=first["t"],
-        e=np.concatenate([p["e"] for p in parts]),
-        action=np.concatenate([p["action"] for p in parts]),
-        correction=np.concatenate([p["correction"] for p in parts]),
+        t=longest["t"],
+        e=_pad([p["e"] for p in parts], T),
+        action=_pad([p["action"] for p in parts], T),
+        correction=_pad([p["correction"] for p in parts], T),
         n_valid=np.concatenate([p["n_valid"] for p in parts]),
+        n_samples=np.concatenate([p["n_samples"] for p in parts]),
         diverged=np.concatenate([p["diverged"] for p in parts]),
         residual_limit=first["limit"],
         gains=[g for p in parts for g in p["gains"]],
         scenarios=[s for p in parts for s in p["scenarios"]],
         observations=(
-            np.concatenate([p["obs"] for p in parts]) if parts[0]["obs"] is not None else None
+            _pad([p["obs"] for p in parts], T // first["n_sub"])
+            if parts[0]["obs"] is not None
+            else None
         ),
         n_substeps=first["n_sub"],
     )
@@ -365,7 +390,6 @@ def _run_batch(
     seeds = [seed + k for _ in range(S) for k in range(n)]
     rows = [slice(j * n, (j + 1) * n) for j in range(S)]
     n_sub = env.n_substeps
-    steps = _episode_steps(source, n_sub, env)
     options = None
     if agents[0].kind == "gain":
         env.reset(seed=seeds)  # the draws, to show each agent each episode's context
@@ -384,6 +408,10 @@ def _run_batch(
     # each episode's own draw and gain: a diverged sub-env is redrawn (with the env's default
     # gain) on its next step, so env.gains / env.scenarios at the end are not the episodes'
     episode_gains, episode_scenarios = list(env.gains), list(env.scenarios)
+    # each episode runs for its own draw's duration (the families of a mixture may differ);
+    # the batch runs to the longest and every other episode's samples end at its own
+    own = np.array([_episode_steps(s, n_sub) for s in episode_scenarios], np.int64) * n_sub
+    steps = int(own.max()) // n_sub
     N = S * n
     T = steps * n_sub
     e = np.zeros((N, T))
@@ -421,6 +449,7 @@ def _run_batch(
             n_valid[hit] = env.episode_samples[hit]
             diverged[hit] = True
             alive &= ~terminated
+        alive &= n_valid < own  # an episode ends with its own duration
         if progress is not None:
             progress(S * n / steps)
     t = np.arange(T) * env.scenarios[0].dt
@@ -437,6 +466,7 @@ def _run_batch(
             "action": act[sl],
             "correction": corr[sl],
             "n_valid": n_valid[sl],
+            "n_samples": own[sl],
             "diverged": diverged[sl],
             "gains": episode_gains[sl],
             "scenarios": episode_scenarios[sl],
@@ -463,9 +493,11 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     """
     if not (isinstance(settle, int | float) and math.isfinite(settle)) or settle < 0:
         raise ConfigError("settle", f"expected seconds >= 0, got {settle!r}")
-    if settle >= batch.t[-1]:
+    T = batch.t.shape[0]
+    shortest = T if batch.n_samples is None or not len(batch.n_samples) else min(batch.n_samples)
+    if settle >= (int(shortest) - 1) * batch.dt:
         raise ConfigError(
-            "settle", f"{settle} s leaves no sample of the {batch.t[-1] + batch.dt:g} s episodes"
+            "settle", f"{settle} s leaves no sample of the {shortest * batch.dt:g} s episodes"
         )
     E = batch.episodes
     out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}

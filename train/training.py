@@ -332,8 +332,10 @@ def _command_line(command: str | None) -> str:
 
 
 def _scenario_seconds(source) -> float:
-    base = source.base if isinstance(source, ScenarioDistribution) else source
-    return float(base.duration)
+    """The shortest episode [s] of ``source`` (each draw of a mixture keeps its own)."""
+    if isinstance(source, ScenarioDistribution):
+        return source.durations[0]
+    return float(source.duration)
 
 
 def check_config(cfg: TrainConfig) -> None:

@@ -158,7 +158,8 @@ class ScenarioDistribution:
     families : tuple of (float, ScenarioDistribution)
         A mixture: each draw first picks a family with probability proportional to its
         weight (one ``rng.random()``), then draws from it; ``base`` is then the first
-        family's base and the ranges are empty.
+        family's base and the ranges are empty. Each draw keeps its family's duration
+        (:attr:`durations`).
     """
 
     base: Scenario
@@ -270,6 +271,25 @@ class ScenarioDistribution:
         u = float(rng.random()) * float(w.sum())
         k = int(np.searchsorted(np.cumsum(w), u, side="right"))
         return self.families[min(k, len(self.families) - 1)][1]
+
+    @property
+    def durations(self) -> tuple[float, float]:
+        """``(shortest, longest)`` duration [s] a draw can have.
+
+        Each draw keeps its own duration: its family's base, or the value a range or
+        choice over ``duration`` gives it. The evaluator runs every episode for its own
+        duration; the shortest bounds the settled window, the longest the recording.
+        """
+        if self.families:
+            spans = [f.durations for f in self.members]
+            return min(lo for lo, _ in spans), max(hi for _, hi in spans)
+        values = [self.base.duration]
+        for ranges in (self.uniform, self.log_uniform, self.integer):
+            values += [v for key, lo, hi in ranges if key == "duration" for v in (lo, hi)]
+        for key, options in self.choice:
+            if key == "duration":
+                values += [float(v) for v in options]
+        return float(min(values)), float(max(values))
 
     @property
     def members(self) -> tuple[ScenarioDistribution, ...]:
