@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 
 from agents import FixedGainAgent, load_agent
+from dob_env.config import from_dict
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim.randomization import load_distribution
-from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
 from train.evaluate import episode_metrics, evaluate, run_episodes, run_seeds
 from train.stats import (
@@ -360,3 +361,32 @@ def test_each_draw_of_a_mixture_keeps_its_own_familys_duration_in_either_order(t
         with pytest.raises(ConfigError, match="4 s episodes") as err:
             episode_metrics(batch, settle=5.0)  # the 4 s episodes have no sample after 5 s
         assert err.value.field == "settle"
+
+
+def test_a_trajectories_folder_of_another_run_is_refused_and_left_as_it_was(tmp_path, capsys):
+    from train.cli import main
+
+    out = tmp_path / "traj"
+    first = ["evaluate", "--agent", "two-dof", "--scenario", "test", "--episodes", "3"]
+    assert main([*first, "--no-progress", "--trajectories", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(before) == ["episode_0.npz", "episode_1.npz", "episode_2.npz"]
+    capsys.readouterr()
+    assert (
+        main(["evaluate", "--agent", "dob", "--scenario", "case2", "--trajectories", str(out)]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--trajectories" in err and "not empty" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_each_trajectory_file_records_its_agent_scenario_seed_and_draw(tmp_path):
+    batch_seed = 4
+    evaluate(load_agent("two-dof"), "test", episodes=2, seed=batch_seed, trajectories=tmp_path)
+    reference = run_episodes(load_agent("two-dof"), "test", 2, seed=batch_seed)
+    for k in range(2):
+        with np.load(tmp_path / f"episode_{k}.npz") as z:  # no pickle needed
+            assert str(z["agent"]) == "two-dof" and str(z["scenario"]) == "test"
+            assert int(z["seed"]) == batch_seed + k
+            draw = from_dict(Scenario, json.loads(str(z["draw"])))
+        assert draw == reference.scenarios[k]

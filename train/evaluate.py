@@ -30,6 +30,7 @@ import numpy as np
 from agents.base import Agent
 from agents.gain import gain_for
 from agents.plugin import PredictError
+from dob_env.config import to_dict
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, check_writable
@@ -39,6 +40,7 @@ from dob_env.sim.kernel import SIGNAL_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
+from train.output_lock import LOCK_NAME, OutputLock
 from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 
 __all__ = [
@@ -656,9 +658,12 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
 
 
 def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
-    """One ``episode_<k>.npz`` per episode: ``t``, ``e``, ``action``, ``diverged``, ``seed``.
+    """One ``episode_<k>.npz`` per episode: the samples and what produced them.
 
-    ``t`` and ``e`` are cut at the last valid sample (the metrics use exactly these).
+    Arrays ``t``, ``e``, ``action``, ``diverged`` and ``residual_limit``, cut at the last
+    valid sample (the metrics use exactly these), and, as 0-d arrays that load without
+    pickle, ``agent`` (its name), ``scenario`` (the source's name), ``seed`` (the
+    episode's) and ``draw`` (the episode's scenario as JSON, when the batch holds it).
     Each file is written under a temporary name and renamed when complete, so a full
     disk leaves no partial file (and is one :class:`ConfigError` naming
     ``--trajectories``).
@@ -668,6 +673,12 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("--trajectories", f"cannot create {d}: {exc.strerror}") from exc
+
+    def draw(i: int) -> dict:
+        if i >= len(batch.scenarios):
+            return {}
+        return {"draw": np.array(json.dumps(to_dict(batch.scenarios[i])))}
+
     paths = []
     for i in range(batch.episodes):
         n = int(batch.n_valid[i])
@@ -681,6 +692,9 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
                 diverged=np.array(bool(batch.diverged[i])),
                 seed=np.array(batch.seed + i),
                 residual_limit=np.array(batch.residual_limit),
+                agent=np.array(batch.agent),
+                scenario=np.array(batch.scenario),
+                **draw(i),
             )
         paths.append(path)
     return paths
@@ -699,6 +713,24 @@ def trajectory_dirs(agents: list[Agent], directory: str | Path) -> list[Path]:
     if len(set(out)) != len(out):  # two agents of one training seed: number them
         out = [d / f"seed_{j}" for j in range(len(agents))]
     return out
+
+
+def _check_fresh(folder: Path) -> None:
+    """Refuse a trajectories folder that holds anything (its lock file aside)."""
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError("--trajectories", f"{folder} exists and is not a folder")
+    try:
+        entries = [p.name for p in folder.iterdir()] if folder.exists() else []
+    except OSError as exc:
+        raise ConfigError("--trajectories", f"cannot read {folder}: {exc.strerror}") from exc
+    entries = sorted(n for n in entries if n != LOCK_NAME)
+    if entries:
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise ConfigError(
+            "--trajectories",
+            f"{folder} is not empty (it holds {shown}); its files would mix with this "
+            "run's: pass a new or empty folder",
+        )
 
 
 def evaluate(
@@ -723,8 +755,10 @@ def evaluate(
         As in :func:`run_episodes` and :func:`episode_metrics`.
     trajectories : str or Path, optional
         Folder of the ``episode_<k>.npz`` files (:func:`trajectory_dirs`: ``DIR`` for one
-        agent, ``DIR/seed_<k>`` for each training seed of a learned one); checked
-        writable before the episodes run.
+        agent, ``DIR/seed_<k>`` for each training seed of a learned one). It belongs to
+        this run: before the episodes run it must be new or empty (a folder holding
+        anything is refused, so that no file of another run stays beside these), and it is
+        locked (:class:`train.output_lock.OutputLock`) until the files are written.
     ci_seed : int, optional
         Seed of the bootstrap (default ``seed``).
     progress : callable, optional
@@ -740,20 +774,26 @@ def evaluate(
     seeds = agents if isinstance(agents, list) else [agents]
     source = load_scenario_or_distribution(scenario)
     dirs = None
+    lock = contextlib.nullcontext()
     if trajectories is not None:
         if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
             check_recording(source, episodes, copies=len(seeds))  # before a folder is made
-        dirs = trajectory_dirs(seeds, trajectories)
-        for d in dirs:
-            check_writable(d, field="--trajectories")
-    batches = run_seeds(
-        seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
-    )
-    for b in batches:
-        b.scenario = _source_name(scenario)
-    if dirs is not None:
-        for b, d in zip(batches, dirs, strict=True):
-            write_trajectories(b, d)
+        _check_fresh(Path(trajectories))
+        lock = OutputLock(trajectories, field="--trajectories")
+    with lock:
+        if trajectories is not None:
+            _check_fresh(Path(trajectories))  # a run that started since the first check
+            dirs = trajectory_dirs(seeds, trajectories)
+            for d in dirs:
+                check_writable(d, field="--trajectories")
+        batches = run_seeds(
+            seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
+        )
+        for b in batches:
+            b.scenario = _source_name(scenario)
+        if dirs is not None:
+            for b, d in zip(batches, dirs, strict=True):
+                write_trajectories(b, d)
     per_seed = [episode_metrics(b, settle) for b in batches]
     diverged = np.stack([b.diverged for b in batches])
     first = seeds[0]
