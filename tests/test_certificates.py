@@ -133,3 +133,62 @@ def test_every_shipped_mlp_residual_has_a_certificate_of_its_files(name):
     got = agent_certificate(name, load_agent_seeds(name))
     assert got["status"] == "stored", got["reason"]
     assert got["episodes"] == CertifyOptions().episodes  # dob certify's default settings
+
+
+def _every_float(obj, value):
+    """``obj`` with every float replaced by ``value``."""
+    if isinstance(obj, float):
+        return value
+    if isinstance(obj, dict):
+        return {k: _every_float(v, value) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_every_float(v, value) for v in obj]
+    return obj
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_a_certificate_of_non_finite_numbers_is_refused_at_load_naming_the_field(
+    stored, tmp_path, value
+):
+    _, _, _, cert = stored
+    path = tmp_path / CERTIFICATE_FILE
+    path.write_text(json.dumps(_every_float(cert, value)))  # NaN / Infinity, as JSON allows
+    with pytest.raises(ConfigError, match="is damaged") as info:
+        read_certificate(path)
+    assert info.value.field.startswith("certificate.")
+    where = info.value.field.removeprefix("certificate.")
+    node = cert  # the field names a number of the certificate
+    for part in where.replace("[", ".").replace("]", "").split("."):
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    assert isinstance(node, float)
+    one = copy.deepcopy(cert)
+    one["seeds"][1]["at_median_jacobian"]["disk_margin"] = value
+    path.write_text(json.dumps(one))
+    with pytest.raises(ConfigError) as info:
+        read_certificate(path)
+    assert info.value.field == "certificate.seeds[1].at_median_jacobian.disk_margin"
+
+
+def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored):
+    from train.certify_report import format_range, format_table
+    from train.evaluate_cmd import certificate_line
+
+    assert format_range([0.25138, 2.55]) == "[0.25, 2.55]"
+    assert format_range([0.25138, 2.55], [0.25, 1.75]) == "[0.251, 2.550]"
+    assert format_range([0.2500004, 1.75], [0.25, 1.75]) == "[0.2500004, 1.7500000]"
+    assert format_range([0.25, 1.75], [0.25, 1.75]) == "[0.25, 1.75]"  # equal: no more digits
+    assert format_range([0.2, 1.8], [0.25, 1.75]) == "[0.20, 1.80]"
+    *_, cert = stored
+    bad = copy.deepcopy(cert)
+    lo, hi = bad["settings"]["kn_set"]
+    for s in bad["seeds"]:
+        s["at_median_jacobian"].update(stable_kn=[lo + 0.00138, hi + 0.8], kn_set_inside=False)
+        s["targets"]["kn_set_inside"] = False
+    cells = certificate_cells(bad) | {"status": "stored", "reason": None, "source": "x"}
+    shown = format_range([lo + 0.00138, hi + 0.8], [lo, hi])
+    assert shown.startswith(f"[{lo + 0.00138:.3f}, ")
+    line = certificate_line(cells)
+    assert f"stable K_N {shown}" in line and "K_N set not inside the stable range" in line
+    res = BenchResult([], {}, {}, {}, 0.0, None, False, {}, certificates={"lin": cells})
+    assert f"| {shown} / " in certificate_markdown(res)
+    assert shown in format_table(bad)

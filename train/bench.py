@@ -654,8 +654,9 @@ def certificate_markdown(res: BenchResult) -> str:
         verdict = "✓" if c["meets_bars"] else "✗ " + "; ".join(c["failed"])
         lines.append(
             f"| {name} | {where} | {dm} / {bdm}{ratio} | {c['delay_margin_samples']} / "
-            f"{c['base_delay_margin_samples']} | {format_range(c['stable_kn'])} / "
-            f"{format_range(c['base_stable_kn'])} | {c['positive_lyapunov_fraction']:.0%} of "
+            f"{c['base_delay_margin_samples']} | {format_range(c['stable_kn'], c['kn_set'])} / "
+            f"{format_range(c['base_stable_kn'], c['kn_set'])} | "
+            f"{c['positive_lyapunov_fraction']:.0%} of "
             f"{c['lyapunov_episodes']} | {'certified' if c['small_gain_certified'] else 'no'} | "
             f"{verdict} |"
         )

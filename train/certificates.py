@@ -22,6 +22,7 @@ the stable range, no positive exponent) the agent misses.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -81,6 +82,14 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
         raise ConfigError("certificate", f"{path} is not JSON ({exc})") from exc
     if not isinstance(cert, dict):
         raise ConfigError("certificate", f"{path} holds no certificate object")
+    bad = _first_non_finite(cert)
+    if bad is not None:
+        where, value = bad
+        raise ConfigError(
+            f"certificate.{where}",
+            f"{path} is damaged: {where} is {value} (dob certify writes only finite numbers, "
+            "null where a figure does not exist)",
+        )
     for key in ("models", "base", "seeds"):
         if not isinstance(cert.get(key), list if key != "base" else dict):
             raise ConfigError("certificate", f"{path} has no valid {key!r} (not a dob certificate)")
@@ -89,6 +98,28 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
                           f"{len(cert['seeds'])} seeds")  # fmt: skip
     check_certificate_fields(cert, path)
     return cert
+
+
+def _first_non_finite(obj, where: str = "") -> tuple[str, str] | None:
+    """``(dotted key, value)`` of the first NaN or infinite number in ``obj``, if any.
+
+    JSON's ``NaN`` and ``Infinity`` (which :func:`json.loads` accepts) are never written
+    by ``dob certify`` (``allow_nan=False``): in a stored certificate they are damage.
+    """
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else (where or "(top)", repr(obj))
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, list):
+        items = enumerate(obj)
+    else:
+        return None
+    for key, value in items:
+        name = f"{where}[{key}]" if isinstance(key, int) else f"{where}.{key}" if where else key
+        bad = _first_non_finite(value, name)
+        if bad is not None:
+            return bad
+    return None
 
 
 def _select(cert: dict, agents: Sequence[Agent]) -> dict | None:

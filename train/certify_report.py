@@ -18,11 +18,32 @@ def _delay(k: int) -> str:
     return "unstable" if k < 0 else str(k)
 
 
-def format_range(r) -> str:
-    """``[lo, hi]`` of a stable range, or ``"unstable"`` where either end is missing."""
+#: Decimals of :func:`format_range` (at least; more where a bar needs them).
+RANGE_DIGITS = 2
+
+
+def format_range(r, bars=None) -> str:
+    """``[lo, hi]`` of a stable range, or ``"unstable"`` where either end is missing.
+
+    Parameters
+    ----------
+    r : sequence of two floats (or None)
+    bars : sequence of two floats, optional
+        The range ``r`` is judged against (the K_N set): as many decimals as it takes
+        for every end that differs from its bar to print differently from it, so that a
+        verdict such as "K_N set not inside the stable range" is visible in the numbers
+        (``[0.25138, ...]`` against a set from 0.25, not ``[0.25, ...]``).
+    """
     if not r or r[0] is None or r[1] is None:
         return "unstable"
-    return f"[{r[0]:.2f}, {r[1]:.2f}]"
+    digits = RANGE_DIGITS
+    if bars is not None and len(bars) == 2 and None not in bars:
+        pairs = [(float(x), float(b)) for x, b in zip(r, bars, strict=True)]
+        while digits < 15 and any(
+            x != b and f"{x:.{digits}f}" == f"{b:.{digits}f}" for x, b in pairs
+        ):
+            digits += 1
+    return f"[{r[0]:.{digits}f}, {r[1]:.{digits}f}]"
 
 
 def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
@@ -70,8 +91,10 @@ def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
     )
     add(
         "stable K_N range, median J",
-        format_range(b["stable_kn"]),
-        lambda s: format_range(s["at_median_jacobian"]["stable_kn"]),
+        format_range(b["stable_kn"], cert["settings"].get("kn_set")),
+        lambda s: format_range(
+            s["at_median_jacobian"]["stable_kn"], cert["settings"].get("kn_set")
+        ),
     )
     add(
         "states whose range holds the K_N set",

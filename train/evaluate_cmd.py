@@ -134,7 +134,8 @@ def certificate_line(cert: dict) -> str:
     verdict = "bars kept" if cert["meets_bars"] else "misses: " + "; ".join(cert["failed"])
     return (
         f"{cert['status']}: disk margin {dm} (base {cert['base_disk_margin']:.3f}), stable K_N "
-        f"{format_range(cert['stable_kn'])}, {cert['positive_lyapunov_fraction']:.0%} of episodes with "
+        f"{format_range(cert['stable_kn'], cert['kn_set'])}, "
+        f"{cert['positive_lyapunov_fraction']:.0%} of episodes with "
         f"a positive exponent; {verdict}"
     )
 
