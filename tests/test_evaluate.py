@@ -390,3 +390,25 @@ def test_each_trajectory_file_records_its_agent_scenario_seed_and_draw(tmp_path)
             assert int(z["seed"]) == batch_seed + k
             draw = from_dict(Scenario, json.loads(str(z["draw"])))
         assert draw == reference.scenarios[k]
+
+
+@pytest.mark.parametrize("name", ["dob", "cmaes"])
+def test_the_text_summary_prints_the_sampled_24b_and_names_each_broken_condition(name):
+    from train.evaluate_cmd import format_table
+
+    res = evaluate(load_agent(name), "case2", episodes=1, settle=5.0)
+    rob = res["robust"]
+    text = format_table(res)
+    row = next(line for line in text.splitlines() if "sampled loop (24b)" in line)
+    assert f"{rob['wu_t_sampled']:.4f}" in row
+    breaking = next(line for line in text.splitlines() if "episodes breaking" in line)
+    broken = {  # from the values themselves, against the bounds of (24b)-(24d)
+        "(24b)": rob["wu_t"] >= 1.0,
+        "sampled (24b)": rob["wu_t_sampled"] >= 1.0,
+        "(24c)": rob["wp_s"] > 2.0,
+        "(24d)": rob["max_re_eig"] > -8.0,
+    }
+    assert any(broken.values())  # both gains break one at case2 (the sampled one at least)
+    named = breaking.split("broken: ")[1].split(", ")
+    assert named == [f"{c} 100%" for c, yes in broken.items() if yes], breaking
+    assert rob["violations"] == {c: float(yes) for c, yes in broken.items()}

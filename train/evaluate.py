@@ -584,6 +584,8 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
 
 #: The keys of :func:`robust_metrics` averaged over the episodes.
 ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wp_s", "max_re_eig")
+#: The conditions of :func:`robust_metrics`' ``violations``, in the order they are printed.
+VIOLATION_CONDITIONS = ("(24b)", "sampled (24b)", "(24c)", "(24d)")
 
 
 def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
@@ -597,7 +599,8 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     :class:`dob_env.analysis.sampled.SampledLoop`). A fixed gain has one value; a gain
     schedule or a gain agent the mean over its episodes, plus ``worst`` (the largest of
     each) and ``violation_fraction``, the fraction of episodes whose gain breaks (24b),
-    (24c), (24d) or the sampled (24b). ``None`` entries: no DOB.
+    (24c), (24d) or the sampled (24b), with ``violations``, that fraction of each
+    condition alone (:data:`VIOLATION_CONDITIONS`). ``None`` entries: no DOB.
     """
     kwargs = agent.env_kwargs
     cache: dict[tuple, dict] = {}
@@ -635,17 +638,19 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
                     ),
                 )
                 m = evaluate_gain(problem, L)
+                broken = {
+                    "(24b)": not m.wu_t < 1.0,
+                    "sampled (24b)": not m.wu_t_sampled < 1.0,
+                    "(24c)": not m.wp_s <= problem.gamma,
+                    "(24d)": not m.max_re_eig <= -problem.sigma_s,
+                }
                 cache[key] = {
                     "wu_t": m.wu_t,
                     "wu_t_sampled": m.wu_t_sampled,
                     "wp_s": m.wp_s,
                     "max_re_eig": m.max_re_eig,
-                    "violates": bool(
-                        not m.wu_t < 1.0
-                        or not m.wu_t_sampled < 1.0
-                        or m.wp_s > problem.gamma
-                        or m.max_re_eig > -problem.sigma_s
-                    ),
+                    "broken": broken,
+                    "violates": any(broken.values()),
                 }
             rows.append(cache[key])
     finite = [r for r in rows if r is not None]
@@ -654,6 +659,9 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
     out["worst"] = {k: _num(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
     out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
+    out["violations"] = {
+        c: float(np.mean([r["broken"][c] for r in finite])) for c in VIOLATION_CONDITIONS
+    }
     return out
 
 

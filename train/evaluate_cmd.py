@@ -89,6 +89,20 @@ def _ci(entry: dict, digits: int = 5) -> tuple[str, str]:
     return f"{entry['mean']:.{digits}f}", f"[{lo:.{digits}f}, {hi:.{digits}f}]"
 
 
+def _robust(rob: dict, key: str, fmt: str) -> str:
+    """The mean of a robust metric over the episodes ("n/a" where it does not exist)."""
+    value = rob.get(key)
+    return "n/a" if value is None else format(value, fmt)
+
+
+def _broken(rob: dict) -> str:
+    """Which of (24b), the sampled (24b), (24c) and (24d) the episodes' gains break."""
+    parts = [f"{c} {f:.0%}" for c, f in rob.get("violations", {}).items() if f > 0]
+    if parts:
+        return "broken: " + ", ".join(parts)
+    return "" if not rob.get("violation_fraction") else "(24b)-(24d) or the sampled (24b)"
+
+
 def result_name(scenario) -> str:
     """The scenario's name as results show it (a file's stem)."""
     return Path(str(scenario)).stem
@@ -112,12 +126,19 @@ def format_table(result: dict) -> str:
     ]
     if rob.get("wu_t") is not None:
         rows += [
-            ("||Wu T||inf (24b)", f"{rob['wu_t']:.4f}", ""),
-            ("||Wp (1 - Q)||inf (24c)", f"{rob['wp_s']:.4f}", ""),
-            ("max Re eig (24d) [1/s]", f"{rob['max_re_eig']:.2f}", ""),
+            ("||Wu T||inf (24b)", _robust(rob, "wu_t", ".4f"), ""),
+            ("||Wu T||inf, sampled loop (24b)", _robust(rob, "wu_t_sampled", ".4f"), ""),
+            ("||Wp (1 - Q)||inf (24c)", _robust(rob, "wp_s", ".4f"), ""),
+            ("max Re eig (24d) [1/s]", _robust(rob, "max_re_eig", ".2f"), ""),
         ]
         if "violation_fraction" in rob:
-            rows.append(("episodes breaking (24b)-(24d)", f"{rob['violation_fraction']:.0%}", ""))
+            rows.append(
+                (
+                    "episodes breaking a condition",
+                    f"{rob['violation_fraction']:.0%}",
+                    _broken(rob),
+                )
+            )
     w0 = max(len(r[0]) for r in rows)
     w1 = max(len(r[1]) for r in rows)
     lines = [f"  {'':<{w0}}  {'mean':>{w1}}  95 % CI"]
