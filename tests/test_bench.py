@@ -103,3 +103,28 @@ def test_bad_suites_name_the_field(tmp_path):
     bad.write_text(TINY.replace("key: plant.K_N", "key: plant.mass"))
     with pytest.raises(ConfigError, match="key"):
         load_bench_config(bad)
+
+
+def test_quick_family_headings_say_how_many_episodes_ran(tmp_path):
+    from train.bench import BenchResult, _runs, family_markdown
+
+    suite = tmp_path / "fam.yaml"
+    suite.write_text(
+        "agents: [dob]\nheadline: [case2]\n"
+        "scenarios:\n  - {name: case2, scenario: case2, episodes: 1, settle: 5.0}\n"
+        "families:\n  - {name: steps, scenario: family_steps, episodes: 30, settle: 1.0}\n"
+        "family_base: dob\nquick: {episodes: 7, sweep_episodes: 2, sweep_points: 2}\n"
+    )
+    cfg = load_bench_config(str(suite))
+    for quick, want in ((True, 7), (False, 30)):
+        (ran,) = [run.episodes for name, _, run, _ in _runs(cfg, quick) if name == "steps"]
+        assert ran == want
+        row = {
+            "agent": "dob", "family": "steps", "scenario": "steps", "episodes": ran,
+            "metrics": {"rms_e_settled": {"mean": 0.01, "ci95": [0.009, 0.011]},
+                        "diverged_fraction": 0.0, "hf_power_fraction": 0.0, "hf_rms_u": 0.0},
+        }  # fmt: skip
+        per_episode = {("dob", "steps"): np.full((1, ran), 0.01)}
+        for results in ([row], []):  # the rows' count, or the suite's when none ran
+            res = BenchResult(results, per_episode, {}, {}, 0.0, cfg, quick, {})
+            assert f"### steps (`family_steps`, {want} episodes)" in family_markdown(res)

@@ -381,9 +381,13 @@ def family_markdown(res: BenchResult) -> str:
                 + f" | {row.get('worst_vs_base', '-')} |"
             )
     for fam in res.config.families:
+        # the episodes that ran (--quick cuts them); several counts if the rows differ
+        ran = sorted({r["episodes"] for r in res.results if r.get("family") == fam.name})
+        if not ran:
+            ran = [min(fam.episodes, res.config.quick.episodes) if res.quick else fam.episodes]
         lines += [
             "",
-            f"### {fam.name} (`{fam.scenario}`, {fam.episodes if not res.quick else '≤'} episodes)",
+            f"### {fam.name} (`{fam.scenario}`, {'/'.join(map(str, ran))} episodes)",
             "",
             "| agent | settled RMS e [95 % CI] | diverged | HF power | HF RMS [N m] |",
             "|---|---|---|---|---|",
