@@ -140,3 +140,54 @@ def test_without_disturbance_only_zeroes_the_amplitude():
 def test_backlash_section_defaults_to_plant_slope_per_branch():
     op = BacklashConfig(enabled=True, slope_up=0.5).operator(0.9)
     assert (op.slope_up, op.slope_down) == (0.5, 0.9)
+
+
+_CROSSING = {
+    # two load steps whose time ranges cross: each end is valid, (2.4, 2.1) is not
+    "steps": (
+        "base: case2\noverrides:\n  duration: 4.0\n  disturbance:\n    amplitude: 0.0\n"
+        "    steps: {times: [1.4, 2.6], values: [0.5, -0.3], transition: 0.0}\n"
+        "uniform:\n  disturbance.steps.times.0: [1.0, {hi0}]\n"
+        "  disturbance.steps.times.1: [2.0, 3.4]\n",
+        "uniform.disturbance.steps.times.0",
+    ),
+    # a slope range and a drift amplitude: K_N - |amplitude| crosses zero inside
+    "drift": (
+        "base: case2\noverrides:\n  duration: 4.0\n"
+        "  drift: {kind: sine, amplitude: 0.1, period: 2.0}\n"
+        "uniform:\n  plant.K_N: [0.25, 1.75]\n  drift.amplitude: [0.1, {hi0}]\n",
+        "uniform.plant.K_N",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(_CROSSING))
+def test_ranges_valid_at_their_ends_but_not_together_are_refused_at_load(tmp_path, case, capsys):
+    from dob_env.sim.randomization import load_distribution
+    from train.cli import main
+
+    text, field = _CROSSING[case]
+    bad, good = tmp_path / "bad.yaml", tmp_path / "good.yaml"
+    bad.write_text(text.replace("{hi0}", "2.5" if case == "steps" else "0.5"))
+    good.write_text(text.replace("{hi0}", "1.9" if case == "steps" else "0.2"))
+    with pytest.raises(ConfigError, match="valid at their ends but not together") as err:
+        load_distribution(bad)
+    assert err.value.field == field
+    # before: dob evaluate ran 20 episodes and failed at 100; now both fail at once
+    for episodes in ("20", "100"):
+        argv = ["evaluate", "--agent", "dob", "--scenario", str(bad), "--episodes", episodes]
+        assert main([*argv, "--no-progress"]) == 2
+        line = capsys.readouterr().err
+        assert line.count("\n") == 1 and line.startswith(f"dob evaluate: error: {field}: ")
+    # the same ranges without the crossing load, and every draw of them is a valid scenario
+    dist = load_distribution(good)
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        dist.sample(rng)
+    # and the refused ranges do hold invalid draws inside: a point of both ranges
+    inside = {
+        "steps": {"disturbance.steps.times.0": 2.4, "disturbance.steps.times.1": 2.1},
+        "drift": {"plant.K_N": 0.3, "drift.amplitude": 0.45},
+    }[case]
+    with pytest.raises(ConfigError):
+        dist.base.with_overrides(inside)

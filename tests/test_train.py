@@ -148,3 +148,26 @@ def test_recurrent_ppo_trains_and_its_agent_carries_the_lstm_state(tmp_path):
     # and episode_start clears it: a new episode acts as a fresh start
     a_restart, _ = agent.predict(obs, after_ones, start)
     np.testing.assert_allclose(a_restart, a_fresh, rtol=1e-6)
+
+
+def test_a_first_reset_that_fails_is_refused_before_anything_is_written(tmp_path, monkeypatch):
+    # a draw that the distribution's load-time checks let through and a reset refuses
+    import inspect
+
+    from dob_env.sim.randomization import ScenarioDistribution
+
+    sample = ScenarioDistribution.sample
+
+    def bad_draw(self, rng):
+        if any(frame.function == "reset" for frame in inspect.stack()):
+            raise ConfigError("steps.times", "must be >= 0 and increasing, got [2.4, 2.1]")
+        return sample(self, rng)  # the env's own check of its source at construction
+
+    monkeypatch.setattr(ScenarioDistribution, "sample", bad_draw)
+    out = tmp_path / "run"
+    with pytest.raises(ConfigError, match="first reset") as err:
+        train(_tiny(), out, progress=False)
+    assert err.value.field == "steps.times"
+    assert not out.exists()  # no command.txt, config.yml or tb/ to block the next --out
+    monkeypatch.undo()
+    assert train(_tiny(), out, progress=False).timesteps >= 1024  # the same --out, now fine

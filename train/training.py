@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.memory import check_allocation
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
@@ -382,6 +382,24 @@ def _check_buffers(cfg: TrainConfig, env) -> None:
     check_allocation(f"{cfg.env_id}.{field}", n * per, what)
 
 
+def _check_first_reset(cfg: TrainConfig) -> None:
+    """Reset a copy of the training env as ``learn`` will reset its own: its draws, checked.
+
+    The copy is built and seeded as the run's env and closed again, so the run's env,
+    generators and statistics are untouched; a draw that fails (a scenario the
+    distribution's load-time checks let through) fails here, before anything is written.
+    """
+    probe = make_env(cfg, cfg.agent.seed)
+    try:
+        probe.reset()
+    except DobEnvError as exc:
+        raise type(exc)(
+            exc.field, f"{exc.message} (a draw of the training env's first reset)"
+        ) from exc
+    finally:
+        probe.close()
+
+
 def _new_model(cfg: TrainConfig, out: Path):
     """Env and model of a run from step 0: every check that can fail, before any write."""
     check_config(cfg)
@@ -390,6 +408,11 @@ def _new_model(cfg: TrainConfig, out: Path):
     except ConfigError as exc:  # an env argument: name it as the config does
         if exc.field.split(".")[0] in cfg.agent.env_kwargs:
             raise ConfigError(f"dob.env_kwargs.{exc.field}", exc.message) from exc
+        raise
+    try:
+        _check_first_reset(cfg)
+    except BaseException:
+        env.close()
         raise
     try:
         _check_buffers(cfg, env)

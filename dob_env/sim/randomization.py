@@ -30,6 +30,7 @@ like a scenario file, and every random number comes from the generator passed in
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -121,6 +122,45 @@ def _replace_items(items, changes: dict, prefix: str) -> tuple:
     return tuple(out)
 
 
+#: Largest number of corners of one section's ranges checked together at load.
+MAX_SECTION_CORNERS = 512
+#: Sections whose ranges are checked together: the backlash slopes and the drift follow
+#: the plant's slope.
+_SECTION_GROUPS = {"drift": "plant", "backlash": "plant"}
+#: Distributions whose corners passed (checked once per process; bounded).
+_CHECKED: set = set()
+_MAX_CHECKED = 256
+
+
+@dataclass(frozen=True)
+class _Axis:
+    """One randomized quantity of a distribution, for the corner checks."""
+
+    name: str  # as the errors name it: ``uniform.plant.K_N``, ``backlash_width``
+    group: str  # the section checked together
+    values: list  # (what, ((dotted key, value), ...)) at each corner
+    middle: tuple  # ((dotted key, value), ...) inside the range
+
+
+def _section(key: str) -> str:
+    """The section of a dotted key whose ranges are checked together.
+
+    The key's path up to its first list index or its last part
+    (``reference.steps.times.0`` -> ``reference.steps``), with ``drift`` and ``backlash``
+    joined to ``plant``.
+    """
+    parts = key.split(".")
+    head = []
+    for part in parts[:-1]:
+        if part.isdigit():
+            break
+        head.append(part)
+    top = head[0] if head else ""
+    if top in _SECTION_GROUPS:
+        return _SECTION_GROUPS[top]
+    return ".".join(head)
+
+
 def _pairs(section: str, data) -> tuple[tuple[str, float, float], ...]:
     if data is None:
         return ()
@@ -194,8 +234,20 @@ class ScenarioDistribution:
             raise ConfigError("backlash_asymmetry", "must lie within [-1, 1]")
         # Validate every key at both ends of its range (a bad range fails at load, not at
         # some later reset): each key alone at each end, then all keys at their low ends
-        # and all at their high ends together.
+        # and all at their high ends together; then the ranges together at their corners
+        # (_check_corners), once per process for a distribution.
+        try:
+            key = hash(self)
+        except TypeError:  # a choice of mappings or lists: checked every time
+            key = None
+        if key is not None and self in _CHECKED:
+            return
         self._check_ends()
+        self._check_corners()
+        if key is not None:
+            if len(_CHECKED) >= _MAX_CHECKED:
+                _CHECKED.clear()
+            _CHECKED.add(self)
 
     def _check_ends(self) -> None:
         """Build the scenario at both ends of every range; raise naming the range."""
@@ -238,6 +290,97 @@ class ScenarioDistribution:
                 _replace(self.base, changes, "")
             except DobEnvError as exc:
                 raise type(exc)(name, f"{what} gives an invalid scenario ({exc})") from exc
+
+    def _axes(self) -> list[_Axis]:
+        """Every randomized quantity with the values its corners take, and its middle."""
+        axes = []
+        for section, ranges in (
+            ("uniform", self.uniform),
+            ("log_uniform", self.log_uniform),
+            ("integer", self.integer),
+        ):
+            for key, lo, hi in ranges:
+                if section == "integer":
+                    ends, mid = (int(lo), int(hi)), round(0.5 * (lo + hi))
+                elif section == "log_uniform":
+                    ends, mid = (lo, hi), math.sqrt(lo * hi)
+                else:
+                    ends, mid = (lo, hi), 0.5 * (lo + hi)
+                values = [
+                    (f"its low end {ends[0]!r}", ((key, ends[0]),)),
+                    (f"its high end {ends[1]!r}", ((key, ends[1]),)),
+                ]
+                axes.append(_Axis(f"{section}.{key}", _section(key), values, ((key, mid),)))
+        for key, options in self.choice:
+            values = [(f"the value {v!r}", ((key, v),)) for v in options]
+            axes.append(_Axis(f"choice.{key}", _section(key), values, values[0][1]))
+        if self.backlash_width is not None:
+            asyms = self.backlash_asymmetry or (0.0, 0.0)
+
+            def deltas(width: float, asym: float) -> tuple:
+                center = 0.5 * width * asym
+                return (
+                    ("backlash.delta1", float(center + 0.5 * width)),
+                    ("backlash.delta2", float(center - 0.5 * width)),
+                )
+
+            values = [
+                (f"width {w!r} at asymmetry {a!r}", deltas(w, a))
+                for w in self.backlash_width
+                for a in dict.fromkeys(asyms)
+            ]
+            mid = deltas(0.5 * sum(self.backlash_width), 0.5 * sum(asyms))
+            axes.append(_Axis("backlash_width", "plant", values, mid))
+        return axes
+
+    def _check_corners(self) -> None:
+        """Build the scenario at the corners of the ranges taken together; raise naming one.
+
+        A draw holds every range somewhere inside it at once, and two ranges valid at
+        their ends may still meet inside (the times of two steps whose ranges cross, a
+        slope range and a drift amplitude whose difference crosses zero). Checked: every
+        pair of randomized quantities at every combination of their end values (the
+        others at their middles), and every corner of the quantities of one section
+        together (``reference.steps``, ``plant`` with ``drift`` and ``backlash``, whose
+        slopes follow ``plant.K_N``) up to :data:`MAX_SECTION_CORNERS` corners. Exact for
+        conditions that involve two ranges or one section's ranges and are monotone or
+        convex in each of them, such as an order or a difference of two values.
+        """
+        axes = self._axes()
+        if len(axes) < 2:
+            return
+        middle = [a.middle for a in axes]
+
+        def build(picks: dict[int, tuple[str, tuple]]) -> None:
+            changes: dict = {}
+            for i, axis in enumerate(axes):
+                for key, value in picks[i][1] if i in picks else middle[i]:
+                    set_dotted(changes, key, value, field=axis.name)
+            try:
+                _replace(self.base, changes, "")
+            except DobEnvError as exc:
+                first = min(picks)
+                what = picks[first][0]
+                others = ", ".join(f"{axes[i].name} at {picks[i][0]}" for i in sorted(picks)[1:])
+                raise type(exc)(
+                    axes[first].name,
+                    f"{what} with {others} gives an invalid scenario ({exc}): the ranges are "
+                    "valid at their ends but not together, so some draws would fail",
+                ) from exc
+
+        for i, j in itertools.combinations(range(len(axes)), 2):
+            for vi in axes[i].values:
+                for vj in axes[j].values:
+                    build({i: vi, j: vj})
+        groups: dict[str, list[int]] = {}
+        for i, axis in enumerate(axes):
+            groups.setdefault(axis.group, []).append(i)
+        for members in groups.values():
+            count = math.prod(len(axes[i].values) for i in members)
+            if len(members) < 3 or count > MAX_SECTION_CORNERS:
+                continue
+            for combo in itertools.product(*(axes[i].values for i in members)):
+                build(dict(zip(members, combo, strict=True)))
 
     def sample(self, rng: np.random.Generator) -> Scenario:
         """Draw one scenario, using only ``rng``.
