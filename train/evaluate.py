@@ -665,6 +665,13 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     return out
 
 
+def _plain(value):
+    """A numpy value of a scenario as JSON takes it (its list or number)."""
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
 def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
     """One ``episode_<k>.npz`` per episode: the samples and what produced them.
 
@@ -685,7 +692,8 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
     def draw(i: int) -> dict:
         if i >= len(batch.scenarios):
             return {}
-        return {"draw": np.array(json.dumps(to_dict(batch.scenarios[i])))}
+        text = json.dumps(to_dict(batch.scenarios[i]), default=_plain)
+        return {"draw": np.array(text)}
 
     paths = []
     for i in range(batch.episodes):
