@@ -170,7 +170,7 @@ def test_a_certificate_of_non_finite_numbers_is_refused_at_load_naming_the_field
 
 
 def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored):
-    from train.certify_report import format_range, format_table
+    from train.certify_report import format_against, format_range, format_table
     from train.evaluate_cmd import certificate_line
 
     assert format_range([0.25138, 2.55]) == "[0.25, 2.55]"
@@ -178,6 +178,9 @@ def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored)
     assert format_range([0.2500004, 1.75], [0.25, 1.75]) == "[0.2500004, 1.7500000]"
     assert format_range([0.25, 1.75], [0.25, 1.75]) == "[0.25, 1.75]"  # equal: no more digits
     assert format_range([0.2, 1.8], [0.25, 1.75]) == "[0.20, 1.80]"
+    # the disk-margin ratio against its bar of 0.8 likewise
+    assert format_against(0.7996, 0.8) == "0.7996" and format_against(0.85, 0.8) == "0.85"
+    assert format_against(0.8, 0.8) == "0.80"
     *_, cert = stored
     bad = copy.deepcopy(cert)
     lo, hi = bad["settings"]["kn_set"]
@@ -189,6 +192,8 @@ def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored)
     assert shown.startswith(f"[{lo + 0.00138:.3f}, ")
     line = certificate_line(cells)
     assert f"stable K_N {shown}" in line and "K_N set not inside the stable range" in line
+    cells["disk_margin_ratio"] = 0.7996
     res = BenchResult([], {}, {}, {}, 0.0, None, False, {}, certificates={"lin": cells})
     assert f"| {shown} / " in certificate_markdown(res)
+    assert "(0.7996×)" in certificate_markdown(res)
     assert shown in format_table(bad)

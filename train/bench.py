@@ -32,7 +32,8 @@ from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig
 from train.bench_config import suite_runs as _runs
 from train.bench_journal import BenchJournal
-from train.certify_report import format_range
+from train.certificates import DISK_MARGIN_RATIO_BAR
+from train.certify_report import format_against, format_range
 from train.evaluate import (
     episode_metrics,
     robust_metrics,
@@ -653,7 +654,8 @@ def certificate_markdown(res: BenchResult) -> str:
             continue
         dm = "unstable" if c["disk_margin"] is None else f"{c['disk_margin']:.3f}"
         bdm = "-" if c["base_disk_margin"] is None else f"{c['base_disk_margin']:.3f}"
-        ratio = "" if c["disk_margin_ratio"] is None else f" ({c['disk_margin_ratio']:.2f}×)"
+        ratio = c["disk_margin_ratio"]
+        ratio = "" if ratio is None else f" ({format_against(ratio, DISK_MARGIN_RATIO_BAR)}×)"
         where = f"{c['status']} ({c['seeds']} seeds, {c['episodes']} episodes/distribution)"
         verdict = "✓" if c["meets_bars"] else "✗ " + "; ".join(c["failed"])
         lines.append(

@@ -34,6 +34,7 @@ from dob_env.files import read_regular_file
 __all__ = [
     "CERTIFICATE_FILE",
     "CERTIFICATE_FOLDER",
+    "DISK_MARGIN_RATIO_BAR",
     "agent_certificate",
     "certificate_candidates",
     "certificate_cells",
@@ -47,9 +48,11 @@ CERTIFICATE_FOLDER = "certificate"
 CERTIFICATE_FILE = "certificate.json"
 #: Largest certificate read [bytes] (a five-seed certificate is about 0.3 MB).
 MAX_CERTIFICATE_BYTES = 32 << 20
+#: The bar of the disk margin with the policy, as a fraction of the base loop's.
+DISK_MARGIN_RATIO_BAR = 0.8
 #: The bars of issue 14 a shipped residual keeps, by the key of each seed's ``targets``.
 BARS = {
-    "disk_margin_ratio_ok": "disk margin < 0.8x the base's",
+    "disk_margin_ratio_ok": f"disk margin < {DISK_MARGIN_RATIO_BAR:g}x the base's",
     "kn_set_inside": "K_N set not inside the stable range",
     "no_positive_exponent": "an episode with a positive Lyapunov exponent",
 }

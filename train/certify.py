@@ -46,6 +46,7 @@ from dob_env.envs.observation import OBSERVATION_NAMES
 from dob_env.errors import ConfigError
 from dob_env.sim.randomization import load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
+from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.evaluate import run_episodes
 
 __all__ = ["CertifyOptions", "certify"]
@@ -520,7 +521,7 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
             "disk_margin_ratio_ok": bool(
                 med["disk_margin"] is not None
                 and base_dm is not None
-                and med["disk_margin"] >= 0.8 * base_dm
+                and med["disk_margin"] >= DISK_MARGIN_RATIO_BAR * base_dm
             ),
             "kn_set_inside": med["kn_set_inside"],
             "no_positive_exponent": lyapunov["positive"] == 0,

@@ -5,9 +5,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.checkpoint import atomic_path, write_text_atomic
 
-__all__ = ["format_range", "format_table", "report_markdown", "write_certificate"]
+__all__ = [
+    "format_against",
+    "format_range",
+    "format_table",
+    "report_markdown",
+    "verdict_digits",
+    "write_certificate",
+]
 
 
 def _f(x, fmt: str = ".3f", none: str = "n/a") -> str:
@@ -36,14 +44,32 @@ def format_range(r, bars=None) -> str:
     """
     if not r or r[0] is None or r[1] is None:
         return "unstable"
-    digits = RANGE_DIGITS
+    pairs = [(r[0], None), (r[1], None)]
     if bars is not None and len(bars) == 2 and None not in bars:
-        pairs = [(float(x), float(b)) for x, b in zip(r, bars, strict=True)]
-        while digits < 15 and any(
-            x != b and f"{x:.{digits}f}" == f"{b:.{digits}f}" for x, b in pairs
-        ):
-            digits += 1
+        pairs = list(zip(r, bars, strict=True))
+    digits = max(verdict_digits(x, b) for x, b in pairs)
     return f"[{r[0]:.{digits}f}, {r[1]:.{digits}f}]"
+
+
+def verdict_digits(x: float, bar: float | None, digits: int = RANGE_DIGITS) -> int:
+    """Decimals (at least ``digits``) that print ``x`` differently from ``bar`` if it differs.
+
+    So that a verdict against a bar is visible in the printed number: a ratio of 0.7996
+    below a bar of 0.8 prints as 0.7996, not 0.80.
+    """
+    if bar is None:
+        return digits
+    x, bar = float(x), float(bar)
+    while digits < 15 and x != bar and f"{x:.{digits}f}" == f"{bar:.{digits}f}":
+        digits += 1
+    return digits
+
+
+def format_against(x: float | None, bar: float, digits: int = RANGE_DIGITS) -> str:
+    """``x`` with the decimals of :func:`verdict_digits` (``"n/a"`` for ``None``)."""
+    if x is None:
+        return "n/a"
+    return f"{x:.{verdict_digits(x, bar, digits)}f}"
 
 
 def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
@@ -195,7 +221,8 @@ def report_markdown(cert: dict) -> str:
         t = s["targets"]
         lines.append(
             f"- {s['agent']} seed {s['training_seeds']}: disk margin at the median Jacobian "
-            f"{_f(t['disk_margin_ratio'], '.2f')}× the base's ({'ok' if t['disk_margin_ratio_ok'] else 'below 0.8×'}), "
+            f"{format_against(t['disk_margin_ratio'], DISK_MARGIN_RATIO_BAR)}× the base's "
+            f"({'ok' if t['disk_margin_ratio_ok'] else f'below {DISK_MARGIN_RATIO_BAR:g}×'}), "
             f"K_N set inside the stable range: {'yes' if t['kn_set_inside'] else 'no'}, "
             f"episodes with a positive exponent: {s['lyapunov']['positive']} "
             f"({'ok' if t['no_positive_exponent'] else 'not ok'})"
