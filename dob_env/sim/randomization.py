@@ -24,7 +24,10 @@ and the ranges by a list of distributions, each drawn with its weight::
 
 Every sample is built through :func:`dob_env.config.from_dict`, so it is validated exactly
 like a scenario file, and every random number comes from the generator passed in (an env's
-``self.np_random``).
+``self.np_random``). A distribution is checked when it is built, so that a bad range fails
+at load rather than at some later reset: each range at its ends, and the ranges together
+at their corners (every pair, and one section's ranges all at once), which finds ranges
+valid at their ends that cross inside, such as two step times.
 """
 
 from __future__ import annotations
