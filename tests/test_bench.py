@@ -106,7 +106,8 @@ def test_bad_suites_name_the_field(tmp_path):
 
 
 def test_quick_family_headings_say_how_many_episodes_ran(tmp_path):
-    from train.bench import BenchResult, _runs, family_markdown
+    from train.bench import BenchResult, family_markdown
+    from train.bench_config import suite_runs
 
     suite = tmp_path / "fam.yaml"
     suite.write_text(
@@ -117,7 +118,7 @@ def test_quick_family_headings_say_how_many_episodes_ran(tmp_path):
     )
     cfg = load_bench_config(str(suite))
     for quick, want in ((True, 7), (False, 30)):
-        (ran,) = [run.episodes for name, _, run, _ in _runs(cfg, quick) if name == "steps"]
+        (ran,) = [run.episodes for name, _, run, _ in suite_runs(cfg, quick) if name == "steps"]
         assert ran == want
         row = {
             "agent": "dob", "family": "steps", "scenario": "steps", "episodes": ran,
