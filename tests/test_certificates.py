@@ -197,3 +197,28 @@ def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored)
     assert f"| {shown} / " in certificate_markdown(res)
     assert "(0.7996×)" in certificate_markdown(res)
     assert shown in format_table(bad)
+
+
+def test_dob_evaluate_refuses_a_certificate_of_nans_in_one_line(tmp_path, capsys, monkeypatch):
+    # it printed "disk margin nan (base nan)" and exit 0
+    import shutil
+
+    import train.evaluate_cmd as cmd
+    from train.cli import main
+
+    root = tmp_path / "COPY"
+    shutil.copytree(SHIPPED_DIR / "residual" / "seed_0", root / "seed_0")
+    shipped = SHIPPED_DIR / "residual" / CERTIFICATE_FOLDER / CERTIFICATE_FILE
+    (root / CERTIFICATE_FOLDER).mkdir()
+    nans = _every_float(json.loads(shipped.read_text()), float("nan"))
+    (root / CERTIFICATE_FOLDER / CERTIFICATE_FILE).write_text(json.dumps(nans))
+
+    def never(*args, **kwargs):
+        raise AssertionError("evaluated before the certificate was checked")
+
+    monkeypatch.setattr(cmd, "evaluate", never)
+    argv = ["evaluate", "--agent", str(root), "--trust", "--scenario", "case2", "--no-progress"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("dob evaluate: error: certificate.")
+    assert "is damaged" in err and "is nan" in err
