@@ -11,12 +11,14 @@ import numpy as np
 import pytest
 
 from agents import FixedGainAgent, load_agent
+from dob_env.config import from_dict
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.sim.scenarios import load_scenario
+from dob_env.sim.randomization import load_distribution
+from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
-from train.evaluate import evaluate, run_episodes, run_seeds
+from train.evaluate import episode_metrics, evaluate, run_episodes, run_seeds
 from train.stats import (
     bootstrap_mean_ci,
     cvar,
@@ -322,3 +324,91 @@ def test_evaluate_reports_progress_per_control_step():
     seen = []
     evaluate(load_agent("dob"), "test", episodes=3, progress=seen.append)
     assert sum(seen) == pytest.approx(3.0) and len(seen) == 400  # 3 episodes of 400 steps
+
+
+def _mixture(tmp_path, order: list[str]) -> str:
+    """A mixture of a 4 s family (case1 cut to 4 s) and a 10 s one (case2), in ``order``."""
+    (tmp_path / "short.yaml").write_text("base: case1\noverrides: {duration: 4.0}\n")
+    (tmp_path / "long.yaml").write_text("base: case2\n")
+    lines = "".join(f"  - {{distribution: {tmp_path / n}.yaml, weight: 1}}\n" for n in order)
+    path = tmp_path / f"mix_{'_'.join(order)}.yaml"
+    path.write_text("families:\n" + lines)
+    return str(path)
+
+
+def test_each_draw_of_a_mixture_keeps_its_own_familys_duration_in_either_order(tmp_path):
+    # the families are fixed noise-free scenarios: each family's episodes are all one episode,
+    # that of the family's scenario run alone, whichever family the file lists first
+    agent = load_agent("dob")
+    alone = {
+        4.0: run_episodes(agent, load_scenario("case1", ["duration=4.0"]), 1),
+        10.0: run_episodes(agent, "case2", 1),
+    }
+    for order in (["short", "long"], ["long", "short"]):
+        mix = _mixture(tmp_path, order)
+        assert load_distribution(mix).durations == (4.0, 10.0)
+        batch = run_episodes(agent, mix, 8, seed=5, batch=3)  # batches of other lengths
+        per_ep = episode_metrics(batch, settle=1.0)
+        durations = [s.duration for s in batch.scenarios]
+        assert set(durations) == {4.0, 10.0}
+        for i, d in enumerate(durations):
+            ref = alone[d]
+            assert batch.n_valid[i] == ref.n_valid[0] == round(d / 1e-3)
+            n = int(ref.n_valid[0])
+            np.testing.assert_allclose(batch.e[i, :n], ref.e[0, :n], rtol=0, atol=1e-12)
+            want = episode_metrics(ref, settle=1.0)["rms_e_settled"][0]
+            assert per_ep["rms_e_settled"][i] == pytest.approx(want, rel=1e-12)
+        with pytest.raises(ConfigError, match="4 s episodes") as err:
+            episode_metrics(batch, settle=5.0)  # the 4 s episodes have no sample after 5 s
+        assert err.value.field == "settle"
+
+
+def test_a_trajectories_folder_of_another_run_is_refused_and_left_as_it_was(tmp_path, capsys):
+    from train.cli import main
+
+    out = tmp_path / "traj"
+    first = ["evaluate", "--agent", "two-dof", "--scenario", "test", "--episodes", "3"]
+    assert main([*first, "--no-progress", "--trajectories", str(out)]) == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert sorted(before) == ["episode_0.npz", "episode_1.npz", "episode_2.npz"]
+    capsys.readouterr()
+    assert (
+        main(["evaluate", "--agent", "dob", "--scenario", "case2", "--trajectories", str(out)]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--trajectories" in err and "not empty" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_each_trajectory_file_records_its_agent_scenario_seed_and_draw(tmp_path):
+    batch_seed = 4
+    evaluate(load_agent("two-dof"), "test", episodes=2, seed=batch_seed, trajectories=tmp_path)
+    reference = run_episodes(load_agent("two-dof"), "test", 2, seed=batch_seed)
+    for k in range(2):
+        with np.load(tmp_path / f"episode_{k}.npz") as z:  # no pickle needed
+            assert str(z["agent"]) == "two-dof" and str(z["scenario"]) == "test"
+            assert int(z["seed"]) == batch_seed + k
+            draw = from_dict(Scenario, json.loads(str(z["draw"])))
+        assert draw == reference.scenarios[k]
+
+
+@pytest.mark.parametrize("name", ["dob", "cmaes"])
+def test_the_text_summary_prints_the_sampled_24b_and_names_each_broken_condition(name):
+    from train.evaluate_cmd import format_table
+
+    res = evaluate(load_agent(name), "case2", episodes=1, settle=5.0)
+    rob = res["robust"]
+    text = format_table(res)
+    row = next(line for line in text.splitlines() if "sampled loop (24b)" in line)
+    assert f"{rob['wu_t_sampled']:.4f}" in row
+    breaking = next(line for line in text.splitlines() if "episodes breaking" in line)
+    broken = {  # from the values themselves, against the bounds of (24b)-(24d)
+        "(24b)": rob["wu_t"] >= 1.0,
+        "sampled (24b)": rob["wu_t_sampled"] >= 1.0,
+        "(24c)": rob["wp_s"] > 2.0,
+        "(24d)": rob["max_re_eig"] > -8.0,
+    }
+    assert any(broken.values())  # both gains break one at case2 (the sampled one at least)
+    named = breaking.split("broken: ")[1].split(", ")
+    assert named == [f"{c} 100%" for c, yes in broken.items() if yes], breaking
+    assert rob["violations"] == {c: float(yes) for c, yes in broken.items()}

@@ -32,7 +32,8 @@ from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig
 from train.bench_config import suite_runs as _runs
 from train.bench_journal import BenchJournal
-from train.certify_report import format_range
+from train.certificates import DISK_MARGIN_RATIO_BAR
+from train.certify_report import format_against, format_range
 from train.evaluate import (
     episode_metrics,
     robust_metrics,
@@ -381,9 +382,13 @@ def family_markdown(res: BenchResult) -> str:
                 + f" | {row.get('worst_vs_base', '-')} |"
             )
     for fam in res.config.families:
+        # the episodes that ran (--quick cuts them); several counts if the rows differ
+        ran = sorted({r["episodes"] for r in res.results if r.get("family") == fam.name})
+        if not ran:
+            ran = [min(fam.episodes, res.config.quick.episodes) if res.quick else fam.episodes]
         lines += [
             "",
-            f"### {fam.name} (`{fam.scenario}`, {fam.episodes if not res.quick else '≤'} episodes)",
+            f"### {fam.name} (`{fam.scenario}`, {'/'.join(map(str, ran))} episodes)",
             "",
             "| agent | settled RMS e [95 % CI] | diverged | HF power | HF RMS [N m] |",
             "|---|---|---|---|---|",
@@ -649,13 +654,15 @@ def certificate_markdown(res: BenchResult) -> str:
             continue
         dm = "unstable" if c["disk_margin"] is None else f"{c['disk_margin']:.3f}"
         bdm = "-" if c["base_disk_margin"] is None else f"{c['base_disk_margin']:.3f}"
-        ratio = "" if c["disk_margin_ratio"] is None else f" ({c['disk_margin_ratio']:.2f}×)"
+        ratio = c["disk_margin_ratio"]
+        ratio = "" if ratio is None else f" ({format_against(ratio, DISK_MARGIN_RATIO_BAR)}×)"
         where = f"{c['status']} ({c['seeds']} seeds, {c['episodes']} episodes/distribution)"
         verdict = "✓" if c["meets_bars"] else "✗ " + "; ".join(c["failed"])
         lines.append(
             f"| {name} | {where} | {dm} / {bdm}{ratio} | {c['delay_margin_samples']} / "
-            f"{c['base_delay_margin_samples']} | {format_range(c['stable_kn'])} / "
-            f"{format_range(c['base_stable_kn'])} | {c['positive_lyapunov_fraction']:.0%} of "
+            f"{c['base_delay_margin_samples']} | {format_range(c['stable_kn'], c['kn_set'])} / "
+            f"{format_range(c['base_stable_kn'], c['kn_set'])} | "
+            f"{c['positive_lyapunov_fraction']:.0%} of "
             f"{c['lyapunov_episodes']} | {'certified' if c['small_gain_certified'] else 'no'} | "
             f"{verdict} |"
         )

@@ -22,6 +22,7 @@ the stable range, no positive exponent) the agent misses.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ from dob_env.files import read_regular_file
 __all__ = [
     "CERTIFICATE_FILE",
     "CERTIFICATE_FOLDER",
+    "DISK_MARGIN_RATIO_BAR",
     "agent_certificate",
     "certificate_candidates",
     "certificate_cells",
@@ -46,9 +48,11 @@ CERTIFICATE_FOLDER = "certificate"
 CERTIFICATE_FILE = "certificate.json"
 #: Largest certificate read [bytes] (a five-seed certificate is about 0.3 MB).
 MAX_CERTIFICATE_BYTES = 32 << 20
+#: The bar of the disk margin with the policy, as a fraction of the base loop's.
+DISK_MARGIN_RATIO_BAR = 0.8
 #: The bars of issue 14 a shipped residual keeps, by the key of each seed's ``targets``.
 BARS = {
-    "disk_margin_ratio_ok": "disk margin < 0.8x the base's",
+    "disk_margin_ratio_ok": f"disk margin < {DISK_MARGIN_RATIO_BAR:g}x the base's",
     "kn_set_inside": "K_N set not inside the stable range",
     "no_positive_exponent": "an episode with a positive Lyapunov exponent",
 }
@@ -81,6 +85,14 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
         raise ConfigError("certificate", f"{path} is not JSON ({exc})") from exc
     if not isinstance(cert, dict):
         raise ConfigError("certificate", f"{path} holds no certificate object")
+    bad = _first_non_finite(cert)
+    if bad is not None:
+        where, value = bad
+        raise ConfigError(
+            f"certificate.{where}",
+            f"{path} is damaged: {where} is {value} (dob certify writes only finite numbers, "
+            "null where a figure does not exist)",
+        )
     for key in ("models", "base", "seeds"):
         if not isinstance(cert.get(key), list if key != "base" else dict):
             raise ConfigError("certificate", f"{path} has no valid {key!r} (not a dob certificate)")
@@ -89,6 +101,28 @@ def read_certificate(path: str | Path) -> dict[str, Any]:
                           f"{len(cert['seeds'])} seeds")  # fmt: skip
     check_certificate_fields(cert, path)
     return cert
+
+
+def _first_non_finite(obj, where: str = "") -> tuple[str, str] | None:
+    """``(dotted key, value)`` of the first NaN or infinite number in ``obj``, if any.
+
+    JSON's ``NaN`` and ``Infinity`` (which :func:`json.loads` accepts) are never written
+    by ``dob certify`` (``allow_nan=False``): in a stored certificate they are damage.
+    """
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else (where or "(top)", repr(obj))
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, list):
+        items = enumerate(obj)
+    else:
+        return None
+    for key, value in items:
+        name = f"{where}[{key}]" if isinstance(key, int) else f"{where}.{key}" if where else key
+        bad = _first_non_finite(value, name)
+        if bad is not None:
+            return bad
+    return None
 
 
 def _select(cert: dict, agents: Sequence[Agent]) -> dict | None:

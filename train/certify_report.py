@@ -5,9 +5,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.checkpoint import atomic_path, write_text_atomic
 
-__all__ = ["format_range", "format_table", "report_markdown", "write_certificate"]
+__all__ = [
+    "format_against",
+    "format_range",
+    "format_table",
+    "report_markdown",
+    "verdict_digits",
+    "write_certificate",
+]
 
 
 def _f(x, fmt: str = ".3f", none: str = "n/a") -> str:
@@ -18,11 +26,50 @@ def _delay(k: int) -> str:
     return "unstable" if k < 0 else str(k)
 
 
-def format_range(r) -> str:
-    """``[lo, hi]`` of a stable range, or ``"unstable"`` where either end is missing."""
+#: Decimals of :func:`format_range` (at least; more where a bar needs them).
+RANGE_DIGITS = 2
+
+
+def format_range(r, bars=None) -> str:
+    """``[lo, hi]`` of a stable range, or ``"unstable"`` where either end is missing.
+
+    Parameters
+    ----------
+    r : sequence of two floats (or None)
+    bars : sequence of two floats, optional
+        The range ``r`` is judged against (the K_N set): as many decimals as it takes
+        for every end that differs from its bar to print differently from it, so that a
+        verdict such as "K_N set not inside the stable range" is visible in the numbers
+        (``[0.25138, ...]`` against a set from 0.25, not ``[0.25, ...]``).
+    """
     if not r or r[0] is None or r[1] is None:
         return "unstable"
-    return f"[{r[0]:.2f}, {r[1]:.2f}]"
+    pairs = [(r[0], None), (r[1], None)]
+    if bars is not None and len(bars) == 2 and None not in bars:
+        pairs = list(zip(r, bars, strict=True))
+    digits = max(verdict_digits(x, b) for x, b in pairs)
+    return f"[{r[0]:.{digits}f}, {r[1]:.{digits}f}]"
+
+
+def verdict_digits(x: float, bar: float | None, digits: int = RANGE_DIGITS) -> int:
+    """Decimals (at least ``digits``) that print ``x`` differently from ``bar`` if it differs.
+
+    So that a verdict against a bar is visible in the printed number: a ratio of 0.7996
+    below a bar of 0.8 prints as 0.7996, not 0.80.
+    """
+    if bar is None:
+        return digits
+    x, bar = float(x), float(bar)
+    while digits < 15 and x != bar and f"{x:.{digits}f}" == f"{bar:.{digits}f}":
+        digits += 1
+    return digits
+
+
+def format_against(x: float | None, bar: float, digits: int = RANGE_DIGITS) -> str:
+    """``x`` with the decimals of :func:`verdict_digits` (``"n/a"`` for ``None``)."""
+    if x is None:
+        return "n/a"
+    return f"{x:.{verdict_digits(x, bar, digits)}f}"
 
 
 def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
@@ -70,8 +117,10 @@ def _rows(cert: dict) -> list[tuple[str, str, list[str]]]:
     )
     add(
         "stable K_N range, median J",
-        format_range(b["stable_kn"]),
-        lambda s: format_range(s["at_median_jacobian"]["stable_kn"]),
+        format_range(b["stable_kn"], cert["settings"].get("kn_set")),
+        lambda s: format_range(
+            s["at_median_jacobian"]["stable_kn"], cert["settings"].get("kn_set")
+        ),
     )
     add(
         "states whose range holds the K_N set",
@@ -172,7 +221,8 @@ def report_markdown(cert: dict) -> str:
         t = s["targets"]
         lines.append(
             f"- {s['agent']} seed {s['training_seeds']}: disk margin at the median Jacobian "
-            f"{_f(t['disk_margin_ratio'], '.2f')}× the base's ({'ok' if t['disk_margin_ratio_ok'] else 'below 0.8×'}), "
+            f"{format_against(t['disk_margin_ratio'], DISK_MARGIN_RATIO_BAR)}× the base's "
+            f"({'ok' if t['disk_margin_ratio_ok'] else f'below {DISK_MARGIN_RATIO_BAR:g}×'}), "
             f"K_N set inside the stable range: {'yes' if t['kn_set_inside'] else 'no'}, "
             f"episodes with a positive exponent: {s['lyapunov']['positive']} "
             f"({'ok' if t['no_positive_exponent'] else 'not ok'})"

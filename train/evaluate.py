@@ -30,6 +30,7 @@ import numpy as np
 from agents.base import Agent
 from agents.gain import gain_for
 from agents.plugin import PredictError
+from dob_env.config import to_dict
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, check_writable
@@ -39,6 +40,7 @@ from dob_env.sim.kernel import SIGNAL_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
+from train.output_lock import LOCK_NAME, OutputLock
 from train.stats import bootstrap_mean_ci, cvar, hf_power_fraction
 
 __all__ = [
@@ -104,6 +106,9 @@ class EpisodeBatch:
         ``k`` saw the state after step ``k - 1``; valid for ``k < n_valid / n_sub``).
     n_substeps : int
         Physics samples per control step.
+    n_samples : ndarray of int, shape (E,), or None
+        Samples of each episode's own duration (its draw's; the families of a mixture may
+        differ): ``n_valid <= n_samples <= T``. ``None``: every episode has ``T``.
     """
 
     agent: str
@@ -121,6 +126,7 @@ class EpisodeBatch:
     scenarios: list = field(default_factory=list)
     observations: np.ndarray | None = None
     n_substeps: int = 1
+    n_samples: np.ndarray | None = None
 
     @property
     def episodes(self) -> int:
@@ -143,6 +149,13 @@ _SAMPLE_BYTES = 3 * 2 * 8
 
 def _base(source) -> Scenario:
     return source if isinstance(source, Scenario) else source.base
+
+
+def _durations(source) -> tuple[float, float]:
+    """``(shortest, longest)`` episode [s] of ``source`` (each draw keeps its own duration)."""
+    if isinstance(source, Scenario):
+        return source.duration, source.duration
+    return source.durations
 
 
 def is_deterministic(source) -> bool:
@@ -169,22 +182,24 @@ def check_recording(source, episodes: int, copies: int = 1) -> None:
     """
     source = load_scenario_or_distribution(source)
     base = _base(source)
-    nbytes = float(copies) * episodes * base.n_steps * _SAMPLE_BYTES
+    seconds = _durations(source)[1]
+    n_steps = round(seconds / base.dt)
+    nbytes = float(copies) * episodes * n_steps * _SAMPLE_BYTES
     seeds = f" of each of {copies} training seeds" if copies > 1 else ""
     check_allocation(
         "episodes",
         nbytes,
-        f"{episodes} episodes{seeds} of {base.duration:g} s recorded at every physics sample "
-        f"({base.n_steps} samples each)",
+        f"{episodes} episodes{seeds} of up to {seconds:g} s recorded at every physics sample "
+        f"({n_steps} samples each)",
     )
 
 
-def _episode_steps(source, n_sub: int, env) -> int:
-    base = source if isinstance(source, Scenario) else source.base
-    steps = base.n_steps / n_sub
+def _episode_steps(scenario: Scenario, n_sub: int) -> int:
+    """Control steps of an episode of ``scenario``: its own duration."""
+    steps = scenario.n_steps / n_sub
     if steps != int(steps):
         raise ConfigError(
-            "scenario", f"duration {base.duration} s is not a whole number of control steps"
+            "scenario", f"duration {scenario.duration} s is not a whole number of control steps"
         )
     return int(steps)
 
@@ -324,24 +339,36 @@ def _one_torch_thread():
         torch.set_num_threads(threads)
 
 
+def _pad(arrays: list[np.ndarray], T: int) -> np.ndarray:
+    """The arrays joined along episodes, each zero-padded to ``T`` samples along axis 1."""
+    return np.concatenate(
+        [np.pad(a, [(0, 0), (0, T - a.shape[1])] + [(0, 0)] * (a.ndim - 2)) for a in arrays]
+    )
+
+
 def _episode_batch(agent: Agent, scenario, seed: int, parts: list[dict]) -> EpisodeBatch:
     first = parts[0]
+    longest = max(parts, key=lambda p: p["t"].shape[0])  # batches of other durations
+    T = longest["t"].shape[0]
     return EpisodeBatch(
         agent=agent.name,
         scenario=_source_name(scenario),
         seed=seed,
         dt=first["dt"],
-        t=first["t"],
-        e=np.concatenate([p["e"] for p in parts]),
-        action=np.concatenate([p["action"] for p in parts]),
-        correction=np.concatenate([p["correction"] for p in parts]),
+        t=longest["t"],
+        e=_pad([p["e"] for p in parts], T),
+        action=_pad([p["action"] for p in parts], T),
+        correction=_pad([p["correction"] for p in parts], T),
         n_valid=np.concatenate([p["n_valid"] for p in parts]),
+        n_samples=np.concatenate([p["n_samples"] for p in parts]),
         diverged=np.concatenate([p["diverged"] for p in parts]),
         residual_limit=first["limit"],
         gains=[g for p in parts for g in p["gains"]],
         scenarios=[s for p in parts for s in p["scenarios"]],
         observations=(
-            np.concatenate([p["obs"] for p in parts]) if parts[0]["obs"] is not None else None
+            _pad([p["obs"] for p in parts], T // first["n_sub"])
+            if parts[0]["obs"] is not None
+            else None
         ),
         n_substeps=first["n_sub"],
     )
@@ -365,7 +392,6 @@ def _run_batch(
     seeds = [seed + k for _ in range(S) for k in range(n)]
     rows = [slice(j * n, (j + 1) * n) for j in range(S)]
     n_sub = env.n_substeps
-    steps = _episode_steps(source, n_sub, env)
     options = None
     if agents[0].kind == "gain":
         env.reset(seed=seeds)  # the draws, to show each agent each episode's context
@@ -384,6 +410,10 @@ def _run_batch(
     # each episode's own draw and gain: a diverged sub-env is redrawn (with the env's default
     # gain) on its next step, so env.gains / env.scenarios at the end are not the episodes'
     episode_gains, episode_scenarios = list(env.gains), list(env.scenarios)
+    # each episode runs for its own draw's duration (the families of a mixture may differ);
+    # the batch runs to the longest and every other episode's samples end at its own
+    own = np.array([_episode_steps(s, n_sub) for s in episode_scenarios], np.int64) * n_sub
+    steps = int(own.max()) // n_sub
     N = S * n
     T = steps * n_sub
     e = np.zeros((N, T))
@@ -421,6 +451,7 @@ def _run_batch(
             n_valid[hit] = env.episode_samples[hit]
             diverged[hit] = True
             alive &= ~terminated
+        alive &= n_valid < own  # an episode ends with its own duration
         if progress is not None:
             progress(S * n / steps)
     t = np.arange(T) * env.scenarios[0].dt
@@ -437,6 +468,7 @@ def _run_batch(
             "action": act[sl],
             "correction": corr[sl],
             "n_valid": n_valid[sl],
+            "n_samples": own[sl],
             "diverged": diverged[sl],
             "gains": episode_gains[sl],
             "scenarios": episode_scenarios[sl],
@@ -463,9 +495,11 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
     """
     if not (isinstance(settle, int | float) and math.isfinite(settle)) or settle < 0:
         raise ConfigError("settle", f"expected seconds >= 0, got {settle!r}")
-    if settle >= batch.t[-1]:
+    T = batch.t.shape[0]
+    shortest = T if batch.n_samples is None or not len(batch.n_samples) else min(batch.n_samples)
+    if settle >= (int(shortest) - 1) * batch.dt:
         raise ConfigError(
-            "settle", f"{settle} s leaves no sample of the {batch.t[-1] + batch.dt:g} s episodes"
+            "settle", f"{settle} s leaves no sample of the {shortest * batch.dt:g} s episodes"
         )
     E = batch.episodes
     out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
@@ -550,6 +584,8 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
 
 #: The keys of :func:`robust_metrics` averaged over the episodes.
 ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wp_s", "max_re_eig")
+#: The conditions of :func:`robust_metrics`' ``violations``, in the order they are printed.
+VIOLATION_CONDITIONS = ("(24b)", "sampled (24b)", "(24c)", "(24d)")
 
 
 def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
@@ -563,7 +599,8 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     :class:`dob_env.analysis.sampled.SampledLoop`). A fixed gain has one value; a gain
     schedule or a gain agent the mean over its episodes, plus ``worst`` (the largest of
     each) and ``violation_fraction``, the fraction of episodes whose gain breaks (24b),
-    (24c), (24d) or the sampled (24b). ``None`` entries: no DOB.
+    (24c), (24d) or the sampled (24b), with ``violations``, that fraction of each
+    condition alone (:data:`VIOLATION_CONDITIONS`). ``None`` entries: no DOB.
     """
     kwargs = agent.env_kwargs
     cache: dict[tuple, dict] = {}
@@ -601,17 +638,19 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
                     ),
                 )
                 m = evaluate_gain(problem, L)
+                broken = {
+                    "(24b)": not m.wu_t < 1.0,
+                    "sampled (24b)": not m.wu_t_sampled < 1.0,
+                    "(24c)": not m.wp_s <= problem.gamma,
+                    "(24d)": not m.max_re_eig <= -problem.sigma_s,
+                }
                 cache[key] = {
                     "wu_t": m.wu_t,
                     "wu_t_sampled": m.wu_t_sampled,
                     "wp_s": m.wp_s,
                     "max_re_eig": m.max_re_eig,
-                    "violates": bool(
-                        not m.wu_t < 1.0
-                        or not m.wu_t_sampled < 1.0
-                        or m.wp_s > problem.gamma
-                        or m.max_re_eig > -problem.sigma_s
-                    ),
+                    "broken": broken,
+                    "violates": any(broken.values()),
                 }
             rows.append(cache[key])
     finite = [r for r in rows if r is not None]
@@ -620,13 +659,26 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
     out["worst"] = {k: _num(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
     out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
+    out["violations"] = {
+        c: float(np.mean([r["broken"][c] for r in finite])) for c in VIOLATION_CONDITIONS
+    }
     return out
 
 
-def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
-    """One ``episode_<k>.npz`` per episode: ``t``, ``e``, ``action``, ``diverged``, ``seed``.
+def _plain(value):
+    """A numpy value of a scenario as JSON takes it (its list or number)."""
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
-    ``t`` and ``e`` are cut at the last valid sample (the metrics use exactly these).
+
+def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
+    """One ``episode_<k>.npz`` per episode: the samples and what produced them.
+
+    Arrays ``t``, ``e``, ``action``, ``diverged`` and ``residual_limit``, cut at the last
+    valid sample (the metrics use exactly these), and, as 0-d arrays that load without
+    pickle, ``agent`` (its name), ``scenario`` (the source's name), ``seed`` (the
+    episode's) and ``draw`` (the episode's scenario as JSON, when the batch holds it).
     Each file is written under a temporary name and renamed when complete, so a full
     disk leaves no partial file (and is one :class:`ConfigError` naming
     ``--trajectories``).
@@ -636,6 +688,13 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise ConfigError("--trajectories", f"cannot create {d}: {exc.strerror}") from exc
+
+    def draw(i: int) -> dict:
+        if i >= len(batch.scenarios):
+            return {}
+        text = json.dumps(to_dict(batch.scenarios[i]), default=_plain)
+        return {"draw": np.array(text)}
+
     paths = []
     for i in range(batch.episodes):
         n = int(batch.n_valid[i])
@@ -649,6 +708,9 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
                 diverged=np.array(bool(batch.diverged[i])),
                 seed=np.array(batch.seed + i),
                 residual_limit=np.array(batch.residual_limit),
+                agent=np.array(batch.agent),
+                scenario=np.array(batch.scenario),
+                **draw(i),
             )
         paths.append(path)
     return paths
@@ -667,6 +729,24 @@ def trajectory_dirs(agents: list[Agent], directory: str | Path) -> list[Path]:
     if len(set(out)) != len(out):  # two agents of one training seed: number them
         out = [d / f"seed_{j}" for j in range(len(agents))]
     return out
+
+
+def _check_fresh(folder: Path) -> None:
+    """Refuse a trajectories folder that holds anything (its lock file aside)."""
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError("--trajectories", f"{folder} exists and is not a folder")
+    try:
+        entries = [p.name for p in folder.iterdir()] if folder.exists() else []
+    except OSError as exc:
+        raise ConfigError("--trajectories", f"cannot read {folder}: {exc.strerror}") from exc
+    entries = sorted(n for n in entries if n != LOCK_NAME)
+    if entries:
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise ConfigError(
+            "--trajectories",
+            f"{folder} is not empty (it holds {shown}); its files would mix with this "
+            "run's: pass a new or empty folder",
+        )
 
 
 def evaluate(
@@ -691,8 +771,10 @@ def evaluate(
         As in :func:`run_episodes` and :func:`episode_metrics`.
     trajectories : str or Path, optional
         Folder of the ``episode_<k>.npz`` files (:func:`trajectory_dirs`: ``DIR`` for one
-        agent, ``DIR/seed_<k>`` for each training seed of a learned one); checked
-        writable before the episodes run.
+        agent, ``DIR/seed_<k>`` for each training seed of a learned one). It belongs to
+        this run: before the episodes run it must be new or empty (a folder holding
+        anything is refused, so that no file of another run stays beside these), and it is
+        locked (:class:`train.output_lock.OutputLock`) until the files are written.
     ci_seed : int, optional
         Seed of the bootstrap (default ``seed``).
     progress : callable, optional
@@ -708,20 +790,26 @@ def evaluate(
     seeds = agents if isinstance(agents, list) else [agents]
     source = load_scenario_or_distribution(scenario)
     dirs = None
+    lock = contextlib.nullcontext()
     if trajectories is not None:
         if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
             check_recording(source, episodes, copies=len(seeds))  # before a folder is made
-        dirs = trajectory_dirs(seeds, trajectories)
-        for d in dirs:
-            check_writable(d, field="--trajectories")
-    batches = run_seeds(
-        seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
-    )
-    for b in batches:
-        b.scenario = _source_name(scenario)
-    if dirs is not None:
-        for b, d in zip(batches, dirs, strict=True):
-            write_trajectories(b, d)
+        _check_fresh(Path(trajectories))
+        lock = OutputLock(trajectories, field="--trajectories")
+    with lock:
+        if trajectories is not None:
+            _check_fresh(Path(trajectories))  # a run that started since the first check
+            dirs = trajectory_dirs(seeds, trajectories)
+            for d in dirs:
+                check_writable(d, field="--trajectories")
+        batches = run_seeds(
+            seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
+        )
+        for b in batches:
+            b.scenario = _source_name(scenario)
+        if dirs is not None:
+            for b, d in zip(batches, dirs, strict=True):
+                write_trajectories(b, d)
     per_seed = [episode_metrics(b, settle) for b in batches]
     diverged = np.stack([b.diverged for b in batches])
     first = seeds[0]
