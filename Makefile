@@ -54,11 +54,11 @@ bench: $(STAMP)
 # Regenerate the committed designs with the synthesis (about 35 min on 2 cores, most of it the
 # reference-frequency schedule of two-dof:im).
 designs: $(STAMP)
-	$(VENV)/bin/dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml
-	$(VENV)/bin/dob synth --config configs/synthesis/paper_implementable.yaml --save configs/designs/nlp_implementable.yaml
-	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust.yaml --save configs/designs/nlp_robust.yaml
-	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust_sampled.yaml --save configs/designs/nlp_robust_sampled.yaml
-	$(VENV)/bin/dob synth --config configs/synthesis/reference_im.yaml --schedule 0.25:2.0:0.125 --fallback nlp_robust_sampled --save configs/designs/im_schedule.yaml
+	$(VENV)/bin/dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml --force
+	$(VENV)/bin/dob synth --config configs/synthesis/paper_implementable.yaml --save configs/designs/nlp_implementable.yaml --force
+	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust.yaml --save configs/designs/nlp_robust.yaml --force
+	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust_sampled.yaml --save configs/designs/nlp_robust_sampled.yaml --force
+	$(VENV)/bin/dob synth --config configs/synthesis/reference_im.yaml --schedule 0.25:2.0:0.125 --fallback nlp_robust_sampled --save configs/designs/im_schedule.yaml --force
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -263,9 +263,9 @@ class FixedGainAgent(GainAgent):
             out["command"] = self.command
         return out
 
-    def save(self, path: str | Path) -> Path:
+    def save(self, path: str | Path, *, overwrite: bool = True) -> Path:
         """Write :meth:`to_dict` as YAML (what :meth:`from_file` reads), atomically; parents
-        are created."""
+        are created. ``overwrite=False`` refuses an existing file (an exclusive create)."""
         p = Path(path)
         if p.is_dir():
             raise ConfigError("out", f"{p} is a folder; give a .yaml file name")
@@ -280,7 +280,7 @@ class FixedGainAgent(GainAgent):
             p.parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise ConfigError("out", f"cannot write {p}: {exc.strerror}") from exc
-        return write_text_atomic(p, text, field="out")
+        return write_text_atomic(p, text, field="out", exclusive=not overwrite)
 
     @classmethod
     def from_file(cls, path: str | Path, name: str | None = None) -> FixedGainAgent:

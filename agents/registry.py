@@ -32,6 +32,7 @@ from dob_env.designs import CONTROLLER_NAMES
 from dob_env.errors import ConfigError
 
 __all__ = [
+    "AGENT_KINDS",
     "BASES",
     "CLASSICAL_ROWS",
     "FIXED_GAIN_ENTRY",
@@ -40,6 +41,7 @@ __all__ = [
     "IM_LOOP",
     "LEARNED",
     "NAMES",
+    "agent_kind",
     "describe_agents",
     "learned_seeds",
     "load_agent",
@@ -105,7 +107,9 @@ def _gain_file_agent(path: Path, name: str | None = None) -> Agent:
 def _cmaes() -> Agent:
     path = _shipped("cmaes") / "cmaes.yaml"
     if not path.is_file():
-        raise ConfigError("agent", f"no shipped cmaes result ({path}); run `dob tune-gain`")
+        raise ConfigError(
+            "agent", f"no shipped cmaes result ({path}); run `dob tune-gain --out {path}`"
+        )
     return _gain_file_agent(path, "cmaes")
 
 
@@ -114,7 +118,8 @@ def _cmaes_constrained() -> Agent:
     if not path.is_file():
         raise ConfigError(
             "agent",
-            f"no shipped cmaes:constrained result ({path}); run `dob tune-gain --constrained`",
+            f"no shipped cmaes:constrained result ({path}); run "
+            f"`dob tune-gain --constrained --name cmaes:constrained --out {path}`",
         )
     return _gain_file_agent(path, "cmaes:constrained")
 
@@ -244,16 +249,32 @@ def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
     return [load_agent(spec, trust=trust)]
 
 
+#: The kinds ``dob agents`` and the README's table of agents print: a classical loop, a
+#: learned residual correction, or a gain agent (one observer gain per episode, tuned or
+#: learned).
+AGENT_KINDS = ("classical", "learned", "gain")
+
+
+def agent_kind(name: str) -> str:
+    """``"classical"``, ``"learned"`` or ``"gain"`` (:data:`AGENT_KINDS`) of a registered name."""
+    if name in GAIN_AGENTS:
+        return "gain"
+    return "learned" if name in LEARNED else "classical"
+
+
 def describe_agents() -> list[tuple[str, str, str]]:
-    """``(name, kind, description)`` of every registered name and classical variant."""
+    """``(name, kind, description)`` of every registered name and classical variant.
+
+    ``kind`` is one of :data:`AGENT_KINDS`, the README's words.
+    """
     rows = []
     for name, (_, text) in _REGISTRY.items():
-        kind = "gain" if name in GAIN_AGENTS else "residual"
+        kind = agent_kind(name)
         folder = {"cmaes:constrained": "cmaes_constrained"}.get(name, name)
         shipped_kinds = (*GAIN_AGENTS, *LEARNED)
         available = name not in shipped_kinds or _shipped(folder).exists()
         rows.append((name, kind, text + ("" if available else " [not shipped yet]")))
     for spec in CLASSICAL_ROWS:
         if spec.startswith("dob:"):
-            rows.append((spec, "residual", ZeroResidualAgent(spec.split(":", 1)[1]).description))
+            rows.append((spec, agent_kind(spec), ZeroResidualAgent(spec.split(":", 1)[1]).description))
     return rows

@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, relocate, short_repr
 from dob_env.files import MAX_CONFIG_BYTES, read_regular_file
 
 __all__ = [
@@ -401,7 +401,9 @@ def from_dict(cls: type[T], data: Any, section: str = "") -> T:
     (YAML 1.1) reads exponents without a dot, such as ``1e-3``, as strings. Booleans are
     never numbers, and NaN, infinities and overflowing integers raise
     :class:`~dob_env.errors.NonFiniteError`.
-    Dataclass ``__post_init__`` validators then run as usual.
+    Dataclass ``__post_init__`` validators then run as usual; an error they raise under
+    the class's own name (``chirp.f0_hz``) or a bare field name is renamed to its place
+    ``section`` (``disturbance.chirp.f0_hz``, :func:`~dob_env.errors.relocate`).
     """
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls!r} is not a dataclass")
@@ -422,6 +424,13 @@ def from_dict(cls: type[T], data: Any, section: str = "") -> T:
         return cls(**kwargs)
     except TypeError as exc:
         raise ConfigError(section or cls.__name__, str(exc)) from exc
+    except DobEnvError as exc:
+        # a nested section names its errors after itself (``chirp.f0_hz``) or bare: give
+        # them their full place (``disturbance.chirp.f0_hz``)
+        moved = relocate(exc, section, fields=fields)
+        if moved is None:
+            raise
+        raise moved from exc
 
 
 def _convert(tp, value, name: str):
@@ -440,13 +449,19 @@ def _convert(tp, value, name: str):
         raise errors[0]
     if origin is typing.Literal:
         if value not in args:
-            raise ConfigError(name, f"must be one of {list(args)}, got {value!r}")
+            raise ConfigError(name, f"must be one of {list(args)}, got {short_repr(value)}")
         return value
     if dataclasses.is_dataclass(tp):
         return from_dict(tp, value, name)
     if origin in (tuple, list, Sequence, typing.Sequence) or tp in (tuple, list):
+        if isinstance(value, Mapping) and value and all(str(k).isdigit() for k in value):
+            raise ConfigError(
+                name,
+                f"expected a list; entries {short_repr(sorted(value))} were set by index, "
+                "but there is no list here to index (give the whole list)",
+            )
         if isinstance(value, str) or not isinstance(value, Sequence):
-            raise ConfigError(name, f"expected a list, got {value!r}")
+            raise ConfigError(name, f"expected a list, got {short_repr(value)}")
         item = args[0] if args else Any
         if origin is tuple and len(args) >= 2 and args[1] is not Ellipsis:
             if len(value) != len(args):
@@ -462,32 +477,32 @@ def _convert(tp, value, name: str):
             # YAML 1.1 (PyYAML) reads exponent literals without a dot, such as ``1e-3``,
             # as strings; accept a string only when it is a plain decimal literal.
             if not _FLOAT_LITERAL.fullmatch(value.strip()):
-                raise ConfigError(name, f"expected a number, got {value!r}")
+                raise ConfigError(name, f"expected a number, got {short_repr(value)}")
             value = float(value)
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(name, f"expected a number, got {value!r}")
+            raise ConfigError(name, f"expected a number, got {short_repr(value)}")
         try:
             out = float(value)
         except OverflowError as exc:
-            raise NonFiniteError(name, f"must be finite, got {value!r}") from exc
+            raise NonFiniteError(name, f"must be finite, got {short_repr(value)}") from exc
         if not math.isfinite(out):
-            raise NonFiniteError(name, f"must be finite, got {value!r}")
+            raise NonFiniteError(name, f"must be finite, got {short_repr(value)}")
         return out
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(name, f"expected an integer, got {value!r}")
+            raise ConfigError(name, f"expected an integer, got {short_repr(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ConfigError(name, f"expected true or false, got {value!r}")
+            raise ConfigError(name, f"expected true or false, got {short_repr(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ConfigError(name, f"expected a string, got {value!r}")
+            raise ConfigError(name, f"expected a string, got {short_repr(value)}")
         return value
     if tp is dict or origin is dict:
         if not isinstance(value, Mapping):
-            raise ConfigError(name, f"expected a mapping, got {value!r}")
+            raise ConfigError(name, f"expected a mapping, got {short_repr(value)}")
         return dict(value)
     return value
 

@@ -25,6 +25,7 @@ __all__ = [
     "DEFAULT_CONTROLLER",
     "DESIGN_DIR",
     "L0_POLES",
+    "MAX_GAIN",
     "NLP_HINT",
     "SCHEDULE_KIND",
     "is_schedule",
@@ -46,6 +47,12 @@ CONTROLLER_NAMES = ("none", "l0", "paper", "nlp", "nlp_implementable", "nlp_robu
 DEFAULT_CONTROLLER = "nlp_robust"
 #: How to produce ``configs/designs/nlp.yaml`` when it is missing.
 NLP_HINT = "dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml"
+#: Largest magnitude of an entry of a stored gain ``L``. The synthesis caps every observer
+#: pole at 2π·1 kHz (``solver.pole_cap``); with all poles there, the gains of the shipped
+#: problems (5 and 7 states) have entries up to 2e11 (``configs/designs/nlp.yaml``, which
+#: stops at that cap, 9.2e10). 1e15 refuses none of them with a margin of 5000 and catches
+#: a damaged file (an entry of 1e60 already overflows the simulator's discretization).
+MAX_GAIN = 1e15
 #: Keys a design file may hold.
 _ALLOWED_KEYS = frozenset({"L", "realization", "source", "problem", "metrics", "notes"})
 
@@ -91,6 +98,12 @@ def load_design(name_or_path: str | Path) -> np.ndarray:
     """
     path = resolve_config("designs", name_or_path, field="design")
     data = read_yaml(path, "design")
+    if data.get("kind") == SCHEDULE_KIND:
+        raise ConfigError(
+            "design",
+            f"{path.name} is a gain schedule over the reference frequency (kind: "
+            f"{SCHEDULE_KIND}), not one observer gain",
+        )
     for key in data:
         if key not in _ALLOWED_KEYS:
             raise ConfigError(
@@ -102,10 +115,19 @@ def load_design(name_or_path: str | Path) -> np.ndarray:
         )
     if "L" not in data:
         raise ConfigError("design.L", f"missing in {path}")
-    return check_finite("design.L", data["L"]).ravel()
+    L = check_finite("design.L", data["L"]).ravel()
+    too_big = np.flatnonzero(np.abs(L) > MAX_GAIN)
+    if too_big.size:
+        i = int(too_big[0])
+        raise ConfigError(
+            f"design.L[{i}]",
+            f"{L[i]:.6g} exceeds the bound {MAX_GAIN:.0e} on a gain entry (the synthesis gives "
+            "at most ~2e11, every pole at its 2 pi * 1 kHz safeguard): a damaged design file?",
+        )
+    return L
 
 
-def save_design(path: str | Path, L, **extra: Any) -> Path:
+def save_design(path: str | Path, L, *, overwrite: bool = True, **extra: Any) -> Path:
     """Write ``L`` (``tf2ss`` realization) and free-form ``extra`` entries to a design file.
 
     Parameters
@@ -114,6 +136,8 @@ def save_design(path: str | Path, L, **extra: Any) -> Path:
         Target YAML file (parent directories are created).
     L : array_like
         Observer gain in the ``tf2ss`` realization.
+    overwrite : bool
+        Whether an existing file may be replaced (``False``: an exclusive create).
     **extra
         ``source``, ``problem``, ``metrics`` or ``notes``: the optional entries that
         :func:`load_design` accepts. NumPy scalars and arrays are stored as plain numbers
@@ -123,7 +147,8 @@ def save_design(path: str | Path, L, **extra: Any) -> Path:
     ------
     ConfigError
         If an ``extra`` key is one :func:`load_design` would reject (including ``L`` and
-        ``realization``), or a value cannot be written as YAML.
+        ``realization``), a value cannot be written as YAML, or ``path`` exists and
+        ``overwrite`` is False.
     """
     L = check_finite("L", L).ravel()
     for key in extra:
@@ -144,7 +169,7 @@ def save_design(path: str | Path, L, **extra: Any) -> Path:
         path.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise write_error("design", path, exc) from exc
-    return write_text_atomic(path, text, field="design")
+    return write_text_atomic(path, text, field="design", exclusive=not overwrite)
 
 
 def _plain(value: Any) -> Any:

@@ -27,7 +27,9 @@ from dob_env.errors import ConfigError, format_bytes
 __all__ = [
     "MAX_CONFIG_BYTES",
     "atomic_path",
+    "check_new_file",
     "check_writable",
+    "exists_error",
     "read_regular_file",
     "sha256_file",
     "write_bytes_atomic",
@@ -70,8 +72,33 @@ def _fsync_file(path: Path) -> None:
         os.fsync(f.fileno())
 
 
+def exists_error(field: str, path: str | os.PathLike) -> ConfigError:
+    """The one-line :class:`ConfigError` of an output that would overwrite a file."""
+    return ConfigError(
+        field, f"{os.fspath(path)} exists; give a new path, or --force to overwrite it"
+    )
+
+
+def check_new_file(path: str | os.PathLike, *, field: str = "out", force: bool = False) -> Path:
+    """Refuse, before any work, an output file that exists (unless ``force``).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``field``, if ``path`` exists (or is a folder, even with ``force``).
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(field, f"{path} is a folder; give a file name")
+    if path.exists() and not force:
+        raise exists_error(field, path)
+    return path
+
+
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike, *, field: str = "out") -> Iterator[Path]:
+def atomic_path(
+    path: str | os.PathLike, *, field: str = "out", exclusive: bool = False
+) -> Iterator[Path]:
     """A temporary path beside ``path`` that replaces it (``os.replace``) when all went well.
 
     The temporary name keeps the suffix (SB3, numpy and matplotlib choose the format by
@@ -84,12 +111,16 @@ def atomic_path(path: str | os.PathLike, *, field: str = "out") -> Iterator[Path
         The file to write.
     field : str
         Field named by the error of a write that cannot succeed.
+    exclusive : bool
+        Never replace an existing ``path``: the finished file is hard-linked to its name,
+        which fails if the name exists (an exclusive create, as atomic as the rename).
 
     Raises
     ------
     ConfigError
         Naming ``field``, when the write fails with ENOSPC (full disk), EDQUOT, EROFS,
-        EACCES, EPERM or EFBIG (other errors propagate unchanged).
+        EACCES, EPERM or EFBIG (other errors propagate unchanged), or with ``exclusive``
+        when ``path`` exists.
 
     Examples
     --------
@@ -101,7 +132,10 @@ def atomic_path(path: str | os.PathLike, *, field: str = "out") -> Iterator[Path
     try:
         yield tmp
         _fsync_file(tmp)
-        os.replace(tmp, path)
+        if exclusive:
+            _link_new(tmp, path, field)
+        else:
+            os.replace(tmp, path)
     except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
@@ -111,15 +145,38 @@ def atomic_path(path: str | os.PathLike, *, field: str = "out") -> Iterator[Path
     _fsync_dir(path.parent)
 
 
-def write_text_atomic(path: str | os.PathLike, text: str, *, field: str = "out") -> Path:
+def _link_new(tmp: Path, path: Path, field: str) -> None:
+    """Give the finished ``tmp`` the name ``path`` only if no file has it; remove ``tmp``."""
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        raise exists_error(field, path) from None
+    except OSError as exc:  # a file system without hard links: check, then rename
+        if exc.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EMLINK):
+            raise
+        if path.exists():
+            raise exists_error(field, path) from None
+        os.replace(tmp, path)
+        return
+    tmp.unlink()
+
+
+def write_text_atomic(
+    path: str | os.PathLike, text: str, *, field: str = "out", exclusive: bool = False
+) -> Path:
     """Write ``text`` (UTF-8) to ``path`` through :func:`atomic_path`; returns the path."""
-    return write_bytes_atomic(path, text.encode("utf-8"), field=field)
+    return write_bytes_atomic(path, text.encode("utf-8"), field=field, exclusive=exclusive)
 
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes, *, field: str = "out") -> Path:
-    """Write ``data`` to ``path`` through :func:`atomic_path`; returns the path."""
+def write_bytes_atomic(
+    path: str | os.PathLike, data: bytes, *, field: str = "out", exclusive: bool = False
+) -> Path:
+    """Write ``data`` to ``path`` through :func:`atomic_path`; returns the path.
+
+    With ``exclusive``, an existing ``path`` is never replaced (:func:`atomic_path`).
+    """
     path = Path(path)
-    with atomic_path(path, field=field) as tmp:
+    with atomic_path(path, field=field, exclusive=exclusive) as tmp:
         tmp.write_bytes(data)
     return path
 

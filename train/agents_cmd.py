@@ -14,9 +14,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Print ``name  kind  description`` for every agent."""
+    """Print ``name  kind  description`` for every agent (kind: classical, learned or gain)."""
     rows = describe_agents()
     width = max(len(r[0]) for r in rows)
+    kinds = max(len(r[1]) for r in rows)
     for name, kind, text in rows:
-        print(f"{name:<{width}}  {kind:<8}  {text}")
+        print(f"{name:<{width}}  {kind:<{kinds}}  {text}")
     return 0

@@ -29,7 +29,7 @@ from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from train.aggregates import rliable_aggregates
-from train.bench_config import BenchConfig
+from train.bench_config import BenchConfig, check_suite_sources
 from train.bench_config import suite_runs as _runs
 from train.bench_journal import BenchJournal
 from train.certificates import DISK_MARGIN_RATIO_BAR
@@ -124,6 +124,7 @@ def run_bench(
     journal: BenchJournal | None = None,
     certify: bool = False,
     certificates_out: str | Path | None = None,
+    sources: dict | None = None,
 ) -> BenchResult:
     """Run the suite ``cfg`` (``quick``: fewer episodes and sweep points).
 
@@ -145,8 +146,13 @@ def run_bench(
     certificates_out : str or Path, optional
         Folder where computed certificates are written (``<folder>/<agent>/``) and looked
         up again (``--resume``).
+    sources : dict, optional
+        What :func:`train.bench_config.check_suite_sources` returned for ``cfg`` (default:
+        it is called here, before anything runs).
     """
     t0 = time.perf_counter()
+    # every entry's scenario and settle window, before any work
+    loaded = check_suite_sources(cfg) if sources is None else sources
     agents: dict[str, list] = {}
     skipped: dict[str, str] = {}
     for spec in cfg.agents:
@@ -174,7 +180,7 @@ def run_bench(
     for label, scenario, run, value in runs:
         key = f"{scenario}|{getattr(run, 'key', '')}|{value}"
         if key not in sources:
-            src = load_scenario_or_distribution(scenario)
+            src = loaded.get(scenario) or load_scenario_or_distribution(scenario)
             sources[key] = src if value is None else fixed_source(src, run.key, value)
         source = sources[key]
         for name, seeds in agents.items():

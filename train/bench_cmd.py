@@ -7,7 +7,7 @@ import json
 from pathlib import Path
 
 from train.bench import headline, headline_markdown, run_bench, write_outputs
-from train.bench_config import load_bench_config
+from train.bench_config import check_suite_sources, load_bench_config
 from train.bench_journal import BenchJournal, expected_rows, suite_header
 from train.output_lock import OutputLock
 
@@ -58,6 +58,7 @@ def run(args: argparse.Namespace) -> int:
         import dataclasses
 
         cfg = dataclasses.replace(cfg, agents=tuple(args.agents))
+    sources = check_suite_sources(cfg)  # every entry checked before --out is touched
     with OutputLock(args.out, field="--out"):
         journal = BenchJournal(
             args.out,
@@ -87,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
                 journal=journal,
                 certify=args.certify,
                 certificates_out=args.out / "certificates",
+                sources=sources,
             )
         finally:
             bar.close()

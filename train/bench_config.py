@@ -26,16 +26,19 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.config import from_dict, read_yaml
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, DobEnvError
 from dob_env.resources import resolve_config
 
 __all__ = [
+    "ENTRY_LISTS",
     "NAME_PATTERN",
     "BenchConfig",
     "QuickConfig",
     "ScenarioRun",
     "SweepRun",
     "check_name",
+    "check_suite_sources",
+    "entry_label",
     "load_bench_config",
     "suite_runs",
 ]
@@ -90,9 +93,10 @@ class ScenarioRun:
     settle: float = 1.0
 
     def __post_init__(self) -> None:
-        _check_count(f"scenarios.{self.name}.episodes", self.episodes, 1)
-        _check_count(f"scenarios.{self.name}.seed", self.seed, 0)
-        _check_settle(f"scenarios.{self.name}.settle", self.settle)
+        # bare names: the suite's loader names the entry (``scenarios[3] (case2).settle``)
+        _check_count("episodes", self.episodes, 1)
+        _check_count("seed", self.seed, 0)
+        _check_settle("settle", self.settle)
 
 
 @dataclass(frozen=True)
@@ -109,14 +113,12 @@ class SweepRun:
 
     def __post_init__(self) -> None:
         if self.key not in SWEEP_KEYS:
-            raise ConfigError(
-                f"sweeps.{self.name}.key", f"expected one of {list(SWEEP_KEYS)}, got {self.key!r}"
-            )
+            raise ConfigError("key", f"expected one of {list(SWEEP_KEYS)}, got {self.key!r}")
         if not self.values:
-            raise ConfigError(f"sweeps.{self.name}.values", "expected at least one value")
-        _check_count(f"sweeps.{self.name}.episodes", self.episodes, 1)
-        _check_count(f"sweeps.{self.name}.seed", self.seed, 0)
-        _check_settle(f"sweeps.{self.name}.settle", self.settle)
+            raise ConfigError("values", "expected at least one value")
+        _check_count("episodes", self.episodes, 1)
+        _check_count("seed", self.seed, 0)
+        _check_settle("settle", self.settle)
 
 
 @dataclass(frozen=True)
@@ -205,7 +207,82 @@ def suite_runs(
     return out
 
 
+#: The lists of entries of a suite; an error inside one names it ``scenarios[3] (case2)``.
+ENTRY_LISTS = ("scenarios", "sweeps", "families")
+_ENTRY = re.compile(r"^(scenarios|sweeps|families)\[(\d+)\]")
+
+
+def entry_label(section: str, index: int, name) -> str:
+    """``scenarios[3] (case2)``: an entry of a suite, by its place and (a safe) name."""
+    if isinstance(name, str) and NAME_PATTERN.fullmatch(name):
+        return f"{section}[{index}] ({name})"
+    return f"{section}[{index}]"
+
+
+def _name_entry(exc: DobEnvError, data) -> DobEnvError:
+    """``exc`` with its ``scenarios[i]`` prefix completed by the entry's name."""
+    m = _ENTRY.match(exc.field)
+    if m is None or not isinstance(data, dict):
+        return exc
+    items = data.get(m.group(1))
+    i = int(m.group(2))
+    if not isinstance(items, list) or i >= len(items) or not isinstance(items[i], dict):
+        return exc
+    label = entry_label(m.group(1), i, items[i].get("name"))
+    return type(exc)(label + exc.field[m.end() :], exc.message)
+
+
 def load_bench_config(name_or_path: str | Path = "default") -> BenchConfig:
-    """Load ``configs/benchmark/<name>.yaml`` or a path."""
+    """Load ``configs/benchmark/<name>.yaml`` or a path.
+
+    An error inside an entry names it by place and name: ``scenarios[3] (case2).settle``.
+    """
     path = resolve_config("benchmark", name_or_path)
-    return from_dict(BenchConfig, read_yaml(path, "config"))
+    data = read_yaml(path, "config")
+    try:
+        return from_dict(BenchConfig, data)
+    except DobEnvError as exc:
+        named = _name_entry(exc, data)
+        if named is exc:
+            raise
+        raise named from exc
+
+
+def check_suite_sources(cfg: BenchConfig) -> dict:
+    """Load every entry's scenario and check its settle window, before anything runs.
+
+    Returns
+    -------
+    dict
+        ``scenario -> Scenario | ScenarioDistribution`` (what the bench then runs).
+
+    Raises
+    ------
+    ConfigError
+        Naming the entry (``scenarios[3] (case2).scenario``), if its scenario does not
+        load, or (``.settle``) if its settle time leaves no sample of its episodes.
+    """
+    from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+
+    sources: dict = {}
+    for section in ENTRY_LISTS:
+        for i, entry in enumerate(getattr(cfg, section)):
+            label = entry_label(section, i, entry.name)
+            if entry.scenario not in sources:
+                try:
+                    sources[entry.scenario] = load_scenario_or_distribution(entry.scenario)
+                except DobEnvError as exc:
+                    what = exc.message if exc.field == "scenario" else str(exc)
+                    raise type(exc)(f"{label}.scenario", what) from exc
+            src = sources[entry.scenario]
+            bases = (
+                [m.base for m in src.members] if isinstance(src, ScenarioDistribution) else [src]
+            )
+            shortest = min(bases, key=lambda b: b.duration)
+            if entry.settle >= shortest.duration - shortest.dt:  # the last sample's time
+                raise ConfigError(
+                    f"{label}.settle",
+                    f"{entry.settle:g} s leaves no sample of the {shortest.duration:g} s "
+                    f"episodes of {entry.scenario}",
+                )
+    return sources

@@ -107,7 +107,14 @@ def _certify(agents, options: CertifyOptions, quiet: bool) -> dict:
         return certify(agents, options)
     from tqdm import tqdm
 
-    bar = tqdm(total=None, desc="dob certify", unit="stage", leave=False, file=sys.stderr)
+    bar = tqdm(
+        total=None,
+        desc="dob certify",
+        unit="stage",
+        leave=False,
+        file=sys.stderr,
+        disable=None,  # no bar on a non-terminal stderr (a log file)
+    )
 
     def progress(done, total, label):
         bar.total = total

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dob_env.designs import CONTROLLER_NAMES, resolve_controller
+from dob_env.designs import CONTROLLER_NAMES, is_schedule, resolve_controller
 from dob_env.errors import ConfigError
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, check_recording, extract_w2, simulate
@@ -89,6 +89,13 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario, args.overrides)
     # --plot records 2 runs at once (extract_w2): check the larger recording now
     check_recording(scenario, 1 if args.plot is None else 2)
+    if is_schedule(args.controller):
+        raise ConfigError(
+            "--controller",
+            f"{args.controller} is a gain schedule over the reference frequency; dob simulate "
+            "runs one observer gain (a name or a design file). The schedule runs in the agent "
+            f"two-dof:im: dob evaluate --agent two-dof:im --scenario {args.scenario}",
+        )
     L = resolve_controller(args.controller, scenario.augmented_system())
     result = simulate(scenario, L, seed=args.seed)
     out = report(result, args.controller, L)

@@ -18,7 +18,7 @@ import numpy as np
 from dob_env.analysis.loop import DesignMetrics
 from dob_env.designs import load_design, save_design
 from dob_env.errors import ConfigError
-from dob_env.files import check_writable
+from dob_env.files import check_new_file, check_writable
 from dob_env.synthesis.compare import (
     compare_methods,
     format_table1,
@@ -84,7 +84,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(repeatable; nlp takes its options from the config: --set solver.KEY=VALUE)",
     )
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    parser.add_argument("--save", type=Path, help="write the design file (configs/designs/)")
+    parser.add_argument(
+        "--save",
+        type=Path,
+        help="write the design file to this new path (an existing file only with --force)",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="let --save overwrite an existing file"
+    )
     parser.add_argument(
         "--plot",
         type=Path,
@@ -137,7 +144,7 @@ def _fmt(v) -> str:
     if isinstance(v, bool):
         return "yes" if v else "no"
     if isinstance(v, float):
-        return f"{v:.6g}"
+        return "-" if math.isnan(v) else f"{v:.6g}"  # nan: not computed for this problem
     return str(v)
 
 
@@ -153,6 +160,8 @@ def _table(res: SynthesisResult, l0: DesignMetrics) -> str:
     l0d = l0.as_dict()
     for label, key in _ROWS:
         lines.append(f"  {label:40s} {_fmt(l0d[key]):>14s} {_fmt(m[key]):>14s}")
+    if math.isnan(m["rho_sampled"]) and math.isnan(l0d["rho_sampled"]):
+        lines.append("  (spectral radius: -, the config sets no sampled.stability corners)")
     lines.append("")
     lines.append("  L (tf2ss) = [" + ", ".join(f"{v:.8g}" for v in res.L) + "]")
     return "\n".join(lines)
@@ -347,6 +356,7 @@ def _save(args, problem, res: SynthesisResult, source: str) -> None:
         save_design(
             args.save,
             res.L,
+            overwrite=args.force,
             source=source,
             problem=problem.as_dict(),
             metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
@@ -354,6 +364,8 @@ def _save(args, problem, res: SynthesisResult, source: str) -> None:
         )
     except OSError as exc:
         raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
+    except ConfigError as exc:
+        raise ConfigError("--save", exc.message) from exc
 
 
 def _schedule_grid(text: str) -> np.ndarray:
@@ -371,14 +383,50 @@ def _schedule_grid(text: str) -> np.ndarray:
     return np.round(start + step * np.arange(n), 9)
 
 
+def _check_schedule_points(problem, grid: np.ndarray, text: str) -> None:
+    """Refuse, before any synthesis, a grid point no design can serve, naming it.
+
+    A reference line must lie below the Nyquist frequency of the loop that runs the gain
+    (the problem's ``sampled.dt``, else the simulator's 1 ms: a scenario refuses a line at
+    or above it), and the internal model with its mode at the point must keep the
+    detectability of (17) that every observer gain needs (a point on another mode, or so
+    fast that the plant's output no longer shows it, loses it).
+    """
+    from dob_env.errors import DobEnvError
+    from dob_env.model.observer import AugmentedSystem
+    from dob_env.synthesis.problem import SAMPLED_REPORT_DT
+    from dob_env.synthesis.schedule import with_reference_mode
+
+    dt = problem.sampled.dt if problem.sampled is not None else SAMPLED_REPORT_DT
+    nyquist = 0.5 / dt
+    for f in grid:
+        where = f"the point {f:g} Hz of {text}"
+        if f >= nyquist:
+            raise ConfigError(
+                "--schedule",
+                f"{where} is at or above the Nyquist frequency {nyquist:g} Hz of the "
+                f"{dt:g} s loop",
+            )
+        try:
+            AugmentedSystem(problem.plant, with_reference_mode(problem.exo, float(f)))
+        except DobEnvError as exc:
+            raise ConfigError("--schedule", f"{where}: {exc}") from exc
+
+
 def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
     """``dob synth --schedule``: one design per reference frequency, then the file."""
     if args.method != "nlp":
         raise ConfigError("--method", "a schedule is synthesized by the nlp method")
     grid = _schedule_grid(args.schedule)
+    _check_schedule_points(problem, grid, args.schedule)
     if args.fallback is not None:
         load_design(args.fallback)  # fail now, not after the schedule
-    sch = synthesize_schedule(problem, grid, progress=progress)
+    try:
+        sch = synthesize_schedule(problem, grid, progress=progress)
+    except ConfigError as exc:
+        if exc.field != "schedule":
+            raise
+        raise ConfigError("--schedule", exc.message) from exc
     if args.fallback is not None:
         sch = ReferenceSchedule(sch.problem, sch.freqs_hz, sch.coords, sch.metrics, args.fallback)
     if args.save is not None:
@@ -387,7 +435,7 @@ def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
             source += f" --fallback {args.fallback}"
         source += "".join(f" --set {o}" for o in args.overrides)
         try:
-            save_schedule(args.save, sch, source=source)
+            save_schedule(args.save, sch, source=source, overwrite=args.force, field="--save")
         except OSError as exc:
             raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
     if args.json:
@@ -418,6 +466,8 @@ def run(args: argparse.Namespace) -> int:
     for flag, path in (("--save", args.save), ("--plot", args.plot)):
         if path is not None:  # fail now, not after the synthesis
             check_writable(Path(path).parent, field=flag)
+    if args.save is not None:  # a design file is never replaced unasked (e.g. a shipped one)
+        check_new_file(args.save, field="--save", force=args.force)
     progress = sys.stderr.isatty() if args.progress is None else args.progress
     if args.schedule is not None:
         return _run_schedule(args, problem, progress)

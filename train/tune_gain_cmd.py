@@ -14,19 +14,28 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shlex
 import sys
 from pathlib import Path
 
 from dob_env.errors import ConfigError
-from dob_env.files import check_writable
+from dob_env.files import check_new_file, check_writable
 from train.argtypes import int_at_least, seed_int
 from train.output_lock import lock_for_file
 
-__all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "run"]
+__all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "default_out", "run"]
 
-#: Where the shipped ``cmaes`` agent lives, relative to the repository root.
-DEFAULT_OUT = Path("agents/models/cmaes/cmaes.yaml")
+#: Where ``--out`` writes by default: a run folder (under ``$DOB_RUNS`` if set), never the
+#: shipped agent (``agents/models/cmaes/cmaes.yaml``, which only an explicit ``--out
+#: ... --force`` replaces).
+DEFAULT_OUT = Path("runs/cmaes/cmaes.yaml")
+
+
+def default_out() -> Path:
+    """:data:`DEFAULT_OUT`, under ``$DOB_RUNS`` instead of ``runs`` when it is set."""
+    root = os.environ.get("DOB_RUNS")
+    return DEFAULT_OUT if not root else Path(root) / DEFAULT_OUT.relative_to("runs")
 #: Reward cost per unit of violation of (24b), (24c), (24d) or the sampled (24b) with
 #: ``--constrained``: an RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs
 #: as much.
@@ -71,8 +80,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--out",
         type=Path,
-        default=DEFAULT_OUT,
-        help=f"the agent file to write (default {DEFAULT_OUT})",
+        default=None,
+        help=f"the agent file to write, a new one (default {DEFAULT_OUT}, under $DOB_RUNS if "
+        "set)",
+    )
+    parser.add_argument(
+        "--force", action="store_true", help="let --out overwrite an existing file"
     )
     parser.add_argument(
         "--constrained",
@@ -86,8 +99,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
 
 
-def _check_out(out: Path) -> None:
-    """Fail now, not after the CMA-ES run: a bad name, or a folder that refuses a file."""
+def _check_out(out: Path, force: bool = False) -> None:
+    """Fail now, not after the CMA-ES run: a bad name, an existing file (unless ``force``),
+    or a folder that refuses a file."""
     if out.is_dir():
         raise ConfigError("--out", f"{out} is a folder; give a .yaml file name")
     if out.suffix not in (".yaml", ".yml"):
@@ -98,6 +112,7 @@ def _check_out(out: Path) -> None:
     if not parent.is_dir():
         raise ConfigError("--out", f"{parent} is not a folder")
     check_writable(out.parent, field="--out")
+    check_new_file(out, field="--out", force=force)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -105,7 +120,9 @@ def run(args: argparse.Namespace) -> int:
     from dob_env.sim.randomization import load_scenario_or_distribution
 
     load_scenario_or_distribution(args.scenario)  # a bad source fails now, naming it
-    _check_out(args.out)
+    if args.out is None:
+        args.out = default_out()
+    _check_out(args.out, args.force)
     with lock_for_file(args.out, field="--out"):  # one process writes this agent file
         return _tune(args)
 
@@ -180,7 +197,10 @@ def _tune(args: argparse.Namespace) -> int:
         result=info,
         command=command,
     )
-    path = agent.save(args.out)
+    try:
+        path = agent.save(args.out, overwrite=args.force)  # never over a file made meanwhile
+    except ConfigError as exc:
+        raise ConfigError("--out", exc.message) from exc
     if args.json:
         print(json.dumps({"out": str(path), "action": agent.to_dict()["action"], **info}, indent=2))
     else:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dob_env.errors import ConfigError, check_positive, check_real
+from dob_env.errors import ConfigError, check_positive, check_real, relocated, short_repr
 from dob_env.model.waveforms import Chirp, ColoredNoise, MultiSine, Pulse, Ramp, Steps
 from dob_env.units import TWO_PI
 
@@ -85,6 +85,20 @@ _DIST_PARTS = (
 )
 
 
+def _highest(obj) -> tuple[str, float]:
+    """The field (relative to the section) and value of the highest frequency of ``obj``."""
+    best = ("freq_hz", obj.freq_hz)
+    if obj.multisine is not None:
+        for i, ln in enumerate(obj.multisine.lines):
+            if ln.freq_hz > best[1]:
+                best = (f"multisine.lines[{i}].freq_hz", ln.freq_hz)
+    if obj.chirp is not None:
+        for key in ("f0_hz", "f1_hz"):
+            if getattr(obj.chirp, key) > best[1]:
+                best = (f"chirp.{key}", getattr(obj.chirp, key))
+    return best
+
+
 def _check_parts(obj, section: str, parts) -> None:
     """Each optional component is ``None`` or its class (a mapping is converted)."""
     for name, cls in parts:
@@ -99,9 +113,10 @@ def _check_parts(obj, section: str, parts) -> None:
                     f"{section}.{name}.{sorted(unknown)[0]}",
                     f"unknown key; allowed keys are {sorted(allowed)}",
                 )
-            object.__setattr__(obj, name, cls(**value))
+            with relocated(f"{section}.{name}", name):
+                object.__setattr__(obj, name, cls(**value))
             continue
-        raise ConfigError(f"{section}.{name}", f"expected a mapping, got {value!r}")
+        raise ConfigError(f"{section}.{name}", f"expected a mapping, got {short_repr(value)}")
 
 
 @dataclass(frozen=True)
@@ -155,9 +170,11 @@ class DisturbanceConfig:
     @property
     def max_freq_hz(self) -> float:
         """Highest frequency of a periodic component (the Nyquist check)."""
-        f = [self.freq_hz]
-        f += [p.max_freq_hz for p in (self.multisine, self.chirp) if p is not None]
-        return max(f)
+        return _highest(self)[1]
+
+    def highest_frequency(self) -> tuple[str, float]:
+        """``(field, Hz)`` of the highest frequency (``freq_hz``, ``chirp.f1_hz``, ...)."""
+        return _highest(self)
 
     def __call__(self, t):
         """:math:`T_{dist}(t)` for scalar or array ``t``: the sine plus every component."""
@@ -224,9 +241,11 @@ class ReferenceConfig:
     @property
     def max_freq_hz(self) -> float:
         """Highest frequency of a periodic component (the Nyquist check)."""
-        f = [self.freq_hz]
-        f += [p.max_freq_hz for p in (self.multisine, self.chirp) if p is not None]
-        return max(f)
+        return _highest(self)[1]
+
+    def highest_frequency(self) -> tuple[str, float]:
+        """``(field, Hz)`` of the highest frequency (``freq_hz``, ``chirp.f1_hz``, ...)."""
+        return _highest(self)
 
     def lines(self) -> list[tuple[float, float]]:
         """``(freq_hz, amplitude)`` of every sinusoidal line (the sine and the multisine's).

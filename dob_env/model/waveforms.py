@@ -17,12 +17,20 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 
-from dob_env.errors import ConfigError, check_finite, check_positive, check_real
+from dob_env.errors import (
+    ConfigError,
+    check_finite,
+    check_positive,
+    check_real,
+    relocated,
+    short_repr,
+)
 from dob_env.units import TWO_PI
 
 __all__ = [
@@ -100,9 +108,10 @@ class Line:
     phase: float = 0.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", check_real("lines.amplitude", self.amplitude))
-        object.__setattr__(self, "freq_hz", check_positive("lines.freq_hz", self.freq_hz))
-        object.__setattr__(self, "phase", check_real("lines.phase", self.phase))
+        # bare names: the multisine that holds the line puts them at ``lines[i]``
+        object.__setattr__(self, "amplitude", check_real("amplitude", self.amplitude))
+        object.__setattr__(self, "freq_hz", check_positive("freq_hz", self.freq_hz))
+        object.__setattr__(self, "phase", check_real("phase", self.phase))
 
 
 @dataclass(frozen=True)
@@ -112,7 +121,17 @@ class MultiSine:
     lines: tuple[Line, ...] = ()
 
     def __post_init__(self) -> None:
-        lines = tuple(_as(Line, ln, f"multisine.lines[{i}]") for i, ln in enumerate(self.lines))
+        if isinstance(self.lines, Mapping):
+            raise ConfigError(
+                "multisine.lines",
+                f"expected a list of lines, got a mapping with keys {short_repr(list(self.lines))}"
+                " (an index into lines needs a multisine that has them)",
+            )
+        lines = []
+        for i, ln in enumerate(self.lines):
+            with relocated(f"multisine.lines[{i}]"):
+                lines.append(_as(Line, ln, f"multisine.lines[{i}]"))
+        lines = tuple(lines)
         if not lines:
             raise ConfigError("multisine.lines", "needs at least one line")
         object.__setattr__(self, "lines", lines)
@@ -165,7 +184,9 @@ class Steps:
                 "steps.values", f"expected {times.size} values (one per time), got {values.size}"
             )
         if np.any(times < 0) or np.any(np.diff(times) <= 0):
-            raise ConfigError("steps.times", f"must be >= 0 and increasing, got {times.tolist()}")
+            raise ConfigError(
+                "steps.times", f"must be >= 0 and increasing, got {short_repr(times.tolist())}"
+            )
         object.__setattr__(self, "times", tuple(float(v) for v in times))
         object.__setattr__(self, "values", tuple(float(v) for v in values))
         object.__setattr__(self, "initial", check_real("steps.initial", self.initial))
@@ -216,7 +237,7 @@ class Chirp:
         object.__setattr__(self, "duration", check_positive("chirp.duration", self.duration))
         if self.method not in CHIRP_METHODS:
             raise ConfigError(
-                "chirp.method", f"must be one of {list(CHIRP_METHODS)}, got {self.method!r}"
+                "chirp.method", f"must be one of {list(CHIRP_METHODS)}, got {short_repr(self.method)}"
             )
         object.__setattr__(self, "phase", check_real("chirp.phase", self.phase))
 
@@ -313,7 +334,7 @@ class Pulse:
         object.__setattr__(self, "width", check_positive("pulse.width", self.width))
         if self.shape not in PULSE_SHAPES:
             raise ConfigError(
-                "pulse.shape", f"must be one of {list(PULSE_SHAPES)}, got {self.shape!r}"
+                "pulse.shape", f"must be one of {list(PULSE_SHAPES)}, got {short_repr(self.shape)}"
             )
 
     def __call__(self, t):
@@ -355,7 +376,7 @@ class ColoredNoise:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or not low <= v <= high:
                 raise ConfigError(
-                    f"noise.{name}", f"expected an integer in [{low}, {high}], got {v!r}"
+                    f"noise.{name}", f"expected an integer in [{low}, {high}], got {short_repr(v)}"
                 )
             object.__setattr__(self, name, int(v))
 
@@ -424,7 +445,7 @@ class Drift:
     def __post_init__(self) -> None:
         if self.kind not in ("none", "ramp", "sine"):
             raise ConfigError(
-                "drift.kind", f"must be one of ['none', 'ramp', 'sine'], got {self.kind!r}"
+                "drift.kind", f"must be one of ['none', 'ramp', 'sine'], got {short_repr(self.kind)}"
             )
         object.__setattr__(self, "K_N_end", check_positive("drift.K_N_end", self.K_N_end))
         object.__setattr__(
@@ -463,7 +484,7 @@ def _as(cls, value, name: str):
     if isinstance(value, cls):
         return value
     if not isinstance(value, dict):
-        raise ConfigError(name, f"expected a mapping, got {value!r}")
+        raise ConfigError(name, f"expected a mapping, got {short_repr(value)}")
     allowed = {f.name for f in dataclasses.fields(cls)}
     for key in value:
         if key not in allowed:

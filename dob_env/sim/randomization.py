@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.config import from_dict, read_yaml, set_dotted, to_dict
-from dob_env.errors import ConfigError, DobEnvError, check_finite
+from dob_env.errors import ConfigError, DobEnvError, check_finite, relocate
 from dob_env.resources import resolve_config
 from dob_env.sim.scenarios import Scenario, load_scenario
 
@@ -104,11 +104,34 @@ def _replace(obj, changes: dict, prefix: str):
         elif isinstance(value, dict) and isinstance(current, tuple | list):
             kwargs[key] = _replace_items(current, value, f"{prefix}{key}.")
         else:
+            if current is None and isinstance(value, dict):
+                _refuse_index_into_missing(value, f"{prefix}{key}")
             kwargs[key] = value
     for name in names:
         if name not in kwargs:
             kwargs[name] = getattr(obj, name)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except DobEnvError as exc:
+        moved = relocate(exc, prefix[:-1], fields=names)  # "disturbance.chirp." -> its place
+        if moved is None:
+            raise
+        raise moved from exc
+
+
+def _refuse_index_into_missing(value: dict, section: str, path: str = "") -> None:
+    """Raise if ``value`` (changes to a section the base lacks) indexes into a list."""
+    for key, sub in value.items():
+        here = f"{path}.{key}" if path else str(key)
+        if str(key).isdigit():
+            parent = f"{section}.{path}" if path else section
+            raise ConfigError(
+                f"{section}.{here}",
+                f"indexes {parent}, but the base scenario has no {section}; give it one in "
+                "the distribution's overrides",
+            )
+        if isinstance(sub, dict):
+            _refuse_index_into_missing(sub, section, here)
 
 
 def _replace_items(items, changes: dict, prefix: str) -> tuple:

@@ -169,10 +169,10 @@ class Scenario:
             raise ConfigError("duration", f"must be a whole multiple of dt ({dt}), got {duration}")
         nyquist = 0.5 / dt
         for name in ("reference", "disturbance"):
-            freq = getattr(self, name).max_freq_hz
+            key, freq = getattr(self, name).highest_frequency()
             if freq >= nyquist:
                 raise ConfigError(
-                    f"{name}.freq_hz",
+                    f"{name}.{key}",
                     f"must be below the Nyquist frequency 1/(2 dt) = {nyquist:g} Hz of "
                     f"dt {dt:g} s, got {freq:g}",
                 )

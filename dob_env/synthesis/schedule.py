@@ -34,6 +34,7 @@ from dob_env.analysis.freqresp import ObserverPolynomialMap
 from dob_env.config import from_dict, read_yaml, to_dict
 from dob_env.designs import SCHEDULE_KIND, is_schedule, resolve_controller
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.files import write_text_atomic
 from dob_env.model.disturbance import ExoSystem, ResonantMode
 from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
 from dob_env.resources import resolve_config
@@ -298,15 +299,19 @@ def load_schedule(name_or_path: str | Path) -> ReferenceSchedule:
     )
 
 
-def save_schedule(path: str | Path, schedule: ReferenceSchedule, source: str = "") -> Path:
-    """Write ``schedule`` to ``path`` (YAML), atomically."""
+def save_schedule(
+    path: str | Path,
+    schedule: ReferenceSchedule,
+    source: str = "",
+    *,
+    overwrite: bool = True,
+    field: str = "schedule",
+) -> Path:
+    """Write ``schedule`` to ``path`` (YAML), atomically (``overwrite=False``: never over a file)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = yaml.safe_dump(schedule.as_dict(source), sort_keys=False)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-    return path
+    return write_text_atomic(path, text, field=field, exclusive=not overwrite)
 
 
 def _point_metrics(problem: SynthesisProblem, L) -> dict:
