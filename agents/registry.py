@@ -276,5 +276,7 @@ def describe_agents() -> list[tuple[str, str, str]]:
         rows.append((name, kind, text + ("" if available else " [not shipped yet]")))
     for spec in CLASSICAL_ROWS:
         if spec.startswith("dob:"):
-            rows.append((spec, agent_kind(spec), ZeroResidualAgent(spec.split(":", 1)[1]).description))
+            rows.append(
+                (spec, agent_kind(spec), ZeroResidualAgent(spec.split(":", 1)[1]).description)
+            )
     return rows

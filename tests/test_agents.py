@@ -44,6 +44,28 @@ def test_registry_lists_the_required_names_once_each():
     assert {"dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable"} <= set(names)
 
 
+def test_dob_agents_and_the_readme_use_one_vocabulary_of_kinds(capsys):
+    """classical / learned / gain, and each agent of the README's table of the same kind."""
+    import re
+    from pathlib import Path
+
+    from agents.registry import AGENT_KINDS
+    from train.cli import main
+
+    assert main(["agents"]) == 0
+    printed = dict(line.split()[:2] for line in capsys.readouterr().out.splitlines())
+    assert set(printed.values()) == set(AGENT_KINDS) == {"classical", "learned", "gain"}
+    assert printed == {name: kind for name, kind, _ in describe_agents()}
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = readme.split("| agent | kind | what it is |")[1].split("\n\n")[0]
+    rows = [r.split("|")[1:3] for r in table.splitlines() if r.startswith("| `")]
+    assert len(rows) >= 10
+    for names, kind in rows:
+        assert kind.strip() in AGENT_KINDS, kind
+        for name in re.findall(r"`([^`]+)`", names):
+            assert printed[name] == kind.strip(), name
+
+
 @pytest.mark.parametrize(
     ("spec", "pattern"),
     [("nope", "registered agent"), ("dob:wrong", "controller"), ("residual@99", "seeds")],

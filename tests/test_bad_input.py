@@ -34,11 +34,13 @@ from dob_env.envs import GAIN_ID, RESIDUAL_ID
 from dob_env.envs.residual import BacklashPendulumResidualEnv
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.envs.sb3 import make_sb3_vec_env
-from dob_env.errors import ConfigError, DobEnvError
+from dob_env.errors import ConfigError, DobEnvError, NonFiniteError
 from dob_env.sim.randomization import load_distribution
 from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
 from dob_env.synthesis.problem import load_problem
+from dob_env.synthesis.schedule import load_schedule
+from train.bench_config import load_bench_config
 from train.cli import main
 from train.evaluate import run_episodes
 
@@ -71,6 +73,29 @@ def _alias_bomb() -> bytes:
 
 
 FILES["bomb"] = _alias_bomb()
+
+
+def _damaged_schedule() -> bytes:
+    """The shipped gain schedule with one coordinate NaN."""
+    data = yaml.safe_load((ROOT / "configs/designs/im_schedule.yaml").read_text())
+    data["coords"][3][2] = float("nan")
+    return yaml.safe_dump(data, sort_keys=False).encode()
+
+
+FILES["schedule_nan"] = _damaged_schedule()
+FILES["design_big_L"] = b"L: [1.0e+300, 16.0, 263.0, 244.8, 1623.3]\nrealization: tf2ss\n"
+FILES["dist_no_multisine"] = (
+    b"base: case2\nuniform:\n  reference.multisine.lines.0.freq_hz: [0.3, 0.7]\n"
+)
+FILES["suite_settle"] = (
+    b"agents: [dob:none]\nheadline: [case1]\nscenarios:\n"
+    b"  - {name: case1, scenario: case1, episodes: 1, settle: 5.0}\n"
+    b"  - {name: case2, scenario: case2, episodes: 1, settle: 10.0}\n"
+)
+FILES["suite_episodes"] = FILES["suite_settle"].replace(
+    b"episodes: 1, settle: 10.0", b"episodes: 0"
+)
+FILES["existing"] = b"# a file that is there already\n"
 FILES["large"] = b"# " + b"x" * (1 << 20) + b"\nduration: 2.0\n"
 #: An agent config (residual.yaml) with one entry changed, for ``dob train``.
 AGENT_CONFIGS = {
@@ -283,6 +308,19 @@ ROWS = [
     ("CLI: tune-gain --out under a file", ["tune-gain", "--generations", "1", "--episodes", "1", "--out", "{under_a_file}/cmaes.yaml"], 2, "--out"),
     ("CLI: tune --out under a file", ["tune", "--config", "residual", "--trials", "1", "--out", "{under_a_file}"], 2, "--out"),
     ("CLI: evaluate --trajectories under a file", ["evaluate", "--agent", "dob", "--scenario", "case2", "--trajectories", "{under_a_file}"], 2, "--trajectories"),
+    # ---- messages name the field and the place (issue 20, sections 6 and 7)
+    ("CLI: a disturbance chirp's f0_hz", ["simulate", "--scenario", "case2", "--set", "disturbance.chirp.f0_hz=-1"], 2, r"disturbance\.chirp\.f0_hz"),
+    ("CLI: a reference ramp's stop", ["simulate", "--scenario", "case2", "--set", "reference.ramp.stop=0.1"], 2, r"reference\.ramp\.stop"),
+    ("CLI: a disturbance chirp above Nyquist", ["simulate", "--scenario", "case2", "--set", "disturbance.chirp.f1_hz=1e6"], 2, r"disturbance\.chirp\.f1_hz"),
+    ("damaged schedule coordinates", lambda f: load_schedule(f["schedule_nan"]), NonFiniteError, r"schedule\.coords"),
+    ("CLI: design with L[0] = 1e300", ["simulate", "--scenario", "case2", "--controller", "{design_big_L}"], 2, r"design\.L\[0\]"),
+    ("CLI: synth --schedule past the detectable band", ["synth", "--config", str(ROOT / "configs/synthesis/reference_im.yaml"), "--schedule", "0.25:600:100"], 2, "--schedule"),
+    ("CLI: simulate a gain schedule", ["simulate", "--scenario", "case2", "--controller", "im_schedule"], 2, "--controller"),
+    ("suite entry with 0 episodes", lambda f: load_bench_config(f["suite_episodes"]), ConfigError, r"scenarios\[1\] \(case2\)\.episodes"),
+    ("CLI: suite entry whose settle leaves no sample", ["bench", "--suite", "{suite_settle}", "--out", "{plotdir}/bench", "--no-progress"], 2, r"scenarios\[1\] \(case2\)\.settle"),
+    ("index into a component the base lacks", lambda f: load_distribution(f["dist_no_multisine"]), ConfigError, r"uniform\.reference\.multisine\.lines\.0\.freq_hz"),
+    ("CLI: tune-gain --out over an existing file", ["tune-gain", "--generations", "1", "--episodes", "1", "--out", "{existing}"], 2, "--out"),
+    ("CLI: synth --save over an existing file", ["synth", "--config", str(ROOT / "configs/synthesis/paper_robust.yaml"), "--save", "{existing}"], 2, "--save"),
     # ---- model files: whole, of this env, with their statistics
     ("truncated model zip", lambda f: load_run(f["model_truncated_zip"], trust=True), ConfigError, "agent"),
     ("zip without SB3 data", lambda f: load_run(f["model_not_sb3"], trust=True), ConfigError, "agent"),

@@ -129,3 +129,39 @@ def test_quick_family_headings_say_how_many_episodes_ran(tmp_path):
         for results in ([row], []):  # the rows' count, or the suite's when none ran
             res = BenchResult(results, per_episode, {}, {}, 0.0, cfg, quick, {})
             assert f"### steps (`family_steps`, {want} episodes)" in family_markdown(res)
+
+
+@pytest.mark.parametrize(
+    ("entry", "field", "message"),
+    [
+        (
+            "{name: case2, scenario: case2, episodes: 1, settle: 10.0}",
+            "scenarios[1] (case2).settle",
+            "10 s leaves no sample of the 10 s episodes of case2",
+        ),
+        (
+            "{name: mine, scenario: no_such_scenario, episodes: 1}",
+            "scenarios[1] (mine).scenario",
+            "cannot read",
+        ),
+        (
+            "{name: short, scenario: test, episodes: 1, settle: -1}",
+            "scenarios[1] (short).settle",
+            "expected seconds >= 0",
+        ),
+    ],
+)
+def test_a_bad_suite_entry_is_named_before_the_output_folder_exists(
+    tmp_path, capsys, entry, field, message
+):
+    suite = tmp_path / "suite.yaml"
+    suite.write_text(
+        "agents: [dob:none]\nheadline: [case1]\nscenarios:\n"
+        f"  - {{name: case1, scenario: case1, episodes: 1, settle: 5.0}}\n  - {entry}\n"
+    )
+    out = tmp_path / "bench"
+    assert main(["bench", "--suite", str(suite), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"dob bench: error: {field}: {message}"), err
+    assert len(err.splitlines()) == 1
+    assert not out.exists()

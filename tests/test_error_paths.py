@@ -111,11 +111,13 @@ def test_a_bad_component_field_names_its_full_path_from_python(section, comp, fi
 @pytest.mark.parametrize(
     ("section", "comp", "field", "bad"),
     [c for c in CASES if c[2] in ("f0_hz", "width", "rms", "stop", "lines[1].freq_hz")],
-    ids=[i for i, c in zip(IDS, CASES, strict=True) if c[2] in ("f0_hz", "width", "rms", "stop", "lines[1].freq_hz")],
+    ids=[
+        i
+        for i, c in zip(IDS, CASES, strict=True)
+        if c[2] in ("f0_hz", "width", "rms", "stop", "lines[1].freq_hz")
+    ],
 )
-def test_a_bad_component_in_a_distribution_names_its_full_path(
-    section, comp, field, bad, tmp_path
-):
+def test_a_bad_component_in_a_distribution_names_its_full_path(section, comp, field, bad, tmp_path):
     path = tmp_path / "d.yaml"
     path.write_text(f"base: case2\noverrides:\n  {section}.{comp}: {_flow(bad)}\n")
     with pytest.raises(DobEnvError) as info:
@@ -171,7 +173,7 @@ def test_an_index_into_a_component_the_base_lacks_says_so(tmp_path):
         ([[1.0] * 7] * 3 + [[1.0, NAN] + [1.0] * 5] + [[1.0] * 7] * 11, r"nan at \[3\]\[1\]", NonFiniteError),
         ([[1.0] * 7] * 3 + [[1.0] * 6] + [[1.0] * 7] * 11, r"entry \[3\] has 6 entries where entry \[0\] has 7", ConfigError),
         ([[1.0] * 7] * 3 + [[1.0, "abc"] + [1.0] * 5], r"entry \[3\]\[1\] is not a number \('abc'\)", ConfigError),
-        (list(range(1000)) + ["x"], r"entry \[1000\] is not a number", ConfigError),
+        ([*range(1000), "x"], r"entry \[1000\] is not a number", ConfigError),
         ("not a number at all " * 40, r"expected a real number or array, got '", ConfigError),
     ],
 )  # fmt: skip
@@ -196,10 +198,50 @@ def test_relocate_puts_a_components_own_or_bare_field_at_its_place():
         return None if out is None else out.field
 
     assert moved("chirp.f0_hz", "disturbance.chirp") == "disturbance.chirp.f0_hz"
-    assert moved("freq_hz", "reference.multisine.lines[2]") == "reference.multisine.lines[2].freq_hz"
+    assert (
+        moved("freq_hz", "reference.multisine.lines[2]") == "reference.multisine.lines[2].freq_hz"
+    )
     assert moved("disturbance.chirp.f0_hz", "disturbance.chirp") is None  # already there
     assert moved("plant.m", "disturbance.chirp") is None  # another section's: kept
     assert moved("settle", "scenarios[3]", fields={"settle"}) == "scenarios[3].settle"
     assert moved("order", "scenarios[3]", fields={"settle"}) is None
     out = relocate(NonFiniteError("chirp.phase", "m"), "reference.chirp")
     assert isinstance(out, NonFiniteError) and str(out) == "reference.chirp.phase: m"
+
+
+@pytest.mark.parametrize(
+    ("damage", "error", "pattern"),
+    [
+        (lambda c: c[3].__setitem__(2, NAN), NonFiniteError, r"^schedule\.coords: must be finite, got nan at \[3\]\[2\]"),
+        (lambda c: c[3].__setitem__(2, "abc"), ConfigError, r"^schedule\.coords: .*entry \[3\]\[2\] is not a number"),
+        (lambda c: c[3].pop(), ConfigError, r"^schedule\.coords: .*entry \[3\] has 6 entries"),
+    ],
+)  # fmt: skip
+def test_a_damaged_schedule_is_one_short_line(tmp_path, damage, error, pattern):
+    from pathlib import Path
+
+    from dob_env.synthesis.schedule import load_schedule
+
+    root = Path(__file__).resolve().parents[1]
+    data = yaml.safe_load((root / "configs/designs/im_schedule.yaml").read_text())
+    damage(data["coords"])
+    path = tmp_path / "s.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    with pytest.raises(error, match=pattern) as info:
+        load_schedule(path)
+    assert len(str(info.value)) < 120, str(info.value)
+
+
+def test_the_gain_bound_refuses_a_damaged_design_and_no_shipped_one(tmp_path):
+    from dob_env.designs import MAX_GAIN, is_schedule, load_design
+    from dob_env.resources import config_names
+
+    for name in config_names("designs"):
+        if not is_schedule(name):
+            assert np.abs(load_design(name)).max() < MAX_GAIN / 1000, name
+    path = tmp_path / "d.yaml"
+    path.write_text("L: [1.0, 2.0, 1.0e+300]\nrealization: tf2ss\n")
+    with pytest.raises(ConfigError) as info:
+        load_design(path)
+    assert info.value.field == "design.L[2]"
+    assert "1e+300 exceeds the bound 1e+15" in info.value.message

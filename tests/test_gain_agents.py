@@ -227,3 +227,34 @@ def test_evaluator_keeps_the_gain_and_draw_of_a_diverged_episode():
     assert batch.scenarios[0].plant.K_N > 1.5
     robust = robust_metrics(agent, [batch])
     assert robust["wu_t"] > 1.0 and robust["violation_fraction"] == 1.0
+
+
+def test_tune_gain_writes_by_default_into_runs_never_over_the_shipped_agent():
+    from train.tune_gain_cmd import DEFAULT_OUT
+
+    assert DEFAULT_OUT.parts[0] == "runs"
+    assert "models" not in DEFAULT_OUT.parts
+
+
+def test_tune_gain_refuses_an_existing_default_out_before_tuning(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("DOB_RUNS", raising=False)
+    existing = tmp_path / "runs" / "cmaes" / "cmaes.yaml"
+    existing.parent.mkdir(parents=True)
+    existing.write_text("# an earlier result\n")
+    code, out, err = _cli(["tune-gain", "--episodes", "1", "--generations", "1"], capsys)
+    assert code == 2 and out == ""
+    assert err.strip() == (
+        "dob tune-gain: error: --out: runs/cmaes/cmaes.yaml exists; give a new path, or "
+        "--force to overwrite it"
+    )
+    assert existing.read_text() == "# an earlier result\n"
+
+
+def test_tune_gain_force_overwrites(tmp_path, capsys):
+    out = tmp_path / "cmaes.yaml"
+    out.write_text("# an earlier result\n")
+    argv = ["tune-gain", "--episodes", "2", "--generations", "1", "--popsize", "2"]
+    code, _, err = _cli([*argv, "--out", str(out), "--force", "--no-progress"], capsys)
+    assert code == 0, err
+    assert FixedGainAgent.from_file(out).result["episodes"] == 2

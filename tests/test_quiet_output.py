@@ -58,3 +58,18 @@ def test_reproduce_draws_no_progress_bar_into_a_log(tmp_path, monkeypatch):
     with pytest.raises(Stop):
         main(["reproduce", "--out", str(tmp_path)])
     assert seen == {"progress": False}
+
+
+def test_certify_draws_no_progress_bar_into_a_log(monkeypatch, capsys):
+    """stderr is not a terminal here (pytest captures it): certify's stage bar stays off."""
+    import train.certify_cmd as certify_cmd
+
+    def certify(agents, options, progress=None):
+        for done in range(1, 4):
+            progress(done, 3, f"stage {done}")
+        return {"stages": 3}
+
+    monkeypatch.setattr(certify_cmd, "certify", certify)
+    assert certify_cmd._certify([], None, quiet=False) == {"stages": 3}
+    captured = capsys.readouterr()
+    assert captured.err == "" and captured.out == ""

@@ -56,6 +56,75 @@ def test_table_output_names_every_constraint(capsys):
     assert code == 0
     for token in ("(24b)", "(24c)", "(24d)", "(38)", "L (tf2ss)", "feasible"):
         assert token in out
+    # a problem without stability corners computes no spectral radius: "-", never "nan"
+    assert "nan" not in out
+    row = next(line for line in out.splitlines() if "spectral radius" in line)
+    assert row.split()[-2:] == ["-", "-"]
+    assert "no sampled.stability corners" in out
+
+
+def test_save_never_overwrites_an_existing_file_without_force(tmp_path, capsys):
+    path = tmp_path / "shipped.yaml"
+    path.write_text("# a design someone shipped\n")
+    code, out, err = _run(capsys, "--config", IMPL, "--set", "solver.starts=1", "--save", str(path))
+    assert code == 2 and out == ""
+    assert (
+        err.strip()
+        == f"dob synth: error: --save: {path} exists; give a new path, or --force to overwrite it"
+    )
+    assert path.read_text() == "# a design someone shipped\n"
+    code, out, _ = _run(
+        capsys,
+        "--config",
+        IMPL,
+        "--set",
+        "solver.starts=1",
+        "--save",
+        str(path),
+        "--force",
+        "--json",
+    )
+    assert code == 0
+    np.testing.assert_array_equal(load_design(path), json.loads(out)["L"])
+
+
+def test_a_design_file_is_created_exclusively(tmp_path):
+    """A file that appears between the check and the write is not replaced either."""
+    from dob_env.designs import save_design
+    from dob_env.errors import ConfigError
+
+    path = tmp_path / "d.yaml"
+    save_design(path, [1.0, 2.0], overwrite=False)
+    with pytest.raises(ConfigError, match="exists; give a new path"):
+        save_design(path, [3.0, 4.0], overwrite=False)
+    np.testing.assert_array_equal(load_design(path), [1.0, 2.0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["d.yaml"]  # no temporary left
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--schedule", "0.25:600:100"], "the point 100.25 Hz of 0.25:600:100: (17): mode at"),
+        (
+            ["--schedule", "10:60:40", "--set", "sampled.dt=0.01"],
+            "the point 50 Hz of 10:60:40 is at or above the Nyquist frequency 50 Hz",
+        ),
+    ],
+)
+def test_a_schedule_point_no_design_can_serve_is_refused_before_any_synthesis(
+    argv, message, capsys, monkeypatch
+):
+    import train.synth_cmd
+
+    def never(*args, **kwargs):
+        raise AssertionError("synthesized before checking the grid")
+
+    monkeypatch.setattr(train.synth_cmd, "synthesize_schedule", never)
+    cfg = str(ROOT / "configs/synthesis/reference_im.yaml")
+    code, out, err = _run(capsys, "--config", cfg, *argv)
+    assert code == 2 and out == ""
+    assert len(err.strip().splitlines()) == 1
+    assert err.startswith("dob synth: error: --schedule: " + message), err
 
 
 def test_save_writes_a_loadable_design_with_its_problem(tmp_path, capsys):

@@ -404,8 +404,7 @@ def _check_schedule_points(problem, grid: np.ndarray, text: str) -> None:
         if f >= nyquist:
             raise ConfigError(
                 "--schedule",
-                f"{where} is at or above the Nyquist frequency {nyquist:g} Hz of the "
-                f"{dt:g} s loop",
+                f"{where} is at or above the Nyquist frequency {nyquist:g} Hz of the {dt:g} s loop",
             )
         try:
             AugmentedSystem(problem.plant, with_reference_mode(problem.exo, float(f)))

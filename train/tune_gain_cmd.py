@@ -31,15 +31,16 @@ __all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "default_out", 
 #: ... --force`` replaces).
 DEFAULT_OUT = Path("runs/cmaes/cmaes.yaml")
 
+#: Reward cost per unit of violation of (24b), (24c), (24d) or the sampled (24b) with
+#: ``--constrained``: an RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs
+#: as much.
+CONSTRAINT_PENALTY = 1000.0
+
 
 def default_out() -> Path:
     """:data:`DEFAULT_OUT`, under ``$DOB_RUNS`` instead of ``runs`` when it is set."""
     root = os.environ.get("DOB_RUNS")
     return DEFAULT_OUT if not root else Path(root) / DEFAULT_OUT.relative_to("runs")
-#: Reward cost per unit of violation of (24b), (24c), (24d) or the sampled (24b) with
-#: ``--constrained``: an RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs
-#: as much.
-CONSTRAINT_PENALTY = 1000.0
 
 
 def _step(text: str) -> float:
@@ -81,12 +82,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--out",
         type=Path,
         default=None,
-        help=f"the agent file to write, a new one (default {DEFAULT_OUT}, under $DOB_RUNS if "
-        "set)",
+        help=f"the agent file to write, a new one (default {DEFAULT_OUT}, under $DOB_RUNS if set)",
     )
-    parser.add_argument(
-        "--force", action="store_true", help="let --out overwrite an existing file"
-    )
+    parser.add_argument("--force", action="store_true", help="let --out overwrite an existing file")
     parser.add_argument(
         "--constrained",
         action="store_true",

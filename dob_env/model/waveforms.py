@@ -237,7 +237,8 @@ class Chirp:
         object.__setattr__(self, "duration", check_positive("chirp.duration", self.duration))
         if self.method not in CHIRP_METHODS:
             raise ConfigError(
-                "chirp.method", f"must be one of {list(CHIRP_METHODS)}, got {short_repr(self.method)}"
+                "chirp.method",
+                f"must be one of {list(CHIRP_METHODS)}, got {short_repr(self.method)}",
             )
         object.__setattr__(self, "phase", check_real("chirp.phase", self.phase))
 
@@ -445,7 +446,8 @@ class Drift:
     def __post_init__(self) -> None:
         if self.kind not in ("none", "ramp", "sine"):
             raise ConfigError(
-                "drift.kind", f"must be one of ['none', 'ramp', 'sine'], got {short_repr(self.kind)}"
+                "drift.kind",
+                f"must be one of ['none', 'ramp', 'sine'], got {short_repr(self.kind)}",
             )
         object.__setattr__(self, "K_N_end", check_positive("drift.K_N_end", self.K_N_end))
         object.__setattr__(
