@@ -435,10 +435,11 @@ def aggregates_markdown(res: BenchResult) -> str:
 
 
 def _fmt(entry) -> str:
-    if entry is None or entry.get("mean") is None:
+    from train.bench_headline import format_estimate
+
+    if entry is None:
         return "n/a"
-    lo, hi = entry["ci95"]
-    return f"{entry['mean']:.4f} [{lo:.4f}, {hi:.4f}]"
+    return format_estimate(entry.get("mean"), *entry["ci95"])
 
 
 def _entry(res: BenchResult, agent: str, scenario: str) -> dict | None:
@@ -505,12 +506,13 @@ def compare_agents(res: BenchResult, candidate: str, base: str) -> dict:
     return compare
 
 
-def headline(res: BenchResult) -> dict:
+def headline(res: BenchResult, *, verdict: bool = False) -> dict:
     """Rows of the headline table, the strongest classical row and the comparisons.
 
     ``strongest`` is :func:`strongest_classical`; every learned agent is compared with it
     (``vs_strongest``) and with ``two-dof`` (``residual_vs_two_dof``, kept for the shipped
-    ``residual``).
+    ``residual``). ``verdict``: also the values of the short headline table, one dict per
+    agent (:func:`train.bench_headline.verdict_rows`).
     """
     names = [r["agent"] for r in res.results]
     agents = list(dict.fromkeys(names))
@@ -532,108 +534,25 @@ def headline(res: BenchResult) -> dict:
         for n in learned
         if n in BASES and _entry(res, BASES[n], res.config.headline[-1])
     }
-    return {
+    out = {
         "rows": rows,
         "strongest": strongest,
         "vs_strongest": vs_strongest,
         "vs_base": vs_base,
         "residual_vs_two_dof": compare_agents(res, "residual", "two-dof"),
     }
+    if verdict:
+        from train.bench_headline import verdict_rows
+
+        out["verdict"] = verdict_rows(res, out)
+    return out
 
 
 def headline_markdown(res: BenchResult) -> str:
-    """The headline table as Markdown."""
-    h = headline(res)
-    scs = res.config.headline
-    lines = [
-        "| agent | kind | seeds | "
-        + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
-        + " | HF power | HF RMS [N m] | correction HF | correction HF RMS [N m] | at bound | "
-        "diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | ‖Wp(1−Q)‖∞ | max Re λ | disk margin: with "
-        "policy / base | certificate |",
-        "|---" * (3 + len(scs) + 12) + "|",
-    ]
-    for row in h["rows"]:
-        entries = [row[sc] for sc in scs]
-        first = next((e for e in entries if e is not None), None)
-        if first is None:
-            continue
-        seeds = len(first["training_seeds"]) or "-"
-        hf = max((e["metrics"]["hf_power_fraction"] for e in entries if e), default=0.0)
-        hf_rms = max((e["metrics"]["hf_rms_u"] for e in entries if e), default=0.0)
-        chf = max(
-            (e["metrics"].get("correction_hf_fraction", 0.0) for e in entries if e), default=0.0
-        )
-        chf_rms = max(
-            (e["metrics"].get("correction_hf_rms", 0.0) for e in entries if e), default=0.0
-        )
-        atb = max((e["metrics"]["at_bound_fraction"] for e in entries if e), default=0.0)
-        div = max((e["metrics"]["diverged_fraction"] for e in entries if e), default=0.0)
-        rob = first["robust"]
+    """The verdict at a glance: the short headline table (:mod:`train.bench_headline`)."""
+    from train.bench_headline import verdict_markdown
 
-        def num(x, f="{:.4f}"):
-            return "-" if x is None else f.format(x)
-
-        extra = ""
-        if rob.get("violation_fraction"):
-            extra = f" ({rob['violation_fraction']:.0%} of episodes break (24b)-(24d) or the sampled (24b))"
-        worst = rob.get("worst", {})
-        sampled = num(worst.get("wu_t_sampled", rob.get("wu_t_sampled")))
-        name = row["agent"] + (" ★" if row["agent"] == h["strongest"] else "")
-        lines.append(
-            f"| {name} | {first['kind']} | {seeds} | "
-            + " | ".join(_fmt(e["metrics"]["rms_e_settled"]) if e else "n/a" for e in entries)
-            + f" | {hf:.2%} | {hf_rms:.4f} | {chf:.1%} | {chf_rms:.4f} | {atb:.2%} | {div:.0%} | "
-            f"{num(worst.get('wu_t', rob.get('wu_t')))}{extra} | {sampled} | "
-            f"{num(rob.get('wp_s'))} | {num(rob.get('max_re_eig'), '{:.2f}')} | "
-            f"{_certificate_cells_md(row.get('certificate'))} |"
-        )
-    if h["strongest"] is not None:
-        lines.append("")
-        lines.append(
-            f"★ **The strongest classical design is `{h['strongest']}`**: the lowest settled RMS "
-            f"on {scs[-1]} among the classical agents whose gains keep (24b)-(24d) and the "
-            "sampled (24b) on every episode, with no diverged episode."
-        )
-    for name, comp in h["vs_strongest"].items():
-        for sc, c in comp.items():
-            lo, hi = c["paired_ci95"]
-            p = c["improvement_percent"]
-            word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
-            lines.append("")
-            lines.append(
-                f"**{name} vs {h['strongest']} on {sc}:** {name}'s settled RMS e is {word} "
-                f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
-                f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero)."
-            )
-    for name, comp in h["vs_base"].items():
-        base = comp["base"]
-        for sc, c in comp.items():
-            if sc == "base":
-                continue
-            lo, hi = c["paired_ci95"]
-            lines.append("")
-            p = c["improvement_percent"]
-            word = f"{p:.1f} % lower" if p >= 0 else f"{-p:.1f} % higher"
-            lines.append(
-                f"**{name} vs its base {base} on {sc}:** {name}'s settled RMS e is {word} "
-                f"(paired 95 % CI of the reduction [{lo:+.1f}, {hi:+.1f}] %, "
-                f"{'excluding' if c['paired_ci_excludes_zero'] else 'including'} zero); the two "
-                f"agents' own CIs {'separate' if c['cis_separate'] else 'overlap'}."
-            )
-    return "\n".join(lines)
-
-
-def _certificate_cells_md(cert: dict | None) -> str:
-    """``disk margin | verdict`` of a row's certificate (see :func:`certificate_markdown`)."""
-    if not cert or cert["status"] in ("not certifiable", "missing"):
-        word = "-" if not cert else ("n/a" if cert["status"] == "not certifiable" else "missing")
-        return f"- | {word}"
-    dm, base = cert["disk_margin"], cert["base_disk_margin"]
-    dm_s = "unstable" if dm is None else f"{dm:.2f}"
-    base_s = "-" if base is None else f"{base:.2f}"
-    verdict = "✓ bars kept" if cert["meets_bars"] else "✗ " + "; ".join(cert["failed"])
-    return f"{dm_s} / {base_s} | {verdict}"
+    return verdict_markdown(res)
 
 
 def certificate_markdown(res: BenchResult) -> str:
@@ -676,7 +595,7 @@ def certificate_markdown(res: BenchResult) -> str:
 
 
 def write_outputs(res: BenchResult, out: str | Path) -> dict[str, Path]:
-    """``results.json``, ``results.csv``, ``report.md`` and the PNGs in ``out``."""
+    """``results.json``, ``results.csv``, ``report.md``, ``report.html`` and the PNGs in ``out``."""
     out = Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -710,14 +629,22 @@ def write_outputs(res: BenchResult, out: str | Path) -> dict[str, Path]:
     from train.bench_figures import write_figures
 
     paths.update(write_figures(res, out))
+    text = report_markdown(res, paths)
     p = out / "report.md"
-    write_text_atomic(p, report_markdown(res, paths), field="--out")
+    write_text_atomic(p, text, field="--out")
     paths["report"] = p
+    from train.bench_html import report_html
+
+    p = out / "report.html"
+    write_text_atomic(p, report_html(text, paths, title="dob bench"), field="--out")
+    paths["html"] = p
     return paths
 
 
 def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
-    """The whole report."""
+    """The whole report: the verdict at a glance, then the full tables under headers."""
+    from train.bench_headline import comparisons_markdown, scores_markdown
+
     cfg = res.config
     lines = [
         "# dob bench" + (" --quick" if res.quick else ""),
@@ -729,9 +656,13 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "agents: the mean over their training seeds, with a two-level bootstrap CI (seeds, then "
         f"episodes). Total residual bounded by {cfg.residual_limit:g} N m for every agent.",
         "",
-        "## Headline: settled RMS tracking error [rad]",
+        "## Headline: who wins, by how much, is it safe",
         "",
         headline_markdown(res),
+        "",
+        "## Every agent on the headline scenarios: settled RMS tracking error [rad]",
+        "",
+        scores_markdown(res),
         "",
         "HF power: fraction of the residual action's power above 10 Hz (chattering), worst of "
         "the headline scenarios; HF RMS: the RMS of that part in N m (for agents on `two-dof` "
@@ -740,6 +671,10 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         "the bound. Robust metrics: Table 1's (24b)-(24d) of the agent's observer gain on the "
         "nominal loop (for gain agents the mean over episodes, and the fraction of episodes whose "
         "gain breaks one of them).",
+        "",
+        "## Paired comparisons (Δ: change of the settled RMS, negative: lower error)",
+        "",
+        comparisons_markdown(res) or "No learned agent to compare.",
         "",
         family_markdown(res),
         "",
@@ -783,5 +718,5 @@ def report_markdown(res: BenchResult, paths: dict[str, Path]) -> str:
         lines += ["", "## Skipped agents", ""]
         lines += [f"- `{k}`: {v}" for k, v in res.skipped.items()]
     lines += ["", "## Figures", ""]
-    lines += [f"- `{p.name}`" for k, p in paths.items() if p.suffix == ".png"]
+    lines += [f"![{p.stem}]({p.name})" + "\n" for k, p in paths.items() if p.suffix == ".png"]
     return "\n".join(lines) + "\n"

@@ -94,7 +94,7 @@ def run(args: argparse.Namespace) -> int:
             bar.close()
         paths = write_outputs(res, args.out)
     if args.json:
-        print(json.dumps(headline(res), indent=1, allow_nan=False))
+        print(json.dumps(headline(res, verdict=True), indent=1, allow_nan=False))
     else:
         print(headline_markdown(res))
         for name, msg in res.skipped.items():
