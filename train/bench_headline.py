@@ -473,6 +473,7 @@ def verdict_markdown(res, h: dict | None = None) -> str:
             "No classical agent keeps its guarantees on every episode: no ★ row; worst held-out "
             f"family against `{ctx.reference}`."
         )
+    lines.append("")
     lines.append(
         "A value without an interval is one deterministic episode (of one seed). Safe?: "
         "✓ guarantee kept (a classical gain inside (24b)-(24d) and the sampled (24b) on every "
