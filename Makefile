@@ -8,7 +8,7 @@ OUT ?= out/reproduce
 # pytest-xdist workers for make test (the machine's 2 cores; TEST_WORKERS=0 runs in one process)
 TEST_WORKERS ?= 2
 
-.PHONY: setup demo reproduce test test-all wheel-check lint format bench designs clean
+.PHONY: setup demo reproduce test test-all wheel-check lint format bench docs designs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,7 @@ $(PY):
 # torch's CPU wheel first: a bare `torch` requirement would pull a multi-GB CUDA build.
 $(STAMP): pyproject.toml | $(PY)
 	$(PIP) install --quiet torch==2.13.0
-	$(PIP) install --quiet -e '.[dev,sdp,global,render,zoo,postgres,contrib,stats,onnx]'
+	$(PIP) install --quiet -e '.[dev,sdp,global,render,zoo,postgres,contrib,stats,onnx,docs]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -51,6 +51,12 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m benchmarks.run_all
 
+# The manual (Sphinx + numpydoc, from the docstrings): warnings are errors.
+docs: $(STAMP)
+	rm -rf docs/_build docs/api/generated
+	$(PY) -m sphinx -b html -W --keep-going -q docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
+
 # Regenerate the committed designs with the synthesis (about 35 min on 2 cores, most of it the
 # reference-frequency schedule of two-dof:im).
 designs: $(STAMP)
@@ -61,4 +67,4 @@ designs: $(STAMP)
 	$(VENV)/bin/dob synth --config configs/synthesis/reference_im.yaml --schedule 0.25:2.0:0.125 --fallback nlp_robust_sampled --save configs/designs/im_schedule.yaml --force
 
 clean:
-	rm -rf $(VENV) out .pytest_cache .ruff_cache
+	rm -rf $(VENV) out .pytest_cache .ruff_cache docs/_build docs/api/generated

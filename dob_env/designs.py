@@ -43,7 +43,7 @@ L0_POLES = (-8.0, -12.0, -18.0, -24.0, -34.0)
 #: Named controllers of ``dob simulate --controller`` (besides a design file path).
 CONTROLLER_NAMES = ("none", "l0", "paper", "nlp", "nlp_implementable", "nlp_robust")
 #: Default observer gain of the residual env and the classical agents: our NLP design with
-#: the implementability bound on |λ|.
+#: the implementability bound on the observer poles' magnitude ``|λ|``.
 DEFAULT_CONTROLLER = "nlp_robust"
 #: How to produce ``configs/designs/nlp.yaml`` when it is missing.
 NLP_HINT = "dob synth --config configs/synthesis/paper.yaml --save configs/designs/nlp.yaml"

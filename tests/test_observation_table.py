@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import textwrap
+import inspect
 
 import gymnasium as gym
 import numpy as np
@@ -16,15 +16,15 @@ from dob_env.envs.observation import (
     OBSERVATION_TABLE,
     PRIVILEGED_NAMES,
     observation_names,
-    observation_table_markdown,
+    observation_table_rst,
 )
 from dob_env.envs.residual import BacklashPendulumResidualEnv
 
 
 def test_the_env_docstring_prints_the_table():
-    doc = textwrap.dedent(BacklashPendulumResidualEnv.__doc__)
-    assert observation_table_markdown() in doc
-    assert observation_table_markdown(privileged=True) in doc
+    doc = inspect.cleandoc(BacklashPendulumResidualEnv.__doc__)
+    assert observation_table_rst() in doc
+    assert observation_table_rst(privileged=True) in doc
 
 
 def test_names_are_the_tables_in_order():

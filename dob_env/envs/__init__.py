@@ -1,9 +1,11 @@
 """Gymnasium environments of dob-env, registered on ``import dob_env``.
 
-| id | single env | vector env |
-|---|---|---|
-| ``dob_env/BacklashPendulumResidual-v1`` | residual torque on top of the DOB loop | numpy/numba-batched |
-| ``dob_env/ObserverGainTuning-v0`` | choose the observer gain L (contextual bandit) | batched |
+=======================================  ==============================================  ===================
+id                                       single env                                      vector env
+=======================================  ==============================================  ===================
+``dob_env/BacklashPendulumResidual-v1``  residual torque on top of the DOB loop          numpy/numba-batched
+``dob_env/ObserverGainTuning-v0``        choose the observer gain L (contextual bandit)  batched
+=======================================  ==============================================  ===================
 
 The arguments given to ``gym.make`` and ``gym.make_vec`` are checked before an env is
 built (:func:`check_env_kwargs`): an unknown argument, or a string where a number is

@@ -525,7 +525,7 @@ _SIG_E = SIGNAL_INDEX["e_true"]
 class ObserverGainTuningEnv(gym.Env):
     """Choose the observer gain L of the DOB for a drawn scenario: a contextual bandit.
 
-    ## Description
+    **Description**
 
     The closed loop of El-Shaer & Bajodah §5 — inverted pendulum (25), feedback
     linearization (32), lead compensator (33) and the disturbance observer (16)-(20) —
@@ -535,20 +535,22 @@ class ObserverGainTuningEnv(gym.Env):
     takes the design, simulates it with :mod:`dob_env.sim.simulation` and returns
     :math:`-\\mathrm{RMS}(e)` of the true tracking error :math:`e = y_{ref} - \\theta`.
 
-    ## Action Space
+    **Action Space**
 
     ``Box(-1, 1, (5,), float32)``: observer **pole locations**
     (:class:`dob_env.envs.gain_param.PoleMap`), mapped to L exactly through the observer
     polynomial (:class:`dob_env.analysis.freqresp.ObserverPolynomialMap`). With
     :math:`t = (a + 1)/2` and :math:`X = \\ln(R/\\sigma)`:
 
-    | Num | Action | Meaning |
-    |-----|--------|---------|
-    | 0 | real pole | :math:`\\lambda = -\\sigma e^{X t_0}` |
-    | 1 | pair 1 magnitude | :math:`\\omega_1 = \\sigma e^{X t_1}` |
-    | 2 | pair 1 spread | :math:`\\psi_1` from complex (:math:`-\\omega e^{\\pm j\\psi}`, max angle :math:`\\arccos(\\sigma/\\omega)`) through a double pole to real (:math:`-\\omega e^{\\pm\\psi}`) |
-    | 3 | pair 2 magnitude | :math:`\\omega_2`, as 1 |
-    | 4 | pair 2 spread | :math:`\\psi_2`, as 2 |
+    ===  ================  ========================================
+    Num  Action            Meaning
+    ===  ================  ========================================
+    0    real pole         :math:`\\lambda = -\\sigma e^{X t_0}`
+    1    pair 1 magnitude  :math:`\\omega_1 = \\sigma e^{X t_1}`
+    2    pair 1 spread     :math:`\\psi_1` from complex (:math:`-\\omega e^{\\pm j\\psi}`, max angle :math:`\\arccos(\\sigma/\\omega)`) through a double pole to real (:math:`-\\omega e^{\\pm\\psi}`)
+    3    pair 2 magnitude  :math:`\\omega_2`, as 1
+    4    pair 2 spread     :math:`\\psi_2`, as 2
+    ===  ================  ========================================
 
     Every action gives a stable observer with :math:`\\max \\mathrm{Re}\\,\\lambda \\le -\\sigma`
     (default :math:`\\sigma = \\sigma_S = 8`, so (24d) holds by construction) and
@@ -562,31 +564,33 @@ class ObserverGainTuningEnv(gym.Env):
     clipped (counted in ``info["action_clipped"]``); NaN/inf, a wrong shape or a non-real
     dtype raise a :class:`~dob_env.errors.DobEnvError` (a ``ValueError``).
 
-    ## Observation Space
+    **Observation Space**
 
     ``Box(float32)`` of 12 entries (19 with ``privileged=True``): the designer's knowledge.
 
-    | Num | Observation | Unit | Min | Max |
-    |-----|-------------|------|-----|-----|
-    | 0 | pendulum mass m | kg | 0 | 100 |
-    | 1 | pendulum length l | m | 0 | 100 |
-    | 2 | viscous friction b | N m s | 0 | 100 |
-    | 3 | torsional stiffness k | N m | 0 | 1000 |
-    | 4 | nominal actuator slope K̄N | - | 0 | 100 |
-    | 5 | slope uncertainty radius r_K | - | 0 | 100 |
-    | 6 | internal-model frequency ω_w/2π (first resonant mode of the exo-system; 0 if none) | Hz | 0 | 500 |
-    | 7 | reference amplitude A | rad | -2π | 2π |
-    | 8 | reference frequency f | Hz | 0 | 500 |
-    | 9 | sensor noise std | rad | 0 | 1 |
-    | 10 | encoder quantization step | rad | 0 | 1 |
-    | 11 | measurement delay (delay_steps · dt) | s | 0 | 10 |
-    | 12 | *privileged*: true slope K_N | - | 0 | 100 |
-    | 13 | *privileged*: backlash on (1) / off (0) | - | 0 | 1 |
-    | 14 | *privileged*: backlash edge Δ1 | - | -100 | 100 |
-    | 15 | *privileged*: backlash edge Δ2 | - | -100 | 100 |
-    | 16 | *privileged*: T_dist amplitude | N m | -1000 | 1000 |
-    | 17 | *privileged*: T_dist frequency | Hz | 0 | 500 |
-    | 18 | *privileged*: T_dist decay rate | 1/s | 0 | 1000 |
+    ===  ==================================================================================  =====  =====  ====
+    Num  Observation                                                                         Unit   Min    Max
+    ===  ==================================================================================  =====  =====  ====
+    0    pendulum mass m                                                                     kg     0      100
+    1    pendulum length l                                                                   m      0      100
+    2    viscous friction b                                                                  N m s  0      100
+    3    torsional stiffness k                                                               N m    0      1000
+    4    nominal actuator slope K̄N                                                           -      0      100
+    5    slope uncertainty radius r_K                                                        -      0      100
+    6    internal-model frequency ω_w/2π (first resonant mode of the exo-system; 0 if none)  Hz     0      500
+    7    reference amplitude A                                                               rad    -2π    2π
+    8    reference frequency f                                                               Hz     0      500
+    9    sensor noise std                                                                    rad    0      1
+    10   encoder quantization step                                                           rad    0      1
+    11   measurement delay (delay_steps · dt)                                                s      0      10
+    12   *privileged*: true slope K_N                                                        -      0      100
+    13   *privileged*: backlash on (1) / off (0)                                             -      0      1
+    14   *privileged*: backlash edge Δ1                                                      -      -100   100
+    15   *privileged*: backlash edge Δ2                                                      -      -100   100
+    16   *privileged*: T_dist amplitude                                                      N m    -1000  1000
+    17   *privileged*: T_dist frequency                                                      Hz     0      500
+    18   *privileged*: T_dist decay rate                                                     1/s    0      1000
+    ===  ==================================================================================  =====  =====  ====
 
     Raw physical values (normalize them, e.g. with SB3's ``VecNormalize``). The bounds are
     finite and generous; a scenario outside them is rejected at ``reset`` with its key
@@ -602,7 +606,7 @@ class ObserverGainTuningEnv(gym.Env):
     ``np_random`` and :math:`\\epsilon` = ``freq_error`` (a designer's estimate). The weight
     :math:`W_p` of (37) follows the internal model's frequency.
 
-    ## Rewards
+    **Rewards**
 
     :math:`r = -\\mathrm{RMS}(e) - c_b [\\|W_uT\\|_\\infty - 1]_+ - c_c [\\|W_p(1-Q)\\|_\\infty -
     \\gamma]_+ - c_d [\\max\\mathrm{Re}\\,\\lambda + \\sigma_S]_+` over the episode, with
@@ -614,14 +618,14 @@ class ObserverGainTuningEnv(gym.Env):
     :math:`[-d - 10^3 (c_b + c_c + c_d), 0]` with :math:`d` = ``divergence_penalty``; 0 is
     perfect tracking.
 
-    ## Starting State
+    **Starting State**
 
     Every episode starts from the zero state of §5.2. ``reset`` draws the scenario from
     ``scenario`` (a distribution is sampled with ``np_random``; a fixed scenario is used as
     is). ``reset(options={"scenario": ..., "set": {"plant.K_N": 1.4}})`` overrides the source
     and keys for that episode (unknown keys raise naming the key).
 
-    ## Episode End
+    **Episode End**
 
     ``terminated=True`` after the one step. A loop whose :math:`|\\theta|` passes
     ``theta_limit`` or turns non-finite stops there: ``info["diverged"]=True``, a finite
@@ -630,7 +634,7 @@ class ObserverGainTuningEnv(gym.Env):
     gain on the same scenario (new sensor-noise draws): handy for black-box tuners, while
     RL code resets after each step.
 
-    ## Info
+    **Info**
 
     ``rms_e``, ``max_abs_e``, ``rms_u`` (inf if diverged), ``diverged``, ``diverged_at`` [s]
     (inf if not), ``L`` (``tf2ss`` realization), ``poles``, ``action_clipped``,
@@ -643,13 +647,13 @@ class ObserverGainTuningEnv(gym.Env):
     ``metrics=False`` keeps only ``max_re_eig``, ``max_abs_eig`` and ``stable`` (from the
     chosen poles, free) and forbids the (24b)/(24c) penalties.
 
-    ## Arguments
+    **Arguments**
 
-    ```python
-    import gymnasium as gym
-    import dob_env
-    env = gym.make("dob_env/ObserverGainTuning-v0", scenario="train", metrics=True)
-    ```
+    .. code-block:: python
+
+        import gymnasium as gym
+        import dob_env
+        env = gym.make("dob_env/ObserverGainTuning-v0", scenario="train", metrics=True)
 
     * ``scenario``: ``"train"`` (default), ``"test"``, ``"case1"``, ``"case2"``, a YAML path,
       a :class:`~dob_env.sim.scenarios.Scenario` or a
@@ -668,7 +672,7 @@ class ObserverGainTuningEnv(gym.Env):
       :func:`dob_env.synthesis.problem.evaluate_gain`); its value is ``info["wu_t_sampled"]``.
     * ``render_mode``: ``"rgb_array"`` (e(t) and the pole map, matplotlib Agg) or ``"human"``.
 
-    ## Version History
+    **Version History**
 
     * v0: initial version.
     """

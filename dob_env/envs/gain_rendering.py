@@ -43,7 +43,7 @@ def render_episode(
     poles : ndarray of complex or None
         The chosen observer poles.
     pole_map : PoleMap
-        Gives the region drawn (Re λ = -σ, |λ| = R).
+        Gives the region drawn (Re λ = -σ, ``|λ| = R``).
     title : str
     """
     fig.clf()

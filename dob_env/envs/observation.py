@@ -10,6 +10,7 @@ by a fixed scale (:data:`SCALES`) so that typical values are O(1), then clipped 
 
 from __future__ import annotations
 
+import unicodedata
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,7 +34,7 @@ __all__ = [
     "ObservationEntry",
     "observation_names",
     "observation_space",
-    "observation_table_markdown",
+    "observation_table_rst",
 ]
 
 #: Tracking errors [rad]: the training scenarios give RMS errors of about 0.09 rad.
@@ -141,27 +142,31 @@ PRIVILEGED_NAMES = tuple(e.name for e in OBSERVATION_TABLE if e.privileged)
 SCALES = {e.name: e.scale for e in OBSERVATION_TABLE}
 
 
-def observation_table_markdown(privileged: bool = False) -> str:
-    """The env docstring's table of the measurable (or the privileged) entries."""
+def observation_table_rst(privileged: bool = False) -> str:
+    """The env docstring's table of the measurable (or the privileged) entries.
+
+    An reStructuredText simple table: it reads as a table in ``help()`` and renders as one
+    in the manual.
+    """
     rows = [(i, e) for i, e in enumerate(OBSERVATION_TABLE) if e.privileged == privileged]
-    w = 44 if privileged else 45
-    if privileged:
-        head = [
-            f"| Num | {'Observation':<{w}} | {'Scale':<9} |",
-            f"|-----|{'-' * (w + 2)}|-----------|",
-        ]
-        body = [f"| {i:<3} | {e.description:<{w}} | {e.scale_text:<9} |" for i, e in rows]
-    else:
-        head = [
-            f"| Num | {'Observation':<{w}} | {'Scale':<10} | Min | Max |",
-            f"|-----|{'-' * (w + 2)}|------------|-----|-----|",
-        ]
-        body = [
-            f"| {i:<3} | {e.description:<{w}} | {e.scale_text:<10} | {e.bounds[0]:<3g} | "
-            f"{e.bounds[1]:<3g} |"
-            for i, e in rows
-        ]
-    return "\n".join(head + body)
+    head = ["Num", "Observation", "Scale"] + ([] if privileged else ["Min", "Max"])
+    cells = [
+        [str(i), e.description, e.scale_text]
+        + ([] if privileged else [f"{e.bounds[0]:g}", f"{e.bounds[1]:g}"])
+        for i, e in rows
+    ]
+
+    def width(text: str) -> int:  # as docutils counts: combining marks take no column
+        return len(text) - sum(unicodedata.combining(c) > 0 for c in text)
+
+    widths = [max(width(r[k]) for r in [head, *cells]) for k in range(len(head))]
+
+    def line(r: list[str]) -> str:
+        padded = (c + " " * (w - width(c)) for c, w in zip(r, widths, strict=True))
+        return "  ".join(padded).rstrip()
+
+    border = "  ".join("=" * w for w in widths)
+    return "\n".join([border, line(head), border, *map(line, cells), border])
 
 
 def observation_names(privileged: bool = False) -> tuple[str, ...]:

@@ -61,8 +61,9 @@ def _action_value(action) -> float:
 
 # --------------------------------------------------------------------------- the env
 class BacklashPendulumResidualEnv(gym.Env):
-    """
-    ## Description
+    """A residual torque on top of the DOB-augmented loop of the backlash pendulum.
+
+    **Description**
 
     The inverted pendulum (25) of El-Shaer & Bajodah with actuator backlash, tracking
     :math:`y_{ref} = A\\sin(2\\pi f t + \\varphi)` under a disturbance torque
@@ -97,7 +98,7 @@ class BacklashPendulumResidualEnv(gym.Env):
     :math:`a \\equiv 0` an episode equals ``dob simulate`` / :func:`dob_env.sim.simulation.simulate`
     of the same scenario, sensor-noise seed, feedforward and bound, sample for sample.
 
-    ## Action Space
+    **Action Space**
 
     ``Box(-1, 1, shape=(1,), float32)``, scaled by ``action_scale`` [N m] (default:
     ``residual_limit``): :math:`r_a = a \\cdot` ``action_scale``. Out-of-range actions are
@@ -107,11 +108,13 @@ class BacklashPendulumResidualEnv(gym.Env):
     :class:`~dob_env.errors.NonFiniteError`; a wrong shape or a non-float dtype raises
     :class:`~dob_env.errors.ConfigError` (both are ``ValueError``).
 
-    | Num | Action                      | Min | Max |
-    |-----|-----------------------------|-----|-----|
-    | 0   | correction / action_scale   | -1  | 1   |
+    ===  =========================  ===  ===
+    Num  Action                     Min  Max
+    ===  =========================  ===  ===
+    0    correction / action_scale  -1   1
+    ===  =========================  ===  ===
 
-    ## Observation Space
+    **Observation Space**
 
     ``Box(-10, 10, shape=(11,), float32)`` (18 with ``privileged=True``). Each entry is a
     quantity divided by a fixed scale (:mod:`dob_env.envs.observation`) and clipped to
@@ -121,19 +124,21 @@ class BacklashPendulumResidualEnv(gym.Env):
     the training and test distributions), noisy and delayed. The reference and its
     derivatives are known exactly, as to any real controller.
 
-    | Num | Observation                                   | Scale      | Min | Max |
-    |-----|-----------------------------------------------|------------|-----|-----|
-    | 0   | measured tracking error y_ref − y_meas        | 0.1 rad    | -10 | 10  |
-    | 1   | reference y_ref                               | 1 rad      | -10 | 10  |
-    | 2   | reference rate ẏ_ref = A ω cos(ω t + φ)       | 5 rad/s    | -10 | 10  |
-    | 3   | reference acceleration ÿ_ref = −ω² y_ref      | 50 rad/s²  | -10 | 10  |
-    | 4   | DOB estimate ŵ                                | 5 (N m/K̄N) | -10 | 10  |
-    | 5   | ŵ of the internal model's resonant modes      | 5 (N m/K̄N) | -10 | 10  |
-    | 6   | measured angle y_meas                         | 1 rad      | -10 | 10  |
-    | 7   | angular-rate estimate ẏ̂ (see below)          | 5 rad/s    | -10 | 10  |
-    | 8   | observer innovation y_meas − ŷ (0 w/o DOB)    | 0.002 rad  | -10 | 10  |
-    | 9   | last action a                                 | 1          | -1  | 1   |
-    | 10  | total residual r at the last sample           | 5 N m      | -10 | 10  |
+    ===  ==========================================  ==========  ===  ===
+    Num  Observation                                 Scale       Min  Max
+    ===  ==========================================  ==========  ===  ===
+    0    measured tracking error y_ref − y_meas      0.1 rad     -10  10
+    1    reference y_ref                             1 rad       -10  10
+    2    reference rate ẏ_ref = A ω cos(ω t + φ)     5 rad/s     -10  10
+    3    reference acceleration ÿ_ref = −ω² y_ref    50 rad/s²   -10  10
+    4    DOB estimate ŵ                              5 (N m/K̄N)  -10  10
+    5    ŵ of the internal model's resonant modes    5 (N m/K̄N)  -10  10
+    6    measured angle y_meas                       1 rad       -10  10
+    7    angular-rate estimate ẏ̂ (see below)         5 rad/s     -10  10
+    8    observer innovation y_meas − ŷ (0 w/o DOB)  0.002 rad   -10  10
+    9    last action a                               1           -1   1
+    10   total residual r at the last sample         5 N m       -10  10
+    ===  ==========================================  ==========  ===  ===
 
     The rate estimate is never the true rate. ``rate_estimate="observer"`` reads the
     observer state, :math:`\\hat{\\dot y} = \\hat x_p[0]\\,\\bar K_N/J` in the ``tf2ss``
@@ -147,17 +152,19 @@ class BacklashPendulumResidualEnv(gym.Env):
     Privileged (simulator truth, opt-in with ``privileged=True``; a real controller does
     not have these):
 
-    | Num | Observation                                  | Scale     |
-    |-----|----------------------------------------------|-----------|
-    | 11  | true angle θ                                 | 1 rad     |
-    | 12  | true rate θ̇                                 | 5 rad/s   |
-    | 13  | true tracking error y_ref − θ                | 0.1 rad   |
-    | 14  | disturbance torque T_dist                    | 5 N m     |
-    | 15  | slope error δ_K = (K_N − K̄N)/r_K            | 1         |
-    | 16  | backlash dead band Δ1 − Δ2 (0 if disabled)   | 0.5       |
-    | 17  | disturbance frequency f_d                    | 10 Hz     |
+    ===  ==========================================  =======
+    Num  Observation                                 Scale
+    ===  ==========================================  =======
+    11   true angle θ                                1 rad
+    12   true rate θ̇                                 5 rad/s
+    13   true tracking error y_ref − θ               0.1 rad
+    14   disturbance torque T_dist                   5 N m
+    15   slope error δ_K = (K_N − K̄N)/r_K            1
+    16   backlash dead band Δ1 − Δ2 (0 if disabled)  0.5
+    17   disturbance frequency f_d                   10 Hz
+    ===  ==========================================  =======
 
-    ## Rewards
+    **Rewards**
 
     :math:`R = -\\overline{e^2}/e_{scale}^2 - c\\,r_a^2 - c_\\Delta (r_a - r_{a,prev})^2
     - P\\,[\\text{diverged}]`, where :math:`\\overline{e^2}` is the mean over the step's
@@ -172,7 +179,7 @@ class BacklashPendulumResidualEnv(gym.Env):
     of the error then costs about the same, so an error of 2 mrad where the base is
     nearly exact weighs as much as one of 20 mrad elsewhere.
 
-    ## Starting State
+    **Starting State**
 
     The scenario's initial state (``start``): at rest in the paper's ``case1`` and
     ``case2`` (θ = θ̇ = 0, controller and observer at zero); on the reference in the
@@ -182,14 +189,14 @@ class BacklashPendulumResidualEnv(gym.Env):
     sensor noise is drawn from ``self.np_random`` too, in blocks of ``noise_block``
     steps (standard normals, scaled by the scenario's ``noise_std``).
 
-    ## Episode End
+    **Episode End**
 
-    *Termination*: |θ| beyond ``theta_limit`` (default: the scenario's, π) or any
+    *Termination*: ``|θ|`` beyond ``theta_limit`` (default: the scenario's, π) or any
     non-finite value in the loop; then ``info["diverged"]`` is True and the observation
     is the last finite one (never NaN). *Truncation*: only by ``TimeLimit``
     (``max_episode_steps=400``, 4 s at 100 Hz, set at registration).
 
-    ## Info
+    **Info**
 
     ``t`` (time of the sample observed), ``e`` (true tracking error), ``e_meas``,
     ``theta``, ``w_hat``, ``t_dist``, ``u`` (lead compensator), ``v`` (total control (32)
@@ -201,7 +208,7 @@ class BacklashPendulumResidualEnv(gym.Env):
     ``at_bound_total`` (samples this episode). All Python ``float``/``bool``/``int``.
     :attr:`scenario` is the episode's scenario.
 
-    ## Arguments
+    **Arguments**
 
     - ``scenario``: scenario or distribution: a name in ``configs/scenarios/``
       (``case1``, ``case2``, ``train`` (default), ``test``), a path, or a ``Scenario`` /
@@ -243,16 +250,13 @@ class BacklashPendulumResidualEnv(gym.Env):
     takes another ``"scenario"``, or another ``"controller"`` (observer gain: a name or
     an array, for that episode; what a gain agent chose):
 
-    ```python
     >>> import gymnasium as gym, dob_env
     >>> env = gym.make("dob_env/BacklashPendulumResidual-v1", scenario="train")
     >>> obs, info = env.reset(seed=0, options={"plant.K_N": 1.2})
     >>> obs.shape, obs.dtype
     ((11,), dtype('float32'))
 
-    ```
-
-    ## Version History
+    **Version History**
 
     * v1: the reference acceleration, the DOB's resonant-mode estimate, its innovation and
       the total residual are observed; ``base``

@@ -19,16 +19,20 @@ env, so that the loops over envs read and write contiguous memory and compile to
 code. ``M >= N`` is the padded row length (:func:`padded_width`); column names in
 :data:`PARAMS`, :data:`STATE`, :data:`SIGNALS`, :data:`WORK`:
 
-``X``   ``(S, M)``    :data:`STATE` rows, then the controller state ``x_k`` (``n_k``
-                      rows), the observer state ``x̂`` (``n_o``) and the delay ring
-                      buffer (``n_buf``).
-``SG``  ``(G, M)``    the :data:`SIGNALS` of the latest sampling instant.
-``C``   ``(R, M)``    per-env constants: :data:`PARAMS`, the discrete controller
-                      ``[[A_d, B_d], [C, D]]``, the discrete observer ``[A_d, B_d]``
-                      (inputs ``[u-ŵ+r, y]``) and its readouts (ŵ, the rate estimate ẏ̂),
-                      each row-major (:func:`const_rows`).
-``T``   flat          work space (:data:`WORK` rows per chunk), ``XN`` the new
-                      controller and observer states (:func:`work_sizes`).
+======  ==========  ==============================================================
+array   shape       holds
+======  ==========  ==============================================================
+``X``   ``(S, M)``  :data:`STATE` rows, then the controller state ``x_k`` (``n_k``
+                    rows), the observer state ``x̂`` (``n_o``) and the delay ring
+                    buffer (``n_buf``).
+``SG``  ``(G, M)``  the :data:`SIGNALS` of the latest sampling instant.
+``C``   ``(R, M)``  per-env constants: :data:`PARAMS`, the discrete controller
+                    ``[[A_d, B_d], [C, D]]``, the discrete observer ``[A_d, B_d]``
+                    (inputs ``[u-ŵ+r, y]``) and its readouts (ŵ, the rate estimate ẏ̂),
+                    each row-major (:func:`const_rows`).
+``T``   flat        work space (:data:`WORK` rows per chunk), ``XN`` the new
+                    controller and observer states (:func:`work_sizes`).
+======  ==========  ==============================================================
 
 :class:`dob_env.sim.simulation.ClosedLoop` and :class:`~dob_env.sim.simulation.LoopState` own
 these arrays and show them as ``(N, ...)`` views (``state.x``, ``state.sig``,

@@ -107,7 +107,7 @@ class LoopState:
 
     @property
     def diverged(self) -> np.ndarray:
-        """Boolean flags: |θ| passed ``theta_limit`` or a value went non-finite."""
+        """Boolean flags: ``|θ|`` passed ``theta_limit`` or a value went non-finite."""
         return self.x[:, _k.S_DIV] != 0.0
 
     @property
