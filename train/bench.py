@@ -6,10 +6,12 @@ evaluator (:func:`train.evaluate.evaluate`) runs the same scenario draws and sen
 seeds. Each evaluation is appended to ``results.jsonl`` as it finishes
 (:mod:`train.bench_journal`; ``dob bench --resume`` skips the ones there). At the end the
 results are written as ``results.json`` (a list of ``dob evaluate`` objects, with
-a ``sweep`` field where it applies), ``results.csv``, ``report.md`` (the headline table:
-settled RMS e on the headline scenarios with 95 % CIs, the improvement of ``residual`` over
-``two-dof`` with a paired CI, chattering and robustness beside every RMS; the measured
-transients that justify each settle window) and PNG figures.
+a ``sweep`` field where it applies), ``results.csv``, ``report.md`` (the verdict at a
+glance, :mod:`train.bench_headline`: settled RMS e on the headline scenarios with 95 % CIs,
+the change against the strongest classical row with a paired CI, the worst held-out family
+and a safety mark; then the full tables, chattering and robustness beside every RMS, and
+the measured transients that justify each settle window), the same report as one
+self-contained ``report.html`` (:mod:`train.bench_html`) and PNG figures.
 """
 
 from __future__ import annotations
