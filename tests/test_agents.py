@@ -44,8 +44,8 @@ def test_registry_lists_the_required_names_once_each():
     assert {"dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable"} <= set(names)
 
 
-def test_dob_agents_and_the_readme_use_one_vocabulary_of_kinds(capsys):
-    """classical / learned / gain, and each agent of the README's table of the same kind."""
+def test_dob_agents_and_the_manual_use_one_vocabulary_of_kinds(capsys):
+    """classical / learned / gain, and each agent of the manual's table of the same kind."""
     import re
     from pathlib import Path
 
@@ -56,13 +56,14 @@ def test_dob_agents_and_the_readme_use_one_vocabulary_of_kinds(capsys):
     printed = dict(line.split()[:2] for line in capsys.readouterr().out.splitlines())
     assert set(printed.values()) == set(AGENT_KINDS) == {"classical", "learned", "gain"}
     assert printed == {name: kind for name, kind, _ in describe_agents()}
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    table = readme.split("| agent | kind | what it is |")[1].split("\n\n")[0]
-    rows = [r.split("|")[1:3] for r in table.splitlines() if r.startswith("| `")]
+    manual = (Path(__file__).resolve().parents[1] / "docs" / "agents.rst").read_text()
+    table = manual.split("   * - agent\n     - kind\n     - what it is\n")[1].split("\n\n")[0]
+    # a list-table row: "   * - names", then "     - kind", then the description
+    rows = re.findall(r"^   \* - (.+)\n     - (.+)$", table, flags=re.M)
     assert len(rows) >= 10
     for names, kind in rows:
         assert kind.strip() in AGENT_KINDS, kind
-        for name in re.findall(r"`([^`]+)`", names):
+        for name in re.findall(r"``([^`]+)``", names):
             assert printed[name] == kind.strip(), name
 
 

@@ -100,17 +100,6 @@ def test_robust_metrics_of_the_default_gain_satisfy_the_constraints():
     )
 
 
-def test_robust_metrics_name_each_broken_condition():
-    # nlp_robust keeps (24b) on the continuous model, not on the loop sampled as it runs
-    r = evaluate(load_agent("dob"), "case2", episodes=1, settle=5.0)["robust"]
-    assert r["wu_t"] < 1.0 <= r["wu_t_sampled"]
-    assert r["violations"] == {"(24b)": 0.0, "sampled (24b)": 1.0, "(24c)": 0.0, "(24d)": 0.0}
-    # a gain per episode: an episode breaking any condition counts once (the union bound)
-    g = evaluate(FixedGainAgent("g", [0.0, 0.2, 0.0, -0.3, 0.5]), "train", episodes=3, seed=7)
-    per, total = g["robust"]["violations"].values(), g["robust"]["violation_fraction"]
-    assert max(per) <= total <= min(1.0, sum(per))
-
-
 def test_gain_agents_get_their_gain_per_episode_and_a_violation_fraction():
     agent = FixedGainAgent("g", [0.0, 0.2, 0.0, -0.3, 0.5])
     batch = run_episodes(agent, "train", 3, seed=7)

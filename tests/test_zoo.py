@@ -133,8 +133,8 @@ def test_rl_zoo_trains_the_gain_env_and_optimizes_on_a_journal(tmp_path):
 
 def test_the_documented_zoo_commands_run_torch_on_one_thread():
     """torch's default threads make RL Zoo 10x slower than dob train on a busy machine."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    for text in (readme, (ZOO / "ppo.yml").read_text()):
+    manual = (Path(__file__).resolve().parents[1] / "docs" / "agents.rst").read_text()
+    for text in (manual, (ZOO / "ppo.yml").read_text()):
         commands = []
         for part in text.split("python -m rl_zoo3.train")[1:]:
             lines = part.splitlines()

@@ -48,8 +48,9 @@ SWEEP_KEYS = ("plant.K_N", "disturbance.freq_hz", "backlash_width")
 
 
 #: A suite entry's name: it becomes part of file names (``family_<name>.png``) and of
-#: result labels (``<sweep>=<value>``), so letters, digits and ``_ . + -`` only, starting
-#: with a letter or digit (no path separator, no ``..``, no ``=``), at most 64 characters.
+#: result labels (``<sweep>=<value>``), so letters, digits and ``_``, ``.``, ``+``, ``-``
+#: only, starting with a letter or digit (no path separator, no ``..``, no ``=``), at most
+#: 64 characters.
 NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from agents.registry import CLASSICAL_ROWS
+from train.evaluate import VIOLATION_CONDITIONS
 
 __all__ = [
     "COLUMNS",
@@ -40,8 +41,9 @@ __all__ = [
     "verdict_rows",
 ]
 
-#: The four conditions of Table 1 a loop's observer gain must keep, by their report names.
-CONDITIONS = ("(24b)", "sampled (24b)", "(24c)", "(24d)")
+#: The four conditions of Table 1 a loop's observer gain must keep, by their report names
+#: (the keys of ``robust["violations"]``).
+CONDITIONS = VIOLATION_CONDITIONS
 
 
 # --------------------------------------------------------------------------- formatting

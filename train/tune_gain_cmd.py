@@ -27,8 +27,8 @@ from train.output_lock import lock_for_file
 __all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "default_out", "run"]
 
 #: Where ``--out`` writes by default: a run folder (under ``$DOB_RUNS`` if set), never the
-#: shipped agent (``agents/models/cmaes/cmaes.yaml``, which only an explicit ``--out
-#: ... --force`` replaces).
+#: shipped agent (``agents/models/cmaes/cmaes.yaml``, which only an explicit ``--out PATH
+#: --force`` replaces).
 DEFAULT_OUT = Path("runs/cmaes/cmaes.yaml")
 
 #: Reward cost per unit of violation of (24b), (24c), (24d) or the sampled (24b) with
