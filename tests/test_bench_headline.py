@@ -206,6 +206,7 @@ def test_deterministic_scenario_shows_a_value_not_an_interval(res, headline):
     assert format_estimate(math.nan, None, None) == "n/a"
     assert format_change(-11.25, -16.5, -5.6) == "−11.2 % [−16.5, −5.6]"
     assert format_change(1588.04, 1588.04, 1588.04) == "+1588 %"
+    assert format_change(-0.0, -0.0, -0.0) == "0.0 %"  # two agents with the same episodes
 
 
 def test_safety_mark_says_what_breaks_in_words(headline):

@@ -73,6 +73,8 @@ def format_change(change: float | None, lo: float | None = None, hi: float | Non
         return "n/a"
 
     def pct(x: float) -> str:
+        if x == 0.0:  # equal (and no "−0.0" from a negated zero)
+            return "0.0"
         text = f"{x:+.0f}" if abs(x) >= 100 else f"{x:+.1f}"
         return text.replace("-", "−")
 
@@ -243,7 +245,7 @@ def _change(ctx: VerdictContext, name: str, scenario: str) -> dict | None:
         return None
     lo, hi = c["paired_ci95"]
     return {
-        "change_percent": -c["improvement_percent"],
+        "change_percent": 0.0 - c["improvement_percent"],
         "paired_ci95": [_num(-hi), _num(-lo)],
         "excludes_zero": c["paired_ci_excludes_zero"],
     }
