@@ -7,8 +7,10 @@ Each command runs as a fresh process, :data:`ROUNDS` times, in turns with its pe
 hits all of them alike. The table gives the median wall time and the median CPU time
 (user + system of the child) of each, and the ratio of the wall time to the peer's; it
 also lists which of torch, stable_baselines3, matplotlib and python-control each command
-imported (none, by design: ``tests/test_package.py`` checks the same). Issue 15's
-targets: ``import dob_env`` <= 0.5 s, ``dob --help`` <= 0.5 s, ``dob agents`` <= 1.5 s.
+imported (none for the first four, by design: ``tests/test_package.py`` checks the same;
+``dob evaluate`` of the classical ``two-dof`` on case2 loads python-control for its robust
+metrics, never torch or SB3). Issue 15's targets: ``import dob_env`` <= 0.5 s, ``dob --help``
+<= 0.5 s, ``dob agents`` <= 1.5 s; issue 23's: a classical ``dob evaluate`` <= 1 s.
 """
 
 from __future__ import annotations
@@ -47,6 +49,9 @@ COMMANDS: dict[str, str] = {
     "dob --help": _dob("--help"),
     "dob --version": _dob("--version"),
     "dob agents": _dob("agents"),
+    "dob evaluate two-dof case2": _dob(
+        "evaluate", "--agent", "two-dof", "--scenario", "case2", "--no-progress"
+    ),
 }
 
 
@@ -83,10 +88,10 @@ def main() -> dict[str, dict[str, float]]:
         f"start-up, median of {ROUNDS} fresh processes each, in turns; load average "
         f"{min(load):.2f}-{max(load):.2f} over the run"
     )
-    print(f"{'command':24s} {'wall s':>7} {'cpu s':>7} {'vs peer':>8}  heavy imports")
+    print(f"{'command':28s} {'wall s':>7} {'cpu s':>7} {'vs peer':>8}  heavy imports")
     for name, m in med.items():
         print(
-            f"{name:24s} {m['wall']:7.3f} {m['cpu']:7.3f} {m['wall'] / peer:7.1f}x  "
+            f"{name:28s} {m['wall']:7.3f} {m['cpu']:7.3f} {m['wall'] / peer:7.1f}x  "
             f"{', '.join(heavy[name]) or 'none'}"
         )
     return med

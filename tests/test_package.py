@@ -50,6 +50,18 @@ def test_dob_agents_loads_neither_torch_sb3_matplotlib_nor_python_control():
     assert _loaded_after(code) == []
 
 
+def test_dob_evaluate_of_a_classical_agent_loads_neither_torch_nor_sb3():
+    # a classical agent needs no policy: the evaluator, its metrics and the certificate
+    # line must not pull torch or SB3 (python-control stays: the robust metrics use it)
+    code = (
+        "from train.cli import main\n"
+        "rc = main(['evaluate', '--agent', 'two-dof', '--scenario', 'case2', '--no-progress'])\n"
+        "assert rc == 0, rc"
+    )
+    loaded = _loaded_after(code)
+    assert "torch" not in loaded and "stable_baselines3" not in loaded, loaded
+
+
 def test_dob_version_prints_the_installed_version():
     proc = subprocess.run(
         [sys.executable, "-m", "train.cli", "--version"], capture_output=True, text=True

@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from dob_env.files import atomic_path, write_text_atomic
 from train.certificates import DISK_MARGIN_RATIO_BAR
-from train.checkpoint import atomic_path, write_text_atomic
 
 __all__ = [
     "format_against",

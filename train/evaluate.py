@@ -28,7 +28,6 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
-from agents.gain import gain_for
 from agents.plugin import PredictError
 from dob_env.config import to_dict
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
@@ -394,6 +393,8 @@ def _run_batch(
     n_sub = env.n_substeps
     options = None
     if agents[0].kind == "gain":
+        from agents.gain import gain_for  # python-control and the gain env: gain agents only
+
         env.reset(seed=seeds)  # the draws, to show each agent each episode's context
         gains = []
         for agent, sl in zip(agents, rows, strict=True):
