@@ -16,6 +16,7 @@ self-contained ``report.html`` (:mod:`train.bench_html`) and PNG figures.
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import dataclasses
 import json
@@ -34,6 +35,7 @@ from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig, check_suite_sources
 from train.bench_config import suite_runs as _runs
 from train.bench_journal import BenchJournal
+from train.bench_pool import EvalTask, run_tasks
 from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.certify_report import format_against, format_range
 from train.evaluate import (
@@ -127,6 +129,7 @@ def run_bench(
     certify: bool = False,
     certificates_out: str | Path | None = None,
     sources: dict | None = None,
+    jobs: int = 1,
 ) -> BenchResult:
     """Run the suite ``cfg`` (``quick``: fewer episodes and sweep points).
 
@@ -151,6 +154,10 @@ def run_bench(
     sources : dict, optional
         What :func:`train.bench_config.check_suite_sources` returned for ``cfg`` (default:
         it is called here, before anything runs).
+    jobs : int
+        Worker processes for the evaluations (:mod:`train.bench_pool`; 1: all in this
+        process). The results are the same for every ``jobs``, and so is their order in
+        ``results`` and in ``results.jsonl``.
     """
     t0 = time.perf_counter()
     # every entry's scenario and settle window, before any work
@@ -176,39 +183,62 @@ def run_bench(
     traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
     family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
     family_names = {f.name for f in cfg.families}
-    total = len(runs) * len(agents)
-    done = resumed = 0
     env_overrides = {"residual_limit": cfg.residual_limit}
+    # every evaluation in the suite's order; those in the journal (--resume) read back
+    order: list[tuple[str, str]] = []
+    outs: dict[int, tuple] = {}
+    tasks: list[EvalTask] = []
     for label, scenario, run, value in runs:
-        key = f"{scenario}|{getattr(run, 'key', '')}|{value}"
-        if key not in sources:
-            src = loaded.get(scenario) or load_scenario_or_distribution(scenario)
-            sources[key] = src if value is None else fixed_source(src, run.key, value)
-        source = sources[key]
-        for name, seeds in agents.items():
+        for name in agents:
             row = None if journal is None else journal.done.get((name, label))
             if row is not None:  # finished by an earlier run (--resume)
-                entry, per_ep, settle_time, trace, family_trace = BenchJournal.unpack(row)
-                resumed += 1
+                outs[len(order)] = BenchJournal.unpack(row)
             else:
-                entry, per_ep, settle_time, trace, family_trace = _evaluate_row(
-                    name, seeds, label, scenario, source, run, value, env_overrides, family_names
-                )
-                if journal is not None:
-                    journal.append(
-                        BenchJournal.row(entry, label, per_ep, settle_time, trace, family_trace)
-                    )
-            if family_trace is not None:
-                family_traces.setdefault(label, {})[name] = family_trace
-            results.append(entry)
-            per_episode[(name, label)] = per_ep
-            if settle_time is not None:
-                settling.setdefault(label, {})[name] = settle_time
-            if trace is not None:
-                traces[name] = trace
+                tasks.append(EvalTask(len(order), name, label, scenario, run, value))
+            order.append((name, label))
+    resumed = len(outs)
+    total, done = len(order), 0
+    for i in sorted(outs):
+        done += 1
+        if progress is not None:
+            progress(done, total, f"{order[i][0]} on {order[i][1]}")
+
+    def local(task: EvalTask) -> tuple:  # one evaluation in this process
+        key = f"{task.scenario}|{getattr(task.run, 'key', '')}|{task.value}"
+        if key not in sources:
+            src = loaded.get(task.scenario) or load_scenario_or_distribution(task.scenario)
+            sources[key] = (
+                src if task.value is None else fixed_source(src, task.run.key, task.value)
+            )
+        return _evaluate_row(
+            task.name, agents[task.name], task.label, task.scenario, sources[key], task.run,
+            task.value, env_overrides, family_names,
+        )  # fmt: skip
+
+    finished = run_tasks(
+        tasks, jobs=jobs, env_overrides=env_overrides, families=family_names, trust=trust,
+        local=local,
+    )  # fmt: skip
+    with contextlib.closing(finished):
+        for i, out in finished:
+            outs[i] = out
+            if journal is not None:
+                journal.append(BenchJournal.row(out[0], order[i][1], *out[1:]))
             done += 1
             if progress is not None:
-                progress(done, total, f"{name} on {label}")
+                progress(done, total, f"{order[i][0]} on {order[i][1]}")
+    if journal is not None:
+        journal.rewrite(order)  # the suite's order, whatever order the workers finished in
+    for i, (name, label) in enumerate(order):
+        entry, per_ep, settle_time, trace, family_trace = outs[i]
+        if family_trace is not None:
+            family_traces.setdefault(label, {})[name] = family_trace
+        results.append(entry)
+        per_episode[(name, label)] = per_ep
+        if settle_time is not None:
+            settling.setdefault(label, {})[name] = settle_time
+        if trace is not None:
+            traces[name] = trace
     return BenchResult(
         results=results,
         per_episode=per_episode,

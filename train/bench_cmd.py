@@ -6,9 +6,11 @@ import argparse
 import json
 from pathlib import Path
 
+from train.argtypes import int_at_least
 from train.bench import headline, headline_markdown, run_bench, write_outputs
 from train.bench_config import check_suite_sources, load_bench_config
 from train.bench_journal import BenchJournal, expected_rows, suite_header
+from train.bench_pool import default_jobs
 from train.output_lock import OutputLock
 
 __all__ = ["add_arguments", "run"]
@@ -44,6 +46,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="compute the certificate (dob certify, about 3 min per five-seed agent) of every "
         "residual policy without a stored one; written to OUT/certificates/",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int_at_least(1),
+        default=None,
+        metavar="N",
+        help=f"worker processes for the evaluations (default: this machine's cores, "
+        f"{default_jobs()}); the results are the same for every N",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the headline as JSON")
@@ -89,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
                 certify=args.certify,
                 certificates_out=args.out / "certificates",
                 sources=sources,
+                jobs=default_jobs() if args.jobs is None else args.jobs,
             )
         finally:
             bar.close()

@@ -155,6 +155,22 @@ class BenchJournal:
                 raise write_error("--out", self.path, exc) from exc
         self.done[(row["agent"], row["label"])] = row
 
+    def rewrite(self, order) -> None:
+        """Put the rows in ``order`` (``(agent, label)`` keys; the suite's), atomically.
+
+        Workers finish in any order (``--jobs``) and each row is appended as it finishes,
+        so that a kill loses none; once every row is in, this makes the file the same as
+        one process writes. Rows not in ``order`` stay, after the others; a journal already
+        in order is left alone.
+        """
+        keys = [k for k in order if k in self.done]
+        keys += [k for k in self.done if k not in set(keys)]
+        if not self._started or keys == list(self.done):
+            return
+        lines = [json.dumps(self.header)] + [json.dumps(_plain(self.done[k])) for k in keys]
+        write_text_atomic(self.path, "\n".join(lines) + "\n", field="--out")
+        self.done = {k: self.done[k] for k in keys}
+
     @staticmethod
     def row(
         entry: dict,

@@ -1,0 +1,255 @@
+"""Evaluations of ``dob bench`` and ``dob evaluate`` in worker processes (``--jobs N``).
+
+Each evaluation is deterministic given its seeds (episode ``k`` of a scenario uses seed
+``seed + k``; :mod:`train.evaluate`), so a worker computes exactly the numbers the main
+process would: the pool changes where an evaluation runs, never what it computes. Results
+come back to the main process, which alone writes files (``results.jsonl`` is appended
+there as each evaluation finishes, and put back in suite order when all have,
+:meth:`train.bench_journal.BenchJournal.rewrite`).
+
+The workers are started with the ``spawn`` method, a fresh interpreter each: the main
+process has by then loaded torch (the learned agents, for their certificates), and a
+``fork`` of a process whose torch/OpenMP threads exist copies locks those threads may
+hold (a worker can deadlock). ``forkserver`` would save each worker its imports, but it
+exists on POSIX only and its server must itself stay free of threads; ``spawn`` behaves
+alike on Linux, macOS and Windows, and its start-up (imports, agent loads) is paid once
+per worker (:func:`_init_worker` and the per-worker cache of loaded agents, keyed by the
+agent's spec).
+
+Each worker runs one thread of everything: torch (``torch.set_num_threads(1)``), the
+BLAS and OpenMP pools (``threadpoolctl``, and ``OMP_NUM_THREADS`` etc. for the ones
+loaded later), numba and the kernel's own threads (``DOB_ENV_THREADS``), so ``N``
+workers use ``N`` cores and do not oversubscribe them. A worker ignores SIGINT: Ctrl-C
+(and SIGTERM, turned into :class:`KeyboardInterrupt` while the pool runs) reaches the
+main process, which stops the workers and keeps every row already written.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from dob_env.errors import ConfigError
+
+__all__ = ["EvalTask", "check_jobs", "default_jobs", "run_tasks", "worker_pool"]
+
+#: Environment variables that size thread pools, set to 1 in each worker (for the libraries
+#: it loads after its start: torch's OpenMP, MKL).
+THREAD_VARIABLES = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "DOB_ENV_THREADS",
+)
+
+
+def default_jobs() -> int:
+    """The cores this process may run on (``os.process_cpu_count`` or the affinity mask)."""
+    count = getattr(os, "process_cpu_count", None)  # Python >= 3.13
+    if count is not None:
+        n = count()
+    elif hasattr(os, "sched_getaffinity"):
+        n = len(os.sched_getaffinity(0))
+    else:  # pragma: no cover - macOS, Windows before 3.13
+        n = os.cpu_count()
+    return max(1, int(n or 1))
+
+
+def check_jobs(jobs: Any) -> int:
+    """``jobs`` as a worker count >= 1 (``None``: :func:`default_jobs`).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``--jobs``.
+    """
+    if jobs is None:
+        return default_jobs()
+    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
+        raise ConfigError("--jobs", f"expected an integer >= 1, got {jobs!r}")
+    return jobs
+
+
+@dataclass(frozen=True)
+class EvalTask:
+    """One evaluation of the suite: agent ``name`` on the scenario or sweep point ``label``.
+
+    Attributes
+    ----------
+    index : int
+        Its place in the suite's order.
+    name : str
+        The agent's spec, as :func:`agents.registry.load_agent_seeds` reads it.
+    label, scenario, run, value
+        As :func:`train.bench._runs` lists them.
+    """
+
+    index: int
+    name: str
+    label: str
+    scenario: Any
+    run: Any
+    value: float | None
+
+
+# ---------------------------------------------------------------------- in the worker
+#: Per worker: the loaded seeds of each agent spec, and each scenario source.
+_AGENTS: dict[str, list] = {}
+_SOURCES: dict[str, Any] = {}
+_TRUST = False
+
+
+def _one_thread_everywhere() -> None:
+    for var in THREAD_VARIABLES:
+        os.environ[var] = "1"
+    with contextlib.suppress(ImportError):
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=1)  # the BLAS / OpenMP pools already loaded (numpy's)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_num_threads(1)
+
+
+def _watch_parent(parent: int) -> None:
+    """End this worker when the main process is gone (a ``kill -9`` leaves no orphan)."""
+    while True:
+        time.sleep(0.5)
+        if os.getppid() != parent:
+            os._exit(1)
+
+
+def _init_worker(parent: int, trust: bool) -> None:
+    """Worker start-up: one thread of everything, SIGINT left to the main process."""
+    global _TRUST
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _TRUST = trust
+    _one_thread_everywhere()
+    threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+
+
+def _source(scenario, run, value):
+    from dob_env.sim.randomization import load_scenario_or_distribution
+    from train.bench import fixed_source
+
+    key = f"{scenario}|{getattr(run, 'key', '')}|{value}"
+    if key not in _SOURCES:
+        src = load_scenario_or_distribution(scenario)
+        _SOURCES[key] = src if value is None else fixed_source(src, run.key, value)
+    return _SOURCES[key]
+
+
+def _agent(name: str) -> list:
+    if name not in _AGENTS:
+        from agents.registry import load_agent_seeds
+
+        _AGENTS[name] = load_agent_seeds(name, trust=_TRUST)
+        _one_thread_everywhere()  # torch may have been imported by this load
+    return _AGENTS[name]
+
+
+def _bench_task(task: EvalTask, env_overrides: dict, families: frozenset) -> tuple[int, tuple]:
+    """One evaluation of ``dob bench`` in a worker: ``(index, _evaluate_row's result)``."""
+    from train.bench import _evaluate_row
+
+    source = _source(task.scenario, task.run, task.value)
+    out = _evaluate_row(
+        task.name, _agent(task.name), task.label, task.scenario, source, task.run, task.value,
+        env_overrides, families,
+    )  # fmt: skip
+    return task.index, out
+
+
+def _call(fn: Callable, args: tuple) -> Any:
+    """Run ``fn(*args)`` in a worker (for callers with their own tasks)."""
+    return fn(*args)
+
+
+# ---------------------------------------------------------------------- in the main process
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises :class:`KeyboardInterrupt` in the main thread while the pool runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+@contextlib.contextmanager
+def worker_pool(workers: int, *, trust: bool = False) -> Iterator[Any]:
+    """A ``spawn`` :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers`` workers.
+
+    On any exception (a :class:`KeyboardInterrupt` from Ctrl-C or SIGTERM included) the
+    pending evaluations are cancelled and the workers ended at once; the caller has
+    already written every finished result.
+    """
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(
+        max_workers=workers,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_init_worker,
+        initargs=(os.getpid(), trust),
+    )
+    try:
+        with _sigterm_as_interrupt():
+            yield pool
+    except BaseException:
+        processes = list((getattr(pool, "_processes", None) or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for p in processes:
+            with contextlib.suppress(Exception):
+                p.terminate()
+        for p in processes:
+            with contextlib.suppress(Exception):
+                p.join(timeout=5)
+        raise
+    pool.shutdown(wait=True)
+
+
+def run_tasks(
+    tasks: Sequence[EvalTask],
+    *,
+    jobs: int,
+    env_overrides: dict,
+    families: set[str],
+    trust: bool = False,
+    local: Callable[[EvalTask], tuple] | None = None,
+) -> Iterator[tuple[int, tuple]]:
+    """Run the bench's evaluations; yield ``(index, result)`` as each finishes.
+
+    With ``jobs == 1`` (or a single task) they run here, in order, through ``local``
+    (the main process's own agents); otherwise in ``min(jobs, len(tasks))`` workers, in
+    the order they finish (the caller puts them back in the suite's order).
+    """
+    workers = min(check_jobs(jobs), len(tasks))
+    if workers <= 1:
+        for task in tasks:
+            yield task.index, local(task)
+        return
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    fams = frozenset(families)
+    with worker_pool(workers, trust=trust) as pool:
+        pending = {pool.submit(_bench_task, t, env_overrides, fams) for t in tasks}
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: f.result()[0]):
+                yield fut.result()
