@@ -1,0 +1,174 @@
+"""``dob bench --jobs N``: the same results as one process, in the same order, and a run
+stopped by SIGTERM or SIGKILL keeps whole rows, leaves no worker behind and resumes to
+the same results."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from train.bench_journal import BenchJournal
+from train.bench_pool import check_jobs, default_jobs
+from train.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+TINY = """
+agents: [dob, two-dof]
+headline: [case2, test]
+scenarios:
+  - {name: case2, scenario: case2, episodes: 1, settle: 5.0}
+  - {name: test, scenario: test, episodes: 3, seed: 0, settle: 1.0}
+sweeps:
+  - {name: K_N, scenario: test, key: plant.K_N, values: [0.5, 1.5], episodes: 2}
+families:
+  - {name: steps, scenario: family_steps, episodes: 2, settle: 1.0}
+family_base: two-dof
+"""
+
+
+def _argv(suite: Path, out: Path, jobs: int) -> list[str]:
+    return ["bench", "--suite", str(suite), "--out", str(out), "--jobs", str(jobs), "--no-progress"]
+
+
+def _report_numbers(out: Path) -> str:
+    """report.md without its line of wall time (the one thing --jobs may change)."""
+    lines = (out / "report.md").read_text().splitlines()
+    return "\n".join(x for x in lines if " evaluations in " not in x)
+
+
+@pytest.fixture(scope="module")
+def one_process(tmp_path_factory):
+    """The tiny suite run with --jobs 1: the reference."""
+    root = tmp_path_factory.mktemp("jobs1")
+    suite = root / "tiny.yaml"
+    suite.write_text(TINY)
+    assert main(_argv(suite, root / "out", 1)) == 0
+    return suite, root / "out"
+
+
+def test_two_workers_give_the_results_and_order_of_one_process(one_process, tmp_path):
+    suite, ref = one_process
+    out = tmp_path / "out"
+    assert main(_argv(suite, out, 2)) == 0
+    # every row of the journal, byte for byte, in the same order; the same report numbers
+    assert (out / "results.jsonl").read_bytes() == (ref / "results.jsonl").read_bytes()
+    assert (out / "results.json").read_bytes() == (ref / "results.json").read_bytes()
+    assert (out / "results.csv").read_bytes() == (ref / "results.csv").read_bytes()
+    assert _report_numbers(out) == _report_numbers(ref)
+    assert len(json.loads((out / "results.json").read_text())) == 2 * 5
+
+
+def test_journal_rewrite_puts_rows_finished_out_of_order_back_in_suite_order(tmp_path):
+    header = {"suite": {"name": "x"}, "quick": False}
+    keys = [("a", "case2"), ("b", "case2"), ("a", "test"), ("b", "test")]
+
+    def row(agent, label):
+        entry = {"agent": agent, "scenario": label, "metrics": {"x": 0.1 + len(label)}}
+        return BenchJournal.row(entry, label, np.array([0.25, np.nan]))
+
+    for d in ("one", "two"):
+        (tmp_path / d).mkdir()
+    in_order = BenchJournal(tmp_path / "one", header)
+    for k in keys:
+        in_order.append(row(*k))
+    shuffled = BenchJournal(tmp_path / "two", header)
+    for k in (keys[2], keys[0], keys[3], keys[1]):
+        shuffled.append(row(*k))
+    assert shuffled.path.read_bytes() != in_order.path.read_bytes()
+    shuffled.rewrite(keys)
+    assert shuffled.path.read_bytes() == in_order.path.read_bytes()
+    again = BenchJournal(tmp_path / "two", header, resume=True)
+    assert list(again.done) == keys
+
+
+def test_jobs_must_be_a_positive_integer():
+    assert check_jobs(None) == default_jobs() >= 1
+    assert check_jobs(3) == 3
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ValueError, match="--jobs"):
+            check_jobs(bad)
+
+
+def _children(pid: int) -> set[int]:
+    """Pids of the live processes whose parent is ``pid`` (Linux /proc)."""
+    out = set()
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            fields = stat.rsplit(")", 1)[1].split()
+            if int(fields[1]) == pid and fields[0] != "Z":
+                out.add(int(d.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _stop_after(argv: list[str], journal: Path, rows: int, sig: int) -> set[int]:
+    """Run ``dob argv``; once ``journal`` holds ``rows`` rows, send ``sig``. The workers."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "train.cli", *argv],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    deadline = time.monotonic() + 240
+    workers: set[int] = set()
+    try:
+        while not journal.is_file() or len(journal.read_bytes().splitlines()) < 1 + rows:
+            if proc.poll() is not None:
+                raise AssertionError(f"dob bench ended first: {proc.stderr.read().decode()}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"fewer than {rows} rows within 240 s")
+            workers |= _children(proc.pid)
+            time.sleep(0.02)
+        workers |= _children(proc.pid)
+        os.kill(proc.pid, sig)
+    finally:
+        proc.wait(timeout=60)
+        proc.stderr.close()
+    assert proc.returncode in (130, -sig), proc.returncode
+    assert workers, "no worker process seen"
+    deadline = time.monotonic() + 10
+    while any(_alive(p) for p in workers) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not [p for p in workers if _alive(p)], "a worker outlived the bench"
+    return workers
+
+
+@pytest.mark.slow  # three runs of two workers: about 50 s on a loaded 2-core machine
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_stopped_runs_keep_whole_rows_leave_no_worker_and_resume_to_the_same_results(
+    one_process, tmp_path
+):
+    suite, ref = one_process
+    out = tmp_path / "out"
+    argv = [*_argv(suite, out, 2)]
+    journal = out / "results.jsonl"
+    _stop_after(argv, journal, 2, signal.SIGTERM)  # Ctrl-C alike: the main process stops
+    lines = journal.read_bytes().splitlines()
+    assert len(lines) >= 3 and all(json.loads(x) for x in lines)  # only whole rows
+    kept = len(lines) - 1
+    if kept < 9:
+        _stop_after([*argv, "--resume"], journal, kept + 1, signal.SIGKILL)  # no clean-up
+    assert main([*argv, "--resume"]) == 0
+    assert (out / "results.json").read_bytes() == (ref / "results.json").read_bytes()
+    assert (out / "results.jsonl").read_bytes() == (ref / "results.jsonl").read_bytes()
+    assert _report_numbers(out) == _report_numbers(ref)
