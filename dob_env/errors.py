@@ -46,6 +46,11 @@ class DobEnvError(ValueError):
         self.message = message
         super().__init__(f"{field}: {message}")
 
+    def __reduce__(self):
+        # pickled with its two arguments, so an error raised in a worker process
+        # (``dob bench --jobs``) arrives whole in the main one
+        return type(self), (self.field, self.message)
+
 
 class ConfigError(DobEnvError):
     """A parameter, argument or configuration value is invalid."""

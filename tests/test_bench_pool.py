@@ -172,3 +172,41 @@ def test_stopped_runs_keep_whole_rows_leave_no_worker_and_resume_to_the_same_res
     assert (out / "results.json").read_bytes() == (ref / "results.json").read_bytes()
     assert (out / "results.jsonl").read_bytes() == (ref / "results.jsonl").read_bytes()
     assert _report_numbers(out) == _report_numbers(ref)
+
+
+def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process():
+    from agents.registry import load_agent_seeds
+    from train.bench_pool import run_seeds_in_workers
+    from train.evaluate import run_seeds
+
+    seeds = load_agent_seeds("residual")[:2]
+    assert len(seeds) == 2
+    # two training seeds, each in two batches of episodes (2 and 1): four worker tasks
+    here = run_seeds(seeds, "test", 3, 7, batch=2)
+    done = []
+    there = run_seeds_in_workers(
+        "residual", seeds, "test", 3, 7, jobs=2, batch=2, progress=done.append
+    )
+    assert sorted(done) == [1.0, 1.0, 2.0, 2.0]  # one call per finished task
+    for a, b in zip(here, there, strict=True):
+        assert a.agent == b.agent and a.seed == b.seed and a.scenarios == b.scenarios
+        for key in ("t", "e", "action", "correction", "n_valid", "diverged"):
+            np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+        for g, h in zip(a.gains, b.gains, strict=True):
+            np.testing.assert_array_equal(g, h)
+
+
+@pytest.mark.slow  # two processes that each load five policies, and their workers
+def test_dob_evaluate_jobs_2_prints_the_json_of_jobs_1():
+    outs = []
+    for jobs in ("1", "2"):
+        argv = ["evaluate", "--agent", "residual", "--scenario", "test", "--episodes", "3"]
+        proc = subprocess.run(
+            [sys.executable, "-m", "train.cli", *argv, "--json", "--jobs", jobs],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+        )
+        assert proc.returncode == 0, proc.stderr
+        outs.append(proc.stdout)
+    assert outs[0] == outs[1] and json.loads(outs[0])["training_seeds"]

@@ -27,6 +27,15 @@ def test_every_error_is_a_value_error_with_field_and_message(cls):
     assert str(err) == "plant.m: must be > 0"
 
 
+@pytest.mark.parametrize("cls", [ConfigError, AssumptionError, NonFiniteError])
+def test_an_error_survives_pickling_as_from_a_worker_process(cls):
+    import pickle
+
+    err = pickle.loads(pickle.dumps(cls("episodes", "expected an integer >= 1")))
+    assert type(err) is cls and err.field == "episodes"
+    assert str(err) == "episodes: expected an integer >= 1"
+
+
 def test_check_finite_returns_a_float_array():
     out = check_finite("x", [1, 2.5, -3])
     assert out.dtype == float

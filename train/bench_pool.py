@@ -38,7 +38,14 @@ from typing import Any
 
 from dob_env.errors import ConfigError
 
-__all__ = ["EvalTask", "check_jobs", "default_jobs", "run_tasks", "worker_pool"]
+__all__ = [
+    "EvalTask",
+    "check_jobs",
+    "default_jobs",
+    "run_seeds_in_workers",
+    "run_tasks",
+    "worker_pool",
+]
 
 #: Environment variables that size thread pools, set to 1 in each worker (for the libraries
 #: it loads after its start: torch's OpenMP, MKL).
@@ -168,9 +175,12 @@ def _bench_task(task: EvalTask, env_overrides: dict, families: frozenset) -> tup
     return task.index, out
 
 
-def _call(fn: Callable, args: tuple) -> Any:
-    """Run ``fn(*args)`` in a worker (for callers with their own tasks)."""
-    return fn(*args)
+def _seed_chunk(spec: str, j: int, source, n: int, seed: int, env_overrides, batch: int):
+    """Episodes ``seed .. seed + n - 1`` of training seed ``j`` of ``spec``, in a worker."""
+    from train.evaluate import run_seeds
+
+    agent = _agent(spec)[j]
+    return run_seeds([agent], source, n, seed, env_overrides=env_overrides, batch=batch)[0]
 
 
 # ---------------------------------------------------------------------- in the main process
@@ -253,3 +263,55 @@ def run_tasks(
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in sorted(done, key=lambda f: f.result()[0]):
                 yield fut.result()
+
+
+def run_seeds_in_workers(
+    spec: str,
+    agents: Sequence,
+    source,
+    episodes: int,
+    seed: int,
+    *,
+    jobs: int,
+    trust: bool = False,
+    env_overrides: dict | None = None,
+    batch: int | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> list:
+    """:func:`train.evaluate.run_seeds` of the seeds ``agents`` of ``spec``, in workers.
+
+    One task per training seed and per batch of episodes (the batches
+    :func:`~train.evaluate.run_seeds` itself runs: the same sub-env seeds and the same
+    batch sizes), each in a worker that loads ``spec`` once; the chunks are joined in
+    order, so each :class:`~train.evaluate.EpisodeBatch` is the one ``run_seeds`` gives
+    (training seeds run together give exactly what each gives alone,
+    ``tests/test_evaluate.py``). ``progress`` is called with the episodes of each chunk
+    as it finishes.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    from train.evaluate import BATCH, join_batches
+
+    batch = BATCH if batch is None else batch
+    chunks = [(j, start) for j in range(len(agents)) for start in range(0, episodes, batch)]
+    workers = min(check_jobs(jobs), len(chunks))
+    parts: dict[tuple[int, int], Any] = {}
+    with worker_pool(workers, trust=trust) as pool:
+        futures = {
+            pool.submit(
+                _seed_chunk, str(spec), j, source, min(batch, episodes - start), seed + start,
+                env_overrides, batch,
+            ): (j, start)
+            for j, start in chunks
+        }  # fmt: skip
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                parts[futures[fut]] = fut.result()
+                if progress is not None:
+                    progress(float(parts[futures[fut]].episodes))
+    return [
+        join_batches(a, seed, [parts[(j, s)] for jj, s in chunks if jj == j])
+        for j, a in enumerate(agents)
+    ]

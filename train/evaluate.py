@@ -49,6 +49,7 @@ __all__ = [
     "episode_metrics",
     "evaluate",
     "is_deterministic",
+    "join_batches",
     "robust_metrics",
     "run_episodes",
     "run_seeds",
@@ -290,14 +291,7 @@ def run_seeds(
         Naming ``episodes`` for a count that is not >= 1 or whose recordings would not
         fit in memory, ``seed`` for a bad seed.
     """
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
-    if not agents:
-        raise ConfigError("agents", "expected at least one agent")
-    source = load_scenario_or_distribution(scenario)
-    check_recording(source, episodes, copies=len(agents))
+    source = _checked_source(agents, scenario, episodes, seed)
     groups: dict[tuple, list[int]] = {}  # agents that can share a vector env
     for j, a in enumerate(agents):
         kwargs = {**a.env_kwargs, **(env_overrides or {})}
@@ -316,6 +310,19 @@ def run_seeds(
             for j, out in zip(members, outs, strict=True):
                 parts[j].append(out)
     return [_episode_batch(a, scenario, seed, p) for a, p in zip(agents, parts, strict=True)]
+
+
+def _checked_source(agents: list[Agent], scenario, episodes, seed):
+    """The source of :func:`run_seeds`, after its checks of the counts and the memory."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
+    if not agents:
+        raise ConfigError("agents", "expected at least one agent")
+    source = load_scenario_or_distribution(scenario)
+    check_recording(source, episodes, copies=len(agents))
+    return source
 
 
 @contextlib.contextmanager
@@ -342,6 +349,35 @@ def _pad(arrays: list[np.ndarray], T: int) -> np.ndarray:
     """The arrays joined along episodes, each zero-padded to ``T`` samples along axis 1."""
     return np.concatenate(
         [np.pad(a, [(0, 0), (0, T - a.shape[1])] + [(0, 0)] * (a.ndim - 2)) for a in arrays]
+    )
+
+
+def join_batches(agent: Agent, seed: int, chunks: list[EpisodeBatch]) -> EpisodeBatch:
+    """One :class:`EpisodeBatch` of ``agent`` from its consecutive chunks of episodes
+    (``chunks[0]`` starting at episode ``seed``), joined as :func:`run_seeds` joins its
+    batches (each padded to the longest one's samples)."""
+    first = chunks[0]
+    longest = max(chunks, key=lambda c: c.t.shape[0])
+    T = longest.t.shape[0]
+    obs = None
+    if first.observations is not None:
+        obs = _pad([c.observations for c in chunks], T // first.n_substeps)
+    return dataclasses.replace(
+        first,
+        agent=agent.name,
+        seed=seed,
+        t=longest.t,
+        e=_pad([c.e for c in chunks], T),
+        action=_pad([c.action for c in chunks], T),
+        correction=_pad([c.correction for c in chunks], T),
+        n_valid=np.concatenate([c.n_valid for c in chunks]),
+        n_samples=(
+            None if first.n_samples is None else np.concatenate([c.n_samples for c in chunks])
+        ),
+        diverged=np.concatenate([c.diverged for c in chunks]),
+        gains=[g for c in chunks for g in c.gains],
+        scenarios=[s for c in chunks for s in c.scenarios],
+        observations=obs,
     )
 
 
@@ -761,6 +797,9 @@ def evaluate(
     env_overrides: dict | None = None,
     ci_seed: int | None = None,
     progress: Callable[[float], None] | None = None,
+    jobs: int = 1,
+    spec: str | Path | None = None,
+    trust: bool = False,
 ) -> dict:
     """``dob evaluate``'s result for one agent (a list: one entry per training seed).
 
@@ -779,7 +818,15 @@ def evaluate(
     ci_seed : int, optional
         Seed of the bootstrap (default ``seed``).
     progress : callable, optional
-        Called with the episodes advanced after every control step (of every seed).
+        Called with the episodes advanced after every control step (of every seed), or
+        after every batch of episodes with ``jobs > 1``.
+    jobs : int
+        Worker processes (:func:`train.bench_pool.run_seeds_in_workers`: one task per
+        training seed and batch of :data:`BATCH` episodes, each worker loading ``spec``
+        once); 1, or a single task, runs here. The result is the same for every ``jobs``.
+    spec, trust : optional
+        How the workers load ``agents`` (:func:`agents.registry.load_agent_seeds`);
+        without ``spec`` everything runs here.
 
     Returns
     -------
@@ -803,9 +850,19 @@ def evaluate(
             dirs = trajectory_dirs(seeds, trajectories)
             for d in dirs:
                 check_writable(d, field="--trajectories")
-        batches = run_seeds(
-            seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
-        )
+        chunks = len(seeds) * math.ceil(episodes / BATCH) if isinstance(episodes, int) else 1
+        if jobs > 1 and spec is not None and chunks > 1:
+            from train.bench_pool import run_seeds_in_workers
+
+            _checked_source(seeds, source, episodes, seed)
+            batches = run_seeds_in_workers(
+                spec, seeds, source, episodes, seed, jobs=jobs, trust=trust,
+                env_overrides=env_overrides, progress=progress,
+            )  # fmt: skip
+        else:
+            batches = run_seeds(
+                seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
+            )
         for b in batches:
             b.scenario = _source_name(scenario)
         if dirs is not None:

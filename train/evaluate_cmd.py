@@ -15,6 +15,7 @@ from pathlib import Path
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.argtypes import int_at_least, seconds, seed_int
+from train.bench_pool import default_jobs
 from train.certify_report import format_range
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
@@ -75,6 +76,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         action="store_true",
         help="compute the certificate (dob certify) of a residual policy without a stored "
         "one; without it, a stored certificate of the agent's files is reported",
+    )
+    parser.add_argument(
+        "--jobs",
+        type=int_at_least(1),
+        default=None,
+        metavar="N",
+        help="worker processes, one task per training seed and batch of 64 episodes "
+        "(default: this machine's cores; a single task runs in this process); the result "
+        "is the same for every N",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -199,6 +209,9 @@ def run(args: argparse.Namespace) -> int:
             settle=args.settle,
             trajectories=args.trajectories,
             progress=None if bar is None else bar.update,
+            jobs=default_jobs() if args.jobs is None else args.jobs,
+            spec=args.agent,
+            trust=args.trust,
         )
     finally:
         if bar is not None:
