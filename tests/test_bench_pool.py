@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from train.bench_journal import BenchJournal
-from train.bench_pool import check_jobs, default_jobs
+from train.bench_pool import POOL_MIN_EPISODES, auto_jobs, check_jobs, default_jobs
 from train.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,6 +90,11 @@ def test_journal_rewrite_puts_rows_finished_out_of_order_back_in_suite_order(tmp
     assert list(again.done) == keys
 
 
+def test_workers_by_default_only_where_they_pay_for_their_start_up():
+    assert auto_jobs(POOL_MIN_EPISODES - 1) == 1
+    assert auto_jobs(POOL_MIN_EPISODES) == default_jobs()
+
+
 def test_jobs_must_be_a_positive_integer():
     assert check_jobs(None) == default_jobs() >= 1
     assert check_jobs(3) == 3
@@ -144,7 +149,8 @@ def _stop_after(argv: list[str], journal: Path, rows: int, sig: int) -> set[int]
     finally:
         proc.wait(timeout=60)
         proc.stderr.close()
-    assert proc.returncode in (130, -sig), proc.returncode
+    # SIGTERM: the main process stops its workers and exits as on Ctrl-C; SIGKILL: at once
+    assert proc.returncode == (130 if sig == signal.SIGTERM else -sig), proc.returncode
     assert workers, "no worker process seen"
     deadline = time.monotonic() + 10
     while any(_alive(p) for p in workers) and time.monotonic() < deadline:
@@ -174,18 +180,23 @@ def test_stopped_runs_keep_whole_rows_leave_no_worker_and_resume_to_the_same_res
     assert _report_numbers(out) == _report_numbers(ref)
 
 
-def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process():
-    from agents.registry import load_agent_seeds
+def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process(tmp_path):
+    from agents.registry import learned_seeds, load_agent_seeds
     from train.bench_pool import run_seeds_in_workers
     from train.evaluate import run_seeds
 
-    seeds = load_agent_seeds("residual")[:2]
+    # a folder of two of the shipped residual's training seeds (each worker loads both)
+    folder = tmp_path / "two_seeds"
+    folder.mkdir()
+    for k in (0, 1):
+        (folder / f"seed_{k}").symlink_to(learned_seeds("residual")[k], target_is_directory=True)
+    seeds = load_agent_seeds(folder, trust=True)
     assert len(seeds) == 2
     # two training seeds, each in two batches of episodes (2 and 1): four worker tasks
     here = run_seeds(seeds, "test", 3, 7, batch=2)
     done = []
     there = run_seeds_in_workers(
-        "residual", seeds, "test", 3, 7, jobs=2, batch=2, progress=done.append
+        str(folder), seeds, "test", 3, 7, jobs=2, trust=True, batch=2, progress=done.append
     )
     assert sorted(done) == [1.0, 1.0, 2.0, 2.0]  # one call per finished task
     for a, b in zip(here, there, strict=True):

@@ -35,7 +35,7 @@ from train.aggregates import rliable_aggregates
 from train.bench_config import BenchConfig, check_suite_sources
 from train.bench_config import suite_runs as _runs
 from train.bench_journal import BenchJournal
-from train.bench_pool import EvalTask, run_tasks
+from train.bench_pool import EvalTask, auto_jobs, run_tasks
 from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.certify_report import format_against, format_range
 from train.evaluate import (
@@ -129,7 +129,7 @@ def run_bench(
     certify: bool = False,
     certificates_out: str | Path | None = None,
     sources: dict | None = None,
-    jobs: int = 1,
+    jobs: int | None = 1,
 ) -> BenchResult:
     """Run the suite ``cfg`` (``quick``: fewer episodes and sweep points).
 
@@ -154,9 +154,10 @@ def run_bench(
     sources : dict, optional
         What :func:`train.bench_config.check_suite_sources` returned for ``cfg`` (default:
         it is called here, before anything runs).
-    jobs : int
+    jobs : int or None
         Worker processes for the evaluations (:mod:`train.bench_pool`; 1: all in this
-        process). The results are the same for every ``jobs``, and so is their order in
+        process; ``None``: :func:`~train.bench_pool.auto_jobs` of the episodes to run,
+        summed over the training seeds). The results are the same for every ``jobs``, and so is their order in
         ``results`` and in ``results.jsonl``.
     """
     t0 = time.perf_counter()
@@ -215,6 +216,8 @@ def run_bench(
             task.value, env_overrides, family_names,
         )  # fmt: skip
 
+    if jobs is None:  # the machine's cores where workers pay for their start-up
+        jobs = auto_jobs(sum(t.run.episodes * len(agents[t.name]) for t in tasks))
     finished = run_tasks(
         tasks, jobs=jobs, env_overrides=env_overrides, families=family_names, trust=trust,
         local=local,

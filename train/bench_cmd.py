@@ -10,7 +10,7 @@ from train.argtypes import int_at_least
 from train.bench import headline, headline_markdown, run_bench, write_outputs
 from train.bench_config import check_suite_sources, load_bench_config
 from train.bench_journal import BenchJournal, expected_rows, suite_header
-from train.bench_pool import default_jobs
+from train.bench_pool import POOL_MIN_EPISODES, default_jobs
 from train.output_lock import OutputLock
 
 __all__ = ["add_arguments", "run"]
@@ -53,7 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help=f"worker processes for the evaluations (default: this machine's cores, "
-        f"{default_jobs()}); the results are the same for every N",
+        f"{default_jobs()}, when at least {POOL_MIN_EPISODES} episodes times training seeds "
+        "are to run, else 1); the results are the same for every N",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--json", action="store_true", help="print the headline as JSON")
@@ -99,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
                 certify=args.certify,
                 certificates_out=args.out / "certificates",
                 sources=sources,
-                jobs=default_jobs() if args.jobs is None else args.jobs,
+                jobs=args.jobs,
             )
         finally:
             bar.close()

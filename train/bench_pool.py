@@ -39,7 +39,9 @@ from typing import Any
 from dob_env.errors import ConfigError
 
 __all__ = [
+    "POOL_MIN_EPISODES",
     "EvalTask",
+    "auto_jobs",
     "check_jobs",
     "default_jobs",
     "run_seeds_in_workers",
@@ -68,6 +70,21 @@ def default_jobs() -> int:
     else:  # pragma: no cover - macOS, Windows before 3.13
         n = os.cpu_count()
     return max(1, int(n or 1))
+
+
+#: Episodes (times training seeds) from which workers pay for their start-up. A spawned
+#: worker costs 1.5 s of CPU before its first episode (imports, the kernel's compiled
+#: code) and 3 s or more with a learned agent (torch, SB3, the seeds' loads), while a 4 s
+#: episode costs 1.5-2 ms (``dob evaluate`` of ``two-dof`` on 640 test episodes, and of
+#: ``residual``'s five seeds on 320: 2.1 s and 6.0 s of CPU in one process, 5.0 s and
+#: 12.2 s with two workers, on the 2-core machine); two workers gain from a few thousand.
+POOL_MIN_EPISODES = 2048
+
+
+def auto_jobs(episodes: int) -> int:
+    """The default ``--jobs``: :func:`default_jobs` for at least :data:`POOL_MIN_EPISODES`
+    episodes (summed over the training seeds) to run, else 1 (all in this process)."""
+    return default_jobs() if episodes >= POOL_MIN_EPISODES else 1
 
 
 def check_jobs(jobs: Any) -> int:
