@@ -16,7 +16,13 @@ import numpy as np
 import pytest
 
 from train.bench_journal import BenchJournal
-from train.bench_pool import POOL_MIN_EPISODES, auto_jobs, check_jobs, default_jobs
+from train.bench_pool import (
+    EVALUATE_POOL_MIN_EPISODES,
+    POOL_MIN_EPISODES,
+    auto_jobs,
+    check_jobs,
+    default_jobs,
+)
 from train.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -93,6 +99,7 @@ def test_journal_rewrite_puts_rows_finished_out_of_order_back_in_suite_order(tmp
 def test_workers_by_default_only_where_they_pay_for_their_start_up():
     assert auto_jobs(POOL_MIN_EPISODES - 1) == 1
     assert auto_jobs(POOL_MIN_EPISODES) == default_jobs()
+    assert auto_jobs(EVALUATE_POOL_MIN_EPISODES - 1, EVALUATE_POOL_MIN_EPISODES) == 1
 
 
 def test_jobs_must_be_a_positive_integer():
@@ -192,13 +199,13 @@ def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process(
         (folder / f"seed_{k}").symlink_to(learned_seeds("residual")[k], target_is_directory=True)
     seeds = load_agent_seeds(folder, trust=True)
     assert len(seeds) == 2
-    # two training seeds, each in two batches of episodes (2 and 1): four worker tasks
+    # two batches of episodes (2 and 1) of both training seeds: two worker tasks
     here = run_seeds(seeds, "test", 3, 7, batch=2)
     done = []
     there = run_seeds_in_workers(
         str(folder), seeds, "test", 3, 7, jobs=2, trust=True, batch=2, progress=done.append
     )
-    assert sorted(done) == [1.0, 1.0, 2.0, 2.0]  # one call per finished task
+    assert sorted(done) == [2.0, 4.0]  # one call per finished task: its episodes x seeds
     for a, b in zip(here, there, strict=True):
         assert a.agent == b.agent and a.seed == b.seed and a.scenarios == b.scenarios
         for key in ("t", "e", "action", "correction", "n_valid", "diverged"):
@@ -211,7 +218,8 @@ def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process(
 def test_dob_evaluate_jobs_2_prints_the_json_of_jobs_1():
     outs = []
     for jobs in ("1", "2"):
-        argv = ["evaluate", "--agent", "residual", "--scenario", "test", "--episodes", "3"]
+        # two batches of episodes (64 and 1): two worker tasks with --jobs 2
+        argv = ["evaluate", "--agent", "residual", "--scenario", "test", "--episodes", "65"]
         proc = subprocess.run(
             [sys.executable, "-m", "train.cli", *argv, "--json", "--jobs", jobs],
             cwd=ROOT,

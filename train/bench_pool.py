@@ -39,6 +39,7 @@ from typing import Any
 from dob_env.errors import ConfigError
 
 __all__ = [
+    "EVALUATE_POOL_MIN_EPISODES",
     "POOL_MIN_EPISODES",
     "EvalTask",
     "auto_jobs",
@@ -72,19 +73,24 @@ def default_jobs() -> int:
     return max(1, int(n or 1))
 
 
-#: Episodes (times training seeds) from which workers pay for their start-up. A spawned
-#: worker costs 1.5 s of CPU before its first episode (imports, the kernel's compiled
-#: code) and 3 s or more with a learned agent (torch, SB3, the seeds' loads), while a 4 s
-#: episode costs 1.5-2 ms (``dob evaluate`` of ``two-dof`` on 640 test episodes, and of
-#: ``residual``'s five seeds on 320: 2.1 s and 6.0 s of CPU in one process, 5.0 s and
-#: 12.2 s with two workers, on the 2-core machine); two workers gain from a few thousand.
+#: Episodes (times training seeds) of ``dob bench`` from which workers pay for their
+#: start-up. A spawned worker costs 1.5 s of CPU before its first episode (imports, the
+#: kernel's compiled code), 3-4 s with a learned agent (torch, SB3, five seeds' loads),
+#: and a worker of the bench loads every agent of the suite. ``--quick`` (4046) on the
+#: 2-core machine: 116.9 s of CPU in one process, 99.2 s with two workers (theirs
+#: included); 40 evaluations of two classical agents (238): 1.6x slower with two.
 POOL_MIN_EPISODES = 2048
+#: The same for ``dob evaluate``, whose episodes cost less than the bench's evaluations
+#: (1.5-3 ms each): ``two-dof`` on 4096 test episodes took 14.3 s of CPU in one process
+#: and 12.4 s with two workers; ``residual``'s five seeds on 1000 (5000 episodes) 14.0 s
+#: and 22.2 s, on 320 (1600) 6.3 s and 14.3 s.
+EVALUATE_POOL_MIN_EPISODES = 8192
 
 
-def auto_jobs(episodes: int) -> int:
-    """The default ``--jobs``: :func:`default_jobs` for at least :data:`POOL_MIN_EPISODES`
-    episodes (summed over the training seeds) to run, else 1 (all in this process)."""
-    return default_jobs() if episodes >= POOL_MIN_EPISODES else 1
+def auto_jobs(episodes: int, minimum: int = POOL_MIN_EPISODES) -> int:
+    """The default ``--jobs``: :func:`default_jobs` for at least ``minimum`` episodes
+    (summed over the training seeds) to run, else 1 (all in this process)."""
+    return default_jobs() if episodes >= minimum else 1
 
 
 def check_jobs(jobs: Any) -> int:
@@ -192,12 +198,11 @@ def _bench_task(task: EvalTask, env_overrides: dict, families: frozenset) -> tup
     return task.index, out
 
 
-def _seed_chunk(spec: str, j: int, source, n: int, seed: int, env_overrides, batch: int):
-    """Episodes ``seed .. seed + n - 1`` of training seed ``j`` of ``spec``, in a worker."""
+def _episode_chunk(spec: str, source, n: int, seed: int, env_overrides, batch: int) -> list:
+    """Episodes ``seed .. seed + n - 1`` of every training seed of ``spec``, in a worker."""
     from train.evaluate import run_seeds
 
-    agent = _agent(spec)[j]
-    return run_seeds([agent], source, n, seed, env_overrides=env_overrides, batch=batch)[0]
+    return run_seeds(_agent(spec), source, n, seed, env_overrides=env_overrides, batch=batch)
 
 
 # ---------------------------------------------------------------------- in the main process
@@ -297,38 +302,39 @@ def run_seeds_in_workers(
 ) -> list:
     """:func:`train.evaluate.run_seeds` of the seeds ``agents`` of ``spec``, in workers.
 
-    One task per training seed and per batch of episodes (the batches
-    :func:`~train.evaluate.run_seeds` itself runs: the same sub-env seeds and the same
-    batch sizes), each in a worker that loads ``spec`` once; the chunks are joined in
-    order, so each :class:`~train.evaluate.EpisodeBatch` is the one ``run_seeds`` gives
-    (training seeds run together give exactly what each gives alone,
-    ``tests/test_evaluate.py``). ``progress`` is called with the episodes of each chunk
-    as it finishes.
+    One task per batch of episodes (the batches :func:`~train.evaluate.run_seeds` itself
+    runs: the same sub-env seeds, the same batch sizes, every training seed in the one
+    vector env as there), each in a worker that loads ``spec`` once; the chunks are
+    joined in order, so each :class:`~train.evaluate.EpisodeBatch` is the one
+    ``run_seeds`` gives. Splitting the training seeds instead would cost more than it
+    gains: one vector env steps them all at once. ``progress`` is called with the
+    episodes of each chunk (times the seeds) as it finishes.
     """
     from concurrent.futures import FIRST_COMPLETED, wait
 
     from train.evaluate import BATCH, join_batches
 
     batch = BATCH if batch is None else batch
-    chunks = [(j, start) for j in range(len(agents)) for start in range(0, episodes, batch)]
-    workers = min(check_jobs(jobs), len(chunks))
-    parts: dict[tuple[int, int], Any] = {}
+    starts = list(range(0, episodes, batch))
+    workers = min(check_jobs(jobs), len(starts))
+    parts: dict[int, list] = {}
     with worker_pool(workers, trust=trust) as pool:
         futures = {
             pool.submit(
-                _seed_chunk, str(spec), j, source, min(batch, episodes - start), seed + start,
+                _episode_chunk, str(spec), source, min(batch, episodes - start), seed + start,
                 env_overrides, batch,
-            ): (j, start)
-            for j, start in chunks
+            ): start
+            for start in starts
         }  # fmt: skip
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
-                parts[futures[fut]] = fut.result()
+                chunk = parts[futures[fut]] = fut.result()
+                if len(chunk) != len(agents):
+                    raise RuntimeError(f"{spec}: a worker loaded {len(chunk)} training seeds")
                 if progress is not None:
-                    progress(float(parts[futures[fut]].episodes))
+                    progress(float(sum(b.episodes for b in chunk)))
     return [
-        join_batches(a, seed, [parts[(j, s)] for jj, s in chunks if jj == j])
-        for j, a in enumerate(agents)
+        join_batches(a, seed, [parts[start][j] for start in starts]) for j, a in enumerate(agents)
     ]

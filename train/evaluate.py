@@ -822,8 +822,8 @@ def evaluate(
         after every batch of episodes with ``jobs > 1``.
     jobs : int
         Worker processes (:func:`train.bench_pool.run_seeds_in_workers`: one task per
-        training seed and batch of :data:`BATCH` episodes, each worker loading ``spec``
-        once); 1, or a single task, runs here. The result is the same for every ``jobs``.
+        batch of :data:`BATCH` episodes of every training seed, each worker loading
+        ``spec`` once); 1, or a single batch, runs here. The result is the same for every ``jobs``.
     spec, trust : optional
         How the workers load ``agents`` (:func:`agents.registry.load_agent_seeds`);
         without ``spec`` everything runs here.
@@ -850,7 +850,7 @@ def evaluate(
             dirs = trajectory_dirs(seeds, trajectories)
             for d in dirs:
                 check_writable(d, field="--trajectories")
-        chunks = len(seeds) * math.ceil(episodes / BATCH) if isinstance(episodes, int) else 1
+        chunks = math.ceil(episodes / BATCH) if isinstance(episodes, int) else 1
         if jobs > 1 and spec is not None and chunks > 1:
             from train.bench_pool import run_seeds_in_workers
 

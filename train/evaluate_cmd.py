@@ -15,7 +15,7 @@ from pathlib import Path
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.argtypes import int_at_least, seconds, seed_int
-from train.bench_pool import POOL_MIN_EPISODES, auto_jobs, default_jobs
+from train.bench_pool import EVALUATE_POOL_MIN_EPISODES, auto_jobs, default_jobs
 from train.certify_report import format_range
 from train.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 
@@ -82,8 +82,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         type=int_at_least(1),
         default=None,
         metavar="N",
-        help="worker processes, one task per training seed and batch of 64 episodes "
-        f"(default: this machine's cores, {default_jobs()}, from {POOL_MIN_EPISODES} "
+        help="worker processes, one task per batch of 64 episodes of every training seed "
+        f"(default: this machine's cores, {default_jobs()}, from {EVALUATE_POOL_MIN_EPISODES} "
         "episodes times training seeds, where workers pay for their start-up, else 1); the "
         "result is the same for every N",
     )
@@ -210,7 +210,11 @@ def run(args: argparse.Namespace) -> int:
             settle=args.settle,
             trajectories=args.trajectories,
             progress=None if bar is None else bar.update,
-            jobs=auto_jobs(episodes * len(agents)) if args.jobs is None else args.jobs,
+            jobs=(
+                auto_jobs(episodes * len(agents), EVALUATE_POOL_MIN_EPISODES)
+                if args.jobs is None
+                else args.jobs
+            ),
             spec=args.agent,
             trust=args.trust,
         )
