@@ -157,8 +157,8 @@ def run_bench(
     jobs : int or None
         Worker processes for the evaluations (:mod:`train.bench_pool`; 1: all in this
         process; ``None``: :func:`~train.bench_pool.auto_jobs` of the episodes to run,
-        summed over the training seeds). The results are the same for every ``jobs``, and so is their order in
-        ``results`` and in ``results.jsonl``.
+        summed over the training seeds). The results are the same for every ``jobs``,
+        and so is their order in ``results`` and in ``results.jsonl``.
     """
     t0 = time.perf_counter()
     # every entry's scenario and settle window, before any work
