@@ -25,17 +25,27 @@ FAMILIES = (
 
 
 def test_sine_only_scenarios_give_the_numbers_of_before_the_signal_families():
-    # pinned on the tree before this change (b9e7018) with the same calls
+    # pinned on the tree before this change (b9e7018) with the same calls (the first-0.8 s RMS
+    # on a tree that reproduced b9e7018's pins bit for bit on the same kernel). Tolerances: the
+    # OpenBLAS kernels (Prescott, Haswell, SkylakeX, Zen) move case2's numbers (ideal sensor:
+    # a perturbation neither grows nor decays, a 1e-9 rad phase change moves e by 1e-9) by at
+    # most 2e-12 relatively, hence 1e-9. The three test draws (quantized, noisy, backlash)
+    # amplify a rounding difference by about e^(3.8 t): the kernels differ by 1e-11 in the
+    # first 0.8 s (hence 1e-8 there) and by 2e-7 in the 4 s RMS, which a 1e-9 rad phase change
+    # already moves by 9e-4 (hence 1e-2, still far below a wrong amplitude, phase or sample).
     s = load_scenario("case2")
     r = simulate(s, L, feedforward=ReferenceFeedforward.nominal(s.plant), residual_limit=5.0)
-    assert r.rms_e == 0.02239142017438058
-    assert r.e_true[1234] == 0.013080076092218007
-    assert r.w_hat[4321] == -0.2984064964697567
-    assert r.v[9999] == -0.11221079211272512
+    got = [r.rms_e, r.e_true[1234], r.w_hat[4321], r.v[9999]]
+    want = [0.02239142017438058, 0.013080076092218007, -0.2984064964697567, -0.11221079211272512]
+    assert got == pytest.approx(want, rel=1e-9, abs=0.0)
     d = load_distribution("test")
     b = simulate_batch([d.sample(np.random.default_rng(k)) for k in range(3)], L, seed=7)
-    assert b.rms_e.tolist() == [0.07085822887017848, 0.030497380753421555, 0.08277506228093041]
-    assert b.e_true[2, 777] == -0.09641750429404405
+    early = np.sqrt(np.mean(b.e_true[:, :800] ** 2, axis=1))
+    want_early = [0.08173477719923992, 0.03382446129410246, 0.09428803180611735]
+    assert early.tolist() == pytest.approx(want_early, rel=1e-8, abs=0.0)
+    assert b.e_true[2, 777] == pytest.approx(-0.09641750429404405, rel=1e-8, abs=0.0)
+    want_rms = [0.07085822887017848, 0.030497380753421555, 0.08277506228093041]
+    assert b.rms_e.tolist() == pytest.approx(want_rms, rel=1e-2, abs=0.0)
 
 
 def test_the_table_path_reproduces_the_phasor_path_for_a_sine():
