@@ -16,6 +16,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import types
 from pathlib import Path
 
 import optuna
@@ -345,10 +346,25 @@ def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path):
     assert study.trials[1].system_attrs["failed_trial"] == 0
 
 
-def test_timeout_starts_no_trial_after_it(tmp_path):
+@pytest.mark.parametrize(("timeout", "ran"), [(0.5, 1), (2.5, 3), (3.0, 3)])
+def test_timeout_starts_no_trial_after_it(tmp_path, monkeypatch, timeout, ran):
+    import train.training
+    import train.tune as tune_module
+
+    now = [100.0]  # a clock that only a trial moves: each takes exactly 1 s
+    started = []
+
+    def one_second_trial(cfg, run_dir, **kwargs):
+        started.append(now[0])
+        now[0] += 1.0
+        return types.SimpleNamespace(best_rms_e_settled=0.1 * len(started))
+
+    monkeypatch.setattr(tune_module, "_clock", lambda: now[0])
+    monkeypatch.setattr(train.training, "train", one_second_trial)
     cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
-    result = tune(cfg, 5, tmp_path / "s", timeout=0.5, progress=False)
-    assert result.ran_here == 1 and result.n_finished == 1
+    result = tune(cfg, 5, tmp_path / "s", timeout=timeout, progress=False)
+    assert result.ran_here == result.n_finished == ran
+    assert started == [100.0 + k for k in range(ran)]  # every start before the timeout
 
 
 def test_trial_asked_after_the_budget_was_taken_ends_as_surplus(tmp_path, monkeypatch):

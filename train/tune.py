@@ -86,6 +86,8 @@ HEARTBEAT, GRACE = 30, 120
 MAX_RETRY = 2
 _BEAT = "dob:heartbeat"
 _SURPLUS = "dob:surplus"
+#: The clock of ``timeout`` and of the study's seconds (tests replace it by a counter).
+_clock = time.perf_counter
 
 
 class HeartbeatJournalStorage(optuna.storages.JournalStorage, BaseHeartbeat):
@@ -545,7 +547,7 @@ def tune(
             params = trial_values(space, frozen.params) if frozen.params else {}
             log(f"trial {frozen.number} {frozen.state.name.lower()}{value} {params}")
 
-    t0 = time.perf_counter()
+    t0 = _clock()
     try:
         while True:
             with warnings.catch_warnings():
@@ -558,7 +560,7 @@ def tune(
                 bar.refresh()
             if finished >= trials:
                 break
-            if timeout is not None and time.perf_counter() - t0 >= timeout:
+            if timeout is not None and _clock() - t0 >= timeout:
                 break
             if finished + running >= trials:
                 # the rest runs in other workers: wait till it ends, or goes stale and
@@ -570,7 +572,7 @@ def tune(
     finally:
         if bar is not None:
             bar.close()
-    seconds = time.perf_counter() - t0
+    seconds = _clock() - t0
     best = _best(study)
     best_path = None
     if best is not None:
