@@ -203,19 +203,27 @@ def test_two_level_bootstrap_shares_the_resampled_episodes_among_the_seeds():
 
 
 def test_one_seed_bootstrap_and_paired_ci_keep_their_values():
-    # pinned: the numbers of the resample-at-a-time implementation these replace
+    # pinned: the numbers of the resample-at-a-time implementation these replace. No BLAS
+    # on these paths (means, percentiles, Generator draws): a library's rounding can move
+    # them by a few ULP, hence rel=1e-12; another resampling moves the ends far more.
+    def same(got, want):
+        point, (lo, hi) = got
+        return [point, lo, hi] == pytest.approx([want[0], *want[1]], rel=1e-12, abs=0.0)
+
     x = np.random.default_rng(0).normal(1.0, 1.0, 21)
     x[4] = np.nan
-    assert bootstrap_mean_ci(x) == (0.8371784180821269, (0.43301472265210306, 1.1984680942624535))
+    assert same(
+        bootstrap_mean_ci(x), (0.8371784180821269, (0.43301472265210306, 1.1984680942624535))
+    )
     rng = np.random.default_rng(3)
     c, b = rng.uniform(0.5, 2.0, (5, 40)), rng.uniform(1.0, 2.0, 40)
-    assert paired_improvement_ci(c, b, seed=7) == (
-        16.793471972628314,
-        (9.320638344405156, 23.746741783026202),
+    assert same(
+        paired_improvement_ci(c, b, seed=7),
+        (16.793471972628314, (9.320638344405156, 23.746741783026202)),
     )
-    assert paired_improvement_ci(c[0], b, seed=7) == (
-        19.533332990556072,
-        (8.017417939223995, 29.562387236592507),
+    assert same(
+        paired_improvement_ci(c[0], b, seed=7),
+        (19.533332990556072, (8.017417939223995, 29.562387236592507)),
     )
 
 
