@@ -57,6 +57,10 @@ FILES = {
     "empty": b"",
     "comments": b"# nothing but a comment\n",
     "kn_range": b"base: case2\nuniform:\n  plant.K_N: [-0.1, 1.75]\n",
+    "bandwidth_range": (
+        b"base: case2\noverrides:\n  disturbance:\n    noise: {rms: 0.5, bandwidth_hz: 5.0}\n"
+        b"uniform:\n  disturbance.noise.bandwidth_hz: [1.0e-6, 12.0]\n"
+    ),
     # a key given twice: PyYAML keeps the last one silently
     "duplicate": b"duration: 2.0\ndt: 0.001\nduration: 3.0\n",
 }
@@ -237,6 +241,12 @@ ROWS = [
     ("residual env max_delay_steps=10**9", lambda f: gym.make(RESIDUAL_ID, max_delay_steps=10**9), ConfigError, "max_delay_steps"),
     ("vector residual env noise_block=10**9", lambda f: BacklashPendulumResidualVectorEnv(2, noise_block=10**9), ConfigError, "noise_block"),
     ("gain env duration=1e9", lambda f: gym.make(GAIN_ID, duration=1e9), ConfigError, "duration"),
+    # ---- work that grew without bound: colored noise's filter start-up (certify's delays:
+    # tests/test_certify.py)
+    ("noise bandwidth_hz=1e-6 (596 GiB)", lambda f: load_scenario("case2", ["disturbance.noise={rms: 0.5, bandwidth_hz: 1.0e-6}"]), ConfigError, r"(disturbance\.)?noise\.bandwidth_hz"),
+    ("noise bandwidth_hz=1e-3", lambda f: load_scenario("case2", ["disturbance.noise={rms: 0.5, bandwidth_hz: 1.0e-3}"]), ConfigError, r"(disturbance\.)?noise\.bandwidth_hz"),
+    ("distribution with bandwidths down to 1e-6", lambda f: load_distribution(f["bandwidth_range"]), ConfigError, r"uniform\.disturbance\.noise\.bandwidth_hz"),
+    ("CLI: --set noise bandwidth_hz=1e-6", ["simulate", "--scenario", "case2", "--set", "disturbance.noise={{rms: 0.5, bandwidth_hz: 1.0e-6}}"], 2, r"(disturbance\.)?noise\.bandwidth_hz"),
     # ---- --plot paths
     ("CLI: --plot x.txt", ["simulate", "--scenario", "case2", *SHORT, "--plot", "{txt}"], 2, "--plot"),
     ("CLI: --plot <directory>", ["simulate", "--scenario", "case2", *SHORT, "--plot", "{plotdir}"], 2, "--plot"),
@@ -344,6 +354,9 @@ BIG_ROWS = {
     "residual env max_delay_steps=10**9",
     "vector residual env noise_block=10**9",
     "gain env duration=1e9",
+    "noise bandwidth_hz=1e-6 (596 GiB)",
+    "distribution with bandwidths down to 1e-6",
+    "CLI: --set noise bandwidth_hz=1e-6",
     "CLI: evaluate --episodes 1000000000",
     "run_episodes(episodes=10**9)",
     "gym.make_vec(num_envs=10**9)",

@@ -8,6 +8,7 @@ import pytest
 from dob_env.errors import ConfigError
 from dob_env.model.waveforms import (
     NOISE_GRID_DT,
+    NOISE_MIN_BANDWIDTH_HZ,
     Chirp,
     ColoredNoise,
     Drift,
@@ -82,6 +83,22 @@ def test_colored_noise_has_its_rms_and_bandwidth_and_depends_on_the_seed_only():
         ColoredNoise(rms=0.5, bandwidth_hz=4.0, seed=11)(t[:999]), x[:999]
     )
     assert not np.allclose(ColoredNoise(rms=0.5, bandwidth_hz=4.0, seed=12)(t[:999]), x[:999])
+
+
+@pytest.mark.parametrize("bandwidth_hz", [1e-6, 1e-3, 0.0999])
+def test_colored_noise_below_the_lowest_bandwidth_is_refused_before_filtering(bandwidth_hz):
+    with pytest.raises(ConfigError) as err:  # 1e-6 Hz: an 80e9-sample impulse response
+        ColoredNoise(rms=0.5, bandwidth_hz=bandwidth_hz)
+    assert err.value.field == "noise.bandwidth_hz" and "at least 0.1 Hz" in str(err.value)
+
+
+def test_colored_noise_at_the_lowest_bandwidth_is_generated():
+    # the bound itself: a 0.1 Hz noise over a 4 s episode (its start-up: 1e6 grid samples)
+    t = np.arange(0.0, 4.0, 0.01)
+    x = ColoredNoise(rms=0.5, bandwidth_hz=NOISE_MIN_BANDWIDTH_HZ, seed=3)(t)
+    assert np.all(np.isfinite(x)) and 0.0 < np.sqrt(np.mean(x**2)) < 2.0
+    # slow: no more than 2 pi 0.1 Hz x 0.01 s x rms x a few per sample
+    assert np.max(np.abs(np.diff(x))) < 0.02
 
 
 def test_drift_ramps_between_its_ends():

@@ -49,11 +49,17 @@ from dob_env.sim.scenarios import Scenario
 from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.evaluate import run_episodes
 
-__all__ = ["CertifyOptions", "certify"]
+__all__ = ["MAX_TOTAL_DELAY", "CertifyOptions", "certify"]
 
 #: Observation entries the loop drives (the others are the exogenous reference).
 LOOP_ENTRIES = tuple(n for n in OBSERVATION_NAMES if OBSERVATION_CHANNELS[n] is not None)
 Progress = Callable[[int, int, str], None]
+
+
+#: Largest sensor delay [samples] the certificate's loops reach: ``delay_steps`` plus the
+#: delay sweep's ``max_delay``. Each sample of delay is one more state of the lifted loop,
+#: whose eigenvalues and Lyapunov propagation cost about its order cubed.
+MAX_TOTAL_DELAY = 60
 
 
 @dataclass(frozen=True)
@@ -105,6 +111,13 @@ class CertifyOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(name, f"expected an integer >= {low}, got {v!r}")
+        if self.delay_steps + self.max_delay > MAX_TOTAL_DELAY:
+            raise ConfigError(
+                "max_delay",
+                f"delay_steps + max_delay must be at most {MAX_TOTAL_DELAY} samples (the cost"
+                f" grows as the cube of the loop's delay), got {self.delay_steps} +"
+                f" {self.max_delay}",
+            )
         if not self.scenarios:
             raise ConfigError("scenarios", "expected at least one scenario")
         b = self.burn_in

@@ -15,8 +15,9 @@ import sys
 from pathlib import Path
 
 from agents.registry import load_agent_seeds
+from dob_env.errors import ConfigError
 from train.argtypes import int_at_least, seconds, seed_int
-from train.certify import CertifyOptions, certify
+from train.certify import MAX_TOTAL_DELAY, CertifyOptions, certify
 from train.certify_report import format_table, write_certificate
 from train.outdir import claim_folder
 
@@ -56,11 +57,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--kn-points", type=int_at_least(2), default=7, help="slopes of the K_N set (7)"
     )
+    cost = "each sample of delay is a state of the lifted loop; the cost grows as its cube"
     parser.add_argument(
-        "--max-delay", type=int_at_least(1), default=40, help="largest extra delay tried (40)"
+        "--max-delay",
+        type=int_at_least(1, MAX_TOTAL_DELAY, cost),
+        default=40,
+        help=f"largest extra delay tried (40; with --delay at most {MAX_TOTAL_DELAY})",
     )
     parser.add_argument(
-        "--delay", type=int_at_least(0), default=0, help="sensor delay of the nominal model (0)"
+        "--delay",
+        type=int_at_least(0, MAX_TOTAL_DELAY - 1, cost),
+        default=0,
+        help="sensor delay of the nominal model (0)",
     )
     parser.add_argument(
         "--burn-in", type=seconds(), default=1.0, help="Lyapunov estimate's transient [s] (1)"
@@ -73,6 +81,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Certify, print the table (or the JSON) and write the report."""
+    if args.delay + args.max_delay > MAX_TOTAL_DELAY:
+        raise ConfigError(
+            "--max-delay",
+            f"--delay + --max-delay must be at most {MAX_TOTAL_DELAY} samples (the cost grows"
+            f" as the cube of the loop's delay), got {args.delay} + {args.max_delay}",
+        )
     options = CertifyOptions(
         scenarios=tuple(args.scenarios),
         episodes=args.episodes,

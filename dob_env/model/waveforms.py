@@ -36,6 +36,7 @@ from dob_env.units import TWO_PI
 __all__ = [
     "CHIRP_METHODS",
     "NOISE_GRID_DT",
+    "NOISE_MIN_BANDWIDTH_HZ",
     "PULSE_SHAPES",
     "Chirp",
     "ColoredNoise",
@@ -56,6 +57,13 @@ PULSE_SHAPES = ("rect", "half_sine")
 NOISE_GRID_DT = 5e-4
 #: Samples per generated block of :class:`ColoredNoise` (each block has its own seed): 4.1 s.
 _NOISE_BLOCK = 1 << 13
+#: Lowest ``bandwidth_hz`` of :class:`ColoredNoise` [Hz]. Its time constant
+#: :math:`1/(2\pi\,0.1) = 1.6` s is a fraction of an episode (4-10 s); slower noise is a
+#: drift within an episode, which the ``drift``, ``steps`` and ``ramp`` sections describe.
+#: Its start-up (the impulse response of the exact gain, 40 time constants, and a burn-in of
+#: ten) filters :math:`10^5/` ``bandwidth_hz`` grid samples: :math:`10^6` (8 MB, 40 ms) here,
+#: against 80e9 (596 GiB) at 1e-6 Hz.
+NOISE_MIN_BANDWIDTH_HZ = 0.1
 
 
 def _check_order(order: int) -> int:
@@ -367,6 +375,12 @@ class ColoredNoise:
     def __post_init__(self) -> None:
         object.__setattr__(self, "rms", check_positive("noise.rms", self.rms, allow_zero=True))
         bw = check_positive("noise.bandwidth_hz", self.bandwidth_hz)
+        if bw < NOISE_MIN_BANDWIDTH_HZ:
+            raise ConfigError(
+                "noise.bandwidth_hz",
+                f"must be at least {NOISE_MIN_BANDWIDTH_HZ:g} Hz (slower noise is a drift within"
+                f" an episode and its filter's start-up grows as 1/bandwidth), got {bw:g}",
+            )
         if bw >= 0.25 / NOISE_GRID_DT:
             raise ConfigError(
                 "noise.bandwidth_hz",
