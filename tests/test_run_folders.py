@@ -83,13 +83,13 @@ def test_a_second_training_on_the_same_folder_fails_at_once_and_loses_nothing(tm
             assert first.poll() is None, first.communicate()[1][-2000:]
             assert time.monotonic() < deadline, "the first run never started"
             time.sleep(0.05)
-        t0 = time.monotonic()
         code = main(["train", "--config", str(config), "--out", str(out), "--seed", "1"])
-        seconds = time.monotonic() - t0
+        # refused while the first run holds the folder, not after waiting for it to end
+        first_running = first.poll() is None
         err = capsys.readouterr().err
     finally:
         _, first_err = first.communicate(timeout=300)
-    assert code == 2 and seconds < 30
+    assert code == 2 and first_running
     assert err.count("\n") == 1 and f"is in use by pid {first.pid} on " in err, err
     assert first.returncode == 0, first_err[-2000:]
     # the first run's folder is its own, whole: its seed, its model, no lock left

@@ -331,14 +331,19 @@ def test_unreachable_database_is_one_line(capsys, tmp_path):
 
 @pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used")
-def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path):
+def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path, monkeypatch):
+    import train.tune as tune_module
+
+    now = [1.0e9]  # the heartbeats' wall clock, moved by the test alone
+    monkeypatch.setattr(tune_module, "_now", lambda: now[0])
     storage = open_storage(tmp_path / "s.journal", heartbeat=1, grace=2)
     study = optuna.create_study(storage=storage, study_name="hb")
     dead = study.ask({"x": optuna.distributions.FloatDistribution(0, 1)})
     storage.record_heartbeat(dead._trial_id)  # then its worker dies: no more beats
+    now[0] += 2.0
     optuna.storages.fail_stale_trials(study)
     assert study.trials[0].state == optuna.trial.TrialState.RUNNING  # within the grace
-    time.sleep(2.2)
+    now[0] += 0.2
     optuna.storages.fail_stale_trials(study)
     states = [t.state for t in study.trials]
     assert states == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.WAITING]

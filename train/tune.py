@@ -88,6 +88,8 @@ _BEAT = "dob:heartbeat"
 _SURPLUS = "dob:surplus"
 #: The clock of ``timeout`` and of the study's seconds (tests replace it by a counter).
 _clock = time.perf_counter
+#: The heartbeats' clock: wall time, shared by the workers (tests replace it).
+_now = time.time
 
 
 class HeartbeatJournalStorage(optuna.storages.JournalStorage, BaseHeartbeat):
@@ -121,12 +123,12 @@ class HeartbeatJournalStorage(optuna.storages.JournalStorage, BaseHeartbeat):
     def record_heartbeat(self, trial_id: int) -> None:
         """Stamp the running trial ``trial_id`` with the time."""
         try:
-            self.set_trial_system_attr(trial_id, _BEAT, time.time())
+            self.set_trial_system_attr(trial_id, _BEAT, _now())
         except optuna.exceptions.UpdateFinishedTrialError:
             pass  # failed by another worker meanwhile: nothing left to keep alive
 
     def _get_stale_trial_ids(self, study_id: int) -> list[int]:
-        now = time.time()
+        now = _now()
         stale = []
         running = self.get_all_trials(study_id, deepcopy=False, states=(TrialState.RUNNING,))
         for t in running:
