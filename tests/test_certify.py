@@ -121,7 +121,8 @@ def test_cli_writes_the_report_json_and_png(tmp_path, short_case, capsys):
         # work that grows as the cube of the loop's delay: bounded before any agent loads
         (["--agent", "two-dof", "--delay", "1000"], "argument --delay: expected an integer in"),
         (["--agent", "two-dof", "--max-delay", "1000"], "argument --max-delay: expected an"),
-        (["--agent", "two-dof", "--delay", "30", "--max-delay", "40"], "error: --max-delay: "),
+        (["--agent", "two-dof", "--delay", "21"], "argument --delay: expected an integer in"),
+        (["--agent", "two-dof", "--delay", "20", "--max-delay", "41"], "error: --max-delay: "),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(argv, field, capsys):
@@ -144,10 +145,15 @@ def test_bad_options_name_the_field():
         CertifyOptions(points=0)
     with pytest.raises(ConfigError, match="burn_in"):
         CertifyOptions(burn_in=float("nan"))
-    with pytest.raises(ConfigError) as err:  # the loop's order, cubed: bounded
+    # every sample of delay is a state more in each loop: bounded, the bounds allowed
+    with pytest.raises(ConfigError) as err:
         CertifyOptions(delay_steps=1000)
-    assert err.value.field == "max_delay" and "1000 + 40" in str(err.value)
-    CertifyOptions(delay_steps=20, max_delay=40)  # the bound itself is allowed
+    assert err.value.field == "delay_steps" and "at most 20 samples" in str(err.value)
+    with pytest.raises(ConfigError) as err:
+        CertifyOptions(delay_steps=10, max_delay=51)
+    assert err.value.field == "max_delay" and "10 + 51" in str(err.value)
+    CertifyOptions(delay_steps=20, max_delay=40)
+    CertifyOptions(max_delay=60)
 
 
 def _exit_code(argv) -> int:

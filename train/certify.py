@@ -49,17 +49,22 @@ from dob_env.sim.scenarios import Scenario
 from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.evaluate import run_episodes
 
-__all__ = ["MAX_TOTAL_DELAY", "CertifyOptions", "certify"]
+__all__ = ["MAX_NOMINAL_DELAY", "MAX_TOTAL_DELAY", "CertifyOptions", "certify"]
 
 #: Observation entries the loop drives (the others are the exogenous reference).
 LOOP_ENTRIES = tuple(n for n in OBSERVATION_NAMES if OBSERVATION_CHANNELS[n] is not None)
 Progress = Callable[[int, int, str], None]
 
 
-#: Largest sensor delay [samples] the certificate's loops reach: ``delay_steps`` plus the
-#: delay sweep's ``max_delay``. Each sample of delay is one more state of the lifted loop,
-#: whose eigenvalues and Lyapunov propagation cost about its order cubed.
-MAX_TOTAL_DELAY = 60
+#: Largest sensor delay of the nominal model [samples] (``delay_steps``, ``--delay``), and the
+#: largest delay the delay sweep reaches (``delay_steps + max_delay``). Each sample of delay
+#: is one more state of every loop analysed: CPU time of ``dob certify --agent residual
+#: --episodes 5`` 11.9 s by default, 19.6 s with ``--delay 20``, 52.5 s with ``--delay 40``
+#: (hours at 1000), 12.3 s with ``--max-delay 60`` (the sweep stops where the loop goes
+#: unstable). The shipped scenarios' sensors lag 0-3 samples.
+MAX_NOMINAL_DELAY, MAX_TOTAL_DELAY = 20, 60
+#: Why: the end of their errors.
+DELAY_COST = "each sample of delay is one more state of every loop analysed"
 
 
 @dataclass(frozen=True)
@@ -111,12 +116,17 @@ class CertifyOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(name, f"expected an integer >= {low}, got {v!r}")
+        if self.delay_steps > MAX_NOMINAL_DELAY:
+            raise ConfigError(
+                "delay_steps",
+                f"must be at most {MAX_NOMINAL_DELAY} samples ({DELAY_COST}), got"
+                f" {self.delay_steps}",
+            )
         if self.delay_steps + self.max_delay > MAX_TOTAL_DELAY:
             raise ConfigError(
                 "max_delay",
-                f"delay_steps + max_delay must be at most {MAX_TOTAL_DELAY} samples (the cost"
-                f" grows as the cube of the loop's delay), got {self.delay_steps} +"
-                f" {self.max_delay}",
+                f"delay_steps + max_delay must be at most {MAX_TOTAL_DELAY} samples"
+                f" ({DELAY_COST}), got {self.delay_steps} + {self.max_delay}",
             )
         if not self.scenarios:
             raise ConfigError("scenarios", "expected at least one scenario")

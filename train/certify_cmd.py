@@ -17,7 +17,13 @@ from pathlib import Path
 from agents.registry import load_agent_seeds
 from dob_env.errors import ConfigError
 from train.argtypes import int_at_least, seconds, seed_int
-from train.certify import MAX_TOTAL_DELAY, CertifyOptions, certify
+from train.certify import (
+    DELAY_COST,
+    MAX_NOMINAL_DELAY,
+    MAX_TOTAL_DELAY,
+    CertifyOptions,
+    certify,
+)
 from train.certify_report import format_table, write_certificate
 from train.outdir import claim_folder
 
@@ -57,18 +63,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--kn-points", type=int_at_least(2), default=7, help="slopes of the K_N set (7)"
     )
-    cost = "each sample of delay is a state of the lifted loop; the cost grows as its cube"
     parser.add_argument(
         "--max-delay",
-        type=int_at_least(1, MAX_TOTAL_DELAY, cost),
+        type=int_at_least(1, MAX_TOTAL_DELAY, DELAY_COST),
         default=40,
-        help=f"largest extra delay tried (40; with --delay at most {MAX_TOTAL_DELAY})",
+        help=f"largest extra delay tried (40; --delay + --max-delay at most {MAX_TOTAL_DELAY})",
     )
     parser.add_argument(
         "--delay",
-        type=int_at_least(0, MAX_TOTAL_DELAY - 1, cost),
+        type=int_at_least(0, MAX_NOMINAL_DELAY, DELAY_COST),
         default=0,
-        help="sensor delay of the nominal model (0)",
+        help=f"sensor delay of the nominal model (0; at most {MAX_NOMINAL_DELAY})",
     )
     parser.add_argument(
         "--burn-in", type=seconds(), default=1.0, help="Lyapunov estimate's transient [s] (1)"
@@ -84,8 +89,8 @@ def run(args: argparse.Namespace) -> int:
     if args.delay + args.max_delay > MAX_TOTAL_DELAY:
         raise ConfigError(
             "--max-delay",
-            f"--delay + --max-delay must be at most {MAX_TOTAL_DELAY} samples (the cost grows"
-            f" as the cube of the loop's delay), got {args.delay} + {args.max_delay}",
+            f"--delay + --max-delay must be at most {MAX_TOTAL_DELAY} samples ({DELAY_COST}),"
+            f" got {args.delay} + {args.max_delay}",
         )
     options = CertifyOptions(
         scenarios=tuple(args.scenarios),
