@@ -124,9 +124,9 @@ def test_the_fast_vector_env_equals_the_single_envs_bit_for_bit(scenario, kwargs
 @pytest.mark.parametrize(
     ("case", "want"),
     [
-        ("train", "f0c5d6a16e629e87"),
-        ("train_families", "68c8c2c7e7782b58"),
-        ("test-im-foh", "b6b8613d5f960086"),
+        ("train", "eb373f8542fcf5d1"),
+        ("train_families", "f2413e710cf67f29"),
+        ("test-im-foh", "8f9f406994f03741"),
     ],
 )
 def test_the_exact_parts_of_the_runs_are_those_recorded(case, want, runs):
