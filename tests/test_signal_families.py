@@ -27,7 +27,7 @@ FAMILIES = (
 def test_sine_only_scenarios_give_the_numbers_of_before_the_signal_families():
     # pinned on the tree before this change (b9e7018) with the same calls (the first-0.8 s RMS
     # on a tree that reproduced b9e7018's pins bit for bit on the same kernel). Tolerances: the
-    # OpenBLAS kernels (Prescott, Haswell, SkylakeX, Zen) move case2's numbers (ideal sensor:
+    # OpenBLAS kernels (Prescott, Haswell, SkylakeX, an AMD EPYC's own) move case2's numbers (ideal sensor:
     # a perturbation neither grows nor decays, a 1e-9 rad phase change moves e by 1e-9) by at
     # most 2e-12 relatively, hence 1e-9. The three test draws (quantized, noisy, backlash)
     # amplify a rounding difference by about e^(3.8 t): the kernels differ by 1e-11 in the

@@ -12,10 +12,10 @@ observation fast paths of issue 15.
   leaves of the scenarios held after every step (the integer draws: delays, choices, families).
 - The floats are pinned to the values of the tree before the fast paths (the digests this file
   held until issue 20 are reproduced by the current tree on the machine that recorded them)
-  with a relative tolerance of 1e-9. The OpenBLAS kernels Prescott, Haswell, SkylakeX and
-  Zen move these sums by at most 2e-13 relatively (rounding differences in the designs'
-  factorizations, carried through the 7-step episodes), while adding 1e-6 to one action of
-  one env at one step moves the sums of the rewards and of |e| by 8e-9 and 1.1e-8.
+  with a relative tolerance of 1e-9. The OpenBLAS kernels Prescott, Haswell, SkylakeX and an
+  AMD EPYC's own choice move these sums by at most 2e-13 relatively (rounding differences in
+  the designs' factorizations, carried through the 7-step episodes), while adding 1e-6 to one
+  action of one env at one step moves the sums of the rewards and of |e| by 8e-9 and 1.1e-8.
 """
 
 from __future__ import annotations
