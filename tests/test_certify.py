@@ -122,6 +122,8 @@ def test_cli_writes_the_report_json_and_png(tmp_path, short_case, capsys):
         (["--agent", "two-dof", "--delay", "1000"], "argument --delay: expected an integer in"),
         (["--agent", "two-dof", "--max-delay", "1000"], "argument --max-delay: expected an"),
         (["--agent", "two-dof", "--delay", "21"], "argument --delay: expected an integer in"),
+        (["--agent", "two-dof", "--points", "1e9"], "argument --points: expected an integer in"),
+        (["--agent", "two-dof", "--kn-points", "65"], "argument --kn-points: expected an"),
         (["--agent", "two-dof", "--delay", "20", "--max-delay", "41"], "error: --max-delay: "),
     ],
 )
@@ -154,6 +156,12 @@ def test_bad_options_name_the_field():
     assert err.value.field == "max_delay" and "10 + 51" in str(err.value)
     CertifyOptions(delay_steps=20, max_delay=40)
     CertifyOptions(max_delay=60)
+    # every state and every slope is a margin analysis more: bounded, the bounds allowed
+    for name, high in (("points", 1024), ("kn_points", 64)):
+        with pytest.raises(ConfigError) as err:
+            CertifyOptions(**{name: 10**9})
+        assert err.value.field == name and f"at most {high}" in str(err.value)
+        CertifyOptions(**{name: high})
 
 
 def _exit_code(argv) -> int:

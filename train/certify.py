@@ -49,7 +49,14 @@ from dob_env.sim.scenarios import Scenario
 from train.certificates import DISK_MARGIN_RATIO_BAR
 from train.evaluate import run_episodes
 
-__all__ = ["MAX_NOMINAL_DELAY", "MAX_TOTAL_DELAY", "CertifyOptions", "certify"]
+__all__ = [
+    "MAX_KN_POINTS",
+    "MAX_NOMINAL_DELAY",
+    "MAX_POINTS",
+    "MAX_TOTAL_DELAY",
+    "CertifyOptions",
+    "certify",
+]
 
 #: Observation entries the loop drives (the others are the exogenous reference).
 LOOP_ENTRIES = tuple(n for n in OBSERVATION_NAMES if OBSERVATION_CHANNELS[n] is not None)
@@ -65,6 +72,13 @@ Progress = Callable[[int, int, str], None]
 MAX_NOMINAL_DELAY, MAX_TOTAL_DELAY = 20, 60
 #: Why: the end of their errors.
 DELAY_COST = "each sample of delay is one more state of every loop analysed"
+#: Largest ``points`` and ``kn_points``: each visited state and each slope of the K_N set is
+#: a margin analysis more. CPU time of ``dob certify --agent residual --episodes 5``: 11.9 s
+#: by default (64 states, 7 slopes), 93 s with ``--points 1024``, 50 s with
+#: ``--kn-points 64``; ``--kn-points 1e9`` asked for an 8 GB grid.
+MAX_POINTS, MAX_KN_POINTS = 1024, 64
+#: Why: the end of their errors.
+POINTS_COST = "each one is a margin analysis more; the cost grows linearly"
 
 
 @dataclass(frozen=True)
@@ -116,6 +130,11 @@ class CertifyOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < low:
                 raise ConfigError(name, f"expected an integer >= {low}, got {v!r}")
+        for name, high in (("points", MAX_POINTS), ("kn_points", MAX_KN_POINTS)):
+            if getattr(self, name) > high:
+                raise ConfigError(
+                    name, f"must be at most {high} ({POINTS_COST}), got {getattr(self, name)}"
+                )
         if self.delay_steps > MAX_NOMINAL_DELAY:
             raise ConfigError(
                 "delay_steps",

@@ -19,8 +19,11 @@ from dob_env.errors import ConfigError
 from train.argtypes import int_at_least, seconds, seed_int
 from train.certify import (
     DELAY_COST,
+    MAX_KN_POINTS,
     MAX_NOMINAL_DELAY,
+    MAX_POINTS,
     MAX_TOTAL_DELAY,
+    POINTS_COST,
     CertifyOptions,
     certify,
 )
@@ -58,10 +61,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="scenarios and distributions of the operating points (case2 test)",
     )
     parser.add_argument(
-        "--points", type=int_at_least(1), default=64, help="visited states with own margins (64)"
+        "--points",
+        type=int_at_least(1, MAX_POINTS, POINTS_COST),
+        default=64,
+        help=f"visited states with own margins (64, at most {MAX_POINTS})",
     )
     parser.add_argument(
-        "--kn-points", type=int_at_least(2), default=7, help="slopes of the K_N set (7)"
+        "--kn-points",
+        type=int_at_least(2, MAX_KN_POINTS, POINTS_COST),
+        default=7,
+        help=f"slopes of the K_N set (7, at most {MAX_KN_POINTS})",
     )
     parser.add_argument(
         "--max-delay",
