@@ -34,7 +34,12 @@ from dob_env.synthesis.problem import (
 )
 from dob_env.synthesis.registry import available_methods, synthesize
 from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
-from dob_env.synthesis.schedule import ReferenceSchedule, save_schedule, synthesize_schedule
+from dob_env.synthesis.schedule import (
+    ReferenceSchedule,
+    load_schedule,
+    save_schedule,
+    synthesize_schedule,
+)
 from train.figures import check_plot_path, save_figure
 
 __all__ = [
@@ -118,6 +123,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=None,
         help="with --schedule: the design for references without a line in the band "
         "(e.g. nlp_robust_sampled)",
+    )
+    parser.add_argument(
+        "--warm-start",
+        default=None,
+        metavar="SCHEDULE",
+        help="with --schedule: start from this schedule's gains (a name in configs/designs/ "
+        "or a path); a point whose gain already satisfies the problem keeps it unchanged, "
+        "the others are re-synthesized from it",
     )
     parser.add_argument(
         "--progress",
@@ -420,9 +433,12 @@ def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
     _check_schedule_points(problem, grid, args.schedule)
     if args.fallback is not None:
         load_design(args.fallback)  # fail now, not after the schedule
+    warm = None if args.warm_start is None else load_schedule(args.warm_start)
     try:
-        sch = synthesize_schedule(problem, grid, progress=progress)
+        sch = synthesize_schedule(problem, grid, progress=progress, warm_start=warm)
     except ConfigError as exc:
+        if exc.field == "warm_start":
+            raise ConfigError("--warm-start", exc.message) from exc
         if exc.field != "schedule":
             raise
         raise ConfigError("--schedule", exc.message) from exc
@@ -432,6 +448,8 @@ def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
         source = f"dob synth --config {args.config} --schedule {args.schedule}"
         if args.fallback:
             source += f" --fallback {args.fallback}"
+        if args.warm_start:
+            source += f" --warm-start {args.warm_start}"
         source += "".join(f" --set {o}" for o in args.overrides)
         try:
             save_schedule(args.save, sch, source=source, overwrite=args.force, field="--save")
@@ -442,12 +460,13 @@ def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
     else:
         print(f"dob synth --schedule: {len(sch.freqs_hz)} designs")
         print(f"  {'f_ref [Hz]':>10s} {'(38)':>8s} {'(24b)':>8s} {'(24b) sampled':>14s} "
-              f"{'(24c)':>8s} {'(24d)':>8s} {'max|λ| [Hz]':>12s}")  # fmt: skip
+              f"{'as run':>8s} {'(24c)':>8s} {'(24d)':>8s} {'max|λ| [Hz]':>12s}")  # fmt: skip
         for m in sch.metrics:
             print(
                 f"  {m['freq_hz']:10.4g} {m['band_objective']:8.4f} {m['wu_t']:8.4f} "
-                f"{m['wu_t_sampled']:14.4f} {m['wp_s']:8.4f} {m['max_re_eig']:8.3f} "
-                f"{m['max_abs_eig'] / (2 * math.pi):12.2f}"
+                f"{m['wu_t_sampled']:14.4f} {m['wu_t_sampled_as_run']:8.4f} {m['wp_s']:8.4f} "
+                f"{m['max_re_eig']:8.3f} {m['max_abs_eig'] / (2 * math.pi):12.2f}"
+                + (f"  {m['design']}" if "design" in m else "")
             )
         if args.save:
             print(f"  wrote {args.save}")

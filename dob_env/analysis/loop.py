@@ -117,8 +117,11 @@ class DesignMetrics:
         (24b) < 1, (24c) <= gamma and (24d) <= -sigma_S all hold (when limits are given),
         and the sampled (24b) when the problem requires it.
     wu_t_sampled : float
-        (24b) on the loop sampled as it runs (:meth:`dob_env.analysis.sampled.SampledLoop.wu_t`);
-        ``nan`` when not computed.
+        (24b) on the sampled design model (:meth:`dob_env.analysis.sampled.SampledLoop.wu_t`,
+        ``gravity=False``); ``nan`` when not computed.
+    wu_t_sampled_as_run : float
+        (24b) on the loop as it runs (``SampledLoop(gravity=True)``, nominal slope, no
+        sensor delay); ``nan`` when not computed.
     rho_sampled : float
         Largest spectral radius of the sampled loop as it runs over the problem's
         ``sampled.stability`` corners (slope, delay); ``nan`` when none are set.
@@ -136,6 +139,7 @@ class DesignMetrics:
     feasible: bool
     wu_t_sampled: float = math.nan
     rho_sampled: float = math.nan
+    wu_t_sampled_as_run: float = math.nan
 
     def as_dict(self) -> dict:
         """Plain dict (JSON-ready)."""

@@ -85,7 +85,7 @@ MAX_VIOLATION = 1e3
 METRIC_KEYS = tuple(
     f.name
     for f in dataclasses.fields(DesignMetrics)
-    if f.name not in ("wu_t_sampled", "rho_sampled")
+    if f.name not in ("wu_t_sampled", "rho_sampled", "wu_t_sampled_as_run")
 )
 
 

@@ -10,13 +10,13 @@ import numpy as np
 from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
-from dob_env.errors import NonFiniteError
+from dob_env.errors import ConfigError, NonFiniteError
 from dob_env.synthesis.problem import (
     SynthesisProblem,
     corner_radii,
     initial_gain,
     loop_model,
-    sampled_loop,
+    sampled_loops_24b,
 )
 from dob_env.synthesis.result import SynthesisResult, make_result
 from dob_env.synthesis.toolkit import (
@@ -36,6 +36,7 @@ def solve_nlp(
     *,
     progress: bool = False,
     x0: Sequence[float] | None = None,
+    from_x0_only: bool = False,
 ) -> SynthesisResult:
     """Solve (24)/(38) by multi-start SLSQP in pole coordinates on a frequency grid.
 
@@ -47,6 +48,9 @@ def solve_nlp(
         Show a progress bar over the starts (on stderr).
     x0 : sequence of float, optional
         Extra starting gain ``L`` (``tf2ss``), tried right after ``L0``.
+    from_x0_only : bool
+        Start from ``x0`` alone (no ``L0``, no random starts): the repair of a design
+        that is nearly feasible for a tightened problem.
 
     Returns
     -------
@@ -72,10 +76,12 @@ def solve_nlp(
        band peak equals the grid one.
     """
     with single_threaded_blas():
-        return _solve_nlp(problem, progress=progress, x0=x0)
+        return _solve_nlp(problem, progress=progress, x0=x0, from_x0_only=from_x0_only)
 
 
-def _solve_nlp(problem: SynthesisProblem, *, progress: bool, x0) -> SynthesisResult:
+def _solve_nlp(
+    problem: SynthesisProblem, *, progress: bool, x0, from_x0_only: bool = False
+) -> SynthesisResult:
     t0 = time.perf_counter()
     opt = problem.solver
     loop = loop_model(problem)
@@ -90,8 +96,13 @@ def _solve_nlp(problem: SynthesisProblem, *, progress: bool, x0) -> SynthesisRes
     if x0 is not None:
         starts.append(("x0", param.from_poles(aug.eigenvalues(aug.check_gain(x0, "x0")))))
     rng = np.random.default_rng(opt.seed)
-    while len(starts) < opt.starts:
-        starts.append((f"random{len(starts)}", param.random(rng)))
+    if from_x0_only:
+        if x0 is None:
+            raise ConfigError("x0", "from_x0_only needs a starting gain x0")
+        starts = starts[1:]
+    else:
+        while len(starts) < opt.starts:
+            starts.append((f"random{len(starts)}", param.random(rng)))
 
     runs = []
     total_nit = 0
@@ -178,11 +189,12 @@ def _exchange(problem, loop, nlp: GridNLP, run) -> dict:
         history["wp_s"].append(pv)
         history["phase"].append("exact")
         feasible = bool(tv < 1.0 - 0.5 * margin and pv <= problem.gamma)
-        sw = math.nan
+        sws = []
         if problem.sampled is not None:  # the sampled (24b), exactly (slycot's ab13dd)
-            peak = sampled_loop(problem, L).wu_t()
-            feasible = feasible and peak.value < 1.0 - 0.5 * margin
-            sw = 2.0 * math.pi * peak.frequency_hz
+            for sloop in sampled_loops_24b(problem, L):
+                peak = sloop.wu_t()
+                feasible = feasible and peak.value < 1.0 - 0.5 * margin
+                sws.append(2.0 * math.pi * peak.frequency_hz)
             if problem.sampled.stability:
                 rho = max(corner_radii(problem, L))
                 feasible = feasible and rho < 1.0 - 0.5 * problem.sampled.stability_margin
@@ -190,7 +202,7 @@ def _exchange(problem, loop, nlp: GridNLP, run) -> dict:
         agree = bv <= grid_nlp.peaks(x)[0] * (1.0 + 1e-6)
         if (feasible and agree) or rounds == opt.max_exchange:
             break
-        new = np.array([f for f in (bw, tw, pw, sw) if math.isfinite(f) and f > 0])
+        new = np.array([f for f in (bw, tw, pw, *sws) if math.isfinite(f) and f > 0])
         extra_w = np.concatenate([new * k for k in (0.995, 0.999, 1.0, 1.001, 1.005)])
         grid_nlp = grid_nlp.with_grid(grid_nlp.grid.extended(extra_w))
         x, k, path = grid_nlp.solve(x, max_iter=opt.max_iterations, ftol=opt.ftol)

@@ -32,6 +32,7 @@ from dob_env.units import TWO_PI
 
 __all__ = [
     "SAMPLED_REPORT_DT",
+    "WU_T_MODELS",
     "SampledConstraint",
     "SolverOptions",
     "SynthesisProblem",
@@ -42,8 +43,15 @@ __all__ = [
     "load_problem",
     "loop_model",
     "sampled_loop",
+    "sampled_loops_24b",
     "sampled_spectral_radius",
 ]
+
+#: Choices of ``sampled.wu_t_model``: which sampled loop the sampled (24b) is required on.
+#: ``design``: the sampled design model (``SampledLoop(gravity=False)``); ``as_run``: the
+#: loop as it runs (``gravity=True``: gravity and the sampled feedback linearization, the
+#: slope multiplying the whole command); ``both``: each of them.
+WU_T_MODELS = ("design", "as_run", "both")
 
 
 @dataclass(frozen=True)
@@ -141,6 +149,12 @@ class SampledConstraint:
         the sensor delays of the envs, which (24b) does not cover. Default none.
     stability_margin : float
         Margin on those spectral radii.
+    wu_t_model : {"design", "as_run", "both"}
+        The sampled loop(s) on which the sampled (24b) is required (:data:`WU_T_MODELS`):
+        the sampled design model (default; the feedback linearization exact), the loop as
+        it runs at the nominal slope and without sensor delay (``SampledLoop(gravity=True)``:
+        the slope's uncertainty then also multiplies the feedback linearization's
+        command, whose cancellation it breaks), or both.
     """
 
     dt: float = 1e-3
@@ -148,6 +162,7 @@ class SampledConstraint:
     w_hat_lookahead: float = 0.0
     stability: tuple[tuple[float, int], ...] = ()
     stability_margin: float = 2e-4
+    wu_t_model: str = "design"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dt", check_positive("sampled.dt", self.dt))
@@ -176,6 +191,16 @@ class SampledConstraint:
         if m >= 0.5:
             raise ConfigError("sampled.stability_margin", f"must be < 0.5, got {m}")
         object.__setattr__(self, "stability_margin", m)
+        if not isinstance(self.wu_t_model, str) or self.wu_t_model not in WU_T_MODELS:
+            raise ConfigError(
+                "sampled.wu_t_model",
+                f"must be one of {list(WU_T_MODELS)}, got {self.wu_t_model!r}",
+            )
+
+    @property
+    def gravity_models(self) -> tuple[bool, ...]:
+        """The ``gravity`` flags of the loops the sampled (24b) is required on."""
+        return {"design": (False,), "as_run": (True,), "both": (False, True)}[self.wu_t_model]
 
 
 def _check_int(name: str, value, low: int) -> None:
@@ -317,23 +342,37 @@ def evaluate_gain(
 ) -> DesignMetrics:
     """Every Table 1 quantity of ``L`` for ``problem``, by the exact norms of :mod:`dob_env.analysis.hinf`.
 
-    ``wu_t_sampled`` is (24b) on the loop sampled at ``dt`` (default: the problem's
-    ``sampled.dt``, or :data:`SAMPLED_REPORT_DT` without a ``sampled`` section), reported
-    for every design; it enters ``feasible`` only when the problem has a ``sampled``
-    section.
+    ``wu_t_sampled`` is (24b) on the sampled design model at ``dt`` (default: the
+    problem's ``sampled.dt``, or :data:`SAMPLED_REPORT_DT` without a ``sampled`` section)
+    and ``wu_t_sampled_as_run`` on the loop as it runs (``SampledLoop(gravity=True)``,
+    nominal slope, no sensor delay), both reported for every design; they enter
+    ``feasible`` only when the problem has a ``sampled`` section, as its ``wu_t_model``
+    says.
     """
     loop = loop_model(problem) if loop is None else loop
     m = loop.metrics(L, problem.band_hz, gamma=problem.gamma, sigma_s=problem.sigma_s)
     if problem.sampled is None and dt is None:
         dt = SAMPLED_REPORT_DT
-    wu_td = sampled_loop(problem, L, dt=dt).wu_t().value if m.stable else math.inf
-    feasible = m.feasible and (problem.sampled is None or wu_td < 1.0)
+    wu_td = wu_tr = math.inf
+    if m.stable:
+        design = sampled_loop(problem, L, dt=dt)
+        wu_td = design.wu_t().value
+        as_run = dataclasses.replace(design, gravity=True, observer=design.observer_model)
+        wu_tr = as_run.wu_t().value
+    feasible = m.feasible
+    if problem.sampled is not None:
+        values = {False: wu_td, True: wu_tr}
+        feasible = feasible and all(values[g] < 1.0 for g in problem.sampled.gravity_models)
     rho = math.nan
     if problem.sampled is not None and problem.sampled.stability:
         rho = max(corner_radii(problem, L)) if m.stable else math.inf
         feasible = feasible and rho < 1.0
     return dataclasses.replace(
-        m, wu_t_sampled=float(wu_td), rho_sampled=float(rho), feasible=bool(feasible)
+        m,
+        wu_t_sampled=float(wu_td),
+        wu_t_sampled_as_run=float(wu_tr),
+        rho_sampled=float(rho),
+        feasible=bool(feasible),
     )
 
 
@@ -364,6 +403,20 @@ def sampled_loop(problem: SynthesisProblem, L, *, dt: float | None = None) -> Sa
         w_hat_lookahead=spec.w_hat_lookahead,
         gravity=False,
     )
+
+
+def sampled_loops_24b(problem: SynthesisProblem, L) -> list[SampledLoop]:
+    """The sampled loops on which ``problem`` requires (24b) (``sampled.wu_t_model``).
+
+    One observer discretization is shared; ``[]`` without a ``sampled`` section.
+    """
+    if problem.sampled is None:
+        return []
+    loop = sampled_loop(problem, L)
+    return [
+        dataclasses.replace(loop, gravity=g, observer=loop.observer_model)
+        for g in problem.sampled.gravity_models
+    ]
 
 
 def sampled_spectral_radius(

@@ -152,10 +152,16 @@ def _violations(problem: SynthesisProblem, m: DesignMetrics) -> list[str]:
         out.append(
             f"sampled loop unstable at a (K_N, delay) corner: spectral radius {m.rho_sampled:.6g}"
         )
-    if problem.sampled is not None and not m.wu_t_sampled < 1.0:
+    models = () if problem.sampled is None else problem.sampled.gravity_models
+    if False in models and not m.wu_t_sampled < 1.0:
         out.append(
             f"(24b) on the loop sampled at {problem.sampled.dt:g} s: ||Wu T_d|| = "
             f"{m.wu_t_sampled:.6g} >= 1"
+        )
+    if True in models and not m.wu_t_sampled_as_run < 1.0:
+        out.append(
+            f"(24b) on the loop as it runs (gravity, sampled feedback linearization): "
+            f"||Wu T_d|| = {m.wu_t_sampled_as_run:.6g} >= 1"
         )
     if not m.wp_s <= problem.gamma:
         out.append(f"(24c) ||Wp(1-Q)|| = {m.wp_s:.6g} > gamma = {problem.gamma:g}")

@@ -22,6 +22,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,6 +41,7 @@ from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_k
 from dob_env.resources import resolve_config
 from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, sampled_loop
 from dob_env.synthesis.registry import synthesize
+from dob_env.synthesis.result import SynthesisWarning
 from dob_env.synthesis.toolkit import PoleParametrization
 from dob_env.units import TWO_PI
 
@@ -323,7 +325,11 @@ def _point_metrics(problem: SynthesisProblem, L) -> dict:
 
 
 def synthesize_schedule(
-    problem: SynthesisProblem, freqs_hz: Sequence[float], *, progress: bool = False
+    problem: SynthesisProblem,
+    freqs_hz: Sequence[float],
+    *,
+    progress: bool = False,
+    warm_start: ReferenceSchedule | None = None,
 ) -> ReferenceSchedule:
     """Synthesize one gain per reference frequency (``nlp``), warm-started along the grid.
 
@@ -332,35 +338,87 @@ def synthesize_schedule(
     extra start of the next, so that neighbouring designs stay close and the interpolation
     between them stays feasible (:func:`verify_schedule` checks it).
 
+    With ``warm_start`` (a schedule of the same internal model, pole coordinates and band,
+    e.g. for a tightened problem): a point where its gain already satisfies every
+    constraint of ``problem`` keeps that gain unchanged (its pole coordinates copied);
+    the others are re-synthesized from its gain alone (``nlp`` with ``from_x0_only``), and
+    only if that fails by the usual multi-start.
+
     Raises
     ------
     ConfigError
-        If a grid point has no feasible design (naming the frequency and the constraint).
+        If a grid point has no feasible design (naming the frequency and the constraint),
+        or ``warm_start`` does not cover the grid or has other pole coordinates.
     """
     freqs = sorted(float(f) for f in check_finite("freqs_hz", freqs_hz).ravel())
+    if warm_start is not None:
+        _check_warm_start(problem, freqs, warm_start)
     coords, metrics = [], []
     prev_poles = None
     bar = tqdm(freqs, desc="dob synth (schedule)", unit="point", disable=not progress)
     for f in bar:
         prob = dataclasses.replace(problem, exo=with_reference_mode(problem.exo, f))
         aug = AugmentedSystem(prob.plant, prob.exo)
-        x0 = None if prev_poles is None else aug.place(prev_poles)
-        try:
-            res = synthesize(prob, "nlp", x0=x0)
-        except NonFiniteError:
-            res = None
-        if (res is None or not res.feasible) and x0 is not None:
-            res = synthesize(prob, "nlp")  # the warm start led nowhere: cold starts only
-        if not res.feasible:
-            raise ConfigError("schedule", f"no feasible design at {f:g} Hz: {res.message}")
         param = _param(prob, aug.n)
-        coords.append(param.from_poles(aug.eigenvalues(res.L)))
-        metrics.append({"freq_hz": f, **_point_metrics(prob, res.L)})
-        prev_poles = _distinct_poles(aug.eigenvalues(res.L))
-        bar.set_postfix(f=f"{f:g}", obj=f"{res.objective:.3g}")
+        how = "synthesized"
+        res = None
+        if warm_start is not None:
+            Lw = warm_start.gain(f)
+            if evaluate_gain(prob, Lw).feasible:
+                how = "kept"
+                x, L = warm_start.coordinates(f), Lw
+            else:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", SynthesisWarning)
+                    try:
+                        res = synthesize(prob, "nlp", x0=Lw, from_x0_only=True)
+                    except NonFiniteError:
+                        res = None
+                how = "repaired"
+        if how != "kept":
+            if res is None or not res.feasible:
+                x0 = None if prev_poles is None else aug.place(prev_poles)
+                try:
+                    res = synthesize(prob, "nlp", x0=x0)
+                except NonFiniteError:
+                    res = None
+                if (res is None or not res.feasible) and x0 is not None:
+                    res = synthesize(prob, "nlp")  # the warm start led nowhere: cold starts
+                how = "synthesized"
+            if not res.feasible:
+                raise ConfigError("schedule", f"no feasible design at {f:g} Hz: {res.message}")
+            L = res.L
+            x = param.from_poles(aug.eigenvalues(L))
+        coords.append(x)
+        point = {"freq_hz": f, **_point_metrics(prob, L)}
+        if warm_start is not None:
+            point["design"] = how
+        metrics.append(point)
+        prev_poles = _distinct_poles(aug.eigenvalues(L))
+        bar.set_postfix(f=f"{f:g}", obj=f"{point['band_objective']:.3g}", design=how)
         if not progress:
-            log.info("schedule point %g Hz: objective %.4g", f, res.objective)
+            log.info("schedule point %g Hz (%s): objective %.4g", f, how, point["band_objective"])
     return ReferenceSchedule(problem, tuple(freqs), tuple(map(tuple, coords)), tuple(metrics))
+
+
+def _check_warm_start(
+    problem: SynthesisProblem, freqs: Sequence[float], warm: ReferenceSchedule
+) -> None:
+    """``warm`` can seed ``problem``'s schedule: same internal model size and pole box."""
+    n = 2 + problem.exo.n
+    if 2 + warm.problem.exo.n != n:
+        raise ConfigError(
+            "warm_start", f"its internal model has order {warm.problem.exo.n}, not {n - 2}"
+        )
+    if _param(warm.problem, n) != _param(problem, n):
+        raise ConfigError(
+            "warm_start",
+            "its pole coordinates differ (sigma_s, max_pole_magnitude or solver.pole_margin)",
+        )
+    lo, hi = warm.range_hz
+    out = [f for f in freqs if not lo * (1 - 1e-12) <= f <= hi * (1 + 1e-12)]
+    if out:
+        raise ConfigError("warm_start", f"{out[0]:g} Hz lies outside its band [{lo:g}, {hi:g}] Hz")
 
 
 def _distinct_poles(poles: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from dob_env.analysis.freqresp import FrequencyGrid
 from dob_env.analysis.hinf import peak_gain
 from dob_env.analysis.loop import LoopModel
 from dob_env.errors import ConfigError, NonFiniteError
-from dob_env.synthesis.problem import SynthesisProblem, corner_radii, sampled_loop
+from dob_env.synthesis.problem import SynthesisProblem, corner_radii, sampled_loops_24b
 from dob_env.units import TWO_PI
 
 __all__ = [
@@ -383,20 +383,31 @@ class GridNLP:
         self._cache = (wps, dlogF.real, wut, dwut)
         return self._cache
 
+    @property
+    def n_sampled_models(self) -> int:
+        """How many sampled loops carry the sampled (24b) (``sampled.wu_t_model``)."""
+        return 0 if self.sampled is None else len(self.sampled.gravity_models)
+
     def _log_wutd(self, x, idx: np.ndarray) -> np.ndarray:
-        """``log|W_u T_d|`` of the sampled loop at grid indices ``idx`` (cached per ``x``)."""
+        """``log|W_u T_d|`` of the sampled loop(s) at grid indices ``idx`` (cached per ``x``).
+
+        With several loops (``sampled.wu_t_model: both``) the rows of each follow one
+        another: ``(n_sampled_models * idx.size,)``.
+        """
         key = (np.asarray(x, dtype=float).tobytes(), idx.tobytes())
         out = self._scache.get(key)
         if out is None:
             if len(self._scache) > 64:
                 self._scache.clear()
             L = self.pmap.gain(self.param.coefficients(x))
-            loop = sampled_loop(self.problem, L)
-            if loop.spectral_radius() >= 1.0:
-                out = np.full(idx.size, _UNSTABLE_LOG)
-            else:
-                r = loop.wu_t_response(self.theta[idx])
-                out = np.log(np.maximum(r, 1e-300))
+            parts = []
+            for loop in sampled_loops_24b(self.problem, L):
+                if loop.spectral_radius() >= 1.0:
+                    parts.append(np.full(idx.size, _UNSTABLE_LOG))
+                else:
+                    r = loop.wu_t_response(self.theta[idx])
+                    parts.append(np.log(np.maximum(r, 1e-300)))
+            out = np.concatenate(parts)
             self._scache[key] = out
         return out
 
@@ -495,6 +506,7 @@ class GridNLP:
         }
         if self.sampled is not None:
             wutd = self.sampled_responses(x, gradient=False)[0]
+            wutd = wutd.reshape(self.n_sampled_models, -1).max(axis=0)  # the worst loop
             local = self.sidx[self._local_max(wutd, self.log_wut_max - tau_floor)]
             act["wutd"] = np.union1d(local, self.sidx[::_SKELETON])
         else:
@@ -563,7 +575,7 @@ class GridNLP:
                 blocks.append(np.hstack([Jd, np.full((Jd.shape[0], 1), slack)]))
             if sidx.size:
                 dwutd = self.sampled_responses(x, sidx)[1]
-                blocks.append(np.hstack([-dwutd.T, np.full((sidx.size, 1), slack)]))
+                blocks.append(np.hstack([-dwutd.T, np.full((dwutd.shape[1], 1), slack)]))
             if self.corners:
                 drho = self.stability_responses(x)[1]
                 blocks.append(np.hstack([-drho.T, np.full((drho.shape[1], 1), slack)]))
