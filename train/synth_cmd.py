@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.analysis.loop import DesignMetrics
-from dob_env.designs import load_design, save_design
+from dob_env.designs import is_schedule, load_design, save_design
 from dob_env.errors import ConfigError
 from dob_env.files import check_new_file, check_writable
 from dob_env.synthesis.compare import (
@@ -56,6 +56,7 @@ __all__ = [
 _ROWS = (
     ("||Wu T||_inf        (24b) < 1", "wu_t"),
     ("||Wu T_d||_inf      (24b), sampled loop", "wu_t_sampled"),
+    ("||Wu T_d||_inf      (24b), loop as it runs", "wu_t_sampled_as_run"),
     ("spectral radius, (K_N, delay) corners", "rho_sampled"),
     ("||Wp (1-Q)||_inf    (24c) <= gamma", "wp_s"),
     ("max Re lambda       (24d) <= -sigma_S", "max_re_eig"),
@@ -127,9 +128,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--warm-start",
         default=None,
-        metavar="SCHEDULE",
-        help="with --schedule: start from this schedule's gains (a name in configs/designs/ "
-        "or a path); a point whose gain already satisfies the problem keeps it unchanged, "
+        metavar="DESIGN",
+        help="start the nlp method from this design alone (a name in configs/designs/ or a "
+        "path): the repair of a design for a tightened problem. With --schedule, a "
+        "schedule: a point whose gain already satisfies the problem keeps it unchanged, "
         "the others are re-synthesized from it",
     )
     parser.add_argument(
@@ -492,13 +494,22 @@ def run(args: argparse.Namespace) -> int:
     if args.method == "all":
         return _run_all(args, problem, progress)
     options = parse_method_options(args.method_options, [args.method])
+    source = f"dob synth --config {args.config} --method {args.method}"
+    if args.warm_start is not None:
+        if args.method != "nlp":
+            raise ConfigError("--warm-start", "a warm start is for the nlp method")
+        if is_schedule(args.warm_start):
+            raise ConfigError("--warm-start", "a gain schedule warm-starts only a --schedule")
+        x0 = load_design(args.warm_start)
+        options.setdefault("nlp", {}).update(x0=x0, from_x0_only=True)
+        source += f" --warm-start {args.warm_start}"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", SynthesisWarning)  # reported below, in one line
         res = synthesize(problem, args.method, progress=progress, **options.get(args.method, {}))
     if not res.success:
         sys.stderr.write(f"dob synth: warning: {res.message}\n")
     if args.save is not None:
-        _save(args, problem, res, f"dob synth --config {args.config} --method {args.method}")
+        _save(args, problem, res, source)
     written = []
     if args.plot is not None:
         try:
