@@ -65,6 +65,8 @@ designs: $(STAMP)
 	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust.yaml --save configs/designs/nlp_robust.yaml --force
 	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust_sampled.yaml --save configs/designs/nlp_robust_sampled.yaml --force
 	$(VENV)/bin/dob synth --config configs/synthesis/reference_im.yaml --schedule 0.25:2.0:0.125 --fallback nlp_robust_sampled --save configs/designs/im_schedule.yaml --force
+	$(VENV)/bin/dob synth --config configs/synthesis/paper_robust_sampled_asrun.yaml --warm-start nlp_robust_sampled --save configs/designs/nlp_robust_sampled_asrun.yaml --force
+	$(VENV)/bin/dob synth --config configs/synthesis/reference_im_asrun.yaml --schedule 0.5:2.0:0.125 --warm-start im_schedule --fallback nlp_robust_sampled_asrun --save configs/designs/im_schedule_asrun.yaml --force
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache docs/_build docs/api/generated

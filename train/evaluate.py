@@ -620,7 +620,7 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
 
 
 #: The keys of :func:`robust_metrics` averaged over the episodes.
-ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wp_s", "max_re_eig")
+ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wu_t_sampled_as_run", "wp_s", "max_re_eig")
 #: The conditions of :func:`robust_metrics`' ``violations``, in the order they are printed.
 VIOLATION_CONDITIONS = ("(24b)", "sampled (24b)", "(24c)", "(24d)")
 
@@ -633,7 +633,10 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     ``configs/synthesis/paper_implementable.yaml`` and the episode's own internal model),
     and ``wu_t_sampled``, (24b) on the loop sampled as the env runs it (the episode's
     ``dt``, the agent's observer discretization and readout;
-    :class:`dob_env.analysis.sampled.SampledLoop`). A fixed gain has one value; a gain
+    :class:`dob_env.analysis.sampled.SampledLoop`) on the design model (``gravity=False``),
+    and ``wu_t_sampled_as_run`` on the loop as it runs (``gravity=True``: gravity and the
+    sampled feedback linearization, nominal slope, no sensor delay; informative, not in
+    ``violation_fraction``). A fixed gain has one value; a gain
     schedule or a gain agent the mean over its episodes, plus ``worst`` (the largest of
     each) and ``violation_fraction``, the fraction of episodes whose gain breaks (24b),
     (24c), (24d) or the sampled (24b), with ``violations``, that fraction of each
@@ -684,6 +687,7 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
                 cache[key] = {
                     "wu_t": m.wu_t,
                     "wu_t_sampled": m.wu_t_sampled,
+                    "wu_t_sampled_as_run": m.wu_t_sampled_as_run,
                     "wp_s": m.wp_s,
                     "max_re_eig": m.max_re_eig,
                     "broken": broken,

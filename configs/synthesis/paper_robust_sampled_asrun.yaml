@@ -1,10 +1,9 @@
-# The paper's problem (24)/(38) with the 2 pi * 20 Hz bound of paper_robust.yaml, and (24b)
-# also on the 1 kHz sampled loop as two-dof:im runs it (first-order-hold observer, estimate
-# read half a sample ahead; section `sampled`). nlp_robust keeps (24b) on the continuous
-# model only (0.999) and breaks it on the sampled loop (1.056 with its ZOH observer). This
-# is the gain of two-dof:im for references without a line in its schedule (steps, ramps,
-# chirps). Run: `dob synth --config configs/synthesis/paper_robust_sampled.yaml --save
-# configs/designs/nlp_robust_sampled.yaml` (make designs).
+# paper_robust_sampled.yaml with the sampled (24b) required on the loop as it runs as well
+# (`sampled.wu_t_model: both`, SampledLoop(gravity=True)): nlp_robust_sampled keeps it on
+# the sampled design model (0.999) and breaks it as run (1.011). The fallback of
+# im_schedule_asrun (references without a line in its band). Repaired from
+# nlp_robust_sampled: `dob synth --config configs/synthesis/paper_robust_sampled_asrun.yaml
+# --warm-start nlp_robust_sampled --save configs/designs/nlp_robust_sampled_asrun.yaml`.
 plant:                      # (25), (30), (31)
   m: 0.25
   l: 0.5

@@ -1,9 +1,12 @@
-# Observer-gain synthesis (24)/(38) for the internal model that knows the reference: the
-# paper's modes (35)-(36) plus one undamped mode at the reference frequency (its LAST mode,
-# moved along the schedule's grid by `dob synth --schedule`; 0.75 Hz here is the value of a
-# single design). (24b) is also required on the 1 kHz sampled loop (section `sampled`).
-# Run: `dob synth --config configs/synthesis/reference_im.yaml --schedule 0.2:2.0:0.1
-#       --save configs/designs/im_schedule.yaml` (make designs).
+# reference_im.yaml with the sampled (24b) required on the loop as it runs as well
+# (`sampled.wu_t_model: both`): on SampledLoop(gravity=True), gravity and the sampled
+# feedback linearization (32) linearized, the slope's uncertainty multiplying the whole
+# command, beside the sampled design model. im_schedule keeps the latter (0.999) and breaks
+# the former (1.008, near 4 Hz, at every grid point). Repaired from im_schedule's gains:
+# `dob synth --config configs/synthesis/reference_im_asrun.yaml --schedule 0.5:2.0:0.125
+#  --warm-start im_schedule --fallback nlp_robust_sampled_asrun
+#  --save configs/designs/im_schedule_asrun.yaml` (make designs). Below 0.5 Hz no gain was
+# found: at 0.25 and 0.375 Hz the (K_N, delay) corner (1.75, 3) and the as-run (24b) conflict.
 plant:                      # (25), (30), (31)
   m: 0.25
   l: 0.5
