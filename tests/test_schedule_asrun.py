@@ -25,7 +25,7 @@ from dob_env.synthesis.problem import (
     load_problem,
     sampled_loop,
 )
-from dob_env.synthesis.schedule import load_schedule, synthesize_schedule
+from dob_env.synthesis.schedule import load_schedule, synthesize_schedule, verify_schedule
 
 ASRUN = load_schedule("im_schedule_asrun")
 SHIPPED = load_schedule("im_schedule")
@@ -151,7 +151,7 @@ def test_a_warm_started_schedule_repairs_a_point_and_keeps_one_that_holds():
 
 
 def test_a_warm_start_must_cover_the_grid():
-    with pytest.raises(ConfigError, match="warm_start.*outside its band"):
+    with pytest.raises(ConfigError, match=r"warm_start.*outside its band"):
         synthesize_schedule(load_problem("reference_im_asrun"), [0.3], warm_start=ASRUN)
 
 
@@ -163,3 +163,14 @@ def test_the_design_loop_is_the_synthesis_loop():
     assert design.gravity is False
     assert design.wu_t().value == pytest.approx(evaluate_gain(problem, L).wu_t_sampled, rel=1e-9)
     assert _as_run(problem, L).wu_t().value > design.wu_t().value  # the slope hits (32) too
+
+
+@pytest.mark.slow
+def test_dense_grid_verification_of_the_whole_schedule_as_run():
+    rows = verify_schedule(ASRUN, np.round(np.arange(0.5, 2.0001, 0.01), 6), delays=(0, 1, 2, 3))
+    assert not [r["freq_hz"] for r in rows if not r["feasible"]]
+    assert max(r["wu_t_sampled_as_run"] for r in rows) < 1.0
+    for r in rows:
+        for d in range(4):
+            lo, hi = r[f"stable_K_N_delay{d}"]
+            assert lo < 0.25 and hi > 1.75, (r["freq_hz"], d, lo, hi)
