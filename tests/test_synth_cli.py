@@ -156,6 +156,9 @@ def test_plot_writes_history_and_bode_figures(tmp_path, capsys):
         ["--config", PAPER, "--set", "gamma"],
         ["--config", str(ROOT / "configs/synthesis/no_such_file.yaml")],
         ["--config", PAPER, "--method", "no-such-method"],
+        ["--config", PAPER, "--warm-start", "im_schedule"],
+        ["--config", PAPER, "--warm-start", "no_such_design"],
+        ["--config", PAPER, "--warm-start", "nlp", "--method", "global"],
     ],
 )
 def test_bad_input_prints_one_line_and_exits_2(capsys, argv):
@@ -172,6 +175,20 @@ def test_infeasible_problem_exits_1(capsys):
     assert code == 1
     data = json.loads(out)
     assert data["feasible"] is False and "(24c)" in data["message"]
+
+
+def test_a_warm_start_repairs_a_design_for_the_sampled_24b_as_run(capsys):
+    cfg = str(ROOT / "configs/synthesis/paper_robust_sampled_asrun.yaml")
+    problem = load_problem(cfg)
+    assert problem.sampled.wu_t_model == "both"
+    start = evaluate_gain(problem, load_design("nlp_robust_sampled"))
+    assert start.wu_t_sampled < 1.0 <= start.wu_t_sampled_as_run  # breaks it as run
+    code, out, _ = _run(capsys, "--config", cfg, "--warm-start", "nlp_robust_sampled", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["feasible"] and data["starts"] == 1
+    m = evaluate_gain(problem, np.array(data["L"]))
+    assert m.feasible and m.wu_t_sampled_as_run < 1.0 and m.wu_t_sampled < 1.0
 
 
 # --------------------------------------------------------------- the committed designs
