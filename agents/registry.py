@@ -58,6 +58,7 @@ CLASSICAL_ROWS = (
     "two-dof",
     "two-dof:im",
     "two-dof:im+lat",
+    "two-dof:im+lat:asrun",
 )
 #: The loop of ``two-dof:im``: the observer's exact first-order-hold form, its estimate read
 #: half a sample ahead, and the backlash inverse counted as part of the actuator (the closing
@@ -134,6 +135,15 @@ def _two_dof_im_lat() -> Agent:
     return agent
 
 
+def _two_dof_im_lat_asrun() -> Agent:
+    agent = TwoDofAgent("im_schedule_asrun", "two-dof:im+lat:asrun", loop=IM_LAT_LOOP)
+    agent.description += (
+        "; compares with the reference delayed by the sensor's nominal latency; gains keep "
+        "the sampled (24b) on the loop as it runs"
+    )
+    return agent
+
+
 #: Registered names -> (factory, one-line description).
 _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
     "dob": (ZeroResidualAgent, "the paper's DOB loop with the nlp_robust gain, zero residual"),
@@ -150,6 +160,11 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         _two_dof_im_lat,
         "two-dof:im comparing the measurement with the reference delayed by the sensor's "
         "datasheet latency (sensor.nominal_delay_steps): the same loop and guarantees",
+    ),
+    "two-dof:im+lat:asrun": (
+        _two_dof_im_lat_asrun,
+        "two-dof:im+lat on im_schedule_asrun: gains that also keep the sampled (24b) on the loop "
+        "as it runs (gravity, sampled feedback linearization), 0.5-2 Hz; the fallback below",
     ),
     "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
     "cmaes:constrained": (
