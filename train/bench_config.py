@@ -11,6 +11,7 @@ A suite file::
     families:                      # held-out signal families, each a distribution
       - {name: steps, scenario: family_steps, episodes: 30, seed: 0, settle: 1.0}
     family_base: two-dof           # the agent every family's ratios are taken against
+    seed: 0                        # the report's bootstrap over the families (aggregates)
     quick: {episodes: 10, sweep_episodes: 3, sweep_points: 4}
     headline: [case2, test]        # the scenarios of the headline table
 """
@@ -149,8 +150,11 @@ class BenchConfig:
     description: str = ""
     families: tuple[ScenarioRun, ...] = ()
     family_base: str = "two-dof"
+    #: The seed of the report's bootstrap over the families (:mod:`train.aggregates`).
+    seed: int = 0
 
     def __post_init__(self) -> None:
+        _check_count("seed", self.seed, 0)
         if not self.agents:
             raise ConfigError("agents", "expected at least one agent")
         _check_distinct("agents", list(self.agents))
