@@ -26,4 +26,5 @@ families:
   - {name: drift, scenario: family_drift, episodes: 30, seed: 0, settle: 1.0}
   - {name: ood, scenario: family_ood, episodes: 30, seed: 0, settle: 1.0}
 family_base: two-dof
+seed: 0                    # the report's bootstrap over the families (train/aggregates.py)
 quick: {episodes: 10, sweep_episodes: 3, sweep_points: 3}
