@@ -86,6 +86,7 @@ def test_fast_profiles_are_rliables_on_the_same_draws():
     assert np.ptp(ci["l1"][1] - ci["l1"][0]) > 0  # the intervals have width somewhere
 
 
+@pytest.mark.filterwarnings("ignore:random_state is deprecated:FutureWarning")
 def test_rliable_draws_ignore_its_random_state_and_the_reference_restores_numpy(
     numpy_global_state,
 ):
