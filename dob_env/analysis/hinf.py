@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import control as ct
 import numpy as np
+from scipy.linalg import lapack
 
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 
@@ -61,9 +62,26 @@ def _system(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]
         raise ConfigError("sys", f"expected a python-control LTI system, got {type(sys).__name__}")
     dt = 0.0 if sys.isctime() else (1.0 if sys.dt is True else float(sys.dt))
     A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
-    for name, M in zip("ABCD", (A, B, C, D), strict=True):
-        check_finite(f"sys.{name}", M)
+    # one sum per matrix is finite when every entry is (NaN and inf propagate); only when it
+    # is not (or overflows) is each matrix checked, naming the first with a bad entry
+    if not math.isfinite(float(A.sum()) + float(B.sum()) + float(C.sum()) + float(D.sum())):
+        for name, M in zip("ABCD", (A, B, C, D), strict=True):
+            check_finite(f"sys.{name}", M)
     return A, B, C, D, dt
+
+
+def _eigvals(M: np.ndarray) -> np.ndarray:
+    """Eigenvalues of a real square matrix: LAPACK ``dgeev`` without eigenvectors.
+
+    Called directly (``scipy.linalg.lapack``): on the 8- to 16-state matrices of the loops,
+    ``numpy.linalg.eigvals``' conversions cost as much as the factorization.
+    """
+    if M.shape[0] == 0:
+        return np.zeros(0, complex)
+    wr, wi, _, _, info = lapack.dgeev(M, compute_vl=0, compute_vr=0)
+    if info:
+        raise np.linalg.LinAlgError(f"eigenvalues did not converge (dgeev info {info})")
+    return wr + 1j * wi
 
 
 def _matrices(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -109,7 +127,7 @@ def is_stable(sys, margin: float = 0.0) -> bool:
     counts as unstable even if its computed real part is a tiny negative number.
     """
     A, _, _, _, dt = _system(sys)
-    return _stable(np.linalg.eigvals(A) if A.shape[0] else np.zeros(0), dt, margin)
+    return _stable(_eigvals(A), dt, margin)
 
 
 def _boundary_frequency(poles: np.ndarray, dt: float) -> float:
@@ -153,10 +171,10 @@ def _ab13dd(A, B, C, D, dt: float, tol: float) -> tuple[float, float]:
 def _linf(sys, tol: float, certify: bool = True) -> PeakGain:
     """The L-infinity peak of ``sys`` (continuous or discrete time) by AB13DD."""
     A, B, C, D, dt = _system(sys)
-    poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
-    stable = _stable(poles, dt)
+    poles = _eigvals(A)
     if poles.size and np.any(_on_boundary(poles, dt)):
-        return PeakGain(math.inf, _boundary_frequency(poles, dt), stable, 0)
+        return PeakGain(math.inf, _boundary_frequency(poles, dt), False, 0)
+    stable = _stable(poles, dt)
     gpeak, fpeak = _ab13dd(A, B, C, D, dt, tol)
     if A.shape[0] == 0 or not certify:
         return PeakGain(gpeak, fpeak, stable, 0)
@@ -165,32 +183,62 @@ def _linf(sys, tol: float, certify: bool = True) -> PeakGain:
 
 
 def _sigma_max(A, B, C, D, w: np.ndarray) -> np.ndarray:
-    """Largest singular value of ``C (jwI - A)^{-1} B + D`` at each frequency (inf -> D)."""
+    """Largest singular value of ``C (jwI - A)^{-1} B + D`` at each frequency (inf -> D).
+
+    A frequency on a pole (``jwI - A`` exactly singular) gives ``inf``. Up to
+    :data:`_FEW` frequencies are solved one by one with LAPACK ``zgesv`` (the level sets
+    evaluate one to a few midpoints, where NumPy's batched solve costs mostly its set-up),
+    more in one batched solve.
+    """
     w = np.asarray(w, dtype=float)
-    out = np.empty(w.shape)
     n = A.shape[0]
-    finite = np.isfinite(w) if n else np.zeros(w.shape, dtype=bool)
-    out[~finite] = np.linalg.norm(D, 2)
-    if not np.any(finite):
-        return out
-    eye = np.eye(n)
+    if n == 0:
+        return np.full(w.shape, _d_norm(D))
+    if w.shape == (1,) and math.isfinite(w[0]):  # one frequency: one zgesv, no masks
+        M = A.astype(complex)
+        M *= -1.0
+        M.flat[:: n + 1] += 1j * w[0]
+        _, _, X, info = lapack.zgesv(M, B)
+        return np.array([math.inf]) if info > 0 else _norm2((C @ X + D)[None])
+    out = np.empty(w.shape)
+    finite = np.isfinite(w)
+    if not finite.all():
+        out[~finite] = _d_norm(D)
+        if not finite.any():
+            return out
     wf = w[finite]
-    try:  # one batched solve for all frequencies
-        G = C @ np.linalg.solve(1j * wf[:, None, None] * eye - A, B) + D
-    except np.linalg.LinAlgError:  # a frequency sits on a pole: do them one by one
-        G = np.empty((wf.size, *D.shape), dtype=complex)
-        bad = np.zeros(wf.size, dtype=bool)
-        for i, wi in enumerate(wf):
-            try:
-                G[i] = C @ np.linalg.solve(1j * wi * eye - A, B) + D
-            except np.linalg.LinAlgError:
-                G[i], bad[i] = 0.0, True
-        sig = _norm2(G)
+    k = wf.size
+    M = np.empty((k, n, n), dtype=complex)
+    M[:] = -A
+    M.reshape(k, n * n)[:, :: n + 1] += 1j * wf[:, None]  # jw I - A, every frequency at once
+    if k <= _FEW:
+        X = np.empty((k, *B.shape), dtype=complex)
+        bad = np.zeros(k, dtype=bool)
+        for i in range(k):
+            _, _, X[i], info = lapack.zgesv(M[i], B)
+            bad[i] = info > 0  # an exactly singular jw I - A: w is a pole
+        if bad.any():
+            X[bad] = 0.0
+    else:
+        try:  # one batched solve for all frequencies
+            X, bad = np.linalg.solve(M, B), None
+        except np.linalg.LinAlgError:  # a frequency sits on a pole: do them one by one
+            X = np.empty((k, *B.shape), dtype=complex)
+            bad = np.zeros(k, dtype=bool)
+            for i in range(k):
+                try:
+                    X[i] = np.linalg.solve(M[i], B)
+                except np.linalg.LinAlgError:
+                    X[i], bad[i] = 0.0, True
+    sig = _norm2(C @ X + D)
+    if bad is not None:
         sig[bad] = math.inf
-        out[finite] = sig
-        return out
-    out[finite] = _norm2(G)
+    out[finite] = sig
     return out
+
+
+#: Frequencies up to which :func:`_sigma_max` solves one by one (LAPACK ``zgesv``).
+_FEW = 8
 
 
 def _norm2(G: np.ndarray) -> np.ndarray:
@@ -200,18 +248,63 @@ def _norm2(G: np.ndarray) -> np.ndarray:
     return np.linalg.norm(G, 2, axis=(1, 2))
 
 
+def _d_norm(D: np.ndarray) -> float:
+    """Spectral norm of the feed-through ``D`` (its modulus for a SISO system)."""
+    if D.shape == (1, 1):
+        return abs(float(D[0, 0]))
+    return float(np.linalg.norm(D, 2)) if D.size else 0.0
+
+
+class _Hamiltonians:
+    """The Hamiltonians ``H(gamma)`` of one system, built from parts computed once.
+
+    ``H(gamma)`` has an eigenvalue ``j w`` exactly when ``gamma`` is a singular value of
+    ``G(j w)``; with ``R = D^T D - gamma^2 I`` and ``S = D D^T - gamma^2 I``,
+
+    .. math::
+        H = \\begin{bmatrix} A - B R^{-1} D^T C & -\\gamma B R^{-1} B^T \\\\
+            \\gamma C^T S^{-1} C & -(A - B R^{-1} D^T C)^T \\end{bmatrix}.
+
+    ``B B^T`` and ``C^T C`` (and ``B C`` of a SISO system) do not depend on gamma; for
+    ``D = 0`` and for a SISO system ``R`` and ``S`` are scalars, so each level costs a few
+    scaled copies (``tests/test_hinf.py`` checks the blocks against the formula above).
+    """
+
+    def __init__(self, A, B, C, D):
+        self.A, self.B, self.C, self.D = A, B, C, D
+        self.n = A.shape[0]
+        p, m = D.shape
+        self.scalar = not np.any(D) or (p, m) == (1, 1)  # R = S = (d^2 - gamma^2) I
+        self.d = float(D[0, 0]) if (p, m) == (1, 1) else 0.0
+        self.BBt, self.CtC = B @ B.T, C.T @ C
+        self.BC = B @ C if (p, m) == (1, 1) else None
+
+    def __call__(self, gamma: float) -> np.ndarray:
+        """``H(gamma)`` as a new ``(2n, 2n)`` Fortran-ordered array."""
+        A, n = self.A, self.n
+        H = np.empty((2 * n, 2 * n), order="F")
+        if self.scalar:
+            r = self.d * self.d - gamma * gamma  # R = S = r (scalar or times the identity)
+            H11 = A - (self.d / r) * self.BC if self.d else A
+            H[:n, n:] = (-gamma / r) * self.BBt
+            H[n:, :n] = (gamma / r) * self.CtC
+        else:
+            B, C, D = self.B, self.C, self.D
+            p, m = D.shape
+            Ri = np.linalg.inv(D.T @ D - gamma * gamma * np.eye(m))
+            Si = np.linalg.inv(D @ D.T - gamma * gamma * np.eye(p))
+            BRi = B @ Ri
+            H11 = A - BRi @ (D.T @ C)
+            H[:n, n:] = -gamma * (BRi @ B.T)
+            H[n:, :n] = gamma * (C.T @ Si @ C)
+        H[:n, :n] = H11
+        H[n:, n:] = -H11.T
+        return H
+
+
 def _hamiltonian(A, B, C, D, gamma: float) -> np.ndarray:
     """Hamiltonian whose imaginary eigenvalues are the j*w with gamma a singular value of G(jw)."""
-    p, m = D.shape
-    R = D.T @ D - gamma**2 * np.eye(m)
-    S = D @ D.T - gamma**2 * np.eye(p)
-    Ri = np.linalg.inv(R)
-    Si = np.linalg.inv(S)
-    H11 = A - B @ Ri @ D.T @ C
-    H12 = -gamma * B @ Ri @ B.T
-    H21 = gamma * C.T @ Si @ C
-    H22 = -A.T + C.T @ D @ Ri @ B.T
-    return np.block([[H11, H12], [H21, H22]])
+    return _Hamiltonians(A, B, C, D)(gamma)
 
 
 def _imag_axis_frequencies(H: np.ndarray, tol: float) -> np.ndarray:
@@ -224,11 +317,13 @@ def _imag_axis_frequencies(H: np.ndarray, tol: float) -> np.ndarray:
     axis by about this amount; missing them would stop the level-set iteration early.
     Spurious extra frequencies are harmless to callers, which verify them.
     """
-    lam = np.linalg.eigvals(H)
-    scale = np.maximum(1.0, np.abs(lam))
-    h_norm = float(np.linalg.norm(H, 1))
+    h_norm = float(np.abs(H).sum(axis=0).max())  # ||H||_1
+    wr, wi, _, _, info = lapack.dgeev(H, compute_vl=0, compute_vr=0)
+    if info:
+        raise np.linalg.LinAlgError(f"eigenvalues did not converge (dgeev info {info})")
+    scale = np.maximum(1.0, np.hypot(wr, wi))
     near_double = 100.0 * np.sqrt(np.finfo(float).eps * h_norm * scale)
-    w = lam.imag[(np.abs(lam.real) <= np.maximum(tol * scale, near_double)) & (lam.imag >= 0)]
+    w = wi[(np.abs(wr) <= np.maximum(tol * scale, near_double)) & (wi >= 0)]
     return np.sort(w)
 
 
@@ -294,7 +389,7 @@ def peak_gain(
     stable = is_stable(sys)
     if n == 0:
         return PeakGain(float(np.linalg.norm(D, 2)), lo, True, 0)
-    poles = np.linalg.eigvals(A)
+    poles = _eigvals(A)
     on_axis = poles[_on_axis(poles)]
     hit = [float(abs(p.imag)) for p in on_axis if lo <= abs(p.imag) <= hi]
     if hit:
@@ -336,14 +431,15 @@ def _level_sets(
     iteration when it is); otherwise gamma rises to the largest gain at the midpoints
     between the crossings. Returns ``(gamma, w_peak, iterations)``.
     """
-    d_norm = float(np.linalg.norm(D, 2))
+    d_norm = _d_norm(D)
+    hamiltonian = _Hamiltonians(A, B, C, D)
     it = 0
     while it < max_iter:
         it += 1
         level = (1.0 + 2.0 * rtol) * gamma
         if level <= d_norm:
             level = d_norm * (1.0 + 2.0 * rtol)
-        w = _imag_axis_frequencies(_hamiltonian(A, B, C, D, level), 1e-7)
+        w = _imag_axis_frequencies(hamiltonian(level), 1e-7)
         w = w[(w >= lo) & (w <= hi)]
         if w.size == 0:
             break
@@ -390,9 +486,9 @@ def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
     else:
         w0 = fpeak
     gamma = float(_sigma_max(A, B, C, D, np.array([w0]))[0])
-    d_norm = float(np.linalg.norm(D, 2))
+    d_norm = _d_norm(D)
     if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
-        g, w = _best_candidate(A, B, C, D, np.linalg.eigvals(A), 0.0, math.inf)
+        g, w = _best_candidate(A, B, C, D, _eigvals(A), 0.0, math.inf)
         if g > gamma:
             gamma, w0 = g, w
     gamma, w0, it = _level_sets(A, B, C, D, 0.0, math.inf, gamma, w0, rtol, 60)
