@@ -18,6 +18,7 @@ quotient and remainder of :math:`\\Delta / \\Delta_w`: the observer polynomial a
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 
@@ -72,26 +73,15 @@ class ObserverPolynomialMap:
     _V: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        Ap = np.asarray(self.aug.plant_ss.A, dtype=float)
-        Bp = np.asarray(self.aug.plant_ss.B, dtype=float)
-        Cp = np.asarray(self.aug.plant_ss.C, dtype=float)
+        a, numerator, P = _plant_polynomials(self.aug.plant_ss)
         Aw, Cw = self.aug.exo.A, self.aug.exo.C
-        a = _charpoly(Ap)
-        num = _charpoly(Ap - Bp @ Cp) - a  # C_p adj(sI - A_p) B_p, determinant lemma
-        num = np.trim_zeros(np.where(np.abs(num) > 1e-12 * np.max(np.abs(num)), num, 0.0), "f")
-        if num.size != 1:
-            raise ConfigError(
-                "plant", "the polynomial synthesis needs a nominal plant without finite zeros"
-            )
-        dw = _charpoly(Aw)
-        n_p, n_w = Ap.shape[0], Aw.shape[0]
-        P = np.column_stack([_charpoly(Ap - np.outer(e, Cp)) - a for e in np.eye(n_p)])
-        V = np.column_stack([_charpoly(Aw - np.outer(e, Cw)) - dw for e in np.eye(n_w)])
+        dw = np.real(np.poly(self.aug.exo.eigenvalues))  # _charpoly(Aw): np.poly's own eigvals
+        V = np.column_stack([_charpoly(Aw - np.outer(e, Cw)) - dw for e in np.eye(Aw.shape[0])])
         object.__setattr__(self, "delta_w", dw)
         object.__setattr__(self, "plant_poly", a)
-        object.__setattr__(self, "numerator", float(num[0]))
-        object.__setattr__(self, "_P", P[1:])  # leading coefficient never changes
-        object.__setattr__(self, "_V", V[1:])
+        object.__setattr__(self, "numerator", numerator)
+        object.__setattr__(self, "_P", P)
+        object.__setattr__(self, "_V", V[1:])  # leading coefficient never changes
 
     @property
     def n(self) -> int:
@@ -139,6 +129,32 @@ class ObserverPolynomialMap:
         if not np.all(np.isfinite(L)):
             raise NonFiniteError("L", "observer polynomial maps to a non-finite gain")
         return L
+
+
+@lru_cache(maxsize=256)
+def _plant_polynomials(plant_ss) -> tuple:
+    """The plant's part of :class:`ObserverPolynomialMap`, once per realization.
+
+    ``(det(sI - A_p), b, P)``: the characteristic polynomial, the numerator (a constant)
+    and the matrix of ``C_p adj(sI - A_p) e_i`` without its leading row; the arrays are
+    read-only. Keyed by the realization object, which
+    :func:`~dob_env.model.plant.nominal_realization` shares per nominal model.
+    """
+    Ap = np.asarray(plant_ss.A, dtype=float)
+    Bp = np.asarray(plant_ss.B, dtype=float)
+    Cp = np.asarray(plant_ss.C, dtype=float)
+    a = _charpoly(Ap)
+    num = _charpoly(Ap - Bp @ Cp) - a  # C_p adj(sI - A_p) B_p, determinant lemma
+    num = np.trim_zeros(np.where(np.abs(num) > 1e-12 * np.max(np.abs(num)), num, 0.0), "f")
+    if num.size != 1:
+        raise ConfigError(
+            "plant", "the polynomial synthesis needs a nominal plant without finite zeros"
+        )
+    P = np.column_stack([_charpoly(Ap - np.outer(e, Cp)) - a for e in np.eye(Ap.shape[0])])
+    P = P[1:]  # leading coefficient never changes
+    a.setflags(write=False)
+    P.setflags(write=False)
+    return a, float(num[0]), P
 
 
 @dataclass(frozen=True, eq=False)

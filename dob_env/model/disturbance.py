@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from scipy.linalg import block_diag
@@ -103,34 +104,44 @@ class ExoSystem:
         object.__setattr__(self, "integrator_order", order)
         object.__setattr__(self, "integrator_amplitude", amp)
         object.__setattr__(self, "modes", modes)
-        check_detectable("(A3)", self.A, self.C)
+        check_detectable("(A3)", self.A, self.C, eigenvalues=self.eigenvalues)
 
     @property
     def n(self) -> int:
         """State dimension :math:`n_w`."""
         return self.integrator_order + 2 * len(self.modes)
 
-    @property
+    @cached_property
     def A(self) -> np.ndarray:
-        """:math:`A_w` of (15)."""
+        """:math:`A_w` of (15) (built once per object, read-only)."""
         chain = np.eye(self.integrator_order, k=1)
         blocks = [chain] + [
             np.array([[0.0, 1.0], [-(m.omega**2), -2.0 * m.zeta * m.omega]]) for m in self.modes
         ]
-        return block_diag(*blocks)
+        A = block_diag(*blocks)
+        A.setflags(write=False)
+        return A
 
-    @property
+    @cached_property
+    def eigenvalues(self) -> np.ndarray:
+        """``numpy.linalg.eigvals(A)`` (computed once per object, read-only)."""
+        eig = np.linalg.eigvals(self.A)
+        eig.setflags(write=False)
+        return eig
+
+    @cached_property
     def C(self) -> np.ndarray:
-        """:math:`C_w` of (15), shape ``(1, n_w)``."""
+        """:math:`C_w` of (15), shape ``(1, n_w)`` (built once per object, read-only)."""
         c = np.zeros((1, self.n))
         c[0, 0] = self.integrator_amplitude
         for i, m in enumerate(self.modes):
             c[0, self.integrator_order + 2 * i] = m.amplitude
+        c.setflags(write=False)
         return c
 
     def check_plant_zeros(self, plant_zeros) -> None:
         """(A4): no eigenvalue of :math:`A_w` may coincide with a zero of :math:`P_n`."""
-        eig = np.linalg.eigvals(self.A)
+        eig = self.eigenvalues
         for z in np.atleast_1d(plant_zeros):
             if np.any(np.abs(eig - z) <= 1e-9 * max(1.0, abs(z))):
                 raise AssumptionError("(A4)", f"eigenvalue of A_w coincides with plant zero {z}")

@@ -12,7 +12,12 @@ from scipy.linalg import expm
 
 from dob_env.errors import AssumptionError, ConfigError, check_finite
 from dob_env.model.disturbance import ExoSystem
-from dob_env.model.plant import PendulumParams, check_detectable, nominal_realization
+from dob_env.model.plant import (
+    PendulumParams,
+    check_detectable,
+    nominal_realization,
+    nominal_zeros,
+)
 
 if TYPE_CHECKING:
     import control as ct
@@ -52,11 +57,9 @@ class AugmentedSystem:
     exo: ExoSystem
 
     def __post_init__(self) -> None:
-        import control as ct
-
-        self.exo.check_plant_zeros(ct.zeros(self.plant_ss))
+        self.exo.check_plant_zeros(nominal_zeros(self.plant))
         check_detectable("(17)", self.A, self.C)
-        if not np.any(np.abs(np.linalg.eigvals(self.exo.A)) <= 1e-12):
+        if not np.any(np.abs(self.exo.eigenvalues) <= 1e-12):
             raise AssumptionError("Theorem 1", "A_w must have an eigenvalue at the origin")
 
     @cached_property

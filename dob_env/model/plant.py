@@ -13,7 +13,7 @@ from dob_env.errors import AssumptionError, check_finite, check_positive
 if TYPE_CHECKING:
     import control as ct
 
-__all__ = ["PendulumParams", "check_detectable", "nominal_realization"]
+__all__ = ["PendulumParams", "check_detectable", "nominal_realization", "nominal_zeros"]
 
 
 @dataclass(frozen=True)
@@ -173,11 +173,34 @@ def _nominal_realization(kn: float, J: float, b: float, k: float) -> ct.StateSpa
     return sys
 
 
-def check_detectable(label: str, A: np.ndarray, C: np.ndarray, tol: float = 1e-9) -> None:
-    """PBH test: ``[lambda I - A; C]`` has full column rank at every eigenvalue with Re >= 0."""
+def nominal_zeros(params: PendulumParams) -> np.ndarray:
+    """The zeros of :func:`nominal_realization` (``control.zeros``), computed once per model.
+
+    Read-only; the (A4) check of every observer built on the model compares the internal
+    model's eigenvalues with them.
+    """
+    return _nominal_zeros(params.K_N_nominal, params.J, params.b, params.k)
+
+
+@lru_cache(maxsize=256)
+def _nominal_zeros(kn: float, J: float, b: float, k: float) -> np.ndarray:
+    import control as ct
+
+    zeros = np.atleast_1d(ct.zeros(_nominal_realization(kn, J, b, k)))
+    zeros.setflags(write=False)
+    return zeros
+
+
+def check_detectable(
+    label: str, A: np.ndarray, C: np.ndarray, tol: float = 1e-9, eigenvalues=None
+) -> None:
+    """PBH test: ``[lambda I - A; C]`` has full column rank at every eigenvalue with Re >= 0.
+
+    ``eigenvalues``: those of ``A`` (``numpy.linalg.eigvals(A)``) if the caller has them.
+    """
     n = A.shape[0]
     scale = max(1.0, float(np.linalg.norm(A)))
-    for lam in np.linalg.eigvals(A):
+    for lam in np.linalg.eigvals(A) if eigenvalues is None else eigenvalues:
         if lam.real < -tol * scale:
             continue
         pbh = np.vstack([lam * np.eye(n) - A, C])
