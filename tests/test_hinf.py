@@ -113,6 +113,31 @@ def test_hinf_norm_equals_our_level_set_iteration_over_all_frequencies():
         assert _sigma(sys, [ours.frequency])[0] == pytest.approx(ours.value, rel=1e-10)
 
 
+def test_the_compiled_level_sets_climb_to_the_numpy_iterations_peak_from_a_low_start():
+    # the certification kernel (numba, LAPACK dgeev) against the NumPy level sets of
+    # peak_gain on [0, inf], started at the gain at w = 0 so that it must climb
+    from dob_env.analysis.hinf_kernel import compiled
+
+    poles, gain, level_sets = compiled()
+    for seed in range(600, 640):
+        n, p, m = 2 + seed % 9, 1 + seed % 2, 1 + (seed // 2) % 2
+        sys = _rss(seed, n, p, m, strictly_proper=bool(seed % 3))
+        A, B, C, D = (np.ascontiguousarray(getattr(sys, k), dtype=float) for k in "ABCD")
+        g0 = gain(A, B, C, D, 0.0)
+        assert g0 == pytest.approx(_sigma(sys, [0.0])[0], rel=1e-12)
+        d_norm = float(np.linalg.norm(D, 2))
+        value, w, iterations, info = level_sets(A, B, C, D, g0, 0.0, 1e-9, 60, d_norm)
+        assert info == 0 and iterations >= 1
+        assert value == pytest.approx(peak_gain(sys, (0.0, math.inf)).value, rel=1e-8), seed
+        assert _sigma(sys, [w])[0] == pytest.approx(value, rel=1e-10)
+        wr, wi, info, boundary, stable = poles(A, False, 1e-12)
+        ours, ref = wr + 1j * wi, np.linalg.eigvals(A)  # rss repeats poles: match by distance
+        gap = np.abs(ours[:, None] - ref[None, :])
+        assert np.all(gap.min(axis=1) <= 1e-6 * np.maximum(1.0, np.abs(ours)))
+        assert np.all(gap.min(axis=0) <= 1e-6 * np.maximum(1.0, np.abs(ref)))
+        assert info == 0 and boundary == -1 and stable
+
+
 def test_hinf_norm_bounds_a_dense_grid_from_above_and_agrees_with_it():
     for seed in range(200, 215):
         sys = _rss(seed, 2 + seed % 8)

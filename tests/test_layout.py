@@ -37,7 +37,8 @@ BASE = {
 }
 #: Third-party modules a function may import on first use: heavy to import (seconds of
 #: start-up: torch, SB3, python-control, matplotlib, SciPy's signal and optimize, optuna,
-#: numba) or optional extras (pygame, cvxpy, cma). Submodules count (``matplotlib.pyplot``).
+#: numba and its LLVM binding llvmlite) or optional extras (pygame, cvxpy, cma). Submodules
+#: count (``matplotlib.pyplot``).
 LAZY_ALLOWED = frozenset(
     {
         "torch",
@@ -50,6 +51,7 @@ LAZY_ALLOWED = frozenset(
         "scipy.optimize",
         "optuna",
         "numba",
+        "llvmlite",
         "pygame",
         "cvxpy",
         "cma",

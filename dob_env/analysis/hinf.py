@@ -18,6 +18,7 @@ import control as ct
 import numpy as np
 from scipy.linalg import lapack
 
+from dob_env.analysis.hinf_kernel import compiled
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 
 __all__ = ["PeakGain", "gain_crossings", "hinf_norm", "is_stable", "peak_gain"]
@@ -130,12 +131,6 @@ def is_stable(sys, margin: float = 0.0) -> bool:
     return _stable(_eigvals(A), dt, margin)
 
 
-def _boundary_frequency(poles: np.ndarray, dt: float) -> float:
-    """Frequency [rad/s] of the first pole on the stability boundary."""
-    p = poles[_on_boundary(poles, dt)][0]
-    return float(abs(p.imag)) if not dt else float(abs(np.angle(p))) / dt
-
-
 def _ab13dd(A, B, C, D, dt: float, tol: float) -> tuple[float, float]:
     """``(L-infinity norm, peak frequency [rad/s])`` by SLICOT AB13DD (``slycot.ab13dd``).
 
@@ -171,10 +166,16 @@ def _ab13dd(A, B, C, D, dt: float, tol: float) -> tuple[float, float]:
 def _linf(sys, tol: float, certify: bool = True) -> PeakGain:
     """The L-infinity peak of ``sys`` (continuous or discrete time) by AB13DD."""
     A, B, C, D, dt = _system(sys)
-    poles = _eigvals(A)
-    if poles.size and np.any(_on_boundary(poles, dt)):
-        return PeakGain(math.inf, _boundary_frequency(poles, dt), False, 0)
-    stable = _stable(poles, dt)
+    if A.shape[0]:
+        wr, wi, info, boundary, stable = compiled()[0](np.ascontiguousarray(A), dt > 0, _AXIS_TOL)
+        if info:
+            raise np.linalg.LinAlgError(f"eigenvalues did not converge (dgeev info {info})")
+        if boundary >= 0:
+            p = complex(wr[boundary], wi[boundary])
+            w = abs(p.imag) if not dt else abs(np.angle(p)) / dt
+            return PeakGain(math.inf, float(w), False, 0)
+    else:
+        stable = True
     gpeak, fpeak = _ab13dd(A, B, C, D, dt, tol)
     if A.shape[0] == 0 or not certify:
         return PeakGain(gpeak, fpeak, stable, 0)
@@ -478,6 +479,9 @@ def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
     one Hamiltonian without crossings above it certifies the value; if AB13DD reports the
     feed-through or a value its frequency does not attain, the poles and a log grid are
     checked first. A wrong peak is thus raised to the true one.
+
+    The iteration runs compiled (:mod:`dob_env.analysis.hinf_kernel`, the same steps as
+    :func:`_level_sets`; its NumPy form takes over if a midpoint hits a pole exactly).
     """
     if dt:
         A, B, C, D = _to_continuous(A, B, C, D)
@@ -485,13 +489,24 @@ def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
         w0 = math.inf if not math.isfinite(fpeak) or theta >= math.pi else 2.0 * math.tan(theta / 2)
     else:
         w0 = fpeak
-    gamma = float(_sigma_max(A, B, C, D, np.array([w0]))[0])
-    d_norm = _d_norm(D)
-    if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
-        g, w = _best_candidate(A, B, C, D, _eigvals(A), 0.0, math.inf)
-        if g > gamma:
-            gamma, w0 = g, w
-    gamma, w0, it = _level_sets(A, B, C, D, 0.0, math.inf, gamma, w0, rtol, 60)
+    _, gain, level_sets = compiled()
+    A, B, C, D = (np.ascontiguousarray(M) for M in (A, B, C, D))
+    try:
+        gamma = float(gain(A, B, C, D, w0))
+        d_norm = _d_norm(D)
+        if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
+            g, w = _best_candidate(A, B, C, D, _eigvals(A), 0.0, math.inf)
+            if g > gamma:
+                gamma, w0 = g, w
+        gamma, w0, it, info = level_sets(A, B, C, D, gamma, w0, rtol, 60, d_norm)
+    except np.linalg.LinAlgError:  # a midpoint on a pole: the NumPy iteration handles it
+        gamma = float(_sigma_max(A, B, C, D, np.array([w0]))[0])
+        info = 0
+        gamma, w0, it = _level_sets(A, B, C, D, 0.0, math.inf, gamma, w0, rtol, 60)
+    if info:
+        raise np.linalg.LinAlgError(f"eigenvalues did not converge (dgeev info {info})")
+    if not math.isfinite(gamma):
+        raise NonFiniteError("peak_gain", "frequency response is not finite inside the band")
     if dt:
         w0 = math.pi / dt if not math.isfinite(w0) else 2.0 * math.atan(w0 / 2.0) / dt
     return gamma, w0, it
@@ -508,8 +523,10 @@ def hinf_norm(sys, *, rtol: float = 1e-9, certify: bool = True) -> PeakGain:
         Relative accuracy (SLICOT AB13DD's tolerance).
     certify : bool
         Check AB13DD's peak with one Hamiltonian level-set test and correct it if AB13DD
-        missed it (default). ``False`` returns AB13DD's value alone (about half the time;
-        ``benchmarks/bench_hinf.py`` times both), which can be wrong (see Notes).
+        missed it (default; the test is compiled, :mod:`dob_env.analysis.hinf_kernel`, and
+        the whole certified norm takes about the time of ``control.norm``, which is AB13DD
+        alone: ``benchmarks/bench_hinf.py`` times both). ``False`` returns AB13DD's value
+        alone, which can be wrong (see Notes).
 
     Returns
     -------
