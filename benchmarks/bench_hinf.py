@@ -133,8 +133,95 @@ def _discrete_systems() -> list[tuple[str, ct.StateSpace]]:
     return [(f"zoh {name}", ct.c2d(sys, 1e-3, "zoh")) for name, sys in _paper_systems()[:2]]
 
 
+def _min_times(fns: list[Callable[[], object]], calls: int = 150) -> list[float]:
+    """Least wall time of one call of each ``fn`` over ``calls`` calls, taking turns.
+
+    On a shared machine a call is either undisturbed or longer; the functions alternate
+    call by call, so a load falls on all of them alike, and the least time is the
+    undisturbed one.
+    """
+    best = [math.inf] * len(fns)
+    for _ in range(calls):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            fn()
+            best[i] = min(best[i], time.perf_counter() - t0)
+    return best
+
+
+def _design_systems() -> list[tuple[str, ct.StateSpace]]:
+    """The systems whose norms the synthesis and the checks of the shipped designs take.
+
+    ``W_u T`` and ``W_p (1 - Q)`` of the paper's problem for every fixed design; of the
+    ``im_schedule`` problem at three reference frequencies with their scheduled gains, and
+    its sampled (24b) loop there (discrete time, as :meth:`SampledLoop.wu_t` takes it).
+    """
+    from dob_env.analysis.sampled import INPUTS, OUTPUTS
+    from dob_env.synthesis.problem import loop_model, sampled_loop
+    from dob_env.synthesis.schedule import load_schedule
+
+    def sampled_sys(problem, L):
+        loop = sampled_loop(problem, L)
+        A, B, C, D = loop.matrices(None)
+        iq, iv = INPUTS.index("q"), OUTPUTS.index("v")
+        return ct.ss(A, B[:, iq : iq + 1], C[iv : iv + 1], D[iv : iv + 1, iq : iq + 1], loop.dt)
+
+    schedule = load_schedule("im_schedule")
+    out = []
+    aug = AugmentedSystem(PendulumParams(), paper_exo_system())
+    paper = LoopModel(aug, paper_lead_compensator(), PerformanceWeight())
+    for name in ("paper", "nlp", "nlp_implementable", "nlp_robust", "nlp_robust_sampled"):
+        L = load_design(name)
+        out.append((f"WuT {name}", paper.Wu * paper.T(L)))
+        out.append((f"Wp(1-Q) {name}", paper.Wp_S(L)))
+    for f in (0.3, 1.0, 1.9):
+        problem = schedule.problem_for(f)
+        loop, L = loop_model(problem), schedule.gain(f)
+        out.append((f"WuT im {f:g} Hz", loop.Wu * loop.T(L)))
+        out.append((f"Wp(1-Q) im {f:g} Hz", loop.Wp_S(L)))
+        out.append((f"sampled WuT im {f:g} Hz", sampled_sys(problem, L)))
+    return out
+
+
+def design_ratios() -> dict:
+    """Certified ``hinf_norm`` against ``control.norm`` on the design problems' systems."""
+    print(
+        "H-inf norm on the design problems' systems: certified hinf_norm / control.norm(sys, "
+        f"'inf', method='slycot') (tol {TOL:g}), least time of a call over 150 calls taking "
+        "turns; bare = hinf_norm(certify=False), AB13DD alone"
+    )
+    head = f"{'system':<28} {'n':>3} {'norm':>11} {'cert us':>8} {'bare us':>8} {'ct us':>7} {'ratio':>6}"
+    print(head)
+    print("-" * len(head))
+    ratios = []
+    for name, sys in _design_systems():
+        ours, peer = hinf_norm(sys, rtol=TOL), _peer(sys)
+        if not abs(ours.value - peer) <= 1e-8 * abs(peer):  # the certificate corrected AB13DD
+            print(f"  {name}: certified {ours.value:.12g}, control.norm {peer:.12g}")
+        t_ours, t_bare, t_peer = _min_times(
+            [
+                lambda sys=sys: hinf_norm(sys, rtol=TOL),
+                lambda sys=sys: hinf_norm(sys, rtol=TOL, certify=False),
+                lambda sys=sys: _peer(sys),
+            ]
+        )
+        ratios.append(t_ours / t_peer)
+        print(
+            f"{name:<28} {sys.nstates:>3} {ours.value:>11.6g} {1e6 * t_ours:>8.1f} "
+            f"{1e6 * t_bare:>8.1f} {1e6 * t_peer:>7.1f} {ratios[-1]:>6.2f}"
+        )
+    r = np.array(ratios)
+    print(
+        f"certified/control.norm on the design systems: median {np.median(r):.2f}, "
+        f"range {r.min():.2f}-{r.max():.2f}"
+    )
+    return {"median": float(np.median(r)), "min": float(r.min()), "max": float(r.max())}
+
+
 def main() -> list[dict]:
-    """Time and compare the norms; print the table and return its rows."""
+    """Time and compare the norms; print the tables and return the rows of the second."""
+    design_ratios()
+    print()
     rows = []
     for name, sys in _paper_systems() + _random_systems() + _lightly_damped_systems():
         ours = hinf_norm(sys, rtol=TOL)
@@ -222,4 +309,6 @@ def main() -> list[dict]:
 
 
 if __name__ == "__main__":
-    main()
+    import sys as _sys
+
+    design_ratios() if "--designs" in _sys.argv[1:] else main()

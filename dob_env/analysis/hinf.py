@@ -54,6 +54,8 @@ class PeakGain:
 def _system(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """``(A, B, C, D, dt)`` of a python-control system (``dt = 0``: continuous time).
 
+    The matrices are C-contiguous float arrays (as the compiled kernels take them).
+
     ``dt=True`` (a discrete-time system of unspecified sample time) counts as ``dt = 1``:
     frequencies are then in rad per sample.
     """
@@ -62,7 +64,7 @@ def _system(sys) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]
     if not isinstance(sys, ct.StateSpace):
         raise ConfigError("sys", f"expected a python-control LTI system, got {type(sys).__name__}")
     dt = 0.0 if sys.isctime() else (1.0 if sys.dt is True else float(sys.dt))
-    A, B, C, D = (np.asarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
+    A, B, C, D = (np.ascontiguousarray(M, dtype=float) for M in (sys.A, sys.B, sys.C, sys.D))
     # one sum per matrix is finite when every entry is (NaN and inf propagate); only when it
     # is not (or overflows) is each matrix checked, naming the first with a bad entry
     if not math.isfinite(float(A.sum()) + float(B.sum()) + float(C.sum()) + float(D.sum())):
@@ -167,7 +169,7 @@ def _linf(sys, tol: float, certify: bool = True) -> PeakGain:
     """The L-infinity peak of ``sys`` (continuous or discrete time) by AB13DD."""
     A, B, C, D, dt = _system(sys)
     if A.shape[0]:
-        wr, wi, info, boundary, stable = compiled()[0](np.ascontiguousarray(A), dt > 0, _AXIS_TOL)
+        wr, wi, info, boundary, stable = compiled()[0](A, dt > 0, _AXIS_TOL)
         if info:
             raise np.linalg.LinAlgError(f"eigenvalues did not converge (dgeev info {info})")
         if boundary >= 0:
@@ -483,14 +485,13 @@ def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
     The iteration runs compiled (:mod:`dob_env.analysis.hinf_kernel`, the same steps as
     :func:`_level_sets`; its NumPy form takes over if a midpoint hits a pole exactly).
     """
+    _, gain, level_sets = compiled()
     if dt:
-        A, B, C, D = _to_continuous(A, B, C, D)
+        A, B, C, D = (np.ascontiguousarray(M) for M in _to_continuous(A, B, C, D))
         theta = fpeak * dt
         w0 = math.inf if not math.isfinite(fpeak) or theta >= math.pi else 2.0 * math.tan(theta / 2)
     else:
         w0 = fpeak
-    _, gain, level_sets = compiled()
-    A, B, C, D = (np.ascontiguousarray(M) for M in (A, B, C, D))
     try:
         gamma = float(gain(A, B, C, D, w0))
         d_norm = _d_norm(D)
