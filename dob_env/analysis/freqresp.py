@@ -76,7 +76,11 @@ class ObserverPolynomialMap:
         a, numerator, P = _plant_polynomials(self.aug.plant_ss)
         Aw, Cw = self.aug.exo.A, self.aug.exo.C
         dw = np.real(np.poly(self.aug.exo.eigenvalues))  # _charpoly(Aw): np.poly's own eigvals
-        V = np.column_stack([_charpoly(Aw - np.outer(e, Cw)) - dw for e in np.eye(Aw.shape[0])])
+        # _charpoly(Aw - outer(e_i, Cw)) for every i, the eigenvalues in one batched call (the
+        # same LAPACK call per matrix; np.poly of a matrix is np.poly of its eigvals)
+        n_w = Aw.shape[0]
+        eigs = np.linalg.eigvals(Aw[None] - np.eye(n_w)[:, :, None] * Cw[0][None, None, :])
+        V = np.column_stack([np.real(np.poly(e)) - dw for e in eigs])
         object.__setattr__(self, "delta_w", dw)
         object.__setattr__(self, "plant_poly", a)
         object.__setattr__(self, "numerator", numerator)

@@ -8,7 +8,6 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from scipy.linalg import block_diag
 
 from dob_env.errors import AssumptionError, ConfigError, check_in_range, check_positive
 from dob_env.model.plant import check_detectable
@@ -113,12 +112,20 @@ class ExoSystem:
 
     @cached_property
     def A(self) -> np.ndarray:
-        """:math:`A_w` of (15) (built once per object, read-only)."""
-        chain = np.eye(self.integrator_order, k=1)
-        blocks = [chain] + [
-            np.array([[0.0, 1.0], [-(m.omega**2), -2.0 * m.zeta * m.omega]]) for m in self.modes
-        ]
-        A = block_diag(*blocks)
+        """:math:`A_w` of (15) (built once per object, read-only).
+
+        Block-diagonal: the integrator chain ``eye(order, k=1)``, then one companion block
+        ``[[0, 1], [-omega^2, -2 zeta omega]]`` per mode (``scipy.linalg.block_diag`` of
+        them, written out: its set-up cost more than the copy).
+        """
+        order = self.integrator_order
+        A = np.zeros((self.n, self.n))
+        A[:order, :order] = np.eye(order, k=1)
+        for i, m in enumerate(self.modes):
+            j = order + 2 * i
+            A[j, j + 1] = 1.0
+            A[j + 1, j] = -(m.omega**2)
+            A[j + 1, j + 1] = -2.0 * m.zeta * m.omega
         A.setflags(write=False)
         return A
 
