@@ -10,16 +10,24 @@ older commit), in interleaved rounds of separate processes. CPU time (``process_
 not wall time, so that another process on the machine does not count; the ratio
 ``this / other`` is the figure (below 1: faster here).
 
-Usage: ``python -m benchmarks.bench_autoreset [--against PATH] [--rounds 5]``.
+Each child also hashes the gains it resolved, every float array of the loop after the
+installs and 20 steps of the redrawn loops; with another tree the two hashes are compared
+(the same run, the same machine): a change of speed only must leave them bit-identical.
+
+Usage: ``python -m benchmarks.bench_autoreset [--against PATH | --against-rev REV]
+[--rounds 5]`` (``--against-rev main``: this repository's ``main``, exported by
+``git archive`` to a temporary folder).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -63,15 +71,32 @@ def measure(case: str, n_envs: int = 256, reps: int = 3) -> dict[str, float]:
         times[stage] += time.process_time() - t0
         return out
 
+    digest = hashlib.sha256()
     for _ in range(reps):
         for i in idx.tolist():
             s = timed("draw", env.settings.episode_scenario, env._rngs[i])
             env._scenarios[i], env._gain_list[i] = timed("gain", env._gains.resolve, s)
         timed("install", env._install, idx)
         timed("start", env._start, idx)
+        for L in env._gain_list:
+            digest.update(b"-" if L is None else np.ascontiguousarray(L).tobytes())
+        _update(digest, env._loop)
+    for _ in range(20):  # the episodes the redrawn loops run
+        obs, reward, *_ = env.step(np.zeros((n_envs, 1), dtype=np.float32))
+        digest.update(np.ascontiguousarray(obs).tobytes())
+        digest.update(np.ascontiguousarray(reward).tobytes())
     out = {k: v / (reps * n_envs) * 1e6 for k, v in times.items()}
     out["total"] = sum(out.values())
+    out["digest"] = digest.hexdigest()
     return out
+
+
+def _update(digest, loop) -> None:
+    """Hash every float array the loop holds (its installed observer and plant rows)."""
+    for name, value in sorted(vars(loop).items()):
+        if isinstance(value, np.ndarray) and value.dtype.kind in "fc":
+            digest.update(name.encode())
+            digest.update(np.ascontiguousarray(value).tobytes())
 
 
 def _child(tree: Path, case: str) -> dict[str, float]:
@@ -91,9 +116,21 @@ def _child(tree: Path, case: str) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--against", type=Path, help="another checkout to compare with")
+    parser.add_argument(
+        "--against-rev",
+        help="a git revision of this repository to compare with (exported to a temporary "
+        "folder with git archive), e.g. main or the commit before a change",
+    )
     parser.add_argument("--rounds", type=int, default=5)
     args = parser.parse_args(argv)
     trees = {"this": ROOT}
+    if args.against_rev is not None:
+        tmp = Path(tempfile.mkdtemp(prefix="bench_autoreset_"))
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", args.against_rev], capture_output=True, check=True
+        )
+        subprocess.run(["tar", "-x", "-C", str(tmp)], input=archive.stdout, check=True)
+        args.against = tmp
     if args.against is not None:
         other = args.against.resolve()
         if not (other / "benchmarks").is_dir():
@@ -107,6 +144,7 @@ def main(argv: list[str] | None = None) -> None:
         for _ in range(args.rounds):
             for name, tree in trees.items():
                 rows[name].append(_child(tree, case))
+        digests = {n: {r.pop("digest") for r in rs} for n, rs in rows.items()}
         med = {
             n: {k: float(np.median([r[k] for r in rs])) for k in rs[0]} for n, rs in rows.items()
         }
@@ -116,7 +154,12 @@ def main(argv: list[str] | None = None) -> None:
             o = med["other"]
             line = "  ".join(f"{k} {v:8.1f}" for k, v in o.items())
             print(f"{'(other)':>15}: {line}")
-            print(f"{'ratio':>15}: this/other total {med['this']['total'] / o['total']:.3f}")
+            same = len(digests["this"]) == 1 and digests["this"] == digests["other"]
+            print(
+                f"{'ratio':>15}: this/other total {med['this']['total'] / o['total']:.3f}, "
+                f"gains, loop arrays and 20 steps after the redraws "
+                f"{'bit-identical' if same else 'DIFFERENT'}"
+            )
 
 
 if __name__ == "__main__":

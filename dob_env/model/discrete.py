@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
-try:  # optional: keeps tiny matrix exponentials single-threaded (see _blas_one_thread)
+try:  # optional: keeps tiny matrix exponentials single-threaded (see blas_one_thread)
     from threadpoolctl import ThreadpoolController
 except ImportError:  # pragma: no cover - depends on the environment
     ThreadpoolController = None
@@ -29,6 +29,7 @@ __all__ = [
     "OBSERVER_HOLDS",
     "READOUTS",
     "DiscreteObserver",
+    "blas_one_thread",
     "discrete_observer",
     "discrete_observers",
     "discretize_foh",
@@ -42,23 +43,37 @@ OBSERVER_HOLDS = ("zoh", "foh")
 READOUTS = ("w_hat", "ydot_hat", "y_hat", "w_hat_modes")
 
 _BLAS_CONTROLLER = None
+_BLAS_DEPTH = 0  # blas_one_thread() contexts open in this thread of control
 
 
-def _blas_one_thread():
-    """Limit BLAS/LAPACK to one thread for the duration of a small ``expm``.
+@contextlib.contextmanager
+def blas_one_thread():
+    """Limit BLAS/LAPACK to one thread for the duration of small ``expm`` calls.
 
     On a busy machine ``scipy.linalg.expm`` of a 7x7 matrix can take orders of magnitude
     longer than its arithmetic: its LAPACK solve wakes an OpenBLAS worker thread that must
     wait for a CPU (``benchmarks/bench_envs.py`` times the resets that discretize). With
-    ``threadpoolctl`` installed the limit is scoped to the call; without it this is a no-op
-    (same results, only slower under CPU contention).
+    ``threadpoolctl`` installed the limit is scoped to the context; without it this is a
+    no-op (same results, only slower under CPU contention). Setting the limit costs more
+    than a small ``expm``, so a caller discretizing many observers opens one context around
+    them all (the vector env's autoreset does): contexts inside it cost nothing.
     """
-    global _BLAS_CONTROLLER
-    if ThreadpoolController is None:
-        return contextlib.nullcontext()
+    global _BLAS_CONTROLLER, _BLAS_DEPTH
+    if ThreadpoolController is None or _BLAS_DEPTH:
+        _BLAS_DEPTH += 1
+        try:
+            yield
+        finally:
+            _BLAS_DEPTH -= 1
+        return
     if _BLAS_CONTROLLER is None:
         _BLAS_CONTROLLER = ThreadpoolController()
-    return _BLAS_CONTROLLER.limit(limits=1, user_api="blas")
+    with _BLAS_CONTROLLER.limit(limits=1, user_api="blas"):
+        _BLAS_DEPTH += 1
+        try:
+            yield
+        finally:
+            _BLAS_DEPTH -= 1
 
 
 def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -88,7 +103,7 @@ def discretize_zoh(A, B, dt: float) -> tuple[np.ndarray, np.ndarray]:
     M = np.zeros((A.shape[0], n + m, n + m))
     M[:, :n, :n] = A * dt
     M[:, :n, n:] = B * dt
-    with _blas_one_thread():
+    with blas_one_thread():
         E = expm(M)
     Ad, Bd = E[:, :n, :n], E[:, :n, n:]
     check_finite("discretization", Ad)
@@ -132,7 +147,7 @@ def discretize_foh(A, B_hold, B_ramp, dt: float) -> tuple[np.ndarray, ...]:
     M[:, :n, n : n + mh] = Bh * dt
     M[:, :n, n + mh : n + mh + mr] = Br * dt
     M[:, n + mh : n + mh + mr, n + mh + mr :] = np.eye(mr)  # (I/dt) * dt
-    with _blas_one_thread():
+    with blas_one_thread():
         E = expm(M)
     Ad = E[:, :n, :n]
     Bhd = E[:, :n, n : n + mh]

@@ -197,12 +197,17 @@ def check_detectable(
     """PBH test: ``[lambda I - A; C]`` has full column rank at every eigenvalue with Re >= 0.
 
     ``eigenvalues``: those of ``A`` (``numpy.linalg.eigvals(A)``) if the caller has them.
+    The ranks are ``numpy.linalg.matrix_rank``'s (singular values above ``tol * scale``),
+    the singular values of every PBH matrix from one batched SVD.
     """
     n = A.shape[0]
     scale = max(1.0, float(np.linalg.norm(A)))
-    for lam in np.linalg.eigvals(A) if eigenvalues is None else eigenvalues:
-        if lam.real < -tol * scale:
-            continue
-        pbh = np.vstack([lam * np.eye(n) - A, C])
-        if np.linalg.matrix_rank(pbh, tol=tol * scale) < n:
+    eig = np.linalg.eigvals(A) if eigenvalues is None else eigenvalues
+    marginal = [lam for lam in eig if not lam.real < -tol * scale]
+    if not marginal:
+        return
+    eye = np.eye(n)
+    pbh = np.stack([np.vstack([lam * eye - A, C]) for lam in marginal])
+    for lam, sv in zip(marginal, np.linalg.svd(pbh, compute_uv=False), strict=True):
+        if np.count_nonzero(sv > tol * scale) < n:
             raise AssumptionError(label, f"mode at {lam:.6g} is not detectable from the output")

@@ -19,6 +19,7 @@ from dob_env.model.controller import OuterController, feedback_linearization
 from dob_env.model.discrete import (
     OBSERVER_HOLDS,
     DiscreteObserver,
+    blas_one_thread,
     discrete_observers,
     discretize_zoh,
 )
@@ -462,11 +463,12 @@ class ClosedLoop:
             kd[nk_all, nk_all] = Kd[nk, nk]
             block[kd0:od0, js] = kd.reshape(-1, 1)
         observers: list[DiscreteObserver | None] = [None] * envs.size
-        for (key, Lt, dt), js in obs.items():
-            ob = _observer_block(key, Lt, dt, self._hold, self._lookahead)
-            block[od0:end, js] = self._observer_rows(ob).reshape(-1, 1)
-            for j in js:
-                observers[j] = ob
+        with blas_one_thread():  # one limit for all the expm calls, not one per observer
+            for (key, Lt, dt), js in obs.items():
+                ob = _observer_block(key, Lt, dt, self._hold, self._lookahead)
+                block[od0:end, js] = self._observer_rows(ob).reshape(-1, 1)
+                for j in js:
+                    observers[j] = ob
         self._C[:, envs] = block
         for j, i in enumerate(envs.tolist()):
             self._ff[i] = ffl[j]
