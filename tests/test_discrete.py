@@ -13,6 +13,7 @@ from dob_env.designs import load_design
 from dob_env.errors import ConfigError
 from dob_env.model.discrete import (
     READOUTS,
+    blas_one_thread,
     discrete_observer,
     discretize_foh,
     discretize_zoh,
@@ -25,6 +26,19 @@ RNG = np.random.default_rng(7)
 A = np.array([[-1.0, 2.0, 0.0], [-2.0, -0.5, 1.0], [0.0, -1.0, -3.0]])
 BH = RNG.standard_normal((3, 1))
 BR = RNG.standard_normal((3, 2))
+
+
+def test_discretizations_inside_an_outer_blas_limit_are_the_same_numbers():
+    # the autoreset opens one limit around many discretizations; inner ones then do nothing
+    alone = discretize_foh(A, BH, BR, 1e-3)
+    with blas_one_thread():
+        with blas_one_thread():
+            nested = discretize_foh(A, BH, BR, 1e-3)
+        after_inner = discretize_zoh(A, BR, 1e-3)
+    for x, y in zip(alone, nested, strict=True):
+        np.testing.assert_array_equal(x, y)
+    for x, y in zip(discretize_zoh(A, BR, 1e-3), after_inner, strict=True):
+        np.testing.assert_array_equal(x, y)
 
 
 def test_foh_matches_solve_ivp_for_a_linearly_moving_input():
