@@ -120,13 +120,15 @@ def test_the_compiled_level_sets_climb_to_the_numpy_iterations_peak_from_a_low_s
 
     poles, gain, level_sets = compiled()
     for seed in range(600, 640):
-        n, p, m = 2 + seed % 9, 1 + seed % 2, 1 + (seed // 2) % 2
-        sys = _rss(seed, n, p, m, strictly_proper=bool(seed % 3))
-        A, B, C, D = (np.ascontiguousarray(getattr(sys, k), dtype=float) for k in "ABCD")
-        g0 = gain(A, B, C, D, 0.0)
-        assert g0 == pytest.approx(_sigma(sys, [0.0])[0], rel=1e-12)
-        d_norm = float(np.linalg.norm(D, 2))
-        value, w, iterations, info = level_sets(A, B, C, D, g0, 0.0, 1e-9, 60, d_norm)
+        sys = _rss(seed, 2 + seed % 11, strictly_proper=bool(seed % 3))
+        A = np.ascontiguousarray(sys.A, dtype=float)
+        b, c = np.ascontiguousarray(sys.B[:, 0]), np.ascontiguousarray(sys.C[0])
+        d = float(sys.D[0, 0])
+        g0 = gain(A, b, c, d, 0.0)
+        # LU with partial pivoting, as LAPACK: the two differ by rounding times cond(A)
+        assert g0 == pytest.approx(abs(c @ np.linalg.solve(-A, b) + d), rel=1e-10)
+        assert gain(A, b, c, d, math.inf) == abs(d)
+        value, w, iterations, info = level_sets(A, b, c, d, g0, 0.0, 1e-9, 60, abs(d))
         assert info == 0 and iterations >= 1
         assert value == pytest.approx(peak_gain(sys, (0.0, math.inf)).value, rel=1e-8), seed
         assert _sigma(sys, [w])[0] == pytest.approx(value, rel=1e-10)
@@ -136,6 +138,15 @@ def test_the_compiled_level_sets_climb_to_the_numpy_iterations_peak_from_a_low_s
         assert np.all(gap.min(axis=1) <= 1e-6 * np.maximum(1.0, np.abs(ours)))
         assert np.all(gap.min(axis=0) <= 1e-6 * np.maximum(1.0, np.abs(ref)))
         assert info == 0 and boundary == -1 and stable
+
+
+def test_the_compiled_gain_is_infinite_on_a_pole():
+    from dob_env.analysis.hinf_kernel import compiled
+
+    A = np.array([[0.0, 2.0], [-2.0, 0.0]])  # poles +-2j
+    b, c = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+    assert compiled()[1](A, b, c, 0.0, 2.0) == math.inf
+    assert compiled()[1](A, b, c, 0.0, 1.0) == pytest.approx(2.0 / 3.0, rel=1e-15)
 
 
 def test_hinf_norm_bounds_a_dense_grid_from_above_and_agrees_with_it():

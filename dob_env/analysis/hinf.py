@@ -482,27 +482,32 @@ def _certified(A, B, C, D, dt: float, gpeak: float, fpeak: float, rtol: float):
     feed-through or a value its frequency does not attain, the poles and a log grid are
     checked first. A wrong peak is thus raised to the true one.
 
-    The iteration runs compiled (:mod:`dob_env.analysis.hinf_kernel`, the same steps as
-    :func:`_level_sets`; its NumPy form takes over if a midpoint hits a pole exactly).
+    For a SISO system the iteration runs compiled (:mod:`dob_env.analysis.hinf_kernel`,
+    the same steps as :func:`_level_sets`, which runs for MIMO systems).
     """
-    _, gain, level_sets = compiled()
     if dt:
-        A, B, C, D = (np.ascontiguousarray(M) for M in _to_continuous(A, B, C, D))
+        A, B, C, D = _to_continuous(A, B, C, D)
         theta = fpeak * dt
         w0 = math.inf if not math.isfinite(fpeak) or theta >= math.pi else 2.0 * math.tan(theta / 2)
     else:
         w0 = fpeak
-    try:
-        gamma = float(gain(A, B, C, D, w0))
-        d_norm = _d_norm(D)
-        if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
-            g, w = _best_candidate(A, B, C, D, _eigvals(A), 0.0, math.inf)
-            if g > gamma:
-                gamma, w0 = g, w
-        gamma, w0, it, info = level_sets(A, B, C, D, gamma, w0, rtol, 60, d_norm)
-    except np.linalg.LinAlgError:  # a midpoint on a pole: the NumPy iteration handles it
+    siso = D.shape == (1, 1)
+    if siso:  # the compiled iteration (every loop of the synthesis is SISO)
+        _, gain, level_sets = compiled()
+        b, c, d = np.ascontiguousarray(B[:, 0]), np.ascontiguousarray(C[0]), float(D[0, 0])
+        A = np.ascontiguousarray(A)
+        gamma = gain(A, b, c, d, w0)
+    else:
         gamma = float(_sigma_max(A, B, C, D, np.array([w0]))[0])
-        info = 0
+    d_norm = _d_norm(D)
+    if gpeak <= d_norm * (1.0 + 1e-6) or gamma < gpeak * (1.0 - 1e-6):
+        g, w = _best_candidate(A, B, C, D, _eigvals(A), 0.0, math.inf)
+        if g > gamma:
+            gamma, w0 = g, w
+    info = 0
+    if siso:
+        gamma, w0, it, info = level_sets(A, b, c, d, gamma, w0, rtol, 60, d_norm)
+    else:
         gamma, w0, it = _level_sets(A, B, C, D, 0.0, math.inf, gamma, w0, rtol, 60)
     if info:
         raise np.linalg.LinAlgError(f"eigenvalues did not converge (dgeev info {info})")

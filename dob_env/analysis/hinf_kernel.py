@@ -6,10 +6,12 @@ Boyd-Balakrishnan / Bruinsma-Steinbuch level-set test over every frequency. On t
 16 x 16 Hamiltonian (25 µs in LAPACK) and, in NumPy, about twice that again in the Python
 around it (building the Hamiltonian, the imaginary-axis test, the gains at the midpoints):
 enough to make the certified norm slower than ``control.norm``. This module is the same
-iteration as :func:`dob_env.analysis.hinf._level_sets` on ``[0, inf]``, line for line,
-compiled by numba, with LAPACK's ``dgeev`` (SciPy's ``cython_lapack``) called from the
-compiled code; the NumPy version stays the readable one (it serves the band-limited
-peaks) and ``tests/test_hinf.py`` compares the two.
+iteration as :func:`dob_env.analysis.hinf._level_sets` on ``[0, inf]``, for SISO systems
+(every loop of the synthesis; MIMO systems keep the NumPy iteration), compiled by numba,
+with LAPACK's ``dgeev`` (SciPy's ``cython_lapack``) called from the compiled code and the
+gains by a written-out complex Gaussian elimination (it compiles in a fraction of the time
+of ``numpy.linalg.solve``); the NumPy version stays the readable one (it serves the
+band-limited peaks) and ``tests/test_hinf.py`` compares the two.
 
 The functions are compiled on first use (numba's on-disk cache), so importing this module
 costs nothing.
@@ -71,83 +73,114 @@ def _eig_py(M):
     return wr, wi, dims[3]
 
 
-def _gain_py(A, B, C, D, w):
-    """Largest singular value of ``C (jwI - A)^-1 B + D`` (``inf`` for infinite ``w``)."""
+def _gain_py(A, b, c, d, w):
+    """``|c (jwI - A)^-1 b + d|`` of a SISO system (``|d|`` for infinite ``w``).
+
+    Gaussian elimination with partial pivoting (LAPACK's ``zgesv`` does the same; written
+    out, it compiles in a fraction of the time of ``numpy.linalg.solve``); ``inf`` on an
+    exactly singular ``jwI - A`` (``w`` a pole).
+    """
     n = A.shape[0]
     if not math.isfinite(w):
-        G = D.astype(np.complex128)
-    else:
-        M = -A.astype(np.complex128)
-        for i in range(n):
-            M[i, i] += 1j * w
-        G = C.astype(np.complex128) @ np.linalg.solve(M, B.astype(np.complex128)) + D
-    if G.shape[0] == 1 and G.shape[1] == 1:
-        return abs(G[0, 0])
-    return np.linalg.norm(G, 2)
+        return abs(d)
+    M = np.empty((n, n), dtype=np.complex128)
+    x = np.empty(n, dtype=np.complex128)
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = -A[i, j]
+        M[i, i] += 1j * w
+        x[i] = b[i]
+    for k in range(n):
+        p = k
+        for i in range(k + 1, n):
+            if abs(M[i, k]) > abs(M[p, k]):
+                p = i
+        if M[p, k] == 0:
+            return math.inf
+        if p != k:
+            for j in range(k, n):
+                M[k, j], M[p, j] = M[p, j], M[k, j]
+            x[k], x[p] = x[p], x[k]
+        for i in range(k + 1, n):
+            f = M[i, k] / M[k, k]
+            for j in range(k + 1, n):
+                M[i, j] -= f * M[k, j]
+            x[i] -= f * x[k]
+    g = d + 0j
+    for k in range(n - 1, -1, -1):
+        for j in range(k + 1, n):
+            x[k] -= M[k, j] * x[j]
+        x[k] /= M[k, k]
+        g += c[k] * x[k]
+    return abs(g)
 
 
-def _hamiltonian_py(A, B, C, D, BBt, CtC, gamma):
-    """The Hamiltonian of :class:`.hinf._Hamiltonians` at level ``gamma`` (C order)."""
+def _hamiltonian_py(A, b, c, d, gamma):
+    """The Hamiltonian of :class:`.hinf._Hamiltonians` of a SISO system at ``gamma``.
+
+    ``R = S = d^2 - gamma^2``: ``[[A - (d/R) b c, -(gamma/R) b b^T], [(gamma/R) c^T c,
+    -(A - (d/R) b c)^T]]``, C order.
+    """
     n = A.shape[0]
-    p, m = D.shape
+    r = d * d - gamma * gamma
     H = np.empty((2 * n, 2 * n))
-    if (p == 1 and m == 1) or not np.any(D):
-        d = D[0, 0] if p == 1 and m == 1 else 0.0
-        r = d * d - gamma * gamma
-        H11 = A - (d / r) * (B @ C) if d != 0.0 else A.copy()
-        H[:n, n:] = (-gamma / r) * BBt
-        H[n:, :n] = (gamma / r) * CtC
-    else:
-        Ri = np.linalg.inv(D.T @ D - gamma * gamma * np.eye(m))
-        Si = np.linalg.inv(D @ D.T - gamma * gamma * np.eye(p))
-        BRi = B @ Ri
-        H11 = A - BRi @ (D.T @ C)
-        H[:n, n:] = -gamma * (BRi @ B.T)
-        H[n:, :n] = gamma * (C.T @ Si @ C)
-    H[:n, :n] = H11
-    H[n:, n:] = -H11.T
+    for i in range(n):
+        for j in range(n):
+            h = A[i, j] - (d / r) * (b[i] * c[j]) if d != 0.0 else A[i, j]
+            H[i, j] = h
+            H[n + j, n + i] = -h
+            H[i, n + j] = (-gamma / r) * (b[i] * b[j])
+            H[n + i, j] = (gamma / r) * (c[i] * c[j])
     return H
 
 
-def _level_sets_py(A, B, C, D, gamma, w_peak, rtol, max_iter, d_norm):
-    """:func:`.hinf._level_sets` over ``[0, inf]``: ``(gamma, w_peak, iterations, info)``.
+def _level_sets_py(A, b, c, d, gamma, w_peak, rtol, max_iter, d_norm):
+    """:func:`.hinf._level_sets` over ``[0, inf]`` of a SISO system.
 
-    ``info`` is dgeev's (non-zero: the eigenvalues did not converge).
+    Returns ``(gamma, w_peak, iterations, info)``; ``info`` is dgeev's (non-zero: the
+    eigenvalues did not converge).
     """
-    BBt = B @ B.T
-    CtC = C.T @ C
     it = 0
     while it < max_iter:
         it += 1
         level = (1.0 + 2.0 * rtol) * gamma
         if level <= d_norm:
             level = d_norm * (1.0 + 2.0 * rtol)
-        H = _hamiltonian(A, B, C, D, BBt, CtC, level)
+        H = _hamiltonian(A, b, c, d, level)
         h_norm = 0.0  # ||H||_1, before dgeev overwrites H
         for j in range(H.shape[1]):
-            h_norm = max(h_norm, np.sum(np.abs(H[:, j])))
+            col = 0.0
+            for i in range(H.shape[0]):
+                col += abs(H[i, j])
+            h_norm = max(h_norm, col)
         wr, wi, info = _eig(H)
         if info != 0:
             return gamma, w_peak, it, info
-        w = np.empty(wr.size)
-        k = 0
+        pts = np.empty(wr.size + 1)  # 0, then the crossings in increasing order
+        pts[0] = 0.0
+        k = 1
         for i in range(wr.size):
             scale = max(1.0, math.hypot(wr[i], wi[i]))
             near_double = 100.0 * math.sqrt(_EPS * h_norm * scale)
             if abs(wr[i]) <= max(_AXIS_TOL * scale, near_double) and wi[i] >= 0:
-                w[k] = wi[i]
+                j = k  # insertion sort: a handful of crossings
+                while j > 1 and pts[j - 1] > wi[i]:
+                    pts[j] = pts[j - 1]
+                    j -= 1
+                pts[j] = wi[i]
                 k += 1
-        if k == 0:
-            break
-        pts = np.unique(np.concatenate((np.zeros(1), w[:k], w[k - 1 : k])))
-        if pts.size < 2:
+        if k == 1:
             break
         best, w_best = -1.0, 0.0
-        for i in range(pts.size - 1):
+        for i in range(k - 1):  # midpoints between distinct points (np.unique's)
+            if pts[i + 1] == pts[i]:
+                continue
             mid = 0.5 * (pts[i] + pts[i + 1])
-            g = _gain(A, B, C, D, mid)
+            g = _gain(A, b, c, d, mid)
             if g > best:
                 best, w_best = g, mid
+        if best < 0.0:
+            break
         if best <= gamma * (1.0 + rtol):
             break
         gamma, w_peak = best, w_best
