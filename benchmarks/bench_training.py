@@ -1,102 +1,99 @@
-"""Training speed: PPO on ``BacklashPendulumResidual-v1`` against PPO on ``Pendulum-v1``.
+"""Training speed: today's ``residual_im_log`` configuration against the fast one, in one run.
 
-Usage: ``python -m benchmarks.bench_training`` (also run by ``make bench``).
+Usage: ``python -m benchmarks.bench_training [--steps N] [--rounds R]`` (also run by
+``make bench``).
 
-Env steps per second of ``model.learn`` (rollouts and updates) with the hyperparameters of
-``configs/agents/residual.yaml`` (network, ``n_steps``, ``batch_size``, ``n_epochs``,
-``VecNormalize``) at 8 envs and one torch thread, measured in the same run, in turns,
-median of :data:`ROUNDS` rounds:
+Env steps per second of ``model.learn`` (rollouts and PPO updates, through ``dob train``'s
+own :func:`train.training.make_env` and :func:`train.training.make_model`, one torch
+thread), for a fixed small budget: ``--rounds`` rounds (default 3) of ``--steps`` env steps
+(default 32 768, whole rollouts of 4096) per configuration, in turns, so that the machine's
+load falls on each alike; the median round is reported, wall and CPU time. The held-out
+evaluations and checkpoints of a real run are not in it (``result.json`` of a run has the
+whole time).
 
-- ``dob train``'s env (:func:`train.training.make_env`: the native vector env through the
-  SB3 adapter with ``info_keys=()``);
-- the same with every info key copied into SB3's per-env dicts (``info_keys=None``, what
-  training did before);
-- the peer: ``Pendulum-v1`` in SB3's ``DummyVecEnv`` with the same wrappers and PPO.
+- ``configs/agents/residual_im_log.yaml`` as it trained the shipped seeds: 16 sub-envs of
+  256 steps per rollout, BLAS/LAPACK on numpy's default threads;
+- the same with BLAS/LAPACK on one thread (what ``dob train`` now sets,
+  ``train.training._threads``);
+- ``configs/agents/residual_im_log_fast.yaml``: 256 sub-envs of 16 steps (the same 4096
+  samples per rollout, the same minibatches and epochs), BLAS on one thread.
 
-A ratio above 1 means a training step on our env costs less than on Pendulum-v1 (whose
-own step is cheap, so the update dominates both). Issue 15's target: >= 1x.
+The ratio (fast over today) is the speed-up of a training step; the last line is what it
+means for one seed's 2.5 M steps of learning.
 """
 
 from __future__ import annotations
 
-import dataclasses
+import argparse
+import contextlib
 import os
 import statistics
 import time
 
-import gymnasium as gym
 import torch
-from stable_baselines3 import PPO
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from threadpoolctl import threadpool_limits
 
-from dob_env.envs.sb3 import make_sb3_vec_env
-from train.agent_config import load_agent_config, policy_kwargs_objects
-from train.training import make_env
+from train.agent_config import load_agent_config
+from train.training import make_env, make_model
 
 __all__ = ["main"]
 
-N_ENVS = 8
-ROUNDS = 5
-#: Rollouts per measurement (each ``N_ENVS * n_steps`` env steps, then the updates).
-ROLLOUTS = 2
+#: (label, config, one BLAS thread)
+CASES = (
+    ("residual_im_log today (16 x 256)", "residual_im_log", False),
+    ("residual_im_log, BLAS 1 thread", "residual_im_log", True),
+    ("residual_im_log_fast (256 x 16)", "residual_im_log_fast", True),
+)
 
 
-def _model(env, cfg) -> PPO:
-    return PPO(
-        cfg.policy,
-        env,
-        seed=0,
-        device="cpu",
-        verbose=0,
-        policy_kwargs=policy_kwargs_objects(cfg.policy_kwargs),
-        **cfg.hyperparams,
-    )
+def _limit(one: bool):
+    return threadpool_limits(limits=1, user_api="blas") if one else contextlib.nullcontext()
 
 
-def _normalized(env, cfg):
-    norm = dict(cfg.normalize or {})
-    norm.setdefault("gamma", cfg.hyperparams.get("gamma", 0.99))
-    return VecNormalize(env, **norm)
-
-
-def main() -> dict[str, float]:
-    """Time the three trainings in turns; print steps/s and the ratios; return the rates."""
+def main(argv: list[str] | None = None) -> dict[str, float]:
+    """Time the configurations in turns; print steps/s and the ratio; return the rates."""
+    ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_training")
+    ap.add_argument("--steps", type=int, default=32_768, help="env steps per round")
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args(argv)
     torch.set_num_threads(1)
-    cfg = load_agent_config("residual")
-    cfg = dataclasses.replace(cfg, n_envs=N_ENVS)
-    kwargs = cfg.agent.env_kwargs
-    models = {
-        "residual, dob train's env (info_keys=())": _model(make_env(cfg, 0), cfg),
-        "residual, every info key (before)": _model(
-            _normalized(make_sb3_vec_env(cfg.env_id, N_ENVS, seed=0, **kwargs), cfg), cfg
-        ),
-        "Pendulum-v1, DummyVecEnv (peer)": _model(
-            _normalized(DummyVecEnv([lambda: gym.make("Pendulum-v1")] * N_ENVS), cfg), cfg
-        ),
-    }
-    steps = ROLLOUTS * N_ENVS * cfg.hyperparams["n_steps"]
-    for model in models.values():  # warm-up: the kernel's first call, torch's first update
-        model.learn(N_ENVS * cfg.hyperparams["n_steps"])
-    rates: dict[str, list[float]] = {name: [] for name in models}
-    cpu: dict[str, list[float]] = {name: [] for name in models}
-    for _ in range(ROUNDS):
-        for name, model in models.items():
-            c0, t0 = time.process_time(), time.perf_counter()
-            model.learn(steps, reset_num_timesteps=False)
-            wall = time.perf_counter() - t0
-            rates[name].append(steps / wall)
-            cpu[name].append((time.process_time() - c0) / wall)
-    med = {name: statistics.median(r) for name, r in rates.items()}
-    peer = med["Pendulum-v1, DummyVecEnv (peer)"]
+    runs = {}
+    for label, name, one in CASES:
+        cfg = load_agent_config(name)
+        with _limit(one):
+            model = make_model(cfg, make_env(cfg, 0), 0)
+            model.learn(cfg.n_envs * cfg.hyperparams["n_steps"])  # warm-up: kernel, torch
+        runs[label] = (cfg, model, one)
+    wall: dict[str, list[float]] = {label: [] for label in runs}
+    cpu: dict[str, list[float]] = {label: [] for label in runs}
+    for _ in range(args.rounds):
+        for label, (_, model, one) in runs.items():
+            with _limit(one):
+                c0, t0 = time.process_time(), time.perf_counter()
+                model.learn(args.steps, reset_num_timesteps=False)
+                wall[label].append(time.perf_counter() - t0)
+                cpu[label].append(time.process_time() - c0)
+    med = {label: args.steps / statistics.median(w) for label, w in wall.items()}
+    med_cpu = {label: args.steps / statistics.median(c) for label, c in cpu.items()}
     print(
-        f"PPO, {N_ENVS} envs, 1 torch thread, configs/agents/residual.yaml hyperparameters "
-        f"(n_steps {cfg.hyperparams['n_steps']}, batch {cfg.hyperparams['batch_size']}, "
-        f"{cfg.hyperparams['n_epochs']} epochs); median of {ROUNDS} rounds of {steps} steps; "
-        f"load average {os.getloadavg()[0]:.2f}"
+        f"PPO, 1 torch thread, {args.rounds} rounds of {args.steps} env steps per configuration "
+        f"in turns (median round); load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"{'training':45s} {'env-steps/s':>12} {'cpu/wall':>9} {'vs peer':>8}")
-    for name, rate in med.items():
-        print(f"{name:45s} {rate:12,.0f} {statistics.median(cpu[name]):9.2f} {rate / peer:7.2f}x")
+    print(f"{'configuration':36s} {'steps/s (wall)':>15} {'steps/s (cpu)':>14} {'vs today':>9}")
+    today = CASES[0][0]
+    for label in runs:
+        print(
+            f"{label:36s} {med[label]:15,.0f} {med_cpu[label]:14,.0f} "
+            f"{med[label] / med[today]:8.2f}x"
+        )
+    fast = CASES[-1][0]
+    n = runs[fast][0].n_timesteps
+    print(
+        f"ratio fast / today: {med[fast] / med[today]:.2f}x wall, "
+        f"{med_cpu[fast] / med_cpu[today]:.2f}x cpu; {n:,} steps of learning: "
+        f"{n / med[today]:.0f} s -> {n / med[fast]:.0f} s wall, "
+        f"{n / med_cpu[today]:.0f} s -> {n / med_cpu[fast]:.0f} s cpu"
+    )
     return med
 
 

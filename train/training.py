@@ -423,6 +423,24 @@ def _new_model(cfg: TrainConfig, out: Path):
     return model, env
 
 
+@contextlib.contextmanager
+def _threads(threads: int):
+    """Torch and BLAS/LAPACK (OpenBLAS, OpenMP) each on ``threads`` threads for the run.
+
+    ``torch.set_num_threads`` leaves numpy's OpenBLAS at one thread per core; on a busy
+    machine its worker threads wait for a CPU in every small ``expm`` of a reset (the
+    observer readouts of each new draw), which cost about a quarter of a 16-env rollout
+    (``benchmarks/bench_training.py``). ``threadpoolctl`` (a dependency) limits them too,
+    for the duration of the run only.
+    """
+    import torch
+    from threadpoolctl import threadpool_limits
+
+    torch.set_num_threads(int(threads))
+    with threadpool_limits(limits=int(threads)):
+        yield
+
+
 def train(
     cfg: TrainConfig,
     out: str | Path,
@@ -450,7 +468,8 @@ def train(
     command : str, optional
         The command line to record (default: ``sys.argv``).
     threads : int
-        ``torch.set_num_threads`` (1: one process per core, and bit-identical reruns).
+        Threads of torch and of BLAS/OpenMP (1: one process per core, and bit-identical
+        reruns).
     on_evaluation : EvaluationHook, optional
         See :class:`HeldOutEval`.
 
@@ -460,13 +479,16 @@ def train(
         For a bad config (naming the field), an ``out`` that holds a model or is in use,
         or a write that fails (a full disk).
     """
-    import torch
-
     out = Path(out)
     lock = OutputLock(out, field="out", command=_command_line(command))
     lock.check_free()
     _check_out(out)
-    torch.set_num_threads(int(threads))
+    with _threads(threads):
+        return _train(cfg, out, lock, command, progress, on_evaluation)
+
+
+def _train(cfg: TrainConfig, out: Path, lock, command, progress, on_evaluation) -> TrainResult:
+    """:func:`train` after the lock and folder checks, with its threads set."""
     model, env = _new_model(cfg, out)
     created = not out.exists()
     try:
@@ -525,8 +547,6 @@ def resume(
         If ``out`` is not a run folder, the run has already finished, another process
         holds it, or no checkpoint is whole.
     """
-    import torch
-
     out = Path(out)
     lock = OutputLock(out, field="--resume", command=_command_line(command))
     lock.check_free()
@@ -535,8 +555,7 @@ def resume(
     if (out / "result.json").is_file():
         raise ConfigError("--resume", f"the run in {out} has finished (result.json exists)")
     cfg = load_agent_config(out / "config.yml")
-    torch.set_num_threads(int(threads))
-    with lock:
+    with _threads(threads), lock:
         loaded = load_latest(out, cfg, tensorboard_log=str(out / "tb"))
         callback = HeldOutEval(cfg, out, on_evaluation)
         if loaded is None:  # killed before its first checkpoint: start again
