@@ -160,3 +160,38 @@ def test_dob_train_builds_its_env_without_info_keys():
         adapter = adapter.venv  # VecNormalize, VecMonitor
     assert isinstance(adapter, SB3VecEnvAdapter) and adapter.info_keys == frozenset()
     env.close()
+
+
+def test_staggered_first_episodes_end_at_their_drawn_lengths_then_run_whole():
+    # stagger_seed cuts sub-env i's first episode after k_i ~ U{1..T} steps (truncated, its
+    # last observation kept), then every episode runs its T steps: the sub-envs out of phase
+    n, T = 4, 8
+    kw = {"scenario": "train", "max_episode_steps": T}
+    plain = make_sb3_vec_env(RESIDUAL_ID, n, seed=3, info_keys=(), **kw)
+    stag = make_sb3_vec_env(RESIDUAL_ID, n, seed=3, info_keys=(), stagger_seed=1, **kw)
+    np.testing.assert_array_equal(plain.reset(), stag.reset())
+    first = np.random.default_rng(1).integers(1, T + 1, n)
+    zero = np.zeros((n, 1), np.float32)
+    ends: dict[int, list[int]] = {i: [] for i in range(n)}
+    for t in range(1, 3 * T + 1):
+        (p_obs, _, _, _), (s_obs, _, s_done, s_info) = plain.step(zero), stag.step(zero)
+        for i in range(n):
+            if t < first[i]:  # the same episode until its cut
+                np.testing.assert_array_equal(s_obs[i], p_obs[i])
+            if s_done[i]:
+                ends[i].append(t)
+                assert s_info[i]["TimeLimit.truncated"]
+                if t == first[i] < T:  # the last observation is the uncut episode's at t
+                    np.testing.assert_array_equal(s_info[i]["terminal_observation"], p_obs[i])
+    for i in range(n):
+        assert ends[i] == [int(first[i]) + k * T for k in range(3) if first[i] + k * T <= 3 * T]
+    assert len(set(first.tolist())) > 1  # the draw puts them out of phase (seed 1)
+    stag.reset()  # every full reset draws new lengths
+    assert stag._first_left.shape == (n,) and (stag._first_left >= 1).all()
+
+
+def test_stagger_needs_a_vector_env_with_an_episode_length():
+    venv = gym.make_vec(RESIDUAL_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    venv.unwrapped.max_episode_steps = None
+    with pytest.raises(ConfigError, match="stagger_seed"):
+        SB3VecEnvAdapter(venv, stagger_seed=0)

@@ -138,7 +138,10 @@ class AgentConfig:
     ``checkpoint_every`` is the number of env steps between checkpoints (taken at the
     next rollout boundary; 0: none), from which ``dob train --resume`` continues;
     ``keep_checkpoints`` how many of the last ones are kept (the newest damaged, resume
-    falls back to the one before).
+    falls back to the one before). ``stagger_starts`` cuts each training sub-env's first
+    episode at a length drawn from the run's seed, so that the sub-envs run out of phase
+    (:class:`dob_env.envs.sb3.SB3VecEnvAdapter`'s ``stagger_seed``; for many sub-envs
+    with rollouts much shorter than an episode).
     """
 
     name: str = "agent"
@@ -149,9 +152,14 @@ class AgentConfig:
     eval: EvalConfig = field(default_factory=EvalConfig)
     checkpoint_every: int = 100_000
     keep_checkpoints: int = 2
+    stagger_starts: bool = False
 
     def __post_init__(self) -> None:
         algo_class(self.algo)
+        if not isinstance(self.stagger_starts, bool):
+            raise ConfigError(
+                "dob.stagger_starts", f"expected true or false, got {self.stagger_starts!r}"
+            )
         for name, low in (("seed", 0), ("checkpoint_every", 0), ("keep_checkpoints", 1)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:

@@ -83,14 +83,23 @@ def make_env(cfg: TrainConfig, seed: int):
     The adapter copies no info key into SB3's per-env dicts (``info_keys=()``: the
     algorithms read only ``terminal_observation`` and ``TimeLimit.truncated``, which it
     always sets, and ``VecMonitor`` adds ``episode`` itself), which saves building
-    ``n_envs`` dicts per key and step.
+    ``n_envs`` dicts per key and step. With ``dob.stagger_starts`` the sub-envs' first
+    episodes are cut at lengths drawn from ``seed`` (their episodes then run out of phase).
     """
     from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
     from dob_env.envs.sb3 import make_sb3_vec_env
 
+    stagger = seed if cfg.agent.stagger_starts else None
     env = VecMonitor(
-        make_sb3_vec_env(cfg.env_id, cfg.n_envs, seed=seed, info_keys=(), **cfg.agent.env_kwargs)
+        make_sb3_vec_env(
+            cfg.env_id,
+            cfg.n_envs,
+            seed=seed,
+            info_keys=(),
+            stagger_seed=stagger,
+            **cfg.agent.env_kwargs,
+        )
     )
     if cfg.frame_stack > 1:
         env = VecFrameStack(env, cfg.frame_stack)

@@ -70,6 +70,17 @@ class SB3VecEnvAdapter(VecEnv):
         Keys of the vector env's info to copy into the per-env info dicts (default all).
         ``()`` keeps only what SB3 needs (``terminal_observation``,
         ``TimeLimit.truncated``), which saves building ``num_envs`` dicts per key.
+    stagger_seed : int, optional
+        Stagger the sub-envs' episodes: after every full ``reset()``, the first episode of
+        sub-env ``i`` is truncated after ``k_i`` steps, ``k_i`` drawn uniformly from
+        ``1 .. venv.max_episode_steps`` by a generator seeded with ``stagger_seed``
+        (``None``, default: no staggering). Sub-envs reset together run in phase, so that
+        a rollout of ``n_steps`` much shorter than an episode holds one phase of it (every
+        sub-env's start transient, then every sub-env's settled error); staggered, each
+        rollout holds every phase. The cut episode ends as a truncation
+        (``TimeLimit.truncated`` True, its ``terminal_observation`` set, the sub-env reset
+        in the same step), as a time limit ends it: the observation holds no time, so
+        what the agent sees is the same.
 
     Notes
     -----
@@ -82,7 +93,17 @@ class SB3VecEnvAdapter(VecEnv):
     ``env_method`` calls the method once, and ``env_is_wrapped`` is False.
     """
 
-    def __init__(self, venv: VectorEnv, *, info_keys: Sequence[str] | None = None) -> None:
+    #: Class defaults, for adapters pickled (in checkpoints) before ``stagger_seed`` existed.
+    _stagger: np.random.Generator | None = None
+    _first_left: np.ndarray | None = None
+
+    def __init__(
+        self,
+        venv: VectorEnv,
+        *,
+        info_keys: Sequence[str] | None = None,
+        stagger_seed: int | None = None,
+    ) -> None:
         if not isinstance(venv, VectorEnv):
             raise ConfigError(
                 "venv", f"expected a gymnasium.vector.VectorEnv, got {type(venv).__name__}"
@@ -92,6 +113,17 @@ class SB3VecEnvAdapter(VecEnv):
         self.venv = venv
         self._info_keys = None if info_keys is None else frozenset(info_keys)
         self._actions: np.ndarray | None = None
+        self._stagger: np.random.Generator | None = None
+        #: Steps left in each sub-env's first (cut) episode; -1 once it has ended.
+        self._first_left: np.ndarray | None = None
+        if stagger_seed is not None:
+            horizon = getattr(venv, "max_episode_steps", None)
+            if not isinstance(horizon, int | np.integer) or horizon < 1:
+                raise ConfigError(
+                    "stagger_seed", "staggering needs a vector env with max_episode_steps"
+                )
+            self._horizon = int(horizon)
+            self._stagger = np.random.default_rng(int(stagger_seed))
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
 
     @property
@@ -124,6 +156,8 @@ class SB3VecEnvAdapter(VecEnv):
         self.reset_infos = self._info_list(infos)
         self._reset_seeds()
         self._reset_options()
+        if self._stagger is not None:
+            self._first_left = self._stagger.integers(1, self._horizon + 1, self.num_envs)
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -157,9 +191,34 @@ class SB3VecEnvAdapter(VecEnv):
                 for i in idx:
                     self.reset_infos[i] = reset_list[i]
                 obs = _assign_rows(obs, new_obs, dones)
+        if self._first_left is not None:
+            obs, cut = self._cut_first(obs, dones, info_list)
+            dones, truncated = dones | cut, truncated | cut
         for i, d in enumerate(info_list):
             d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         return obs, np.asarray(rewards, dtype=np.float32), dones, info_list
+
+    def _cut_first(self, obs, dones: np.ndarray, info_list: list[dict]):
+        """End the first episodes that reach their drawn length (``stagger_seed``); reset them.
+
+        Returns the observations (the cut sub-envs' rows from their reset) and the mask
+        of the cut sub-envs (disjoint from ``dones``, which have ended by themselves).
+        """
+        left = self._first_left
+        running = left > 0
+        left[running] -= 1
+        cut = running & (left == 0) & ~dones
+        left[dones | cut] = -1  # a first episode that ended by itself is over too
+        if not cut.any():
+            return obs, cut
+        idx = np.flatnonzero(cut)
+        for i in idx:
+            info_list[i]["terminal_observation"] = _obs_row(obs, i)
+        new_obs, reset_infos = self.venv.reset(options={"reset_mask": cut.copy()})
+        reset_list = self._info_list(reset_infos)
+        for i in idx:
+            self.reset_infos[i] = reset_list[i]
+        return _assign_rows(obs, new_obs, cut), cut
 
     def _info_list(self, infos: dict, keys=True) -> list[dict[str, Any]]:
         """Gymnasium's dict of arrays (with ``_key`` masks) as one dict per env."""
@@ -268,6 +327,7 @@ def make_sb3_vec_env(
     seed: int | None = None,
     vectorization_mode: str = "vector_entry_point",
     info_keys: Sequence[str] | None = None,
+    stagger_seed: int | None = None,
     **kwargs,
 ) -> SB3VecEnvAdapter:
     """``gym.make_vec`` wrapped in :class:`SB3VecEnvAdapter`, ready for an SB3 algorithm.
@@ -283,7 +343,7 @@ def make_sb3_vec_env(
         Seeds the first ``reset()`` (sub-env ``i`` gets ``seed + i``).
     vectorization_mode : str
         ``"vector_entry_point"`` (native, default), ``"sync"`` or ``"async"``.
-    info_keys : sequence of str, optional
+    info_keys, stagger_seed : optional
         See :class:`SB3VecEnvAdapter`.
     **kwargs
         Passed to ``gym.make_vec`` (env arguments, ``autoreset_mode=...`` for the native
@@ -298,7 +358,7 @@ def make_sb3_vec_env(
     if env_id in (RESIDUAL_ID, GAIN_ID):  # before any sub-env is built, in every mode
         num_envs = check_num_envs(env_id, num_envs)
     venv = gym.make_vec(env_id, num_envs=num_envs, vectorization_mode=vectorization_mode, **kwargs)
-    adapter = SB3VecEnvAdapter(venv, info_keys=info_keys)
+    adapter = SB3VecEnvAdapter(venv, info_keys=info_keys, stagger_seed=stagger_seed)
     if seed is not None:
         adapter.seed(seed)
     return adapter
