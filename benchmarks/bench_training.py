@@ -15,7 +15,7 @@ whole time).
   256 steps per rollout, BLAS/LAPACK on numpy's default threads;
 - the same with BLAS/LAPACK on one thread (what ``dob train`` now sets,
   ``train.training._threads``);
-- ``configs/agents/residual_im_log_fast.yaml``: 256 sub-envs of 16 steps (the same 4096
+- ``configs/agents/residual_im_log_fast.yaml``: 128 sub-envs of 32 steps (the same 4096
   samples per rollout, the same minibatches and epochs), BLAS on one thread.
 
 The ratio (fast over today) is the speed-up of a training step; the last line is what it
@@ -38,11 +38,11 @@ from train.training import make_env, make_model
 
 __all__ = ["main"]
 
-#: (label, config, one BLAS thread)
+#: (label, config, one BLAS thread); the label gets the config's sub-envs x n_steps
 CASES = (
-    ("residual_im_log today (16 x 256)", "residual_im_log", False),
+    ("residual_im_log today", "residual_im_log", False),
     ("residual_im_log, BLAS 1 thread", "residual_im_log", True),
-    ("residual_im_log_fast (256 x 16)", "residual_im_log_fast", True),
+    ("residual_im_log_fast", "residual_im_log_fast", True),
 )
 
 
@@ -60,6 +60,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     runs = {}
     for label, name, one in CASES:
         cfg = load_agent_config(name)
+        label = f"{label} ({cfg.n_envs} x {cfg.hyperparams['n_steps']})"
         with _limit(one):
             model = make_model(cfg, make_env(cfg, 0), 0)
             model.learn(cfg.n_envs * cfg.hyperparams["n_steps"])  # warm-up: kernel, torch
@@ -80,13 +81,12 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         f"in turns (median round); load average {os.getloadavg()[0]:.2f}"
     )
     print(f"{'configuration':36s} {'steps/s (wall)':>15} {'steps/s (cpu)':>14} {'vs today':>9}")
-    today = CASES[0][0]
+    today, fast = next(iter(runs)), list(runs)[-1]
     for label in runs:
         print(
             f"{label:36s} {med[label]:15,.0f} {med_cpu[label]:14,.0f} "
             f"{med[label] / med[today]:8.2f}x"
         )
-    fast = CASES[-1][0]
     n = runs[fast][0].n_timesteps
     print(
         f"ratio fast / today: {med[fast] / med[today]:.2f}x wall, "
