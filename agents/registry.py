@@ -181,6 +181,11 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         "learned correction on top of two-dof:im with a log tracking reward, trained on "
         "signal families and sensors",
     ),
+    "residual_lat_log": (
+        _learned("residual_lat_log"),
+        "learned correction on top of two-dof:im+lat (the latency-aware base), residual_im_log's "
+        "recipe: log tracking reward, signal families and sensors",
+    ),
     "residual_lstm": (
         _learned("residual_lstm"),
         "RecurrentPPO (LSTM) correction on top of two-dof, with memory (sb3-contrib)",
@@ -189,7 +194,14 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
 }
 NAMES = tuple(_REGISTRY)
 #: The registered learned agents (shipped as ``agents/models/<name>/seed_<k>``).
-LEARNED = ("residual", "residual_im", "residual_im_log", "residual_lstm", "gain")
+LEARNED = (
+    "residual",
+    "residual_im",
+    "residual_im_log",
+    "residual_lat_log",
+    "residual_lstm",
+    "gain",
+)
 #: Gain agents (one decision per episode: the observer gain).
 GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
 #: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
@@ -197,6 +209,7 @@ BASES = {
     "residual": "two-dof",
     "residual_im": "two-dof:im",
     "residual_im_log": "two-dof:im",
+    "residual_lat_log": "two-dof:im+lat",
     "residual_lstm": "two-dof",
 }
 
