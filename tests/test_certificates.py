@@ -124,7 +124,7 @@ def test_gain_classical_and_recurrent_agents_are_not_certifiable():
     assert "gain agent" in agent_certificate("cmaes", gain)["reason"]
 
 
-@pytest.mark.parametrize("name", ["residual", "residual_im", "residual_im_log"])
+@pytest.mark.parametrize("name", ["residual", "residual_im", "residual_im_log", "residual_lat_log"])
 def test_every_shipped_mlp_residual_has_a_certificate_of_its_files(name):
     # a model retrained or replaced without `dob certify --out` fails here
     path = SHIPPED_DIR / name / CERTIFICATE_FOLDER / CERTIFICATE_FILE

@@ -4,10 +4,10 @@
 # updates; every env step and policy call is batched 8x wider. python -m
 # benchmarks.bench_training measures its speed against residual_im_log's in one run.
 # Measured on the config's own validation draws (32 of the mixture, seeds 100000+):
-# seed 0 best 0.002876 (at 2.25 M) against 0.002783-0.002924 for the five shipped
+# seeds 0 and 1 best 0.002876 and 0.002967 against 0.002783-0.002924 for the five shipped
 # residual_im_log seeds. 256 sub-envs of 16 steps learned slower (0.0179 at 750 k against
 # 0.0141), and cutting the first episodes to stagger the sub-envs (stagger_starts: true)
-# did not help either layout by 750 k steps.
+# did not help either layout by 750 k steps (README, Training speed).
 #   dob train --config residual_im_log_fast --seed K
 dob:
   name: residual_im_log_fast
