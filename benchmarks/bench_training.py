@@ -80,11 +80,11 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         f"PPO, 1 torch thread, {args.rounds} rounds of {args.steps} env steps per configuration "
         f"in turns (median round); load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"{'configuration':36s} {'steps/s (wall)':>15} {'steps/s (cpu)':>14} {'vs today':>9}")
+    print(f"{'configuration':42s} {'steps/s (wall)':>15} {'steps/s (cpu)':>14} {'vs today':>9}")
     today, fast = next(iter(runs)), list(runs)[-1]
     for label in runs:
         print(
-            f"{label:36s} {med[label]:15,.0f} {med_cpu[label]:14,.0f} "
+            f"{label:42s} {med[label]:15,.0f} {med_cpu[label]:14,.0f} "
             f"{med[label] / med[today]:8.2f}x"
         )
     n = runs[fast][0].n_timesteps
