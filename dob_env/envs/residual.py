@@ -21,10 +21,10 @@ from dob_env.envs.observation import (
     observation_space,
 )
 from dob_env.envs.rendering import PendulumRenderer, RenderFrameData
+from dob_env.envs.residual_compiled import CompiledTask
 from dob_env.envs.residual_task import (
     GainResolver,
     ResidualSettings,
-    ResidualTask,
     StepTerms,
     base_scenario,
 )
@@ -268,6 +268,9 @@ class BacklashPendulumResidualEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}  # noqa: RUF012
+    #: The task's implementation: the compiled step (the plain-Python
+    #: :class:`~dob_env.envs.residual_task.ResidualTask` is its reference, same numbers).
+    task_class = CompiledTask
 
     def __init__(self, scenario="train", *, render_mode: str | None = None, **kwargs) -> None:
         self.settings = ResidualSettings.from_kwargs(scenario, **kwargs)
@@ -285,8 +288,11 @@ class BacklashPendulumResidualEnv(gym.Env):
             self.metadata = {**type(self).metadata, "render_fps": fps}
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(st.privileged)
-        self._task = ResidualTask(st, None)
+        self._task = self.task_class(st, None)
+        self._scale = st.action_scale
         self._r = np.zeros(1)
+        self._nz = np.zeros((1, st.n_substeps))
+        self._run = None
         self._renderer = None
         self._loop: ClosedLoop | None = None
         self._state = None
@@ -351,6 +357,8 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._scenario, self._gain = s, L
         self._noisy = s.sensor.noise_std > 0.0
         self._noise_pos = self._block
+        self._nz[...] = 0.0
+        self._run = self._loop.prepared_step(self._state, self._r, self._nz)
         self._task.start([0], [s], [L], self._state)
         obs = self._task.observe(self._state)
         info = self._task.info(self._state, StepTerms.zeros(None))
@@ -376,24 +384,22 @@ class BacklashPendulumResidualEnv(gym.Env):
             a = _action_value(action)
         if self._state is None:
             raise ConfigError("reset", "call reset() before step()")
-        a, torque, clipped = self._task.correction(a)
-        self._r[0] = torque
+        # the action map of ResidualTask.correction, on floats
+        clipped = a > 1.0 or a < -1.0
+        if clipped:
+            a = min(max(a, -1.0), 1.0)
+        self._r[0] = a * self._scale
         if self._noisy:
             if self._noise_pos == self._block:
                 self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))
                 self._noise_pos = 0
-            nz = self._noise[self._noise_pos]
+            self._nz[0] = self._noise[self._noise_pos, 0]
             self._noise_pos += 1
-        else:
-            nz = None
-        state = self._state
-        self._loop.step(state, self._n_sub, residual=self._r, noise=nz, validate=False)
-        terms = self._task.account(state, a, clipped)
-        obs = self._task.observe(state)
-        info = self._task.info(state, terms)
+        self._run()
+        obs, reward, diverged, info = self._task.step(self._state, a, clipped)
         if self.render_mode == "human":
             self.render()
-        return obs, terms.reward, terms.diverged, False, info
+        return obs, reward, diverged, False, info
 
     def render(self):
         """Draw the pendulum, the reference angle and the torques (see ``render_mode``)."""

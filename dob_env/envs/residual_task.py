@@ -792,6 +792,11 @@ class ResidualTask:
             self._y_prev = _where(diff, y + 0.0, self._y_prev)
         return StepTerms(r_track, r_act, r_rate, r_div, diverged, clipped, at_bound)
 
+    def step(self, state, a, clipped, active=None):
+        """``(obs, reward, diverged, info)``: :meth:`account`, :meth:`observe`, :meth:`info`."""
+        terms = self.account(state, a, clipped, active)
+        return self.observe(state), terms.reward, terms.diverged, self.info(state, terms)
+
     # ---- observation and info
     def observe(self, state) -> np.ndarray:
         """float32 observation: shape ``(dim,)`` (single) or ``(N, dim)`` (layout: the env docstring)."""

@@ -23,11 +23,11 @@ from gymnasium.vector.utils import batch_space
 
 from dob_env.envs.observation import observation_names, observation_space
 from dob_env.envs.rendering import PendulumRenderer, RenderFrameData
+from dob_env.envs.residual_compiled import CompiledTask
 from dob_env.envs.residual_task import (
     INFO_KEYS,
     GainResolver,
     ResidualSettings,
-    ResidualTask,
     StepTerms,
     base_scenario,
 )
@@ -97,6 +97,9 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         "render_fps": 100,
         "autoreset_mode": AutoresetMode.NEXT_STEP,
     }
+    #: The task's implementation: the compiled step (the plain-Python
+    #: :class:`~dob_env.envs.residual_task.ResidualTask` is its reference, same numbers).
+    task_class = CompiledTask
 
     def __init__(
         self,
@@ -152,7 +155,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             raise ConfigError("record_samples", f"expected True or False, got {record_samples!r}")
         self._record = record_samples
         self.last_samples: np.ndarray | None = None
-        self._task = ResidualTask(st, N)
+        self._task = self.task_class(st, N)
         self._n_sub = st.n_substeps
         self._block = st.noise_block
         self._ar = np.arange(N)
@@ -340,15 +343,14 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         )
         if self._record:
             self.last_samples = rec
-        terms = self._task.account(state, a, clipped, active)
-        reward = terms.reward
+        obs, reward, diverged, step_info = self._task.step(state, a, clipped, active)
         self._steps += 1
-        terminated = terms.diverged.copy()
+        terminated = diverged.copy()
         if self.max_episode_steps is None:
             truncated = np.zeros(self.num_envs, bool)
         else:
             truncated = self._steps >= self.max_episode_steps
-        infos = self._step_info(terms, np.ones(self.num_envs, bool))
+        infos = self._with_masks(step_info, np.ones(self.num_envs, bool))
         if mode is AutoresetMode.NEXT_STEP:
             if pending.any():
                 idx = np.flatnonzero(pending)
@@ -357,10 +359,9 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
                 terminated[idx] = False
                 truncated[idx] = False
                 self._overwrite_info(infos, idx)
-            obs = self._observe()
+                obs = self._observe()
             self._autoreset = terminated | truncated
         elif mode is AutoresetMode.SAME_STEP:
-            obs = self._observe()
             done = terminated | truncated
             if done.any():
                 idx = np.flatnonzero(done)
@@ -379,7 +380,6 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
                 infos["final_info"] = final_info
                 infos["_final_info"] = done.copy()
         else:
-            obs = self._observe()
             self._ended = terminated | truncated
         return obs, reward, terminated, truncated, infos
 
@@ -397,8 +397,12 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         return self._task.observe(self._state)
 
     def _step_info(self, terms: StepTerms, mask) -> dict:
+        return self._with_masks(self._task.info(self._state, terms), mask)
+
+    @staticmethod
+    def _with_masks(values: dict, mask) -> dict:
         info = {}
-        for key, value in self._task.info(self._state, terms).items():
+        for key, value in values.items():
             info[key] = value
             info[f"_{key}"] = mask.copy()
         return info

@@ -1,0 +1,429 @@
+"""The residual task's step in compiled code: reward, observation and info from the kernel's signals.
+
+:class:`CompiledTask` is :class:`~dob_env.envs.residual_task.ResidualTask` with the per-step
+work (:meth:`~dob_env.envs.residual_task.ResidualTask.account`, ``observe`` and ``info``)
+done by one numba function, :func:`task_step`, that reads the closed loop's state and
+signals and writes the observation and the info values into arrays the env allocates (one
+float32 block and one float64 block per step: no per-key array, no Python float per
+value). It keeps the episode bookkeeping of every env as rows of one float64 array
+(:data:`TASK_ROWS`).
+
+The observation is generated from the one table
+(:data:`~dob_env.envs.observation.OBSERVATION_TABLE`): :func:`observation_program` turns
+each entry into a row of ``(kind, signal row, scale)``, where ``kind`` is
+:data:`KIND_SIGNAL` (the entry's ``signal`` divided by its ``scale``) or the code of one of
+the quantities the task computes (:data:`COMPUTED`); an entry the compiled step does not
+know raises at import. The info values follow :data:`~dob_env.envs.residual_task.INFO_KEYS`
+and :data:`~dob_env.envs.residual_task.SIGNAL_INFO`.
+
+The formulas are those of :class:`ResidualTask`, operation for operation (same order, no
+fast-math, ``math.cos``/``math.log1p`` as the single env calls them), so the numbers are
+bit-identical to it; ``tests/test_residual_compiled.py`` compares the two paths in one run.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numba
+import numpy as np
+
+from dob_env.envs.observation import OBS_BOUND, OBSERVATION_TABLE
+from dob_env.envs.residual_task import (
+    INFO_KEYS,
+    SIGNAL_INFO,
+    ResidualTask,
+    StepTerms,
+)
+from dob_env.sim.kernel import SIGNAL_INDEX, STATE_INDEX
+
+__all__ = [
+    "COMPUTED",
+    "INFO_ROWS",
+    "KIND_SIGNAL",
+    "TASK_ROWS",
+    "CompiledTask",
+    "observation_program",
+    "task_step",
+]
+
+#: Rows of the task's per-env array: bookkeeping, episode constants, then this step's inputs.
+TASK_ROWS = (
+    "a_prev",
+    "n_acc",
+    "se2_acc",
+    "y_prev",
+    "rate_f",
+    "clipped_total",
+    "at_bound_total",
+    "observer_rate",
+    "has_dob",
+    "table",
+    "ref_amp_omega",
+    "ref_omega",
+    "ref_phase",
+    "delta_K",
+    "backlash_width",
+    "disturbance_freq",
+    "a",
+    "clipped",
+    "active",
+    "ref_cos",
+)
+_P = {name: k for k, name in enumerate(TASK_ROWS)}
+(
+    A_PREV, N_ACC, SE2_ACC, Y_PREV, RATE_F, CLIPPED_TOTAL, AT_BOUND_TOTAL, OBSERVER_RATE,
+    HAS_DOB, TABLE, C_AW, C_W, C_PHI, C_DK, C_WIDTH, C_FD, A_IN, CLIPPED_IN, ACTIVE_IN,
+    REF_COS,
+) = range(len(TASK_ROWS))  # fmt: skip
+
+#: Kind of an observation entry that is a kernel signal divided by its scale.
+KIND_SIGNAL = 0
+#: Codes of the observation entries the task computes (not a kernel signal): the quantity
+#: in its physical unit, divided by the entry's scale like the signals.
+COMPUTED = {
+    "reference_rate": 1,  # A ω cos(ω t + φ), or the kernel's ẏ_ref for a general reference
+    "reference_accel": 2,  # −ω² y_ref, or the kernel's ÿ_ref
+    "angle_rate_estimate": 3,  # the observer's ẏ̂ or the filtered difference
+    "innovation": 4,  # y_meas − ŷ with a DOB, else 0
+    "last_action": 5,  # a
+    "delta_K": 6,  # (K_N − K̄N)/r_K
+    "backlash_width": 7,  # Δ1 − Δ2 (0 if disabled)
+    "disturbance_freq": 8,  # f_d
+}
+
+#: Rows of the info block: :data:`INFO_KEYS`, then the reward.
+INFO_ROWS = (*INFO_KEYS, "reward")
+_I = {name: k for k, name in enumerate(INFO_ROWS)}
+
+# constants of the task: scalars of the settings, then the signal rows of SIGNAL_INFO
+# (log_track: 0 quadratic, 1 log by math.log1p, 2 log by np.log1p after the call; numpy_cos:
+# the reference's cos(ω t + φ) is np.cos's, in the ref_cos row, as the vector env's numpy path)
+_K_SCALARS = (
+    "scale", "e2", "log_track", "f2", "c", "cd", "pen", "alpha", "beta", "cdt", "numpy_cos",
+)  # fmt: skip
+_K_INFO = len(_K_SCALARS)
+
+
+def observation_program(table=OBSERVATION_TABLE) -> np.ndarray:
+    """``(len(table), 3)`` float64 rows ``(kind, signal row, scale)`` of the observation table.
+
+    Raises
+    ------
+    KeyError
+        For an entry that is neither a kernel signal nor one of :data:`COMPUTED`.
+    """
+    rows = []
+    for e in table:
+        if e.name in COMPUTED:
+            rows.append((COMPUTED[e.name], -1, e.scale))
+        elif e.signal is not None:
+            rows.append((KIND_SIGNAL, SIGNAL_INDEX[e.signal], e.scale))
+        else:
+            raise KeyError(
+                f"observation entry {e.name!r} has no kernel signal and no formula in "
+                "dob_env.envs.residual_compiled.COMPUTED"
+            )
+    return np.array(rows, dtype=np.float64)
+
+
+_PROGRAM = observation_program()
+_G = SIGNAL_INDEX
+_S = STATE_INDEX
+G_T, G_YREF, G_YMEAS, G_YHAT = _G["t"], _G["y_ref"], _G["y_meas"], _G["y_hat"]
+G_YDOT_HAT, G_YDOT_REF, G_YDDOT_REF = _G["ydot_hat"], _G["ydot_ref"], _G["yddot_ref"]
+S_N, S_SE2, S_NB, S_DIV = _S["n_samples"], _S["sum_e2"], _S["n_at_bound"], _S["diverged"]
+I_CORR, I_RT, I_RA, I_RR, I_RD = (
+    _I["correction"],
+    _I["reward_tracking"],
+    _I["reward_action"],
+    _I["reward_action_rate"],
+    _I["reward_divergence"],
+)
+I_DIV, I_CL, I_CLT, I_AB, I_ABT, I_REW = (
+    _I["diverged"],
+    _I["clipped"],
+    _I["clipped_total"],
+    _I["at_bound"],
+    _I["at_bound_total"],
+    _I["reward"],
+)
+N_SIG_INFO = len(SIGNAL_INFO)
+B = OBS_BOUND
+
+
+@numba.njit(cache=True, error_model="numpy")
+def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):  # noqa: PLR0912, PLR0915
+    """Reward terms (``account``: 1), observation and info of envs ``0 .. n - 1``, in place.
+
+    ``xs``/``sgs``: the loop's state and signals (rows, columns = envs); ``P``: the task
+    rows (:data:`TASK_ROWS`), advanced when ``account``; ``K``: the settings' scalars and
+    the info signal rows; ``prog``: :func:`observation_program`; ``obs``: flat float32
+    ``(n * dim)``; ``info``: flat float64 ``(len(INFO_ROWS) * n)``, row-major by key.
+    With ``account`` 0 the terms are zero (the reset info) and nothing advances.
+    """
+    scale, e2, log_track, f2 = K[0], K[1], K[2], K[3]
+    c, cd, pen, alpha, beta, cdt = K[4], K[5], K[6], K[7], K[8], K[9]
+    numpy_cos = K[10] != 0.0
+    for i in range(n):
+        r_track = r_act = r_rate = r_div = at_bound = 0.0
+        diverged = False
+        clipped = 0.0
+        if account:
+            n1 = xs[S_N, i] + 0.0
+            se1 = xs[S_SE2, i] + 0.0
+            nb1 = xs[S_NB, i] + 0.0
+            samples = n1 - P[N_ACC, i]
+            denom = samples if samples > 1.0 else 1.0
+            mse = (se1 - P[SE2_ACC, i]) / denom
+            at_bound = (nb1 - P[AT_BOUND_TOTAL, i]) / denom
+            P[N_ACC, i] = n1
+            P[SE2_ACC, i] = se1
+            P[AT_BOUND_TOTAL, i] = nb1
+            clipped = P[CLIPPED_IN, i]
+            if P[ACTIVE_IN, i] != 0.0:
+                P[CLIPPED_TOTAL, i] += clipped
+            diverged = xs[S_DIV, i] != 0.0
+            if log_track == 1.0:
+                r_track = -math.log1p(mse / f2)
+            elif log_track == 2.0:
+                r_track = mse / f2  # the caller takes -np.log1p of it
+            else:
+                r_track = -(mse / e2)
+            a = P[A_IN, i]
+            torque = a * scale
+            r_act = -(c * (torque * torque))
+            d = torque - P[A_PREV, i] * scale
+            r_rate = -(cd * (d * d))
+            r_div = -pen if diverged else 0.0
+            P[A_PREV, i] = a
+            if P[OBSERVER_RATE, i] == 0.0:
+                y = sgs[G_YMEAS, i]
+                P[RATE_F, i] = alpha * P[RATE_F, i] + beta * ((y - P[Y_PREV, i]) / cdt)
+                P[Y_PREV, i] = y + 0.0
+        # observation
+        w = P[C_W, i]
+        if P[TABLE, i] != 0.0:
+            ref_rate = sgs[G_YDOT_REF, i]
+            ref_acc = sgs[G_YDDOT_REF, i]
+        else:
+            cs = P[REF_COS, i] if numpy_cos else math.cos(w * sgs[G_T, i] + P[C_PHI, i])
+            ref_rate = P[C_AW, i] * cs
+            ref_acc = -(w * w) * sgs[G_YREF, i]
+        for j in range(dim):
+            kind = int(prog[j, 0])
+            s = prog[j, 2]
+            if kind == 0:
+                v = sgs[int(prog[j, 1]), i] / s
+            elif kind == 1:
+                v = ref_rate / s
+            elif kind == 2:
+                v = ref_acc / s
+            elif kind == 3:
+                if P[OBSERVER_RATE, i] != 0.0:
+                    v = sgs[G_YDOT_HAT, i] / s
+                else:
+                    v = P[RATE_F, i] / s
+            elif kind == 4:
+                if P[HAS_DOB, i] != 0.0:
+                    v = (sgs[G_YMEAS, i] - sgs[G_YHAT, i]) / s
+                else:
+                    v = 0.0
+            elif kind == 5:
+                v = P[A_PREV, i] / s
+            elif kind == 6:
+                v = P[C_DK, i] / s
+            elif kind == 7:
+                v = P[C_WIDTH, i] / s
+            else:
+                v = P[C_FD, i] / s
+            if v < -B:
+                v = -B
+            elif v > B:
+                v = B
+            obs[i * dim + j] = np.float32(v)
+        # info
+        for k in range(N_SIG_INFO):
+            info[k * n + i] = sgs[int(K[_K_INFO + k]), i]
+        info[I_CORR * n + i] = P[A_PREV, i] * scale
+        info[I_RT * n + i] = r_track
+        info[I_RA * n + i] = r_act
+        info[I_RR * n + i] = r_rate
+        info[I_RD * n + i] = r_div
+        info[I_DIV * n + i] = 1.0 if diverged else 0.0
+        info[I_CL * n + i] = clipped
+        info[I_CLT * n + i] = P[CLIPPED_TOTAL, i]
+        info[I_AB * n + i] = at_bound
+        info[I_ABT * n + i] = P[AT_BOUND_TOTAL, i]
+        info[I_REW * n + i] = r_track + r_act + r_rate + r_div
+
+
+def _check_layout() -> None:
+    """The compiled info rows follow INFO_KEYS and SIGNAL_INFO (fails at import if not)."""
+    sig_keys = tuple(key for key, _ in SIGNAL_INFO)
+    if INFO_KEYS[:N_SIG_INFO] != sig_keys:
+        raise AssertionError("INFO_KEYS must start with the keys of SIGNAL_INFO")
+
+
+_check_layout()
+_BOOL_INFO = tuple(k for k in ("diverged", "clipped") if k in INFO_KEYS)
+_INT_INFO = ("clipped_total", "at_bound_total")
+
+
+class CompiledTask(ResidualTask):
+    """:class:`ResidualTask` whose step runs in :func:`task_step` (same numbers, bit for bit).
+
+    The per-env bookkeeping lives in :attr:`rows` (:data:`TASK_ROWS` x envs); the
+    attributes of :class:`ResidualTask` (``a_prev``, ``clipped_total``, ...) are read from
+    it. :meth:`step` replaces ``account`` + ``observe`` + ``info``.
+    """
+
+    def __init__(self, settings, n_envs: int | None) -> None:
+        super().__init__(settings, n_envs)
+        st = settings
+        self._n = 1 if n_envs is None else int(n_envs)
+        self.rows = np.zeros((len(TASK_ROWS), self._n))
+        self.consts = np.array(
+            [
+                st.action_scale,
+                st.e_scale * st.e_scale,
+                (1.0 if n_envs is None else 2.0) if st.tracking_reward == "log" else 0.0,
+                st.e_floor * st.e_floor,
+                st.action_cost,
+                st.action_rate_cost,
+                st.divergence_penalty,
+                self._alpha,
+                self._beta,
+                st.control_dt,
+                0.0 if n_envs is None else 1.0,
+                *(float(col) for _, col in SIGNAL_INFO),
+            ]
+        )
+        self.program = _PROGRAM
+
+    # ---- the bookkeeping of ResidualTask, read from the rows
+    def _row(self, k: int):
+        return float(self.rows[k, 0]) if self.n_envs is None else self.rows[k]
+
+    @property
+    def a_prev(self):  # noqa: D102
+        return self._row(A_PREV)
+
+    @a_prev.setter
+    def a_prev(self, value) -> None:
+        pass  # set through the rows (ResidualTask.__init__ assigns it)
+
+    @property
+    def clipped_total(self):  # noqa: D102
+        v = self._row(CLIPPED_TOTAL)
+        return int(v) if self.n_envs is None else v.astype(np.int64)
+
+    @clipped_total.setter
+    def clipped_total(self, value) -> None:
+        pass
+
+    @property
+    def at_bound_total(self):  # noqa: D102
+        v = self._row(AT_BOUND_TOTAL)
+        return int(v) if self.n_envs is None else v.astype(np.int64)
+
+    @at_bound_total.setter
+    def at_bound_total(self, value) -> None:
+        pass
+
+    # ---- episodes
+    def start(self, idx, scenarios: Sequence, gains: Sequence, state) -> None:
+        """Begin the episodes of the envs ``idx`` (``[0]`` for the single env) after a reset."""
+        idx = np.array([0] if self.n_envs is None else idx, dtype=np.int64)
+        P = self.rows
+        for i, s, g in zip(idx.tolist(), scenarios, gains, strict=True):
+            if self._rate_mode == "auto":
+                observer = g is not None
+            else:
+                observer = self._rate_mode == "observer"
+            ref, p = s.reference, s.plant
+            P[OBSERVER_RATE, i] = observer
+            P[HAS_DOB, i] = g is not None
+            P[TABLE, i] = not s.is_sine
+            P[C_AW, i] = ref.amplitude * ref.omega
+            P[C_W, i] = ref.omega
+            P[C_PHI, i] = ref.phase
+            P[C_DK, i] = (p.K_N - p.K_N_nominal) / p.r_K if p.r_K > 0 else 0.0
+            P[C_WIDTH, i] = (s.backlash.delta1 - s.backlash.delta2) if s.backlash.enabled else 0.0
+            P[C_FD, i] = s.disturbance.freq_hz
+            P[RATE_F, i] = s.initial_state()[1]  # the filter starts at the initial rate
+        for k in (A_PREV, CLIPPED_TOTAL, AT_BOUND_TOTAL, N_ACC, SE2_ACC):
+            P[k, idx] = 0.0
+        P[Y_PREV, idx] = state.sgs[G_YMEAS, idx]
+
+    # ---- step
+    def _run(self, state, account: int) -> tuple[np.ndarray, np.ndarray]:
+        n = self._n
+        P = self.rows
+        if self.n_envs is not None:  # the numpy path's cos (np.cos may differ from libm's)
+            np.cos(P[C_W] * state.sgs[G_T, :n] + P[C_PHI], out=P[REF_COS])
+        obs = np.empty((n, self.dim), np.float32)
+        info = np.empty((len(INFO_ROWS), n))
+        task_step(
+            state.xs, state.sgs, self.rows, self.consts, self.program,
+            obs.reshape(-1), info.reshape(-1), n, self.dim, account,
+        )  # fmt: skip
+        if account and self.consts[2] == 2.0:  # the numpy path's log1p and sum
+            info[I_RT] = -np.log1p(info[I_RT])
+            info[I_REW] = info[I_RT] + info[I_RA] + info[I_RR] + info[I_RD]
+        return obs, info
+
+    def step(self, state, a, clipped, active=None):
+        """``(obs, reward, diverged, info)`` of the step just run (see :meth:`account`).
+
+        Single env: ``a`` and ``clipped`` are scalars, the info is the dict of Python
+        scalars; vector env: arrays of shape ``(N,)`` and the dict of arrays.
+        """
+        P = self.rows
+        P[A_IN] = a
+        P[CLIPPED_IN] = clipped
+        P[ACTIVE_IN] = 1.0 if active is None else active
+        obs, info = self._run(state, 1)
+        if self.n_envs is None:
+            vals = info[:, 0].tolist()
+            d = dict(zip(INFO_ROWS, vals, strict=True))
+            reward = d.pop("reward")
+            d["diverged"] = div = d["diverged"] != 0.0
+            d["clipped"] = d["clipped"] != 0.0
+            d["clipped_total"] = int(d["clipped_total"])
+            d["at_bound_total"] = int(d["at_bound_total"])
+            return obs[0], reward, div, d
+        d = self._info_dict(info)
+        return obs, info[I_REW], d["diverged"], d
+
+    @staticmethod
+    def _info_dict(info: np.ndarray) -> dict:
+        d = dict(zip(INFO_KEYS, info, strict=False))
+        for key in _BOOL_INFO:
+            d[key] = d[key] != 0.0
+        for key in _INT_INFO:
+            d[key] = d[key].astype(np.int64)
+        return d
+
+    def account(self, state, a, clipped, active=None) -> StepTerms:  # pragma: no cover
+        """Not used: :meth:`step` accounts, observes and reports at once."""
+        raise NotImplementedError("CompiledTask.step replaces account/observe/info")
+
+    def observe(self, state) -> np.ndarray:
+        """float32 observation: shape ``(dim,)`` (single) or ``(N, dim)``."""
+        obs, _ = self._run(state, 0)
+        return obs[0] if self.n_envs is None else obs
+
+    def info(self, state, terms: StepTerms) -> dict:
+        """The reset info (all-zero ``terms``; :meth:`step` gives the step's)."""
+        _, info = self._run(state, 0)
+        if self.n_envs is None:
+            d = dict(zip(INFO_ROWS, info[:, 0].tolist(), strict=True))
+            d.pop("reward")
+            for key in _BOOL_INFO:
+                d[key] = d[key] != 0.0
+            for key in _INT_INFO:
+                d[key] = int(d[key])
+            return d
+        return self._info_dict(info)
