@@ -292,7 +292,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._scale = st.action_scale
         self._r = np.zeros(1)
         self._nz = np.zeros((1, st.n_substeps))
-        self._run = None
+        self._run = self._step_task = None
         self._renderer = None
         self._loop: ClosedLoop | None = None
         self._state = None
@@ -359,6 +359,11 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._noise_pos = self._block
         self._nz[...] = 0.0
         self._run = self._loop.prepared_step(self._state, self._r, self._nz)
+        task = self._task
+        if isinstance(task, CompiledTask):
+            self._step_task = task.step1
+        else:  # the reference path
+            self._step_task = lambda a, clipped: task.step(self._state, a, clipped)
         self._task.start([0], [s], [L], self._state)
         obs = self._task.observe(self._state)
         info = self._task.info(self._state, StepTerms.zeros(None))
@@ -396,7 +401,7 @@ class BacklashPendulumResidualEnv(gym.Env):
             self._nz[0] = self._noise[self._noise_pos, 0]
             self._noise_pos += 1
         self._run()
-        obs, reward, diverged, info = self._task.step(self._state, a, clipped)
+        obs, reward, diverged, info = self._step_task(a, clipped)
         if self.render_mode == "human":
             self.render()
         return obs, reward, diverged, False, info

@@ -301,6 +301,9 @@ class CompiledTask(ResidualTask):
             ]
         )
         self.program = _PROGRAM
+        self.rows[ACTIVE_IN] = 1.0
+        self._info1 = np.zeros(len(INFO_ROWS))
+        self._xs = self._sgs = None
 
     # ---- the bookkeeping of ResidualTask, read from the rows
     def _row(self, k: int):
@@ -356,6 +359,7 @@ class CompiledTask(ResidualTask):
         for k in (A_PREV, CLIPPED_TOTAL, AT_BOUND_TOTAL, N_ACC, SE2_ACC):
             P[k, idx] = 0.0
         P[Y_PREV, idx] = state.sgs[G_YMEAS, idx]
+        self._xs, self._sgs = state.xs, state.sgs
 
     # ---- step
     def _run(self, state, account: int) -> tuple[np.ndarray, np.ndarray]:
@@ -396,6 +400,26 @@ class CompiledTask(ResidualTask):
             return obs[0], reward, div, d
         d = self._info_dict(info)
         return obs, info[I_REW], d["diverged"], d
+
+    def step1(self, a: float, clipped: bool):
+        """:meth:`step` of the single env (``n_envs=None``) on the state :meth:`start` saw.
+
+        The floats and the info dict of :meth:`step`, with the fewest Python operations:
+        the inputs go into the task rows, one compiled call, one ``tolist``.
+        """
+        P = self.rows
+        P[A_IN, 0] = a
+        P[CLIPPED_IN, 0] = clipped
+        obs = np.empty(self.dim, np.float32)
+        info = self._info1
+        task_step(self._xs, self._sgs, P, self.consts, self.program, obs, info, 1, self.dim, 1)
+        v = info.tolist()
+        d = dict(zip(INFO_KEYS, v, strict=False))  # the last value, the reward, is left out
+        d["diverged"] = div = v[I_DIV] != 0.0
+        d["clipped"] = clipped
+        d["clipped_total"] = int(v[I_CLT])
+        d["at_bound_total"] = int(v[I_ABT])
+        return obs, v[I_REW], div, d
 
     @staticmethod
     def _info_dict(info: np.ndarray) -> dict:
