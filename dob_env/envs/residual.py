@@ -291,7 +291,8 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._task = self.task_class(st, None)
         self._scale = st.action_scale
         self._r = np.zeros(1)
-        self._nz = np.zeros((1, st.n_substeps))
+        self._nz = np.zeros((1, st.n_substeps))  # the noise of a scenario without any
+        self._noise_rows: list[np.ndarray] = []
         self._run = self._step_task = None
         self._renderer = None
         self._loop: ClosedLoop | None = None
@@ -357,19 +358,24 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._scenario, self._gain = s, L
         self._noisy = s.sensor.noise_std > 0.0
         self._noise_pos = self._block
-        self._nz[...] = 0.0
-        self._run = self._loop.prepared_step(self._state, self._r, self._nz)
-        task = self._task
-        if isinstance(task, CompiledTask):
-            self._step_task = task.step1
-        else:  # the reference path
-            self._step_task = lambda a, clipped: task.step(self._state, a, clipped)
+        self._prepare()
         self._task.start([0], [s], [L], self._state)
         obs = self._task.observe(self._state)
         info = self._task.info(self._state, StepTerms.zeros(None))
         if self.render_mode == "human":
             self.render()
         return obs, info
+
+    def _prepare(self) -> None:
+        """The step's kernel call and task step, bound to this episode's loop and buffers."""
+        self._run = self._loop.prepared_step(self._state, self._r, self._nz)
+        if isinstance(self._task, CompiledTask):
+            self._step_task = self._task.step1
+        else:  # the reference path
+            self._step_task = self._reference_step
+
+    def _reference_step(self, a: float, clipped: bool):
+        return self._task.step(self._state, a, clipped)
 
     def _new_loop(self, s: Scenario, L, ff) -> None:
         st = self.settings
@@ -397,10 +403,13 @@ class BacklashPendulumResidualEnv(gym.Env):
         if self._noisy:
             if self._noise_pos == self._block:
                 self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))
+                self._noise_rows = list(self._noise)  # (1, n_sub) C-contiguous views
                 self._noise_pos = 0
-            self._nz[0] = self._noise[self._noise_pos, 0]
+            nz = self._noise_rows[self._noise_pos]
             self._noise_pos += 1
-        self._run()
+        else:
+            nz = self._nz  # zeros
+        self._run(nz)
         obs, reward, diverged, info = self._step_task(a, clipped)
         if self.render_mode == "human":
             self.render()
@@ -432,4 +441,10 @@ class BacklashPendulumResidualEnv(gym.Env):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = None  # pygame surfaces do not pickle; re-created on render()
+        state["_run"] = state["_step_task"] = None  # closures over the loop's buffers
         return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self._loop is not None:
+            self._prepare()

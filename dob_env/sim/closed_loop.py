@@ -881,26 +881,29 @@ class ClosedLoop:
         return traj if record else state.sig
 
     def prepared_step(self, state: LoopState, residual: np.ndarray, noise: np.ndarray):
-        """``run()``: :meth:`step` of ``state`` by ``noise.shape[1]`` samples, prepared once.
+        """``run(noise)``: :meth:`step` of ``state`` by ``noise.shape[1]`` samples, prepared once.
 
         For a hot loop of few envs (the single env), where the checks and look-ups of
-        :meth:`step` cost more than the physics: ``residual`` (shape ``(N,)``) and ``noise``
-        (``(N, n_substeps)``, standard normals; zeros for none) are float64 C-contiguous
-        buffers the caller fills before each call; they are checked here, once. The
-        callable gives the numbers of ``step(state, n_substeps, residual=residual,
-        noise=noise)`` and is valid until the next :meth:`set_envs` or :meth:`reset`
-        (which may grow the signal tables).
+        :meth:`step` cost more than the physics. ``residual`` (shape ``(N,)``) is a float64
+        buffer the caller fills before each call; ``noise`` (``(N, n_substeps)``, standard
+        normals) is the template of the noise buffers ``run`` takes: float64,
+        C-contiguous and of that shape (checked here, once; zeros for no noise).
+        ``run(noise)`` gives the numbers of ``step(state, n_substeps, residual=residual,
+        noise=noise)`` and is valid until the next :meth:`set_envs` or :meth:`reset` (which
+        may grow the signal tables).
         """
         N = self.n_envs
-        for name, arr, shape in (("residual", residual, (N,)), ("noise", noise, None)):
+        for name, arr, ndim in (("residual", residual, 1), ("noise", noise, 2)):
             if not (
                 isinstance(arr, np.ndarray)
                 and arr.dtype == np.float64
                 and arr.flags.c_contiguous
-                and arr.shape == (shape or (N, arr.shape[-1]))
-                and arr.ndim == (1 if shape else 2)
+                and arr.ndim == ndim
+                and arr.shape[0] == N
             ):
-                raise ConfigError(name, "expected a C-contiguous float64 buffer of the loop's shape")
+                raise ConfigError(
+                    name, f"expected a C-contiguous float64 buffer of {N} rows, {ndim}-D"
+                )
         if state.xs.shape[1] != self._M or state.n_envs != N:
             raise ConfigError("state", "does not belong to this ClosedLoop")
         traj = self._no_traj.get(0)
@@ -910,18 +913,17 @@ class ClosedLoop:
         if kern is None:
             kern = self._kernel = _k.compiled_kernel(self._n_ctrl, self._n_obs, N)
         EX, TD = self.tables
-        args = (state.xs, state.sgs, self._C, residual, noise, traj, self._T, self._XN, EX, TD)
+        xs, sgs, C, T, XN, n_chunks = state.xs, state.sgs, self._C, self._T, self._XN, self._n_chunks
         if N < _k.PARALLEL_MIN_ENVS:
-            whole = (*args, 0, self._n_chunks, 0)
 
-            def run() -> None:
-                kern(*whole)
+            def run(nz: np.ndarray) -> None:
+                kern(xs, sgs, C, residual, nz, traj, T, XN, EX, TD, 0, n_chunks, 0)
 
             return run
         slots = self._slots
 
-        def run_batch() -> None:
-            _k.run_kernel(kern, args, N, slots)
+        def run_batch(nz: np.ndarray) -> None:
+            _k.run_kernel(kern, (xs, sgs, C, residual, nz, traj, T, XN, EX, TD), N, slots)
 
         return run_batch
 
