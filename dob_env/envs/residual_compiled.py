@@ -153,6 +153,19 @@ N_SIG_INFO = len(SIGNAL_INFO)
 B = OBS_BOUND
 
 
+_TASK_ROW_OF_KIND = (-1, -1, -1, -1, -1, A_PREV, C_DK, C_WIDTH, C_FD)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _clip32(v):
+    """``v`` clipped to the observation bound, as float32 (NaN passes)."""
+    if v < -B:
+        v = -B
+    elif v > B:
+        v = B
+    return np.float32(v)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):  # noqa: PLR0912, PLR0915
     """Reward terms (``account``: 1), observation and info of envs ``0 .. n - 1``, in place.
@@ -162,101 +175,112 @@ def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):  # noqa: PLR0912
     the info signal rows; ``prog``: :func:`observation_program`; ``obs``: flat float32
     ``(n * dim)``; ``info``: flat float64 ``(len(INFO_ROWS) * n)``, row-major by key.
     With ``account`` 0 the terms are zero (the reset info) and nothing advances.
+
+    Each pass runs over the envs for a few rows at a time (the rows are contiguous in the
+    envs; one pass over every row at once would stream from dozens of rows per env).
     """
     scale, e2, log_track, f2 = K[0], K[1], K[2], K[3]
     c, cd, pen, alpha, beta, cdt = K[4], K[5], K[6], K[7], K[8], K[9]
     numpy_cos = K[10] != 0.0
-    for i in range(n):
-        r_track = r_act = r_rate = r_div = at_bound = 0.0
-        diverged = False
-        clipped = 0.0
-        if account:
+    rt, ra, rr, rd = I_RT * n, I_RA * n, I_RR * n, I_RD * n
+    dv, cl, clt, ab, abt, rw = I_DIV * n, I_CL * n, I_CLT * n, I_AB * n, I_ABT * n, I_REW * n
+    if account:
+        for i in range(n):  # the tracking term and the samples at the bound
             n1 = xs[S_N, i] + 0.0
             se1 = xs[S_SE2, i] + 0.0
             nb1 = xs[S_NB, i] + 0.0
             samples = n1 - P[N_ACC, i]
             denom = samples if samples > 1.0 else 1.0
             mse = (se1 - P[SE2_ACC, i]) / denom
-            at_bound = (nb1 - P[AT_BOUND_TOTAL, i]) / denom
+            info[ab + i] = (nb1 - P[AT_BOUND_TOTAL, i]) / denom
             P[N_ACC, i] = n1
             P[SE2_ACC, i] = se1
             P[AT_BOUND_TOTAL, i] = nb1
+            if log_track == 1.0:
+                info[rt + i] = -math.log1p(mse / f2)
+            elif log_track == 2.0:
+                info[rt + i] = mse / f2  # the caller takes -np.log1p of it
+            else:
+                info[rt + i] = -(mse / e2)
+        for i in range(n):  # clipping, divergence
             clipped = P[CLIPPED_IN, i]
             if P[ACTIVE_IN, i] != 0.0:
                 P[CLIPPED_TOTAL, i] += clipped
+            info[cl + i] = clipped
             diverged = xs[S_DIV, i] != 0.0
-            if log_track == 1.0:
-                r_track = -math.log1p(mse / f2)
-            elif log_track == 2.0:
-                r_track = mse / f2  # the caller takes -np.log1p of it
-            else:
-                r_track = -(mse / e2)
+            info[dv + i] = 1.0 if diverged else 0.0
+            info[rd + i] = -pen if diverged else 0.0
+        for i in range(n):  # the action terms
             a = P[A_IN, i]
             torque = a * scale
-            r_act = -(c * (torque * torque))
+            info[ra + i] = -(c * (torque * torque))
             d = torque - P[A_PREV, i] * scale
-            r_rate = -(cd * (d * d))
-            r_div = -pen if diverged else 0.0
+            info[rr + i] = -(cd * (d * d))
             P[A_PREV, i] = a
+        for i in range(n):  # the difference rate filter
             if P[OBSERVER_RATE, i] == 0.0:
                 y = sgs[G_YMEAS, i]
                 P[RATE_F, i] = alpha * P[RATE_F, i] + beta * ((y - P[Y_PREV, i]) / cdt)
                 P[Y_PREV, i] = y + 0.0
-        # observation
-        w = P[C_W, i]
-        if P[TABLE, i] != 0.0:
-            ref_rate = sgs[G_YDOT_REF, i]
-            ref_acc = sgs[G_YDDOT_REF, i]
-        else:
-            cs = P[REF_COS, i] if numpy_cos else math.cos(w * sgs[G_T, i] + P[C_PHI, i])
-            ref_rate = P[C_AW, i] * cs
-            ref_acc = -(w * w) * sgs[G_YREF, i]
-        for j in range(dim):
-            kind = int(prog[j, 0])
-            s = prog[j, 2]
-            if kind == 0:
-                v = sgs[int(prog[j, 1]), i] / s
-            elif kind == 1:
-                v = ref_rate / s
-            elif kind == 2:
-                v = ref_acc / s
-            elif kind == 3:
-                if P[OBSERVER_RATE, i] != 0.0:
-                    v = sgs[G_YDOT_HAT, i] / s
-                else:
-                    v = P[RATE_F, i] / s
-            elif kind == 4:
-                if P[HAS_DOB, i] != 0.0:
-                    v = (sgs[G_YMEAS, i] - sgs[G_YHAT, i]) / s
-                else:
-                    v = 0.0
-            elif kind == 5:
-                v = P[A_PREV, i] / s
-            elif kind == 6:
-                v = P[C_DK, i] / s
-            elif kind == 7:
-                v = P[C_WIDTH, i] / s
-            else:
-                v = P[C_FD, i] / s
-            if v < -B:
-                v = -B
-            elif v > B:
-                v = B
-            obs[i * dim + j] = np.float32(v)
-        # info
-        for k in range(N_SIG_INFO):
-            info[k * n + i] = sgs[int(K[_K_INFO + k]), i]
+        for i in range(n):
+            info[rw + i] = info[rt + i] + info[ra + i] + info[rr + i] + info[rd + i]
+    else:
+        for k in (rt, ra, rr, rd, dv, cl, ab, rw):
+            for i in range(n):
+                info[k + i] = 0.0
+    for i in range(n):
+        info[clt + i] = P[CLIPPED_TOTAL, i]
+        info[abt + i] = P[AT_BOUND_TOTAL, i]
         info[I_CORR * n + i] = P[A_PREV, i] * scale
-        info[I_RT * n + i] = r_track
-        info[I_RA * n + i] = r_act
-        info[I_RR * n + i] = r_rate
-        info[I_RD * n + i] = r_div
-        info[I_DIV * n + i] = 1.0 if diverged else 0.0
-        info[I_CL * n + i] = clipped
-        info[I_CLT * n + i] = P[CLIPPED_TOTAL, i]
-        info[I_AB * n + i] = at_bound
-        info[I_ABT * n + i] = P[AT_BOUND_TOTAL, i]
-        info[I_REW * n + i] = r_track + r_act + r_rate + r_div
+    # observation, one entry (column) at a time
+    for j in range(dim):
+        kind = int(prog[j, 0])
+        s = prog[j, 2]
+        if kind == KIND_SIGNAL:
+            row = int(prog[j, 1])
+            for i in range(n):
+                obs[i * dim + j] = _clip32(sgs[row, i] / s)
+        elif kind == 1:  # reference rate
+            for i in range(n):
+                if P[TABLE, i] != 0.0:
+                    v = sgs[G_YDOT_REF, i]
+                else:
+                    if numpy_cos:
+                        cs = P[REF_COS, i]
+                    else:
+                        cs = math.cos(P[C_W, i] * sgs[G_T, i] + P[C_PHI, i])
+                    v = P[C_AW, i] * cs
+                obs[i * dim + j] = _clip32(v / s)
+        elif kind == 2:  # reference acceleration
+            for i in range(n):
+                if P[TABLE, i] != 0.0:
+                    v = sgs[G_YDDOT_REF, i]
+                else:
+                    w = P[C_W, i]
+                    v = -(w * w) * sgs[G_YREF, i]
+                obs[i * dim + j] = _clip32(v / s)
+        elif kind == 3:  # rate estimate
+            for i in range(n):
+                if P[OBSERVER_RATE, i] != 0.0:
+                    v = sgs[G_YDOT_HAT, i]
+                else:
+                    v = P[RATE_F, i]
+                obs[i * dim + j] = _clip32(v / s)
+        elif kind == 4:  # innovation
+            for i in range(n):
+                if P[HAS_DOB, i] != 0.0:
+                    obs[i * dim + j] = _clip32((sgs[G_YMEAS, i] - sgs[G_YHAT, i]) / s)
+                else:
+                    obs[i * dim + j] = 0.0
+        else:  # a task row
+            row = _TASK_ROW_OF_KIND[kind]
+            for i in range(n):
+                obs[i * dim + j] = _clip32(P[row, i] / s)
+    # info: the signals
+    for k in range(N_SIG_INFO):
+        row = int(K[_K_INFO + k])
+        for i in range(n):
+            info[k * n + i] = sgs[row, i]
 
 
 def _check_layout() -> None:
