@@ -14,7 +14,8 @@ rate per CPU second. The machine is shared, so the last section also estimates a
 2-core machine from single-thread measurements (labelled as an estimate).
 
 Issue bars: single env >= 0.5x Pendulum-v1 unwrapped (goal >= 1x); vector env at 1024
-envs >= 2 M env-steps/s.
+envs >= 2 M env-steps/s. Issue 23's targets: single env >= 2x Pendulum-v1 unwrapped; vector
+env at 1024 envs >= 0.3x ``CartPoleVectorEnv`` and >= 0.9x its own kernel alone.
 
 Usage: ``python -m benchmarks.bench_envs`` (or ``make bench``).
 """
@@ -186,6 +187,20 @@ def _prepare_kernel(env, n_envs: int, threads: int = 1):
     return run, _calibrate(run)
 
 
+def _prepare_prepared_kernel(env):
+    """The single env's own kernel call (``ClosedLoop.prepared_step``) alone: its floor."""
+    env.reset(seed=0)
+    u = env.unwrapped
+    nz = np.zeros((1, u.n_substeps))
+    call = u._loop.prepared_step(u._state, np.zeros(1), nz)
+
+    def run(n):
+        for _ in range(n):
+            call(nz)
+
+    return run, _calibrate(run)
+
+
 def _make_vec(n_envs: int, **kwargs):
     return gym.make_vec(
         RESIDUAL_ID, num_envs=n_envs, vectorization_mode="vector_entry_point", **kwargs
@@ -210,6 +225,7 @@ def main() -> None:
         "made": (*_prepare_single(gym.make(RESIDUAL_ID), zero1), 1),
         "pendulum_made": (*_prepare_single(gym.make("Pendulum-v1"), zero1), 1),
         "kernel1": (*_prepare_kernel(gym.make(RESIDUAL_ID), 1), 1),
+        "prepared1": (*_prepare_prepared_kernel(gym.make(RESIDUAL_ID)), 1),
     }
     res = _interleaved(runs)
     pend = res["pendulum"][0]
@@ -219,6 +235,8 @@ def main() -> None:
     _row("Residual-v1 via gym.make (TimeLimit etc.)", *res["made"], pend, "of Pendulum-v1")
     _row("Pendulum-v1 via gym.make (peer)", *res["pendulum_made"], pend, "of Pendulum-v1")
     _row("  ClosedLoop.step alone (1 env, 10 samples)", *res["kernel1"], pend, "of Pendulum-v1")
+    _row("  prepared kernel call alone (the env's own)", *res["prepared1"], pend,
+         "of Pendulum-v1")  # fmt: skip
     single = res["train"][0]
 
     # --- vector env and its peer
@@ -248,6 +266,11 @@ def main() -> None:
     _row("  ClosedLoop.step alone (1024 envs, 2 threads)", *per_step["kernel_t2"],
          cart_rate, "of CartPole")  # fmt: skip
     vec1024 = per_step["vec1024"][0]
+    print(
+        f"{'Residual-v1 vector, 1024 envs / its kernel alone':50s} "
+        f"{vec1024 / per_step['kernel'][0]:8.2f}x (1 thread; the kernel row draws no noise "
+        "and resets nothing)"
+    )
 
     # --- SB3 adapter over the native vector env
     try:
