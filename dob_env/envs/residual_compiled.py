@@ -167,7 +167,7 @@ def _clip32(v):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):  # noqa: PLR0912, PLR0915
+def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):
     """Reward terms (``account``: 1), observation and info of envs ``0 .. n - 1``, in place.
 
     ``xs``/``sgs``: the loop's state and signals (rows, columns = envs); ``P``: the task
@@ -334,7 +334,8 @@ class CompiledTask(ResidualTask):
         return float(self.rows[k, 0]) if self.n_envs is None else self.rows[k]
 
     @property
-    def a_prev(self):  # noqa: D102
+    def a_prev(self):
+        """The last (clipped) action of each env."""
         return self._row(A_PREV)
 
     @a_prev.setter
@@ -342,7 +343,8 @@ class CompiledTask(ResidualTask):
         pass  # set through the rows (ResidualTask.__init__ assigns it)
 
     @property
-    def clipped_total(self):  # noqa: D102
+    def clipped_total(self):
+        """Clipped actions this episode."""
         v = self._row(CLIPPED_TOTAL)
         return int(v) if self.n_envs is None else v.astype(np.int64)
 
@@ -351,7 +353,8 @@ class CompiledTask(ResidualTask):
         pass
 
     @property
-    def at_bound_total(self):  # noqa: D102
+    def at_bound_total(self):
+        """Samples at ``residual_limit`` this episode."""
         v = self._row(AT_BOUND_TOTAL)
         return int(v) if self.n_envs is None else v.astype(np.int64)
 

@@ -913,7 +913,8 @@ class ClosedLoop:
         if kern is None:
             kern = self._kernel = _k.compiled_kernel(self._n_ctrl, self._n_obs, N)
         EX, TD = self.tables
-        xs, sgs, C, T, XN, n_chunks = state.xs, state.sgs, self._C, self._T, self._XN, self._n_chunks
+        xs, sgs, C, T, XN = state.xs, state.sgs, self._C, self._T, self._XN
+        n_chunks = self._n_chunks
         if N < _k.PARALLEL_MIN_ENVS:
 
             def run(nz: np.ndarray) -> None:
