@@ -62,7 +62,7 @@ if models.is_dir():
     }
 missing = sorted(want - names)
 assert not missing, f"the wheel lacks {missing}"
-assert "dob_env/resources.py" in names and "train/cli.py" in names
+assert "dob_env/resources.py" in names and "train/cli/__init__.py" in names
 stray = sorted(n for n in names if n.startswith(("tests/", "benchmarks/", "configs/")))
 assert not stray, f"the wheel holds {stray}"
 print(f"{len(names)} files, {len(want)} config/model files, all present")

@@ -10,7 +10,7 @@ Two kinds of agent exist:
   which :func:`agents.gain.gain_for` builds the observer gain L; the episode then runs
   with that L and a zero residual.
 
-So one evaluator (:mod:`train.evaluate`) scores classical and learned agents alike, in
+So one evaluator (:mod:`train.evaluation.evaluate`) scores classical and learned agents alike, in
 single and vector form (``predict`` accepts one observation or a batch, as SB3's does).
 """
 

@@ -21,7 +21,7 @@ memoryless policy, does not certify a guarded agent; at :math:`g = 1` its loop i
 policy's (whose certificate is stored with it), at :math:`g = 0` its base's.
 
 Its settings are a YAML file (``guard.yaml``), loaded with ``yaml.safe_load`` into
-:class:`GuardConfig` (unknown keys rejected); ``python -m agents.guard_select`` chooses
+:class:`GuardConfig` (unknown keys rejected); ``python -m train.cli.guard_select`` chooses
 ``e0`` on validation draws of the training distributions (never on a test scenario) and
 writes it. No guarded agent is shipped: for ``residual_im`` the unguarded policy scores
 best on those draws (the README has the figures), though the guard removes its loss on

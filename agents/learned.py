@@ -294,7 +294,7 @@ class SB3Agent(Agent):
         description: str = "",
         model_files: dict[str, str] | None = None,
     ) -> SB3Agent:
-        """The agent a training config describes (``cfg``: :class:`train.agent_config.TrainConfig`).
+        """The agent a training config describes (``cfg``: :class:`agents.config.TrainConfig`).
 
         A policy of the gain env is a gain agent: its env arguments are its gain task's, and
         it runs on the DOB loop.
@@ -577,7 +577,7 @@ def load_run(
         (:func:`check_model_file`, :func:`load_obs_norm`): a run that normalizes
         observations never loads without its statistics.
     """
-    from train.agent_config import algo_class, parse_config
+    from agents.config import algo_class, parse_config
 
     run = Path(path)
     if not (run / "config.yml").is_file():

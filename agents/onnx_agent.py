@@ -1,6 +1,6 @@
 """A policy exported as ONNX, run by onnxruntime: ``--agent policy.onnx`` or a folder of seeds.
 
-``dob export --agent NAME --onnx DIR`` (:mod:`train.export`) writes ``DIR/seed_<k>.onnx``
+``dob export --agent NAME --onnx DIR`` (:mod:`train.export.onnx_model`) writes ``DIR/seed_<k>.onnx``
 and ``DIR/manifest.json``; a policy exported by any other tool is an agent too if its graph
 has one float32 input ``(batch, obs_dim)`` (the residual env's observation, unnormalized)
 and one output ``(batch, action_dim)`` (the action in ``[-1, 1]``), and its model metadata

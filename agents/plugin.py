@@ -25,7 +25,7 @@ Every bad form is one :class:`~dob_env.errors.ConfigError` naming ``agent`` and 
 a missing module or attribute, an object without the protocol, bad ``kind`` or
 ``env_kwargs``, and, while it runs, an observation of a size it did not declare, actions
 of the wrong shape or not finite, and an exception inside ``predict``
-(:class:`PredictError`; :mod:`train.evaluate` adds the episode's seed and the step).
+(:class:`PredictError`; :mod:`train.evaluation.evaluate` adds the episode's seed and the step).
 The agent's name is its spec string, so the bench's journal and tables key it as they key
 a registered name.
 """

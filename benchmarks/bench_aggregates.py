@@ -1,4 +1,4 @@
-"""The report's family aggregates: :mod:`train.aggregates` against rliable on the same draws.
+"""The report's family aggregates: :mod:`train.bench.aggregates` against rliable on the same draws.
 
 Usage: ``python -m benchmarks.bench_aggregates [--reps N]`` (also run by ``make bench``;
 ``N`` defaults to the report's 2000, where rliable's path takes about a minute).
@@ -7,12 +7,12 @@ A synthetic result set of the quick bench's shape: 15 agents (10 classical rows 
 5 learned agents of 5 training seeds) on 7 families of 10 episodes, scored against a
 family base. Times, in one run and from generators in the same state, the IQM of every
 agent and the probability of improvement of each learned one over the strongest classical
-row (:func:`train.aggregates.interval_aggregates` against rliable's
+row (:func:`train.bench.aggregates.interval_aggregates` against rliable's
 ``get_interval_estimates``), and the performance profiles at 61 thresholds
-(:func:`train.aggregates.performance_profiles` against ``create_performance_profile``);
+(:func:`train.bench.aggregates.performance_profiles` against ``create_performance_profile``);
 prints each wall time, the ratio, and the largest difference between the two paths'
-numbers. Then the whole share of the report: :func:`train.aggregates.rliable_aggregates`
-and :func:`train.aggregates.write_profile_figure` (the PNG) on the result set. The shape
+numbers. Then the whole share of the report: :func:`train.bench.aggregates.rliable_aggregates`
+and :func:`train.bench.aggregates.write_profile_figure` (the PNG) on the result set. The shape
 of the score matrices, hence the time, does not depend on the episodes (a score is a run's
 mean over them): the full suite's report costs the same.
 """
@@ -27,7 +27,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from train.aggregates import (
+from train.bench.aggregates import (
     REPS,
     TAUS,
     aggregate_streams,
@@ -47,7 +47,7 @@ FAMILIES = ["sine", "steps", "multisine", "chirp", "noise", "drift", "ood"]
 
 
 def synthetic_result(episodes: int = 10, seeds: int = 5, seed: int = 0) -> SimpleNamespace:
-    """A result set with what :func:`train.aggregates.score_matrices` reads (the quick
+    """A result set with what :func:`train.bench.aggregates.score_matrices` reads (the quick
     bench's shape): per-episode settled RMS ``(runs, episodes)`` of every agent per family."""
     rng = np.random.default_rng(seed)
     per_episode = {}
@@ -81,7 +81,7 @@ def _largest_difference(fast: dict, ref: dict) -> float:
 
 def main(argv: list[str] | None = None) -> None:
     """Print the wall times of both paths, their ratio and how far their numbers differ."""
-    from train.aggregates_reference import (
+    from train.bench.aggregates_reference import (
         reference_interval_aggregates,
         reference_performance_profiles,
     )

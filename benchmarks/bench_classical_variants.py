@@ -22,7 +22,7 @@ import argparse
 import time
 
 from agents.classical import TwoDofAgent
-from train.evaluate import evaluate
+from train.evaluation.evaluate import evaluate
 
 __all__ = ["VARIANTS", "main"]
 

@@ -30,7 +30,7 @@ import json, sys, time
 t = [time.perf_counter()]
 import numpy as np
 from agents.registry import load_agent_seeds
-from train.evaluate import episode_metrics, robust_metrics, run_seeds, summarize
+from train.evaluation.evaluate import episode_metrics, robust_metrics, run_seeds, summarize
 t.append(time.perf_counter())
 agents = load_agent_seeds("residual")
 t.append(time.perf_counter())

@@ -41,7 +41,7 @@ from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT, GainResolver
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim.simulation import SIGNALS, ClosedLoop
-from train.evaluate import episode_metrics, run_episodes
+from train.evaluation.evaluate import episode_metrics, run_episodes
 
 __all__ = ["main"]
 

@@ -4,7 +4,7 @@ Usage: ``python -m benchmarks.bench_training [--steps N] [--rounds R]`` (also ru
 ``make bench``).
 
 Env steps per second of ``model.learn`` (rollouts and PPO updates, through ``dob train``'s
-own :func:`train.training.make_env` and :func:`train.training.make_model`, one torch
+own :func:`train.training.run.make_env` and :func:`train.training.run.make_model`, one torch
 thread), for a fixed small budget: ``--rounds`` rounds (default 3) of ``--steps`` env steps
 (default 32 768, whole rollouts of 4096) per configuration, in turns, so that the machine's
 load falls on each alike; the median round is reported, wall and CPU time. The held-out
@@ -14,7 +14,7 @@ whole time).
 - ``configs/agents/residual_im_log.yaml`` as it trained the shipped seeds: 16 sub-envs of
   256 steps per rollout, BLAS/LAPACK on numpy's default threads;
 - the same with BLAS/LAPACK on one thread (what ``dob train`` now sets,
-  ``train.training._threads``);
+  ``train.training.run._threads``);
 - ``configs/agents/residual_im_log_fast.yaml``: 128 sub-envs of 32 steps (the same 4096
   samples per rollout, the same minibatches and epochs), BLAS on one thread.
 
@@ -33,8 +33,8 @@ import time
 import torch
 from threadpoolctl import threadpool_limits
 
-from train.agent_config import load_agent_config
-from train.training import make_env, make_model
+from agents.config import load_agent_config
+from train.training.run import make_env, make_model
 
 __all__ = ["main"]
 

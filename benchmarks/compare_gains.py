@@ -10,7 +10,7 @@ the test distribution. Every row runs on the same draws and noise
 on the nominal loop (‖WuT‖∞ of (24b), ‖Wp(1-Q)‖∞ of (24c), max Re λ of (24d); for the
 learned agent the mean over draws and the fraction of draws whose gain breaks one).
 
-``--evaluate`` prints instead what the one evaluator (:func:`train.evaluate.evaluate`,
+``--evaluate`` prints instead what the one evaluator (:func:`train.evaluation.evaluate.evaluate`,
 the residual env with each agent's gain installed) reports for ``gain`` (every shipped
 seed), ``cmaes``, ``dob`` and ``dob:nlp_implementable`` on ``test`` (seed 0) and on
 held-out ``train`` draws (seed 100000): settled RMS with its CI, the diverged fraction
@@ -32,7 +32,7 @@ from agents import load_agent, load_agent_seeds
 from agents.gain import GainObjective
 from agents.learned import SHIPPED_DIR
 from dob_env.designs import resolve_controller
-from train.stats import bootstrap_mean_ci, paired_improvement_ci
+from train.evaluation.stats import bootstrap_mean_ci, paired_improvement_ci
 
 __all__ = ["DESIGNS", "EVAL_AGENTS", "compare", "evaluate_agents", "main"]
 
@@ -50,8 +50,8 @@ EVAL_AGENTS = ("gain", "cmaes", "dob", "dob:nlp_implementable")
 
 
 def evaluate_agents(episodes: int = 50, settle: float = 1.0) -> list[dict]:
-    """:func:`train.evaluate.evaluate` of :data:`EVAL_AGENTS` on test and held-out train."""
-    from train.evaluate import evaluate
+    """:func:`train.evaluation.evaluate.evaluate` of :data:`EVAL_AGENTS` on test and held-out train."""
+    from train.evaluation.evaluate import evaluate
 
     out = []
     for scenario, seed in (("test", 0), ("train", 100_000)):

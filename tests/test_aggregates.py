@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dob_env.errors import ConfigError
-from train.aggregates import (
+from train.bench.aggregates import (
     TAUS,
     aggregate_streams,
     bootstrap_draws,
@@ -18,7 +18,7 @@ from train.aggregates import (
     rliable_aggregates,
     write_profile_figure,
 )
-from train.bench_config import BenchConfig
+from train.bench.config import BenchConfig
 
 EPS = np.finfo(float).eps
 
@@ -51,7 +51,7 @@ def _close(fast, ref, terms: int) -> None:
 @pytest.mark.parametrize("strongest", ["c2", "l2"])
 def test_fast_intervals_are_rliables_on_the_same_draws(strongest):
     pytest.importorskip("rliable")
-    from train.aggregates_reference import reference_interval_aggregates
+    from train.bench.aggregates_reference import reference_interval_aggregates
 
     scores, learned = _scores(), ["l0", "l1", "l2", "c1"]
     fast_rs, ref_rs = aggregate_streams(3)[0], aggregate_streams(3)[0]
@@ -75,7 +75,7 @@ def test_fast_intervals_are_rliables_on_the_same_draws(strongest):
 
 def test_fast_profiles_are_rliables_on_the_same_draws():
     pytest.importorskip("rliable")
-    from train.aggregates_reference import reference_performance_profiles
+    from train.bench.aggregates_reference import reference_performance_profiles
 
     scores = _scores()
     prof, ci = performance_profiles(scores, TAUS, aggregate_streams(4)[1], reps=60)
@@ -92,7 +92,7 @@ def test_rliable_draws_ignore_its_random_state_and_the_reference_restores_numpy(
 ):
     """Why the reference seeds numpy's global generator: rliable draws from it."""
     rly = pytest.importorskip("rliable.library")
-    from train.aggregates_reference import reference_interval_aggregates
+    from train.bench.aggregates_reference import reference_interval_aggregates
 
     x = {"a": np.random.default_rng(1).lognormal(size=(5, 7))}
     np.random.seed(11)  # noqa: NPY002

@@ -40,9 +40,9 @@ from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
 from dob_env.synthesis.problem import load_problem
 from dob_env.synthesis.schedule import load_schedule
-from train.bench_config import load_bench_config
+from train.bench.config import load_bench_config
 from train.cli import main
-from train.evaluate import run_episodes
+from train.evaluation.evaluate import run_episodes
 
 #: The repository root: config paths are relative to it, not to the working directory.
 ROOT = Path(__file__).resolve().parents[1]

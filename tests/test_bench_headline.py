@@ -1,6 +1,6 @@
 """The verdict at a glance: the headline table of ``dob bench`` on a synthetic results set.
 
-The results are built with the evaluator's own :func:`train.evaluate.summarize` from
+The results are built with the evaluator's own :func:`train.evaluation.evaluate.summarize` from
 per-episode values chosen here, so every figure the headline prints has an independent
 reference: the ratios of means computed in the test.
 """
@@ -13,9 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from train.bench import BenchResult, strongest_classical
-from train.bench_config import BenchConfig, ScenarioRun
-from train.bench_headline import (
+from train.bench.config import BenchConfig, ScenarioRun
+from train.bench.headline import (
     COLUMNS,
     breaks_text,
     broken_conditions,
@@ -25,7 +24,8 @@ from train.bench_headline import (
     verdict_markdown,
     verdict_rows,
 )
-from train.evaluate import summarize
+from train.bench.run import BenchResult, strongest_classical
+from train.evaluation.evaluate import summarize
 
 E = 12  # episodes of each distribution
 SEEDS = 5  # training seeds of each learned agent
@@ -34,7 +34,7 @@ KEPT = {"(24b)": 0.0, "sampled (24b)": 0.0, "(24c)": 0.0, "(24d)": 0.0}
 
 
 def robust(wu_t, sampled, violations=None):
-    """A ``robust`` object as :func:`train.evaluate.robust_metrics` writes it."""
+    """A ``robust`` object as :func:`train.evaluation.evaluate.robust_metrics` writes it."""
     if wu_t is None:
         return {"wu_t": None, "wu_t_sampled": None, "wp_s": None, "max_re_eig": None}
     violations = {**KEPT, **(violations or {})}
@@ -61,7 +61,7 @@ MEMORY_CERT = {
 
 
 def cert(failed=()):
-    """Certificate cells (:func:`train.certificates.certificate_cells`) of a stored one."""
+    """Certificate cells (:func:`train.bench.certificates.certificate_cells`) of a stored one."""
     return {"status": "stored", "reason": None, "source": "certificate.json",
             "disk_margin": 0.75, "base_disk_margin": 0.76, "disk_margin_ratio": 0.99,
             "delay_margin_samples": 3, "base_delay_margin_samples": 3,

@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from dob_env.errors import ConfigError
-from train.bench_config import load_bench_config
-from train.bench_journal import JOURNAL, BenchJournal, expected_rows, suite_header
+from train.bench.config import load_bench_config
+from train.bench.journal import JOURNAL, BenchJournal, expected_rows, suite_header
 from train.cli import main
 
 SUITE = {
@@ -119,7 +119,7 @@ def test_a_row_that_does_not_match_the_suite_is_refused_in_one_line(tmp_path, su
 def test_dob_bench_resume_refuses_quick_rows_under_the_full_header(
     tmp_path, suite, capsys, monkeypatch
 ):
-    import train.bench as bench
+    import train.bench.run as bench
 
     def never(*args, **kwargs):
         raise AssertionError("an evaluation ran before the journal was checked")

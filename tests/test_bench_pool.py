@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from train.bench_journal import BenchJournal
-from train.bench_pool import (
+from train.bench.journal import BenchJournal
+from train.bench.pool import (
     EVALUATE_POOL_MIN_EPISODES,
     POOL_MIN_EPISODES,
     auto_jobs,
@@ -189,8 +189,8 @@ def test_stopped_runs_keep_whole_rows_leave_no_worker_and_resume_to_the_same_res
 
 def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process(tmp_path):
     from agents.registry import learned_seeds, load_agent_seeds
-    from train.bench_pool import run_seeds_in_workers
-    from train.evaluate import run_seeds
+    from train.bench.pool import run_seeds_in_workers
+    from train.evaluation.evaluate import run_seeds
 
     # a folder of two of the shipped residual's training seeds (each worker loads both)
     folder = tmp_path / "two_seeds"

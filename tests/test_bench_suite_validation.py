@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from dob_env.errors import ConfigError
-from train.bench_config import check_name, load_bench_config
+from train.bench.config import check_name, load_bench_config
 from train.cli import main
 
 SUITE = {
@@ -75,7 +75,7 @@ def test_the_default_suite_and_a_family_base_among_the_agents_load(tmp_path):
 
 
 def test_names_are_checked_again_before_they_become_file_names(tmp_path):
-    from train.bench_figures import _named
+    from train.bench.figures import _named
 
     assert _named(tmp_path, "family", "steps") == tmp_path / "family_steps.png"
     with pytest.raises(ConfigError, match=r"^family figure: expected a name"):
@@ -84,7 +84,7 @@ def test_names_are_checked_again_before_they_become_file_names(tmp_path):
 
 
 def _refused(argv, capsys, monkeypatch, field):
-    import train.bench as bench
+    import train.bench.run as bench
 
     def never(*args, **kwargs):
         raise AssertionError("an evaluation ran before the suite was checked")

@@ -12,15 +12,15 @@ from agents.learned import SHIPPED_DIR
 from agents.linear import LinearFeedbackAgent
 from agents.registry import learned_seeds, load_agent_seeds
 from dob_env.errors import ConfigError
-from train.bench import BenchResult, certificate_markdown
-from train.certificates import (
+from train.bench.certificates import (
     CERTIFICATE_FILE,
     CERTIFICATE_FOLDER,
     agent_certificate,
     certificate_cells,
     read_certificate,
 )
-from train.certify import CertifyOptions, certify
+from train.bench.run import BenchResult, certificate_markdown
+from train.certify.run import CertifyOptions, certify
 
 QUICK = {"episodes": 2, "points": 4, "kn_points": 3, "max_delay": 15}
 
@@ -170,8 +170,8 @@ def test_a_certificate_of_non_finite_numbers_is_refused_at_load_naming_the_field
 
 
 def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored):
-    from train.certify_report import format_against, format_range, format_table
-    from train.evaluate_cmd import certificate_line
+    from train.certify.report import format_against, format_range, format_table
+    from train.cli.evaluate import certificate_line
 
     assert format_range([0.25138, 2.55]) == "[0.25, 2.55]"
     assert format_range([0.25138, 2.55], [0.25, 1.75]) == "[0.251, 2.550]"
@@ -203,7 +203,7 @@ def test_dob_evaluate_refuses_a_certificate_of_nans_in_one_line(tmp_path, capsys
     # it printed "disk margin nan (base nan)" and exit 0
     import shutil
 
-    import train.evaluate_cmd as cmd
+    import train.cli.evaluate as cmd
     from train.cli import main
 
     root = tmp_path / "COPY"

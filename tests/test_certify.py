@@ -17,8 +17,8 @@ from dob_env.analysis.sampled import INPUTS, OUTPUTS, SampledLoop
 from dob_env.designs import load_design
 from dob_env.errors import ConfigError
 from dob_env.sim.scenarios import load_scenario
-from train.certify import CertifyOptions, certify
-from train.outdir import LOCK_NAME
+from train.certify.run import CertifyOptions, certify
+from train.io.outdir import LOCK_NAME
 
 CASE = load_scenario("case2")
 QUICK = {"episodes": 2, "points": 4, "kn_points": 3, "max_delay": 15}
@@ -33,7 +33,7 @@ def short_case(tmp_path_factory):
 
 
 def test_certify_is_a_registered_sub_command():
-    assert train.cli.COMMANDS["certify"].module == "train.certify_cmd"
+    assert train.cli.COMMANDS["certify"].module == "train.cli.certify"
 
 
 def test_a_zero_policy_gives_the_base_loops_figures_exactly(short_case):

@@ -15,7 +15,7 @@ import pytest
 
 from agents.learned import SHIPPED_DIR
 from dob_env.errors import ConfigError
-from train.certificates import CERTIFICATE_FILE, CERTIFICATE_FOLDER, read_certificate
+from train.bench.certificates import CERTIFICATE_FILE, CERTIFICATE_FOLDER, read_certificate
 from train.cli import main
 
 SHIPPED = sorted(SHIPPED_DIR.glob(f"*/{CERTIFICATE_FOLDER}/{CERTIFICATE_FILE}"))
@@ -100,7 +100,7 @@ def _one_line_exit_2(argv, capsys, command):
 
 
 def test_dob_evaluate_refuses_it_before_the_episodes(damaged_agent, capsys, monkeypatch):
-    import train.evaluate_cmd as cmd
+    import train.cli.evaluate as cmd
 
     def never(*args, **kwargs):
         raise AssertionError("evaluated before the certificate was checked")
@@ -111,7 +111,7 @@ def test_dob_evaluate_refuses_it_before_the_episodes(damaged_agent, capsys, monk
 
 
 def test_dob_bench_refuses_it_before_any_evaluation(damaged_agent, capsys, monkeypatch, tmp_path):
-    import train.bench as bench
+    import train.bench.run as bench
 
     def never(*args, **kwargs):
         raise AssertionError("evaluated before the certificate was checked")

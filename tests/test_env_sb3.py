@@ -150,8 +150,8 @@ def test_training_without_info_keys_learns_exactly_the_same_policy(algo):
 
 
 def test_dob_train_builds_its_env_without_info_keys():
-    from train.agent_config import load_agent_config
-    from train.training import make_env
+    from agents.config import load_agent_config
+    from train.training.run import make_env
 
     cfg = load_agent_config("residual").replace(n_envs=2)
     env = make_env(cfg, 0)

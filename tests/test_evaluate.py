@@ -18,8 +18,8 @@ from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim.randomization import load_distribution
 from dob_env.sim.scenarios import Scenario, load_scenario
 from dob_env.sim.simulation import simulate
-from train.evaluate import episode_metrics, evaluate, run_episodes, run_seeds
-from train.stats import (
+from train.evaluation.evaluate import episode_metrics, evaluate, run_episodes, run_seeds
+from train.evaluation.stats import (
     bootstrap_mean_ci,
     cvar,
     hf_power_fraction,
@@ -302,7 +302,7 @@ def test_a_deterministic_scenario_runs_one_episode_and_says_so(capsys):
 
 
 def test_is_deterministic_only_for_a_fixed_scenario_without_noise():
-    from train.evaluate import is_deterministic
+    from train.evaluation.evaluate import is_deterministic
 
     assert is_deterministic("case1") and is_deterministic("case2")
     assert not is_deterministic("test") and not is_deterministic("train")
@@ -402,7 +402,7 @@ def test_each_trajectory_file_records_its_agent_scenario_seed_and_draw(tmp_path)
 
 @pytest.mark.parametrize("name", ["dob", "cmaes"])
 def test_the_text_summary_prints_the_sampled_24b_and_names_each_broken_condition(name):
-    from train.evaluate_cmd import format_table
+    from train.cli.evaluate import format_table
 
     res = evaluate(load_agent(name), "case2", episodes=1, settle=5.0)
     rob = res["robust"]

@@ -16,7 +16,7 @@ import pytest
 from agents import FixedGainAgent
 from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, write_text_atomic
-from train.bench_journal import BenchJournal
+from train.bench.journal import BenchJournal
 from train.cli import main
 
 
@@ -78,7 +78,7 @@ def test_a_figure_on_a_full_disk_leaves_no_file(tmp_path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from train.figures import save_figure
+    from train.io.figures import save_figure
 
     fig, _ = plt.subplots()
     fig.savefig = _fills_the_disk_on(1, fig.savefig)
@@ -100,7 +100,7 @@ def test_a_journal_row_on_a_full_disk_is_cut_back_to_the_rows_before(tmp_path, m
     journal = BenchJournal(tmp_path, {"suite": "s"})
     journal.append({"agent": "dob", "label": "case2", "x": 1})
     before = (tmp_path / "results.jsonl").read_bytes()
-    import train.bench_journal as bj
+    import train.bench.journal as bj
 
     monkeypatch.setattr(bj.os, "fsync", _disk_full)
     with pytest.raises(ConfigError, match=r"^--out: cannot write .*results\.jsonl"):
@@ -116,7 +116,7 @@ def test_a_checkpoint_on_a_full_disk_is_one_line_and_keeps_the_previous_one(
     import yaml
 
     from dob_env.envs import RESIDUAL_ID
-    from train import checkpoint as ckpt
+    from train.training import checkpoint as ckpt
 
     spec = {
         "dob": {

@@ -216,7 +216,7 @@ def test_tune_gain_bad_input_exits_2_with_one_line(tmp_path, capsys, argv, field
 def test_evaluator_keeps_the_gain_and_draw_of_a_diverged_episode():
     """A diverged sub-env is redrawn with the env's default gain on its next step: the batch
     must still hold the episode's own gain and scenario (robust metrics are computed on them)."""
-    from train.evaluate import robust_metrics, run_episodes
+    from train.evaluation.evaluate import robust_metrics, run_episodes
 
     # an L that breaks (24b) and diverges on draw 4 of `test` (K_N 1.7, 3 ms delay)
     agent = FixedGainAgent("fast", [0.9412452, 0.4002425, -0.7566515, 0.0376281, 0.8914605])
@@ -230,7 +230,7 @@ def test_evaluator_keeps_the_gain_and_draw_of_a_diverged_episode():
 
 
 def test_tune_gain_writes_by_default_into_runs_never_over_the_shipped_agent():
-    from train.tune_gain_cmd import DEFAULT_OUT
+    from train.cli.tune_gain import DEFAULT_OUT
 
     assert DEFAULT_OUT.parts[0] == "runs"
     assert "models" not in DEFAULT_OUT.parts

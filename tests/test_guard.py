@@ -12,7 +12,7 @@ from agents.guard import GuardConfig, GuardedAgent, load_guard_config
 from agents.linear import LinearFeedbackAgent
 from dob_env.errors import ConfigError
 from dob_env.sim.randomization import load_scenario_or_distribution
-from train.evaluate import episode_metrics, run_seeds
+from train.evaluation.evaluate import episode_metrics, run_seeds
 
 INNER = LinearFeedbackAgent({"tracking_error": 6.0}, base="two-dof", action_scale=5.0)
 DIM = 11

@@ -19,7 +19,7 @@ from agents.registry import load_agent, load_agent_seeds
 from dob_env.errors import ConfigError
 from dob_env.files import sha256_file
 from train.cli import main
-from train.evaluate import episode_metrics, run_episodes
+from train.evaluation.evaluate import episode_metrics, run_episodes
 
 #: float32 unit roundoff.
 U = 2.0**-24
@@ -35,7 +35,7 @@ def exported(tmp_path_factory):
 
     Returns ``{name: (folder, torch agents)}``.
     """
-    from train.export import export_agent
+    from train.export.onnx_model import export_agent
 
     seeds = [load_agent("residual_im@0"), load_agent("residual_im@1")]
     folder = tmp_path_factory.mktemp("onnx") / "residual_im"
@@ -157,7 +157,7 @@ def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
     assert io[0].shape[1:] == seed["input"]["shape"][1:] == [11]
     assert io[1].shape[1:] == seed["output"]["shape"][1:] == [1]
     assert agent.trained_seeds == (0,) and agent.name == "residual_im"  # its metadata
-    from train.certificates import agent_certificate
+    from train.bench.certificates import agent_certificate
 
     cert = agent_certificate(folder, [agent])
     assert cert["status"] == "not certifiable" and "torch agent" in cert["reason"]

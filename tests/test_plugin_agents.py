@@ -17,7 +17,7 @@ from agents.registry import IM_LOOP, load_agent, load_agent_seeds
 from dob_env.errors import ConfigError
 from dob_env.files import sha256_file
 from train.cli import main
-from train.evaluate import episode_metrics, run_episodes
+from train.evaluation.evaluate import episode_metrics, run_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = "examples.my_controller:PDCorrection"

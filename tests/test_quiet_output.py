@@ -43,7 +43,7 @@ def test_the_headless_renderer_prints_nothing():
 
 def test_reproduce_draws_no_progress_bar_into_a_log(tmp_path, monkeypatch):
     """stderr is not a terminal here (pytest captures it): the synthesis bars stay off."""
-    import train.reproduce as reproduce
+    import train.reproduce.paper as reproduce
 
     seen = {}
 
@@ -62,7 +62,7 @@ def test_reproduce_draws_no_progress_bar_into_a_log(tmp_path, monkeypatch):
 
 def test_certify_draws_no_progress_bar_into_a_log(monkeypatch, capsys):
     """stderr is not a terminal here (pytest captures it): certify's stage bar stays off."""
-    import train.certify_cmd as certify_cmd
+    import train.cli.certify as certify_cmd
 
     def certify(agents, options, progress=None):
         for done in range(1, 4):

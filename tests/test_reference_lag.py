@@ -20,7 +20,7 @@ from dob_env.model.signals import SensorConfig, reference_signal
 from dob_env.sim import kernel
 from dob_env.sim.randomization import load_distribution
 from dob_env.sim.simulation import SIGNALS, ClosedLoop
-from train.evaluate import robust_metrics, run_episodes
+from train.evaluation.evaluate import robust_metrics, run_episodes
 
 G = {name: i for i, name in enumerate(SIGNALS)}
 DRAWS = 4  # test draws per check

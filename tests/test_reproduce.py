@@ -7,7 +7,7 @@ import yaml
 
 from dob_env.designs import CONFIG_DIR
 from train.cli import main
-from train.reproduce import Row, _sig_digits, verdict
+from train.reproduce.paper import Row, _sig_digits, verdict
 
 
 @pytest.mark.parametrize(

@@ -15,11 +15,11 @@ import pytest
 import torch
 import yaml
 
+from agents.config import load_agent_config
 from dob_env.envs import RESIDUAL_ID
-from train import checkpoint as ckpt
-from train.agent_config import load_agent_config
 from train.cli import main
-from train.training import resume, train
+from train.training import checkpoint as ckpt
+from train.training.run import resume, train
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -19,13 +19,13 @@ from pathlib import Path
 import pytest
 import yaml
 
+from agents.config import load_agent_config
 from dob_env.envs import RESIDUAL_ID
 from dob_env.errors import ConfigError
-from train import checkpoint as ckpt
-from train.agent_config import load_agent_config
 from train.cli import main
-from train.output_lock import LOCK_NAME, OutputLock
-from train.training import train
+from train.io.output_lock import LOCK_NAME, OutputLock
+from train.training import checkpoint as ckpt
+from train.training.run import train
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -5,11 +5,11 @@ from __future__ import annotations
 
 import pytest
 
+from agents.config import AgentConfig
 from dob_env.errors import ConfigError
-from train.agent_config import AgentConfig
-from train.argtypes import MAX_SEED, seed_int
 from train.cli import COMMANDS as COMMANDS_OF_DOB
 from train.cli import build_parser, main
+from train.cli.argtypes import MAX_SEED, seed_int
 
 #: Every command that takes ``--seed``, with the other arguments it needs.
 COMMANDS = {

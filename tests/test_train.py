@@ -11,9 +11,9 @@ import pytest
 import yaml
 
 from agents import load_run
+from agents.config import load_agent_config, parse_config
 from dob_env.errors import ConfigError
-from train.agent_config import load_agent_config, parse_config
-from train.training import train
+from train.training.run import train
 
 ROOT = Path(__file__).resolve().parents[1]
 

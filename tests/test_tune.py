@@ -23,11 +23,11 @@ import optuna
 import pytest
 import yaml
 
+from agents.config import load_agent_config, parse_config
 from dob_env.envs import RESIDUAL_ID
 from dob_env.errors import ConfigError
-from train.agent_config import load_agent_config, parse_config
 from train.cli import main
-from train.tune import apply_params, open_storage, trial_values, tune
+from train.training.tune import apply_params, open_storage, trial_values, tune
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -332,7 +332,7 @@ def test_unreachable_database_is_one_line(capsys, tmp_path):
 @pytest.mark.filterwarnings("ignore::optuna.exceptions.ExperimentalWarning")
 @pytest.mark.filterwarnings("ignore:Heartbeat of storage is supposed to be used")
 def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path, monkeypatch):
-    import train.tune as tune_module
+    import train.training.tune as tune_module
 
     now = [1.0e9]  # the heartbeats' wall clock, moved by the test alone
     monkeypatch.setattr(tune_module, "_now", lambda: now[0])
@@ -353,8 +353,8 @@ def test_journal_heartbeat_fails_and_requeues_a_silent_trial(tmp_path, monkeypat
 
 @pytest.mark.parametrize(("timeout", "ran"), [(0.5, 1), (2.5, 3), (3.0, 3)])
 def test_timeout_starts_no_trial_after_it(tmp_path, monkeypatch, timeout, ran):
-    import train.training
-    import train.tune as tune_module
+    import train.training.run
+    import train.training.tune as tune_module
 
     now = [100.0]  # a clock that only a trial moves: each takes exactly 1 s
     started = []
@@ -365,7 +365,7 @@ def test_timeout_starts_no_trial_after_it(tmp_path, monkeypatch, timeout, ran):
         return types.SimpleNamespace(best_rms_e_settled=0.1 * len(started))
 
     monkeypatch.setattr(tune_module, "_clock", lambda: now[0])
-    monkeypatch.setattr(train.training, "train", one_second_trial)
+    monkeypatch.setattr(train.training.run, "train", one_second_trial)
     cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
     result = tune(cfg, 5, tmp_path / "s", timeout=timeout, progress=False)
     assert result.ran_here == result.n_finished == ran
@@ -373,7 +373,7 @@ def test_timeout_starts_no_trial_after_it(tmp_path, monkeypatch, timeout, ran):
 
 
 def test_trial_asked_after_the_budget_was_taken_ends_as_surplus(tmp_path, monkeypatch):
-    import train.tune as tune_module
+    import train.training.tune as tune_module
 
     cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
     out = tmp_path / "s"
@@ -394,7 +394,7 @@ def test_trial_asked_after_the_budget_was_taken_ends_as_surplus(tmp_path, monkey
 
 # ---- trial folders and the study's folder
 def test_trial_folders_are_never_shared_and_leftovers_never_reused(tmp_path):
-    from train.tune import trial_dir
+    from train.training.tune import trial_dir
 
     cfg = load_agent_config(_config(tmp_path, pruner="none")).replace(n_timesteps=256)
     out = tmp_path / "s"

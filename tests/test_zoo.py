@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from agents.config import load_agent_config, parse_config
 from dob_env.envs import GAIN_ID, RESIDUAL_ID
 from dob_env.resources import configs_root
-from train.agent_config import load_agent_config, parse_config
 
 if importlib.util.find_spec("rl_zoo3") is None:  # no import: it is slow
     pytest.skip(

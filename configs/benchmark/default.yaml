@@ -1,4 +1,4 @@
-# The benchmark suite of `dob bench` (train/bench.py). Every agent runs the same draws.
+# The benchmark suite of `dob bench` (train/bench/run.py). Every agent runs the same draws.
 description: classical vs learned controllers of the backlash pendulum, El-Shaer & Bajodah
 agents: [dob:none, dob:l0, dob:paper, dob:nlp_implementable, dob, two-dof, two-dof:im, two-dof:im+lat, two-dof:im+lat:asrun, cmaes, cmaes:constrained, gain, residual, residual_im, residual_im_log, residual_lat_log, residual_lstm]
 residual_limit: 5.0        # N m, the env default: the 2-DOF feedforward stays below it
@@ -26,5 +26,5 @@ families:
   - {name: drift, scenario: family_drift, episodes: 30, seed: 0, settle: 1.0}
   - {name: ood, scenario: family_ood, episodes: 30, seed: 0, settle: 1.0}
 family_base: two-dof
-seed: 0                    # the report's bootstrap over the families (train/aggregates.py)
+seed: 0                    # the report's bootstrap over the families (train/bench/aggregates.py)
 quick: {episodes: 10, sweep_episodes: 3, sweep_points: 3}

@@ -1,0 +1,896 @@
+"""The one evaluator: every agent on the same scenario draws and noise seeds, metrics with CIs.
+
+:func:`run_episodes` runs ``episodes`` episodes of ``dob_env/BacklashPendulumResidual-v1``
+in one native vector env: sub-env ``k`` is the single env reset with seed ``seed + k``, so
+its scenario draw and its sensor noise depend on the seed only, never on the agent.
+:func:`run_seeds` runs the training seeds of a learned agent in one pass: one vector env
+holds every seed's episodes (each seed's sub-env ``k`` seeded ``seed + k``), so the seeds
+see the same draws and each gives exactly the numbers it gives alone. The
+agent's :attr:`~agents.base.Agent.env_kwargs` choose the loop (``base``, ``controller``,
+``action_scale``); a gain agent first sees each draw's designer context and its gain is
+installed for that episode. Every physics sample is recorded, and the metrics
+(:func:`episode_metrics`, :func:`summarize`) are computed from exactly the arrays that
+``--trajectories`` writes, so they can be recomputed from the files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import json
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.base import Agent
+from agents.plugin import PredictError
+from dob_env.config import to_dict
+from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
+from dob_env.errors import ConfigError
+from dob_env.files import atomic_path, check_writable
+from dob_env.memory import check_allocation
+from dob_env.model.plant import PendulumParams
+from dob_env.sim.kernel import SIGNAL_INDEX
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
+from dob_env.sim.scenarios import Scenario
+from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
+from train.evaluation.stats import bootstrap_mean_ci, cvar, hf_power_fraction
+from train.io.output_lock import LOCK_NAME, OutputLock
+
+__all__ = [
+    "DEFAULT_SETTLE",
+    "EpisodeBatch",
+    "check_recording",
+    "episode_metrics",
+    "evaluate",
+    "is_deterministic",
+    "join_batches",
+    "robust_metrics",
+    "run_episodes",
+    "run_seeds",
+    "summarize",
+    "trajectory_dirs",
+    "write_trajectories",
+]
+
+#: Default start [s] of the settled window (see ``dob bench``'s report for the measured
+#: transients that justify the per-scenario values of the benchmark).
+DEFAULT_SETTLE = 1.0
+#: Episodes simulated in one vector env (bounds the memory of the recordings).
+BATCH = 64
+#: Columns of the recorded samples (``env.last_samples``), by name.
+_G_ET, _G_R, _G_T = (SIGNAL_INDEX[k] for k in ("e_true", "residual", "t"))
+
+
+@dataclass
+class EpisodeBatch:
+    """Recorded episodes of one agent on one scenario source.
+
+    Attributes
+    ----------
+    agent : str
+    scenario : str
+        Name of the source.
+    seed : int
+        Seed of episode 0 (episode ``k`` used ``seed + k``).
+    dt : float
+        Physics sample time [s].
+    t : ndarray, shape (T,)
+        Sample times.
+    e : ndarray, shape (E, T)
+        True tracking error :math:`y_{ref} - \\theta` at every sample; only the first
+        ``n_valid`` samples of an episode are its own (after a divergence the slot holds
+        the next, autoreset episode, which every metric leaves out).
+    action : ndarray, shape (E, T)
+        Total residual torque added to the DOB loop at every sample [N m] (the 2-DOF
+        feedforward plus the correction for agents on ``two-dof``; zeros for gain agents).
+    correction : ndarray, shape (E, T)
+        The agent's own correction [N m] (its action times the action scale, held over
+        each control step), before it is added to the base's feedforward and bounded:
+        what a learned residual itself adds (zeros for classical agents).
+    n_valid : ndarray of int, shape (E,)
+        Samples before the end or the divergence of each episode.
+    diverged : ndarray of bool, shape (E,)
+    residual_limit : float
+        The env's bound on the total residual [N m].
+    gains : list of (ndarray or None)
+        Each episode's observer gain.
+    scenarios : list of Scenario
+    observations : ndarray, shape (E, T / n_sub, obs_dim), or None
+        With ``record_observations``: the observation each control step acted on (step
+        ``k`` saw the state after step ``k - 1``; valid for ``k < n_valid / n_sub``).
+    n_substeps : int
+        Physics samples per control step.
+    n_samples : ndarray of int, shape (E,), or None
+        Samples of each episode's own duration (its draw's; the families of a mixture may
+        differ): ``n_valid <= n_samples <= T``. ``None``: every episode has ``T``.
+    """
+
+    agent: str
+    scenario: str
+    seed: int
+    dt: float
+    t: np.ndarray
+    e: np.ndarray
+    action: np.ndarray
+    correction: np.ndarray
+    n_valid: np.ndarray
+    diverged: np.ndarray
+    residual_limit: float
+    gains: list = field(default_factory=list)
+    scenarios: list = field(default_factory=list)
+    observations: np.ndarray | None = None
+    n_substeps: int = 1
+    n_samples: np.ndarray | None = None
+
+    @property
+    def episodes(self) -> int:
+        """Number of episodes E."""
+        return self.e.shape[0]
+
+
+def _source_name(spec) -> str:
+    if isinstance(spec, str | Path):
+        return Path(str(spec)).stem
+    if isinstance(spec, ScenarioDistribution):
+        return spec.name or "distribution"
+    return "scenario"
+
+
+#: Bytes recorded per physics sample of an episode: ``e``, ``action`` and ``correction``
+#: (float64), and once more while the batches are joined.
+_SAMPLE_BYTES = 3 * 2 * 8
+
+
+def _base(source) -> Scenario:
+    return source if isinstance(source, Scenario) else source.base
+
+
+def _durations(source) -> tuple[float, float]:
+    """``(shortest, longest)`` episode [s] of ``source`` (each draw keeps its own duration)."""
+    if isinstance(source, Scenario):
+        return source.duration, source.duration
+    return source.durations
+
+
+def is_deterministic(source) -> bool:
+    """Whether every episode of ``source`` is the same, whatever its seed.
+
+    True for a fixed :class:`~dob_env.sim.scenarios.Scenario` without sensor noise (the
+    paper's case1 and case2): nothing is drawn, so a deterministic agent repeats one
+    episode exactly. A distribution, or any sensor noise, makes episodes differ.
+    """
+    source = load_scenario_or_distribution(source)
+    return isinstance(source, Scenario) and source.sensor.noise_std == 0
+
+
+def check_recording(source, episodes: int, copies: int = 1) -> None:
+    """Raise before running if ``copies`` recordings of ``episodes`` episodes do not fit.
+
+    Every physics sample of every episode is recorded (``e`` and ``action``); the
+    estimate is compared with the available memory (:func:`dob_env.memory.check_allocation`).
+
+    Raises
+    ------
+    ConfigError
+        Naming ``episodes``.
+    """
+    source = load_scenario_or_distribution(source)
+    base = _base(source)
+    seconds = _durations(source)[1]
+    n_steps = round(seconds / base.dt)
+    nbytes = float(copies) * episodes * n_steps * _SAMPLE_BYTES
+    seeds = f" of each of {copies} training seeds" if copies > 1 else ""
+    check_allocation(
+        "episodes",
+        nbytes,
+        f"{episodes} episodes{seeds} of up to {seconds:g} s recorded at every physics sample "
+        f"({n_steps} samples each)",
+    )
+
+
+def _episode_steps(scenario: Scenario, n_sub: int) -> int:
+    """Control steps of an episode of ``scenario``: its own duration."""
+    steps = scenario.n_steps / n_sub
+    if steps != int(steps):
+        raise ConfigError(
+            "scenario", f"duration {scenario.duration} s is not a whole number of control steps"
+        )
+    return int(steps)
+
+
+def run_episodes(
+    agent: Agent,
+    scenario,
+    episodes: int,
+    seed: int = 0,
+    *,
+    env_overrides: dict | None = None,
+    deterministic: bool = True,
+    batch: int = BATCH,
+    progress: Callable[[float], None] | None = None,
+    record_observations: bool = False,
+) -> EpisodeBatch:
+    """Run ``episodes`` episodes of ``agent`` on ``scenario`` (seeds ``seed + k``).
+
+    Parameters
+    ----------
+    agent : Agent
+    scenario : str, Path, Scenario or ScenarioDistribution
+        A name in ``configs/scenarios/``, a path or an object.
+    episodes : int
+    seed : int
+    env_overrides : dict, optional
+        Env arguments that override the agent's (the benchmark's shared settings).
+    deterministic : bool
+        Passed to ``predict``.
+    batch : int
+        Episodes per vector env.
+    progress : callable, optional
+        Called after every control step with the episodes it advanced (a fraction).
+    record_observations : bool
+        Keep every observation the agent acted on (:attr:`EpisodeBatch.observations`).
+
+    Returns
+    -------
+    EpisodeBatch
+
+    Raises
+    ------
+    ConfigError
+        Naming ``episodes`` or ``seed`` for a bad count, and ``episodes`` when the
+        recording would not fit in memory (checked before anything is allocated).
+    """
+    return run_seeds(
+        [agent],
+        scenario,
+        episodes,
+        seed,
+        env_overrides=env_overrides,
+        deterministic=deterministic,
+        batch=batch,
+        progress=progress,
+        record_observations=record_observations,
+    )[0]
+
+
+def run_seeds(
+    agents: list[Agent],
+    scenario,
+    episodes: int,
+    seed: int = 0,
+    *,
+    env_overrides: dict | None = None,
+    deterministic: bool = True,
+    batch: int = BATCH,
+    progress: Callable[[float], None] | None = None,
+    record_observations: bool = False,
+) -> list[EpisodeBatch]:
+    """:func:`run_episodes` of each agent (the training seeds of one agent), in one pass.
+
+    Agents with the same kind and env arguments share one vector env per ``batch`` of
+    episodes (``len(agents) * batch`` sub-envs): one step of the simulator serves them
+    all, and each agent's ``predict`` sees its own sub-envs only. Every sub-env is seeded
+    as in :func:`run_episodes`, so each batch is exactly the one its agent gives alone.
+    The recordings of every agent are checked against the memory first
+    (:func:`check_recording`).
+
+    Returns
+    -------
+    list of EpisodeBatch
+        One per agent, in order.
+
+    Raises
+    ------
+    ConfigError
+        Naming ``episodes`` for a count that is not >= 1 or whose recordings would not
+        fit in memory, ``seed`` for a bad seed.
+    """
+    source = _checked_source(agents, scenario, episodes, seed)
+    groups: dict[tuple, list[int]] = {}  # agents that can share a vector env
+    for j, a in enumerate(agents):
+        kwargs = {**a.env_kwargs, **(env_overrides or {})}
+        groups.setdefault((a.kind, repr(sorted(kwargs.items()))), []).append(j)
+    parts: list[list] = [[] for _ in agents]
+    for members in groups.values():
+        group = [agents[j] for j in members]
+        kwargs = {**group[0].env_kwargs, **(env_overrides or {})}
+        for start in range(0, episodes, batch):
+            n = min(batch, episodes - start)
+            with _one_torch_thread():
+                outs = _run_batch(
+                    group, source, n, seed + start, kwargs, deterministic, progress,
+                    record_observations,
+                )  # fmt: skip
+            for j, out in zip(members, outs, strict=True):
+                parts[j].append(out)
+    return [_episode_batch(a, scenario, seed, p) for a, p in zip(agents, parts, strict=True)]
+
+
+def _checked_source(agents: list[Agent], scenario, episodes, seed):
+    """The source of :func:`run_seeds`, after its checks of the counts and the memory."""
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
+    if not agents:
+        raise ConfigError("agents", "expected at least one agent")
+    source = load_scenario_or_distribution(scenario)
+    check_recording(source, episodes, copies=len(agents))
+    return source
+
+
+@contextlib.contextmanager
+def _one_torch_thread():
+    """torch on one thread while the episodes run (none to limit if no agent loaded torch).
+
+    A policy's batch of a few hundred rows is too small to split: extra threads only wait
+    for each other, and worse on a shared machine (the project's one thread per process).
+    The actions do not depend on the thread count.
+    """
+    torch = sys.modules.get("torch")
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _pad(arrays: list[np.ndarray], T: int) -> np.ndarray:
+    """The arrays joined along episodes, each zero-padded to ``T`` samples along axis 1."""
+    return np.concatenate(
+        [np.pad(a, [(0, 0), (0, T - a.shape[1])] + [(0, 0)] * (a.ndim - 2)) for a in arrays]
+    )
+
+
+def join_batches(agent: Agent, seed: int, chunks: list[EpisodeBatch]) -> EpisodeBatch:
+    """One :class:`EpisodeBatch` of ``agent`` from its consecutive chunks of episodes
+    (``chunks[0]`` starting at episode ``seed``), joined as :func:`run_seeds` joins its
+    batches (each padded to the longest one's samples)."""
+    first = chunks[0]
+    longest = max(chunks, key=lambda c: c.t.shape[0])
+    T = longest.t.shape[0]
+    obs = None
+    if first.observations is not None:
+        obs = _pad([c.observations for c in chunks], T // first.n_substeps)
+    return dataclasses.replace(
+        first,
+        agent=agent.name,
+        seed=seed,
+        t=longest.t,
+        e=_pad([c.e for c in chunks], T),
+        action=_pad([c.action for c in chunks], T),
+        correction=_pad([c.correction for c in chunks], T),
+        n_valid=np.concatenate([c.n_valid for c in chunks]),
+        n_samples=(
+            None if first.n_samples is None else np.concatenate([c.n_samples for c in chunks])
+        ),
+        diverged=np.concatenate([c.diverged for c in chunks]),
+        gains=[g for c in chunks for g in c.gains],
+        scenarios=[s for c in chunks for s in c.scenarios],
+        observations=obs,
+    )
+
+
+def _episode_batch(agent: Agent, scenario, seed: int, parts: list[dict]) -> EpisodeBatch:
+    first = parts[0]
+    longest = max(parts, key=lambda p: p["t"].shape[0])  # batches of other durations
+    T = longest["t"].shape[0]
+    return EpisodeBatch(
+        agent=agent.name,
+        scenario=_source_name(scenario),
+        seed=seed,
+        dt=first["dt"],
+        t=longest["t"],
+        e=_pad([p["e"] for p in parts], T),
+        action=_pad([p["action"] for p in parts], T),
+        correction=_pad([p["correction"] for p in parts], T),
+        n_valid=np.concatenate([p["n_valid"] for p in parts]),
+        n_samples=np.concatenate([p["n_samples"] for p in parts]),
+        diverged=np.concatenate([p["diverged"] for p in parts]),
+        residual_limit=first["limit"],
+        gains=[g for p in parts for g in p["gains"]],
+        scenarios=[s for p in parts for s in p["scenarios"]],
+        observations=(
+            _pad([p["obs"] for p in parts], T // first["n_sub"])
+            if parts[0]["obs"] is not None
+            else None
+        ),
+        n_substeps=first["n_sub"],
+    )
+
+
+def _run_batch(
+    agents: list[Agent],
+    source,
+    n: int,
+    seed: int,
+    kwargs: dict,
+    deterministic: bool,
+    progress: Callable[[float], None] | None = None,
+    record_obs: bool = False,
+) -> list[dict]:
+    """``n`` episodes (seeds ``seed + k``) of each agent, agent ``j`` on sub-envs ``j n + k``."""
+    S = len(agents)
+    env = BacklashPendulumResidualVectorEnv(
+        num_envs=S * n, scenario=source, max_episode_steps=None, record_samples=True, **kwargs
+    )
+    seeds = [seed + k for _ in range(S) for k in range(n)]
+    rows = [slice(j * n, (j + 1) * n) for j in range(S)]
+    n_sub = env.n_substeps
+    options = None
+    if agents[0].kind == "gain":
+        from agents.gain import gain_for  # python-control and the gain env: gain agents only
+
+        env.reset(seed=seeds)  # the draws, to show each agent each episode's context
+        gains = []
+        for agent, sl in zip(agents, rows, strict=True):
+            task = agent.task(source)
+            draws = env.scenarios[sl]
+            contexts = np.stack([task.observe(s) for s in draws])
+            try:
+                actions, _ = agent.predict(contexts, deterministic=deterministic)
+            except PredictError as exc:
+                raise exc.located(seeds[sl], None) from exc
+            gains += [gain_for(task, s, a) for s, a in zip(draws, actions, strict=True)]
+        options = {"controllers": gains}
+    obs, _ = env.reset(seed=seeds, options=options)
+    # each episode's own draw and gain: a diverged sub-env is redrawn (with the env's default
+    # gain) on its next step, so env.gains / env.scenarios at the end are not the episodes'
+    episode_gains, episode_scenarios = list(env.gains), list(env.scenarios)
+    # each episode runs for its own draw's duration (the families of a mixture may differ);
+    # the batch runs to the longest and every other episode's samples end at its own
+    own = np.array([_episode_steps(s, n_sub) for s in episode_scenarios], np.int64) * n_sub
+    steps = int(own.max()) // n_sub
+    N = S * n
+    T = steps * n_sub
+    e = np.zeros((N, T))
+    act = np.zeros((N, T))
+    corr = np.zeros((N, T))
+    scale = float(env.settings.action_scale)
+    alive = np.ones(N, bool)
+    n_valid = np.zeros(N, np.int64)
+    diverged = np.zeros(N, bool)
+    states = [None] * S
+    start = np.ones(n, bool)
+    observations = np.zeros((N, steps, obs.shape[1]), np.float32) if record_obs else None
+    for k in range(steps):
+        if observations is not None:
+            observations[:, k] = obs
+        a = np.zeros((N, 1), np.float32)  # a new array: the env may keep the last one
+        if agents[0].kind != "gain":
+            for j, (agent, sl) in enumerate(zip(agents, rows, strict=True)):
+                try:
+                    aj, states[j] = agent.predict(obs[sl], states[j], start, deterministic)
+                except PredictError as exc:  # a plugin's: name the episode and the step
+                    raise exc.located(seeds[sl], k, env.settings.control_dt) from exc
+                a[sl] = np.asarray(aj, np.float32).reshape(n, 1)
+        start = np.zeros(n, bool)
+        obs, _, terminated, _, _ = env.step(a)
+        rec = env.last_samples  # (N, n_sub, signals)
+        sl = slice(k * n_sub, (k + 1) * n_sub)
+        e[:, sl] = rec[:, :, _G_ET]
+        act[:, sl] = rec[:, :, _G_R]
+        corr[:, sl] = np.clip(a[:, :1].astype(float), -1.0, 1.0) * scale
+        n_valid[alive] += n_sub
+        hit = terminated & alive
+        if hit.any():
+            # the samples taken before the divergence: the kernel's sample counter
+            n_valid[hit] = env.episode_samples[hit]
+            diverged[hit] = True
+            alive &= ~terminated
+        alive &= n_valid < own  # an episode ends with its own duration
+        if progress is not None:
+            progress(S * n / steps)
+    t = np.arange(T) * env.scenarios[0].dt
+    common = {
+        "t": t,
+        "dt": float(env.scenarios[0].dt),
+        "limit": float(env.settings.residual_limit),
+        "n_sub": n_sub,
+    }
+    out = [
+        {
+            **common,
+            "e": e[sl],
+            "action": act[sl],
+            "correction": corr[sl],
+            "n_valid": n_valid[sl],
+            "n_samples": own[sl],
+            "diverged": diverged[sl],
+            "gains": episode_gains[sl],
+            "scenarios": episode_scenarios[sl],
+            "obs": None if observations is None else observations[sl],
+        }
+        for sl in rows
+    ]
+    env.close()
+    return out
+
+
+def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]:
+    """Per-episode metrics, from the recorded arrays only.
+
+    ``rms_e`` over the episode's valid samples, ``rms_e_settled`` over those with
+    ``t >= settle``, ``max_abs_e``, ``rms_u`` (RMS of the residual action [N m]),
+    ``hf_power_fraction`` (of the action, above 10 Hz), ``hf_rms_u`` (the RMS of that
+    part [N m], comparable across agents whose actions differ in size),
+    ``correction_hf_fraction`` and ``correction_hf_rms`` (the same of the agent's own
+    correction alone, :attr:`EpisodeBatch.correction`: chattering a learned residual adds
+    that the feedforward would hide), ``correction_rms`` (its RMS [N m]),
+    ``at_bound_fraction`` (samples at the bound). Diverged episodes give ``nan`` RMS values (and count in
+    ``diverged``).
+    """
+    if not (isinstance(settle, int | float) and math.isfinite(settle)) or settle < 0:
+        raise ConfigError("settle", f"expected seconds >= 0, got {settle!r}")
+    T = batch.t.shape[0]
+    shortest = T if batch.n_samples is None or not len(batch.n_samples) else min(batch.n_samples)
+    if settle >= (int(shortest) - 1) * batch.dt:
+        raise ConfigError(
+            "settle", f"{settle} s leaves no sample of the {shortest * batch.dt:g} s episodes"
+        )
+    E = batch.episodes
+    out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
+    out["hf_power_fraction"] = np.zeros(E)
+    out["hf_rms_u"] = np.zeros(E)
+    out["correction_hf_fraction"] = np.zeros(E)
+    out["correction_hf_rms"] = np.zeros(E)
+    out["correction_rms"] = np.zeros(E)
+    out["at_bound_fraction"] = np.zeros(E)
+    s0 = math.ceil(settle / batch.dt - 1e-9)
+    fs = 1.0 / batch.dt
+    for i in range(E):
+        n = int(batch.n_valid[i])
+        e = batch.e[i, :n]
+        a = batch.action[i, :n]
+        hf = hf_power_fraction(a, fs)
+        out["hf_power_fraction"][i] = hf
+        out["hf_rms_u"][i] = math.sqrt(hf * float(np.mean(a * a))) if n else 0.0
+        c = batch.correction[i, :n]
+        c2 = float(np.mean(c * c)) if n else 0.0
+        chf = hf_power_fraction(c, fs) if c2 > 0 else 0.0
+        out["correction_hf_fraction"][i] = chf
+        out["correction_hf_rms"][i] = math.sqrt(chf * c2)
+        out["correction_rms"][i] = math.sqrt(c2)
+        out["at_bound_fraction"][i] = (
+            float(np.mean(np.abs(a) >= batch.residual_limit)) if n else 0.0
+        )
+        if batch.diverged[i] or n == 0:
+            continue
+        out["rms_e"][i] = math.sqrt(float(np.mean(e * e)))
+        out["rms_e_settled"][i] = math.sqrt(float(np.mean(e[s0:] ** 2)))
+        out["max_abs_e"][i] = float(np.max(np.abs(e)))
+        out["rms_u"][i] = math.sqrt(float(np.mean(a * a)))
+    return out
+
+
+def _ci(values, seed: int) -> dict:
+    mean, (lo, hi) = bootstrap_mean_ci(values, seed=seed)
+    return {"mean": _num(mean), "ci95": [_num(lo), _num(hi)]}
+
+
+def _num(x):
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _nanmean_rows(v: np.ndarray) -> np.ndarray:
+    """Mean over the first axis of the finite entries (``nan`` where none is finite)."""
+    ok = np.isfinite(v)
+    count = ok.sum(axis=0)
+    total = np.where(ok, v, 0.0).sum(axis=0)
+    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
+
+
+def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed: int = 0) -> dict:
+    """The ``metrics`` object of ``dob evaluate --json`` from per-episode metrics.
+
+    Parameters
+    ----------
+    per_seed : list of dict
+        :func:`episode_metrics` of each training seed (one entry for classical agents),
+        all over the same episodes.
+    diverged : ndarray of bool, shape (n_seeds, E)
+    seed : int
+        Seed of the bootstrap.
+    """
+    stack = {k: np.stack([m[k] for m in per_seed]) for k in per_seed[0]}
+    mean_over_seeds = {k: _nanmean_rows(v) for k, v in stack.items()}
+    out: dict[str, Any] = {}
+    for key in ("rms_e", "rms_e_settled"):
+        out[key] = {**_ci(stack[key], seed), "per_episode": [_num(x) for x in mean_over_seeds[key]]}
+    for key in ("max_abs_e", "rms_u"):
+        out[key] = _ci(stack[key], seed)
+    out["cvar10_rms_e_settled"] = _num(cvar(mean_over_seeds["rms_e_settled"], 0.1))
+    out["diverged_fraction"] = float(np.mean(diverged))
+    out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
+    out["hf_rms_u"] = float(np.mean(stack["hf_rms_u"]))
+    for key in ("correction_hf_fraction", "correction_hf_rms", "correction_rms"):
+        out[key] = float(np.mean(stack[key]))
+    out["at_bound_fraction"] = float(np.mean(stack["at_bound_fraction"]))
+    return out
+
+
+#: The keys of :func:`robust_metrics` averaged over the episodes.
+ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wu_t_sampled_as_run", "wp_s", "max_re_eig")
+#: The conditions of :func:`robust_metrics`' ``violations``, in the order they are printed.
+VIOLATION_CONDITIONS = ("(24b)", "sampled (24b)", "(24c)", "(24d)")
+
+
+def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
+    """Table 1's metrics of the agent's observer gain(s) on each episode's nominal loop.
+
+    ``wu_t`` (24b), ``wp_s`` (24c) and ``max_re_eig`` (24d) by exact norms
+    (:meth:`dob_env.analysis.loop.LoopModel.metrics`, with the weight, band, γ and σS of
+    ``configs/synthesis/paper_implementable.yaml`` and the episode's own internal model),
+    and ``wu_t_sampled``, (24b) on the loop sampled as the env runs it (the episode's
+    ``dt``, the agent's observer discretization and readout;
+    :class:`dob_env.analysis.sampled.SampledLoop`) on the design model (``gravity=False``),
+    and ``wu_t_sampled_as_run`` on the loop as it runs (``gravity=True``: gravity and the
+    sampled feedback linearization, nominal slope, no sensor delay; informative, not in
+    ``violation_fraction``). A fixed gain has one value; a gain
+    schedule or a gain agent the mean over its episodes, plus ``worst`` (the largest of
+    each) and ``violation_fraction``, the fraction of episodes whose gain breaks (24b),
+    (24c), (24d) or the sampled (24b), with ``violations``, that fraction of each
+    condition alone (:data:`VIOLATION_CONDITIONS`). ``None`` entries: no DOB.
+    """
+    kwargs = agent.env_kwargs
+    cache: dict[tuple, dict] = {}
+    rows = []
+    base = load_problem("paper_implementable")
+    for b in batches:
+        for s, L in zip(b.scenarios, b.gains, strict=True):
+            if L is None:
+                rows.append(None)
+                continue
+            p = s.plant  # the metrics read its nominal model only: K_N is not in the key
+            nom = (p.m, p.l, p.b, p.k, p.g, p.K_N_nominal, p.r_K)
+            key = (tuple(np.round(L, 12)), nom, s.exo, s.controller, s.dt)
+            if key not in cache:
+                nominal = PendulumParams(
+                    m=p.m, l=p.l, b=p.b, k=p.k, g=p.g, K_N=p.K_N_nominal,
+                    K_N_nominal=p.K_N_nominal, r_K=p.r_K,
+                )  # fmt: skip
+                weight = base.weight
+                if s.exo.modes and weight.omega > 0.0 and weight.omega != s.exo.modes[0].omega:
+                    weight = dataclasses.replace(weight, omega=s.exo.modes[0].omega)
+                n = 2 + s.exo.n
+                problem = dataclasses.replace(
+                    base,
+                    plant=nominal,
+                    exo=s.exo,
+                    controller=s.controller,
+                    weight=weight,
+                    initial_poles=tuple(-8.0 - 4.0 * k for k in range(n)),
+                    max_pole_magnitude=None,
+                    sampled=SampledConstraint(
+                        dt=s.dt,
+                        observer_hold=kwargs.get("observer_hold", "zoh"),
+                        w_hat_lookahead=kwargs.get("w_hat_lookahead", 0.0),
+                    ),
+                )
+                m = evaluate_gain(problem, L)
+                broken = {
+                    "(24b)": not m.wu_t < 1.0,
+                    "sampled (24b)": not m.wu_t_sampled < 1.0,
+                    "(24c)": not m.wp_s <= problem.gamma,
+                    "(24d)": not m.max_re_eig <= -problem.sigma_s,
+                }
+                cache[key] = {
+                    "wu_t": m.wu_t,
+                    "wu_t_sampled": m.wu_t_sampled,
+                    "wu_t_sampled_as_run": m.wu_t_sampled_as_run,
+                    "wp_s": m.wp_s,
+                    "max_re_eig": m.max_re_eig,
+                    "broken": broken,
+                    "violates": any(broken.values()),
+                }
+            rows.append(cache[key])
+    finite = [r for r in rows if r is not None]
+    if not finite:
+        return {k: None for k in ROBUST_KEYS}
+    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["worst"] = {k: _num(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
+    out["violations"] = {
+        c: float(np.mean([r["broken"][c] for r in finite])) for c in VIOLATION_CONDITIONS
+    }
+    return out
+
+
+def _plain(value):
+    """A numpy value of a scenario as JSON takes it (its list or number)."""
+    if isinstance(value, np.ndarray | np.generic):
+        return value.tolist()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
+def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
+    """One ``episode_<k>.npz`` per episode: the samples and what produced them.
+
+    Arrays ``t``, ``e``, ``action``, ``diverged`` and ``residual_limit``, cut at the last
+    valid sample (the metrics use exactly these), and, as 0-d arrays that load without
+    pickle, ``agent`` (its name), ``scenario`` (the source's name), ``seed`` (the
+    episode's) and ``draw`` (the episode's scenario as JSON, when the batch holds it).
+    Each file is written under a temporary name and renamed when complete, so a full
+    disk leaves no partial file (and is one :class:`ConfigError` naming
+    ``--trajectories``).
+    """
+    d = Path(directory)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("--trajectories", f"cannot create {d}: {exc.strerror}") from exc
+
+    def draw(i: int) -> dict:
+        if i >= len(batch.scenarios):
+            return {}
+        text = json.dumps(to_dict(batch.scenarios[i]), default=_plain)
+        return {"draw": np.array(text)}
+
+    paths = []
+    for i in range(batch.episodes):
+        n = int(batch.n_valid[i])
+        path = d / f"episode_{offset + i}.npz"
+        with atomic_path(path, field="--trajectories") as tmp:
+            np.savez_compressed(
+                tmp,
+                t=batch.t[:n],
+                e=batch.e[i, :n],
+                action=batch.action[i, :n],
+                diverged=np.array(bool(batch.diverged[i])),
+                seed=np.array(batch.seed + i),
+                residual_limit=np.array(batch.residual_limit),
+                agent=np.array(batch.agent),
+                scenario=np.array(batch.scenario),
+                **draw(i),
+            )
+        paths.append(path)
+    return paths
+
+
+def trajectory_dirs(agents: list[Agent], directory: str | Path) -> list[Path]:
+    """Where each training seed's trajectories go: ``DIR`` for one agent, else
+    ``DIR/seed_<k>`` with ``k`` each agent's training seed (its index if it has none)."""
+    d = Path(directory)
+    if len(agents) == 1:
+        return [d]
+    out = []
+    for j, a in enumerate(agents):
+        k = a.trained_seeds[0] if len(a.trained_seeds) == 1 else j
+        out.append(d / f"seed_{k}")
+    if len(set(out)) != len(out):  # two agents of one training seed: number them
+        out = [d / f"seed_{j}" for j in range(len(agents))]
+    return out
+
+
+def _check_fresh(folder: Path) -> None:
+    """Refuse a trajectories folder that holds anything (its lock file aside)."""
+    if folder.exists() and not folder.is_dir():
+        raise ConfigError("--trajectories", f"{folder} exists and is not a folder")
+    try:
+        entries = [p.name for p in folder.iterdir()] if folder.exists() else []
+    except OSError as exc:
+        raise ConfigError("--trajectories", f"cannot read {folder}: {exc.strerror}") from exc
+    entries = sorted(n for n in entries if n != LOCK_NAME)
+    if entries:
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        raise ConfigError(
+            "--trajectories",
+            f"{folder} is not empty (it holds {shown}); its files would mix with this "
+            "run's: pass a new or empty folder",
+        )
+
+
+def evaluate(
+    agents: Agent | list[Agent],
+    scenario,
+    *,
+    episodes: int = 50,
+    seed: int = 0,
+    settle: float = DEFAULT_SETTLE,
+    trajectories: str | Path | None = None,
+    env_overrides: dict | None = None,
+    ci_seed: int | None = None,
+    progress: Callable[[float], None] | None = None,
+    jobs: int = 1,
+    spec: str | Path | None = None,
+    trust: bool = False,
+) -> dict:
+    """``dob evaluate``'s result for one agent (a list: one entry per training seed).
+
+    Parameters
+    ----------
+    agents : Agent or list of Agent
+    scenario : str, Path, Scenario or ScenarioDistribution
+    episodes, seed, settle, env_overrides
+        As in :func:`run_episodes` and :func:`episode_metrics`.
+    trajectories : str or Path, optional
+        Folder of the ``episode_<k>.npz`` files (:func:`trajectory_dirs`: ``DIR`` for one
+        agent, ``DIR/seed_<k>`` for each training seed of a learned one). It belongs to
+        this run: before the episodes run it must be new or empty (a folder holding
+        anything is refused, so that no file of another run stays beside these), and it is
+        locked (:class:`train.io.output_lock.OutputLock`) until the files are written.
+    ci_seed : int, optional
+        Seed of the bootstrap (default ``seed``).
+    progress : callable, optional
+        Called with the episodes advanced after every control step (of every seed), or
+        after every batch of episodes with ``jobs > 1``.
+    jobs : int
+        Worker processes (:func:`train.bench.pool.run_seeds_in_workers`: one task per
+        batch of :data:`BATCH` episodes of every training seed, each worker loading
+        ``spec`` once); 1, or a single batch, runs here. The result is the same for every ``jobs``.
+    spec, trust : optional
+        How the workers load ``agents`` (:func:`agents.registry.load_agent_seeds`);
+        without ``spec`` everything runs here.
+
+    Returns
+    -------
+    dict
+        ``{"agent", "scenario", "deterministic", "episodes", "seed", "settle",
+        "training_seeds", "metrics": {...}, "robust": {...}}`` (the JSON of
+        ``dob evaluate --json``; ``deterministic``: :func:`is_deterministic`).
+    """
+    seeds = agents if isinstance(agents, list) else [agents]
+    source = load_scenario_or_distribution(scenario)
+    dirs = None
+    lock = contextlib.nullcontext()
+    if trajectories is not None:
+        if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
+            check_recording(source, episodes, copies=len(seeds))  # before a folder is made
+        _check_fresh(Path(trajectories))
+        lock = OutputLock(trajectories, field="--trajectories")
+    with lock:
+        if trajectories is not None:
+            _check_fresh(Path(trajectories))  # a run that started since the first check
+            dirs = trajectory_dirs(seeds, trajectories)
+            for d in dirs:
+                check_writable(d, field="--trajectories")
+        chunks = math.ceil(episodes / BATCH) if isinstance(episodes, int) else 1
+        if jobs > 1 and spec is not None and chunks > 1:
+            from train.bench.pool import run_seeds_in_workers
+
+            _checked_source(seeds, source, episodes, seed)
+            batches = run_seeds_in_workers(
+                spec, seeds, source, episodes, seed, jobs=jobs, trust=trust,
+                env_overrides=env_overrides, progress=progress,
+            )  # fmt: skip
+        else:
+            batches = run_seeds(
+                seeds, source, episodes, seed, env_overrides=env_overrides, progress=progress
+            )
+        for b in batches:
+            b.scenario = _source_name(scenario)
+        if dirs is not None:
+            for b, d in zip(batches, dirs, strict=True):
+                write_trajectories(b, d)
+    per_seed = [episode_metrics(b, settle) for b in batches]
+    diverged = np.stack([b.diverged for b in batches])
+    first = seeds[0]
+    result = {
+        "agent": first.name,
+        "kind": first.kind,
+        "scenario": batches[0].scenario,
+        "deterministic": is_deterministic(source),
+        "episodes": episodes,
+        "seed": seed,
+        "settle": float(settle),
+        "training_seeds": [s for a in seeds for s in a.trained_seeds],
+        "residual_limit": batches[0].residual_limit,
+        "metrics": summarize(per_seed, diverged, seed if ci_seed is None else ci_seed),
+        "robust": robust_metrics(first, batches),
+    }
+    return result
+
+
+def dumps(result: dict) -> str:
+    """JSON text of a result (``NaN``/``inf`` already mapped to ``null``)."""
+    return json.dumps(result, indent=2, allow_nan=False)

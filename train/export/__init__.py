@@ -1,0 +1,3 @@
+"""``dob export``: a learned agent as an ONNX model (:mod:`~train.export.onnx_model`)."""
+
+__all__: list[str] = []

@@ -1,0 +1,3 @@
+"""``dob reproduce``: every number of the paper beside ours (:mod:`~train.reproduce.paper`)."""
+
+__all__: list[str] = []
