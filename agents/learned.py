@@ -40,7 +40,10 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent, batched
+from agents.config import algo_class, parse_config
+from agents.lipschitz import network_of_modules
 from dob_env.config import read_yaml
+from dob_env.envs.observation import observation_names
 from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
 from dob_env.errors import ConfigError
 from dob_env.files import sha256_file
@@ -345,7 +348,7 @@ class SB3Agent(Agent):
 
     def task(self, scenario):
         """Gain agents: the gain task they were trained on, for ``scenario``."""
-        from dob_env.envs.gain import GainTask
+        from dob_env.envs.gain import GainTask  # python-control: not for `dob agents`
 
         return GainTask(scenario, **self.task_kwargs)
 
@@ -392,15 +395,13 @@ class SB3Agent(Agent):
 
     def observation_jacobian(self, observation) -> np.ndarray:
         """:math:`\\partial a/\\partial obs` by autograd (:func:`agents.jacobian.sb3_jacobian`)."""
-        from agents.jacobian import sb3_jacobian
+        from agents.jacobian import sb3_jacobian  # python-control: not for `dob agents`
 
         return sb3_jacobian(self, observation)[0]
 
     def network(self):
         """The actor as weights, with the normalization gains and the action scale."""
-        from agents.jacobian import sb3_actor
-        from agents.lipschitz import network_of_modules
-        from dob_env.envs.observation import observation_names
+        from agents.jacobian import sb3_actor  # python-control: not for `dob agents`
 
         _, modules = sb3_actor(self)
         gain = (
@@ -577,8 +578,6 @@ def load_run(
         (:func:`check_model_file`, :func:`load_obs_norm`): a run that normalizes
         observations never loads without its statistics.
     """
-    from agents.config import algo_class, parse_config
-
     run = Path(path)
     if not (run / "config.yml").is_file():
         raise ConfigError("agent", f"{run} is not a run folder (no config.yml)")

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import KINDS, Agent
+from dob_env.envs.residual_task import ResidualSettings
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import read_regular_file
 
@@ -151,8 +152,6 @@ class OnnxAgent(Agent):
         self._check_env()
 
     def _check_env(self) -> None:
-        from dob_env.envs.residual_task import ResidualSettings
-
         if "scenario" in self._env:
             raise ConfigError("agent", f"{self.path}: dob.env_kwargs must not hold 'scenario'")
         try:

@@ -33,6 +33,7 @@ a registered name.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import inspect
 import re
 import sys
@@ -43,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import KINDS, Agent
+from dob_env.envs.residual_task import ResidualSettings
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import sha256_file
 
@@ -115,8 +117,6 @@ def _one_line(exc: BaseException) -> str:
 
 def _import_file(spec: str, file: str):
     """The module of ``file`` (a ``.py`` path), imported under a name of its own."""
-    import importlib.util
-
     path = Path(file)
     if not path.is_file():
         raise ConfigError("agent", f"{spec}: no file {path}")
@@ -175,8 +175,6 @@ def _attribute(spec: str, module, module_name: str, attr: str):
 
 
 def _check_env_kwargs(spec: str, env_kwargs: Any) -> dict[str, Any]:
-    from dob_env.envs.residual_task import ResidualSettings
-
     if not isinstance(env_kwargs, Mapping) or not all(isinstance(k, str) for k in env_kwargs):
         raise ConfigError("agent", f"{spec}: env_kwargs must be a mapping of argument names")
     kwargs = dict(env_kwargs)

@@ -27,6 +27,7 @@ from pathlib import Path
 from agents.base import Agent
 from agents.classical import TwoDofAgent, ZeroResidualAgent
 from agents.learned import SHIPPED_DIR, load_run
+from agents.onnx_agent import load_onnx_agents
 from agents.plugin import is_plugin_spec, load_plugin
 from dob_env.designs import CONTROLLER_NAMES
 from dob_env.errors import ConfigError
@@ -252,8 +253,6 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
 
 
 def _onnx_agents(path: Path) -> list[Agent]:
-    from agents.onnx_agent import load_onnx_agents  # onnxruntime on first use
-
     return load_onnx_agents(path)
 
 

@@ -43,7 +43,7 @@ def _run(argv: list[str]) -> float:
 
 def main(argv: list[str] | None = None) -> dict:
     """Run both configurations; print the table and return the figures."""
-    from train.bench.pool import default_jobs
+    from train.evaluation.workers import default_jobs
 
     parser = argparse.ArgumentParser(prog="bench_bench_jobs", description=__doc__.split("\n")[0])
     parser.add_argument("--suite", default="default")

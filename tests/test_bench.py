@@ -14,7 +14,7 @@ import pytest
 from dob_env.errors import ConfigError
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.bench.config import load_bench_config
-from train.bench.run import fixed_source
+from train.bench.row import fixed_source
 from train.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +107,8 @@ def test_bad_suites_name_the_field(tmp_path):
 
 def test_quick_family_headings_say_how_many_episodes_ran(tmp_path):
     from train.bench.config import suite_runs
-    from train.bench.run import BenchResult, family_markdown
+    from train.bench.report import family_markdown
+    from train.bench.summary import BenchResult
 
     suite = tmp_path / "fam.yaml"
     suite.write_text(

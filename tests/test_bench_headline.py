@@ -24,7 +24,7 @@ from train.bench.headline import (
     verdict_markdown,
     verdict_rows,
 )
-from train.bench.run import BenchResult, strongest_classical
+from train.bench.summary import BenchResult, strongest_classical
 from train.evaluation.evaluate import summarize
 
 E = 12  # episodes of each distribution

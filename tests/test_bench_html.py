@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 from test_bench_headline import synthetic  # tests/ is on sys.path (pytest's prepend mode)
 
-from train.bench.run import write_outputs
+from train.bench.report import write_outputs
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 needs_chromium = pytest.mark.skipif(

@@ -119,12 +119,12 @@ def test_a_row_that_does_not_match_the_suite_is_refused_in_one_line(tmp_path, su
 def test_dob_bench_resume_refuses_quick_rows_under_the_full_header(
     tmp_path, suite, capsys, monkeypatch
 ):
-    import train.bench.run as bench
+    import train.bench.row as bench
 
     def never(*args, **kwargs):
         raise AssertionError("an evaluation ran before the journal was checked")
 
-    monkeypatch.setattr(bench, "_evaluate_row", never)
+    monkeypatch.setattr(bench, "evaluate_row", never)
     cfg = load_bench_config(suite)
     out = tmp_path / "bench"
     _journal(out, cfg, False, _rows(cfg, True), header_quick=False)

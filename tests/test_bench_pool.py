@@ -16,14 +16,14 @@ import numpy as np
 import pytest
 
 from train.bench.journal import BenchJournal
-from train.bench.pool import (
+from train.cli import main
+from train.evaluation.workers import (
     EVALUATE_POOL_MIN_EPISODES,
     POOL_MIN_EPISODES,
     auto_jobs,
     check_jobs,
     default_jobs,
 )
-from train.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -189,8 +189,7 @@ def test_stopped_runs_keep_whole_rows_leave_no_worker_and_resume_to_the_same_res
 
 def test_training_seeds_and_batches_in_workers_give_the_episodes_of_one_process(tmp_path):
     from agents.registry import learned_seeds, load_agent_seeds
-    from train.bench.pool import run_seeds_in_workers
-    from train.evaluation.evaluate import run_seeds
+    from train.evaluation.evaluate import run_seeds, run_seeds_in_workers
 
     # a folder of two of the shipped residual's training seeds (each worker loads both)
     folder = tmp_path / "two_seeds"

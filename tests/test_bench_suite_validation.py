@@ -84,12 +84,12 @@ def test_names_are_checked_again_before_they_become_file_names(tmp_path):
 
 
 def _refused(argv, capsys, monkeypatch, field):
-    import train.bench.run as bench
+    import train.bench.row as bench
 
     def never(*args, **kwargs):
         raise AssertionError("an evaluation ran before the suite was checked")
 
-    monkeypatch.setattr(bench, "_evaluate_row", never)
+    monkeypatch.setattr(bench, "evaluate_row", never)
     assert main([*argv, "--no-progress"]) == 2
     captured = capsys.readouterr()
     lines = captured.err.splitlines()

@@ -19,7 +19,8 @@ from train.bench.certificates import (
     certificate_cells,
     read_certificate,
 )
-from train.bench.run import BenchResult, certificate_markdown
+from train.bench.report import certificate_markdown
+from train.bench.summary import BenchResult
 from train.certify.run import CertifyOptions, certify
 
 QUICK = {"episodes": 2, "points": 4, "kn_points": 3, "max_delay": 15}

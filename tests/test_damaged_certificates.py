@@ -111,12 +111,12 @@ def test_dob_evaluate_refuses_it_before_the_episodes(damaged_agent, capsys, monk
 
 
 def test_dob_bench_refuses_it_before_any_evaluation(damaged_agent, capsys, monkeypatch, tmp_path):
-    import train.bench.run as bench
+    import train.bench.row as bench
 
     def never(*args, **kwargs):
         raise AssertionError("evaluated before the certificate was checked")
 
-    monkeypatch.setattr(bench, "_evaluate_row", never)
+    monkeypatch.setattr(bench, "evaluate_row", never)
     out = tmp_path / "bench"
     argv = ["bench", "--quick", "--agents", "two-dof", str(damaged_agent), "--trust"]
     _one_line_exit_2([*argv, "--out", str(out), "--no-progress"], capsys, "bench")

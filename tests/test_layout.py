@@ -1,13 +1,21 @@
-"""The layout of ``dob_env`` shows its architecture, and these tests keep it so.
+"""The layout of ``dob_env``, ``agents`` and ``train`` shows the architecture, and these tests
+keep it so. Every module of the three packages is covered.
 
-- floors: ``model`` imports only the base modules (errors, units, config, resources,
-  files, memory);
-  ``analysis`` adds ``model``; ``synthesis`` adds ``analysis``; ``sim`` uses ``model`` only;
-  ``envs`` may use everything; nothing in ``dob_env`` imports ``agents`` or ``train``;
+- floors: ``dob_env`` < ``agents`` < ``train.io`` < ``train.evaluation`` < the workflows
+  ``train.{training, bench, certify, reproduce, synth, export}`` < ``train.cli``
+  (:data:`ALLOWED`). Inside ``dob_env``: ``model`` imports only the base modules (errors,
+  units, config, resources, files, memory); ``analysis`` adds ``model``; ``synthesis`` adds
+  ``analysis``; ``sim`` uses ``model`` only; ``envs`` may use everything; nothing in
+  ``dob_env`` imports ``agents`` or ``train``, nothing in ``agents`` imports ``train``. The
+  workflows do not import each other, but for the bench's certificate cells
+  (``train.bench`` imports ``train.certify``); only ``train.cli`` names command-line flags;
 - no module imports a private name (``_x``) of another module;
-- no import cycle between modules; an import inside a function is a lazy import of a heavy
-  or optional third-party module (:data:`LAZY_ALLOWED`: torch, SB3, python-control,
-  matplotlib, ...), never of a project module nor of anything else;
+- no import cycle between modules; an import
+  inside a function is a lazy import of a heavy or optional third-party module
+  (:data:`LAZY_ALLOWED`: torch, SB3, python-control, matplotlib, ...), or one of the few
+  project imports :data:`LAZY_PROJECT` lists with the start-up each saves, never anything
+  else. ``dob``'s command table (``train/cli/__init__.py``) imports the chosen sub-command's
+  module by name (``importlib``), so ``dob --help`` imports none of them;
 - a package re-exports lazily (:mod:`dob_env.lazy`, PEP 562): its ``__all__`` lists exactly
   its eager and lazy names, and every lazy name resolves;
 - every module and package has ``__all__``, and every name in it exists.
@@ -25,6 +33,8 @@ from dob_env.lazy import lazy_names
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "dob_env"
+#: The project's packages, each covered module by module.
+PROJECT = ("dob_env", "agents", "train")
 
 BASE = {
     "dob_env.errors",
@@ -55,8 +65,29 @@ LAZY_ALLOWED = frozenset(
         "pygame",
         "cvxpy",
         "cma",
+        # optional extras, imported where they are used: gymnasium (0.6 s: an agent is
+        # loaded without it), the ONNX runtimes (the onnx extra), rliable (the stats extra),
+        # sqlalchemy (optuna's database storage), threadpoolctl (a worker runs without it)
+        "gymnasium",
+        "onnx",
+        "onnxruntime",
+        "onnxscript",
+        "rliable",
+        "sqlalchemy",
+        "threadpoolctl",
     }
 )
+#: The project imports a function may make on first use, ``(module, imported module)``,
+#: each because start-up needs it lazy. Anything else is imported at the top of its module.
+LAZY_PROJECT = {
+    # python-control (1.2 s, through dob_env.analysis.lifted): `dob agents` and every agent
+    # load start without it; only a policy's Jacobian or a gain agent's task needs it
+    ("agents.learned", "agents.jacobian"): "python-control for `dob agents`",
+    ("agents.learned", "dob_env.envs.gain"): "python-control for `dob agents`",
+    ("agents.onnx_agent", "dob_env.envs.gain"): "python-control for `dob agents`",
+    # dob_env.envs.sb3 imports SB3 (and torch) at its top: `dob train --help` starts without
+    ("train.training.run", "dob_env.envs.sb3"): "SB3 and torch for `dob train --help`",
+}
 #: Floor of each module (by its first dotted components) -> floors it may import.
 ALLOWED = {
     "base": {"base"},
@@ -67,11 +98,23 @@ ALLOWED = {
     "sim": {"base", "model", "sim"},
     "envs": {"base", "model", "analysis", "designs", "synthesis", "sim", "envs"},
 }
+DOB_ENV = set(ALLOWED)
+ALLOWED["agents"] = DOB_ENV | {"agents"}
+ALLOWED["train.io"] = DOB_ENV | {"train.io"}
+ALLOWED["train.evaluation"] = ALLOWED["agents"] | {"train.io", "train.evaluation"}
+#: The workflows: one floor, above the evaluator; none imports another but ``bench`` (which
+#: shows each agent's certificate) ``certify``.
+WORKFLOWS = ("training", "bench", "certify", "reproduce", "synth", "export")
+for _w in WORKFLOWS:
+    ALLOWED[f"train.{_w}"] = ALLOWED["train.evaluation"] | {f"train.{_w}"}
+ALLOWED["train.bench"] |= {"train.certify"}
+ALLOWED["train.cli"] = set(ALLOWED) | {"train.cli"}
 
 
 def _modules() -> dict[str, Path]:
     out = {}
-    for path in sorted(PACKAGE.rglob("*.py")):
+    paths = [p for package in PROJECT for p in sorted((ROOT / package).rglob("*.py"))]
+    for path in paths:
         rel = path.relative_to(ROOT).with_suffix("")
         parts = list(rel.parts)
         if any(p.startswith("_") and p != "__init__" for p in parts):
@@ -86,11 +129,24 @@ MODULES = _modules()
 
 
 def _floor(module: str) -> str | None:
-    if module == "dob_env":
-        return None  # the package itself re-exports everything
+    if module in PROJECT:
+        return None  # a top package re-exports its modules
     if module in BASE:
         return "base"
-    return module.split(".")[1]
+    parts = module.split(".")
+    if parts[0] == "agents":
+        return "agents"
+    if parts[0] == "train":
+        return ".".join(parts[:2])
+    return parts[1]
+
+
+#: The floor of each top package as an import target: it re-exports its whole tree.
+PACKAGE_FLOOR = {"dob_env": "envs", "agents": "agents", "train": "train.cli"}
+
+
+def _target_floor(module: str) -> str | None:
+    return PACKAGE_FLOOR[module] if module in PROJECT else _floor(module)
 
 
 def _runtime_imports(tree: ast.Module):
@@ -123,7 +179,7 @@ def _edges(module: str) -> dict[str, list[tuple[str, str | None, int]]]:
     edges: dict[str, list] = {}
     for node in _runtime_imports(tree):
         for target, name in _targets(node):
-            if target.split(".")[0] in ("dob_env", "agents", "train") or target.startswith("<"):
+            if target.split(".")[0] in PROJECT or target.startswith("<"):
                 edges.setdefault(target, []).append((target, name, node.lineno))
     return edges
 
@@ -136,10 +192,10 @@ def test_every_floor_imports_only_the_floors_below_it():
     for module, edges in GRAPH.items():
         floor = _floor(module)
         for target in edges:
-            if target.split(".")[0] in ("agents", "train") or target.startswith("<"):
+            if target.startswith("<"):
                 bad.append(f"{module} imports {target}")
-            elif floor is not None and _floor(target) not in ALLOWED[floor]:
-                bad.append(f"{module} ({floor}) imports {target} ({_floor(target)})")
+            elif floor is not None and _target_floor(target) not in ALLOWED[floor]:
+                bad.append(f"{module} ({floor}) imports {target} ({_target_floor(target)})")
     assert not bad, "\n".join(bad)
 
 
@@ -148,11 +204,11 @@ def test_no_module_imports_a_private_name_of_another():
     for module, path in MODULES.items():
         tree = ast.parse(path.read_text())
         for node in ast.walk(tree):
-            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("dob_env"):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in PROJECT:
                 bad += [
                     f"{module}:{node.lineno} imports {node.module}.{a.name}"
                     for a in node.names
-                    if a.name.startswith("_")
+                    if a.name.startswith("_") and not a.name.endswith("__")
                 ]
             if isinstance(node, ast.Import):
                 bad += [
@@ -207,13 +263,53 @@ def test_functions_import_only_heavy_or_optional_third_party_modules():
                     targets = [a.name for a in node.names]
                 else:
                     continue
+                if isinstance(node, ast.ImportFrom) and (module, base) in LAZY_PROJECT:
+                    continue
                 if not all(_lazy_allowed(t) for t in targets):
                     hidden.append(f"{module}:{node.lineno} {ast.unparse(node)}")
     assert not hidden, "\n".join(hidden)
 
 
 def test_the_allow_list_of_lazy_imports_names_no_project_module():
-    assert not [m for m in LAZY_ALLOWED if m.split(".")[0] in ("dob_env", "agents", "train")]
+    assert not [m for m in LAZY_ALLOWED if m.split(".")[0] in PROJECT]
+    # each lazy project import is one a module makes, and still makes lazily
+    for module, target in LAZY_PROJECT:
+        assert target in MODULES and module in MODULES, (module, target)
+        assert target not in GRAPH[module], f"{module} imports {target} at its top"
+
+
+def _flag_strings(tree: ast.Module) -> list[tuple[int, str]]:
+    """String constants that are a long command-line flag (``"--out"``) of the module."""
+    return [
+        (node.lineno, node.value)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant)
+        and isinstance(node.value, str)
+        and len(node.value) > 2
+        and node.value.startswith("--")
+        and node.value[2:].replace("-", "").isalpha()
+    ]
+
+
+#: Workflows whose errors name their own arguments (the CLI maps them to its flags,
+#: :func:`train.cli.flags.named_by_flags`).
+FLAG_FREE = ("train.bench", "train.training.tune")
+#: ... but for these, with the reason.
+FLAG_NAMING = {
+    # its errors are pinned with their flag by the tests that call it directly
+    # (tests/test_bench_journal_rows.py, tests/test_full_disk.py)
+    "train.bench.journal": "--resume and --out in the journal's errors",
+}
+
+
+def test_the_bench_and_the_tuner_name_their_arguments_not_the_cli_flags():
+    named = [
+        f"{m}:{line} {text!r}"
+        for m, path in MODULES.items()
+        if m.startswith(FLAG_FREE) and m not in FLAG_NAMING
+        for line, text in _flag_strings(ast.parse(path.read_text()))
+    ]
+    assert not named, "\n".join(named)
 
 
 PACKAGES = sorted(m for m, p in MODULES.items() if p.name == "__init__.py")
@@ -232,6 +328,11 @@ def test_a_package_all_lists_exactly_its_eager_and_lazy_names(package):
         if isinstance(node, ast.Assign)
         for t in node.targets
         if isinstance(t, ast.Name)
+    }
+    eager |= {
+        node.target.id
+        for node in tree.body
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
     }
     eager |= {n.name for n in tree.body if isinstance(n, ast.FunctionDef | ast.ClassDef)}
     lazy = set(lazy_names(MODULES[package]))
@@ -256,7 +357,7 @@ def test_only_the_simulator_uses_the_kernels_column_offsets():
     # outside dob_env/sim, rows and columns are read by name (SIGNAL_INDEX, STATE_INDEX,
     # LoopState's accessors), never through the kernel's G_/S_/P_ offset constants
     offsets = []
-    for folder in ("dob_env", "agents", "train"):
+    for folder in PROJECT:
         for path in sorted((ROOT / folder).rglob("*.py")):
             if path.is_relative_to(PACKAGE / "sim"):
                 continue

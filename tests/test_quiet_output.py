@@ -43,7 +43,7 @@ def test_the_headless_renderer_prints_nothing():
 
 def test_reproduce_draws_no_progress_bar_into_a_log(tmp_path, monkeypatch):
     """stderr is not a terminal here (pytest captures it): the synthesis bars stay off."""
-    import train.reproduce.paper as reproduce
+    import train.cli.reproduce as reproduce
 
     seen = {}
 

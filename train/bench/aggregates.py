@@ -269,7 +269,7 @@ def write_profile_figure(res, path: Path, seed: int | None = None) -> Path | Non
     ax.legend(fontsize=7)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    return save_figure(fig, path, dpi=110, field="--out")
+    return save_figure(fig, path, dpi=110, field="out")
 
 
 def _num(x):

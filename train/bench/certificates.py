@@ -28,8 +28,14 @@ from pathlib import Path
 from typing import Any
 
 from agents.base import Agent
+from agents.classical import ZeroResidualAgent
+from agents.learned import SHIPPED_DIR
+from agents.registry import LEARNED
 from dob_env.errors import ConfigError
 from dob_env.files import read_regular_file
+from train.certify.report import write_certificate
+from train.certify.run import DISK_MARGIN_RATIO_BAR, certify
+from train.io.outdir import claim_folder
 
 __all__ = [
     "CERTIFICATE_FILE",
@@ -48,8 +54,6 @@ CERTIFICATE_FOLDER = "certificate"
 CERTIFICATE_FILE = "certificate.json"
 #: Largest certificate read [bytes] (a five-seed certificate is about 0.3 MB).
 MAX_CERTIFICATE_BYTES = 32 << 20
-#: The bar of the disk margin with the policy, as a fraction of the base loop's.
-DISK_MARGIN_RATIO_BAR = 0.8
 #: The bars of issue 14 a shipped residual keeps, by the key of each seed's ``targets``.
 BARS = {
     "disk_margin_ratio_ok": f"disk margin < {DISK_MARGIN_RATIO_BAR:g}x the base's",
@@ -60,8 +64,6 @@ BARS = {
 
 def certificate_candidates(spec: str | Path) -> list[Path]:
     """Where the stored certificate of the agent named or stored at ``spec`` may be."""
-    from agents.learned import SHIPPED_DIR
-    from agents.registry import LEARNED
 
     text = str(spec)
     name = text.split("@", 1)[0]
@@ -143,8 +145,6 @@ def _select(cert: dict, agents: Sequence[Agent]) -> dict | None:
 
 
 def _not_certifiable(agents: Sequence[Agent]) -> str | None:
-    from agents.classical import ZeroResidualAgent
-
     first = agents[0]
     if first.kind != "residual":
         return f"a {first.kind} agent (its gain's (24b)-(24d) are the robust columns)"
@@ -367,14 +367,9 @@ def agent_certificate(
             )
         mismatch = path
     if compute:
-        from train.certify.run import certify
-
         cert = certify(list(agents), options, progress=progress)
         source = None
         if out is not None:
-            from train.certify.report import write_certificate
-            from train.io.outdir import claim_folder
-
             with claim_folder(out):
                 source = str(write_certificate(cert, Path(out))["json"])
         return {"status": "computed", "reason": None, "source": source} | certificate_cells(cert)

@@ -29,6 +29,7 @@ import numpy as np
 from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.resources import resolve_config
+from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 
 __all__ = [
     "ENTRY_LISTS",
@@ -267,8 +268,6 @@ def check_suite_sources(cfg: BenchConfig) -> dict:
         Naming the entry (``scenarios[3] (case2).scenario``), if its scenario does not
         load, or (``.settle``) if its settle time leaves no sample of its episodes.
     """
-    from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
-
     sources: dict = {}
     for section in ENTRY_LISTS:
         for i, entry in enumerate(getattr(cfg, section)):

@@ -6,7 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from train.bench.aggregates import write_profile_figure
 from train.bench.config import check_name
+from train.bench.summary import family_summary
 from train.io.figures import save_figure
 
 __all__ = ["write_figures"]
@@ -23,7 +25,7 @@ def _plt():
 
 def _save(fig, path: Path) -> Path:
     fig.tight_layout()
-    return save_figure(fig, path, dpi=110, field="--out")
+    return save_figure(fig, path, dpi=110, field="out")
 
 
 def _named(out: Path, prefix: str, name: str) -> Path:
@@ -142,8 +144,6 @@ def write_figures(res, out: Path) -> dict[str, Path]:
         ax.grid(alpha=0.3)
         paths["rms_vs_wut"] = _save(fig, out / "rms_vs_wut.png")
     paths.update(_family_figures(res, out))
-    from train.bench.aggregates import write_profile_figure
-
     prof = write_profile_figure(res, out / "performance_profiles.png")
     if prof is not None:
         paths["performance_profiles"] = prof
@@ -152,8 +152,6 @@ def write_figures(res, out: Path) -> dict[str, Path]:
 
 def _family_figures(res, out: Path) -> dict[str, Path]:
     """A representative episode per family (its first draw) and the agents x families map."""
-    from train.bench.run import family_summary
-
     plt = _plt()
     paths: dict[str, Path] = {}
     for fam, traces in res.family_traces.items():

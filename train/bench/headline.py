@@ -2,7 +2,7 @@
 
 One row per agent answers "which controller wins, by how much, and is it safe?": its
 settled RMS error on each headline scenario with its 95 % CI, the change of that RMS
-against the strongest classical row (:func:`train.bench.run.strongest_classical`) with its
+against the strongest classical row (:func:`train.bench.summary.strongest_classical`) with its
 paired CI, its worst held-out signal family and a safety mark. The table is built from one
 list of column specs (:data:`COLUMNS`: key, how to compute, header, format), so a column is
 added or moved in one place; :func:`verdict_rows` gives the computed values (the JSON of
@@ -22,8 +22,12 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from agents.registry import CLASSICAL_ROWS
+import numpy as np
+
+from agents.registry import BASES, CLASSICAL_ROWS
+from train.bench.summary import BenchResult, compare_agents, entry, strongest_classical
 from train.evaluation.evaluate import VIOLATION_CONDITIONS
+from train.evaluation.stats import paired_improvement_ci
 
 __all__ = [
     "COLUMNS",
@@ -35,6 +39,8 @@ __all__ = [
     "comparisons_markdown",
     "format_change",
     "format_estimate",
+    "headline",
+    "headline_markdown",
     "safety_mark",
     "scores_markdown",
     "verdict_markdown",
@@ -149,10 +155,10 @@ class VerdictContext:
 
     Parameters
     ----------
-    res : train.bench.run.BenchResult
+    res : train.bench.summary.BenchResult
         The bench's results.
     headline : dict
-        :func:`train.bench.run.headline` of ``res``.
+        :func:`headline` of ``res``.
     """
 
     res: Any
@@ -237,8 +243,6 @@ def _change(ctx: VerdictContext, name: str, scenario: str) -> dict | None:
         return {"reference": True}
     comp = ctx.headline["vs_strongest"].get(name)
     if comp is None:
-        from train.bench.run import compare_agents
-
         comp = compare_agents(ctx.res, name, ctx.strongest)
     c = comp.get(scenario)
     if c is None or not _finite(c["improvement_percent"]):
@@ -261,10 +265,6 @@ def _fmt_change(v: dict | None) -> str:
 
 def _family_ratio(ctx: VerdictContext, name: str, family: str) -> dict | None:
     """Settled RMS of ``name`` on ``family`` over the reference's, with a paired CI."""
-    import numpy as np
-
-    from train.evaluation.stats import paired_improvement_ci
-
     cand = ctx.res.per_episode.get((name, family))
     ref = ctx.res.per_episode.get((ctx.reference, family))
     e = ctx.entry(name, family)
@@ -427,8 +427,6 @@ def _columns(ctx: VerdictContext) -> list[_Cell]:
 
 
 def _context(res, h: dict | None = None) -> VerdictContext:
-    from train.bench.run import headline
-
     return VerdictContext(res=res, headline=headline(res) if h is None else h)
 
 
@@ -442,10 +440,10 @@ def verdict_rows(res, h: dict | None = None) -> list[dict]:
 
     Parameters
     ----------
-    res : train.bench.run.BenchResult
+    res : train.bench.summary.BenchResult
         The bench's results.
     h : dict, optional
-        :func:`train.bench.run.headline` of ``res``, if already computed.
+        :func:`headline` of ``res``, if already computed.
     """
     ctx = _context(res, h)
     cols = _columns(ctx)
@@ -587,3 +585,49 @@ def comparisons_markdown(res, h: dict | None = None) -> str:
             f"{'yes' if c['paired_ci_excludes_zero'] else 'no'} | {own} |"
         )
     return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- the headline
+def headline(res: BenchResult, *, verdict: bool = False) -> dict:
+    """Rows of the headline table, the strongest classical row and the comparisons.
+
+    ``strongest`` is :func:`strongest_classical`; every learned agent is compared with it
+    (``vs_strongest``) and with ``two-dof`` (``residual_vs_two_dof``, kept for the shipped
+    ``residual``). ``verdict``: also the values of the short headline table, one dict per
+    agent (:func:`train.bench.headline.verdict_rows`).
+    """
+    names = [r["agent"] for r in res.results]
+    agents = list(dict.fromkeys(names))
+    rows = []
+    for name in agents:
+        row = {"agent": name, "certificate": res.certificates.get(name)}
+        for sc in res.config.headline:
+            row[sc] = entry(res, name, sc)
+        rows.append(row)
+    strongest = strongest_classical(res)
+    learned = [
+        n for n in agents if n not in CLASSICAL_ROWS and entry(res, n, res.config.headline[-1])
+    ]
+    vs_strongest = {}
+    if strongest is not None:
+        vs_strongest = {n: compare_agents(res, n, strongest) for n in learned}
+    vs_base = {
+        n: {"base": BASES[n], **compare_agents(res, n, BASES[n])}
+        for n in learned
+        if n in BASES and entry(res, BASES[n], res.config.headline[-1])
+    }
+    out = {
+        "rows": rows,
+        "strongest": strongest,
+        "vs_strongest": vs_strongest,
+        "vs_base": vs_base,
+        "residual_vs_two_dof": compare_agents(res, "residual", "two-dof"),
+    }
+    if verdict:
+        out["verdict"] = verdict_rows(res, out)
+    return out
+
+
+def headline_markdown(res: BenchResult) -> str:
+    """The verdict at a glance: the short headline table (:mod:`train.bench.headline`)."""
+    return verdict_markdown(res)

@@ -14,6 +14,8 @@ import re
 from collections.abc import Mapping
 from pathlib import Path
 
+import markdown
+
 from dob_env.errors import ConfigError
 
 __all__ = ["STYLE", "report_html"]
@@ -44,7 +46,7 @@ def report_html(markdown_text: str, figures: Mapping[str, Path], *, title: str =
     markdown_text : str
         The report's Markdown (``report.md``).
     figures : mapping of str to Path
-        The written files (``{key: path}``, as :func:`train.bench.run.write_outputs` collects
+        The written files (``{key: path}``, as :func:`train.bench.report.write_outputs` collects
         them); an image the Markdown names is looked up by file name among their PNGs.
     title : str
         The page's title.
@@ -59,8 +61,6 @@ def report_html(markdown_text: str, figures: Mapping[str, Path], *, title: str =
     ConfigError
         ``--out``: the Markdown names an image that is not among ``figures``.
     """
-    import markdown
-
     body = markdown.markdown(markdown_text, extensions=["tables"], output_format="html")
     pngs = {p.name: p for p in figures.values() if Path(p).suffix == ".png"}
 
@@ -68,7 +68,7 @@ def report_html(markdown_text: str, figures: Mapping[str, Path], *, title: str =
         alt, src = match.group(1), match.group(2)
         path = pngs.get(src)
         if path is None:
-            raise ConfigError("--out", f"the report names a figure {src!r} that was not written")
+            raise ConfigError("out", f"the report names a figure {src!r} that was not written")
         data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
         return f'<img alt="{alt}" src="data:image/png;base64,{data}"'
 

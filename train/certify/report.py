@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from dob_env.files import atomic_path, write_text_atomic
-from train.bench.certificates import DISK_MARGIN_RATIO_BAR
+from train.certify.run import DISK_MARGIN_RATIO_BAR
 
 __all__ = [
     "format_against",

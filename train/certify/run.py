@@ -46,10 +46,10 @@ from dob_env.envs.observation import OBSERVATION_NAMES
 from dob_env.errors import ConfigError
 from dob_env.sim.randomization import load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
-from train.bench.certificates import DISK_MARGIN_RATIO_BAR
 from train.evaluation.evaluate import run_episodes
 
 __all__ = [
+    "DISK_MARGIN_RATIO_BAR",
     "MAX_KN_POINTS",
     "MAX_NOMINAL_DELAY",
     "MAX_POINTS",
@@ -58,6 +58,8 @@ __all__ = [
     "certify",
 ]
 
+#: The bar of the disk margin with the policy, as a fraction of the base loop's.
+DISK_MARGIN_RATIO_BAR = 0.8
 #: Observation entries the loop drives (the others are the exogenous reference).
 LOOP_ENTRIES = tuple(n for n in OBSERVATION_NAMES if OBSERVATION_CHANNELS[n] is not None)
 Progress = Callable[[int, int, str], None]

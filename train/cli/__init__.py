@@ -50,7 +50,7 @@ COMMANDS: dict[str, Command] = {
         "Simulate the closed loop (25)+(32)+(33)+DOB for a scenario and report RMS tracking error.",
     ),
     "reproduce": Command(
-        "train.reproduce.paper",
+        "train.cli.reproduce",
         "Reproduce every number of the paper beside ours: writes DIR/report.md and figures.",
     ),
     "agents": Command(

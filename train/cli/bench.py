@@ -3,14 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
+from tqdm import tqdm
+
 from train.bench.config import check_suite_sources, load_bench_config
+from train.bench.headline import headline, headline_markdown
 from train.bench.journal import BenchJournal, expected_rows, suite_header
-from train.bench.pool import POOL_MIN_EPISODES, default_jobs
-from train.bench.run import headline, headline_markdown, run_bench, write_outputs
+from train.bench.report import write_outputs
+from train.bench.run import run_bench
 from train.cli.argtypes import int_at_least
+from train.cli.flags import named_by_flags
+from train.evaluation.workers import POOL_MIN_EPISODES, default_jobs
 from train.io.output_lock import OutputLock
 
 __all__ = ["add_arguments", "run"]
@@ -62,12 +68,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the suite, write the outputs and print the headline table."""
-    from tqdm import tqdm
+    with named_by_flags(out="--out"):
+        return _run(args)
 
+
+def _run(args: argparse.Namespace) -> int:
     cfg = load_bench_config(args.suite)
     if args.agents:
-        import dataclasses
-
         cfg = dataclasses.replace(cfg, agents=tuple(args.agents))
     sources = check_suite_sources(cfg)  # every entry checked before --out is touched
     with OutputLock(args.out, field="--out"):

@@ -14,6 +14,8 @@ import json
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from agents.registry import load_agent_seeds
 from dob_env.errors import ConfigError
 from train.certify.report import format_table, write_certificate
@@ -133,7 +135,6 @@ def run(args: argparse.Namespace) -> int:
 def _certify(agents, options: CertifyOptions, quiet: bool) -> dict:
     if quiet:
         return certify(agents, options)
-    from tqdm import tqdm
 
     bar = tqdm(
         total=None,

@@ -12,12 +12,15 @@ import argparse
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
-from train.bench.pool import EVALUATE_POOL_MIN_EPISODES, auto_jobs, default_jobs
+from train.bench.certificates import agent_certificate
 from train.certify.report import format_range
 from train.cli.argtypes import int_at_least, seconds, seed_int
 from train.evaluation.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
+from train.evaluation.workers import EVALUATE_POOL_MIN_EPISODES, auto_jobs, default_jobs
 
 __all__ = [
     "DEFAULT_EPISODES",
@@ -176,7 +179,6 @@ def run(args: argparse.Namespace) -> int:
     """Evaluate and print a summary (or the JSON object)."""
     source = load_scenario_or_distribution(args.scenario)  # a bad name fails first
     agents = load_agent_seeds(args.agent, trust=args.trust)
-    from train.bench.certificates import agent_certificate
 
     # a stored certificate is read (and a damaged one refused) before the episodes run
     certificate = agent_certificate(args.agent, agents)
@@ -190,8 +192,6 @@ def run(args: argparse.Namespace) -> int:
         )
     bar = None
     if not args.no_progress:
-        from tqdm import tqdm
-
         bar = tqdm(
             total=episodes * len(agents),
             desc=f"evaluate {agents[0].name}",

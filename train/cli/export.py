@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 from agents.registry import load_agent_seeds
+from train.export.onnx_model import export_agent
 from train.io.outdir import claim_folder
 
 __all__ = ["add_arguments", "run"]
@@ -36,8 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Export every training seed and print what was written."""
-    from train.export.onnx_model import export_agent
-
     agents = load_agent_seeds(args.agent, trust=args.trust)
     with claim_folder(args.onnx, field="onnx"):
         manifest = export_agent(agents, args.onnx)

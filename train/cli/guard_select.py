@@ -20,11 +20,13 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from tqdm import tqdm
 
 from agents.guard import GuardConfig, GuardedAgent
 from agents.registry import load_agent_seeds
 from dob_env.files import write_text_atomic
 from dob_env.sim.randomization import load_scenario_or_distribution
+from train.evaluation.evaluate import episode_metrics, run_seeds
 
 __all__ = ["main", "select"]
 
@@ -34,10 +36,6 @@ SEED = 200000
 
 def select(inner: str, grid, episodes: int = 32, tau: float = 0.5) -> tuple[float | None, dict]:
     """``(best e0 or None for no guard, {candidate: score})``."""
-    from tqdm import tqdm
-
-    from train.evaluation.evaluate import episode_metrics, run_seeds
-
     seeds = load_agent_seeds(inner)
     dt = 0.01
     candidates: dict[str, list] = {"none": seeds}

@@ -14,6 +14,9 @@ import math
 from pathlib import Path
 
 import numpy as np
+from rich.console import Console
+from rich.markup import escape
+from rich.table import Table
 
 from dob_env.designs import CONTROLLER_NAMES, is_schedule, resolve_controller
 from dob_env.errors import ConfigError
@@ -111,10 +114,6 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _table(out: dict) -> None:
-    from rich.console import Console
-    from rich.markup import escape
-    from rich.table import Table
-
     table = Table(title=escape(f"dob simulate: {out['scenario']} (controller {out['controller']})"))
     table.add_column("quantity")
     table.add_column("value", justify="right")

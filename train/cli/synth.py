@@ -13,10 +13,10 @@ import sys
 import warnings
 from pathlib import Path
 
-import numpy as np
+import yaml
 
 from dob_env.analysis.loop import DesignMetrics
-from dob_env.designs import is_schedule, load_design, save_design
+from dob_env.designs import is_schedule, load_design
 from dob_env.errors import ConfigError
 from dob_env.files import check_new_file, check_writable
 from dob_env.synthesis.compare import (
@@ -30,27 +30,18 @@ from dob_env.synthesis.problem import (
     check_necessary_conditions,
     evaluate_gain,
     load_problem,
-    loop_model,
 )
 from dob_env.synthesis.registry import available_methods, synthesize
 from dob_env.synthesis.result import SynthesisResult, SynthesisWarning
 from dob_env.synthesis.schedule import (
-    ReferenceSchedule,
-    load_schedule,
     save_schedule,
-    synthesize_schedule,
 )
-from train.io.figures import check_plot_path, save_figure
+from train.cli.flags import named_by_flags
+from train.io.figures import check_plot_path
+from train.synth.outputs import all_json, plot_methods, plot_result, result_json, save_result
+from train.synth.schedule import synthesize_reference_schedule
 
-__all__ = [
-    "add_arguments",
-    "all_json",
-    "parse_method_options",
-    "plot_methods",
-    "plot_result",
-    "result_json",
-    "run",
-]
+__all__ = ["add_arguments", "parse_method_options", "run"]
 
 
 _ROWS = (
@@ -142,19 +133,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _finite_or_none(v):
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
-
-
-def result_json(res: SynthesisResult) -> dict:
-    """The JSON object ``dob synth --json`` prints (non-finite numbers become ``null``)."""
-    out = res.as_dict()
-    out["metrics"] = {k: _finite_or_none(v) for k, v in out["metrics"].items()}
-    return out
-
-
 def _fmt(v) -> str:
     if isinstance(v, bool):
         return "yes" if v else "no"
@@ -182,54 +160,6 @@ def _table(res: SynthesisResult, l0: DesignMetrics) -> str:
     return "\n".join(lines)
 
 
-def plot_result(res: SynthesisResult, path: Path) -> list[Path]:
-    """Write Fig. 5 (objective history) to ``path`` and Fig. 6 (Bode) beside it."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from dob_env.analysis.freqresp import system_response
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    hist = res.history
-    it = np.arange(len(hist["objective"]))
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.semilogy(it, hist["objective"], "-", label="band objective (38)")
-    ax.semilogy(it, hist["wu_t"], "--", label=r"$\|W_u T\|_\infty$ (24b)")
-    exact = [i for i, p in enumerate(hist["phase"]) if p == "exact"]
-    if exact:
-        ax.semilogy(exact, np.asarray(hist["objective"])[exact], "o", label="exact-norm check")
-    ax.axhline(1.0, color="gray", lw=0.8)
-    ax.set_xlabel("iteration")
-    ax.set_ylabel("value")
-    ax.set_title(f"Evolution of the objective ({res.method}, cf. Fig. 5)")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120, field="--plot")
-
-    loop = loop_model(res.problem)
-    w = np.geomspace(1e-2, 1e4, 2000)
-    hz = w / (2 * np.pi)
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    ax.loglog(hz, 1.0 / np.abs(system_response(loop.Wp, w)), "-.", label=r"$1/W_p$")
-    for label, L, style in (("initial L0", res.L0, "--"), ("optimized L", res.L, "-")):
-        ax.loglog(hz, np.abs(system_response(loop.one_minus_Q(L), w)), style, label=f"1-Q, {label}")
-    lo, hi = res.problem.band_hz
-    ax.axvspan(lo, hi, color="gray", alpha=0.1, label="objective band")
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("magnitude")
-    ax.set_title("Bode magnitude of 1/Wp and 1-Q (cf. Fig. 6)")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    bode = path.with_name(f"{path.stem}_bode{path.suffix or '.png'}")
-    save_figure(fig, bode, dpi=120, field="--plot")
-    return [path, bode]
-
-
 def parse_method_options(items, methods) -> dict[str, dict]:
     """``["global.runs=2", ...]`` -> ``{"global": {"runs": 2}}`` (values parsed as YAML).
 
@@ -239,8 +169,6 @@ def parse_method_options(items, methods) -> dict[str, dict]:
         For a malformed item, a method not in ``methods``, or an ``nlp`` option (``nlp``
         reads its options from the config's ``solver`` section).
     """
-    import yaml
-
     out: dict[str, dict] = {}
     for item in items:
         key, sep, text = item.partition("=")
@@ -261,49 +189,6 @@ def parse_method_options(items, methods) -> dict[str, dict]:
             raise ConfigError("--option", f"cannot parse the value of {key}: {text!r}") from exc
         out.setdefault(method, {})[name] = value
     return out
-
-
-def all_json(results, skipped: dict[str, str], rows, paper) -> dict:
-    """The JSON object ``dob synth --method all --json`` prints."""
-    clean_rows = [
-        {
-            **r,
-            "ours": {k: _finite_or_none(v) for k, v in r["ours"].items()},
-        }
-        for r in rows
-    ]
-    return {
-        "method": "all",
-        "methods": [r.method for r in results],
-        "results": {r.method: result_json(r) for r in results},
-        "skipped": dict(skipped),
-        "table1": clean_rows,
-        "paper": paper,
-    }
-
-
-def plot_methods(results, path: Path) -> list[Path]:
-    """Objective history of every method on one figure (cf. Fig. 5)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
-    for res in results:
-        obj = np.asarray(res.history.get("objective", []), dtype=float)
-        if obj.size:
-            ax.semilogy(np.arange(obj.size), obj, "-", label=res.method)
-    ax.set_xlabel("iteration (each method's own)")
-    ax.set_ylabel("band objective (38)")
-    ax.set_title("Evolution of the objective per method (cf. Fig. 5)")
-    ax.legend()
-    ax.grid(True, which="both", alpha=0.3)
-    fig.tight_layout()
-    save_figure(fig, path, dpi=120, field="--plot")
-    return [path]
 
 
 def _run_all(args, problem, progress: bool) -> int:
@@ -364,88 +249,17 @@ def _run_all(args, problem, progress: bool) -> int:
     return 0
 
 
-def _save(args, problem, res: SynthesisResult, source: str) -> None:
-    if args.overrides:
-        source += "".join(f" --set {o}" for o in args.overrides)
-    try:
-        save_design(
-            args.save,
-            res.L,
-            overwrite=args.force,
-            source=source,
-            problem=problem.as_dict(),
-            metrics={k: _finite_or_none(v) for k, v in res.metrics.as_dict().items()},
-            notes=str(res.message),
-        )
-    except OSError as exc:
-        raise ConfigError("--save", f"cannot write {args.save}: {exc.strerror}") from exc
-    except ConfigError as exc:
-        raise ConfigError("--save", exc.message) from exc
-
-
-def _schedule_grid(text: str) -> np.ndarray:
-    parts = text.split(":")
-    try:
-        start, stop, step = (float(p) for p in parts)
-    except ValueError:
-        raise ConfigError("--schedule", f"expected START:STOP:STEP in Hz, got {text!r}") from None
-    if not (0 < start < stop and step > 0) or (stop - start) / step > 1000:
-        raise ConfigError(
-            "--schedule",
-            f"expected 0 < START < STOP and 0 < STEP (at most 1000 points), got {text!r}",
-        )
-    n = math.floor((stop - start) / step + 1e-9) + 1
-    return np.round(start + step * np.arange(n), 9)
-
-
-def _check_schedule_points(problem, grid: np.ndarray, text: str) -> None:
-    """Refuse, before any synthesis, a grid point no design can serve, naming it.
-
-    A reference line must lie below the Nyquist frequency of the loop that runs the gain
-    (the problem's ``sampled.dt``, else the simulator's 1 ms: a scenario refuses a line at
-    or above it), and the internal model with its mode at the point must keep the
-    detectability of (17) that every observer gain needs (a point on another mode, or so
-    fast that the plant's output no longer shows it, loses it).
-    """
-    from dob_env.errors import DobEnvError
-    from dob_env.model.observer import AugmentedSystem
-    from dob_env.synthesis.problem import SAMPLED_REPORT_DT
-    from dob_env.synthesis.schedule import with_reference_mode
-
-    dt = problem.sampled.dt if problem.sampled is not None else SAMPLED_REPORT_DT
-    nyquist = 0.5 / dt
-    for f in grid:
-        where = f"the point {f:g} Hz of {text}"
-        if f >= nyquist:
-            raise ConfigError(
-                "--schedule",
-                f"{where} is at or above the Nyquist frequency {nyquist:g} Hz of the {dt:g} s loop",
-            )
-        try:
-            AugmentedSystem(problem.plant, with_reference_mode(problem.exo, float(f)))
-        except DobEnvError as exc:
-            raise ConfigError("--schedule", f"{where}: {exc}") from exc
-
-
 def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
     """``dob synth --schedule``: one design per reference frequency, then the file."""
     if args.method != "nlp":
         raise ConfigError("--method", "a schedule is synthesized by the nlp method")
-    grid = _schedule_grid(args.schedule)
-    _check_schedule_points(problem, grid, args.schedule)
-    if args.fallback is not None:
-        load_design(args.fallback)  # fail now, not after the schedule
-    warm = None if args.warm_start is None else load_schedule(args.warm_start)
-    try:
-        sch = synthesize_schedule(problem, grid, progress=progress, warm_start=warm)
-    except ConfigError as exc:
-        if exc.field == "warm_start":
-            raise ConfigError("--warm-start", exc.message) from exc
-        if exc.field != "schedule":
-            raise
-        raise ConfigError("--schedule", exc.message) from exc
-    if args.fallback is not None:
-        sch = ReferenceSchedule(sch.problem, sch.freqs_hz, sch.coords, sch.metrics, args.fallback)
+    sch = synthesize_reference_schedule(
+        problem,
+        args.schedule,
+        progress=progress,
+        warm_start=args.warm_start,
+        fallback=args.fallback,
+    )
     if args.save is not None:
         source = f"dob synth --config {args.config} --schedule {args.schedule}"
         if args.fallback:
@@ -475,11 +289,24 @@ def _run_schedule(args: argparse.Namespace, problem, progress: bool) -> int:
     return 0
 
 
+def _save(args, problem, res: SynthesisResult, source: str) -> None:
+    if args.overrides:
+        source += "".join(f" --set {o}" for o in args.overrides)
+    save_result(args.save, problem, res, source, overwrite=args.force)
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``dob synth``; exit status 0 if the design is feasible, 1 if not.
 
     With ``--method all``: 0 if at least one method's design is feasible, 1 if none is.
     """
+    with named_by_flags(
+        plot="--plot", save="--save", schedule="--schedule", warm_start="--warm-start"
+    ):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     if args.plot is not None:
         check_plot_path(args.plot)
     problem = load_problem(args.config, args.overrides)

@@ -10,6 +10,7 @@ from pathlib import Path
 from agents.config import MAX_TIMESTEPS, load_agent_config
 from dob_env.errors import ConfigError
 from train.cli.argtypes import positive_int, seconds
+from train.cli.flags import named_by_flags
 from train.training.tune import GRACE, HEARTBEAT, tune
 
 __all__ = ["add_arguments", "run"]
@@ -61,6 +62,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run trials until the study has ``--trials``; report the best trial and its config."""
+    with named_by_flags(
+        out="--out",
+        storage="--storage",
+        study_name="--study-name",
+        trials="--trials",
+        timeout="--timeout",
+    ):
+        return _run(args)
+
+
+def _run(args: argparse.Namespace) -> int:
     cfg = load_agent_config(args.config)
     if args.total_timesteps is not None and not 1 <= args.total_timesteps <= MAX_TIMESTEPS:
         raise ConfigError("--total-timesteps", f"must lie in [1, {MAX_TIMESTEPS}]")

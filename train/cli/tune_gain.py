@@ -2,7 +2,7 @@
 
 Writes the ``cmaes`` agent: a :class:`agents.gain.FixedGainAgent` YAML file with the
 action, what it scored and what it cost, and the command that produced it
-(:func:`agents.gain.tune_cmaes`; every candidate runs on the same draws and noise).
+(:func:`train.training.tune_gain.tune_gain_agent`; every candidate runs on the same draws and noise).
 
 Examples
 --------
@@ -19,22 +19,21 @@ import shlex
 import sys
 from pathlib import Path
 
+from tqdm import tqdm
+
 from dob_env.errors import ConfigError
 from dob_env.files import check_new_file, check_writable
+from dob_env.sim.randomization import load_scenario_or_distribution
 from train.cli.argtypes import int_at_least, seed_int
 from train.io.output_lock import lock_for_file
+from train.training.tune_gain import CONSTRAINT_PENALTY, tune_gain_agent
 
-__all__ = ["CONSTRAINT_PENALTY", "DEFAULT_OUT", "add_arguments", "default_out", "run"]
+__all__ = ["DEFAULT_OUT", "add_arguments", "default_out", "run"]
 
 #: Where ``--out`` writes by default: a run folder (under ``$DOB_RUNS`` if set), never the
 #: shipped agent (``agents/models/cmaes/cmaes.yaml``, which only an explicit ``--out PATH
 #: --force`` replaces).
 DEFAULT_OUT = Path("runs/cmaes/cmaes.yaml")
-
-#: Reward cost per unit of violation of (24b), (24c), (24d) or the sampled (24b) with
-#: ``--constrained``: an RMS error is a few 1e-2 rad, so a violation of 1e-5 already costs
-#: as much.
-CONSTRAINT_PENALTY = 1000.0
 
 
 def default_out() -> Path:
@@ -115,8 +114,6 @@ def _check_out(out: Path, force: bool = False) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Tune, write the agent file, report the score and the cost."""
-    from dob_env.sim.randomization import load_scenario_or_distribution
-
     load_scenario_or_distribution(args.scenario)  # a bad source fails now, naming it
     if args.out is None:
         args.out = default_out()
@@ -126,42 +123,15 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from agents.gain import FixedGainAgent, tune_cmaes
-
     bar = None
     progress = None
     if not args.no_progress:
-        from tqdm import tqdm
-
         bar = tqdm(total=args.generations, desc="cma-es", unit="gen", file=sys.stderr, disable=None)
 
         def progress(gen: int, best: float) -> None:
             bar.update(1)
             bar.set_postfix(best=f"{best:.5f}")
 
-    task_kwargs = {}
-    if args.constrained:
-        task_kwargs = {
-            "metrics": True,
-            "penalty_wu_t": CONSTRAINT_PENALTY,
-            "penalty_wp_s": CONSTRAINT_PENALTY,
-            "penalty_decay": CONSTRAINT_PENALTY,
-            "penalty_wu_t_sampled": CONSTRAINT_PENALTY,
-        }
-    try:
-        result = tune_cmaes(
-            args.scenario,
-            episodes=args.episodes,
-            seed=args.seed,
-            generations=args.generations,
-            popsize=args.popsize,
-            sigma0=args.sigma0,
-            task_kwargs=task_kwargs or None,
-            progress=progress,
-        )
-    finally:
-        if bar is not None:
-            bar.close()
     # every option spelled out: the line re-creates the file whatever the defaults become
     command = (
         f"dob tune-gain --scenario {shlex.quote(str(args.scenario))} --episodes "
@@ -170,31 +140,23 @@ def _tune(args: argparse.Namespace) -> int:
         + (" --constrained" if args.constrained else "")
         + (f" --name {shlex.quote(args.name)}" if args.name != "cmaes" else "")
     )
-    info = {
-        "objective": "mean reward of dob_env/ObserverGainTuning-v0 (-RMS e of a 4 s episode, "
-        "-10 if diverged) on the draws reset with seeds seed .. seed+episodes-1",
-        "scenario": str(args.scenario),
-        "episodes": args.episodes,
-        "seed": args.seed,
-        "popsize": args.popsize,
-        "sigma0": args.sigma0,
-        "episodes_simulated": result.evaluations * args.episodes,
-        **{k: v for k, v in result.as_dict().items() if k != "action"},
-    }
-    agent = FixedGainAgent(
-        args.name,
-        result.action,
-        "one observer pole set tuned by CMA-ES on the gain env's reward "
-        f"({args.scenario}, {args.episodes} draws from seed {args.seed})"
-        + (
-            ", infeasible gains penalized out ((24b)-(24d) and the sampled (24b))"
-            if args.constrained
-            else ""
-        ),
-        task_kwargs,
-        result=info,
-        command=command,
-    )
+    try:
+        tuned = tune_gain_agent(
+            args.scenario,
+            episodes=args.episodes,
+            seed=args.seed,
+            generations=args.generations,
+            popsize=args.popsize,
+            sigma0=args.sigma0,
+            constrained=args.constrained,
+            name=args.name,
+            command=command,
+            progress=progress,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    agent, result, info = tuned.agent, tuned.result, tuned.info
     try:
         path = agent.save(args.out, overwrite=args.force)  # never over a file made meanwhile
     except ConfigError as exc:

@@ -20,7 +20,8 @@ import dataclasses
 import json
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import Agent
+from agents.gain import gain_for
 from agents.plugin import PredictError
 from dob_env.config import to_dict
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
@@ -40,6 +42,7 @@ from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_dis
 from dob_env.sim.scenarios import Scenario
 from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
 from train.evaluation.stats import bootstrap_mean_ci, cvar, hf_power_fraction
+from train.evaluation.workers import check_jobs, worker_agent, worker_pool
 from train.io.output_lock import LOCK_NAME, OutputLock
 
 __all__ = [
@@ -429,8 +432,6 @@ def _run_batch(
     n_sub = env.n_substeps
     options = None
     if agents[0].kind == "gain":
-        from agents.gain import gain_for  # python-control and the gain env: gain agents only
-
         env.reset(seed=seeds)  # the draws, to show each agent each episode's context
         gains = []
         for agent, sl in zip(agents, rows, strict=True):
@@ -790,6 +791,60 @@ def _check_fresh(folder: Path) -> None:
         )
 
 
+def _episode_chunk(spec: str, source, n: int, seed: int, env_overrides, batch: int) -> list:
+    """Episodes ``seed .. seed + n - 1`` of every training seed of ``spec``, in a worker."""
+    return run_seeds(worker_agent(spec), source, n, seed, env_overrides=env_overrides, batch=batch)
+
+
+def run_seeds_in_workers(
+    spec: str,
+    agents: Sequence,
+    source,
+    episodes: int,
+    seed: int,
+    *,
+    jobs: int,
+    trust: bool = False,
+    env_overrides: dict | None = None,
+    batch: int | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> list:
+    """:func:`train.evaluation.evaluate.run_seeds` of the seeds ``agents`` of ``spec``, in workers.
+
+    One task per batch of episodes (the batches :func:`~train.evaluation.evaluate.run_seeds` itself
+    runs: the same sub-env seeds, the same batch sizes, every training seed in the one
+    vector env as there), each in a worker that loads ``spec`` once; the chunks are
+    joined in order, so each :class:`~train.evaluation.evaluate.EpisodeBatch` is the one
+    ``run_seeds`` gives. Splitting the training seeds instead would cost more than it
+    gains: one vector env steps them all at once. ``progress`` is called with the
+    episodes of each chunk (times the seeds) as it finishes.
+    """
+    batch = BATCH if batch is None else batch
+    starts = list(range(0, episodes, batch))
+    workers = min(check_jobs(jobs), len(starts))
+    parts: dict[int, list] = {}
+    with worker_pool(workers, trust=trust) as pool:
+        futures = {
+            pool.submit(
+                _episode_chunk, str(spec), source, min(batch, episodes - start), seed + start,
+                env_overrides, batch,
+            ): start
+            for start in starts
+        }  # fmt: skip
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                chunk = parts[futures[fut]] = fut.result()
+                if len(chunk) != len(agents):
+                    raise RuntimeError(f"{spec}: a worker loaded {len(chunk)} training seeds")
+                if progress is not None:
+                    progress(float(sum(b.episodes for b in chunk)))
+    return [
+        join_batches(a, seed, [parts[start][j] for start in starts]) for j, a in enumerate(agents)
+    ]
+
+
 def evaluate(
     agents: Agent | list[Agent],
     scenario,
@@ -825,7 +880,7 @@ def evaluate(
         Called with the episodes advanced after every control step (of every seed), or
         after every batch of episodes with ``jobs > 1``.
     jobs : int
-        Worker processes (:func:`train.bench.pool.run_seeds_in_workers`: one task per
+        Worker processes (:func:`run_seeds_in_workers`: one task per
         batch of :data:`BATCH` episodes of every training seed, each worker loading
         ``spec`` once); 1, or a single batch, runs here. The result is the same for every ``jobs``.
     spec, trust : optional
@@ -856,8 +911,6 @@ def evaluate(
                 check_writable(d, field="--trajectories")
         chunks = math.ceil(episodes / BATCH) if isinstance(episodes, int) else 1
         if jobs > 1 and spec is not None and chunks > 1:
-            from train.bench.pool import run_seeds_in_workers
-
             _checked_source(seeds, source, episodes, seed)
             batches = run_seeds_in_workers(
                 spec, seeds, source, episodes, seed, jobs=jobs, trust=trust,

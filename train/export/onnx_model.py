@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import io
 import json
+import logging
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -110,8 +112,6 @@ def actor_module(agent: SB3Agent):
 
 
 def _onnx_bytes(agent: SB3Agent, name: str) -> bytes:
-    import logging
-    import warnings
 
     import torch
 

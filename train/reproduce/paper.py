@@ -1,4 +1,4 @@
-"""``dob reproduce``: every number the paper prints, set beside ours, with figures 5-10.
+"""Every number the paper prints, set beside ours, with figures 5-10 (``dob reproduce``).
 
 The report (``DIR/report.md``) is one table: the paper's value, ours, a verdict, and for
 every mismatch the evidence of why. Paper values come from ``configs/paper_values.yaml``
@@ -12,9 +12,7 @@ Examples
 
 from __future__ import annotations
 
-import argparse
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,21 +20,29 @@ from pathlib import Path
 import control as ct
 import numpy as np
 
-from dob_env.analysis.hinf import peak_gain
-from dob_env.analysis.loop import DesignMetrics, LoopModel
+from dob_env.analysis.hinf import gain_crossings, peak_gain
+from dob_env.analysis.loop import DesignMetrics, LoopModel, cutoff_frequency
 from dob_env.config import read_yaml
 from dob_env.designs import CONFIG_DIR, L0_POLES, load_design
-from dob_env.files import check_writable, write_text_atomic
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, extract_w2, simulate
-from dob_env.synthesis.compare import format_cell
+from dob_env.synthesis.compare import compare_methods, format_cell, paper_columns, table1_rows
 from dob_env.synthesis.problem import load_problem, loop_model
 from dob_env.synthesis.registry import synthesize
 from dob_env.synthesis.result import SynthesisResult
 from dob_env.units import TWO_PI
 from train.io.figures import save_figure
 
-__all__ = ["Row", "add_arguments", "build_report", "run", "verdict"]
+__all__ = [
+    "DESIGNS",
+    "Report",
+    "Row",
+    "build_report",
+    "format_value",
+    "report_markdown",
+    "verdict",
+    "write_plots",
+]
 
 
 PAPER_VALUES = CONFIG_DIR / "paper_values.yaml"
@@ -51,25 +57,6 @@ DESIGNS = {
     ),
     "robust": (CONFIG_DIR / "synthesis" / "paper_robust.yaml", "nlp_robust", "ours, |λ| ≤ 2π·20"),
 }
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Register the options of ``dob reproduce``."""
-    parser.add_argument("--out", type=Path, required=True, help="output directory")
-    parser.add_argument(
-        "--stored",
-        action="store_true",
-        help="use the stored designs configs/designs/nlp*.yaml instead of running the "
-        "synthesis now",
-    )
-    parser.add_argument(
-        "--methods",
-        default="all",
-        help="synthesis methods for Table 1 in full on the printed problem: 'all' (nlp, "
-        "sdp, nonsmooth, global; about a minute), a comma list, or 'none'",
-    )
-    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    parser.add_argument("--quiet", action="store_true", help="do not print the table")
 
 
 # --------------------------------------------------------------------------- verdicts
@@ -113,7 +100,7 @@ class Row:
             self.verdict = "—" if self.paper is None else verdict(self.paper, self.ours)
 
 
-def _fmt(x: float | None) -> str:
+def format_value(x: float | None) -> str:
     if x is None:
         return "—"
     if not math.isfinite(x):
@@ -171,9 +158,6 @@ def _evidence(loop: LoopModel, L_paper: np.ndarray, paper: dict, band_hz) -> Evi
     one_minus = ct.ss(q39.A, q39.B, -q39.C, 1.0 - q39.D)
     t39 = 1.0 - loop.S0 * one_minus
     wp39 = loop.Wp * one_minus
-    from dob_env.analysis.hinf import gain_crossings
-    from dob_env.analysis.loop import cutoff_frequency
-
     return Evidence(
         spread=_rounding_spread(loop, L_paper, band_hz),
         grid_wu_t=grid_wu_t,
@@ -391,8 +375,6 @@ def build_report(
         )
     method_results, method_notes = [], {}
     if methods:
-        from dob_env.synthesis.compare import compare_methods
-
         method_results = compare_methods(problem, methods, progress, notes=method_notes)
     return Report(
         rows=rows,
@@ -408,7 +390,7 @@ def build_report(
 
 
 # --------------------------------------------------------------------------- output
-def _markdown(rep: Report) -> str:
+def report_markdown(rep: Report) -> str:
     lines = [
         "# Reproduction of El-Shaer & Bajodah, *Robust disturbance rejection ... using DOBs*",
         "",
@@ -425,8 +407,8 @@ def _markdown(rep: Report) -> str:
     for r in rep.rows:
         q, note = r.quantity.replace("|", "\\|"), r.note.replace("|", "\\|")
         lines.append(
-            f"| {q} | {_fmt(r.paper)} | {_fmt(r.ours)} | "
-            + " | ".join(_fmt(r.designs.get(k)) for k in DESIGNS)
+            f"| {q} | {format_value(r.paper)} | {format_value(r.ours)} | "
+            + " | ".join(format_value(r.designs.get(k)) for k in DESIGNS)
             + f" | {r.verdict} | {note} |"
         )
     titles = {
@@ -455,8 +437,6 @@ def _markdown(rep: Report) -> str:
         for k, v in rep.metrics[key].as_dict().items():
             lines.append(f"| {k} | {v:.6g} |" if isinstance(v, float) else f"| {k} | {v} |")
     if rep.methods:
-        from dob_env.synthesis.compare import paper_columns, table1_rows
-
         trows = table1_rows(rep.methods, paper_columns(rep.methods[0].problem))
         ours = list(trows[0]["ours"])
         paper_cols = list(trows[0]["paper"])
@@ -516,7 +496,7 @@ def _save(fig, path: Path) -> Path:
     return save_figure(fig, path, dpi=120, field="--out")
 
 
-def _plots(rep: Report, out: Path) -> list[Path]:
+def write_plots(rep: Report, out: Path) -> list[Path]:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -578,53 +558,3 @@ def _plots(rep: Report, out: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         paths.append(_save(fig, out / f"fig{fw}_{case}_w2.png"))
     return paths
-
-
-def _print_table(rep: Report) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    table = Table(title="dob reproduce: paper vs ours")
-    cols = ["quantity", "paper", "ours (paper's L)"] + [lab for _, _, lab in DESIGNS.values()]
-    for col in [*cols, "verdict"]:
-        table.add_column(col, justify="left" if col == "quantity" else "right")
-    style = {"match": "green", "close": "yellow", "differs": "red"}
-    for r in rep.rows:
-        table.add_row(
-            r.quantity,
-            _fmt(r.paper),
-            _fmt(r.ours),
-            *(_fmt(r.designs.get(k)) for k in DESIGNS),
-            f"[{style.get(r.verdict, 'white')}]{r.verdict}[/]",
-        )
-    Console(width=140).print(table)
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``dob reproduce``."""
-    out: Path = args.out
-    check_writable(out, field="--out")
-    if args.methods == "all":
-        from dob_env.synthesis.compare import ALL_METHODS
-
-        methods = list(ALL_METHODS)
-    elif args.methods in ("none", ""):
-        methods = []
-    else:
-        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    # progress bars only on a terminal: a log file would collect every redraw
-    rep = build_report(
-        args.stored, progress=not args.quiet and sys.stderr.isatty(), methods=methods
-    )
-    write_text_atomic(out / "report.md", _markdown(rep), field="--out")
-    if not args.no_plots:
-        _plots(rep, out)
-    if not args.quiet:
-        _print_table(rep)
-        if rep.methods:
-            from dob_env.synthesis.compare import format_table1, paper_columns, table1_rows
-
-            rows = table1_rows(rep.methods, paper_columns(rep.methods[0].problem))
-            print(format_table1(rows, title="\nTable 1 in full (printed problem, exact norms)"))
-        print(f"wrote {out / 'report.md'}")
-    return 0

@@ -54,6 +54,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.config import algo_class
 from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, sha256_file, write_error, write_text_atomic
 
@@ -364,8 +365,6 @@ def load_checkpoint(path: str | Path, cfg, **load_kwargs):
     model, env, eval_state : tuple
         The generators are put back after loading (``load`` re-seeds them).
     """
-    from agents.config import algo_class
-
     path = Path(path)
     with open(path / "env.pkl", "rb") as f:
         env_state = pickle.load(f)

@@ -49,11 +49,13 @@ import numpy as np
 import yaml
 
 from agents.config import TrainConfig, algo_class, load_agent_config, policy_kwargs_objects
+from agents.learned import SB3Agent
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.memory import check_allocation
+from dob_env.resources import configs_root
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
-from train.evaluation.evaluate import check_recording
+from train.evaluation.evaluate import check_recording, episode_metrics, run_episodes
 from train.io.output_lock import OutputLock
 from train.training.checkpoint import Checkpointer, load_latest
 from train.training.learning_curve import write_learning_curve
@@ -88,7 +90,7 @@ def make_env(cfg: TrainConfig, seed: int):
     """
     from stable_baselines3.common.vec_env import VecFrameStack, VecMonitor, VecNormalize
 
-    from dob_env.envs.sb3 import make_sb3_vec_env
+    from dob_env.envs.sb3 import make_sb3_vec_env  # imports SB3 (torch) at module level
 
     stagger = seed if cfg.agent.stagger_starts else None
     env = VecMonitor(
@@ -166,8 +168,6 @@ def _save_model(model, env, out: Path, prefix: str = "") -> None:
 
 def _agent_now(cfg: TrainConfig, model, env):
     """The current policy as an :class:`agents.learned.SB3Agent` (for the evaluator)."""
-    from agents.learned import SB3Agent
-
     vn = _vecnormalize(env)
     mean = var = None
     clip, eps = 10.0, 1e-8
@@ -268,8 +268,6 @@ class HeldOutEval(_callback_base()):
 
     def evaluate(self, final: bool = False) -> float:
         """Score the current policy, log it, and save it if it is the best so far."""
-        from train.evaluation.evaluate import episode_metrics, run_episodes
-
         ev = self.cfg.agent.eval
         agent = _agent_now(self.cfg, self.model, self.training_env)
         batch = run_episodes(agent, ev.scenario, ev.episodes, ev.seed)
@@ -624,7 +622,6 @@ def _config_label(path: str) -> str:
     """``configs/<kind>/<name>.yaml`` for a shipped config, else the path as given."""
     if not path:
         return "a config"
-    from dob_env.resources import configs_root
 
     try:
         rel = Path(path).resolve().relative_to(configs_root().resolve())

@@ -57,10 +57,12 @@ import optuna
 import yaml
 from optuna.storages._heartbeat import BaseHeartbeat
 from optuna.trial import TrialState
+from tqdm.auto import tqdm
 
 from agents.config import TrainConfig, TuneConfig, parse_config
 from dob_env.errors import ConfigError
 from dob_env.files import check_writable, write_text_atomic
+from train.training import run as training_run
 
 __all__ = [
     "FINISHED",
@@ -172,15 +174,15 @@ def open_storage(storage: str | Path, *, heartbeat: int = HEARTBEAT, grace: int 
                 return _rdb_storage(text, heartbeat, grace, retry)
             except ImportError as exc:  # Optuna's wording of a missing driver
                 raise ConfigError(
-                    "--storage",
+                    "storage",
                     f"no database driver for {text.split('://')[0]}:// ({_one_line(exc)}); "
                     "for postgresql:// pip install 'dob-env[postgres]'",
                 ) from exc
             except Exception as exc:  # sqlalchemy's errors: bad URL, server not there
-                raise ConfigError("--storage", _one_line(exc)) from exc
+                raise ConfigError("storage", _one_line(exc)) from exc
         path = Path(text)
         if path.exists() and not path.is_file():
-            raise ConfigError("--storage", f"{path} is not a file")
+            raise ConfigError("storage", f"{path} is not a file")
         path.parent.mkdir(parents=True, exist_ok=True)
         backend = optuna.storages.journal.JournalFileBackend(str(path))
         return HeartbeatJournalStorage(backend, heartbeat, grace, retry)
@@ -282,9 +284,9 @@ def trial_dir(out: str | Path, study_name: str, number: int) -> Path:
         except FileExistsError:
             continue
         except OSError as exc:
-            raise ConfigError("--out", f"cannot create {path}: {exc.strerror}") from exc
+            raise ConfigError("out", f"cannot create {path}: {exc.strerror}") from exc
         return path
-    raise ConfigError("--out", f"no free trial folder name in {out}")  # pragma: no cover
+    raise ConfigError("out", f"no free trial folder name in {out}")  # pragma: no cover
 
 
 def _claim_out(out: Path, study_name: str, storage: str) -> None:
@@ -303,13 +305,13 @@ def _claim_out(out: Path, study_name: str, storage: str) -> None:
         if not isinstance(theirs, dict) or {k: theirs.get(k) for k in mine} != mine:
             who = theirs if isinstance(theirs, dict) else {}
             raise ConfigError(
-                "--out",
+                "out",
                 f"{out} holds the trials of study {who.get('study_name')!r} "
                 f"({who.get('storage')}); pass another --out, or that study's "
                 "--study-name and --storage",
             ) from None
     except OSError as exc:
-        raise ConfigError("--out", f"cannot write in {out}: {exc.strerror}") from exc
+        raise ConfigError("out", f"cannot write in {out}: {exc.strerror}") from exc
     finally:
         tmp.unlink(missing_ok=True)
 
@@ -418,7 +420,7 @@ def _open_study(cfg: TrainConfig, storage, study_name: str, space: TuneConfig):
         study.set_user_attr("dob_config", mine)
     elif theirs != mine:
         raise ConfigError(
-            "--study-name",
+            "study_name",
             f"study {study_name!r} was started with another config or --total-timesteps; "
             "pass the same ones, or another --study-name",
         )
@@ -471,12 +473,10 @@ def tune(
     log : callable, optional
         Receives one line per trial this worker ends (default: none).
     """
-    from train.training.run import train
-
     if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ConfigError("--trials", f"expected an integer >= 1, got {trials!r}")
+        raise ConfigError("trials", f"expected an integer >= 1, got {trials!r}")
     if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
-        raise ConfigError("--timeout", f"expected seconds > 0, got {timeout!r}")
+        raise ConfigError("timeout", f"expected seconds > 0, got {timeout!r}")
     release = cfg  # what best_config.yml starts from: the file's own budget
     if total_timesteps is not None:
         cfg = cfg.replace(n_timesteps=int(total_timesteps))  # each trial's budget
@@ -484,13 +484,13 @@ def tune(
     space = cfg.tune
     out = Path(out)
     if storage is None:  # the journal goes in out: check it first
-        check_writable(out, field="--out")
+        check_writable(out, field="out")
     storage_name = os.fspath(storage) if storage is not None else str(out / "study.journal")
     study_name = study_name or cfg.agent.name
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     store = open_storage(storage_name, heartbeat=heartbeat, grace=grace)
     study = _open_study(cfg, store, study_name, space)
-    check_writable(out, field="--out")  # before the first trial
+    check_writable(out, field="out")  # before the first trial
     _claim_out(out, study_name, _storage_id(storage_name))
     seed = cfg.agent.seed if space.seed is None else space.seed
     host = socket.gethostname()
@@ -523,13 +523,13 @@ def tune(
             f"dob tune (study {study_name}, trial {trial.number}): "
             f"dob train --config {run_dir / 'config.yml'}"
         )
-        result = train(tcfg, run_dir, progress=False, command=command, on_evaluation=on_evaluation)
+        result = training_run.train(
+            tcfg, run_dir, progress=False, command=command, on_evaluation=on_evaluation
+        )
         return result.best_rms_e_settled
 
     bar = None
     if progress:
-        from tqdm.auto import tqdm
-
         bar = tqdm(total=trials, desc=f"study {study_name}", unit="trial", disable=None)
 
     ran = 0
@@ -592,7 +592,7 @@ def tune(
         write_text_atomic(
             best_path,
             text + yaml.safe_dump(best_cfg.to_yaml_dict(), sort_keys=False),
-            field="--out",
+            field="out",
         )
     return TuneResult(
         study_name=study_name,
