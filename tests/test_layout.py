@@ -187,10 +187,22 @@ def _edges(module: str) -> dict[str, list[tuple[str, str | None, int]]]:
 GRAPH = {m: _edges(m) for m in MODULES}
 
 
+def _all_targets(module: str) -> set[str]:
+    """Project modules ``module`` imports anywhere: at its top, in a function, for typing."""
+    out = set()
+    for node in ast.walk(ast.parse(MODULES[module].read_text())):
+        if isinstance(node, ast.Import | ast.ImportFrom):
+            out |= {t for t, _ in _targets(node) if t in MODULES}
+    return out
+
+
 def test_every_floor_imports_only_the_floors_below_it():
     bad = []
     for module, edges in GRAPH.items():
         floor = _floor(module)
+        if floor is not None and floor not in ALLOWED:
+            bad.append(f"{module} is on no floor ({floor})")
+            continue
         for target in edges:
             if target.startswith("<"):
                 bad.append(f"{module} imports {target}")
@@ -225,7 +237,8 @@ def _lazy_allowed(module: str) -> bool:
 
 
 def test_no_import_cycle():
-    graph = {m: {t for t in edges if t in MODULES} for m, edges in GRAPH.items()}
+    # every import counts, a lazy one too: a cycle hidden in a function is still a cycle
+    graph = {m: _all_targets(m) for m in MODULES}
     state: dict[str, int] = {}
     stack: list[str] = []
 

@@ -114,12 +114,12 @@ def test_a_design_file_is_created_exclusively(tmp_path):
 def test_a_schedule_point_no_design_can_serve_is_refused_before_any_synthesis(
     argv, message, capsys, monkeypatch
 ):
-    import train.cli.synth
+    import train.synth.schedule
 
     def never(*args, **kwargs):
         raise AssertionError("synthesized before checking the grid")
 
-    monkeypatch.setattr(train.cli.synth, "synthesize_schedule", never)
+    monkeypatch.setattr(train.synth.schedule, "synthesize_schedule", never)
     cfg = str(ROOT / "configs/synthesis/reference_im.yaml")
     code, out, err = _run(capsys, "--config", cfg, *argv)
     assert code == 2 and out == ""

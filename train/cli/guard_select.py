@@ -18,42 +18,13 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 import yaml
-from tqdm import tqdm
 
-from agents.guard import GuardConfig, GuardedAgent
-from agents.registry import load_agent_seeds
+from agents.guard import GuardConfig
 from dob_env.files import write_text_atomic
-from dob_env.sim.randomization import load_scenario_or_distribution
-from train.evaluation.evaluate import episode_metrics, run_seeds
+from train.training.guard_level import SEED, VALIDATION, select
 
-__all__ = ["main", "select"]
-
-VALIDATION = ("train", "train_families")
-SEED = 200000
-
-
-def select(inner: str, grid, episodes: int = 32, tau: float = 0.5) -> tuple[float | None, dict]:
-    """``(best e0 or None for no guard, {candidate: score})``."""
-    seeds = load_agent_seeds(inner)
-    dt = 0.01
-    candidates: dict[str, list] = {"none": seeds}
-    for e0 in grid:
-        candidates[f"{e0:g}"] = [GuardedAgent(a, e0, tau, control_dt=dt) for a in seeds]
-    scores = {}
-    with tqdm(total=len(candidates) * len(VALIDATION), desc="guard", file=sys.stderr) as bar:
-        for key, agents in candidates.items():
-            per = []
-            for name in VALIDATION:
-                src = load_scenario_or_distribution(name)
-                batches = run_seeds(agents, src, episodes, SEED)
-                per.append(float(np.nanmean([episode_metrics(b, 1.0)["rms_e_settled"]
-                                             for b in batches])))  # fmt: skip
-                bar.update(1)
-            scores[key] = {"mean": float(np.mean(per)), **dict(zip(VALIDATION, per, strict=True))}
-    best = min(scores, key=lambda k: scores[k]["mean"])
-    return (None if best == "none" else float(best)), scores
+__all__ = ["main"]
 
 
 def main(argv: list[str] | None = None) -> int:
