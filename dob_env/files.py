@@ -30,6 +30,8 @@ __all__ = [
     "check_new_file",
     "check_writable",
     "exists_error",
+    "fsync_dir",
+    "fsync_file",
     "read_regular_file",
     "sha256_file",
     "write_bytes_atomic",
@@ -58,7 +60,8 @@ def write_error(field: str, path: str | os.PathLike, exc: OSError) -> ConfigErro
     return ConfigError(field, f"cannot write {os.fspath(path)}: {reason}")
 
 
-def _fsync_dir(path: Path) -> None:
+def fsync_dir(path: Path) -> None:
+    """Flush the entries of folder ``path`` to disk (a rename in it survives a crash)."""
     with contextlib.suppress(OSError):  # not every file system lets a folder be opened
         fd = os.open(path, os.O_RDONLY)
         try:
@@ -67,7 +70,8 @@ def _fsync_dir(path: Path) -> None:
             os.close(fd)
 
 
-def _fsync_file(path: Path) -> None:
+def fsync_file(path: Path) -> None:
+    """Flush the bytes of file ``path`` to disk."""
     with open(path, "rb") as f:
         os.fsync(f.fileno())
 
@@ -131,7 +135,7 @@ def atomic_path(
     tmp = path.with_name(f".{path.stem}.tmp{os.getpid()}{path.suffix}")
     try:
         yield tmp
-        _fsync_file(tmp)
+        fsync_file(tmp)
         if exclusive:
             _link_new(tmp, path, field)
         else:
@@ -142,7 +146,7 @@ def atomic_path(
         if isinstance(exc, OSError) and exc.errno in _WRITE_ERRNOS:
             raise write_error(field, path, exc) from exc
         raise
-    _fsync_dir(path.parent)
+    fsync_dir(path.parent)
 
 
 def _link_new(tmp: Path, path: Path, field: str) -> None:

@@ -40,7 +40,6 @@ folders you wrote.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import pickle
@@ -56,7 +55,14 @@ import numpy as np
 
 from agents.config import algo_class
 from dob_env.errors import ConfigError
-from dob_env.files import atomic_path, sha256_file, write_error, write_text_atomic
+from dob_env.files import (
+    atomic_path,
+    fsync_dir,
+    fsync_file,
+    sha256_file,
+    write_error,
+    write_text_atomic,
+)
 
 __all__ = [
     "CHECKPOINTS",
@@ -84,20 +90,6 @@ BEST_FILES = ("best_model.zip", "best_obs_norm.npz", "best_vecnormalize.pkl")
 
 #: Files every checkpoint holds.
 REQUIRED = ("model.zip", "env.pkl", "state.pkl")
-
-
-def _fsync_dir(path: Path) -> None:
-    with contextlib.suppress(OSError):  # not every file system lets a folder be opened
-        fd = os.open(path, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-def _fsync_file(path: Path) -> None:
-    with open(path, "rb") as f:
-        os.fsync(f.fileno())
 
 
 def _step_of(folder: Path) -> int | None:
@@ -315,7 +307,7 @@ def save_checkpoint(
     except OSError as exc:
         shutil.rmtree(tmp, ignore_errors=True)
         raise write_error("out", final, exc) from exc
-    _fsync_dir(root)
+    fsync_dir(root)
     write_text_atomic(root / LATEST, json.dumps({"step": step, "dir": name}) + "\n")
     for old in checkpoint_folders(run_dir)[max(1, int(keep)) :]:
         shutil.rmtree(old, ignore_errors=True)
@@ -342,10 +334,10 @@ def _write_checkpoint(tmp: Path, run_dir: Path, model, eval_state, step: int) ->
             shutil.copy2(run_dir / n, tmp / "best" / n)
     for p in tmp.rglob("*"):
         if p.is_file():
-            _fsync_file(p)
+            fsync_file(p)
     manifest = {"step": step, "time": time.time(), "files": _manifest(tmp), "best": best}
     (tmp / "checkpoint.json").write_text(json.dumps(manifest, indent=2) + "\n")
-    _fsync_file(tmp / "checkpoint.json")
+    fsync_file(tmp / "checkpoint.json")
 
 
 def load_checkpoint(path: str | Path, cfg, **load_kwargs):
