@@ -171,8 +171,9 @@ def test_a_certificate_of_non_finite_numbers_is_refused_at_load_naming_the_field
 
 
 def test_a_stable_range_prints_the_digits_that_show_it_misses_the_kn_set(stored):
-    from train.certify.report import format_against, format_range, format_table
+    from train.certify.report import format_table
     from train.cli.evaluate import certificate_line
+    from train.evaluation.formatting import format_against, format_range
 
     assert format_range([0.25138, 2.55]) == "[0.25, 2.55]"
     assert format_range([0.25138, 2.55], [0.25, 1.75]) == "[0.251, 2.550]"

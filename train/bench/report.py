@@ -26,7 +26,7 @@ from train.bench.headline import (
 )
 from train.bench.html import report_html
 from train.bench.summary import BenchResult, family_summary
-from train.certify.report import format_against, format_range
+from train.evaluation.formatting import format_against, format_range
 
 __all__ = [
     "aggregates_markdown",

@@ -17,9 +17,9 @@ from tqdm import tqdm
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.bench.certificates import agent_certificate
-from train.certify.report import format_range
 from train.cli.argtypes import int_at_least, seconds, seed_int
 from train.evaluation.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
+from train.evaluation.formatting import format_range
 from train.evaluation.workers import EVALUATE_POOL_MIN_EPISODES, auto_jobs, default_jobs
 
 __all__ = [
