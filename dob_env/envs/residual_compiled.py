@@ -168,7 +168,7 @@ def _clip32(v):
 
 @numba.njit(cache=True, error_model="numpy")
 def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):
-    """Reward terms (``account``: 1), observation and info of envs ``0 .. n - 1``, in place.
+    """Reward terms (``account``: 1), observation and info of the first ``n`` envs, in place.
 
     ``xs``/``sgs``: the loop's state and signals (rows, columns = envs); ``P``: the task
     rows (:data:`TASK_ROWS`), advanced when ``account``; ``K``: the settings' scalars and
