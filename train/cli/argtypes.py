@@ -8,7 +8,13 @@ from collections.abc import Callable
 
 from agents.config import MAX_SEED
 
-__all__ = ["MAX_SEED", "int_at_least", "positive_int", "seconds", "seed_int"]
+__all__ = ["AGENT_HELP", "MAX_SEED", "int_at_least", "positive_int", "seconds", "seed_int"]
+
+#: ``--help`` of every command's ``--agent``: the forms ``agents.registry.load_agent`` takes.
+AGENT_HELP = (
+    "registered name (dob agents), run folder, package.module:attribute (a controller "
+    "of your own, with --trust) or an .onnx policy (or a folder of seed_<k>.onnx)"
+)
 
 
 def int_at_least(low: int, high: int | None = None, why: str = "") -> Callable[[str], int]:

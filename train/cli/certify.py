@@ -29,7 +29,7 @@ from train.certify.run import (
     CertifyOptions,
     certify,
 )
-from train.cli.argtypes import int_at_least, seconds, seed_int
+from train.cli.argtypes import AGENT_HELP, int_at_least, seconds, seed_int
 from train.io.outdir import claim_folder
 
 __all__ = ["add_arguments", "run"]
@@ -40,8 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--agent",
         required=True,
-        help="registered name (dob agents), run folder, package.module:attribute (a controller "
-        "of your own, with --trust) or an .onnx policy (or a folder of seed_<k>.onnx)",
+        help=AGENT_HELP,
     )
     parser.add_argument(
         "--trust",

@@ -17,7 +17,7 @@ from tqdm import tqdm
 from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.bench.certificates import agent_certificate
-from train.cli.argtypes import int_at_least, seconds, seed_int
+from train.cli.argtypes import AGENT_HELP, int_at_least, seconds, seed_int
 from train.evaluation.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 from train.evaluation.formatting import format_range
 from train.evaluation.workers import EVALUATE_POOL_MIN_EPISODES, auto_jobs, default_jobs
@@ -40,8 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--agent",
         required=True,
-        help="registered name (dob agents), run folder, package.module:attribute (a controller "
-        "of your own, with --trust) or an .onnx policy (or a folder of seed_<k>.onnx)",
+        help=AGENT_HELP,
     )
     parser.add_argument(
         "--scenario",
