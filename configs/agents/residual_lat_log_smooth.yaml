@@ -1,18 +1,24 @@
 # residual_lat_log with four times its action-rate cost (400 instead of 100 per (N m)^2 of
-# change per step) and less exploration noise at the start (log_std_init -2.0, std 0.135, instead of
-# -1.0, std 0.368), everything else the same: a cost on the correction's chattering (13.4 % of its
-# power above 10 Hz in residual_lat_log) without paying it on the exploration noise.
-# With log_std_init -1.0 the rate cost of the noise alone is about 400 * 0.5^2 * 2 * e^-2 =
-# 27 per step against a log tracking term of 2-4: both seeds at 400 / -1.0 put the mean
-# action at the bound (correction RMS 0.498 N m, a constant; held-out settled RMS 0.0649
-# rad from 250 k steps to the end). At -2.0 the noise costs about 3.7 per step.
-# MEASURED, NOT SHIPPED (README, "Configurations tried": the figures and the commands).
+# change per step) and less exploration noise at the start (log_std_init -2.0, std 0.135,
+# instead of -1.0, std 0.368), everything else the same: a cost on the correction's
+# chattering (13.4 % of its power above 10 Hz in residual_lat_log) that the exploration
+# noise does not pay. At log_std_init -1.0 the noise alone pays about
+# 400 * 0.5^2 * 2 * e^-2 = 27 per step of rate cost (an estimate). The log tracking term is
+# about 1.7 per step (the base alone, the settled steps of 16 draws of the mixture). Both
+# seeds at 400 / -1.0 drove the mean action past the bound: the correction was a constant
+# 0.498 N m RMS, and the held-out settled RMS stayed at 0.0649 rad from 250 k steps to the
+# end. At -2.0 the noise pays about 3.7 per step.
+# MEASURED, NOT SHIPPED. Two seeds against residual_lat_log's seeds 0 and 1, validation draws
+# only (README, "Configurations tried": the figures and the commands). Settled RMS was
+# +7.6 % [+0.7, +16.2] on the held-out mixture, +14.9 % [+2.2, +29.8] on train and +2.7 %
+# [-3.4, +9.8] on train_families (seed 200000). The correction's HF fraction was 6-14 %
+# against 6-20 %: its HF RMS halved because the whole correction shrank.
 #   dob train --config residual_lat_log_smooth --seed K
 dob:
   name: residual_lat_log_smooth
   algo: ppo
   seed: 0
-  description: residual_lat_log with 4x its action-rate cost
+  description: residual_lat_log with 4x its action-rate cost and log_std_init -2 (measured, not shipped)
   checkpoint_every: 500000   # a checkpoint of 128 sub-envs is about 35 MB
   env_kwargs:
     scenario: train_families_sensors
