@@ -8,11 +8,13 @@
 # seeds at 400 / -1.0 drove the mean action past the bound: the correction was a constant
 # 0.498 N m RMS, and the held-out settled RMS stayed at 0.0649 rad from 250 k steps to the
 # end. At -2.0 the noise pays about 3.7 per step.
-# MEASURED, NOT SHIPPED. Two seeds against residual_lat_log's seeds 0 and 1, validation draws
-# only (README, "Configurations tried": the figures and the commands). Settled RMS was
-# +7.6 % [+0.7, +16.2] on the held-out mixture, +14.9 % [+2.2, +29.8] on train and +2.7 %
-# [-3.4, +9.8] on train_families (seed 200000). The correction's HF fraction was 6-14 %
-# against 6-20 %: its HF RMS halved because the whole correction shrank.
+# MEASURED, NOT SHIPPED. Two seeds, validation draws only (README, "Configurations tried":
+# the figures and the commands). The control is this file with action_rate_cost 100: only
+# log_std_init differs from residual_lat_log, and it ties residual_lat_log (-2.4 %, -1.3 %,
+# -1.2 %, CIs including 0). Against that control, the rate cost of 400 costs settled RMS:
+# +10.3 % [+2.8, +20.0] on the held-out mixture, +16.5 % [+3.3, +32.6] on train and +3.9 %
+# [-4.6, +9.7] on train_families (seed 200000). The correction's HF fraction falls from
+# 15-27 % to 6-14 %, not below 5 %.
 #   dob train --config residual_lat_log_smooth --seed K
 dob:
   name: residual_lat_log_smooth
