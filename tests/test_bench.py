@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_suites import TINY
 
 from dob_env.errors import ConfigError
 from dob_env.sim.randomization import load_scenario_or_distribution
@@ -18,19 +19,6 @@ from train.bench.row import fixed_source
 from train.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
-
-TINY = """
-agents: [dob, two-dof]
-headline: [case2, test]
-scenarios:
-  - {name: case2, scenario: case2, episodes: 1, settle: 5.0}
-  - {name: test, scenario: test, episodes: 3, seed: 0, settle: 1.0}
-sweeps:
-  - {name: K_N, scenario: test, key: plant.K_N, values: [0.5, 1.5], episodes: 2}
-families:
-  - {name: steps, scenario: family_steps, episodes: 2, settle: 1.0}
-family_base: two-dof
-"""
 
 
 def test_default_suite_loads_and_names_the_required_agents():

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from bench_suites import TINY
 
 from train.bench.journal import BenchJournal
 from train.cli import main
@@ -26,19 +27,6 @@ from train.evaluation.workers import (
 )
 
 ROOT = Path(__file__).resolve().parents[1]
-
-TINY = """
-agents: [dob, two-dof]
-headline: [case2, test]
-scenarios:
-  - {name: case2, scenario: case2, episodes: 1, settle: 5.0}
-  - {name: test, scenario: test, episodes: 3, seed: 0, settle: 1.0}
-sweeps:
-  - {name: K_N, scenario: test, key: plant.K_N, values: [0.5, 1.5], episodes: 2}
-families:
-  - {name: steps, scenario: family_steps, episodes: 2, settle: 1.0}
-family_base: two-dof
-"""
 
 
 def _argv(suite: Path, out: Path, jobs: int) -> list[str]:
