@@ -295,6 +295,23 @@ _BOOL_INFO = tuple(k for k in ("diverged", "clipped") if k in INFO_KEYS)
 _INT_INFO = ("clipped_total", "at_bound_total")
 
 
+def _count_row(row: int, doc: str) -> property:
+    """A per-episode count of :class:`CompiledTask` read from its task row ``row``.
+
+    An int for the single env, int64 per env otherwise; assignments (``ResidualTask.__init__``
+    sets the counts) are ignored, the rows are the state.
+    """
+
+    def get(self):
+        v = self._row(row)
+        return int(v) if self.n_envs is None else v.astype(np.int64)
+
+    def set_(self, value) -> None:
+        pass
+
+    return property(get, set_, doc=doc)
+
+
 class CompiledTask(ResidualTask):
     """:class:`ResidualTask` whose step runs in :func:`task_step` (same numbers, bit for bit).
 
@@ -342,25 +359,8 @@ class CompiledTask(ResidualTask):
     def a_prev(self, value) -> None:
         pass  # set through the rows (ResidualTask.__init__ assigns it)
 
-    @property
-    def clipped_total(self):
-        """Clipped actions this episode."""
-        v = self._row(CLIPPED_TOTAL)
-        return int(v) if self.n_envs is None else v.astype(np.int64)
-
-    @clipped_total.setter
-    def clipped_total(self, value) -> None:
-        pass
-
-    @property
-    def at_bound_total(self):
-        """Samples at ``residual_limit`` this episode."""
-        v = self._row(AT_BOUND_TOTAL)
-        return int(v) if self.n_envs is None else v.astype(np.int64)
-
-    @at_bound_total.setter
-    def at_bound_total(self, value) -> None:
-        pass
+    clipped_total = _count_row(CLIPPED_TOTAL, "Clipped actions this episode.")
+    at_bound_total = _count_row(AT_BOUND_TOTAL, "Samples at ``residual_limit`` this episode.")
 
     # ---- episodes
     def start(self, idx, scenarios: Sequence, gains: Sequence, state) -> None:
