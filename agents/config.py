@@ -51,6 +51,7 @@ from typing import Any, Literal
 from agents.hyperparams import check_hyperparams, check_policy_kwargs
 from dob_env.config import from_dict, read_yaml
 from dob_env.errors import ConfigError
+from dob_env.plain import to_plain
 from dob_env.resources import resolve_config
 
 __all__ = [
@@ -390,21 +391,12 @@ class TrainConfig:
         if self.normalize is not None:
             section["normalize"] = dict(self.normalize)
         if self.policy_kwargs:
-            section["policy_kwargs"] = _plain(self.policy_kwargs)
-        section.update(_plain(self.hyperparams))
+            section["policy_kwargs"] = to_plain(self.policy_kwargs)
+        section.update(to_plain(self.hyperparams))
         out = {"dob": agent, self.env_id: section}
         if self.tune is not None:
-            out["tune"] = _plain(self.tune.to_mapping())
+            out["tune"] = to_plain(self.tune.to_mapping())
         return out
-
-
-def _plain(value):
-    """Tuples to lists, recursively (YAML-safe)."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    return value
 
 
 def _int(name: str, value, low: int, high: int | None = None) -> int:

@@ -30,6 +30,7 @@ from dob_env.envs.gain import GainTask
 from dob_env.errors import ConfigError, check_finite
 from dob_env.files import write_text_atomic
 from dob_env.memory import check_allocation
+from dob_env.plain import to_plain
 from dob_env.sim.scenarios import Scenario
 
 __all__ = [
@@ -258,7 +259,7 @@ class FixedGainAgent(GainAgent):
             "task_kwargs": dict(self.task_kwargs),
         }
         if self.result:
-            out["result"] = _plain(self.result)
+            out["result"] = to_plain(self.result)
         if self.command:
             out["command"] = self.command
         return out
@@ -303,21 +304,6 @@ class FixedGainAgent(GainAgent):
             result=data.get("result"),
             command=data.get("command"),
         )
-
-
-def _plain(value):
-    """numpy scalars and arrays, tuples to plain Python (YAML-safe), recursively."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple | np.ndarray):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    return value
 
 
 @dataclass(frozen=True)

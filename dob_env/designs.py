@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -14,6 +12,7 @@ from dob_env.config import read_yaml
 from dob_env.errors import ConfigError, check_finite
 from dob_env.files import write_error, write_text_atomic
 from dob_env.model.observer import REALIZATION
+from dob_env.plain import to_plain
 from dob_env.resources import config_names, configs_root, resolve_config
 
 if TYPE_CHECKING:
@@ -159,7 +158,7 @@ def save_design(path: str | Path, L, *, overwrite: bool = True, **extra: Any) ->
                 f"{sorted(_ALLOWED_KEYS - {'L', 'realization'})}",
             )
     data = {"L": [float(x) for x in L], "realization": REALIZATION}
-    data.update({key: _plain(value) for key, value in extra.items()})
+    data.update({key: to_plain(value) for key, value in extra.items()})
     try:
         text = yaml.safe_dump(data, sort_keys=False)
     except yaml.YAMLError as exc:
@@ -170,21 +169,6 @@ def save_design(path: str | Path, L, *, overwrite: bool = True, **extra: Any) ->
     except OSError as exc:
         raise write_error("design", path, exc) from exc
     return write_text_atomic(path, text, field="design", exclusive=not overwrite)
-
-
-def _plain(value: Any) -> Any:
-    """``value`` with dataclasses, NumPy scalars and arrays turned into plain Python data."""
-    if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return _plain(dataclasses.asdict(value))
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
 
 
 def resolve_controller(name_or_path: str | Path, aug: AugmentedSystem) -> np.ndarray | None:

@@ -16,6 +16,7 @@ __all__ = [
     "NonFiniteError",
     "check_finite",
     "check_in_range",
+    "check_int",
     "check_positive",
     "check_real",
     "format_bytes",
@@ -181,6 +182,42 @@ def check_in_range(field: str, value, low: float, high: float) -> float:
     out = _scalar(field, value)
     if not low <= out <= high:
         raise ConfigError(field, f"must lie in [{low}, {high}], got {out!r}")
+    return out
+
+
+def _span(lo: int | None, hi: int | None) -> str:
+    if lo is not None and hi is not None:
+        return f" in [{lo}, {hi}]"
+    if lo is not None:
+        return f" >= {lo}"
+    return "" if hi is None else f" <= {hi}"
+
+
+def check_int(
+    field: str,
+    value,
+    lo: int | None = None,
+    hi: int | None = None,
+    *,
+    whole_floats: bool = False,
+) -> int:
+    """Return ``value`` as an ``int``, raising :class:`ConfigError` unless it is an integer
+    in ``[lo, hi]`` (either bound may be ``None``: none).
+
+    A Python or NumPy integer counts; a boolean does not (``True`` is no count here), nor
+    does a float, unless ``whole_floats`` allows one with an integer value (YAML and the
+    RL Zoo write ``1e6``). The message names the bound that fails: ``expected an integer
+    >= 1, got 0``.
+    """
+    if whole_floats and isinstance(value, float | np.floating) and float(value).is_integer():
+        value = int(value)
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise ConfigError(field, f"expected an integer{_span(lo, hi)}, got {short_repr(value)}")
+    out = int(value)
+    if lo is not None and out < lo:
+        raise ConfigError(field, f"expected an integer >= {lo}, got {short_repr(out)}")
+    if hi is not None and out > hi:
+        raise ConfigError(field, f"expected an integer <= {hi}, got {short_repr(out)}")
     return out
 
 

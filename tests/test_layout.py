@@ -4,7 +4,7 @@ keep it so. Every module of the three packages is covered.
 - floors: ``dob_env`` < ``agents`` < ``train.io`` < ``train.evaluation`` < the workflows
   ``train.{training, bench, certify, reproduce, synth, export}`` < ``train.cli``
   (:data:`ALLOWED`). Inside ``dob_env``: ``model`` imports only the base modules (errors,
-  units, config, resources, files, memory); ``analysis`` adds ``model``; ``synthesis`` adds
+  units, config, resources, files, memory, plain); ``analysis`` adds ``model``; ``synthesis`` adds
   ``analysis``; ``sim`` uses ``model`` only; ``envs`` may use everything; nothing in
   ``dob_env`` imports ``agents`` or ``train``, nothing in ``agents`` imports ``train``. The
   workflows do not import each other, but for the bench's certificate cells
@@ -44,6 +44,7 @@ BASE = {
     "dob_env.lazy",
     "dob_env.files",
     "dob_env.memory",
+    "dob_env.plain",
 }
 #: Third-party modules a function may import on first use: heavy to import (seconds of
 #: start-up: torch, SB3, python-control, matplotlib, SciPy's signal and optimize, optuna,

@@ -23,11 +23,11 @@ threshold. :mod:`train.bench.aggregates_reference` runs rliable's own functions 
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
+from dob_env.plain import finite_or_none
 from train.io.figures import save_figure
 
 __all__ = [
@@ -186,7 +186,10 @@ def interval_aggregates(
     for name, s in scores.items():
         (idx,) = bootstrap_draws(rs, [s.shape], reps)
         ci = percentile_ci(iqm(_resample(s, idx)))
-        out["iqm"][name] = {"value": _num(iqm(s)), "ci95": [_num(v) for v in ci]}
+        out["iqm"][name] = {
+            "value": finite_or_none(iqm(s)),
+            "ci95": [finite_or_none(v) for v in ci],
+        }
     if strongest is None or strongest not in scores:
         return out
     y = scores[strongest]
@@ -198,8 +201,8 @@ def interval_aggregates(
         ci = percentile_ci(probability_of_improvement(_resample(x, ix), _resample(y, iy)))
         out["probability_of_improvement"][name] = {
             "over": strongest,
-            "value": _num(probability_of_improvement(x, y)),
-            "ci95": [_num(v) for v in ci],
+            "value": finite_or_none(probability_of_improvement(x, y)),
+            "ci95": [finite_or_none(v) for v in ci],
         }
     return out
 
@@ -270,8 +273,3 @@ def write_profile_figure(res, path: Path, seed: int | None = None) -> Path | Non
     ax.grid(alpha=0.3)
     fig.tight_layout()
     return save_figure(fig, path, dpi=110, field="out")
-
-
-def _num(x):
-    x = float(x)
-    return x if math.isfinite(x) else None

@@ -16,12 +16,12 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from dob_env.errors import ConfigError
 from dob_env.files import write_error, write_text_atomic
+from dob_env.plain import to_plain
 from train.bench.config import suite_runs
 
 __all__ = ["JOURNAL", "BenchJournal", "expected_rows", "suite_header"]
@@ -30,23 +30,8 @@ __all__ = ["JOURNAL", "BenchJournal", "expected_rows", "suite_header"]
 JOURNAL = "results.jsonl"
 
 
-def _plain(value: Any) -> Any:
-    """JSON-ready: arrays to lists, NaN and infinities to ``None``."""
-    if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
-    if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_plain(v) for v in value]
-    if isinstance(value, float | np.floating):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    return value
-
-
 def _array(value) -> np.ndarray:
-    """A list written by :func:`_plain` back to a float array (``None`` as NaN)."""
+    """A list written by :func:`~dob_env.plain.to_plain` back to a float array (``None`` as NaN)."""
     return np.array(value, dtype=float)
 
 
@@ -83,7 +68,7 @@ class BenchJournal:
         expected: dict[tuple[str, str], dict] | None = None,
     ) -> None:
         self.path = Path(out) / JOURNAL
-        self.header = {"dob_bench": 1, **_plain(header)}
+        self.header = {"dob_bench": 1, **to_plain(header, non_finite_as_none=True)}
         self.expected = expected
         self.done: dict[tuple[str, str], dict] = {}
         self._started = False  # a new journal replaces the old one at its first row
@@ -140,7 +125,7 @@ class BenchJournal:
 
     def append(self, row: dict) -> None:
         """Append one finished row and flush it to disk (a full disk: one line, no partial row)."""
-        data = (json.dumps(_plain(row)) + "\n").encode()
+        data = (json.dumps(to_plain(row, non_finite_as_none=True)) + "\n").encode()
         if not self._started:
             write_text_atomic(self.path, json.dumps(self.header) + "\n", field="--out")
             self._started = True
@@ -167,7 +152,9 @@ class BenchJournal:
         keys += [k for k in self.done if k not in set(keys)]
         if not self._started or keys == list(self.done):
             return
-        lines = [json.dumps(self.header)] + [json.dumps(_plain(self.done[k])) for k in keys]
+        lines = [json.dumps(self.header)] + [
+            json.dumps(to_plain(self.done[k], non_finite_as_none=True)) for k in keys
+        ]
         write_text_atomic(self.path, "\n".join(lines) + "\n", field="--out")
         self.done = {k: self.done[k] for k in keys}
 

@@ -44,6 +44,7 @@ from dob_env.analysis.lifted import CHANNELS, DiskMargin, LiftedLoop, top_lyapun
 from dob_env.analysis.sampled import SampledLoop
 from dob_env.envs.observation import OBSERVATION_NAMES
 from dob_env.errors import ConfigError
+from dob_env.plain import finite_or_none
 from dob_env.sim.randomization import load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from train.evaluation.evaluate import run_episodes
@@ -159,13 +160,6 @@ class CertifyOptions:
 def _quantile(values, q: float) -> float:
     """The ``q`` percentile, a value of the sample (no interpolation between ``inf`` and a number)."""
     return float(np.percentile(values, q, method="nearest"))
-
-
-def _num(x) -> float | None:
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
 
 
 # --------------------------------------------------------------------------- episodes
@@ -346,14 +340,14 @@ def _summary_of(res: dict, kn_set: tuple[float, float]) -> dict:
         lo = hi = math.nan
     margins = DiskMargin.from_alpha(dm, stable=dm > 0.0)
     return {
-        "disk_margin": _num(dm),
-        "disk_gain_margin_db": _num(margins.gain_margin_db),
-        "disk_phase_margin_deg": _num(margins.phase_margin_deg),
-        "disk_margin_kn_set": _num(float(np.min(res["dm_grid"]))),
+        "disk_margin": finite_or_none(dm),
+        "disk_gain_margin_db": finite_or_none(margins.gain_margin_db),
+        "disk_phase_margin_deg": finite_or_none(margins.phase_margin_deg),
+        "disk_margin_kn_set": finite_or_none(float(np.min(res["dm_grid"]))),
         "delay_margin_samples": int(np.min(res["delay_nominal"])),
         "delay_margin_kn_set": int(np.min(res["delay_grid"])),
-        "wu_t": _num(float(np.max(res["wu_t"]))),
-        "stable_kn": [_num(lo), _num(hi)],
+        "wu_t": finite_or_none(float(np.max(res["wu_t"]))),
+        "stable_kn": [finite_or_none(lo), finite_or_none(hi)],
         "kn_set_inside": bool(lo <= kn_set[0] and hi >= kn_set[1]),
     }
 
@@ -361,10 +355,10 @@ def _summary_of(res: dict, kn_set: tuple[float, float]) -> dict:
 def _distribution(values: np.ndarray) -> dict:
     v = np.asarray(values, dtype=float)
     return {
-        "median": _num(np.median(v)),
-        "p5": _num(_quantile(v, 5)),
-        "p95": _num(_quantile(v, 95)),
-        "worst": _num(np.min(v)),
+        "median": finite_or_none(np.median(v)),
+        "p5": finite_or_none(_quantile(v, 5)),
+        "p95": finite_or_none(_quantile(v, 95)),
+        "worst": finite_or_none(np.min(v)),
     }
 
 
@@ -377,10 +371,10 @@ def _jacobian_stats(episodes: list[_Episode]) -> dict:
         stats[name] = {
             "unit": f"N m/{OBSERVATION_UNITS[name]}",
             "loop": OBSERVATION_CHANNELS[name] is not None,
-            "median": _num(np.median(col)),
-            "p5": _num(_quantile(col, 5)),
-            "p95": _num(_quantile(col, 95)),
-            "worst": _num(col[k]),
+            "median": finite_or_none(np.median(col)),
+            "p5": finite_or_none(_quantile(col, 5)),
+            "p95": finite_or_none(_quantile(col, 95)),
+            "worst": finite_or_none(col[k]),
         }
     return {"points": int(J.shape[0]), "entries": stats}
 
@@ -399,9 +393,9 @@ def _frozen(episodes: list[_Episode], grid) -> dict:
     nominal, own, anywhere = (np.concatenate(x) for x in (nominal, own, anywhere))
     return {
         "spectral_radius": {
-            "median": _num(np.median(nominal)),
-            "p95": _num(_quantile(nominal, 95)),
-            "worst": _num(np.max(nominal)),
+            "median": finite_or_none(np.median(nominal)),
+            "p95": finite_or_none(_quantile(nominal, 95)),
+            "worst": finite_or_none(np.max(nominal)),
         },
         "unstable_fraction": float(np.mean(nominal >= 1.0)),
         "unstable_fraction_own_loop": float(np.mean(own >= 1.0)),
@@ -433,15 +427,15 @@ def _lyapunov(episodes: list[_Episode], burn_in: float, zero: bool) -> dict:
         "positive": int(np.sum(v > 0.0)),
         "positive_whole_episode": int(np.sum(w > 0.0)),
         "episodes": len(values),
-        "max": _num(np.max(v)),
-        "max_whole_episode": _num(np.max(w)),
-        "median": _num(np.median(v)),
+        "max": finite_or_none(np.max(v)),
+        "max_whole_episode": finite_or_none(np.max(w)),
+        "median": finite_or_none(np.median(v)),
         "by_scenario": {
             k: {
                 "positive": int(sum(x[0] > 0 for x in xs)),
                 "positive_whole_episode": int(sum(x[1] > 0 for x in xs)),
                 "episodes": len(xs),
-                "max": _num(max(x[0] for x in xs)),
+                "max": finite_or_none(max(x[0] for x in xs)),
             }
             for k, xs in by_source.items()
         },
@@ -473,23 +467,23 @@ def _lipschitz(agent: Agent, lifted_by_key: dict, grid, opts: CertifyOptions) ->
         res = lipsdp_neuron(r)
         bounds["lipsdp"] = res.bound
         sdp = {"solved": True, "solver": res.solver, "status": res.status,
-               "seconds": res.seconds, "solver_bound": _num(res.solver_bound)}  # fmt: skip
+               "seconds": res.seconds, "solver_bound": finite_or_none(res.solver_bound)}  # fmt: skip
     elif not r.slopes:
         bounds["lipsdp"] = bounds["layer_product"]  # a linear map: the norm is exact
     best = min(bounds.values())
     return {
         "available": True,
         "unit": "N m per normalized observation unit",
-        "bounds": {k: _num(v) for k, v in bounds.items()},
-        "best": _num(best),
+        "bounds": {k: finite_or_none(v) for k, v in bounds.items()},
+        "best": finite_or_none(best),
         "lipsdp": sdp,
         "per_entry": {
-            n: {"bound": _num(b), "unit": f"N m/{OBSERVATION_UNITS[n]}"}
+            n: {"bound": finite_or_none(b), "unit": f"N m/{OBSERVATION_UNITS[n]}"}
             for n, b in zip(LOOP_ENTRIES, per_channel, strict=True)
         },
         "small_gain": {
-            "observation_gain": _num(H),
-            "loop_gain": _num(best * H),
+            "observation_gain": finite_or_none(H),
+            "loop_gain": finite_or_none(best * H),
             "certified": bool(best * H < 1.0),
         },
     }
@@ -503,8 +497,12 @@ def _curves(lifted: LiftedLoop, rows: dict[str, np.ndarray]) -> dict:
     out = {"frequency_hz": list(theta / (2 * math.pi * lifted.dt)), "kn": list(slopes)}
     for name, g in rows.items():
         out[name] = {
-            "disk_margin_vs_frequency": [_num(x) for x in lifted.disk_margin_response(g, theta)],
-            "disk_margin_vs_kn": [_num(lifted.disk_margin(g, K_N=k).alpha) for k in slopes],
+            "disk_margin_vs_frequency": [
+                finite_or_none(x) for x in lifted.disk_margin_response(g, theta)
+            ],
+            "disk_margin_vs_kn": [
+                finite_or_none(lifted.disk_margin(g, K_N=k).alpha) for k in slopes
+            ],
         }
     return out
 
@@ -543,15 +541,18 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
                 "worst_kn_set": int(np.min(sampled["delay_grid"])),
             },
             "wu_t": {
-                "median": _num(np.median(sampled["wu_t"])),
-                "p95": _num(_quantile(sampled["wu_t"], 95)),
-                "worst": _num(np.max(sampled["wu_t"])),
+                "median": finite_or_none(np.median(sampled["wu_t"])),
+                "p95": finite_or_none(_quantile(sampled["wu_t"], 95)),
+                "worst": finite_or_none(np.max(sampled["wu_t"])),
             },
             "kn_set_inside_fraction": float(np.mean(covers)),
             "stable_kn_narrowest": (
                 None
                 if np.any(np.isnan(sampled["slopes"]))
-                else [_num(np.max(sampled["slopes"][:, 0])), _num(np.min(sampled["slopes"][:, 1]))]
+                else [
+                    finite_or_none(np.max(sampled["slopes"][:, 0])),
+                    finite_or_none(np.min(sampled["slopes"][:, 1])),
+                ]
             ),
         },
         "frozen": _frozen(episodes, grid),
@@ -559,7 +560,7 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
         "lipschitz": _lipschitz(agent, {k: loops.nominal[k] for k in keys}, grid, opts),
         "diverged": int(sum(e.diverged for e in episodes)),
         "targets": {
-            "disk_margin_ratio": _num(
+            "disk_margin_ratio": finite_or_none(
                 med["disk_margin"] / base_dm if med["disk_margin"] is not None and base_dm else None
             ),
             "disk_margin_ratio_ok": bool(
@@ -689,7 +690,7 @@ def certify(
     zero, ones = np.zeros(len(CHANNELS)), np.ones(loops.n_sub)
     base_res = _margins(loops.nominal, [(k, zero, ones) for k in loops.nominal], grid, opts)
     base = _summary_of(base_res, kn_set)
-    base["spectral_radius"] = _num(
+    base["spectral_radius"] = finite_or_none(
         max(float(lifted.spectral_radius(zero)) for lifted in loops.nominal.values())
     )
     base["lyapunov"] = _lyapunov(recorded[0], opts.burn_in, zero=True)

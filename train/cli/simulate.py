@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from rich.table import Table
 
 from dob_env.designs import CONTROLLER_NAMES, is_schedule, resolve_controller
 from dob_env.errors import ConfigError
+from dob_env.plain import finite_or_none
 from dob_env.sim.scenarios import load_scenario
 from dob_env.sim.simulation import SimulationResult, check_recording, extract_w2, simulate
 from train.cli.argtypes import seed_int
@@ -60,24 +60,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def _number(x: float) -> float | None:
-    """JSON-safe float: non-finite values (a diverged loop) become ``null``."""
-    return float(x) if math.isfinite(x) else None
-
-
 def report(result: SimulationResult, controller: str, L) -> dict:
     """The fields ``dob simulate`` prints (non-finite values as ``None``)."""
     s = result.scenarios[0]
     return {
         "controller": controller,
         "L": None if L is None else [float(x) for x in L],
-        "rms_e": _number(result.rms_e),
-        "max_abs_e": _number(result.max_abs_e),
-        "rms_u": _number(result.rms_u),
-        "rms_v": _number(result.rms_v),
-        "rms_e_meas": _number(result.rms_e_meas),
+        "rms_e": finite_or_none(result.rms_e),
+        "max_abs_e": finite_or_none(result.max_abs_e),
+        "rms_u": finite_or_none(result.rms_u),
+        "rms_v": finite_or_none(result.rms_v),
+        "rms_e_meas": finite_or_none(result.rms_e_meas),
         "diverged": result.diverged,
-        "diverged_at": _number(result.diverged_at),
+        "diverged_at": finite_or_none(result.diverged_at),
         "duration": s.duration,
         "dt": s.dt,
         "backlash": s.backlash.enabled,

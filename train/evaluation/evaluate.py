@@ -37,6 +37,7 @@ from dob_env.errors import ConfigError
 from dob_env.files import atomic_path, check_writable
 from dob_env.memory import check_allocation
 from dob_env.model.plant import PendulumParams
+from dob_env.plain import finite_or_none, to_plain
 from dob_env.sim.kernel import SIGNAL_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
@@ -576,11 +577,7 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
 
 def _ci(values, seed: int) -> dict:
     mean, (lo, hi) = bootstrap_mean_ci(values, seed=seed)
-    return {"mean": _num(mean), "ci95": [_num(lo), _num(hi)]}
-
-
-def _num(x):
-    return None if x is None or not math.isfinite(x) else float(x)
+    return {"mean": finite_or_none(mean), "ci95": [finite_or_none(lo), finite_or_none(hi)]}
 
 
 def _nanmean_rows(v: np.ndarray) -> np.ndarray:
@@ -607,10 +604,13 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
     mean_over_seeds = {k: _nanmean_rows(v) for k, v in stack.items()}
     out: dict[str, Any] = {}
     for key in ("rms_e", "rms_e_settled"):
-        out[key] = {**_ci(stack[key], seed), "per_episode": [_num(x) for x in mean_over_seeds[key]]}
+        out[key] = {
+            **_ci(stack[key], seed),
+            "per_episode": [finite_or_none(x) for x in mean_over_seeds[key]],
+        }
     for key in ("max_abs_e", "rms_u"):
         out[key] = _ci(stack[key], seed)
-    out["cvar10_rms_e_settled"] = _num(cvar(mean_over_seeds["rms_e_settled"], 0.1))
+    out["cvar10_rms_e_settled"] = finite_or_none(cvar(mean_over_seeds["rms_e_settled"], 0.1))
     out["diverged_fraction"] = float(np.mean(diverged))
     out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
     out["hf_rms_u"] = float(np.mean(stack["hf_rms_u"]))
@@ -698,20 +698,13 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     finite = [r for r in rows if r is not None]
     if not finite:
         return {k: None for k in ROBUST_KEYS}
-    out = {k: _num(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
-    out["worst"] = {k: _num(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out = {k: finite_or_none(float(np.mean([r[k] for r in finite]))) for k in ROBUST_KEYS}
+    out["worst"] = {k: finite_or_none(float(np.max([r[k] for r in finite]))) for k in ROBUST_KEYS}
     out["violation_fraction"] = float(np.mean([r["violates"] for r in finite]))
     out["violations"] = {
         c: float(np.mean([r["broken"][c] for r in finite])) for c in VIOLATION_CONDITIONS
     }
     return out
-
-
-def _plain(value):
-    """A numpy value of a scenario as JSON takes it (its list or number)."""
-    if isinstance(value, np.ndarray | np.generic):
-        return value.tolist()
-    raise TypeError(f"{type(value).__name__} is not JSON serializable")
 
 
 def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int = 0) -> list[Path]:
@@ -734,7 +727,7 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
     def draw(i: int) -> dict:
         if i >= len(batch.scenarios):
             return {}
-        text = json.dumps(to_dict(batch.scenarios[i]), default=_plain)
+        text = json.dumps(to_plain(to_dict(batch.scenarios[i])))
         return {"draw": np.array(text)}
 
     paths = []

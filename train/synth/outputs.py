@@ -8,7 +8,6 @@ them to its flags).
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ import numpy as np
 from dob_env.analysis.freqresp import system_response
 from dob_env.designs import save_design
 from dob_env.errors import ConfigError
+from dob_env.plain import finite_or_none
 from dob_env.synthesis.problem import loop_model
 from dob_env.synthesis.result import SynthesisResult
 from train.io.figures import save_figure
@@ -28,13 +28,6 @@ __all__ = [
     "result_json",
     "save_result",
 ]
-
-
-def finite_or_none(v):
-    """``v``, or ``None`` for a non-finite float (JSON has no NaN)."""
-    if isinstance(v, float) and not math.isfinite(v):
-        return None
-    return v
 
 
 def result_json(res: SynthesisResult) -> dict:
