@@ -50,7 +50,7 @@ from typing import Any, Literal
 
 from agents.hyperparams import check_hyperparams, check_policy_kwargs
 from dob_env.config import from_dict, read_yaml
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int
 from dob_env.plain import to_plain
 from dob_env.resources import resolve_config
 
@@ -125,11 +125,7 @@ class EvalConfig:
 
     def __post_init__(self) -> None:
         for name, low in (("episodes", 1), ("seed", 0), ("every", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(
-                    f"dob.eval.{name}", f"expected an integer >= {low}, got {value!r}"
-                )
+            object.__setattr__(self, name, check_int(f"dob.eval.{name}", getattr(self, name), low))
         if not (isinstance(self.settle, int | float) and math.isfinite(self.settle)) or (
             self.settle < 0
         ):
@@ -165,12 +161,13 @@ class AgentConfig:
             raise ConfigError(
                 "dob.stagger_starts", f"expected true or false, got {self.stagger_starts!r}"
             )
-        for name, low in (("seed", 0), ("checkpoint_every", 0), ("keep_checkpoints", 1)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ConfigError(f"dob.{name}", f"expected an integer >= {low}, got {value!r}")
-        if self.seed > MAX_SEED:  # np.random.seed, which SB3 calls, takes no larger one
-            raise ConfigError("dob.seed", f"expected an integer <= {MAX_SEED}, got {self.seed!r}")
+        # np.random.seed, which SB3 calls, takes no seed above MAX_SEED
+        for name, low, high in (
+            ("seed", 0, MAX_SEED),
+            ("checkpoint_every", 0, None),
+            ("keep_checkpoints", 1, None),
+        ):
+            object.__setattr__(self, name, check_int(f"dob.{name}", getattr(self, name), low, high))
         if not self.name or any(c in self.name for c in "/\\ "):
             raise ConfigError(
                 "dob.name", f"expected a name without '/', '\\\\' or spaces, got {self.name!r}"
@@ -285,13 +282,9 @@ class TuneConfig:
 
     def __post_init__(self) -> None:
         for key in ("startup_trials", "evaluations"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ConfigError(f"tune.{key}", f"expected an integer >= 0, got {value!r}")
-        if self.seed is not None and (
-            isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0
-        ):
-            raise ConfigError("tune.seed", f"expected an integer >= 0, got {self.seed!r}")
+            object.__setattr__(self, key, check_int(f"tune.{key}", getattr(self, key), 0))
+        if self.seed is not None:
+            object.__setattr__(self, "seed", check_int("tune.seed", self.seed, 0))
         if not self.params:
             raise ConfigError("tune.params", "expected at least one parameter to search")
         for name, space in self.params.items():
@@ -399,16 +392,6 @@ class TrainConfig:
         return out
 
 
-def _int(name: str, value, low: int, high: int | None = None) -> int:
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)  # RL Zoo writes n_timesteps: !!float 1e6
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
-    if high is not None and value > high:
-        raise ConfigError(name, f"must be <= {high}, got {value}")
-    return int(value)
-
-
 def _check_no_strings(name: str, value) -> None:
     if isinstance(value, str):
         raise ConfigError(
@@ -439,9 +422,14 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
     section = dict(data[env_id] or {})
     if "env_kwargs" in section:
         raise ConfigError(f"{env_id}.env_kwargs", "put env arguments in dob.env_kwargs")
-    n_envs = _int(f"{env_id}.n_envs", section.pop("n_envs", 8), 1, 4096)
-    n_timesteps = _int(
-        f"{env_id}.n_timesteps", section.pop("n_timesteps", 100_000), 1, MAX_TIMESTEPS
+    # whole floats: the RL Zoo writes n_timesteps: !!float 1e6
+    n_envs = check_int(f"{env_id}.n_envs", section.pop("n_envs", 8), 1, 4096, whole_floats=True)
+    n_timesteps = check_int(
+        f"{env_id}.n_timesteps",
+        section.pop("n_timesteps", 100_000),
+        1,
+        MAX_TIMESTEPS,
+        whole_floats=True,
     )
     want = POLICIES[agent.algo]
     policy = section.pop("policy", want)
@@ -463,7 +451,9 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
                     f"{env_id}.normalize.{key}", f"unknown key; allowed are {sorted(allowed)}"
                 )
         normalize = dict(normalize)
-    frame_stack = _int(f"{env_id}.frame_stack", section.pop("frame_stack", 1), 1, 64)
+    frame_stack = check_int(
+        f"{env_id}.frame_stack", section.pop("frame_stack", 1), 1, 64, whole_floats=True
+    )
     policy_kwargs = section.pop("policy_kwargs", {}) or {}
     _check_no_strings(f"{env_id}.policy_kwargs", policy_kwargs)
     if not isinstance(policy_kwargs, Mapping):

@@ -27,7 +27,7 @@ import yaml
 from agents.base import Agent
 from dob_env.config import read_yaml
 from dob_env.envs.gain import GainTask
-from dob_env.errors import ConfigError, check_finite
+from dob_env.errors import ConfigError, check_finite, check_int
 from dob_env.files import write_text_atomic
 from dob_env.memory import check_allocation
 from dob_env.plain import to_plain
@@ -96,12 +96,6 @@ def action_for_gain(task: GainTask, scenario: Scenario, L) -> np.ndarray:
     return gmap.action(L)
 
 
-def _check_count(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 class GainObjective:
     """Mean reward of the gain env for pole-map actions, on fixed draws (common random numbers).
 
@@ -129,8 +123,8 @@ class GainObjective:
     ) -> None:
         from gymnasium.utils import seeding
 
-        self.episodes = _check_count("episodes", episodes, 1)
-        self.seed = _check_count("seed", seed, 0)
+        self.episodes = check_int("episodes", episodes, 1)
+        self.seed = check_int("seed", seed, 0)
         self.task = GainTask(scenario, **{"metrics": False, **dict(task_kwargs or {})})
         rngs = [seeding.np_random(self.seed + i)[0] for i in range(self.episodes)]
         self.draws = [self.task.draw(rng) for rng in rngs]
@@ -413,9 +407,9 @@ def tune_cmaes(
             "cma", "CMA-ES needs the cma package: pip install 'dob-env[global]'"
         ) from exc
 
-    generations = _check_count("generations", generations, 1)
-    popsize = _check_count("popsize", popsize, 2)
-    episodes = _check_count("episodes", episodes, 1)
+    generations = check_int("generations", generations, 1)
+    popsize = check_int("popsize", popsize, 2)
+    episodes = check_int("episodes", episodes, 1)
     if not (isinstance(sigma0, int | float) and math.isfinite(sigma0) and 0 < sigma0 <= 2):
         raise ConfigError("sigma0", f"expected a step in (0, 2], got {sigma0!r}")
     check_allocation(

@@ -16,7 +16,7 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int
 
 __all__ = ["ACTIVATIONS", "POLICY_KEYS", "RANGES", "check_hyperparams", "check_policy_kwargs"]
 
@@ -195,10 +195,7 @@ def _check_net_arch(name: str, value: Any) -> None:
                 where, f"expected a list of layer sizes such as [128, 128], got {arch!r}"
             )
         for i, units in enumerate(arch):
-            if isinstance(units, bool) or not isinstance(units, int) or not 1 <= units <= MAX_UNITS:
-                raise ConfigError(
-                    f"{where}[{i}]", f"expected an integer in [1, {MAX_UNITS}], got {units!r}"
-                )
+            check_int(f"{where}[{i}]", units, 1, MAX_UNITS)
 
     if isinstance(value, Mapping):
         for key, arch in value.items():

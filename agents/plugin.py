@@ -45,7 +45,7 @@ import numpy as np
 
 from agents.base import KINDS, Agent
 from dob_env.envs.residual_task import ResidualSettings
-from dob_env.errors import ConfigError, DobEnvError
+from dob_env.errors import ConfigError, DobEnvError, is_integer
 from dob_env.files import sha256_file
 
 __all__ = ["PLUGIN_SPEC", "PluginAgent", "PredictError", "is_plugin_spec", "load_plugin"]
@@ -212,7 +212,7 @@ def _check_predict(spec: str, obj: Any) -> None:
 def _positive_int(spec: str, name: str, value: Any) -> int | None:
     if value is None:
         return None
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+    if not (is_integer(value) and value >= 1):
         raise ConfigError("agent", f"{spec}: {name} must be an integer >= 1, got {value!r}")
     return int(value)
 

@@ -13,7 +13,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, relocate, short_repr
+from dob_env.errors import ConfigError, DobEnvError, NonFiniteError, check_int, relocate, short_repr
 from dob_env.files import MAX_CONFIG_BYTES, read_regular_file
 
 __all__ = [
@@ -489,9 +489,7 @@ def _convert(tp, value, name: str):
             raise NonFiniteError(name, f"must be finite, got {short_repr(value)}")
         return out
     if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(name, f"expected an integer, got {short_repr(value)}")
-        return value
+        return check_int(name, value)
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(name, f"expected true or false, got {short_repr(value)}")

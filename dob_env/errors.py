@@ -20,6 +20,7 @@ __all__ = [
     "check_positive",
     "check_real",
     "format_bytes",
+    "is_integer",
     "reject_unknown_keys",
     "relocate",
     "relocated",
@@ -193,6 +194,11 @@ def _span(lo: int | None, hi: int | None) -> str:
     return "" if hi is None else f" <= {hi}"
 
 
+def is_integer(value) -> bool:
+    """Whether ``value`` is a Python or NumPy integer (a boolean is not)."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
 def check_int(
     field: str,
     value,
@@ -211,7 +217,7 @@ def check_int(
     """
     if whole_floats and isinstance(value, float | np.floating) and float(value).is_integer():
         value = int(value)
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+    if not is_integer(value):
         raise ConfigError(field, f"expected an integer{_span(lo, hi)}, got {short_repr(value)}")
     out = int(value)
     if lo is not None and out < lo:

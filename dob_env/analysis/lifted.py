@@ -41,7 +41,7 @@ import control as ct
 import numpy as np
 
 from dob_env.analysis.sampled import INPUTS, OUTPUTS, SampledLoop, discrete_peak
-from dob_env.errors import ConfigError, check_finite
+from dob_env.errors import ConfigError, check_finite, check_int
 
 __all__ = [
     "CHANNELS",
@@ -239,10 +239,7 @@ class LiftedLoop:
     _cache: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
-        N = self.n_sub
-        if isinstance(N, bool) or not isinstance(N, int | np.integer) or N < 1:
-            raise ConfigError("n_sub", f"expected an integer >= 1, got {N!r}")
-        object.__setattr__(self, "n_sub", int(N))
+        object.__setattr__(self, "n_sub", check_int("n_sub", self.n_sub, 1))
         if not isinstance(self.loop, SampledLoop):
             raise ConfigError("loop", f"expected a SampledLoop, got {type(self.loop).__name__}")
 
@@ -543,8 +540,7 @@ def top_lyapunov_exponent(
     if g.ndim != 2 or g.shape[0] < 1:
         raise ConfigError("gains", f"expected shape (steps, {_N_CH}), got {g.shape}")
     S = g.shape[0]
-    if isinstance(burn_in, bool) or not isinstance(burn_in, int) or not 0 <= burn_in < S:
-        raise ConfigError("burn_in", f"expected an integer in [0, {S - 1}], got {burn_in!r}")
+    burn_in = check_int("burn_in", burn_in, 0, S - 1)
     m = _masks(masks, (S,), lifted.n_sub)
     b = lifted.blocks(K_N)
     n = b.n

@@ -31,7 +31,7 @@ import control as ct
 import numpy as np
 
 from dob_env.analysis.hinf import hinf_norm
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_finite, check_int, check_positive
 from dob_env.model.controller import OuterController
 from dob_env.model.discrete import READOUTS, DiscreteObserver, discrete_observer
 from dob_env.model.observer import AugmentedSystem
@@ -138,10 +138,7 @@ class SampledLoop:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dt", check_positive("dt", self.dt))
-        d = self.delay_steps
-        if isinstance(d, bool) or not isinstance(d, int | np.integer) or d < 0:
-            raise ConfigError("delay_steps", f"expected an integer >= 0, got {d!r}")
-        object.__setattr__(self, "delay_steps", int(d))
+        object.__setattr__(self, "delay_steps", check_int("delay_steps", self.delay_steps, 0))
         object.__setattr__(
             self,
             "w_hat_lookahead",

@@ -27,7 +27,7 @@ import typing
 import gymnasium as gym
 from gymnasium.envs.registration import load_env_creator
 
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int, is_integer
 from dob_env.memory import check_allocation
 
 __all__ = [
@@ -131,10 +131,7 @@ def check_num_envs(env_id: str, num_envs) -> int:
     ConfigError
         Naming ``num_envs``.
     """
-    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
-        raise ConfigError("num_envs", f"expected an integer >= 1, got {num_envs!r}")
-    if num_envs > MAX_NUM_ENVS:
-        raise ConfigError("num_envs", f"must be <= {MAX_NUM_ENVS}, got {num_envs}")
+    num_envs = check_int("num_envs", num_envs, 1, MAX_NUM_ENVS)
     per = _ENVS[env_id]["bytes_per_env"]
     check_allocation("num_envs", num_envs * per, f"{num_envs} sub-envs of {env_id}")
     return int(num_envs)
@@ -165,10 +162,8 @@ def _checked_make(make):
     def checked(id, max_episode_steps=None, disable_env_checker=None, **kwargs):
         env_id = getattr(id, "id", id)
         if env_id in _ENVS:
-            if max_episode_steps is not None and (
-                isinstance(max_episode_steps, bool)
-                or not isinstance(max_episode_steps, int)
-                or max_episode_steps < 1
+            if max_episode_steps is not None and not (
+                is_integer(max_episode_steps) and max_episode_steps >= 1
             ):
                 why = (
                     f" (Gymnasium's way to drop the TimeLimit, which ends every episode of "

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_finite, check_int, check_positive
 from dob_env.model.observer import AugmentedSystem
 
 __all__ = ["ObserverGainMap", "PoleMap"]
@@ -84,10 +84,7 @@ class PoleMap:
     _X: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        n = self.n
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-            raise ConfigError("n", f"observer order must be an integer >= 1, got {n!r}")
-        object.__setattr__(self, "n", int(n))
+        object.__setattr__(self, "n", check_int("n", self.n, 1))
         sigma = check_positive("sigma", self.sigma)
         radius = check_positive("radius", self.radius)
         if not radius > sigma:

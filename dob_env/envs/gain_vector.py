@@ -12,7 +12,7 @@ from gymnasium.vector.utils import batch_space
 
 from dob_env.envs.gain import Episode, GainTask
 from dob_env.envs.gain_rendering import GainRenderer, episode_title
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int, is_integer
 from dob_env.sim.scenarios import Scenario
 
 __all__ = ["ObserverGainTuningVectorEnv"]
@@ -96,8 +96,7 @@ class ObserverGainTuningVectorEnv(VectorEnv):
         render_mode: str | None = None,
         **kwargs,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ConfigError("num_envs", f"must be an integer >= 1, got {num_envs!r}")
+        num_envs = check_int("num_envs", num_envs, 1)
         try:
             mode = AutoresetMode(autoreset_mode)
         except ValueError as exc:
@@ -105,23 +104,17 @@ class ObserverGainTuningVectorEnv(VectorEnv):
                 "autoreset_mode",
                 f"expected one of {[m.value for m in AutoresetMode]}, got {autoreset_mode!r}",
             ) from exc
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):
-            raise ConfigError(
-                "max_episode_steps", f"must be an integer >= 1 or None, got {max_episode_steps!r}"
-            )
+        if max_episode_steps is not None:
+            max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 "render_mode",
                 f"expected one of {self.metadata['render_modes']}, got {render_mode!r}",
             )
-        self.num_envs = int(num_envs)
+        self.num_envs = num_envs
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.max_episode_steps = max_episode_steps
         self.render_mode = render_mode
         self.task = GainTask(**kwargs)
         self.single_observation_space = self.task.observation_space
@@ -143,7 +136,7 @@ class ObserverGainTuningVectorEnv(VectorEnv):
             if self._rngs is None:
                 self._rngs = [seeding.np_random(None)[0] for _ in range(N)]
             return
-        if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        if is_integer(seed):
             seeds = [int(seed) + i for i in range(N)]
         elif isinstance(seed, Sequence) and not isinstance(seed, str):
             if len(seed) != N:

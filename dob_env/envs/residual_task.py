@@ -40,7 +40,7 @@ from dob_env.envs.observation import (
     TORQUE_SCALE,
     observation_names,
 )
-from dob_env.errors import ConfigError, check_finite, check_positive, format_bytes
+from dob_env.errors import ConfigError, check_finite, check_int, check_positive, format_bytes
 from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import nominal_augmented, nominal_key
@@ -260,12 +260,6 @@ def _check_bool(name: str, value) -> bool:
     return bool(value)
 
 
-def _check_int(name: str, value, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < low:
-        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
-    return int(value)
-
-
 # Limits of the env arguments, checked before anything is allocated: the sensor-noise
 # buffer of one env (noise_block x physics samples per step, 8 bytes each), the delay
 # buffer (as sensor.delay_steps), and the reward weights (the reward stays finite).
@@ -393,7 +387,7 @@ class ResidualSettings:
                 f"per step ({format_bytes(8 * n_sub)} of sensor noise); the limit is "
                 f"{_MAX_NOISE_DRAWS} samples",
             )
-        noise_block = _check_int("noise_block", noise_block, 1)
+        noise_block = check_int("noise_block", noise_block, 1)
         if noise_block * n_sub > _MAX_NOISE_DRAWS:
             raise ConfigError(
                 "noise_block",
@@ -427,7 +421,7 @@ class ResidualSettings:
         need_delay = _max_delay(source)
         if max_delay_steps is None:
             max_delay_steps = need_delay
-        max_delay_steps = _check_int("max_delay_steps", max_delay_steps, 0)
+        max_delay_steps = check_int("max_delay_steps", max_delay_steps, 0)
         if max_delay_steps > MAX_DELAY_STEPS:
             raise ConfigError(
                 "max_delay_steps",

@@ -31,7 +31,7 @@ from dob_env.envs.residual_task import (
     StepTerms,
     base_scenario,
 )
-from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.errors import ConfigError, NonFiniteError, check_int, is_integer
 from dob_env.sim.simulation import ClosedLoop
 
 __all__ = ["BacklashPendulumResidualVectorEnv"]
@@ -112,16 +112,9 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         scenario="train",
         **kwargs,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ConfigError("num_envs", f"expected an integer >= 1, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):
-            raise ConfigError(
-                "max_episode_steps", f"expected an integer >= 1 or None, got {max_episode_steps!r}"
-            )
+        num_envs = check_int("num_envs", num_envs, 1)
+        if max_episode_steps is not None:
+            max_episode_steps = check_int("max_episode_steps", max_episode_steps, 1)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(
                 "render_mode",
@@ -220,7 +213,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
                 raise ConfigError("reset_mask", "call reset() without a mask first")
         if seed is None:
             seeds = [None] * N
-        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        elif is_integer(seed):
             seeds = [int(seed) + i for i in range(N)]
             super().reset(seed=int(seed))
         elif isinstance(seed, list | tuple) and len(seed) == N:

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dob_env.errors import ConfigError, check_positive, check_real, relocated, short_repr
+from dob_env.errors import ConfigError, check_int, check_positive, check_real, relocated, short_repr
 from dob_env.model.waveforms import Chirp, ColoredNoise, MultiSine, Pulse, Ramp, Steps
 from dob_env.units import TWO_PI
 
@@ -285,8 +285,7 @@ class ReferenceConfig:
         component's its own closed form (:mod:`dob_env.model.waveforms`): the reference is
         known to the controller, so its derivatives are exact, not estimated.
         """
-        if isinstance(order, bool) or not isinstance(order, int) or order < 0:
-            raise ConfigError("order", f"expected an integer >= 0, got {order!r}")
+        order = check_int("order", order, 0)
         w = self.omega
         if not self.is_sine and order > 3:
             raise ConfigError(
@@ -345,26 +344,12 @@ class SensorConfig:
             "quantization",
             check_positive("sensor.quantization", self.quantization, allow_zero=True),
         )
-        d = self.delay_steps
-        if isinstance(d, bool) or not isinstance(d, int | np.integer):
-            raise ConfigError("sensor.delay_steps", f"expected an integer, got {d!r}")
-        if not 0 <= int(d) <= MAX_DELAY_STEPS:
-            raise ConfigError(
-                "sensor.delay_steps", f"must lie in [0, {MAX_DELAY_STEPS}], got {int(d)}"
-            )
-        object.__setattr__(self, "delay_steps", int(d))
+        d = check_int("sensor.delay_steps", self.delay_steps, 0, MAX_DELAY_STEPS)
+        object.__setattr__(self, "delay_steps", d)
         n = self.nominal_delay_steps
         if n is not None:
-            if isinstance(n, bool) or not isinstance(n, int | np.integer):
-                raise ConfigError(
-                    "sensor.nominal_delay_steps", f"expected an integer or null, got {n!r}"
-                )
-            if not 0 <= int(n) <= MAX_DELAY_STEPS:
-                raise ConfigError(
-                    "sensor.nominal_delay_steps",
-                    f"must lie in [0, {MAX_DELAY_STEPS}], got {int(n)}",
-                )
-            object.__setattr__(self, "nominal_delay_steps", int(n))
+            n = check_int("sensor.nominal_delay_steps", n, 0, MAX_DELAY_STEPS)
+            object.__setattr__(self, "nominal_delay_steps", n)
 
     @property
     def nominal_delay(self) -> int:

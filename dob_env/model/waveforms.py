@@ -26,6 +26,7 @@ import numpy as np
 from dob_env.errors import (
     ConfigError,
     check_finite,
+    check_int,
     check_positive,
     check_real,
     relocated,
@@ -67,9 +68,7 @@ NOISE_MIN_BANDWIDTH_HZ = 0.1
 
 
 def _check_order(order: int) -> int:
-    if isinstance(order, bool) or not isinstance(order, int) or not 0 <= order <= 3:
-        raise ConfigError("order", f"expected an integer in 0..3, got {order!r}")
-    return order
+    return check_int("order", order, 0, 3)
 
 
 def minimum_jerk(s, order: int = 0):
@@ -388,12 +387,9 @@ class ColoredNoise:
             )
         object.__setattr__(self, "bandwidth_hz", bw)
         for name, low, high in (("order", 1, 8), ("seed", 0, 2**63 - 1)):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or not low <= v <= high:
-                raise ConfigError(
-                    f"noise.{name}", f"expected an integer in [{low}, {high}], got {short_repr(v)}"
-                )
-            object.__setattr__(self, name, int(v))
+            object.__setattr__(
+                self, name, check_int(f"noise.{name}", getattr(self, name), low, high)
+            )
 
     def samples(self, n: int) -> np.ndarray:
         """The first ``n`` grid values (unit RMS before scaling), deterministic in the seed."""

@@ -13,7 +13,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_int
 from dob_env.model.backlash import backlash_step
 from dob_env.model.controller import OuterController, feedback_linearization
 from dob_env.model.discrete import (
@@ -827,8 +827,7 @@ class ClosedLoop:
         """
         N = self.n_envs
         if validate:
-            if isinstance(n_substeps, bool) or int(n_substeps) != n_substeps or n_substeps < 1:
-                raise ConfigError("n_substeps", f"must be an integer >= 1, got {n_substeps!r}")
+            n_substeps = check_int("n_substeps", n_substeps, 1, whole_floats=True)
             if (
                 state.xs.shape[1] != self._M
                 or state.n_envs != N

@@ -18,7 +18,13 @@ import numpy as np
 from tqdm import tqdm
 
 from dob_env.analysis.freqresp import ObserverPolynomialMap
-from dob_env.errors import ConfigError, NonFiniteError, check_positive, reject_unknown_keys
+from dob_env.errors import (
+    ConfigError,
+    NonFiniteError,
+    check_int,
+    check_positive,
+    reject_unknown_keys,
+)
 from dob_env.synthesis.nlp import solve_nlp
 from dob_env.synthesis.nonsmooth import refine_nonsmooth
 from dob_env.synthesis.problem import (
@@ -85,11 +91,7 @@ class GlobalOptions:
             ("polish", 1),
             ("nonsmooth_evaluations", 1),
         ):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int | np.integer):
-                raise ConfigError(f"global.{name}", f"expected an integer, got {value!r}")
-            if value < low:
-                raise ConfigError(f"global.{name}", f"must be >= {low}, got {value}")
+            check_int(f"global.{name}", getattr(self, name), low)
         if self.popsize == 1:
             raise ConfigError("global.popsize", "must be 0 (default) or >= 2")
         s = check_positive("global.sigma0", self.sigma0)

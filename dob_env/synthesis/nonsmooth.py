@@ -18,7 +18,13 @@ from scipy.optimize import minimize
 from tqdm import tqdm
 
 from dob_env.analysis.freqresp import FrequencyGrid, ObserverPolynomialMap
-from dob_env.errors import ConfigError, NonFiniteError, check_positive, reject_unknown_keys
+from dob_env.errors import (
+    ConfigError,
+    NonFiniteError,
+    check_int,
+    check_positive,
+    reject_unknown_keys,
+)
 from dob_env.synthesis.problem import (
     SynthesisProblem,
     check_necessary_conditions,
@@ -106,9 +112,9 @@ class NonsmoothOptions:
 
     def __post_init__(self) -> None:
         for name in ("starts", "max_iterations", "max_evaluations", "screen_evaluations"):
-            _check_int(name, getattr(self, name), 1)
+            check_int(f"nonsmooth.{name}", getattr(self, name), 1)
         for name in ("seed", "restarts", "sampling_iterations"):
-            _check_int(name, getattr(self, name), 0)
+            check_int(f"nonsmooth.{name}", getattr(self, name), 0)
         for name in ("sampling_radius", "min_sampling_radius", "tol", "penalty"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         object.__setattr__(
@@ -131,13 +137,6 @@ class NonsmoothOptions:
         """Build from keyword options, rejecting unknown keys (named ``nonsmooth.<key>``)."""
         reject_unknown_keys("nonsmooth", options, [f.name for f in fields(cls)])
         return cls(**options)
-
-
-def _check_int(name: str, value, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ConfigError(f"nonsmooth.{name}", f"expected an integer, got {value!r}")
-    if value < low:
-        raise ConfigError(f"nonsmooth.{name}", f"must be >= {low}, got {value}")
 
 
 # --------------------------------------------------------------------------- exact model

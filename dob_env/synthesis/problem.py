@@ -21,7 +21,7 @@ from dob_env.analysis.hinf import is_stable
 from dob_env.analysis.loop import DesignMetrics, LoopModel, PerformanceWeight
 from dob_env.analysis.sampled import SampledLoop
 from dob_env.config import load_yaml, to_dict
-from dob_env.errors import ConfigError, check_finite, check_positive
+from dob_env.errors import ConfigError, check_finite, check_int, check_positive
 from dob_env.model.controller import OuterController
 from dob_env.model.discrete import OBSERVER_HOLDS
 from dob_env.model.disturbance import ExoSystem, paper_exo_system
@@ -107,9 +107,9 @@ class SolverOptions:
 
     def __post_init__(self) -> None:
         for name in ("starts", "max_iterations", "refine", "band_points", "wide_points"):
-            _check_int(f"solver.{name}", getattr(self, name), 1)
-        _check_int("solver.max_exchange", self.max_exchange, 0)
-        _check_int("solver.seed", self.seed, 0)
+            check_int(f"solver.{name}", getattr(self, name), 1)
+        check_int("solver.max_exchange", self.max_exchange, 0)
+        check_int("solver.seed", self.seed, 0)
         lo, hi = (check_positive("solver.wide_range_rad_s", v) for v in self.wide_range_rad_s)
         if not lo < hi:
             raise ConfigError("solver.wide_range_rad_s", f"expected low < high, got {(lo, hi)}")
@@ -182,10 +182,8 @@ class SampledConstraint:
             if not isinstance(corner, tuple | list) or len(corner) != 2:
                 raise ConfigError(name, f"expected [K_N, delay_steps], got {corner!r}")
             kn = check_positive(name, corner[0])
-            d = corner[1]
-            if isinstance(d, bool) or not isinstance(d, int | float) or int(d) != d or d < 0:
-                raise ConfigError(name, f"delay_steps must be an integer >= 0, got {d!r}")
-            corners.append((float(kn), int(d)))
+            d = check_int(name, corner[1], 0, whole_floats=True)  # delay_steps
+            corners.append((float(kn), d))
         object.__setattr__(self, "stability", tuple(corners))
         m = check_positive("sampled.stability_margin", self.stability_margin, allow_zero=True)
         if m >= 0.5:
@@ -201,13 +199,6 @@ class SampledConstraint:
     def gravity_models(self) -> tuple[bool, ...]:
         """The ``gravity`` flags of the loops the sampled (24b) is required on."""
         return {"design": (False,), "as_run": (True,), "both": (False, True)}[self.wu_t_model]
-
-
-def _check_int(name: str, value, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise ConfigError(name, f"expected an integer, got {value!r}")
-    if value < low:
-        raise ConfigError(name, f"must be >= {low}, got {value}")
 
 
 @dataclass(frozen=True)
@@ -444,7 +435,7 @@ def sampled_spectral_radius(
     """
     loop = loop_model(problem) if loop is None else loop
     dt = check_positive("dt", dt)
-    _check_int("points", points, 2)
+    check_int("points", points, 2)
     od = ct.c2d(loop.aug.observer_ss(L), dt, "zoh")
     pd = ct.c2d(loop.Pn, dt, "zoh")
     kd = ct.c2d(loop.K, dt, "zoh")

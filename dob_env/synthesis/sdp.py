@@ -37,6 +37,7 @@ from dob_env.errors import (
     DobEnvError,
     NonFiniteError,
     check_finite,
+    check_int,
 )
 from dob_env.synthesis.problem import (
     SynthesisProblem,
@@ -135,9 +136,7 @@ class SDPOptions:
                 "options.objective", f"expected one of {_OBJECTIVES}, got {self.objective!r}"
             )
         for name in ("iterations", "refine"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 0:
-                raise ConfigError(f"options.{name}", f"expected an integer >= 0, got {v!r}")
+            check_int(f"options.{name}", getattr(self, name), 0)
         for name, hi in (("tol", 1.0), ("center", 1.0), ("eps", 1e-2)):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < hi:

@@ -31,7 +31,7 @@ from agents.base import Agent
 from agents.classical import ZeroResidualAgent
 from agents.learned import SHIPPED_DIR
 from agents.registry import LEARNED
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, is_integer
 from dob_env.files import read_regular_file
 from train.certify.report import write_certificate
 from train.certify.run import DISK_MARGIN_RATIO_BAR, certify
@@ -240,7 +240,7 @@ def _has_kind(value, kind: str) -> bool:
     if kind == "number":
         return _is_number(value)
     if kind == "int":
-        return isinstance(value, int) and not isinstance(value, bool)
+        return is_integer(value)
     if kind == "bool":
         return isinstance(value, bool)
     if kind == "dict":

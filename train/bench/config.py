@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.config import from_dict, read_yaml
-from dob_env.errors import ConfigError, DobEnvError
+from dob_env.errors import ConfigError, DobEnvError, check_int
 from dob_env.resources import resolve_config
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 
@@ -75,11 +75,6 @@ def _check_distinct(field: str, names: list[str]) -> None:
         seen.add(name)
 
 
-def _check_count(name: str, value, low: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ConfigError(name, f"expected an integer >= {low}, got {value!r}")
-
-
 def _check_settle(name: str, value) -> None:
     if not (isinstance(value, int | float) and math.isfinite(value)) or value < 0:
         raise ConfigError(name, f"expected seconds >= 0, got {value!r}")
@@ -97,8 +92,8 @@ class ScenarioRun:
 
     def __post_init__(self) -> None:
         # bare names: the suite's loader names the entry (``scenarios[3] (case2).settle``)
-        _check_count("episodes", self.episodes, 1)
-        _check_count("seed", self.seed, 0)
+        check_int("episodes", self.episodes, 1)
+        check_int("seed", self.seed, 0)
         _check_settle("settle", self.settle)
 
 
@@ -119,8 +114,8 @@ class SweepRun:
             raise ConfigError("key", f"expected one of {list(SWEEP_KEYS)}, got {self.key!r}")
         if not self.values:
             raise ConfigError("values", "expected at least one value")
-        _check_count("episodes", self.episodes, 1)
-        _check_count("seed", self.seed, 0)
+        check_int("episodes", self.episodes, 1)
+        check_int("seed", self.seed, 0)
         _check_settle("settle", self.settle)
 
 
@@ -133,9 +128,9 @@ class QuickConfig:
     sweep_points: int = 4
 
     def __post_init__(self) -> None:
-        _check_count("quick.episodes", self.episodes, 1)
-        _check_count("quick.sweep_episodes", self.sweep_episodes, 1)
-        _check_count("quick.sweep_points", self.sweep_points, 1)
+        check_int("quick.episodes", self.episodes, 1)
+        check_int("quick.sweep_episodes", self.sweep_episodes, 1)
+        check_int("quick.sweep_points", self.sweep_points, 1)
 
 
 @dataclass(frozen=True)
@@ -155,7 +150,7 @@ class BenchConfig:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        _check_count("seed", self.seed, 0)
+        check_int("seed", self.seed, 0)
         if not self.agents:
             raise ConfigError("agents", "expected at least one agent")
         _check_distinct("agents", list(self.agents))

@@ -43,7 +43,7 @@ from agents.lipschitz import lipsdp_neuron
 from dob_env.analysis.lifted import CHANNELS, DiskMargin, LiftedLoop, top_lyapunov_exponent
 from dob_env.analysis.sampled import SampledLoop
 from dob_env.envs.observation import OBSERVATION_NAMES
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int
 from dob_env.plain import finite_or_none
 from dob_env.sim.randomization import load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
@@ -130,9 +130,7 @@ class CertifyOptions:
             ("max_delay", 1),
             ("delay_steps", 0),
         ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ConfigError(name, f"expected an integer >= {low}, got {v!r}")
+            check_int(name, getattr(self, name), low)
         for name, high in (("points", MAX_POINTS), ("kn_points", MAX_KN_POINTS)):
             if getattr(self, name) > high:
                 raise ConfigError(

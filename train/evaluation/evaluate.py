@@ -33,7 +33,7 @@ from agents.gain import gain_for
 from agents.plugin import PredictError
 from dob_env.config import to_dict
 from dob_env.envs.residual_vector import BacklashPendulumResidualVectorEnv
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int, is_integer
 from dob_env.files import atomic_path, check_writable
 from dob_env.memory import check_allocation
 from dob_env.model.plant import PendulumParams
@@ -318,10 +318,8 @@ def run_seeds(
 
 def _checked_source(agents: list[Agent], scenario, episodes, seed):
     """The source of :func:`run_seeds`, after its checks of the counts and the memory."""
-    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
-        raise ConfigError("episodes", f"expected an integer >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-        raise ConfigError("seed", f"expected an integer >= 0, got {seed!r}")
+    check_int("episodes", episodes, 1)
+    check_int("seed", seed, 0)
     if not agents:
         raise ConfigError("agents", "expected at least one agent")
     source = load_scenario_or_distribution(scenario)
@@ -892,7 +890,7 @@ def evaluate(
     dirs = None
     lock = contextlib.nullcontext()
     if trajectories is not None:
-        if isinstance(episodes, int) and not isinstance(episodes, bool) and episodes >= 1:
+        if is_integer(episodes) and episodes >= 1:
             check_recording(source, episodes, copies=len(seeds))  # before a folder is made
         _check_fresh(Path(trajectories))
         lock = OutputLock(trajectories, field="--trajectories")

@@ -18,6 +18,8 @@ import math
 import numpy as np
 from scipy import signal
 
+from dob_env.errors import is_integer
+
 __all__ = [
     "HF_CUTOFF_HZ",
     "bootstrap_mean_ci",
@@ -50,7 +52,7 @@ def resample_indices(seed, n: int, n_seeds: int, n_boot: int) -> tuple[np.ndarra
         ``episodes`` of shape ``(n_boot, n)`` and ``seeds`` of shape ``(n_boot, n_seeds)``
         (all zeros for one seed).
     """
-    if isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+    if is_integer(seed):
         return _cached_indices(int(seed), int(n), int(n_seeds), int(n_boot))
     return _draw_indices(seed, n, n_seeds, n_boot)
 

@@ -38,7 +38,7 @@ from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
 from agents.registry import load_agent_seeds
-from dob_env.errors import ConfigError
+from dob_env.errors import check_int
 
 __all__ = [
     "EVALUATE_POOL_MIN_EPISODES",
@@ -107,9 +107,7 @@ def check_jobs(jobs: Any) -> int:
     """
     if jobs is None:
         return default_jobs()
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise ConfigError("--jobs", f"expected an integer >= 1, got {jobs!r}")
-    return jobs
+    return check_int("--jobs", jobs, 1)
 
 
 # ---------------------------------------------------------------------- in the worker

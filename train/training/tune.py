@@ -60,7 +60,7 @@ from optuna.trial import TrialState
 from tqdm.auto import tqdm
 
 from agents.config import TrainConfig, TuneConfig, parse_config
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, check_int, is_integer
 from dob_env.files import check_writable, write_text_atomic
 from train.training import run as training_run
 
@@ -161,9 +161,8 @@ def open_storage(storage: str | Path, *, heartbeat: int = HEARTBEAT, grace: int 
     heartbeat, grace : int
         Heartbeat interval and grace period [s].
     """
-    if isinstance(heartbeat, bool) or not isinstance(heartbeat, int) or heartbeat < 1:
-        raise ConfigError("heartbeat", f"expected whole seconds >= 1, got {heartbeat!r}")
-    if isinstance(grace, bool) or not isinstance(grace, int) or grace <= heartbeat:
+    heartbeat = check_int("heartbeat", heartbeat, 1)  # whole seconds
+    if not (is_integer(grace) and grace > heartbeat):
         raise ConfigError("grace", f"expected whole seconds > the heartbeat ({heartbeat})")
     text = os.fspath(storage)
     with warnings.catch_warnings():
@@ -473,8 +472,7 @@ def tune(
     log : callable, optional
         Receives one line per trial this worker ends (default: none).
     """
-    if isinstance(trials, bool) or not isinstance(trials, int) or trials < 1:
-        raise ConfigError("trials", f"expected an integer >= 1, got {trials!r}")
+    check_int("trials", trials, 1)
     if timeout is not None and not (math.isfinite(timeout) and timeout > 0):
         raise ConfigError("timeout", f"expected seconds > 0, got {timeout!r}")
     release = cfg  # what best_config.yml starts from: the file's own budget
