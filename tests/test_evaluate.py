@@ -6,6 +6,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -420,3 +421,33 @@ def test_the_text_summary_prints_the_sampled_24b_and_names_each_broken_condition
     named = breaking.split("broken: ")[1].split(", ")
     assert named == [f"{c} 100%" for c, yes in broken.items() if yes], breaking
     assert rob["violations"] == {c: float(yes) for c, yes in broken.items()}
+
+
+def test_dob_evaluate_reads_the_scenario_file_once(tmp_path, monkeypatch, capsys):
+    # a file changed while the command runs (here: replaced by case1 right after its
+    # first read) gives the run of the file as first read, never a mix of two versions
+    import dob_env.config
+    from dob_env.resources import resolve_config
+    from train.cli import main
+
+    path = tmp_path / "scenario.yaml"
+    path.write_bytes(resolve_config("scenarios", "case2").read_bytes())
+    argv = ["evaluate", "--agent", "two-dof", "--scenario", str(path), "--json"]
+    assert main(argv) == 0
+    before = json.loads(capsys.readouterr().out)
+
+    reads = []
+    read = dob_env.config.read_regular_file
+
+    def read_then_change(p, *args, **kwargs):
+        out = read(p, *args, **kwargs)
+        if Path(p).resolve() == path.resolve():
+            reads.append(p)
+            path.write_bytes(resolve_config("scenarios", "case1").read_bytes())
+        return out
+
+    monkeypatch.setattr(dob_env.config, "read_regular_file", read_then_change)
+    assert main(argv) == 0
+    after = json.loads(capsys.readouterr().out)
+    assert len(reads) == 1
+    assert after["metrics"] == before["metrics"] and after["robust"] == before["robust"]

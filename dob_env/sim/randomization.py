@@ -511,7 +511,11 @@ def load_distribution(name_or_path: str | Path) -> ScenarioDistribution:
         scenario.
     """
     path = resolve_config("scenarios", name_or_path, field="distribution")
-    data = read_yaml(path, "distribution")
+    return _distribution_of(read_yaml(path, "distribution"), path)
+
+
+def _distribution_of(data: dict, path: Path) -> ScenarioDistribution:
+    """The distribution of the file ``path`` whose mapping ``data`` has been read."""
     if "families" in data:
         unknown = set(data) - {"families", "description"}
         if unknown:
@@ -597,7 +601,7 @@ def load_scenario_or_distribution(
             f"{type(source).__name__}",
         )
     path = resolve_config("scenarios", source, field="scenario")
-    data = read_yaml(path, "scenario")
+    data = read_yaml(path, "scenario")  # read once: what is run is what was read
     if "base" in data or "families" in data:
-        return load_distribution(path)
-    return load_scenario(path)
+        return _distribution_of(data, path)
+    return from_dict(Scenario, data)
