@@ -40,6 +40,7 @@ import numpy as np
 from agents.base import Agent
 from dob_env.config import from_dict, read_yaml
 from dob_env.envs.observation import OBSERVATION_ENTRIES, OBSERVATION_NAMES
+from dob_env.envs.residual_task import RESIDUAL_DEFAULTS
 from dob_env.errors import ConfigError, check_positive
 
 __all__ = ["GuardConfig", "GuardedAgent", "load_guard_config"]
@@ -95,8 +96,10 @@ class GuardedAgent(Agent):
     e0, tau : float
         The guard's error level [rad] and time constant [s].
     name : str, optional
-    control_dt : float
-        The control period [s] the agent acts at (the env's ``control_dt``).
+    control_dt : float, optional
+        The control period [s] the agent acts at: by default the ``control_dt`` of the
+        inner agent's loop (its ``env_kwargs``), else the env's default
+        (:data:`~dob_env.envs.residual_task.RESIDUAL_DEFAULTS`).
     """
 
     kind = "residual"
@@ -108,7 +111,7 @@ class GuardedAgent(Agent):
         tau: float = 0.5,
         *,
         name: str | None = None,
-        control_dt: float = 0.01,
+        control_dt: float | None = None,
         description: str = "",
     ) -> None:
         super().__init__(name or f"{inner.name}:guarded", description)
@@ -117,6 +120,8 @@ class GuardedAgent(Agent):
         self.inner = inner
         self.e0 = check_positive("e0", e0)
         self.tau = check_positive("tau", tau)
+        if control_dt is None:
+            control_dt = inner.env_kwargs.get("control_dt", RESIDUAL_DEFAULTS["control_dt"])
         self.alpha = math.exp(-check_positive("control_dt", control_dt) / self.tau)
         #: The guard keeps a state, as a recurrent policy does (``dob certify`` refuses it).
         self.recurrent = True

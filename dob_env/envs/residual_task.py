@@ -19,10 +19,11 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import inspect
 import math
 import os
 from collections.abc import Mapping, Sequence
-from types import SimpleNamespace
+from types import MappingProxyType, SimpleNamespace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -68,6 +69,7 @@ __all__ = [
     "INFO_DTYPES",
     "INFO_KEYS",
     "RATE_ESTIMATES",
+    "RESIDUAL_DEFAULTS",
     "SIGNAL_INFO",
     "GainResolver",
     "ResidualSettings",
@@ -275,35 +277,36 @@ _MAX_REWARD_WEIGHT = 1e6
 class ResidualSettings:
     """Validated arguments of the residual envs (single and vector); see the env docstring.
 
-    Build with :meth:`from_kwargs`; ``physics_dt``, ``n_substeps`` and
-    ``max_delay_steps`` are then resolved.
+    Build with :meth:`from_kwargs`, whose signature holds every default (one source:
+    :data:`RESIDUAL_DEFAULTS` reads them off it); ``physics_dt``, ``n_substeps``,
+    ``action_scale`` and ``max_delay_steps`` are then resolved.
     """
 
     source: Scenario | ScenarioDistribution
-    controller: Any = DEFAULT_CONTROLLER
-    base: str = "dob"
-    control_dt: float = 0.01
-    physics_dt: float = 1e-3
-    n_substeps: int = 10
-    residual_limit: float = DEFAULT_RESIDUAL_LIMIT
-    action_scale: float = DEFAULT_RESIDUAL_LIMIT
-    e_scale: float = 0.1
-    action_cost: float = 0.01
-    action_rate_cost: float = 0.05
-    divergence_penalty: float = 1000.0
-    theta_limit: float | None = None
-    privileged: bool = False
-    rate_estimate: str = "auto"
-    tracking_reward: str = "quadratic"
-    e_floor: float = 1e-3
-    rate_filter_hz: float = 20.0
-    noise_block: int = 50
-    max_delay_steps: int = 0
-    observer_hold: str = "zoh"
-    w_hat_lookahead: float = 0.0
-    inverse_in_observer: bool = True
-    residual_in_observer: bool = True
-    reference_lag: str = "none"
+    controller: Any
+    base: str
+    control_dt: float
+    physics_dt: float
+    n_substeps: int
+    residual_limit: float
+    action_scale: float
+    e_scale: float
+    action_cost: float
+    action_rate_cost: float
+    divergence_penalty: float
+    theta_limit: float | None
+    privileged: bool
+    rate_estimate: str
+    tracking_reward: str
+    e_floor: float
+    rate_filter_hz: float
+    noise_block: int
+    max_delay_steps: int
+    observer_hold: str
+    w_hat_lookahead: float
+    inverse_in_observer: bool
+    residual_in_observer: bool
+    reference_lag: str
 
     @classmethod
     def from_kwargs(
@@ -567,6 +570,19 @@ class ResidualSettings:
 
 
 # --------------------------------------------------------------------------- task
+#: The residual env's default arguments, ``{name: default}``, read off the signature of
+#: :meth:`ResidualSettings.from_kwargs` (their one source; ``None``: resolved from the
+#: scenario or another argument). Code that must agree with the env (the bench's
+#: ``residual_limit``, the guard's ``control_dt``) takes its default from here.
+RESIDUAL_DEFAULTS = MappingProxyType(
+    {
+        name: p.default
+        for name, p in inspect.signature(ResidualSettings.from_kwargs).parameters.items()
+        if p.kind is p.KEYWORD_ONLY
+    }
+)
+
+
 def episode_constants(s: Scenario) -> tuple[float, ...]:
     """Per-episode constants of the observation: reference ``(A ω, ω, φ)`` and privileged features.
 

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from dob_env.config import from_dict, read_yaml
+from dob_env.envs.residual_task import RESIDUAL_DEFAULTS
 from dob_env.errors import ConfigError, DobEnvError, check_int
 from dob_env.resources import resolve_config
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
@@ -142,7 +143,7 @@ class BenchConfig:
     sweeps: tuple[SweepRun, ...] = ()
     quick: QuickConfig = field(default_factory=QuickConfig)
     headline: tuple[str, ...] = ("case2", "test")
-    residual_limit: float = 5.0
+    residual_limit: float = RESIDUAL_DEFAULTS["residual_limit"]
     description: str = ""
     families: tuple[ScenarioRun, ...] = ()
     family_base: str = "two-dof"

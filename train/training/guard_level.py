@@ -31,10 +31,9 @@ SEED = 200000
 def select(inner: str, grid, episodes: int = 32, tau: float = 0.5) -> tuple[float | None, dict]:
     """``(best e0 or None for no guard, {candidate: score})``."""
     seeds = load_agent_seeds(inner)
-    dt = 0.01
     candidates: dict[str, list] = {"none": seeds}
     for e0 in grid:
-        candidates[f"{e0:g}"] = [GuardedAgent(a, e0, tau, control_dt=dt) for a in seeds]
+        candidates[f"{e0:g}"] = [GuardedAgent(a, e0, tau) for a in seeds]
     scores = {}
     with tqdm(total=len(candidates) * len(VALIDATION), desc="guard", file=sys.stderr) as bar:
         for key, agents in candidates.items():
