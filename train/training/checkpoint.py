@@ -52,6 +52,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.config import algo_class
 from dob_env.errors import ConfigError
@@ -471,13 +472,7 @@ def restore_best(path: str | Path, run_dir: str | Path) -> None:
             (run_dir / n).unlink()  # written after the checkpoint: it will be again
 
 
-def _callback_base():
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    return BaseCallback
-
-
-class Checkpointer(_callback_base()):
+class Checkpointer(BaseCallback):
     """Save a checkpoint at the first rollout boundary at or past every ``every`` steps.
 
     Parameters

@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 import yaml
+from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.config import TrainConfig, algo_class, load_agent_config, policy_kwargs_objects
 from agents.learned import SB3Agent
@@ -177,13 +178,7 @@ def _agent_now(cfg: TrainConfig, model, env):
     return SB3Agent.from_config(cfg, model, obs_mean=mean, obs_var=var, clip_obs=clip, epsilon=eps)
 
 
-def _callback_base():
-    from stable_baselines3.common.callbacks import BaseCallback
-
-    return BaseCallback
-
-
-class HeldOutEval(_callback_base()):
+class HeldOutEval(BaseCallback):
     """Every ``every`` env steps: settled RMS error on fixed held-out draws; keep the best.
 
     Parameters
