@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ast
 import importlib
+import re
 from pathlib import Path
 
 import pytest
@@ -305,25 +306,75 @@ def _flag_strings(tree: ast.Module) -> list[tuple[int, str]]:
     ]
 
 
-#: Workflows whose errors name their own arguments (the CLI maps them to its flags,
-#: :func:`train.cli.flags.named_by_flags`).
-FLAG_FREE = ("train.bench", "train.training.tune")
+#: Where a flag may be named: the command line. Everything else under ``train`` (the
+#: workflows, the evaluator, the file helpers) names its own arguments, and the CLI maps
+#: them to its flags (:func:`train.cli.flags.named_by_flags`).
+FLAG_FREE = ("train.",)
+FLAG_OWNER = "train.cli"
 #: ... but for these, with the reason.
 FLAG_NAMING = {
     # its errors are pinned with their flag by the tests that call it directly
     # (tests/test_bench_journal_rows.py, tests/test_full_disk.py)
     "train.bench.journal": "--resume and --out in the journal's errors",
+    # check_jobs is pinned with its flag by tests/test_bench_pool.py, which calls it
+    "train.evaluation.workers": "--jobs in check_jobs' error",
+    # load_latest is pinned with its flag by tests/test_run_folders.py, which calls it
+    "train.training.checkpoint": "--resume in load_latest's errors",
 }
 
 
-def test_the_bench_and_the_tuner_name_their_arguments_not_the_cli_flags():
+def test_only_the_cli_names_command_line_flags():
     named = [
         f"{m}:{line} {text!r}"
         for m, path in MODULES.items()
-        if m.startswith(FLAG_FREE) and m not in FLAG_NAMING
+        if m.startswith(FLAG_FREE)
+        and not (m == FLAG_OWNER or m.startswith(f"{FLAG_OWNER}."))
+        and m not in FLAG_NAMING
         for line, text in _flag_strings(ast.parse(path.read_text()))
     ]
     assert not named, "\n".join(named)
+
+
+#: Helpers written once, in :mod:`dob_env.errors` (``check_int``, ``is_integer``, ...),
+#: :mod:`dob_env.plain` (``to_plain``, ``finite_or_none``) and :mod:`dob_env.files`
+#: (``fsync_dir``, ``fsync_file``): no module defines a private copy under these names.
+ONE_HOME = frozenset(
+    {"_check_int", "_check_count", "_int", "_plain", "_fsync_dir", "_fsync_file", "_callback_base"}
+)
+#: A hand-written integer check, ``isinstance(x, bool) or not isinstance(x, int)`` or
+#: ``isinstance(x, int) and not isinstance(x, bool)`` (NumPy's types too, across lines):
+#: :func:`dob_env.errors.check_int` and :func:`dob_env.errors.is_integer` say it once.
+INTEGER_CHECK = re.compile(
+    r"isinstance\(\s*([\w.]+)\s*,\s*bool[^)]*\)\s*or\s+not\s+isinstance\(\s*\1\s*,"
+    r"\s*int(\s*\|\s*np\.integer)?\s*\)"
+    r"|isinstance\(\s*([\w.]+)\s*,\s*int(\s*\|\s*np\.integer)?\s*\)\s*and\s+not\s+"
+    r"isinstance\(\s*\3\s*,\s*bool"
+)
+#: Where the integer checks live.
+VALIDATORS = "dob_env.errors"
+
+
+def test_no_module_defines_its_own_copy_of_a_shared_helper():
+    copies = [
+        f"{m}:{node.lineno} {node.name}"
+        for m, path in MODULES.items()
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef) and node.name in ONE_HOME
+    ]
+    assert not copies, "\n".join(copies)
+
+
+def test_integers_are_checked_by_the_shared_validators_only():
+    hand_written = []
+    for m, path in MODULES.items():
+        if m == VALIDATORS:
+            continue
+        text = path.read_text()
+        hand_written += [
+            f"{m}:{text.count(chr(10), 0, hit.start()) + 1} {hit.group(0)!r}"
+            for hit in INTEGER_CHECK.finditer(text)
+        ]
+    assert not hand_written, "\n".join(hand_written)
 
 
 PACKAGES = sorted(m for m, p in MODULES.items() if p.name == "__init__.py")

@@ -18,6 +18,7 @@ from agents.registry import load_agent_seeds
 from dob_env.sim.randomization import load_scenario_or_distribution
 from train.bench.certificates import agent_certificate
 from train.cli.argtypes import AGENT_HELP, int_at_least, seconds, seed_int
+from train.cli.flags import named_by_flags
 from train.evaluation.evaluate import DEFAULT_SETTLE, dumps, evaluate, is_deterministic
 from train.evaluation.formatting import format_range
 from train.evaluation.workers import EVALUATE_POOL_MIN_EPISODES, auto_jobs, default_jobs
@@ -201,22 +202,23 @@ def run(args: argparse.Namespace) -> int:
             leave=False,
         )
     try:
-        result = evaluate(
-            agents,
-            source,
-            episodes=episodes,
-            seed=args.seed,
-            settle=args.settle,
-            trajectories=args.trajectories,
-            progress=None if bar is None else bar.update,
-            jobs=(
-                auto_jobs(episodes * len(agents), EVALUATE_POOL_MIN_EPISODES)
-                if args.jobs is None
-                else args.jobs
-            ),
-            spec=args.agent,
-            trust=args.trust,
-        )
+        with named_by_flags(trajectories="--trajectories"):
+            result = evaluate(
+                agents,
+                source,
+                episodes=episodes,
+                seed=args.seed,
+                settle=args.settle,
+                trajectories=args.trajectories,
+                progress=None if bar is None else bar.update,
+                jobs=(
+                    auto_jobs(episodes * len(agents), EVALUATE_POOL_MIN_EPISODES)
+                    if args.jobs is None
+                    else args.jobs
+                ),
+                spec=args.agent,
+                trust=args.trust,
+            )
     finally:
         if bar is not None:
             bar.close()

@@ -20,6 +20,7 @@ from rich.table import Table
 
 from dob_env.files import check_writable, write_text_atomic
 from dob_env.synthesis.compare import ALL_METHODS, format_table1, paper_columns, table1_rows
+from train.cli.flags import named_by_flags
 from train.reproduce.paper import (
     DESIGNS,
     Report,
@@ -84,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
     )
     write_text_atomic(out / "report.md", report_markdown(rep), field="--out")
     if not args.no_plots:
-        write_plots(rep, out)
+        with named_by_flags(out="--out"):
+            write_plots(rep, out)
     if not args.quiet:
         _print_table(rep)
         if rep.methods:

@@ -83,7 +83,7 @@ def report(result: SimulationResult, controller: str, L) -> dict:
 def run(args: argparse.Namespace) -> int:
     """Run ``dob simulate``; bad input raises a :class:`~dob_env.errors.DobEnvError`."""
     if args.plot is not None:
-        check_plot_path(args.plot)
+        check_plot_path(args.plot, field="--plot")
     scenario = load_scenario(args.scenario, args.overrides)
     # --plot records 2 runs at once (extract_w2): check the larger recording now
     check_recording(scenario, 1 if args.plot is None else 2)

@@ -11,6 +11,7 @@ from pathlib import Path
 from agents.config import MAX_TIMESTEPS, load_agent_config
 from dob_env.errors import ConfigError
 from train.cli.argtypes import positive_int, seed_int
+from train.cli.flags import named_by_flags
 from train.training.run import default_out, resume, train
 
 __all__ = ["add_arguments", "run"]
@@ -57,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
                     flag, "not with --resume (the run folder's config.yml says it all)"
                 )
         out = args.resume
-        result = resume(out, progress=not args.no_progress, command=command)
+        with named_by_flags(resume="--resume"):
+            result = resume(out, progress=not args.no_progress, command=command)
         cfg = load_agent_config(out / "config.yml")
     else:
         cfg = load_agent_config(args.config)

@@ -720,7 +720,7 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise ConfigError("--trajectories", f"cannot create {d}: {exc.strerror}") from exc
+        raise ConfigError("trajectories", f"cannot create {d}: {exc.strerror}") from exc
 
     def draw(i: int) -> dict:
         if i >= len(batch.scenarios):
@@ -732,7 +732,7 @@ def write_trajectories(batch: EpisodeBatch, directory: str | Path, offset: int =
     for i in range(batch.episodes):
         n = int(batch.n_valid[i])
         path = d / f"episode_{offset + i}.npz"
-        with atomic_path(path, field="--trajectories") as tmp:
+        with atomic_path(path, field="trajectories") as tmp:
             np.savez_compressed(
                 tmp,
                 t=batch.t[:n],
@@ -767,16 +767,16 @@ def trajectory_dirs(agents: list[Agent], directory: str | Path) -> list[Path]:
 def _check_fresh(folder: Path) -> None:
     """Refuse a trajectories folder that holds anything (its lock file aside)."""
     if folder.exists() and not folder.is_dir():
-        raise ConfigError("--trajectories", f"{folder} exists and is not a folder")
+        raise ConfigError("trajectories", f"{folder} exists and is not a folder")
     try:
         entries = [p.name for p in folder.iterdir()] if folder.exists() else []
     except OSError as exc:
-        raise ConfigError("--trajectories", f"cannot read {folder}: {exc.strerror}") from exc
+        raise ConfigError("trajectories", f"cannot read {folder}: {exc.strerror}") from exc
     entries = sorted(n for n in entries if n != LOCK_NAME)
     if entries:
         shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
         raise ConfigError(
-            "--trajectories",
+            "trajectories",
             f"{folder} is not empty (it holds {shown}); its files would mix with this "
             "run's: pass a new or empty folder",
         )
@@ -893,13 +893,13 @@ def evaluate(
         if is_integer(episodes) and episodes >= 1:
             check_recording(source, episodes, copies=len(seeds))  # before a folder is made
         _check_fresh(Path(trajectories))
-        lock = OutputLock(trajectories, field="--trajectories")
+        lock = OutputLock(trajectories, field="trajectories")
     with lock:
         if trajectories is not None:
             _check_fresh(Path(trajectories))  # a run that started since the first check
             dirs = trajectory_dirs(seeds, trajectories)
             for d in dirs:
-                check_writable(d, field="--trajectories")
+                check_writable(d, field="trajectories")
         chunks = math.ceil(episodes / BATCH) if isinstance(episodes, int) else 1
         if jobs > 1 and spec is not None and chunks > 1:
             _checked_source(seeds, source, episodes, seed)

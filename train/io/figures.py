@@ -13,18 +13,19 @@ __all__ = ["PLOT_SUFFIXES", "check_plot_path", "save_figure"]
 PLOT_SUFFIXES = (".png", ".pdf", ".svg")
 
 
-def check_plot_path(path: Path) -> Path:
-    """``path`` if ``--plot`` can write a figure there, else a one-line :class:`ConfigError`.
+def check_plot_path(path: Path, *, field: str = "plot") -> Path:
+    """``path`` if a figure can be written there, else a one-line :class:`ConfigError`
+    naming ``field``.
 
     The suffix must be one of :data:`PLOT_SUFFIXES` (matplotlib would otherwise raise, or
     silently append ``.png`` to a path without a suffix), and the path not a directory.
     """
     if path.is_dir():
-        raise ConfigError("--plot", f"{path} is a directory; pass a file such as {path / 'e.png'}")
+        raise ConfigError(field, f"{path} is a directory; pass a file such as {path / 'e.png'}")
     if path.suffix.lower() not in PLOT_SUFFIXES:
         got = repr(path.suffix) if path.suffix else "none"
         raise ConfigError(
-            "--plot", f"the suffix of {path} must be one of {list(PLOT_SUFFIXES)}, got {got}"
+            field, f"the suffix of {path} must be one of {list(PLOT_SUFFIXES)}, got {got}"
         )
     return path
 

@@ -213,7 +213,7 @@ class OutputLock:
         self.release()
 
 
-def lock_for_file(path: str | Path, *, field: str = "--out", **kwargs) -> OutputLock:
+def lock_for_file(path: str | Path, *, field: str = "out", **kwargs) -> OutputLock:
     """The :class:`OutputLock` of one output file: ``.<name>.lock`` beside it."""
     path = Path(path)
     return OutputLock(path.parent, field=field, name=f".{path.name}.lock", **kwargs)

@@ -493,7 +493,7 @@ def report_markdown(rep: Report) -> str:
 def _save(fig, path: Path) -> Path:
     """Write ``fig`` as a PNG (atomically) and close it."""
     fig.tight_layout()
-    return save_figure(fig, path, dpi=120, field="--out")
+    return save_figure(fig, path, dpi=120, field="out")
 
 
 def write_plots(rep: Report, out: Path) -> list[Path]:

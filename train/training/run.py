@@ -550,12 +550,12 @@ def resume(
         holds it, or no checkpoint is whole.
     """
     out = Path(out)
-    lock = OutputLock(out, field="--resume", command=_command_line(command))
+    lock = OutputLock(out, field="resume", command=_command_line(command))
     lock.check_free()
     if not (out / "config.yml").is_file():
-        raise ConfigError("--resume", f"{out} is not a dob train run folder (no config.yml)")
+        raise ConfigError("resume", f"{out} is not a dob train run folder (no config.yml)")
     if (out / "result.json").is_file():
-        raise ConfigError("--resume", f"the run in {out} has finished (result.json exists)")
+        raise ConfigError("resume", f"the run in {out} has finished (result.json exists)")
     cfg = load_agent_config(out / "config.yml")
     with _threads(threads), lock:
         loaded = load_latest(out, cfg, tensorboard_log=str(out / "tb"))
