@@ -438,3 +438,22 @@ def test_log_tracking_reward_is_log1p_of_the_quadratic_terms_mean_square(vector)
         e2 = -q * 0.1**2
         np.testing.assert_allclose(g, -np.log1p(e2 / 2e-3**2), rtol=1e-12)
         np.testing.assert_allclose(rg - g, rq - q, rtol=1e-9, atol=1e-12)
+
+
+def test_each_residual_env_default_is_written_once_in_from_kwargs():
+    import dataclasses
+
+    from dob_env.envs.residual_task import RESIDUAL_DEFAULTS, ResidualSettings
+    from train.bench.config import BenchConfig
+
+    fields = dataclasses.fields(ResidualSettings)
+    # the settings carry no default of their own: from_kwargs' signature is the one source
+    assert [f.name for f in fields if f.default is not dataclasses.MISSING] == []
+    assert set(RESIDUAL_DEFAULTS) == {f.name for f in fields} - {"source", "n_substeps"}
+    settings = ResidualSettings.from_kwargs("case2")
+    for name, default in RESIDUAL_DEFAULTS.items():
+        if default is not None:  # None: resolved from the scenario or another argument
+            assert getattr(settings, name) == default, name
+    assert settings.action_scale == settings.residual_limit
+    bench = BenchConfig(agents=("dob",), headline=())
+    assert bench.residual_limit == RESIDUAL_DEFAULTS["residual_limit"]
