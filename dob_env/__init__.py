@@ -3,9 +3,9 @@
 The library, floor by floor (each imports only the floors above it in this list):
 
 - :mod:`dob_env.errors`, :mod:`dob_env.config`, :mod:`dob_env.resources`,
-  :mod:`dob_env.units`, :mod:`dob_env.files`, :mod:`dob_env.memory`: exceptions, YAML into
-  dataclasses, the shipped configs, constants, atomic writes and bounded reads, memory
-  checks;
+  :mod:`dob_env.units`, :mod:`dob_env.files`, :mod:`dob_env.memory`, :mod:`dob_env.plain`:
+  exceptions and the shared validators, YAML into dataclasses, the shipped configs,
+  constants, atomic writes and bounded reads, memory checks, plain data for JSON and YAML;
 - :mod:`dob_env.model`: plant (25), backlash, signals and sensor, controller and the law
   (32), exo-system, observer, reference feedforward;
 - :mod:`dob_env.analysis`: exact H∞ norms, frequency responses, the loop's Table 1 metrics;
