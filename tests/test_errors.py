@@ -12,9 +12,12 @@ from dob_env.errors import (
     NonFiniteError,
     check_finite,
     check_in_range,
+    check_int,
     check_positive,
+    is_integer,
     reject_unknown_keys,
 )
+from dob_env.plain import finite_or_none, to_plain
 
 
 @pytest.mark.parametrize("cls", [ConfigError, AssumptionError, NonFiniteError])
@@ -100,3 +103,72 @@ def test_reject_unknown_keys_names_the_dotted_key():
     assert info.value.field == "plant.mass"
     with pytest.raises(ConfigError, match=r"^mass: unknown key"):
         reject_unknown_keys("", ["mass"], ["m"])
+
+
+@pytest.mark.parametrize(
+    ("value", "lo", "hi", "pattern"),
+    [
+        (True, 0, None, r"^n: expected an integer >= 0, got True$"),
+        (np.bool_(False), None, None, r"^n: expected an integer, got "),
+        (2.0, 1, None, r"^n: expected an integer >= 1, got 2\.0$"),
+        ("3", 1, 9, r"^n: expected an integer in \[1, 9\], got '3'$"),
+        (0, 1, None, r"^n: expected an integer >= 1, got 0$"),
+        (np.int64(10), 1, 9, r"^n: expected an integer <= 9, got 10$"),
+        (10**200, None, 5, r"^n: expected an integer <= 5, got an integer of about 201 digits$"),
+    ],
+)
+def test_check_int_names_the_field_and_the_bound_that_fails(value, lo, hi, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        check_int("n", value, lo, hi)
+
+
+def test_check_int_takes_numpy_integers_and_whole_floats_only_when_asked():
+    out = check_int("n", np.int32(7), 0, 7)
+    assert out == 7 and type(out) is int
+    assert check_int("n", 1e6, 1, whole_floats=True) == 1_000_000
+    for bad in (1.5, math.inf, math.nan):
+        with pytest.raises(ConfigError, match=r"^n: expected an integer"):
+            check_int("n", bad, whole_floats=True)
+    assert [is_integer(v) for v in (3, np.uint8(3), True, np.bool_(True), 3.0)] == [
+        True,
+        True,
+        False,
+        False,
+        False,
+    ]
+
+
+def test_plain_data_is_what_json_takes():
+    import dataclasses
+    import json
+
+    @dataclasses.dataclass
+    class Point:
+        x: float
+        tags: tuple
+
+    value = {
+        1: Point(np.float32(0.5), ("a", np.str_("b"))),
+        "arr": np.array([[1, 2]], dtype=np.int16),
+        "flag": np.bool_(True),
+        "bad": [math.nan, np.float64(-math.inf)],
+    }
+    plain = to_plain(value)
+    assert plain == {
+        "1": {"x": 0.5, "tags": ["a", "b"]},
+        "arr": [[1, 2]],
+        "flag": True,
+        "bad": plain["bad"],
+    }
+    assert all(math.isnan(x) or math.isinf(x) for x in plain["bad"])
+    assert type(plain["arr"][0][0]) is int and type(plain["flag"]) is bool
+    json.dumps(plain)  # every leaf a Python value
+    assert to_plain(value, non_finite_as_none=True)["bad"] == [None, None]
+
+
+def test_finite_or_none_maps_only_non_finite_numbers_to_none():
+    got = [
+        finite_or_none(v) for v in (None, True, np.int64(3), np.float32(0.25), math.nan, -math.inf)
+    ]
+    assert got == [None, True, 3, 0.25, None, None]
+    assert type(got[2]) is int and type(got[3]) is float
