@@ -17,7 +17,6 @@ interval: an estimate whose CI has zero width is printed as its value alone
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -26,7 +25,14 @@ import numpy as np
 
 from agents.registry import BASES, CLASSICAL_ROWS
 from train.bench.summary import BenchResult, compare_agents, entry, strongest_classical
-from train.evaluation.evaluate import VIOLATION_CONDITIONS
+from train.evaluation.columns import ScoresRow, scores_table
+from train.evaluation.formatting import (
+    VIOLATION_CONDITIONS,
+    breaks_text,
+    broken_conditions,
+    format_estimate,
+)
+from train.evaluation.formatting import is_finite as _finite
 from train.evaluation.stats import paired_improvement_ci
 
 __all__ = [
@@ -53,22 +59,6 @@ CONDITIONS = VIOLATION_CONDITIONS
 
 
 # --------------------------------------------------------------------------- formatting
-def format_estimate(
-    mean: float | None, lo: float | None, hi: float | None, fmt: str = "{:.4f}"
-) -> str:
-    """``mean [lo, hi]``, or the value alone where the interval has zero width.
-
-    A zero-width interval is the CI of one sample (a deterministic scenario, one episode of
-    one seed): printing it as ``[x, x]`` would suggest a spread that was never measured.
-    ``None`` or NaN prints ``n/a``.
-    """
-    if not _finite(mean):
-        return "n/a"
-    if not (_finite(lo) and _finite(hi)) or lo == hi:
-        return fmt.format(mean)
-    return f"{fmt.format(mean)} [{fmt.format(lo)}, {fmt.format(hi)}]"
-
-
 def format_change(change: float | None, lo: float | None = None, hi: float | None = None) -> str:
     """A signed change in percent, ``−11.2 % [−16.5, −5.6]`` (one decimal below 100 %).
 
@@ -89,58 +79,11 @@ def format_change(change: float | None, lo: float | None = None, hi: float | Non
     return f"{pct(change)} % [{pct(lo)}, {pct(hi)}]"
 
 
-def _finite(x) -> bool:
-    return x is not None and isinstance(x, int | float) and math.isfinite(x)
-
-
 def _num(x) -> float | None:
     return float(x) if _finite(x) else None
 
 
-def _episodes_phrase(fraction: float) -> str:
-    return "every episode" if fraction >= 1.0 else f"{fraction:.0%} of episodes"
-
-
 # --------------------------------------------------------------------------- robustness in words
-def broken_conditions(robust: dict | None) -> dict[str, float]:
-    """The conditions of Table 1 the loop's gain breaks, with the fraction of episodes.
-
-    Read from ``robust["violations"]`` (:func:`train.evaluation.evaluate.robust_metrics`); results
-    written before it existed give (24b) and the sampled (24b) from the worst values
-    (a gain breaks them at ‖W_u T‖∞ ≥ 1), and an unexplained rest of ``violation_fraction``
-    as "(24c) or (24d)". Empty: every condition kept, or no observer gain at all.
-    """
-    if not robust or robust.get("wu_t") is None:
-        return {}
-    per = robust.get("violations")
-    if per is not None:
-        return {c: float(per[c]) for c in CONDITIONS if per.get(c)}
-    frac = float(robust.get("violation_fraction") or 0.0)
-    if frac == 0.0:
-        return {}
-    worst = robust.get("worst") or robust
-    out = {}
-    for cond, key in (("(24b)", "wu_t"), ("sampled (24b)", "wu_t_sampled")):
-        value = worst.get(key, robust.get(key))
-        if value is not None and value >= 1.0:
-            out[cond] = frac
-    return out or {"(24c) or (24d)": frac}
-
-
-def breaks_text(broken: dict[str, float]) -> str:
-    """``breaks (24b) and sampled (24b)``, each with its share of episodes unless all."""
-    if not broken:
-        return ""
-    fractions = set(broken.values())
-    names = list(broken)
-    joined = names[0] if len(names) == 1 else ", ".join(names[:-1]) + " and " + names[-1]
-    if fractions == {1.0}:
-        return f"breaks {joined}"
-    if len(fractions) == 1:
-        return f"breaks {joined} on {_episodes_phrase(fractions.pop())}"
-    return "breaks " + ", ".join(f"{c} on {_episodes_phrase(f)}" for c, f in broken.items())
-
-
 def _short_reason(reason: str) -> str:
     """The first words of a "not certifiable" reason (before a colon or parenthesis)."""
     for sep in (":", " ("):
@@ -490,70 +433,20 @@ def _one_sample(ctx: VerdictContext, agent: str, scenario: str) -> bool:
     return ctx.samples(agent, scenario) == 1
 
 
-def _robust_cell(rob: dict) -> str:
-    worst = rob.get("worst", {})
-    value = worst.get("wu_t", rob.get("wu_t"))
-    text = "-" if value is None else f"{value:.4f}"
-    broken = broken_conditions(rob)
-    return text + (f" ({breaks_text(broken)})" if broken else "")
-
-
-def _certificate_cells(cert: dict | None) -> str:
-    """``disk margin | verdict`` of a row's certificate."""
-    if not cert or cert["status"] in ("not certifiable", "missing"):
-        word = "-" if not cert else ("n/a" if cert["status"] == "not certifiable" else "missing")
-        return f"- | {word}"
-    dm, base = cert["disk_margin"], cert["base_disk_margin"]
-    dm_s = "unstable" if dm is None else f"{dm:.2f}"
-    base_s = "-" if base is None else f"{base:.2f}"
-    verdict = "✓ bars kept" if cert["meets_bars"] else "✗ " + "; ".join(cert["failed"])
-    return f"{dm_s} / {base_s} | {verdict}"
-
-
 def scores_markdown(res, h: dict | None = None) -> str:
-    """Every agent on the headline scenarios with every figure beside its RMS."""
+    """Every agent on the headline scenarios with every figure beside its RMS: the columns of
+    :data:`train.evaluation.columns.BENCH_COLUMNS` that have a Markdown header."""
     ctx = _context(res, h)
-    scs = ctx.scenarios
-    lines = [
-        "| agent | kind | seeds | "
-        + " | ".join(f"{sc}: settled RMS e [95 % CI]" for sc in scs)
-        + " | HF power | HF RMS [N m] | correction HF | correction HF RMS [N m] | at bound | "
-        "diverged | ‖WuT‖∞ | ‖WuT‖∞ sampled | ‖Wp(1−Q)‖∞ | max Re λ | disk margin: with "
-        "policy / base | certificate |",
-        "|---" * (3 + len(scs) + 12) + "|",
+    rows = [
+        ScoresRow(
+            name=name,
+            entries={sc: ctx.entry(name, sc) for sc in ctx.scenarios},
+            certificate=res.certificates.get(name),
+            strongest=name == ctx.strongest,
+        )
+        for name in _agents(ctx)
     ]
-    for name in _agents(ctx):
-        entries = [ctx.entry(name, sc) for sc in scs]
-        present = [e for e in entries if e is not None]
-        first = present[0]
-        seeds = len(first["training_seeds"]) or "-"
-
-        def worst(key: str, es=present) -> float:
-            return max(e["metrics"].get(key, 0.0) for e in es)
-
-        rob = first["robust"]
-
-        def num(x, f="{:.4f}"):
-            return "-" if x is None else f.format(x)
-
-        sampled = num(rob.get("worst", {}).get("wu_t_sampled", rob.get("wu_t_sampled")))
-        rms = " | ".join(
-            format_estimate(
-                e["metrics"]["rms_e_settled"]["mean"], *e["metrics"]["rms_e_settled"]["ci95"]
-            )
-            if e
-            else "n/a"
-            for e in entries
-        )
-        lines.append(
-            f"| {_fmt_agent(_agent(ctx, name))} | {first['kind']} | {seeds} | {rms} | "
-            f"{worst('hf_power_fraction'):.2%} | {worst('hf_rms_u'):.4f} | "
-            f"{worst('correction_hf_fraction'):.1%} | {worst('correction_hf_rms'):.4f} | "
-            f"{worst('at_bound_fraction'):.2%} | {worst('diverged_fraction'):.0%} | "
-            f"{_robust_cell(rob)} | {sampled} | {num(rob.get('wp_s'))} | "
-            f"{num(rob.get('max_re_eig'), '{:.2f}')} | {_certificate_cells(res.certificates.get(name))} |"
-        )
-    return "\n".join(lines)
+    return "\n".join(scores_table(rows, ctx.scenarios))
 
 
 def comparisons_markdown(res, h: dict | None = None) -> str:

@@ -26,6 +26,7 @@ from train.bench.headline import (
 )
 from train.bench.html import report_html
 from train.bench.summary import BenchResult, family_summary
+from train.evaluation.columns import csv_header, csv_row
 from train.evaluation.formatting import format_against, format_range
 
 __all__ = [
@@ -196,23 +197,9 @@ def write_outputs(res: BenchResult, out: str | Path) -> dict[str, Path]:
     p = out / "results.csv"
     with atomic_path(p, field="out") as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(
-            ["agent", "kind", "scenario", "sweep_key", "sweep_value", "episodes", "seeds", "settle",
-             "rms_e", "rms_e_lo", "rms_e_hi", "rms_e_settled", "settled_lo", "settled_hi",
-             "cvar10_settled", "max_abs_e", "rms_u", "diverged_fraction", "hf_power_fraction",
-             "at_bound_fraction", "wu_t", "wp_s", "max_re_eig", "violation_fraction"]
-        )  # fmt: skip
+        w.writerow(csv_header())
         for r in res.results:
-            m, rob, sw = r["metrics"], r["robust"], r.get("sweep", {})
-            w.writerow(
-                [r["agent"], r["kind"], r["scenario"], sw.get("key", ""), sw.get("value", ""),
-                 r["episodes"], len(r["training_seeds"]) or 1, r["settle"],
-                 m["rms_e"]["mean"], *m["rms_e"]["ci95"], m["rms_e_settled"]["mean"],
-                 *m["rms_e_settled"]["ci95"], m["cvar10_rms_e_settled"], m["max_abs_e"]["mean"],
-                 m["rms_u"]["mean"], m["diverged_fraction"], m["hf_power_fraction"],
-                 m["at_bound_fraction"], rob.get("wu_t"), rob.get("wp_s"), rob.get("max_re_eig"),
-                 rob.get("violation_fraction", "")]
-            )  # fmt: skip
+            w.writerow(csv_row(r))
     paths["csv"] = p
     paths.update(write_figures(res, out))
     text = report_markdown(res, paths)

@@ -24,7 +24,6 @@ from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -42,7 +41,8 @@ from dob_env.sim.kernel import SIGNAL_INDEX
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
-from train.evaluation.stats import bootstrap_mean_ci, cvar, hf_power_fraction
+from train.evaluation import columns
+from train.evaluation.formatting import VIOLATION_CONDITIONS
 from train.evaluation.workers import check_jobs, worker_agent, worker_pool
 from train.io.output_lock import LOCK_NAME, OutputLock
 
@@ -518,7 +518,8 @@ def _run_batch(
 
 
 def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]:
-    """Per-episode metrics, from the recorded arrays only.
+    """Per-episode metrics, from the recorded arrays only: one array of each column of
+    :data:`~train.evaluation.columns.BENCH_COLUMNS` with a per-episode function, in its order.
 
     ``rms_e`` over the episode's valid samples, ``rms_e_settled`` over those with
     ``t >= settle``, ``max_abs_e``, ``rms_u`` (RMS of the residual action [N m]),
@@ -539,55 +540,27 @@ def episode_metrics(batch: EpisodeBatch, settle: float) -> dict[str, np.ndarray]
             "settle", f"{settle} s leaves no sample of the {shortest * batch.dt:g} s episodes"
         )
     E = batch.episodes
-    out = {k: np.full(E, np.nan) for k in ("rms_e", "rms_e_settled", "max_abs_e", "rms_u")}
-    out["hf_power_fraction"] = np.zeros(E)
-    out["hf_rms_u"] = np.zeros(E)
-    out["correction_hf_fraction"] = np.zeros(E)
-    out["correction_hf_rms"] = np.zeros(E)
-    out["correction_rms"] = np.zeros(E)
-    out["at_bound_fraction"] = np.zeros(E)
+    cols = columns.per_episode_columns()
+    out = {c.key: np.full(E, np.nan) if c.finished_only else np.zeros(E) for c in cols}
     s0 = math.ceil(settle / batch.dt - 1e-9)
     fs = 1.0 / batch.dt
     for i in range(E):
         n = int(batch.n_valid[i])
-        e = batch.e[i, :n]
-        a = batch.action[i, :n]
-        hf = hf_power_fraction(a, fs)
-        out["hf_power_fraction"][i] = hf
-        out["hf_rms_u"][i] = math.sqrt(hf * float(np.mean(a * a))) if n else 0.0
-        c = batch.correction[i, :n]
-        c2 = float(np.mean(c * c)) if n else 0.0
-        chf = hf_power_fraction(c, fs) if c2 > 0 else 0.0
-        out["correction_hf_fraction"][i] = chf
-        out["correction_hf_rms"][i] = math.sqrt(chf * c2)
-        out["correction_rms"][i] = math.sqrt(c2)
-        out["at_bound_fraction"][i] = (
-            float(np.mean(np.abs(a) >= batch.residual_limit)) if n else 0.0
-        )
-        if batch.diverged[i] or n == 0:
-            continue
-        out["rms_e"][i] = math.sqrt(float(np.mean(e * e)))
-        out["rms_e_settled"][i] = math.sqrt(float(np.mean(e[s0:] ** 2)))
-        out["max_abs_e"][i] = float(np.max(np.abs(e)))
-        out["rms_u"][i] = math.sqrt(float(np.mean(a * a)))
+        ep = columns.Episode(
+            batch.e[i, :n], batch.action[i, :n], batch.correction[i, :n], s0, fs,
+            batch.residual_limit,
+        )  # fmt: skip
+        finished = not (batch.diverged[i] or n == 0)
+        for c in cols:
+            if finished or not c.finished_only:
+                out[c.key][i] = c.episode(ep)
     return out
 
 
-def _ci(values, seed: int) -> dict:
-    mean, (lo, hi) = bootstrap_mean_ci(values, seed=seed)
-    return {"mean": finite_or_none(mean), "ci95": [finite_or_none(lo), finite_or_none(hi)]}
-
-
-def _nanmean_rows(v: np.ndarray) -> np.ndarray:
-    """Mean over the first axis of the finite entries (``nan`` where none is finite)."""
-    ok = np.isfinite(v)
-    count = ok.sum(axis=0)
-    total = np.where(ok, v, 0.0).sum(axis=0)
-    return np.where(count > 0, total / np.maximum(count, 1), np.nan)
-
-
 def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed: int = 0) -> dict:
-    """The ``metrics`` object of ``dob evaluate --json`` from per-episode metrics.
+    """The ``metrics`` object of ``dob evaluate --json`` from per-episode metrics: the value
+    of each column of :data:`~train.evaluation.columns.BENCH_COLUMNS` with a reducer, in its
+    order.
 
     Parameters
     ----------
@@ -599,29 +572,12 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
         Seed of the bootstrap.
     """
     stack = {k: np.stack([m[k] for m in per_seed]) for k in per_seed[0]}
-    mean_over_seeds = {k: _nanmean_rows(v) for k, v in stack.items()}
-    out: dict[str, Any] = {}
-    for key in ("rms_e", "rms_e_settled"):
-        out[key] = {
-            **_ci(stack[key], seed),
-            "per_episode": [finite_or_none(x) for x in mean_over_seeds[key]],
-        }
-    for key in ("max_abs_e", "rms_u"):
-        out[key] = _ci(stack[key], seed)
-    out["cvar10_rms_e_settled"] = finite_or_none(cvar(mean_over_seeds["rms_e_settled"], 0.1))
-    out["diverged_fraction"] = float(np.mean(diverged))
-    out["hf_power_fraction"] = float(np.mean(stack["hf_power_fraction"]))
-    out["hf_rms_u"] = float(np.mean(stack["hf_rms_u"]))
-    for key in ("correction_hf_fraction", "correction_hf_rms", "correction_rms"):
-        out[key] = float(np.mean(stack[key]))
-    out["at_bound_fraction"] = float(np.mean(stack["at_bound_fraction"]))
-    return out
+    red = columns.Reduction(stack, diverged, seed)
+    return {c.key: c.reduce(red, c.key) for c in columns.metric_columns()}
 
 
 #: The keys of :func:`robust_metrics` averaged over the episodes.
 ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wu_t_sampled_as_run", "wp_s", "max_re_eig")
-#: The conditions of :func:`robust_metrics`' ``violations``, in the order they are printed.
-VIOLATION_CONDITIONS = ("(24b)", "sampled (24b)", "(24c)", "(24d)")
 
 
 def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
