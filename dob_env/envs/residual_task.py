@@ -30,15 +30,10 @@ import numpy as np
 
 from dob_env.designs import DEFAULT_CONTROLLER, is_schedule, resolve_controller
 from dob_env.envs.observation import (
-    ACCEL_SCALE,
-    ANGLE_SCALE,
     BACKLASH_WIDTH_SCALE,
-    ERROR_SCALE,
     FREQ_SCALE,
-    INNOVATION_SCALE,
     OBS_BOUND,
-    RATE_SCALE,
-    TORQUE_SCALE,
+    OBSERVATION_ENTRIES,
     observation_names,
 )
 from dob_env.errors import ConfigError, check_finite, check_int, check_positive, format_bytes
@@ -64,6 +59,7 @@ _ST = SimpleNamespace(**STATE_INDEX)
 
 __all__ = [
     "BASES",
+    "COMPUTED_ENTRIES",
     "DEFAULT_CONTROLLER",
     "DEFAULT_RESIDUAL_LIMIT",
     "INFO_DTYPES",
@@ -77,6 +73,7 @@ __all__ = [
     "StepTerms",
     "base_scenario",
     "episode_constants",
+    "observation_program",
 ]
 
 #: Keys of ``info`` (reset and step), in order.
@@ -583,6 +580,16 @@ RESIDUAL_DEFAULTS = MappingProxyType(
 )
 
 
+def _episode_values(s: Scenario) -> tuple[float, ...]:
+    """The reference's ``(A ω, ω, φ)`` and the privileged ``(δ_K, backlash width, f_d)``,
+    each in its physical unit (:meth:`ResidualTask.observe` divides by the entry's scale)."""
+    ref = s.reference
+    p = s.plant
+    dk = (p.K_N - p.K_N_nominal) / p.r_K if p.r_K > 0 else 0.0
+    width = (s.backlash.delta1 - s.backlash.delta2) if s.backlash.enabled else 0.0
+    return (ref.amplitude * ref.omega, ref.omega, ref.phase, dk, width, s.disturbance.freq_hz)
+
+
 def episode_constants(s: Scenario) -> tuple[float, ...]:
     """Per-episode constants of the observation: reference ``(A ω, ω, φ)`` and privileged features.
 
@@ -590,18 +597,49 @@ def episode_constants(s: Scenario) -> tuple[float, ...]:
     :math:`-\\omega^2 y_{ref}`; the privileged features are ``(δ_K, backlash width, f_d)``,
     scaled.
     """
-    ref = s.reference
-    p = s.plant
-    dk = (p.K_N - p.K_N_nominal) / p.r_K if p.r_K > 0 else 0.0
-    width = (s.backlash.delta1 - s.backlash.delta2) if s.backlash.enabled else 0.0
-    return (
-        ref.amplitude * ref.omega,
-        ref.omega,
-        ref.phase,
-        dk,
-        width / BACKLASH_WIDTH_SCALE,
-        s.disturbance.freq_hz / FREQ_SCALE,
-    )
+    aw, w, phi, dk, width, freq = _episode_values(s)
+    return (aw, w, phi, dk, width / BACKLASH_WIDTH_SCALE, freq / FREQ_SCALE)
+
+
+#: The observation entries the task computes (no kernel signal is the quantity itself), by
+#: name; :meth:`ResidualTask.observe` gives each in its physical unit, divided by the
+#: entry's scale as the signals are.
+COMPUTED_ENTRIES = (
+    "reference_rate",
+    "reference_accel",
+    "angle_rate_estimate",
+    "innovation",
+    "last_action",
+    "delta_K",
+    "backlash_width",
+    "disturbance_freq",
+)
+
+
+def observation_program(privileged: bool = False) -> tuple[tuple[str, int, float], ...]:
+    """``(name, signal row, scale)`` of each observation entry, in the table's order.
+
+    The row is the kernel signal's (:data:`~dob_env.sim.kernel.SIGNAL_INDEX`) for an entry
+    whose ``signal`` is the quantity, ``-1`` for one of :data:`COMPUTED_ENTRIES`.
+
+    Raises
+    ------
+    KeyError
+        For an entry that is neither.
+    """
+    program = []
+    for name in observation_names(privileged):
+        e = OBSERVATION_ENTRIES[name]
+        if name in COMPUTED_ENTRIES:
+            program.append((name, -1, e.scale))
+        elif e.signal is not None:
+            program.append((name, SIGNAL_INDEX[e.signal], e.scale))
+        else:
+            raise KeyError(
+                f"observation entry {name!r} has no kernel signal and no formula in "
+                "dob_env.envs.residual_task.COMPUTED_ENTRIES"
+            )
+    return tuple(program)
 
 
 def _where(cond, a, b):
@@ -665,7 +703,7 @@ class ResidualTask:
         self.n_envs = n_envs
         self.names = observation_names(st.privileged)
         self.dim = len(self.names)
-        self._privileged = st.privileged
+        self._program = observation_program(st.privileged)
         self._scale = st.action_scale
         self._e2 = st.e_scale * st.e_scale
         self._log_track = st.tracking_reward == "log"
@@ -726,7 +764,7 @@ class ResidualTask:
         rate0 = [s.initial_state()[1] for s in scenarios]  # the filter starts at the initial rate
         self._cache = None
         if self.n_envs is None:
-            self._consts = list(episode_constants(scenarios[0]))
+            self._consts = list(_episode_values(scenarios[0]))
             self._observer_rate = observer[0]
             self._has_dob = gains[0] is not None
             self._table = not scenarios[0].is_sine
@@ -737,7 +775,7 @@ class ResidualTask:
             self._rate_f = float(rate0[0])
             return
         idx = np.asarray(idx, dtype=np.int64)
-        self._consts[:, idx] = np.array([episode_constants(s) for s in scenarios]).T
+        self._consts[:, idx] = np.array([_episode_values(s) for s in scenarios]).T
         self._observer_rate[idx] = observer
         self._has_dob[idx] = [g is not None for g in gains]
         self._table[idx] = [not s.is_sine for s in scenarios]
@@ -825,29 +863,19 @@ class ResidualTask:
         if any_tab:  # a general reference: its exact rate and acceleration, from the kernel
             ref_rate = _where(tab, sig[_SIG.ydot_ref], ref_rate)
             ref_acc = _where(tab, sig[_SIG.yddot_ref], ref_acc)
+        computed = {  # the entries of COMPUTED_ENTRIES, in their physical units
+            "reference_rate": ref_rate,
+            "reference_accel": ref_acc,
+            "angle_rate_estimate": rate,
+            "innovation": _where(self._has_dob, sig[_SIG.y_meas] - sig[_SIG.y_hat], 0.0),
+            "last_action": self.a_prev,
+            "delta_K": c[3],
+            "backlash_width": c[4],
+            "disturbance_freq": c[5],
+        }
         vals = [
-            sig[_SIG.e] / ERROR_SCALE,
-            sig[_SIG.y_ref] / ANGLE_SCALE,
-            ref_rate / RATE_SCALE,
-            ref_acc / ACCEL_SCALE,
-            sig[_SIG.w_hat] / TORQUE_SCALE,
-            sig[_SIG.w_hat_modes] / TORQUE_SCALE,
-            sig[_SIG.y_meas] / ANGLE_SCALE,
-            rate / RATE_SCALE,
-            _where(self._has_dob, (sig[_SIG.y_meas] - sig[_SIG.y_hat]) / INNOVATION_SCALE, 0.0),
-            self.a_prev,
-            sig[_SIG.residual] / TORQUE_SCALE,
+            (computed[name] if row < 0 else sig[row]) / scale for name, row, scale in self._program
         ]
-        if self._privileged:
-            vals += [
-                sig[_SIG.theta] / ANGLE_SCALE,
-                sig[_SIG.omega] / RATE_SCALE,
-                sig[_SIG.e_true] / ERROR_SCALE,
-                sig[_SIG.t_dist] / TORQUE_SCALE,
-                c[3],
-                c[4],
-                c[5],
-            ]
         if self.n_envs is None:
             if min(vals) < -OBS_BOUND or max(vals) > OBS_BOUND:
                 vals = [_clip(v, -OBS_BOUND, OBS_BOUND) for v in vals]
