@@ -71,9 +71,14 @@ class Agent(ABC):
     kind : {"residual", "gain"}
     description : str
         One line for ``dob agents``.
+    classical : bool
+        A classical design (its law and gains designed, nothing learned or tuned on
+        episodes): ``dob bench`` reports it as a classical row and picks the strongest
+        classical row among these agents. Default ``False``.
     """
 
     kind: ClassVar[str] = "residual"
+    classical: ClassVar[bool] = False
 
     def __init__(self, name: str, description: str = "") -> None:
         self.name = name

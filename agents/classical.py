@@ -35,6 +35,8 @@ class ZeroResidualAgent(Agent):
         Registry name (default ``"dob"``, or ``"dob:<controller>"``).
     """
 
+    classical = True
+
     def __init__(
         self,
         controller: str = DEFAULT_CONTROLLER,

@@ -11,6 +11,9 @@ with the :class:`~agents.base.Agent` protocol; it need not subclass :class:`Agen
 * ``env_kwargs`` (optional, default ``{}``: the env's own defaults): the loop it runs on,
   arguments of ``dob_env/BacklashPendulumResidual-v1`` such as ``base``, ``controller``,
   ``action_scale`` (``scenario`` excluded);
+* ``classical`` (optional, default ``False``): ``True`` for a classical design (nothing
+  learned or tuned on episodes), which ``dob bench`` then reports as a classical row and
+  may pick as the strongest classical row;
 * optional ``obs_dim``, ``action_dim``, ``description``, ``recurrent`` (it keeps a memory
   in ``state``), ``observation_jacobian(obs)`` (then ``dob certify`` can measure its loop)
   and ``network()``.
@@ -22,8 +25,8 @@ for their ``module:attribute`` specs, so ``examples.my_controller:PDCorrection``
 the repository root; ``path/to/file.py:attribute`` imports that file.
 
 Every bad form is one :class:`~dob_env.errors.ConfigError` naming ``agent`` and the spec:
-a missing module or attribute, an object without the protocol, bad ``kind`` or
-``env_kwargs``, and, while it runs, an observation of a size it did not declare, actions
+a missing module or attribute, an object without the protocol, bad ``kind``,
+``classical`` or ``env_kwargs``, and, while it runs, an observation of a size it did not declare, actions
 of the wrong shape or not finite, and an exception inside ``predict``
 (:class:`PredictError`; :mod:`train.evaluation.evaluate` adds the episode's seed and the step).
 The agent's name is its spec string, so the bench's journal and tables key it as they key
@@ -240,7 +243,13 @@ class PluginAgent(Agent):
             raise ConfigError("agent", f"{spec}: a gain agent needs task(scenario)")
         description = getattr(plugin, "description", None) or (type(plugin).__doc__ or "")
         super().__init__(spec, " ".join(str(description).split("\n\n")[0].split()))
+        classical = getattr(plugin, "classical", False)
+        if not isinstance(classical, bool | np.bool_):
+            raise ConfigError(
+                "agent", f"{spec}: classical must be True or False, got {classical!r}"
+            )
         self.kind = kind
+        self.classical = bool(classical)
         self.plugin = plugin
         self._env = _check_env_kwargs(spec, getattr(plugin, "env_kwargs", {}))
         self._obs_dim = _positive_int(spec, "obs_dim", getattr(plugin, "obs_dim", None))

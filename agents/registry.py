@@ -20,6 +20,7 @@ name, as Gymnasium's entry points are, when a gain file is loaded.
 
 from __future__ import annotations
 
+import functools
 import importlib
 from collections.abc import Callable
 from pathlib import Path
@@ -36,6 +37,7 @@ __all__ = [
     "AGENT_KINDS",
     "BASES",
     "CLASSICAL_ROWS",
+    "DOB_VARIANTS",
     "FIXED_GAIN_ENTRY",
     "GAIN_AGENTS",
     "IM_LAT_LOOP",
@@ -43,24 +45,15 @@ __all__ = [
     "LEARNED",
     "NAMES",
     "agent_kind",
+    "classical_rows",
     "describe_agents",
     "learned_seeds",
     "load_agent",
     "load_agent_seeds",
 ]
 
-#: Classical variants of ``dob`` reported by the benchmark.
-CLASSICAL_ROWS = (
-    "dob:none",
-    "dob:l0",
-    "dob:paper",
-    "dob:nlp_implementable",
-    "dob",
-    "two-dof",
-    "two-dof:im",
-    "two-dof:im+lat",
-    "two-dof:im+lat:asrun",
-)
+#: The variants ``dob:<controller>`` of ``dob`` that ``dob agents`` lists (the benchmark's).
+DOB_VARIANTS = ("dob:none", "dob:l0", "dob:paper", "dob:nlp_implementable")
 #: The loop of ``two-dof:im``: the observer's exact first-order-hold form, its estimate read
 #: half a sample ahead, and the backlash inverse counted as part of the actuator (the closing
 #: notes of issue 12 measure each; ``configs/synthesis/reference_im.yaml`` designs for it).
@@ -301,9 +294,23 @@ def describe_agents() -> list[tuple[str, str, str]]:
         shipped_kinds = (*GAIN_AGENTS, *LEARNED)
         available = name not in shipped_kinds or _shipped(folder).exists()
         rows.append((name, kind, text + ("" if available else " [not shipped yet]")))
-    for spec in CLASSICAL_ROWS:
-        if spec.startswith("dob:"):
-            rows.append(
-                (spec, agent_kind(spec), ZeroResidualAgent(spec.split(":", 1)[1]).description)
-            )
+    for spec in DOB_VARIANTS:
+        rows.append((spec, agent_kind(spec), ZeroResidualAgent(spec.split(":", 1)[1]).description))
     return rows
+
+
+@functools.cache
+def classical_rows() -> tuple[str, ...]:
+    """The registered names and :data:`DOB_VARIANTS` whose agent is classical
+    (:attr:`agents.base.Agent.classical`), variants first: :data:`CLASSICAL_ROWS`.
+
+    Only the names without shipped files are loaded (a learned or a gain agent's files are
+    not read to learn that it is not classical: it is not).
+    """
+    names = [n for n in (*DOB_VARIANTS, *NAMES) if n not in (*LEARNED, *GAIN_AGENTS)]
+    return tuple(n for n in names if load_agent(n).classical)
+
+
+#: The registered names and variants whose agent is classical, in order
+#: (:func:`classical_rows`: read from :attr:`agents.base.Agent.classical`, not written here).
+CLASSICAL_ROWS = classical_rows()

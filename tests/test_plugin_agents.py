@@ -166,6 +166,11 @@ def _one_line_error(capsys, spec: str, scenario: str = "case2") -> str:
         ),
         ("class A:\n    kind = 'pid'\n" + GOOD_PREDICT, "A", "kind must be one of"),
         (
+            "class A:\n    classical = 'yes'\n" + GOOD_PREDICT,
+            "A",
+            "classical must be True or False",
+        ),
+        (
             "class A:\n    env_kwargs = {'base': 'pid'}\n" + GOOD_PREDICT,
             "A",
             "env_kwargs: base: must be one of",

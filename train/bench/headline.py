@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.registry import BASES, CLASSICAL_ROWS
+from agents.registry import BASES
 from train.bench.summary import BenchResult, compare_agents, entry, strongest_classical
 from train.evaluation.columns import ScoresRow, scores_table
 from train.evaluation.formatting import (
@@ -151,7 +151,7 @@ def _fmt_agent(v: dict) -> str:
 
 
 def _kind(ctx: VerdictContext, name: str) -> str:
-    if name in CLASSICAL_ROWS:
+    if ctx.res.is_classical(name):
         return "classical"
     first = _agent(ctx, name)
     word = "gain" if first["kind"] == "gain" else "learned"
@@ -263,7 +263,7 @@ def safety_mark(ctx: VerdictContext, name: str) -> dict:
     cert = ctx.res.certificates.get(name)
     policy = bool(
         entries
-        and name not in CLASSICAL_ROWS
+        and not ctx.res.is_classical(name)
         and next(iter(entries.values()))["kind"] == "residual"
         and not (
             cert and cert["status"] == "not certifiable" and cert["reason"].startswith("classical")
@@ -499,7 +499,7 @@ def headline(res: BenchResult, *, verdict: bool = False) -> dict:
         rows.append(row)
     strongest = strongest_classical(res)
     learned = [
-        n for n in agents if n not in CLASSICAL_ROWS and entry(res, n, res.config.headline[-1])
+        n for n in agents if not res.is_classical(n) and entry(res, n, res.config.headline[-1])
     ]
     vs_strongest = {}
     if strongest is not None:

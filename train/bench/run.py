@@ -172,6 +172,7 @@ def run_bench(
         family_traces=family_traces,
         resumed=resumed,
         certificates=certificates,
+        classical=frozenset(spec for spec, seeds in agents.items() if seeds[0].classical),
     )
 
 

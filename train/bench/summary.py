@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from agents.registry import BASES, CLASSICAL_ROWS
+from agents.registry import BASES, classical_rows
 from train.bench.config import BenchConfig
 from train.evaluation.stats import paired_improvement_ci
 
@@ -45,6 +45,13 @@ class BenchResult:
     resumed: int = 0
     #: Per agent: its certificate cells (:func:`train.bench.certificates.agent_certificate`).
     certificates: dict[str, dict] = dataclasses.field(default_factory=dict)
+    #: The agents that are classical (:attr:`agents.base.Agent.classical` of the loaded
+    #: agents); ``None``: the registered classical names (:func:`agents.registry.classical_rows`).
+    classical: frozenset[str] | None = None
+
+    def is_classical(self, agent: str) -> bool:
+        """Whether ``agent`` is a classical row of the bench."""
+        return agent in (classical_rows() if self.classical is None else self.classical)
 
 
 def entry(res: BenchResult, agent: str, scenario: str) -> dict | None:
@@ -76,7 +83,7 @@ def strongest_classical(res: BenchResult) -> str | None:
     best, best_rms = None, math.inf
     for name in dict.fromkeys(r["agent"] for r in res.results):
         e = entry(res, name, sc)
-        if e is None or name not in CLASSICAL_ROWS or not keeps_guarantees(res, name):
+        if e is None or not res.is_classical(name) or not keeps_guarantees(res, name):
             continue
         rms = e["metrics"]["rms_e_settled"]["mean"]
         if rms is not None and rms < best_rms:
