@@ -18,7 +18,10 @@ keep it so. Every module of the three packages is covered.
   module by name (``importlib``), so ``dob --help`` imports none of them;
 - a package re-exports lazily (:mod:`dob_env.lazy`, PEP 562): its ``__all__`` lists exactly
   its eager and lazy names, and every lazy name resolves;
-- every module and package has ``__all__``, and every name in it exists.
+- every module and package has ``__all__``, and every name in it exists;
+- the bench's columns are one table (:data:`train.evaluation.columns.BENCH_COLUMNS`): no
+  other module spells a header of ``results.csv`` or of the report's table of the headline
+  scenarios.
 """
 
 from __future__ import annotations
@@ -31,6 +34,7 @@ from pathlib import Path
 import pytest
 
 from dob_env.lazy import lazy_names
+from train.evaluation.columns import BENCH_COLUMNS
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "dob_env"
@@ -447,3 +451,57 @@ def test_only_the_simulator_uses_the_kernels_column_offsets():
                 ):
                     offsets.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.attr}")
     assert not offsets, offsets
+
+
+#: The module of the bench's columns: the one place their headers are written.
+COLUMNS_MODULE = "train.evaluation.columns"
+#: Headers of the table of the headline scenarios that other tables of the report also use
+#: for their own columns (the families, all scenarios, the certificates, the verdict).
+SHARED_HEADERS = {
+    "agent",
+    "HF power",
+    "HF RMS [N m]",
+    "diverged",
+    "disk margin: with policy / base",
+}
+
+
+def _string_constants(tree: ast.Module):
+    """``(line, text)`` of every string constant, f-strings' literal parts included."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and isinstance(node.value, str):
+            yield node.lineno, node.value
+
+
+def _spelled(headers: set[str], cells: bool) -> list[str]:
+    """Where a module other than the table spells one of ``headers`` (as a whole string, or
+    with ``cells`` as a cell of a piece of a Markdown table: a string that starts or ends
+    with ``|``)."""
+    out = []
+    for m, path in MODULES.items():
+        if m == COLUMNS_MODULE:
+            continue
+        for line, text in _string_constants(ast.parse(path.read_text())):
+            if not cells:
+                found = {text}
+            elif text.strip().startswith("|") or text.strip().endswith("|"):
+                found = {c.strip() for c in text.split("|")}
+            else:
+                continue
+            out += [f"{m}:{line} {h!r}" for h in sorted(found & headers)]
+    return out
+
+
+def test_no_module_but_the_table_of_columns_writes_the_csv_header():
+    # the CSV's own names (a metric's key is read everywhere: its CI's ends are not)
+    headers = {h for c in BENCH_COLUMNS for h in c.csv} - {c.key for c in BENCH_COLUMNS}
+    assert {"rms_e_lo", "settled_hi", "sweep_key", "cvar10_settled"} <= headers
+    spelled = _spelled(headers, cells=False)
+    assert not spelled, "\n".join(spelled)
+
+
+def test_no_module_but_the_table_of_columns_heads_the_table_of_the_headline_scenarios():
+    headers = {h.replace("{scenario}", "") for c in BENCH_COLUMNS for h in c.markdown}
+    assert SHARED_HEADERS <= headers and {"‖WuT‖∞ sampled", "correction HF"} <= headers
+    spelled = _spelled(headers - SHARED_HEADERS, cells=True)
+    assert not spelled, "\n".join(spelled)
