@@ -235,6 +235,13 @@ class BacklashPendulumResidualEnv(gym.Env):
       the draw's true delay), :math:`e = y_{ref}(t - \\hat d\\,dt) - y_{meas}`
       (``two-dof:im+lat``). The observation's ``e`` is then that compared error; its
       reference and derivatives stay :math:`y_{ref}(t)`, the reference as it is known.
+    - ``correction_shaping`` ("none"): ``"notch"`` or ``"one_minus_q"`` filters the
+      correction at the control rate before it reaches the loop, so that it cannot act at
+      the lines where the base's internal model makes it exact (DC, its modes, the
+      scheduled reference line): notches of ``notch_width_hz`` (0.2 Hz) there, or the
+      design's own :math:`1 - Q(z)` (:mod:`dob_env.envs.correction_shaping`). The reward's
+      action terms and ``info["correction"]`` stay on the agent's command; ``info["residual"]``
+      is what the loop got.
     - ``base``: ``"dob"`` (default) or ``"two-dof"`` (see Description).
     - ``control_dt`` (0.01 s), ``physics_dt`` (the scenario's dt, 1 ms).
     - ``residual_limit`` (5 N m: the 2-DOF feedforward stays below it on 99.8 % of the
@@ -289,6 +296,7 @@ class BacklashPendulumResidualEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space(st.privileged)
         self._task = self.task_class(st, None)
+        self._shaper = self._task.shaper
         self._scale = st.action_scale
         self._r = np.zeros(1)
         self._nz = np.zeros((1, st.n_substeps))  # the noise of a scenario without any
@@ -400,6 +408,8 @@ class BacklashPendulumResidualEnv(gym.Env):
         if clipped:
             a = min(max(a, -1.0), 1.0)
         self._r[0] = a * self._scale
+        if self._shaper is not None:
+            self._r[0] = self._shaper.step1(self._r[0])
         if self._noisy:
             if self._noise_pos == self._block:
                 self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))

@@ -366,6 +366,8 @@ class CompiledTask(ResidualTask):
     def start(self, idx, scenarios: Sequence, gains: Sequence, state) -> None:
         """Begin the episodes of the envs ``idx`` (``[0]`` for the single env) after a reset."""
         idx = np.array([0] if self.n_envs is None else idx, dtype=np.int64)
+        if self.shaper is not None:
+            self.shaper.start(idx, scenarios, gains)
         P = self.rows
         for i, s, g in zip(idx.tolist(), scenarios, gains, strict=True):
             if self._rate_mode == "auto":

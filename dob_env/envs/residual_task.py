@@ -29,6 +29,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from dob_env.designs import DEFAULT_CONTROLLER, is_schedule, resolve_controller
+from dob_env.envs.correction_shaping import (
+    DEFAULT_NOTCH_WIDTH_HZ,
+    CorrectionShaper,
+    check_shaping,
+)
 from dob_env.envs.observation import (
     BACKLASH_WIDTH_SCALE,
     FREQ_SCALE,
@@ -304,6 +309,8 @@ class ResidualSettings:
     inverse_in_observer: bool
     residual_in_observer: bool
     reference_lag: str
+    correction_shaping: str
+    notch_width_hz: float
 
     @classmethod
     def from_kwargs(
@@ -333,6 +340,8 @@ class ResidualSettings:
         inverse_in_observer: bool = True,
         residual_in_observer: bool = True,
         reference_lag: str = "none",
+        correction_shaping: str = "none",
+        notch_width_hz: float = DEFAULT_NOTCH_WIDTH_HZ,
         **unknown,
     ) -> ResidualSettings:
         """Validate the env arguments (each error names its argument)."""
@@ -447,6 +456,9 @@ class ResidualSettings:
             raise ConfigError(
                 "reference_lag", f"must be one of {list(REFERENCE_LAGS)}, got {reference_lag!r}"
             )
+        correction_shaping, notch_width_hz = check_shaping(
+            correction_shaping, notch_width_hz, control_dt
+        )
         out = cls(
             source=source,
             controller=controller,
@@ -475,6 +487,8 @@ class ResidualSettings:
             inverse_in_observer=_check_bool("inverse_in_observer", inverse_in_observer),
             residual_in_observer=_check_bool("residual_in_observer", residual_in_observer),
             reference_lag=reference_lag,
+            correction_shaping=correction_shaping,
+            notch_width_hz=notch_width_hz,
         )
         out.episode_scenario(np.random.default_rng(0))  # fail now on a bad base scenario
         return out
@@ -718,6 +732,12 @@ class ResidualTask:
         self._rate_mode = st.rate_estimate
         self._cos = math.cos if n_envs is None else np.cos
         self._cache: tuple[list, list] | None = None
+        #: The correction filter (``correction_shaping``), ``None`` without one.
+        self.shaper = (
+            None
+            if st.correction_shaping == "none"
+            else CorrectionShaper(st.correction_shaping, st.control_dt, st.notch_width_hz, n_envs)
+        )
         if n_envs is None:
             self.a_prev = 0.0
             self.clipped_total = 0
@@ -763,6 +783,8 @@ class ResidualTask:
         ]
         rate0 = [s.initial_state()[1] for s in scenarios]  # the filter starts at the initial rate
         self._cache = None
+        if self.shaper is not None:
+            self.shaper.start(idx, scenarios, gains)
         if self.n_envs is None:
             self._consts = list(_episode_values(scenarios[0]))
             self._observer_rate = observer[0]
@@ -789,10 +811,18 @@ class ResidualTask:
 
     # ---- step
     def correction(self, a):
-        """``(a_clipped, torque, clipped)``: actions clipped to [-1, 1] and scaled [N m]."""
+        """``(a_clipped, torque, clipped)``: actions clipped to [-1, 1], scaled [N m], shaped.
+
+        The torque is the correction that reaches the loop: with ``correction_shaping`` the
+        scaled action through the episode's filter (:mod:`dob_env.envs.correction_shaping`;
+        the filter advances one sample). The reward's action terms stay on the action.
+        """
         clipped = (a > 1.0) | (a < -1.0)
         a = _clip(a, -1.0, 1.0)
-        return a, a * self._scale, clipped
+        torque = a * self._scale
+        if self.shaper is not None:
+            torque = self.shaper.step1(torque) if self.n_envs is None else self.shaper.step(torque)
+        return a, torque, clipped
 
     def account(self, state, a, clipped, active=None) -> StepTerms:
         """Reward terms of the step just run, from the loop's accumulators; advance filters.

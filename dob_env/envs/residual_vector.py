@@ -148,6 +148,9 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             raise ConfigError("record_samples", f"expected True or False, got {record_samples!r}")
         self._record = record_samples
         self.last_samples: np.ndarray | None = None
+        #: The correction torque [N m] of the last step that reached the loop, shape ``(N,)``
+        #: (the scaled action, through the ``correction_shaping`` filter if any).
+        self.last_correction: np.ndarray | None = None
         self._task = self.task_class(st, N)
         self._n_sub = st.n_substeps
         self._block = st.noise_block
@@ -318,6 +321,7 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
         pending = self._autoreset.copy()
         active = ~pending
         a, r, clipped = self._task.correction(a)
+        self.last_correction = r
         # sensor noise: each sub-env draws blocks from its own generator, as the single env
         noisy = self._noisy & active
         refill = noisy & (self._noise_pos == self._block)

@@ -94,7 +94,8 @@ class EpisodeBatch:
         Total residual torque added to the DOB loop at every sample [N m] (the 2-DOF
         feedforward plus the correction for agents on ``two-dof``; zeros for gain agents).
     correction : ndarray, shape (E, T)
-        The agent's own correction [N m] (its action times the action scale, held over
+        The agent's own correction [N m] (its action times the action scale, through the
+        ``correction_shaping`` filter if any, held over
         each control step), before it is added to the base's feedforward and bounded:
         what a learned residual itself adds (zeros for classical agents).
     n_valid : ndarray of int, shape (E,)
@@ -456,7 +457,6 @@ def _run_batch(
     e = np.zeros((N, T))
     act = np.zeros((N, T))
     corr = np.zeros((N, T))
-    scale = float(env.settings.action_scale)
     alive = np.ones(N, bool)
     n_valid = np.zeros(N, np.int64)
     diverged = np.zeros(N, bool)
@@ -480,7 +480,7 @@ def _run_batch(
         sl = slice(k * n_sub, (k + 1) * n_sub)
         e[:, sl] = rec[:, :, _G_ET]
         act[:, sl] = rec[:, :, _G_R]
-        corr[:, sl] = np.clip(a[:, :1].astype(float), -1.0, 1.0) * scale
+        corr[:, sl] = env.last_correction[:, None]  # after the correction_shaping filter
         n_valid[alive] += n_sub
         hit = terminated & alive
         if hit.any():
