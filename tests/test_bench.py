@@ -28,6 +28,16 @@ def test_default_suite_loads_and_names_the_required_agents():
     assert {s.key for s in cfg.sweeps} == {"plant.K_N", "backlash_width", "disturbance.freq_hz"}
 
 
+def test_issue_22s_families_are_held_out_of_every_training_mixture_and_eval_section():
+    cfg = load_bench_config("default")
+    new = {"family_twoline", "family_holdramp", "family_rest"}
+    assert new <= {f.scenario for f in cfg.families}
+    # every file an agent config or a mixture names, searched as text: none names them
+    texts = [p.read_text() for p in (ROOT / "configs" / "agents").glob("*.yaml")]
+    texts += [p.read_text() for p in (ROOT / "configs" / "scenarios").glob("train*.yaml")]
+    assert texts and not [name for name in new for text in texts if name in text]
+
+
 def test_tiny_bench_writes_report_json_csv_and_figures(tmp_path, capsys):
     suite = tmp_path / "tiny.yaml"
     suite.write_text(TINY)

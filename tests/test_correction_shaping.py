@@ -191,3 +191,16 @@ def test_one_minus_q_without_a_dob_is_refused():
     with pytest.raises(ConfigError) as info:
         shaping_sos("one_minus_q", s, None, T, WIDTH)
     assert info.value.field == "correction_shaping"
+
+
+def test_certify_refuses_a_shaped_agent_whose_filter_the_lifted_loop_does_not_model():
+    from types import SimpleNamespace
+
+    from train.certify.run import _check_agent
+
+    agent = SimpleNamespace(
+        kind="residual", name="shaped", env_kwargs={**LOOP, "correction_shaping": "notch"}
+    )
+    with pytest.raises(ConfigError, match="correction_shaping"):
+        _check_agent(agent)
+    _check_agent(SimpleNamespace(kind="residual", name="plain", env_kwargs=dict(LOOP)))

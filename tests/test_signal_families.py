@@ -21,6 +21,9 @@ FAMILIES = (
     "family_noise",
     "family_drift",
     "family_ood",
+    "family_twoline",
+    "family_holdramp",
+    "family_rest",
 )
 
 

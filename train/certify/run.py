@@ -184,6 +184,12 @@ def _check_agent(agent: Agent) -> None:
     kw = agent.env_kwargs
     if kw.get("privileged", False):
         raise ConfigError("agent", f"{agent.name} observes simulator truth (privileged=True)")
+    if kw.get("correction_shaping", "none") != "none":
+        raise ConfigError(
+            "agent",
+            f"{agent.name}: the lifted loop does not model the correction_shaping filter "
+            f"({kw['correction_shaping']!r}); its certificate would be another loop's",
+        )
     if kw.get("rate_estimate", "auto") == "difference":
         raise ConfigError(
             "agent",
