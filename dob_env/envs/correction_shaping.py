@@ -37,7 +37,6 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
-from scipy import signal
 
 from dob_env.errors import ConfigError
 from dob_env.model.disturbance import ExoSystem
@@ -93,6 +92,8 @@ def notch_sos(lines: Sequence[float], width_hz: float, control_dt: float) -> np.
     Nyquist, 0 at DC); every other line below Nyquist a :func:`scipy.signal.iirnotch` of
     quality ``f / width_hz``. Lines at or above Nyquist (none for the shipped models) raise.
     """
+    from scipy import signal  # on first use: importing the envs does not load SciPy's signal
+
     fs = 1.0 / control_dt
     rows = []
     for w in lines:
@@ -126,6 +127,8 @@ def one_minus_q_sos(exo: ExoSystem, plant, gain, control_dt: float) -> np.ndarra
     control_dt : float
         The sample time T [s] of the correction.
     """
+    from scipy import signal
+
     aug = nominal_augmented(*nominal_key(plant, exo))
     A = aug.error_matrix(gain)
     # 1 - Q = 1 + C̃w (sI - A)^{-1} B̃: D = 1, so its zeros are the eigenvalues of A - B̃ C̃w
