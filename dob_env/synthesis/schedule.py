@@ -36,12 +36,14 @@ from dob_env.config import from_dict, read_yaml, to_dict
 from dob_env.designs import SCHEDULE_KIND, is_schedule, resolve_controller
 from dob_env.errors import ConfigError, NonFiniteError, check_finite
 from dob_env.files import write_text_atomic
+from dob_env.model.discrete import READOUTS, DiscreteObserver, discrete_observer
 from dob_env.model.disturbance import ExoSystem, ResonantMode
 from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
 from dob_env.resources import resolve_config
 from dob_env.synthesis.problem import SynthesisProblem, evaluate_gain, sampled_loop
 from dob_env.synthesis.registry import synthesize
 from dob_env.synthesis.result import SynthesisWarning
+from dob_env.synthesis.schedule_table import ChebyshevTable
 from dob_env.synthesis.toolkit import PoleParametrization
 from dob_env.units import TWO_PI
 
@@ -139,6 +141,11 @@ class ReferenceSchedule:
     fallback : str or None
         The design (a name in ``configs/designs/``) for references without a line in the
         band, with the internal model without its reference mode (:meth:`fallback_exo`).
+    tabulated : bool
+        Whether :meth:`gain` and :meth:`observer` read tables built once per nominal model
+        (:meth:`gain_table`, :meth:`observer_table`; the default, and what the envs, the
+        simulator, the bench and :func:`verify_schedule` use) or recompute each frequency
+        exactly (``False``: the reference the tables are built from and tested against).
     """
 
     problem: SynthesisProblem
@@ -146,7 +153,9 @@ class ReferenceSchedule:
     coords: tuple[tuple[float, ...], ...]
     metrics: tuple[dict, ...] = ()
     fallback: str | None = None
+    tabulated: bool = True
     _cache: dict = field(init=False, repr=False, default_factory=dict)
+    _tables: dict = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
         f = check_finite("schedule.freqs_hz", self.freqs_hz).ravel()
@@ -239,7 +248,28 @@ class ReferenceSchedule:
     def gain(self, freq_hz: float, plant=None) -> np.ndarray:
         """The observer gain ``L`` (``tf2ss``) for reference frequency ``freq_hz``.
 
-        ``plant`` (default the problem's) gives the nominal model of the realization.
+        ``plant`` (default the problem's) gives the nominal model of the realization. With
+        :attr:`tabulated` (the default) read from :meth:`gain_table` (within its error
+        estimate of :meth:`exact_gain`, and equal to it on the schedule's grid).
+
+        Raises
+        ------
+        ConfigError
+            If ``freq_hz`` lies outside the scheduled band.
+        """
+        if not self.tabulated or len(self.freqs_hz) < 2:
+            return self.exact_gain(freq_hz, plant)
+        f = self._in_band(freq_hz)
+        L = self.gain_table(plant)(f)
+        L.setflags(write=False)
+        return L
+
+    def exact_gain(self, freq_hz: float, plant=None) -> np.ndarray:
+        """:meth:`gain` computed at ``freq_hz`` itself, with no table (read-only, memoized).
+
+        The internal model at ``freq_hz``, its augmented system and the exact map from the
+        interpolated observer polynomial to the gain
+        (:class:`~dob_env.analysis.freqresp.ObserverPolynomialMap`).
         """
         key = (float(freq_hz), None if plant is None else plant)
         L = self._cache.get(key)
@@ -251,6 +281,80 @@ class ReferenceSchedule:
             L.setflags(write=False)
             self._remember(key, L)
         return L
+
+    def _in_band(self, freq_hz: float) -> float:
+        """``freq_hz`` clipped into the band (:meth:`coordinates`' tolerance), or raise."""
+        f = float(check_finite("freq_hz", freq_hz))
+        lo, hi = self.range_hz
+        if not lo * (1 - 1e-12) <= f <= hi * (1 + 1e-12):
+            raise ConfigError(
+                "reference.freq_hz",
+                f"{f:g} Hz lies outside the gain schedule's band [{lo:g}, {hi:g}] Hz",
+            )
+        return min(max(f, lo), hi)
+
+    def gain_table(self, plant=None) -> ChebyshevTable:
+        """The table of :meth:`exact_gain` over the band for one nominal model (built once).
+
+        Breaks at the schedule's grid (the pole coordinates have kinks there), Chebyshev
+        points in between (:class:`~dob_env.synthesis.schedule_table.ChebyshevTable`).
+        """
+        p = self.problem.plant if plant is None else plant
+        key = ("gain", nominal_key(p, self.problem.exo)[:5])
+        table = self._tables.get(key)
+        if table is None:
+            table = ChebyshevTable(np.asarray(self.freqs_hz), lambda f: self.exact_gain(f, p))
+            self._tables[key] = table
+        return table
+
+    def observer_table(
+        self, plant=None, *, dt: float, hold: str = "zoh", lookahead: float = 0.0
+    ) -> ChebyshevTable:
+        """The table of the discrete observer (:func:`dob_env.model.discrete.discrete_observer`).
+
+        Of the exact gain at each node, with its internal model, for one nominal model and
+        one sample time, hold and lookahead; its vector is ``[Od, readouts, feedthrough,
+        gamma1]`` flattened (:meth:`observer` unpacks it).
+        """
+        p = self.problem.plant if plant is None else plant
+        key = ("observer", nominal_key(p, self.problem.exo)[:5], float(dt), hold, float(lookahead))
+        table = self._tables.get(key)
+        if table is None:
+
+            def exact(f: float) -> np.ndarray:
+                aug = nominal_augmented(*nominal_key(p, self.exo_for(f)))
+                ob = discrete_observer(
+                    aug, self.exact_gain(f, p), dt, hold=hold, lookahead=lookahead
+                )
+                return np.concatenate(
+                    [ob.Od.ravel(), ob.readouts.ravel(), ob.feedthrough, ob.gamma1]
+                )
+
+            table = ChebyshevTable(np.asarray(self.freqs_hz), exact)
+            self._tables[key] = table
+        return table
+
+    def observer(
+        self, freq_hz: float, plant=None, *, dt: float, hold: str = "zoh", lookahead: float = 0.0
+    ) -> DiscreteObserver:
+        """The discrete observer of :meth:`gain` at ``freq_hz``, from :meth:`observer_table`.
+
+        Without :attr:`tabulated`, the exact discretization of :meth:`exact_gain`.
+        """
+        f = self._in_band(freq_hz)
+        p = self.problem.plant if plant is None else plant
+        if not self.tabulated or len(self.freqs_hz) < 2:
+            aug = nominal_augmented(*nominal_key(p, self.exo_for(f)))
+            return discrete_observer(aug, self.exact_gain(f, p), dt, hold=hold, lookahead=lookahead)
+        v = self.observer_table(p, dt=dt, hold=hold, lookahead=lookahead)(f)
+        n = 2 + self.problem.exo.n
+        m = len(READOUTS)
+        i = n * (n + 2)
+        j = i + m * n
+        od, R, ft, g1 = v[:i].reshape(n, n + 2), v[i:j].reshape(m, n), v[j : j + m], v[j + m :]
+        for a in (od, R, ft, g1):
+            a.setflags(write=False)
+        return DiscreteObserver(od, R, ft, g1, hold, float(lookahead))
 
     def as_dict(self, source: str = "") -> dict:
         """The YAML-ready content of a schedule file."""
