@@ -14,6 +14,7 @@ from dob_env.model.observer import AugmentedSystem
 from dob_env.sim.scenarios import load_scenario
 from dob_env.synthesis.problem import corner_radii, evaluate_gain
 from dob_env.synthesis.schedule import load_schedule, verify_schedule
+from dob_env.synthesis.schedule_table import TABLE_TOLERANCE
 from dob_env.units import TWO_PI
 
 SCHEDULE = load_schedule("im_schedule")
@@ -86,6 +87,8 @@ def test_dense_grid_verification_of_the_whole_schedule():
     )
     bad = [r["freq_hz"] for r in rows if not r["feasible"]]
     assert not bad
+    # the gains verified are the table's (what the loops run), within its tolerance of exact
+    assert max(r["table_error"] for r in rows) < TABLE_TOLERANCE
     for r in rows:
         for d in range(4):
             lo, hi = r[f"stable_K_N_delay{d}"]

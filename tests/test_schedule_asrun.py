@@ -26,6 +26,7 @@ from dob_env.synthesis.problem import (
     sampled_loop,
 )
 from dob_env.synthesis.schedule import load_schedule, synthesize_schedule, verify_schedule
+from dob_env.synthesis.schedule_table import TABLE_TOLERANCE
 
 ASRUN = load_schedule("im_schedule_asrun")
 SHIPPED = load_schedule("im_schedule")
@@ -169,6 +170,8 @@ def test_the_design_loop_is_the_synthesis_loop():
 def test_dense_grid_verification_of_the_whole_schedule_as_run():
     rows = verify_schedule(ASRUN, np.round(np.arange(0.5, 2.0001, 0.01), 6), delays=(0, 1, 2, 3))
     assert not [r["freq_hz"] for r in rows if not r["feasible"]]
+    # the gains verified are the table's (what the loops run), within its tolerance of exact
+    assert max(r["table_error"] for r in rows) < TABLE_TOLERANCE
     assert max(r["wu_t_sampled_as_run"] for r in rows) < 1.0
     for r in rows:
         for d in range(4):

@@ -387,7 +387,9 @@ class BacklashPendulumResidualEnv(gym.Env):
 
     def _new_loop(self, s: Scenario, L, ff) -> None:
         st = self.settings
-        self._loop = ClosedLoop.from_scenario(s, L, feedforward=ff, **st.loop_kwargs())
+        self._loop = ClosedLoop.from_scenario(
+            s, L, feedforward=ff, observer_source=self._gains.observer, **st.loop_kwargs()
+        )
         self._state = self._loop.reset()
 
     def step(self, action):

@@ -52,6 +52,7 @@ from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_dis
 from dob_env.sim.scenarios import Scenario
 
 if TYPE_CHECKING:
+    from dob_env.model.discrete import DiscreteObserver
     from dob_env.synthesis.schedule import ReferenceSchedule
 
 #: The module that reads gain schedules, imported when a schedule is first read.
@@ -161,6 +162,10 @@ def _max_delay(source: Scenario | ScenarioDistribution) -> int:
     return d
 
 
+#: Internal models whose line :class:`GainResolver` remembers (cleared when full).
+_MAX_LINES = 4096
+
+
 class GainResolver:
     """Observer gain of each scenario's nominal model (cached by that model).
 
@@ -193,6 +198,7 @@ class GainResolver:
             self._spec = None
             self._array = check_finite("controller", controller).ravel()
         self._cache: dict[tuple, np.ndarray | None] = {}
+        self._lines: dict = {}  # internal model -> (its reference line [Hz], gain) (resolve)
 
     @property
     def schedule(self) -> ReferenceSchedule | None:
@@ -214,23 +220,45 @@ class GainResolver:
         exo = sch.fallback_exo() if f is None else sch.exo_for(f)
         if scenario.exo != exo:
             scenario = dataclasses.replace(scenario, exo=exo)
+        if f is not None:
+            # the schedule's table (or its exact path): no augmented system per frequency;
+            # the line is remembered for observer()
+            if len(self._lines) >= _MAX_LINES:
+                self._lines.clear()
+            L = sch.gain(f, plant=scenario.plant)
+            self._lines[exo] = (f, L)
+            return scenario, L
         key = nominal_key(scenario.plant, scenario.exo)
         L = self._cache.get(key)
         if L is None:
             aug = nominal_augmented(*key)
-            if f is None:
-                if sch.fallback is None:
-                    raise ConfigError(
-                        "controller",
-                        f"the reference has no line in the schedule's band {sch.range_hz} Hz "
-                        "and the schedule names no fallback design",
-                    )
-                L = np.array(resolve_controller(sch.fallback, aug), dtype=float)
-            else:
-                L = np.array(aug.check_gain(sch.gain(f, plant=scenario.plant), field="controller"))
+            if sch.fallback is None:
+                raise ConfigError(
+                    "controller",
+                    f"the reference has no line in the schedule's band {sch.range_hz} Hz "
+                    "and the schedule names no fallback design",
+                )
+            L = np.array(resolve_controller(sch.fallback, aug), dtype=float)
             L.setflags(write=False)
             self._cache[key] = L
         return scenario, L
+
+    def observer(
+        self, scenario: Scenario, L, hold: str, lookahead: float
+    ) -> DiscreteObserver | None:
+        """The discrete observer of a scheduled gain :meth:`resolve` gave, or ``None``.
+
+        For a scenario :meth:`resolve` put a reference mode in, installed with the gain it
+        gave, the schedule's
+        :meth:`~dob_env.synthesis.schedule.ReferenceSchedule.observer` at that line (its
+        table); ``None`` otherwise (the loop discretizes the gain itself). The
+        ``observer_source`` of :class:`~dob_env.sim.closed_loop.ClosedLoop`.
+        """
+        sch = self._schedule
+        line = None if sch is None else self._lines.get(scenario.exo)
+        if line is None or not np.array_equal(line[1], L):
+            return None
+        return sch.observer(line[0], scenario.plant, dt=scenario.dt, hold=hold, lookahead=lookahead)
 
     def __call__(self, scenario: Scenario) -> np.ndarray | None:
         """The (read-only) gain for ``scenario``, or ``None`` for the loop without the DOB."""

@@ -246,7 +246,11 @@ class BacklashPendulumResidualVectorEnv(VectorEnv):
             self._ff_list[i] = st.feedforward(s)
         if mask is None:
             self._loop = ClosedLoop.from_scenarios(
-                self._scenarios, self._gain_list, feedforward=self._ff_list, **st.loop_kwargs()
+                self._scenarios,
+                self._gain_list,
+                feedforward=self._ff_list,
+                observer_source=self._gains.observer,
+                **st.loop_kwargs(),
             )
             self._state = self._loop.reset()
         else:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -145,6 +146,37 @@ class ExoSystem:
             c[0, self.integrator_order + 2 * i] = m.amplitude
         c.setflags(write=False)
         return c
+
+    def with_last_mode(self, mode: ResonantMode) -> ExoSystem:
+        r"""This exo-system with its last mode replaced by ``mode`` (as ``dataclasses.replace``).
+
+        The (A3) check of :meth:`__post_init__` (an eigenvalue problem and the PBH test) is
+        skipped where it provably passes: every block is observable on its own (the
+        integrator chain read at its first state with :math:`A_1 \ne 0`, each companion
+        block read at its first state with :math:`A_2 \ne 0`), and a block-diagonal pair
+        of observable blocks with disjoint spectra is observable (PBH). With every
+        :math:`\zeta < 1` a mode's eigenvalues are a complex pair, never 0, and two modes
+        share one only if they are the same quadratic; so modes whose frequencies differ
+        pairwise by more than 0.1 % give an observable, hence detectable, system. Closer
+        ones take the full check. A gain schedule moves its reference mode this way every
+        episode.
+        """
+        if not isinstance(mode, ResonantMode):
+            raise ConfigError("exo.modes", f"expected a ResonantMode, got {mode!r}")
+        if not self.modes:
+            raise ConfigError("exo.modes", "there is no last mode to replace")
+        modes = (*self.modes[:-1], mode)
+        omegas = sorted(m.omega for m in modes)
+        separated = all(m.zeta < 1.0 for m in modes) and all(
+            b - a > 1e-3 * b for a, b in itertools.pairwise(omegas)
+        )
+        if not separated:
+            return ExoSystem(self.integrator_order, self.integrator_amplitude, modes)
+        out = object.__new__(ExoSystem)
+        object.__setattr__(out, "integrator_order", self.integrator_order)
+        object.__setattr__(out, "integrator_amplitude", self.integrator_amplitude)
+        object.__setattr__(out, "modes", modes)
+        return out
 
     def check_plant_zeros(self, plant_zeros) -> None:
         """(A4): no eigenvalue of :math:`A_w` may coincide with a zero of :math:`P_n`."""

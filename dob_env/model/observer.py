@@ -22,7 +22,13 @@ from dob_env.model.plant import (
 if TYPE_CHECKING:
     import control as ct
 
-__all__ = ["REALIZATION", "AugmentedSystem", "nominal_augmented", "nominal_key"]
+__all__ = [
+    "REALIZATION",
+    "AugmentedSystem",
+    "consistent_state",
+    "nominal_augmented",
+    "nominal_key",
+]
 
 #: Name of the coordinates every observer gain ``L`` of dob-env is expressed in.
 REALIZATION = "tf2ss"
@@ -198,17 +204,27 @@ class AugmentedSystem:
             In the ``tf2ss`` realization (for the paper's plant
             :math:`\\hat x_p = [J\\dot y, J y]/\\bar K_N`).
         """
-        Ap, Cp = np.asarray(self.plant_ss.A), np.asarray(self.plant_ss.C)
-        obsv = np.vstack([Cp, Cp @ Ap])  # invertible: (A2) and relative degree 2
-        y, ydot = np.broadcast_arrays(check_finite("y", y), check_finite("ydot", ydot))
-        xp = np.linalg.solve(obsv, np.vstack([y.ravel(), ydot.ravel()]))  # (n_p, N)
-        out = np.zeros((y.size, self.n))
-        out[:, : self.n_p] = xp.T
-        return out[0] if y.ndim == 0 else out
+        return consistent_state(self.plant_ss, self.n, y, ydot)
 
     def eigenvalues(self, L) -> np.ndarray:
         """Eigenvalues of :math:`\\tilde A - L\\tilde C`."""
         return np.linalg.eigvals(self.error_matrix(L))
+
+
+def consistent_state(plant_ss: ct.StateSpace, n: int, y, ydot) -> np.ndarray:
+    """:meth:`AugmentedSystem.consistent_state` of an observer of order ``n`` on ``plant_ss``.
+
+    It needs only the plant's realization and the order, so a loop that installs a
+    scheduled observer (whose internal model changes every episode) does not build the
+    augmented system to start it.
+    """
+    Ap, Cp = np.asarray(plant_ss.A), np.asarray(plant_ss.C)
+    obsv = np.vstack([Cp, Cp @ Ap])  # invertible: (A2) and relative degree 2
+    y, ydot = np.broadcast_arrays(check_finite("y", y), check_finite("ydot", ydot))
+    xp = np.linalg.solve(obsv, np.vstack([y.ravel(), ydot.ravel()]))  # (n_p, N)
+    out = np.zeros((y.size, n))
+    out[:, : Ap.shape[0]] = xp.T
+    return out[0] if y.ndim == 0 else out
 
 
 #: Augmented systems kept by :func:`nominal_augmented` (a bench's mass reset of 1024 envs

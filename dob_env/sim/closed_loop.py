@@ -24,7 +24,13 @@ from dob_env.model.discrete import (
     discretize_zoh,
 )
 from dob_env.model.feedforward import ReferenceFeedforward
-from dob_env.model.observer import AugmentedSystem, nominal_augmented, nominal_key
+from dob_env.model.observer import (
+    AugmentedSystem,
+    consistent_state,
+    nominal_augmented,
+    nominal_key,
+)
+from dob_env.model.plant import nominal_realization
 from dob_env.model.signals import MAX_DELAY_STEPS, quantize, reference_signal
 from dob_env.sim import kernel as _k
 from dob_env.sim.exogenous import exogenous_tables, table_samples
@@ -283,6 +289,12 @@ class ClosedLoop:
         loop's stability and its guarantees do not depend on :math:`\\hat d`;
         :meth:`set_reference_lags` changes it online. The true error ``e_true`` is always
         :math:`y_{ref}(t) - \\theta(t)`.
+    observer_source : callable, optional
+        ``observer_source(scenario, L, hold, lookahead) -> DiscreteObserver | None``: the
+        discrete observer of the gain ``L`` installed with ``scenario`` if the caller has it
+        already (a gain schedule's table,
+        :meth:`dob_env.envs.residual_task.GainResolver.observer`), else ``None`` (the loop
+        discretizes the gain itself). Asked at every install with a gain.
 
     Notes
     -----
@@ -304,7 +316,11 @@ class ClosedLoop:
         w_hat_lookahead: float = 0.0,
         residual_known: bool = True,
         reference_lag: str = "none",
+        observer_source=None,
     ) -> None:
+        if observer_source is not None and not callable(observer_source):
+            raise ConfigError("observer_source", "expected a callable or None")
+        self._observer_source = observer_source
         if reference_lag not in REFERENCE_LAGS:
             raise ConfigError(
                 "reference_lag", f"must be one of {list(REFERENCE_LAGS)}, got {reference_lag!r}"
@@ -439,6 +455,8 @@ class ClosedLoop:
         ctrl: dict[tuple, list[int]] = {}
         obs: dict[tuple, list[int]] = {}
         checked: list[np.ndarray | None] = [None] * envs.size
+        observers: list[DiscreteObserver | None] = [None] * envs.size
+        source = self._observer_source
         for j, (s, L) in enumerate(zip(scenarios, gl, strict=True)):
             if s.sensor.delay_steps >= max(self._n_buf, 1):
                 raise ConfigError(
@@ -446,7 +464,20 @@ class ClosedLoop:
                     f"{s.sensor.delay_steps} exceeds the allocated {max(self._n_buf - 1, 0)}",
                 )
             ctrl.setdefault((s.controller, s.dt), []).append(j)
-            if L is not None:
+            ob = None if L is None or source is None else source(s, L, self._hold, self._lookahead)
+            if ob is not None:  # the source's observer of this gain (a schedule's table)
+                Lc = check_finite("L", L).ravel()
+                if Lc.shape != (ob.n,) or ob.hold != self._hold or ob.lookahead != self._lookahead:
+                    raise ConfigError(
+                        "observer_source",
+                        f"gave an observer of order {ob.n}, hold {ob.hold!r} and lookahead "
+                        f"{ob.lookahead} for a gain of {Lc.size} entries (the loop: hold "
+                        f"{self._hold!r}, lookahead {self._lookahead})",
+                    )
+                checked[j] = Lc
+                observers[j] = ob
+                block[od0:end, j] = self._observer_rows(ob)
+            elif L is not None:
                 key = _nominal_key(s)
                 Lc = _augmented(key).check_gain(L, field="L")
                 checked[j] = Lc
@@ -462,7 +493,6 @@ class ClosedLoop:
             kd[nk_all, :nk] = Kd[nk, :nk]
             kd[nk_all, nk_all] = Kd[nk, nk]
             block[kd0:od0, js] = kd.reshape(-1, 1)
-        observers: list[DiscreteObserver | None] = [None] * envs.size
         with blas_one_thread():  # one limit for all the expm calls, not one per observer
             for (key, Lt, dt), js in obs.items():
                 ob = _observer_block(key, Lt, dt, self._hold, self._lookahead)
@@ -739,10 +769,11 @@ class ClosedLoop:
         x[_k.S_OM] = om0
         for j in starts or ():
             i = int(idx[j])
-            if self._gains[i] is not None:
-                aug = _augmented(_nominal_key(self._scenarios[i]))
+            L = self._gains[i]
+            if L is not None:
+                plant_ss = nominal_realization(self._scenarios[i].plant)
                 xo0 = _k.S_BASE + self._n_ctrl
-                x[xo0 : xo0 + aug.n, j] = aug.consistent_state(th0[j], om0[j])
+                x[xo0 : xo0 + L.size, j] = consistent_state(plant_ss, L.size, th0[j], om0[j])
         # rest output of the play operator for v = 0 (Backlash.initial_output)
         x[_k.S_BLS] = backlash_step(0.0, 0.0, p[_k.P_D1], p[_k.P_D2], p[_k.P_M1], p[_k.P_M2])
         if self._n_buf:

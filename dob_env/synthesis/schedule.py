@@ -81,8 +81,9 @@ def with_reference_mode(exo: ExoSystem, freq_hz: float) -> ExoSystem:
     if f <= 0:
         raise ConfigError("freq_hz", f"the reference frequency must be > 0, got {f}")
     last = exo.modes[-1]
-    mode = ResonantMode(omega=TWO_PI * f, zeta=last.zeta, amplitude=last.amplitude)
-    return dataclasses.replace(exo, modes=(*exo.modes[:-1], mode))
+    return exo.with_last_mode(
+        ResonantMode(omega=TWO_PI * f, zeta=last.zeta, amplitude=last.amplitude)
+    )
 
 
 def _param(problem: SynthesisProblem, n: int) -> PoleParametrization:
@@ -544,17 +545,29 @@ def verify_schedule(
     sampled (24b) (``wu_t_sampled``, on the problem's sampled loop), ``feasible`` (all of
     them), and, for each delay in ``delays``, the stable range of :math:`K_N` of the
     sampled loop as it runs (gravity and the sampled feedback linearization included).
+
+    The gains checked are those :meth:`ReferenceSchedule.gain` gives, the loops' own: with
+    :attr:`~ReferenceSchedule.tabulated` the table's, so the guarantees hold for what the
+    table gives. Each row then also has ``table_error``, the largest difference of the
+    table's gain from :meth:`~ReferenceSchedule.exact_gain` relative to each entry's
+    largest magnitude on the band (``None`` without a table).
     """
     rows = []
+    tabulated = schedule.tabulated and len(schedule.freqs_hz) >= 2
     for f in freqs_hz:
         prob = schedule.problem_for(f)
         L = schedule.gain(f)
+        table_error = None
+        if tabulated:
+            scale = schedule.gain_table().scale
+            table_error = float(np.max(np.abs(L - schedule.exact_gain(f)) / scale))
         m = evaluate_gain(prob, L, dt=(prob.sampled.dt if prob.sampled else 1e-3))
         r = prob.max_pole_magnitude
         feasible = bool(
             m.feasible and m.wu_t_sampled < 1.0 and (r is None or m.max_abs_eig <= r * (1 + 1e-9))
         )
         row = {"freq_hz": float(f), **m.as_dict(), "feasible": feasible}
+        row["table_error"] = table_error
         loop = sampled_loop(prob, L)
         spec = prob.sampled
         for d in delays:
