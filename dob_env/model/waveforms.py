@@ -47,6 +47,8 @@ __all__ = [
     "Pulse",
     "Ramp",
     "Steps",
+    "butter2_sos",
+    "butter2_white_gain",
     "minimum_jerk",
 ]
 
@@ -411,21 +413,76 @@ class ColoredNoise:
         return self.rms * (grid[i] + frac * (grid[i + 1] - grid[i]))
 
 
+def butter2_sos(bandwidth_hz: float, fs: float) -> np.ndarray:
+    r"""The 2nd-order Butterworth low-pass of ``scipy.signal.butter(2, ..., output="sos")``.
+
+    In closed form: the bilinear transform with pre-warping, :math:`K = \tan(\pi f_c/f_s)`,
+    :math:`D = 1 + \sqrt 2 K + K^2`, :math:`b = (K^2/D)\,[1, 2, 1]`,
+    :math:`a = [1,\ 2(K^2 - 1)/D,\ (1 - \sqrt 2 K + K^2)/D]`. It agrees with SciPy's
+    (analog poles, bilinear map, ``zpk2sos``) to rounding: within a few ulps of each part's
+    scale (``b`` of ``b0``, ``a`` of 1) over the bandwidths the noise allows
+    (``tests/test_colored_noise_filter.py``).
+
+    Returns
+    -------
+    ndarray, shape (1, 6)
+        One second-order section ``[b0, b1, b2, 1, a1, a2]``.
+    """
+    K = math.tan(math.pi * bandwidth_hz / fs)
+    K2 = K * K
+    r2 = math.sqrt(2.0) * K
+    D = 1.0 + r2 + K2
+    b0 = K2 / D
+    return np.array([[b0, 2.0 * b0, b0, 1.0, 2.0 * (K2 - 1.0) / D, (1.0 - r2 + K2) / D]])
+
+
+def butter2_white_gain(bandwidth_hz: float, fs: float) -> float:
+    r""":math:`\sum_k h_k^2` of :func:`butter2_sos`: its output variance for unit white noise.
+
+    The filter is :math:`b_0 (1 + z^{-1})^2` on the AR(2) process :math:`1/A(z)`, whose
+    autocovariances are :math:`\gamma_0 = (1 + a_2)/((1 - a_2)(1 + a_1 + a_2)(1 - a_1 +
+    a_2))`, :math:`\gamma_1 = -a_1\gamma_0/(1 + a_2)`, :math:`\gamma_2 = -a_1\gamma_1 -
+    a_2\gamma_0` (Yule-Walker), so :math:`\sum h^2 = b_0^2 (6\gamma_0 + 8\gamma_1 +
+    2\gamma_2)`. The factors of :math:`\gamma_0` are written from :math:`K` and :math:`D`
+    (:math:`1 - a_2 = 2\sqrt 2 K/D`, :math:`1 + a_1 + a_2 = 4K^2/D`, :math:`1 - a_1 + a_2
+    = 4/D`), free of the cancellation near the unit circle: accurate to a few ulps (an
+    impulse-response sum over 40 time constants loses up to 5e-10 at 0.1 Hz).
+    """
+    K = math.tan(math.pi * bandwidth_hz / fs)
+    K2 = K * K
+    r2 = math.sqrt(2.0) * K
+    D = 1.0 + r2 + K2
+    b0 = K2 / D
+    a1 = 2.0 * (K2 - 1.0) / D
+    a2 = (1.0 - r2 + K2) / D
+    g0 = ((2.0 + 2.0 * K2) / D) / ((2.0 * r2 / D) * (4.0 * K2 / D) * (4.0 / D))
+    return b0 * b0 * g0 * ((6.0 - 2.0 * a2) - (8.0 - 2.0 * a1) * a1 / (1.0 + a2))
+
+
 @lru_cache(maxsize=32)
 def _noise_blocks(bandwidth_hz: float, order: int, seed: int, blocks: int) -> np.ndarray:
-    """Unit-RMS filtered noise of ``blocks`` blocks (read-only, cached)."""
-    from scipy.signal import butter, sosfilt, sosfilt_zi  # heavy: imported on first use
+    """Unit-RMS filtered noise of ``blocks`` blocks (read-only, cached).
+
+    Order 2 (the families' noise) designs its filter and its white-noise gain in closed
+    form (:func:`butter2_sos`, :func:`butter2_white_gain`); other orders by
+    ``scipy.signal.butter`` and the sum of the squared impulse response.
+    """
+    from scipy.signal import butter, sosfilt  # heavy: imported on first use
 
     fs = 1.0 / NOISE_GRID_DT
-    sos = butter(order, bandwidth_hz, fs=fs, output="sos")
-    # exact white-noise gain: sum of the squared impulse response (decays in ~10 / bandwidth)
-    n_imp = int(40 * fs / bandwidth_hz) + 16
-    impulse = np.zeros(n_imp)
-    impulse[0] = 1.0
-    gain = math.sqrt(float(np.sum(sosfilt(sos, impulse) ** 2)))
+    if order == 2:
+        sos = butter2_sos(bandwidth_hz, fs)
+        gain = math.sqrt(butter2_white_gain(bandwidth_hz, fs))
+    else:
+        sos = butter(order, bandwidth_hz, fs=fs, output="sos")
+        # white-noise gain: sum of the squared impulse response (decays in ~10 / bandwidth)
+        n_imp = int(40 * fs / bandwidth_hz) + 16
+        impulse = np.zeros(n_imp)
+        impulse[0] = 1.0
+        gain = math.sqrt(float(np.sum(sosfilt(sos, impulse) ** 2)))
     burn = int(10 * fs / bandwidth_hz) + 16
     rng = np.random.default_rng([seed, 0])
-    zi = sosfilt_zi(sos) * 0.0
+    zi = np.zeros((sos.shape[0], 2))  # at rest (sosfilt_zi's shape)
     _, zi = sosfilt(sos, rng.standard_normal(burn), zi=zi)
     out = []
     for b in range(blocks):
