@@ -1,0 +1,139 @@
+"""The gain schedule's tables against its exact per-frequency path.
+
+The tables (:mod:`dob_env.synthesis.schedule_table`) interpolate the exact gain and the
+exact discrete observer on Chebyshev points between the schedule's grid points. Their
+tolerance, :data:`TABLE_TOLERANCE` (1e-9 of each entry's largest magnitude), is what the
+table's own error estimate (the tail of its Chebyshev coefficients) must stay below when
+it is built; the exact path itself rounds at ~1e-13 of that scale (the map from the
+observer polynomial to the gain divides by the internal model's polynomial).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from dob_env.envs import RESIDUAL_ID
+from dob_env.errors import ConfigError, NonFiniteError
+from dob_env.model.discrete import discrete_observer
+from dob_env.model.observer import nominal_augmented, nominal_key
+from dob_env.synthesis.schedule import load_schedule
+from dob_env.synthesis.schedule_table import TABLE_TOLERANCE, ChebyshevTable
+
+SCHEDULES = {name: load_schedule(name) for name in ("im_schedule", "im_schedule_asrun")}
+
+
+def _off_grid(schedule, n=40, seed=0):
+    """Frequencies strictly between the grid points and the Chebyshev nodes."""
+    lo, hi = schedule.range_hz
+    return np.random.default_rng(seed).uniform(lo, hi, n)
+
+
+def test_a_table_reproduces_an_analytic_function_within_its_estimate():
+    table = ChebyshevTable(
+        np.array([0.0, 0.5, 2.0]), lambda x: np.array([np.exp(x), np.sin(3 * x)])
+    )
+    x = np.linspace(0.0, 2.0, 101)
+    ref = np.column_stack([np.exp(x), np.sin(3 * x)])
+    err = np.max(np.abs(table.many(x) - ref) / table.scale)
+    assert err <= max(table.error_estimate, 1e-15)
+    assert table.error_estimate < TABLE_TOLERANCE
+    many = table.many(x)
+    for xi, row in zip(x[::10], many[::10], strict=True):  # the scalar path: the same sums
+        np.testing.assert_allclose(table(xi), row, rtol=0, atol=4e-16 * table.scale.max())
+
+
+def test_a_table_is_exact_at_its_nodes_and_refuses_points_outside():
+    table = ChebyshevTable(
+        np.array([1.0, 2.0]), lambda x: np.array([1.0 / x]), degree=6, tolerance=1.0
+    )
+    for node, value in zip(table.nodes[0], table.values[0], strict=True):
+        assert table(node)[0] == value[0]
+    with pytest.raises(ConfigError, match="outside"):
+        table(2.5)
+    with pytest.raises(NonFiniteError, match=r"table\.x"):
+        table(float("nan"))
+
+
+def test_a_kink_inside_a_segment_is_refused_when_the_table_is_built():
+    with pytest.raises(ConfigError, match="error estimate"):
+        ChebyshevTable(np.array([0.0, 1.0]), lambda x: np.array([abs(x - 0.3)]))
+    # at a break the kink is allowed: each side is a polynomial
+    table = ChebyshevTable(np.array([0.0, 0.3, 1.0]), lambda x: np.array([abs(x - 0.3)]))
+    assert table(0.65)[0] == pytest.approx(0.35, abs=1e-15)
+
+
+@pytest.mark.parametrize("name", sorted(SCHEDULES))
+def test_the_gain_table_matches_the_exact_gain_off_the_grid(name):
+    schedule = SCHEDULES[name]
+    table = schedule.gain_table()
+    assert table.error_estimate < TABLE_TOLERANCE
+    for f in _off_grid(schedule):
+        L = schedule.gain(f)
+        exact = schedule.exact_gain(f)
+        assert np.max(np.abs(L - exact) / table.scale) < TABLE_TOLERANCE, f
+    for f in schedule.freqs_hz:  # on the grid the table holds the exact gain itself
+        np.testing.assert_array_equal(schedule.gain(f), schedule.exact_gain(f))
+
+
+@pytest.mark.parametrize("name", sorted(SCHEDULES))
+def test_the_observer_table_matches_the_exact_discretization_off_the_grid(name):
+    schedule = SCHEDULES[name]
+    plant = schedule.problem.plant
+    for hold, lookahead in (("foh", 0.0), ("zoh", 0.002)):
+        table = schedule.observer_table(dt=1e-3, hold=hold, lookahead=lookahead)
+        assert table.error_estimate < TABLE_TOLERANCE
+        for f in _off_grid(schedule, n=15, seed=1):
+            ob = schedule.observer(f, dt=1e-3, hold=hold, lookahead=lookahead)
+            aug = nominal_augmented(*nominal_key(plant, schedule.exo_for(f)))
+            ref = discrete_observer(
+                aug, schedule.exact_gain(f), 1e-3, hold=hold, lookahead=lookahead
+            )
+            got = np.concatenate([ob.Od.ravel(), ob.readouts.ravel(), ob.feedthrough, ob.gamma1])
+            want = np.concatenate(
+                [ref.Od.ravel(), ref.readouts.ravel(), ref.feedthrough, ref.gamma1]
+            )
+            assert np.max(np.abs(got - want) / table.scale) < TABLE_TOLERANCE, (f, hold)
+            assert (ob.hold, ob.lookahead) == (hold, lookahead)
+
+
+def test_the_exact_path_is_the_one_without_tables():
+    schedule = dataclasses.replace(SCHEDULES["im_schedule"], tabulated=False)
+    f = 1.2345
+    assert schedule.gain(f) is schedule.exact_gain(f)  # memoized, no table built
+    assert not schedule._tables
+
+
+def _episode_rms(schedule, quantization: float, steps: int = 100) -> np.ndarray:
+    """Settled RMS of e of 8 sub-envs (one seed) on ``schedule``'s path, no residual."""
+    env = gym.make_vec(
+        RESIDUAL_ID,
+        num_envs=8,
+        vectorization_mode="vector_entry_point",
+        scenario="train",
+        base="two-dof",
+        controller="im_schedule",
+        observer_hold="foh",
+    ).unwrapped
+    env._gains._schedule = schedule  # the path under test (the bench swaps it the same way)
+    env.reset(seed=3, options={"sensor.quantization": quantization, "sensor.noise_std": 0.0})
+    err = []
+    for k in range(steps):
+        *_, info = env.step(np.zeros((8, 1), dtype=np.float32))
+        if k >= steps // 2:
+            err.append(info["e"])
+    env.close()
+    return np.sqrt(np.mean(np.square(err), axis=0))
+
+
+def test_the_env_gives_the_exact_paths_results_within_the_tables_tolerance():
+    # without the encoder the loop is a smooth map of its gains: a change of 1e-9 of each
+    # gain entry's scale (the table's tolerance) moves a stable loop's error by about as
+    # much relative; measured 8e-12 here
+    table = load_schedule("im_schedule")
+    exact = dataclasses.replace(table, tabulated=False)
+    a, b = _episode_rms(table, 0.0), _episode_rms(exact, 0.0)
+    np.testing.assert_allclose(a, b, rtol=1e-8)
