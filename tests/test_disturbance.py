@@ -8,6 +8,7 @@ from scipy.linalg import expm
 
 from dob_env.errors import AssumptionError, ConfigError, NonFiniteError
 from dob_env.model.disturbance import ExoSystem, ResonantMode, paper_exo_system
+from dob_env.model.plant import check_detectable
 
 OMEGA_W = 5.0 * 2.0 * math.pi
 ZETA = 0.002
@@ -150,3 +151,23 @@ def test_a4_rejects_a_plant_zero_at_an_exo_eigenvalue():
     lam = complex(-ZETA * OMEGA_W, OMEGA_W * math.sqrt(1 - ZETA**2))
     with pytest.raises(AssumptionError, match=r"^\(A4\)"):
         exo.check_plant_zeros([-3.0, lam])
+
+
+def test_moving_the_last_mode_equals_the_validated_construction():
+    exo = ExoSystem(1, 100.0, (ResonantMode(31.4, 0.002, 500.0), ResonantMode(5.0, 0.0, 500.0)))
+    for omega in (0.5, 7.3, 31.0, 31.5, 60.0):
+        mode = ResonantMode(omega, 0.0, 500.0)
+        moved = exo.with_last_mode(mode)
+        full = ExoSystem(1, 100.0, (exo.modes[0], mode))
+        assert moved == full and hash(moved) == hash(full)
+        np.testing.assert_array_equal(moved.A, full.A)
+        np.testing.assert_array_equal(moved.eigenvalues, full.eigenvalues)
+        check_detectable("(A3)", moved.A, moved.C)  # what the skipped check would say
+
+
+def test_moving_the_last_mode_onto_another_takes_the_full_check():
+    exo = ExoSystem(1, 1.0, (ResonantMode(10.0, 0.0, 1.0), ResonantMode(5.0, 0.0, 1.0)))
+    with pytest.raises(AssumptionError, match="not detectable"):
+        exo.with_last_mode(ResonantMode(10.0, 0.0, 1.0))  # two undamped blocks at one line
+    with pytest.raises(ConfigError, match="last mode"):
+        ExoSystem(1, 1.0, ()).with_last_mode(ResonantMode(10.0, 0.0, 1.0))

@@ -1,8 +1,12 @@
-"""What the autoreset caches (the plant's polynomials and zeros, A_w and its eigenvalues)
-changes no number: the scheduled gains equal, bit for bit, those of the construction that
-rebuilds everything per draw (the code before the caches, kept here as the reference)."""
+"""What the exact path caches (the plant's polynomials and zeros, A_w and its eigenvalues)
+changes no number: its scheduled gains equal, bit for bit, those of the construction that
+rebuilds everything per draw (the code before the caches, kept here as the reference).
+The tables the envs read (``tabulated``) are within their tolerance of it
+(``tests/test_schedule_table.py``); here they are checked against the same reference."""
 
 from __future__ import annotations
+
+import dataclasses
 
 import control as ct
 import numpy as np
@@ -14,6 +18,7 @@ from dob_env.model.observer import nominal_augmented, nominal_key
 from dob_env.model.plant import nominal_realization, nominal_zeros
 from dob_env.sim.scenarios import load_scenario
 from dob_env.synthesis.schedule import load_schedule
+from dob_env.synthesis.schedule_table import TABLE_TOLERANCE
 from dob_env.synthesis.toolkit import PoleParametrization
 
 SCHEDULE = load_schedule("im_schedule")
@@ -65,14 +70,22 @@ def _schedule_coefficients(f: float, n: int) -> np.ndarray:
 def test_scheduled_gains_are_bit_identical_to_the_construction_without_caches():
     rng = np.random.default_rng(7)
     lo, hi = SCHEDULE.range_hz
-    resolver = GainResolver("im_schedule")
+    resolver = GainResolver("im_schedule")  # the env's autoreset path, on its tables
+    exact = GainResolver("im_schedule")
+    exact._schedule = dataclasses.replace(exact.schedule, tabulated=False)
+    scale = SCHEDULE.gain_table().scale
     for f in [lo, hi, *rng.uniform(lo, hi, 12)]:
         scenario = load_scenario("case2", [f"reference.freq_hz={float(f)!r}"])
-        scheduled, L = resolver.resolve(scenario)  # the env's autoreset path
+        scheduled, L = exact.resolve(scenario)
         aug = nominal_augmented(*nominal_key(scheduled.plant, scheduled.exo))
         reference = _reference_gain(aug, _schedule_coefficients(float(f), aug.n))
         np.testing.assert_array_equal(L, reference)
-        np.testing.assert_array_equal(SCHEDULE.gain(float(f), plant=scheduled.plant), reference)
+        np.testing.assert_array_equal(
+            SCHEDULE.exact_gain(float(f), plant=scheduled.plant), reference
+        )
+        tabled, L_table = resolver.resolve(scenario)
+        assert tabled.exo == scheduled.exo
+        assert np.max(np.abs(L_table - reference) / scale) < TABLE_TOLERANCE
         # the cached matrices, eigenvalues and polynomials equal fresh ones
         Aw, Cw = _exo_matrices(scheduled.exo)
         np.testing.assert_array_equal(scheduled.exo.A, Aw)
