@@ -11,6 +11,7 @@ observer polynomial to the gain divides by the internal model's polynomial).
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import gymnasium as gym
 import numpy as np
@@ -137,3 +138,12 @@ def test_the_env_gives_the_exact_paths_results_within_the_tables_tolerance():
     exact = dataclasses.replace(table, tabulated=False)
     a, b = _episode_rms(table, 0.0), _episode_rms(exact, 0.0)
     np.testing.assert_allclose(a, b, rtol=1e-8)
+
+
+def test_a_schedule_with_its_tables_pickles_and_gives_the_same_gains():
+    schedule = load_schedule("im_schedule")
+    schedule.observer(1.1, dt=1e-3, hold="foh")  # builds both tables
+    copy = pickle.loads(pickle.dumps(schedule))
+    assert copy._tables.keys() == schedule._tables.keys()
+    for f in (0.3, 1.1, 1.77):
+        np.testing.assert_array_equal(copy.gain(f), schedule.gain(f))

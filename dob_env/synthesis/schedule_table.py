@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import bisect
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 
 import numpy as np
 
@@ -47,7 +47,8 @@ class ChebyshevTable:
     breaks : sequence of float
         Increasing segment ends; the function may have kinks there, never inside.
     fn : callable
-        ``fn(x) -> 1-D array`` (one length for every ``x``), the exact function.
+        ``fn(x) -> 1-D array`` (one length for every ``x``), the exact function; called at
+        the nodes when the table is built, not kept (the table pickles without it).
     degree : int
         Polynomial degree per segment (``degree + 1`` samples each).
     tolerance : float
@@ -75,7 +76,7 @@ class ChebyshevTable:
     """
 
     breaks: np.ndarray
-    fn: Callable[[float], np.ndarray] = field(repr=False)
+    fn: InitVar[Callable[[float], np.ndarray]]
     degree: int = TABLE_DEGREE
     tolerance: float = TABLE_TOLERANCE
     nodes: np.ndarray = field(init=False, repr=False)
@@ -85,7 +86,7 @@ class ChebyshevTable:
     _weights: np.ndarray = field(init=False, repr=False)
     _break_list: list = field(init=False, repr=False)
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, fn: Callable[[float], np.ndarray]) -> None:
         b = check_finite("table.breaks", self.breaks).ravel()
         if b.size < 2 or np.any(np.diff(b) <= 0):
             raise ConfigError("table.breaks", "expected at least two increasing segment ends")
@@ -101,7 +102,7 @@ class ChebyshevTable:
         nodes = 0.5 * (lo + hi) + 0.5 * (hi - lo) * t
         nodes[:, 0], nodes[:, -1] = b[:-1], b[1:]  # the breaks themselves, bit for bit
         values = np.array(
-            [[np.asarray(self.fn(float(x)), dtype=float) for x in row] for row in nodes]
+            [[np.asarray(fn(float(x)), dtype=float) for x in row] for row in nodes]
         )
         if not np.all(np.isfinite(values)):
             raise NonFiniteError("table", "the tabulated function is not finite at a node")
