@@ -73,7 +73,7 @@ def test_scheduled_gains_are_bit_identical_to_the_construction_without_caches():
     resolver = GainResolver("im_schedule")  # the env's autoreset path, on its tables
     exact = GainResolver("im_schedule")
     exact._schedule = dataclasses.replace(exact.schedule, tabulated=False)
-    scale = SCHEDULE.gain_table().scale
+    scale = np.max(np.abs([SCHEDULE.exact_gain(f) for f in np.linspace(lo, hi, 50)]), axis=0)
     for f in [lo, hi, *rng.uniform(lo, hi, 12)]:
         scenario = load_scenario("case2", [f"reference.freq_hz={float(f)!r}"])
         scheduled, L = exact.resolve(scenario)

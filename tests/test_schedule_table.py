@@ -33,49 +33,70 @@ def _off_grid(schedule, n=40, seed=0):
     return np.random.default_rng(seed).uniform(lo, hi, n)
 
 
+def _fn(x):
+    return np.array([np.exp(x), np.sin(3 * x)])
+
+
 def test_a_table_reproduces_an_analytic_function_within_its_estimate():
-    table = ChebyshevTable(
-        np.array([0.0, 0.5, 2.0]), lambda x: np.array([np.exp(x), np.sin(3 * x)])
-    )
+    table = ChebyshevTable(np.array([0.0, 0.5, 1.0, 1.5, 2.0]))
     x = np.linspace(0.0, 2.0, 101)
+    got = np.array([table(xi, _fn) for xi in x])
     ref = np.column_stack([np.exp(x), np.sin(3 * x)])
-    err = np.max(np.abs(table.many(x) - ref) / table.scale)
-    assert err <= max(table.error_estimate, 1e-15)
-    assert table.error_estimate < TABLE_TOLERANCE
-    many = table.many(x)
-    for xi, row in zip(x[::10], many[::10], strict=True):  # the scalar path: the same sums
-        np.testing.assert_allclose(table(xi), row, rtol=0, atol=4e-16 * table.scale.max())
+    scale = np.max(np.abs(ref), axis=0)
+    assert np.max(np.abs(got - ref) / scale) <= max(table.error_estimate, 1e-15)
+    assert 0 < table.error_estimate < TABLE_TOLERANCE
+
+
+def test_a_segment_is_built_on_first_use_and_never_changes():
+    calls = []
+
+    def fn(x):
+        calls.append(x)
+        return _fn(x)
+
+    table = ChebyshevTable(np.array([0.0, 0.5, 1.0, 2.0]))
+    first = table(0.7, fn)
+    assert table.built == [1] and len(calls) == table.degree + 1
+    assert np.array_equal(table(0.7, fn), first) and len(calls) == table.degree + 1
+    # the same values whichever segment was built first
+    other = ChebyshevTable(np.array([0.0, 0.5, 1.0, 2.0])).build_all(_fn)
+    np.testing.assert_array_equal(other(0.7, _fn), first)
 
 
 def test_a_table_is_exact_at_its_nodes_and_refuses_points_outside():
-    table = ChebyshevTable(
-        np.array([1.0, 2.0]), lambda x: np.array([1.0 / x]), degree=6, tolerance=1.0
-    )
-    for node, value in zip(table.nodes[0], table.values[0], strict=True):
-        assert table(node)[0] == value[0]
+    table = ChebyshevTable(np.array([1.0, 2.0]), degree=6, tolerance=1.0)
+    table.build_all(lambda x: np.array([1.0 / x]))
+    for node in table.nodes[0]:
+        assert table(node, None)[0] == 1.0 / node
     with pytest.raises(ConfigError, match="outside"):
-        table(2.5)
+        table(2.5, None)
     with pytest.raises(NonFiniteError, match=r"table\.x"):
-        table(float("nan"))
+        table(float("nan"), None)
 
 
-def test_a_kink_inside_a_segment_is_refused_when_the_table_is_built():
+def test_a_kink_inside_a_segment_is_refused_when_the_segment_is_built():
+    kink = ChebyshevTable(np.array([0.0, 1.0]))
     with pytest.raises(ConfigError, match="error estimate"):
-        ChebyshevTable(np.array([0.0, 1.0]), lambda x: np.array([abs(x - 0.3)]))
+        kink(0.5, lambda x: np.array([abs(x - 0.3)]))
     # at a break the kink is allowed: each side is a polynomial
-    table = ChebyshevTable(np.array([0.0, 0.3, 1.0]), lambda x: np.array([abs(x - 0.3)]))
-    assert table(0.65)[0] == pytest.approx(0.35, abs=1e-15)
+    table = ChebyshevTable(np.array([0.0, 0.3, 1.0]))
+    assert table(0.65, lambda x: np.array([abs(x - 0.3)]))[0] == pytest.approx(0.35, abs=1e-15)
+
+
+def _scale(values):
+    """Each entry's largest magnitude (1 where it is always 0: the readouts' zeros)."""
+    scale = np.max(np.abs(np.asarray(values)), axis=0)
+    return np.where(scale > 0, scale, 1.0)
 
 
 @pytest.mark.parametrize("name", sorted(SCHEDULES))
 def test_the_gain_table_matches_the_exact_gain_off_the_grid(name):
     schedule = SCHEDULES[name]
-    table = schedule.gain_table()
-    assert table.error_estimate < TABLE_TOLERANCE
-    for f in _off_grid(schedule):
-        L = schedule.gain(f)
-        exact = schedule.exact_gain(f)
-        assert np.max(np.abs(L - exact) / table.scale) < TABLE_TOLERANCE, f
+    fs = _off_grid(schedule)
+    tabled = np.array([schedule.gain(f) for f in fs])
+    exact = np.array([schedule.exact_gain(f) for f in fs])
+    assert np.max(np.abs(tabled - exact) / _scale(exact)) < TABLE_TOLERANCE
+    assert 0 < schedule.gain_table().error_estimate < TABLE_TOLERANCE
     for f in schedule.freqs_hz:  # on the grid the table holds the exact gain itself
         np.testing.assert_array_equal(schedule.gain(f), schedule.exact_gain(f))
 
@@ -85,20 +106,24 @@ def test_the_observer_table_matches_the_exact_discretization_off_the_grid(name):
     schedule = SCHEDULES[name]
     plant = schedule.problem.plant
     for hold, lookahead in (("foh", 0.0), ("zoh", 0.002)):
-        table = schedule.observer_table(dt=1e-3, hold=hold, lookahead=lookahead)
-        assert table.error_estimate < TABLE_TOLERANCE
+        got, want = [], []
         for f in _off_grid(schedule, n=15, seed=1):
             ob = schedule.observer(f, dt=1e-3, hold=hold, lookahead=lookahead)
             aug = nominal_augmented(*nominal_key(plant, schedule.exo_for(f)))
             ref = discrete_observer(
                 aug, schedule.exact_gain(f), 1e-3, hold=hold, lookahead=lookahead
             )
-            got = np.concatenate([ob.Od.ravel(), ob.readouts.ravel(), ob.feedthrough, ob.gamma1])
-            want = np.concatenate(
-                [ref.Od.ravel(), ref.readouts.ravel(), ref.feedthrough, ref.gamma1]
+            got.append(
+                np.concatenate([ob.Od.ravel(), ob.readouts.ravel(), ob.feedthrough, ob.gamma1])
             )
-            assert np.max(np.abs(got - want) / table.scale) < TABLE_TOLERANCE, (f, hold)
+            want.append(
+                np.concatenate([ref.Od.ravel(), ref.readouts.ravel(), ref.feedthrough, ref.gamma1])
+            )
             assert (ob.hold, ob.lookahead) == (hold, lookahead)
+        err = np.abs(np.array(got) - np.array(want)) / _scale(want)
+        assert np.max(err) < TABLE_TOLERANCE, hold
+        table = schedule.observer_table(dt=1e-3, hold=hold, lookahead=lookahead)
+        assert 0 < table.error_estimate < TABLE_TOLERANCE
 
 
 def test_the_exact_path_is_the_one_without_tables():
@@ -145,5 +170,6 @@ def test_a_schedule_with_its_tables_pickles_and_gives_the_same_gains():
     schedule.observer(1.1, dt=1e-3, hold="foh")  # builds both tables
     copy = pickle.loads(pickle.dumps(schedule))
     assert copy._tables.keys() == schedule._tables.keys()
+    assert copy.gain_table().built == schedule.gain_table().built
     for f in (0.3, 1.1, 1.77):
         np.testing.assert_array_equal(copy.gain(f), schedule.gain(f))

@@ -91,6 +91,11 @@ def _param(problem: SynthesisProblem, n: int) -> PoleParametrization:
     return PoleParametrization(n, problem.sigma_s * (1.0 + m), problem.radius * (1.0 - m))
 
 
+#: Tables of the schedules' gains and observers, by content (:meth:`ReferenceSchedule._table`).
+_SHARED_TABLES: dict = {}
+#: Tables kept at most (a few kB each; cleared when full).
+_MAX_SHARED_TABLES = 64
+
 #: Relative slack of the coordinate bounds (a design on a bound, rounded in the file).
 _BOUND_SLACK = 1e-6
 
@@ -261,7 +266,8 @@ class ReferenceSchedule:
         if not self.tabulated or len(self.freqs_hz) < 2:
             return self.exact_gain(freq_hz, plant)
         f = self._in_band(freq_hz)
-        L = self.gain_table(plant)(f)
+        p = self.problem.plant if plant is None else plant
+        L = self.gain_table(p)(f, self._exact_gain_of(p))
         L.setflags(write=False)
         return L
 
@@ -295,16 +301,39 @@ class ReferenceSchedule:
         return min(max(f, lo), hi)
 
     def gain_table(self, plant=None) -> ChebyshevTable:
-        """The table of :meth:`exact_gain` over the band for one nominal model (built once).
+        """The table of :meth:`exact_gain` over the band for one nominal model.
 
         Breaks at the schedule's grid (the pole coordinates have kinks there), Chebyshev
-        points in between (:class:`~dob_env.synthesis.schedule_table.ChebyshevTable`).
+        points in between (:class:`~dob_env.synthesis.schedule_table.ChebyshevTable`); a
+        segment is built when :meth:`gain` first asks for a frequency in it.
         """
         p = self.problem.plant if plant is None else plant
-        key = ("gain", nominal_key(p, self.problem.exo)[:5])
+        return self._table(("gain", nominal_key(p, self.problem.exo)[:5]))
+
+    def _exact_gain_of(self, plant):
+        """``f -> exact_gain(f, plant)``: what :meth:`gain_table` tabulates."""
+        return lambda f: self.exact_gain(f, plant)
+
+    def _table(self, key: tuple) -> ChebyshevTable:
+        """The table ``key`` of this schedule, shared by every schedule of the same content.
+
+        An env, an evaluation or a bench row each load the schedule anew; the tables depend
+        only on the problem, the grid and the coordinates, so the process builds each
+        segment once (:data:`_SHARED_TABLES`).
+        """
         table = self._tables.get(key)
         if table is None:
-            table = ChebyshevTable(np.asarray(self.freqs_hz), lambda f: self.exact_gain(f, p))
+            content = self._cache.get("content")
+            if content is None:
+                problem = yaml.safe_dump(to_dict(self.problem), sort_keys=True)
+                content = self._cache["content"] = (problem, self.freqs_hz, self.coords)
+            shared = (content, key)
+            table = _SHARED_TABLES.get(shared)
+            if table is None:
+                table = ChebyshevTable(np.asarray(self.freqs_hz))
+                if len(_SHARED_TABLES) >= _MAX_SHARED_TABLES:
+                    _SHARED_TABLES.clear()
+                _SHARED_TABLES[shared] = table
             self._tables[key] = table
         return table
 
@@ -318,22 +347,19 @@ class ReferenceSchedule:
         gamma1]`` flattened (:meth:`observer` unpacks it).
         """
         p = self.problem.plant if plant is None else plant
-        key = ("observer", nominal_key(p, self.problem.exo)[:5], float(dt), hold, float(lookahead))
-        table = self._tables.get(key)
-        if table is None:
+        key = nominal_key(p, self.problem.exo)[:5]
+        return self._table(("observer", key, float(dt), hold, float(lookahead)))
 
-            def exact(f: float) -> np.ndarray:
-                aug = nominal_augmented(*nominal_key(p, self.exo_for(f)))
-                ob = discrete_observer(
-                    aug, self.exact_gain(f, p), dt, hold=hold, lookahead=lookahead
-                )
-                return np.concatenate(
-                    [ob.Od.ravel(), ob.readouts.ravel(), ob.feedthrough, ob.gamma1]
-                )
+    def _exact_observer_of(self, plant, dt: float, hold: str, lookahead: float):
+        """``f -> [Od, readouts, feedthrough, gamma1]`` of the exact path at ``f``."""
 
-            table = ChebyshevTable(np.asarray(self.freqs_hz), exact)
-            self._tables[key] = table
-        return table
+        def exact(f: float) -> np.ndarray:
+            aug = nominal_augmented(*nominal_key(plant, self.exo_for(f)))
+            L = self.exact_gain(f, plant)
+            ob = discrete_observer(aug, L, dt, hold=hold, lookahead=lookahead)
+            return np.concatenate([ob.Od.ravel(), ob.readouts.ravel(), ob.feedthrough, ob.gamma1])
+
+        return exact
 
     def observer(
         self, freq_hz: float, plant=None, *, dt: float, hold: str = "zoh", lookahead: float = 0.0
@@ -347,7 +373,8 @@ class ReferenceSchedule:
         if not self.tabulated or len(self.freqs_hz) < 2:
             aug = nominal_augmented(*nominal_key(p, self.exo_for(f)))
             return discrete_observer(aug, self.exact_gain(f, p), dt, hold=hold, lookahead=lookahead)
-        v = self.observer_table(p, dt=dt, hold=hold, lookahead=lookahead)(f)
+        table = self.observer_table(p, dt=dt, hold=hold, lookahead=lookahead)
+        v = table(f, self._exact_observer_of(p, dt, hold, lookahead))
         n = 2 + self.problem.exo.n
         m = len(READOUTS)
         i = n * (n + 2)
@@ -550,7 +577,7 @@ def verify_schedule(
     :attr:`~ReferenceSchedule.tabulated` the table's, so the guarantees hold for what the
     table gives. Each row then also has ``table_error``, the largest difference of the
     table's gain from :meth:`~ReferenceSchedule.exact_gain` relative to each entry's
-    largest magnitude on the band (``None`` without a table).
+    largest magnitude on the table's segment (``None`` without a table).
     """
     rows = []
     tabulated = schedule.tabulated and len(schedule.freqs_hz) >= 2
@@ -559,7 +586,8 @@ def verify_schedule(
         L = schedule.gain(f)
         table_error = None
         if tabulated:
-            scale = schedule.gain_table().scale
+            p = schedule.problem.plant
+            scale = schedule.gain_table().scale_at(f, schedule._exact_gain_of(p))
             table_error = float(np.max(np.abs(L - schedule.exact_gain(f)) / scale))
         m = evaluate_gain(prob, L, dt=(prob.sampled.dt if prob.sampled else 1e-3))
         r = prob.max_pole_magnitude
