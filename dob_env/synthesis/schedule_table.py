@@ -26,7 +26,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from dob_env.errors import ConfigError, NonFiniteError, check_finite
+from dob_env.errors import ConfigError, NonFiniteError, check_finite, check_int
 
 __all__ = ["TABLE_DEGREE", "TABLE_TOLERANCE", "ChebyshevTable"]
 
@@ -71,9 +71,7 @@ class ChebyshevTable:
         b = check_finite("table.breaks", breaks).ravel()
         if b.size < 2 or np.any(np.diff(b) <= 0):
             raise ConfigError("table.breaks", "expected at least two increasing segment ends")
-        if isinstance(degree, bool) or not isinstance(degree, int) or degree < 2:
-            raise ConfigError("table.degree", f"expected an integer >= 2, got {degree!r}")
-        p = degree
+        p = check_int("table.degree", degree, 2)
         k = np.arange(p + 1)
         t = -np.cos(np.pi * k / p)  # increasing on [-1, 1], ends included
         t[0], t[-1] = -1.0, 1.0
