@@ -9,7 +9,8 @@ the ``two-dof:im`` loop. CPU time (``process_time``), not wall time, so that ano
 process on the machine does not count.
 
 For the scheduled cases each child process times both paths of the gain schedule in
-interleaved repetitions, on the same env: the tables
+interleaved repetitions, on the same env (a garbage collection, untimed, before each, so
+that neither pays for the other's garbage): the tables
 (:meth:`~dob_env.synthesis.schedule.ReferenceSchedule.gain_table` and
 ``observer_table``, what the envs run) and the exact per-frequency recomputation
 (``tabulated=False``: the internal model's augmented system, the polynomial map and the
@@ -32,6 +33,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import gc
 import hashlib
 import json
 import os
@@ -95,6 +97,7 @@ def measure(case: str, n_envs: int = 256, reps: int = 3) -> dict:
         for path, sch in paths.items():
             if sch is not None:
                 env._gains._schedule = sch
+            gc.collect()  # untimed: no path pays the collection of the other's garbage
             for i in idx.tolist():
                 s = timed(path, "draw", env.settings.episode_scenario, env._rngs[i])
                 env._scenarios[i], env._gain_list[i] = timed(path, "gain", env._gains.resolve, s)
