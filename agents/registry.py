@@ -165,20 +165,10 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
         _cmaes_constrained,
         "one observer-pole set tuned by CMA-ES with gains that break (24b)-(24d) penalized out",
     ),
-    "residual": (_learned("residual"), "learned correction on top of two-dof (shipped SB3 policy)"),
-    "residual_im": (
-        _learned("residual_im"),
-        "learned correction on top of two-dof:im, trained on a mixture of signal families",
-    ),
-    "residual_im_log": (
-        _learned("residual_im_log"),
-        "learned correction on top of two-dof:im with a log tracking reward, trained on "
-        "signal families and sensors",
-    ),
-    "residual_lat_log": (
-        _learned("residual_lat_log"),
-        "learned correction on top of two-dof:im+lat (the latency-aware base), residual_im_log's "
-        "recipe: log tracking reward, signal families and sensors",
+    "residual": (
+        _learned("residual"),
+        "learned correction on top of two-dof:im+lat:asrun (the strongest classical row), log "
+        "tracking reward, trained on signal families and sensors (shipped SB3 policy)",
     ),
     "residual_lstm": (
         _learned("residual_lstm"),
@@ -190,9 +180,6 @@ NAMES = tuple(_REGISTRY)
 #: The registered learned agents (shipped as ``agents/models/<name>/seed_<k>``).
 LEARNED = (
     "residual",
-    "residual_im",
-    "residual_im_log",
-    "residual_lat_log",
     "residual_lstm",
     "gain",
 )
@@ -200,10 +187,7 @@ LEARNED = (
 GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
 #: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
 BASES = {
-    "residual": "two-dof",
-    "residual_im": "two-dof:im",
-    "residual_im_log": "two-dof:im",
-    "residual_lat_log": "two-dof:im+lat",
+    "residual": "two-dof:im+lat:asrun",
     "residual_lstm": "two-dof",
 }
 

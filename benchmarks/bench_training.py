@@ -1,4 +1,4 @@
-"""Training speed: today's ``residual_im_log`` configuration against the fast one, in one run.
+"""Training speed: the old ``residual_im_log`` layout against the shipped ``residual``, in one run.
 
 Usage: ``python -m benchmarks.bench_training [--steps N] [--rounds R]`` (also run by
 ``make bench``).
@@ -11,15 +11,15 @@ load falls on each alike; the median round is reported, wall and CPU time. The h
 evaluations and checkpoints of a real run are not in it (``result.json`` of a run has the
 whole time).
 
-- ``configs/agents/residual_im_log.yaml`` as it trained the shipped seeds: 16 sub-envs of
+- ``configs/agents/residual_im_log.yaml`` as it trained its (retired) seeds: 16 sub-envs of
   256 steps per rollout, BLAS/LAPACK on numpy's default threads;
 - the same with BLAS/LAPACK on one thread (what ``dob train`` now sets,
   ``train.training.run._threads``);
-- ``configs/agents/residual_im_log_fast.yaml``: 128 sub-envs of 32 steps (the same 4096
-  samples per rollout, the same minibatches and epochs), BLAS on one thread.
+- ``configs/agents/residual.yaml``, the shipped MLP residual agent: 128 sub-envs of 32 steps
+  (the same 4096 samples per rollout, the same minibatches and epochs), BLAS on one thread.
 
-The ratio (fast over today) is the speed-up of a training step; the last line is what it
-means for one seed's 2.5 M steps of learning.
+The ratio (``residual`` over the old layout) is the speed-up of a training step; the last line
+is what it means for one seed's ``n_timesteps`` of learning.
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ __all__ = ["main"]
 
 #: (label, config, one BLAS thread); the label gets the config's sub-envs x n_steps
 CASES = (
-    ("residual_im_log today", "residual_im_log", False),
+    ("residual_im_log, old layout", "residual_im_log", False),
     ("residual_im_log, BLAS 1 thread", "residual_im_log", True),
-    ("residual_im_log_fast", "residual_im_log_fast", True),
+    ("residual (shipped)", "residual", True),
 )
 
 
@@ -80,7 +80,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         f"PPO, 1 torch thread, {args.rounds} rounds of {args.steps} env steps per configuration "
         f"in turns (median round); load average {os.getloadavg()[0]:.2f}"
     )
-    print(f"{'configuration':42s} {'steps/s (wall)':>15} {'steps/s (cpu)':>14} {'vs today':>9}")
+    print(f"{'configuration':42s} {'steps/s (wall)':>15} {'steps/s (cpu)':>14} {'vs old':>9}")
     today, fast = next(iter(runs)), list(runs)[-1]
     for label in runs:
         print(
@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         )
     n = runs[fast][0].n_timesteps
     print(
-        f"ratio fast / today: {med[fast] / med[today]:.2f}x wall, "
+        f"ratio residual / old layout: {med[fast] / med[today]:.2f}x wall, "
         f"{med_cpu[fast] / med_cpu[today]:.2f}x cpu; {n:,} steps of learning: "
         f"{n / med[today]:.0f} s -> {n / med[fast]:.0f} s wall, "
         f"{n / med_cpu[today]:.0f} s -> {n / med_cpu[fast]:.0f} s cpu"

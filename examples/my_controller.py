@@ -28,7 +28,7 @@ class PDCorrection:
     action_scale = 0.5  # N m per unit of action
 
     def __init__(self, kp: float = 10.0, kd: float = 0.2) -> None:
-        # the loop it runs on: two-dof:im's (agents/registry.py, IM_LOOP), as residual_im's
+        # the loop it runs on: two-dof:im's (agents/registry.py, IM_LOOP)
         self.env_kwargs = {"base": "two-dof", "controller": "im_schedule", "observer_hold": "foh",
                            "w_hat_lookahead": 5e-4, "inverse_in_observer": False,
                            "action_scale": self.action_scale}  # fmt: skip

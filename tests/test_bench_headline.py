@@ -80,8 +80,8 @@ AGENTS = {
     "two-dof": ("residual", 1, SAMPLED, CLASSICAL_CERT, 0.0049, 2.0, {}, 0.0),
     "two-dof:im": ("residual", 1, GOOD, CLASSICAL_CERT, 0.0016, 1.0, {}, 0.0),
     "cmaes": ("gain", 1, PART, GAIN_CERT, 0.0272, 4.5, {}, 0.25),
-    "residual_im": ("residual", SEEDS, GOOD, cert(), 0.0031, 0.9, {"ood": 2.0, "steps": 0.8}, 0.0),
-    "residual": ("residual", SEEDS, SAMPLED, cert([KN]), 0.0050, 1.6, {}, 0.0),
+    "residual": ("residual", SEEDS, GOOD, cert(), 0.0031, 0.9, {"ood": 2.0, "steps": 0.8}, 0.0),
+    "runs/residual_plain": ("residual", SEEDS, SAMPLED, cert([KN]), 0.0050, 1.6, {}, 0.0),
     "residual_lstm": ("residual", SEEDS, GOOD, MEMORY_CERT, 0.0065, 1.5, {}, 0.0),
 }
 FAMILIES = ("steps", "ood")
@@ -196,9 +196,9 @@ def test_deterministic_scenario_shows_a_value_not_an_interval(res, headline):
     change = 100.0 * (0.0295 / 0.0016 - 1.0)
     assert headline["dob"]["case2: Δ vs ★"] == f"+{change:.0f} %"
     # five training seeds on the one episode: a real interval over the seeds
-    cell = headline["residual_im"]["case2: settled RMS e [rad]"]
+    cell = headline["residual"]["case2: settled RMS e [rad]"]
     lo, hi = (float(x) for x in cell.split("[")[1].rstrip("]").split(","))
-    assert lo < hi and "[" in headline["residual_im"]["case2: Δ vs ★"]
+    assert lo < hi and "[" in headline["residual"]["case2: Δ vs ★"]
     # the distributions keep their CIs
     assert "[" in headline["dob"]["test: settled RMS e [rad]"]
     assert format_estimate(0.1, 0.1, 0.1) == "0.1000"
@@ -217,8 +217,8 @@ def test_safety_mark_says_what_breaks_in_words(headline):
     assert mark["cmaes"] == (
         "✗ breaks (24b) and sampled (24b) on 40% of episodes; diverges on 25% of test"
     )
-    assert mark["residual_im"] == "✓ margins kept"
-    assert mark["residual"] == f"✗ base breaks sampled (24b); {KN}"
+    assert mark["residual"] == "✓ margins kept"
+    assert mark["runs/residual_plain"] == f"✗ base breaks sampled (24b); {KN}"
     assert mark["residual_lstm"] == "? not certified (a policy with memory)"
 
 
@@ -236,11 +236,11 @@ def test_broken_conditions_of_results_written_before_they_were_named():
 
 
 def test_worst_family_is_the_largest_ratio_to_the_strongest_row(res, headline):
-    cell = headline["residual_im"]["worst held-out family: RMS ÷ ★'s"]
-    cand, ref = res.per_episode[("residual_im", "ood")], res.per_episode[("two-dof:im", "ood")]
+    cell = headline["residual"]["worst held-out family: RMS ÷ ★'s"]
+    cand, ref = res.per_episode[("residual", "ood")], res.per_episode[("two-dof:im", "ood")]
     assert cell.startswith(f"ood {cand.mean() / ref[0].mean():.2f} [")
     steps = (
-        res.per_episode[("residual_im", "steps")].mean()
+        res.per_episode[("residual", "steps")].mean()
         / res.per_episode[("two-dof:im", "steps")].mean()
     )
     assert steps < 1.0  # the better family is not the one named
@@ -257,7 +257,7 @@ def test_headline_columns_come_from_the_one_column_table(res):
     json.dumps(rows, allow_nan=False)  # what dob bench --json prints
     by_agent = {r["agent"]["name"]: r for r in rows}
     assert by_agent["dob"]["safety"]["mark"] == "broken"
-    assert by_agent["residual_im"]["change:test"]["change_percent"] < 0
+    assert by_agent["residual"]["change:test"]["change_percent"] < 0
     # without families the worst-family column is left out
     bare = verdict_markdown(synthetic(families=()))
     assert "worst held-out family" not in bare and "safe?" in bare

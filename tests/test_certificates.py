@@ -10,7 +10,7 @@ import pytest
 from agents.classical import TwoDofAgent
 from agents.learned import SHIPPED_DIR
 from agents.linear import LinearFeedbackAgent
-from agents.registry import learned_seeds, load_agent_seeds
+from agents.registry import LEARNED, learned_seeds, load_agent_seeds
 from dob_env.errors import ConfigError
 from train.bench.certificates import (
     CERTIFICATE_FILE,
@@ -125,7 +125,7 @@ def test_gain_classical_and_recurrent_agents_are_not_certifiable():
     assert "gain agent" in agent_certificate("cmaes", gain)["reason"]
 
 
-@pytest.mark.parametrize("name", ["residual", "residual_im", "residual_im_log", "residual_lat_log"])
+@pytest.mark.parametrize("name", [n for n in LEARNED if n not in ("residual_lstm", "gain")])
 def test_every_shipped_mlp_residual_has_a_certificate_of_its_files(name):
     # a model retrained or replaced without `dob certify --out` fails here
     path = SHIPPED_DIR / name / CERTIFICATE_FOLDER / CERTIFICATE_FILE

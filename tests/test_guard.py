@@ -61,9 +61,9 @@ def test_a_huge_e0_is_the_base_and_a_tiny_one_the_policy():
 
 def test_bad_guard_settings_name_their_field(tmp_path):
     with pytest.raises(ConfigError, match="e0"):
-        GuardConfig(inner="residual_im", e0=-1.0)
+        GuardConfig(inner="residual", e0=-1.0)
     path = tmp_path / "guard.yaml"
-    path.write_text("inner: residual_im\ne0: 0.006\nmargin: 2\n")
+    path.write_text("inner: residual\ne0: 0.006\nmargin: 2\n")
     with pytest.raises(ConfigError, match="margin"):
         load_guard_config(path)
     with pytest.raises(ConfigError, match="inner"):

@@ -31,17 +31,17 @@ TANH_ERR = 2.0**-20
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    """Two seeds of ``residual_im`` exported into one folder, and ``dob export`` of ``gain@0``.
+    """Two seeds of ``residual`` exported into one folder, and ``dob export`` of ``gain@0``.
 
     Returns ``{name: (folder, torch agents)}``.
     """
     from train.export.onnx_model import export_agent
 
-    seeds = [load_agent("residual_im@0"), load_agent("residual_im@1")]
-    folder = tmp_path_factory.mktemp("onnx") / "residual_im"
+    seeds = [load_agent("residual@0"), load_agent("residual@1")]
+    folder = tmp_path_factory.mktemp("onnx") / "residual"
     folder.mkdir()
-    export_agent(seeds, folder, name="residual_im")
-    out = {"residual_im": (folder, seeds)}
+    export_agent(seeds, folder, name="residual")
+    out = {"residual": (folder, seeds)}
     folder = tmp_path_factory.mktemp("onnx") / "gain_0"
     assert main(["export", "--agent", "gain@0", "--onnx", str(folder)]) == 0
     out["gain@0"] = (folder, [load_agent("gain@0")])
@@ -90,7 +90,7 @@ def _recorded(agent, scenarios=("case2", "test")) -> np.ndarray:
 
 
 def test_onnx_actions_equal_the_torch_actions_on_recorded_observations(exported):
-    folder, (torch_agent, *_) = exported["residual_im"]
+    folder, (torch_agent, *_) = exported["residual"]
     onnx_agent = load_onnx_agents(folder)[0]
     obs = _recorded(torch_agent)
     assert obs.shape[0] > 1000 and obs.dtype == np.float32
@@ -123,7 +123,7 @@ def test_a_gain_agents_onnx_actions_equal_its_torch_actions(exported):
 
 
 def test_an_exported_policy_scores_as_the_torch_one(exported):
-    folder, (torch_agent, *_) = exported["residual_im"]
+    folder, (torch_agent, *_) = exported["residual"]
     onnx_agent = load_agent(folder / "seed_0.onnx")
     assert isinstance(onnx_agent, OnnxAgent) and onnx_agent.env_kwargs == torch_agent.env_kwargs
     # case2 has an ideal sensor: the loop is smooth in the actions, and actions within
@@ -142,9 +142,9 @@ def test_an_exported_policy_scores_as_the_torch_one(exported):
 
 
 def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
-    folder, (torch_agent, *_) = exported["residual_im"]
+    folder, (torch_agent, *_) = exported["residual"]
     manifest = json.loads((folder / "manifest.json").read_text())
-    assert manifest["agent"] == "residual_im" and manifest["env_kwargs"] == torch_agent.env_kwargs
+    assert manifest["agent"] == "residual" and manifest["env_kwargs"] == torch_agent.env_kwargs
     assert [s["seed"] for s in manifest["seeds"]] == [0, 1]
     seed = manifest["seeds"][0]
     assert seed["seed"] == 0 and seed["file"] == "seed_0.onnx"
@@ -156,7 +156,7 @@ def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
     assert [io[0].name, io[1].name] == [seed["input"]["name"], seed["output"]["name"]]
     assert io[0].shape[1:] == seed["input"]["shape"][1:] == [11]
     assert io[1].shape[1:] == seed["output"]["shape"][1:] == [1]
-    assert agent.trained_seeds == (0,) and agent.name == "residual_im"  # its metadata
+    assert agent.trained_seeds == (0,) and agent.name == "residual"  # its metadata
     from train.bench.certificates import agent_certificate
 
     cert = agent_certificate(folder, [agent])
@@ -164,7 +164,7 @@ def test_the_manifest_names_each_seed_its_hashes_and_its_io(exported):
 
 
 def test_each_seed_is_exported_and_the_folder_loads_as_the_seeds(exported):
-    folder, torch_seeds = exported["residual_im"]
+    folder, torch_seeds = exported["residual"]
     onnx_seeds = load_agent_seeds(str(folder))
     assert [a.trained_seeds for a in onnx_seeds] == [a.trained_seeds for a in torch_seeds]
     assert {a.name for a in onnx_seeds} == {folder.name}
@@ -182,7 +182,7 @@ def _copy(src: Path, dst: Path, mutate=None) -> Path:
 
 
 def test_bad_onnx_files_are_refused_with_the_reason(exported, tmp_path):
-    folder, _ = exported["residual_im"]
+    folder, _ = exported["residual"]
     src = folder / "seed_0.onnx"
     # a file its manifest does not know: damaged or replaced
     bad = tmp_path / "tampered"

@@ -2,8 +2,8 @@
 
 Examples
 --------
-``dob export --agent residual_im --onnx out/onnx/residual_im``
-``dob evaluate --agent out/onnx/residual_im --scenario test``
+``dob export --agent residual --onnx out/onnx/residual``
+``dob evaluate --agent out/onnx/residual --scenario test``
 """
 
 from __future__ import annotations

@@ -8,8 +8,8 @@ training seed of the inner agent, the same episodes for every candidate. The sco
 (from 1 s); the lowest wins. The result, with every candidate's score, is written as the
 ``guard.yaml`` :mod:`agents.guard` loads.
 
-Usage: ``python -m train.cli.guard_select --inner residual_im --out
-agents/models/residual_im_guarded/guard.yaml``
+Usage: ``python -m train.cli.guard_select --inner residual --out
+runs/residual_guarded/guard.yaml``
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ __all__ = ["main"]
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--inner", default="residual_im")
+    parser.add_argument("--inner", default="residual")
     parser.add_argument("--grid", type=float, nargs="+", default=[0.0015, 0.003, 0.006, 0.012])
     parser.add_argument("--episodes", type=int, default=32)
     parser.add_argument("--tau", type=float, default=0.5)

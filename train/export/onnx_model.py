@@ -16,11 +16,11 @@ batch axis, and the metadata :mod:`agents.onnx_agent` reads (``dob.env_kwargs``,
 ``dob.kind``, ``dob.seed``, ``dob.agent``), plus ``manifest.json``: each seed's file, its
 SHA-256, the input and output names and shapes, and the SHA-256 of the source files.
 
-Exported: SB3 ``ActorCriticPolicy`` MLPs with a diagonal Gaussian (the shipped
-``residual``, ``residual_im``, ``residual_im_log`` and ``gain``). Not exported: recurrent
-policies (``residual_lstm``: the LSTM's state would be extra graph inputs and outputs),
-frame-stacked ones, and any policy :func:`~agents.learned.direct_actor` does not cover
-(SAC's squashed actor, gSDE), each refused with the reason.
+Exported: SB3 ``ActorCriticPolicy`` MLPs with a diagonal Gaussian (the shipped ``residual``
+and ``gain``). Not exported: recurrent policies (``residual_lstm``: the LSTM's state would be
+extra graph inputs and outputs), frame-stacked ones, and any policy
+:func:`~agents.learned.direct_actor` does not cover (SAC's squashed actor, gSDE), each
+refused with the reason.
 """
 
 from __future__ import annotations
