@@ -33,6 +33,7 @@ def test_shipped_configs_load():
     cfg = load_agent_config("residual")
     assert cfg.env_id == "dob_env/BacklashPendulumResidual-v1"
     assert cfg.agent.env_kwargs["base"] == "two-dof"
+    assert cfg.agent.env_kwargs["controller"] == "im_schedule_asrun"  # the strongest row's gains
     assert cfg.to_yaml_dict()["dob"]["name"] == "residual"
 
 

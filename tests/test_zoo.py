@@ -90,7 +90,8 @@ def test_rl_zoo_trains_and_enjoys_the_residual_env(tmp_path):
     assert (run / "dob_env-BacklashPendulumResidual-v1.zip").is_file()
     assert (saved / "vecnormalize.pkl").is_file()
     # RL Zoo kept the env arguments of the shipped file (its config.yml is an OrderedDict dump)
-    assert "base: two-dof" in (saved / "config.yml").read_text()
+    saved_config = (saved / "config.yml").read_text()
+    assert "base: two-dof" in saved_config and "controller: im_schedule_asrun" in saved_config
     out = _zoo("enjoy", tmp_path, "--exp-id", "1", "-n", "410", "--no-render", "--deterministic")
     assert "Loading running average" in out and "Episode Length 400" in out
 

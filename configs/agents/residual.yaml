@@ -3,7 +3,9 @@
 # loop=IM_LAT_LOOP); the env's base with a zero action is that agent, tests/test_residual_star.py).
 # residual_lat_log's recipe (log tracking reward, action costs x500, the train_families_sensors
 # mixture, PPO 128x128, 128 sub-envs of 32 steps per rollout) on the gains that also keep the
-# sampled (24b) on the loop as it runs (im_schedule_asrun).
+# sampled (24b) on the loop as it runs (im_schedule_asrun), with a smaller initial exploration
+# noise (log_std_init -2.0) and 1 M steps instead of 2.5 M, both chosen on the eval section's
+# validation draws (agents/models/README.md, residual).
 #   dob train --config residual --seed K        (K = 0..9)
 # RL Zoo's format: the env section is a hyperparameter file for rl_zoo3.train --conf-file;
 # the dob section holds what RL Zoo has no key for (its env kwargs go on --env-kwargs).
@@ -34,7 +36,7 @@ dob:
     settle: 1.0
 dob_env/BacklashPendulumResidual-v1:
   n_envs: 128
-  n_timesteps: 2500000
+  n_timesteps: 1000000    # validation: the best score is reached by 0.5 M (agents/models/README.md)
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1
@@ -46,7 +48,7 @@ dob_env/BacklashPendulumResidual-v1:
   learning_rate: 3.0e-4
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
+  policy_kwargs: {net_arch: [128, 128], log_std_init: -2.0}  # residual_lat_log's -1.0 learns slower
 # dob tune --config residual --trials N [--total-timesteps N] [--storage URL]: the search
 # space (dotted keys of the section above; each trial trains with the seed above)
 tune:

@@ -12,15 +12,19 @@
 # files given to it as they are would train on the env's defaults). Everything is plain
 # YAML: policy_kwargs and normalize are mappings, never strings for RL Zoo to evaluate.
 
-# configs/agents/residual.yaml: PPO correction on top of the 2-DOF design
+# configs/agents/residual.yaml: PPO correction on top of two-dof:im+lat:asrun (the strongest
+# classical row), log tracking reward, signal families and sensors
 dob_env/BacklashPendulumResidual-v1:
-  env_kwargs: {scenario: train_mix, base: two-dof, action_scale: 1.0}
-  n_envs: 16
-  n_timesteps: 2500000
+  env_kwargs: {scenario: train_families_sensors, base: two-dof, controller: im_schedule_asrun,
+               observer_hold: foh, w_hat_lookahead: 0.0005, inverse_in_observer: false,
+               action_scale: 0.5, action_rate_cost: 100.0, action_cost: 5.0,
+               tracking_reward: log, e_floor: 0.001, reference_lag: nominal}
+  n_envs: 128
+  n_timesteps: 1000000
   policy: MlpPolicy
   normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1
-  n_steps: 256
+  n_steps: 32
   batch_size: 1024
   n_epochs: 5
   gamma: 0.98
@@ -28,7 +32,7 @@ dob_env/BacklashPendulumResidual-v1:
   learning_rate: 3.0e-4
   clip_range: 0.2
   ent_coef: 0.0
-  policy_kwargs: {net_arch: [128, 128], log_std_init: -1.0}
+  policy_kwargs: {net_arch: [128, 128], log_std_init: -2.0}
 
 # configs/agents/gain.yaml: PPO map from the designer's context to observer poles (a
 # contextual bandit: every step ends its episode, so gamma and gae_lambda do nothing)
