@@ -3,21 +3,33 @@ dob:
   name: residual
   algo: ppo
   seed: 0
-  description: PPO correction on top of two-dof (nlp_robust DOB + reference feedforward)
+  description: PPO correction on top of two-dof:im+lat:asrun (the strongest classical
+    row), log tracking reward
   env_kwargs:
-    scenario: train_mix
+    scenario: train_families_sensors
     base: two-dof
-    action_scale: 1.0
+    controller: im_schedule_asrun
+    observer_hold: foh
+    w_hat_lookahead: 0.0005
+    inverse_in_observer: false
+    action_scale: 0.5
+    action_rate_cost: 100.0
+    action_cost: 5.0
+    tracking_reward: log
+    e_floor: 0.001
+    reference_lag: nominal
   eval:
-    scenario: train
+    scenario: train_families_sensors
     episodes: 32
     seed: 100000
     every: 250000
     settle: 1.0
-  checkpoint_every: 100000
+  checkpoint_every: 500000
+  keep_checkpoints: 2
+  stagger_starts: false
 dob_env/BacklashPendulumResidual-v1:
-  n_envs: 16
-  n_timesteps: 2500000
+  n_envs: 128
+  n_timesteps: 1000000
   policy: MlpPolicy
   frame_stack: 1
   normalize:
@@ -27,8 +39,8 @@ dob_env/BacklashPendulumResidual-v1:
     net_arch:
     - 128
     - 128
-    log_std_init: -1.0
-  n_steps: 256
+    log_std_init: -2.0
+  n_steps: 32
   batch_size: 1024
   n_epochs: 5
   gamma: 0.98
