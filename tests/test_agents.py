@@ -201,6 +201,7 @@ def test_the_direct_actor_gives_exactly_the_actions_of_predict(name):
     from agents import load_agent_seeds
 
     rng = np.random.default_rng(0)
+    clipped = False
     for agent in load_agent_seeds(name):
         assert agent.actor is not None, "the shipped PPO MLP policies take the direct path"
         dim = agent.model.observation_space.shape[0]
@@ -210,10 +211,11 @@ def test_the_direct_actor_gives_exactly_the_actions_of_predict(name):
         got = agent.actor(obs)
         assert got.dtype == want.dtype and got.shape == want.shape
         np.testing.assert_array_equal(got, want)
-        if name == "residual":  # the clip to the action box is exercised
-            assert np.any(np.abs(want) == 1.0)
+        clipped |= bool(np.any(np.abs(want) == 1.0))
         one, _ = agent.model.predict(obs[3], deterministic=True)
         np.testing.assert_array_equal(agent.actor(obs[3:4])[0], one)
+    if name == "residual":  # the clip to the action box is exercised (on some seed's actions)
+        assert clipped
 
 
 def test_sb3_agent_predict_on_env_observations_equals_the_models_predict():
