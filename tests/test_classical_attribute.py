@@ -68,7 +68,7 @@ def test_the_bench_reads_classical_from_its_agents_not_from_their_names():
     assert kinds["two-dof:im"] != "classical" and kinds["two-dof"] == "classical"
     assert "two-dof:im" in headline(other)["vs_strongest"] or headline(other)["strongest"] is None
     # and a residual agent that says it is classical is a classical row
-    mine = dataclasses.replace(res, classical=frozenset(CLASSICAL_ROWS) | {"residual_im"})
+    mine = dataclasses.replace(res, classical=frozenset(CLASSICAL_ROWS) | {"residual"})
     kinds = {r["agent"]["name"]: r["kind"] for r in verdict_rows(mine)}
-    assert kinds["residual_im"] == "classical"
-    assert "residual_im" not in headline(mine)["vs_strongest"]
+    assert kinds["residual"] == "classical"
+    assert "residual" not in headline(mine)["vs_strongest"]
