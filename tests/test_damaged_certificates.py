@@ -38,7 +38,7 @@ def _damage(cert: dict, key: str, value) -> dict:
 
 
 def test_every_shipped_certificate_passes_the_check():
-    assert len(SHIPPED) >= 3
+    assert RESIDUAL in SHIPPED  # the one shipped MLP residual agent (residual_lstm has none)
     for path in SHIPPED:
         read_certificate(path)
 
@@ -95,7 +95,8 @@ def _one_line_exit_2(argv, capsys, command):
     assert lines[0].startswith(
         f"dob {command}: error: certificate.seeds[0].at_median_jacobian.disk_margin: "
     )
-    assert 'is damaged: expected a number or null, got "0.5' in lines[0]
+    shipped = json.loads(RESIDUAL.read_text())["seeds"][0]["at_median_jacobian"]["disk_margin"]
+    assert f'is damaged: expected a number or null, got "{str(shipped)[:5]}' in lines[0]
     return captured.out
 
 
