@@ -108,8 +108,8 @@ def test_carried_sine_and_cosine_of_theta_track_the_angle():
         th = state.theta
         worst = max(
             worst,
-            float(np.max(np.abs(state.x[:, kernel.S_SIN] - np.sin(th)))),
-            float(np.max(np.abs(state.x[:, kernel.S_COS] - np.cos(th)))),
+            float(np.max(np.abs(state.x[:, kernel.ST.sin_theta] - np.sin(th)))),
+            float(np.max(np.abs(state.x[:, kernel.ST.cos_theta] - np.cos(th)))),
         )
     assert worst < 1e-14
 
@@ -230,7 +230,7 @@ def test_constant_rows_are_filled_by_name():
     assert set(expected) | {"ref_rot_re", "ref_rot_im", "dist_rot_re", "dist_rot_im"} == set(
         kernel.PARAMS
     )
-    assert kernel.P_DT == kernel.PARAMS.index("dt") and kernel.G_V == kernel.SIGNALS.index("v")
+    assert kernel.PAR.dt == kernel.PARAMS.index("dt") and kernel.SIG.v == kernel.SIGNALS.index("v")
 
 
 def test_chunk_sizes_and_padding_give_the_single_loop_numbers():

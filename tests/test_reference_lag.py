@@ -114,7 +114,7 @@ def test_the_lag_changes_only_the_comparators_reference_not_the_loop():
     )
     # every constant of the loop (plant, controller, observer, feedforward) is the same
     # object in both; only the three comparator columns differ
-    lag_rows = [kernel.P_LAGK, kernel.P_LAGC, kernel.P_LAGS]
+    lag_rows = [kernel.PAR.ref_lag_steps, kernel.PAR.ref_lag_cos, kernel.PAR.ref_lag_sin]
     keep = np.setdiff1d(np.arange(plain._C.shape[0]), lag_rows)
     np.testing.assert_array_equal(plain._C[keep], lagged._C[keep])
     for name in ("Kd", "Od", "Co", "Cf"):
@@ -142,7 +142,7 @@ def test_switching_the_lag_online_keeps_the_loop_bounded():
         loop.set_reference_lags(range(8), rng.integers(0, 4, 8))
         rec = loop.step(state, 10, noise=rng.standard_normal((8, 10)), record=True)
         worst = max(worst, float(np.abs(rec[..., G["e_true"]]).max()))
-    assert not state.x[:, kernel.S_DIV].any()
+    assert not state.x[:, kernel.ST.diverged].any()
     assert worst < 0.1
 
 

@@ -108,9 +108,9 @@ def test_the_kernel_reports_the_exact_reference_rate_and_acceleration():
     loop = ClosedLoop.from_scenario(s, L)
     state = loop.reset()
     traj = loop.step(state, 400, record=True)[0]
-    t = traj[:, kernel.G_T]
-    np.testing.assert_allclose(traj[:, kernel.G_YDR], s.reference.derivative(t, 1), atol=1e-12)
-    np.testing.assert_allclose(traj[:, kernel.G_YDDR], s.reference.derivative(t, 2), atol=1e-12)
+    t = traj[:, kernel.SIG.t]
+    np.testing.assert_allclose(traj[:, kernel.SIG.ydot_ref], s.reference.derivative(t, 1), atol=1e-12)
+    np.testing.assert_allclose(traj[:, kernel.SIG.yddot_ref], s.reference.derivative(t, 2), atol=1e-12)
 
 
 @pytest.mark.parametrize("name", FAMILIES)

@@ -34,7 +34,7 @@ from dob_env.model.plant import nominal_realization
 from dob_env.model.signals import MAX_DELAY_STEPS, quantize, reference_signal
 from dob_env.sim import kernel as _k
 from dob_env.sim.exogenous import exogenous_tables, table_samples
-from dob_env.sim.kernel import PARAM_INDEX, PARAMS, SIGNALS
+from dob_env.sim.layout import EXO, EXO_ROWS, N_STATE, PAR, PARAM_INDEX, PARAMS, SIG, SIGNALS, ST
 from dob_env.sim.loop_state import LoopMetrics, LoopState
 from dob_env.sim.scenarios import Scenario
 
@@ -145,18 +145,18 @@ def _params_rows(scenarios: Sequence[Scenario]) -> np.ndarray:
             out[j, PARAM_INDEX[name]] = value
     # rotation factors of the carried phasors (dob_env.sim.kernel): e^{i w_r dt} for the
     # reference, e^{(-sigma + i w) dt/2} for T_dist
-    dt = out[:, _k.P_DT]
-    ref_rot = np.exp(1j * out[:, _k.P_RW] * dt)
-    dist_rot = np.exp((-out[:, _k.P_DS] + 1j * out[:, _k.P_DW]) * (0.5 * dt))
-    out[:, _k.P_RQR], out[:, _k.P_RQI] = ref_rot.real, ref_rot.imag
-    out[:, _k.P_DQR], out[:, _k.P_DQI] = dist_rot.real, dist_rot.imag
+    dt = out[:, PAR.dt]
+    ref_rot = np.exp(1j * out[:, PAR.ref_omega] * dt)
+    dist_rot = np.exp((-out[:, PAR.dist_decay] + 1j * out[:, PAR.dist_omega]) * (0.5 * dt))
+    out[:, PAR.ref_rot_re], out[:, PAR.ref_rot_im] = ref_rot.real, ref_rot.imag
+    out[:, PAR.dist_rot_re], out[:, PAR.dist_rot_im] = dist_rot.real, dist_rot.imag
     # (32) is -mgl sin(y)/K̄N: its gain, from the control law itself (kernel docstring)
     plant = _k.PlantView(*(out[:, PARAM_INDEX[name]] for name in _k.PlantView._fields))
-    out[:, _k.P_FLG] = feedback_linearization(0.5 * np.pi, plant)
-    out[:, _k.P_RLIM] = np.inf
-    out[:, _k.P_FFSK] = 1.0
-    out[:, _k.P_RKN] = 1.0
-    out[:, _k.P_LAGC] = 1.0  # no reference lag: y_ref(t) (ClosedLoop.set_reference_lags)
+    out[:, PAR.fl_gain] = feedback_linearization(0.5 * np.pi, plant)
+    out[:, PAR.residual_limit] = np.inf
+    out[:, PAR.ff_shift_known] = 1.0
+    out[:, PAR.residual_known] = 1.0
+    out[:, PAR.ref_lag_cos] = 1.0  # no reference lag: y_ref(t) (ClosedLoop.set_reference_lags)
     return out
 
 
@@ -437,16 +437,16 @@ class ClosedLoop:
             ffl = _feedforward_list(feedforward, envs.size)
         block = np.zeros((end, envs.size))
         block[: len(PARAMS)] = _params_rows(scenarios).T
-        block[_k.P_RLIM] = self._limits[envs]
-        block[_k.P_RKN] = 1.0 if self._residual_known else 0.0
+        block[PAR.residual_limit] = self._limits[envs]
+        block[PAR.residual_known] = 1.0 if self._residual_known else 0.0
         if self._lag_mode == "nominal":  # the datasheet latency, never the draw's delay
             lags = np.array([s.sensor.nominal_delay for s in scenarios], dtype=np.int64)
-            block[[_k.P_LAGK, _k.P_LAGC, _k.P_LAGS]] = lag_columns(
-                lags, block[_k.P_RW], block[_k.P_DT]
+            block[[PAR.ref_lag_steps, PAR.ref_lag_cos, PAR.ref_lag_sin]] = lag_columns(
+                lags, block[PAR.ref_omega], block[PAR.dt]
             )
         for j, (s, ff) in enumerate(zip(scenarios, ffl, strict=True)):
             if ff is not None:
-                block[_k.P_FFSK, j] = 1.0 if ff.shift_known else 0.0
+                block[PAR.ff_shift_known, j] = 1.0 if ff.shift_known else 0.0
                 if not s.is_sine:  # the table carries the feedforward
                     continue
                 for name, value in ff.kernel_coefficients(s.reference, s.dt)._asdict().items():
@@ -514,7 +514,7 @@ class ClosedLoop:
         n = max(table_samples(s) for _, s in need)
         if self._EX is None or self._EX.shape[2] < n:
             K = n if self._EX is None else max(n, self._EX.shape[2])
-            ex = np.zeros((self._N, len(_k.EXO_ROWS), K))
+            ex = np.zeros((self._N, len(EXO_ROWS), K))
             td = np.zeros((self._N, 2 * K + 1))
             if self._EX is not None:
                 k0 = self._EX.shape[2]
@@ -655,7 +655,7 @@ class ClosedLoop:
     @property
     def reference_lags(self) -> np.ndarray:
         """Each loop's reference lag :math:`\\hat d` [samples] (a copy)."""
-        return self.par[:, _k.P_LAGK].astype(np.int64)
+        return self.par[:, PAR.ref_lag_steps].astype(np.int64)
 
     def set_reference_lags(self, envs, steps) -> None:
         """Compare the loops ``envs`` with the reference delayed by ``steps`` samples.
@@ -665,10 +665,10 @@ class ClosedLoop:
         """
         envs = np.atleast_1d(np.asarray(envs, dtype=np.int64))
         lags = check_lag_steps(steps, envs.size)
-        cols = lag_columns(lags, self._C[_k.P_RW, envs], self._C[_k.P_DT, envs])
-        self._C[_k.P_LAGK, envs] = cols[0]
-        self._C[_k.P_LAGC, envs] = cols[1]
-        self._C[_k.P_LAGS, envs] = cols[2]
+        cols = lag_columns(lags, self._C[PAR.ref_omega, envs], self._C[PAR.dt, envs])
+        self._C[PAR.ref_lag_steps, envs] = cols[0]
+        self._C[PAR.ref_lag_cos, envs] = cols[1]
+        self._C[PAR.ref_lag_sin, envs] = cols[2]
 
     @property
     def residual_known(self) -> bool:
@@ -693,7 +693,7 @@ class ClosedLoop:
     @property
     def dt(self) -> np.ndarray:
         """Sample time of each loop [s]."""
-        return self.par[:, _k.P_DT].copy()
+        return self.par[:, PAR.dt].copy()
 
     @property
     def scenarios(self) -> tuple[Scenario, ...]:
@@ -740,7 +740,7 @@ class ClosedLoop:
             t = 0; the control signals are 0 until the first step.
         """
         N = self.n_envs
-        width = _k.S_BASE + self._n_ctrl + self._n_obs + self._n_buf
+        width = N_STATE + self._n_ctrl + self._n_obs + self._n_buf
         if state is None:
             state = LoopState(
                 np.zeros((width, self._M)),
@@ -765,60 +765,64 @@ class ClosedLoop:
             th0, om0 = np.broadcast_to(th0, n), np.broadcast_to(om0, n)
         p = self._C[: len(PARAMS), idx]  # (P, n)
         x = np.zeros((width, n))
-        x[_k.S_TH] = th0
-        x[_k.S_OM] = om0
+        x[ST.theta] = th0
+        x[ST.omega] = om0
         for j in starts or ():
             i = int(idx[j])
             L = self._gains[i]
             if L is not None:
                 plant_ss = nominal_realization(self._scenarios[i].plant)
-                xo0 = _k.S_BASE + self._n_ctrl
+                xo0 = N_STATE + self._n_ctrl
                 x[xo0 : xo0 + L.size, j] = consistent_state(plant_ss, L.size, th0[j], om0[j])
         # rest output of the play operator for v = 0 (Backlash.initial_output)
-        x[_k.S_BLS] = backlash_step(0.0, 0.0, p[_k.P_D1], p[_k.P_D2], p[_k.P_M1], p[_k.P_M2])
+        x[ST.backlash_state] = backlash_step(
+            0.0, 0.0, p[PAR.delta1], p[PAR.delta2], p[PAR.slope_up], p[PAR.slope_down]
+        )
         if self._n_buf:
             x[-self._n_buf :] = th0
         # carried transcendentals at t = 0 (the kernel recomputes them there anyway)
-        x[_k.S_SIN] = np.sin(th0)
-        x[_k.S_COS] = np.cos(th0)
-        x[_k.S_RRE] = np.cos(p[_k.P_RP])
-        x[_k.S_RIM] = np.sin(p[_k.P_RP])
-        x[_k.S_DRE] = p[_k.P_DA] * np.cos(p[_k.P_DP])
-        x[_k.S_DIM] = p[_k.P_DA] * np.sin(p[_k.P_DP])
+        x[ST.sin_theta] = np.sin(th0)
+        x[ST.cos_theta] = np.cos(th0)
+        x[ST.ref_re] = np.cos(p[PAR.ref_phase])
+        x[ST.ref_im] = np.sin(p[PAR.ref_phase])
+        x[ST.dist_re] = p[PAR.dist_amplitude] * np.cos(p[PAR.dist_phase])
+        x[ST.dist_im] = p[PAR.dist_amplitude] * np.sin(p[PAR.dist_phase])
         sig = np.zeros((len(SIGNALS), n))
-        yref = reference_signal(0.0, p[_k.P_RA], p[_k.P_RW], p[_k.P_RP])
+        yref = reference_signal(0.0, p[PAR.ref_amplitude], p[PAR.ref_omega], p[PAR.ref_phase])
         if self._EX is not None:
-            tab = p[_k.P_TAB] != 0.0
-            yref = np.where(tab, self._EX[idx, _k.EXO_ROWS.index("y_ref"), 0], yref)
+            tab = p[PAR.exo_table] != 0.0
+            yref = np.where(tab, self._EX[idx, EXO.y_ref, 0], yref)
         y = np.empty(n)
-        steps = p[_k.P_QUANT]
+        steps = p[PAR.quantization]
         for q in np.unique(steps):  # quantize takes one step size at a time
             sel = steps == q
             y[sel] = quantize(th0[sel], float(q))
-        y = y + p[_k.P_BIAS]
+        y = y + p[PAR.sensor_bias]
         if self._hold != "zoh":  # the FOH observer's state is xi = x_hat - Gamma_1 y
-            xo0 = _k.S_BASE + self._n_ctrl
+            xo0 = N_STATE + self._n_ctrl
             for j, i in enumerate(idx.tolist()):
                 ob = self._observers[i]
                 if ob is not None:
                     x[xo0 : xo0 + ob.n, j] = ob.initial_state(x[xo0 : xo0 + ob.n, j], y[j])
-        sig[_k.G_YREF] = yref
-        sig[_k.G_TH] = th0
-        sig[_k.G_OM] = om0
-        sig[_k.G_Y] = y
-        lag = p[_k.P_LAGK]
-        ylag = reference_signal(-lag * p[_k.P_DT], p[_k.P_RA], p[_k.P_RW], p[_k.P_RP])
+        sig[SIG.y_ref] = yref
+        sig[SIG.theta] = th0
+        sig[SIG.omega] = om0
+        sig[SIG.y_meas] = y
+        lag = p[PAR.ref_lag_steps]
+        ylag = reference_signal(
+            -lag * p[PAR.dt], p[PAR.ref_amplitude], p[PAR.ref_omega], p[PAR.ref_phase]
+        )
         if self._EX is not None:  # a table's reference before t = 0 is its first sample
-            ylag = np.where(p[_k.P_TAB] != 0.0, self._EX[idx, _k.EXO_ROWS.index("y_ref"), 0], ylag)
-        sig[_k.G_E] = ylag - y
-        sig[_k.G_ET] = yref - th0
+            ylag = np.where(p[PAR.exo_table] != 0.0, self._EX[idx, EXO.y_ref, 0], ylag)
+        sig[SIG.e] = ylag - y
+        sig[SIG.e_true] = yref - th0
         if envs is None:
             state.xs[:, :N] = x
             state.sgs[:, :N] = sig
         else:
             state.xs[:, idx] = x
             state.sgs[:, idx] = sig
-        state.dt[idx] = p[_k.P_DT]
+        state.dt[idx] = p[PAR.dt]
         return state
 
     def step(

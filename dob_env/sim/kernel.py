@@ -86,22 +86,51 @@ from dob_env.model.backlash import backlash_step
 from dob_env.model.controller import feedback_linearization
 from dob_env.model.plant import PendulumParams
 from dob_env.model.signals import disturbance_torque, quantize, reference_signal
+from dob_env.sim import layout
+from dob_env.sim.layout import (
+    EXO,
+    EXO_ROWS,
+    N_READOUTS,
+    N_STATE,
+    PAR,
+    PARAM_INDEX,
+    PARAMS,
+    SIG,
+    SIGNAL_INDEX,
+    SIGNALS,
+    ST,
+    STATE,
+    STATE_INDEX,
+    WK,
+    WORK,
+    WORK_INDEX,
+    const_rows,
+    feedthrough_row,
+    t_signal_row,
+    t_state_row,
+)
 
 __all__ = [
     "ANCHOR_EVERY",
     "CHUNK",
+    "EXO",
     "EXO_ROWS",
     "N_READOUTS",
+    "N_STATE",
     "OFFSET_MAX",
+    "PAR",
     "PARALLEL_MIN_ENVS",
     "PARAMS",
     "PARAM_INDEX",
     "PIECES_PER_THREAD",
+    "SIG",
     "SIGNALS",
     "SIGNAL_INDEX",
+    "ST",
     "STATE",
     "STATE_INDEX",
     "THREADS",
+    "WK",
     "WORK",
     "WORK_INDEX",
     "PlantView",
@@ -121,243 +150,6 @@ __all__ = [
     "work_sizes",
     "work_slots",
 ]
-
-
-def _index(names: tuple[str, ...]) -> dict[str, int]:
-    """``{name: position}`` of a layout tuple; the names must be distinct.
-
-    The ``P_*``, ``S_*``, ``G_*`` and ``W_*`` constants are looked up by name here, so that
-    adding or moving a name cannot shift another constant silently.
-    """
-    index = {name: i for i, name in enumerate(names)}
-    if len(index) != len(names):
-        raise ValueError(f"duplicate names in {names}")
-    return index
-
-
-#: Per-env constants, columns of ``par``. ``ref_rot_*`` is :math:`e^{i\omega_r dt}`,
-#: ``dist_rot_*`` is :math:`e^{(-\sigma + i\omega) dt/2}`, ``fl_gain`` is
-#: :math:`-mgl/\bar K_N` (``feedback_linearization(pi/2, plant)``). ``ff_*`` are the
-#: reference feedforward of :class:`dob_env.model.feedforward.ReferenceFeedforward` in phasor form
-#: (:meth:`~dob_env.model.feedforward.ReferenceFeedforward.kernel_coefficients`; all 0 without
-#: one), ``residual_limit`` the bound on the total residual :math:`|r_{ff} + r|` (inf: none),
-#: ``ff_shift_known`` 1 if the observer's known input includes the feedforward's backlash-
-#: inverse shift (the shipped ``two-dof``), 0 if the inverse counts as part of the actuator
-#: (:attr:`dob_env.model.feedforward.ReferenceFeedforward.shift_known`). ``exo_table`` is 1
-#: for an env whose signals come from the per-sample tables ``EX``/``TD`` (a scenario that
-#: is not sine-only, :mod:`dob_env.sim.exogenous`; its phasor amplitudes are then 0), and
-#: ``slopes_drift`` 1 if its backlash slopes follow a drifting :math:`K_N`;
-#: ``sensor_bias`` the constant measurement offset; ``residual_known`` 1 if the observer's
-#: known input includes the residual r (the default: the DOB does not reject the correction),
-#: 0 if the correction reaches the plant outside it, so that the DOB rejects it like a
-#: disturbance at its internal model's modes and the correction acts through :math:`1-Q`.
-#: ``ref_lag_*`` are the controller's estimate :math:`\hat d` of its sensor's latency
-#: [samples] and :math:`(\cos \omega_r \hat d\,dt, \sin \omega_r \hat d\,dt)`: the
-#: controller compares the measurement with the reference delayed by :math:`\hat d`,
-#: :math:`e = y_{ref}(t - \hat d\,dt) - y_{meas}` (the carried phasor rotated back, the
-#: table read :math:`\hat d` samples back); 0, 1, 0 (the default) is :math:`y_{ref}(t)`.
-#: The true tracking error ``e_true`` is always :math:`y_{ref}(t) - \theta(t)`.
-PARAMS = (
-    "m",
-    "l",
-    "b",
-    "k",
-    "g",
-    "K_N",
-    "K_N_nominal",
-    "r_K",
-    "J",
-    "mgl",
-    "backlash",
-    "delta1",
-    "delta2",
-    "slope_up",
-    "slope_down",
-    "ref_amplitude",
-    "ref_omega",
-    "ref_phase",
-    "dist_amplitude",
-    "dist_omega",
-    "dist_decay",
-    "dist_phase",
-    "noise_std",
-    "quantization",
-    "delay_steps",
-    "theta_limit",
-    "dt",
-    "ref_rot_re",
-    "ref_rot_im",
-    "dist_rot_re",
-    "dist_rot_im",
-    "fl_gain",
-    "ff_sin",
-    "ff_cos",
-    "ff_delta1",
-    "ff_delta2",
-    "ff_rot_re",
-    "ff_rot_im",
-    "residual_limit",
-    "ff_shift_known",
-    "exo_table",
-    "slopes_drift",
-    "sensor_bias",
-    "residual_known",
-    "ref_lag_steps",
-    "ref_lag_cos",
-    "ref_lag_sin",
-)
-#: Index of each name of :data:`PARAMS`: its column of ``par`` (row of ``C``).
-PARAM_INDEX = _index(PARAMS)
-P_M = PARAM_INDEX["m"]
-P_L = PARAM_INDEX["l"]
-P_B = PARAM_INDEX["b"]
-P_K = PARAM_INDEX["k"]
-P_G = PARAM_INDEX["g"]
-P_KN = PARAM_INDEX["K_N"]
-P_KNN = PARAM_INDEX["K_N_nominal"]
-P_RK = PARAM_INDEX["r_K"]
-P_J = PARAM_INDEX["J"]
-P_MGL = PARAM_INDEX["mgl"]
-P_BL = PARAM_INDEX["backlash"]
-P_D1 = PARAM_INDEX["delta1"]
-P_D2 = PARAM_INDEX["delta2"]
-P_M1 = PARAM_INDEX["slope_up"]
-P_M2 = PARAM_INDEX["slope_down"]
-P_RA = PARAM_INDEX["ref_amplitude"]
-P_RW = PARAM_INDEX["ref_omega"]
-P_RP = PARAM_INDEX["ref_phase"]
-P_DA = PARAM_INDEX["dist_amplitude"]
-P_DW = PARAM_INDEX["dist_omega"]
-P_DS = PARAM_INDEX["dist_decay"]
-P_DP = PARAM_INDEX["dist_phase"]
-P_NOISE = PARAM_INDEX["noise_std"]
-P_QUANT = PARAM_INDEX["quantization"]
-P_DELAY = PARAM_INDEX["delay_steps"]
-P_THLIM = PARAM_INDEX["theta_limit"]
-P_DT = PARAM_INDEX["dt"]
-P_RQR = PARAM_INDEX["ref_rot_re"]
-P_RQI = PARAM_INDEX["ref_rot_im"]
-P_DQR = PARAM_INDEX["dist_rot_re"]
-P_DQI = PARAM_INDEX["dist_rot_im"]
-P_FLG = PARAM_INDEX["fl_gain"]
-P_FFS = PARAM_INDEX["ff_sin"]
-P_FFC = PARAM_INDEX["ff_cos"]
-P_FFD1 = PARAM_INDEX["ff_delta1"]
-P_FFD2 = PARAM_INDEX["ff_delta2"]
-P_FFQR = PARAM_INDEX["ff_rot_re"]
-P_FFQI = PARAM_INDEX["ff_rot_im"]
-P_RLIM = PARAM_INDEX["residual_limit"]
-P_FFSK = PARAM_INDEX["ff_shift_known"]
-P_TAB = PARAM_INDEX["exo_table"]
-P_SLD = PARAM_INDEX["slopes_drift"]
-P_BIAS = PARAM_INDEX["sensor_bias"]
-P_RKN = PARAM_INDEX["residual_known"]
-P_LAGK = PARAM_INDEX["ref_lag_steps"]
-P_LAGC = PARAM_INDEX["ref_lag_cos"]
-P_LAGS = PARAM_INDEX["ref_lag_sin"]
-
-#: Scalar state columns of ``state`` (followed by ``x_k``, ``x̂`` and the delay buffer).
-#: ``step`` is the sample counter k (time ``k*dt``); ``diverged`` is 0/1 and
-#: ``diverged_step`` the k at which it happened; ``n_samples``..``max_abs_e`` accumulate
-#: the metrics over the samples taken (true tracking error, u, v, measured error).
-#: ``sin_theta``..``dist_im`` are the carried transcendentals at sample k (module
-#: docstring): :math:`\sin\theta_k`, :math:`\cos\theta_k`, the reference's unit phasor and
-#: the :math:`T_{dist}` phasor. ``n_at_bound`` counts the samples whose total residual
-#: reached ``residual_limit``.
-STATE = (
-    "step",
-    "theta",
-    "omega",
-    "backlash_state",
-    "diverged",
-    "diverged_step",
-    "n_samples",
-    "sum_e2",
-    "sum_u2",
-    "sum_v2",
-    "max_abs_e",
-    "sum_e_meas2",
-    "sin_theta",
-    "cos_theta",
-    "ref_re",
-    "ref_im",
-    "dist_re",
-    "dist_im",
-    "n_at_bound",
-)
-#: Index of each name of :data:`STATE`: its row of ``X``.
-STATE_INDEX = _index(STATE)
-S_STEP = STATE_INDEX["step"]
-S_TH = STATE_INDEX["theta"]
-S_OM = STATE_INDEX["omega"]
-S_BLS = STATE_INDEX["backlash_state"]
-S_DIV = STATE_INDEX["diverged"]
-S_DIVK = STATE_INDEX["diverged_step"]
-S_N = STATE_INDEX["n_samples"]
-S_SE2 = STATE_INDEX["sum_e2"]
-S_SU2 = STATE_INDEX["sum_u2"]
-S_SV2 = STATE_INDEX["sum_v2"]
-S_EMAX = STATE_INDEX["max_abs_e"]
-S_SEM2 = STATE_INDEX["sum_e_meas2"]
-S_SIN = STATE_INDEX["sin_theta"]
-S_COS = STATE_INDEX["cos_theta"]
-S_RRE = STATE_INDEX["ref_re"]
-S_RIM = STATE_INDEX["ref_im"]
-S_DRE = STATE_INDEX["dist_re"]
-S_DIM = STATE_INDEX["dist_im"]
-S_NBND = STATE_INDEX["n_at_bound"]
-S_BASE = len(STATE)
-
-#: Observer readouts (rows of ``Co``): ŵ, the rate estimate ẏ̂, the predicted output ŷ
-#: and the resonant modes' part of ŵ (:meth:`dob_env.model.observer.AugmentedSystem.readouts`).
-N_READOUTS = 4
-
-#: Signals at a sampling instant t_k, columns of ``sig`` and of recorded trajectories.
-#: ``e`` is the measured error ``y_ref - y_meas`` the controller uses, ``e_true`` the
-#: tracking error ``y_ref - theta``; ``torque`` is the actuator output T_in held on
-#: ``[t_k, t_k + dt)``; ``ydot_hat`` the observer's rate estimate, ``y_hat`` its predicted
-#: output (the innovation is ``y_meas - y_hat``) and ``w_hat_modes`` the resonant modes'
-#: part of ŵ (all 0 without DOB); ``residual`` the total residual (feedforward + r).
-SIGNALS = (
-    "t",
-    "y_ref",
-    "theta",
-    "omega",
-    "y_meas",
-    "e",
-    "e_true",
-    "u",
-    "w_hat",
-    "v",
-    "torque",
-    "t_dist",
-    "ydot_hat",
-    "residual",
-    "y_hat",
-    "w_hat_modes",
-    "ydot_ref",
-    "yddot_ref",
-)
-#: Index of each name of :data:`SIGNALS`: its column of ``sig`` (row of ``SG``).
-SIGNAL_INDEX = _index(SIGNALS)
-G_T = SIGNAL_INDEX["t"]
-G_YREF = SIGNAL_INDEX["y_ref"]
-G_TH = SIGNAL_INDEX["theta"]
-G_OM = SIGNAL_INDEX["omega"]
-G_Y = SIGNAL_INDEX["y_meas"]
-G_E = SIGNAL_INDEX["e"]
-G_ET = SIGNAL_INDEX["e_true"]
-G_U = SIGNAL_INDEX["u"]
-G_W = SIGNAL_INDEX["w_hat"]
-G_V = SIGNAL_INDEX["v"]
-G_TIN = SIGNAL_INDEX["torque"]
-G_TD = SIGNAL_INDEX["t_dist"]
-G_YD = SIGNAL_INDEX["ydot_hat"]
-G_R = SIGNAL_INDEX["residual"]
-G_YH = SIGNAL_INDEX["y_hat"]
-G_WM = SIGNAL_INDEX["w_hat_modes"]
-G_YDR = SIGNAL_INDEX["ydot_ref"]
-G_YDDR = SIGNAL_INDEX["yddot_ref"]
 
 #: Batches at least this large are split over :data:`THREADS` threads (if more than one).
 #: Each thread runs the GIL-free (``nogil``) kernel on its share of the chunks rather than
@@ -431,125 +223,10 @@ def _dependency_stamp() -> int:
 
     numba's on-disk cache only watches the file defining the cached function; the kernel
     captures this stamp in its closure, which numba hashes into the cache key, so an edit
-    to the plant, backlash, controller or signal code recompiles the kernel.
+    to the plant, backlash, controller or signal code or to the layout recompiles the kernel.
     """
-    text = "\n".join(inspect.getsource(f) for f in _DEPENDENCIES)
+    text = "\n".join(inspect.getsource(f) for f in (*_DEPENDENCIES, layout))
     return int(hashlib.sha256(text.encode()).hexdigest()[:12], 16)
-
-
-#: Per-sample work rows of ``T`` (:func:`work_sizes`); after them ``T`` holds a copy
-#: of the :data:`STATE` rows with ``x_k`` and ``x̂`` (from row :func:`t_state_row`) and
-#: of the :data:`SIGNALS` (from :func:`t_signal_row`) for the duration of a call.
-WORK = (
-    "active",
-    "y",
-    "e",
-    "e_true",
-    "y_ref",
-    "u",
-    "w_hat",
-    "ydot_hat",
-    "v_obs",
-    "v",
-    "t_in",
-    "td0",
-    "td_half",
-    "td1",
-    "z1_re",
-    "ok",
-    "sin_a",
-    "flag",
-    "offset",
-    "k1",
-    "k2",
-    "k3",
-    "t2",
-    "t3",
-    "t4",
-    "th_new",
-    "om_new",
-    "sin_new",
-    "cos_new",
-    "residual",
-    "ring_pos",
-    "noise",
-    "r_total",
-    "at_bound",
-    "y_hat",
-    "w_hat_modes",
-    "ff_shift",
-    "x_y_ref",
-    "x_y_ref_lag",
-    "x_ff_lin",
-    "x_ff_shift",
-    "x_dK_N",
-    "x_ydot_ref",
-    "x_yddot_ref",
-    "x_td0",
-    "x_td_half",
-    "x_td1",
-)
-#: Index of each name of :data:`WORK`: its row of a work-space chunk of ``T``.
-WORK_INDEX = _index(WORK)
-W_ACT = WORK_INDEX["active"]
-W_Y = WORK_INDEX["y"]
-W_E = WORK_INDEX["e"]
-W_ET = WORK_INDEX["e_true"]
-W_YREF = WORK_INDEX["y_ref"]
-W_U = WORK_INDEX["u"]
-W_WH = WORK_INDEX["w_hat"]
-W_YD = WORK_INDEX["ydot_hat"]
-W_VOBS = WORK_INDEX["v_obs"]
-W_V = WORK_INDEX["v"]
-W_TIN = WORK_INDEX["t_in"]
-W_TD0 = WORK_INDEX["td0"]
-W_TDH = WORK_INDEX["td_half"]
-W_TD1 = WORK_INDEX["td1"]
-W_ZRE = WORK_INDEX["z1_re"]
-W_OK = WORK_INDEX["ok"]
-W_SA = WORK_INDEX["sin_a"]
-W_FLAG = WORK_INDEX["flag"]
-W_D = WORK_INDEX["offset"]
-W_K1 = WORK_INDEX["k1"]
-W_K2 = WORK_INDEX["k2"]
-W_K3 = WORK_INDEX["k3"]
-W_T2 = WORK_INDEX["t2"]
-W_T3 = WORK_INDEX["t3"]
-W_T4 = WORK_INDEX["t4"]
-W_THN = WORK_INDEX["th_new"]
-W_OMN = WORK_INDEX["om_new"]
-W_SN = WORK_INDEX["sin_new"]
-W_CN = WORK_INDEX["cos_new"]
-W_R = WORK_INDEX["residual"]
-W_POS = WORK_INDEX["ring_pos"]
-W_NZ = WORK_INDEX["noise"]
-W_RT = WORK_INDEX["r_total"]
-W_ATB = WORK_INDEX["at_bound"]
-W_YH = WORK_INDEX["y_hat"]
-W_WM = WORK_INDEX["w_hat_modes"]
-W_SH = WORK_INDEX["ff_shift"]
-W_XY = WORK_INDEX["x_y_ref"]
-W_XYL = WORK_INDEX["x_y_ref_lag"]
-W_XFL = WORK_INDEX["x_ff_lin"]
-W_XFS = WORK_INDEX["x_ff_shift"]
-W_XKN = WORK_INDEX["x_dK_N"]
-W_XYD = WORK_INDEX["x_ydot_ref"]
-W_XYDD = WORK_INDEX["x_yddot_ref"]
-W_XT0 = WORK_INDEX["x_td0"]
-W_XTH = WORK_INDEX["x_td_half"]
-W_XT1 = WORK_INDEX["x_td1"]
-#: Rows of the per-sample table ``EX`` (:func:`dob_env.sim.exogenous.exogenous_tables`).
-EXO_ROWS = ("y_ref", "ff_lin", "ff_shift", "dK_N", "ydot_ref", "yddot_ref")
-
-
-def t_state_row(n_ctrl: int, n_obs: int) -> int:
-    """First row of ``T`` holding the state copy (same order as ``X``)."""
-    return len(WORK)
-
-
-def t_signal_row(n_ctrl: int, n_obs: int) -> int:
-    """First row of ``T`` holding the signals copy."""
-    return len(WORK) + S_BASE + n_ctrl + n_obs
 
 
 def work_sizes(n_envs: int, n_ctrl: int, n_obs: int) -> tuple[int, int]:
@@ -571,26 +248,6 @@ def work_slots(T: np.ndarray, n_envs: int, n_ctrl: int, n_obs: int) -> int:
     """Number of work-space slots in ``T`` (threads that can run at once)."""
     row = chunk_size(n_envs) + 8
     return T.shape[0] // (row * (t_signal_row(n_ctrl, n_obs) + len(SIGNALS)))
-
-
-def const_rows(n_ctrl: int, n_obs: int) -> tuple[int, int, int, int]:
-    """Row offsets of the per-env constants: ``(Kd, Od, Co, total)`` after :data:`PARAMS`.
-
-    ``Kd`` is ``[[A_d, B_d], [C, D]]`` of the controller row by row (``(n_k+1)^2`` rows),
-    ``Od`` the observer ``[A_d, B_d]`` row by row (``n_o (n_o+2)`` rows), ``Co`` the
-    :data:`N_READOUTS` readouts (``N_READOUTS n_o`` rows), then their feedthroughs from the
-    measured angle (:data:`N_READOUTS` rows from :func:`feedthrough_row`; 0 for the paper's
-    ZOH observer, see :class:`dob_env.model.discrete.DiscreteObserver`).
-    """
-    kd0 = len(PARAMS)
-    od0 = kd0 + (n_ctrl + 1) ** 2
-    co0 = od0 + n_obs * (n_obs + 2)
-    return kd0, od0, co0, co0 + N_READOUTS * (n_obs + 1)
-
-
-def feedthrough_row(n_ctrl: int, n_obs: int) -> int:
-    """First row of the readouts' feedthroughs :math:`f` (:func:`const_rows`)."""
-    return const_rows(n_ctrl, n_obs)[2] + N_READOUTS * n_obs
 
 
 def chunk_size(n_envs: int) -> int:
@@ -669,16 +326,16 @@ def rotate(re, im, qr, qi):
 def _plant(C, i):
     u = np.uint64(i)
     return PlantView(
-        C[P_M, u],
-        C[P_L, u],
-        C[P_B, u],
-        C[P_K, u],
-        C[P_G, u],
-        C[P_KN, u],
-        C[P_KNN, u],
-        C[P_RK, u],
-        C[P_J, u],
-        C[P_MGL, u],
+        C[PAR.m, u],
+        C[PAR.l, u],
+        C[PAR.b, u],
+        C[PAR.k, u],
+        C[PAR.g, u],
+        C[PAR.K_N, u],
+        C[PAR.K_N_nominal, u],
+        C[PAR.r_K, u],
+        C[PAR.J, u],
+        C[PAR.mgl, u],
     )
 
 
@@ -707,60 +364,567 @@ def _finite(x):
     return x - x
 
 
-def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
-    anchor = ANCHOR_EVERY
+@numba.njit(**_JIT, inline="always")
+def _hold(T, at, good, value):
+    """``T[at] = value`` where ``good``, else ``T[at]`` keeps its value (one select)."""
+    T[_at(at)] = _select(good, value, T[_at(at)])
+
+
+# ---------------------------------------------------------------------------------------
+# The stages of one sample. ``o`` is an env's offset in the work space (``tb + q``), ``i``
+# its column (``lo + q``), ``L`` the :class:`_KernelRows` of the compiled kernel: ``L.w``,
+# ``L.s`` and ``L.g`` are the views of WORK, STATE and SIGNALS as offsets into ``T``. The
+# per-env stages are called from one loop over a chunk each; the loops without library
+# calls or branches compile to SIMD code over the chunk's envs.
+
+
+@numba.njit(**_JIT, inline="always")
+def _derivative(C, i, sin_th, th, om, t_in, t_dist):
+    """:math:`\\ddot\\theta` of the plant (25) of env ``i`` (its :data:`PARAMS` columns)."""
+    return _dynamics(_plant(C, i), sin_th, th, om, t_in, t_dist)
+
+
+@numba.njit(**_JIT, inline="always")
+def _offset_sin(T, o, d, L):
+    """``sin_a`` = :math:`\\sin(\\theta + d)` from the carried sine and cosine (Taylor series
+    of the offset ``d``, stored in ``offset``); ``flag`` marks ``|d| > OFFSET_MAX``, whose
+    sine :func:`_sin_fallback` recomputes."""
+    w, s = L.w, L.s
+    T[_at(o + w.offset)] = d
+    sd, cm1 = _small_sin_cos(d)
+    T[_at(o + w.sin_a)] = _shift_sin(T[_at(o + s.sin_theta)], T[_at(o + s.cos_theta)], sd, cm1)
+    T[_at(o + w.flag)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+
+
+@numba.njit(**_JIT, inline="always")
+def _sin_fallback(T, o, L):
+    """``sin_a`` = ``np.sin(theta + offset)`` of a flagged active env (the rare large offset)."""
+    w = L.w
+    if T[_at(o + w.flag)] != 0.0 and T[_at(o + w.active)] != 0.0:
+        T[_at(o + w.sin_a)] = np.sin(T[_at(o + L.s.theta)] + T[_at(o + w.offset)])
+
+
+@numba.njit(**_JIT, inline="always")
+def _load_chunk(T, X, SG, residual, tb, lo, n_env, nbuf, L):
+    """Copy the chunk's state and signals into ``T``; clear its table rows; its residual
+    and the ring-buffer position of its current sample."""
+    w = L.w
+    for r in range(L.n_state):
+        for q in range(L.chunk):
+            T[_at(tb + (L.ts + r) * L.chl + q)] = X[r, lo + q]
+    for c in range(L.n_sig):
+        for q in range(L.chunk):
+            T[_at(tb + (L.tg + c) * L.chl + q)] = SG[c, lo + q]
+    for q in range(L.chunk):
+        o = tb + q
+        for r in (
+            w.x_y_ref,
+            w.x_y_ref_lag,
+            w.x_ff_lin,
+            w.x_ff_shift,
+            w.x_dK_N,
+            w.x_ydot_ref,
+            w.x_yddot_ref,
+            w.x_td0,
+            w.x_td_half,
+            w.x_td1,
+        ):
+            T[_at(o + r)] = 0.0
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        if i < n_env:
+            T[_at(o + w.residual)] = residual[i]
+            step = T[_at(o + L.s.step)]
+            T[_at(o + w.ring_pos)] = float(int(step) % nbuf) if nbuf > 0 else 0.0
+        else:
+            T[_at(o + w.residual)] = 0.0
+            T[_at(o + w.ring_pos)] = 0.0
+
+
+@numba.njit(**_JIT, inline="always")
+def _store_chunk(T, X, SG, tb, lo, L):
+    """Copy the chunk's state and signals back from ``T``."""
+    for r in range(L.n_state):
+        for q in range(L.chunk):
+            X[r, lo + q] = T[_at(tb + (L.ts + r) * L.chl + q)]
+    for c in range(L.n_sig):
+        for q in range(L.chunk):
+            SG[c, lo + q] = T[_at(tb + (L.tg + c) * L.chl + q)]
+
+
+@numba.njit(**_JIT, inline="always")
+def _read_tables(T, C, EX, TD, o, i, n_tab, L):
+    """The signals of a table env at its sample (past the table's end its last entry)."""
+    w = L.w
+    kt = min(int(T[_at(o + L.s.step)]), n_tab - 1)
+    T[_at(o + w.x_y_ref)] = EX[i, EXO.y_ref, kt]
+    # the reference the controller compares with: d̂ samples back
+    T[_at(o + w.x_y_ref_lag)] = EX[i, EXO.y_ref, max(kt - int(C[PAR.ref_lag_steps, _at(i)]), 0)]
+    T[_at(o + w.x_ff_lin)] = EX[i, EXO.ff_lin, kt]
+    T[_at(o + w.x_ff_shift)] = EX[i, EXO.ff_shift, kt]
+    T[_at(o + w.x_dK_N)] = EX[i, EXO.dK_N, kt]
+    T[_at(o + w.x_ydot_ref)] = EX[i, EXO.ydot_ref, kt]
+    T[_at(o + w.x_yddot_ref)] = EX[i, EXO.yddot_ref, kt]
+    T[_at(o + w.x_td0)] = TD[i, 2 * kt]
+    T[_at(o + w.x_td_half)] = TD[i, 2 * kt + 1]
+    T[_at(o + w.x_td1)] = TD[i, 2 * kt + 2]
+
+
+@numba.njit(**_JIT, inline="always")
+def _anchor(T, C, o, i, th, L):
+    """Re-anchor the carried sine, cosine and phasors to their exact values at sample k."""
+    s = L.s
+    t = T[_at(o + s.step)] * C[PAR.dt, _at(i)]
+    T[_at(o + s.sin_theta)] = np.sin(th)
+    T[_at(o + s.cos_theta)] = np.cos(th)
+    rw = C[PAR.ref_omega, _at(i)]
+    rp = C[PAR.ref_phase, _at(i)]
+    T[_at(o + s.ref_im)] = _reference(t, 1.0, rw, rp)
+    T[_at(o + s.ref_re)] = _reference(t, 1.0, rw, rp + HALF_PI)
+    da = C[PAR.dist_amplitude, _at(i)]
+    dw = C[PAR.dist_omega, _at(i)]
+    ds = C[PAR.dist_decay, _at(i)]
+    dp = C[PAR.dist_phase, _at(i)]
+    T[_at(o + s.dist_im)] = _disturbance(t, da, dw, ds, dp)
+    T[_at(o + s.dist_re)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
+
+
+@numba.njit(**_JIT, inline="always")
+def _sense(T, C, X, EX, TD, noise, o, i, j, n_env, nbuf, n_tab, L):
+    """Sensor (scalar): whether the env runs, its tables and anchors, the angle the sensor
+    sees through the delay ring buffer, and the noise draw of sample ``j``."""
+    w = L.w
+    if i >= n_env or T[_at(o + L.s.diverged)] != 0.0:
+        T[_at(o + w.active)] = 0.0
+        return
+    T[_at(o + w.active)] = 1.0
+    if C[PAR.exo_table, _at(i)] != 0.0:  # signals from the per-sample tables
+        _read_tables(T, C, EX, TD, o, i, n_tab, L)
+    th = T[_at(o + L.s.theta)]
+    if int(T[_at(o + L.s.step)]) % ANCHOR_EVERY == 0:
+        _anchor(T, C, o, i, th, L)
+    if nbuf > 0:
+        pos = int(T[_at(o + w.ring_pos)])  # = step % nbuf
+        X[L.b0 + pos, i] = th
+        seen = pos - int(C[PAR.delay_steps, _at(i)])
+        T[_at(o + w.y)] = X[L.b0 + (seen + nbuf if seen < 0 else seen), i]
+    else:
+        T[_at(o + w.y)] = th
+    T[_at(o + w.noise)] = noise[i, j]
+
+
+@numba.njit(**_JIT, inline="always")
+def _encoder(T, C, o, i, L):
+    """Encoder quantization of the (delayed) angle, then additive noise and the bias."""
+    y = L.w.y
+    T[_at(o + y)] = (
+        _quantize(T[_at(o + y)], C[PAR.quantization, _at(i)])
+        + C[PAR.noise_std, _at(i)] * T[_at(o + L.w.noise)]
+    ) + C[PAR.sensor_bias, _at(i)]
+
+
+@numba.njit(**_JIT, inline="always")
+def _tracking_error(T, C, o, i, L):
+    """The reference, the measured error ``e`` (against the reference d̂ samples back) and
+    the true error."""
+    w, s = L.w, L.s
+    ra = C[PAR.ref_amplitude, _at(i)]
+    yref = ra * T[_at(o + s.ref_im)] + T[_at(o + w.x_y_ref)]
+    # y_ref(t - d̂ dt): sin(φ - ω d̂ dt) = Im(phasor) cos - Re(phasor) sin
+    lag_im = (
+        T[_at(o + s.ref_im)] * C[PAR.ref_lag_cos, _at(i)]
+        - T[_at(o + s.ref_re)] * C[PAR.ref_lag_sin, _at(i)]
+    )
+    T[_at(o + w.y_ref)] = yref
+    T[_at(o + w.e)] = (ra * lag_im + T[_at(o + w.x_y_ref_lag)]) - T[_at(o + w.y)]
+    T[_at(o + w.e_true)] = yref - T[_at(o + s.theta)]
+
+
+@numba.njit(**_JIT, inline="always")
+def _controller(T, C, o, i, L):
+    """The controller's output (33), :math:`u_k = C_k x_k + D_k e_k`."""
+    u = C[L.kdd, _at(i)] * T[_at(o + L.w.e)]
+    for a in range(L.nk):
+        u += C[L.kdd - L.nk + a, _at(i)] * T[_at(o + L.xk + a * L.chl)]
+    T[_at(o + L.w.u)] = u
+
+
+@numba.njit(**_JIT, inline="always")
+def _observer_readouts(T, C, o, i, L):
+    """The observer's readouts from :math:`\\hat x_k` and the measured angle: ŵ, ẏ̂, ŷ and
+    the resonant modes' part of ŵ."""
+    w, cf0, co0, no = L.w, L.cf0, L.co0, L.no
+    y = T[_at(o + w.y)]
+    w_hat = C[cf0, _at(i)] * y
+    ydot_hat = C[cf0 + 1, _at(i)] * y
+    y_hat = C[cf0 + 2, _at(i)] * y
+    w_modes = C[cf0 + 3, _at(i)] * y
+    for a in range(no):
+        xa = T[_at(o + L.xo + a * L.chl)]
+        w_hat += C[co0 + a, _at(i)] * xa
+        ydot_hat += C[co0 + no + a, _at(i)] * xa
+        y_hat += C[co0 + 2 * no + a, _at(i)] * xa
+        w_modes += C[co0 + 3 * no + a, _at(i)] * xa
+    T[_at(o + w.w_hat)] = w_hat
+    T[_at(o + w.ydot_hat)] = ydot_hat
+    T[_at(o + w.y_hat)] = y_hat
+    T[_at(o + w.w_hat_modes)] = w_modes
+
+
+@numba.njit(**_JIT, inline="always")
+def _feedforward(T, C, o, i, L):
+    """The reference feedforward (:mod:`dob_env.model.feedforward`) at :math:`t + h` from the
+    carried unit phasor of the reference, plus the residual, bounded by ``residual_limit``."""
+    w, s = L.w, L.s
+    qr = C[PAR.ff_rot_re, _at(i)]
+    qi = C[PAR.ff_rot_im, _at(i)]
+    s_h = T[_at(o + s.ref_im)] * qr + T[_at(o + s.ref_re)] * qi
+    c_h = T[_at(o + s.ref_re)] * qr - T[_at(o + s.ref_im)] * qi
+    fs = C[PAR.ff_sin, _at(i)]
+    fc = C[PAR.ff_cos, _at(i)]
+    slope = fs * c_h - fc * s_h
+    shift = _select(
+        slope > 0.0,
+        C[PAR.ff_delta1, _at(i)],
+        _select(slope < 0.0, C[PAR.ff_delta2, _at(i)], 0.0),
+    )
+    r_tot = T[_at(o + w.residual)] + (
+        (fs * s_h + fc * c_h + shift) + (T[_at(o + w.x_ff_lin)] + T[_at(o + w.x_ff_shift)])
+    )
+    lim = C[PAR.residual_limit, _at(i)]
+    T[_at(o + w.at_bound)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
+    T[_at(o + w.r_total)] = min(max(r_tot, -lim), lim)
+    T[_at(o + w.ff_shift)] = (1.0 - C[PAR.ff_shift_known, _at(i)]) * (
+        shift + T[_at(o + w.x_ff_shift)]
+    )
+
+
+@numba.njit(**_JIT, inline="always")
+def _control_law(T, C, o, i, L):
+    """(32) as :func:`dob_env.model.controller.control_law`: :math:`v = fl(y) + (u - \\hat w +
+    r)`, and the observer's known input (without ``r`` if it is unknown)."""
+    w = L.w
+    v_cmd = T[_at(o + w.u)] - T[_at(o + w.w_hat)] + T[_at(o + w.r_total)]
+    T[_at(o + w.v)] = C[PAR.fl_gain, _at(i)] * T[_at(o + w.sin_a)] + v_cmd
+    T[_at(o + w.v_obs)] = (
+        v_cmd
+        - T[_at(o + w.ff_shift)]
+        - (1.0 - C[PAR.residual_known, _at(i)]) * T[_at(o + w.residual)]
+    )
+
+
+@numba.njit(**_JIT, inline="always")
+def _actuator(T, C, o, i, L):
+    """The actuator's torque: the backlash operator of ``v`` (slopes drifting with
+    :math:`K_N`) or :math:`K_N v`; ``ok`` 0 if any value of the sample is not finite."""
+    w = L.w
+    v = T[_at(o + w.v)]
+    dkn = T[_at(o + w.x_dK_N)]
+    dsl = C[PAR.slopes_drift, _at(i)] * dkn
+    t_bl = _backlash(
+        v,
+        T[_at(o + L.s.backlash_state)],
+        C[PAR.delta1, _at(i)],
+        C[PAR.delta2, _at(i)],
+        C[PAR.slope_up, _at(i)] + dsl,
+        C[PAR.slope_down, _at(i)] + dsl,
+    )
+    t_in = _select(C[PAR.backlash, _at(i)] != 0.0, t_bl, (C[PAR.K_N, _at(i)] + dkn) * v)
+    bad = (
+        _finite(T[_at(o + w.u)])
+        + _finite(T[_at(o + w.w_hat)])
+        + _finite(v)
+        + _finite(t_in)
+        + _finite(T[_at(o + w.y)])
+        + _finite(T[_at(o + w.ydot_hat)])
+    )
+    T[_at(o + w.ok)] = _select(bad == 0.0, 1.0, 0.0)
+    T[_at(o + w.t_in)] = t_in
+
+
+@numba.njit(**_JIT, inline="always")
+def _disturbance_ahead(T, C, o, i, L):
+    """:math:`T_{dist}` at :math:`t`, :math:`t + dt/2` and :math:`t + dt` from its carried
+    phasor (the RK4 stage times)."""
+    w, s = L.w, L.s
+    qr = C[PAR.dist_rot_re, _at(i)]
+    qi = C[PAR.dist_rot_im, _at(i)]
+    zh_re, zh_im = rotate(T[_at(o + s.dist_re)], T[_at(o + s.dist_im)], qr, qi)
+    z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
+    T[_at(o + w.td0)] = T[_at(o + s.dist_im)]
+    T[_at(o + w.td_half)] = zh_im
+    T[_at(o + w.td1)] = z1_im
+    T[_at(o + w.z1_re)] = z1_re
+
+
+@numba.njit(**_JIT, inline="always")
+def _take_sample(T, C, o, i, L):
+    """The sample's signals and metrics of a valid env; divergence of an active env whose
+    sample is not (its last good signals stay)."""
+    w, s, g = L.w, L.s, L.g
+    act = T[_at(o + w.active)] != 0.0
+    good = act & (T[_at(o + w.ok)] != 0.0)
+    e_true = T[_at(o + w.e_true)]
+    e = T[_at(o + w.e)]
+    u = T[_at(o + w.u)]
+    v = T[_at(o + w.v)]
+    _hold(T, o + g.t, good, T[_at(o + s.step)] * C[PAR.dt, _at(i)])
+    _hold(T, o + g.y_ref, good, T[_at(o + w.y_ref)])
+    _hold(T, o + g.theta, good, T[_at(o + s.theta)])
+    _hold(T, o + g.omega, good, T[_at(o + s.omega)])
+    _hold(T, o + g.y_meas, good, T[_at(o + w.y)])
+    _hold(T, o + g.e, good, e)
+    _hold(T, o + g.e_true, good, e_true)
+    _hold(T, o + g.u, good, u)
+    _hold(T, o + g.w_hat, good, T[_at(o + w.w_hat)])
+    _hold(T, o + g.v, good, v)
+    _hold(T, o + g.torque, good, T[_at(o + w.t_in)])
+    _hold(T, o + g.t_dist, good, T[_at(o + w.td0)] + T[_at(o + w.x_td0)])
+    ra = C[PAR.ref_amplitude, _at(i)]
+    rw = C[PAR.ref_omega, _at(i)]
+    ydr = ra * rw * T[_at(o + s.ref_re)] + T[_at(o + w.x_ydot_ref)]
+    w2 = rw * rw
+    yddr = -w2 * (ra * T[_at(o + s.ref_im)]) + T[_at(o + w.x_yddot_ref)]
+    _hold(T, o + g.ydot_ref, good, ydr)
+    _hold(T, o + g.yddot_ref, good, yddr)
+    _hold(T, o + g.ydot_hat, good, T[_at(o + w.ydot_hat)])
+    _hold(T, o + g.residual, good, T[_at(o + w.r_total)])
+    _hold(T, o + g.y_hat, good, T[_at(o + w.y_hat)])
+    _hold(T, o + g.w_hat_modes, good, T[_at(o + w.w_hat_modes)])
+    _hold(T, o + s.n_samples, good, T[_at(o + s.n_samples)] + 1.0)
+    _hold(T, o + s.sum_e2, good, T[_at(o + s.sum_e2)] + e_true * e_true)
+    _hold(T, o + s.sum_u2, good, T[_at(o + s.sum_u2)] + u * u)
+    _hold(T, o + s.sum_v2, good, T[_at(o + s.sum_v2)] + v * v)
+    _hold(T, o + s.sum_e_meas2, good, T[_at(o + s.sum_e_meas2)] + e * e)
+    _hold(T, o + s.n_at_bound, good, T[_at(o + s.n_at_bound)] + T[_at(o + w.at_bound)])
+    emax = T[_at(o + s.max_abs_e)]
+    _hold(T, o + s.max_abs_e, good & (abs(e_true) > emax), abs(e_true))
+    lost = act & ~good
+    _hold(T, o + s.diverged, lost, 1.0)
+    _hold(T, o + s.diverged_step, lost, T[_at(o + s.step)])
+
+
+@numba.njit(**_JIT, inline="always")
+def _record(traj, T, tb, lo, j, n_env, L):
+    """Sample ``j``'s signals of the chunk's envs into the trajectory."""
+    for q in range(L.chunk):
+        i = lo + q
+        if i < n_env:
+            for c in range(L.n_sig):
+                traj[i, j, c] = T[_at(tb + (L.tg + c) * L.chl + q)]
+
+
+@numba.njit(**_JIT, inline="always")
+def _slope(T, C, o, i, first, om_row, sin_row, td_row, xt_row, L):
+    """``(k, ω_s)``: the plant's :math:`\\ddot\\theta` at an RK4 stage point :math:`(\\theta +
+    d, \\omega_s)` (``d`` the ``offset``, none at the first stage), its sine in ``sin_row``,
+    :math:`T_{dist}` the sum of rows ``td_row`` and ``xt_row``, :math:`T_{in}` held."""
+    w = L.w
+    th = T[_at(o + L.s.theta)]
+    th_s = th if first else th + T[_at(o + w.offset)]
+    om_s = T[_at(o + om_row)]
+    t_dist = T[_at(o + td_row)] + T[_at(o + xt_row)]
+    k = _derivative(C, i, T[_at(o + sin_row)], th_s, om_s, T[_at(o + w.t_in)], t_dist)
+    return k, om_s
+
+
+@numba.njit(**_JIT, inline="always")
+def _rk4_stage(T, C, o, i, first, om_row, sin_row, td_row, xt_row, k_row, next_row, c, L):
+    """One RK4 stage: its slope into ``k_row``, and the next stage point
+    :math:`\\theta + c\\,dt\\,\\omega_s`, :math:`\\omega + c\\,dt\\,k` (``offset``, ``next_row``)."""
+    k, om_s = _slope(T, C, o, i, first, om_row, sin_row, td_row, xt_row, L)
+    h = c * C[PAR.dt, _at(i)]
+    T[_at(o + k_row)] = k
+    T[_at(o + next_row)] = T[_at(o + L.s.omega)] + h * k
+    _offset_sin(T, o, h * om_s, L)
+
+
+@numba.njit(**_JIT, inline="always")
+def _rk4_last(T, C, o, i, L):
+    """The last slope and the RK4 update: the new angle and rate, their sine and cosine
+    (offsets from the carried ones), ``ok`` 0 if they are not finite or leave the limit."""
+    w, s = L.w, L.s
+    k4, t4 = _slope(T, C, o, i, False, w.t4, w.sin_a, w.td1, w.x_td1, L)
+    th = T[_at(o + s.theta)]
+    om = T[_at(o + s.omega)]
+    h6 = C[PAR.dt, _at(i)] / 6.0
+    th_new = th + h6 * (om + 2.0 * T[_at(o + w.t2)] + 2.0 * T[_at(o + w.t3)] + t4)
+    om_new = om + h6 * (T[_at(o + w.k1)] + 2.0 * T[_at(o + w.k2)] + 2.0 * T[_at(o + w.k3)] + k4)
+    T[_at(o + w.th_new)] = th_new
+    T[_at(o + w.om_new)] = om_new
+    d = th_new - th
+    sd, cm1 = _small_sin_cos(d)
+    s0 = T[_at(o + s.sin_theta)]
+    c0 = T[_at(o + s.cos_theta)]
+    T[_at(o + w.sin_new)] = _shift_sin(s0, c0, sd, cm1)
+    T[_at(o + w.cos_new)] = _shift_cos(s0, c0, sd, cm1)
+    T[_at(o + w.flag)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+    bad = _finite(th_new) + _finite(om_new)
+    ok = (bad == 0.0) & (abs(th_new) <= C[PAR.theta_limit, _at(i)])
+    T[_at(o + w.ok)] = _select(ok, 1.0, 0.0)
+
+
+@numba.njit(**_JIT, inline="always")
+def _rk4(T, C, tb, lo, L):
+    """The plant (25) over :math:`[t_k, t_k + dt]` with :math:`T_{in}` held: classical RK4,
+    one loop over the chunk per stage, :math:`T_{dist}` at :math:`t`, :math:`t + dt/2`,
+    :math:`t + dt/2`, :math:`t + dt`; the stages' sines as offsets from the carried ones."""
+    w, s = L.w, L.s
+    for q in range(L.chunk):  # k1 at (θ, ω); the point θ + dt/2 ω, ω + dt/2 k1
+        _rk4_stage(
+            T, C, tb + q, lo + q, True, s.omega, s.sin_theta, w.td0, w.x_td0, w.k1, w.t2, 0.5, L
+        )
+    for q in range(L.chunk):
+        _sin_fallback(T, tb + q, L)
+    for q in range(L.chunk):  # k2; the point θ + dt/2 ω2, ω + dt/2 k2
+        _rk4_stage(
+            T, C, tb + q, lo + q, False, w.t2, w.sin_a, w.td_half, w.x_td_half, w.k2, w.t3, 0.5, L
+        )
+    for q in range(L.chunk):
+        _sin_fallback(T, tb + q, L)
+    for q in range(L.chunk):  # k3; the point θ + dt ω3, ω + dt k3
+        _rk4_stage(
+            T, C, tb + q, lo + q, False, w.t3, w.sin_a, w.td_half, w.x_td_half, w.k3, w.t4, 1.0, L
+        )
+    for q in range(L.chunk):
+        _sin_fallback(T, tb + q, L)
+    for q in range(L.chunk):  # k4 and the update
+        _rk4_last(T, C, tb + q, lo + q, L)
+    for q in range(L.chunk):
+        o = tb + q
+        if T[_at(o + w.flag)] != 0.0 and T[_at(o + w.active)] != 0.0:
+            th_new = T[_at(o + w.th_new)]
+            T[_at(o + w.sin_new)] = np.sin(th_new)
+            T[_at(o + w.cos_new)] = np.cos(th_new)
+
+
+@numba.njit(**_JIT, inline="always")
+def _zoh(T, C, XN, tb, xb, lo, L):
+    """Exact ZOH updates of the controller and the observer into ``XN``:
+    :math:`x_{k+1} = A_d x_k + B_d e_k`, :math:`\\hat x_{k+1} = A_d \\hat x_k + B_d [v_{obs}, y]`."""
+    nk, no, chl, w = L.nk, L.no, L.chl, L.w
+    for a in range(nk):
+        r0 = L.kd0 + a * (nk + 1)
+        for q in range(L.chunk):
+            i = lo + q
+            o = tb + q
+            acc = C[r0 + nk, _at(i)] * T[_at(o + w.e)]
+            for b in range(nk):
+                acc += C[r0 + b, _at(i)] * T[_at(o + L.xk + b * chl)]
+            XN[_at(xb + a * chl + q)] = acc
+    for a in range(no):
+        r0 = L.od0 + a * (no + 2)
+        for q in range(L.chunk):
+            i = lo + q
+            o = tb + q
+            acc = (
+                C[r0 + no, _at(i)] * T[_at(o + w.v_obs)] + C[r0 + no + 1, _at(i)] * T[_at(o + w.y)]
+            )
+            for b in range(no):
+                acc += C[r0 + b, _at(i)] * T[_at(o + L.xo + b * chl)]
+            XN[_at(xb + (nk + a) * chl + q)] = acc
+
+
+@numba.njit(**_JIT, inline="always")
+def _commit(T, C, XN, o, i, x, nbuf, L):
+    """Take the new state of a valid step; freeze the env at :math:`t_k` on divergence (no
+    NaN is ever stored). ``x`` is the env's offset in ``XN``."""
+    w, s, chl = L.w, L.s, L.chl
+    bad = 0.0
+    for a in range(L.nk + L.no):
+        bad += _finite(XN[_at(x + a * chl)])
+    act = T[_at(o + w.active)] != 0.0
+    good = act & (T[_at(o + w.ok)] != 0.0) & (bad == 0.0)
+    lost = act & ~good
+    _hold(T, o + s.diverged, lost, 1.0)
+    _hold(T, o + s.diverged_step, lost, T[_at(o + s.step)])
+    r_re, r_im = rotate(
+        T[_at(o + s.ref_re)],
+        T[_at(o + s.ref_im)],
+        C[PAR.ref_rot_re, _at(i)],
+        C[PAR.ref_rot_im, _at(i)],
+    )
+    _hold(T, o + s.theta, good, T[_at(o + w.th_new)])
+    _hold(T, o + s.omega, good, T[_at(o + w.om_new)])
+    bl = good & (C[PAR.backlash, _at(i)] != 0.0)
+    _hold(T, o + s.backlash_state, bl, T[_at(o + w.t_in)])
+    for a in range(L.nk + L.no):
+        _hold(T, o + L.xk + a * chl, good, XN[_at(x + a * chl)])
+    _hold(T, o + s.step, good, T[_at(o + s.step)] + 1.0)
+    _hold(T, o + s.sin_theta, good, T[_at(o + w.sin_new)])
+    _hold(T, o + s.cos_theta, good, T[_at(o + w.cos_new)])
+    _hold(T, o + s.ref_re, good, r_re)
+    _hold(T, o + s.ref_im, good, r_im)
+    _hold(T, o + s.dist_re, good, T[_at(o + w.z1_re)])
+    _hold(T, o + s.dist_im, good, T[_at(o + w.td1)])
+    pos = T[_at(o + w.ring_pos)] + 1.0
+    pos = _select(pos >= nbuf, 0.0, pos)
+    _hold(T, o + w.ring_pos, good, pos)
+
+
+#: The offsets one compiled kernel reads, compile-time constants of it (:func:`_kernel_rows`).
+_KernelRows = collections.namedtuple(
+    "_KernelRows",
+    [
+        "w",  # WK as offsets into T (row * chl)
+        "s",  # ST as offsets into T
+        "g",  # SIG as offsets into T
+        "xk",  # first row of x_k in T (as an offset)
+        "xo",  # first row of x̂ in T
+        "nk",
+        "no",
+        "kd0",
+        "od0",
+        "co0",
+        "cf0",
+        "kdd",  # row of C holding the controller's D
+        "b0",  # first delay-buffer row of X
+        "chunk",
+        "chl",  # row stride of the work spaces
+        "ts",  # first row of T of the state copy
+        "tg",  # first row of T of the signals copy
+        "n_state",  # rows of X copied into T
+        "n_sig",
+        "n_t",  # rows of T per slot
+    ],
+)
+
+
+def _kernel_rows(nk: int, no: int, chunk: int) -> _KernelRows:
+    """The layout of the kernel for controller order ``nk``, observer order ``no`` and
+    ``chunk``: the views of :data:`WORK`, :data:`STATE` and :data:`SIGNALS` as offsets into
+    the work space ``T`` (their rows a compile-time distance ``chl`` apart)."""
     kd0, od0, co0, _ = const_rows(nk, no)
-    cf0 = feedthrough_row(nk, no)
-    kdd = kd0 + nk * (nk + 1) + nk  # D of the controller
-    xk0 = S_BASE
-    xo0 = S_BASE + nk
-    b0 = xo0 + no  # first delay-buffer row of X
-    n_state = S_BASE + nk + no  # rows of X copied into T
-    n_sig = len(SIGNALS)
-    chl = chunk + 8  # row stride of the work spaces (not a divisor of 4 kB)
+    chl = chunk + 8  # not a divisor of 4 kB
     ts = t_state_row(nk, no)
     tg = t_signal_row(nk, no)
-    n_t = tg + n_sig
-    # offsets of the rows of T (multiples of chl; compile-time constants)
-    ACT, Y, E, ET, YREF = W_ACT * chl, W_Y * chl, W_E * chl, W_ET * chl, W_YREF * chl
-    U, WH, YD, VOBS, V = W_U * chl, W_WH * chl, W_YD * chl, W_VOBS * chl, W_V * chl
-    TIN, TD0, TDH, TD1, ZRE = W_TIN * chl, W_TD0 * chl, W_TDH * chl, W_TD1 * chl, W_ZRE * chl
-    OK, SA, FLG, D = W_OK * chl, W_SA * chl, W_FLAG * chl, W_D * chl
-    K1, K2, K3, T2, T3, T4 = W_K1 * chl, W_K2 * chl, W_K3 * chl, W_T2 * chl, W_T3 * chl, W_T4 * chl
-    THN, OMN, SN, CN = W_THN * chl, W_OMN * chl, W_SN * chl, W_CN * chl
-    R, POS, NZ = W_R * chl, W_POS * chl, W_NZ * chl
-    RT, ATB, YH, WM, SH = W_RT * chl, W_ATB * chl, W_YH * chl, W_WM * chl, W_SH * chl
-    XY, XFL, XFS, XKN = W_XY * chl, W_XFL * chl, W_XFS * chl, W_XKN * chl
-    XYL = W_XYL * chl
-    XYD, XYDD, XT0, XTH, XT1 = W_XYD * chl, W_XYDD * chl, W_XT0 * chl, W_XTH * chl, W_XT1 * chl
-    STEP, TH, OM, BLS = (
-        (ts + S_STEP) * chl,
-        (ts + S_TH) * chl,
-        (ts + S_OM) * chl,
-        (ts + S_BLS) * chl,
+    return _KernelRows(
+        w=type(WK)(*(r * chl for r in WK)),
+        s=type(ST)(*((ts + r) * chl for r in ST)),
+        g=type(SIG)(*((tg + r) * chl for r in SIG)),
+        xk=(ts + N_STATE) * chl,
+        xo=(ts + N_STATE + nk) * chl,
+        nk=nk,
+        no=no,
+        kd0=kd0,
+        od0=od0,
+        co0=co0,
+        cf0=feedthrough_row(nk, no),
+        kdd=kd0 + nk * (nk + 1) + nk,
+        b0=N_STATE + nk + no,
+        chunk=chunk,
+        chl=chl,
+        ts=ts,
+        tg=tg,
+        n_state=N_STATE + nk + no,
+        n_sig=len(SIGNALS),
+        n_t=tg + len(SIGNALS),
     )
-    DIV, DIVK, NS = (ts + S_DIV) * chl, (ts + S_DIVK) * chl, (ts + S_N) * chl
-    SE2, SU2, SV2 = (ts + S_SE2) * chl, (ts + S_SU2) * chl, (ts + S_SV2) * chl
-    EMAX, SEM2, NBND = (ts + S_EMAX) * chl, (ts + S_SEM2) * chl, (ts + S_NBND) * chl
-    SIN, COS, RRE, RIM = (
-        (ts + S_SIN) * chl,
-        (ts + S_COS) * chl,
-        (ts + S_RRE) * chl,
-        (ts + S_RIM) * chl,
-    )
-    DRE, DIM = (ts + S_DRE) * chl, (ts + S_DIM) * chl
-    XK, XO = (ts + xk0) * chl, (ts + xo0) * chl
-    GT, GYREF, GTH, GOM = (
-        (tg + G_T) * chl,
-        (tg + G_YREF) * chl,
-        (tg + G_TH) * chl,
-        (tg + G_OM) * chl,
-    )
-    GY, GE, GET, GU = (tg + G_Y) * chl, (tg + G_E) * chl, (tg + G_ET) * chl, (tg + G_U) * chl
-    GW, GV, GTIN, GTD = (tg + G_W) * chl, (tg + G_V) * chl, (tg + G_TIN) * chl, (tg + G_TD) * chl
-    GYD, GR = (tg + G_YD) * chl, (tg + G_R) * chl
-    GYH, GWM = (tg + G_YH) * chl, (tg + G_WM) * chl
-    GYDR, GYDDR = (tg + G_YDR) * chl, (tg + G_YDDR) * chl
+
+
+def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
+    L = _kernel_rows(nk, no, chunk)
 
     @numba.njit(cache=True, nogil=True, error_model="numpy")
     def kernel(X, SG, C, residual, noise, traj, T, XN, EX, TD, ch_lo, ch_hi, slot):
@@ -768,434 +932,48 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
             return
         n_env = noise.shape[0]
         n_sub = noise.shape[1]
-        nbuf = X.shape[0] - b0
+        nbuf = X.shape[0] - L.b0
         record = traj.shape[1] > 0
         n_tab = EX.shape[2]
         # Chunks ch_lo..ch_hi-1 of envs, using work-space slot `slot`. A chunk's state and
         # signals are copied into the work space T, whose rows are a compile-time
-        # distance apart; every sample is then a sequence of loops over the chunk's envs
-        # that touch only T, XN and the constants C. The branch-free ones compile to SIMD
-        # code over envs; the ones with library calls or per-env control flow (anchors,
-        # sensor, the rare Taylor fallbacks, recording) stay scalar.
-        tb = slot * n_t * chl
-        xb = slot * (nk + no) * chl
+        # distance apart; every sample is then a sequence of stages, each a loop over the
+        # chunk's envs that touches only T, XN and the constants C. The branch-free ones
+        # compile to SIMD code over envs; the ones with library calls or per-env control
+        # flow (anchors, sensor, the rare Taylor fallbacks, recording) stay scalar.
+        tb = slot * L.n_t * L.chl
+        xb = slot * (nk + no) * L.chl
         for ch in range(ch_lo, ch_hi):
             lo = ch * chunk
-            for r in range(n_state):
-                for q in range(chunk):
-                    T[_at(tb + (ts + r) * chl + q)] = X[r, lo + q]
-            for c in range(n_sig):
-                for q in range(chunk):
-                    T[_at(tb + (tg + c) * chl + q)] = SG[c, lo + q]
-            for q in range(chunk):
-                o = tb + q
-                for r in (XY, XYL, XFL, XFS, XKN, XYD, XYDD, XT0, XTH, XT1):
-                    T[_at(o + r)] = 0.0
-            for q in range(chunk):
-                i = lo + q
-                o = tb + q
-                if i < n_env:
-                    T[_at(o + R)] = residual[i]
-                    T[_at(o + POS)] = float(int(T[_at(o + STEP)]) % nbuf) if nbuf > 0 else 0.0
-                else:
-                    T[_at(o + R)] = 0.0
-                    T[_at(o + POS)] = 0.0
+            _load_chunk(T, X, SG, residual, tb, lo, n_env, nbuf, L)
             for j in range(n_sub):
-                # --- anchors and sensor (scalar): delay ring buffer, quantization, noise
                 for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    if i >= n_env or T[_at(o + DIV)] != 0.0:
-                        T[_at(o + ACT)] = 0.0
-                        continue
-                    T[_at(o + ACT)] = 1.0
-                    if C[P_TAB, _at(i)] != 0.0:  # signals from the per-sample tables
-                        kt = min(int(T[_at(o + STEP)]), n_tab - 1)
-                        T[_at(o + XY)] = EX[i, 0, kt]
-                        # the reference the controller compares with: d̂ samples back
-                        T[_at(o + XYL)] = EX[i, 0, max(kt - int(C[P_LAGK, _at(i)]), 0)]
-                        T[_at(o + XFL)] = EX[i, 1, kt]
-                        T[_at(o + XFS)] = EX[i, 2, kt]
-                        T[_at(o + XKN)] = EX[i, 3, kt]
-                        T[_at(o + XYD)] = EX[i, 4, kt]
-                        T[_at(o + XYDD)] = EX[i, 5, kt]
-                        T[_at(o + XT0)] = TD[i, 2 * kt]
-                        T[_at(o + XTH)] = TD[i, 2 * kt + 1]
-                        T[_at(o + XT1)] = TD[i, 2 * kt + 2]
-                    th = T[_at(o + TH)]
-                    if int(T[_at(o + STEP)]) % anchor == 0:
-                        t = T[_at(o + STEP)] * C[P_DT, _at(i)]
-                        T[_at(o + SIN)] = np.sin(th)
-                        T[_at(o + COS)] = np.cos(th)
-                        rw = C[P_RW, _at(i)]
-                        rp = C[P_RP, _at(i)]
-                        T[_at(o + RIM)] = _reference(t, 1.0, rw, rp)
-                        T[_at(o + RRE)] = _reference(t, 1.0, rw, rp + HALF_PI)
-                        da = C[P_DA, _at(i)]
-                        dw = C[P_DW, _at(i)]
-                        ds = C[P_DS, _at(i)]
-                        dp = C[P_DP, _at(i)]
-                        T[_at(o + DIM)] = _disturbance(t, da, dw, ds, dp)
-                        T[_at(o + DRE)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
-                    if nbuf > 0:
-                        pos = int(T[_at(o + POS)])  # = step % nbuf
-                        X[b0 + pos, i] = th
-                        seen = pos - int(C[P_DELAY, _at(i)])
-                        T[_at(o + Y)] = X[b0 + (seen + nbuf if seen < 0 else seen), i]
-                    else:
-                        T[_at(o + Y)] = th
-                    T[_at(o + NZ)] = noise[i, j]
-                # --- encoder quantization of the (delayed) angle, then additive noise
+                    _sense(T, C, X, EX, TD, noise, tb + q, lo + q, j, n_env, nbuf, n_tab, L)
                 for q in range(chunk):
-                    i = lo + q
+                    _encoder(T, C, tb + q, lo + q, L)
+                for q in range(chunk):  # controller, observer readouts, sin(y)
                     o = tb + q
-                    th_seen = T[_at(o + Y)]
-                    T[_at(o + Y)] = (
-                        _quantize(th_seen, C[P_QUANT, _at(i)]) + C[P_NOISE, _at(i)] * T[_at(o + NZ)]
-                    ) + C[P_BIAS, _at(i)]
-                # --- controller (33), observer readouts, sin(y) as an offset from theta
+                    _tracking_error(T, C, o, lo + q, L)
+                    _controller(T, C, o, lo + q, L)
+                    _observer_readouts(T, C, o, lo + q, L)
+                    _offset_sin(T, o, T[_at(o + L.w.y)] - T[_at(o + L.s.theta)], L)
                 for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    y = T[_at(o + Y)]
-                    yref = C[P_RA, _at(i)] * T[_at(o + RIM)] + T[_at(o + XY)]
-                    # y_ref(t - d̂ dt): sin(φ - ω d̂ dt) = Im(phasor) cos - Re(phasor) sin
-                    lag_im = (
-                        T[_at(o + RIM)] * C[P_LAGC, _at(i)] - T[_at(o + RRE)] * C[P_LAGS, _at(i)]
-                    )
-                    e = (C[P_RA, _at(i)] * lag_im + T[_at(o + XYL)]) - y
-                    T[_at(o + YREF)] = yref
-                    T[_at(o + E)] = e
-                    T[_at(o + ET)] = yref - th
-                    u = C[kdd, _at(i)] * e
-                    for a in range(nk):
-                        u += C[kdd - nk + a, _at(i)] * T[_at(o + XK + a * chl)]
-                    w_hat = C[cf0, _at(i)] * y
-                    ydot_hat = C[cf0 + 1, _at(i)] * y
-                    y_hat = C[cf0 + 2, _at(i)] * y
-                    w_modes = C[cf0 + 3, _at(i)] * y
-                    for a in range(no):
-                        xa = T[_at(o + XO + a * chl)]
-                        w_hat += C[co0 + a, _at(i)] * xa
-                        ydot_hat += C[co0 + no + a, _at(i)] * xa
-                        y_hat += C[co0 + 2 * no + a, _at(i)] * xa
-                        w_modes += C[co0 + 3 * no + a, _at(i)] * xa
-                    T[_at(o + U)] = u
-                    T[_at(o + WH)] = w_hat
-                    T[_at(o + YD)] = ydot_hat
-                    T[_at(o + YH)] = y_hat
-                    T[_at(o + WM)] = w_modes
-                    d = y - th
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+                    _sin_fallback(T, tb + q, L)
                 for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        th = T[_at(o + TH)]
-                        T[_at(o + SA)] = np.sin(th + (T[_at(o + Y)] - th))
-                # --- reference feedforward (dob_env.model.feedforward) at t + h from the carried
-                # unit phasor of the reference, plus the residual, bounded
+                    _feedforward(T, C, tb + q, lo + q, L)
+                for q in range(chunk):  # control law, actuator, T_dist ahead
+                    _control_law(T, C, tb + q, lo + q, L)
+                    _actuator(T, C, tb + q, lo + q, L)
+                    _disturbance_ahead(T, C, tb + q, lo + q, L)
                 for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    qr = C[P_FFQR, _at(i)]
-                    qi = C[P_FFQI, _at(i)]
-                    s_h = T[_at(o + RIM)] * qr + T[_at(o + RRE)] * qi
-                    c_h = T[_at(o + RRE)] * qr - T[_at(o + RIM)] * qi
-                    fs = C[P_FFS, _at(i)]
-                    fc = C[P_FFC, _at(i)]
-                    slope = fs * c_h - fc * s_h
-                    shift = _select(
-                        slope > 0.0,
-                        C[P_FFD1, _at(i)],
-                        _select(slope < 0.0, C[P_FFD2, _at(i)], 0.0),
-                    )
-                    r_tot = T[_at(o + R)] + (
-                        (fs * s_h + fc * c_h + shift) + (T[_at(o + XFL)] + T[_at(o + XFS)])
-                    )
-                    lim = C[P_RLIM, _at(i)]
-                    T[_at(o + ATB)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
-                    T[_at(o + RT)] = min(max(r_tot, -lim), lim)
-                    T[_at(o + SH)] = (1.0 - C[P_FFSK, _at(i)]) * (shift + T[_at(o + XFS)])
-                # --- control law (32) as model.controller.control_law: v = fl(y) + (u - ŵ + r);
-                # actuator, validity; T_dist at t + dt/2 and t + dt
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    u = T[_at(o + U)]
-                    w_hat = T[_at(o + WH)]
-                    v_cmd = u - w_hat + T[_at(o + RT)]
-                    v = C[P_FLG, _at(i)] * T[_at(o + SA)] + v_cmd
-                    # the observer's known input (without the residual r if it is unknown)
-                    v_obs = v_cmd - T[_at(o + SH)] - (1.0 - C[P_RKN, _at(i)]) * T[_at(o + R)]
-                    dkn = T[_at(o + XKN)]
-                    dsl = C[P_SLD, _at(i)] * dkn
-                    t_bl = _backlash(
-                        v,
-                        T[_at(o + BLS)],
-                        C[P_D1, _at(i)],
-                        C[P_D2, _at(i)],
-                        C[P_M1, _at(i)] + dsl,
-                        C[P_M2, _at(i)] + dsl,
-                    )
-                    t_in = _select(C[P_BL, _at(i)] != 0.0, t_bl, (C[P_KN, _at(i)] + dkn) * v)
-                    bad = (
-                        _finite(u)
-                        + _finite(w_hat)
-                        + _finite(v)
-                        + _finite(t_in)
-                        + _finite(T[_at(o + Y)])
-                        + _finite(T[_at(o + YD)])
-                    )
-                    T[_at(o + OK)] = _select(bad == 0.0, 1.0, 0.0)
-                    T[_at(o + VOBS)] = v_obs
-                    T[_at(o + V)] = v
-                    T[_at(o + TIN)] = t_in
-                    qr = C[P_DQR, _at(i)]
-                    qi = C[P_DQI, _at(i)]
-                    zh_re, zh_im = rotate(T[_at(o + DRE)], T[_at(o + DIM)], qr, qi)
-                    z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
-                    T[_at(o + TD0)] = T[_at(o + DIM)]
-                    T[_at(o + TDH)] = zh_im
-                    T[_at(o + TD1)] = z1_im
-                    T[_at(o + ZRE)] = z1_re
-                # --- the sample: signals and metrics of the valid envs, divergence of the
-                # others (their last good signals stay)
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    act = T[_at(o + ACT)] != 0.0
-                    good = act & (T[_at(o + OK)] != 0.0)
-                    e_true = T[_at(o + ET)]
-                    e = T[_at(o + E)]
-                    u = T[_at(o + U)]
-                    v = T[_at(o + V)]
-                    T[_at(o + GT)] = _select(
-                        good, T[_at(o + STEP)] * C[P_DT, _at(i)], T[_at(o + GT)]
-                    )
-                    T[_at(o + GYREF)] = _select(good, T[_at(o + YREF)], T[_at(o + GYREF)])
-                    T[_at(o + GTH)] = _select(good, T[_at(o + TH)], T[_at(o + GTH)])
-                    T[_at(o + GOM)] = _select(good, T[_at(o + OM)], T[_at(o + GOM)])
-                    T[_at(o + GY)] = _select(good, T[_at(o + Y)], T[_at(o + GY)])
-                    T[_at(o + GE)] = _select(good, e, T[_at(o + GE)])
-                    T[_at(o + GET)] = _select(good, e_true, T[_at(o + GET)])
-                    T[_at(o + GU)] = _select(good, u, T[_at(o + GU)])
-                    T[_at(o + GW)] = _select(good, T[_at(o + WH)], T[_at(o + GW)])
-                    T[_at(o + GV)] = _select(good, v, T[_at(o + GV)])
-                    T[_at(o + GTIN)] = _select(good, T[_at(o + TIN)], T[_at(o + GTIN)])
-                    T[_at(o + GTD)] = _select(
-                        good, T[_at(o + TD0)] + T[_at(o + XT0)], T[_at(o + GTD)]
-                    )
-                    ydr = C[P_RA, _at(i)] * C[P_RW, _at(i)] * T[_at(o + RRE)] + T[_at(o + XYD)]
-                    w2 = C[P_RW, _at(i)] * C[P_RW, _at(i)]
-                    yddr = -w2 * (C[P_RA, _at(i)] * T[_at(o + RIM)]) + T[_at(o + XYDD)]
-                    T[_at(o + GYDR)] = _select(good, ydr, T[_at(o + GYDR)])
-                    T[_at(o + GYDDR)] = _select(good, yddr, T[_at(o + GYDDR)])
-                    T[_at(o + GYD)] = _select(good, T[_at(o + YD)], T[_at(o + GYD)])
-                    T[_at(o + GR)] = _select(good, T[_at(o + RT)], T[_at(o + GR)])
-                    T[_at(o + GYH)] = _select(good, T[_at(o + YH)], T[_at(o + GYH)])
-                    T[_at(o + GWM)] = _select(good, T[_at(o + WM)], T[_at(o + GWM)])
-                    ns = T[_at(o + NS)]
-                    T[_at(o + NS)] = _select(good, ns + 1.0, ns)
-                    se2 = T[_at(o + SE2)]
-                    T[_at(o + SE2)] = _select(good, se2 + e_true * e_true, se2)
-                    su2 = T[_at(o + SU2)]
-                    T[_at(o + SU2)] = _select(good, su2 + u * u, su2)
-                    sv2 = T[_at(o + SV2)]
-                    T[_at(o + SV2)] = _select(good, sv2 + v * v, sv2)
-                    sem2 = T[_at(o + SEM2)]
-                    T[_at(o + SEM2)] = _select(good, sem2 + e * e, sem2)
-                    nbnd = T[_at(o + NBND)]
-                    T[_at(o + NBND)] = _select(good, nbnd + T[_at(o + ATB)], nbnd)
-                    emax = T[_at(o + EMAX)]
-                    T[_at(o + EMAX)] = _select(good & (abs(e_true) > emax), abs(e_true), emax)
-                    lost = act & ~good
-                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
-                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
-                    T[_at(o + ACT)] = _select(good, 1.0, 0.0)
+                    _take_sample(T, C, tb + q, lo + q, L)
                 if record:
-                    for q in range(chunk):
-                        i = lo + q
-                        if i < n_env:
-                            for c in range(n_sig):
-                                traj[i, j, c] = T[_at(tb + (tg + c) * chl + q)]
-                # --- plant (25): RK4 over [t_k, t_k + dt] with T_in held, one loop per
-                # stage; sin(theta) at the stages as offsets from the carried sin/cos
+                    _record(traj, T, tb, lo, j, n_env, L)
+                _rk4(T, C, tb, lo, L)
+                _zoh(T, C, XN, tb, xb, lo, L)
                 for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    om = T[_at(o + OM)]
-                    k1 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SIN)],
-                        th,
-                        om,
-                        T[_at(o + TIN)],
-                        T[_at(o + TD0)] + T[_at(o + XT0)],
-                    )
-                    hh = 0.5 * C[P_DT, _at(i)]
-                    T[_at(o + K1)] = k1
-                    T[_at(o + T2)] = om + hh * k1
-                    d = hh * om
-                    T[_at(o + D)] = d
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    t2 = T[_at(o + T2)]
-                    k2 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SA)],
-                        th + T[_at(o + D)],
-                        t2,
-                        T[_at(o + TIN)],
-                        T[_at(o + TDH)] + T[_at(o + XTH)],
-                    )
-                    hh = 0.5 * C[P_DT, _at(i)]
-                    T[_at(o + K2)] = k2
-                    T[_at(o + T3)] = T[_at(o + OM)] + hh * k2
-                    d = hh * t2
-                    T[_at(o + D)] = d
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    t3 = T[_at(o + T3)]
-                    k3 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SA)],
-                        th + T[_at(o + D)],
-                        t3,
-                        T[_at(o + TIN)],
-                        T[_at(o + TDH)] + T[_at(o + XTH)],
-                    )
-                    h = C[P_DT, _at(i)]
-                    T[_at(o + K3)] = k3
-                    T[_at(o + T4)] = T[_at(o + OM)] + h * k3
-                    d = h * t3
-                    T[_at(o + D)] = d
-                    sd, cm1 = _small_sin_cos(d)
-                    T[_at(o + SA)] = _shift_sin(T[_at(o + SIN)], T[_at(o + COS)], sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        T[_at(o + SA)] = np.sin(T[_at(o + TH)] + T[_at(o + D)])
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    th = T[_at(o + TH)]
-                    om = T[_at(o + OM)]
-                    t4 = T[_at(o + T4)]
-                    k4 = _dynamics(
-                        _plant(C, i),
-                        T[_at(o + SA)],
-                        th + T[_at(o + D)],
-                        t4,
-                        T[_at(o + TIN)],
-                        T[_at(o + TD1)] + T[_at(o + XT1)],
-                    )
-                    h6 = C[P_DT, _at(i)] / 6.0
-                    th_new = th + h6 * (om + 2.0 * T[_at(o + T2)] + 2.0 * T[_at(o + T3)] + t4)
-                    om_new = om + h6 * (
-                        T[_at(o + K1)] + 2.0 * T[_at(o + K2)] + 2.0 * T[_at(o + K3)] + k4
-                    )
-                    T[_at(o + THN)] = th_new
-                    T[_at(o + OMN)] = om_new
-                    d = th_new - th
-                    sd, cm1 = _small_sin_cos(d)
-                    s0 = T[_at(o + SIN)]
-                    c0 = T[_at(o + COS)]
-                    T[_at(o + SN)] = _shift_sin(s0, c0, sd, cm1)
-                    T[_at(o + CN)] = _shift_cos(s0, c0, sd, cm1)
-                    T[_at(o + FLG)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-                    bad = _finite(th_new) + _finite(om_new)
-                    T[_at(o + OK)] = _select(
-                        (bad == 0.0) & (abs(th_new) <= C[P_THLIM, _at(i)]), 1.0, 0.0
-                    )
-                for q in range(chunk):
-                    o = tb + q
-                    if T[_at(o + FLG)] != 0.0 and T[_at(o + ACT)] != 0.0:
-                        th_new = T[_at(o + THN)]
-                        T[_at(o + SN)] = np.sin(th_new)
-                        T[_at(o + CN)] = np.cos(th_new)
-                # --- exact ZOH updates of the controller and the observer (into XN)
-                for a in range(nk):
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        acc = C[kd0 + a * (nk + 1) + nk, _at(i)] * T[_at(o + E)]
-                        for b in range(nk):
-                            acc += C[kd0 + a * (nk + 1) + b, _at(i)] * T[_at(o + XK + b * chl)]
-                        XN[_at(xb + a * chl + q)] = acc
-                for a in range(no):
-                    for q in range(chunk):
-                        i = lo + q
-                        o = tb + q
-                        r0 = od0 + a * (no + 2)
-                        acc = (
-                            C[r0 + no, _at(i)] * T[_at(o + VOBS)]
-                            + C[r0 + no + 1, _at(i)] * T[_at(o + Y)]
-                        )
-                        for b in range(no):
-                            acc += C[r0 + b, _at(i)] * T[_at(o + XO + b * chl)]
-                        XN[_at(xb + (nk + a) * chl + q)] = acc
-                # --- commit, or freeze at t_k on divergence (no NaN is ever stored)
-                for q in range(chunk):
-                    i = lo + q
-                    o = tb + q
-                    bad = 0.0
-                    for a in range(nk + no):
-                        bad += _finite(XN[_at(xb + a * chl + q)])
-                    act = T[_at(o + ACT)] != 0.0
-                    good = act & (T[_at(o + OK)] != 0.0) & (bad == 0.0)
-                    lost = act & ~good
-                    T[_at(o + DIV)] = _select(lost, 1.0, T[_at(o + DIV)])
-                    T[_at(o + DIVK)] = _select(lost, T[_at(o + STEP)], T[_at(o + DIVK)])
-                    r_re, r_im = rotate(
-                        T[_at(o + RRE)], T[_at(o + RIM)], C[P_RQR, _at(i)], C[P_RQI, _at(i)]
-                    )
-                    T[_at(o + TH)] = _select(good, T[_at(o + THN)], T[_at(o + TH)])
-                    T[_at(o + OM)] = _select(good, T[_at(o + OMN)], T[_at(o + OM)])
-                    bl = good & (C[P_BL, _at(i)] != 0.0)
-                    T[_at(o + BLS)] = _select(bl, T[_at(o + TIN)], T[_at(o + BLS)])
-                    for a in range(nk + no):
-                        xa = T[_at(o + XK + a * chl)]
-                        T[_at(o + XK + a * chl)] = _select(good, XN[_at(xb + a * chl + q)], xa)
-                    step = T[_at(o + STEP)]
-                    T[_at(o + STEP)] = _select(good, step + 1.0, step)
-                    T[_at(o + SIN)] = _select(good, T[_at(o + SN)], T[_at(o + SIN)])
-                    T[_at(o + COS)] = _select(good, T[_at(o + CN)], T[_at(o + COS)])
-                    T[_at(o + RRE)] = _select(good, r_re, T[_at(o + RRE)])
-                    T[_at(o + RIM)] = _select(good, r_im, T[_at(o + RIM)])
-                    T[_at(o + DRE)] = _select(good, T[_at(o + ZRE)], T[_at(o + DRE)])
-                    T[_at(o + DIM)] = _select(good, T[_at(o + TD1)], T[_at(o + DIM)])
-                    pos = T[_at(o + POS)] + 1.0
-                    pos = _select(pos >= nbuf, 0.0, pos)
-                    T[_at(o + POS)] = _select(good, pos, T[_at(o + POS)])
-            for r in range(n_state):
-                for q in range(chunk):
-                    X[r, lo + q] = T[_at(tb + (ts + r) * chl + q)]
-            for c in range(n_sig):
-                for q in range(chunk):
-                    SG[c, lo + q] = T[_at(tb + (tg + c) * chl + q)]
+                    _commit(T, C, XN, tb + q, lo + q, xb + q, nbuf, L)
+            _store_chunk(T, X, SG, tb, lo, L)
 
     return kernel
 

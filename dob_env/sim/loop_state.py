@@ -11,8 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dob_env.errors import ConfigError
-from dob_env.sim import kernel as _k
-from dob_env.sim.kernel import SIGNAL_INDEX, SIGNALS
+from dob_env.sim.layout import N_STATE, SIGNAL_INDEX, SIGNALS, ST
 
 __all__ = ["LoopMetrics", "LoopState"]
 
@@ -78,47 +77,47 @@ class LoopState:
     @property
     def step_count(self) -> np.ndarray:
         """Samples taken so far, k (int array)."""
-        return self.x[:, _k.S_STEP].astype(np.int64)
+        return self.x[:, ST.step].astype(np.int64)
 
     @property
     def n_samples(self) -> np.ndarray:
         """Samples the metrics accumulated so far (frozen at a divergence; int array)."""
-        return self.x[:, _k.S_N].astype(np.int64)
+        return self.x[:, ST.n_samples].astype(np.int64)
 
     @property
     def t(self) -> np.ndarray:
         """Current time :math:`k\\,dt` of each loop [s]."""
-        return self.x[:, _k.S_STEP] * self.dt
+        return self.x[:, ST.step] * self.dt
 
     @property
     def theta(self) -> np.ndarray:
         """Pendulum angle θ [rad]."""
-        return self.x[:, _k.S_TH]
+        return self.x[:, ST.theta]
 
     @property
     def omega(self) -> np.ndarray:
         """Pendulum rate θ̇ [rad/s]."""
-        return self.x[:, _k.S_OM]
+        return self.x[:, ST.omega]
 
     @property
     def backlash_output(self) -> np.ndarray:
         """State of the play operator (last actuator output when backlash is on)."""
-        return self.x[:, _k.S_BLS]
+        return self.x[:, ST.backlash_state]
 
     @property
     def diverged(self) -> np.ndarray:
         """Boolean flags: ``|θ|`` passed ``theta_limit`` or a value went non-finite."""
-        return self.x[:, _k.S_DIV] != 0.0
+        return self.x[:, ST.diverged] != 0.0
 
     @property
     def x_ctrl(self) -> np.ndarray:
         """Controller state, shape (N, n_ctrl) (a view)."""
-        return self.x[:, _k.S_BASE : _k.S_BASE + self.n_ctrl]
+        return self.x[:, N_STATE : N_STATE + self.n_ctrl]
 
     @property
     def x_obs(self) -> np.ndarray:
         """Observer state :math:`\\hat x = [\\hat x_p; \\hat x_w]` (tf2ss), shape (N, n_obs) (a view)."""
-        o = _k.S_BASE + self.n_ctrl
+        o = N_STATE + self.n_ctrl
         return self.x[:, o : o + self.n_obs]
 
     def signal(self, name: str) -> np.ndarray:
@@ -164,18 +163,18 @@ class LoopMetrics:
     def from_state(cls, state: LoopState) -> LoopMetrics:
         """Read the accumulators of ``state``."""
         x = state.x
-        n = x[:, _k.S_N]
+        n = x[:, ST.n_samples]
         safe = np.maximum(n, 1.0)
-        div = x[:, _k.S_DIV] != 0.0
+        div = x[:, ST.diverged] != 0.0
         return cls(
             n_samples=n.astype(np.int64),
-            rms_e=np.sqrt(x[:, _k.S_SE2] / safe),
-            max_abs_e=x[:, _k.S_EMAX].copy(),
-            rms_e_meas=np.sqrt(x[:, _k.S_SEM2] / safe),
-            rms_u=np.sqrt(x[:, _k.S_SU2] / safe),
-            rms_v=np.sqrt(x[:, _k.S_SV2] / safe),
+            rms_e=np.sqrt(x[:, ST.sum_e2] / safe),
+            max_abs_e=x[:, ST.max_abs_e].copy(),
+            rms_e_meas=np.sqrt(x[:, ST.sum_e_meas2] / safe),
+            rms_u=np.sqrt(x[:, ST.sum_u2] / safe),
+            rms_v=np.sqrt(x[:, ST.sum_v2] / safe),
             diverged=div,
-            diverged_at=np.where(div, x[:, _k.S_DIVK] * state.dt, np.inf),
+            diverged_at=np.where(div, x[:, ST.diverged_step] * state.dt, np.inf),
         )
 
     @classmethod
