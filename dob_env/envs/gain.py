@@ -30,7 +30,7 @@ from dob_env.model.controller import OuterController
 from dob_env.model.disturbance import ExoSystem
 from dob_env.model.observer import AugmentedSystem
 from dob_env.model.plant import PendulumParams
-from dob_env.sim.kernel import SIGNAL_INDEX
+from dob_env.sim.layout import SIG
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.sim.simulation import ClosedLoop
@@ -464,7 +464,7 @@ class GainTask:
                 sim[i] = m[j]
                 if record:
                     t = np.arange(T) * dt
-                    records[i] = np.stack([t, traj[j, :, _SIG_YREF], traj[j, :, _SIG_E]])
+                    records[i] = np.stack([t, traj[j, :, SIG.y_ref], traj[j, :, SIG.e_true]])
         rewards = np.empty(N)
         infos = []
         for i in range(N):
@@ -515,10 +515,6 @@ def _violation(excess: float) -> float:
     if math.isnan(excess):
         return MAX_VIOLATION
     return min(max(excess, 0.0), MAX_VIOLATION)
-
-
-_SIG_YREF = SIGNAL_INDEX["y_ref"]
-_SIG_E = SIGNAL_INDEX["e_true"]
 
 
 # --------------------------------------------------------------------------- the env

@@ -36,7 +36,7 @@ from dob_env.envs.residual_task import (
     ResidualTask,
     StepTerms,
 )
-from dob_env.sim.kernel import SIGNAL_INDEX, STATE_INDEX
+from dob_env.sim.layout import SIG, SIGNAL_INDEX, ST
 
 __all__ = [
     "COMPUTED",
@@ -129,11 +129,6 @@ def observation_program(table=OBSERVATION_TABLE) -> np.ndarray:
 
 
 _PROGRAM = observation_program()
-_G = SIGNAL_INDEX
-_S = STATE_INDEX
-G_T, G_YREF, G_YMEAS, G_YHAT = _G["t"], _G["y_ref"], _G["y_meas"], _G["y_hat"]
-G_YDOT_HAT, G_YDOT_REF, G_YDDOT_REF = _G["ydot_hat"], _G["ydot_ref"], _G["yddot_ref"]
-S_N, S_SE2, S_NB, S_DIV = _S["n_samples"], _S["sum_e2"], _S["n_at_bound"], _S["diverged"]
 I_CORR, I_RT, I_RA, I_RR, I_RD = (
     _I["correction"],
     _I["reward_tracking"],
@@ -186,9 +181,9 @@ def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):
     dv, cl, clt, ab, abt, rw = I_DIV * n, I_CL * n, I_CLT * n, I_AB * n, I_ABT * n, I_REW * n
     if account:
         for i in range(n):  # the tracking term and the samples at the bound
-            n1 = xs[S_N, i] + 0.0
-            se1 = xs[S_SE2, i] + 0.0
-            nb1 = xs[S_NB, i] + 0.0
+            n1 = xs[ST.n_samples, i] + 0.0
+            se1 = xs[ST.sum_e2, i] + 0.0
+            nb1 = xs[ST.n_at_bound, i] + 0.0
             samples = n1 - P[N_ACC, i]
             denom = samples if samples > 1.0 else 1.0
             mse = (se1 - P[SE2_ACC, i]) / denom
@@ -207,7 +202,7 @@ def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):
             if P[ACTIVE_IN, i] != 0.0:
                 P[CLIPPED_TOTAL, i] += clipped
             info[cl + i] = clipped
-            diverged = xs[S_DIV, i] != 0.0
+            diverged = xs[ST.diverged, i] != 0.0
             info[dv + i] = 1.0 if diverged else 0.0
             info[rd + i] = -pen if diverged else 0.0
         for i in range(n):  # the action terms
@@ -219,7 +214,7 @@ def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):
             P[A_PREV, i] = a
         for i in range(n):  # the difference rate filter
             if P[OBSERVER_RATE, i] == 0.0:
-                y = sgs[G_YMEAS, i]
+                y = sgs[SIG.y_meas, i]
                 P[RATE_F, i] = alpha * P[RATE_F, i] + beta * ((y - P[Y_PREV, i]) / cdt)
                 P[Y_PREV, i] = y + 0.0
         for i in range(n):
@@ -243,33 +238,33 @@ def task_step(xs, sgs, P, K, prog, obs, info, n, dim, account):
         elif kind == 1:  # reference rate
             for i in range(n):
                 if P[TABLE, i] != 0.0:
-                    v = sgs[G_YDOT_REF, i]
+                    v = sgs[SIG.ydot_ref, i]
                 else:
                     if numpy_cos:
                         cs = P[REF_COS, i]
                     else:
-                        cs = math.cos(P[C_W, i] * sgs[G_T, i] + P[C_PHI, i])
+                        cs = math.cos(P[C_W, i] * sgs[SIG.t, i] + P[C_PHI, i])
                     v = P[C_AW, i] * cs
                 obs[i * dim + j] = _clip32(v / s)
         elif kind == 2:  # reference acceleration
             for i in range(n):
                 if P[TABLE, i] != 0.0:
-                    v = sgs[G_YDDOT_REF, i]
+                    v = sgs[SIG.yddot_ref, i]
                 else:
                     w = P[C_W, i]
-                    v = -(w * w) * sgs[G_YREF, i]
+                    v = -(w * w) * sgs[SIG.y_ref, i]
                 obs[i * dim + j] = _clip32(v / s)
         elif kind == 3:  # rate estimate
             for i in range(n):
                 if P[OBSERVER_RATE, i] != 0.0:
-                    v = sgs[G_YDOT_HAT, i]
+                    v = sgs[SIG.ydot_hat, i]
                 else:
                     v = P[RATE_F, i]
                 obs[i * dim + j] = _clip32(v / s)
         elif kind == 4:  # innovation
             for i in range(n):
                 if P[HAS_DOB, i] != 0.0:
-                    obs[i * dim + j] = _clip32((sgs[G_YMEAS, i] - sgs[G_YHAT, i]) / s)
+                    obs[i * dim + j] = _clip32((sgs[SIG.y_meas, i] - sgs[SIG.y_hat, i]) / s)
                 else:
                     obs[i * dim + j] = 0.0
         else:  # a task row
@@ -387,7 +382,7 @@ class CompiledTask(ResidualTask):
             P[RATE_F, i] = s.initial_state()[1]  # the filter starts at the initial rate
         for k in (A_PREV, CLIPPED_TOTAL, AT_BOUND_TOTAL, N_ACC, SE2_ACC):
             P[k, idx] = 0.0
-        P[Y_PREV, idx] = state.sgs[G_YMEAS, idx]
+        P[Y_PREV, idx] = state.sgs[SIG.y_meas, idx]
         self._xs, self._sgs = state.xs, state.sgs
 
     # ---- step
@@ -395,7 +390,7 @@ class CompiledTask(ResidualTask):
         n = self._n
         P = self.rows
         if self.n_envs is not None:  # the numpy path's cos (np.cos may differ from libm's)
-            np.cos(P[C_W] * state.sgs[G_T, :n] + P[C_PHI], out=P[REF_COS])
+            np.cos(P[C_W] * state.sgs[SIG.t, :n] + P[C_PHI], out=P[REF_COS])
         obs = np.empty((n, self.dim), np.float32)
         info = np.empty((len(INFO_ROWS), n))
         task_step(

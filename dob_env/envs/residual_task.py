@@ -23,7 +23,7 @@ import inspect
 import math
 import os
 from collections.abc import Mapping, Sequence
-from types import MappingProxyType, SimpleNamespace
+from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -47,7 +47,7 @@ from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.model.observer import nominal_augmented, nominal_key
 from dob_env.model.signals import MAX_DELAY_STEPS
 from dob_env.sim.closed_loop import REFERENCE_LAGS
-from dob_env.sim.kernel import SIGNAL_INDEX, STATE_INDEX
+from dob_env.sim.layout import SIG, SIGNAL_INDEX, ST
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 
@@ -57,11 +57,6 @@ if TYPE_CHECKING:
 
 #: The module that reads gain schedules, imported when a schedule is first read.
 SCHEDULE_MODULE = "dob_env.synthesis.schedule"
-
-#: Rows of the loop's signals and state the task reads, by the simulator's names (the
-#: layout itself is the simulator's: :data:`~dob_env.sim.kernel.SIGNALS`, ``STATE``).
-_SIG = SimpleNamespace(**SIGNAL_INDEX)
-_ST = SimpleNamespace(**STATE_INDEX)
 
 __all__ = [
     "BASES",
@@ -107,16 +102,16 @@ INFO_KEYS = (
 )
 #: info key -> signal column of the kernel (the other keys are task terms and flags).
 SIGNAL_INFO = (
-    ("t", _SIG.t),
-    ("e", _SIG.e_true),
-    ("e_meas", _SIG.e),
-    ("theta", _SIG.theta),
-    ("w_hat", _SIG.w_hat),
-    ("t_dist", _SIG.t_dist),
-    ("u", _SIG.u),
-    ("v", _SIG.v),
-    ("backlash_output", _SIG.torque),
-    ("residual", _SIG.residual),
+    ("t", SIG.t),
+    ("e", SIG.e_true),
+    ("e_meas", SIG.e),
+    ("theta", SIG.theta),
+    ("w_hat", SIG.w_hat),
+    ("t_dist", SIG.t_dist),
+    ("u", SIG.u),
+    ("v", SIG.v),
+    ("backlash_output", SIG.torque),
+    ("residual", SIG.residual),
 )
 #: dtype of each info value in the vector env (floats elsewhere).
 INFO_DTYPES = {
@@ -661,7 +656,7 @@ COMPUTED_ENTRIES = (
 def observation_program(privileged: bool = False) -> tuple[tuple[str, int, float], ...]:
     """``(name, signal row, scale)`` of each observation entry, in the table's order.
 
-    The row is the kernel signal's (:data:`~dob_env.sim.kernel.SIGNAL_INDEX`) for an entry
+    The row is the kernel signal's (:data:`~dob_env.sim.layout.SIGNAL_INDEX`) for an entry
     whose ``signal`` is the quantity, ``-1`` for one of :data:`COMPUTED_ENTRIES`.
 
     Raises
@@ -821,7 +816,7 @@ class ResidualTask:
             self.a_prev = 0.0
             self.clipped_total = self.at_bound_total = 0
             self._n_acc = self._se2_acc = 0.0
-            self._y_prev = float(state.sgs[_SIG.y_meas, 0])
+            self._y_prev = float(state.sgs[SIG.y_meas, 0])
             self._rate_f = float(rate0[0])
             return
         idx = np.asarray(idx, dtype=np.int64)
@@ -834,7 +829,7 @@ class ResidualTask:
         self.at_bound_total[idx] = 0
         self._n_acc[idx] = 0.0
         self._se2_acc[idx] = 0.0
-        self._y_prev[idx] = state.sgs[_SIG.y_meas, idx]
+        self._y_prev[idx] = state.sgs[SIG.y_meas, idx]
         self._rate_f[idx] = rate0
 
     # ---- step
@@ -860,9 +855,9 @@ class ResidualTask:
         """
         self._cache = None
         x, sig = self._columns(state)
-        n1 = x[_ST.n_samples] + 0.0  # a copy for arrays
-        se1 = x[_ST.sum_e2] + 0.0
-        nb1 = x[_ST.n_at_bound] + 0.0
+        n1 = x[ST.n_samples] + 0.0  # a copy for arrays
+        se1 = x[ST.sum_e2] + 0.0
+        nb1 = x[ST.n_at_bound] + 0.0
         samples = n1 - self._n_acc
         denom = _where(samples > 1.0, samples, 1.0)
         mse = (se1 - self._se2_acc) / denom
@@ -874,7 +869,7 @@ class ResidualTask:
         else:
             self.at_bound_total = nb1.astype(np.int64)
             self.clipped_total += clipped if active is None else clipped & active
-        diverged = x[_ST.diverged] != 0.0
+        diverged = x[ST.diverged] != 0.0
         if self._log_track:  # every doubling of the error costs about the same
             r_track = -self._log1p(mse / self._f2)
         else:
@@ -892,7 +887,7 @@ class ResidualTask:
             diff = ~self._observer_rate
             any_diff = bool(diff.any())
         if any_diff:
-            y = sig[_SIG.y_meas]
+            y = sig[SIG.y_meas]
             f = self._alpha * self._rate_f + self._beta * ((y - self._y_prev) / self._cdt)
             self._rate_f = _where(diff, f, self._rate_f)
             self._y_prev = _where(diff, y + 0.0, self._y_prev)
@@ -908,7 +903,7 @@ class ResidualTask:
         """float32 observation: shape ``(dim,)`` (single) or ``(N, dim)`` (layout: the env docstring)."""
         _, sig = self._columns(state)
         c = self._consts
-        rate = _where(self._observer_rate, sig[_SIG.ydot_hat], self._rate_f)
+        rate = _where(self._observer_rate, sig[SIG.ydot_hat], self._rate_f)
         w = c[1]
         if self.n_envs is None:
             tab = self._table
@@ -916,16 +911,16 @@ class ResidualTask:
         else:
             tab = self._table
             any_tab = bool(tab.any())
-        ref_rate = c[0] * self._cos(w * sig[_SIG.t] + c[2])
-        ref_acc = -(w * w) * sig[_SIG.y_ref]
+        ref_rate = c[0] * self._cos(w * sig[SIG.t] + c[2])
+        ref_acc = -(w * w) * sig[SIG.y_ref]
         if any_tab:  # a general reference: its exact rate and acceleration, from the kernel
-            ref_rate = _where(tab, sig[_SIG.ydot_ref], ref_rate)
-            ref_acc = _where(tab, sig[_SIG.yddot_ref], ref_acc)
+            ref_rate = _where(tab, sig[SIG.ydot_ref], ref_rate)
+            ref_acc = _where(tab, sig[SIG.yddot_ref], ref_acc)
         computed = {  # the entries of COMPUTED_ENTRIES, in their physical units
             "reference_rate": ref_rate,
             "reference_accel": ref_acc,
             "angle_rate_estimate": rate,
-            "innovation": _where(self._has_dob, sig[_SIG.y_meas] - sig[_SIG.y_hat], 0.0),
+            "innovation": _where(self._has_dob, sig[SIG.y_meas] - sig[SIG.y_hat], 0.0),
             "last_action": self.a_prev,
             "delta_K": c[3],
             "backlash_width": c[4],

@@ -37,7 +37,7 @@ from dob_env.files import atomic_path, check_writable
 from dob_env.memory import check_allocation
 from dob_env.model.plant import PendulumParams
 from dob_env.plain import finite_or_none, to_plain
-from dob_env.sim.kernel import SIGNAL_INDEX
+from dob_env.sim.layout import SIG
 from dob_env.sim.randomization import ScenarioDistribution, load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from dob_env.synthesis.problem import SampledConstraint, evaluate_gain, load_problem
@@ -68,7 +68,6 @@ DEFAULT_SETTLE = 1.0
 #: Episodes simulated in one vector env (bounds the memory of the recordings).
 BATCH = 64
 #: Columns of the recorded samples (``env.last_samples``), by name.
-_G_ET, _G_R, _G_T = (SIGNAL_INDEX[k] for k in ("e_true", "residual", "t"))
 
 
 @dataclass
@@ -478,8 +477,8 @@ def _run_batch(
         obs, _, terminated, _, _ = env.step(a)
         rec = env.last_samples  # (N, n_sub, signals)
         sl = slice(k * n_sub, (k + 1) * n_sub)
-        e[:, sl] = rec[:, :, _G_ET]
-        act[:, sl] = rec[:, :, _G_R]
+        e[:, sl] = rec[:, :, SIG.e_true]
+        act[:, sl] = rec[:, :, SIG.residual]
         corr[:, sl] = env.last_correction[:, None]  # after the correction_shaping filter
         n_valid[alive] += n_sub
         hit = terminated & alive
