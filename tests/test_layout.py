@@ -422,34 +422,62 @@ def test_every_module_declares_all_and_its_names_exist(module):
     assert not missing, f"{module}.__all__ names missing attributes: {missing}"
 
 
+#: The kernel's layout dicts, keyed by names known only at run time.
+_INDEX_DICTS = ("PARAM_INDEX", "STATE_INDEX", "SIGNAL_INDEX", "WORK_INDEX")
+
+
+def _layout_reads(tree: ast.AST, where: str) -> list[str]:
+    """The ways ``tree`` reads the kernel's layout other than through its named views."""
+    found, aliases = [], set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module in (
+            "dob_env.sim",
+            "dob_env.sim.kernel",
+            "dob_env.sim.layout",
+        ):
+            for a in node.names:
+                if a.name in ("kernel", "layout"):
+                    aliases.add(a.asname or a.name)
+                elif a.name[:2] in ("G_", "S_", "P_", "W_"):
+                    found.append(f"{where} imports {a.name}")
+    for node in ast.walk(tree):
+        if (
+            isinstance(node, ast.Attribute)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in aliases
+            and node.attr[:2] in ("G_", "S_", "P_", "W_")
+        ):
+            found.append(f"{where}:{node.lineno} {node.attr}")
+        # a name known when the code is written is an attribute of the view (SIG.y_ref),
+        # not a dict lookup copied into a constant, a namespace or a tuple
+        if (
+            isinstance(node, ast.Subscript)
+            and isinstance(node.value, ast.Name)
+            and node.value.id in _INDEX_DICTS
+            and isinstance(node.slice, ast.Constant)
+        ):
+            found.append(f"{where}:{node.lineno} {node.value.id}[{node.slice.value!r}]")
+        if isinstance(node, ast.Call) and any(
+            isinstance(k.value, ast.Name) and k.value.id in _INDEX_DICTS
+            for k in node.keywords
+            if k.arg is None
+        ):
+            found.append(f"{where}:{node.lineno} **{_INDEX_DICTS} spread into a call")
+    return found
+
+
 def test_only_the_simulator_uses_the_kernels_column_offsets():
-    # outside dob_env/sim, rows and columns are read by name (SIGNAL_INDEX, STATE_INDEX,
-    # LoopState's accessors), never through the kernel's G_/S_/P_ offset constants
+    # outside dob_env/sim, rows and columns are read through the layout's named views
+    # (SIG.y_meas, ST.n_samples, PAR.dt) or, for a name known only at run time, the
+    # *_INDEX dicts; never through offset constants (G_/S_/P_/W_), a dict lookup of a
+    # literal name, or a dict spread into a namespace
     offsets = []
     for folder in PROJECT:
         for path in sorted((ROOT / folder).rglob("*.py")):
             if path.is_relative_to(PACKAGE / "sim"):
                 continue
             tree = ast.parse(path.read_text(), str(path))
-            aliases = set()
-            for node in ast.walk(tree):
-                if isinstance(node, ast.ImportFrom) and node.module in (
-                    "dob_env.sim",
-                    "dob_env.sim.kernel",
-                ):
-                    for a in node.names:
-                        if a.name == "kernel":
-                            aliases.add(a.asname or a.name)
-                        elif a.name[:2] in ("G_", "S_", "P_"):
-                            offsets.append(f"{path.relative_to(ROOT)} imports {a.name}")
-            for node in ast.walk(tree):
-                if (
-                    isinstance(node, ast.Attribute)
-                    and isinstance(node.value, ast.Name)
-                    and node.value.id in aliases
-                    and node.attr[:2] in ("G_", "S_", "P_")
-                ):
-                    offsets.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.attr}")
+            offsets += _layout_reads(tree, str(path.relative_to(ROOT)))
     assert not offsets, offsets
 
 
@@ -505,3 +533,37 @@ def test_no_module_but_the_table_of_columns_heads_the_table_of_the_headline_scen
     assert SHARED_HEADERS <= headers and {"‖WuT‖∞ sampled", "correction HF"} <= headers
     spelled = _spelled(headers - SHARED_HEADERS, cells=True)
     assert not spelled, "\n".join(spelled)
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        "from dob_env.sim.kernel import G_T",
+        "from dob_env.sim import kernel as k\nx = k.S_TH",
+        "from dob_env.sim.kernel import SIGNAL_INDEX\nG = SIGNAL_INDEX['t']",
+        "from types import SimpleNamespace\nS = SimpleNamespace(**STATE_INDEX)",
+    ],
+)
+def test_the_layout_rule_catches_each_other_idiom(source):
+    assert _layout_reads(ast.parse(source), "example")
+
+
+def test_the_kernel_layout_has_one_definition():
+    # the kernel re-exports the layout module's tables and views, and defines none itself
+    from dob_env.sim import kernel, layout
+
+    for name in ("PARAMS", "STATE", "SIGNALS", "WORK", "PAR", "ST", "SIG", "WK", "EXO"):
+        assert getattr(kernel, name) is getattr(layout, name)
+    tree = ast.parse((PACKAGE / "sim" / "kernel.py").read_text())
+    assigned = {
+        t.id
+        for node in tree.body
+        if isinstance(node, ast.Assign)
+        for t in node.targets
+        if isinstance(t, ast.Name)
+    }
+    assert not {n for n in assigned if n[:2] in ("G_", "S_", "P_", "W_")}
+    for table, view in (("PARAMS", "PAR"), ("STATE", "ST"), ("SIGNALS", "SIG"), ("WORK", "WK")):
+        names = getattr(layout, table)
+        assert getattr(layout, view)._fields == names
+        assert list(getattr(layout, view)) == list(range(len(names)))
