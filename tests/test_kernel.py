@@ -284,3 +284,41 @@ def test_batched_install_equals_installing_one_by_one():
     assert one.scenarios == many.scenarios
     sa, sb = one.reset(), many.reset()
     np.testing.assert_array_equal(one.step(sa, 50, record=True), many.step(sb, 50, record=True))
+
+
+@pytest.mark.parametrize("case", ["case1", "case2"])
+def test_one_sample_is_rk4_of_the_plant_with_the_torque_held(case):
+    """Each sample's plant step is one classical RK4 step of (25): against a plain RK4 of
+    ``PendulumParams.dynamics`` (np.sin at the stages, T_dist from its function at t,
+    t + dt/2, t + dt) to rounding (the kernel's stage sines are offsets from the carried
+    sine), and against solve_ivp of the same interval at tight tolerance to RK4's local
+    error."""
+    from scipy.integrate import solve_ivp
+
+    s = load_scenario(case)
+    p, dist = s.plant, s.disturbance
+    loop = ClosedLoop.from_scenario(s, L_PAPER)
+    state = loop.reset()
+    loop.step(state, 37)  # somewhere inside an episode, between anchors
+    for _ in range(5):
+        th, om, t = float(state.theta[0]), float(state.omega[0]), float(state.t[0])
+        traj = loop.step(state, 1, record=True)[0]
+        t_in = traj[0, SIGNALS.index("torque")]
+        dt = s.dt
+
+        def f(tt, x, t_in=t_in):
+            td = disturbance_torque(tt, dist.amplitude, dist.omega, dist.damping, dist.phase)
+            return np.array([x[1], p.dynamics(x[0], x[1], t_in, td)])
+
+        x0 = np.array([th, om])
+        k1 = f(t, x0)
+        k2 = f(t + dt / 2, x0 + dt / 2 * k1)
+        k3 = f(t + dt / 2, x0 + dt / 2 * k2)
+        k4 = f(t + dt, x0 + dt * k3)
+        rk4 = x0 + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        got = np.array([state.theta[0], state.omega[0]])
+        np.testing.assert_allclose(got, rk4, rtol=1e-13, atol=1e-15)
+        exact = solve_ivp(f, (t, t + dt), x0, method="DOP853", rtol=1e-13, atol=1e-15).y[:, -1]
+        # RK4's local (truncation) error, O(dt^5): 2e-13 in the angle and 4e-12 in the rate
+        # at dt = 1 ms on these cases; an error in a stage's weight or time is O(dt^2)
+        np.testing.assert_allclose(got, exact, rtol=0, atol=1e-11)
