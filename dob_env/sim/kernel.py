@@ -16,8 +16,9 @@ Array layout
 ------------
 Env-major ("structure of arrays"): every per-env quantity is a row with one column per
 env, so that the loops over envs read and write contiguous memory and compile to SIMD
-code. ``M >= N`` is the padded row length (:func:`padded_width`); column names in
-:data:`PARAMS`, :data:`STATE`, :data:`SIGNALS`, :data:`WORK`:
+code. ``M >= N`` is the padded row length (:func:`padded_width`); the rows are named by
+the tables of :mod:`dob_env.sim.layout` (:data:`PARAMS`, :data:`STATE`, :data:`SIGNALS`,
+:data:`WORK`) and read through their views (``C[PAR.dt, i]``, ``X[ST.theta, i]``):
 
 ======  ==========  ==============================================================
 array   shape       holds
@@ -37,6 +38,19 @@ array   shape       holds
 :class:`dob_env.sim.simulation.ClosedLoop` and :class:`~dob_env.sim.simulation.LoopState` own
 these arrays and show them as ``(N, ...)`` views (``state.x``, ``state.sig``,
 ``loop.par``, ``loop.Kd``, ``loop.Od``, ``loop.Co``).
+
+Stages
+------
+The kernel is its step loop: per sample, a sequence of stages, each a small inlined njit
+function of one env called from a loop over a chunk of envs: :func:`_sense` (anchors,
+tables, the delay ring buffer), :func:`_encoder`, :func:`_tracking_error`,
+:func:`_controller` (33), :func:`_observer_readouts`, :func:`_feedforward`,
+:func:`_control_law` (32), :func:`_actuator` (the backlash), :func:`_disturbance_ahead`,
+:func:`_take_sample` (signals and metrics), then :func:`_rk4` (RK4 of the plant
+derivative :func:`_derivative`, one stage function :func:`_rk4_stage` for its three
+inner stages), :func:`_zoh` (controller and observer updates) and :func:`_commit`. Inside a
+compiled kernel the work-space offsets (:class:`_KernelRows`: the views of :data:`WORK`,
+:data:`STATE` and :data:`SIGNALS` scaled to rows of ``T``) are constants.
 
 Transcendentals
 ---------------
