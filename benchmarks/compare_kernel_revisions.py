@@ -9,7 +9,8 @@ without the DOB; with sensor delay, noise, quantization, a residual, the feedfor
 residual bound), ``simulate_batch``-style vector runs of the classical agents ``dob``,
 ``two-dof``, ``two-dof:im`` and ``two-dof:im+lat`` on 20 draws of ``test``, on case2 and on
 signal families (the tables path), the single residual env and the vector residual env with
-random actions across autoresets, serial and split over two kernel threads.
+random actions across autoresets (serial and split over two kernel threads), and the
+observer-gain env.
 
 This is a tool for a change that should not move any number (a refactor of the kernel):
 both kernels must share the layout (the script checks the tables). It needs git and
@@ -34,7 +35,7 @@ import numpy as np
 
 import dob_env  # noqa: F401  (registers the envs)
 from dob_env.designs import load_design
-from dob_env.envs import RESIDUAL_ID
+from dob_env.envs import GAIN_ID, RESIDUAL_ID
 from dob_env.envs import residual_vector as rv
 from dob_env.model.feedforward import ReferenceFeedforward
 from dob_env.sim import kernel
@@ -147,6 +148,21 @@ def _single_env() -> dict:
     return rows
 
 
+def _gain_env() -> dict:
+    env = gym.make(GAIN_ID)
+    rng = np.random.default_rng(3)
+    obs, _ = env.reset(seed=4)
+    rows = {"obs": [obs], "reward": []}
+    for _ in range(6):
+        obs, reward, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape))
+        rows["obs"].append(obs)
+        rows["reward"].append(reward)
+        if term or trunc:
+            obs, _ = env.reset()
+            rows["obs"].append(obs)
+    return rows
+
+
 def _vector_env(n_envs: int, threads: int) -> dict:
     saved = kernel.THREADS
     kernel.THREADS = threads  # work-space slots are allocated with the loop
@@ -170,6 +186,7 @@ WORKLOADS = {
     "simulate": _simulations,
     "agents": _agents,
     "single env": _single_env,
+    "gain env": _gain_env,
     "vector env 16": lambda: _vector_env(16, 1),
     "vector env 96, 2 threads": lambda: _vector_env(96, 2),
 }
