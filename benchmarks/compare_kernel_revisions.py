@@ -57,6 +57,11 @@ def _load_revision(rev: str, folder: Path):
         capture_output=True,
         text=True,
     ).stdout
+    # compiled in memory only: its dispatchers of the shared laws (dynamics_sin, ...) would
+    # otherwise write overloads typed by this module's own classes (its PlantView) into
+    # those laws' on-disk caches, which no later process could load
+    for flag in ('"cache": True', "cache=True"):
+        text = text.replace(flag, flag.replace("True", "False"))
     path = folder / "kernel_base.py"
     path.write_text(text)
     spec = importlib.util.spec_from_file_location("kernel_base", path)
