@@ -72,14 +72,13 @@ def _load_revision(rev: str, folder: Path):
 
 
 def _check_same_layout(base) -> None:
-    for name in ("PARAMS", "STATE", "SIGNALS", "WORK", "EXO_ROWS", "N_READOUTS"):
+    # the arrays the rest of the code fills and reads (the work space T is the kernel's own)
+    for name in ("PARAMS", "STATE", "SIGNALS", "EXO_ROWS", "N_READOUTS"):
         if getattr(base, name) != getattr(kernel, name):
             raise SystemExit(f"the layouts differ in {name}: the kernels are not comparable")
     for nk, no in ((2, 5), (3, 9)):
         if base.const_rows(nk, no) != kernel.const_rows(nk, no):
             raise SystemExit("the layouts differ in const_rows")
-        if base.work_sizes(100, nk, no) != kernel.work_sizes(100, nk, no):
-            raise SystemExit("the layouts differ in work_sizes")
 
 
 def _arrays(out, prefix: str = ""):

@@ -42,14 +42,13 @@ these arrays and show them as ``(N, ...)`` views (``state.x``, ``state.sig``,
 Stages
 ------
 The kernel is its step loop: per sample, a sequence of stages, each a small inlined njit
-function of one env called from a loop over a chunk of envs: :func:`_sense` (anchors,
-tables, the delay ring buffer), :func:`_encoder`, :func:`_tracking_error`,
-:func:`_controller` (33), :func:`_observer_readouts`, :func:`_feedforward`,
-:func:`_control_law` (32), :func:`_actuator` (the backlash), :func:`_disturbance_ahead`,
-:func:`_take_sample` (signals and metrics), then :func:`_rk4` (RK4 of the plant
-derivative :func:`_derivative`, one stage function :func:`_rk4_stage` for its three
-inner stages), :func:`_zoh` (controller and observer updates) and :func:`_commit`. Inside a
-compiled kernel the work-space offsets (:class:`_KernelRows`: the views of :data:`WORK`,
+function that loops over the envs of a chunk: :func:`_sense` (anchors, tables, the delay
+ring buffer), :func:`_encoder`, :func:`_controller` (the error and (33)), :func:`_observer`
+(the readouts), :func:`_feedforward`, :func:`_actuator` (the control law (32) and the
+backlash), :func:`_take_sample` (signals and metrics), :func:`_rk4` (the plant (25): one
+stage function :func:`_rk4_stage` called for the four slopes, then :func:`_rk4_update`),
+:func:`_zoh` (controller and observer updates) and :func:`_commit`. Inside a compiled
+kernel the offsets of the work space (:class:`_KernelRows`: the views of :data:`WORK`,
 :data:`STATE` and :data:`SIGNALS` scaled to rows of ``T``) are constants.
 
 Transcendentals
@@ -385,17 +384,14 @@ def _hold(T, at, good, value):
 
 
 # ---------------------------------------------------------------------------------------
-# The stages of one sample. ``o`` is an env's offset in the work space (``tb + q``), ``i``
-# its column (``lo + q``), ``L`` the :class:`_KernelRows` of the compiled kernel: ``L.w``,
-# ``L.s`` and ``L.g`` are the views of WORK, STATE and SIGNALS as offsets into ``T``. The
-# per-env stages are called from one loop over a chunk each; the loops without library
-# calls or branches compile to SIMD code over the chunk's envs.
-
-
-@numba.njit(**_JIT, inline="always")
-def _derivative(C, i, sin_th, th, om, t_in, t_dist):
-    """:math:`\\ddot\\theta` of the plant (25) of env ``i`` (its :data:`PARAMS` columns)."""
-    return _dynamics(_plant(C, i), sin_th, th, om, t_in, t_dist)
+# The stages of one sample. Each is a loop over the envs of a chunk: ``tb`` is the chunk's
+# offset in the work space, ``lo`` its first env; in the loop ``o = tb + q`` is an env's
+# offset and ``i = lo + q`` its column. ``L`` is the :class:`_KernelRows` of the compiled
+# kernel: ``L.w``, ``L.s`` and ``L.g`` are the views of WORK, STATE and SIGNALS as offsets
+# into ``T``. The loops without library calls or branches compile to SIMD code over the
+# chunk. (A helper that takes an array and branches or calls another compiled function
+# would be inlined with a reference-count increment and decrement of that array, opaque
+# calls that keep the loop around it scalar; the per-env helpers are branch-free.)
 
 
 @numba.njit(**_JIT, inline="always")
@@ -411,11 +407,13 @@ def _offset_sin(T, o, d, L):
 
 
 @numba.njit(**_JIT, inline="always")
-def _sin_fallback(T, o, L):
-    """``sin_a`` = ``np.sin(theta + offset)`` of a flagged active env (the rare large offset)."""
+def _sin_fallback(T, tb, L):
+    """``sin_a`` = ``np.sin(theta + offset)`` of the flagged active envs (large offsets)."""
     w = L.w
-    if T[_at(o + w.flag)] != 0.0 and T[_at(o + w.active)] != 0.0:
-        T[_at(o + w.sin_a)] = np.sin(T[_at(o + L.s.theta)] + T[_at(o + w.offset)])
+    for q in range(L.chunk):
+        o = tb + q
+        if T[_at(o + w.flag)] != 0.0 and T[_at(o + w.active)] != 0.0:
+            T[_at(o + w.sin_a)] = np.sin(T[_at(o + L.s.theta)] + T[_at(o + w.offset)])
 
 
 @numba.njit(**_JIT, inline="always")
@@ -468,255 +466,252 @@ def _store_chunk(T, X, SG, tb, lo, L):
 
 
 @numba.njit(**_JIT, inline="always")
-def _read_tables(T, C, EX, TD, o, i, n_tab, L):
-    """The signals of a table env at its sample (past the table's end its last entry)."""
-    w = L.w
-    kt = min(int(T[_at(o + L.s.step)]), n_tab - 1)
-    T[_at(o + w.x_y_ref)] = EX[i, EXO.y_ref, kt]
-    # the reference the controller compares with: d̂ samples back
-    T[_at(o + w.x_y_ref_lag)] = EX[i, EXO.y_ref, max(kt - int(C[PAR.ref_lag_steps, _at(i)]), 0)]
-    T[_at(o + w.x_ff_lin)] = EX[i, EXO.ff_lin, kt]
-    T[_at(o + w.x_ff_shift)] = EX[i, EXO.ff_shift, kt]
-    T[_at(o + w.x_dK_N)] = EX[i, EXO.dK_N, kt]
-    T[_at(o + w.x_ydot_ref)] = EX[i, EXO.ydot_ref, kt]
-    T[_at(o + w.x_yddot_ref)] = EX[i, EXO.yddot_ref, kt]
-    T[_at(o + w.x_td0)] = TD[i, 2 * kt]
-    T[_at(o + w.x_td_half)] = TD[i, 2 * kt + 1]
-    T[_at(o + w.x_td1)] = TD[i, 2 * kt + 2]
-
-
-@numba.njit(**_JIT, inline="always")
-def _anchor(T, C, o, i, th, L):
-    """Re-anchor the carried sine, cosine and phasors to their exact values at sample k."""
-    s = L.s
-    t = T[_at(o + s.step)] * C[PAR.dt, _at(i)]
-    T[_at(o + s.sin_theta)] = np.sin(th)
-    T[_at(o + s.cos_theta)] = np.cos(th)
-    rw = C[PAR.ref_omega, _at(i)]
-    rp = C[PAR.ref_phase, _at(i)]
-    T[_at(o + s.ref_im)] = _reference(t, 1.0, rw, rp)
-    T[_at(o + s.ref_re)] = _reference(t, 1.0, rw, rp + HALF_PI)
-    da = C[PAR.dist_amplitude, _at(i)]
-    dw = C[PAR.dist_omega, _at(i)]
-    ds = C[PAR.dist_decay, _at(i)]
-    dp = C[PAR.dist_phase, _at(i)]
-    T[_at(o + s.dist_im)] = _disturbance(t, da, dw, ds, dp)
-    T[_at(o + s.dist_re)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
-
-
-@numba.njit(**_JIT, inline="always")
-def _sense(T, C, X, EX, TD, noise, o, i, j, n_env, nbuf, n_tab, L):
-    """Sensor (scalar): whether the env runs, its tables and anchors, the angle the sensor
-    sees through the delay ring buffer, and the noise draw of sample ``j``."""
-    w = L.w
-    if i >= n_env or T[_at(o + L.s.diverged)] != 0.0:
-        T[_at(o + w.active)] = 0.0
-        return
-    T[_at(o + w.active)] = 1.0
-    if C[PAR.exo_table, _at(i)] != 0.0:  # signals from the per-sample tables
-        _read_tables(T, C, EX, TD, o, i, n_tab, L)
-    th = T[_at(o + L.s.theta)]
-    if int(T[_at(o + L.s.step)]) % ANCHOR_EVERY == 0:
-        _anchor(T, C, o, i, th, L)
-    if nbuf > 0:
-        pos = int(T[_at(o + w.ring_pos)])  # = step % nbuf
-        X[L.b0 + pos, i] = th
-        seen = pos - int(C[PAR.delay_steps, _at(i)])
-        T[_at(o + w.y)] = X[L.b0 + (seen + nbuf if seen < 0 else seen), i]
-    else:
-        T[_at(o + w.y)] = th
-    T[_at(o + w.noise)] = noise[i, j]
-
-
-@numba.njit(**_JIT, inline="always")
-def _encoder(T, C, o, i, L):
-    """Encoder quantization of the (delayed) angle, then additive noise and the bias."""
-    y = L.w.y
-    T[_at(o + y)] = (
-        _quantize(T[_at(o + y)], C[PAR.quantization, _at(i)])
-        + C[PAR.noise_std, _at(i)] * T[_at(o + L.w.noise)]
-    ) + C[PAR.sensor_bias, _at(i)]
-
-
-@numba.njit(**_JIT, inline="always")
-def _tracking_error(T, C, o, i, L):
-    """The reference, the measured error ``e`` (against the reference d̂ samples back) and
-    the true error."""
+def _sense(T, C, X, EX, TD, noise, tb, lo, j, n_env, nbuf, n_tab, L):
+    """Sensor (scalar): whether each env runs; the signals of a table env at its sample
+    (past the table's end its last entry); the carried sine, cosine and phasors re-anchored
+    to their exact values at sample ``k % ANCHOR_EVERY == 0``; the angle the sensor sees
+    through the delay ring buffer; the noise draw of sample ``j``."""
     w, s = L.w, L.s
-    ra = C[PAR.ref_amplitude, _at(i)]
-    yref = ra * T[_at(o + s.ref_im)] + T[_at(o + w.x_y_ref)]
-    # y_ref(t - d̂ dt): sin(φ - ω d̂ dt) = Im(phasor) cos - Re(phasor) sin
-    lag_im = (
-        T[_at(o + s.ref_im)] * C[PAR.ref_lag_cos, _at(i)]
-        - T[_at(o + s.ref_re)] * C[PAR.ref_lag_sin, _at(i)]
-    )
-    T[_at(o + w.y_ref)] = yref
-    T[_at(o + w.e)] = (ra * lag_im + T[_at(o + w.x_y_ref_lag)]) - T[_at(o + w.y)]
-    T[_at(o + w.e_true)] = yref - T[_at(o + s.theta)]
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        if i >= n_env or T[_at(o + s.diverged)] != 0.0:
+            T[_at(o + w.active)] = 0.0
+            continue
+        T[_at(o + w.active)] = 1.0
+        if C[PAR.exo_table, _at(i)] != 0.0:  # signals from the per-sample tables
+            kt = min(int(T[_at(o + s.step)]), n_tab - 1)
+            T[_at(o + w.x_y_ref)] = EX[i, EXO.y_ref, kt]
+            # the reference the controller compares with: d̂ samples back
+            lag = int(C[PAR.ref_lag_steps, _at(i)])
+            T[_at(o + w.x_y_ref_lag)] = EX[i, EXO.y_ref, max(kt - lag, 0)]
+            T[_at(o + w.x_ff_lin)] = EX[i, EXO.ff_lin, kt]
+            T[_at(o + w.x_ff_shift)] = EX[i, EXO.ff_shift, kt]
+            T[_at(o + w.x_dK_N)] = EX[i, EXO.dK_N, kt]
+            T[_at(o + w.x_ydot_ref)] = EX[i, EXO.ydot_ref, kt]
+            T[_at(o + w.x_yddot_ref)] = EX[i, EXO.yddot_ref, kt]
+            T[_at(o + w.x_td0)] = TD[i, 2 * kt]
+            T[_at(o + w.x_td_half)] = TD[i, 2 * kt + 1]
+            T[_at(o + w.x_td1)] = TD[i, 2 * kt + 2]
+        th = T[_at(o + s.theta)]
+        if int(T[_at(o + s.step)]) % ANCHOR_EVERY == 0:
+            t = T[_at(o + s.step)] * C[PAR.dt, _at(i)]
+            T[_at(o + s.sin_theta)] = np.sin(th)
+            T[_at(o + s.cos_theta)] = np.cos(th)
+            rw = C[PAR.ref_omega, _at(i)]
+            rp = C[PAR.ref_phase, _at(i)]
+            T[_at(o + s.ref_im)] = _reference(t, 1.0, rw, rp)
+            T[_at(o + s.ref_re)] = _reference(t, 1.0, rw, rp + HALF_PI)
+            da = C[PAR.dist_amplitude, _at(i)]
+            dw = C[PAR.dist_omega, _at(i)]
+            ds = C[PAR.dist_decay, _at(i)]
+            dp = C[PAR.dist_phase, _at(i)]
+            T[_at(o + s.dist_im)] = _disturbance(t, da, dw, ds, dp)
+            T[_at(o + s.dist_re)] = _disturbance(t, da, dw, ds, dp + HALF_PI)
+        if nbuf > 0:
+            pos = int(T[_at(o + w.ring_pos)])  # = step % nbuf
+            X[L.b0 + pos, i] = th
+            seen = pos - int(C[PAR.delay_steps, _at(i)])
+            T[_at(o + w.y)] = X[L.b0 + (seen + nbuf if seen < 0 else seen), i]
+        else:
+            T[_at(o + w.y)] = th
+        T[_at(o + w.noise)] = noise[i, j]
 
 
 @numba.njit(**_JIT, inline="always")
-def _controller(T, C, o, i, L):
-    """The controller's output (33), :math:`u_k = C_k x_k + D_k e_k`."""
-    u = C[L.kdd, _at(i)] * T[_at(o + L.w.e)]
-    for a in range(L.nk):
-        u += C[L.kdd - L.nk + a, _at(i)] * T[_at(o + L.xk + a * L.chl)]
-    T[_at(o + L.w.u)] = u
+def _encoder(T, C, tb, lo, L):
+    """Encoder quantization of the (delayed) angle, then additive noise and the bias."""
+    w = L.w
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        T[_at(o + w.y)] = (
+            _quantize(T[_at(o + w.y)], C[PAR.quantization, _at(i)])
+            + C[PAR.noise_std, _at(i)] * T[_at(o + w.noise)]
+        ) + C[PAR.sensor_bias, _at(i)]
 
 
 @numba.njit(**_JIT, inline="always")
-def _observer_readouts(T, C, o, i, L):
+def _controller(T, C, tb, lo, L):
+    """The reference; the measured error ``e`` (against the reference d̂ samples back) and
+    the true error; the controller's output (33), :math:`u_k = C_k x_k + D_k e_k`; and
+    :math:`\\sin y` (for (32)) as an offset from the carried :math:`\\sin\\theta`."""
+    w, s, nk = L.w, L.s, L.nk
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        th = T[_at(o + s.theta)]
+        y = T[_at(o + w.y)]
+        yref = C[PAR.ref_amplitude, _at(i)] * T[_at(o + s.ref_im)] + T[_at(o + w.x_y_ref)]
+        # y_ref(t - d̂ dt): sin(φ - ω d̂ dt) = Im(phasor) cos - Re(phasor) sin
+        lag_im = (
+            T[_at(o + s.ref_im)] * C[PAR.ref_lag_cos, _at(i)]
+            - T[_at(o + s.ref_re)] * C[PAR.ref_lag_sin, _at(i)]
+        )
+        e = (C[PAR.ref_amplitude, _at(i)] * lag_im + T[_at(o + w.x_y_ref_lag)]) - y
+        T[_at(o + w.y_ref)] = yref
+        T[_at(o + w.e)] = e
+        T[_at(o + w.e_true)] = yref - th
+        u = C[L.kdd, _at(i)] * e
+        for a in range(nk):
+            u += C[L.kdd - nk + a, _at(i)] * T[_at(o + L.xk + a * L.chl)]
+        T[_at(o + w.u)] = u
+        _offset_sin(T, o, y - th, L)
+
+
+@numba.njit(**_JIT, inline="always")
+def _observer(T, C, tb, lo, L):
     """The observer's readouts from :math:`\\hat x_k` and the measured angle: ŵ, ẏ̂, ŷ and
     the resonant modes' part of ŵ."""
     w, cf0, co0, no = L.w, L.cf0, L.co0, L.no
-    y = T[_at(o + w.y)]
-    w_hat = C[cf0, _at(i)] * y
-    ydot_hat = C[cf0 + 1, _at(i)] * y
-    y_hat = C[cf0 + 2, _at(i)] * y
-    w_modes = C[cf0 + 3, _at(i)] * y
-    for a in range(no):
-        xa = T[_at(o + L.xo + a * L.chl)]
-        w_hat += C[co0 + a, _at(i)] * xa
-        ydot_hat += C[co0 + no + a, _at(i)] * xa
-        y_hat += C[co0 + 2 * no + a, _at(i)] * xa
-        w_modes += C[co0 + 3 * no + a, _at(i)] * xa
-    T[_at(o + w.w_hat)] = w_hat
-    T[_at(o + w.ydot_hat)] = ydot_hat
-    T[_at(o + w.y_hat)] = y_hat
-    T[_at(o + w.w_hat_modes)] = w_modes
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        y = T[_at(o + w.y)]
+        w_hat = C[cf0, _at(i)] * y
+        ydot_hat = C[cf0 + 1, _at(i)] * y
+        y_hat = C[cf0 + 2, _at(i)] * y
+        w_modes = C[cf0 + 3, _at(i)] * y
+        for a in range(no):
+            xa = T[_at(o + L.xo + a * L.chl)]
+            w_hat += C[co0 + a, _at(i)] * xa
+            ydot_hat += C[co0 + no + a, _at(i)] * xa
+            y_hat += C[co0 + 2 * no + a, _at(i)] * xa
+            w_modes += C[co0 + 3 * no + a, _at(i)] * xa
+        T[_at(o + w.w_hat)] = w_hat
+        T[_at(o + w.ydot_hat)] = ydot_hat
+        T[_at(o + w.y_hat)] = y_hat
+        T[_at(o + w.w_hat_modes)] = w_modes
 
 
 @numba.njit(**_JIT, inline="always")
-def _feedforward(T, C, o, i, L):
+def _feedforward(T, C, tb, lo, L):
     """The reference feedforward (:mod:`dob_env.model.feedforward`) at :math:`t + h` from the
     carried unit phasor of the reference, plus the residual, bounded by ``residual_limit``."""
     w, s = L.w, L.s
-    qr = C[PAR.ff_rot_re, _at(i)]
-    qi = C[PAR.ff_rot_im, _at(i)]
-    s_h = T[_at(o + s.ref_im)] * qr + T[_at(o + s.ref_re)] * qi
-    c_h = T[_at(o + s.ref_re)] * qr - T[_at(o + s.ref_im)] * qi
-    fs = C[PAR.ff_sin, _at(i)]
-    fc = C[PAR.ff_cos, _at(i)]
-    slope = fs * c_h - fc * s_h
-    shift = _select(
-        slope > 0.0,
-        C[PAR.ff_delta1, _at(i)],
-        _select(slope < 0.0, C[PAR.ff_delta2, _at(i)], 0.0),
-    )
-    r_tot = T[_at(o + w.residual)] + (
-        (fs * s_h + fc * c_h + shift) + (T[_at(o + w.x_ff_lin)] + T[_at(o + w.x_ff_shift)])
-    )
-    lim = C[PAR.residual_limit, _at(i)]
-    T[_at(o + w.at_bound)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
-    T[_at(o + w.r_total)] = min(max(r_tot, -lim), lim)
-    T[_at(o + w.ff_shift)] = (1.0 - C[PAR.ff_shift_known, _at(i)]) * (
-        shift + T[_at(o + w.x_ff_shift)]
-    )
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        qr = C[PAR.ff_rot_re, _at(i)]
+        qi = C[PAR.ff_rot_im, _at(i)]
+        s_h = T[_at(o + s.ref_im)] * qr + T[_at(o + s.ref_re)] * qi
+        c_h = T[_at(o + s.ref_re)] * qr - T[_at(o + s.ref_im)] * qi
+        fs = C[PAR.ff_sin, _at(i)]
+        fc = C[PAR.ff_cos, _at(i)]
+        slope = fs * c_h - fc * s_h
+        shift = _select(
+            slope > 0.0,
+            C[PAR.ff_delta1, _at(i)],
+            _select(slope < 0.0, C[PAR.ff_delta2, _at(i)], 0.0),
+        )
+        r_tot = T[_at(o + w.residual)] + (
+            (fs * s_h + fc * c_h + shift) + (T[_at(o + w.x_ff_lin)] + T[_at(o + w.x_ff_shift)])
+        )
+        lim = C[PAR.residual_limit, _at(i)]
+        T[_at(o + w.at_bound)] = _select(abs(r_tot) >= lim, 1.0, 0.0)
+        T[_at(o + w.r_total)] = min(max(r_tot, -lim), lim)
+        known = 1.0 - C[PAR.ff_shift_known, _at(i)]
+        T[_at(o + w.ff_shift)] = known * (shift + T[_at(o + w.x_ff_shift)])
 
 
 @numba.njit(**_JIT, inline="always")
-def _control_law(T, C, o, i, L):
-    """(32) as :func:`dob_env.model.controller.control_law`: :math:`v = fl(y) + (u - \\hat w +
-    r)`, and the observer's known input (without ``r`` if it is unknown)."""
-    w = L.w
-    v_cmd = T[_at(o + w.u)] - T[_at(o + w.w_hat)] + T[_at(o + w.r_total)]
-    T[_at(o + w.v)] = C[PAR.fl_gain, _at(i)] * T[_at(o + w.sin_a)] + v_cmd
-    T[_at(o + w.v_obs)] = (
-        v_cmd
-        - T[_at(o + w.ff_shift)]
-        - (1.0 - C[PAR.residual_known, _at(i)]) * T[_at(o + w.residual)]
-    )
-
-
-@numba.njit(**_JIT, inline="always")
-def _actuator(T, C, o, i, L):
-    """The actuator's torque: the backlash operator of ``v`` (slopes drifting with
-    :math:`K_N`) or :math:`K_N v`; ``ok`` 0 if any value of the sample is not finite."""
-    w = L.w
-    v = T[_at(o + w.v)]
-    dkn = T[_at(o + w.x_dK_N)]
-    dsl = C[PAR.slopes_drift, _at(i)] * dkn
-    t_bl = _backlash(
-        v,
-        T[_at(o + L.s.backlash_state)],
-        C[PAR.delta1, _at(i)],
-        C[PAR.delta2, _at(i)],
-        C[PAR.slope_up, _at(i)] + dsl,
-        C[PAR.slope_down, _at(i)] + dsl,
-    )
-    t_in = _select(C[PAR.backlash, _at(i)] != 0.0, t_bl, (C[PAR.K_N, _at(i)] + dkn) * v)
-    bad = (
-        _finite(T[_at(o + w.u)])
-        + _finite(T[_at(o + w.w_hat)])
-        + _finite(v)
-        + _finite(t_in)
-        + _finite(T[_at(o + w.y)])
-        + _finite(T[_at(o + w.ydot_hat)])
-    )
-    T[_at(o + w.ok)] = _select(bad == 0.0, 1.0, 0.0)
-    T[_at(o + w.t_in)] = t_in
-
-
-@numba.njit(**_JIT, inline="always")
-def _disturbance_ahead(T, C, o, i, L):
-    """:math:`T_{dist}` at :math:`t`, :math:`t + dt/2` and :math:`t + dt` from its carried
-    phasor (the RK4 stage times)."""
+def _actuator(T, C, tb, lo, L):
+    """The control law (32) as :func:`dob_env.model.controller.control_law`,
+    :math:`v = fl(y) + (u - \\hat w + r)`, and the observer's known input (without ``r`` if
+    it is unknown); the actuator's torque, the backlash operator of ``v`` (slopes drifting
+    with :math:`K_N`) or :math:`K_N v`; ``ok`` 0 if a value of the sample is not finite;
+    :math:`T_{dist}` at :math:`t`, :math:`t + dt/2`, :math:`t + dt` (the RK4 stage times)
+    from its carried phasor."""
     w, s = L.w, L.s
-    qr = C[PAR.dist_rot_re, _at(i)]
-    qi = C[PAR.dist_rot_im, _at(i)]
-    zh_re, zh_im = rotate(T[_at(o + s.dist_re)], T[_at(o + s.dist_im)], qr, qi)
-    z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
-    T[_at(o + w.td0)] = T[_at(o + s.dist_im)]
-    T[_at(o + w.td_half)] = zh_im
-    T[_at(o + w.td1)] = z1_im
-    T[_at(o + w.z1_re)] = z1_re
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        u = T[_at(o + w.u)]
+        w_hat = T[_at(o + w.w_hat)]
+        v_cmd = u - w_hat + T[_at(o + w.r_total)]
+        v = C[PAR.fl_gain, _at(i)] * T[_at(o + w.sin_a)] + v_cmd
+        known = 1.0 - C[PAR.residual_known, _at(i)]
+        v_obs = v_cmd - T[_at(o + w.ff_shift)] - known * T[_at(o + w.residual)]
+        dkn = T[_at(o + w.x_dK_N)]
+        dsl = C[PAR.slopes_drift, _at(i)] * dkn
+        t_bl = _backlash(
+            v,
+            T[_at(o + s.backlash_state)],
+            C[PAR.delta1, _at(i)],
+            C[PAR.delta2, _at(i)],
+            C[PAR.slope_up, _at(i)] + dsl,
+            C[PAR.slope_down, _at(i)] + dsl,
+        )
+        t_in = _select(C[PAR.backlash, _at(i)] != 0.0, t_bl, (C[PAR.K_N, _at(i)] + dkn) * v)
+        bad = (
+            _finite(u)
+            + _finite(w_hat)
+            + _finite(v)
+            + _finite(t_in)
+            + _finite(T[_at(o + w.y)])
+            + _finite(T[_at(o + w.ydot_hat)])
+        )
+        T[_at(o + w.ok)] = _select(bad == 0.0, 1.0, 0.0)
+        T[_at(o + w.v_obs)] = v_obs
+        T[_at(o + w.v)] = v
+        T[_at(o + w.t_in)] = t_in
+        qr = C[PAR.dist_rot_re, _at(i)]
+        qi = C[PAR.dist_rot_im, _at(i)]
+        zh_re, zh_im = rotate(T[_at(o + s.dist_re)], T[_at(o + s.dist_im)], qr, qi)
+        z1_re, z1_im = rotate(zh_re, zh_im, qr, qi)
+        T[_at(o + w.td0)] = T[_at(o + s.dist_im)]
+        T[_at(o + w.td_half)] = zh_im
+        T[_at(o + w.td1)] = z1_im
+        T[_at(o + w.z1_re)] = z1_re
 
 
 @numba.njit(**_JIT, inline="always")
-def _take_sample(T, C, o, i, L):
-    """The sample's signals and metrics of a valid env; divergence of an active env whose
+def _take_sample(T, C, tb, lo, L):
+    """The sample's signals and metrics of the valid envs; divergence of an active env whose
     sample is not (its last good signals stay)."""
     w, s, g = L.w, L.s, L.g
-    act = T[_at(o + w.active)] != 0.0
-    good = act & (T[_at(o + w.ok)] != 0.0)
-    e_true = T[_at(o + w.e_true)]
-    e = T[_at(o + w.e)]
-    u = T[_at(o + w.u)]
-    v = T[_at(o + w.v)]
-    _hold(T, o + g.t, good, T[_at(o + s.step)] * C[PAR.dt, _at(i)])
-    _hold(T, o + g.y_ref, good, T[_at(o + w.y_ref)])
-    _hold(T, o + g.theta, good, T[_at(o + s.theta)])
-    _hold(T, o + g.omega, good, T[_at(o + s.omega)])
-    _hold(T, o + g.y_meas, good, T[_at(o + w.y)])
-    _hold(T, o + g.e, good, e)
-    _hold(T, o + g.e_true, good, e_true)
-    _hold(T, o + g.u, good, u)
-    _hold(T, o + g.w_hat, good, T[_at(o + w.w_hat)])
-    _hold(T, o + g.v, good, v)
-    _hold(T, o + g.torque, good, T[_at(o + w.t_in)])
-    _hold(T, o + g.t_dist, good, T[_at(o + w.td0)] + T[_at(o + w.x_td0)])
-    ra = C[PAR.ref_amplitude, _at(i)]
-    rw = C[PAR.ref_omega, _at(i)]
-    ydr = ra * rw * T[_at(o + s.ref_re)] + T[_at(o + w.x_ydot_ref)]
-    w2 = rw * rw
-    yddr = -w2 * (ra * T[_at(o + s.ref_im)]) + T[_at(o + w.x_yddot_ref)]
-    _hold(T, o + g.ydot_ref, good, ydr)
-    _hold(T, o + g.yddot_ref, good, yddr)
-    _hold(T, o + g.ydot_hat, good, T[_at(o + w.ydot_hat)])
-    _hold(T, o + g.residual, good, T[_at(o + w.r_total)])
-    _hold(T, o + g.y_hat, good, T[_at(o + w.y_hat)])
-    _hold(T, o + g.w_hat_modes, good, T[_at(o + w.w_hat_modes)])
-    _hold(T, o + s.n_samples, good, T[_at(o + s.n_samples)] + 1.0)
-    _hold(T, o + s.sum_e2, good, T[_at(o + s.sum_e2)] + e_true * e_true)
-    _hold(T, o + s.sum_u2, good, T[_at(o + s.sum_u2)] + u * u)
-    _hold(T, o + s.sum_v2, good, T[_at(o + s.sum_v2)] + v * v)
-    _hold(T, o + s.sum_e_meas2, good, T[_at(o + s.sum_e_meas2)] + e * e)
-    _hold(T, o + s.n_at_bound, good, T[_at(o + s.n_at_bound)] + T[_at(o + w.at_bound)])
-    emax = T[_at(o + s.max_abs_e)]
-    _hold(T, o + s.max_abs_e, good & (abs(e_true) > emax), abs(e_true))
-    lost = act & ~good
-    _hold(T, o + s.diverged, lost, 1.0)
-    _hold(T, o + s.diverged_step, lost, T[_at(o + s.step)])
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        act = T[_at(o + w.active)] != 0.0
+        good = act & (T[_at(o + w.ok)] != 0.0)
+        e_true = T[_at(o + w.e_true)]
+        e = T[_at(o + w.e)]
+        u = T[_at(o + w.u)]
+        v = T[_at(o + w.v)]
+        _hold(T, o + g.t, good, T[_at(o + s.step)] * C[PAR.dt, _at(i)])
+        _hold(T, o + g.y_ref, good, T[_at(o + w.y_ref)])
+        _hold(T, o + g.theta, good, T[_at(o + s.theta)])
+        _hold(T, o + g.omega, good, T[_at(o + s.omega)])
+        _hold(T, o + g.y_meas, good, T[_at(o + w.y)])
+        _hold(T, o + g.e, good, e)
+        _hold(T, o + g.e_true, good, e_true)
+        _hold(T, o + g.u, good, u)
+        _hold(T, o + g.w_hat, good, T[_at(o + w.w_hat)])
+        _hold(T, o + g.v, good, v)
+        _hold(T, o + g.torque, good, T[_at(o + w.t_in)])
+        _hold(T, o + g.t_dist, good, T[_at(o + w.td0)] + T[_at(o + w.x_td0)])
+        ra = C[PAR.ref_amplitude, _at(i)]
+        rw = C[PAR.ref_omega, _at(i)]
+        ydr = ra * rw * T[_at(o + s.ref_re)] + T[_at(o + w.x_ydot_ref)]
+        yddr = -(rw * rw) * (ra * T[_at(o + s.ref_im)]) + T[_at(o + w.x_yddot_ref)]
+        _hold(T, o + g.ydot_ref, good, ydr)
+        _hold(T, o + g.yddot_ref, good, yddr)
+        _hold(T, o + g.ydot_hat, good, T[_at(o + w.ydot_hat)])
+        _hold(T, o + g.residual, good, T[_at(o + w.r_total)])
+        _hold(T, o + g.y_hat, good, T[_at(o + w.y_hat)])
+        _hold(T, o + g.w_hat_modes, good, T[_at(o + w.w_hat_modes)])
+        _hold(T, o + s.n_samples, good, T[_at(o + s.n_samples)] + 1.0)
+        _hold(T, o + s.sum_e2, good, T[_at(o + s.sum_e2)] + e_true * e_true)
+        _hold(T, o + s.sum_u2, good, T[_at(o + s.sum_u2)] + u * u)
+        _hold(T, o + s.sum_v2, good, T[_at(o + s.sum_v2)] + v * v)
+        _hold(T, o + s.sum_e_meas2, good, T[_at(o + s.sum_e_meas2)] + e * e)
+        _hold(T, o + s.n_at_bound, good, T[_at(o + s.n_at_bound)] + T[_at(o + w.at_bound)])
+        emax = T[_at(o + s.max_abs_e)]
+        _hold(T, o + s.max_abs_e, good & (abs(e_true) > emax), abs(e_true))
+        lost = act & ~good
+        _hold(T, o + s.diverged, lost, 1.0)
+        _hold(T, o + s.diverged_step, lost, T[_at(o + s.step)])
 
 
 @numba.njit(**_JIT, inline="always")
@@ -730,87 +725,92 @@ def _record(traj, T, tb, lo, j, n_env, L):
 
 
 @numba.njit(**_JIT, inline="always")
-def _slope(T, C, o, i, first, om_row, sin_row, td_row, xt_row, L):
-    """``(k, ω_s)``: the plant's :math:`\\ddot\\theta` at an RK4 stage point :math:`(\\theta +
-    d, \\omega_s)` (``d`` the ``offset``, none at the first stage), its sine in ``sin_row``,
-    :math:`T_{dist}` the sum of rows ``td_row`` and ``xt_row``, :math:`T_{in}` held."""
-    w = L.w
-    th = T[_at(o + L.s.theta)]
-    th_s = th if first else th + T[_at(o + w.offset)]
-    om_s = T[_at(o + om_row)]
-    t_dist = T[_at(o + td_row)] + T[_at(o + xt_row)]
-    k = _derivative(C, i, T[_at(o + sin_row)], th_s, om_s, T[_at(o + w.t_in)], t_dist)
-    return k, om_s
-
-
-@numba.njit(**_JIT, inline="always")
-def _rk4_stage(T, C, o, i, first, om_row, sin_row, td_row, xt_row, k_row, next_row, c, L):
-    """One RK4 stage: its slope into ``k_row``, and the next stage point
-    :math:`\\theta + c\\,dt\\,\\omega_s`, :math:`\\omega + c\\,dt\\,k` (``offset``, ``next_row``)."""
-    k, om_s = _slope(T, C, o, i, first, om_row, sin_row, td_row, xt_row, L)
-    h = c * C[PAR.dt, _at(i)]
-    T[_at(o + k_row)] = k
-    T[_at(o + next_row)] = T[_at(o + L.s.omega)] + h * k
-    _offset_sin(T, o, h * om_s, L)
-
-
-@numba.njit(**_JIT, inline="always")
-def _rk4_last(T, C, o, i, L):
-    """The last slope and the RK4 update: the new angle and rate, their sine and cosine
-    (offsets from the carried ones), ``ok`` 0 if they are not finite or leave the limit."""
+def _rk4_stage(T, C, tb, lo, first, om_row, sin_row, td_row, xt_row, k_row, next_row, c, last, L):
+    """One RK4 stage of the plant (25) with :math:`T_{in}` held: the slope :math:`k` into
+    ``k_row`` at the stage point :math:`(\\theta + d, \\omega_s)` (``d`` the ``offset``, none
+    at the ``first`` stage; :math:`\\omega_s` in ``om_row``, its sine in ``sin_row``,
+    :math:`T_{dist}` the sum of rows ``td_row`` and ``xt_row``); unless ``last``, the next
+    point :math:`\\theta + c\\,dt\\,\\omega_s` (``offset``, ``sin_a``) and
+    :math:`\\omega + c\\,dt\\,k` (``next_row``)."""
     w, s = L.w, L.s
-    k4, t4 = _slope(T, C, o, i, False, w.t4, w.sin_a, w.td1, w.x_td1, L)
-    th = T[_at(o + s.theta)]
-    om = T[_at(o + s.omega)]
-    h6 = C[PAR.dt, _at(i)] / 6.0
-    th_new = th + h6 * (om + 2.0 * T[_at(o + w.t2)] + 2.0 * T[_at(o + w.t3)] + t4)
-    om_new = om + h6 * (T[_at(o + w.k1)] + 2.0 * T[_at(o + w.k2)] + 2.0 * T[_at(o + w.k3)] + k4)
-    T[_at(o + w.th_new)] = th_new
-    T[_at(o + w.om_new)] = om_new
-    d = th_new - th
-    sd, cm1 = _small_sin_cos(d)
-    s0 = T[_at(o + s.sin_theta)]
-    c0 = T[_at(o + s.cos_theta)]
-    T[_at(o + w.sin_new)] = _shift_sin(s0, c0, sd, cm1)
-    T[_at(o + w.cos_new)] = _shift_cos(s0, c0, sd, cm1)
-    T[_at(o + w.flag)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
-    bad = _finite(th_new) + _finite(om_new)
-    ok = (bad == 0.0) & (abs(th_new) <= C[PAR.theta_limit, _at(i)])
-    T[_at(o + w.ok)] = _select(ok, 1.0, 0.0)
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        th = T[_at(o + s.theta)]
+        om_s = T[_at(o + om_row)]
+        k = _dynamics(
+            _plant(C, i),
+            T[_at(o + sin_row)],
+            _select(first, th, th + T[_at(o + w.offset)]),
+            om_s,
+            T[_at(o + w.t_in)],
+            T[_at(o + td_row)] + T[_at(o + xt_row)],
+        )
+        T[_at(o + k_row)] = k
+        if not last:
+            h = c * C[PAR.dt, _at(i)]
+            T[_at(o + next_row)] = T[_at(o + s.omega)] + h * k
+            _offset_sin(T, o, h * om_s, L)
 
 
 @numba.njit(**_JIT, inline="always")
-def _rk4(T, C, tb, lo, L):
-    """The plant (25) over :math:`[t_k, t_k + dt]` with :math:`T_{in}` held: classical RK4,
-    one loop over the chunk per stage, :math:`T_{dist}` at :math:`t`, :math:`t + dt/2`,
-    :math:`t + dt/2`, :math:`t + dt`; the stages' sines as offsets from the carried ones."""
+def _rk4_update(T, C, tb, lo, L):
+    """The RK4 update from the four slopes: the new angle and rate, their sine and cosine
+    (offsets from the carried ones; ``flag`` marks a large step), ``ok`` 0 if they are not
+    finite or the angle leaves ``theta_limit``."""
     w, s = L.w, L.s
-    for q in range(L.chunk):  # k1 at (θ, ω); the point θ + dt/2 ω, ω + dt/2 k1
-        _rk4_stage(
-            T, C, tb + q, lo + q, True, s.omega, s.sin_theta, w.td0, w.x_td0, w.k1, w.t2, 0.5, L
-        )
     for q in range(L.chunk):
-        _sin_fallback(T, tb + q, L)
-    for q in range(L.chunk):  # k2; the point θ + dt/2 ω2, ω + dt/2 k2
-        _rk4_stage(
-            T, C, tb + q, lo + q, False, w.t2, w.sin_a, w.td_half, w.x_td_half, w.k2, w.t3, 0.5, L
+        i = lo + q
+        o = tb + q
+        th = T[_at(o + s.theta)]
+        om = T[_at(o + s.omega)]
+        h6 = C[PAR.dt, _at(i)] / 6.0
+        th_new = th + h6 * (om + 2.0 * T[_at(o + w.t2)] + 2.0 * T[_at(o + w.t3)] + T[_at(o + w.t4)])
+        om_new = om + h6 * (
+            T[_at(o + w.k1)] + 2.0 * T[_at(o + w.k2)] + 2.0 * T[_at(o + w.k3)] + T[_at(o + w.k4)]
         )
-    for q in range(L.chunk):
-        _sin_fallback(T, tb + q, L)
-    for q in range(L.chunk):  # k3; the point θ + dt ω3, ω + dt k3
-        _rk4_stage(
-            T, C, tb + q, lo + q, False, w.t3, w.sin_a, w.td_half, w.x_td_half, w.k3, w.t4, 1.0, L
-        )
-    for q in range(L.chunk):
-        _sin_fallback(T, tb + q, L)
-    for q in range(L.chunk):  # k4 and the update
-        _rk4_last(T, C, tb + q, lo + q, L)
+        T[_at(o + w.th_new)] = th_new
+        T[_at(o + w.om_new)] = om_new
+        d = th_new - th
+        sd, cm1 = _small_sin_cos(d)
+        s0 = T[_at(o + s.sin_theta)]
+        c0 = T[_at(o + s.cos_theta)]
+        T[_at(o + w.sin_new)] = _shift_sin(s0, c0, sd, cm1)
+        T[_at(o + w.cos_new)] = _shift_cos(s0, c0, sd, cm1)
+        T[_at(o + w.flag)] = _select(abs(d) > OFFSET_MAX, 1.0, 0.0)
+        bad = _finite(th_new) + _finite(om_new)
+        ok = (bad == 0.0) & (abs(th_new) <= C[PAR.theta_limit, _at(i)])
+        T[_at(o + w.ok)] = _select(ok, 1.0, 0.0)
     for q in range(L.chunk):
         o = tb + q
         if T[_at(o + w.flag)] != 0.0 and T[_at(o + w.active)] != 0.0:
             th_new = T[_at(o + w.th_new)]
             T[_at(o + w.sin_new)] = np.sin(th_new)
             T[_at(o + w.cos_new)] = np.cos(th_new)
+
+
+@numba.njit(**_JIT, inline="always")
+def _rk4(T, C, tb, lo, L):
+    """The plant (25) over :math:`[t_k, t_k + dt]` with :math:`T_{in}` held: classical RK4,
+    its four stages one function (:func:`_rk4_stage`; :math:`T_{dist}` at :math:`t`,
+    :math:`t + dt/2`, :math:`t + dt/2`, :math:`t + dt`), then :func:`_rk4_update`."""
+    w, s = L.w, L.s
+    # k1 at (θ, ω); the next point θ + dt/2 ω, ω + dt/2 k1
+    _rk4_stage(T, C, tb, lo, True, s.omega, s.sin_theta, w.td0, w.x_td0, w.k1, w.t2, 0.5, False, L)
+    _sin_fallback(T, tb, L)
+    # k2 at (θ + dt/2 ω, t2); the next point θ + dt/2 t2, ω + dt/2 k2
+    _rk4_stage(
+        T, C, tb, lo, False, w.t2, w.sin_a, w.td_half, w.x_td_half, w.k2, w.t3, 0.5, False, L
+    )
+    _sin_fallback(T, tb, L)
+    # k3 at (θ + dt/2 t2, t3); the next point θ + dt t3, ω + dt k3
+    _rk4_stage(
+        T, C, tb, lo, False, w.t3, w.sin_a, w.td_half, w.x_td_half, w.k3, w.t4, 1.0, False, L
+    )
+    _sin_fallback(T, tb, L)
+    # k4 at (θ + dt t3, t4)
+    _rk4_stage(T, C, tb, lo, False, w.t4, w.sin_a, w.td1, w.x_td1, w.k4, w.t4, 1.0, True, L)
+    _rk4_update(T, C, tb, lo, L)
 
 
 @numba.njit(**_JIT, inline="always")
@@ -841,40 +841,45 @@ def _zoh(T, C, XN, tb, xb, lo, L):
 
 
 @numba.njit(**_JIT, inline="always")
-def _commit(T, C, XN, o, i, x, nbuf, L):
+def _commit(T, C, XN, tb, xb, lo, nbuf, L):
     """Take the new state of a valid step; freeze the env at :math:`t_k` on divergence (no
-    NaN is ever stored). ``x`` is the env's offset in ``XN``."""
+    NaN is ever stored)."""
     w, s, chl = L.w, L.s, L.chl
-    bad = 0.0
-    for a in range(L.nk + L.no):
-        bad += _finite(XN[_at(x + a * chl)])
-    act = T[_at(o + w.active)] != 0.0
-    good = act & (T[_at(o + w.ok)] != 0.0) & (bad == 0.0)
-    lost = act & ~good
-    _hold(T, o + s.diverged, lost, 1.0)
-    _hold(T, o + s.diverged_step, lost, T[_at(o + s.step)])
-    r_re, r_im = rotate(
-        T[_at(o + s.ref_re)],
-        T[_at(o + s.ref_im)],
-        C[PAR.ref_rot_re, _at(i)],
-        C[PAR.ref_rot_im, _at(i)],
-    )
-    _hold(T, o + s.theta, good, T[_at(o + w.th_new)])
-    _hold(T, o + s.omega, good, T[_at(o + w.om_new)])
-    bl = good & (C[PAR.backlash, _at(i)] != 0.0)
-    _hold(T, o + s.backlash_state, bl, T[_at(o + w.t_in)])
-    for a in range(L.nk + L.no):
-        _hold(T, o + L.xk + a * chl, good, XN[_at(x + a * chl)])
-    _hold(T, o + s.step, good, T[_at(o + s.step)] + 1.0)
-    _hold(T, o + s.sin_theta, good, T[_at(o + w.sin_new)])
-    _hold(T, o + s.cos_theta, good, T[_at(o + w.cos_new)])
-    _hold(T, o + s.ref_re, good, r_re)
-    _hold(T, o + s.ref_im, good, r_im)
-    _hold(T, o + s.dist_re, good, T[_at(o + w.z1_re)])
-    _hold(T, o + s.dist_im, good, T[_at(o + w.td1)])
-    pos = T[_at(o + w.ring_pos)] + 1.0
-    pos = _select(pos >= nbuf, 0.0, pos)
-    _hold(T, o + w.ring_pos, good, pos)
+    for q in range(L.chunk):
+        i = lo + q
+        o = tb + q
+        x = xb + q
+        bad = 0.0
+        for a in range(L.nk + L.no):
+            bad += _finite(XN[_at(x + a * chl)])
+        act = T[_at(o + w.active)] != 0.0
+        good = act & (T[_at(o + w.ok)] != 0.0) & (bad == 0.0)
+        lost = act & ~good
+        _hold(T, o + s.diverged, lost, 1.0)
+        _hold(T, o + s.diverged_step, lost, T[_at(o + s.step)])
+        r_re, r_im = rotate(
+            T[_at(o + s.ref_re)],
+            T[_at(o + s.ref_im)],
+            C[PAR.ref_rot_re, _at(i)],
+            C[PAR.ref_rot_im, _at(i)],
+        )
+        _hold(T, o + s.theta, good, T[_at(o + w.th_new)])
+        _hold(T, o + s.omega, good, T[_at(o + w.om_new)])
+        bl = good & (C[PAR.backlash, _at(i)] != 0.0)
+        _hold(T, o + s.backlash_state, bl, T[_at(o + w.t_in)])
+        for a in range(L.nk + L.no):  # (not _hold: a helper taking T in a loop costs a refcount)
+            xa = T[_at(o + L.xk + a * chl)]
+            T[_at(o + L.xk + a * chl)] = _select(good, XN[_at(x + a * chl)], xa)
+        _hold(T, o + s.step, good, T[_at(o + s.step)] + 1.0)
+        _hold(T, o + s.sin_theta, good, T[_at(o + w.sin_new)])
+        _hold(T, o + s.cos_theta, good, T[_at(o + w.cos_new)])
+        _hold(T, o + s.ref_re, good, r_re)
+        _hold(T, o + s.ref_im, good, r_im)
+        _hold(T, o + s.dist_re, good, T[_at(o + w.z1_re)])
+        _hold(T, o + s.dist_im, good, T[_at(o + w.td1)])
+        pos = T[_at(o + w.ring_pos)] + 1.0
+        pos = _select(pos >= nbuf, 0.0, pos)
+        _hold(T, o + w.ring_pos, good, pos)
 
 
 #: The offsets one compiled kernel reads, compile-time constants of it (:func:`_kernel_rows`).
@@ -961,32 +966,19 @@ def _make_kernel(stamp: int, nk: int, no: int, chunk: int):
             lo = ch * chunk
             _load_chunk(T, X, SG, residual, tb, lo, n_env, nbuf, L)
             for j in range(n_sub):
-                for q in range(chunk):
-                    _sense(T, C, X, EX, TD, noise, tb + q, lo + q, j, n_env, nbuf, n_tab, L)
-                for q in range(chunk):
-                    _encoder(T, C, tb + q, lo + q, L)
-                for q in range(chunk):  # controller, observer readouts, sin(y)
-                    o = tb + q
-                    _tracking_error(T, C, o, lo + q, L)
-                    _controller(T, C, o, lo + q, L)
-                    _observer_readouts(T, C, o, lo + q, L)
-                    _offset_sin(T, o, T[_at(o + L.w.y)] - T[_at(o + L.s.theta)], L)
-                for q in range(chunk):
-                    _sin_fallback(T, tb + q, L)
-                for q in range(chunk):
-                    _feedforward(T, C, tb + q, lo + q, L)
-                for q in range(chunk):  # control law, actuator, T_dist ahead
-                    _control_law(T, C, tb + q, lo + q, L)
-                    _actuator(T, C, tb + q, lo + q, L)
-                    _disturbance_ahead(T, C, tb + q, lo + q, L)
-                for q in range(chunk):
-                    _take_sample(T, C, tb + q, lo + q, L)
+                _sense(T, C, X, EX, TD, noise, tb, lo, j, n_env, nbuf, n_tab, L)
+                _encoder(T, C, tb, lo, L)
+                _controller(T, C, tb, lo, L)
+                _sin_fallback(T, tb, L)
+                _observer(T, C, tb, lo, L)
+                _feedforward(T, C, tb, lo, L)
+                _actuator(T, C, tb, lo, L)
+                _take_sample(T, C, tb, lo, L)
                 if record:
                     _record(traj, T, tb, lo, j, n_env, L)
                 _rk4(T, C, tb, lo, L)
                 _zoh(T, C, XN, tb, xb, lo, L)
-                for q in range(chunk):
-                    _commit(T, C, XN, tb + q, lo + q, xb + q, nbuf, L)
+                _commit(T, C, XN, tb, xb, lo, nbuf, L)
             _store_chunk(T, X, SG, tb, lo, L)
 
     return kernel
