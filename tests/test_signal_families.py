@@ -109,8 +109,12 @@ def test_the_kernel_reports_the_exact_reference_rate_and_acceleration():
     state = loop.reset()
     traj = loop.step(state, 400, record=True)[0]
     t = traj[:, kernel.SIG.t]
-    np.testing.assert_allclose(traj[:, kernel.SIG.ydot_ref], s.reference.derivative(t, 1), atol=1e-12)
-    np.testing.assert_allclose(traj[:, kernel.SIG.yddot_ref], s.reference.derivative(t, 2), atol=1e-12)
+    np.testing.assert_allclose(
+        traj[:, kernel.SIG.ydot_ref], s.reference.derivative(t, 1), atol=1e-12
+    )
+    np.testing.assert_allclose(
+        traj[:, kernel.SIG.yddot_ref], s.reference.derivative(t, 2), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("name", FAMILIES)
