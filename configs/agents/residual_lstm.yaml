@@ -1,33 +1,44 @@
-# A recurrent variant of `residual`: RecurrentPPO (sb3-contrib, an LSTM) adding a correction
-# on top of the 2-DOF design, with memory to tell the disturbance's frequency.
-#   dob train --config residual_lstm --seed K    (needs the contrib extra)
+# A recurrent correction on the strongest classical base: RecurrentPPO (sb3-contrib, an LSTM)
+# on top of two-dof:im+lat:asrun (two-dof:im+lat's loop on im_schedule_asrun, whose gains also
+# keep the sampled (24b) on the loop as it runs), with residual_lat_log's recipe: log tracking
+# reward, its action costs, the train_families_sensors mixture, its validation draws. Memory
+# to tell the disturbance's frequency and the sensor. The fast layout: 128 sub-envs of 32
+# steps per rollout (4096 samples, minibatches of 1024, 5 epochs, as residual_lat_log).
+#   dob train --config residual_lstm --seed K        (K = 0..9; needs the contrib extra)
 # RL Zoo's format: the env section is a hyperparameter file for rl_zoo3.train --conf-file;
 # the dob section holds what RL Zoo has no key for (its env kwargs go on --env-kwargs).
 dob:
   name: residual_lstm
   algo: recurrent_ppo
   seed: 0
-  description: RecurrentPPO (LSTM) correction on top of two-dof, with memory
-  # train_mix: train.yaml with 27 % of the disturbances at the DOB's design frequency, so that
-  # the correction does not degrade the design point (trained on train.yaml alone it lost
-  # 20-25 % to two-dof on case2 for one seed in two; see residual_plain.yaml)
+  description: RecurrentPPO (LSTM) correction on top of two-dof:im+lat:asrun, log tracking reward
+  checkpoint_every: 500000
   env_kwargs:
-    scenario: train_mix
+    scenario: train_families_sensors
     base: two-dof
-    action_scale: 1.0        # N m per unit action (the total residual stays within 5 N m)
-  eval:                      # held-out draws of train.yaml (seeds 100000+, never trained on)
-    scenario: train
+    controller: im_schedule_asrun
+    observer_hold: foh
+    w_hat_lookahead: 0.0005
+    inverse_in_observer: false
+    action_scale: 0.5        # N m per unit action
+    action_rate_cost: 100.0  # per (N m)^2 of change per step
+    action_cost: 5.0         # per (N m)^2
+    tracking_reward: log
+    e_floor: 0.001           # rad
+    reference_lag: nominal   # two-dof:im+lat:asrun (agents/registry.py IM_LAT_LOOP)
+  eval:                      # held-out draws of the training mixture (seeds 100000+)
+    scenario: train_families_sensors
     episodes: 32
     seed: 100000
-    every: 200000
+    every: 250000
     settle: 1.0
 dob_env/BacklashPendulumResidual-v1:
-  n_envs: 16
-  n_timesteps: 1200000
+  n_envs: 128
+  n_timesteps: 2500000
   policy: MlpLstmPolicy
   normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1
-  n_steps: 256
+  n_steps: 32
   batch_size: 1024
   n_epochs: 5
   gamma: 0.98
