@@ -34,7 +34,10 @@ dob:
     settle: 1.0
 dob_env/BacklashPendulumResidual-v1:
   n_envs: 128
-  n_timesteps: 2500000
+  # 1.75 M, not residual_lat_log's 2.5 M: a 2.5 M run of seed 0 took 8.9 min beside other
+  # work and its validation score (the eval draws below) stayed within 0.00320-0.00330 from
+  # 1.75 M on (best 0.003237 by 1.75 M, 0.003205 by 2.5 M)
+  n_timesteps: 1750000
   policy: MlpLstmPolicy
   normalize: {norm_obs: true, norm_reward: true}
   frame_stack: 1
