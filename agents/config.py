@@ -142,7 +142,9 @@ class AgentConfig:
     falls back to the one before). ``stagger_starts`` cuts each training sub-env's first
     episode at a length drawn from the run's seed, so that the sub-envs run out of phase
     (:class:`dob_env.envs.sb3.SB3VecEnvAdapter`'s ``stagger_seed``; for many sub-envs
-    with rollouts much shorter than an episode).
+    with rollouts much shorter than an episode). ``asymmetric_critic`` gives the value
+    function the simulator truth of ``env_kwargs.privileged: true`` and the actor only the
+    measurable entries (:mod:`agents.asymmetric`; PPO or A2C).
     """
 
     name: str = "agent"
@@ -154,13 +156,25 @@ class AgentConfig:
     checkpoint_every: int = 100_000
     keep_checkpoints: int = 2
     stagger_starts: bool = False
+    asymmetric_critic: bool = False
 
     def __post_init__(self) -> None:
         algo_class(self.algo)
-        if not isinstance(self.stagger_starts, bool):
-            raise ConfigError(
-                "dob.stagger_starts", f"expected true or false, got {self.stagger_starts!r}"
-            )
+        for name in ("stagger_starts", "asymmetric_critic"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(
+                    f"dob.{name}", f"expected true or false, got {getattr(self, name)!r}"
+                )
+        if self.asymmetric_critic:
+            if self.algo not in ("ppo", "a2c"):
+                raise ConfigError(
+                    "dob.asymmetric_critic", f"needs ppo or a2c (an actor-critic), not {self.algo}"
+                )
+            if self.env_kwargs.get("privileged") is not True:
+                raise ConfigError(
+                    "dob.asymmetric_critic",
+                    "needs dob.env_kwargs.privileged: true (the critic's simulator truth)",
+                )
         # np.random.seed, which SB3 calls, takes no seed above MAX_SEED
         for name, low, high in (
             ("seed", 0, MAX_SEED),
@@ -454,6 +468,8 @@ def parse_config(data: Mapping, path: str = "") -> TrainConfig:
     frame_stack = check_int(
         f"{env_id}.frame_stack", section.pop("frame_stack", 1), 1, 64, whole_floats=True
     )
+    if agent.asymmetric_critic and frame_stack != 1:  # the actor's entries must lead the vector
+        raise ConfigError(f"{env_id}.frame_stack", "an asymmetric critic takes frame_stack: 1")
     policy_kwargs = section.pop("policy_kwargs", {}) or {}
     _check_no_strings(f"{env_id}.policy_kwargs", policy_kwargs)
     if not isinstance(policy_kwargs, Mapping):

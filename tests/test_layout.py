@@ -93,6 +93,7 @@ LAZY_PROJECT = {
     ("agents.onnx_agent", "dob_env.envs.gain"): "python-control for `dob agents`",
     # dob_env.envs.sb3 imports SB3 (and torch) at its top: `dob train --help` starts without
     ("train.training.run", "dob_env.envs.sb3"): "SB3 and torch for `dob train --help`",
+    ("train.training.run", "agents.asymmetric"): "SB3 and torch for `dob train --help`",
 }
 #: Floor of each module (by its first dotted components) -> floors it may import.
 ALLOWED = {

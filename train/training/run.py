@@ -119,15 +119,21 @@ def make_model(cfg: TrainConfig, env, seed: int, tensorboard_log: str | None = N
     hp = dict(cfg.hyperparams)
     if "train_freq" in hp and isinstance(hp["train_freq"], list):
         hp["train_freq"] = tuple(hp["train_freq"])
+    policy, policy_kwargs = cfg.policy, policy_kwargs_objects(cfg.policy_kwargs)
+    if cfg.agent.asymmetric_critic:  # the critic sees simulator truth, the actor does not
+        from agents.asymmetric import ACTOR_ENTRIES, AsymmetricActorCriticPolicy
+
+        policy = AsymmetricActorCriticPolicy
+        policy_kwargs["actor_entries"] = ACTOR_ENTRIES
     try:
         return cls(
-            cfg.policy,
+            policy,
             env,
             seed=seed,
             device="cpu",
             verbose=0,
             tensorboard_log=tensorboard_log,
-            policy_kwargs=policy_kwargs_objects(cfg.policy_kwargs),
+            policy_kwargs=policy_kwargs,
             **hp,
         )
     except (TypeError, ValueError, AssertionError) as exc:
