@@ -172,7 +172,8 @@ _REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
     ),
     "residual_lstm": (
         _learned("residual_lstm"),
-        "RecurrentPPO (LSTM) correction on top of two-dof, with memory (sb3-contrib)",
+        "RecurrentPPO (LSTM) correction on top of two-dof:im+lat:asrun, with memory and "
+        "residual's recipe (sb3-contrib)",
     ),
     "gain": (_learned("gain"), "learned map from the designer's context to observer poles (SB3)"),
 }
@@ -188,7 +189,7 @@ GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
 #: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
 BASES = {
     "residual": "two-dof:im+lat:asrun",
-    "residual_lstm": "two-dof",
+    "residual_lstm": "two-dof:im+lat:asrun",
 }
 
 
