@@ -265,3 +265,14 @@ def test_a_policy_loaded_without_its_algorithm_equals_the_algorithms(name, seed)
         torch.manual_seed(0)
         b, _ = full.predict(obs, deterministic=deterministic)
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("name", ["residual_lat_log", "residual_lstm"])
+def test_a_shipped_residual_agent_runs_on_the_loop_of_its_registered_base(name):
+    """The bench's Δ against the base (BASES) is a paired change only on the same loop."""
+    from agents.registry import BASES, load_agent_seeds
+
+    base = load_agent(BASES[name]).env_kwargs
+    for agent in load_agent_seeds(name):
+        own = agent.env_kwargs
+        assert {k: own.get(k) for k in base} == base, agent.name
