@@ -267,7 +267,7 @@ def test_a_policy_loaded_without_its_algorithm_equals_the_algorithms(name, seed)
         np.testing.assert_array_equal(a, b)
 
 
-@pytest.mark.parametrize("name", ["residual_lat_log", "residual_lstm"])
+@pytest.mark.parametrize("name", ["residual", "residual_lstm"])
 def test_a_shipped_residual_agent_runs_on_the_loop_of_its_registered_base(name):
     """The bench's Δ against the base (BASES) is a paired change only on the same loop."""
     from agents.registry import BASES, load_agent_seeds
