@@ -159,7 +159,7 @@ def test_shipped_gain_agent_loads_and_predicts_actions_in_the_box():
     assert np.all(np.abs(batch) <= 1.0)
     np.testing.assert_allclose(batch[0], one, rtol=1e-6, atol=1e-7)
     seeds = load_agent_seeds("gain")
-    assert [s.trained_seeds for s in seeds] == [(k,) for k in range(5)]
+    assert [s.trained_seeds for s in seeds] == [(k,) for k in range(10)]
     for s in seeds:
         a, _ = s.predict(contexts)
         assert a.shape == (7, 5) and np.all(np.abs(a) <= 1.0)
