@@ -26,6 +26,7 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,6 +49,7 @@ from dob_env.plain import finite_or_none
 from dob_env.sim.randomization import load_scenario_or_distribution
 from dob_env.sim.scenarios import Scenario
 from train.evaluation.evaluate import run_episodes
+from train.evaluation.workers import check_jobs, worker_agent, worker_pool
 
 __all__ = [
     "DISK_MARGIN_RATIO_BAR",
@@ -213,6 +215,7 @@ class _Loops:
     def __init__(self, n_sub: int, kw: dict, delay: int) -> None:
         self.n_sub, self.kw, self.delay = n_sub, kw, delay
         self.nominal: dict[tuple, LiftedLoop] = {}
+        self.sources: dict[tuple, tuple[Scenario, Any]] = {}  # what each loop was built from
         self._own: dict[tuple, LiftedLoop] = {}
 
     def get(self, s: Scenario, L) -> tuple[tuple, LiftedLoop, LiftedLoop]:
@@ -227,6 +230,7 @@ class _Loops:
                 residual_known=bool(self.kw.get("residual_in_observer", True)),
             )  # fmt: skip
             self.nominal[key] = LiftedLoop(loop, self.n_sub)
+            self.sources[key] = (s, L)
         nominal = self.nominal[key]
         d = s.sensor.delay_steps
         if (key, d) not in self._own:
@@ -240,8 +244,13 @@ def _episode_count(source, episodes: int) -> int:
     return episodes
 
 
-def _record(agent: Agent, opts: CertifyOptions, loops: _Loops | None) -> tuple[list, _Loops]:
-    """Run the agent and linearize its policy at every visited state."""
+def _record(
+    agent: Agent, opts: CertifyOptions, loops: _Loops | None, loop_kw: dict
+) -> tuple[list, _Loops]:
+    """Run the agent and linearize its policy at every visited state.
+
+    The base loops are ``loops`` (``None``: new ones, built with ``loop_kw``).
+    """
     episodes: list[_Episode] = []
     names = OBSERVATION_NAMES
     kw = agent.env_kwargs
@@ -253,7 +262,7 @@ def _record(agent: Agent, opts: CertifyOptions, loops: _Loops | None) -> tuple[l
         )  # fmt: skip
         n_sub = batch.n_substeps
         if loops is None:
-            loops = _Loops(n_sub, kw, opts.delay_steps)
+            loops = _Loops(n_sub, loop_kw, opts.delay_steps)
         scale = float(kw.get("action_scale") or batch.residual_limit)
         for e in range(batch.episodes):
             steps = int(batch.n_valid[e]) // n_sub
@@ -512,8 +521,8 @@ def _curves(lifted: LiftedLoop, rows: dict[str, np.ndarray]) -> dict:
 
 
 # --------------------------------------------------------------------------- the certificate
-def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, rng) -> dict:
-    """Every figure of one policy (one training seed)."""
+def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, opts, rng) -> dict:
+    """Every figure of one policy (one training seed) but its ``targets`` (:func:`_targets`)."""
     keys = list(dict.fromkeys(e.key for e in episodes))
     gains = np.concatenate([e.gains for e in episodes])
     masks = np.concatenate([e.masks for e in episodes])
@@ -527,7 +536,6 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
     sampled = _margins(loops.nominal, items, grid, opts)
     covers = (sampled["slopes"][:, 0] <= kn_set[0]) & (sampled["slopes"][:, 1] >= kn_set[1])
     med = _summary_of(at_median, kn_set)
-    base_dm = base["disk_margin"]
     lyapunov = _lyapunov(episodes, opts.burn_in, zero=False)
     return {
         "agent": agent.name,
@@ -563,18 +571,23 @@ def _seed_certificate(agent, episodes, loops: _Loops, grid, kn_set, base, opts, 
         "lyapunov": lyapunov,
         "lipschitz": _lipschitz(agent, {k: loops.nominal[k] for k in keys}, grid, opts),
         "diverged": int(sum(e.diverged for e in episodes)),
-        "targets": {
-            "disk_margin_ratio": finite_or_none(
-                med["disk_margin"] / base_dm if med["disk_margin"] is not None and base_dm else None
-            ),
-            "disk_margin_ratio_ok": bool(
-                med["disk_margin"] is not None
-                and base_dm is not None
-                and med["disk_margin"] >= DISK_MARGIN_RATIO_BAR * base_dm
-            ),
-            "kn_set_inside": med["kn_set_inside"],
-            "no_positive_exponent": lyapunov["positive"] == 0,
-        },
+    }
+
+
+def _targets(seed: dict, base: dict) -> dict:
+    """The bars of one seed's certificate against the base loop's."""
+    med, base_dm = seed["at_median_jacobian"], base["disk_margin"]
+    return {
+        "disk_margin_ratio": finite_or_none(
+            med["disk_margin"] / base_dm if med["disk_margin"] is not None and base_dm else None
+        ),
+        "disk_margin_ratio_ok": bool(
+            med["disk_margin"] is not None
+            and base_dm is not None
+            and med["disk_margin"] >= DISK_MARGIN_RATIO_BAR * base_dm
+        ),
+        "kn_set_inside": med["kn_set_inside"],
+        "no_positive_exponent": seed["lyapunov"]["positive"] == 0,
     }
 
 
@@ -641,11 +654,87 @@ def _summary(seeds: list[dict]) -> dict:
     }
 
 
+def _seed_part(
+    agent: Agent,
+    index: int,
+    opts: CertifyOptions,
+    kw: dict,
+    loops: _Loops | None = None,
+    tick: Callable[[str], None] | None = None,
+) -> dict:
+    """The figures of training seed ``index`` that need no other seed (here or in a worker).
+
+    ``kw`` is the ``env_kwargs`` of seed 0, whose loops every seed is measured on;
+    ``loops`` the base loops the seeds before built (``None``: built here). Returns the
+    seed's certificate without its ``targets``, what the base loops of its episodes are
+    built from (in the order they were first met; a loop itself holds python-control
+    objects no worker can send back), the key of its first episode's loop, its control
+    period in physics samples and its uncertainty set, and for seed 0 the base loop's
+    Lyapunov exponents (along seed 0's episodes).
+    """
+    episodes, loops = _record(agent, opts, loops, kw)
+    if tick is not None:
+        tick(f"{agent.name}: episodes and Jacobians")
+    plant = episodes[0].lifted.loop.plant
+    kn_set = (plant.K_N_nominal - plant.r_K, plant.K_N_nominal + plant.r_K)
+    grid = _kn_grid(plant, opts.kn_points)
+    rng = np.random.default_rng([opts.seed, index])  # the states sampled for this policy
+    seed = _seed_certificate(agent, episodes, loops, grid, kn_set, opts, rng)
+    keys = list(dict.fromkeys(e.key for e in episodes))
+    return {
+        "seed": seed,
+        "sources": {k: loops.sources[k] for k in keys},
+        "ref": episodes[0].key,
+        "n_sub": loops.n_sub,
+        "kn_set": kn_set,
+        "model_files": agent.model_files,
+        "base_lyapunov": _lyapunov(episodes, opts.burn_in, zero=True) if index == 0 else None,
+        "_loops": loops,  # for the next seed in this process; not sent back by a worker
+    }
+
+
+def _seed_in_worker(spec: str, index: int, count: int, opts: CertifyOptions, kw: dict):
+    """:func:`_seed_part` of seed ``index`` of ``spec``, in a worker: ``(index, part)``."""
+    seeds = worker_agent(spec)
+    if len(seeds) != count:
+        raise ConfigError(
+            "agent", f"{spec}: a worker loaded {len(seeds)} training seeds, this process {count}"
+        )
+    part = _seed_part(seeds[index], index, opts, kw)
+    del part["_loops"]  # rebuilt by the main process from the part's sources
+    return index, part
+
+
+def _parts_in_workers(spec, seeds, opts, kw, workers: int, trust: bool, tick) -> list[dict]:
+    """:func:`_seed_part` of every seed in ``workers`` worker processes, in seed order."""
+    parts: dict[int, dict] = {}
+    with worker_pool(workers, trust=trust) as pool:
+        pending = {
+            pool.submit(_seed_in_worker, str(spec), i, len(seeds), opts, kw)
+            for i in range(len(seeds))
+        }
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in sorted(done, key=lambda f: f.result()[0]):
+                i, part = fut.result()
+                if part["model_files"] != seeds[i].model_files:
+                    raise ConfigError(
+                        "agent", f"{spec}: the files of seed {i} changed while it was certified"
+                    )
+                parts[i] = part
+                tick(f"{seeds[i].name}: episodes and Jacobians")
+                tick(f"{seeds[i].name}: margins, exponents, Lipschitz")
+    return [parts[i] for i in range(len(seeds))]
+
+
 def certify(
     agents: Agent | Sequence[Agent],
     options: CertifyOptions | None = None,
     *,
     progress: Progress | None = None,
+    jobs: int = 1,
+    spec: str | None = None,
+    trust: bool = False,
 ) -> dict:
     """The certificate of a residual agent (a list: one policy per training seed).
 
@@ -656,7 +745,15 @@ def certify(
         gains and reproduce the base loop's figures exactly.
     options : CertifyOptions, optional
     progress : callable, optional
-        Called as ``progress(done, total, label)`` after each stage.
+        Called as ``progress(done, total, label)`` after each stage (with ``jobs > 1``,
+        a seed's two stages as it finishes).
+    jobs : int
+        Worker processes (:mod:`train.evaluation.workers`) that certify the training seeds,
+        one seed per task, each worker loading ``spec`` once; 1, or a single seed, runs
+        here. The certificate is the same for every ``jobs`` (but its ``seconds``).
+    spec, trust : optional
+        How the workers load ``agents`` (:func:`agents.registry.load_agent_seeds`);
+        without ``spec`` everything runs here.
 
     Returns
     -------
@@ -681,30 +778,44 @@ def certify(
         if progress is not None:
             progress(done, total, label)
 
-    loops = None
-    recorded = []
-    for a in seeds:
-        eps, loops = _record(a, opts, loops)
-        recorded.append(eps)
-        tick(f"{a.name}: episodes and Jacobians")
-    ref = recorded[0][0].lifted
-    plant = ref.loop.plant
-    kn_set = (plant.K_N_nominal - plant.r_K, plant.K_N_nominal + plant.r_K)
-    grid = _kn_grid(plant, opts.kn_points)
-    zero, ones = np.zeros(len(CHANNELS)), np.ones(loops.n_sub)
-    base_res = _margins(loops.nominal, [(k, zero, ones) for k in loops.nominal], grid, opts)
+    kw = seeds[0].env_kwargs  # the loop every seed is measured on
+    workers = min(check_jobs(jobs), len(seeds))
+    if workers > 1 and spec is not None:
+        parts = _parts_in_workers(spec, seeds, opts, kw, workers, trust, tick)
+        loops = _Loops(parts[0]["n_sub"], kw, opts.delay_steps)
+    else:
+        parts, loops = [], None
+        for i, a in enumerate(seeds):
+            parts.append(_seed_part(a, i, opts, kw, loops, tick))
+            loops = parts[-1].pop("_loops")  # shared: the next seeds reuse its loops
+            tick(f"{a.name}: margins, exponents, Lipschitz")
+    for i, part in enumerate(parts[1:], start=1):
+        for what in ("n_sub", "kn_set"):
+            if part[what] != parts[0][what]:
+                raise ConfigError(
+                    "agent",
+                    f"seed {i}'s episodes have another {what} ({part[what]}) than seed 0's "
+                    f"({parts[0][what]})",
+                )
+    for part in parts:  # every seed's base loops, in the order first met
+        for s, L in part["sources"].values():
+            loops.get(s, L)
+    nominal = loops.nominal
+    ref = nominal[parts[0]["ref"]]
+    kn_set = parts[0]["kn_set"]
+    grid = _kn_grid(ref.loop.plant, opts.kn_points)
+    zero, ones = np.zeros(len(CHANNELS)), np.ones(parts[0]["n_sub"])
+    base_res = _margins(nominal, [(k, zero, ones) for k in nominal], grid, opts)
     base = _summary_of(base_res, kn_set)
     base["spectral_radius"] = finite_or_none(
-        max(float(lifted.spectral_radius(zero)) for lifted in loops.nominal.values())
+        max(float(lifted.spectral_radius(zero)) for lifted in nominal.values())
     )
-    base["lyapunov"] = _lyapunov(recorded[0], opts.burn_in, zero=True)
-    base["loops"] = len(loops.nominal)
+    base["lyapunov"] = parts[0]["base_lyapunov"]
+    base["loops"] = len(nominal)
+    out_seeds = [part["seed"] for part in parts]
+    for s in out_seeds:
+        s["targets"] = _targets(s, base)
     tick("base loop")
-    out_seeds = []
-    for i, (a, eps) in enumerate(zip(seeds, recorded, strict=True)):
-        rng = np.random.default_rng([opts.seed, i])  # the states sampled for this policy
-        out_seeds.append(_seed_certificate(a, eps, loops, grid, kn_set, base, opts, rng))
-        tick(f"{a.name}: margins, exponents, Lipschitz")
     rows = {"base": zero}
     for i, s in enumerate(out_seeds):
         rows[f"seed {i}"] = np.array([s["median_gains"][c] for c in CHANNELS])

@@ -5,6 +5,7 @@ Examples
 ``dob certify --agent residual --out out/certify``
 ``dob certify --agent two-dof --json``
 ``dob certify --agent runs/residual/seed_0 --trust --episodes 20 --sdp``
+``dob certify --agent residual --jobs 2`` (the five seeds in two worker processes)
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from train.certify.run import (
     certify,
 )
 from train.cli.argtypes import AGENT_HELP, int_at_least, seconds, seed_int
+from train.evaluation.workers import default_jobs
 from train.io.outdir import claim_folder
 
 __all__ = ["add_arguments", "run"]
@@ -91,6 +93,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sdp", action="store_true", help="also solve LipSDP-Neuron (SCS; minutes per policy)"
     )
+    parser.add_argument(
+        "--jobs",
+        type=int_at_least(1),
+        default=None,
+        metavar="N",
+        help=f"worker processes, one training seed each at a time (default: this machine's "
+        f"cores, {default_jobs()}; a single seed runs here); the certificate is the same for "
+        "every N",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -116,10 +127,10 @@ def run(args: argparse.Namespace) -> int:
     agents = load_agent_seeds(args.agent, trust=args.trust)
     if args.out is not None:
         with claim_folder(args.out):
-            cert = _certify(agents, options, args.no_progress)
+            cert = _certify(agents, options, args)
             paths = write_certificate(cert, args.out)
     else:
-        cert = _certify(agents, options, args.no_progress)
+        cert = _certify(agents, options, args)
         paths = {}
     if args.json:
         print(json.dumps(cert, indent=1, allow_nan=False))
@@ -131,9 +142,11 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _certify(agents, options: CertifyOptions, quiet: bool) -> dict:
-    if quiet:
-        return certify(agents, options)
+def _certify(agents, options: CertifyOptions, args: argparse.Namespace) -> dict:
+    jobs = default_jobs() if args.jobs is None else args.jobs
+    where = {"jobs": jobs, "spec": args.agent, "trust": args.trust}
+    if args.no_progress:
+        return certify(agents, options, **where)
 
     bar = tqdm(
         total=None,
@@ -150,6 +163,6 @@ def _certify(agents, options: CertifyOptions, quiet: bool) -> dict:
         bar.update(1)
 
     try:
-        return certify(agents, options, progress=progress)
+        return certify(agents, options, progress=progress, **where)
     finally:
         bar.close()
