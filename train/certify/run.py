@@ -769,6 +769,8 @@ def certify(
         raise ConfigError("agent", "no agent to certify")
     for a in seeds:
         _check_agent(a)
+    for scenario in opts.scenarios:  # a bad name: one error here, before any worker starts
+        load_scenario_or_distribution(scenario)
     t0 = time.perf_counter()
     total, done = 2 * len(seeds) + 1, 0
 
