@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import re
@@ -184,6 +185,26 @@ def safe_load_bounded(text: str, *, alias_budget: int = ALIAS_BUDGET):
         loader.dispose()
 
 
+#: The documents :func:`read_yaml` parsed in this process, by their text (at most
+#: :data:`PARSED_CACHE` of them): a file is read on every call, and parsed again only when
+#: its text differs. The bench's evaluations build their envs from the same design,
+#: schedule and synthesis files hundreds of times; parsing ``im_schedule.yaml`` alone
+#: costs 49 ms, a copy of its parse well under 1 ms.
+_PARSED: dict[str, Any] = {}
+PARSED_CACHE = 64
+
+
+def _parse(text: str):
+    """:func:`safe_load_bounded` of ``text``, through :data:`_PARSED`: a fresh deep copy."""
+    data = _PARSED.get(text)
+    if data is None:
+        data = safe_load_bounded(text)
+        if len(_PARSED) >= PARSED_CACHE:
+            _PARSED.clear()
+        _PARSED[text] = data
+    return copy.deepcopy(data)  # the caller's to change
+
+
 def read_yaml(path: str | Path, field: str = "config") -> dict:
     """Read a YAML file that must hold a non-empty mapping; each failure is one line.
 
@@ -221,7 +242,7 @@ def read_yaml(path: str | Path, field: str = "config") -> dict:
             f"{exc.start}); expected a YAML file",
         ) from exc
     try:
-        data = safe_load_bounded(text)
+        data = _parse(text)
     except yaml.YAMLError as exc:
         raise ConfigError(field, f"{path} is not valid YAML: {yaml_error_line(exc)}") from exc
     except ConfigError as exc:

@@ -34,6 +34,9 @@ class EvalTask:
         The agent's spec, as :func:`agents.registry.load_agent_seeds` reads it.
     label, scenario, run, value
         As :func:`train.bench.config.suite_runs` lists them.
+    cost : float
+        Its expected work, in episode-seconds (episodes x training seeds x the longest
+        episode): the workers take the costliest first (:func:`run_tasks`).
     """
 
     index: int
@@ -42,6 +45,7 @@ class EvalTask:
     scenario: Any
     run: Any
     value: float | None
+    cost: float = 0.0
 
 
 # ---------------------------------------------------------------------- in the worker
@@ -81,7 +85,10 @@ def run_tasks(
 
     With ``jobs == 1`` (or a single task) they run here, in order, through ``local``
     (the main process's own agents); otherwise in ``min(jobs, len(tasks))`` workers, in
-    the order they finish (the caller puts them back in the suite's order).
+    the order they finish (the caller puts them back in the suite's order). The workers
+    are handed the tasks costliest first (the longest-processing-time rule: the suite's
+    order ends with its largest evaluations, the families, which left one worker idle
+    while the other ran the last of them); ties keep the suite's order.
     """
     workers = min(check_jobs(jobs), len(tasks))
     if workers <= 1:
@@ -90,7 +97,8 @@ def run_tasks(
         return
     fams = frozenset(families)
     with worker_pool(workers, trust=trust) as pool:
-        pending = {pool.submit(_bench_task, t, env_overrides, fams) for t in tasks}
+        queue = sorted(tasks, key=lambda t: (-t.cost, t.index))
+        pending = {pool.submit(_bench_task, t, env_overrides, fams) for t in queue}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in sorted(done, key=lambda f: f.result()[0]):

@@ -113,7 +113,9 @@ def run_bench(
             if row is not None:  # finished by an earlier run (--resume)
                 outs[len(order)] = BenchJournal.unpack(row)
             else:
-                tasks.append(EvalTask(len(order), name, label, scenario, run, value))
+                src = loaded.get(scenario) or load_scenario_or_distribution(scenario)
+                cost = run.episodes * len(agents[name]) * _longest(src)
+                tasks.append(EvalTask(len(order), name, label, scenario, run, value, cost))
             order.append((name, label))
     resumed = len(outs)
     total, done = len(order), 0
@@ -174,6 +176,11 @@ def run_bench(
         certificates=certificates,
         classical=frozenset(spec for spec, seeds in agents.items() if seeds[0].classical),
     )
+
+
+def _longest(source) -> float:
+    """The longest episode [s] of a scenario or distribution (each draw has its own)."""
+    return float(source.durations[1] if hasattr(source, "durations") else source.duration)
 
 
 def _certificate(spec: str, seeds: list, compute: bool, out: str | Path | None) -> dict:

@@ -579,6 +579,15 @@ def summarize(per_seed: list[dict[str, np.ndarray]], diverged: np.ndarray, seed:
 ROBUST_KEYS = ("wu_t", "wu_t_sampled", "wu_t_sampled_as_run", "wp_s", "max_re_eig")
 
 
+#: :func:`robust_metrics`' figures of each observer gain on each nominal loop, for this
+#: process (at most :data:`GAIN_METRICS_CACHE`): a pure function of the key, the same
+#: gains recur across the bench's evaluations (every scenario, sweep point and family of
+#: an agent, every agent on one schedule), and one evaluation costs ~55 ms (two-dof:im on
+#: 50 test draws: 2.8 s of robust metrics for 0.3 s of episodes).
+_GAIN_METRICS: dict[tuple, dict] = {}
+GAIN_METRICS_CACHE = 100_000
+
+
 def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
     """Table 1's metrics of the agent's observer gain(s) on each episode's nominal loop.
 
@@ -608,6 +617,16 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
             p = s.plant  # the metrics read its nominal model only: K_N is not in the key
             nom = (p.m, p.l, p.b, p.k, p.g, p.K_N_nominal, p.r_K)
             key = (tuple(np.round(L, 12)), nom, s.exo, s.controller, s.dt)
+            if key not in cache:
+                # the gain this evaluation computes for the key: its first episode's, exactly
+                # (so the process-wide memo never changes which L is measured)
+                exact = (
+                    np.asarray(L, dtype=float).tobytes(), np.shape(L), nom, s.exo,
+                    s.controller, s.dt, kwargs.get("observer_hold", "zoh"),
+                    kwargs.get("w_hat_lookahead", 0.0), base,
+                )  # fmt: skip
+                if exact in _GAIN_METRICS:
+                    cache[key] = _GAIN_METRICS[exact]
             if key not in cache:
                 nominal = PendulumParams(
                     m=p.m, l=p.l, b=p.b, k=p.k, g=p.g, K_N=p.K_N_nominal,
@@ -647,6 +666,9 @@ def robust_metrics(agent: Agent, batches: list[EpisodeBatch]) -> dict:
                     "broken": broken,
                     "violates": any(broken.values()),
                 }
+                if len(_GAIN_METRICS) >= GAIN_METRICS_CACHE:
+                    _GAIN_METRICS.clear()
+                _GAIN_METRICS[exact] = cache[key]
             rows.append(cache[key])
     finite = [r for r in rows if r is not None]
     if not finite:
