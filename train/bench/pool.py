@@ -10,6 +10,7 @@ suite order when all have, :meth:`train.bench.journal.BenchJournal.rewrite`).
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
@@ -80,6 +81,7 @@ def run_tasks(
     families: set[str],
     trust: bool = False,
     local: Callable[[EvalTask], tuple] | None = None,
+    pool: Any = None,
 ) -> Iterator[tuple[int, tuple]]:
     """Run the bench's evaluations; yield ``(index, result)`` as each finishes.
 
@@ -88,17 +90,20 @@ def run_tasks(
     the order they finish (the caller puts them back in the suite's order). The workers
     are handed the tasks costliest first (the longest-processing-time rule: the suite's
     order ends with its largest evaluations, the families, which left one worker idle
-    while the other ran the last of them); ties keep the suite's order.
+    while the other ran the last of them); ties keep the suite's order. ``pool``: workers
+    already started (:func:`~train.evaluation.workers.worker_pool`), used for any number
+    of tasks instead of ``jobs``.
     """
     workers = min(check_jobs(jobs), len(tasks))
-    if workers <= 1:
+    if pool is None and workers <= 1:
         for task in tasks:
             yield task.index, local(task)
         return
-    fams = frozenset(families)
-    with worker_pool(workers, trust=trust) as pool:
+    own = contextlib.nullcontext(pool) if pool is not None else worker_pool(workers, trust=trust)
+    with own as executor:
+        fams = frozenset(families)
         queue = sorted(tasks, key=lambda t: (-t.cost, t.index))
-        pending = {pool.submit(_bench_task, t, env_overrides, fams) for t in queue}
+        pending = {executor.submit(_bench_task, t, env_overrides, fams) for t in queue}
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in sorted(done, key=lambda f: f.result()[0]):

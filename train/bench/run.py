@@ -33,6 +33,7 @@ from train.bench.config import suite_runs as _runs
 from train.bench.journal import BenchJournal
 from train.bench.pool import EvalTask, auto_jobs, run_tasks
 from train.bench.summary import BenchResult
+from train.evaluation.workers import worker_pool
 
 __all__ = ["run_bench"]
 
@@ -81,75 +82,86 @@ def run_bench(
     t0 = time.perf_counter()
     # every entry's scenario and settle window, before any work
     loaded = check_suite_sources(cfg) if sources is None else sources
-    agents: dict[str, list] = {}
-    skipped: dict[str, str] = {}
-    for spec in cfg.agents:
-        try:
-            agents[spec] = load_agent_seeds(spec, trust=trust)
-        except DobEnvError as exc:
-            if spec in (*LEARNED, *GAIN_AGENTS):
-                skipped[spec] = exc.message
-                continue
-            raise
-    certificates = {
-        spec: _certificate(spec, seeds, certify, certificates_out) for spec, seeds in agents.items()
-    }
-    runs = _runs(cfg, quick)
-    sources: dict[str, Any] = {}
-    results: list[dict] = []
-    per_episode: dict[tuple[str, str], np.ndarray] = {}
-    settling: dict[str, dict[str, float]] = {}
-    traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
-    family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
-    family_names = {f.name for f in cfg.families}
-    env_overrides = {"residual_limit": cfg.residual_limit}
-    # every evaluation in the suite's order; those in the journal (--resume) read back
-    order: list[tuple[str, str]] = []
-    outs: dict[int, tuple] = {}
-    tasks: list[EvalTask] = []
-    for label, scenario, run, value in runs:
-        for name in agents:
-            row = None if journal is None else journal.done.get((name, label))
-            if row is not None:  # finished by an earlier run (--resume)
-                outs[len(order)] = BenchJournal.unpack(row)
-            else:
-                src = loaded.get(scenario) or load_scenario_or_distribution(scenario)
-                cost = run.episodes * len(agents[name]) * _longest(src)
-                tasks.append(EvalTask(len(order), name, label, scenario, run, value, cost))
-            order.append((name, label))
-    resumed = len(outs)
-    total, done = len(order), 0
-    for i in sorted(outs):
-        done += 1
-        if progress is not None:
-            progress(done, total, f"{order[i][0]} on {order[i][1]}")
-
-    def local(task: EvalTask) -> tuple:  # one evaluation in this process
-        key = f"{task.scenario}|{getattr(task.run, 'key', '')}|{task.value}"
-        if key not in sources:
-            src = loaded.get(task.scenario) or load_scenario_or_distribution(task.scenario)
-            sources[key] = (
-                src if task.value is None else bench_row.fixed_source(src, task.run.key, task.value)
-            )
-        return bench_row.evaluate_row(
-            task.name, agents[task.name], task.label, task.scenario, sources[key], task.run,
-            task.value, env_overrides, family_names,
-        )  # fmt: skip
-
-    if jobs is None:  # the machine's cores where workers pay for their start-up
-        jobs = auto_jobs(sum(t.run.episodes * len(agents[t.name]) for t in tasks))
-    finished = run_tasks(
-        tasks, jobs=jobs, env_overrides=env_overrides, families=family_names, trust=trust,
-        local=local,
-    )  # fmt: skip
-    with contextlib.closing(finished):
-        for i, out in finished:
-            outs[i] = out
-            if journal is not None:
-                journal.append(BenchJournal.row(out[0], order[i][1], *out[1:]))
+    early = _early_workers(cfg, quick, jobs, journal)
+    with contextlib.ExitStack() as stack:
+        # the workers start (and load the suite's agents) while this process loads its own
+        pool = (
+            stack.enter_context(worker_pool(early, trust=trust, preload=cfg.agents))
+            if early > 1
+            else None
+        )
+        agents: dict[str, list] = {}
+        skipped: dict[str, str] = {}
+        for spec in cfg.agents:
+            try:
+                agents[spec] = load_agent_seeds(spec, trust=trust)
+            except DobEnvError as exc:
+                if spec in (*LEARNED, *GAIN_AGENTS):
+                    skipped[spec] = exc.message
+                    continue
+                raise
+        certificates = {
+            spec: _certificate(spec, seeds, certify, certificates_out)
+            for spec, seeds in agents.items()
+        }
+        runs = _runs(cfg, quick)
+        sources: dict[str, Any] = {}
+        results: list[dict] = []
+        per_episode: dict[tuple[str, str], np.ndarray] = {}
+        settling: dict[str, dict[str, float]] = {}
+        traces: dict[str, tuple[np.ndarray, np.ndarray]] = {}
+        family_traces: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {}
+        family_names = {f.name for f in cfg.families}
+        env_overrides = {"residual_limit": cfg.residual_limit}
+        # every evaluation in the suite's order; those in the journal (--resume) read back
+        order: list[tuple[str, str]] = []
+        outs: dict[int, tuple] = {}
+        tasks: list[EvalTask] = []
+        for label, scenario, run, value in runs:
+            for name in agents:
+                row = None if journal is None else journal.done.get((name, label))
+                if row is not None:  # finished by an earlier run (--resume)
+                    outs[len(order)] = BenchJournal.unpack(row)
+                else:
+                    src = loaded.get(scenario) or load_scenario_or_distribution(scenario)
+                    cost = run.episodes * len(agents[name]) * _longest(src)
+                    tasks.append(EvalTask(len(order), name, label, scenario, run, value, cost))
+                order.append((name, label))
+        resumed = len(outs)
+        total, done = len(order), 0
+        for i in sorted(outs):
             done += 1
             if progress is not None:
                 progress(done, total, f"{order[i][0]} on {order[i][1]}")
+
+        def local(task: EvalTask) -> tuple:  # one evaluation in this process
+            key = f"{task.scenario}|{getattr(task.run, 'key', '')}|{task.value}"
+            if key not in sources:
+                src = loaded.get(task.scenario) or load_scenario_or_distribution(task.scenario)
+                sources[key] = (
+                    src
+                    if task.value is None
+                    else bench_row.fixed_source(src, task.run.key, task.value)
+                )
+            return bench_row.evaluate_row(
+                task.name, agents[task.name], task.label, task.scenario, sources[key], task.run,
+                task.value, env_overrides, family_names,
+            )  # fmt: skip
+
+        if jobs is None:  # the machine's cores where workers pay for their start-up
+            jobs = auto_jobs(sum(t.run.episodes * len(agents[t.name]) for t in tasks))
+        finished = run_tasks(
+            tasks, jobs=jobs, env_overrides=env_overrides, families=family_names, trust=trust,
+            local=local, pool=pool,
+        )  # fmt: skip
+        with contextlib.closing(finished):
+            for i, out in finished:
+                outs[i] = out
+                if journal is not None:
+                    journal.append(BenchJournal.row(out[0], order[i][1], *out[1:]))
+                done += 1
+                if progress is not None:
+                    progress(done, total, f"{order[i][0]} on {order[i][1]}")
     if journal is not None:
         journal.rewrite(order)  # the suite's order, whatever order the workers finished in
     for i, (name, label) in enumerate(order):
@@ -176,6 +188,23 @@ def run_bench(
         certificates=certificates,
         classical=frozenset(spec for spec, seeds in agents.items() if seeds[0].classical),
     )
+
+
+def _early_workers(cfg: BenchConfig, quick: bool, jobs: int | None, journal) -> int:
+    """Workers to start before the agents load: ``jobs`` (or, for ``None``, the machine's
+    cores when even one training seed per agent makes enough episodes); 0 when it is
+    decided after they load, or one process runs everything."""
+    todo = [
+        run.episodes
+        for label, _, run, _ in _runs(cfg, quick)
+        for name in cfg.agents
+        if journal is None or (name, label) not in journal.done
+    ]
+    if len(todo) < 2:
+        return 0
+    if jobs is None:
+        return auto_jobs(sum(todo))
+    return min(jobs, len(todo))
 
 
 def _longest(source) -> float:

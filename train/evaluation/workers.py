@@ -33,7 +33,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from typing import Any
 
@@ -136,13 +136,18 @@ def _watch_parent(parent: int) -> None:
             os._exit(1)
 
 
-def _init_worker(parent: int, trust: bool) -> None:
-    """Worker start-up: one thread of everything, SIGINT left to the main process."""
+def _init_worker(parent: int, trust: bool, preload: tuple[str, ...] = ()) -> None:
+    """Worker start-up: one thread of everything, SIGINT left to the main process, and
+    the agents ``preload`` names loaded (:func:`worker_agent`) while the main process
+    loads its own; one that fails to load is left for its first task to report."""
     global _TRUST
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _TRUST = trust
     _one_thread_everywhere()
     threading.Thread(target=_watch_parent, args=(parent,), daemon=True).start()
+    for spec in preload:
+        with contextlib.suppress(Exception):  # an initializer that raises breaks the pool
+            worker_agent(spec)
 
 
 def worker_agent(name: str) -> list:
@@ -173,19 +178,25 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def worker_pool(workers: int, *, trust: bool = False) -> Iterator[Any]:
+def worker_pool(workers: int, *, trust: bool = False, preload: Sequence[str] = ()) -> Iterator[Any]:
     """A ``spawn`` :class:`~concurrent.futures.ProcessPoolExecutor` of ``workers`` workers.
 
-    On any exception (a :class:`KeyboardInterrupt` from Ctrl-C or SIGTERM included) the
-    pending evaluations are cancelled and the workers ended at once; the caller has
-    already written every finished result.
+    The workers are started at once (each then loads the agents ``preload`` names), so
+    that their start-up runs while the caller prepares the tasks. On any exception (a
+    :class:`KeyboardInterrupt` from Ctrl-C or SIGTERM included) the pending evaluations
+    are cancelled and the workers ended at once; the caller has already written every
+    finished result. On a normal exit the workers are told to stop and left to end on
+    their own (their interpreters' clean-up overlaps the caller's next work; the
+    interpreter joins them before it exits).
     """
     pool = ProcessPoolExecutor(
         max_workers=workers,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_init_worker,
-        initargs=(os.getpid(), trust),
+        initargs=(os.getpid(), trust, tuple(str(p) for p in preload)),
     )
+    for _ in range(workers):  # start them now, not at the first submit
+        pool.submit(int)
     try:
         with _sigterm_as_interrupt():
             yield pool
@@ -199,4 +210,4 @@ def worker_pool(workers: int, *, trust: bool = False) -> Iterator[Any]:
             with contextlib.suppress(Exception):
                 p.join(timeout=5)
         raise
-    pool.shutdown(wait=True)
+    pool.shutdown(wait=False)
