@@ -5,7 +5,8 @@ Usage: ``python -m benchmarks.bench_ppo_pendulum [--rounds R]`` (also run by ``m
 Env steps per second of ``model.learn`` (rollouts and PPO updates) with the hyperparameters
 of ``configs/agents/residual.yaml`` (network, ``n_steps``, ``batch_size``, ``n_epochs``,
 ``VecNormalize``) at 8 sub-envs, one torch thread and one BLAS thread (what ``dob train``
-sets), measured in turns, median of ``--rounds`` rounds of two rollouts each:
+sets), measured in turns, median of ``--rounds`` rounds of at least :data:`MIN_STEPS` env
+steps each (whole rollouts):
 
 - ``dob train``'s env (:func:`train.training.run.make_env`: the native vector env through
   the SB3 adapter, ``VecMonitor``, ``VecNormalize``);
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import os
 import statistics
 import time
@@ -36,8 +38,9 @@ from train.training.run import make_env, make_model
 __all__ = ["main"]
 
 N_ENVS = 8
-#: Rollouts per measurement (each ``N_ENVS * n_steps`` env steps, then the updates).
-ROLLOUTS = 2
+#: Env steps per measurement, at least (whole rollouts of ``N_ENVS * n_steps`` steps, each
+#: followed by its updates).
+MIN_STEPS = 16_384
 
 
 def _pendulum(cfg):
@@ -55,7 +58,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     torch.set_num_threads(1)
     cfg = dataclasses.replace(load_agent_config("residual"), n_envs=N_ENVS)
     n_steps = cfg.hyperparams["n_steps"]
-    steps = ROLLOUTS * N_ENVS * n_steps
+    steps = math.ceil(MIN_STEPS / (N_ENVS * n_steps)) * N_ENVS * n_steps
     load = [os.getloadavg()[0]]
     with threadpool_limits(limits=1, user_api="blas"):
         models = {
