@@ -112,6 +112,41 @@ def test_vector_env_compiled_step_equals_python_task(kwargs, mode):
     assert _same(new.reset(options={"reset_mask": mask}), ref.reset(options={"reset_mask": mask}))
 
 
+class _UnfusedEnv(BacklashPendulumResidualEnv):
+    """The compiled task without the fused call: the kernel call, then ``step1``."""
+
+    def _prepare(self) -> None:
+        super()._prepare()
+        self._fused = None
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        pytest.param({}, id="train"),
+        pytest.param({"correction_shaping": "notch", "privileged": True}, id="notch-privileged"),
+        pytest.param({"theta_limit": 0.3, "action_scale": 20.0}, id="divergences"),
+    ],
+)
+def test_single_env_fused_step_equals_kernel_call_then_task_step(kwargs):
+    new, ref = BacklashPendulumResidualEnv(**kwargs), _UnfusedEnv(**kwargs)
+    assert _same(new.reset(seed=7), ref.reset(seed=7))
+    assert new._fused is not None and ref._fused is None
+    rng = np.random.default_rng(4)
+    resets = 0
+    for k in range(300):  # several noise blocks, resets, clipped actions
+        a = rng.uniform(-1.4, 1.4, 1)
+        s1, s2 = new.step(a), ref.step(a)
+        assert _same(s1[:4], s2[:4]), k
+        _same_info(s1[4], s2[4])
+        assert new._task.a_prev == ref._task.a_prev
+        assert new._task.clipped_total == ref._task.clipped_total
+        if s1[2] or k % 90 == 89:
+            resets += 1
+            assert _same(new.reset(), ref.reset())
+    assert resets >= 3
+
+
 def test_single_env_copy_continues_the_episode():
     env = BacklashPendulumResidualEnv()
     env.reset(seed=0)

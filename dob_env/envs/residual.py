@@ -300,7 +300,8 @@ class BacklashPendulumResidualEnv(gym.Env):
         self._scale = st.action_scale
         self._r = np.zeros(1)
         self._nz = np.zeros((1, st.n_substeps))  # the noise of a scenario without any
-        self._noise_rows: list[np.ndarray] = []
+        self._nz3 = self._nz[None]  # as one block of one step
+        self._fused = None
         self._run = self._step_task = None
         self._renderer = None
         self._loop: ClosedLoop | None = None
@@ -377,10 +378,13 @@ class BacklashPendulumResidualEnv(gym.Env):
     def _prepare(self) -> None:
         """The step's kernel call and task step, bound to this episode's loop and buffers."""
         self._run = self._loop.prepared_step(self._state, self._r, self._nz)
-        if isinstance(self._task, CompiledTask):
+        if isinstance(self._task, CompiledTask):  # the kernel and the task in one call
             self._step_task = self._task.step1
+            parts = self._loop.kernel_parts(self._state)
+            self._fused = self._task.fused_step1(parts)
         else:  # the reference path
             self._step_task = self._reference_step
+            self._fused = None
 
     def _reference_step(self, a: float, clipped: bool):
         return self._task.step(self._state, a, clipped)
@@ -409,20 +413,23 @@ class BacklashPendulumResidualEnv(gym.Env):
         clipped = a > 1.0 or a < -1.0
         if clipped:
             a = min(max(a, -1.0), 1.0)
-        self._r[0] = a * self._scale
+        r = a * self._scale
         if self._shaper is not None:
-            self._r[0] = self._shaper.step1(self._r[0])
+            r = self._shaper.step1(r)
         if self._noisy:
             if self._noise_pos == self._block:
                 self._noise = self.np_random.standard_normal((self._block, 1, self._n_sub))
-                self._noise_rows = list(self._noise)  # (1, n_sub) C-contiguous views
                 self._noise_pos = 0
-            nz = self._noise_rows[self._noise_pos]
+            noise, pos = self._noise, self._noise_pos
             self._noise_pos += 1
         else:
-            nz = self._nz  # zeros
-        self._run(nz)
-        obs, reward, diverged, info = self._step_task(a, clipped)
+            noise, pos = self._nz3, 0  # zeros
+        if self._fused is not None:
+            obs, reward, diverged, info = self._fused(a, clipped, r, noise, pos)
+        else:  # the reference path
+            self._r[0] = r
+            self._run(noise[pos])
+            obs, reward, diverged, info = self._step_task(a, clipped)
         if self.render_mode == "human":
             self.render()
         return obs, reward, diverged, False, info
@@ -453,7 +460,7 @@ class BacklashPendulumResidualEnv(gym.Env):
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
         state["_renderer"] = None  # pygame surfaces do not pickle; re-created on render()
-        state["_run"] = state["_step_task"] = None  # closures over the loop's buffers
+        state["_run"] = state["_step_task"] = state["_fused"] = None  # closures over buffers
         return state
 
     def __setstate__(self, state: dict) -> None:

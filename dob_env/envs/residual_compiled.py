@@ -36,6 +36,7 @@ from dob_env.envs.residual_task import (
     ResidualTask,
     StepTerms,
 )
+from dob_env.errors import ConfigError
 from dob_env.sim.layout import SIG, SIGNAL_INDEX, ST
 
 __all__ = [
@@ -44,8 +45,12 @@ __all__ = [
     "KIND_SIGNAL",
     "TASK_ROWS",
     "CompiledTask",
+    "fused_step1",
+    "info_of_values",
     "observation_program",
+    "split_work",
     "task_step",
+    "work_size",
 ]
 
 #: Rows of the task's per-env array: bookkeeping, episode constants, then this step's inputs.
@@ -290,6 +295,40 @@ _BOOL_INFO = tuple(k for k in ("diverged", "clipped") if k in INFO_KEYS)
 _INT_INFO = ("clipped_total", "at_bound_total")
 
 
+def info_of_values(v: list, clipped: bool) -> tuple[float, bool, dict]:
+    """``(reward, diverged, info)`` of the single env from the info block's values ``v``.
+
+    ``v``: ``info.tolist()`` of :data:`INFO_ROWS`. The dict is one literal (Python builds it
+    presized, without a key look-up per entry: a third cheaper than ``dict(zip(...))``);
+    :func:`_check_info_literal` checks at import that its keys are :data:`INFO_KEYS`, in
+    order.
+    """
+    t, e, em, th, wh, td, u, vv, bo, res, corr, rt, ra, rr, rd, dv, _, ct, ab, abt, rew = v
+    div = dv != 0.0
+    info = {
+        "t": t, "e": e, "e_meas": em, "theta": th, "w_hat": wh, "t_dist": td, "u": u, "v": vv,
+        "backlash_output": bo, "residual": res, "correction": corr, "reward_tracking": rt,
+        "reward_action": ra, "reward_action_rate": rr, "reward_divergence": rd,
+        "diverged": div, "clipped": clipped, "clipped_total": int(ct), "at_bound": ab,
+        "at_bound_total": int(abt),
+    }  # fmt: skip
+    return rew, div, info
+
+
+def _check_info_literal() -> None:
+    """:func:`info_of_values` names the values of :data:`INFO_ROWS` (fails at import if not)."""
+    v = [float(k + 1) for k in range(len(INFO_ROWS))]
+    rew, _, d = info_of_values(v, False)
+    if tuple(d) != INFO_KEYS or rew != v[I_REW]:
+        raise AssertionError("info_of_values must list INFO_KEYS in order")
+    for k, key in enumerate(INFO_KEYS):
+        if key != "clipped" and float(d[key]) != (1.0 if key == "diverged" else v[k]):
+            raise AssertionError(f"info_of_values: {key!r} is not the value of its row")
+
+
+_check_info_literal()
+
+
 def _count_row(row: int, doc: str) -> property:
     """A per-episode count of :class:`CompiledTask` read from its task row ``row``.
 
@@ -337,8 +376,25 @@ class CompiledTask(ResidualTask):
             ]
         )
         self.program = _PROGRAM
-        self.rows[ACTIVE_IN] = 1.0
         self._info1 = np.zeros(len(INFO_ROWS))
+        self.work = None
+        if n_envs is None:  # one buffer for the fused step (fewer arrays to unbox)
+            self.work = np.zeros(work_size())
+            parts = split_work(self.work)[:4]
+            arrays = (self.rows, self.consts, self.program, self._info1)
+            for view, arr in zip(parts, arrays, strict=True):
+                view[...] = arr
+            self._views()
+        self.rows[ACTIVE_IN] = 1.0
+
+    def _views(self) -> None:
+        """The rows, constants, program and info block as views of :attr:`work`."""
+        self.rows, self.consts, self.program, self._info1 = split_work(self.work)[:4]
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        if self.work is not None:  # a copy or unpickled: the views are copies now
+            self._views()
         self._xs = self._sgs = None
 
     # ---- the bookkeeping of ResidualTask, read from the rows
@@ -445,6 +501,31 @@ class CompiledTask(ResidualTask):
         d["at_bound_total"] = int(v[I_ABT])
         return obs, v[I_REW], div, d
 
+    def fused_step1(self, parts: tuple):
+        """``step(a, clipped, r, noise, pos)``: :meth:`step1` with the loop's step in the call.
+
+        ``parts``: :meth:`~dob_env.sim.simulation.ClosedLoop.kernel_parts` of the single
+        env's loop and state; ``r``: the residual torque of the step [N m];
+        ``noise[pos]``: the step's ``(1, n_substeps)`` standard normals. Returns what
+        :meth:`step1` returns after the loop's step (the same numbers: the same compiled
+        code in one call, with fewer arrays to unbox and no Python between).
+        """
+        if self.n_envs is not None:
+            raise ConfigError("n_envs", "fused_step1 is the single env's")
+        kern, xs, sgs, C, T, XN, EX, TD, n_chunks = parts
+        run = fused_step1(kern)
+        W, info, dim = self.work, self._info1, self.dim
+        empty, f32 = np.empty, np.float32
+
+        def step(a: float, clipped: bool, r: float, noise: np.ndarray, pos: int):
+            obs = empty(dim, f32)
+            run(xs, sgs, C, noise, pos, T, XN, EX, TD, n_chunks, W, obs, a,
+                1.0 if clipped else 0.0, r)  # fmt: skip
+            reward, div, d = info_of_values(info.tolist(), clipped)
+            return obs, reward, div, d
+
+        return step
+
     @staticmethod
     def _info_dict(info: np.ndarray) -> dict:
         d = dict(zip(INFO_KEYS, info, strict=False))
@@ -475,3 +556,70 @@ class CompiledTask(ResidualTask):
                 d[key] = int(d[key])
             return d
         return self._info_dict(info)
+
+
+_FUSED: dict[int, object] = {}
+_N_K = _K_INFO + N_SIG_INFO
+_N_P = len(TASK_ROWS)
+_N_I = len(INFO_ROWS)
+
+
+_N_PROG = len(_PROGRAM)
+
+
+def work_size() -> int:
+    """Length of the single env's work buffer (:func:`split_work`)."""
+    return _N_P + _N_K + 3 * _N_PROG + _N_I + 1
+
+
+@numba.njit(cache=True)
+def split_work(W):
+    """Views of the single env's work buffer ``W``: ``(rows, consts, program, info, residual)``.
+
+    The task rows (:data:`TASK_ROWS` x 1), the settings' constants, the observation
+    program (:func:`observation_program`, every entry of the table), the info block (:data:`INFO_ROWS`) and the residual torque
+    (``(1,)``) the kernel reads, in this order.
+    """
+    o1 = _N_P
+    o2 = o1 + _N_K
+    o3 = o2 + 3 * _N_PROG
+    o4 = o3 + _N_I
+    return (
+        W[:o1].reshape((_N_P, 1)),
+        W[o1:o2],
+        W[o2:o3].reshape((_N_PROG, 3)),
+        W[o3:o4],
+        W[o4 : o4 + 1],
+    )
+
+
+def fused_step1(kern):
+    """One compiled call for the single env: the kernel ``kern``, then :func:`task_step`.
+
+    ``run(xs, sgs, C, noise, pos, T, XN, EX, TD, n_chunks, W, obs, a, clipped, r)``
+    puts the action ``a`` and ``clipped`` (1.0/0.0) in the task rows and the residual
+    torque ``r`` in the residual buffer (views of the work buffer ``W``,
+    :func:`split_work`), advances the loop by ``noise[pos]`` (``(1, n_substeps)``) and
+    writes the observation and the info values of the step, as the two calls in turn would (the same
+    code, so the same numbers); one call unboxes fewer arrays than two.
+    """
+    key = id(kern)
+    fn = _FUSED.get(key)
+    if fn is None or fn[0] is not kern:
+        fn = _FUSED[key] = (kern, _make_fused(kern))
+    return fn[1]
+
+
+def _make_fused(kern):
+    @numba.njit(cache=True, error_model="numpy")
+    def run(xs, sgs, C, noise, pos, T, XN, EX, TD, n_chunks, W, obs, a, cl, r):
+        dim = obs.shape[0]
+        P, K, prog, info, residual = split_work(W)
+        P[A_IN, 0] = a
+        P[CLIPPED_IN, 0] = cl
+        residual[0] = r
+        traj = np.empty((1, 0, sgs.shape[0]))
+        kern(xs, sgs, C, residual, noise[pos], traj, T, XN, EX, TD, 0, n_chunks, 0)
+        task_step(xs, sgs, P, K, prog, obs, info, 1, dim, 1)
+
+    return run

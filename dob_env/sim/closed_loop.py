@@ -962,6 +962,25 @@ class ClosedLoop:
 
         return run_batch
 
+    def kernel_parts(self, state: LoopState) -> tuple:
+        """``(kern, xs, sgs, C, T, XN, EX, TD, n_chunks)``: what :meth:`prepared_step` binds.
+
+        For a caller that calls the compiled kernel from its own compiled code (the single
+        env fuses it with its task step): ``kern(xs, sgs, C, residual, noise, traj, T, XN,
+        EX, TD, 0, n_chunks, 0)`` is :meth:`step` of ``state`` by ``noise.shape[1]``
+        samples (fewer than :data:`~dob_env.sim.kernel.PARALLEL_MIN_ENVS` envs: one call),
+        valid until the next :meth:`set_envs` or :meth:`reset`.
+        """
+        if self.n_envs >= _k.PARALLEL_MIN_ENVS:
+            raise ConfigError("n_envs", f"kernel_parts is for fewer than {_k.PARALLEL_MIN_ENVS}")
+        if state.xs.shape[1] != self._M or state.n_envs != self.n_envs:
+            raise ConfigError("state", "does not belong to this ClosedLoop")
+        kern = self._kernel
+        if kern is None:
+            kern = self._kernel = _k.compiled_kernel(self._n_ctrl, self._n_obs, self.n_envs)
+        EX, TD = self.tables
+        return (kern, state.xs, state.sgs, self._C, self._T, self._XN, EX, TD, self._n_chunks)
+
     def metrics(self, state: LoopState) -> LoopMetrics:
         """Metrics accumulated in ``state`` since its reset."""
         return LoopMetrics.from_state(state)
