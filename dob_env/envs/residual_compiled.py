@@ -16,6 +16,15 @@ the quantities the task computes (:data:`COMPUTED`); an entry the compiled step 
 know raises at import. The info values follow :data:`~dob_env.envs.residual_task.INFO_KEYS`
 and :data:`~dob_env.envs.residual_task.SIGNAL_INFO`.
 
+The single env steps with one compiled call (:func:`fused_step1`, bound by
+:meth:`CompiledTask.fused_step1`): the loop's kernel, then :func:`task_step`, on one float64
+work buffer that holds the task rows, the constants, the observation program, the info block
+and the residual torque (:func:`split_work`), so that the call unboxes a dozen arrays rather
+than two calls' 23. The info dict is one literal (:func:`info_of_values`). The observation
+stays a new array per step: a buffer the next step overwrites would break callers that keep
+observations (replay buffers, lists of transitions), and copying one costs as much as
+``np.empty``.
+
 The formulas are those of :class:`ResidualTask`, operation for operation (same order, no
 fast-math, ``math.cos``/``math.log1p`` as the single env calls them), so the numbers are
 bit-identical to it; ``tests/test_residual_compiled.py`` compares the two paths in one run.
