@@ -307,7 +307,7 @@ _INT_INFO = ("clipped_total", "at_bound_total")
 def info_of_values(v: list, clipped: bool) -> tuple[float, bool, dict]:
     """``(reward, diverged, info)`` of the single env from the info block's values ``v``.
 
-    ``v``: ``info.tolist()`` of :data:`INFO_ROWS`. The dict is one literal (Python builds it
+    ``v``: the values of :data:`INFO_ROWS` (a list or tuple of floats). The dict is one literal (Python builds it
     presized, without a key look-up per entry: a third cheaper than ``dict(zip(...))``);
     :func:`_check_info_literal` checks at import that its keys are :data:`INFO_KEYS`, in
     order.
@@ -523,14 +523,14 @@ class CompiledTask(ResidualTask):
             raise ConfigError("n_envs", "fused_step1 is the single env's")
         kern, xs, sgs, C, T, XN, EX, TD, n_chunks = parts
         run = fused_step1(kern)
-        W, info, dim = self.work, self._info1, self.dim
+        W, dim = self.work, self.dim
         empty, f32 = np.empty, np.float32
 
         def step(a: float, clipped: bool, r: float, noise: np.ndarray, pos: int):
             obs = empty(dim, f32)
-            run(xs, sgs, C, noise, pos, T, XN, EX, TD, n_chunks, W, obs, a,
-                1.0 if clipped else 0.0, r)  # fmt: skip
-            reward, div, d = info_of_values(info.tolist(), clipped)
+            v = run(xs, sgs, C, noise, pos, T, XN, EX, TD, n_chunks, W, obs, a,
+                    1.0 if clipped else 0.0, r)  # fmt: skip
+            reward, div, d = info_of_values(v, clipped)
             return obs, reward, div, d
 
         return step
@@ -609,14 +609,28 @@ def fused_step1(kern):
     puts the action ``a`` and ``clipped`` (1.0/0.0) in the task rows and the residual
     torque ``r`` in the residual buffer (views of the work buffer ``W``,
     :func:`split_work`), advances the loop by ``noise[pos]`` (``(1, n_substeps)``) and
-    writes the observation and the info values of the step, as the two calls in turn would (the same
-    code, so the same numbers); one call unboxes fewer arrays than two.
+    writes the observation and the info values of the step (also returned, a tuple of
+    floats), as the two calls in turn would (the same code, so the same numbers); one call
+    unboxes fewer arrays than two.
     """
     key = id(kern)
     fn = _FUSED.get(key)
     if fn is None or fn[0] is not kern:
         fn = _FUSED[key] = (kern, _make_fused(kern))
     return fn[1]
+
+
+@numba.njit(cache=True, inline="always")
+def _values(v):
+    """The info block ``v`` (:data:`INFO_ROWS`) as a tuple of floats: cheaper than ``tolist``."""
+    return (
+        v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12],
+        v[13], v[14], v[15], v[16], v[17], v[18], v[19], v[20],
+    )  # fmt: skip
+
+
+if _N_I != 21:  # pragma: no cover - fails at import when INFO_ROWS changes
+    raise AssertionError("_values lists the 21 rows of INFO_ROWS")
 
 
 def _make_fused(kern):
@@ -630,5 +644,6 @@ def _make_fused(kern):
         traj = np.empty((1, 0, sgs.shape[0]))
         kern(xs, sgs, C, residual, noise[pos], traj, T, XN, EX, TD, 0, n_chunks, 0)
         task_step(xs, sgs, P, K, prog, obs, info, 1, dim, 1)
+        return _values(info)
 
     return run
