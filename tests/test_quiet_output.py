@@ -3,6 +3,7 @@ pygame greeting or SDL warning from the headless renderer, no progress bars in a
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -64,12 +65,13 @@ def test_certify_draws_no_progress_bar_into_a_log(monkeypatch, capsys):
     """stderr is not a terminal here (pytest captures it): certify's stage bar stays off."""
     import train.cli.certify as certify_cmd
 
-    def certify(agents, options, progress=None):
+    def certify(agents, options, progress=None, **where):
         for done in range(1, 4):
             progress(done, 3, f"stage {done}")
         return {"stages": 3}
 
     monkeypatch.setattr(certify_cmd, "certify", certify)
-    assert certify_cmd._certify([], None, quiet=False) == {"stages": 3}
+    args = argparse.Namespace(jobs=1, agent="residual", trust=False, no_progress=False)
+    assert certify_cmd._certify([], None, args) == {"stages": 3}
     captured = capsys.readouterr()
     assert captured.err == "" and captured.out == ""
