@@ -23,10 +23,25 @@ import numpy as np
 
 from dob_env.errors import ConfigError
 
-__all__ = ["KINDS", "Agent", "PolicyPredictor", "batched"]
+__all__ = ["AGENT_KINDS", "KINDS", "Agent", "PolicyPredictor", "batched", "listed_kind"]
 
 #: The kinds of agent.
 KINDS = ("residual", "gain")
+#: The kinds ``dob agents``, the README's table of agents and the bench's headline print: a
+#: classical loop, a learned residual correction, or a gain agent (one observer gain per
+#: episode, tuned or learned).
+AGENT_KINDS = ("classical", "learned", "gain")
+
+
+def listed_kind(kind: str | None, classical: bool) -> str:
+    """The word of :data:`AGENT_KINDS` for an agent of ``kind`` (:data:`KINDS`) and
+    ``classical``: ``"classical"`` if it is, else ``"gain"`` for a gain agent, else
+    ``"learned"`` (:attr:`Agent.listed_kind`; the headline's "kind" column reads it from a
+    journal entry's ``kind`` and whether the agent is classical).
+    """
+    if classical:
+        return "classical"
+    return "gain" if kind == "gain" else "learned"
 
 
 @runtime_checkable
@@ -75,6 +90,9 @@ class Agent(ABC):
         A classical design (its law and gains designed, nothing learned or tuned on
         episodes): ``dob bench`` reports it as a classical row and picks the strongest
         classical row among these agents. Default ``False``.
+    listed_kind : {"classical", "learned", "gain"}
+        What ``dob agents`` and the headline print, read from the two above
+        (:func:`listed_kind`).
     """
 
     kind: ClassVar[str] = "residual"
@@ -83,6 +101,11 @@ class Agent(ABC):
     def __init__(self, name: str, description: str = "") -> None:
         self.name = name
         self.description = description
+
+    @property
+    def listed_kind(self) -> str:
+        """``"classical"``, ``"learned"`` or ``"gain"`` (:func:`listed_kind`)."""
+        return listed_kind(self.kind, self.classical)
 
     @property
     def env_kwargs(self) -> dict[str, Any]:

@@ -24,8 +24,9 @@ import functools
 import importlib
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
-from agents.base import Agent
+from agents.base import AGENT_KINDS, Agent, listed_kind
 from agents.classical import TwoDofAgent, ZeroResidualAgent
 from agents.learned import SHIPPED_DIR, load_run
 from agents.onnx_agent import load_onnx_agents
@@ -138,54 +139,76 @@ def _two_dof_im_lat_asrun() -> Agent:
     return agent
 
 
-#: Registered names -> (factory, one-line description).
-_REGISTRY: dict[str, tuple[Callable[[], Agent], str]] = {
-    "dob": (ZeroResidualAgent, "the paper's DOB loop with the nlp_robust gain, zero residual"),
-    "two-dof": (
+class _Entry(NamedTuple):
+    """A registered name: its factory and line, and what its agent is without loading it."""
+
+    make: Callable[[], Agent]
+    description: str
+    #: :attr:`agents.base.Agent.kind` of the agent it makes.
+    kind: str = "residual"
+    #: Shipped training seeds (``agents/models/<name>/seed_<k>``), loaded by SB3.
+    learned: bool = False
+
+
+#: Registered names -> their entry (one table: :data:`LEARNED`, :data:`GAIN_AGENTS` and
+#: :func:`agent_kind` are read from it).
+_REGISTRY: dict[str, _Entry] = {
+    "dob": _Entry(
+        ZeroResidualAgent, "the paper's DOB loop with the nlp_robust gain, zero residual"
+    ),
+    "two-dof": _Entry(
         TwoDofAgent,
         "2-DOF: nlp_robust DOB + nominal inverse-model feedforward + backlash inverse",
     ),
-    "two-dof:im": (
+    "two-dof:im": _Entry(
         _two_dof_im,
         "2-DOF with an internal model that knows the reference: a mode at its frequency, "
         "gains scheduled over it inside (24b)-(24d) and the sampled (24b)",
     ),
-    "two-dof:im+lat": (
+    "two-dof:im+lat": _Entry(
         _two_dof_im_lat,
         "two-dof:im comparing the measurement with the reference delayed by the sensor's "
         "datasheet latency (sensor.nominal_delay_steps): the same loop and guarantees",
     ),
-    "two-dof:im+lat:asrun": (
+    "two-dof:im+lat:asrun": _Entry(
         _two_dof_im_lat_asrun,
         "two-dof:im+lat on im_schedule_asrun: gains that also keep the sampled (24b) on the loop "
         "as it runs (gravity, sampled feedback linearization), 0.5-2 Hz; the fallback below",
     ),
-    "cmaes": (_cmaes, "one observer-pole set tuned by CMA-ES on the gain env's training reward"),
-    "cmaes:constrained": (
+    "cmaes": _Entry(
+        _cmaes,
+        "one observer-pole set tuned by CMA-ES on the gain env's training reward",
+        kind="gain",
+    ),
+    "cmaes:constrained": _Entry(
         _cmaes_constrained,
         "one observer-pole set tuned by CMA-ES with gains that break (24b)-(24d) penalized out",
+        kind="gain",
     ),
-    "residual": (
+    "residual": _Entry(
         _learned("residual"),
         "learned correction on top of two-dof:im+lat:asrun (the strongest classical row), log "
         "tracking reward, trained on signal families and sensors (shipped SB3 policy)",
+        learned=True,
     ),
-    "residual_lstm": (
+    "residual_lstm": _Entry(
         _learned("residual_lstm"),
         "RecurrentPPO (LSTM) correction on top of two-dof:im+lat:asrun, with memory and "
         "residual's recipe (sb3-contrib)",
+        learned=True,
     ),
-    "gain": (_learned("gain"), "learned map from the designer's context to observer poles (SB3)"),
+    "gain": _Entry(
+        _learned("gain"),
+        "learned map from the designer's context to observer poles (SB3)",
+        kind="gain",
+        learned=True,
+    ),
 }
 NAMES = tuple(_REGISTRY)
 #: The registered learned agents (shipped as ``agents/models/<name>/seed_<k>``).
-LEARNED = (
-    "residual",
-    "residual_lstm",
-    "gain",
-)
+LEARNED = tuple(n for n, e in _REGISTRY.items() if e.learned)
 #: Gain agents (one decision per episode: the observer gain).
-GAIN_AGENTS = ("cmaes", "cmaes:constrained", "gain")
+GAIN_AGENTS = tuple(n for n, e in _REGISTRY.items() if e.kind == "gain")
 #: The classical base of each learned residual agent: ``dob bench`` reports its ratio to it.
 BASES = {
     "residual": "two-dof:im+lat:asrun",
@@ -197,7 +220,7 @@ def load_agent(spec: str | Path, *, trust: bool = False) -> Agent:
     """The agent named or stored at ``spec`` (see the module docstring)."""
     text = str(spec)
     if text in _REGISTRY:
-        return _REGISTRY[text][0]()
+        return _REGISTRY[text].make()
     if text.startswith("dob:"):
         controller = text.split(":", 1)[1]
         if controller not in CONTROLLER_NAMES:
@@ -254,17 +277,18 @@ def load_agent_seeds(spec: str | Path, *, trust: bool = False) -> list[Agent]:
     return [load_agent(spec, trust=trust)]
 
 
-#: The kinds ``dob agents`` and the README's table of agents print: a classical loop, a
-#: learned residual correction, or a gain agent (one observer gain per episode, tuned or
-#: learned).
-AGENT_KINDS = ("classical", "learned", "gain")
-
-
 def agent_kind(name: str) -> str:
-    """``"classical"``, ``"learned"`` or ``"gain"`` (:data:`AGENT_KINDS`) of a registered name."""
-    if name in GAIN_AGENTS:
-        return "gain"
-    return "learned" if name in LEARNED else "classical"
+    """``"classical"``, ``"learned"`` or ``"gain"`` (:data:`AGENT_KINDS`) of a registered name
+    or a :data:`DOB_VARIANTS` spec: the :attr:`agents.base.Agent.listed_kind` of its agent,
+    read without loading a shipped agent's files (from the registry's ``kind`` and
+    :func:`classical_rows`).
+    """
+    if name not in _REGISTRY and name not in DOB_VARIANTS:
+        raise ConfigError(
+            "agent", f"{name!r} is neither a registered agent {list(NAMES)} nor {DOB_VARIANTS}"
+        )
+    entry = _REGISTRY.get(name)
+    return listed_kind(entry.kind if entry else "residual", name in classical_rows())
 
 
 def describe_agents() -> list[tuple[str, str, str]]:
@@ -273,7 +297,8 @@ def describe_agents() -> list[tuple[str, str, str]]:
     ``kind`` is one of :data:`AGENT_KINDS`, the README's words.
     """
     rows = []
-    for name, (_, text) in _REGISTRY.items():
+    for name, entry in _REGISTRY.items():
+        text = entry.description
         kind = agent_kind(name)
         folder = {"cmaes:constrained": "cmaes_constrained"}.get(name, name)
         shipped_kinds = (*GAIN_AGENTS, *LEARNED)

@@ -21,6 +21,7 @@ __all__ = [
     "check_real",
     "format_bytes",
     "is_integer",
+    "is_number",
     "reject_unknown_keys",
     "relocate",
     "relocated",
@@ -197,6 +198,13 @@ def _span(lo: int | None, hi: int | None) -> str:
 def is_integer(value) -> bool:
     """Whether ``value`` is a Python or NumPy integer (a boolean is not)."""
     return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+def is_number(value) -> bool:
+    """Whether ``value`` is a JSON number as :func:`json.loads` returns one: a Python
+    ``int`` or ``float`` (NaN and infinities included; a boolean is not).
+    """
+    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def check_int(

@@ -340,11 +340,21 @@ def test_only_the_cli_names_command_line_flags():
     assert not named, "\n".join(named)
 
 
-#: Helpers written once, in :mod:`dob_env.errors` (``check_int``, ``is_integer``, ...),
-#: :mod:`dob_env.plain` (``to_plain``, ``finite_or_none``) and :mod:`dob_env.files`
-#: (``fsync_dir``, ``fsync_file``): no module defines a private copy under these names.
+#: Helpers written once, in :mod:`dob_env.errors` (``check_int``, ``is_integer``,
+#: ``is_number``, ...), :mod:`dob_env.plain` (``to_plain``, ``finite_or_none``) and
+#: :mod:`dob_env.files` (``fsync_dir``, ``fsync_file``): no module defines a private copy
+#: under these names.
 ONE_HOME = frozenset(
-    {"_check_int", "_check_count", "_int", "_plain", "_fsync_dir", "_fsync_file", "_callback_base"}
+    {
+        "_check_int",
+        "_check_count",
+        "_int",
+        "_plain",
+        "_fsync_dir",
+        "_fsync_file",
+        "_callback_base",
+        "_is_number",
+    }
 )
 #: A hand-written integer check, ``isinstance(x, bool) or not isinstance(x, int)`` or
 #: ``isinstance(x, int) and not isinstance(x, bool)`` (NumPy's types too, across lines):

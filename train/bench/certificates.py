@@ -31,7 +31,7 @@ from agents.base import Agent
 from agents.classical import ZeroResidualAgent
 from agents.learned import SHIPPED_DIR
 from agents.registry import LEARNED
-from dob_env.errors import ConfigError, is_integer
+from dob_env.errors import ConfigError, is_integer, is_number
 from dob_env.files import read_regular_file
 from train.certify.report import write_certificate
 from train.certify.run import DISK_MARGIN_RATIO_BAR, certify
@@ -228,17 +228,13 @@ CELL_FIELDS = {
 }
 
 
-def _is_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
-
-
 def _has_kind(value, kind: str) -> bool:
     if kind.endswith("?"):
         if value is None:
             return True
         kind = kind[:-1]
     if kind == "number":
-        return _is_number(value)
+        return is_number(value)
     if kind == "int":
         return is_integer(value)
     if kind == "bool":
@@ -249,7 +245,7 @@ def _has_kind(value, kind: str) -> bool:
     return value is None or (
         isinstance(value, list)
         and len(value) in (0, 2)
-        and all(v is None or _is_number(v) for v in value)
+        and all(v is None or is_number(v) for v in value)
     )
 
 

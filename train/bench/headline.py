@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.base import listed_kind
 from agents.registry import BASES
 from train.bench.summary import BenchResult, compare_agents, entry, strongest_classical
 from train.evaluation.columns import ScoresRow, scores_table
@@ -151,10 +152,10 @@ def _fmt_agent(v: dict) -> str:
 
 
 def _kind(ctx: VerdictContext, name: str) -> str:
-    if ctx.res.is_classical(name):
-        return "classical"
     first = _agent(ctx, name)
-    word = "gain" if first["kind"] == "gain" else "learned"
+    word = listed_kind(first["kind"], ctx.res.is_classical(name))
+    if word == "classical":
+        return word
     return f"{word}, {first['seeds']} seeds" if first["seeds"] > 1 else word
 
 

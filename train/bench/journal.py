@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dob_env.errors import ConfigError
+from dob_env.errors import ConfigError, is_number
 from dob_env.files import write_error, write_text_atomic
 from dob_env.plain import to_plain
 from train.bench.config import suite_runs
@@ -245,7 +245,7 @@ def _row_problem(row: dict, want: dict | None, seen: bool, seeds: dict[str, tupl
     lengths = sorted({len(p) for p in per})
     if lengths != [want["episodes"]]:
         return f"{who} has per-episode errors of {lengths} episodes, not {want['episodes']}"
-    if not all(v is None or _is_number(v) for p in per for v in p):
+    if not all(v is None or is_number(v) for p in per for v in p):
         return f"{who} has per-episode errors that are not numbers"
     trained = entry.get("training_seeds")
     mine = (len(per), tuple(trained) if isinstance(trained, list) else None)
@@ -256,10 +256,6 @@ def _row_problem(row: dict, want: dict | None, seen: bool, seeds: dict[str, tupl
             f"{first[0]} with {first[1]}"
         )
     return None
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool)
 
 
 def suite_header(cfg, quick: bool) -> dict:
