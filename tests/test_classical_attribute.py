@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pytest
 from test_bench_headline import synthetic
 
 from agents.base import Agent
@@ -25,6 +26,7 @@ from agents.registry import (
     agent_kind,
     load_agent,
 )
+from dob_env.errors import ConfigError
 from train.bench.headline import headline, verdict_rows
 from train.bench.summary import strongest_classical
 
@@ -54,6 +56,21 @@ def test_the_classical_rows_are_the_agents_that_say_they_are_classical():
 def test_a_plugin_is_not_classical_unless_it_says_so():
     assert PluginAgent("m:Zero", _Zero()).classical is False
     assert PluginAgent("m:ClassicalZero", _ClassicalZero()).classical is True
+
+
+def test_the_kind_dob_agents_prints_is_the_kind_its_agent_has():
+    """``agent_kind`` reads the registry without loading a shipped agent; every agent it can
+    load without SB3 (the classical rows and the tuned gain files) says the same."""
+    for n in (*CLASSICAL_ROWS, "cmaes", "cmaes:constrained"):
+        assert load_agent(n).listed_kind == agent_kind(n), n
+    assert {agent_kind(n) for n in LEARNED} == {"learned", "gain"}
+    with pytest.raises(ConfigError, match="agent"):
+        agent_kind("no-such-agent")
+
+
+def test_a_plugin_is_listed_as_learned_unless_it_says_it_is_classical():
+    assert PluginAgent("m:Zero", _Zero()).listed_kind == "learned"
+    assert PluginAgent("m:ClassicalZero", _ClassicalZero()).listed_kind == "classical"
 
 
 def test_the_bench_reads_classical_from_its_agents_not_from_their_names():
