@@ -144,7 +144,10 @@ class AgentConfig:
     (:class:`dob_env.envs.sb3.SB3VecEnvAdapter`'s ``stagger_seed``; for many sub-envs
     with rollouts much shorter than an episode). ``asymmetric_critic`` gives the value
     function the simulator truth of ``env_kwargs.privileged: true`` and the actor only the
-    measurable entries (:mod:`agents.asymmetric`; PPO or A2C).
+    measurable entries (:mod:`agents.asymmetric`; PPO or A2C). ``lipschitz_bound`` [N m
+    per normalized observation unit] keeps the actor's layer-norm Lipschitz bound under it
+    by construction, a projection after every optimizer step (:mod:`agents.spectral`; PPO
+    or A2C; ``null``: unconstrained).
     """
 
     name: str = "agent"
@@ -157,9 +160,23 @@ class AgentConfig:
     keep_checkpoints: int = 2
     stagger_starts: bool = False
     asymmetric_critic: bool = False
+    lipschitz_bound: float | None = None
 
     def __post_init__(self) -> None:
         algo_class(self.algo)
+        if self.lipschitz_bound is not None:
+            b = self.lipschitz_bound
+            if isinstance(b, bool) or not isinstance(b, int | float) or not (
+                math.isfinite(b) and b > 0
+            ):
+                raise ConfigError(
+                    "dob.lipschitz_bound", f"expected a finite number > 0 (N m), got {b!r}"
+                )
+            if self.algo not in ("ppo", "a2c"):
+                raise ConfigError(
+                    "dob.lipschitz_bound", f"needs ppo or a2c (a Gaussian actor), not {self.algo}"
+                )
+            object.__setattr__(self, "lipschitz_bound", float(b))
         for name in ("stagger_starts", "asymmetric_critic"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(

@@ -126,7 +126,7 @@ def make_model(cfg: TrainConfig, env, seed: int, tensorboard_log: str | None = N
         policy = AsymmetricActorCriticPolicy
         policy_kwargs["actor_entries"] = ACTOR_ENTRIES
     try:
-        return cls(
+        model = cls(
             policy,
             env,
             seed=seed,
@@ -138,6 +138,21 @@ def make_model(cfg: TrainConfig, env, seed: int, tensorboard_log: str | None = N
         )
     except (TypeError, ValueError, AssertionError) as exc:
         raise ConfigError(cfg.env_id, f"{cfg.agent.algo}: {exc}") from exc
+    constrain_lipschitz(cfg, model)
+    return model
+
+
+def constrain_lipschitz(cfg: TrainConfig, model) -> None:
+    """With ``dob.lipschitz_bound``, keep the actor's layer-norm bound under it (:mod:`agents.spectral`)."""
+    bound = cfg.agent.lipschitz_bound
+    if bound is None:
+        return
+    from agents.spectral import attach_projection
+    from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
+
+    kw = cfg.agent.env_kwargs
+    scale = kw.get("action_scale") or kw.get("residual_limit", DEFAULT_RESIDUAL_LIMIT)
+    attach_projection(model, float(bound), float(scale))
 
 
 def _vecnormalize(env):
@@ -572,6 +587,7 @@ def resume(
                 (out / name).unlink(missing_ok=True)
         else:
             _, model, env, eval_state = loaded
+            constrain_lipschitz(cfg, model)
             callback.load_state_dict(eval_state)
         try:
             history = (out / "command.txt").read_text()
