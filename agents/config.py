@@ -145,9 +145,10 @@ class AgentConfig:
     with rollouts much shorter than an episode). ``asymmetric_critic`` gives the value
     function the simulator truth of ``env_kwargs.privileged: true`` and the actor only the
     measurable entries (:mod:`agents.asymmetric`; PPO or A2C). ``lipschitz_bound`` [N m
-    per normalized observation unit] keeps the actor's layer-norm Lipschitz bound under it
-    by construction, a projection after every optimizer step (:mod:`agents.spectral`; PPO
-    or A2C; ``null``: unconstrained).
+    per unit of the env's observation, before ``VecNormalize``] keeps a Lipschitz bound of
+    the actor (layer norms x action scale x the largest normalization gain) under it by
+    construction, a projection after every optimizer step (:mod:`agents.spectral`; PPO or
+    A2C without the asymmetric critic; ``null``: unconstrained).
     """
 
     name: str = "agent"
@@ -166,8 +167,10 @@ class AgentConfig:
         algo_class(self.algo)
         if self.lipschitz_bound is not None:
             b = self.lipschitz_bound
-            if isinstance(b, bool) or not isinstance(b, int | float) or not (
-                math.isfinite(b) and b > 0
+            if (
+                isinstance(b, bool)
+                or not isinstance(b, int | float)
+                or not (math.isfinite(b) and b > 0)
             ):
                 raise ConfigError(
                     "dob.lipschitz_bound", f"expected a finite number > 0 (N m), got {b!r}"
@@ -175,6 +178,10 @@ class AgentConfig:
             if self.algo not in ("ppo", "a2c"):
                 raise ConfigError(
                     "dob.lipschitz_bound", f"needs ppo or a2c (a Gaussian actor), not {self.algo}"
+                )
+            if self.asymmetric_critic:
+                raise ConfigError(
+                    "dob.lipschitz_bound", "takes the plain actor, not dob.asymmetric_critic"
                 )
             object.__setattr__(self, "lipschitz_bound", float(b))
         for name in ("stagger_starts", "asymmetric_critic"):

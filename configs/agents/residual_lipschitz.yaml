@@ -1,17 +1,20 @@
-# residual with a Lipschitz bound by construction (issue 22, a small-gain proof): the
-# shipped residual's recipe, with every layer of the actor's mean network projected after each
-# optimizer step so that the layer-norm bound dob certify reports is <= dob.lipschitz_bound
-# (agents/spectral.py). 0.02 N m per normalized unit: the shipped residual's certificate
-# measures ||H||inf of the base's lifted loop, seen through its observation normalization,
-# at 31.6-35.0 over its 10 seeds (agents/models/residual/certificate), so 0.02 x 35.0 = 0.70
-# leaves a 30 % margin for another run's normalization statistics. Not shipped as models.
+# residual with a small-gain bound by construction (issue 22, a proof for the loop with the
+# policy): the shipped residual's recipe, with every layer of the actor's mean network projected
+# (after each optimizer step, and whenever VecNormalize's statistics move) so that
+# action_scale x prod ||W_k||_2 x the largest normalization gain 1/std of the loop-driven entries
+# <= dob.lipschitz_bound, a Lipschitz bound of the map from the env's observation to the
+# correction [N m per observation unit] (agents/spectral.py). dob certify's small-gain product is
+# then <= lipschitz_bound x raw_observation_gain, ||H||inf of the base's lifted loop in
+# observation units (no normalization; 4.87 on the train_families_sensors operating points,
+# dob certify --agent <run> --trust --scenarios train_families_sensors --seed 100000
+# --episodes 5): 0.15 x 4.87 = 0.73 < 1, a 27 % margin. Not shipped as models.
 #   dob train --config residual_lipschitz --seed K
 dob:
   name: residual_lipschitz
   algo: ppo
   seed: 0
-  description: residual with the actor's Lipschitz bound <= 0.02 N m per normalized unit by construction (small gain)
-  lipschitz_bound: 0.02     # N m per normalized observation unit (agents/spectral.py)
+  description: residual with the actor's Lipschitz bound <= 0.15 N m per observation unit by construction (small gain)
+  lipschitz_bound: 0.15     # N m per unit of the env's observation (agents/spectral.py)
   checkpoint_every: 500000   # a checkpoint of 128 sub-envs is about 35 MB
   env_kwargs:
     scenario: train_families_sensors

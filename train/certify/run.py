@@ -470,8 +470,12 @@ def _lipschitz(agent: Agent, lifted_by_key: dict, grid, opts: CertifyOptions) ->
     weights = np.zeros(len(CHANNELS))
     for n, i in zip(LOOP_ENTRIES, idx, strict=True):
         weights[CHANNELS.index(OBSERVATION_CHANNELS[n])] = net.input_gain[i] / phys[i]
-    H = max(
-        lifted.observation_gain(weights, K_N=kn) for lifted in lifted_by_key.values() for kn in grid
+    raw = np.zeros(len(CHANNELS))  # the same, per unit of the env's observation (no normalization)
+    for n, i in zip(LOOP_ENTRIES, idx, strict=True):
+        raw[CHANNELS.index(OBSERVATION_CHANNELS[n])] = 1.0 / phys[i]
+    H, H_raw = (
+        max(lifted.observation_gain(w, K_N=kn) for lifted in lifted_by_key.values() for kn in grid)
+        for w in (weights, raw)
     )
     per_channel = r.path_bounds() * r.input_gain / phys[idx]
     bounds = {"layer_product": r.layer_bound(), "abs_path": r.path_bound()}
@@ -498,6 +502,10 @@ def _lipschitz(agent: Agent, lifted_by_key: dict, grid, opts: CertifyOptions) ->
             "observation_gain": finite_or_none(H),
             "loop_gain": finite_or_none(best * H),
             "certified": bool(best * H < 1.0),
+            # ||diag(g) H_raw|| <= max(g) ||H_raw||: a bound of the normalized network times
+            # the largest normalization gain, below 1 / raw_observation_gain, proves too
+            "raw_observation_gain": finite_or_none(H_raw),
+            "input_gain_max": finite_or_none(float(np.max(r.input_gain))),
         },
     }
 

@@ -138,21 +138,22 @@ def make_model(cfg: TrainConfig, env, seed: int, tensorboard_log: str | None = N
         )
     except (TypeError, ValueError, AssertionError) as exc:
         raise ConfigError(cfg.env_id, f"{cfg.agent.algo}: {exc}") from exc
-    constrain_lipschitz(cfg, model)
     return model
 
 
-def constrain_lipschitz(cfg: TrainConfig, model) -> None:
-    """With ``dob.lipschitz_bound``, keep the actor's layer-norm bound under it (:mod:`agents.spectral`)."""
+def _lipschitz_projection(cfg: TrainConfig, model, env):
+    """With ``dob.lipschitz_bound``: the callback that keeps the actor under it (:mod:`agents.spectral`)."""
     bound = cfg.agent.lipschitz_bound
     if bound is None:
-        return
-    from agents.spectral import attach_projection
+        return None
+    from agents.spectral import LipschitzProjection
+    from dob_env.envs.observation import observation_names
     from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
 
     kw = cfg.agent.env_kwargs
     scale = kw.get("action_scale") or kw.get("residual_limit", DEFAULT_RESIDUAL_LIMIT)
-    attach_projection(model, float(bound), float(scale))
+    names = observation_names(bool(kw.get("privileged", False)))
+    return LipschitzProjection(float(bound), float(scale), names, _vecnormalize(env))
 
 
 def _vecnormalize(env):
@@ -587,7 +588,6 @@ def resume(
                 (out / name).unlink(missing_ok=True)
         else:
             _, model, env, eval_state = loaded
-            constrain_lipschitz(cfg, model)
             callback.load_state_dict(eval_state)
         try:
             history = (out / "command.txt").read_text()
@@ -602,6 +602,9 @@ def _learn(
 ) -> TrainResult:
     """Learn to ``cfg.n_timesteps`` (checkpointing), then save, evaluate and report."""
     callbacks: list = [callback]
+    projection = _lipschitz_projection(cfg, model, env)
+    if projection is not None:  # first: it projects before an evaluation saves the model
+        callbacks.insert(0, projection)
     a = cfg.agent
     if a.checkpoint_every > 0:
         callbacks.append(Checkpointer(out, a.checkpoint_every, callback, keep=a.keep_checkpoints))
@@ -615,6 +618,8 @@ def _learn(
             reset_num_timesteps=not resumed,
         )
         seconds = time.perf_counter() - t0 + (callback._seconds_before if resumed else 0.0)
+        if projection is not None:
+            projection.project()
         _save_model(model, env, out)
         callback.evaluate(final=True)  # the final policy competes for "best" too
         model.logger.dump(model.num_timesteps)
