@@ -84,6 +84,10 @@ def test_a_linear_policy_gives_python_controls_margins_of_the_loop_with_gain_K(s
     assert med["wu_t"] == pytest.approx(0.75 * peak, rel=1e-5)
     lipschitz = cert["seeds"][0]["lipschitz"]
     assert lipschitz["per_entry"]["tracking_error"]["bound"] == pytest.approx(K)
+    # ||diag(g) H_raw|| <= max(g) ||H_raw||: what dob.lipschitz_bound's construction uses
+    sg = lipschitz["small_gain"]
+    assert sg["raw_observation_gain"] > 0.0
+    assert sg["observation_gain"] <= sg["input_gain_max"] * sg["raw_observation_gain"] * (1 + 1e-9)
     assert cert["seeds"][0]["jacobian"]["entries"]["tracking_error"]["median"] == pytest.approx(K)
 
 
