@@ -94,6 +94,8 @@ LAZY_PROJECT = {
     # dob_env.envs.sb3 imports SB3 (and torch) at its top: `dob train --help` starts without
     ("train.training.run", "dob_env.envs.sb3"): "SB3 and torch for `dob train --help`",
     ("train.training.run", "agents.asymmetric"): "SB3 and torch for `dob train --help`",
+    # agents.spectral imports torch and agents.jacobian (python-control) at its top
+    ("train.training.run", "agents.spectral"): "torch and python-control for `dob train --help`",
 }
 #: Floor of each module (by its first dotted components) -> floors it may import.
 ALLOWED = {

@@ -51,6 +51,8 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.config import TrainConfig, algo_class, load_agent_config, policy_kwargs_objects
 from agents.learned import SB3Agent
+from dob_env.envs.observation import observation_names
+from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
 from dob_env.errors import ConfigError, DobEnvError
 from dob_env.files import atomic_path, write_text_atomic
 from dob_env.memory import check_allocation
@@ -147,8 +149,6 @@ def _lipschitz_projection(cfg: TrainConfig, model, env):
     if bound is None:
         return None
     from agents.spectral import LipschitzProjection
-    from dob_env.envs.observation import observation_names
-    from dob_env.envs.residual_task import DEFAULT_RESIDUAL_LIMIT
 
     kw = cfg.agent.env_kwargs
     scale = kw.get("action_scale") or kw.get("residual_limit", DEFAULT_RESIDUAL_LIMIT)
