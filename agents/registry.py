@@ -197,6 +197,12 @@ _REGISTRY: dict[str, _Entry] = {
         "residual's recipe (sb3-contrib)",
         learned=True,
     ),
+    "residual_lipschitz": _Entry(
+        _learned("residual_lipschitz"),
+        "residual's recipe with the actor's Lipschitz bound <= 0.15 by construction, so that "
+        "dob certify's small-gain test proves the loop (shipped SB3 policy)",
+        learned=True,
+    ),
     "gain": _Entry(
         _learned("gain"),
         "learned map from the designer's context to observer poles (SB3)",
@@ -213,6 +219,7 @@ GAIN_AGENTS = tuple(n for n, e in _REGISTRY.items() if e.kind == "gain")
 BASES = {
     "residual": "two-dof:im+lat:asrun",
     "residual_lstm": "two-dof:im+lat:asrun",
+    "residual_lipschitz": "two-dof:im+lat:asrun",
 }
 
 

@@ -7,8 +7,8 @@
 # then <= lipschitz_bound x raw_observation_gain, ||H||inf of the base's lifted loop in
 # observation units (no normalization; 4.87 on the train_families_sensors operating points,
 # dob certify --agent <run> --trust --scenarios train_families_sensors --seed 100000
-# --episodes 5): 0.15 x 4.87 = 0.73 < 1, a 27 % margin. Not shipped as models.
-#   dob train --config residual_lipschitz --seed K
+# --episodes 5): 0.15 x 4.87 = 0.73 < 1, a 27 % margin.
+#   dob train --config residual_lipschitz --seed K      (K = 0..9 for the shipped seeds)
 dob:
   name: residual_lipschitz
   algo: ppo

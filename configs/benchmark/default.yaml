@@ -1,6 +1,6 @@
 # The benchmark suite of `dob bench` (train/bench/run.py). Every agent runs the same draws.
 description: classical vs learned controllers of the backlash pendulum, El-Shaer & Bajodah
-agents: [dob:none, dob:l0, dob:paper, dob:nlp_implementable, dob, two-dof, two-dof:im, two-dof:im+lat, two-dof:im+lat:asrun, cmaes, cmaes:constrained, gain, residual, residual_lstm]
+agents: [dob:none, dob:l0, dob:paper, dob:nlp_implementable, dob, two-dof, two-dof:im, two-dof:im+lat, two-dof:im+lat:asrun, cmaes, cmaes:constrained, gain, residual, residual_lstm, residual_lipschitz]
 residual_limit: 5.0        # N m, the env default: the 2-DOF feedforward stays below it
 headline: [case2, test]
 scenarios:
